@@ -4,13 +4,12 @@ import json
 import random
 
 import pytest
+from local_team import LocalTeam  # noqa: E402
 
 from taskupdate_ros.allocation import optimal_allocate, token_allocate
 from taskupdate_ros.allocation.random_tables import random_team
-from taskupdate_ros.nodes.injector import Injector
-from taskupdate_ros.nodes.monitor import Monitor
 from taskupdate_ros.nodes.planner import TablePlanner
-from taskupdate_ros.nodes.robot import RobotNode
+from taskupdate_ros.nodes.robot import RobotNode, TaskState
 from taskupdate_ros.tables import subset_key
 from taskupdate_ros.transport.local import LocalBus, LocalTransport
 
@@ -23,20 +22,9 @@ PAPER_LIKE = {
 TASK = ["F a", "F b", "F c"]
 
 
-def team(bus, costs=PAPER_LIKE, mode="token", **kw):
-    nodes = {}
-    for rid, c in costs.items():
-        nodes[rid] = RobotNode(LocalTransport(rid, bus), TablePlanner(rid, c), NS, 0.2, mode, **kw)
-    return nodes
-
-
-def setup(costs=PAPER_LIKE, mode="token", **kw):
-    bus = LocalBus()
-    nodes = team(bus, costs, mode, **kw)
-    mon = Monitor(LocalTransport("watch", bus), NS)
-    inj = Injector(LocalTransport("inject", bus), NS)
-    bus.run(duration=1.0)  # heartbeats: everyone knows everyone
-    return bus, nodes, mon, inj
+def setup(costs=PAPER_LIKE, mode="token", bus=None, **kw):
+    t = LocalTeam(costs, bus=bus, mode=mode, **kw)
+    return t.bus, t.nodes, t.mon, t.inj
 
 
 def allocations(bus):
@@ -69,11 +57,7 @@ def test_paper_like_allocation_and_switch():
 
 
 def test_hold_position_while_replanning():
-    bus = LocalBus(worker_delay=2.0)  # synthesis takes 2 simulated seconds
-    nodes = team(bus)
-    mon = Monitor(LocalTransport("watch", bus), NS)
-    inj = Injector(LocalTransport("inject", bus), NS)
-    bus.run(duration=1.0)
+    bus, nodes, mon, inj = setup(bus=LocalBus(worker_delay=2.0))  # synthesis takes 2 simulated seconds
     before = nodes["robot1"].planner.index
     inj.publish(TASK, task_id="t1")
     bus.run(duration=1.5)
@@ -105,11 +89,7 @@ def test_random_tables_token_and_optimal_modes(seed):
 
 
 def test_queue_second_task_while_first_runs():
-    bus = LocalBus(worker_delay=0.5)
-    nodes = team(bus)
-    mon = Monitor(LocalTransport("watch", bus), NS)
-    inj = Injector(LocalTransport("inject", bus), NS)
-    bus.run(duration=1.0)
+    bus, nodes, mon, inj = setup(bus=LocalBus(worker_delay=0.5))
     inj.publish(TASK, task_id="t1")
     bus.run(duration=0.05)
     inj.publish(["F a"], task_id="t2")
@@ -117,7 +97,7 @@ def test_queue_second_task_while_first_runs():
     assert mon.allocations["t2"]["alpha"] == ["robot1"]
     assert [json.loads(d)["task_id"] for d in bus.messages("/allocation")] == ["t1", "t2"]
     assert any(e["kind"] == "task_received" and e["details"].get("queued") for e in mon.all_events)
-    assert all(n.current is None and not n.queue for n in nodes.values())
+    assert all(n.current_task is None and not n.queued() for n in nodes.values())
 
 
 def test_invalid_messages_dropped_with_event():
@@ -154,12 +134,8 @@ def test_duplicated_and_reordered_tokens_give_one_allocation():
 
 
 def test_rejected_task_and_synthesis_failure():
-    bus = LocalBus()
-    nodes = team(bus)
+    bus, nodes, mon, inj = setup()
     nodes["robot2"].planner.fail = True
-    mon = Monitor(LocalTransport("watch", bus), NS)
-    inj = Injector(LocalTransport("inject", bus), NS)
-    bus.run(duration=1.0)
     inj.publish(["F (a"], task_id="bad")
     bus.run(duration=1.0)
     assert {e["sender"] for e in mon.all_events if e["kind"] == "task_rejected"} == set(nodes)
@@ -181,7 +157,7 @@ def test_token_before_new_task_and_late_allocation_replay():
     # a late joiner gets new_task and allocation replayed and does not start a second allocation
     late = RobotNode(LocalTransport("robot0", bus), TablePlanner("robot0", {"": 1, "0": 1}), NS, 0.2)
     bus.run(duration=3)
-    assert late.tasks["t1"].state == "done" and len(allocations(bus)) == 1
+    assert late.task_state("t1") == TaskState.DONE and len(allocations(bus)) == 1
 
 
 @pytest.mark.parametrize("victim, alpha", [("robot2", ["robot1", "robot1", None]),

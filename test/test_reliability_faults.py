@@ -12,12 +12,12 @@ import random
 from pathlib import Path
 
 import pytest
+from local_team import LocalTeam  # noqa: E402
 
 from taskupdate_ros.allocation import token_allocate
 from taskupdate_ros.nodes.injector import Injector
 from taskupdate_ros.nodes.monitor import Monitor
-from taskupdate_ros.nodes.planner import TablePlanner
-from taskupdate_ros.nodes.robot import RobotNode, reallocation_id
+from taskupdate_ros.nodes.robot import RobotNode, TaskState, reallocation_id
 from taskupdate_ros.tables import RobotTables, parse_subset_key
 from taskupdate_ros.transport.local import LocalBus, LocalTransport
 
@@ -53,45 +53,15 @@ class SlowTransport(LocalTransport):
         self.bus.schedule(0.0, job)
 
 
-class Team:
+class Team(LocalTeam):
+    """A local team whose robots' syntheses take ``delays[robot]`` simulated seconds (default 0.05)."""
+
     def __init__(self, costs=EVERYONE, delays=None, step=0.2, **kw):
-        self.bus = LocalBus()
-        self.costs = costs
-        self.step = step
-        self.kw = {**KW, **kw}
         self.delays = delays or {}
-        self.nodes: dict[str, RobotNode] = {}
-        self.dead: set[str] = set()
-        for rid in costs:
-            self.start(rid)
-        self.mon = Monitor(LocalTransport("watch", self.bus), NS)
-        self.inj = Injector(LocalTransport("inject", self.bus), NS)
-        self.bus.run(duration=1.0)
+        super().__init__(costs, step=step, **{**KW, **kw})
 
-    def start(self, rid):
-        t = SlowTransport(rid, self.bus, self.delays.get(rid, 0.05))
-        self.nodes[rid] = RobotNode(t, TablePlanner(rid, self.costs[rid]), NS, self.step, **self.kw)
-        self.dead.discard(rid)
-        return self.nodes[rid]
-
-    def kill(self, rid):
-        self.nodes[rid].t.shutdown()
-        self.dead.add(rid)
-
-    def live(self):
-        return sorted(set(self.nodes) - self.dead)
-
-    def run(self, until, duration=30.0):
-        return self.bus.run(until=until, duration=duration)
-
-    def allocation_texts(self):
-        out: dict[str, set[str]] = {}
-        for d in self.bus.messages("/allocation"):
-            out.setdefault(json.loads(d)["task_id"], set()).add(d)
-        return out
-
-    def events(self, kind):
-        return [e for e in self.mon.all_events if e["kind"] == kind]
+    def transport(self, rid):
+        return SlowTransport(rid, self.bus, self.delays.get(rid, 0.05))
 
     def owners(self, task_id):
         """Final owner of every sub-task of ``task_id``: the allocation, then the re-allocations of it
@@ -112,7 +82,7 @@ def assert_invariants(team: Team, task_ids):
     for rid in team.live():
         n = team.nodes[rid]
         for tid in task_ids:
-            assert n.tasks[tid].allocation == team.mon.allocations[tid]
+            assert n.allocation_of(tid) == team.mon.allocations[tid]
 
 
 def reference(costs, m=3, robots=None):
@@ -148,7 +118,7 @@ def test_lost_duplicated_delayed_reordered_tokens(seed):
     team.bus.run(duration=5)
     assert_invariants(team, ["t1"])
     assert team.mon.allocations["t1"]["alpha"] == reference(EVERYONE).alpha  # same result as with no fault
-    assert all(n.current is None for n in team.nodes.values())
+    assert all(n.current_task is None for n in team.nodes.values())
 
 
 def test_every_token_lost_once_is_retransmitted():
@@ -176,9 +146,9 @@ def test_robot_dies_while_computing_its_tables():
     team.inj.publish(TASK, task_id="t1")
     t0 = team.bus.time
     team.bus.run(duration=0.3)
-    assert team.nodes["robot3"].tasks["t1"].state == "computing"
+    assert team.nodes["robot3"].task_state("t1") == TaskState.COMPUTING
     team.kill("robot3")
-    assert team.run(lambda: "t1" in team.mon.allocations, duration=team.nodes["robot1"].stall_timeout + 5)
+    assert team.run(lambda: "t1" in team.mon.allocations, duration=team.nodes["robot1"].config.stall_timeout + 5)
     a = team.mon.allocations["t1"]
     assert "robot3" not in a["order"] and a["alpha"] == reference(EVERYONE, robots=team.live()).alpha
     assert team.bus.time - t0 < 1.0 + 0.5 + 0.5  # liveness timeout + one step + token hops
@@ -190,12 +160,11 @@ def test_robot_dies_holding_the_token():
     # robot2 computes longest: the token reaches it first and waits there for its tables
     team = Team(delays={"robot2": 2.0})
     team.inj.publish(TASK, task_id="t1")
-    assert team.run(lambda: team.nodes["robot2"].tasks.get("t1") is not None
-                    and team.nodes["robot2"].tasks["t1"].token is not None, duration=5)
+    assert team.run(lambda: team.nodes["robot2"].holds_token("t1"), duration=5)
     team.kill("robot2")
     t0 = team.bus.time
     assert team.run(lambda: "t1" in team.mon.allocations, duration=10)
-    assert team.bus.time - t0 <= team.nodes["robot1"].liveness_timeout + 2 * team.step + 0.5
+    assert team.bus.time - t0 <= team.nodes["robot1"].config.liveness_timeout + 2 * team.step + 0.5
     assert team.events("token_rerouted")
     team.bus.run(duration=3)
     assert_invariants(team, ["t1"])
@@ -206,8 +175,7 @@ def test_holder_and_its_sender_die_coordinator_recovers():
     # robot3 holds the token (slow tables); robot2, which sent it, dies as well: nobody answers for the token
     team = Team(delays={"robot3": 2.0})
     team.inj.publish(TASK, task_id="t1")
-    assert team.run(lambda: team.nodes["robot3"].tasks.get("t1") is not None
-                    and team.nodes["robot3"].tasks["t1"].token is not None, duration=5)
+    assert team.run(lambda: team.nodes["robot3"].holds_token("t1"), duration=5)
     team.kill("robot3")
     team.kill("robot2")
     assert team.run(lambda: "t1" in team.mon.allocations, duration=15)
@@ -263,7 +231,7 @@ def test_restarted_robot_catches_up_without_second_allocation():
     assert team.run(lambda: rid in team.mon.allocations, duration=10)
     assert team.events("robot_restarted")
     team.bus.run(duration=3)
-    assert node.tasks["t1"].allocation == a and node.my_subtasks(node.tasks["t1"]) == []
+    assert node.allocation_of("t1") == a and node.assigned("t1") == []
     assert any(e["sender"] == final and e["task_id"] == "t1" for e in team.events("caught_up"))
     assert team.mon.allocations[rid]["origin"]["subtasks"] == a["assignments"][final]
     assert_invariants(team, ["t1", rid])
@@ -278,7 +246,7 @@ def test_allocation_publisher_restarts_token_sender_is_answered():
     team.kill(a["sender"])
     team.bus.run(duration=0.3)
     node = team.start(a["sender"])
-    assert team.run(lambda: "t1" in node.tasks and node.tasks["t1"].allocation == a, duration=10)
+    assert team.run(lambda: node.allocation_of("t1") == a, duration=10)
     team.bus.run(duration=3)
     assert not team.events("subtasks_reallocated")  # its sub-tasks (if any) were finished before it died
     assert_invariants(team, ["t1"])
@@ -296,13 +264,12 @@ def test_newcomer_missing_an_old_allocation_is_answered():
     team.bus.run(duration=1)
     team.bus._retained.pop(f"{NS}/allocation", None)  # every allocation writer's history has moved on
     node = team.start("robot5")
-    node.startup_grace = 0.0  # it does not wait: the worst case
     team.inj.publish(["F p"], task_id="t2")
     assert team.run(lambda: "t2" in team.mon.allocations, duration=15)
-    assert team.run(lambda: node.tasks["t1"].allocation is not None, duration=node.token_retry + 1)
-    assert node.tasks["t1"].allocation == team.mon.allocations["t1"]
+    assert team.run(lambda: node.allocation_of("t1") is not None, duration=node.config.token_retry + 1)
+    assert node.allocation_of("t1") == team.mon.allocations["t1"]
     team.bus.run(duration=2)
-    assert node.current is None and not node.queue
+    assert node.current_task is None and not node.queued()
     assert_invariants(team, ["t1", "t2"])
 
 
@@ -317,8 +284,8 @@ def test_lost_robot_comes_back_after_reallocation_drops_its_old_subtasks():
     assert team.run(lambda: rid in team.mon.allocations, duration=10)
     node = team.start(victim)
     team.bus.run(duration=4)
-    assert node.tasks["t1"].allocation == a and node.tasks[rid].allocation == team.mon.allocations[rid]
-    assert node.my_subtasks(node.tasks["t1"]) == []  # the old sub-tasks went to the survivors
+    assert node.allocation_of("t1") == a and node.allocation_of(rid) == team.mon.allocations[rid]
+    assert node.assigned("t1") == []  # the old sub-tasks went to the survivors
     assert_invariants(team, ["t1", rid])
 
 
@@ -338,7 +305,7 @@ def test_tasks_at_once_in_different_orders_are_all_allocated_once():
     team.bus.run(duration=2)
     texts = team.allocation_texts()
     assert all(len(texts[t]) == 1 for t in ids)
-    assert all(n.current is None and not n.queue for n in team.nodes.values())
+    assert all(n.current_task is None and not n.queued() for n in team.nodes.values())
 
 
 def test_back_to_back_tasks_allocated_in_injection_order():
@@ -396,7 +363,7 @@ def test_scenario_robots_reject_bad_ltl_and_report_unsatisfiable():
     inj.publish(["F(room3 & scan)"], task_id="fine")
     assert bus.run(until=lambda: "fine" in mon.allocations, duration=60)
     assert mon.allocations["fine"]["unassigned"] == []
-    assert all(n.current is None for n in nodes)
+    assert all(n.current_task is None for n in nodes)
 
 
 # ---------------------------------------------------------------------------------------------------- CLI, scenario

@@ -1,0 +1,134 @@
+"""Who is on the team as one robot sees it: heartbeats, lost and restarted robots, quorum, coordinator.
+
+Every rule that depends on who is live lives here, so "who is the coordinator" is written once
+(:meth:`Membership.is_coordinator`).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from typing import Any
+
+from taskupdate_ros.nodes.reliability import ReliabilityConfig
+
+
+@dataclass
+class Peer:
+    last_seen: float
+    status: str = "?"
+    info: dict[str, Any] = field(default_factory=dict)  # its latest robot_state message
+
+
+@dataclass(frozen=True)
+class Heard:
+    """What one heartbeat told: a robot seen for the first time, back after being lost, or restarted."""
+
+    new: bool = False
+    rejoined: bool = False
+    restarted: bool = False
+
+    @property
+    def appeared(self) -> bool:
+        return self.new or self.rejoined or self.restarted
+
+
+class Membership:
+    """Peers and their liveness (a robot is live while its last heartbeat is younger than liveness_timeout)."""
+
+    def __init__(self, robot_id: str, clock: Callable[[], float], config: ReliabilityConfig) -> None:
+        self.robot_id = robot_id
+        self.clock = clock
+        self.config = config
+        self.boot = clock()
+        self.peers: dict[str, Peer] = {robot_id: Peer(self.boot, "executing")}
+        self.lost: set[str] = set()  # robots declared lost (silent for longer than liveness_timeout)
+        self.restarts: dict[str, float] = {}  # robot -> boot stamp of its latest restart
+        self._quorum_since: float | None = self.boot
+
+    # ------------------------------------------------------------------------------------------ views
+    def live(self) -> list[str]:
+        now = self.clock()
+        live = {r for r, p in self.peers.items() if now - p.last_seen <= self.config.liveness_timeout}
+        live.add(self.robot_id)
+        return sorted(live)
+
+    def team(self) -> list[str]:
+        """The robots the quorum is counted in: every robot heard from, less those lost for ``forget_after``."""
+        now = self.clock()
+        return sorted({self.robot_id} | {r for r, p in self.peers.items()
+                                         if now - p.last_seen <= self.config.forget_after})
+
+    def coordinator(self, excluding: str | None = None) -> str | None:
+        """The first live robot (sorted ids) other than ``excluding``: it answers for what ``excluding``
+        cannot (catch-up of a newcomer, re-allocation of a lost robot's sub-tasks); with no argument, the
+        robot that starts tokens and recovers stalled ones."""
+        return next((r for r in self.live() if r != excluding), None)
+
+    def is_coordinator(self, excluding: str | None = None) -> bool:
+        return self.coordinator(excluding) == self.robot_id
+
+    def has_quorum(self) -> bool:
+        """More than half of the team is live (exactly half: the half with the smallest id).
+
+        Only a robot with a quorum starts a token, publishes an allocation or re-allocates sub-tasks, so a
+        robot cut off from the others (a network partition) never allocates a task a second time."""
+        team, live = self.team(), self.live()
+        return 2 * len(live) > len(team) or (2 * len(live) == len(team) and team[0] in live)
+
+    def up_for_grace(self) -> bool:
+        return self.clock() - self.boot >= self.config.startup_grace
+
+    def settled(self) -> bool:
+        """Up for startup_grace and in a quorum for startup_grace (time to hear the team's state first)."""
+        now = self.clock()
+        return (self.up_for_grace() and self._quorum_since is not None
+                and now - self._quorum_since >= self.config.startup_grace)
+
+    def is_live(self, robot: str) -> bool:
+        return robot in self.live()
+
+    def knows(self, robot: str) -> bool:
+        return robot in self.peers
+
+    def info(self, robot: str) -> dict[str, Any]:
+        p = self.peers.get(robot)
+        return p.info if p is not None else {}
+
+    # ------------------------------------------------------------------------------------------ updates
+    def heard(self, msg: dict[str, Any]) -> Heard:
+        """Record a peer's heartbeat (its robot_state message)."""
+        rid = msg["robot"]
+        prev = self.peers.get(rid)
+        now = self.clock()
+        self.peers[rid] = Peer(now, msg["status"], msg)
+        rejoined = rid in self.lost
+        old_boot = prev.info.get("boot") if prev is not None else None
+        restarted = not rejoined and old_boot is not None and msg.get("boot") != old_boot
+        if rejoined:
+            self.lost.discard(rid)
+        elif restarted:
+            self.restarts[rid] = float(msg.get("boot") or now)
+        return Heard(new=prev is None, rejoined=rejoined, restarted=restarted)
+
+    def restarted_since(self, robot: str, stamp: float) -> bool:
+        return robot in self.restarts and stamp < self.restarts[robot]
+
+    def detect_lost(self) -> list[tuple[str, float]]:
+        """Robots that have just become silent for longer than liveness_timeout, with how long."""
+        now = self.clock()
+        newly = [(r, now - p.last_seen) for r, p in sorted(self.peers.items())
+                 if r != self.robot_id and r not in self.lost and now - p.last_seen > self.config.liveness_timeout]
+        self.lost.update(r for r, _ in newly)
+        return newly
+
+    def update_quorum(self) -> str | None:
+        """``"regained"`` or ``"lost"`` when this robot's view of the quorum has just changed, else None."""
+        if self.has_quorum():
+            if self._quorum_since is None:
+                self._quorum_since = self.clock()
+                return "regained"
+        elif self._quorum_since is not None:
+            self._quorum_since = None
+            return "lost"
+        return None

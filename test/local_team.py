@@ -1,0 +1,71 @@
+"""A robot team on the deterministic local bus, with its monitor and injector (shared by the node tests)."""
+
+from __future__ import annotations
+
+import json
+from collections.abc import Callable, Mapping
+from pathlib import Path
+from typing import Any
+
+from taskupdate_ros.nodes.injector import Injector
+from taskupdate_ros.nodes.monitor import Monitor
+from taskupdate_ros.nodes.planner import Planner, TablePlanner
+from taskupdate_ros.nodes.robot import RobotNode
+from taskupdate_ros.transport.local import LocalBus, LocalTransport
+
+NS = "/taskupdate"
+ROOT = Path(__file__).resolve().parents[1]
+
+
+class LocalTeam:
+    """Robot nodes (one per entry of ``costs``, a TablePlanner each unless ``planner`` builds another),
+    a monitor and an injector on one LocalBus; ``settle`` simulated seconds of heartbeats first."""
+
+    def __init__(self, costs: Mapping[str, Any], *, step: float = 0.2, bus: LocalBus | None = None,
+                 planner: Callable[[str], Planner] | None = None, settle: float = 1.0, **kw: Any) -> None:
+        self.bus = bus or LocalBus()
+        self.costs = dict(costs)
+        self.step = step
+        self.kw = kw
+        self.planner = planner
+        self.nodes: dict[str, RobotNode] = {}
+        self.dead: set[str] = set()
+        for rid in self.costs:
+            self.start(rid)
+        self.mon = Monitor(LocalTransport("watch", self.bus), NS)
+        self.inj = Injector(LocalTransport("inject", self.bus), NS)
+        self.bus.run(duration=settle)
+
+    def transport(self, rid: str) -> LocalTransport:
+        return LocalTransport(rid, self.bus)
+
+    def start(self, rid: str, **kw: Any) -> RobotNode:
+        planner = self.planner(rid) if self.planner else TablePlanner(rid, self.costs[rid])
+        self.nodes[rid] = RobotNode(self.transport(rid), planner, NS, self.step, **{**self.kw, **kw})
+        self.dead.discard(rid)
+        return self.nodes[rid]
+
+    def kill(self, rid: str) -> None:
+        self.nodes[rid].t.shutdown()
+        self.dead.add(rid)
+
+    def live(self) -> list[str]:
+        return sorted(set(self.nodes) - self.dead)
+
+    def run(self, until: Callable[[], bool] | None = None, duration: float = 30.0) -> bool:
+        return self.bus.run(until=until, duration=duration)
+
+    def allocations(self) -> list[dict[str, Any]]:
+        """Every allocation message published, in order."""
+        return [json.loads(d) for d in self.bus.messages("/allocation")]
+
+    def allocation_texts(self) -> dict[str, set[str]]:
+        out: dict[str, set[str]] = {}
+        for d in self.bus.messages("/allocation"):
+            out.setdefault(json.loads(d)["task_id"], set()).add(d)
+        return out
+
+    def events(self, kind: str) -> list[dict[str, Any]]:
+        return [e for e in self.mon.all_events if e["kind"] == kind]
+
+

@@ -1,0 +1,175 @@
+"""Every default of the robot node's reliability configuration, as a value and as behaviour on the local bus.
+
+The behaviour tests build the nodes with no period given (the library defaults), so a default computed
+once and lost later (as ``token_retry`` once was) shows up as a protocol that stalls.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+
+import pytest
+
+from taskupdate_ros.errors import TaskUpdateError
+from taskupdate_ros.nodes.injector import Injector
+from taskupdate_ros.nodes.monitor import Monitor
+from taskupdate_ros.nodes.planner import TablePlanner
+from taskupdate_ros.nodes.reliability import ReliabilityConfig
+from taskupdate_ros.nodes.robot import RobotNode
+from taskupdate_ros.transport.local import LocalBus, LocalTransport
+
+NS = "/taskupdate"
+TWO = {"robot1": {"": 1, "0": 2}, "robot2": {"": 1, "0": 3}}
+
+
+@pytest.mark.parametrize("step", [0.05, 0.2, 0.5, 1.0])
+def test_defaults_follow_the_step_period(step):
+    c = ReliabilityConfig.from_options(step)
+    assert c.step_period == step
+    assert c.liveness_timeout == max(3.0, 10 * step)
+    assert c.token_retry == max(1.0, 5 * step)
+    assert c.stall_timeout == c.liveness_timeout + 2 * c.token_retry
+    assert c.startup_grace == min(2.0, c.liveness_timeout)
+    assert c.forget_after == max(30.0, 10 * c.liveness_timeout)
+    assert c.event_rate == 20.0
+
+
+def test_derived_defaults_use_the_given_periods():
+    c = ReliabilityConfig.from_options(0.2, liveness_timeout=1.0, token_retry=0.25)
+    assert (c.stall_timeout, c.startup_grace, c.forget_after) == (1.5, 1.0, 30.0)
+    c = ReliabilityConfig.from_options(0.2, liveness_timeout=5.0)
+    assert (c.token_retry, c.stall_timeout, c.startup_grace, c.forget_after) == (1.0, 7.0, 2.0, 50.0)
+
+
+def test_given_values_are_kept_and_the_config_is_frozen():
+    c = ReliabilityConfig.from_options(0.2, liveness_timeout=1.5, token_retry=0.3, stall_timeout=4.0,
+                                       startup_grace=0.0, forget_after=9.0, event_rate=5.0)
+    assert (c.liveness_timeout, c.token_retry, c.stall_timeout, c.startup_grace, c.forget_after, c.event_rate) \
+        == (1.5, 0.3, 4.0, 0.0, 9.0, 5.0)
+    with pytest.raises(AttributeError):
+        c.token_retry = 2.0  # type: ignore[misc]
+
+
+@pytest.mark.parametrize("kw, word", [
+    ({"step_period": 0}, "step period"), ({"step_period": -1}, "step period"),
+    ({"step_period": math.nan}, "step period"), ({"token_retry": 0}, "token_retry"),
+    ({"liveness_timeout": math.inf}, "liveness_timeout"), ({"startup_grace": -0.5}, "startup_grace"),
+    ({"forget_after": "30"}, "forget_after"), ({"stall_timeout": True}, "stall_timeout"),
+])
+def test_bad_periods_are_one_line_errors(kw, word):
+    step = kw.pop("step_period", 0.2)
+    with pytest.raises(TaskUpdateError, match=word) as info:
+        ReliabilityConfig.from_options(step, **kw)
+    assert "\n" not in str(info.value)
+
+
+def test_node_without_periods_uses_the_defaults():
+    bus = LocalBus()
+    node = RobotNode(LocalTransport("robot1", bus), TablePlanner("robot1", {"": 1}), NS)
+    assert node.config == ReliabilityConfig.from_options(0.2)
+    assert node.step_period == 0.2
+
+
+def _team(local_team, bus, costs=TWO):
+    team = local_team(costs, bus=bus, settle=3.0)  # past the default startup grace (2 s); no period given
+    return team.nodes, team.mon, team.inj
+
+
+def test_lost_hand_over_is_resent_after_the_default_token_retry(local_team):
+    """Two robots with every period at its default; the first token hand-over is lost.  The sender resends
+    it after token_retry = max(1 s, 5 steps) = 1 s and the task is allocated."""
+    bus = LocalBus()
+    nodes, mon, inj = _team(local_team, bus)
+    sent: list[tuple[float, int]] = []
+
+    def fault(topic, data, sender, receiver):
+        if topic.endswith("/token") and receiver == "robot2":
+            sent.append((bus.time, json.loads(data)["hop"]))
+            if len(sent) == 1:
+                return []  # lost
+        return None
+
+    bus.fault = fault
+    inj.publish(["F a"], task_id="t1")
+    assert bus.run(until=lambda: "t1" in mon.allocations, duration=10)
+    assert [h for _, h in sent] == [1, 1]
+    retry = nodes["robot1"].config.token_retry
+    assert retry - 0.21 <= sent[1][0] - sent[0][0] <= retry + 0.21  # resent on the first step after token_retry
+    assert mon.allocations["t1"]["alpha"] == ["robot1"]
+
+
+def test_silent_robot_is_lost_after_the_default_liveness_timeout(local_team):
+    bus = LocalBus()
+    nodes, mon, inj = _team(local_team, bus)
+    last = {}
+
+    def fault(topic, data, sender, receiver):
+        if topic.endswith("/robot_state") and sender == "robot2":
+            last["t"] = bus.time
+        return None
+
+    bus.fault = fault
+    bus.run(duration=0.5)
+    nodes["robot2"].t.shutdown()
+    assert bus.run(until=lambda: any(e["kind"] == "robot_lost" for e in mon.all_events), duration=10)
+    lost_after = bus.time - last["t"]
+    timeout = nodes["robot1"].config.liveness_timeout
+    assert timeout == 3.0 and timeout < lost_after <= timeout + 0.25
+
+
+def test_newcomer_waits_the_default_startup_grace_before_starting_a_token():
+    """A robot alone on the bus is its own quorum; it still listens for startup_grace (2 s) first."""
+    bus = LocalBus()
+    node = RobotNode(LocalTransport("robot1", bus), TablePlanner("robot1", {"": 1, "0": 2}), NS)
+    mon = Monitor(LocalTransport("watch", bus), NS)
+    Injector(LocalTransport("inject", bus), NS).publish(["F a"], task_id="t1")
+    t0 = bus.time
+    assert bus.run(until=lambda: "t1" in mon.allocations, duration=10)
+    started = next(e for e in mon.all_events if e["kind"] == "token_started")
+    assert node.config.startup_grace == 2.0
+    assert 2.0 <= started["stamp"] - t0 <= 2.0 + 0.25
+
+
+def test_lost_robot_leaves_the_team_after_the_default_forget_after(local_team):
+    """Three robots; two die.  The survivor has no quorum (1 of 3) until forget_after (30 s) has passed
+    since it last heard them; then the team is itself and it allocates a waiting task."""
+    costs = {"robot1": {"": 1, "0": 2}, "robot2": {"": 1}, "robot3": {"": 1}}
+    bus = LocalBus()
+    nodes, mon, inj = _team(local_team, bus, costs)
+    nodes["robot2"].t.shutdown()
+    nodes["robot3"].t.shutdown()
+    t_dead = bus.time
+    inj.publish(["F a"], task_id="t1")
+    assert not bus.run(until=lambda: "t1" in mon.allocations, duration=25)
+    assert nodes["robot1"].members.team() == ["robot1", "robot2", "robot3"]
+    assert bus.run(until=lambda: "t1" in mon.allocations, duration=15)
+    forget = nodes["robot1"].config.forget_after
+    assert forget == 30.0 and forget <= bus.time - t_dead <= forget + 2 * 2.0 + 1.0
+    assert mon.allocations["t1"]["assignments"] == {"robot1": [0]}
+
+
+def test_stalled_token_is_recovered_after_the_default_stall_timeout(local_team):
+    """robot1 passes the token to robot2 and dies; robot2 dies before passing it on.  The coordinator
+    (robot3) recovers from the last hand-over it saw once stall_timeout (liveness + 2 retry = 5 s) passed."""
+    costs = {r: {"": 1, "0": 2} for r in ("robot1", "robot2", "robot3", "robot4", "robot5")}
+    bus = LocalBus()
+    nodes, mon, inj = _team(local_team, bus, costs)
+    seen: list[float] = []
+
+    def fault(topic, data, sender, receiver):
+        if topic.endswith("/token") and json.loads(data)["to"] == "robot2":
+            if not seen:
+                seen.append(bus.time)
+                for r in ("robot1", "robot2"):  # both die right after the hand-over is on the wire
+                    bus.schedule(0.0, nodes[r].t.shutdown)
+        return None
+
+    bus.fault = fault
+    inj.publish(["F a"], task_id="t1")
+    assert bus.run(until=lambda: "t1" in mon.allocations, duration=20)
+    rec = next(e for e in mon.all_events if e["kind"] == "token_recovered")
+    stall = nodes["robot3"].config.stall_timeout
+    assert rec["sender"] == "robot3" and stall == 5.0
+    assert stall <= rec["stamp"] - seen[0] <= stall + 0.5
+    assert set(mon.allocations["t1"]["order"]) <= {"robot1", "robot3", "robot4", "robot5"}

@@ -198,3 +198,25 @@ def test_lost_token_message_is_sent_again():
     assert len(allocations(bus)) == 1
     hops = [(json.loads(d)["to"], json.loads(d)["hop"]) for d in bus.messages("/token")]
     assert hops == [("robot2", 1), ("robot2", 1), ("robot3", 2)]  # one re-send, no re-sends after progress
+
+
+def test_bug_in_a_handler_is_an_error_event_not_invalid_message(caplog):
+    """An internal error while handling a valid message is reported as ``error`` (traceback in the log,
+    counted), never as ``invalid_message``; the node keeps running and the team still allocates."""
+
+    class Buggy(TablePlanner):
+        def check_task(self, subtasks):
+            if subtasks == ["F boom"]:
+                raise KeyError("planner bug")
+            super().check_task(subtasks)
+
+    team = LocalTeam(PAPER_LIKE, planner=lambda r: (Buggy if r == "robot2" else TablePlanner)(r, PAPER_LIKE[r]))
+    team.inj.publish(["F boom"], task_id="boom")
+    team.run(duration=1.0)
+    errors = [e for e in team.events("error") if e["sender"] == "robot2"]
+    assert len(errors) == 1 and "KeyError" in errors[0]["message"] and errors[0]["level"] == "error"
+    assert errors[0]["details"]["count"] == 1 and team.nodes["robot2"].internal_errors == 1
+    assert not [e for e in team.events("invalid_message") if e["sender"] == "robot2"]
+    assert any(r.exc_info and r.exc_info[0] is KeyError for r in caplog.records)  # the traceback is logged
+    team.inj.publish(TASK, task_id="t1")
+    assert team.run(until=lambda: "t1" in team.mon.allocations, duration=10)

@@ -23,22 +23,20 @@ Failures (docs/RELIABILITY.md): the watchdog runs once per step; recovery decisi
 
 from __future__ import annotations
 
-import time
 from collections.abc import Callable
 from typing import Any
 
-from taskupdate_ros.allocation import Allocation, Token, TokenError
-from taskupdate_ros.allocation.result import AllocationError
+from taskupdate_ros.allocation import Token, TokenError
 from taskupdate_ros.errors import MessageError, TaskUpdateError
 from taskupdate_ros.nodes import messages, recovery
-from taskupdate_ros.nodes.events import EventPublisher, finite_or_none, jsonable
+from taskupdate_ros.nodes.events import EventPublisher, jsonable
 from taskupdate_ros.nodes.membership import Membership
 from taskupdate_ros.nodes.planner import Planner
 from taskupdate_ros.nodes.recovery import reallocation_id
 from taskupdate_ros.nodes.reliability import ReliabilityConfig
+from taskupdate_ros.nodes.task_runner import TaskRunner
 from taskupdate_ros.nodes.tasks import TaskBook, TaskRecord, TaskState
 from taskupdate_ros.nodes.token_protocol import TokenProtocol
-from taskupdate_ros.tables import RobotTables
 from taskupdate_ros.transport.base import DEFAULT_NAMESPACE, Transport, qos_for, topic_name
 
 __all__ = ["MODES", "RobotNode", "TaskState", "reallocation_id"]
@@ -77,19 +75,19 @@ class RobotNode:
         self.event = self.events.publish
         self.tokens = TokenProtocol(self.robot_id, self.config, transport.now, self.members, self._publish,
                                     self.event, self._adopt_own_allocation)
+        self.runner = TaskRunner(planner, mode, self.book, self.ledger, self.members, self.tokens,
+                                 clock=transport.now, worker=transport.run_in_worker, event=self.event,
+                                 on_error=self._internal_error, publish_state=self._publish_state,
+                                 wait_at_step=wait_at_step)
         self.internal_errors = 0
         self.step = 0
-        self.wait_at_step = wait_at_step
-        self.status = "executing"
-        self.last_prefix_complete = False
-        self.current_task_of_behaviour: str | None = None
         self.topics = {name: topic_name(namespace, name) for name in messages.MESSAGE_TYPES}
         self.topics["event"] = topic_name(namespace, "events")
         for kind in messages.MESSAGE_TYPES:
             self.t.advertise(self.topics[kind])
         # allocation first: a (re)starting robot that gets both topics replayed learns which tasks are done
         # before it sees them as new (the dds loop takes readers in subscription order)
-        for kind, handler in (("allocation", self._on_allocation), ("new_task", self._on_new_task),
+        for kind, handler in (("allocation", self.runner.on_allocation), ("new_task", self.runner.on_new_task),
                               ("token", self._on_token), ("robot_state", self._on_robot_state)):
             self.t.subscribe(self.topics[kind], self._receiver(kind, handler))
         self.timer = self.t.create_timer(self.config.step_period, self._tick)
@@ -108,7 +106,7 @@ class RobotNode:
     def assigned(self, task_id: str) -> list[int]:
         """The sub-tasks of ``task_id`` this robot does (the allocation's, less what was re-allocated away)."""
         rec = self.book.get(task_id)
-        return self._mine(rec) if rec is not None else []
+        return self.runner.mine(rec) if rec is not None else []
 
     def holds_token(self, task_id: str) -> bool:
         rec = self.book.get(task_id)
@@ -121,11 +119,20 @@ class RobotNode:
     def queued(self) -> list[str]:
         return list(self.book.queue)
 
+    @property
+    def status(self) -> str:
+        return self.runner.status
+
+    @property
+    def current_task_of_behaviour(self) -> str | None:
+        """The task whose allocation gave the behaviour the robot executes now."""
+        return self.runner.current_task_of_behaviour
+
     def live_robots(self) -> list[str]:
         return self.members.live()
 
     def summary(self) -> dict[str, Any]:
-        return {"robot": self.robot_id, "status": self.status, "current": self.book.current,
+        return {"robot": self.robot_id, "status": self.runner.status, "current": self.book.current,
                 "queue": self.queued(), "tasks": {t: str(r.state) for t, r in self.book.records.items()},
                 "internal_errors": self.internal_errors}
 
@@ -198,125 +205,10 @@ class RobotNode:
             if (rec is not None and rec.allocation_text and rid not in rec.answered
                     and self.members.is_coordinator(excluding=rid)):
                 rec.answered[rid] = self.t.now() + self.config.token_retry
-        self._retry_pending()
+        self.runner.retry_pending()
 
     def _allocation_depth(self) -> int:
         return qos_for(self.topics["allocation"]).depth
-
-    # ------------------------------------------------------------------------------------------ tasks
-    def _on_new_task(self, msg: dict[str, Any], text: str | None) -> None:
-        tid = msg["task_id"]
-        early = self.book.get(tid)
-        if early is not None and early.state != TaskState.UNKNOWN:
-            if early.new_task_text is None and text is not None:
-                early.new_task_text = text
-            return  # a duplicate, or the transient-local replay of a task we know
-        rec = TaskRecord(tid, list(msg["subtasks"]), float(msg["stamp"]), msg["sender"], msg.get("mode", self.mode))
-        rec.new_task_text = text
-        rec.token.progress_at = self.t.now()
-        if msg.get("origin") is not None:
-            self._note_origin(rec, msg["origin"])
-        if early is not None:  # a token for it came first
-            rec.token.held, rec.token.hop, rec.token.seen = early.token.held, early.token.hop, early.token.seen
-        self.book.add(rec)
-        try:
-            self.planner.check_task(rec.subtasks)
-        except TaskUpdateError as exc:
-            rec.state = TaskState.REJECTED
-            self.event("task_rejected", f"task {tid} rejected: {exc}", "warning", task_id=tid)
-            return
-        self.book.enqueue(tid)
-        busy = self.book.current
-        self.event("task_received", f"{self.robot_id} received task {tid} ({len(rec.subtasks)} sub-tasks)"
-                   + (f", queued behind {busy}" if busy else ""), task_id=tid, queued=busy is not None)
-        if busy is not None and rec.token.held is not None:  # its token came first and is waiting for me
-            self._maybe_preempt(rec)
-        self._start_next()
-
-    def _note_origin(self, rec: TaskRecord, origin: dict[str, Any]) -> None:
-        """``rec`` re-allocates sub-tasks of ``origin``'s robot: they are revoked from it."""
-        rec.origin = dict(origin)
-        self.ledger.revoke(origin)
-        if origin["robot"] == self.robot_id:
-            self._drop_revoked(origin["task_id"])
-
-    def _start_next(self) -> None:
-        while self.book.current is None and self.book.queue:
-            head = self.book.records[self.book.queue[0]]
-            if head.injected_at < self.boot and not self.members.up_for_grace():
-                return  # a replay of a task older than me: wait for its allocation's replay first (watchdog)
-            rec = self.book.records[self.book.queue.pop(0)]
-            if rec.allocation is not None and not self._mine(rec):
-                rec.state = TaskState.DONE  # allocated before we got to it, nothing for us: nothing to do
-                continue
-            # (allocated with sub-tasks for us: a restarted robot catching up computes its behaviour for them)
-            self.book.current = rec.task_id
-            self.wait_at_step = None  # the awaited task is here
-            rec.state = TaskState.COMPUTING
-            rec.gen += 1
-            self.status = "replanning"
-            self._compute(rec, self.planner.snapshot())
-
-    def _compute(self, rec: TaskRecord, snapshot: Any) -> None:
-        def job() -> RobotTables:
-            t0 = time.perf_counter()
-            try:
-                return self.planner.compute_tables(snapshot, rec.subtasks)
-            finally:
-                rec.compute_seconds = time.perf_counter() - t0
-
-        def done(result: Any, err: BaseException | None, gen: int = rec.gen) -> None:
-            try:
-                self._on_tables(rec.task_id, result, err, gen)
-            except Exception as exc:
-                self._internal_error(f"adopting the tables of {rec.task_id}", exc)
-
-        self.t.run_in_worker(job, done)
-
-    def _on_tables(self, tid: str, tables: RobotTables | None, err: BaseException | None, gen: int) -> None:
-        rec = self.book.get(tid)
-        if rec is None or rec.state != TaskState.COMPUTING or gen != rec.gen:
-            return
-        m = len(rec.subtasks)
-        rec.state = TaskState.READY
-        if err is not None or tables is None or tables.m != m:
-            rec.failed = True
-            self.event("synthesis_failed", f"{self.robot_id} could not compute tables for {tid}: {err!r}; "
-                       "it passes the token without taking a sub-task and keeps its behaviour", "error", task_id=tid)
-        else:
-            rec.tables = tables
-            feasible = [j for j in range(m) if tables.zeta[j]]
-            self.event("tables_ready", f"{self.robot_id} tables ready for {tid} in {rec.compute_seconds:.2f} s: "
-                       f"can do {feasible}", task_id=tid, zeta=list(tables.zeta), costs=tables.costs_json(),
-                       compute_s=round(rec.compute_seconds, 4))
-        if rec.allocation is not None:
-            self._apply_allocation(rec)
-            return
-        self.tokens.maybe_start(rec)
-        self.tokens.take_turn(rec)
-
-    def _maybe_preempt(self, rec: TaskRecord) -> None:
-        """A token for a queued task while my current task has no token yet: the team started that one first.
-
-        Robots can receive two tasks in different orders; the order the tokens start in is the one that
-        counts, so my current task goes back to the queue (its tables are recomputed after this one)."""
-        cur = self.book.current_record()
-        if cur is None or cur.token.in_flight() or cur.allocation is not None:
-            return
-        self.event("task_preempted", f"{self.robot_id} sets {cur.task_id} aside: the token of {rec.task_id} "
-                   "is already travelling", task_id=cur.task_id, by=rec.task_id)
-        cur.state, cur.tables, cur.failed = TaskState.QUEUED, None, False
-        cur.gen += 1
-        self.book.current = None
-        self.book.put_first(rec.task_id, cur.task_id)
-        self._start_next()
-
-    def _retry_pending(self) -> None:
-        """Progress that depends on liveness: a task whose first robot just became known, etc."""
-        rec = self.book.current_record()
-        if rec is not None and rec.state == TaskState.READY and not rec.token.turn_taken and rec.token.held is None:
-            self.tokens.maybe_start(rec)
-            self.tokens.take_turn(rec)
 
     # ------------------------------------------------------------------------------------------ token
     def _on_token(self, msg: dict[str, Any], text: str | None) -> None:
@@ -346,91 +238,13 @@ class RobotNode:
         if not self.tokens.accept(rec, tok, msg):
             return
         if rec.state == TaskState.QUEUED and self.book.current not in (None, tid):
-            self._maybe_preempt(rec)
+            self.runner.maybe_preempt(rec)
         if rec.state != TaskState.UNKNOWN:
             self.tokens.take_turn(rec)
 
     # ------------------------------------------------------------------------------------------ allocation
-    def _on_allocation(self, msg: dict[str, Any], text: str | None) -> None:
-        tid = msg["task_id"]
-        try:
-            Allocation.from_json(msg)  # consistency of alpha / assignments / unassigned
-        except AllocationError as exc:
-            raise MessageError(f"inconsistent allocation: {exc}") from None
-        rec = self.book.get(tid)
-        if rec is None or rec.state == TaskState.UNKNOWN:
-            early = rec
-            rec = TaskRecord(tid, list(msg.get("subtasks", [])), float(msg.get("injected_at", 0)), "?", msg["mode"],
-                             state=TaskState.DONE)
-            if early is not None:
-                rec.token.seen = early.token.seen
-            self.book.add(rec)
-            if msg.get("origin"):
-                self._note_origin(rec, msg["origin"])
-        if rec.allocation is not None:
-            if rec.allocation_text is None and text is not None and rec.allocation.get("stamp") == msg["stamp"]:
-                rec.allocation_text = text
-            return  # exactly one allocation per task_id: later copies are ignored
-        rec.allocation, rec.allocation_text = msg, text
-        rec.token.held, rec.token.progress_at = None, self.t.now()
-        if not rec.token.turn_taken and rec.state != TaskState.REJECTED:  # late, lost, cut off, restarted
-            self.event("caught_up", f"{self.robot_id} learned the allocation of {tid} (made without its turn); "
-                       f"its sub-tasks: {self._mine(rec)}", task_id=tid, assigned=self._mine(rec))
-        if rec.state == TaskState.READY:
-            self._apply_allocation(rec)
-        elif self.book.dequeue(tid):
-            rec.state = TaskState.DONE
-        # state COMPUTING: applied when the tables arrive (_on_tables)
-
     def _adopt_own_allocation(self, msg: dict[str, Any], text: str) -> None:
-        self._handle("allocation", self._on_allocation, msg, text)
-
-    def _mine(self, rec: TaskRecord) -> list[int]:
-        if rec.allocation is None:
-            return []
-        if rec.allocation_stamp < self.boot:
-            # allocated before this process started: the sub-tasks were my previous life's; the coordinator
-            # re-allocates those it had not finished (it saw my restart), among the live robots, me included
-            return []
-        gone = self.ledger.revoked_from(rec.task_id, self.robot_id)
-        return sorted(set(rec.allocation["assignments"].get(self.robot_id, [])) - gone)
-
-    def _apply_allocation(self, rec: TaskRecord) -> None:
-        assert rec.allocation is not None
-        mine = self._mine(rec)
-        rec.state = TaskState.DONE
-        if rec.tables is not None and self.robot_id in rec.allocation["assignments"]:
-            try:
-                self.planner.switch_to(rec.tables, mine, rec.subtasks)
-                self.current_task_of_behaviour = rec.task_id
-                self.last_prefix_complete = False
-                self.event("behaviour_switched", f"{self.robot_id} switched to its behaviour for {rec.task_id}: "
-                           f"sub-tasks {mine}", task_id=rec.task_id, assigned=mine,
-                           cost=finite_or_none(rec.tables.cost(mine)))
-            except Exception as exc:
-                self._internal_error(f"switching behaviour for {rec.task_id}", exc)
-        self.status = "executing"
-        if self.book.current == rec.task_id:
-            self.book.current = None
-        self._publish_state()
-        self._start_next()
-
-    def _drop_revoked(self, task_id: str) -> None:
-        """Sub-tasks of mine were re-allocated while I was lost: stop doing them if I still do."""
-        rec = self.book.get(task_id)
-        if rec is None or rec.allocation is None or rec.state != TaskState.DONE:
-            return
-        if self.current_task_of_behaviour != task_id or rec.tables is None:
-            return
-        mine = self._mine(rec)
-        try:
-            self.planner.switch_to(rec.tables, mine, rec.subtasks)
-        except Exception as exc:
-            self._internal_error(f"dropping re-allocated sub-tasks of {task_id}", exc)
-            return
-        self.last_prefix_complete = False
-        self.event("subtasks_revoked", f"{self.robot_id} drops sub-tasks of {task_id} re-allocated while it was "
-                   f"lost; keeps {mine}", "warning", task_id=task_id, assigned=mine)
+        self._handle("allocation", self.runner.on_allocation, msg, text)
 
     # ------------------------------------------------------------------------------------------ every step
     def _tick(self) -> None:
@@ -438,14 +252,15 @@ class RobotNode:
             self._watchdog()
         except Exception as exc:  # never let recovery break the heartbeat
             self._internal_error("in the watchdog", exc)
-        if self.wait_at_step is not None and self.step >= self.wait_at_step and self.status in ("executing", "cycling"):
-            self.status = "waiting"
-        if self.status in ("executing", "cycling"):
+        run = self.runner
+        if run.wait_at_step is not None and self.step >= run.wait_at_step and run.status in ("executing", "cycling"):
+            run.status = "waiting"
+        if run.status in ("executing", "cycling"):
             try:
                 self.planner.advance()
             except Exception as exc:
                 self._internal_error("executing a step", exc)
-                self.status = "error"
+                run.status = "error"
             self.step += 1
         self._publish_state()
 
@@ -471,8 +286,8 @@ class RobotNode:
             for re in recovery.orphans(self.book, self.members, self.ledger):
                 self._reallocate(re)
         self._republish(recovery.due_answers(self.book, self.members, self.t.now()))
-        self._retry_pending()
-        self._start_next()
+        self.runner.retry_pending()
+        self.runner.start_next()
 
     def _reallocate(self, re: recovery.Reallocation) -> None:
         sent = self._publish("new_task", task_id=re.task_id, subtasks=re.subtasks, mode=re.mode, origin=re.origin)
@@ -480,21 +295,22 @@ class RobotNode:
                    f"{re.indices} of {re.origin_task}: re-allocating them among the survivors as {re.task_id}",
                    "warning", task_id=re.task_id, origin_task=re.origin_task, robot=re.robot, subtasks=re.indices)
         if sent is not None:
-            self._handle("new_task", self._on_new_task, *sent)
+            self._handle("new_task", self.runner.on_new_task, *sent)
 
     def _publish_state(self) -> None:
         v = self.planner.view()
-        if self.status in ("executing", "cycling", "waiting"):
-            if self.status != "waiting":
-                self.status = "cycling" if v.prefix_complete and v.cycle else "executing"
-            if v.prefix_complete and not self.last_prefix_complete and self.current_task_of_behaviour:
+        run = self.runner
+        if run.status in ("executing", "cycling", "waiting"):
+            if run.status != "waiting":
+                run.status = "cycling" if v.prefix_complete and v.cycle else "executing"
+            if v.prefix_complete and not run.last_prefix_complete and run.current_task_of_behaviour:
                 self.event("prefix_complete", f"{self.robot_id} completed the prefix of its behaviour for task "
-                           f"{self.current_task_of_behaviour}; cycling", task_id=self.current_task_of_behaviour,
+                           f"{run.current_task_of_behaviour}; cycling", task_id=run.current_task_of_behaviour,
                            assigned=v.assigned, satisfied=v.satisfied)
-            self.last_prefix_complete = v.prefix_complete
+            run.last_prefix_complete = v.prefix_complete
         cur = self.book.current_record()
-        self._publish("robot_state", robot=self.robot_id, status=self.status,
-                      task_id=self.book.current or self.current_task_of_behaviour, step=self.step, region=v.region,
+        self._publish("robot_state", robot=self.robot_id, status=run.status,
+                      task_id=self.book.current or run.current_task_of_behaviour, step=self.step, region=v.region,
                       actions=list(v.actions), buchi_state=jsonable(v.buchi_state),
                       plan={"prefix": list(v.prefix), "cycle": list(v.cycle)}, phase=v.phase,
                       progress={"index": v.index, "prefix_len": len(v.prefix), "cycle_len": len(v.cycle)},

@@ -1,0 +1,241 @@
+"""This robot's tasks through their life: received, queued, tables computed, allocated, executed.
+
+The :class:`TaskRunner` owns the robot's side of each task (the planner, the queue, the behaviour the
+robot executes); the node feeds it the new_task and allocation messages and the token protocol its turns.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable
+from typing import Any
+
+from taskupdate_ros.allocation import Allocation
+from taskupdate_ros.allocation.result import AllocationError
+from taskupdate_ros.errors import MessageError, TaskUpdateError
+from taskupdate_ros.nodes.events import finite_or_none
+from taskupdate_ros.nodes.membership import Membership
+from taskupdate_ros.nodes.planner import Planner
+from taskupdate_ros.nodes.recovery import Ledger
+from taskupdate_ros.nodes.tasks import TaskBook, TaskRecord, TaskState
+from taskupdate_ros.nodes.token_protocol import TokenProtocol
+from taskupdate_ros.tables import RobotTables
+
+Worker = Callable[[Callable[[], Any], Callable[[Any, "BaseException | None"], None]], None]
+
+
+class TaskRunner:
+    def __init__(self, planner: Planner, mode: str, book: TaskBook, ledger: Ledger, members: Membership,
+                 tokens: TokenProtocol, *, clock: Callable[[], float], worker: Worker, event: Callable[..., None],
+                 on_error: Callable[[str, BaseException], None], publish_state: Callable[[], None],
+                 wait_at_step: int | None = None) -> None:
+        self.planner = planner
+        self.robot_id = planner.robot_id
+        self.mode = mode
+        self.book = book
+        self.ledger = ledger
+        self.members = members
+        self.boot = members.boot
+        self.tokens = tokens
+        self.clock = clock
+        self.worker = worker
+        self.event = event
+        self.on_error = on_error
+        self.publish_state = publish_state
+        self.wait_at_step = wait_at_step  # hold (status "waiting") after that many steps until a task arrives
+        self.status = "executing"
+        self.current_task_of_behaviour: str | None = None
+        self.last_prefix_complete = False
+
+    def on_new_task(self, msg: dict[str, Any], text: str | None) -> None:
+        tid = msg["task_id"]
+        early = self.book.get(tid)
+        if early is not None and early.state != TaskState.UNKNOWN:
+            if early.new_task_text is None and text is not None:
+                early.new_task_text = text
+            return  # a duplicate, or the transient-local replay of a task we know
+        rec = TaskRecord(tid, list(msg["subtasks"]), float(msg["stamp"]), msg["sender"], msg.get("mode", self.mode))
+        rec.new_task_text = text
+        rec.token.progress_at = self.clock()
+        if msg.get("origin") is not None:
+            self._note_origin(rec, msg["origin"])
+        if early is not None:  # a token for it came first
+            rec.token.held, rec.token.hop, rec.token.seen = early.token.held, early.token.hop, early.token.seen
+        self.book.add(rec)
+        try:
+            self.planner.check_task(rec.subtasks)
+        except TaskUpdateError as exc:
+            rec.state = TaskState.REJECTED
+            self.event("task_rejected", f"task {tid} rejected: {exc}", "warning", task_id=tid)
+            return
+        self.book.enqueue(tid)
+        busy = self.book.current
+        self.event("task_received", f"{self.robot_id} received task {tid} ({len(rec.subtasks)} sub-tasks)"
+                   + (f", queued behind {busy}" if busy else ""), task_id=tid, queued=busy is not None)
+        if busy is not None and rec.token.held is not None:  # its token came first and is waiting for me
+            self.maybe_preempt(rec)
+        self.start_next()
+
+    def _note_origin(self, rec: TaskRecord, origin: dict[str, Any]) -> None:
+        """``rec`` re-allocates sub-tasks of ``origin``'s robot: they are revoked from it."""
+        rec.origin = dict(origin)
+        self.ledger.revoke(origin)
+        if origin["robot"] == self.robot_id:
+            self._drop_revoked(origin["task_id"])
+
+    def start_next(self) -> None:
+        while self.book.current is None and self.book.queue:
+            head = self.book.records[self.book.queue[0]]
+            if head.injected_at < self.boot and not self.members.up_for_grace():
+                return  # a replay of a task older than me: wait for its allocation's replay first (watchdog)
+            rec = self.book.records[self.book.queue.pop(0)]
+            if rec.allocation is not None and not self.mine(rec):
+                rec.state = TaskState.DONE  # allocated before we got to it, nothing for us: nothing to do
+                continue
+            # (allocated with sub-tasks for us: a restarted robot catching up computes its behaviour for them)
+            self.book.current = rec.task_id
+            self.wait_at_step = None  # the awaited task is here
+            rec.state = TaskState.COMPUTING
+            rec.gen += 1
+            self.status = "replanning"
+            self._compute(rec, self.planner.snapshot())
+
+    def _compute(self, rec: TaskRecord, snapshot: Any) -> None:
+        def job() -> RobotTables:
+            t0 = time.perf_counter()
+            try:
+                return self.planner.compute_tables(snapshot, rec.subtasks)
+            finally:
+                rec.compute_seconds = time.perf_counter() - t0
+
+        def done(result: Any, err: BaseException | None, gen: int = rec.gen) -> None:
+            try:
+                self.on_tables(rec.task_id, result, err, gen)
+            except Exception as exc:
+                self.on_error(f"adopting the tables of {rec.task_id}", exc)
+
+        self.worker(job, done)
+
+    def on_tables(self, tid: str, tables: RobotTables | None, err: BaseException | None, gen: int) -> None:
+        rec = self.book.get(tid)
+        if rec is None or rec.state != TaskState.COMPUTING or gen != rec.gen:
+            return
+        m = len(rec.subtasks)
+        rec.state = TaskState.READY
+        if err is not None or tables is None or tables.m != m:
+            rec.failed = True
+            self.event("synthesis_failed", f"{self.robot_id} could not compute tables for {tid}: {err!r}; "
+                       "it passes the token without taking a sub-task and keeps its behaviour", "error", task_id=tid)
+        else:
+            rec.tables = tables
+            feasible = [j for j in range(m) if tables.zeta[j]]
+            self.event("tables_ready", f"{self.robot_id} tables ready for {tid} in {rec.compute_seconds:.2f} s: "
+                       f"can do {feasible}", task_id=tid, zeta=list(tables.zeta), costs=tables.costs_json(),
+                       compute_s=round(rec.compute_seconds, 4))
+        if rec.allocation is not None:
+            self._apply_allocation(rec)
+            return
+        self.tokens.maybe_start(rec)
+        self.tokens.take_turn(rec)
+
+    def maybe_preempt(self, rec: TaskRecord) -> None:
+        """A token for a queued task while my current task has no token yet: the team started that one first.
+
+        Robots can receive two tasks in different orders; the order the tokens start in is the one that
+        counts, so my current task goes back to the queue (its tables are recomputed after this one)."""
+        cur = self.book.current_record()
+        if cur is None or cur.token.in_flight() or cur.allocation is not None:
+            return
+        self.event("task_preempted", f"{self.robot_id} sets {cur.task_id} aside: the token of {rec.task_id} "
+                   "is already travelling", task_id=cur.task_id, by=rec.task_id)
+        cur.state, cur.tables, cur.failed = TaskState.QUEUED, None, False
+        cur.gen += 1
+        self.book.current = None
+        self.book.put_first(rec.task_id, cur.task_id)
+        self.start_next()
+
+    def retry_pending(self) -> None:
+        """Progress that depends on liveness: a task whose first robot just became known, etc."""
+        rec = self.book.current_record()
+        if rec is not None and rec.state == TaskState.READY and not rec.token.turn_taken and rec.token.held is None:
+            self.tokens.maybe_start(rec)
+            self.tokens.take_turn(rec)
+
+    # ------------------------------------------------------------------------------------------ allocation
+    def on_allocation(self, msg: dict[str, Any], text: str | None) -> None:
+        tid = msg["task_id"]
+        try:
+            Allocation.from_json(msg)  # consistency of alpha / assignments / unassigned
+        except AllocationError as exc:
+            raise MessageError(f"inconsistent allocation: {exc}") from None
+        rec = self.book.get(tid)
+        if rec is None or rec.state == TaskState.UNKNOWN:
+            early = rec
+            rec = TaskRecord(tid, list(msg.get("subtasks", [])), float(msg.get("injected_at", 0)), "?", msg["mode"],
+                             state=TaskState.DONE)
+            if early is not None:
+                rec.token.seen = early.token.seen
+            self.book.add(rec)
+            if msg.get("origin"):
+                self._note_origin(rec, msg["origin"])
+        if rec.allocation is not None:
+            if rec.allocation_text is None and text is not None and rec.allocation.get("stamp") == msg["stamp"]:
+                rec.allocation_text = text
+            return  # exactly one allocation per task_id: later copies are ignored
+        rec.allocation, rec.allocation_text = msg, text
+        rec.token.held, rec.token.progress_at = None, self.clock()
+        if not rec.token.turn_taken and rec.state != TaskState.REJECTED:  # late, lost, cut off, restarted
+            self.event("caught_up", f"{self.robot_id} learned the allocation of {tid} (made without its turn); "
+                       f"its sub-tasks: {self.mine(rec)}", task_id=tid, assigned=self.mine(rec))
+        if rec.state == TaskState.READY:
+            self._apply_allocation(rec)
+        elif self.book.dequeue(tid):
+            rec.state = TaskState.DONE
+        # state COMPUTING: applied when the tables arrive (_on_tables)
+
+    def mine(self, rec: TaskRecord) -> list[int]:
+        if rec.allocation is None:
+            return []
+        if rec.allocation_stamp < self.boot:
+            # allocated before this process started: the sub-tasks were my previous life's; the coordinator
+            # re-allocates those it had not finished (it saw my restart), among the live robots, me included
+            return []
+        gone = self.ledger.revoked_from(rec.task_id, self.robot_id)
+        return sorted(set(rec.allocation["assignments"].get(self.robot_id, [])) - gone)
+
+    def _apply_allocation(self, rec: TaskRecord) -> None:
+        assert rec.allocation is not None
+        mine = self.mine(rec)
+        rec.state = TaskState.DONE
+        if rec.tables is not None and self.robot_id in rec.allocation["assignments"]:
+            try:
+                self.planner.switch_to(rec.tables, mine, rec.subtasks)
+                self.current_task_of_behaviour = rec.task_id
+                self.last_prefix_complete = False
+                self.event("behaviour_switched", f"{self.robot_id} switched to its behaviour for {rec.task_id}: "
+                           f"sub-tasks {mine}", task_id=rec.task_id, assigned=mine,
+                           cost=finite_or_none(rec.tables.cost(mine)))
+            except Exception as exc:
+                self.on_error(f"switching behaviour for {rec.task_id}", exc)
+        self.status = "executing"
+        if self.book.current == rec.task_id:
+            self.book.current = None
+        self.publish_state()
+        self.start_next()
+
+    def _drop_revoked(self, task_id: str) -> None:
+        """Sub-tasks of mine were re-allocated while I was lost: stop doing them if I still do."""
+        rec = self.book.get(task_id)
+        if rec is None or rec.allocation is None or rec.state != TaskState.DONE:
+            return
+        if self.current_task_of_behaviour != task_id or rec.tables is None:
+            return
+        mine = self.mine(rec)
+        try:
+            self.planner.switch_to(rec.tables, mine, rec.subtasks)
+        except Exception as exc:
+            self.on_error(f"dropping re-allocated sub-tasks of {task_id}", exc)
+            return
+        self.last_prefix_complete = False
+        self.event("subtasks_revoked", f"{self.robot_id} drops sub-tasks of {task_id} re-allocated while it was "
+                   f"lost; keeps {mine}", "warning", task_id=task_id, assigned=mine)

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import functools
 import math
 from collections import deque
 from collections.abc import Mapping
@@ -48,7 +49,7 @@ class Monitor:
         self.invalid = 0
         for kind, topic in (("robot_state", "robot_state"), ("token", "token"), ("allocation", "allocation"),
                             ("event", "events"), ("new_task", "new_task")):
-            self.t.subscribe(topic_name(namespace, topic), lambda d, kind=kind: self._on(kind, d))
+            self.t.subscribe(topic_name(namespace, topic), functools.partial(self._on, kind))
 
     def _on(self, kind: str, data: str) -> None:
         try:

@@ -76,8 +76,12 @@ class LocalBus:
         delays = self.fault(topic, data, sender, receiver.node_name) if self.fault else None
         if delays is None:
             delays = [self.latency]
+        def deliver() -> None:
+            if not receiver.is_shutdown:
+                cb(data)
+
         for d in delays:
-            self.schedule(d, lambda cb=cb, r=receiver: (not r.is_shutdown) and cb(data))
+            self.schedule(d, deliver)
 
     def subscribe(self, receiver: LocalTransport, topic: str, cb: Callable[[str], None], qos: QosProfile) -> None:
         self._subs[topic].append((receiver, cb, qos))
@@ -129,7 +133,11 @@ class LocalTransport(Transport):
         return _LocalTimer(self.bus, self, period, callback)
 
     def call_soon(self, callback: Callable[[], None]) -> None:
-        self.bus.schedule(0.0, lambda: (not self._shutdown) and callback())
+        self.bus.schedule(0.0, lambda: self._unless_shutdown(callback))
+
+    def _unless_shutdown(self, callback: Callable[..., None], *args: Any) -> None:
+        if not self._shutdown:
+            callback(*args)
 
     def run_in_worker(self, fn: Callable[[], Any], on_done: Callable[[Any, BaseException | None], None]) -> None:
         def job() -> None:
@@ -139,7 +147,7 @@ class LocalTransport(Transport):
                 result, err = fn(), None
             except Exception as exc:  # delivered to on_done, like a thread pool would
                 result, err = None, exc
-            self.bus.schedule(self.bus.worker_delay, lambda: (not self._shutdown) and on_done(result, err))
+            self.bus.schedule(self.bus.worker_delay, lambda: self._unless_shutdown(on_done, result, err))
 
         self.bus.schedule(0.0, job)
 

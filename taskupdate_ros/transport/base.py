@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import logging
 import os
+import queue
 from abc import ABC, abstractmethod
 from collections.abc import Callable
 from concurrent.futures import ThreadPoolExecutor
@@ -117,7 +118,41 @@ class Transport(ABC):
         return False
 
 
-class ThreadPoolWorkers:
+class CallbackQueue:
+    """``call_soon`` for the middleware transports: a thread-safe queue that the callback loop drains
+    (:meth:`_run_soon`) after :meth:`_wake` woke it; :meth:`_safe` logs a failing callback instead of
+    ending the loop."""
+
+    logger: logging.Logger
+    _soon: queue.SimpleQueue[Callable[[], None]]
+
+    def _start_queue(self) -> None:
+        self._soon = queue.SimpleQueue()
+
+    def _wake(self) -> None:
+        """Wake the callback loop (thread-safe; a no-op once the middleware is gone)."""
+        raise NotImplementedError
+
+    def call_soon(self, callback: Callable[[], None]) -> None:
+        self._soon.put(callback)
+        self._wake()
+
+    def _run_soon(self) -> None:
+        while True:
+            try:
+                cb = self._soon.get_nowait()
+            except queue.Empty:
+                return
+            self._safe(cb)
+
+    def _safe(self, cb: Callable[..., Any], *args: Any) -> None:
+        try:
+            cb(*args)
+        except Exception:  # a bug in one callback must not stop the node's loop
+            self.logger.exception("callback failed")
+
+
+class ThreadPoolWorkers(CallbackQueue):
     """``run_in_worker`` for the middleware transports: a small thread pool whose results come back
     through ``call_soon``, so completions run on the callback thread like every other callback."""
 
@@ -135,9 +170,12 @@ class ThreadPoolWorkers:
                 result, err = fn(), None
             except Exception as exc:
                 result, err = None, exc
-            self.call_soon(lambda: on_done(result, err))  # type: ignore[attr-defined]
+            self.call_soon(lambda: on_done(result, err))
 
-        self._pool.submit(job)
+        try:
+            self._pool.submit(job)
+        except RuntimeError:  # the pool is stopped: the transport is shut down, the job is dropped (as local does)
+            pass
 
 
 def resolve_transport_name(name: str | None) -> str:

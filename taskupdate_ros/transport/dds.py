@@ -14,9 +14,10 @@ ROS 2 conventions (measured against Jazzy's rmw_cyclonedds_cpp and rmw_fastrtps_
   ``config/cyclonedds_localhost.xml`` (``Peer localhost``, automatic participant index, loopback only) is
   the configuration for hosts without multicast or ROS nodes run with ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST.
 
-Threading: :meth:`DdsTransport.spin` runs one loop (a WaitSet over every reader's ReadCondition and a
-GuardCondition) that takes samples, fires timers and runs ``call_soon`` callbacks, one at a time.
-Listeners are not used: Cyclone may call them from its receive thread before the reader object exists.
+Threading: :meth:`DdsTransport.spin` runs one loop on the thread that calls it (a WaitSet over every
+reader's ReadCondition and a GuardCondition) that takes samples, fires timers, runs ``call_soon``
+callbacks (worker results among them) and evaluates ``until()``, one at a time.  Listeners are not used:
+Cyclone may call them from its receive thread before the reader object exists.
 """
 
 from __future__ import annotations
@@ -24,7 +25,6 @@ from __future__ import annotations
 import heapq
 import itertools
 import os
-import queue
 import threading
 import time
 from collections.abc import Callable
@@ -127,7 +127,7 @@ class DdsTransport(ThreadPoolWorkers, Transport):
         self._waitset = WaitSet(self.participant)
         self._guard = GuardCondition(self.participant)
         self._waitset.attach(self._guard)
-        self._soon: queue.SimpleQueue[Callable[[], None]] = queue.SimpleQueue()
+        self._start_queue()
         self._timers: list[tuple[float, int, _DdsTimer]] = []
         self._tseq = itertools.count()
         self._start_workers(node_name)
@@ -180,8 +180,7 @@ class DdsTransport(ThreadPoolWorkers, Transport):
         self.call_soon(lambda: heapq.heappush(self._timers, (t.due, next(self._tseq), t)))
         return t
 
-    def call_soon(self, callback: Callable[[], None]) -> None:
-        self._soon.put(callback)
+    def _wake(self) -> None:
         try:
             self._guard.set(True)
         except Exception:  # participant already deleted during shutdown
@@ -189,20 +188,6 @@ class DdsTransport(ThreadPoolWorkers, Transport):
 
     def now(self) -> float:
         return time.time()
-
-    def _run_soon(self) -> None:
-        while True:
-            try:
-                cb = self._soon.get_nowait()
-            except queue.Empty:
-                return
-            self._safe(cb)
-
-    def _safe(self, cb: Callable[[], Any], *args: Any) -> None:
-        try:
-            cb(*args)
-        except Exception:  # a bug in one callback must not stop the node's loop
-            self.logger.exception("callback failed")
 
     def _take_all(self) -> None:
         for reader, _cond, callbacks in list(self._readers):
@@ -253,10 +238,7 @@ class DdsTransport(ThreadPoolWorkers, Transport):
             return
         self._shutdown.set()
         self._stop_workers()
-        try:
-            self._guard.set(True)
-        except Exception:
-            pass
+        self._wake()
 
     @property
     def is_shutdown(self) -> bool:

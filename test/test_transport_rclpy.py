@@ -26,3 +26,66 @@ def test_pubsub_params_worker_and_shutdown():
         b.shutdown()  # b joined a's context: destroy it before a shuts the context down
         a.shutdown()
 
+
+
+def test_until_and_callbacks_run_on_the_spinning_thread():
+    import threading
+    import time
+
+    from taskupdate_ros.transport.rclpy_transport import RclpyTransport
+
+    t = RclpyTransport("tu_test_thread")
+    try:
+        threads: dict[str, set[int]] = {"cb": set(), "until": set(), "job": set()}
+        active, overlaps, got, done = [0], [], [], []
+
+        def on(kind):
+            def cb(*_):
+                threads[kind].add(threading.get_ident())
+                active[0] += 1
+                overlaps.extend([kind] if active[0] > 1 else [])
+                time.sleep(0.001)
+                active[0] -= 1
+            return cb
+
+        def on_msg(d):
+            on("cb")()
+            got.append(d)
+
+        def on_done(r, e):
+            on("cb")()
+            done.append(r)
+
+        t.subscribe("/tu_test/token", on_msg)
+        t.create_timer(0.01, lambda: (on("cb")(), t.publish("/tu_test/token", "m")))  # volatile: sent until matched
+        t.run_in_worker(lambda: threads["job"].add(threading.get_ident()) or 1, on_done)
+        for _ in range(20):
+            t.call_soon(on("cb"))
+
+        def until():
+            on("until")()
+            return bool(done) and len(got) >= 5
+
+        out = {}
+        th = threading.Thread(target=lambda: out.update(ok=t.spin(until=until, timeout=10), tid=threading.get_ident()))
+        th.start()
+        th.join(15)
+        assert out["ok"] and overlaps == []
+        assert threads["cb"] == threads["until"] == {out["tid"]} and out["tid"] not in threads["job"]
+    finally:
+        t.shutdown()
+
+
+def test_external_shutdown_ends_spin_cleanly():
+    import threading
+    import time
+
+    from taskupdate_ros.transport.rclpy_transport import RclpyTransport
+
+    t = RclpyTransport("tu_test_external")
+    threading.Timer(0.3, rclpy.try_shutdown).start()  # what rclpy's SIGINT/SIGTERM handler does
+    start = time.monotonic()
+    assert t.spin(timeout=10) is False and time.monotonic() - start < 5
+    assert t.is_shutdown and not rclpy.ok()
+    t.publish("/tu_test/token", "late")  # dropped
+    t.shutdown()  # idempotent

@@ -42,7 +42,12 @@ def open_transport(name: str | None, node_name: str, **kwargs: Any) -> Transport
 
 
 def install_sigterm(transport: Transport) -> None:
-    """SIGTERM stops spinning cleanly (SIGINT raises KeyboardInterrupt, handled by the callers)."""
+    """SIGTERM stops spinning cleanly (SIGINT raises KeyboardInterrupt, handled by the callers).
+
+    Not where the middleware handles signals itself (rclpy: its SIGTERM handler shuts the context down and
+    ``spin`` returns False); ``signal.signal`` would replace that handler and take SIGTERM away from rclpy."""
+    if transport.handles_signals:
+        return
     try:
         signal.signal(signal.SIGTERM, lambda *_: transport.shutdown())
     except ValueError:  # not the main thread

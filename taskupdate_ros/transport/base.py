@@ -2,9 +2,10 @@
 
 A transport moves JSON strings (``std_msgs/String``'s ``data``) on ROS topic names such as
 ``/taskupdate/token``.  Every implementation guarantees that *all* callbacks it runs (subscriptions,
-timers, :meth:`Transport.call_soon`, the completion of :meth:`Transport.run_in_worker`) run one at a
-time, so node logic needs no locks; long computations go to :meth:`Transport.run_in_worker` and never
-block message handling or timers.
+timers, :meth:`Transport.call_soon`, the completion of :meth:`Transport.run_in_worker`) and the ``until``
+predicate of :meth:`Transport.spin` run one at a time, only inside ``spin`` and on the thread that called it
+(the callback thread), so node logic needs no locks; long computations go to :meth:`Transport.run_in_worker`
+and never block message handling or timers.
 """
 
 from __future__ import annotations
@@ -73,6 +74,9 @@ class Transport(ABC):
     """Publish/subscribe on ROS topic names, timers, a worker pool, logging, a clock and shutdown."""
 
     name: str = "abstract"
+    # True where the middleware installed its own SIGINT/SIGTERM handlers (rclpy.init does): callers then
+    # install none, and an external shutdown ends spin() instead
+    handles_signals: bool = False
 
     def __init__(self, node_name: str) -> None:
         self.node_name = node_name
@@ -107,11 +111,14 @@ class Transport(ABC):
 
     @abstractmethod
     def spin(self, until: Callable[[], bool] | None = None, timeout: float | None = None) -> bool:
-        """Process callbacks until ``until()`` is true (True), ``timeout`` elapses or shutdown (False)."""
+        """Process callbacks until ``until()`` is true (True), ``timeout`` elapses or shutdown (False).
+
+        ``until()`` is evaluated on the calling thread between callbacks, never concurrently with one.
+        Ctrl-C raises KeyboardInterrupt out of ``spin``; the caller still calls :meth:`shutdown`."""
 
     @abstractmethod
     def shutdown(self) -> None:
-        """Stop spinning and release middleware resources (idempotent)."""
+        """Stop spinning and release middleware resources (idempotent; from a callback it ends ``spin``)."""
 
     @property
     def is_shutdown(self) -> bool:

@@ -2,15 +2,17 @@
 
 A transport moves JSON strings (``std_msgs/String``'s ``data``) on ROS topic names such as
 ``/taskupdate/token``.  Every implementation guarantees that *all* callbacks it runs (subscriptions,
-timers, :meth:`Transport.call_soon`, the completion of :meth:`Transport.run_in_worker`) run one at a
-time, so node logic needs no locks; long computations go to :meth:`Transport.run_in_worker` and never
-block message handling or timers.
+timers, :meth:`Transport.call_soon`, the completion of :meth:`Transport.run_in_worker`) and the ``until``
+predicate of :meth:`Transport.spin` run one at a time, only inside ``spin`` and on the thread that called it
+(the callback thread), so node logic needs no locks; long computations go to :meth:`Transport.run_in_worker`
+and never block message handling or timers.
 """
 
 from __future__ import annotations
 
 import logging
 import os
+import queue
 from abc import ABC, abstractmethod
 from collections.abc import Callable
 from concurrent.futures import ThreadPoolExecutor
@@ -72,6 +74,9 @@ class Transport(ABC):
     """Publish/subscribe on ROS topic names, timers, a worker pool, logging, a clock and shutdown."""
 
     name: str = "abstract"
+    # True where the middleware installed its own SIGINT/SIGTERM handlers (rclpy.init does): callers then
+    # install none, and an external shutdown ends spin() instead
+    handles_signals: bool = False
 
     def __init__(self, node_name: str) -> None:
         self.node_name = node_name
@@ -106,18 +111,55 @@ class Transport(ABC):
 
     @abstractmethod
     def spin(self, until: Callable[[], bool] | None = None, timeout: float | None = None) -> bool:
-        """Process callbacks until ``until()`` is true (True), ``timeout`` elapses or shutdown (False)."""
+        """Process callbacks until ``until()`` is true (True), ``timeout`` elapses or shutdown (False).
+
+        ``until()`` is evaluated on the calling thread between callbacks, never concurrently with one.
+        Ctrl-C raises KeyboardInterrupt out of ``spin``; the caller still calls :meth:`shutdown`."""
 
     @abstractmethod
     def shutdown(self) -> None:
-        """Stop spinning and release middleware resources (idempotent)."""
+        """Stop spinning and release middleware resources (idempotent; from a callback it ends ``spin``)."""
 
     @property
     def is_shutdown(self) -> bool:
         return False
 
 
-class ThreadPoolWorkers:
+class CallbackQueue:
+    """``call_soon`` for the middleware transports: a thread-safe queue that the callback loop drains
+    (:meth:`_run_soon`) after :meth:`_wake` woke it; :meth:`_safe` logs a failing callback instead of
+    ending the loop."""
+
+    logger: logging.Logger
+    _soon: queue.SimpleQueue[Callable[[], None]]
+
+    def _start_queue(self) -> None:
+        self._soon = queue.SimpleQueue()
+
+    def _wake(self) -> None:
+        """Wake the callback loop (thread-safe; a no-op once the middleware is gone)."""
+        raise NotImplementedError
+
+    def call_soon(self, callback: Callable[[], None]) -> None:
+        self._soon.put(callback)
+        self._wake()
+
+    def _run_soon(self) -> None:
+        while True:
+            try:
+                cb = self._soon.get_nowait()
+            except queue.Empty:
+                return
+            self._safe(cb)
+
+    def _safe(self, cb: Callable[..., Any], *args: Any) -> None:
+        try:
+            cb(*args)
+        except Exception:  # a bug in one callback must not stop the node's loop
+            self.logger.exception("callback failed")
+
+
+class ThreadPoolWorkers(CallbackQueue):
     """``run_in_worker`` for the middleware transports: a small thread pool whose results come back
     through ``call_soon``, so completions run on the callback thread like every other callback."""
 
@@ -135,9 +177,12 @@ class ThreadPoolWorkers:
                 result, err = fn(), None
             except Exception as exc:
                 result, err = None, exc
-            self.call_soon(lambda: on_done(result, err))  # type: ignore[attr-defined]
+            self.call_soon(lambda: on_done(result, err))
 
-        self._pool.submit(job)
+        try:
+            self._pool.submit(job)
+        except RuntimeError:  # the pool is stopped: the transport is shut down, the job is dropped (as local does)
+            pass
 
 
 def resolve_transport_name(name: str | None) -> str:

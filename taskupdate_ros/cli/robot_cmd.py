@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+from typing import Any
 
 from taskupdate_ros.cli._common import add_middleware_arguments, install_sigterm, open_transport, setup_logging
 from taskupdate_ros.errors import TaskUpdateError
@@ -41,7 +42,7 @@ def run(args: argparse.Namespace) -> int:
     from taskupdate_ros.nodes.scenario_planner import ScenarioPlanner
 
     chosen = base.resolve_transport_name(args.transport)  # looked up at run time (tests patch it)
-    params = {"robot_id": args.robot_id or "", "scenario": args.scenario or "",
+    params: dict[str, Any] = {"robot_id": args.robot_id or "", "scenario": args.scenario or "",
               "namespace": args.namespace or DEFAULT_NAMESPACE,
               "step_period": float(args.step_period if args.step_period is not None else 0.2),
               "mode": args.mode or "token",

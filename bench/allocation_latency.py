@@ -3,7 +3,7 @@
     .venv/bin/python bench/allocation_latency.py [--runs 5] [--out docs/results/allocation_latency.md]
 
 Scenarios: the paper's example (3 robots, 3 sub-tasks) and generated scenarios with 10 robots and
-5 sub-tasks (allocation.generator, seeds given by --seeds).  For each run: start one `taskupdate robot`
+5 sub-tasks (experiments.generator, seeds given by --seeds).  For each run: start one `taskupdate robot`
 process per robot (each executes new_task.after_steps steps and holds), wait until every robot's
 heartbeat is seen and the robots' start-up grace has passed (process start-up, DDS discovery and the
 2 s in which a just-started robot only listens are excluded), then publish the new task and
@@ -28,8 +28,8 @@ import yaml
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from taskupdate_ros.allocation.generator import generate_scenario  # noqa: E402
 from taskupdate_ros.cli.demo_cmd import robot_env, start_robots, stop_processes  # noqa: E402
+from taskupdate_ros.experiments.generator import generate_scenario  # noqa: E402
 from taskupdate_ros.model import load_scenario  # noqa: E402
 
 STARTUP_GRACE_S = 2.0  # the robot node's default startup_grace with the default liveness timeout

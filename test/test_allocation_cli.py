@@ -6,8 +6,8 @@ import csv
 import json
 from pathlib import Path
 
-from taskupdate_ros.allocation.generator import generate_scenario, single_robot_scenario
 from taskupdate_ros.cli.main import main
+from taskupdate_ros.experiments.generator import generate_scenario, single_robot_scenario
 
 ROOT = Path(__file__).resolve().parent.parent
 EXAMPLE = ROOT / "config" / "paper_example.yaml"

@@ -131,7 +131,7 @@ def test_paper_example_three_robot_processes(dds_env, tmp_path):
 
 
 def test_ten_robot_processes_generated_scenario(dds_env, tmp_path):
-    from taskupdate_ros.allocation.generator import generate_scenario
+    from taskupdate_ros.experiments.generator import generate_scenario
 
     env, _ = dds_env
     path = tmp_path / "gen10.yaml"

@@ -37,7 +37,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from taskupdate_ros.allocation.experiment import protocol, run_experiment
+    from taskupdate_ros.experiments import protocol, run_experiment
 
     if args.sims is not None and args.sims < 1:
         raise TaskUpdateError("--sims must be at least 1")

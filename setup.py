@@ -9,13 +9,14 @@ setup(
     name=package_name,
     version="0.1.0",
     packages=find_packages(exclude=["test", "test.*"]),
-    package_data={package_name: ["py.typed"]},
+    # the schemas are package data (importlib.resources finds them in every install); share/ keeps a copy
+    package_data={package_name: ["py.typed", "msg_schemas/*.json"]},
     data_files=[
         ("share/ament_index/resource_index/packages", ["resource/" + package_name]),
         ("share/" + package_name, ["package.xml"]),
         ("share/" + package_name + "/launch", glob("launch/*.py")),
         ("share/" + package_name + "/config", glob("config/*")),
-        ("share/" + package_name + "/msg_schemas", glob("msg_schemas/*.json")),
+        ("share/" + package_name + "/msg_schemas", glob(package_name + "/msg_schemas/*.json")),
     ],
     include_package_data=True,
     install_requires=[

@@ -10,6 +10,7 @@ import sys
 from pathlib import Path
 from typing import Any
 
+from taskupdate_ros import resources
 from taskupdate_ros.transport.base import DEFAULT_NAMESPACE, TRANSPORTS, Transport, make_transport
 
 
@@ -51,12 +52,7 @@ def install_sigterm(transport: Transport) -> None:
 
 def localhost_config() -> Path | None:
     """config/cyclonedds_localhost.xml from the source tree or the install share/ (None if absent)."""
-    here = Path(__file__).resolve().parents[2] / "config" / "cyclonedds_localhost.xml"
-    share = Path(sys.prefix) / "share" / "taskupdate_ros" / "config" / "cyclonedds_localhost.xml"
-    for p in (here, share):
-        if p.is_file():
-            return p
-    return None
+    return resources.config_path("cyclonedds_localhost.xml")
 
 
 def node_suffix() -> str:

@@ -1,7 +1,7 @@
 """Scenario files (YAML): workspace, capabilities, robots with current tasks, the new task.
 
 ``load_scenario(path)`` and ``scenario_from_dict(data, source)`` validate against
-``msg_schemas/scenario.schema.json`` (JSON Schema, via jsonschema) and then check the
+``taskupdate_ros/msg_schemas/scenario.schema.json`` (JSON Schema, via jsonschema) and then check the
 meaning (unknown names, duplicates, formulas that do not parse or use propositions that
 nothing defines).  Every problem raises :class:`ScenarioError` with one line:
 ``<file>: <key path>: <problem>``.  The format is documented in docs/SCENARIOS.md.
@@ -9,20 +9,21 @@ nothing defines).  Every problem raises :class:`ScenarioError` with one line:
 
 from __future__ import annotations
 
-import json
 import math
-import sys
 from collections.abc import Mapping
 from dataclasses import dataclass, field
-from functools import lru_cache
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
+from taskupdate_ros import resources
 from taskupdate_ros.errors import ScenarioError, TaskUpdateError
 from taskupdate_ros.model.robot import RobotModel, build_robot_model
 from taskupdate_ros.model.ts import WTS, motion_model
 
-SCHEMA_NAME = "scenario.schema.json"
+if TYPE_CHECKING:
+    from jsonschema.protocols import Validator
+
+SCHEMA_NAME = "scenario.schema.json"  # in taskupdate_ros/msg_schemas (see taskupdate_ros.resources)
 
 
 # --------------------------------------------------------------------------- data
@@ -134,31 +135,8 @@ def scenario_from_dict(data: Any, source: str = "<dict>") -> Scenario:
 # --------------------------------------------------------------------------- schema
 
 
-def schema_path() -> Path:
-    """Locate msg_schemas/scenario.schema.json (source tree or installed share/)."""
-    here = Path(__file__).resolve()
-    candidates = [here.parents[2] / "msg_schemas" / SCHEMA_NAME,
-                  Path(sys.prefix) / "share" / "taskupdate_ros" / "msg_schemas" / SCHEMA_NAME]
-    try:  # a sourced ROS 2 install
-        from ament_index_python.packages import get_package_share_directory  # type: ignore
-
-        candidates.append(Path(get_package_share_directory("taskupdate_ros")) / "msg_schemas" / SCHEMA_NAME)
-    except Exception:  # noqa: BLE001 - optional
-        pass
-    for c in candidates:
-        if c.is_file():
-            return c
-    raise ScenarioError(f"scenario schema {SCHEMA_NAME} not found (looked in {', '.join(map(str, candidates))})")
-
-
-@lru_cache(maxsize=1)
-def _validator():
-    import jsonschema
-
-    schema = json.loads(schema_path().read_text(encoding="utf-8"))
-    cls = jsonschema.validators.validator_for(schema)
-    cls.check_schema(schema)
-    return cls(schema)
+def _validator() -> Validator:
+    return resources.validator(SCHEMA_NAME)  # cached there
 
 
 def _fmt_path(parts) -> str:

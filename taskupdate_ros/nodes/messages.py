@@ -1,4 +1,4 @@
-"""Encode and decode the JSON messages of every topic, checked against msg_schemas/ on send and on receive.
+"""Encode and decode the JSON messages of every topic, checked against their schemas on send and on receive.
 
 Every message is one compact JSON object (``ros2 topic echo`` shows it on one line) with
 ``schema_version``, ``type``, ``sender``, ``stamp`` and, where it applies, ``task_id``.  Decoding checks,
@@ -11,47 +11,24 @@ from __future__ import annotations
 
 import json
 import math
-import os
-import sys
-from functools import cache
-from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
+from taskupdate_ros import resources
 from taskupdate_ros.errors import MessageError
+
+if TYPE_CHECKING:
+    from jsonschema.protocols import Validator
 
 SCHEMA_VERSION = 1
 MESSAGE_TYPES = ("new_task", "token", "allocation", "robot_state", "event")
 MAX_MESSAGE_BYTES = 1_000_000  # a token with 10 robots x 2^10 subsets stays well below this
 
 
-def schema_dir() -> Path:
-    """Where the ``*.schema.json`` files are: $TASKUPDATE_SCHEMA_DIR, the source tree, or the install share/."""
-    candidates = []
-    if os.environ.get("TASKUPDATE_SCHEMA_DIR"):
-        candidates.append(Path(os.environ["TASKUPDATE_SCHEMA_DIR"]))
-    candidates.append(Path(__file__).resolve().parents[2] / "msg_schemas")
-    candidates.append(Path(sys.prefix) / "share" / "taskupdate_ros" / "msg_schemas")
-    try:  # a colcon install
-        from ament_index_python.packages import get_package_share_directory  # type: ignore[import-not-found]
-
-        candidates.append(Path(get_package_share_directory("taskupdate_ros")) / "msg_schemas")
-    except Exception:
-        pass
-    for c in candidates:
-        if (c / "token.schema.json").is_file():
-            return c
-    raise MessageError("message schemas not found (looked in " + ", ".join(str(c) for c in candidates) + ")")
+schema_dir = resources.schema_dir  # where the ``*.schema.json`` files are (see taskupdate_ros.resources)
 
 
-@cache
-def _validator(kind: str) -> Any:
-    import jsonschema
-
-    path = schema_dir() / f"{kind}.schema.json"
-    schema = json.loads(path.read_text(encoding="utf-8"))
-    cls = jsonschema.validators.validator_for(schema)
-    cls.check_schema(schema)
-    return cls(schema)
+def _validator(kind: str) -> Validator:
+    return resources.validator(f"{kind}.schema.json")  # cached there
 
 
 def _check(kind: str, obj: Any, direction: str) -> None:

@@ -69,22 +69,28 @@ def valid() -> dict:
 
 
 @pytest.mark.parametrize("mutate, message", [
-    (lambda d: d.pop("alpha"), "lacks 'alpha'"),
+    # what token.schema.json says (types, ids, sizes, repeats): the reason names the field
+    (lambda d: d.pop("alpha"), "schema at \\(top level\\): 'alpha' is a required property"),
+    (lambda d: d.update(m="3"), "schema at m:"),
+    (lambda d: d.update(m=17), "schema at m:"),
+    (lambda d: d.update(order=[]), "schema at order:"),
+    (lambda d: d.update(order=["robot1", "robot1"]), "schema at order:"),
+    (lambda d: d.update(task_id=5), "schema at task_id:"),
+    (lambda d: d.update(task_id=""), "schema at task_id:"),
+    (lambda d: d.update(version=99), "schema at version:"),
+    (lambda d: d.update(visited=["robot1", "robot1"]), "schema at visited:"),
+    (lambda d: d.update(tables=[]), "schema at tables:"),
+    (lambda d: d["tables"]["robot1"]["costs"].update({"x": 1}), "schema at tables/robot1/costs:"),
+    (lambda d: d["tables"]["robot1"].pop("zeta"), "schema at tables/robot1:"),
+    # what it cannot say: α and the tables against m, the order and the turns taken
     (lambda d: d.update(alpha=["robot1"]), "3 entries"),
     (lambda d: d.update(alpha=["robot9", None, None]), "not a robot of the order"),
     (lambda d: d.update(alpha=["robot2", None, None]), "lacks 'robot2'"),
-    (lambda d: d.update(m="3"), "non-negative integer"),
-    (lambda d: d.update(order=[]), "non-empty list"),
-    (lambda d: d.update(order=["robot1", "robot1"]), "repeats"),
-    (lambda d: d.update(task_id=5), "task_id"),
-    (lambda d: d.update(version=99), "version"),
     (lambda d: d.update(visited=["robot7"]), "visited"),
-    (lambda d: d.update(tables=[]), "tables must be an object"),
     (lambda d: d["tables"]["robot1"].update(m=2), "malformed"),
+    (lambda d: d["tables"]["robot1"]["costs"].update({"0,0": 1}), "malformed"),
     (lambda d: d["tables"]["robot1"]["costs"].update({"0,1": None}), "infeasible set"),
-    (lambda d: d["tables"]["robot1"]["costs"].update({"x": 1}), "malformed"),
     (lambda d: d["tables"].update(robot2=d["tables"]["robot1"]), "belong to"),
-    (lambda d: d["tables"]["robot1"].pop("zeta"), "malformed"),
 ])
 def test_malformed_tokens_rejected(mutate, message):
     data = valid()

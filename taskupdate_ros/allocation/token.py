@@ -39,11 +39,13 @@ from dataclasses import dataclass, field
 from itertools import combinations
 from typing import Any
 
+from taskupdate_ros import resources
 from taskupdate_ros.allocation.result import Allocation, allocation_from_alpha, check_tables
 from taskupdate_ros.errors import MessageError
 from taskupdate_ros.tables import RobotTables
 
 TOKEN_VERSION = 1
+TOKEN_SCHEMA = "token.schema.json#/$defs/token"  # the token object inside the token message
 
 
 class TokenError(MessageError, ValueError):
@@ -117,43 +119,36 @@ class Token:
         return Token.from_json(data)
 
     @staticmethod
-    def from_json(data: Any) -> Token:
-        """Parse and validate a token object; raises :class:`TokenError` with the reason."""
-        if not isinstance(data, Mapping):
-            raise TokenError("token must be a JSON object")
-        for key in ("task_id", "m", "order", "alpha", "visited", "tables"):
-            if key not in data:
-                raise TokenError(f"token lacks {key!r}")
-        version = data.get("version", TOKEN_VERSION)
-        if version != TOKEN_VERSION:
-            raise TokenError(f"token version {version!r} is not {TOKEN_VERSION}")
-        task_id, m, order, alpha, visited = (data[k] for k in ("task_id", "m", "order", "alpha", "visited"))
-        if not isinstance(task_id, str) or not task_id:
-            raise TokenError("token task_id must be a non-empty string")
-        if isinstance(m, bool) or not isinstance(m, int) or m < 0:
-            raise TokenError(f"token m must be a non-negative integer, got {m!r}")
-        if not isinstance(order, list) or not order or not all(isinstance(r, str) and r for r in order):
-            raise TokenError("token order must be a non-empty list of robot ids")
-        if len(set(order)) != len(order):
-            raise TokenError("token order repeats a robot")
-        if not isinstance(alpha, list) or len(alpha) != m:
-            raise TokenError(f"token alpha must be a list of {m} entries")
+    def from_json(data: Any, *, schema_checked: bool = False) -> Token:
+        """Parse and validate a token object; raises :class:`TokenError` with the reason.
+
+        First the JSON Schema ``token.schema.json#/$defs/token`` (types, ids, m, order and visited
+        without repeats): tokens also come from :meth:`loads` and from callers that decoded no message.
+        ``schema_checked=True`` skips it for data that already passed it (the ``token`` of a decoded
+        token message; for 10 robots x 2^10 subsets the schema takes about 0.1 s).  Then by hand what a
+        schema cannot say: α and the tables against m and the order, every holder has had its turn and
+        holds a feasible set."""
+        violation = None if schema_checked else resources.first_violation(TOKEN_SCHEMA, data)
+        if violation is not None:
+            raise TokenError(f"token violates its schema {violation}")
+        m = int(data["m"])  # the schema admits 3.0 as an integer
+        task_id, order, alpha, visited = (data[k] for k in ("task_id", "order", "alpha", "visited"))
+        if len(alpha) != m:
+            raise TokenError(f"token alpha must be a list of {m} entries, got {len(alpha)}")
         known = set(order)
         for j, r in enumerate(alpha):
             if r is not None and r not in known:
                 raise TokenError(f"token alpha[{j}] = {r!r} is not a robot of the order")
-        if not isinstance(visited, list) or any(r not in known for r in visited) or len(set(visited)) != len(visited):
-            raise TokenError("token visited must list distinct robots of the order")
-        raw_tables = data["tables"]
-        if not isinstance(raw_tables, Mapping):
-            raise TokenError("token tables must be an object robot -> tables")
+        for j, r in enumerate(visited):
+            if r not in known:
+                raise TokenError(f"token visited[{j}] = {r!r} is not a robot of the order")
         tables: dict[str, RobotTables] = {}
-        for r, raw in raw_tables.items():
+        for r, raw in data["tables"].items():
             if r not in known:
                 raise TokenError(f"token carries tables of unknown robot {r!r}")
             try:
                 t = RobotTables.from_json(raw)
-            except (KeyError, TypeError, ValueError, AttributeError) as exc:
+            except ValueError as exc:  # zeta or a subset key against m, a repeated index
                 raise TokenError(f"token tables of {r!r} are malformed: {exc}") from None
             if t.robot != r:
                 raise TokenError(f"token tables under {r!r} belong to {t.robot!r}")

@@ -67,7 +67,7 @@ def run(args: argparse.Namespace) -> int:
     scenario = load_scenario(args.scenario)
     scenario.robot_model(args.robot)
     tables, ctx = synthesize_robot(scenario, args.robot)
-    if ctx.original_plan is None:
+    if ctx.original_plan is None or ctx.exec_state is None:  # both or neither (synthesis.api)
         raise TaskUpdateError(f"robot {args.robot!r}: no behaviour satisfies its current task; nothing to plot")
     if args.subset is not None:
         try:
@@ -118,7 +118,7 @@ def run(args: argparse.Namespace) -> int:
     actions = sorted({a for s in orig_states + upd_states for a in model.actions(s)})
     colors = {a: ACTION_COLORS[i % len(ACTION_COLORS)] for i, a in enumerate(actions)}
 
-    def mark_actions(states, d, start_index):
+    def mark_actions(states: list[int], d: float, start_index: int) -> None:
         """One circle per (region, action) of a trajectory, labelled with the steps it happens at."""
         where: dict[tuple[str, str], list[int]] = {}
         for t, s in enumerate(states):

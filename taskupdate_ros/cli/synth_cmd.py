@@ -46,7 +46,7 @@ def run(args: argparse.Namespace) -> int:
     w = sys.stdout.write
     w(f"robot {args.robot} of scenario {scenario.name!r}\n")
     w(f"current task: {' & '.join(f'({f})' for f in ctx.current_formulas) or 'true'}\n")
-    if ctx.original_plan is None:
+    if ctx.original_plan is None or ctx.exec_state is None:  # both or neither (synthesis.api)
         w("current task: no behaviour satisfies it; every new sub-task is infeasible\n")
     else:
         k = ctx.exec_state.step

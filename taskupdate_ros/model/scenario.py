@@ -12,6 +12,7 @@ from __future__ import annotations
 import math
 from collections.abc import Mapping
 from dataclasses import dataclass, field
+from functools import cache
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
@@ -21,6 +22,7 @@ from taskupdate_ros.model.robot import RobotModel, build_robot_model
 from taskupdate_ros.model.ts import WTS, motion_model
 
 if TYPE_CHECKING:
+    import yaml
     from jsonschema.protocols import Validator
 
 SCHEMA_NAME = "scenario.schema.json"  # in taskupdate_ros/msg_schemas (see taskupdate_ros.resources)
@@ -115,7 +117,7 @@ def load_scenario(path: str | Path) -> Scenario:
     except OSError as exc:
         raise ScenarioError(f"{source}: cannot read: {exc.strerror or exc}") from None
     try:
-        data = yaml.load(text, Loader=_UniqueKeyLoader)  # noqa: S506 - a SafeLoader subclass
+        data = yaml.load(text, Loader=_unique_key_loader())  # noqa: S506 - a SafeLoader subclass
     except _DuplicateKey as exc:
         raise ScenarioError(f"{source}: {exc}") from None
     except yaml.YAMLError as exc:
@@ -218,6 +220,7 @@ def _build(data: Mapping[str, Any], source: str) -> Scenario:
     region_set = set(regions)
     moves: list[Move] = []
     for i, mv in enumerate(ws.get("moves") or []):
+        keys: tuple[str, str] | tuple[int, int]
         if isinstance(mv, Mapping):
             a, b, c, directed = mv["from"], mv["to"], mv["cost"], bool(mv.get("directed", False))
             keys = ("from", "to")
@@ -324,7 +327,9 @@ class _DuplicateKey(Exception):
     pass
 
 
-def _make_loader():
+@cache
+def _unique_key_loader() -> type[yaml.SafeLoader]:
+    """A SafeLoader that rejects duplicate keys (built on first use: yaml is imported lazily)."""
     import yaml
 
     class Loader(yaml.SafeLoader):
@@ -341,15 +346,3 @@ def _make_loader():
 
     Loader.add_constructor(yaml.resolver.BaseResolver.DEFAULT_MAPPING_TAG, construct_mapping)
     return Loader
-
-
-class _LazyLoader:
-    _cls = None
-
-    def __call__(self, stream):
-        if _LazyLoader._cls is None:
-            _LazyLoader._cls = _make_loader()
-        return _LazyLoader._cls(stream)
-
-
-_UniqueKeyLoader = _LazyLoader()

@@ -1,7 +1,7 @@
 """Scenario files (YAML): workspace, capabilities, robots with current tasks, the new task.
 
 ``load_scenario(path)`` and ``scenario_from_dict(data, source)`` validate against
-``msg_schemas/scenario.schema.json`` (JSON Schema, via jsonschema) and then check the
+``taskupdate_ros/msg_schemas/scenario.schema.json`` (JSON Schema, via jsonschema) and then check the
 meaning (unknown names, duplicates, formulas that do not parse or use propositions that
 nothing defines).  Every problem raises :class:`ScenarioError` with one line:
 ``<file>: <key path>: <problem>``.  The format is documented in docs/SCENARIOS.md.
@@ -9,20 +9,23 @@ nothing defines).  Every problem raises :class:`ScenarioError` with one line:
 
 from __future__ import annotations
 
-import json
 import math
-import sys
 from collections.abc import Mapping
 from dataclasses import dataclass, field
-from functools import lru_cache
+from functools import cache
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
+from taskupdate_ros import resources
 from taskupdate_ros.errors import ScenarioError, TaskUpdateError
 from taskupdate_ros.model.robot import RobotModel, build_robot_model
 from taskupdate_ros.model.ts import WTS, motion_model
 
-SCHEMA_NAME = "scenario.schema.json"
+if TYPE_CHECKING:
+    import yaml
+    from jsonschema.protocols import Validator
+
+SCHEMA_NAME = "scenario.schema.json"  # in taskupdate_ros/msg_schemas (see taskupdate_ros.resources)
 
 
 # --------------------------------------------------------------------------- data
@@ -114,7 +117,7 @@ def load_scenario(path: str | Path) -> Scenario:
     except OSError as exc:
         raise ScenarioError(f"{source}: cannot read: {exc.strerror or exc}") from None
     try:
-        data = yaml.load(text, Loader=_UniqueKeyLoader)  # noqa: S506 - a SafeLoader subclass
+        data = yaml.load(text, Loader=_unique_key_loader())  # noqa: S506 - a SafeLoader subclass
     except _DuplicateKey as exc:
         raise ScenarioError(f"{source}: {exc}") from None
     except yaml.YAMLError as exc:
@@ -134,31 +137,8 @@ def scenario_from_dict(data: Any, source: str = "<dict>") -> Scenario:
 # --------------------------------------------------------------------------- schema
 
 
-def schema_path() -> Path:
-    """Locate msg_schemas/scenario.schema.json (source tree or installed share/)."""
-    here = Path(__file__).resolve()
-    candidates = [here.parents[2] / "msg_schemas" / SCHEMA_NAME,
-                  Path(sys.prefix) / "share" / "taskupdate_ros" / "msg_schemas" / SCHEMA_NAME]
-    try:  # a sourced ROS 2 install
-        from ament_index_python.packages import get_package_share_directory  # type: ignore
-
-        candidates.append(Path(get_package_share_directory("taskupdate_ros")) / "msg_schemas" / SCHEMA_NAME)
-    except Exception:  # noqa: BLE001 - optional
-        pass
-    for c in candidates:
-        if c.is_file():
-            return c
-    raise ScenarioError(f"scenario schema {SCHEMA_NAME} not found (looked in {', '.join(map(str, candidates))})")
-
-
-@lru_cache(maxsize=1)
-def _validator():
-    import jsonschema
-
-    schema = json.loads(schema_path().read_text(encoding="utf-8"))
-    cls = jsonschema.validators.validator_for(schema)
-    cls.check_schema(schema)
-    return cls(schema)
+def _validator() -> Validator:
+    return resources.validator(SCHEMA_NAME)  # cached there
 
 
 def _fmt_path(parts) -> str:
@@ -240,6 +220,7 @@ def _build(data: Mapping[str, Any], source: str) -> Scenario:
     region_set = set(regions)
     moves: list[Move] = []
     for i, mv in enumerate(ws.get("moves") or []):
+        keys: tuple[str, str] | tuple[int, int]
         if isinstance(mv, Mapping):
             a, b, c, directed = mv["from"], mv["to"], mv["cost"], bool(mv.get("directed", False))
             keys = ("from", "to")
@@ -346,7 +327,9 @@ class _DuplicateKey(Exception):
     pass
 
 
-def _make_loader():
+@cache
+def _unique_key_loader() -> type[yaml.SafeLoader]:
+    """A SafeLoader that rejects duplicate keys (built on first use: yaml is imported lazily)."""
     import yaml
 
     class Loader(yaml.SafeLoader):
@@ -363,15 +346,3 @@ def _make_loader():
 
     Loader.add_constructor(yaml.resolver.BaseResolver.DEFAULT_MAPPING_TAG, construct_mapping)
     return Loader
-
-
-class _LazyLoader:
-    _cls = None
-
-    def __call__(self, stream):
-        if _LazyLoader._cls is None:
-            _LazyLoader._cls = _make_loader()
-        return _LazyLoader._cls(stream)
-
-
-_UniqueKeyLoader = _LazyLoader()

@@ -214,7 +214,7 @@ class RobotNode:
     def _on_token(self, msg: dict[str, Any], text: str | None) -> None:
         tid = msg["task_id"]
         try:
-            tok = Token.from_json(msg["token"])
+            tok = Token.from_json(msg["token"], schema_checked=True)
         except TokenError as exc:
             raise MessageError(f"bad token: {exc}") from None
         if tok.task_id != tid:

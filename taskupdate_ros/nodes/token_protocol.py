@@ -111,7 +111,7 @@ class TokenProtocol:
             if sent["to"] not in live:
                 self.event("token_rerouted", f"{sent['to']} is lost while the token of {rec.task_id} is addressed "
                            f"to it: {self.robot_id} passes it on", "warning", task_id=rec.task_id, lost=sent["to"])
-                self.pass_on(rec, Token.from_json(sent["token"]), sent["hop"] + 1)
+                self.pass_on(rec, Token.from_json(sent["token"], schema_checked=True), sent["hop"] + 1)
             elif now - rec.token.sent_at >= self.config.token_retry:
                 rec.token.sent_at = now
                 self.publish("token", task_id=rec.task_id, **sent)
@@ -122,7 +122,7 @@ class TokenProtocol:
             return  # its sender answers for it
         # the token's sender is lost too: the coordinator recovers from the last hand-over it saw
         rec.token.progress_at = now
-        tok = Token.from_json(seen["token"])
+        tok = Token.from_json(seen["token"], schema_checked=True)
         if seen["to"] == self.robot_id:
             if rec.token.held is None and not rec.token.turn_taken:
                 rec.token.held, rec.token.hop = tok, int(seen["hop"])

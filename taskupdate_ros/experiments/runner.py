@@ -52,13 +52,13 @@ CACHE_VERSION = 1
 # --- synthesis with a disk cache ---------------------------------------------------------------------
 
 def _code_fingerprint() -> str:
-    """Hash of the sources synthesis depends on (top-level modules, ltl, model, synthesis): cached tables
-    go stale when they change."""
+    """Hash of the sources synthesis depends on (top-level modules, ltl, model, synthesis, with their
+    sub-packages): cached tables go stale when they change."""
     root = Path(__file__).resolve().parent.parent
     h = hashlib.sha256(str(CACHE_VERSION).encode())
     files = sorted(root.glob("*.py"))
     for pkg in ("ltl", "model", "synthesis"):
-        files += sorted((root / pkg).glob("*.py"))
+        files += sorted((root / pkg).rglob("*.py"))
     for f in files:
         h.update(str(f.relative_to(root)).encode())
         h.update(f.read_bytes())

@@ -11,13 +11,10 @@ from __future__ import annotations
 
 import json
 import math
-from typing import TYPE_CHECKING, Any
+from typing import Any
 
 from taskupdate_ros import resources
 from taskupdate_ros.errors import MessageError
-
-if TYPE_CHECKING:
-    from jsonschema.protocols import Validator
 
 SCHEMA_VERSION = 1
 MESSAGE_TYPES = ("new_task", "token", "allocation", "robot_state", "event")
@@ -27,19 +24,12 @@ MAX_MESSAGE_BYTES = 1_000_000  # a token with 10 robots x 2^10 subsets stays wel
 schema_dir = resources.schema_dir  # where the ``*.schema.json`` files are (see taskupdate_ros.resources)
 
 
-def _validator(kind: str) -> Validator:
-    return resources.validator(f"{kind}.schema.json")  # cached there
-
-
 def _check(kind: str, obj: Any, direction: str) -> None:
     if kind not in MESSAGE_TYPES:
         raise MessageError(f"unknown message type {kind!r}")
-    errors = sorted(_validator(kind).iter_errors(obj), key=lambda e: list(e.absolute_path))
-    if errors:
-        e = errors[0]
-        where = "/".join(str(p) for p in e.absolute_path) or "(top level)"
-        more = f" (+{len(errors) - 1} more)" if len(errors) > 1 else ""
-        raise MessageError(f"{direction} {kind} message violates its schema at {where}: {e.message}{more}"[:500])
+    violation = resources.first_violation(f"{kind}.schema.json", obj)
+    if violation is not None:
+        raise MessageError(f"{direction} {kind} message violates its schema {violation}"[:500])
 
 
 def make(kind: str, sender: str, stamp: float, /, **fields: Any) -> dict[str, Any]:

@@ -49,6 +49,20 @@ def test_atoms():
     assert parse("1 U 0").atoms() == frozenset()
 
 
+def test_atom_name():
+    assert ap("room1").atom_name == "room1"
+    with pytest.raises(ValueError, match="not an atomic proposition"):
+        _ = parse("F room1").atom_name
+
+
+def test_rewrites_stay_importable_from_formula():
+    from taskupdate_ros.ltl import formula, rewrite
+
+    assert formula.nnf is rewrite.nnf is nnf and formula.simplify is rewrite.simplify is simplify
+    with pytest.raises(AttributeError):
+        _ = formula.no_such_name
+
+
 def test_nnf():
     assert nnf(parse("!(a U b)")) == parse("!a R !b")
     assert nnf(parse("!(a W b)")) == parse("!a M !b")

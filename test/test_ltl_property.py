@@ -12,7 +12,8 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from taskupdate_ros.ltl import holds, parse, translate
-from taskupdate_ros.ltl.formula import FALSE, TRUE, ap, make, nnf, simplify
+from taskupdate_ros.ltl.formula import FALSE, TRUE, ap, make
+from taskupdate_ros.ltl.rewrite import nnf, simplify
 
 UNARY = ["!", "X", "F", "G"]
 BINARY = ["&", "|", "->", "<->", "xor", "U", "R", "W", "M"]

@@ -6,9 +6,10 @@ Note: ``taskupdate_ros.ltl.translate`` is the function; the module of the same n
 
 from ..errors import LTLSyntaxError
 from .buchi import Buchi, Guard
-from .formula import Formula, nnf, simplify
+from .formula import Formula
 from .hoa import from_hoa, to_hoa
 from .parser import parse
+from .rewrite import nnf, simplify
 from .semantics import holds
 from .translate import translate
 

@@ -9,15 +9,15 @@ Operators (``op``): ``ap`` (atomic proposition, ``name``), ``true``, ``false``,
 ``!``, ``&``, ``|``, ``->``, ``<->``, ``xor``, ``X``, ``F``, ``G``, ``U``, ``R``,
 ``W``, ``M``.
 
-:func:`nnf` pushes negations down to atoms (using the dual pairs U/R, W/M, F/G, X/X);
-:func:`simplify` applies cheap language-preserving rewrites (constants, idempotence,
-``F F a = F a``, ``G G a = G a``, ``G F G a = F G a``, ...).  Neither changes meaning.
+The rewrites :func:`nnf` and :func:`simplify` live in :mod:`taskupdate_ros.ltl.rewrite`;
+they stay importable from this module.
 """
 
 from __future__ import annotations
 
 import re
-from collections.abc import Iterable
+from collections.abc import Callable, Iterable
+from typing import TYPE_CHECKING, Any
 
 UNARY = ("!", "X", "F", "G")
 BINARY = ("->", "<->", "xor", "U", "R", "W", "M")
@@ -37,6 +37,11 @@ class Formula:
     """An LTL formula node.  Build with the module's constructors (:func:`ap`, :func:`And`, ...)."""
 
     __slots__ = ("op", "children", "name", "_hash", "_str")
+    op: str
+    children: tuple[Formula, ...]
+    name: str | None  # the atom's name (``op == "ap"``), None for the other nodes
+    _hash: int
+    _str: str | None
 
     def __init__(self, op: str, children: tuple[Formula, ...] = (), name: str | None = None):
         object.__setattr__(self, "op", op)
@@ -45,13 +50,13 @@ class Formula:
         object.__setattr__(self, "_hash", hash((op, self.children, name)))
         object.__setattr__(self, "_str", None)
 
-    def __setattr__(self, key, value):  # immutable
+    def __setattr__(self, key: str, value: object) -> None:  # immutable
         raise AttributeError("Formula objects are immutable")
 
-    def __delattr__(self, key):
+    def __delattr__(self, key: str) -> None:
         raise AttributeError("Formula objects are immutable")
 
-    def __reduce__(self):
+    def __reduce__(self) -> tuple[type[Formula], tuple[str, tuple[Formula, ...], str | None]]:
         return (Formula, (self.op, self.children, self.name))
 
     def __hash__(self) -> int:
@@ -90,6 +95,13 @@ class Formula:
     def is_constant(self) -> bool:
         return self.op in ("true", "false")
 
+    @property
+    def atom_name(self) -> str:
+        """The name of an atomic proposition (``ValueError`` for any other node)."""
+        if self.name is None:
+            raise ValueError(f"{self} is not an atomic proposition")
+        return self.name
+
     def atoms(self) -> frozenset[str]:
         """Names of the atomic propositions occurring in the formula."""
         out: set[str] = set()
@@ -97,7 +109,7 @@ class Formula:
         while stack:
             f = stack.pop()
             if f.op == "ap":
-                out.add(f.name)  # type: ignore[arg-type]
+                out.add(f.atom_name)
             stack.extend(f.children)
         return frozenset(out)
 
@@ -133,7 +145,10 @@ class Formula:
         return f"Formula({str(self)!r})"
 
 
-def _key(f: Formula) -> tuple:
+_Key = tuple[str, str, tuple["_Key", ...]]
+
+
+def _key(f: Formula) -> _Key:
     return (f.op, f.name or "", tuple(_key(c) for c in f.children))
 
 
@@ -157,7 +172,7 @@ def _level(f: Formula) -> int:
 def _print(f: Formula) -> str:
     op = f.op
     if op == "ap":
-        return quote_atom(f.name)  # type: ignore[arg-type]
+        return quote_atom(f.atom_name)
     if op == "true":
         return "1"
     if op == "false":
@@ -203,7 +218,7 @@ def Not(f: Formula) -> Formula:
     return Formula("!", (f,))
 
 
-def _flat(op: str, fs: Iterable[Formula]) -> tuple[Formula, ...]:
+def flatten(op: str, fs: Iterable[Formula]) -> tuple[Formula, ...]:
     out: list[Formula] = []
     for f in fs:
         if f.op == op:
@@ -214,7 +229,7 @@ def _flat(op: str, fs: Iterable[Formula]) -> tuple[Formula, ...]:
 
 
 def And(*fs: Formula) -> Formula:
-    kids = _flat("&", fs)
+    kids = flatten("&", fs)
     if not kids:
         return TRUE
     if len(kids) == 1:
@@ -223,7 +238,7 @@ def And(*fs: Formula) -> Formula:
 
 
 def Or(*fs: Formula) -> Formula:
-    kids = _flat("|", fs)
+    kids = flatten("|", fs)
     if not kids:
         return FALSE
     if len(kids) == 1:
@@ -271,7 +286,7 @@ def M(a: Formula, b: Formula) -> Formula:
     return Formula("M", (a, b))
 
 
-_MAKE = {"!": Not, "X": X, "F": F, "G": G, "->": Implies, "<->": Equiv, "xor": Xor,
+_MAKE: dict[str, Callable[..., Formula]] = {"!": Not, "X": X, "F": F, "G": G, "->": Implies, "<->": Equiv, "xor": Xor,
          "U": U, "R": R, "W": W, "M": M, "&": And, "|": Or}
 
 
@@ -280,187 +295,12 @@ def make(op: str, *children: Formula) -> Formula:
     return _MAKE[op](*children)
 
 
-# -- negation normal form -----------------------------------------------------------------
+if TYPE_CHECKING:
+    pass
+else:
+    def __getattr__(name: str) -> Any:  # nnf and simplify moved to rewrite.py (which imports this module)
+        if name in ("nnf", "simplify"):
+            from . import rewrite
 
-_DUAL = {"&": "|", "|": "&", "U": "R", "R": "U", "W": "M", "M": "W", "F": "G", "G": "F", "X": "X"}
-
-
-def nnf(f: Formula, negate: bool = False) -> Formula:
-    """Negation normal form: only ``! atom``, ``& | X F G U R W M`` and constants remain."""
-    op = f.op
-    if op == "ap":
-        return Not(f) if negate else f
-    if op == "true":
-        return FALSE if negate else TRUE
-    if op == "false":
-        return TRUE if negate else FALSE
-    if op == "!":
-        return nnf(f.children[0], not negate)
-    if op == "->":
-        a, b = f.children
-        return nnf(Or(Not(a), b), negate)
-    if op == "<->":
-        a, b = f.children
-        if negate:  # !(a <-> b) = (a & !b) | (!a & b)
-            return Or(And(nnf(a), nnf(b, True)), And(nnf(a, True), nnf(b)))
-        return Or(And(nnf(a), nnf(b)), And(nnf(a, True), nnf(b, True)))
-    if op == "xor":
-        a, b = f.children
-        return nnf(Equiv(a, b), not negate)
-    new_op = _DUAL[op] if negate else op
-    kids = tuple(nnf(c, negate) for c in f.children)
-    return make(new_op, *kids)
-
-
-# -- simplification -----------------------------------------------------------------------
-
-def simplify(f: Formula) -> Formula:
-    """Cheap rewrites that keep the language (bottom-up, memoized per call).
-
-    Constants (``a & 1 = a``, ``F 1 = 1``, ``a U 0 = 0``, ...), idempotence and
-    complements in ``&``/``|`` (``a & a = a``, ``a & !a = 0``), ``F F a = F a``,
-    ``G G a = G a``, ``X 1 = 1``, ``F G F a = G F a``, ``G F G a = F G a``,
-    ``a U a = a``, ``a U F b = F b`` style absorption for U/R/W/M with ``1``/``0``,
-    ``!!a = a``, De Morgan is *not* applied (that is :func:`nnf`'s job).
-    """
-    memo: dict[Formula, Formula] = {}
-
-    def s(g: Formula) -> Formula:
-        hit = memo.get(g)
-        if hit is None:
-            hit = _simp_node(g, tuple(s(c) for c in g.children))
-            memo[g] = hit
-        return hit
-
-    return s(f)
-
-
-def _is_neg_of(a: Formula, b: Formula) -> bool:
-    return (a.op == "!" and a.children[0] == b) or (b.op == "!" and b.children[0] == a)
-
-
-def _simp_node(g: Formula, kids: tuple[Formula, ...]) -> Formula:
-    op = g.op
-    if not kids:
-        return g
-    if op == "!":
-        (a,) = kids
-        if a.op == "true":
-            return FALSE
-        if a.op == "false":
-            return TRUE
-        if a.op == "!":
-            return a.children[0]
-        return Not(a)
-    if op in NARY:
-        absorbing, neutral = (FALSE, TRUE) if op == "&" else (TRUE, FALSE)
-        out: list[Formula] = []
-        seen: set[Formula] = set()
-        for k in _flat(op, kids):
-            if k == absorbing:
-                return absorbing
-            if k == neutral or k in seen:
-                continue
-            seen.add(k)
-            out.append(k)
-        for k in out:
-            if k.op == "!" and k.children[0] in seen:
-                return absorbing
-        if op == "&":  # F a & F a handled by dedupe; G a & G b = G(a & b) is kept apart on purpose
-            pass
-        return And(*out) if op == "&" else Or(*out)
-    if op in ("X", "F", "G"):
-        (a,) = kids
-        if a.is_constant:
-            return a
-        if op == "F":
-            if a.op == "F":
-                return a
-            if a.op == "G" and a.children[0].op == "F":  # F G F a = G F a
-                return a
-            if a.op == "X":  # F X a = X F a keeps size; leave as is
-                return F(a)
-            return F(a)
-        if op == "G":
-            if a.op == "G":
-                return a
-            if a.op == "F" and a.children[0].op == "G":  # G F G a = F G a
-                return a
-            return G(a)
-        return X(a)
-    if op in ("->", "<->", "xor"):
-        a, b = kids
-        if op == "->":
-            if a.op == "true":
-                return b
-            if a.op == "false" or b.op == "true":
-                return TRUE
-            if b.op == "false":
-                return _simp_node(Not(a), (a,))
-            if a == b:
-                return TRUE
-            return Implies(a, b)
-        if op == "<->":
-            if a == b:
-                return TRUE
-            if a.op == "true":
-                return b
-            if b.op == "true":
-                return a
-            if a.op == "false":
-                return _simp_node(Not(b), (b,))
-            if b.op == "false":
-                return _simp_node(Not(a), (a,))
-            return Equiv(a, b)
-        if a == b:
-            return FALSE
-        if a.op == "false":
-            return b
-        if b.op == "false":
-            return a
-        if a.op == "true":
-            return _simp_node(Not(b), (b,))
-        if b.op == "true":
-            return _simp_node(Not(a), (a,))
-        return Xor(a, b)
-    a, b = kids
-    if op == "U":
-        if b.is_constant or a == b:
-            return b
-        if a.op == "false":
-            return b
-        if a.op == "true":
-            return _simp_node(F(b), (b,))
-        if b.op == "F":  # a U F b = F b
-            return b
-        return U(a, b)
-    if op == "R":
-        if b.is_constant or a == b:
-            return b
-        if a.op == "true":
-            return b
-        if a.op == "false":
-            return _simp_node(G(b), (b,))
-        if b.op == "G":  # a R G b = G b
-            return b
-        return R(a, b)
-    if op == "W":
-        if b.op == "true" or a == b:
-            return b
-        if a.op == "true":
-            return TRUE
-        if a.op == "false":
-            return b
-        if b.op == "false":
-            return _simp_node(G(a), (a,))
-        return W(a, b)
-    # M: a M b = b U (a & b)
-    if b.op == "false" or a == b:
-        return b
-    if a.op == "false":
-        return FALSE
-    if a.op == "true":
-        return b
-    if b.op == "true":
-        return _simp_node(F(a), (a,))
-    return M(a, b)
+            return getattr(rewrite, name)
+        raise AttributeError(f"module {__name__!r} has no attribute {name!r}")

@@ -59,8 +59,9 @@ from functools import lru_cache
 from taskupdate_ros.graph import strongly_connected_components as _sccs
 
 from .buchi import Buchi, Guard
-from .formula import Formula, nnf, simplify
+from .formula import Formula
 from .parser import parse
+from .rewrite import nnf, simplify
 
 Trans = tuple[int, int, int, int]  # (positive atoms, negative atoms, next obligations, postponed eventualities)
 

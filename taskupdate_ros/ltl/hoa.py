@@ -82,13 +82,13 @@ def _tokens(text: str) -> Iterator[tuple[str, str]]:
             line = text.count("\n", 0, pos) + 1
             raise HOAError(f"HOA: unexpected character {text[pos]!r} on line {line}")
         pos = m.end()
-        kind = m.lastgroup
+        kind = m.lastgroup or ""  # every alternative of _TOKEN is a named group
         if kind in ("ws", "comment"):
             continue
         val = m.group()
         if kind == "string":
             val = re.sub(r"\\(.)", r"\1", val[1:-1])
-        yield kind, val  # type: ignore[misc]
+        yield kind, val
 
 
 class _Stream:
@@ -233,7 +233,7 @@ class _Reader:
         state_acc: dict[int, bool] = {}
         edges: dict[int, list[tuple[Guard, int, bool]]] = {}
         highest = max(starts, default=0)
-        k = len(self.aps)
+        num_aps = len(self.aps)
         while s.peek() != ("sep", "--END--"):
             if s.peek()[0] == "eof" or s.peek() == ("sep", "--ABORT--"):
                 raise HOAError("HOA: missing --END--")
@@ -260,10 +260,10 @@ class _Reader:
                     label = self.label_expr()
                     s.expect("punct", "]")
                 elif label is None:  # implicit label: the implicit-th letter
-                    if implicit >= 1 << k:
+                    if implicit >= 1 << num_aps:
                         raise HOAError(f"HOA: too many implicitly labelled edges in state {z}")
-                    label = Guard.cube([self.aps[j] for j in range(k) if implicit >> j & 1],
-                                       [self.aps[j] for j in range(k) if not implicit >> j & 1])
+                    label = Guard.cube([self.aps[j] for j in range(num_aps) if implicit >> j & 1],
+                                       [self.aps[j] for j in range(num_aps) if not implicit >> j & 1])
                     implicit += 1
                 t = int(s.expect("int"))
                 if s.peek() == ("punct", "&"):
@@ -287,10 +287,8 @@ class _Reader:
             trans_based = False
         else:
             acc = {z for z, a in state_acc.items() if a}
-        if len(starts) > 1:  # fresh initial state with the union of the starts' edges
+        if len(starts) > 1:  # fresh initial state with the union of the starts' edges (marks keep their meaning)
             rows.append([e for z in dict.fromkeys(starts) for e in rows[z]])
-            if trans_based:  # marks of copied edges keep their meaning (edges leave the fresh state)
-                pass
             init = n
             n += 1
         else:
@@ -300,7 +298,8 @@ class _Reader:
         out = [[(g, t) for g, t, _ in row if not g.is_false] for row in rows]
         return Buchi(tuple(self.aps), n, init, frozenset(acc), out, name)
 
-    def _split(self, rows, init, state_acc, name) -> Buchi:
+    def _split(self, rows: list[list[tuple[Guard, int, bool]]], init: int, state_acc: set[int],
+               name: str | None) -> Buchi:
         """Transition-based Inf(0) to state-based: states (q, entered through a marked edge)."""
         ids = {(init, False): 0}
         order = [(init, False)]

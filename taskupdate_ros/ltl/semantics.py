@@ -35,21 +35,21 @@ def satisfying_positions(formula: Formula | str, prefix: Sequence[AbstractSet[st
     nxt = [i + 1 if i + 1 < n else loop for i in range(n)]
     val: dict[Formula, list[bool]] = {}
 
-    def fixpoint(step, start: bool) -> list[bool]:  # iterate v -> step(v) from all-start until stable
+    def fixpoint(start: bool, a: list[bool], b: list[bool], release: bool) -> list[bool]:
+        """Iterate from all-``start`` until stable: ``v = b | (a & X v)`` (until-like), or
+        ``v = b & (a | X v)`` (``release``); ``start`` False gives the least, True the greatest fixpoint."""
         v = [start] * n
         for _ in range(n + 1):
-            new = step(v)
+            if release:
+                new = [b[i] and (a[i] or v[nxt[i]]) for i in range(n)]
+            else:
+                new = [b[i] or (a[i] and v[nxt[i]]) for i in range(n)]
             if new == v:
                 break
             v = new
         return v
 
-    def lfp(step) -> list[bool]:  # least fixpoint (until-like operators)
-        return fixpoint(step, False)
-
-    def gfp(step) -> list[bool]:  # greatest fixpoint (release-like operators)
-        return fixpoint(step, True)
-
+    always, never = [True] * n, [False] * n
     for g in f.subformulas():
         op = g.op
         c = [val[k] for k in g.children]
@@ -73,24 +73,18 @@ def satisfying_positions(formula: Formula | str, prefix: Sequence[AbstractSet[st
             r = [a != b for a, b in zip(c[0], c[1], strict=True)]
         elif op == "X":
             r = [c[0][nxt[i]] for i in range(n)]
-        elif op == "F":
-            a = c[0]
-            r = lfp(lambda v, a=a: [a[i] or v[nxt[i]] for i in range(n)])
-        elif op == "G":
-            a = c[0]
-            r = gfp(lambda v, a=a: [a[i] and v[nxt[i]] for i in range(n)])
+        elif op == "F":  # F a = a | X F a, least
+            r = fixpoint(False, always, c[0], release=False)
+        elif op == "G":  # G a = a & X G a, greatest
+            r = fixpoint(True, never, c[0], release=True)
         elif op == "U":  # a U b = b | (a & X(a U b)), least
-            a, b = c
-            r = lfp(lambda v, a=a, b=b: [b[i] or (a[i] and v[nxt[i]]) for i in range(n)])
-        elif op == "W":  # greatest
-            a, b = c
-            r = gfp(lambda v, a=a, b=b: [b[i] or (a[i] and v[nxt[i]]) for i in range(n)])
+            r = fixpoint(False, c[0], c[1], release=False)
+        elif op == "W":  # same unfolding, greatest
+            r = fixpoint(True, c[0], c[1], release=False)
         elif op == "R":  # a R b = b & (a | X(a R b)), greatest
-            a, b = c
-            r = gfp(lambda v, a=a, b=b: [b[i] and (a[i] or v[nxt[i]]) for i in range(n)])
-        elif op == "M":  # least
-            a, b = c
-            r = lfp(lambda v, a=a, b=b: [b[i] and (a[i] or v[nxt[i]]) for i in range(n)])
+            r = fixpoint(True, c[0], c[1], release=True)
+        elif op == "M":  # same unfolding, least
+            r = fixpoint(False, c[0], c[1], release=True)
         else:  # pragma: no cover
             raise ValueError(f"unknown operator {op!r}")
         val[g] = r

@@ -1,0 +1,70 @@
+"""Language-preserving reductions of a state-based Büchi automaton that need no letter enumeration.
+
+:func:`trim` removes unreachable states and *dead* ones (no accepting cycle reachable from them);
+:func:`bisimulation_quotient` merges the states with the same acceptance and the same guards into the
+same classes.  The automata of the translator have at most one edge per (source, target); both keep it so.
+"""
+
+from __future__ import annotations
+
+import operator
+
+from taskupdate_ros.graph import strongly_connected_components
+
+from .buchi import Buchi, Guard
+from .quotient import join_edges, quotient, refine
+
+
+def trim(b: Buchi) -> Buchi:
+    """Keep the states reachable from the initial one that can reach an accepting cycle; renumber
+    (initial state 0, the others in increasing order).  Nothing left: one state without edges."""
+    init, acc, edges, names = b.initial, b.accepting, b.edges, b.state_names
+    reach = {init}
+    stack = [init]
+    while stack:
+        q = stack.pop()
+        for _, t in edges[q]:
+            if t not in reach:
+                reach.add(t)
+                stack.append(t)
+    succ = {q: [t for _, t in edges[q] if t in reach] for q in reach}
+    good: set[int] = set()
+    for comp in strongly_connected_components(sorted(reach), succ):
+        cs = set(comp)
+        nontrivial = len(comp) > 1 or comp[0] in succ[comp[0]]
+        if nontrivial and cs & acc:
+            good |= cs
+    # backwards closure
+    pred: dict[int, list[int]] = {q: [] for q in reach}
+    for q in reach:
+        for t in succ[q]:
+            pred[t].append(q)
+    stack = list(good)
+    while stack:
+        q = stack.pop()
+        for p in pred[q]:
+            if p not in good:
+                good.add(p)
+                stack.append(p)
+    if init not in good:
+        return Buchi(b.atoms, 1, 0, frozenset(), [[]], b.formula, [names[init]] if names else None)
+    keep = [init] + sorted(q for q in good if q != init)
+    new = {q: i for i, q in enumerate(keep)}
+    out = [join_edges(((g, new[t]) for g, t in edges[q] if t in new), operator.or_) for q in keep]
+    return Buchi(b.atoms, len(keep), 0, frozenset(new[q] for q in acc if q in new), out, b.formula,
+                 [names[q] for q in keep] if names else None)
+
+
+def bisimulation_quotient(b: Buchi) -> Buchi:
+    """Quotient by the coarsest bisimulation that separates accepting from other states (guards
+    compared as they are written); the initial state's class becomes state 0."""
+    n = b.num_states
+    gid: dict[Guard, int] = {}
+    numbered = [[(gid.setdefault(g, len(gid)), t) for g, t in row] for row in b.edges]
+    cls = refine([1 if q in b.accepting else 0 for q in range(n)], numbered)
+    new, members = quotient(cls, b.initial)
+    if len(members) == n:
+        return b
+    edges = [join_edges(((g, new[t]) for q in qs for g, t in b.edges[q]), operator.or_) for qs in members]
+    names = [b.state_names[qs[0]] for qs in members] if b.state_names else None
+    return Buchi(b.atoms, len(members), 0, frozenset(new[q] for q in b.accepting), edges, b.formula, names)

@@ -1,5 +1,6 @@
 """Translation: the paper's formulas as fixed cases, automaton shape, exhaustive small-word checks, timing."""
 
+import gc
 import itertools
 import time
 from pathlib import Path
@@ -143,6 +144,16 @@ def test_conjunction_of_ten_f_goals_under_one_second(capsys):
     assert b.num_states == 1024  # one state per set of goals still to reach
     assert b.accepts_lasso([frozenset({f"p{i}"}) for i in range(10)], [frozenset()])
     assert not b.accepts_lasso([frozenset({f"p{i}"}) for i in range(9)], [frozenset()])
+
+
+def test_translation_leaves_the_garbage_collector_alone(monkeypatch):
+    # gc.disable() is process-wide: in a node it would also stop the collection for the other threads
+    def forbidden():
+        raise AssertionError("the translator must not switch the cyclic garbage collector")
+
+    monkeypatch.setattr(gc, "disable", forbidden)
+    monkeypatch.setattr(gc, "enable", forbidden)
+    assert translate(" & ".join(f"F p{i}" for i in range(6)), backend="builtin").num_states == 64
 
 
 def test_conjunction_of_ten_gf_goals_is_small():

@@ -54,6 +54,7 @@ def degeneralize(t: Tgba, reset: bool = False) -> Buchi:
     out_edges: list[list[tuple[Guard, int]]] = []
     acc: set[int] = set()
     i = 0
+    guards = t.guards
     while i < len(order):
         q, lvl = order[i]
         rel = relevant[comp_of[q]]
@@ -72,7 +73,7 @@ def degeneralize(t: Tgba, reset: bool = False) -> Buchi:
             if tid is None:
                 tid = ids[nxt] = len(order)
                 order.append(nxt)
-            row.append((g, tid))
+            row.append((guards[g], tid))
         out_edges.append([(g, s) for g, s in join_edges(row, operator.or_) if not g.is_false])
         i += 1
     names = [t.names[q] + (f"/{lvl}" if relevant[comp_of[q]] else "") for q, lvl in order]

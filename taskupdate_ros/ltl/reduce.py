@@ -49,6 +49,8 @@ def trim(b: Buchi) -> Buchi:
     if init not in good:
         return Buchi(b.atoms, 1, 0, frozenset(), [[]], b.formula, [names[init]] if names else None)
     keep = [init] + sorted(q for q in good if q != init)
+    if len(keep) == b.num_states and init == 0 and all(len({t for _, t in row}) == len(row) for row in edges):
+        return b  # nothing to remove, renumber or join: no copy of the edges
     new = {q: i for i, q in enumerate(keep)}
     out = [join_edges(((g, new[t]) for g, t in edges[q] if t in new), operator.or_) for q in keep]
     return Buchi(b.atoms, len(keep), 0, frozenset(new[q] for q in acc if q in new), out, b.formula,

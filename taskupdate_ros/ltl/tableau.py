@@ -204,14 +204,15 @@ def tableau(f: Formula) -> Tgba:
     ids: dict[int, int] = {start: 0}
     order = [start]
     t.edges.append([])
-    cubes_memo: dict[tuple[int, int], Cube] = {}
+    cubes: dict[tuple[int, int], Cube] = {}
+    singles: dict[tuple[int, int], int] = {}  # (p, n) -> number of the guard with that one cube
     i = 0
     while i < len(order):
         state = order[i]
         trans = ex.state(state)
         if len(trans) > 16:
             trans = _prune(trans, _DOMINATION_MAX)
-        grouped: dict[tuple[int, int], list[Cube]] = {}
+        grouped: dict[tuple[int, int], list[tuple[int, int]]] = {}
         for p, n, x, e in trans:
             x = cl.reduce(x)
             tid = ids.get(x)
@@ -219,12 +220,19 @@ def tableau(f: Formula) -> Tgba:
                 tid = ids[x] = len(order)
                 order.append(x)
                 t.edges.append([])
-            c = cubes_memo.get((p, n))
-            if c is None:
-                c = cubes_memo[(p, n)] = cl.cube(p, n)
-            grouped.setdefault((tid, all_marks & ~e), []).append(c)
-        t.edges[i] = [(Guard(frozenset(cubes)) if len(cubes) == 1 else Guard.from_cubes(cubes), tid, marks)
-                      for (tid, marks), cubes in grouped.items()]
+            grouped.setdefault((tid, all_marks & ~e), []).append((p, n))
+        row = t.edges[i]
+        for (tid, marks), pns in grouped.items():
+            for pn in pns:
+                if pn not in cubes:
+                    cubes[pn] = cl.cube(*pn)
+            if len(pns) == 1:  # the common case: one Guard object per cube, shared by all its edges
+                g = singles.get(pns[0])
+                if g is None:
+                    g = singles[pns[0]] = t.guard_number(Guard(frozenset([cubes[pns[0]]])))
+            else:
+                g = t.guard_number(Guard.from_cubes([cubes[pn] for pn in pns]))
+            row.append((g, tid, marks))
         i += 1
     t.names = [cl.name(x) for x in order]
     return t

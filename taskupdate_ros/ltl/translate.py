@@ -22,7 +22,6 @@ converted through HOA.  ``backend="auto"`` uses Spot when ``import spot`` works.
 
 from __future__ import annotations
 
-import gc
 from functools import lru_cache
 from types import ModuleType
 
@@ -80,17 +79,7 @@ def _translate_spot(spot: ModuleType, f: Formula) -> Buchi:  # pragma: no cover 
 
 
 def translate_builtin(f: Formula) -> Buchi:
-    """The built-in translator (see the module docstring); the cyclic GC is paused meanwhile."""
-    enabled = gc.isenabled()
-    gc.disable()  # many small tuples, no cycles: the collector only costs time here
-    try:
-        return _translate_builtin(f)
-    finally:
-        if enabled:
-            gc.enable()
-
-
-def _translate_builtin(f: Formula) -> Buchi:
+    """The built-in translator (see the module docstring)."""
     tgba = tableau(simplify(nnf(simplify(f))))
     tgba.merge_bisimilar()
     b = _reduce(degeneralize(tgba))

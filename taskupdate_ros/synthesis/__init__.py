@@ -10,9 +10,11 @@ Entry points:
 """
 
 from taskupdate_ros.synthesis.api import SynthesisContext, initial_execution, synthesize_robot, translate_cached
+from taskupdate_ros.synthesis.cycles import CycleOracle
 from taskupdate_ros.synthesis.execution import ExecutionState, adopt, advance, current_plan, execute, start_execution
+from taskupdate_ros.synthesis.lasso import min_lasso
 from taskupdate_ros.synthesis.plan import Plan, Step
-from taskupdate_ros.synthesis.product import DEAD, AutomatonView, CycleOracle, Product, min_lasso
+from taskupdate_ros.synthesis.product import DEAD, AutomatonView, Product
 from taskupdate_ros.synthesis.tables import compute_tables, solve_subset
 
 __all__ = [

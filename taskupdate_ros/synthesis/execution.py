@@ -15,8 +15,8 @@ from typing import Any
 
 from taskupdate_ros.ltl.buchi import Buchi
 from taskupdate_ros.model.robot import RobotModel
+from taskupdate_ros.synthesis.lasso import min_lasso
 from taskupdate_ros.synthesis.plan import Plan
-from taskupdate_ros.synthesis.product import min_lasso
 
 
 @dataclass

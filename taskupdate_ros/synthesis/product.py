@@ -93,12 +93,17 @@ class Product:
         self.views = list(views)
         self.r = len(self.views)
         self.full = (1 << self.r) - 1
+        self._acc: dict[tuple[int, ...], int] = {}
 
     def acc_mask(self, zs: tuple[int, ...]) -> int:
-        m = 0
-        for i, (v, z) in enumerate(zip(self.views, zs, strict=False)):
-            if z != DEAD and v.accepting[z]:
-                m |= 1 << i
+        """Bit ``i`` set iff automaton ``i`` is in an accepting state (memoized per ``zs``)."""
+        m = self._acc.get(zs)
+        if m is None:
+            m = 0
+            for i, (v, z) in enumerate(zip(self.views, zs, strict=False)):
+                if z != DEAD and v.accepting[z]:
+                    m |= 1 << i
+            self._acc[zs] = m
         return m
 
     def initial_states(self, s: int, continuing: Sequence[int | None]) -> list[State]:

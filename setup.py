@@ -26,7 +26,8 @@ setup(
         "cyclonedds==11.0.1",
         "tqdm>=4",
     ],
-    extras_require={"test": ["pytest>=7", "pytest-timeout>=2", "hypothesis>=6", "ruff"]},
+    extras_require={"test": ["pytest>=7", "pytest-timeout>=2", "hypothesis>=6", "ruff",
+                             "types-PyYAML", "types-jsonschema"]},  # stubs: for mypy
     python_requires=">=3.10",
     zip_safe=True,
     maintainer="taskupdate_ros developers",

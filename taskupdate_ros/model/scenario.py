@@ -16,11 +16,14 @@ from collections.abc import Mapping
 from dataclasses import dataclass, field
 from functools import lru_cache
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from taskupdate_ros.errors import ScenarioError, TaskUpdateError
 from taskupdate_ros.model.robot import RobotModel, build_robot_model
 from taskupdate_ros.model.ts import WTS, motion_model
+
+if TYPE_CHECKING:
+    import yaml
 
 SCHEMA_NAME = "scenario.schema.json"
 
@@ -114,7 +117,7 @@ def load_scenario(path: str | Path) -> Scenario:
     except OSError as exc:
         raise ScenarioError(f"{source}: cannot read: {exc.strerror or exc}") from None
     try:
-        data = yaml.load(text, Loader=_UniqueKeyLoader)  # noqa: S506 - a SafeLoader subclass
+        data = yaml.load(text, Loader=_unique_key_loader())  # noqa: S506 - a SafeLoader subclass
     except _DuplicateKey as exc:
         raise ScenarioError(f"{source}: {exc}") from None
     except yaml.YAMLError as exc:
@@ -240,6 +243,7 @@ def _build(data: Mapping[str, Any], source: str) -> Scenario:
     region_set = set(regions)
     moves: list[Move] = []
     for i, mv in enumerate(ws.get("moves") or []):
+        keys: tuple[str, str] | tuple[int, int]  # how the two ends are addressed in error paths
         if isinstance(mv, Mapping):
             a, b, c, directed = mv["from"], mv["to"], mv["cost"], bool(mv.get("directed", False))
             keys = ("from", "to")
@@ -346,13 +350,15 @@ class _DuplicateKey(Exception):
     pass
 
 
-def _make_loader():
+@lru_cache(maxsize=1)
+def _unique_key_loader() -> type[yaml.SafeLoader]:
+    """A SafeLoader that rejects duplicate mapping keys (built on first use: yaml is imported lazily)."""
     import yaml
 
     class Loader(yaml.SafeLoader):
         pass
 
-    def construct_mapping(loader, node, deep=False):
+    def construct_mapping(loader: yaml.SafeLoader, node: yaml.MappingNode, deep: bool = False) -> dict[Any, Any]:
         keys = set()
         for key_node, _ in node.value:
             key = loader.construct_object(key_node, deep=deep)
@@ -363,15 +369,3 @@ def _make_loader():
 
     Loader.add_constructor(yaml.resolver.BaseResolver.DEFAULT_MAPPING_TAG, construct_mapping)
     return Loader
-
-
-class _LazyLoader:
-    _cls = None
-
-    def __call__(self, stream):
-        if _LazyLoader._cls is None:
-            _LazyLoader._cls = _make_loader()
-        return _LazyLoader._cls(stream)
-
-
-_UniqueKeyLoader = _LazyLoader()

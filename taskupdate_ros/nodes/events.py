@@ -26,11 +26,9 @@ class EventPublisher:
         self._budget = rate
         self._refilled_at = clock()
         self.suppressed = 0
-        self.counts: dict[str, int] = {}  # events of each kind, suppressed ones included
 
     def publish(self, kind: str, message: str, level: str = "info", task_id: str | None = None,
                 **details: Any) -> None:
-        self.counts[kind] = self.counts.get(kind, 0) + 1
         if kind in RATE_LIMITED:
             now = self._clock()
             self._budget = min(self._rate, self._budget + (now - self._refilled_at) * self._rate)

@@ -8,7 +8,6 @@ from typing import Any
 from taskupdate_ros.cli._common import add_middleware_arguments, install_sigterm, open_transport, setup_logging
 from taskupdate_ros.errors import TaskUpdateError
 from taskupdate_ros.transport import base
-from taskupdate_ros.transport.base import DEFAULT_NAMESPACE
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -31,49 +30,91 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--startup-grace", type=float, default=None,
                         help="seconds a (re)started or reconnected robot listens before it starts a token or "
                              "publishes an allocation (default min(2, liveness timeout))")
+    parser.add_argument("--forget-after", type=float, default=None,
+                        help="seconds a lost robot stays in the team the quorum is counted in "
+                             "(default max(30, 10 liveness timeouts))")
+    parser.add_argument("--event-rate", type=float, default=None,
+                        help="invalid_message / error events per second at most (default 20)")
+    parser.add_argument("--keys", default=None,
+                        help="team keystore for signed messages (reserved; ROS parameter: keys)")
     parser.add_argument("--duration", type=float, default=None, help="exit after this many seconds (tests)")
     parser.add_argument("--log-level", default="INFO")
     add_middleware_arguments(parser)
 
 
+def cli_values(args: argparse.Namespace) -> dict[str, Any]:
+    """The parameter values the command line gives (ros_params defaults where a flag is absent)."""
+    from taskupdate_ros.nodes import ros_params
+
+    values = ros_params.defaults()
+    for spec in ros_params.ROBOT_PARAMS:
+        given = getattr(args, spec.name, None)
+        if given is not None:
+            values[spec.name] = spec.type(given)
+    return values
+
+
 def run(args: argparse.Namespace) -> int:
+    from dataclasses import replace
+
+    from taskupdate_ros.cli._common import ros_argv
     from taskupdate_ros.model import load_scenario
-    from taskupdate_ros.nodes.robot import MODES, RobotNode
+    from taskupdate_ros.nodes import ros_params
+    from taskupdate_ros.nodes.robot import RobotNode
     from taskupdate_ros.nodes.scenario_planner import ScenarioPlanner
 
     chosen = base.resolve_transport_name(args.transport)  # looked up at run time (tests patch it)
-    params: dict[str, Any] = {"robot_id": args.robot_id or "", "scenario": args.scenario or "",
-              "namespace": args.namespace or DEFAULT_NAMESPACE,
-              "step_period": float(args.step_period if args.step_period is not None else 0.2),
-              "mode": args.mode or "token",
-              "wait_at_step": int(args.wait_at_step if args.wait_at_step is not None else -1),
-              "liveness_timeout": float(args.liveness_timeout if args.liveness_timeout is not None else -1.0),
-              "token_retry": float(args.token_retry if args.token_retry is not None else 2.0),
-              "stall_timeout": float(args.stall_timeout if args.stall_timeout is not None else -1.0),
-              "startup_grace": float(args.startup_grace if args.startup_grace is not None else -1.0)}
+    values = cli_values(args)
+    current = dict(values)
+    node: RobotNode | None = None
     transport = None
-    if chosen == "rclpy":  # parameters (e.g. from a launch file) override the command line
-        transport = open_transport("rclpy", f"taskupdate_{params['robot_id'] or 'robot'}", parameters=params)
-        params = {k: transport.parameter(k) for k in params}  # type: ignore[attr-defined]
-    if not params["scenario"] or not params["robot_id"]:
-        raise TaskUpdateError("robot: --scenario and --robot-id (or ROS parameters scenario, robot_id) are required")
-    if params["mode"] not in MODES:
-        raise TaskUpdateError(f"robot: unknown mode {params['mode']!r}")
-    setup_logging(args.log_level, f"{params['robot_id']} ")
-    scenario = load_scenario(params["scenario"])
-    planner = ScenarioPlanner(scenario, params["robot_id"])
-    if transport is None:
-        transport = open_transport(chosen, f"taskupdate_{params['robot_id']}")
-    install_sigterm(transport)
+    if chosen == "rclpy":  # parameters (launch file, -p, --params-file) override the command line
+        rid = args.robot_id or ros_params.robot_id_from_ros_args(ros_argv()) or ""
+        ros = transport = open_transport("rclpy", ros_params.node_name(rid))
+
+        def validate(changes: dict[str, Any]) -> str | None:
+            return ros_params.refusal(changes, current)
+
+        def apply(changes: dict[str, Any]) -> None:
+            config, mode = ros_params.applied(changes, current)
+            current.update(changes)
+            if node is not None:
+                node.retune(config, mode)
+                ros.logger.info("parameters set: %s", ", ".join(f"{k}={v!r}" for k, v in changes.items()))
+
+        specs = [replace(spec, default=values[spec.name]) for spec in ros_params.ROBOT_PARAMS]
+        try:
+            values = transport.declare_parameters(specs, validate, apply)  # type: ignore[attr-defined]
+        except TaskUpdateError:
+            transport.shutdown()
+            raise
+        current.update(values)
     try:
-        node = RobotNode(transport, planner, params["namespace"], float(params["step_period"]), params["mode"],
-                         liveness_timeout=None if params["liveness_timeout"] < 0 else float(params["liveness_timeout"]),
-                         wait_at_step=None if int(params["wait_at_step"]) < 0 else int(params["wait_at_step"]),
-                         token_retry=float(params["token_retry"]),
-                         stall_timeout=None if params["stall_timeout"] < 0 else float(params["stall_timeout"]),
-                         startup_grace=None if params["startup_grace"] < 0 else float(params["startup_grace"]))
+        reason = ros_params.refusal(values, ros_params.defaults(), starting=True)
+        if reason is not None:
+            raise TaskUpdateError(f"robot: {reason}")
+        if not values["scenario"] or not values["robot_id"]:
+            raise TaskUpdateError("robot: --scenario and --robot-id (or ROS parameters scenario, robot_id) "
+                                  "are required")
+        setup_logging(args.log_level, f"{values['robot_id']} ")
+        scenario = load_scenario(values["scenario"])
+        planner = ScenarioPlanner(scenario, values["robot_id"])
+    except BaseException:
+        if transport is not None:
+            transport.shutdown()
+        raise
+    if transport is None:
+        transport = open_transport(chosen, ros_params.node_name(values["robot_id"]))
+    install_sigterm(transport)
+    namespace = base.choose_namespace(values["namespace"], transport, ros_argv())
+    try:
+        node = RobotNode(transport, planner, namespace, float(values["step_period"]), values["mode"],
+                         **ros_params.node_options(values))
+        if values["keys"]:
+            transport.logger.warning("keys %s given: this build does not sign messages (parameter reserved)",
+                                     values["keys"])
         transport.logger.info("robot %s up (%s transport, namespace %s, step %.3f s, mode %s)", node.robot_id,
-                              transport.name, params["namespace"], node.step_period, node.mode)
+                              transport.name, namespace, node.step_period, node.mode)
         transport.spin(timeout=args.duration)
     except KeyboardInterrupt:
         pass

@@ -27,6 +27,15 @@ class EventPublisher:
         self._refilled_at = clock()
         self.suppressed = 0
 
+    @property
+    def rate(self) -> float:
+        return self._rate
+
+    @rate.setter
+    def rate(self, value: float) -> None:
+        self._rate = value
+        self._budget = min(self._budget, value)
+
     def publish(self, kind: str, message: str, level: str = "info", task_id: str | None = None,
                 **details: Any) -> None:
         if kind in RATE_LIMITED:

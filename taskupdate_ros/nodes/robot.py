@@ -136,6 +136,22 @@ class RobotNode:
                 "queue": self.queued(), "tasks": {t: str(r.state) for t, r in self.book.records.items()},
                 "internal_errors": self.internal_errors}
 
+    def retune(self, config: ReliabilityConfig | None = None, mode: str | None = None) -> None:
+        """Apply new periods and/or allocation mode to the running node (a ROS parameter set): every part
+        reads the new config from now on, and the heartbeat timer restarts at the new step period."""
+        if mode is not None:
+            if mode not in MODES:
+                raise TaskUpdateError(f"unknown allocation mode {mode!r} (choose from {', '.join(MODES)})")
+            self.mode = self.runner.mode = mode
+        if config is not None:
+            old, self.config = self.config, config
+            self.members.config = self.tokens.config = config
+            self.events.rate = config.event_rate
+            self.step_period = config.step_period
+            if config.step_period != old.step_period:
+                self.timer.cancel()
+                self.timer = self.t.create_timer(config.step_period, self._tick)
+
     # ------------------------------------------------------------------------------------------ messaging
     def _publish(self, kind: str, /, **fields: Any) -> tuple[dict[str, Any], str] | None:
         msg = messages.make(kind, self.robot_id, self.t.now(), **fields)

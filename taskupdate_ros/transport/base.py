@@ -60,6 +60,24 @@ def topic_name(namespace: str, topic: str) -> str:
     return f"{ns}/{topic}"
 
 
+def relative_topic(namespace: str, topic: str) -> str:
+    """A topic name relative to ``namespace`` when it lies under it (``("/team2", "/team2/token") -> "token"``),
+    else unchanged: what a ROS node creates, so that its namespace and remapping rules apply."""
+    ns = "/" + namespace.strip("/") if namespace.strip("/") else ""
+    return topic[len(ns) + 1:] if topic.startswith(ns + "/") and len(topic) > len(ns) + 1 else topic
+
+
+def remapped_namespace(argv: list[str] | None) -> str | None:
+    """The namespace a ``--ros-args -r __ns:=/team2`` (or ``--remap``) in ``argv`` gives, else None."""
+    if not argv or "--ros-args" not in argv:
+        return None
+    found = None
+    for flag, value in zip(argv, argv[1:], strict=False):
+        if flag in ("-r", "--remap") and value.startswith("__ns:="):
+            found = value.split(":=", 1)[1]
+    return None if found is None else "/" + found.strip("/")
+
+
 def qos_for(name: str) -> QosProfile:
     """QoS profile of a full topic name: chosen by its last segment, ROS default otherwise."""
     return TOPIC_QOS.get(name.rstrip("/").rsplit("/", 1)[-1], QosProfile())
@@ -123,6 +141,19 @@ class Transport(ABC):
     @property
     def is_shutdown(self) -> bool:
         return False
+
+    def topic_namespace(self) -> str | None:
+        """The namespace the middleware put this node in (rclpy: after ``__ns`` remapping); None: none."""
+        return None
+
+
+def choose_namespace(explicit: str | None, transport: Transport, ros_argv: list[str] | None = None) -> str:
+    """The topic namespace of a node: ``--namespace`` / the ``namespace`` parameter when given, else the
+    node's namespace (rclpy), else a ``-r __ns:=`` of the ROS arguments (the dds transport honours it
+    too), else :data:`DEFAULT_NAMESPACE`."""
+    if explicit:
+        return "/" + explicit.strip("/")
+    return transport.topic_namespace() or remapped_namespace(ros_argv) or DEFAULT_NAMESPACE
 
 
 class CallbackQueue:

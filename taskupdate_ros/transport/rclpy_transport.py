@@ -9,12 +9,23 @@ predicate, so the predicate and every callback run on that one thread, one at a 
 (synthesis of ζ and Γ) runs in the shared thread pool (:class:`~taskupdate_ros.transport.base.ThreadPoolWorkers`);
 its result comes back through ``call_soon``, i.e. the guard condition, on the spinning thread.
 
-Signals are rclpy's: ``rclpy.init`` installs its SIGINT and SIGTERM handlers (the default
-``SignalHandlerOptions.ALL`` for the default context), which shut the context down and wake the executor;
-this module installs none (``handles_signals``).  When the context goes down (SIGTERM, or ``rclpy.shutdown``
-elsewhere) ``spin_once`` raises :class:`~rclpy.executors.ExternalShutdownException`: ``spin`` returns False and
-the transport is shut down.  Ctrl-C also raises KeyboardInterrupt in the main thread (rclpy chains to
-Python's handler): ``spin`` shuts the transport down and lets it propagate, as the other transports do.
+Names: the node lives in a namespace (default :data:`~taskupdate_ros.transport.base.DEFAULT_NAMESPACE`,
+moved by ``--ros-args -r __ns:=/team2`` or launch's ``PushRosNamespace``) and every topic under it is created
+by its *relative* name (``token``), so ROS resolves and remaps it; :meth:`RclpyTransport.topic_namespace` is
+the namespace the nodes build their topic names from.
+
+Parameters (:meth:`RclpyTransport.declare_parameters`): typed from their defaults, with description, range
+and read-only flag; an on-set callback refuses a bad value with the reason the caller's ``validate`` gives
+and applies an accepted one on the callback thread (``apply`` through ``call_soon``).
+
+Signals: this transport handles SIGINT and SIGTERM itself (``rclpy.init`` with
+``SignalHandlerOptions.NO``): the first one ends ``spin`` (it returns False) and the node, the executor and
+the context are released in order on the spinning thread; a second one (``ros2 launch`` sends SIGINT after
+the terminal did) does nothing more, so the process exits 0 with no KeyboardInterrupt and no traceback.
+Nothing is published once shutdown has begun (the heartbeat timer and the log handler check it).  When
+the context goes down from elsewhere (``rclpy.shutdown``), ``spin_once`` raises
+:class:`~rclpy.executors.ExternalShutdownException`: ``spin`` returns False and the transport is shut down.
+A KeyboardInterrupt raised in a callback still shuts the transport down and propagates.
 
 This module imports rclpy at import time; it is only imported when the rclpy transport is chosen.
 """
@@ -23,19 +34,30 @@ from __future__ import annotations
 
 import logging
 import re
+import signal
 import threading
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from typing import Any
 
 import rclpy
-from rcl_interfaces.msg import ParameterDescriptor
+from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor, SetParametersResult
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.signals import SignalHandlerOptions
 from std_msgs.msg import String
 
-from taskupdate_ros.transport.base import QosProfile, ThreadPoolWorkers, Timer, Transport, qos_for
+from taskupdate_ros.errors import TaskUpdateError
+from taskupdate_ros.transport.base import (
+    DEFAULT_NAMESPACE,
+    QosProfile,
+    ThreadPoolWorkers,
+    Timer,
+    Transport,
+    qos_for,
+    relative_topic,
+)
 
 MAX_WAIT_S = 0.1  # longest spin_once wait: spin's timeout and a shutdown() from another thread are seen this soon
 
@@ -62,17 +84,36 @@ class _RosLogHandler(logging.Handler):
     def __init__(self, node: Node) -> None:
         super().__init__()
         self._log = node.get_logger()
+        self.closed = False  # set before the context goes: nothing is logged through rcutils after that
 
     def emit(self, record: logging.LogRecord) -> None:
-        msg = self.format(record)
-        if record.levelno >= logging.ERROR:
-            self._log.error(msg)
-        elif record.levelno >= logging.WARNING:
-            self._log.warning(msg)
-        elif record.levelno >= logging.INFO:
-            self._log.info(msg)
-        else:
-            self._log.debug(msg)
+        if self.closed:
+            return
+        try:
+            msg = self.format(record)
+            if record.levelno >= logging.ERROR:
+                self._log.error(msg)
+            elif record.levelno >= logging.WARNING:
+                self._log.warning(msg)
+            elif record.levelno >= logging.INFO:
+                self._log.info(msg)
+            else:
+                self._log.debug(msg)
+        except Exception:  # rcutils gone under us (context shut down elsewhere): drop the line, no traceback
+            pass
+
+
+def parameter_descriptor(spec: Any) -> ParameterDescriptor:
+    """A typed ParameterDescriptor for ``spec`` (attributes name, type, description, read_only, low, high,
+    choices: :class:`taskupdate_ros.nodes.ros_params.ParamSpec`); the type is the default value's."""
+    d = ParameterDescriptor(name=spec.name, description=spec.description, read_only=bool(spec.read_only))
+    if spec.choices:
+        d.additional_constraints = "one of: " + ", ".join(spec.choices)
+    if spec.type is float and spec.low is not None and spec.high is not None:
+        d.floating_point_range = [FloatingPointRange(from_value=float(spec.low), to_value=float(spec.high), step=0.0)]
+    elif spec.type is int and spec.low is not None and spec.high is not None:
+        d.integer_range = [IntegerRange(from_value=int(spec.low), to_value=int(spec.high), step=1)]
+    return d
 
 
 class _RosTimer(Timer):
@@ -85,24 +126,24 @@ class _RosTimer(Timer):
 
 class RclpyTransport(ThreadPoolWorkers, Transport):
     name = "rclpy"
-    handles_signals = True  # rclpy.init installed rclpy's SIGINT/SIGTERM handlers
+    handles_signals = True  # this transport installs its own SIGINT/SIGTERM handlers (rclpy's are off)
 
     def __init__(self, node_name: str, ros_args: list[str] | None = None,
-                 parameters: dict[str, Any] | None = None, **_: Any) -> None:
-        """``ros_args``: the process argv (``--ros-args -p robot_id:=robot1 -r __node:=...``) for rclpy.init;
-        ``parameters``: name -> default value, declared on the node (read back with :meth:`parameter`)."""
+                 namespace: str = DEFAULT_NAMESPACE, **_: Any) -> None:
+        """``ros_args``: the process argv (``--ros-args -p robot_id:=robot1 -r __ns:=/team2 ...``) for
+        rclpy.init; ``namespace``: the node's namespace unless ``__ns`` remaps it."""
         super().__init__(node_name)
         self._owns_context = not rclpy.ok()
+        self._old_handlers: dict[int, Any] = {}
         if self._owns_context:
-            rclpy.init(args=ros_args)
-        self.node = Node(ros_node_name(node_name))
+            rclpy.init(args=ros_args, signal_handler_options=SignalHandlerOptions.NO)
+            self._install_signal_handlers()
+        self.node = Node(ros_node_name(node_name), namespace=namespace)
         self.logger = logging.getLogger(f"taskupdate.rclpy.{node_name}")
         self._log_handler = _RosLogHandler(self.node)
         self.logger.addHandler(self._log_handler)
         self.logger.propagate = False
         self.logger.setLevel(logging.INFO)
-        for name, default in (parameters or {}).items():  # dynamic typing: `-p step_period:=1` (an int) is fine
-            self.node.declare_parameter(name, default, ParameterDescriptor(dynamic_typing=True))
         self._context = self.node.context  # the default context, which rclpy's signal handler shuts down
         self._executor = SingleThreadedExecutor(context=self._context)
         self._executor.add_node(self.node)
@@ -117,13 +158,67 @@ class RclpyTransport(ThreadPoolWorkers, Transport):
         self._state = threading.RLock()  # orders _spinning against shutdown() from another thread
         self._release_once = threading.Lock()  # taken (never given back) by the one _release that runs
 
+    # -- signals ------------------------------------------------------------------------------------------
+    def _install_signal_handlers(self) -> None:
+        if threading.current_thread() is not threading.main_thread():
+            return
+        for sig in (signal.SIGINT, signal.SIGTERM):
+            self._old_handlers[sig] = signal.signal(sig, self._on_signal)
+
+    def _on_signal(self, signum: int, frame: Any) -> None:
+        """SIGINT/SIGTERM: end spin (the release runs on the spinning thread); a repeated signal is a no-op."""
+        self._shutdown.set()
+        self._wake()
+
+    def _restore_signal_handlers(self) -> None:
+        if threading.current_thread() is not threading.main_thread():
+            return
+        for sig, old in self._old_handlers.items():
+            signal.signal(sig, old)
+        self._old_handlers = {}
+
+    # -- names and parameters -------------------------------------------------------------------------------
+    def topic_namespace(self) -> str:
+        """The node's namespace after remapping (``-r __ns:=/team2``, PushRosNamespace)."""
+        return str(self.node.get_namespace())
+
+    def _ros_topic(self, topic: str) -> str:
+        return relative_topic(self.topic_namespace(), topic)
+
     def parameter(self, name: str) -> Any:
         return self.node.get_parameter(name).value
 
+    def declare_parameters(self, specs: Sequence[Any], validate: Callable[[dict[str, Any]], str | None],
+                           apply: Callable[[dict[str, Any]], None]) -> dict[str, Any]:
+        """Declare every parameter of ``specs`` (typed from its default, with its descriptor), then install
+        the on-set callback: ``validate(changes)`` gives the reason a set is refused (``None``: accepted);
+        accepted changes go to ``apply(changes)`` on the callback thread once they are set.  Returns the
+        values the node starts with (overrides from ``-p`` / ``--params-file`` applied).  An override of the
+        wrong type or out of range is one line (TaskUpdateError)."""
+        for spec in specs:
+            try:
+                self.node.declare_parameter(spec.name, spec.default, parameter_descriptor(spec))
+            except Exception as exc:  # rclpy's InvalidParameterTypeException / InvalidParameterValueException
+                hint = " (write a double, e.g. 1.0)" if spec.type is float else ""
+                raise TaskUpdateError(f"ROS parameter {spec.name}: {exc}{hint}") from None
+
+        def on_set(params: list[Any]) -> Any:
+            changes = {p.name: p.value for p in params}
+            reason = validate(changes)
+            if reason is not None:
+                return SetParametersResult(successful=False, reason=reason)
+            self.call_soon(lambda: apply(changes))  # runs after rclpy stored the values
+            return SetParametersResult(successful=True)
+
+        self.node.add_on_set_parameters_callback(on_set)
+        return {spec.name: self.parameter(spec.name) for spec in specs}
+
+    # -- pub/sub ------------------------------------------------------------------------------------------
     def advertise(self, topic: str, qos: QosProfile | None = None) -> None:
         with self._lock:
             if topic not in self._pubs:
-                self._pubs[topic] = self.node.create_publisher(String, topic, ros_qos(qos or qos_for(topic)))
+                self._pubs[topic] = self.node.create_publisher(String, self._ros_topic(topic),
+                                                               ros_qos(qos or qos_for(topic)))
 
     def publish(self, topic: str, data: str) -> None:
         if self._shutdown.is_set():
@@ -131,16 +226,27 @@ class RclpyTransport(ThreadPoolWorkers, Transport):
         self.advertise(topic)
         msg = String()
         msg.data = data
-        self._pubs[topic].publish(msg)
+        try:
+            self._pubs[topic].publish(msg)
+        except Exception:
+            if self._shutdown.is_set() or not self._context.ok():  # the context went while we published
+                return
+            raise
 
     def subscribe(self, topic: str, callback: Callable[[str], None], qos: QosProfile | None = None) -> None:
         def on_msg(msg: String) -> None:
-            self._safe(callback, msg.data)
+            if not self._shutdown.is_set():
+                self._safe(callback, msg.data)
 
-        self._subs.append(self.node.create_subscription(String, topic, on_msg, ros_qos(qos or qos_for(topic))))
+        self._subs.append(self.node.create_subscription(String, self._ros_topic(topic), on_msg,
+                                                        ros_qos(qos or qos_for(topic))))
 
     def create_timer(self, period: float, callback: Callable[[], None]) -> Timer:
-        return _RosTimer(self.node.create_timer(period, lambda: self._safe(callback)))
+        def tick() -> None:
+            if not self._shutdown.is_set():  # no heartbeat once shutdown has begun
+                self._safe(callback)
+
+        return _RosTimer(self.node.create_timer(period, tick))
 
     def _wake(self) -> None:
         """Trigger the guard condition: the executor wakes and runs :meth:`_run_soon` (thread-safe)."""
@@ -203,9 +309,11 @@ class RclpyTransport(ThreadPoolWorkers, Transport):
             self._executor.shutdown(timeout_sec=1.0)
             self.node.destroy_node()
         finally:
+            self._log_handler.closed = True
             self.logger.removeHandler(self._log_handler)
             if self._owns_context:
                 rclpy.try_shutdown()
+                self._restore_signal_handlers()
 
     @property
     def is_shutdown(self) -> bool:

@@ -1,0 +1,222 @@
+"""The robot node's parameters, as pure data and functions (no ROS import): the one table the CLI flags,
+the ROS 2 parameter declarations (types, descriptions, ranges, read-only) and the live re-tuning share.
+
+* :data:`ROBOT_PARAMS` - every parameter of ``taskupdate robot`` / ``ros2 run taskupdate_ros robot_node``.
+* :func:`refusal` - the reason a set of new values is refused (``None``: accepted); the rclpy transport's
+  on-set callback answers ``ros2 param set`` with it.
+* :func:`reliability_config` - the :class:`ReliabilityConfig` that a set of values means (``-1``: the
+  default derived from ``step_period``).
+* :func:`robot_id_from_ros_args` - the robot id from ``--ros-args -p robot_id:=...`` / ``--params-file``,
+  known before the node exists, so that the node gets a unique name (``taskupdate_<robot_id>``).
+* :func:`launch_robots` - the robots a launch file starts: the scenario's, or the ``robots:=`` subset.
+"""
+
+from __future__ import annotations
+
+import math
+import re
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+from taskupdate_ros.errors import TaskUpdateError
+from taskupdate_ros.nodes.reliability import ReliabilityConfig
+from taskupdate_ros.nodes.robot import MODES
+
+DEFAULT = -1.0  # the value of a period parameter that means "the default computed from step_period"
+
+
+@dataclass(frozen=True)
+class ParamSpec:
+    """One parameter: ROS type (``str``, ``float``, ``int``), default, description, range, read-only."""
+
+    name: str
+    type: type
+    default: Any
+    description: str
+    read_only: bool = False
+    low: float | None = None  # inclusive range (ROS FloatingPointRange / IntegerRange)
+    high: float | None = None
+    choices: tuple[str, ...] = ()
+    default_sentinel: bool = False  # -1 means "derived default" (the description says which)
+    non_negative: bool = False  # 0 is a valid value (else a period must be positive)
+
+    @property
+    def flag(self) -> str:
+        return "--" + self.name.replace("_", "-")
+
+
+ROBOT_PARAMS: tuple[ParamSpec, ...] = (
+    ParamSpec("robot_id", str, "", "robot of the scenario this node runs (read-only)", read_only=True),
+    ParamSpec("scenario", str, "", "path of the scenario YAML (read-only)", read_only=True),
+    ParamSpec("namespace", str, "", "topic namespace; empty: the node's namespace (default /taskupdate, "
+              "moved by -r __ns:=/team2 or PushRosNamespace) (read-only)", read_only=True),
+    ParamSpec("keys", str, "", "keystore of the team for signed messages (reserved: this build does not sign; "
+              "read-only)", read_only=True),
+    ParamSpec("wait_at_step", int, -1, "execute N steps, then hold until a new task arrives; -1: never "
+              "(read-only: it applies at start-up)", read_only=True, low=-1, high=1_000_000),
+    ParamSpec("step_period", float, 0.2, "seconds per simulated execution step = heartbeat period (live)",
+              low=0.001, high=60.0),
+    ParamSpec("mode", str, "token", "allocation when this robot is the last holder: token or token+optimal "
+              "(live; applies to tasks received afterwards)", choices=MODES),
+    ParamSpec("liveness_timeout", float, DEFAULT, "seconds without a heartbeat before a robot counts as lost; "
+              "-1: max(3 s, 10 steps) (live)", low=-1.0, high=3600.0, default_sentinel=True),
+    ParamSpec("token_retry", float, 2.0, "seconds before a token hand-over nobody passed on is sent again (live)",
+              low=0.001, high=600.0),
+    ParamSpec("stall_timeout", float, DEFAULT, "seconds without token progress before the coordinator recovers "
+              "it; -1: liveness_timeout + 2 token_retry (live)", low=-1.0, high=3600.0, default_sentinel=True),
+    ParamSpec("startup_grace", float, DEFAULT, "seconds a (re)started robot listens before it allocates; "
+              "-1: min(2 s, liveness_timeout) (live)", low=-1.0, high=600.0, default_sentinel=True,
+              non_negative=True),
+    ParamSpec("forget_after", float, DEFAULT, "seconds a lost robot stays in the team the quorum is counted in; "
+              "-1: max(30 s, 10 liveness_timeout) (live)", low=-1.0, high=86400.0, default_sentinel=True),
+    ParamSpec("event_rate", float, 20.0, "invalid_message / error events per second at most (live)",
+              low=0.1, high=10000.0),
+)
+SPECS: dict[str, ParamSpec] = {p.name: p for p in ROBOT_PARAMS}
+LIVE = tuple(p.name for p in ROBOT_PARAMS if not p.read_only)
+PERIODS = ("liveness_timeout", "token_retry", "stall_timeout", "startup_grace", "forget_after")
+
+
+def defaults() -> dict[str, Any]:
+    return {p.name: p.default for p in ROBOT_PARAMS}
+
+
+def check_value(name: str, value: Any) -> str | None:
+    """Why ``value`` is not a valid value of parameter ``name`` (``None``: it is)."""
+    spec = SPECS.get(name)
+    if spec is None:
+        return f"unknown parameter {name!r} (have {', '.join(SPECS)})"
+    if spec.type is float:
+        if isinstance(value, bool) or not isinstance(value, (int, float)):
+            return f"{name} must be a number of seconds (a double), got {value!r}"
+        if not math.isfinite(value):
+            return f"{name} must be finite, got {value!r}"
+    elif spec.type is int:
+        if isinstance(value, bool) or not isinstance(value, int):
+            return f"{name} must be an integer, got {value!r}"
+    elif not isinstance(value, str):
+        return f"{name} must be a string, got {value!r}"
+    if spec.choices and value not in spec.choices:
+        return f"{name} must be one of {', '.join(spec.choices)}, got {value!r}"
+    if spec.low is not None and spec.high is not None and not spec.low <= value <= spec.high:
+        return f"{name} must be in [{spec.low:g}, {spec.high:g}], got {value!r}"
+    if spec.default_sentinel and value != DEFAULT:
+        if spec.non_negative and value < 0:
+            return f"{name} must not be negative (or -1 for the default), got {value!r}"
+        if not spec.non_negative and value <= 0:
+            return f"{name} must be positive (or -1 for the default), got {value!r}"
+    if name == "namespace" and value and not re.fullmatch(r"/?[A-Za-z_][A-Za-z0-9_]*(/[A-Za-z_][A-Za-z0-9_]*)*/?",
+                                                          value):
+        return f"namespace must be a ROS namespace such as /team2, got {value!r}"
+    return None
+
+
+def reliability_config(values: Mapping[str, Any]) -> ReliabilityConfig:
+    """The periods that ``values`` (parameter name -> value, missing: default) mean; -1 = derived default."""
+    v = {**defaults(), **values}
+    opts = {k: (None if v[k] == DEFAULT and SPECS[k].default_sentinel else float(v[k])) for k in PERIODS}
+    return ReliabilityConfig.from_options(float(v["step_period"]), event_rate=float(v["event_rate"]), **opts)
+
+
+def refusal(changes: Mapping[str, Any], current: Mapping[str, Any], *, starting: bool = False) -> str | None:
+    """Why setting ``changes`` on a node whose parameters are ``current`` is refused (``None``: accepted).
+
+    Read-only parameters are refused unless ``starting``; every value is checked on its own, then the
+    periods together (the ReliabilityConfig they make)."""
+    for name, value in changes.items():
+        spec = SPECS.get(name)
+        if spec is None:
+            return f"unknown parameter {name!r}"
+        if spec.read_only and not starting and value != current.get(name, spec.default):
+            return f"{name} is read-only: it is fixed when the node starts (restart the node to change it)"
+        reason = check_value(name, value)
+        if reason is not None:
+            return reason
+    try:
+        reliability_config({**current, **changes})
+    except TaskUpdateError as exc:
+        return str(exc)
+    return None
+
+
+def applied(changes: Mapping[str, Any], current: Mapping[str, Any]) -> tuple[ReliabilityConfig | None, str | None]:
+    """What a node does with accepted live ``changes``: the new config (``None``: the periods are unchanged)
+    and the new mode (``None``: unchanged)."""
+    merged = {**current, **changes}
+    new = reliability_config(merged)
+    config = new if new != reliability_config(current) else None
+    mode = changes.get("mode") if changes.get("mode", current.get("mode")) != current.get("mode") else None
+    return config, mode
+
+
+def node_options(values: Mapping[str, Any]) -> dict[str, Any]:
+    """RobotNode keyword arguments from parameter values (-1 periods: None, the derived default)."""
+    v = {**defaults(), **values}
+    out: dict[str, Any] = {k: (None if v[k] == DEFAULT and SPECS[k].default_sentinel else float(v[k]))
+                           for k in PERIODS}
+    out["event_rate"] = float(v["event_rate"])
+    out["wait_at_step"] = None if int(v["wait_at_step"]) < 0 else int(v["wait_at_step"])
+    return out
+
+
+def node_name(robot_id: str) -> str:
+    """The node name of a robot: ``taskupdate_<robot_id>`` (launch and ``ros2 run`` agree)."""
+    return f"taskupdate_{robot_id or 'robot'}"
+
+
+def robot_id_from_ros_args(argv: Sequence[str] | None) -> str | None:
+    """``robot_id`` as the ROS arguments set it: the last ``-p/--param robot_id:=X``, else a
+    ``--params-file`` that gives it (under ``/**`` or any node name), else ``None``."""
+    if not argv or "--ros-args" not in argv:
+        return None
+    found: str | None = None
+    files: list[str] = []
+    toks = list(argv)
+    for i, tok in enumerate(toks[:-1]):
+        nxt = toks[i + 1]
+        if tok in ("-p", "--param") and nxt.startswith("robot_id:="):
+            found = nxt.split(":=", 1)[1].strip().strip("'\"")
+        elif tok == "--params-file":
+            files.append(nxt)
+    if found is not None:
+        return found
+    for f in reversed(files):
+        rid = _robot_id_in_params_file(f)
+        if rid is not None:
+            return rid
+    return None
+
+
+def _robot_id_in_params_file(path: str) -> str | None:
+    import yaml
+
+    try:
+        data = yaml.safe_load(Path(path).read_text())
+    except (OSError, yaml.YAMLError):
+        return None  # rclpy reports the file itself
+    if not isinstance(data, dict):
+        return None
+    for section in data.values():
+        params = section.get("ros__parameters") if isinstance(section, dict) else None
+        if isinstance(params, dict) and isinstance(params.get("robot_id"), str):
+            return str(params["robot_id"])
+    return None
+
+
+def launch_robots(scenario_path: str, robots: str = "") -> list[str]:
+    """The robots a launch file starts: every robot of the scenario, in file order, or the comma/space
+    separated ``robots`` subset (for a team spread over machines).  A name the scenario lacks is one line."""
+    from taskupdate_ros.model import load_scenario
+
+    scenario = load_scenario(scenario_path)
+    have = list(scenario.robots)
+    wanted = [r for r in re.split(r"[,\s]+", robots.strip()) if r]
+    if not wanted:
+        return have
+    unknown = [r for r in wanted if r not in scenario.robots]
+    if unknown:
+        raise TaskUpdateError(f"robots:={robots}: {', '.join(unknown)} not in {scenario_path} "
+                              f"(have {', '.join(have)})")
+    return list(dict.fromkeys(wanted))

@@ -9,12 +9,22 @@ pytestmark = pytest.mark.rclpy
 def test_pubsub_params_worker_and_shutdown():
     import time
 
+    from rclpy.parameter import Parameter
+
+    from taskupdate_ros.nodes import ros_params
     from taskupdate_ros.transport.rclpy_transport import RclpyTransport
 
-    a = RclpyTransport("tu_test_a", parameters={"robot_id": "robot1", "step_period": 0.2})
+    a = RclpyTransport("tu_test_a")
     b = RclpyTransport("tu_test_b")
     try:
-        assert a.parameter("robot_id") == "robot1" and a.parameter("step_period") == 0.2
+        applied = []
+        values = a.declare_parameters(ros_params.ROBOT_PARAMS, lambda c: ros_params.refusal(c, ros_params.defaults()),
+                                      applied.append)
+        assert values["robot_id"] == "" and a.parameter("step_period") == 0.2
+        res = a.node.set_parameters([Parameter("mode", value="bogus"), Parameter("robot_id", value="robot9"),
+                                     Parameter("step_period", value=0.5)])
+        assert [r.successful for r in res] == [False, False, True] and "token+optimal" in res[0].reason
+        assert a.parameter("step_period") == 0.5 and a.parameter("robot_id") == ""
         got, ticks, done = [], [], []
         b.subscribe("/tu_test/allocation", got.append)
         a.publish("/tu_test/allocation", '{"x": 1}')  # transient local: b catches up even if late
@@ -22,6 +32,8 @@ def test_pubsub_params_worker_and_shutdown():
         b.run_in_worker(lambda: time.sleep(0.5) or 3, lambda r, e: done.append(r))
         b.spin(until=lambda: bool(got) and bool(done), timeout=10)
         assert got == ['{"x": 1}'] and done == [3] and len(ticks) >= 5
+        a.spin(until=lambda: bool(applied), timeout=5)
+        assert applied == [{"step_period": 0.5}]
     finally:
         b.shutdown()  # b joined a's context: destroy it before a shuts the context down
         a.shutdown()

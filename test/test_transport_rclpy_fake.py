@@ -12,6 +12,7 @@ test_transport_rclpy.py runs the transport against the real rclpy.
 import enum
 import importlib
 import json
+import os
 import signal
 import sys
 import threading
@@ -39,6 +40,8 @@ class World:
         self.try_shutdowns = 0
         self.nodes: list = []
         self.executors: list = []
+        self.remap_ns: str | None = None
+        self.signal_options = None
 
     def shutdown_context(self) -> None:
         """What rclpy's signal handler (and rclpy.shutdown) does: shut the context down, wake executors."""
@@ -55,6 +58,9 @@ def make_fake_rclpy(world: World) -> dict[str, types.ModuleType]:
         pass
 
     class InvalidParameterTypeException(Exception):
+        pass
+
+    class InvalidParameterValueException(Exception):
         pass
 
     class ExternalShutdownException(Exception):
@@ -125,9 +131,15 @@ def make_fake_rclpy(world: World) -> dict[str, types.ModuleType]:
                 self.triggered = True
                 world.cond.notify_all()
 
+    class SetParametersResult:
+        def __init__(self, successful=False, reason=""):
+            self.successful, self.reason = successful, reason
+
     class Node:
-        def __init__(self, name):
+        def __init__(self, name, *, namespace=None):
             self.name, self.params, self.declared, self.logger = name, {}, [], Logger()
+            self.namespace = world.remap_ns or namespace or "/"  # rcl: a __ns remap overrides the code's
+            self.descriptors, self.on_set = {}, []
             self.subscriptions, self.timers, self.guards, self.publishers = [], [], [], []
             self.destroyed = 0
             self.context = types.SimpleNamespace(ok=lambda: world.ok)
@@ -137,8 +149,52 @@ def make_fake_rclpy(world: World) -> dict[str, types.ModuleType]:
             v = world.overrides.get(name, value)
             if not (descriptor is not None and descriptor.dynamic_typing) and type(v) is not type(value):
                 raise InvalidParameterTypeException(f"{name}: {type(v).__name__} override of a {type(value).__name__}")
+            if descriptor is not None and not self._in_range(descriptor, v):
+                raise InvalidParameterValueException(f"{name}: {v!r} is out of range")
             self.declared.append((name, value))
+            self.descriptors[name] = descriptor
             self.params[name] = types.SimpleNamespace(value=v)
+
+        @staticmethod
+        def _in_range(d, v):
+            for r in list(getattr(d, "floating_point_range", [])) + list(getattr(d, "integer_range", [])):
+                if not r.from_value <= v <= r.to_value:
+                    return False
+            return True
+
+        def add_on_set_parameters_callback(self, cb):
+            self.on_set.append(cb)
+
+        def set_parameters(self, params):
+            """rclpy's order: read-only, type and range from the descriptor, then the on-set callbacks."""
+            results = []
+            for p in params:
+                d, old = self.descriptors.get(p.name), self.params.get(p.name)
+                if d is not None and d.read_only:
+                    results.append(SetParametersResult(successful=False,
+                                                       reason=f"Trying to set a read-only parameter: {p.name}."))
+                    continue
+                if old is not None and type(p.value) is not type(old.value):
+                    results.append(SetParametersResult(successful=False, reason="Wrong parameter type"))
+                    continue
+                if d is not None and not self._in_range(d, p.value):
+                    results.append(SetParametersResult(successful=False, reason="Parameter value out of range"))
+                    continue
+                res = SetParametersResult(successful=True)
+                for cb in self.on_set:
+                    res = cb([p])
+                    if not res.successful:
+                        break
+                if res.successful:
+                    self.params[p.name] = types.SimpleNamespace(value=p.value)
+                results.append(res)
+            return results
+
+        def get_namespace(self):
+            return self.namespace
+
+        def _resolve(self, topic):
+            return topic if topic.startswith("/") else self.namespace.rstrip("/") + "/" + topic
 
         def get_parameter(self, name):
             return self.params[name]
@@ -151,12 +207,14 @@ def make_fake_rclpy(world: World) -> dict[str, types.ModuleType]:
 
         def create_publisher(self, msg_type, topic, qos_profile):
             assert msg_type is String and isinstance(qos_profile, QoSProfile)
-            pub = Publisher(topic, qos_profile)
+            self.created_names = getattr(self, "created_names", []) + [topic]
+            pub = Publisher(self._resolve(topic), qos_profile)
             self.publishers.append(pub)
             return pub
 
         def create_subscription(self, msg_type, topic, cb, qos_profile, callback_group=None):
             assert msg_type is String and isinstance(qos_profile, QoSProfile)
+            topic = self._resolve(topic)
             sub = types.SimpleNamespace(topic=topic, queue=[], callback=cb, qos=qos_profile)
             with world.cond:
                 world.subs[topic].append(sub)
@@ -237,16 +295,20 @@ def make_fake_rclpy(world: World) -> dict[str, types.ModuleType]:
             self.shutdown_calls += 1
             return True
 
-    def init(args=None):
+    def init(args=None, signal_handler_options=None):
         if world.ok:
             raise RuntimeError("Context.init() must only be called once")
         world.init_args = args
+        world.signal_options = signal_handler_options
+        world.remap_ns, world.overrides = None, {}
         toks = list(args or [])
         ros = toks[toks.index("--ros-args") + 1:] if "--ros-args" in toks else []
         for flag, value in zip(ros, ros[1:], strict=False):
             if flag == "-p":
                 name, _, raw = value.partition(":=")
                 world.overrides[name] = yaml.safe_load(raw)
+            elif flag == "-r" and value.startswith("__ns:="):
+                world.remap_ns = value.split(":=", 1)[1]
         world.ok = True
 
     def try_shutdown():
@@ -261,11 +323,18 @@ def make_fake_rclpy(world: World) -> dict[str, types.ModuleType]:
     ex.SingleThreadedExecutor, ex.ExternalShutdownException = SingleThreadedExecutor, ExternalShutdownException
     rcl = types.ModuleType("rcl_interfaces")
     rcl_msg = types.ModuleType("rcl_interfaces.msg")
-    rcl_msg.ParameterDescriptor = lambda dynamic_typing=False: types.SimpleNamespace(dynamic_typing=dynamic_typing)
+    rcl_msg.ParameterDescriptor = lambda dynamic_typing=False, **kw: types.SimpleNamespace(
+        dynamic_typing=dynamic_typing, floating_point_range=[], integer_range=[], additional_constraints="",
+        **{"read_only": False, "description": "", "name": "", **kw})
+    rcl_msg.FloatingPointRange = lambda **kw: types.SimpleNamespace(**kw)
+    rcl_msg.IntegerRange = lambda **kw: types.SimpleNamespace(**kw)
+    rcl_msg.SetParametersResult = SetParametersResult
+    sig = types.ModuleType("rclpy.signals")
+    sig.SignalHandlerOptions = Enum("SignalHandlerOptions", "NO SIGINT SIGTERM ALL")
     std = types.ModuleType("std_msgs")
     std_msg = types.ModuleType("std_msgs.msg")
     std_msg.String = String
-    return {"rclpy": rclpy, "rclpy.node": node_mod, "rclpy.executors": ex, "rclpy.qos": qos, "std_msgs": std,
+    return {"rclpy": rclpy, "rclpy.node": node_mod, "rclpy.signals": sig, "rclpy.executors": ex, "rclpy.qos": qos, "std_msgs": std,
             "std_msgs.msg": std_msg, "rcl_interfaces": rcl, "rcl_interfaces.msg": rcl_msg}
 
 
@@ -296,15 +365,60 @@ def spin_in_thread(t, **kw):
     return th, out
 
 
-def test_node_name_init_args_parameters_qos_and_logging(fake_rclpy):
+def test_node_name_init_args_typed_parameters_qos_and_logging(fake_rclpy):
+    from taskupdate_ros.nodes import ros_params
+
     mod, world = fake_rclpy
     assert mod.ros_node_name("taskupdate_robot-1.a") == "taskupdate_robot_1_a" and mod.ros_node_name("1x") == "_1x"
-    argv = ["robot_node", "--ros-args", "-p", "robot_id:=robot7", "-p", "step_period:=1"]
-    t = mod.RclpyTransport("tu_a", ros_args=argv, parameters={"robot_id": "", "step_period": 0.2, "mode": "token"})
+    argv = ["robot_node", "--ros-args", "-p", "robot_id:=robot7", "-p", "step_period:=0.5"]
+    t = mod.RclpyTransport("tu_a", ros_args=argv)
     assert world.init_args == argv and t.node.name == "tu_a"
-    # declared with the given defaults; the int override of a float default is accepted (dynamic typing)
-    assert t.node.declared == [("robot_id", ""), ("step_period", 0.2), ("mode", "token")]
-    assert (t.parameter("robot_id"), t.parameter("step_period"), t.parameter("mode")) == ("robot7", 1, "token")
+    assert world.signal_options.name == "NO"  # rclpy installs no handlers: the transport's own do
+    values = t.declare_parameters(ros_params.ROBOT_PARAMS, lambda c: None, lambda c: None)
+    assert [n for n, _ in t.node.declared] == [p.name for p in ros_params.ROBOT_PARAMS]
+    assert values["robot_id"] == "robot7" and values["step_period"] == 0.5 and values["mode"] == "token"
+    d = t.node.descriptors
+    assert d["robot_id"].read_only and d["scenario"].read_only and d["namespace"].read_only and d["keys"].read_only
+    assert not d["step_period"].read_only and not d["mode"].read_only
+    assert "heartbeat" in d["step_period"].description and "token+optimal" in d["mode"].additional_constraints
+    r = d["step_period"].floating_point_range[0]
+    assert (r.from_value, r.to_value) == (0.001, 60.0) and d["wait_at_step"].integer_range[0].from_value == -1
+    t.shutdown()
+
+
+def test_a_wrong_type_or_out_of_range_override_is_one_line(fake_rclpy):
+    from taskupdate_ros.errors import TaskUpdateError
+    from taskupdate_ros.nodes import ros_params
+
+    mod, world = fake_rclpy
+    t = mod.RclpyTransport("tu_a", ros_args=["x", "--ros-args", "-p", "step_period:=1"])
+    with pytest.raises(TaskUpdateError, match=r"ROS parameter step_period: .*\(write a double, e.g. 1.0\)"):
+        t.declare_parameters(ros_params.ROBOT_PARAMS, lambda c: None, lambda c: None)
+    t.shutdown()
+    u = mod.RclpyTransport("tu_b", ros_args=["x", "--ros-args", "-p", "step_period:=100.0"])
+    with pytest.raises(TaskUpdateError, match="ROS parameter step_period: .*out of range"):
+        u.declare_parameters(ros_params.ROBOT_PARAMS, lambda c: None, lambda c: None)
+    u.shutdown()
+
+
+def test_topics_are_relative_to_the_node_namespace_and_follow_a_ns_remap(fake_rclpy):
+    mod, world = fake_rclpy
+    t = mod.RclpyTransport("tu_a", ros_args=["x", "--ros-args", "-r", "__ns:=/team2"])
+    assert t.topic_namespace() == "/team2"
+    t.advertise("/team2/token")
+    t.subscribe("/team2/allocation", lambda d: None)
+    t.advertise("/elsewhere/token")
+    assert t.node.created_names == ["token", "/elsewhere/token"]  # relative: ROS resolves and remaps it
+    assert t.node.subscriptions[-1].topic == "/team2/allocation"
+    t.shutdown()
+    u = mod.RclpyTransport("tu_b")
+    assert u.topic_namespace() == "/taskupdate"  # the default namespace
+    u.shutdown()
+
+
+def test_qos_and_logging(fake_rclpy):
+    mod, world = fake_rclpy
+    t = mod.RclpyTransport("tu_a")
     for name, prof in TOPIC_QOS.items():
         t.advertise(f"/tu/{name}")
         t.subscribe(f"/tu/{name}", lambda d: None)
@@ -525,6 +639,7 @@ def test_robot_cmd_reads_ros_parameters(fake_rclpy, monkeypatch):
                         "-p", "scenario:=config/paper_example.yaml", "-p", "step_period:=0.05"])
     assert rc == 0
     node = world.nodes[0]
+    assert node.name == "taskupdate_robot2" and node.namespace == "/taskupdate"  # unique name from -p robot_id
     declared = dict(node.declared)
     assert declared["robot_id"] == "" and declared["scenario"] == "" and declared["step_period"] == 0.2
     assert declared["mode"] == "token+optimal" and declared["namespace"] == "/tu_params"
@@ -544,3 +659,100 @@ def test_launch_file_declares_the_robot_parameters():
     ast.parse(src)
     for name in ("robot_id", "scenario", "namespace", "step_period", "mode", "wait_at_step", "robot_node"):
         assert f'"{name}"' in src
+
+
+@pytest.fixture
+def recorded_signals():
+    """SIGINT/SIGTERM go to a recorder while the test runs (never to pytest's or the default handler)."""
+    got: list[int] = []
+    old = {sig: signal.signal(sig, lambda n, f: got.append(n)) for sig in (signal.SIGINT, signal.SIGTERM)}
+    yield got
+    for sig, h in old.items():
+        signal.signal(sig, h)
+
+
+def _sigint_and_sigterm(delay):
+    def send():
+        os.kill(os.getpid(), signal.SIGINT)
+        os.kill(os.getpid(), signal.SIGTERM)  # as under ros2 launch: the terminal's SIGINT, then launch's
+    threading.Timer(delay, send).start()
+
+
+def test_sigint_and_sigterm_in_quick_succession_end_spin_once_no_publish_after(fake_rclpy, recorded_signals):
+    mod, world = fake_rclpy
+    recorder = signal.getsignal(signal.SIGINT)
+    t = mod.RclpyTransport("tu_a")
+    assert signal.getsignal(signal.SIGINT) == t._on_signal and signal.getsignal(signal.SIGTERM) == t._on_signal
+    t.create_timer(0.01, lambda: t.publish("/taskupdate/robot_state", "beat"))
+    _sigint_and_sigterm(0.3)
+    start = time.monotonic()
+    assert t.spin(timeout=10) is False  # no KeyboardInterrupt: the transport's handler ended spin
+    assert time.monotonic() - start < 2 and t.is_shutdown and t.node.destroyed == 1 and world.try_shutdowns == 1
+    n = len(world.published)
+    assert n >= 5
+    t.publish("/taskupdate/robot_state", "late")
+    assert len(world.published) == n  # nothing after shutdown began
+    assert signal.getsignal(signal.SIGINT) == recorder  # handlers given back with the context
+    assert recorded_signals == []  # both signals were the transport's
+
+
+def test_robot_node_exits_0_without_traceback_on_sigint_and_sigterm(fake_rclpy, recorded_signals, monkeypatch,
+                                                                     capfd):
+    from taskupdate_ros.cli import main as cli_main
+
+    _, world = fake_rclpy
+    monkeypatch.setattr(cli_main, "ROS_ARGV", None)
+    monkeypatch.chdir(Path(__file__).resolve().parents[1])
+    _sigint_and_sigterm(1.0)
+    start = time.monotonic()
+    rc = cli_main.main(["robot", "--transport", "rclpy", "--robot-id", "robot1", "--scenario",
+                        "config/paper_example.yaml", "--step-period", "0.05"])
+    assert rc == 0 and time.monotonic() - start < 10
+    err = capfd.readouterr().err
+    assert "Traceback" not in err and "KeyboardInterrupt" not in err
+    assert world.messages("/taskupdate/robot_state") and world.nodes[0].destroyed == 1 and not world.ok
+
+
+def test_parameters_set_live_or_refused_with_a_reason(fake_rclpy, monkeypatch):
+    """`ros2 param set`: step_period changes the heartbeat rate of the running node; read-only identity,
+    a bad mode or an invalid period are refused with a reason and change nothing."""
+    from taskupdate_ros.cli import main as cli_main
+
+    _, world = fake_rclpy
+    monkeypatch.setattr(cli_main, "ROS_ARGV", None)
+    monkeypatch.chdir(Path(__file__).resolve().parents[1])
+    results: dict[str, object] = {}
+    marks: dict[str, float] = {}
+
+    def set_(name, value):
+        node = world.nodes[0]
+        (res,) = node.set_parameters([types.SimpleNamespace(name=name, value=value)])
+        results[name if name not in results else name + "2"] = res
+
+    def later():
+        set_("robot_id", "robot9")
+        set_("mode", "bogus")
+        set_("liveness_timeout", -0.5)
+        set_("step_period", "not_a_number")
+        marks["set"] = time.time()
+        set_("step_period", 0.4)
+        set_("mode", "token+optimal")
+
+    threading.Timer(1.0, later).start()
+    rc = cli_main.main(["robot", "--duration", "3.0", "--transport", "rclpy", "--ros-args", "-p", "robot_id:=robot2",
+                        "-p", "scenario:=config/paper_example.yaml", "-p", "step_period:=0.05"])
+    assert rc == 0
+    reasons = {k: (r.successful, r.reason) for k, r in results.items()}
+    assert reasons["robot_id"] == (False, "Trying to set a read-only parameter: robot_id.")
+    assert reasons["mode"] == (False, "mode must be one of token, token+optimal, got 'bogus'")
+    assert reasons["liveness_timeout"] == (False, "liveness_timeout must be positive (or -1 for the default), got -0.5")
+    assert reasons["step_period"][0] is False
+    assert reasons["step_period2"] == (True, "") and reasons["mode2"] == (True, "")
+    params = world.nodes[0].params
+    assert params["step_period"].value == 0.4 and params["robot_id"].value == "robot2"
+    assert params["liveness_timeout"].value == -1.0 and params["mode"].value == "token+optimal"
+    stamps = [m["stamp"] for m in world.messages("/taskupdate/robot_state")]
+    before = [x for x in stamps if x < marks["set"]]
+    after = [x for x in stamps if x > marks["set"] + 0.5]
+    assert len(before) >= 8  # ~20 a second at 0.05 s
+    assert 1 <= len(after) <= 6  # ~2.5 a second at 0.4 s over the last ~1.5 s

@@ -334,7 +334,8 @@ def make_fake_rclpy(world: World) -> dict[str, types.ModuleType]:
     std = types.ModuleType("std_msgs")
     std_msg = types.ModuleType("std_msgs.msg")
     std_msg.String = String
-    return {"rclpy": rclpy, "rclpy.node": node_mod, "rclpy.signals": sig, "rclpy.executors": ex, "rclpy.qos": qos, "std_msgs": std,
+    return {"rclpy": rclpy, "rclpy.node": node_mod, "rclpy.signals": sig, "rclpy.executors": ex, "rclpy.qos": qos,
+            "std_msgs": std,
             "std_msgs.msg": std_msg, "rcl_interfaces": rcl, "rcl_interfaces.msg": rcl_msg}
 
 

@@ -101,7 +101,7 @@ def check_value(name: str, value: Any) -> str | None:
     if spec.choices and value not in spec.choices:
         return f"{name} must be one of {', '.join(spec.choices)}, got {value!r}"
     if spec.low is not None and spec.high is not None and not spec.low <= value <= spec.high:
-        return f"{name} must be in [{spec.low:g}, {spec.high:g}], got {value!r}"
+        return f"{name} must be in [{_num(spec.low)}, {_num(spec.high)}], got {value!r}"
     if spec.default_sentinel and value != DEFAULT:
         if spec.non_negative and value < 0:
             return f"{name} must not be negative (or -1 for the default), got {value!r}"
@@ -111,6 +111,10 @@ def check_value(name: str, value: Any) -> str | None:
                                                           value):
         return f"namespace must be a ROS namespace such as /team2, got {value!r}"
     return None
+
+
+def _num(x: float) -> str:
+    return str(int(x)) if float(x).is_integer() else f"{x:g}"
 
 
 def reliability_config(values: Mapping[str, Any]) -> ReliabilityConfig:
@@ -128,7 +132,7 @@ def refusal(changes: Mapping[str, Any], current: Mapping[str, Any], *, starting:
     for name, value in changes.items():
         spec = SPECS.get(name)
         if spec is None:
-            return f"unknown parameter {name!r}"
+            return check_value(name, value)
         if spec.read_only and not starting and value != current.get(name, spec.default):
             return f"{name} is read-only: it is fixed when the node starts (restart the node to change it)"
         reason = check_value(name, value)

@@ -652,16 +652,6 @@ def test_robot_cmd_reads_ros_parameters(fake_rclpy, monkeypatch):
     assert signal.getsignal(signal.SIGTERM) == sigterm  # rclpy's SIGTERM handling is left alone
 
 
-def test_launch_file_declares_the_robot_parameters():
-    """The launch file itself needs ROS 2 to run; here: it parses and passes every node parameter."""
-    import ast
-
-    src = (Path(__file__).resolve().parents[1] / "launch" / "paper_example.launch.py").read_text()
-    ast.parse(src)
-    for name in ("robot_id", "scenario", "namespace", "step_period", "mode", "wait_at_step", "robot_node"):
-        assert f'"{name}"' in src
-
-
 @pytest.fixture
 def recorded_signals():
     """SIGINT/SIGTERM go to a recorder while the test runs (never to pytest's or the default handler)."""

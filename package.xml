@@ -7,14 +7,31 @@
   <maintainer email="dev@taskupdate.invalid">taskupdate_ros developers</maintainer>
   <license>Apache-2.0</license>
 
+  <!-- ROS 2 (the rclpy transport, the launch files, the viz node) -->
   <exec_depend>rclpy</exec_depend>
+  <exec_depend>rcl_interfaces</exec_depend>
   <exec_depend>std_msgs</exec_depend>
+  <exec_depend>geometry_msgs</exec_depend>
+  <exec_depend>visualization_msgs</exec_depend>
+  <exec_depend>launch</exec_depend>
+  <exec_depend>launch_ros</exec_depend>
+  <exec_depend>ament_index_python</exec_depend>
+  <!-- the core and the CLI (setup.py install_requires) -->
   <exec_depend>python3-yaml</exec_depend>
   <exec_depend>python3-jsonschema</exec_depend>
   <exec_depend>python3-networkx</exec_depend>
   <exec_depend>python3-matplotlib</exec_depend>
+  <exec_depend>python3-tqdm</exec_depend>
+  <!-- the dds transport: the Cyclone DDS Python binding (cyclonedds==11.0.1) has no apt package: a pip key -->
+  <exec_depend>python3-cyclonedds-pip</exec_depend>
+  <!-- optional: RViz for `rviz:=true` -->
+  <exec_depend>rviz2</exec_depend>
 
   <test_depend>python3-pytest</test_depend>
+  <test_depend>python3-pytest-timeout</test_depend>
+  <test_depend>python3-hypothesis</test_depend>
+  <test_depend>launch_testing</test_depend>
+  <test_depend>launch_testing_ros</test_depend>
 
   <export>
     <build_type>ament_python</build_type>

@@ -224,3 +224,13 @@ def launch_robots(scenario_path: str, robots: str = "") -> list[str]:
         raise TaskUpdateError(f"robots:={robots}: {', '.join(unknown)} not in {scenario_path} "
                               f"(have {', '.join(have)})")
     return list(dict.fromkeys(wanted))
+
+
+VIZ_PARAMS: tuple[ParamSpec, ...] = (
+    ParamSpec("scenario", str, "", "path of the scenario YAML whose regions and robots are drawn (read-only)",
+              read_only=True),
+    ParamSpec("namespace", str, "", "topic namespace of the team; empty: the node's namespace (read-only)",
+              read_only=True),
+    ParamSpec("period", float, 0.5, "seconds between two MarkerArray messages", read_only=True,
+              low=0.02, high=60.0),
+)

@@ -13,7 +13,6 @@ from __future__ import annotations
 import argparse
 import json
 import os
-import random
 import signal
 import subprocess
 import sys
@@ -21,6 +20,8 @@ import time
 from collections.abc import Callable
 from pathlib import Path
 from typing import Any
+
+from dds_domain import pick_domain
 
 ROOT = Path(__file__).resolve().parents[1]
 CONFIG = ROOT / "config" / "cyclonedds_localhost.xml"
@@ -30,7 +31,7 @@ NS = "/taskupdate"
 def dds_env(domain: int | None = None, config: Path | str = CONFIG) -> dict[str, str]:
     env = dict(os.environ)
     env["CYCLONEDDS_URI"] = config if isinstance(config, str) and config.startswith("file:") else Path(config).as_uri()
-    env["ROS_DOMAIN_ID"] = str(domain if domain is not None else random.randint(1, 200))
+    env["ROS_DOMAIN_ID"] = str(domain if domain is not None else pick_domain())
     env["TASKUPDATE_TRANSPORT"] = "dds"
     env["PYTHONUNBUFFERED"] = "1"
     env.setdefault("PYTHONPATH", "")

@@ -1,12 +1,12 @@
 """The middleware sub-commands as a user runs them: errors exit 2, watch, and the demo (main job)."""
 
 import json
-import random
 import subprocess
 import sys
 from pathlib import Path
 
 import pytest
+from dds_domain import pick_domain
 
 from taskupdate_ros.cli.demo_cmd import robot_env, start_robots, stop_processes
 
@@ -21,7 +21,7 @@ def cli(*args, env=None, timeout=60):
 
 @pytest.fixture
 def env(tmp_path):
-    e = robot_env(random.randint(1, 200))
+    e = robot_env(pick_domain())
     e["CYCLONEDDS_URI"] = (ROOT / "config" / "cyclonedds_localhost.xml").as_uri()
     return e
 

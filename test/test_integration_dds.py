@@ -1,12 +1,11 @@
 """Robot processes over Cyclone DDS on loopback: the paper's example, 10 robots, and a plain-DDS reader.
 
-Every test uses its own random ROS_DOMAIN_ID and the shipped loopback Cyclone configuration, and kills
-its child processes in ``finally``.
+Every test uses its own random ROS_DOMAIN_ID (``$ROS_DOMAIN_ID`` when set: dds_domain.py) and the shipped
+loopback Cyclone configuration, and kills its child processes in ``finally``.
 """
 
 import json
 import os
-import random
 import subprocess
 import sys
 import time
@@ -15,6 +14,7 @@ from pathlib import Path
 
 import pytest
 import yaml
+from dds_domain import pick_domain
 
 pytest.importorskip("cyclonedds")
 
@@ -43,7 +43,7 @@ class String_(IdlStruct, typename="std_msgs::msg::dds_::String_"):  # noqa: N801
 
 @pytest.fixture
 def dds_env(monkeypatch, tmp_path):
-    domain = random.randint(1, 200)
+    domain = pick_domain()
     env = robot_env(domain)
     env["CYCLONEDDS_URI"] = CONFIG.as_uri()
     for k in ("ROS_DOMAIN_ID", "CYCLONEDDS_URI", "TASKUPDATE_TRANSPORT"):

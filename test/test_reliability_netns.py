@@ -10,13 +10,13 @@ Needs root and iproute2 (skipped with the reason otherwise).  THE WORKPLACE RULE
 from __future__ import annotations
 
 import json
-import random
 import subprocess
 import sys
 import time
 from pathlib import Path
 
 import pytest
+from dds_domain import pick_domain
 
 pytest.importorskip("cyclonedds")
 
@@ -57,7 +57,7 @@ def test_link_cut_mid_allocation_then_catch_up(lab, tmp_path, cut_robot):
     """robot3: last in the order, cut while it computes its tables (slowly); robot1: the robot that starts
     the token (and the coordinator), cut while the allocation starts."""
     robots = sorted(COSTS)
-    domain = random.randint(1, 200)
+    domain = pick_domain()
     configs = []
     for i in range(len(lab.hosts)):
         p = tmp_path / f"cyclone{i}.xml"

@@ -1,12 +1,12 @@
 """Cyclone DDS transport: ROS 2 wire conventions, QoS per topic, late joiners, interop with plain cyclonedds."""
 
 import os
-import random
 import time
 from dataclasses import dataclass
 from pathlib import Path
 
 import pytest
+from dds_domain import pick_domain
 
 pytest.importorskip("cyclonedds")
 
@@ -33,7 +33,7 @@ class PlainString(IdlStruct, typename="std_msgs::msg::dds_::String_"):
 @pytest.fixture
 def domain(monkeypatch):
     monkeypatch.setenv("CYCLONEDDS_URI", CONFIG.as_uri())
-    d = random.randint(1, 200)
+    d = pick_domain()
     monkeypatch.setenv("ROS_DOMAIN_ID", str(d))
     return d
 

@@ -30,7 +30,10 @@ def ros_argv() -> list[str] | None:
     """The full argv (with ``--ros-args``) for rclpy.init, as recorded by the CLI entry."""
     from taskupdate_ros.cli import main as cli_main
 
-    return cli_main.ROS_ARGV
+    if cli_main.ROS_ARGV is not None:
+        return cli_main.ROS_ARGV
+    # `python -m taskupdate_ros.cli.main ... --ros-args ...` ran main() as __main__, another module object
+    return list(sys.argv) if "--ros-args" in sys.argv[1:] else None
 
 
 def open_transport(name: str | None, node_name: str, **kwargs: Any) -> Transport:
@@ -40,6 +43,14 @@ def open_transport(name: str | None, node_name: str, **kwargs: Any) -> Transport
         if resolve_transport_name(name) == "rclpy":
             kwargs.setdefault("ros_args", ros_argv())
     return make_transport(name, node_name, **kwargs)
+
+
+def topic_namespace(explicit: str | None, transport: Transport) -> str:
+    """``--namespace`` if given, else the node's (rclpy: ``-r __ns:=``) or the ROS arguments' ``__ns``,
+    else /taskupdate: robot, inject and watch agree on it (``transport.base.choose_namespace``)."""
+    from taskupdate_ros.transport.base import choose_namespace
+
+    return choose_namespace(explicit, transport, ros_argv())
 
 
 def install_sigterm(transport: Transport) -> None:

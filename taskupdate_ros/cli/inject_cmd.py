@@ -7,9 +7,8 @@ import json
 import sys
 from pathlib import Path
 
-from taskupdate_ros.cli._common import add_middleware_arguments, install_sigterm, open_transport
+from taskupdate_ros.cli._common import add_middleware_arguments, install_sigterm, open_transport, topic_namespace
 from taskupdate_ros.errors import TaskUpdateError
-from taskupdate_ros.transport.base import DEFAULT_NAMESPACE
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -74,7 +73,7 @@ def run(args: argparse.Namespace) -> int:
     transport = open_transport(args.transport, "taskupdate_inject")
     install_sigterm(transport)
     try:
-        inj = Injector(transport, args.namespace or DEFAULT_NAMESPACE)
+        inj = Injector(transport, topic_namespace(args.namespace, transport))
         if not inj.wait_for_robots(max(1, args.robots), args.discovery_timeout):
             print(f"inject: warning: heard from {len(inj.robots)} robot(s), publishing anyway", file=sys.stderr)
         tid, _ = inj.publish(subtasks, args.task_id, args.mode)

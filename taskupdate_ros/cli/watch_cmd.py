@@ -7,8 +7,7 @@ import json
 import sys
 import time
 
-from taskupdate_ros.cli._common import add_middleware_arguments, install_sigterm, open_transport
-from taskupdate_ros.transport.base import DEFAULT_NAMESPACE
+from taskupdate_ros.cli._common import add_middleware_arguments, install_sigterm, open_transport, topic_namespace
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -28,7 +27,7 @@ def run(args: argparse.Namespace) -> int:
     install_sigterm(transport)
     tty = sys.stdout.isatty()
     try:
-        mon = Monitor(transport, args.namespace or DEFAULT_NAMESPACE)
+        mon = Monitor(transport, topic_namespace(args.namespace, transport))
         if args.once:
             transport.spin(until=lambda: len(mon.robots) >= args.robots,
                            timeout=args.duration if args.duration is not None else 10.0)

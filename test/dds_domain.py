@@ -1,0 +1,23 @@
+"""The DDS domain a test runs on.
+
+``ROS_DOMAIN_ID`` when it is set: on a machine with live ROS 2 systems (or a CI runner shared by several
+jobs) give the test run a domain of its own, e.g. ``ROS_DOMAIN_ID=$((100 + RANDOM % 100)) pytest``, and
+every DDS test uses it (the tests run one after another, each stops its processes).  Unset (the default,
+as in .ci/run), each test picks a random domain in 1..200, so a leftover from one test cannot meet the next.
+"""
+
+from __future__ import annotations
+
+import os
+import random
+
+MAX_DOMAIN = 232  # the highest domain id ROS 2 / Cyclone can map to ports with the default port mapping
+
+
+def pick_domain() -> int:
+    raw = os.environ.get("ROS_DOMAIN_ID", "").strip()
+    if raw:
+        if not raw.isdigit() or int(raw) > MAX_DOMAIN:
+            raise ValueError(f"ROS_DOMAIN_ID={raw!r}: expected an integer in 0..{MAX_DOMAIN}")
+        return int(raw)
+    return random.randint(1, 200)

@@ -1,0 +1,114 @@
+"""The launch file, parameters and shutdown under a real ROS 2 Jazzy, as a user drives them (``ros2 launch``,
+``ros2 param set``, Ctrl-C to the terminal's process group); skipped, with the reason, where ROS 2 is not
+sourced or the package is not installed (``colcon build`` and ``source install/setup.bash``)."""
+
+from __future__ import annotations
+
+import os
+import random
+import shutil
+import signal
+import subprocess
+import time
+from pathlib import Path
+
+import pytest
+
+pytest.importorskip("rclpy", reason="rclpy not importable: source a ROS 2 Jazzy install to run these")
+pytest.importorskip("launch_ros", reason="launch_ros not importable: source a ROS 2 Jazzy install")
+if shutil.which("ros2") is None:
+    pytest.skip("no ros2 command on PATH", allow_module_level=True)
+try:
+    from ament_index_python.packages import get_package_share_directory
+
+    get_package_share_directory("taskupdate_ros")
+except Exception:  # noqa: BLE001 - PackageNotFoundError, or no ament index at all
+    pytest.skip("taskupdate_ros is not installed in the ament index (colcon build; source install/setup.bash)",
+                allow_module_level=True)
+
+pytestmark = pytest.mark.rclpy
+
+ROOT = Path(__file__).resolve().parents[1]
+FIVE = ROOT / "config" / "five_robots.yaml"
+FIVE_IDS = ["scout", "lifter", "courier", "inspector", "picker"]
+
+
+def ros2(*args, timeout=30):
+    return subprocess.run(["ros2", *args], capture_output=True, text=True, timeout=timeout)
+
+
+def ctrl_c(proc, timeout=30):
+    """What Ctrl-C in a terminal does: SIGINT to the whole process group (launch and every node)."""
+    os.killpg(proc.pid, signal.SIGINT)
+    out, _ = proc.communicate(timeout=timeout)
+    return proc.returncode, out
+
+
+@pytest.fixture
+def team():
+    """`ros2 launch taskupdate_ros taskupdate.launch.py` with the five-robot scenario in its own namespace,
+    and a monitor on it; yields (namespace, monitor, transport, launch process)."""
+    from taskupdate_ros.nodes.monitor import Monitor
+    from taskupdate_ros.transport.rclpy_transport import RclpyTransport
+
+    ns = f"/tu_launch_{random.randint(0, 10**6)}"
+    proc = subprocess.Popen(["ros2", "launch", "taskupdate_ros", "taskupdate.launch.py", f"scenario:={FIVE}",
+                             "step_period:=0.1", f"namespace:={ns}"], stdout=subprocess.PIPE,
+                            stderr=subprocess.STDOUT, text=True, start_new_session=True)
+    t = RclpyTransport("tu_launch_test_monitor")
+    mon = Monitor(t, ns)
+    try:
+        t.spin(until=lambda: set(FIVE_IDS) <= set(mon.robots), timeout=90)
+        assert set(FIVE_IDS) <= set(mon.robots), f"robots seen: {sorted(mon.robots)}"
+        yield ns, mon, t, proc
+    finally:
+        t.shutdown()
+        if proc.poll() is None:
+            os.killpg(proc.pid, signal.SIGKILL)
+            proc.wait(10)
+
+
+def test_launch_starts_every_robot_of_the_scenario_params_and_clean_ctrl_c(team):
+    ns, mon, t, proc = team
+    nodes = ros2("node", "list").stdout.split()
+    for rid in FIVE_IDS:
+        assert f"{ns}/taskupdate_{rid}" in nodes  # unique names from the robot ids, in the team's namespace
+    topics = ros2("topic", "list").stdout.split()
+    assert f"{ns}/robot_state" in topics and "/taskupdate/robot_state" not in topics
+    node = f"{ns}/taskupdate_scout"
+    for name, value, reason in (("robot_id", "robot9", "read-only"), ("mode", "bogus", "mode must be one of"),
+                                ("step_period", "not_a_number", ""), ("liveness_timeout", "-0.5", "positive")):
+        out = ros2("param", "set", node, name, value)
+        assert "Setting parameter failed" in out.stdout + out.stderr and reason in out.stdout + out.stderr, out
+    assert ros2("param", "get", node, "robot_id").stdout.strip().endswith("scout")
+    out = ros2("param", "set", node, "step_period", "1.0")
+    assert "Set parameter successful" in out.stdout, out
+    time.sleep(0.5)
+    steps = mon.robots["scout"]["step"]
+    t.spin(timeout=3.0)
+    assert mon.robots["scout"]["step"] - steps <= 5  # one step a second now (30 at the launch's 0.1 s)
+    assert ros2("param", "describe", node, "step_period").stdout.count("heartbeat") == 1
+    rc, out = ctrl_c(proc)
+    assert rc == 0, out
+    assert out.count("process has finished cleanly") == len(FIVE_IDS), out
+    assert "Traceback" not in out and "exit code" not in out and "context is invalid" not in out, out
+
+
+def test_ros2_run_robot_node_with_ns_remap_exits_0_on_sigint_and_sigterm():
+    ns = f"/tu_run_{random.randint(0, 10**6)}"
+    proc = subprocess.Popen(["ros2", "run", "taskupdate_ros", "robot_node", "--ros-args", "-p", "robot_id:=robot1",
+                             "-p", f"scenario:={ROOT / 'config' / 'paper_example.yaml'}", "-r", f"__ns:={ns}"],
+                            stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, start_new_session=True)
+    try:
+        deadline = time.monotonic() + 60
+        while f"{ns}/taskupdate_robot1" not in ros2("node", "list").stdout.split():
+            assert time.monotonic() < deadline and proc.poll() is None
+            time.sleep(0.5)
+        os.killpg(proc.pid, signal.SIGINT)
+        os.killpg(proc.pid, signal.SIGTERM)  # both in quick succession
+        out, _ = proc.communicate(timeout=30)
+        assert proc.returncode == 0 and "Traceback" not in out, out
+    finally:
+        if proc.poll() is None:
+            os.killpg(proc.pid, signal.SIGKILL)
+            proc.wait(10)

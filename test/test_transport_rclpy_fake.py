@@ -41,6 +41,7 @@ class World:
         self.nodes: list = []
         self.executors: list = []
         self.remap_ns: str | None = None
+        self.marker_array = None
         self.signal_options = None
 
     def shutdown_context(self) -> None:
@@ -108,7 +109,7 @@ def make_fake_rclpy(world: World) -> dict[str, types.ModuleType]:
             with world.cond:
                 if self.destroyed:
                     raise InvalidHandle("publisher destroyed")
-                world.published.append((self.topic, msg.data))
+                world.published.append((self.topic, getattr(msg, "data", msg)))
                 for sub in world.subs[self.topic]:
                     sub.queue.append(msg)
                 world.cond.notify_all()
@@ -203,10 +204,11 @@ def make_fake_rclpy(world: World) -> dict[str, types.ModuleType]:
             return self.logger
 
         def get_clock(self):
-            return types.SimpleNamespace(now=lambda: types.SimpleNamespace(nanoseconds=time.time_ns()))
+            return types.SimpleNamespace(now=lambda: types.SimpleNamespace(nanoseconds=time.time_ns(),
+                                                                           to_msg=lambda: "STAMP"))
 
         def create_publisher(self, msg_type, topic, qos_profile):
-            assert msg_type is String and isinstance(qos_profile, QoSProfile)
+            assert msg_type is String and isinstance(qos_profile, QoSProfile) or msg_type is world.marker_array
             self.created_names = getattr(self, "created_names", []) + [topic]
             pub = Publisher(self._resolve(topic), qos_profile)
             self.publishers.append(pub)
@@ -747,3 +749,47 @@ def test_parameters_set_live_or_refused_with_a_reason(fake_rclpy, monkeypatch):
     after = [x for x in stamps if x > marks["set"] + 0.5]
     assert len(before) >= 8  # ~20 a second at 0.05 s
     assert 1 <= len(after) <= 6  # ~2.5 a second at 0.4 s over the last ~1.5 s
+
+
+def test_viz_node_publishes_marker_arrays_of_the_team(fake_rclpy, recorded_signals, monkeypatch):
+    """`ros2 run taskupdate_ros viz -p scenario:=...`: MarkerArray on <namespace>/markers, robots drawn where
+    their robot_state says, its plan as line strips; the scenario parameter is required (one line, exit 2)."""
+    from test_viz_markers import MarkerArray, RosMarker, V
+
+    from taskupdate_ros.cli import viz_node
+    from taskupdate_ros.nodes import messages
+
+    _, world = fake_rclpy
+    world.marker_array = MarkerArray
+    vis, geo = types.ModuleType("visualization_msgs"), types.ModuleType("geometry_msgs")
+    vis_msg, geo_msg = types.ModuleType("visualization_msgs.msg"), types.ModuleType("geometry_msgs.msg")
+    vis_msg.Marker, vis_msg.MarkerArray, geo_msg.Point = RosMarker, MarkerArray, lambda: V(x=0.0, y=0.0, z=0.0)
+    for k, v in {"visualization_msgs": vis, "visualization_msgs.msg": vis_msg, "geometry_msgs": geo,
+                 "geometry_msgs.msg": geo_msg}.items():
+        monkeypatch.setitem(sys.modules, k, v)
+    five = Path(__file__).resolve().parents[1] / "config" / "five_robots.yaml"
+    assert viz_node.main(["viz"]) == 2  # no scenario
+    state = messages.make("robot_state", "lifter", time.time(), robot="lifter", status="executing", task_id=None,
+                          step=3, region="aisle2", actions=[], buchi_state=[], plan={"prefix": ["aisle1", "aisle2"],
+                          "cycle": ["aisle2"]}, phase="prefix", progress={"index": 1, "prefix_len": 2, "cycle_len": 1},
+                          prefix_complete=False, assigned=[], satisfied=[], tables_ready=False, token=None, queued=[],
+                          boot=1.0, allocated=[])
+
+    def feed():
+        with world.cond:
+            for sub in world.subs["/team2/robot_state"]:
+                sub.queue.append(types.SimpleNamespace(data=messages.encode("robot_state", state)))
+            world.cond.notify_all()
+        _sigint_and_sigterm(1.2)
+
+    threading.Timer(0.3, feed).start()
+    assert viz_node.main(["viz", "--ros-args", "-p", f"scenario:={five}", "-p", "period:=0.2",
+                          "-r", "__ns:=/team2"]) == 0
+    arrays = [d for t, d in world.published if t == "/team2/markers"]
+    assert len(arrays) >= 3 and world.nodes[-1].name == "taskupdate_viz"
+    last = arrays[-1].markers
+    assert last[0].action == RosMarker.DELETEALL and last[0].header.stamp == "STAMP"
+    lifter = next(m for m in last if m.ns == "robots" and m.id == 1)
+    assert abs(lifter.pose.position.x - 4.0) <= 0.3  # in aisle2, as its robot_state said
+    prefix = next(m for m in last if m.ns == "prefix")
+    assert prefix.type == RosMarker.LINE_STRIP and len(prefix.points) == 2

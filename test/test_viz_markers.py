@@ -73,26 +73,28 @@ def test_regions_without_positions_are_laid_out_on_a_circle():
     assert len(layout(["x", "y"], {})) == 2
 
 
+class V:
+    def __init__(self, **kw):
+        self.__dict__.update(kw)
+
+class RosMarker:
+    SPHERE, CYLINDER, LINE_STRIP, LINE_LIST, TEXT_VIEW_FACING = 2, 3, 4, 5, 9
+    ADD, DELETEALL = 0, 3
+
+    def __init__(self):
+        self.header = V(frame_id="", stamp=None)
+        self.pose = V(position=V(x=0.0, y=0.0, z=0.0), orientation=V(x=0.0, y=0.0, z=0.0, w=0.0))
+        self.scale = V(x=0.0, y=0.0, z=0.0)
+        self.color = V(r=0.0, g=0.0, b=0.0, a=0.0)
+        self.points, self.text, self.ns, self.id, self.type, self.action = [], "", "", 0, 0, 0
+
+class MarkerArray:
+    def __init__(self):
+        self.markers = []
+
+
+
 def test_conversion_to_marker_array():
-    class V:
-        def __init__(self, **kw):
-            self.__dict__.update(kw)
-
-    class RosMarker:
-        SPHERE, CYLINDER, LINE_STRIP, LINE_LIST, TEXT_VIEW_FACING = 2, 3, 4, 5, 9
-        ADD, DELETEALL = 0, 3
-
-        def __init__(self):
-            self.header = V(frame_id="", stamp=None)
-            self.pose = V(position=V(x=0.0, y=0.0, z=0.0), orientation=V(x=0.0, y=0.0, z=0.0, w=0.0))
-            self.scale = V(x=0.0, y=0.0, z=0.0)
-            self.color = V(r=0.0, g=0.0, b=0.0, a=0.0)
-            self.points, self.text, self.ns, self.id, self.type, self.action = [], "", "", 0, 0, 0
-
-    class MarkerArray:
-        def __init__(self):
-            self.markers = []
-
     msgs = types.SimpleNamespace(Marker=RosMarker, MarkerArray=MarkerArray, Point=lambda: V(x=0.0, y=0.0, z=0.0))
     d = drawing()
     states = {"scout": {"region": "dock", "plan": {"prefix": ["dock", "aisle1"], "cycle": []}}}

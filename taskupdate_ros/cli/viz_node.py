@@ -77,7 +77,7 @@ def main(argv: list[str] | None = None) -> int:
         drawing = scenario_drawing(load_scenario(values["scenario"]))
         ns = choose_namespace(values["namespace"], transport)
         mon = Monitor(transport, ns)
-        pub = transport.node.create_publisher(MarkerArray, transport._ros_topic(ns.rstrip("/") + "/markers"), 10)
+        pub = transport.node.create_publisher(MarkerArray, transport.ros_topic(ns.rstrip("/") + "/markers"), 10)
         msgs = types.SimpleNamespace(Marker=RosMarker, MarkerArray=MarkerArray, Point=Point)
 
         def draw() -> None:

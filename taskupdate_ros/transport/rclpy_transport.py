@@ -182,7 +182,8 @@ class RclpyTransport(ThreadPoolWorkers, Transport):
         """The node's namespace after remapping (``-r __ns:=/team2``, PushRosNamespace)."""
         return str(self.node.get_namespace())
 
-    def _ros_topic(self, topic: str) -> str:
+    def ros_topic(self, topic: str) -> str:
+        """The name to create ``topic`` by: relative when it lies under the node's namespace."""
         return relative_topic(self.topic_namespace(), topic)
 
     def parameter(self, name: str) -> Any:
@@ -217,7 +218,7 @@ class RclpyTransport(ThreadPoolWorkers, Transport):
     def advertise(self, topic: str, qos: QosProfile | None = None) -> None:
         with self._lock:
             if topic not in self._pubs:
-                self._pubs[topic] = self.node.create_publisher(String, self._ros_topic(topic),
+                self._pubs[topic] = self.node.create_publisher(String, self.ros_topic(topic),
                                                                ros_qos(qos or qos_for(topic)))
 
     def publish(self, topic: str, data: str) -> None:
@@ -238,7 +239,7 @@ class RclpyTransport(ThreadPoolWorkers, Transport):
             if not self._shutdown.is_set():
                 self._safe(callback, msg.data)
 
-        self._subs.append(self.node.create_subscription(String, self._ros_topic(topic), on_msg,
+        self._subs.append(self.node.create_subscription(String, self.ros_topic(topic), on_msg,
                                                         ros_qos(qos or qos_for(topic))))
 
     def create_timer(self, period: float, callback: Callable[[], None]) -> Timer:

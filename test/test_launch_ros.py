@@ -112,3 +112,35 @@ def test_ros2_run_robot_node_with_ns_remap_exits_0_on_sigint_and_sigterm():
         if proc.poll() is None:
             os.killpg(proc.pid, signal.SIGKILL)
             proc.wait(10)
+
+
+def test_two_launched_teams_side_by_side_allocate_on_their_own():
+    """Two paper teams (the same robot ids) on one domain, one namespace each; inject_task follows -r __ns."""
+    import json
+
+    paper = ROOT / "config" / "paper_example.yaml"
+    tag = random.randint(0, 10**6)
+    spaces = [f"/tu_team_a_{tag}", f"/tu_team_b_{tag}"]
+    launches = [subprocess.Popen(["ros2", "launch", "taskupdate_ros", "paper_example.launch.py", f"namespace:={ns}"],
+                                 stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, start_new_session=True)
+                for ns in spaces]
+    try:
+        cmd = ["ros2", "run", "taskupdate_ros", "inject_task", "--wait", "--json", "--robots", "3", "--timeout", "90",
+               "--file", str(paper)]
+        injects = [subprocess.Popen([*cmd, "--task-id", f"t{i}", "--ros-args", "-r", f"__ns:={ns}"],
+                                    stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+                   for i, ns in enumerate(spaces)]
+        for i, p in enumerate(injects):
+            out, err = p.communicate(timeout=150)
+            assert p.returncode == 0, err
+            lines = out.strip().splitlines()
+            assert lines[0] == f"t{i}" and json.loads(lines[1])["alpha"] == ["robot1", "robot1", "robot2"]
+        for p in launches:
+            rc, out = ctrl_c(p)
+            assert rc == 0 and out.count("process has finished cleanly") == 3, out
+            assert "robot_restarted" not in out and "without its turn" not in out, out
+    finally:
+        for p in launches:
+            if p.poll() is None:
+                os.killpg(p.pid, signal.SIGKILL)
+                p.wait(10)

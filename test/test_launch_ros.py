@@ -88,15 +88,17 @@ def test_launch_starts_every_robot_of_the_scenario_params_and_clean_ctrl_c(team)
     t.spin(timeout=3.0)
     assert mon.robots["scout"]["step"] - steps <= 5  # one step a second now (30 at the launch's 0.1 s)
     assert ros2("param", "describe", node, "step_period").stdout.count("heartbeat") == 1
-    rc, out = ctrl_c(proc)
-    assert rc == 0, out
+    _, out = ctrl_c(proc)  # (ros2 launch's own exit status after SIGINT is launch's business)
     assert out.count("process has finished cleanly") == len(FIVE_IDS), out
     assert "Traceback" not in out and "exit code" not in out and "context is invalid" not in out, out
 
 
-def test_ros2_run_robot_node_with_ns_remap_exits_0_on_sigint_and_sigterm():
+def test_robot_node_with_ns_remap_exits_0_on_sigint_and_sigterm():
+    """The executable `ros2 run` and launch start (lib/taskupdate_ros/robot_node), signalled directly (a
+    signal to `ros2 run` itself would test ros2cli's handling, not the node's)."""
     ns = f"/tu_run_{random.randint(0, 10**6)}"
-    proc = subprocess.Popen(["ros2", "run", "taskupdate_ros", "robot_node", "--ros-args", "-p", "robot_id:=robot1",
+    exe = Path(ros2("pkg", "prefix", "taskupdate_ros").stdout.strip()) / "lib" / "taskupdate_ros" / "robot_node"
+    proc = subprocess.Popen([str(exe), "--ros-args", "-p", "robot_id:=robot1",
                              "-p", f"scenario:={ROOT / 'config' / 'paper_example.yaml'}", "-r", f"__ns:={ns}"],
                             stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, start_new_session=True)
     try:
@@ -136,8 +138,8 @@ def test_two_launched_teams_side_by_side_allocate_on_their_own():
             lines = out.strip().splitlines()
             assert lines[0] == f"t{i}" and json.loads(lines[1])["alpha"] == ["robot1", "robot1", "robot2"]
         for p in launches:
-            rc, out = ctrl_c(p)
-            assert rc == 0 and out.count("process has finished cleanly") == 3, out
+            _, out = ctrl_c(p)
+            assert out.count("process has finished cleanly") == 3 and "exit code" not in out, out
             assert "robot_restarted" not in out and "without its turn" not in out, out
     finally:
         for p in launches:

@@ -793,3 +793,15 @@ def test_viz_node_publishes_marker_arrays_of_the_team(fake_rclpy, recorded_signa
     assert abs(lifter.pose.position.x - 4.0) <= 0.3  # in aisle2, as its robot_state said
     prefix = next(m for m in last if m.ns == "prefix")
     assert prefix.type == RosMarker.LINE_STRIP and len(prefix.points) == 2
+
+
+def test_a_signal_after_a_release_off_the_main_thread_goes_to_the_old_handler(fake_rclpy, recorded_signals):
+    mod, world = fake_rclpy
+    t = mod.RclpyTransport("tu_a")
+    th = threading.Thread(target=t.shutdown)  # released here: signal.signal cannot run off the main thread
+    th.start()
+    th.join()
+    assert t.node.destroyed == 1 and signal.getsignal(signal.SIGINT) == t._on_signal
+    os.kill(os.getpid(), signal.SIGINT)
+    time.sleep(0.05)
+    assert recorded_signals == [signal.SIGINT]  # not swallowed by the released transport

@@ -33,6 +33,7 @@ This module imports rclpy at import time; it is only imported when the rclpy tra
 from __future__ import annotations
 
 import logging
+import os
 import re
 import signal
 import threading
@@ -137,14 +138,13 @@ class RclpyTransport(ThreadPoolWorkers, Transport):
         self._old_handlers: dict[int, Any] = {}
         if self._owns_context:
             rclpy.init(args=ros_args, signal_handler_options=SignalHandlerOptions.NO)
-            self._install_signal_handlers()
         self.node = Node(ros_node_name(node_name), namespace=namespace)
         self.logger = logging.getLogger(f"taskupdate.rclpy.{node_name}")
         self._log_handler = _RosLogHandler(self.node)
         self.logger.addHandler(self._log_handler)
         self.logger.propagate = False
         self.logger.setLevel(logging.INFO)
-        self._context = self.node.context  # the default context, which rclpy's signal handler shuts down
+        self._context = self.node.context  # the default context
         self._executor = SingleThreadedExecutor(context=self._context)
         self._executor.add_node(self.node)
         self._pubs: dict[str, Any] = {}
@@ -157,6 +157,8 @@ class RclpyTransport(ThreadPoolWorkers, Transport):
         self._spinning = False
         self._state = threading.RLock()  # orders _spinning against shutdown() from another thread
         self._release_once = threading.Lock()  # taken (never given back) by the one _release that runs
+        if self._owns_context:
+            self._install_signal_handlers()  # last: a signal from now on finds everything it needs
 
     # -- signals ------------------------------------------------------------------------------------------
     def _install_signal_handlers(self) -> None:
@@ -167,6 +169,15 @@ class RclpyTransport(ThreadPoolWorkers, Transport):
 
     def _on_signal(self, signum: int, frame: Any) -> None:
         """SIGINT/SIGTERM: end spin (the release runs on the spinning thread); a repeated signal is a no-op."""
+        if self._release_once.locked() and signum in self._old_handlers:
+            # released off the main thread, so the old handlers could not be put back: behave as they would
+            old = self._old_handlers[signum]
+            if callable(old):
+                old(signum, frame)
+            elif old == signal.SIG_DFL:
+                signal.signal(signum, signal.SIG_DFL)
+                os.kill(os.getpid(), signum)
+            return
         self._shutdown.set()
         self._wake()
 

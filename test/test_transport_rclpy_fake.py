@@ -706,7 +706,7 @@ def test_robot_node_exits_0_without_traceback_on_sigint_and_sigterm(fake_rclpy, 
     assert world.messages("/taskupdate/robot_state") and world.nodes[0].destroyed == 1 and not world.ok
 
 
-def test_parameters_set_live_or_refused_with_a_reason(fake_rclpy, monkeypatch):
+def test_parameters_set_live_or_refused_with_a_reason(fake_rclpy, monkeypatch, recorded_signals):
     """`ros2 param set`: step_period changes the heartbeat rate of the running node; read-only identity,
     a bad mode or an invalid period are refused with a reason and change nothing."""
     from taskupdate_ros.cli import main as cli_main
@@ -723,6 +723,11 @@ def test_parameters_set_live_or_refused_with_a_reason(fake_rclpy, monkeypatch):
         results[name if name not in results else name + "2"] = res
 
     def later():
+        deadline = time.monotonic() + 30
+        while len(world.messages("/taskupdate/robot_state")) < 10 and time.monotonic() < deadline:
+            time.sleep(0.05)  # the node is up and beating at 0.05 s
+        world.nodes[0].params["use_sim_time"] = types.SimpleNamespace(value=False)  # rclpy declares it itself
+        set_("use_sim_time", True)
         set_("robot_id", "robot9")
         set_("mode", "bogus")
         set_("liveness_timeout", -0.5)
@@ -730,9 +735,11 @@ def test_parameters_set_live_or_refused_with_a_reason(fake_rclpy, monkeypatch):
         marks["set"] = time.time()
         set_("step_period", 0.4)
         set_("mode", "token+optimal")
+        time.sleep(2.5)
+        os.kill(os.getpid(), signal.SIGINT)  # Ctrl-C ends the node
 
-    threading.Timer(1.0, later).start()
-    rc = cli_main.main(["robot", "--duration", "3.0", "--transport", "rclpy", "--ros-args", "-p", "robot_id:=robot2",
+    threading.Thread(target=later).start()
+    rc = cli_main.main(["robot", "--duration", "60", "--transport", "rclpy", "--ros-args", "-p", "robot_id:=robot2",
                         "-p", "scenario:=config/paper_example.yaml", "-p", "step_period:=0.05"])
     assert rc == 0
     reasons = {k: (r.successful, r.reason) for k, r in results.items()}
@@ -741,14 +748,15 @@ def test_parameters_set_live_or_refused_with_a_reason(fake_rclpy, monkeypatch):
     assert reasons["liveness_timeout"] == (False, "liveness_timeout must be positive (or -1 for the default), got -0.5")
     assert reasons["step_period"][0] is False
     assert reasons["step_period2"] == (True, "") and reasons["mode2"] == (True, "")
+    assert reasons["use_sim_time"] == (True, "")  # not ours: left to rclpy
     params = world.nodes[0].params
     assert params["step_period"].value == 0.4 and params["robot_id"].value == "robot2"
     assert params["liveness_timeout"].value == -1.0 and params["mode"].value == "token+optimal"
     stamps = [m["stamp"] for m in world.messages("/taskupdate/robot_state")]
-    before = [x for x in stamps if x < marks["set"]]
-    after = [x for x in stamps if x > marks["set"] + 0.5]
-    assert len(before) >= 8  # ~20 a second at 0.05 s
-    assert 1 <= len(after) <= 6  # ~2.5 a second at 0.4 s over the last ~1.5 s
+    before = [b - a for a, b in zip(stamps, stamps[1:], strict=False) if b < marks["set"]]
+    after = [b - a for a, b in zip(stamps, stamps[1:], strict=False) if a > marks["set"] + 0.5]
+    assert len(before) >= 8 and sorted(before)[len(before) // 2] <= 0.2  # ~0.05 s apart
+    assert len(after) >= 2 and min(after) >= 0.3  # 0.4 s apart once set
 
 
 def test_viz_node_publishes_marker_arrays_of_the_team(fake_rclpy, recorded_signals, monkeypatch):

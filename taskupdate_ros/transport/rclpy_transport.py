@@ -214,8 +214,12 @@ class RclpyTransport(ThreadPoolWorkers, Transport):
                 hint = " (write a double, e.g. 1.0)" if spec.type is float else ""
                 raise TaskUpdateError(f"ROS parameter {spec.name}: {exc}{hint}") from None
 
+        names = {spec.name for spec in specs}
+
         def on_set(params: list[Any]) -> Any:
-            changes = {p.name: p.value for p in params}
+            changes = {p.name: p.value for p in params if p.name in names}  # use_sim_time & co.: rclpy's own
+            if not changes:
+                return SetParametersResult(successful=True)
             reason = validate(changes)
             if reason is not None:
                 return SetParametersResult(successful=False, reason=reason)

@@ -14,17 +14,31 @@ from pathlib import Path
 
 import pytest
 
-pytest.importorskip("rclpy", reason="rclpy not importable: source a ROS 2 Jazzy install to run these")
-pytest.importorskip("launch_ros", reason="launch_ros not importable: source a ROS 2 Jazzy install")
-if shutil.which("ros2") is None:
-    pytest.skip("no ros2 command on PATH", allow_module_level=True)
-try:
-    from ament_index_python.packages import get_package_share_directory
 
-    get_package_share_directory("taskupdate_ros")
-except Exception:  # noqa: BLE001 - PackageNotFoundError, or no ament index at all
-    pytest.skip("taskupdate_ros is not installed in the ament index (colcon build; source install/setup.bash)",
-                allow_module_level=True)
+def _ros_missing() -> str | None:
+    """Why these tests cannot run here (None: they can).  Checked per test, not at import: a module-level
+    skip would escape launch_testing's collection hook, which imports every test module."""
+    try:
+        import launch_ros  # noqa: F401
+        import rclpy  # noqa: F401
+        from ament_index_python.packages import get_package_share_directory
+    except ImportError as exc:
+        return f"{exc.name} not importable: source a ROS 2 Jazzy install to run these"
+    if shutil.which("ros2") is None:
+        return "no ros2 command on PATH"
+    try:
+        get_package_share_directory("taskupdate_ros")
+    except Exception:  # noqa: BLE001 - PackageNotFoundError, or no ament index at all
+        return "taskupdate_ros is not installed in the ament index (colcon build; source install/setup.bash)"
+    return None
+
+
+@pytest.fixture(autouse=True)
+def _needs_ros():
+    reason = _ros_missing()
+    if reason is not None:
+        pytest.skip(reason)
+
 
 pytestmark = pytest.mark.rclpy
 

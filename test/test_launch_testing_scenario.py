@@ -11,13 +11,14 @@ from pathlib import Path
 
 import pytest
 
-launch_testing = pytest.importorskip("launch_testing", reason="launch_testing not importable: source ROS 2 Jazzy")
+pytest.importorskip("launch_testing", reason="launch_testing not importable: source ROS 2 Jazzy")
 
-import launch  # noqa: E402
 import launch_testing.actions  # noqa: E402
 import launch_testing.asserts  # noqa: E402
 from launch.actions import IncludeLaunchDescription  # noqa: E402
 from launch.launch_description_sources import PythonLaunchDescriptionSource  # noqa: E402
+
+import launch  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
 FIVE = ROOT / "config" / "five_robots.yaml"

@@ -108,3 +108,17 @@ def test_conversion_to_marker_array():
     assert prefix.type == 4 and prefix.pose.orientation.w == 1.0 and prefix.color.a == 1.0
     label = next(m for m in arr.markers if m.ns == "labels")
     assert label.type == 9 and label.text == "dock" and label.scale.z == 0.25
+
+
+def test_viz_without_ros_is_one_line(capsys):
+    try:
+        import rclpy  # noqa: F401
+    except ImportError:
+        pass
+    else:
+        pytest.skip("rclpy is importable here: test_transport_rclpy_fake.py and test_launch_ros.py run the viz node")
+    from taskupdate_ros.cli import viz_node
+
+    assert viz_node.main(["viz"]) == 2
+    err = capsys.readouterr().err
+    assert err.startswith("taskupdate viz: error: the viz node needs ROS 2 (") and err.count("\n") == 1

@@ -56,16 +56,21 @@ def scenario_drawing(scenario: Any) -> dict[str, Any]:
 def main(argv: list[str] | None = None) -> int:
     import types
 
-    from geometry_msgs.msg import Point  # type: ignore[import-not-found]
-    from visualization_msgs.msg import Marker as RosMarker  # type: ignore[import-not-found]
-    from visualization_msgs.msg import MarkerArray  # type: ignore[import-not-found]
+    try:
+        from geometry_msgs.msg import Point  # type: ignore[import-not-found]
+        from visualization_msgs.msg import Marker as RosMarker  # type: ignore[import-not-found]
+        from visualization_msgs.msg import MarkerArray  # type: ignore[import-not-found]
 
+        from taskupdate_ros.transport.rclpy_transport import RclpyTransport
+    except ImportError as exc:
+        print(f"taskupdate viz: error: the viz node needs ROS 2 ({exc.name} is missing): source a ROS 2 Jazzy "
+              "install", file=sys.stderr)
+        return 2
     from taskupdate_ros.model import load_scenario
     from taskupdate_ros.nodes import ros_params
     from taskupdate_ros.nodes.markers import team_markers
     from taskupdate_ros.nodes.monitor import Monitor
     from taskupdate_ros.transport.base import choose_namespace
-    from taskupdate_ros.transport.rclpy_transport import RclpyTransport
 
     argv = list(sys.argv if argv is None else argv)
     transport = RclpyTransport("taskupdate_viz", ros_args=argv)

@@ -160,3 +160,42 @@ def test_two_launched_teams_side_by_side_allocate_on_their_own():
             if p.poll() is None:
                 os.killpg(p.pid, signal.SIGKILL)
                 p.wait(10)
+
+
+def test_push_ros_namespace_moves_the_launched_team(tmp_path):
+    """A PushRosNamespace around taskupdate.launch.py moves nodes and topics (the robots' topics are relative)."""
+    ns = f"tu_push_{random.randint(0, 10**6)}"
+    wrapper = tmp_path / "pushed.launch.py"
+    wrapper.write_text(f'''
+import os
+from ament_index_python.packages import get_package_share_directory
+from launch import LaunchDescription
+from launch.actions import GroupAction, IncludeLaunchDescription
+from launch.launch_description_sources import PythonLaunchDescriptionSource
+from launch_ros.actions import PushRosNamespace
+
+
+def generate_launch_description():
+    share = get_package_share_directory("taskupdate_ros")
+    path = os.path.join(share, "launch", "paper_example.launch.py")
+    inc = IncludeLaunchDescription(PythonLaunchDescriptionSource(path))
+    return LaunchDescription([GroupAction([PushRosNamespace("{ns}"), inc])])
+''')
+    proc = subprocess.Popen(["ros2", "launch", str(wrapper)], stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
+                            text=True, start_new_session=True)
+    try:
+        deadline = time.monotonic() + 60
+        while True:
+            nodes = ros2("node", "list").stdout.split()
+            if all(f"/{ns}/taskupdate_robot{i}" in nodes for i in (1, 2, 3)):
+                break
+            assert time.monotonic() < deadline and proc.poll() is None, nodes
+            time.sleep(0.5)
+        topics = ros2("topic", "list").stdout.split()
+        assert f"/{ns}/robot_state" in topics and f"/{ns}/token" in topics
+        _, out = ctrl_c(proc)
+        assert out.count("process has finished cleanly") == 3, out
+    finally:
+        if proc.poll() is None:
+            os.killpg(proc.pid, signal.SIGKILL)
+            proc.wait(10)

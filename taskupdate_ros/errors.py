@@ -11,7 +11,17 @@ class LTLSyntaxError(TaskUpdateError):
     def __init__(self, message: str, text: str = "", column: int = 0):
         self.message, self.text, self.column = message, text, column
         where = f" at column {column}" if column else ""
-        super().__init__(f"LTL syntax error{where}: {message}" + (f" in {text!r}" if text else ""))
+        super().__init__(f"LTL syntax error{where}: {message}" + (f" in {_excerpt(text, column)}" if text else ""))
+
+
+def _excerpt(text: str, column: int, width: int = 60) -> str:
+    """``text`` quoted, or for a long formula the part around ``column`` and the length (one short line)."""
+    if len(text) <= width:
+        return repr(text)
+    start = max(0, min(column - 1 - width // 2, len(text) - width))
+    part = text[start:start + width]
+    return (f"{'...' if start else ''}{part!r}{'...' if start + width < len(text) else ''} "
+            f"(a formula of {len(text)} characters)")
 
 
 class ScenarioError(TaskUpdateError):

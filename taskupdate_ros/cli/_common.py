@@ -21,6 +21,31 @@ def add_middleware_arguments(parser: argparse.ArgumentParser) -> None:
                              "default $TASKUPDATE_TRANSPORT or auto")
 
 
+LOG_LEVELS = ("DEBUG", "INFO", "WARNING", "ERROR")
+
+
+def add_log_level_argument(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--log-level", type=str.upper, choices=LOG_LEVELS, default="INFO",
+                        help="log messages of this level and above go to stderr (default INFO)")
+
+
+def require_transport(name: str | None) -> str:
+    """The transport that ``name`` (or ``$TASKUPDATE_TRANSPORT``) picks, checked to be usable before anything
+    starts: rclpy asked for where it does not import is one clear line, not a ModuleNotFoundError."""
+    from taskupdate_ros.errors import TaskUpdateError
+    from taskupdate_ros.transport.base import resolve_transport_name
+
+    where = f"--transport {name}" if name else f"TASKUPDATE_TRANSPORT={os.environ.get('TASKUPDATE_TRANSPORT', '')}"
+    chosen = resolve_transport_name(name)
+    if chosen == "rclpy":
+        try:
+            import rclpy  # noqa: F401
+        except ImportError:
+            raise TaskUpdateError(f"{where}: rclpy is not importable (source a ROS 2 Jazzy setup.bash first, "
+                                  "or use --transport dds)") from None
+    return chosen
+
+
 def setup_logging(level: str = "INFO", prefix: str = "") -> None:
     logging.basicConfig(level=getattr(logging, level.upper(), logging.INFO), stream=sys.stderr,
                         format=f"[%(asctime)s] {prefix}%(levelname)s %(message)s", datefmt="%H:%M:%S")
@@ -34,6 +59,7 @@ def ros_argv() -> list[str] | None:
 
 
 def open_transport(name: str | None, node_name: str, **kwargs: Any) -> Transport:
+    require_transport(name)
     if name is None or name == "auto" or name == "rclpy":
         from taskupdate_ros.transport.base import resolve_transport_name
 

@@ -5,6 +5,10 @@ domain (``ROS_DOMAIN_ID``, random unless set) with the shipped loopback Cyclone 
 ``CYCLONEDDS_URI`` is set).  Each robot executes ``new_task.after_steps`` steps of its current behaviour
 and holds; then this command injects the scenario's new task, shows the monitor, and exits 0 once every
 robot runs its new behaviour and has completed its prefix (the recurring part would run forever).
+
+If a robot process exits, the demo stops with that robot's own last error line (exit status 2 for a robot that
+rejected its input, 1 otherwise) and keeps the log directory; a temporary log directory of a demo that
+succeeded is removed.
 """
 
 from __future__ import annotations
@@ -12,12 +16,14 @@ from __future__ import annotations
 import argparse
 import os
 import random
+import shutil
 import subprocess
 import sys
 import tempfile
 import time
 from pathlib import Path
 
+from taskupdate_ros import validation
 from taskupdate_ros.cli._common import localhost_config
 from taskupdate_ros.errors import TaskUpdateError
 from taskupdate_ros.transport.base import DEFAULT_NAMESPACE
@@ -25,11 +31,17 @@ from taskupdate_ros.transport.base import DEFAULT_NAMESPACE
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("scenario", help="scenario YAML with a new_task (e.g. config/paper_example.yaml)")
-    parser.add_argument("--step-period", type=float, default=0.2, help="seconds per execution step (default 0.2)")
-    parser.add_argument("--mode", choices=("token", "token+optimal"), default="token")
-    parser.add_argument("--namespace", default=DEFAULT_NAMESPACE)
-    parser.add_argument("--timeout", type=float, default=180.0, help="give up after this many seconds (exit 1)")
-    parser.add_argument("--log-dir", default=None, help="robot logs go here (default: a new temporary directory)")
+    parser.add_argument("--step-period", type=validation.number(0.01, 60.0), default=0.2, metavar="S",
+                        help="seconds per execution step (default 0.2)")
+    parser.add_argument("--mode", choices=("token", "token+optimal"), default="token",
+                        help="allocation: the token alone, or the last holder replaces it by the optimal one "
+                             "(default token)")
+    parser.add_argument("--namespace", default=DEFAULT_NAMESPACE,
+                        help=f"topic namespace of the robots (default {DEFAULT_NAMESPACE})")
+    parser.add_argument("--timeout", type=validation.number(0.0, 86400.0, exclusive_minimum=True), default=180.0,
+                        metavar="S", help="give up after this many seconds (exit 1; default 180)")
+    parser.add_argument("--log-dir", default=None, metavar="DIR",
+                        help="robot logs go here, kept (default: a new temporary directory, removed on success)")
     parser.add_argument("--quiet", action="store_true", help="print only the final view")
 
 
@@ -81,17 +93,40 @@ def stop_processes(procs: list[subprocess.Popen], grace: float = 3.0) -> None:
 
 def run(args: argparse.Namespace) -> int:
     from taskupdate_ros.model import load_scenario
-    from taskupdate_ros.nodes.injector import Injector
-    from taskupdate_ros.nodes.monitor import Monitor
 
     scenario = load_scenario(args.scenario)
     if not scenario.new_task.subtasks:
         raise TaskUpdateError(f"{args.scenario}: no new_task to inject")
     ids = scenario.robot_ids
-    domain = int(os.environ["ROS_DOMAIN_ID"]) if os.environ.get("ROS_DOMAIN_ID") else random.randint(1, 200)
+    given = validation.domain_id_from_env()
+    domain = given if given is not None else random.randint(1, 200)
     env = robot_env(domain)
-    log_dir = Path(args.log_dir or tempfile.mkdtemp(prefix="taskupdate-demo-"))
-    log_dir.mkdir(parents=True, exist_ok=True)
+    if args.log_dir:
+        log_dir = Path(args.log_dir)
+        try:
+            log_dir.mkdir(parents=True, exist_ok=True)
+            (log_dir / ".taskupdate-write-test").touch()
+            (log_dir / ".taskupdate-write-test").unlink()
+        except OSError as exc:
+            raise TaskUpdateError(f"--log-dir {log_dir}: cannot write there: {exc.strerror or exc}") from None
+        temporary = False
+    else:
+        log_dir = Path(tempfile.mkdtemp(prefix="taskupdate-demo-"))
+        temporary = True
+    code = 1
+    try:
+        code = _demo(args, scenario, ids, domain, env, log_dir)
+    finally:
+        if temporary and code == 0:
+            shutil.rmtree(log_dir, ignore_errors=True)
+    return code
+
+
+def _demo(args: argparse.Namespace, scenario, ids: list[str], domain: int, env: dict[str, str],
+          log_dir: Path) -> int:
+    from taskupdate_ros.nodes.injector import Injector
+    from taskupdate_ros.nodes.monitor import Monitor
+
     os.environ.update({k: env[k] for k in ("ROS_DOMAIN_ID", "CYCLONEDDS_URI") if k in env})
     after = scenario.new_task.after_steps
     say = (lambda *a: None) if args.quiet else (lambda *a: print(*a, flush=True))
@@ -114,7 +149,9 @@ def run(args: argparse.Namespace) -> int:
             return all(r in mon.robots and mon.robots[r]["step"] >= after for r in ids)
 
         while not ready():
-            if time.monotonic() > deadline or any(p.poll() is not None for p in procs):
+            if (exited := _exited_robot(procs, ids, log_dir)) is not None:
+                return exited
+            if time.monotonic() > deadline:
                 return _fail(procs, log_dir, "robots did not come up")
             t.spin(timeout=0.5)
         say(f"demo: every robot executed {after} step(s) of its current task; injecting the new task "
@@ -124,8 +161,8 @@ def run(args: argparse.Namespace) -> int:
         while not mon.all_switched_and_complete(tid, ids):
             if time.monotonic() > deadline:
                 return _fail(procs, log_dir, "timed out before every robot completed its new prefix")
-            if any(p.poll() is not None for p in procs):
-                return _fail(procs, log_dir, "a robot process exited")
+            if (exited := _exited_robot(procs, ids, log_dir)) is not None:
+                return exited
             t.spin(timeout=0.2)
             if time.monotonic() - last > (0.5 if tty else 2.0):
                 show()
@@ -141,6 +178,33 @@ def run(args: argparse.Namespace) -> int:
     finally:
         t.shutdown()
         stop_processes(procs)
+
+
+def last_error_line(log: Path) -> str:
+    """The robot's own message: the last ``taskupdate: error:`` or ERROR line of its log (else the last line)."""
+    try:
+        lines = [ln.strip() for ln in log.read_text(encoding="utf-8", errors="replace").splitlines() if ln.strip()]
+    except OSError:
+        return "(no log)"
+    for ln in reversed(lines):
+        if ln.startswith("taskupdate: error: "):
+            return ln.removeprefix("taskupdate: error: ")
+    for ln in reversed(lines):
+        if " ERROR " in ln or "Error" in ln:
+            return ln
+    return lines[-1] if lines else "(empty log)"
+
+
+def _exited_robot(procs: list[subprocess.Popen], ids: list[str], log_dir: Path) -> int | None:
+    """A robot process that exited stops the demo with its own message: one line on stderr; the exit status
+    is 2 where the robot rejected its input (its status 2), else 1.  None while every robot runs."""
+    for rid, p in zip(ids, procs, strict=False):
+        if p.poll() is not None:
+            why = validation.shorten(last_error_line(log_dir / f"{rid}.log"), 300)
+            print(f"taskupdate: error: robot {rid} exited with code {p.returncode}: {why} (robot logs in {log_dir})",
+                  file=sys.stderr, flush=True)
+            return 2 if p.returncode == 2 else 1
+    return None
 
 
 def _fail(procs: list[subprocess.Popen], log_dir: Path, why: str) -> int:

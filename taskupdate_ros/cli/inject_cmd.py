@@ -5,25 +5,27 @@ from __future__ import annotations
 import argparse
 import json
 import sys
-from pathlib import Path
 
-from taskupdate_ros.cli._common import add_middleware_arguments, install_sigterm, open_transport
+from taskupdate_ros import validation
+from taskupdate_ros.cli._common import add_middleware_arguments, install_sigterm, open_transport, require_transport
 from taskupdate_ros.errors import TaskUpdateError
 from taskupdate_ros.transport.base import DEFAULT_NAMESPACE
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("subtasks", nargs="*", metavar="LTL", help="one LTL formula per sub-task")
-    parser.add_argument("--file", help="YAML/JSON: a list of formulas, {subtasks: [...]} or a scenario (its new_task)")
-    parser.add_argument("--task-id", help="task id (default: generated)")
+    parser.add_argument("--file", metavar="FILE",
+                        help="YAML/JSON: a list of formulas, {subtasks: [...]} or a scenario (its new_task)")
+    parser.add_argument("--task-id", metavar="ID", help="task id (default: generated)")
     parser.add_argument("--mode", choices=("token", "token+optimal"), default=None,
                         help="allocation mode for this task (default: the robots' own)")
     parser.add_argument("--wait", action="store_true", help="wait for the allocation and print it")
-    parser.add_argument("--timeout", type=float, default=60.0, help="seconds to wait for the allocation (default 60)")
+    parser.add_argument("--timeout", type=validation.number(0.0, 86400.0, exclusive_minimum=True), default=60.0,
+                        metavar="S", help="seconds to wait for the allocation (default 60)")
     parser.add_argument("--json", action="store_true", help="print the allocation as one JSON line")
-    parser.add_argument("--robots", type=int, default=1,
+    parser.add_argument("--robots", type=validation.integer(1, 10_000), default=1, metavar="N",
                         help="wait until this many robots are heard from before publishing (default 1)")
-    parser.add_argument("--discovery-timeout", type=float, default=10.0,
+    parser.add_argument("--discovery-timeout", type=validation.number(0.0, 86400.0), default=10.0, metavar="S",
                         help="seconds to wait for robots before publishing anyway (default 10)")
     add_middleware_arguments(parser)
 
@@ -31,14 +33,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 def load_subtasks(args: argparse.Namespace) -> list[str]:
     subtasks = list(args.subtasks)
     if args.file:
-        import yaml
+        data = validation.load_yaml(validation.read_text(args.file), args.file)
+        if isinstance(data, dict) and "workspace" in data:  # a whole scenario: validated as plan/synth/demo do
+            from taskupdate_ros.model import scenario_from_dict
 
-        try:
-            data = yaml.safe_load(Path(args.file).read_text(encoding="utf-8"))
-        except OSError as exc:
-            raise TaskUpdateError(f"{args.file}: cannot read: {exc.strerror or exc}") from None
-        except yaml.YAMLError as exc:
-            raise TaskUpdateError(f"{args.file}: not YAML: {str(exc).splitlines()[0]}") from None
+            data = list(scenario_from_dict(data, source=args.file).new_task.subtasks)
         if isinstance(data, dict) and isinstance(data.get("new_task"), dict):
             data = data["new_task"]
         if isinstance(data, dict):
@@ -48,6 +47,7 @@ def load_subtasks(args: argparse.Namespace) -> list[str]:
         subtasks += data
     if not subtasks:
         raise TaskUpdateError("inject: give at least one LTL sub-task (or --file)")
+    validation.check_wire_subtasks(subtasks, f"inject: {args.file or 'sub-tasks'}: subtasks")
     return subtasks
 
 
@@ -64,13 +64,11 @@ def check_syntax(subtasks: list[str]) -> None:
 def run(args: argparse.Namespace) -> int:
     from taskupdate_ros.nodes.injector import Injector
 
+    require_transport(args.transport)
     subtasks = load_subtasks(args)
     check_syntax(subtasks)  # before anything goes on the wire
-    if args.task_id:
-        import re
-
-        if not re.fullmatch(r"[A-Za-z0-9_][A-Za-z0-9_.:/-]{0,79}", args.task_id):
-            raise TaskUpdateError(f"inject: bad task id {args.task_id!r} (letters, digits, _ . : / -; max 80)")
+    if args.task_id and validation.id_problem(args.task_id):
+        raise TaskUpdateError(f"inject: --task-id: bad task id {args.task_id!r} ({validation.ID_RULE})")
     transport = open_transport(args.transport, "taskupdate_inject")
     install_sigterm(transport)
     try:

@@ -1,7 +1,7 @@
 """The `taskupdate` command: one sub-command per module, imported only when used.
 
 Every sub-command module in this package defines ``add_arguments(parser)`` and
-``run(args) -> int``.  User errors (:class:`TaskUpdateError`) print one line and exit 2.
+``run(args) -> int``.  User errors (:class:`TaskUpdateError`, and bad flags) print one line and exit 2.
 """
 
 from __future__ import annotations
@@ -9,6 +9,7 @@ from __future__ import annotations
 import argparse
 import importlib
 import sys
+from typing import NoReturn
 
 from taskupdate_ros.errors import TaskUpdateError
 
@@ -26,12 +27,55 @@ SUBCOMMANDS: dict[str, tuple[str, str]] = {
 }
 
 
+# the sub-commands that talk to a middleware: ROS_DOMAIN_ID is checked before any of them starts
+MIDDLEWARE_COMMANDS = ("robot", "inject", "watch", "demo")
+
+DESCRIPTION = """\
+Automated task updates of LTL specifications for a team of heterogeneous robots: each robot computes
+which sub-tasks of a new task it can add to its current one and at what cost, and the team allocates
+them by passing a token.  Offline: ltl2ba, synth, plot, plan, experiment.  Distributed (one process
+per robot, over DDS or ROS 2): robot, inject, watch; demo runs the whole example."""
+
+EPILOG = """\
+examples:
+  taskupdate demo config/paper_example.yaml                   the paper's example, end to end
+  taskupdate plan config/paper_example.yaml                   allocate its new task offline
+  taskupdate synth config/paper_example.yaml --robot robot1   one robot's tables and behaviours
+  taskupdate COMMAND --help                                   the options of COMMAND
+scenario files: docs/SCENARIOS.md; bad input is one line on stderr and exit status 2."""
+
+
+class Parser(argparse.ArgumentParser):
+    """An argument parser whose errors are one line (``<prog>: error: <problem>``) and exit status 2."""
+
+    def error(self, message: str) -> NoReturn:
+        self.exit(2, f"{self.prog}: error: {message} (see {self.prog} --help)\n")
+
+
+class HelpFormatter(argparse.RawDescriptionHelpFormatter):
+    """Shows each option's default unless its help already names it."""
+
+    def _get_help_string(self, action: argparse.Action) -> str | None:
+        text = action.help or ""
+        if ("default" not in text and action.default not in (None, False, argparse.SUPPRESS)
+                and action.option_strings and action.nargs != 0):
+            text += " (default: %(default)s)"
+        return text
+
+
+def version() -> str:
+    from taskupdate_ros import __version__
+
+    return f"taskupdate {__version__} (taskupdate_ros)"
+
+
 def build_parser(argv: list[str]) -> tuple[argparse.ArgumentParser, str | None]:
-    parser = argparse.ArgumentParser(prog="taskupdate", description=__doc__.splitlines()[0])
+    parser = Parser(prog="taskupdate", description=DESCRIPTION, epilog=EPILOG, formatter_class=HelpFormatter)
+    parser.add_argument("--version", action="version", version=version())
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
     chosen = next((a for a in argv if not a.startswith("-")), None)
     for name, (module, help_text) in SUBCOMMANDS.items():
-        p = sub.add_parser(name, help=help_text, description=help_text)
+        p = sub.add_parser(name, help=help_text, description=help_text, formatter_class=HelpFormatter)
         if name == chosen:  # import only the module that will run
             mod = importlib.import_module(f"taskupdate_ros.cli.{module}")
             mod.add_arguments(p)
@@ -56,6 +100,10 @@ def main(argv: list[str] | None = None) -> int:
         if not getattr(args, "_run", None):
             parser.print_help()
             return 2
+        if args.command in MIDDLEWARE_COMMANDS:
+            from taskupdate_ros.validation import domain_id_from_env
+
+            domain_id_from_env()  # before any process, participant or file is started
         return int(args._run(args) or 0)
     except TaskUpdateError as exc:
         print(f"taskupdate: error: {exc}", file=sys.stderr)
@@ -64,6 +112,9 @@ def main(argv: list[str] | None = None) -> int:
         return 130
     except BrokenPipeError:
         return 0
+    except RecursionError:  # a bound missed somewhere: still one line, never a traceback
+        print("taskupdate: error: input nested too deeply", file=sys.stderr)
+        return 2
 
 
 def _entry(command: str) -> int:

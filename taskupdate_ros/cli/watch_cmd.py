@@ -7,6 +7,7 @@ import json
 import sys
 import time
 
+from taskupdate_ros import validation
 from taskupdate_ros.cli._common import add_middleware_arguments, install_sigterm, open_transport
 from taskupdate_ros.transport.base import DEFAULT_NAMESPACE
 
@@ -14,9 +15,12 @@ from taskupdate_ros.transport.base import DEFAULT_NAMESPACE
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--once", action="store_true",
                         help="print one view once robots are heard from (or after --duration) and exit")
-    parser.add_argument("--duration", type=float, default=None, help="exit after this many seconds")
-    parser.add_argument("--interval", type=float, default=0.5, help="seconds between refreshes (default 0.5)")
-    parser.add_argument("--robots", type=int, default=1, help="with --once: wait for this many robots (default 1)")
+    parser.add_argument("--duration", type=validation.number(0.0, 86400.0), default=None, metavar="S",
+                        help="exit after this many seconds (default: run until stopped; with --once 10)")
+    parser.add_argument("--interval", type=validation.number(0.01, 3600.0), default=0.5, metavar="S",
+                        help="seconds between refreshes (default 0.5)")
+    parser.add_argument("--robots", type=validation.integer(1, 10_000), default=1, metavar="N",
+                        help="with --once: wait for this many robots (default 1)")
     parser.add_argument("--json", action="store_true", help="print the state as JSON instead of the text view")
     add_middleware_arguments(parser)
 

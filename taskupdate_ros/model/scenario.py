@@ -2,8 +2,11 @@
 
 ``load_scenario(path)`` and ``scenario_from_dict(data, source)`` validate against
 ``taskupdate_ros/msg_schemas/scenario.schema.json`` (JSON Schema, via jsonschema) and then check the
-meaning (unknown names, duplicates, formulas that do not parse or use propositions that
-nothing defines).  Every problem raises :class:`ScenarioError` with one line:
+meaning (unknown names, duplicates, region and action names that are LTL keywords, formulas that do not
+parse or use propositions that nothing defines).  The file is read and parsed by
+:mod:`taskupdate_ros.validation` (UTF-8, bounded size, depth and alias expansion; string keys and finite
+numbers only); robot ids and the new task's limits are the wire's (``common.schema.json``,
+``new_task.schema.json``).  Every problem raises :class:`ScenarioError` with one line:
 ``<file>: <key path>: <problem>``.  The format is documented in docs/SCENARIOS.md.
 """
 
@@ -12,17 +15,15 @@ from __future__ import annotations
 import math
 from collections.abc import Mapping
 from dataclasses import dataclass, field
-from functools import cache
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
-from taskupdate_ros import resources
+from taskupdate_ros import resources, validation
 from taskupdate_ros.errors import ScenarioError, TaskUpdateError
 from taskupdate_ros.model.robot import RobotModel, build_robot_model
 from taskupdate_ros.model.ts import WTS, motion_model
 
 if TYPE_CHECKING:
-    import yaml
     from jsonschema.protocols import Validator
 
 SCHEMA_NAME = "scenario.schema.json"  # in taskupdate_ros/msg_schemas (see taskupdate_ros.resources)
@@ -108,28 +109,16 @@ class Scenario:
 
 def load_scenario(path: str | Path) -> Scenario:
     """Read, validate and build a scenario from a YAML (or JSON) file."""
-    import yaml
-
-    p = Path(path)
     source = str(path)
-    try:
-        text = p.read_text(encoding="utf-8")
-    except OSError as exc:
-        raise ScenarioError(f"{source}: cannot read: {exc.strerror or exc}") from None
-    try:
-        data = yaml.load(text, Loader=_unique_key_loader())  # noqa: S506 - a SafeLoader subclass
-    except _DuplicateKey as exc:
-        raise ScenarioError(f"{source}: {exc}") from None
-    except yaml.YAMLError as exc:
-        mark = getattr(exc, "problem_mark", None)
-        where = f"line {mark.line + 1}, column {mark.column + 1}: " if mark is not None else ""
-        problem = getattr(exc, "problem", None) or str(exc).splitlines()[0]
-        raise ScenarioError(f"{source}: {where}not valid YAML: {problem}") from None
+    text = validation.read_text(Path(path), ScenarioError)
+    data = validation.load_yaml(text, source, ScenarioError)
     return scenario_from_dict(data, source=source)
 
 
 def scenario_from_dict(data: Any, source: str = "<dict>") -> Scenario:
     """Validate ``data`` (the parsed YAML) and build the :class:`Scenario`."""
+    if isinstance(data, Mapping):
+        validation.check_tree(data, source, ScenarioError)
     _validate_schema(data, source)
     return _build(data, source)
 
@@ -142,13 +131,7 @@ def _validator() -> Validator:
 
 
 def _fmt_path(parts) -> str:
-    out = ""
-    for p in parts:
-        if isinstance(p, int):
-            out += f"[{p}]"
-        else:
-            out += ("." if out else "") + str(p)
-    return out or "(top level)"
+    return validation.format_path(list(parts))
 
 
 def _validate_schema(data: Any, source: str) -> None:
@@ -170,6 +153,12 @@ def _validate_schema(data: Any, source: str) -> None:
 
 def _problem(err) -> str:
     v = err.validator
+    if "propertyNames" in err.schema_path:  # a robot id: the instance is the key
+        return validation.id_problem(str(err.instance)) or err.message
+    if v == "maximum":
+        return f"must be <= {err.validator_value} (got {err.instance!r})"
+    if v == "maxLength":
+        return f"{len(err.instance)} characters; at most {err.validator_value}"
     if v == "required":
         missing = [k for k in err.validator_value if isinstance(err.instance, Mapping) and k not in err.instance]
         return f"missing key {missing[0]!r}" if missing else err.message
@@ -181,6 +170,8 @@ def _problem(err) -> str:
         return f"must be >= {err.validator_value} (got {err.instance!r})"
     if v == "pattern":
         return f"{err.instance!r} is not a valid name (letters, digits, _; not starting with a digit)"
+    if v == "maxItems" and err.absolute_path and err.absolute_path[-1] == "subtasks":
+        return f"{len(err.instance)} sub-tasks; a new task has at most {err.validator_value}"
     if v in ("minItems", "maxItems"):
         n = err.validator_value
         return f"expected {'at least' if v == 'minItems' else 'at most'} {n} items, got {len(err.instance)}"
@@ -216,6 +207,7 @@ def _build(data: Mapping[str, Any], source: str) -> Scenario:
     for i, r in enumerate(regions):
         if r in seen:
             fail(f"workspace.regions[{i}]", f"duplicate region {r!r}")
+        _check_atom_name(r, f"workspace.regions[{i}]", "region", fail)
         seen.add(r)
     region_set = set(regions)
     moves: list[Move] = []
@@ -256,6 +248,7 @@ def _build(data: Mapping[str, Any], source: str) -> Scenario:
             if sname in region_set:
                 pass  # state names are not propositions; allowed
             for j, p in enumerate(props):
+                _check_atom_name(p, f"{base}.states.{sname}[{j}]", "proposition", fail)
                 if p in region_set:
                     fail(f"{base}.states.{sname}[{j}]", f"proposition {p!r} is also a region name")
                 owner = defined_by.get(p)
@@ -307,6 +300,12 @@ def _build(data: Mapping[str, Any], source: str) -> Scenario:
     return Scenario(str(data["name"]), source, w, workspace, caps, robots, new_task, dict(data))
 
 
+def _check_atom_name(name: str, path: str, what: str, fail) -> None:
+    problem = validation.atom_problem(name)
+    if problem:
+        fail(path, f"{what} name {name!r} {problem}; formulas could not name it")
+
+
 def _check_formula(text: str, path: str, atoms: set[str], fail) -> None:
     from taskupdate_ros.ltl import parse
 
@@ -318,31 +317,3 @@ def _check_formula(text: str, path: str, atoms: set[str], fail) -> None:
     unknown = sorted(set(formula.atoms()) - atoms)
     if unknown:
         fail(path, f"proposition {unknown[0]!r} is defined by no region or capability")
-
-
-# --------------------------------------------------------------------------- YAML
-
-
-class _DuplicateKey(Exception):
-    pass
-
-
-@cache
-def _unique_key_loader() -> type[yaml.SafeLoader]:
-    """A SafeLoader that rejects duplicate keys (built on first use: yaml is imported lazily)."""
-    import yaml
-
-    class Loader(yaml.SafeLoader):
-        pass
-
-    def construct_mapping(loader, node, deep=False):
-        keys = set()
-        for key_node, _ in node.value:
-            key = loader.construct_object(key_node, deep=deep)
-            if key in keys:
-                raise _DuplicateKey(f"line {key_node.start_mark.line + 1}: duplicate key {key!r}")
-            keys.add(key)
-        return yaml.SafeLoader.construct_mapping(loader, node, deep)
-
-    Loader.add_constructor(yaml.resolver.BaseResolver.DEFAULT_MAPPING_TAG, construct_mapping)
-    return Loader

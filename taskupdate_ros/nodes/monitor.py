@@ -108,7 +108,7 @@ class Monitor:
             i, n, c = prog.get("index", 0), prog.get("prefix_len", 0), max(1, prog.get("cycle_len", 1))
             p = f"{i}/{n}" if i < n else f"c {(i - n) % c + 1}/{c}"
             lines.append(f"{rid:<10} {st['status']:<11} {str(st.get('region')):<10} {st['step']:>5}  "
-                         f"{st.get('phase', ''):<7} {p:<9} {str(st.get('task_id') or '-')[:20]:<20} "
+                         f"{st.get('phase', ''):<7} {p:<9} {str(st.get('task_id') or '-'):<20} "
                          f"{st.get('assigned', [])}/{st.get('satisfied', [])}{stale}")
         if self.token:
             lines.append(f"token: task {self.token['task_id']} -> {self.token['to']} (hop {self.token['hop']}), "

@@ -84,7 +84,13 @@ def load_yaml(text: str, source: str, error: ErrorType = TaskUpdateError) -> Any
     """Parse one YAML (or JSON) document with the bounds of this module; None for an empty document."""
     import yaml
 
-    loader = _bounded_loader()(text)
+    try:
+        loader = _bounded_loader()(text)
+    except yaml.reader.ReaderError as exc:  # a control character: before any parsing
+        line = text.count("\n", 0, exc.position) + 1
+        column = exc.position - (text.rfind("\n", 0, exc.position) + 1) + 1
+        raise error(f"{source}: line {line}, column {column}: not valid YAML: character #x{exc.character:04x} "
+                    "is not allowed (a binary file?)") from None
     try:
         node = loader.get_single_node()
         if node is None:

@@ -12,9 +12,11 @@ from __future__ import annotations
 
 import argparse
 import math
+import os
 import sys
 from pathlib import Path
 
+from taskupdate_ros import validation
 from taskupdate_ros.errors import TaskUpdateError
 
 
@@ -24,11 +26,14 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--out", default="experiment_results", metavar="DIR",
                         help="output directory for CSV and PNG files (default ./experiment_results)")
     parser.add_argument("--quick", action="store_true", help="a CI-sized slice: 3 points, 2 simulations")
-    parser.add_argument("--sims", type=int, default=None, metavar="N",
+    parser.add_argument("--sims", type=validation.integer(1, 100_000), default=None, metavar="N",
                         help="simulations per point (default 30, the paper's; 2 with --quick)")
-    parser.add_argument("--seed", type=int, default=0, help="base seed of the random scenarios (default 0)")
-    parser.add_argument("--jobs", type=int, default=1, metavar="J", help="worker processes (default 1)")
-    parser.add_argument("--exhaustive-limit", type=float, default=1.0, metavar="S",
+    parser.add_argument("--seed", type=validation.integer(0, 2**63 - 1), default=0, metavar="N",
+                        help="base seed of the random scenarios (default 0)")
+    parser.add_argument("--jobs", type=validation.integer(1, 256), default=1, metavar="J",
+                        help="worker processes (default 1)")
+    parser.add_argument("--exhaustive-limit", type=validation.number(0.0, 86400.0, exclusive_minimum=True),
+                        default=1.0, metavar="S",
                         help="time limit of one exhaustive run in seconds (default 1)")
     parser.add_argument("--cache", default=None, metavar="DIR",
                         help="directory of cached tables (default DIR/cache under --out)")
@@ -36,20 +41,27 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
 
 
+def _make_dir(path: Path, flag: str) -> None:
+    """Create (or reuse) a writable directory before any work, one line naming the flag otherwise."""
+    if path.exists() and not path.is_dir():
+        raise TaskUpdateError(f"{flag} {path}: exists and is not a directory")
+    try:
+        path.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise TaskUpdateError(f"{flag} {path}: cannot create the directory: {exc.strerror or exc}") from None
+    if not os.access(path, os.W_OK):
+        raise TaskUpdateError(f"{flag} {path}: directory is not writable")
+
+
 def run(args: argparse.Namespace) -> int:
     from taskupdate_ros.experiments import protocol, run_experiment
 
-    if args.sims is not None and args.sims < 1:
-        raise TaskUpdateError("--sims must be at least 1")
-    if args.jobs < 1:
-        raise TaskUpdateError("--jobs must be at least 1")
     proto = protocol(args.kind, quick=args.quick, sims=args.sims, seed=args.seed)
     out = Path(args.out)
-    try:
-        out.mkdir(parents=True, exist_ok=True)
-    except OSError as exc:
-        raise TaskUpdateError(f"cannot create output directory {out}: {exc.strerror or exc}") from None
+    _make_dir(out, "--out")
     cache = None if args.no_cache else (args.cache or str(out / "cache"))
+    if cache is not None:
+        _make_dir(Path(cache), "--cache" if args.cache else "--out (its cache/)")
     result = run_experiment(proto, out, jobs=args.jobs, exhaustive_limit=args.exhaustive_limit, cache_dir=cache,
                             progress=not args.no_progress, log=lambda s: print(s, file=sys.stderr))
     label = "n" if proto.kind == "robots" else "m"

@@ -17,6 +17,7 @@ import sys
 import time
 from pathlib import Path
 
+from taskupdate_ros import validation
 from taskupdate_ros.errors import LTLSyntaxError, TaskUpdateError
 
 
@@ -36,12 +37,10 @@ def _read_formulas(args: argparse.Namespace) -> list[tuple[str, str]]:
     """(formula text, where) pairs, in order: positional formulas first, then files."""
     items = [(f, f"argument {i + 1}") for i, f in enumerate(args.formulas)]
     for name in args.files:
-        try:
-            text = sys.stdin.read() if name == "-" else Path(name).read_text(encoding="utf-8")
-        except OSError as exc:
-            raise TaskUpdateError(f"cannot read formula file {name}: {exc.strerror or exc}") from None
-        except UnicodeDecodeError:
-            raise TaskUpdateError(f"formula file {name} is not UTF-8 text") from None
+        if name == "-":
+            text = validation.decode_utf8(sys.stdin.buffer.read(validation.MAX_FILE_BYTES + 1), "<stdin>")
+        else:
+            text = validation.read_text(Path(name))
         for lineno, line in enumerate(text.splitlines(), 1):
             s = line.strip()
             if s and not s.startswith("#"):

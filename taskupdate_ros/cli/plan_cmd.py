@@ -15,6 +15,7 @@ import json
 import sys
 import time
 
+from taskupdate_ros import validation
 from taskupdate_ros.allocation import ALGORITHMS, DEFAULT_TIME_LIMIT, allocate
 from taskupdate_ros.tables import INF, RobotTables
 
@@ -23,7 +24,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("scenario", help="scenario YAML file (docs/SCENARIOS.md)")
     parser.add_argument("--algorithm", choices=ALGORITHMS, default="token",
                         help="token: the paper's Alg. 3 (default); optimal: exact subset DP; exhaustive: baseline")
-    parser.add_argument("--time-limit", type=float, default=DEFAULT_TIME_LIMIT, metavar="S",
+    parser.add_argument("--time-limit", type=validation.number(0.0, 86400.0, exclusive_minimum=True),
+                        default=DEFAULT_TIME_LIMIT, metavar="S",
                         help="exhaustive only: stop after S seconds with the best assignment found "
                         f"(default {DEFAULT_TIME_LIMIT:g})")
     parser.add_argument("--json", action="store_true", help="print one JSON object")

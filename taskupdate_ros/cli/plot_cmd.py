@@ -11,6 +11,8 @@ from __future__ import annotations
 
 import argparse
 import math
+import os
+from pathlib import Path
 
 from taskupdate_ros.errors import TaskUpdateError
 
@@ -19,8 +21,9 @@ ACTION_COLORS = ["tab:red", "tab:green", "tab:purple", "tab:brown", "tab:pink", 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("scenario", help="scenario YAML file")
-    parser.add_argument("--robot", required=True, help="robot id")
-    parser.add_argument("-o", "--output", required=True, help="output image (png, pdf, svg)")
+    parser.add_argument("--robot", required=True, metavar="ID", help="robot id in the scenario")
+    parser.add_argument("-o", "--output", required=True, metavar="FILE",
+                        help="output image; its suffix picks the format (png, pdf, svg, ...)")
     parser.add_argument("--subset", default=None,
                         help="sub-tasks of the updated behaviour, e.g. '0,1' ('' = current task only); "
                              "default: what the token allocation assigns to the robot")
@@ -43,6 +46,38 @@ def _layout(scenario):
     return pos
 
 
+def check_output(path: str) -> None:
+    """Before any work: a format matplotlib writes and a directory that exists and is writable."""
+    from matplotlib.figure import Figure
+
+    out = Path(path)
+    formats = Figure().canvas.get_supported_filetypes()
+    fmt = out.suffix.lower().lstrip(".")
+    if fmt not in formats:
+        raise TaskUpdateError(f"-o {path}: unknown image format {out.suffix or '(no suffix)'!r} "
+                              f"(use one of {', '.join('.' + f for f in sorted(formats))})")
+    parent = out.parent if str(out.parent) else Path(".")
+    if not parent.is_dir():
+        raise TaskUpdateError(f"-o {path}: directory {parent} does not exist")
+    if not os.access(parent, os.W_OK) or out.is_dir():
+        raise TaskUpdateError(f"-o {path}: cannot write there")
+
+
+def parse_subset(text: str, m: int) -> frozenset[int]:
+    """``--subset '0,2'`` for a new task of ``m`` sub-tasks; one line naming the flag on bad input."""
+    from taskupdate_ros.tables import parse_subset_key
+
+    try:
+        subset = parse_subset_key(text)
+    except ValueError:
+        raise TaskUpdateError(f"--subset {text!r}: expected sub-task indices separated by commas, e.g. '0,1' "
+                              "('' = the current task only)") from None
+    bad = sorted(j for j in subset if j >= m)
+    if bad:
+        raise TaskUpdateError(f"--subset {text!r}: no sub-task {bad[0]} (the new task has {m}: 0..{m - 1})")
+    return subset
+
+
 def choose_subset(scenario, robot: str, algorithm: str = "token"):
     """The sub-tasks the allocation assigns to ``robot`` (synthesizing every robot)."""
     from taskupdate_ros.allocation import allocate
@@ -62,18 +97,18 @@ def run(args: argparse.Namespace) -> int:
 
     from taskupdate_ros.model.scenario import load_scenario
     from taskupdate_ros.synthesis import synthesize_robot
-    from taskupdate_ros.tables import parse_subset_key, subset_key
+    from taskupdate_ros.tables import subset_key
 
+    check_output(args.output)
     scenario = load_scenario(args.scenario)
     scenario.robot_model(args.robot)
+    if args.subset is not None:
+        parse_subset(args.subset, len(scenario.new_task.subtasks))
     tables, ctx = synthesize_robot(scenario, args.robot)
     if ctx.original_plan is None or ctx.exec_state is None:  # both or neither (synthesis.api)
         raise TaskUpdateError(f"robot {args.robot!r}: no behaviour satisfies its current task; nothing to plot")
     if args.subset is not None:
-        try:
-            subset = parse_subset_key(args.subset)
-        except ValueError as exc:
-            raise TaskUpdateError(f"--subset: {exc}") from None
+        subset = parse_subset(args.subset, len(scenario.new_task.subtasks))
     else:
         subset = choose_subset(scenario, args.robot, args.allocation)
     new_plan = tables.behaviors.get(frozenset(subset))

@@ -7,15 +7,19 @@ import json
 import math
 import sys
 
+from taskupdate_ros import validation
 from taskupdate_ros.tables import subset_key
+
+MAX_STEPS = 100_000  # as new_task.after_steps (scenario.schema.json)
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("scenario", help="scenario YAML file (docs/SCENARIOS.md)")
-    parser.add_argument("--robot", required=True, help="robot id in the scenario")
+    parser.add_argument("--robot", required=True, metavar="ID", help="robot id in the scenario")
     parser.add_argument("--json", action="store_true", help="print one JSON object instead of text")
-    parser.add_argument("--after-steps", type=int, default=None,
-                        help="override new_task.after_steps (steps of the current behaviour executed first)")
+    parser.add_argument("--after-steps", type=validation.integer(0, MAX_STEPS), default=None, metavar="N",
+                        help="override new_task.after_steps (steps of the current behaviour executed first; "
+                             "default: the scenario's)")
     parser.add_argument("--method", choices=["shared", "levelwise", "reference"], default="shared",
                         help="cost-table solver (default: shared joint search)")
 

@@ -135,12 +135,10 @@ def test_each_paper_formula_translates_in_under_50_ms(text):
     assert seconds < 0.050, f"{text}: {seconds * 1000:.1f} ms"
 
 
-def test_conjunction_of_ten_f_goals_under_one_second(capsys):
+def test_conjunction_of_ten_f_goals_under_one_second():
     text = " & ".join(f"F p{i}" for i in range(10))
     seconds, b = _cpu_best_of(2, lambda: translate(text, backend="builtin"))
-    with capsys.disabled():
-        print(f"\n10 F-goals: {b.num_states} states, {b.num_edges()} edges, {seconds:.3f} s CPU")
-    assert seconds < 1.0
+    assert seconds < 1.0, f"10 F-goals: {b.num_states} states, {b.num_edges()} edges, {seconds:.3f} s CPU"
     assert b.num_states == 1024  # one state per set of goals still to reach
     assert b.accepts_lasso([frozenset({f"p{i}"}) for i in range(10)], [frozenset()])
     assert not b.accepts_lasso([frozenset({f"p{i}"}) for i in range(9)], [frozenset()])

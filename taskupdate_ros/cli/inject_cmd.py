@@ -25,6 +25,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--json", action="store_true", help="print the allocation as one JSON line")
     parser.add_argument("--robots", type=validation.integer(1, 10_000), default=1, metavar="N",
                         help="wait until this many robots are heard from before publishing (default 1)")
+    parser.add_argument("--when-waiting", action="store_true",
+                        help="publish only once the robots heard from all hold (status waiting, from their "
+                             "--wait-at-step), as demo does: the paper's timing (waits up to --discovery-timeout)")
     parser.add_argument("--discovery-timeout", type=validation.number(0.0, 86400.0), default=10.0, metavar="S",
                         help="seconds to wait for robots before publishing anyway (default 10)")
     add_middleware_arguments(parser)
@@ -73,8 +76,23 @@ def run(args: argparse.Namespace) -> int:
     install_sigterm(transport)
     try:
         inj = Injector(transport, args.namespace or DEFAULT_NAMESPACE)
+        mon = None
+        if args.when_waiting:
+            from taskupdate_ros.nodes.monitor import Monitor
+
+            mon = Monitor(transport, args.namespace or DEFAULT_NAMESPACE)
+        t0 = transport.now()
         if not inj.wait_for_robots(max(1, args.robots), args.discovery_timeout):
             print(f"inject: warning: heard from {len(inj.robots)} robot(s), publishing anyway", file=sys.stderr)
+        elif mon is not None:
+            def held() -> bool:
+                return len(mon.robots) >= args.robots and all(st.get("status") == "waiting"
+                                                              for st in mon.robots.values())
+
+            left = max(0.0, args.discovery_timeout - (transport.now() - t0))
+            if not transport.spin(until=held, timeout=left):
+                print("inject: warning: not every robot is waiting (--wait-at-step), publishing anyway",
+                      file=sys.stderr)
         tid, _ = inj.publish(subtasks, args.task_id, args.mode)
         print(tid, flush=True)
         if not args.wait:

@@ -98,8 +98,9 @@ class Monitor:
     def render(self, width: int = 160) -> str:
         now = self.t.now()
         lines = [f"taskupdate watch  namespace {self.ns}  robots {len(self.robots)}"]
+        tw = max([20] + [len(str(st.get("task_id") or "-")) for st in self.robots.values()])  # ids shown whole
         lines.append(f"{'robot':<10} {'status':<11} {'region':<10} {'step':>5}  {'phase':<7} {'progress':<9} "
-                     f"{'task':<20} assigned/satisfied")
+                     f"{'task':<{tw}} assigned/satisfied")
         for rid in sorted(self.robots):
             st = self.robots[rid]
             prog = st.get("progress") or {}
@@ -108,7 +109,7 @@ class Monitor:
             i, n, c = prog.get("index", 0), prog.get("prefix_len", 0), max(1, prog.get("cycle_len", 1))
             p = f"{i}/{n}" if i < n else f"c {(i - n) % c + 1}/{c}"
             lines.append(f"{rid:<10} {st['status']:<11} {str(st.get('region')):<10} {st['step']:>5}  "
-                         f"{st.get('phase', ''):<7} {p:<9} {str(st.get('task_id') or '-'):<20} "
+                         f"{st.get('phase', ''):<7} {p:<9} {str(st.get('task_id') or '-'):<{tw}} "
                          f"{st.get('assigned', [])}/{st.get('satisfied', [])}{stale}")
         if self.token:
             lines.append(f"token: task {self.token['task_id']} -> {self.token['to']} (hop {self.token['hop']}), "

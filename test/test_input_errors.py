@@ -322,13 +322,14 @@ def test_version_and_help_for_every_flag() -> None:
             if isinstance(action, argparse._HelpAction):
                 continue
             assert action.help, f"{name} {action.option_strings or action.dest}: no help"
-            if action.option_strings and action.default not in (None, False) and action.nargs != 0:
+            if action.option_strings and action.default not in (None, False, []) and action.nargs != 0:
                 assert "default" in sub._get_formatter()._get_help_string(action), (name, action.dest)
         assert "(default" in text or name == "ltl2ba"
 
 
-def test_demo_keeps_no_temporary_log_directory_on_success(tmp_path, monkeypatch) -> None:
-    """A failed demo names its log directory (kept); a successful one removes its temporary one (demo_cmd)."""
+def test_demo_takes_the_robots_own_error_line(tmp_path) -> None:
+    """The line a failed demo prints is the robot's own ``taskupdate: error:`` line from its log (the demo-no-behaviour
+    row runs it for real; test_integration_cli checks that a demo that succeeded leaves no temporary log directory)."""
     from taskupdate_ros.cli import demo_cmd
 
     log = tmp_path / "robot1.log"
@@ -336,6 +337,24 @@ def test_demo_keeps_no_temporary_log_directory_on_success(tmp_path, monkeypatch)
     assert demo_cmd.last_error_line(log) == "robot robot1: its current task has no behaviour"
     log.write_text("")
     assert demo_cmd.last_error_line(log) == "(empty log)"
+
+
+@pytest.mark.parametrize("name, value, problem", [
+    ("step_period", "abc", "not a number"), ("step_period", float("nan"), "finite"), ("step_period", -1, "> 0"),
+    ("token_retry", float("inf"), "finite"), ("startup_grace", -3, ">= 0"), ("wait_at_step", 10**12, "<= 100000"),
+    ("wait_at_step", 1.5, "not an integer"), ("robot_id", 7, "expected a string"), ("liveness_timeout", True, "number"),
+])
+def test_ros_parameters_get_the_flags_checks(name, value, problem) -> None:
+    """`robot_node --ros-args -p step_period:=abc` (or a launch file) is one line naming the parameter."""
+    from taskupdate_ros.cli.robot_cmd import check_parameters
+    from taskupdate_ros.errors import TaskUpdateError
+
+    params = {"robot_id": "robot1", "scenario": "s.yaml", "namespace": "/taskupdate", "step_period": 0.2,
+              "mode": "token", "wait_at_step": -1, "liveness_timeout": -1.0, "token_retry": -1.0,
+              "stall_timeout": -1.0, "startup_grace": -1.0}
+    assert check_parameters(params) == params  # the declared defaults pass (-1: computed)
+    with pytest.raises(TaskUpdateError, match=f"ROS parameter {name}: .*{problem}"):
+        check_parameters({**params, name: value})
 
 
 # --------------------------------------------------------------------------- hypothesis: the loader is bounded

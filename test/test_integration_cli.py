@@ -60,9 +60,11 @@ def test_watch_once_shows_the_robots(env, tmp_path):
 
 @pytest.mark.dds
 @pytest.mark.slow
-def test_demo_paper_example_exits_0(env):
+def test_demo_paper_example_exits_0(env, tmp_path):
+    env["TMPDIR"] = str(tmp_path)  # the demo's temporary log directory goes here
     out = cli("demo", str(PAPER), "--quiet", "--timeout", "120", env=env, timeout=150)
     assert out.returncode == 0, out.stdout + out.stderr
+    assert not list(tmp_path.glob("taskupdate-demo-*"))  # removed after a demo that succeeded
     assert "alpha=['robot1', 'robot1', 'robot2']" in out.stdout
     assert "every robot completed the prefix of its new behaviour" in out.stdout
 

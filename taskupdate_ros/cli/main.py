@@ -57,7 +57,7 @@ class HelpFormatter(argparse.RawDescriptionHelpFormatter):
 
     def _get_help_string(self, action: argparse.Action) -> str | None:
         text = action.help or ""
-        if ("default" not in text and action.default not in (None, False, argparse.SUPPRESS)
+        if ("default" not in text and action.default not in (None, False, "", [], argparse.SUPPRESS)
                 and action.option_strings and action.nargs != 0):
             text += " (default: %(default)s)"
         return text

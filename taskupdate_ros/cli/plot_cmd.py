@@ -24,7 +24,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--robot", required=True, metavar="ID", help="robot id in the scenario")
     parser.add_argument("-o", "--output", required=True, metavar="FILE",
                         help="output image; its suffix picks the format (png, pdf, svg, ...)")
-    parser.add_argument("--subset", default=None,
+    parser.add_argument("--subset", default=None, metavar="J,K",
                         help="sub-tasks of the updated behaviour, e.g. '0,1' ('' = current task only); "
                              "default: what the token allocation assigns to the robot")
     parser.add_argument("--allocation", default="token", choices=["token", "optimal"],

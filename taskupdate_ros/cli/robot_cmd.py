@@ -23,6 +23,9 @@ SECONDS = validation.number(0.0, MAX_PERIOD, exclusive_minimum=True)
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.usage = "%(prog)s --scenario FILE --robot-id ID [options]"
+    parser.epilog = ("example: taskupdate robot --scenario config/paper_example.yaml --robot-id robot1 "
+                     "--wait-at-step 1 (one process per robot; README.md)")
     need = parser.add_argument_group("required (here or as ROS parameters scenario, robot_id)")
     need.add_argument("--scenario", metavar="FILE", help="scenario YAML (ROS parameter: scenario)")
     need.add_argument("--robot-id", metavar="ID", help="robot of the scenario this node runs (ROS parameter: robot_id)")
@@ -51,6 +54,31 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     add_middleware_arguments(parser)
 
 
+def check_parameters(params: dict[str, Any]) -> dict[str, Any]:
+    """ROS parameters (``-p name:=value``, a launch file) get the checks argparse gives the flags: one line."""
+    checks = {"step_period": SECONDS, "liveness_timeout": SECONDS, "token_retry": SECONDS, "stall_timeout": SECONDS,
+              "startup_grace": validation.number(0.0, MAX_PERIOD)}
+    out = dict(params)
+    for name, check in checks.items():
+        value = params[name]
+        if name != "step_period" and value == -1:  # -1: not given, the computed default
+            continue
+        try:
+            if isinstance(value, bool):
+                raise argparse.ArgumentTypeError(f"not a number: {value!r}")
+            out[name] = check(str(value))
+        except argparse.ArgumentTypeError as exc:
+            raise TaskUpdateError(f"robot: ROS parameter {name}: {exc}") from None
+    try:
+        out["wait_at_step"] = validation.integer(0, MAX_STEPS, allow_negative_one=True)(str(params["wait_at_step"]))
+    except argparse.ArgumentTypeError as exc:
+        raise TaskUpdateError(f"robot: ROS parameter wait_at_step: {exc}") from None
+    for name in ("robot_id", "scenario", "namespace", "mode"):
+        if not isinstance(params[name], str):
+            raise TaskUpdateError(f"robot: ROS parameter {name}: expected a string, got {params[name]!r}")
+    return out
+
+
 def _optional(value: float | None) -> float:
     """A period for the ROS parameter table: -1.0 = not given (the library computes its default)."""
     return -1.0 if value is None else float(value)
@@ -74,7 +102,7 @@ def run(args: argparse.Namespace) -> int:
     transport = None
     if chosen == "rclpy":  # parameters (e.g. from a launch file) override the command line
         transport = open_transport("rclpy", f"taskupdate_{params['robot_id'] or 'robot'}", parameters=params)
-        params = {k: transport.parameter(k) for k in params}  # type: ignore[attr-defined]
+        params = check_parameters({k: transport.parameter(k) for k in params})  # type: ignore[attr-defined]
     if not params["scenario"] or not params["robot_id"]:
         from taskupdate_ros.cli._common import ros_argv
 

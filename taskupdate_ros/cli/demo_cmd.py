@@ -72,10 +72,15 @@ def start_robots(scenario: str, robot_ids: list[str], env: dict[str, str], log_d
         if wait_at_step is not None:
             cmd += ["--wait-at-step", str(wait_at_step)]
         cmd += extra or []
-        log = open(log_dir / f"{rid}.log", "w")  # noqa: SIM115 (closed with the process)
+        log = open(log_path(log_dir, rid), "w")  # noqa: SIM115 (closed with the process)
         procs.append(subprocess.Popen(cmd, env=env, stdout=log, stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL))
         log.close()
     return procs
+
+
+def log_path(log_dir: Path, robot_id: str) -> Path:
+    """``<log_dir>/<id>.log``; a wire id may hold ``/`` or ``:``, which a file name should not."""
+    return log_dir / (robot_id.replace("/", "_").replace(":", "_") + ".log")
 
 
 def stop_processes(procs: list[subprocess.Popen], grace: float = 3.0) -> None:
@@ -200,7 +205,7 @@ def _exited_robot(procs: list[subprocess.Popen], ids: list[str], log_dir: Path) 
     is 2 where the robot rejected its input (its status 2), else 1.  None while every robot runs."""
     for rid, p in zip(ids, procs, strict=False):
         if p.poll() is not None:
-            why = validation.shorten(last_error_line(log_dir / f"{rid}.log"), 300)
+            why = validation.shorten(last_error_line(log_path(log_dir, rid)), 300)
             print(f"taskupdate: error: robot {rid} exited with code {p.returncode}: {why} (robot logs in {log_dir})",
                   file=sys.stderr, flush=True)
             return 2 if p.returncode == 2 else 1

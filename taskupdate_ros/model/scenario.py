@@ -138,7 +138,8 @@ def _validate_schema(data: Any, source: str) -> None:
     import jsonschema
 
     if not isinstance(data, Mapping):
-        raise ScenarioError(f"{source}: (top level): expected a mapping, got {type(data).__name__}")
+        got = "an empty document" if data is None else _jsontype(data)
+        raise ScenarioError(f"{source}: (top level): expected a mapping, got {got}")
     errors = list(_validator().iter_errors(data))
     if not errors:
         return

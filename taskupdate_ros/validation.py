@@ -221,34 +221,40 @@ def check_tree(data: Any, source: str, error: ErrorType = TaskUpdateError) -> No
 # --------------------------------------------------------------------------- names
 
 
+OPERATOR_WORDS = ("X", "F", "G", "U", "R", "W", "M", "V", "xor")  # for the message only; the parser decides
+
+
 def atom_problem(name: str) -> str | None:
     """Why ``name`` cannot be written as an atomic proposition in a formula, or None if it can.
 
-    Asks the LTL lexer (:func:`taskupdate_ros.ltl.parser.tokenize`): the name must be read as exactly one
-    atom, itself.  Under Spot's lexer an identifier that starts with ``F``, ``G`` or ``X`` followed by more
-    letters may be read as prefix operators (``GFa`` is ``G(F(a))``, ``Xa`` is ``X(a)``), so such names are
-    rejected too, whatever the parser in use does with them."""
-    from taskupdate_ros.ltl.parser import tokenize
+    Asks the LTL parser (:func:`taskupdate_ros.ltl.parse`): the name alone must parse as the atom of that
+    name.  Under Spot's lexer an identifier that starts with ``F``, ``G`` or ``X`` followed by more
+    characters may be read as prefix operators (``GFa`` is ``G(F(a))``, ``Xa`` is ``X(a)``), so such names
+    are rejected too, whatever the parser in use does with them."""
+    from taskupdate_ros.ltl import parse
+    from taskupdate_ros.ltl.formula import FALSE, TRUE, ap
 
     try:
-        toks = [t for t in tokenize(name) if t[0] != "end"]
-    except LTLSyntaxError:
-        return "is not an identifier of the LTL syntax"
+        formula = parse(name)
+    except LTLSyntaxError as exc:
+        formula, why = None, exc.message
+    else:
+        why = f"it reads as {formula}"
+    if formula is not None and formula in (TRUE, FALSE):
+        return f"is the LTL constant {'true' if formula == TRUE else 'false'}"
     spot = re.match(r"[FGX]+", name)
-    if spot and len(name) > spot.end():  # e.g. GFa, Xray: atoms for a lexer that only splits runs like GF
+    if spot and len(name) > spot.end():  # e.g. GFa, Xray
         ops = spot.group()
         reading = "".join(f"{o}(" for o in ops) + name[spot.end():] + ")" * len(ops)
-        return (f"starts with the LTL operator {ops[0]!r}: Spot reads {name} as {reading} (as GFa is G(F(a))); "
+        return (f"starts with the LTL operator {ops[0]!r}: Spot reads {name} as {reading}; "
                 "rename it (e.g. lower case)")
-    if len(toks) == 1 and toks[0][0] == "atom" and toks[0][1] == name:
+    if formula is not None and formula == ap(name):
         return None
-    if len(toks) == 1 and toks[0][0] == "const":
-        return f"is the LTL constant {'true' if toks[0][1] == '1' else 'false'}"
-    if len(toks) == 1 and toks[0][0] == "op":
+    if name in OPERATOR_WORDS:
         return f"is the LTL operator {name!r}"
-    if toks and all(t[0] == "op" for t in toks):
-        return f"is read as the LTL operators {' '.join(t[1] for t in toks)}, not as one name"
-    return "is not read as one atomic proposition by the LTL parser"
+    if spot:
+        return f"is read as the LTL operators {' '.join(name)}, not as one name"
+    return f"is not one atomic proposition for the LTL parser ({why})"
 
 
 # --------------------------------------------------------------------------- wire limits

@@ -349,6 +349,18 @@ def number(minimum: float | None = None, maximum: float | None = None, *, exclus
     return parse
 
 
+_NAMESPACE = re.compile(r"/?([A-Za-z_][A-Za-z0-9_]*(/[A-Za-z_][A-Za-z0-9_]*)*)?/?")
+
+
+def namespace(text: str) -> str:
+    """An argparse ``type=``: a ROS 2 topic namespace (``/taskupdate``, ``team1/taskupdate``; ``/`` = the root):
+    names of letters, digits and ``_`` (not starting with a digit) separated by single ``/``."""
+    if len(text) > 200 or not _NAMESPACE.fullmatch(text):
+        raise argparse.ArgumentTypeError(f"{text!r} is not a ROS 2 namespace (names of letters, digits and _, "
+                                         "not starting with a digit, separated by single /)")
+    return text
+
+
 def integer(minimum: int | None = None, maximum: int | None = None, *,
             allow_negative_one: bool = False) -> Callable[[str], int]:
     """An argparse ``type=``: an int in range."""

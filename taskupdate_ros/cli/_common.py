@@ -15,7 +15,10 @@ from taskupdate_ros.transport.base import DEFAULT_NAMESPACE, TRANSPORTS, Transpo
 
 
 def add_middleware_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("--namespace", default=None, help=f"topic namespace (default {DEFAULT_NAMESPACE})")
+    from taskupdate_ros.validation import namespace
+
+    parser.add_argument("--namespace", type=namespace, default=None,
+                        help=f"topic namespace (default {DEFAULT_NAMESPACE})")
     parser.add_argument("--transport", choices=TRANSPORTS, default=None,
                         help="auto (rclpy if it imports, else dds), rclpy, dds or local; "
                              "default $TASKUPDATE_TRANSPORT or auto")

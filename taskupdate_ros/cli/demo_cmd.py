@@ -36,7 +36,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--mode", choices=("token", "token+optimal"), default="token",
                         help="allocation: the token alone, or the last holder replaces it by the optimal one "
                              "(default token)")
-    parser.add_argument("--namespace", default=DEFAULT_NAMESPACE,
+    parser.add_argument("--namespace", type=validation.namespace, default=DEFAULT_NAMESPACE,
                         help=f"topic namespace of the robots (default {DEFAULT_NAMESPACE})")
     parser.add_argument("--timeout", type=validation.number(0.0, 86400.0, exclusive_minimum=True), default=180.0,
                         metavar="S", help="give up after this many seconds (exit 1; default 180)")

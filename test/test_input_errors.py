@@ -163,6 +163,8 @@ ROWS += [
         "--transport rclpy", "rclpy is not importable"),
     Row("inject-rclpy-env", ["inject", "F a"], "TASKUPDATE_TRANSPORT=rclpy", "rclpy is not importable",
         env={"TASKUPDATE_TRANSPORT": "rclpy"}),
+    Row("transport-env-unknown", ["watch"], "TASKUPDATE_TRANSPORT=zenoh", "unknown transport",
+        env={"TASKUPDATE_TRANSPORT": "zenoh"}),
     Row("watch-rclpy-absent", ["watch", "--transport", "rclpy"], "--transport rclpy", "rclpy is not importable"),
     Row("robot-node-ros-args", [], "--ros-args -p", "need the rclpy transport", python=(
         "import sys; from taskupdate_ros.cli.main import robot_node_entry; "

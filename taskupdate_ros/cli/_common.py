@@ -39,7 +39,10 @@ def require_transport(name: str | None) -> str:
     from taskupdate_ros.transport.base import resolve_transport_name
 
     where = f"--transport {name}" if name else f"TASKUPDATE_TRANSPORT={os.environ.get('TASKUPDATE_TRANSPORT', '')}"
-    chosen = resolve_transport_name(name)
+    try:
+        chosen = resolve_transport_name(name)
+    except TaskUpdateError as exc:
+        raise TaskUpdateError(f"{where}: {exc}") from None
     if chosen == "rclpy":
         try:
             import rclpy  # noqa: F401

@@ -8,7 +8,7 @@
     step_period: 0.2            # live: heartbeat and execution step, seconds
     mode: token                 # live: token | token+optimal
     liveness_timeout: -1.0      # live: max(3 s, 10 steps)
-    token_retry: 2.0            # live
+    token_retry: -1.0           # live: max(1 s, 5 steps)
     stall_timeout: -1.0         # live: liveness_timeout + 2 token_retry
     startup_grace: -1.0         # live: min(2 s, liveness_timeout)
     forget_after: -1.0          # live: max(30 s, 10 liveness_timeout)

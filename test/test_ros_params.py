@@ -45,7 +45,7 @@ def test_cli_values_fill_the_defaults():
     v = robot_cmd.cli_values(p.parse_args([]))
     assert v == ros_params.defaults()
     assert (v["step_period"], v["mode"], v["token_retry"], v["liveness_timeout"], v["namespace"]) == (
-        0.2, "token", 2.0, -1.0, "")
+        0.2, "token", -1.0, -1.0, "")
     v = robot_cmd.cli_values(p.parse_args(["--forget-after", "40", "--event-rate", "5", "--wait-at-step", "2"]))
     assert (v["forget_after"], v["event_rate"], v["wait_at_step"]) == (40.0, 5.0, 2)
 
@@ -89,14 +89,14 @@ def test_read_only_parameters_are_refused_once_running():
 
 
 def test_reliability_config_from_values_with_the_derived_defaults():
-    assert ros_params.reliability_config({}) == ReliabilityConfig.from_options(0.2, token_retry=2.0)
+    assert ros_params.reliability_config({}) == ReliabilityConfig.from_options(0.2)
     c = ros_params.reliability_config({"step_period": 1.0})  # -1: derived from the new step period
     assert (c.liveness_timeout, c.token_retry, c.stall_timeout, c.startup_grace, c.forget_after) == (
-        10.0, 2.0, 14.0, 2.0, 100.0)
+        10.0, 5.0, 20.0, 2.0, 100.0)
     c = ros_params.reliability_config({"liveness_timeout": 4.0, "startup_grace": 0.0, "event_rate": 5.0})
     assert (c.liveness_timeout, c.startup_grace, c.event_rate) == (4.0, 0.0, 5.0)
     opts = ros_params.node_options({"wait_at_step": 1, "stall_timeout": 9.0})
-    assert opts == {"liveness_timeout": None, "token_retry": 2.0, "stall_timeout": 9.0, "startup_grace": None,
+    assert opts == {"liveness_timeout": None, "token_retry": None, "stall_timeout": 9.0, "startup_grace": None,
                     "forget_after": None, "event_rate": 20.0, "wait_at_step": 1}
     assert ros_params.node_options({})["wait_at_step"] is None
 

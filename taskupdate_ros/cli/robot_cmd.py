@@ -5,40 +5,59 @@ from __future__ import annotations
 import argparse
 from typing import Any
 
-from taskupdate_ros.cli._common import add_middleware_arguments, install_sigterm, open_transport, setup_logging
+from taskupdate_ros import validation
+from taskupdate_ros.cli._common import (
+    add_log_level_argument,
+    add_middleware_arguments,
+    install_sigterm,
+    open_transport,
+    require_transport,
+    setup_logging,
+)
 from taskupdate_ros.errors import TaskUpdateError
 from taskupdate_ros.transport import base
 
+MAX_PERIOD = 86400.0  # a day: larger periods are a typo
+MAX_STEPS = 100_000  # the scenario's new_task.after_steps bound
+SECONDS = validation.number(0.0, MAX_PERIOD, exclusive_minimum=True)
+
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("--scenario", help="scenario YAML (ROS parameter: scenario)")
-    parser.add_argument("--robot-id", help="robot of the scenario this node runs (ROS parameter: robot_id)")
-    parser.add_argument("--step-period", type=float, default=None,
+    parser.usage = "%(prog)s --scenario FILE --robot-id ID [options]"
+    parser.epilog = ("example: taskupdate robot --scenario config/paper_example.yaml --robot-id robot1 "
+                     "--wait-at-step 1 (one process per robot; README.md)")
+    need = parser.add_argument_group("required (here or as ROS parameters scenario, robot_id)")
+    need.add_argument("--scenario", metavar="FILE", help="scenario YAML (ROS parameter: scenario)")
+    need.add_argument("--robot-id", metavar="ID", help="robot of the scenario this node runs (ROS parameter: robot_id)")
+    parser.add_argument("--step-period", type=SECONDS, default=None, metavar="S",
                         help="seconds per simulated execution step (default 0.2; ROS parameter: step_period)")
     parser.add_argument("--mode", choices=("token", "token+optimal"), default=None,
                         help="allocation mode when this robot is the last holder (default token; ROS parameter: mode)")
-    parser.add_argument("--wait-at-step", type=int, default=None, metavar="N",
+    parser.add_argument("--wait-at-step", type=validation.integer(0, MAX_STEPS, allow_negative_one=True),
+                        default=None, metavar="N",
                         help="execute N steps, then hold until a new task arrives (the paper's scenario: "
-                             "new_task.after_steps; ROS parameter: wait_at_step, -1 = never)")
-    parser.add_argument("--liveness-timeout", type=float, default=None,
+                             "new_task.after_steps; ROS parameter: wait_at_step; default -1 = never hold)")
+    parser.add_argument("--liveness-timeout", type=SECONDS, default=None, metavar="S",
                         help="seconds without a heartbeat before a robot counts as gone (default max(3, 10 steps))")
-    parser.add_argument("--token-retry", type=float, default=None,
-                        help="seconds before a token hand-over nobody passed on is sent again (default 2)")
-    parser.add_argument("--stall-timeout", type=float, default=None,
+    parser.add_argument("--token-retry", type=SECONDS, default=None, metavar="S",
+                        help="seconds before a token hand-over nobody passed on is sent again "
+                             "(default max(1, 5 steps))")
+    parser.add_argument("--stall-timeout", type=SECONDS, default=None, metavar="S",
                         help="seconds without token progress before the coordinator recovers a token whose sender is "
                              "lost too (default liveness timeout + 2 token retries; docs/RELIABILITY.md)")
-    parser.add_argument("--startup-grace", type=float, default=None,
+    parser.add_argument("--startup-grace", type=validation.number(0.0, MAX_PERIOD), default=None, metavar="S",
                         help="seconds a (re)started or reconnected robot listens before it starts a token or "
                              "publishes an allocation (default min(2, liveness timeout))")
-    parser.add_argument("--forget-after", type=float, default=None,
+    parser.add_argument("--forget-after", type=SECONDS, default=None, metavar="S",
                         help="seconds a lost robot stays in the team the quorum is counted in "
                              "(default max(30, 10 liveness timeouts))")
-    parser.add_argument("--event-rate", type=float, default=None,
+    parser.add_argument("--event-rate", type=validation.number(0.1, 10000.0), default=None, metavar="N",
                         help="invalid_message / error events per second at most (default 20)")
-    parser.add_argument("--keys", default=None,
-                        help="team keystore for signed messages (reserved; ROS parameter: keys)")
-    parser.add_argument("--duration", type=float, default=None, help="exit after this many seconds (tests)")
-    parser.add_argument("--log-level", default="INFO")
+    parser.add_argument("--keys", default=None, metavar="DIR",
+                        help="team keystore for signed messages (ROS parameter: keys)")
+    parser.add_argument("--duration", type=SECONDS, default=None, metavar="S",
+                        help="exit after this many seconds (default: run until stopped)")
+    add_log_level_argument(parser)
     add_middleware_arguments(parser)
 
 
@@ -63,7 +82,7 @@ def run(args: argparse.Namespace) -> int:
     from taskupdate_ros.nodes.robot import RobotNode
     from taskupdate_ros.nodes.scenario_planner import ScenarioPlanner
 
-    chosen = base.resolve_transport_name(args.transport)  # looked up at run time (tests patch it)
+    chosen = require_transport(args.transport)  # looked up at run time (tests patch it)
     values = cli_values(args)
     current = dict(values)
     node: RobotNode | None = None
@@ -94,6 +113,11 @@ def run(args: argparse.Namespace) -> int:
         if reason is not None:
             raise TaskUpdateError(f"robot: {reason}")
         if not values["scenario"] or not values["robot_id"]:
+            argv = ros_argv() or []
+            if chosen != "rclpy" and "-p" in argv:
+                raise TaskUpdateError(f"robot: --ros-args -p sets ROS parameters, which need the rclpy transport "
+                                      f"(this is {chosen}: rclpy is not importable or not chosen); give "
+                                      "--scenario and --robot-id instead, or source ROS 2 Jazzy")
             raise TaskUpdateError("robot: --scenario and --robot-id (or ROS parameters scenario, robot_id) "
                                   "are required")
         setup_logging(args.log_level, f"{values['robot_id']} ")

@@ -62,8 +62,8 @@ ROBOT_PARAMS: tuple[ParamSpec, ...] = (
               "(live; applies to tasks received afterwards)", choices=MODES),
     ParamSpec("liveness_timeout", float, DEFAULT, "seconds without a heartbeat before a robot counts as lost; "
               "-1: max(3 s, 10 steps) (live)", low=-1.0, high=3600.0, default_sentinel=True),
-    ParamSpec("token_retry", float, 2.0, "seconds before a token hand-over nobody passed on is sent again (live)",
-              low=0.001, high=600.0),
+    ParamSpec("token_retry", float, DEFAULT, "seconds before a token hand-over nobody passed on is sent again; "
+              "-1: max(1 s, 5 steps) (live)", low=-1.0, high=600.0, default_sentinel=True),
     ParamSpec("stall_timeout", float, DEFAULT, "seconds without token progress before the coordinator recovers "
               "it; -1: liveness_timeout + 2 token_retry (live)", low=-1.0, high=3600.0, default_sentinel=True),
     ParamSpec("startup_grace", float, DEFAULT, "seconds a (re)started robot listens before it allocates; "

@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import operator
 
+from taskupdate_ros.budget import checkpoint
 from taskupdate_ros.graph import strongly_connected_components
 
 from .buchi import Buchi, Guard
@@ -56,6 +57,7 @@ def degeneralize(t: Tgba, reset: bool = False) -> Buchi:
     i = 0
     guards = t.guards
     while i < len(order):
+        checkpoint("automaton_states", len(order))
         q, lvl = order[i]
         rel = relevant[comp_of[q]]
         if rel is not None and (not rel or lvl == len(rel)):

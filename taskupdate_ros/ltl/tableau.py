@@ -26,6 +26,8 @@ from __future__ import annotations
 
 from collections.abc import Iterator
 
+from taskupdate_ros.budget import checkpoint
+
 from .buchi import Cube, Guard
 from .formula import Formula
 from .tgba import Tgba
@@ -94,6 +96,7 @@ class _Closure:
 def _product(xs: list[Trans], ys: list[Trans]) -> list[Trans]:
     out: list[Trans] = []
     for p1, n1, x1, e1 in xs:
+        checkpoint("automaton_edges", len(out))
         for p2, n2, x2, e2 in ys:
             p = p1 | p2
             n = n1 | n2
@@ -208,6 +211,7 @@ def tableau(f: Formula) -> Tgba:
     singles: dict[tuple[int, int], int] = {}  # (p, n) -> number of the guard with that one cube
     i = 0
     while i < len(order):
+        checkpoint("automaton_states", len(order))
         state = order[i]
         trans = ex.state(state)
         if len(trans) > 16:

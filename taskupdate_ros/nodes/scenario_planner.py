@@ -8,20 +8,173 @@ the immutable :class:`~taskupdate_ros.synthesis.ExecutionState`; tables are comp
 ``satisfied`` is checked, not assumed: once the new behaviour's prefix is complete, each assigned
 sub-task is evaluated by direct LTL semantics (``ltl.holds``) on the word the robot actually executed
 since the switch followed by the behaviour's cycle (which it now repeats forever).
+
+Budgets (:mod:`taskupdate_ros.budget`): each sub-task is translated under the planner's budget; one that runs
+over it (``sub-task 3: automaton over 100,000 states``) is infeasible for this robot (ζ_j = 0, the reason in
+:attr:`BudgetedTables.failures`) and the others are priced as usual; the joint search and its fallback run under
+the same budget's joint-state, memory and wall-time limits (over them, the whole computation fails with the reason).
+
+``isolate=True`` (what ``taskupdate robot`` uses) computes the tables in a worker *process*
+(:class:`SynthesisProcess`): the node's callback thread never competes with synthesis for the GIL, so its
+heartbeats stay on time, and :meth:`ScenarioPlanner.close` (or a newer job) stops the computation at once.
 """
 
 from __future__ import annotations
 
+import dataclasses
+import multiprocessing
+import threading
 from collections.abc import Sequence
+from dataclasses import dataclass, field
 from typing import Any
 
+from taskupdate_ros.budget import DEFAULT_BUDGET, Budget, BudgetExceeded
 from taskupdate_ros.errors import ScenarioError, TaskUpdateError
 from taskupdate_ros.nodes.planner import ExecView
-from taskupdate_ros.tables import RobotTables
+from taskupdate_ros.tables import INF, RobotTables, Subset
+
+
+@dataclass
+class BudgetedTables(RobotTables):
+    """Tables whose sub-tasks listed in ``failures`` (index -> reason) ran over the budget: ζ_j = 0 for them."""
+
+    failures: dict[int, str] = field(default_factory=dict)
+
+
+def tables_under_budget(model: Any, snapshot: Any, subtasks: Sequence[str], suffix_weight: float, method: str,
+                        budget: Budget) -> BudgetedTables:
+    """ζ, Γ and behaviours of ``model`` from ``snapshot`` under ``budget`` (see the module docstring)."""
+    from taskupdate_ros.synthesis import compute_tables, translate_cached
+
+    meter = budget.start()
+    m = len(subtasks)
+    failures: dict[int, str] = {}
+    autos = []
+    for j, text in enumerate(subtasks):
+        try:
+            with meter.section(f"sub-task {j}"):
+                autos.append(translate_cached(text))
+        except BudgetExceeded as exc:
+            failures[j] = str(exc)
+    ok = [j for j in range(m) if j not in failures]
+    with meter.section("synthesis"):
+        part = compute_tables(model, snapshot, autos, suffix_weight, method=method,
+                              state_budget=budget.joint_states or 2**62)
+    if not failures:
+        return BudgetedTables(part.robot, m, list(part.zeta), dict(part.costs), dict(part.behaviors))
+    back = dict(enumerate(ok))  # local index -> index in the task
+
+    def lift(s: Subset) -> Subset:
+        return frozenset(back[i] for i in s)
+
+    costs = {lift(s): c for s, c in part.costs.items()}
+    costs.update({frozenset([j]): INF for j in failures})
+    behaviors = {lift(s): dataclasses.replace(p, roles=[r if r == "current" else back[r] for r in p.roles])
+                 for s, p in part.behaviors.items()}
+    zeta = [0] * m
+    for i, j in back.items():
+        zeta[j] = part.zeta[i]
+    return BudgetedTables(part.robot, m, zeta, costs, behaviors, failures)
+
+
+def _serve(conn: Any, model: Any, suffix_weight: float, method: str, budget: Budget) -> None:
+    """The worker process: one job at a time from ``conn`` until the parent closes it."""
+    import signal
+
+    signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C is the parent's to handle; it terminates us
+    while True:
+        try:
+            snapshot, subtasks = conn.recv()
+        except (EOFError, OSError):
+            return
+        try:
+            reply: tuple[str, Any] = ("ok", tables_under_budget(model, snapshot, subtasks, suffix_weight, method,
+                                                                budget))
+        except TaskUpdateError as exc:
+            reply = ("error", str(exc))
+        except BaseException as exc:  # noqa: BLE001 - reported to the parent as the job's failure
+            reply = ("error", f"synthesis failed: {exc!r}")
+        try:
+            conn.send(reply)
+        except (OSError, ValueError):
+            return
+
+
+class SynthesisProcess:
+    """One worker process per planner (forkserver: no threads of the parent are copied); one job at a time.
+
+    :meth:`run` blocks the calling worker *thread* (not the GIL) until the result is back; a new job while
+    one runs, or :meth:`close`, terminates the process (a stale computation is not worth waiting for)."""
+
+    POLL_S = 0.05
+
+    def __init__(self, model: Any, suffix_weight: float, method: str, budget: Budget) -> None:
+        self._args = (model, suffix_weight, method, budget)
+        self._lock = threading.Lock()
+        self._proc: Any = None
+        self._conn: Any = None
+        self._job = 0
+        self._closed = False
+        self._busy = False
+
+    def _start(self) -> None:
+        ctx = multiprocessing.get_context("forkserver")
+        parent, child = ctx.Pipe()
+        proc = ctx.Process(target=_serve, args=(child, *self._args), daemon=True, name="taskupdate-synthesis")
+        proc.start()
+        child.close()
+        self._proc, self._conn = proc, parent
+
+    def _stop(self) -> None:
+        proc, conn, self._proc, self._conn = self._proc, self._conn, None, None
+        if conn is not None:
+            conn.close()
+        if proc is not None:
+            proc.kill()
+            proc.join(1.0)
+
+    def run(self, snapshot: Any, subtasks: Sequence[str]) -> RobotTables:
+        with self._lock:
+            if self._closed:
+                raise TaskUpdateError("synthesis worker stopped")
+            self._job += 1
+            job = self._job
+            if self._proc is not None and self._busy:
+                self._stop()  # a newer job supersedes the running one
+            if self._proc is None or not self._proc.is_alive():
+                self._stop()
+                self._start()
+            conn = self._conn
+            self._busy = True
+            conn.send((snapshot, list(subtasks)))
+        try:
+            while True:
+                if self._closed or job != self._job:
+                    raise TaskUpdateError("synthesis cancelled")
+                try:
+                    if conn.poll(self.POLL_S):
+                        status, value = conn.recv()
+                        break
+                except (EOFError, OSError):
+                    raise TaskUpdateError("synthesis worker process died") from None
+        finally:
+            with self._lock:
+                if job == self._job:
+                    self._busy = False
+        if status != "ok":
+            raise TaskUpdateError(value)
+        assert isinstance(value, RobotTables)
+        return value
+
+    def close(self) -> None:
+        with self._lock:
+            self._closed = True
+            self._stop()
 
 
 class ScenarioPlanner:
-    def __init__(self, scenario: Any, robot_id: str, method: str = "shared") -> None:
+    def __init__(self, scenario: Any, robot_id: str, method: str = "shared", budget: Budget = DEFAULT_BUDGET,
+                 isolate: bool = False) -> None:
         from taskupdate_ros.synthesis import current_plan, start_execution, translate_cached
 
         if robot_id not in scenario.robots:
@@ -40,6 +193,13 @@ class ScenarioPlanner:
         self.subtasks: list[str] = []
         self.switch_step: int | None = None
         self._satisfied: list[int] | None = None
+        self.budget = budget
+        self._worker = SynthesisProcess(self.model, self.suffix_weight, method, budget) if isolate else None
+
+    def close(self) -> None:
+        """Stop the worker process (if any) and any computation in it."""
+        if self._worker is not None:
+            self._worker.close()
 
     # -- execution -----------------------------------------------------------------------------------
     def view(self) -> ExecView:
@@ -86,10 +246,9 @@ class ScenarioPlanner:
                 raise TaskUpdateError(f"sub-task {j} {text!r} uses unknown propositions {', '.join(unknown)}")
 
     def compute_tables(self, snapshot: Any, subtasks: Sequence[str]) -> RobotTables:
-        from taskupdate_ros.synthesis import compute_tables, translate_cached
-
-        subs = [translate_cached(f) for f in subtasks]
-        return compute_tables(self.model, snapshot, subs, self.suffix_weight, method=self.method)
+        if self._worker is not None:
+            return self._worker.run(snapshot, subtasks)
+        return tables_under_budget(self.model, snapshot, subtasks, self.suffix_weight, self.method, self.budget)
 
     def switch_to(self, tables: RobotTables, subset: Sequence[int], subtasks: Sequence[str]) -> None:
         from taskupdate_ros.synthesis import adopt

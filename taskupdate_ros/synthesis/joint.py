@@ -20,6 +20,7 @@ import math
 from collections.abc import Callable, Sequence
 from typing import Any
 
+from taskupdate_ros.budget import checkpoint
 from taskupdate_ros.ltl.buchi import Buchi
 from taskupdate_ros.model.robot import RobotModel
 from taskupdate_ros.synthesis.cycles import Cycle, CycleCache
@@ -179,6 +180,8 @@ def joint_search(model: RobotModel, exec_state: ExecutionState, subs: Sequence[B
         settled[code] = 1
         aid, s = divmod(code, N)
         pops += 1
+        if not pops & 1023:
+            checkpoint("time")  # wall time and memory of the active budget
         M = a_valid[aid]
         if M > 0 and M not in done_masks:
             if w:

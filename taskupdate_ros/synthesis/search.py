@@ -17,6 +17,8 @@ import math
 from collections.abc import Callable, Hashable, Iterable
 from typing import Protocol, TypeVar
 
+from taskupdate_ros.budget import checkpoint
+
 N = TypeVar("N", bound=Hashable)
 K = TypeVar("K", contravariant=True)
 V = TypeVar("V", covariant=True)
@@ -60,6 +62,8 @@ def dijkstra(sources: Iterable[tuple[N, float]], successors: Callable[[N], Itera
         if n in done:
             continue
         done.add(n)
+        if not len(done) & 1023:
+            checkpoint("time")  # wall time and memory of the active budget
         if goal is not None and goal(n, d):
             return dist, pred, n
         for n2, c in successors(n):

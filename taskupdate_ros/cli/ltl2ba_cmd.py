@@ -7,7 +7,8 @@
     taskupdate ltl2ba --hoa -F FILE                       one HOA automaton after another (like ltl2tgba -F)
 
 In FILE there is one formula per line; blank lines and lines starting with ``#`` are skipped.
-A formula that does not parse is one line on stderr (with its column) and exit status 2.
+A formula that does not parse is one line on stderr (with its column) and exit status 2; so is one whose
+automaton runs over the budget (``argument 1: automaton over 100,000 states``; flags ``--max-automaton-states``...).
 """
 
 from __future__ import annotations
@@ -17,6 +18,7 @@ import sys
 import time
 from pathlib import Path
 
+from taskupdate_ros.cli.budget_args import add_budget_arguments, budget_from_args
 from taskupdate_ros.errors import LTLSyntaxError, TaskUpdateError
 
 
@@ -30,6 +32,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("-F", "--file", dest="files", action="append", default=[], metavar="FILE",
                         help="read formulas from FILE, one per line ('-' for stdin); may be repeated")
     parser.add_argument("formulas", nargs="*", metavar="FORMULA", help="LTL formula(s) in Spot syntax")
+    add_budget_arguments(parser)
 
 
 def _read_formulas(args: argparse.Namespace) -> list[tuple[str, str]]:
@@ -64,9 +67,11 @@ def run(args: argparse.Namespace) -> int:
                 raise LTLSyntaxError(f"{exc.message} ({where})", exc.text, exc.column) from None
             raise
     out = sys.stdout
+    meter = budget_from_args(args).start()
     for i, f in enumerate(parsed):
         t0 = time.perf_counter()
-        b = translate(f, backend=args.backend)
+        with meter.section(items[i][1]):
+            b = translate(f, backend=args.backend)
         ms = (time.perf_counter() - t0) * 1000
         if args.hoa:
             out.write(b.to_hoa())

@@ -16,6 +16,8 @@ import sys
 import time
 
 from taskupdate_ros.allocation import ALGORITHMS, DEFAULT_TIME_LIMIT, allocate
+from taskupdate_ros.budget import DEFAULT_BUDGET, Budget
+from taskupdate_ros.cli.budget_args import add_budget_arguments, budget_from_args
 from taskupdate_ros.tables import INF, RobotTables
 
 
@@ -27,11 +29,18 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="exhaustive only: stop after S seconds with the best assignment found "
                         f"(default {DEFAULT_TIME_LIMIT:g})")
     parser.add_argument("--json", action="store_true", help="print one JSON object")
+    add_budget_arguments(parser)
 
 
-def synthesize_team(scenario) -> tuple[list[RobotTables], dict[str, float]]:
-    """Execution to after_steps and tables for every robot, in scenario order; timings per phase."""
+def synthesize_team(scenario, budget: Budget = DEFAULT_BUDGET) -> tuple[list[RobotTables], dict[str, float]]:
+    """Execution to after_steps and tables for every robot, in scenario order, under ``budget`` (one line
+    naming the sub-task or robot past it); timings per phase."""
     from taskupdate_ros.synthesis import compute_tables, initial_execution, translate_cached
+
+    meter = budget.start()
+    for j, f in enumerate(scenario.new_task.subtasks):  # translated (and cached) under the budget, one by one
+        with meter.section(f"sub-task {j}"):
+            translate_cached(f)
 
     timings: dict[str, float] = {"execution": 0.0, "synthesis": 0.0}
     per_robot: dict[str, float] = {}
@@ -45,7 +54,9 @@ def synthesize_team(scenario) -> tuple[list[RobotTables], dict[str, float]]:
         if state is None:  # the current task alone has no behaviour: nothing is feasible
             tables = RobotTables(robot, m, [0] * m, {frozenset(): INF})
         else:
-            tables = compute_tables(model, state, [translate_cached(f) for f in subtasks], scenario.suffix_weight)
+            with meter.section(f"synthesis of {robot}"):
+                tables = compute_tables(model, state, [translate_cached(f) for f in subtasks], scenario.suffix_weight,
+                                        state_budget=budget.joint_states or 2**62)
             tables.robot = robot
         t2 = time.perf_counter()
         timings["execution"] += t1 - t0
@@ -62,7 +73,7 @@ def run(args: argparse.Namespace) -> int:
     t0 = time.perf_counter()
     scenario = load_scenario(args.scenario)
     timings = {"load": time.perf_counter() - t0}
-    team, synth_timings = synthesize_team(scenario)
+    team, synth_timings = synthesize_team(scenario, budget_from_args(args))
     timings.update(synth_timings)
     alloc = allocate(team, args.algorithm, args.time_limit)
     alloc.timings = {**timings, "allocation": alloc.timings.get("allocation", 0.0)}

@@ -7,6 +7,7 @@ import json
 import math
 import sys
 
+from taskupdate_ros.cli.budget_args import add_budget_arguments, budget_from_args
 from taskupdate_ros.tables import subset_key
 
 
@@ -18,6 +19,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="override new_task.after_steps (steps of the current behaviour executed first)")
     parser.add_argument("--method", choices=["shared", "levelwise", "reference"], default="shared",
                         help="cost-table solver (default: shared joint search)")
+    add_budget_arguments(parser)
 
 
 def _fmt(c: float) -> str:
@@ -26,11 +28,18 @@ def _fmt(c: float) -> str:
 
 def run(args: argparse.Namespace) -> int:
     from taskupdate_ros.model.scenario import load_scenario
-    from taskupdate_ros.synthesis import synthesize_robot
+    from taskupdate_ros.synthesis import synthesize_robot, translate_cached
 
     scenario = load_scenario(args.scenario)
     scenario.robot_model(args.robot)  # validates the id (ScenarioError)
-    tables, ctx = synthesize_robot(scenario, args.robot, method=args.method, after_steps=args.after_steps)
+    budget = budget_from_args(args)
+    meter = budget.start()
+    for j, f in enumerate(scenario.new_task.subtasks):  # translated (and cached) under the budget, one by one
+        with meter.section(f"sub-task {j}"):
+            translate_cached(f)
+    with meter.section(f"synthesis of {args.robot}"):
+        tables, ctx = synthesize_robot(scenario, args.robot, method=args.method, after_steps=args.after_steps,
+                                       state_budget=budget.joint_states or 2**62)
     ordered = sorted(tables.costs, key=lambda s: (len(s), sorted(s)))
     if args.json:
         out = {

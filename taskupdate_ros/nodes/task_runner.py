@@ -128,6 +128,10 @@ class TaskRunner:
                        "it passes the token without taking a sub-task and keeps its behaviour", "error", task_id=tid)
         else:
             rec.tables = tables
+            for j, why in sorted(getattr(tables, "failures", {}).items()):
+                rec.reasons[j] = why
+                self.event("subtask_over_budget", f"{self.robot_id}: {why}: infeasible for it in {tid}", "warning",
+                           task_id=tid, subtask=j, reason=why)
             feasible = [j for j in range(m) if tables.zeta[j]]
             self.event("tables_ready", f"{self.robot_id} tables ready for {tid} in {rec.compute_seconds:.2f} s: "
                        f"can do {feasible}", task_id=tid, zeta=list(tables.zeta), costs=tables.costs_json(),

@@ -68,6 +68,7 @@ class TaskRecord:
     new_task_text: str | None = None  # the new_task message as received (republished for late joiners)
     allocation_text: str | None = None  # the adopted allocation message as received
     answered: dict[str, float | None] = field(default_factory=dict)  # sender of a late token -> when to answer it
+    reasons: dict[int, str] = field(default_factory=dict)  # sub-task -> why it is infeasible here (over budget)
 
     @property
     def key(self) -> tuple[float, str]:

@@ -188,7 +188,9 @@ class TokenProtocol:
         self.event("allocation_published", f"{self.robot_id} published the allocation of {rec.task_id}: "
                    f"alpha={chosen.alpha}", task_id=rec.task_id)
         if chosen.unassigned:
+            why = {str(j): rec.reasons[j] for j in chosen.unassigned if j in rec.reasons}
             self.event("task_unassignable", f"no robot can take sub-tasks {list(chosen.unassigned)} of "
-                       f"{rec.task_id}", "warning", task_id=rec.task_id, unassigned=list(chosen.unassigned))
+                       f"{rec.task_id}" + "".join(f"; {r}" for r in why.values()), "warning", task_id=rec.task_id,
+                       unassigned=list(chosen.unassigned), reasons=why)
         if sent is not None:  # applied now; our own copy arriving later is ignored as a duplicate
             self.adopt(*sent)

@@ -6,6 +6,7 @@ import argparse
 from typing import Any
 
 from taskupdate_ros.cli._common import add_middleware_arguments, install_sigterm, open_transport, setup_logging
+from taskupdate_ros.cli.budget_args import add_budget_arguments, budget_from_args
 from taskupdate_ros.errors import TaskUpdateError
 from taskupdate_ros.transport import base
 from taskupdate_ros.transport.base import DEFAULT_NAMESPACE
@@ -33,6 +34,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                              "publishes an allocation (default min(2, liveness timeout))")
     parser.add_argument("--duration", type=float, default=None, help="exit after this many seconds (tests)")
     parser.add_argument("--log-level", default="INFO")
+    parser.add_argument("--synthesis-in-thread", action="store_true",
+                        help="compute tables in a thread of this process instead of a worker process (default: a "
+                             "worker process, so heartbeats never wait for synthesis)")
+    add_budget_arguments(parser)
     add_middleware_arguments(parser)
 
 
@@ -61,7 +66,8 @@ def run(args: argparse.Namespace) -> int:
         raise TaskUpdateError(f"robot: unknown mode {params['mode']!r}")
     setup_logging(args.log_level, f"{params['robot_id']} ")
     scenario = load_scenario(params["scenario"])
-    planner = ScenarioPlanner(scenario, params["robot_id"])
+    planner = ScenarioPlanner(scenario, params["robot_id"], budget=budget_from_args(args),
+                              isolate=not args.synthesis_in_thread)
     if transport is None:
         transport = open_transport(chosen, f"taskupdate_{params['robot_id']}")
     install_sigterm(transport)
@@ -78,5 +84,6 @@ def run(args: argparse.Namespace) -> int:
     except KeyboardInterrupt:
         pass
     finally:
+        planner.close()  # stops a computation in the worker process at once (SIGTERM / Ctrl-C exit fast)
         transport.shutdown()
     return 0

@@ -50,6 +50,11 @@ class Monitor:
         for kind, topic in (("robot_state", "robot_state"), ("token", "token"), ("allocation", "allocation"),
                             ("event", "events"), ("new_task", "new_task")):
             self.t.subscribe(topic_name(namespace, topic), functools.partial(self._on, kind))
+        self.t.on_invalid_sample(self._on_undecodable)
+
+    def _on_undecodable(self, topic: str, reason: str) -> None:
+        """A sample the transport could not decode (not UTF-8, ...): dropped and counted, like an invalid one."""
+        self.invalid += 1
 
     def _on(self, kind: str, data: str) -> None:
         try:

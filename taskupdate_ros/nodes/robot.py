@@ -90,6 +90,8 @@ class RobotNode:
         for kind, handler in (("allocation", self.runner.on_allocation), ("new_task", self.runner.on_new_task),
                               ("token", self._on_token), ("robot_state", self._on_robot_state)):
             self.t.subscribe(self.topics[kind], self._receiver(kind, handler))
+        self.t.on_invalid_sample(lambda topic, reason: self.event(
+            "invalid_message", f"dropped a sample on {topic}: {reason}", "warning", topic=topic))
         self.timer = self.t.create_timer(self.config.step_period, self._tick)
         self.t.call_soon(self._publish_state)
 

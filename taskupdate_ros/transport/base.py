@@ -13,6 +13,7 @@ from __future__ import annotations
 import logging
 import os
 import queue
+import time
 from abc import ABC, abstractmethod
 from collections.abc import Callable
 from concurrent.futures import ThreadPoolExecutor
@@ -81,6 +82,30 @@ class Transport(ABC):
     def __init__(self, node_name: str) -> None:
         self.node_name = node_name
         self.logger: logging.Logger = logging.getLogger(f"taskupdate.{node_name}")
+        self.invalid_samples = 0  # samples the middleware could not take or decode (dropped)
+        self._invalid_handlers: list[Callable[[str, str], None]] = []
+
+    def on_invalid_sample(self, handler: Callable[[str, str], None]) -> None:
+        """Call ``handler(topic, reason)`` (on the callback thread) for every sample dropped because it could not
+        be taken or decoded (not UTF-8, not a ``std_msgs/String``, a middleware error while taking); the nodes
+        report it as ``invalid_message``.  Without a handler such samples are logged (at most one line a second)."""
+        self._invalid_handlers.append(handler)
+
+    def _invalid_sample(self, topic: str, reason: str) -> None:
+        """Count and report one dropped sample; never raises (called from a transport's take path)."""
+        self.invalid_samples += 1
+        if not self._invalid_handlers:
+            now = time.monotonic()
+            if now >= getattr(self, "_invalid_log_at", 0.0):
+                self._invalid_log_at = now + 1.0
+                self.logger.warning("dropped an undecodable sample on %s (%d so far): %s", topic,
+                                    self.invalid_samples, reason)
+            return
+        for h in list(self._invalid_handlers):
+            try:
+                h(topic, reason)
+            except Exception:  # a reporting bug must not take the node down either
+                self.logger.exception("invalid-sample handler failed")
 
     @abstractmethod
     def publish(self, topic: str, data: str) -> None:

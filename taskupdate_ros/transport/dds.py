@@ -54,6 +54,7 @@ __all__ = ["DdsTransport", "String_", "STRING_TYPENAME", "STRING_TYPEHASH", "USE
 
 USER_DATA = f"typehash={STRING_TYPEHASH};".encode()
 MAX_WAIT_S = 0.1  # the loop wakes at least this often (Ctrl-C stays responsive)
+TAKE_MAX = 4096  # samples taken from one reader per round (the other readers and timers get their turn)
 
 
 def dds_topic_name(ros_name: str) -> str:
@@ -190,9 +191,23 @@ class DdsTransport(ThreadPoolWorkers, Transport):
         return time.time()
 
     def _take_all(self) -> None:
+        """Take every sample of every reader; a sample that cannot be taken or decoded is dropped on its own.
+
+        Samples are taken one by one (a batch take deserializes all of them and raises on the first bad
+        one, losing the rest): a non-UTF-8 string raises UnicodeDecodeError inside cyclonedds' deserializer,
+        after the sample has left the reader, so the next take gets the next sample.  A middleware error
+        while taking ends this round for that reader (the WaitSet wakes the loop again)."""
         for reader, _cond, callbacks in list(self._readers):
-            while True:
-                samples = reader.take(N=64)
+            topic = self._topic_of(reader)
+            for _ in range(TAKE_MAX):
+                try:
+                    samples = reader.take(N=1)
+                except DDSException as exc:
+                    self._invalid_sample(topic, f"middleware error while taking: {exc}")
+                    break
+                except Exception as exc:  # the deserializer's error: this one sample is bad
+                    self._invalid_sample(topic, f"undecodable sample ({type(exc).__name__}: {exc})"[:300])
+                    continue
                 if not samples:
                     break
                 for s in samples:
@@ -200,6 +215,14 @@ class DdsTransport(ThreadPoolWorkers, Transport):
                     if isinstance(data, str):
                         for cb in list(callbacks):
                             self._safe(cb, data)
+                    elif getattr(s, "sample_info", None) is not None and getattr(s.sample_info, "valid_data", True):
+                        self._invalid_sample(topic, f"sample without a string 'data' ({type(data).__name__})")
+
+    def _topic_of(self, reader: DataReader) -> str:
+        for name, idx in self._reader_by_topic.items():
+            if self._readers[idx][0] is reader:
+                return name
+        return "?"
 
     def _fire_timers(self) -> None:
         now = time.monotonic()

@@ -36,7 +36,7 @@ class LocalBus:
         self._events: list[tuple[float, int, Callable[[], None]]] = []
         self._seq = itertools.count()
         self._subs: dict[str, list[tuple[LocalTransport, Callable[[str], None], QosProfile]]] = defaultdict(list)
-        self._retained: dict[str, deque[tuple[str, str]]] = {}
+        self._retained: dict[str, deque[tuple[str, str | bytes]]] = {}
         self.log: list[tuple[float, str, str, str]] = []  # (time, sender, topic, data) of every publish
 
     # -- scheduling ------------------------------------------------------------------------------------
@@ -62,8 +62,10 @@ class LocalBus:
         raise RuntimeError("LocalBus.run: event budget exhausted (livelock?)")
 
     # -- pub/sub ----------------------------------------------------------------------------------------
-    def publish(self, sender: LocalTransport, topic: str, data: str) -> None:
-        self.log.append((self.time, sender.node_name, topic, data))
+    def publish(self, sender: LocalTransport, topic: str, data: str | bytes) -> None:
+        """``data`` as bytes is a raw payload (what a foreign writer may put on the wire, e.g. not UTF-8):
+        receivers decode it as a middleware would, and drop and report it when that fails."""
+        self.log.append((self.time, sender.node_name, topic, data if isinstance(data, str) else repr(data)))
         qos = qos_for(topic)
         if qos.durability == "transient_local":
             q = self._retained.setdefault(topic, deque(maxlen=qos.depth))
@@ -71,14 +73,14 @@ class LocalBus:
         for receiver, cb, _ in list(self._subs.get(topic, ())):
             self._deliver(topic, data, sender.node_name, receiver, cb)
 
-    def _deliver(self, topic: str, data: str, sender: str, receiver: LocalTransport,
+    def _deliver(self, topic: str, data: str | bytes, sender: str, receiver: LocalTransport,
                  cb: Callable[[str], None]) -> None:
-        delays = self.fault(topic, data, sender, receiver.node_name) if self.fault else None
+        delays = self.fault(topic, data, sender, receiver.node_name) if self.fault and isinstance(data, str) else None
         if delays is None:
             delays = [self.latency]
         def deliver() -> None:
             if not receiver.is_shutdown:
-                cb(data)
+                receiver._take(topic, data, cb)
 
         for d in delays:
             self.schedule(d, deliver)
@@ -125,6 +127,24 @@ class LocalTransport(Transport):
     def publish(self, topic: str, data: str) -> None:
         if not self._shutdown:
             self.bus.publish(self, topic, data)
+
+    def publish_raw(self, topic: str, payload: bytes) -> None:
+        """Publish raw bytes, as a foreign writer could (tests of the receivers' take path)."""
+        if not self._shutdown:
+            self.bus.publish(self, topic, payload)
+
+    def _take(self, topic: str, data: str | bytes, cb: Callable[[str], None]) -> None:
+        """The take path: a payload that is not a string or not UTF-8 is dropped and reported, like dds does."""
+        if isinstance(data, bytes):
+            try:
+                data = data.decode("utf-8")
+            except UnicodeDecodeError as exc:
+                self._invalid_sample(topic, f"undecodable sample (UnicodeDecodeError: {exc})")
+                return
+        if not isinstance(data, str):
+            self._invalid_sample(topic, f"sample without a string 'data' ({type(data).__name__})")
+            return
+        cb(data)
 
     def subscribe(self, topic: str, callback: Callable[[str], None], qos: QosProfile | None = None) -> None:
         self.bus.subscribe(self, topic, callback, qos or qos_for(topic))

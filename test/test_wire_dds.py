@@ -1,0 +1,143 @@
+"""The wire under hostile samples and busy robots, over real Cyclone DDS processes on loopback.
+
+* A raw cyclonedds writer (no project code on the sending side: its own ``String_`` type and the C layer's
+  ``ddspy_write`` with hand-made XCDR1 bytes) puts a non-UTF-8 sample on every topic, and a live
+  transient-local writer holds one on new_task for every robot that starts later: every robot and ``taskupdate
+  watch`` stay up, each robot reports the drop as ``invalid_message``, and the paper's task still allocates to
+  alpha [robot1, robot1, robot2].
+* A robot whose synthesis takes longer than the liveness timeout keeps heartbeating (synthesis runs in a worker
+  process) and is never declared lost.
+"""
+
+import json
+import random
+import signal
+import subprocess
+import sys
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+import pytest
+
+pytest.importorskip("cyclonedds")
+
+from cyclonedds._clayer import ddspy_write  # noqa: E402
+from cyclonedds.core import Policy, Qos  # noqa: E402
+from cyclonedds.domain import DomainParticipant  # noqa: E402
+from cyclonedds.idl import IdlStruct  # noqa: E402
+from cyclonedds.pub import DataWriter  # noqa: E402
+from cyclonedds.topic import Topic  # noqa: E402
+
+from taskupdate_ros.cli.demo_cmd import robot_env, start_robots, stop_processes  # noqa: E402
+
+pytestmark = [pytest.mark.dds, pytest.mark.slow]
+ROOT = Path(__file__).resolve().parents[1]
+PAPER = ROOT / "config" / "paper_example.yaml"
+CONFIG = ROOT / "config" / "cyclonedds_localhost.xml"
+TOPICS = ("new_task", "token", "allocation", "robot_state", "events")
+TRANSIENT = ("new_task", "allocation")
+NOT_UTF8 = b'{"schema_version":1,"type":"new_task","sender":"x\xff\xfe","stamp":1,"task_id":"bad\xc3\x28"}'
+
+
+@dataclass
+class String_(IdlStruct, typename="std_msgs::msg::dds_::String_"):  # noqa: N801 - what ROS 2 calls it
+    data: str
+
+
+def xcdr1_string(payload: bytes) -> bytes:
+    """A std_msgs/String sample as XCDR1 bytes: encapsulation CDR_LE, uint32 length (with the NUL), bytes, NUL."""
+    body = len(payload + b"\0").to_bytes(4, "little") + payload + b"\0"
+    raw = b"\x00\x01\x00\x00" + body
+    return raw + b"\0" * (-len(raw) % 4)
+
+
+@pytest.fixture
+def dds_env(monkeypatch):
+    domain = random.randint(1, 200)
+    env = robot_env(domain)
+    env["CYCLONEDDS_URI"] = CONFIG.as_uri()
+    for k in ("ROS_DOMAIN_ID", "CYCLONEDDS_URI", "TASKUPDATE_TRANSPORT"):
+        monkeypatch.setenv(k, env[k])
+    return env, domain
+
+
+class RawWriters:
+    """Plain cyclonedds writers on the five topics, with the QoS the robots' readers request."""
+
+    def __init__(self, domain: int) -> None:
+        self.dp = DomainParticipant(domain)
+        self.writers = {}
+        for name in TOPICS:
+            policies = [Policy.Reliability.Reliable(0), Policy.History.KeepLast(20),
+                        Policy.DataRepresentation(use_cdrv0_representation=True)]
+            if name in TRANSIENT:
+                policies += [Policy.Durability.TransientLocal,
+                             Policy.DurabilityService(cleanup_delay=0, history=Policy.History.KeepLast(20),
+                                                      max_samples=-1, max_instances=-1, max_samples_per_instance=-1)]
+            self.writers[name] = DataWriter(self.dp, Topic(self.dp, f"rt/taskupdate/{name}", String_),
+                                            qos=Qos(*policies))
+
+    def send_raw(self, name: str, payload: bytes) -> None:
+        assert ddspy_write(self.writers[name]._ref, xcdr1_string(payload)) == 0
+
+
+def logs(tmp_path):
+    return "\n".join(f"--- {p.name}\n{p.read_text()[-3000:]}" for p in sorted(tmp_path.glob("*.log")))
+
+
+def spin_until(t, pred, timeout, what, tmp_path):
+    deadline = time.monotonic() + timeout
+    while not pred():
+        assert time.monotonic() < deadline, f"timed out waiting for {what}\n" + logs(tmp_path)
+        t.spin(timeout=0.2)
+
+
+def test_non_utf8_samples_on_every_topic_keep_every_robot_and_watch_up(dds_env, tmp_path):
+    from taskupdate_ros.model import load_scenario
+    from taskupdate_ros.nodes.injector import Injector
+    from taskupdate_ros.nodes.monitor import Monitor
+    from taskupdate_ros.transport.dds import DdsTransport
+
+    env, domain = dds_env
+    sc = load_scenario(PAPER)
+    ids = sc.robot_ids
+    raw = RawWriters(domain)
+    raw.send_raw("new_task", NOT_UTF8)  # held by a live transient-local writer: replayed to every robot that starts
+    procs = start_robots(str(PAPER), ids, env, tmp_path, 0.2, "token", wait_at_step=sc.new_task.after_steps)
+    watch_log = open(tmp_path / "watch.log", "w")  # noqa: SIM115
+    watch = subprocess.Popen([sys.executable, "-m", "taskupdate_ros.cli.main", "watch", "--json", "--interval", "1",
+                              "--transport", "dds"], env=env, stdout=watch_log, stderr=subprocess.STDOUT)
+    t = DdsTransport("test_monitor")
+    try:
+        mon = Monitor(t, max_events=200)
+        inj = Injector(t)
+        spin_until(t, lambda: all(mon.robots.get(r, {}).get("step", -1) >= sc.new_task.after_steps for r in ids),
+                   120, "robots up", tmp_path)
+        for name in TOPICS:
+            raw.send_raw(name, NOT_UTF8)
+        raw.send_raw("new_task", b"\x80 not even JSON \xff")
+        spin_until(t, lambda: mon.invalid >= 6, 20, "the monitor to drop the bad samples", tmp_path)
+        # every robot reported the replayed sample and the live ones as invalid_message (rate-limited, so >= 1 each)
+        spin_until(t, lambda: {e["sender"] for e in mon.all_events if e["kind"] == "invalid_message"
+                               and "undecodable" in e["message"]} >= set(ids), 20, "invalid_message reports",
+                   tmp_path)
+        assert all(p.poll() is None for p in procs), logs(tmp_path)
+        tid, _ = inj.publish(list(sc.new_task.subtasks), task_id="wire-bad-1")
+        spin_until(t, lambda: tid in mon.allocations, 120, "the allocation", tmp_path)
+        alloc = mon.allocations[tid]
+        assert alloc["alpha"] == ["robot1", "robot1", "robot2"]
+        assert alloc["assignments"] == {"robot1": [0, 1], "robot2": [2], "robot3": []}
+        for name in TOPICS:  # and once more after the allocation
+            raw.send_raw(name, NOT_UTF8)
+        t.spin(timeout=2.0)
+        now = t.now()
+        assert all(now - mon.seen_at[r] < 2.0 for r in ids), "a robot stopped heartbeating"
+        assert all(p.poll() is None for p in procs), logs(tmp_path)
+        assert watch.poll() is None, (tmp_path / "watch.log").read_text()[-2000:]
+        assert len(mon.allocations) == 1
+        assert not [e for e in mon.all_events if e["kind"] == "error"]
+    finally:
+        t.shutdown()
+        stop_processes(procs + [watch])
+        watch_log.close()

@@ -45,6 +45,9 @@ class Membership:
         self.lost: set[str] = set()  # robots declared lost (silent for longer than liveness_timeout)
         self.restarts: dict[str, float] = {}  # robot -> boot stamp of its latest restart
         self._quorum_since: float | None = self.boot
+        self.last_tick = self.boot  # when this robot's own loop last ran its watchdog
+        self.last_beat = self.boot  # when this robot last published its heartbeat
+        self.stalls = 0  # own-loop stalls longer than liveness_timeout seen so far
 
     # ------------------------------------------------------------------------------------------ views
     def live(self) -> list[str]:
@@ -83,7 +86,8 @@ class Membership:
         """Up for startup_grace and in a quorum for startup_grace (time to hear the team's state first)."""
         now = self.clock()
         return (self.up_for_grace() and self._quorum_since is not None
-                and now - self._quorum_since >= self.config.startup_grace)
+                and now - self._quorum_since >= self.config.startup_grace and not self.self_silent()
+                and self.has_quorum())
 
     def is_live(self, robot: str) -> bool:
         return robot in self.live()
@@ -113,6 +117,29 @@ class Membership:
 
     def restarted_since(self, robot: str, stamp: float) -> bool:
         return robot in self.restarts and stamp < self.restarts[robot]
+
+    def note_tick(self) -> float:
+        """Called first thing every step: if this robot's own loop stalled for longer than liveness_timeout
+        (a frozen process, a machine under load), the time it could not listen does not count against the
+        others: their last heartbeat is moved forward by the stall, so a stalled robot neither declares the
+        whole team lost nor forgets it and finds itself a quorum of one.  Returns the stall (0 if none)."""
+        now = self.clock()
+        gap, self.last_tick = now - self.last_tick, now
+        if gap <= self.config.liveness_timeout:
+            return 0.0
+        self.stalls += 1
+        for rid, p in self.peers.items():
+            if rid != self.robot_id:
+                p.last_seen = min(now, p.last_seen + gap)
+        return gap
+
+    def note_beat(self) -> None:
+        self.last_beat = self.clock()
+
+    def self_silent(self) -> bool:
+        """My last heartbeat is older than liveness_timeout: the others may count me as lost right now and
+        take over what is addressed to me; I publish a heartbeat and hear them first before acting on a token."""
+        return self.clock() - self.last_beat > self.config.liveness_timeout
 
     def detect_lost(self) -> list[tuple[str, float]]:
         """Robots that have just become silent for longer than liveness_timeout, with how long."""

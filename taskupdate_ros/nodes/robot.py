@@ -250,6 +250,10 @@ class RobotNode:
 
     # ------------------------------------------------------------------------------------------ every step
     def _tick(self) -> None:
+        stall = self.members.note_tick()
+        if stall:
+            self.t.logger.warning("own loop stalled for %.1f s: peers' silence during it is not held against them",
+                                  stall)
         try:
             self._watchdog()
         except Exception as exc:  # never let recovery break the heartbeat
@@ -265,6 +269,12 @@ class RobotNode:
                 run.status = "error"
             self.step += 1
         self._publish_state()
+        rec = self.book.current_record()
+        if rec is not None and rec.token.held is not None:  # a turn deferred while I was silent
+            try:
+                self.tokens.take_turn(rec)
+            except Exception as exc:
+                self._internal_error("resuming a held token", exc)
 
     def _watchdog(self) -> None:
         """Declare silent robots lost, keep the token moving, re-allocate orphaned sub-tasks."""
@@ -311,6 +321,7 @@ class RobotNode:
                            assigned=v.assigned, satisfied=v.satisfied)
             run.last_prefix_complete = v.prefix_complete
         cur = self.book.current_record()
+        self.members.note_beat()
         self._publish("robot_state", robot=self.robot_id, status=run.status,
                       task_id=self.book.current or run.current_task_of_behaviour, step=self.step, region=v.region,
                       actions=list(v.actions), buchi_state=jsonable(v.buchi_state),

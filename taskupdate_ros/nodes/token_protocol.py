@@ -40,7 +40,8 @@ class TokenProtocol:
         if tr.seen is not None or tr.sent is not None:
             return  # a token for this task is already on its way
         if not self.members.settled():
-            return  # just started or reconnected, or no quorum: listen first (the task may be allocated already)
+            return  # just started or reconnected, no quorum, or silent myself: listen first (the task may be
+            # allocated already; the others may count me as lost)
         live = self.members.live()
         tr.held, tr.hop = new_token(rec.task_id, len(rec.subtasks), live), 0
         self.event("token_started", f"{self.robot_id} starts the token for {rec.task_id}, order {live}",
@@ -66,6 +67,17 @@ class TokenProtocol:
     def take_turn(self, rec: TaskRecord) -> None:
         tr = rec.token
         if tr.held is None or rec.state != TaskState.READY or tr.turn_taken or rec.allocation is not None:
+            return
+        if self.members.self_silent():
+            return  # possibly counted as lost: heartbeat and read the hand-overs first (the watchdog retries)
+        seen = tr.seen
+        if seen is not None and seen["hop"] > tr.hop and seen["to"] != self.robot_id:
+            # the token was passed on past me (I was counted as lost): exactly one robot took it over, and it
+            # was not me; I never continue that copy (a later hand-over addressed to me is accepted as usual)
+            self.event("token_superseded", f"{self.robot_id} drops its copy of the token of {rec.task_id} (hop "
+                       f"{tr.hop}): {seen['sender']} passed it on to {seen['to']} (hop {seen['hop']})", "warning",
+                       task_id=rec.task_id, hop=tr.hop, by=seen["sender"])
+            tr.held = None
             return
         if self.robot_id not in tr.held.order:  # joined after the token started: nothing to do on it
             tr.held = None

@@ -65,7 +65,8 @@ class LocalBus:
     def publish(self, sender: LocalTransport, topic: str, data: str | bytes) -> None:
         """``data`` as bytes is a raw payload (what a foreign writer may put on the wire, e.g. not UTF-8):
         receivers decode it as a middleware would, and drop and report it when that fails."""
-        self.log.append((self.time, sender.node_name, topic, data if isinstance(data, str) else repr(data)))
+        if isinstance(data, str):  # raw payloads are not project messages: kept out of the log tests read
+            self.log.append((self.time, sender.node_name, topic, data))
         qos = qos_for(topic)
         if qos.durability == "transient_local":
             q = self._retained.setdefault(topic, deque(maxlen=qos.depth))

@@ -1,0 +1,148 @@
+"""The wire on the deterministic local bus: undecodable samples, frozen robots, exactly one takeover.
+
+A *frozen* robot (a stopped process, a machine under load) runs nothing: its timers do not fire and what it
+receives (messages, finished worker jobs) waits; when it thaws it handles the backlog in the order a DDS loop
+does (worker results, then the messages, then its timers).
+"""
+
+from __future__ import annotations
+
+import json
+
+from test_reliability_faults import EVERYONE, TASK, Team, assert_invariants
+
+from taskupdate_ros.transport.local import LocalBus, LocalTransport
+
+
+class FreezableTransport(LocalTransport):
+    def __init__(self, name: str, bus: LocalBus, delay: float) -> None:
+        super().__init__(name, bus)
+        self.delay = delay
+        self.frozen = False
+        self._backlog: list = []
+        self._results: list = []
+
+    def _take(self, topic, data, cb):
+        if self.frozen:
+            self._backlog.append((topic, data, cb))
+        else:
+            super()._take(topic, data, cb)
+
+    def create_timer(self, period, callback):
+        return super().create_timer(period, lambda: None if self.frozen else callback())
+
+    def run_in_worker(self, fn, on_done):
+        def job():
+            try:
+                result, err = fn(), None
+            except Exception as exc:
+                result, err = None, exc
+            self.bus.schedule(self.delay, lambda: self._done(on_done, result, err))
+        self.bus.schedule(0.0, job)
+
+    def _done(self, on_done, result, err):
+        if self.is_shutdown:
+            return
+        if self.frozen:
+            self._results.append((on_done, result, err))
+        else:
+            on_done(result, err)
+
+    def freeze(self) -> None:
+        self.frozen = True
+
+    def thaw(self) -> None:
+        self.frozen = False
+        results, backlog, self._results, self._backlog = self._results, self._backlog, [], []
+        for on_done, result, err in results:
+            on_done(result, err)
+        for topic, data, cb in backlog:
+            super()._take(topic, data, cb)
+
+
+class FreezeTeam(Team):
+    def transport(self, rid):
+        return FreezableTransport(rid, self.bus, self.delays.get(rid, 0.05))
+
+
+def token_messages(team, tid):
+    return [json.loads(d) for d in team.bus.messages("/token") if json.loads(d)["task_id"] == tid]
+
+
+def test_undecodable_raw_samples_are_dropped_counted_and_reported():
+    team = Team()
+    raw = LocalTransport("attacker", team.bus)
+    for topic in ("new_task", "token", "allocation", "robot_state", "events"):
+        raw.publish_raw(f"/taskupdate/{topic}", b'{"type":"token","sender":"\xff\xfe"}')
+    team.bus.run(duration=0.5)
+    for rid, node in team.nodes.items():
+        assert node.t.invalid_samples == 4, rid  # every topic a robot subscribes to (not events)
+    assert team.mon.invalid == 5 and team.mon.t.invalid_samples == 5
+    reports = [e for e in team.events("invalid_message") if "undecodable" in e["message"]]
+    assert {e["sender"] for e in reports} == set(team.nodes)
+    team.inj.publish(TASK, task_id="t1")
+    assert team.run(lambda: "t1" in team.mon.allocations)
+    assert_invariants(team, ["t1"])
+
+
+def test_a_robot_back_from_a_freeze_never_continues_a_token_someone_else_took_over():
+    # robot2 holds the token waiting for its tables, then freezes past the liveness timeout: robot1 (the sender)
+    # re-routes the token to robot3, which is slow, so robot2 thaws with its tables done while robot3 holds it
+    team = FreezeTeam(delays={"robot2": 1.0, "robot3": 4.0})
+    team.inj.publish(TASK, task_id="t1")
+    assert team.run(lambda: team.nodes["robot2"].holds_token("t1"), duration=5)
+    t2 = team.nodes["robot2"].t
+    t2.freeze()
+    assert team.run(lambda: bool(team.events("token_rerouted")), duration=5)
+    team.bus.run(duration=1.0)
+    assert "t1" not in team.mon.allocations
+    t2.thaw()
+    assert team.run(lambda: "t1" in team.mon.allocations, duration=20)
+    team.bus.run(duration=2)
+    reroutes = [e for e in team.mon.all_events if e["kind"] in ("token_rerouted", "token_recovered")
+                and e.get("task_id") == "t1"]
+    assert len(reroutes) == 1 and reroutes[0]["sender"] == "robot1"
+    msgs = token_messages(team, "t1")
+    # hop 2 is the take-over: one robot sent it (robot1, resending the same copy); robot2 dropped its hop-1 copy
+    assert {m["sender"] for m in msgs if m["hop"] == 2} == {"robot1"}
+    assert len({json.dumps(m["token"], sort_keys=True) for m in msgs if m["hop"] == 2}) == 1
+    assert [e["sender"] for e in team.mon.all_events if e["kind"] == "token_superseded"] == ["robot2"]
+    # back and live, robot2 gets its turn later from robot3 like any robot of the order that has not had one
+    assert [m["sender"] for m in msgs if m["to"] == "robot2" and m["hop"] > 2] == ["robot3"]
+    assert_invariants(team, ["t1"])
+
+
+def test_a_team_frozen_together_past_forget_after_does_not_split():
+    # every robot freezes while computing for longer than forget_after (30 s): after thawing none of them
+    # declares the others lost or forgotten, and the task gets one allocation with the whole team in its order
+    team = FreezeTeam(costs={r: EVERYONE[r] for r in ("robot1", "robot2", "robot3")}, delays={"robot1": 0.5,
+                      "robot2": 0.5, "robot3": 0.5})
+    team.inj.publish(TASK, task_id="t1")
+    team.bus.run(duration=0.1)
+    for n in team.nodes.values():
+        n.t.freeze()
+    team.bus.run(duration=35.0)
+    for n in team.nodes.values():
+        n.t.thaw()
+    assert team.run(lambda: "t1" in team.mon.allocations, duration=20)
+    team.bus.run(duration=2)
+    assert team.mon.allocations["t1"]["order"] == ["robot1", "robot2", "robot3"]
+    assert not [e for e in team.mon.all_events if e["kind"] in ("robot_lost", "quorum_lost", "token_rerouted")]
+    assert all(n.members.stalls == 1 for n in team.nodes.values())
+    assert_invariants(team, ["t1"])
+
+
+def test_synthesis_failure_keeps_the_robot_in_the_team_and_in_the_token():
+    from taskupdate_ros.nodes.planner import TablePlanner
+
+    team = Team(costs={r: EVERYONE[r] for r in ("robot1", "robot2", "robot3")},
+                planner=lambda rid: TablePlanner(rid, EVERYONE[rid], fail=rid == "robot1"))
+    team.inj.publish(TASK, task_id="t1")
+    assert team.run(lambda: "t1" in team.mon.allocations, duration=10)
+    team.bus.run(duration=2)
+    a = team.mon.allocations["t1"]
+    assert "robot1" not in a["assignments"] and set(a["alpha"]) <= {"robot2", "robot3"}  # no tables, no share
+    assert [e["sender"] for e in team.events("synthesis_failed")] == ["robot1"]
+    starts = [e for e in team.mon.all_events if e["kind"] == "token_started"]
+    assert len(starts) == 1 and starts[0]["details"]["order"] == ["robot1", "robot2", "robot3"]
+    assert len(team.allocation_texts()["t1"]) == 1

@@ -141,3 +141,118 @@ def test_non_utf8_samples_on_every_topic_keep_every_robot_and_watch_up(dds_env, 
         t.shutdown()
         stop_processes(procs + [watch])
         watch_log.close()
+
+
+EXTRA = ["F(room4 & drop_off)", "F(room5 & pick_up)", "F(room2 & scan)", "F(room3 & use_camera)",
+         "F(room5 & pull_lever)", "F(room1 & pick_up)", "F(room4 & use_camera)", "F(room2 & drop_off)",
+         "F(room3 & scan)"]
+
+
+def test_robots_computing_longer_than_the_liveness_timeout_are_never_lost(dds_env, tmp_path):
+    """12 sub-tasks on the paper robots: robot1 and robot3 take several seconds each (idle: 3.8 s, 4.5 s), with a
+    liveness timeout of 1 s; synthesis runs in a worker process, so the heartbeats never pause."""
+    from taskupdate_ros.model import load_scenario
+    from taskupdate_ros.nodes.injector import Injector
+    from taskupdate_ros.nodes.monitor import Monitor
+    from taskupdate_ros.transport.dds import DdsTransport
+
+    env, _ = dds_env
+    sc = load_scenario(PAPER)
+    ids = sc.robot_ids
+    liveness = 1.0
+    procs = start_robots(str(PAPER), ids, env, tmp_path, 0.2, "token", wait_at_step=sc.new_task.after_steps,
+                         extra=["--liveness-timeout", str(liveness)])
+    t = DdsTransport("test_monitor")
+    try:
+        mon = Monitor(t, max_events=200)
+        inj = Injector(t)
+        beats: dict[str, list[float]] = {r: [] for r in ids}
+        t.subscribe("/taskupdate/robot_state",
+                    lambda d: beats.get(json.loads(d)["robot"], []).append(time.monotonic()))
+        spin_until(t, lambda: all(mon.robots.get(r, {}).get("step", -1) >= sc.new_task.after_steps for r in ids),
+                   120, "robots up", tmp_path)
+        t.spin(timeout=1.0)
+        t0 = time.monotonic()
+        tid, _ = inj.publish(list(sc.new_task.subtasks) + EXTRA, task_id="wire-busy-1")
+        spin_until(t, lambda: tid in mon.allocations, 180, "the allocation", tmp_path)
+        t.spin(timeout=1.0)
+        took = {e["sender"]: e["details"]["compute_s"] for e in mon.all_events if e["kind"] == "tables_ready"}
+        assert set(took) == set(ids)
+        slow = [r for r, s in took.items() if s > liveness]
+        assert len(slow) >= 1, took  # synthesis longer than the liveness timeout ...
+        lost = [e for e in mon.all_events if e["kind"] in ("robot_lost", "token_rerouted", "token_recovered")]
+        assert not lost, lost  # ... and nobody was counted as lost
+        for r in ids:  # heartbeats kept coming while the robot computed (period 0.2 s)
+            gaps = [b - a for a, b in zip(beats[r], beats[r][1:], strict=False) if a >= t0]
+            assert gaps and max(gaps) < liveness, (r, max(gaps, default=None), took)
+        assert len(mon.allocations) == 1 and len(mon.allocations[tid]["alpha"]) == 12
+    finally:
+        t.shutdown()
+        stop_processes(procs)
+
+
+def test_sigterm_during_synthesis_exits_within_two_seconds(dds_env, tmp_path):
+    from taskupdate_ros.model import load_scenario
+    from taskupdate_ros.nodes.injector import Injector
+    from taskupdate_ros.nodes.monitor import Monitor
+    from taskupdate_ros.transport.dds import DdsTransport
+
+    env, _ = dds_env
+    sc = load_scenario(PAPER)
+    procs = start_robots(str(PAPER), ["robot3"], env, tmp_path, 0.2, "token", wait_at_step=1)
+    t = DdsTransport("test_monitor")
+    try:
+        mon = Monitor(t, max_events=200)
+        inj = Injector(t)
+        spin_until(t, lambda: mon.robots.get("robot3", {}).get("step", -1) >= 1, 120, "robot3 up", tmp_path)
+        inj.publish(list(sc.new_task.subtasks) + EXTRA, task_id="wire-term-1")
+        spin_until(t, lambda: mon.robots.get("robot3", {}).get("status") == "replanning", 30, "synthesis", tmp_path)
+        t.spin(timeout=1.0)  # well inside its ~4.5 s computation
+        assert procs[0].poll() is None
+        t0 = time.monotonic()
+        procs[0].send_signal(signal.SIGTERM)
+        procs[0].wait(timeout=10)
+        assert time.monotonic() - t0 < 2.0, logs(tmp_path)
+        assert not [e for e in mon.all_events if e["kind"] == "tables_ready"]  # it really was computing
+    finally:
+        t.shutdown()
+        stop_processes(procs)
+
+
+def test_token_of_a_stopped_robot_is_taken_over_by_exactly_one_robot(tmp_path):
+    """robot2 holds the token (its tables take 2 s) and is stopped (SIGSTOP) past the liveness timeout: robot1,
+    which sent it, passes it on; robot2, continued (SIGCONT) while robot3 still computes, drops its copy."""
+    sys.path.insert(0, str(Path(__file__).parent))
+    from reliability_procs import Fleet
+
+    costs = {
+        "robot1": {"": 1, "0": 3, "1": 4, "2": 6, "0,1": 6, "0,2": 8, "1,2": 9, "0,1,2": 12},
+        "robot2": {"": 1, "0": 5, "1": 3, "2": 3, "0,1": 7, "0,2": 7, "1,2": 5, "0,1,2": 11},
+        "robot3": {"": 1, "0": 4, "1": 5, "2": 2, "0,1": 8, "0,2": 5, "1,2": 6, "0,1,2": 10},
+        "robot4": {"": 1, "0": 6, "1": 6, "2": 6, "0,1": 11, "0,2": 11, "1,2": 11, "0,1,2": 16},
+    }
+    f = Fleet(costs, {"robot1": 0.2, "robot2": 2.0, "robot3": 8.0, "robot4": 0.2}, step=0.2, liveness=1.5,
+              retry=0.5, grace=1.0, log_dir=tmp_path)
+    f.start_all()
+    try:
+        f.open_watch()
+        assert f.wait_robots(timeout=40), f"robots not up: {sorted(f.mon.robots)}"
+        f.spin(timeout=1.5)
+        f.inj.publish(["F a", "F b", "F c"], task_id="s1")
+        assert f.spin(lambda: f.state("robot2").get("token") == "s1", 15)
+        f.procs["robot2"].send_signal(signal.SIGSTOP)
+        try:
+            assert f.spin(lambda: bool(f.events("token_rerouted", "s1")), 10)
+            f.spin(timeout=0.5)
+        finally:
+            f.procs["robot2"].send_signal(signal.SIGCONT)
+        assert "s1" not in f.mon.allocations
+        assert f.spin(lambda: "s1" in f.mon.allocations, 30)
+        f.spin(timeout=2)
+        takeovers = [e["sender"] for e in f.mon.all_events
+                     if e["kind"] in ("token_rerouted", "token_recovered") and e.get("task_id") == "s1"]
+        assert takeovers == ["robot1"], takeovers
+        assert [e["sender"] for e in f.events("token_superseded", "s1")] == ["robot2"]
+        f.check_invariants(["s1"])
+    finally:
+        f.stop_all()

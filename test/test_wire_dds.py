@@ -256,3 +256,57 @@ def test_token_of_a_stopped_robot_is_taken_over_by_exactly_one_robot(tmp_path):
         f.check_invariants(["s1"])
     finally:
         f.stop_all()
+
+
+def test_parse_robot_ranges():
+    from taskupdate_ros.cli.team_cmd import parse_robots
+    from taskupdate_ros.errors import TaskUpdateError
+
+    known = [f"robot{i}" for i in range(1, 101)]
+    assert parse_robots("robot1..robot3,robot7", known) == ["robot1", "robot2", "robot3", "robot7"]
+    assert parse_robots("robot98..100, robot99", known) == ["robot98", "robot99", "robot100"]
+    for bad, msg in (("robot5..robot2", "bad robot range 'robot5..robot2'"), ("robot1..x", "bad robot range"),
+                     ("robot101", "no robot 'robot101' in the scenario"), (" , ", "names no robot")):
+        with pytest.raises(TaskUpdateError, match=msg):
+            parse_robots(bad, known)
+
+
+def test_team_processes_host_a_generated_ten_robot_scenario(dds_env, tmp_path):
+    """Two `taskupdate team` processes of five robots each (one transport, shared synthesis workers each)."""
+    import yaml
+
+    from taskupdate_ros.experiments.generator import generate_scenario
+    from taskupdate_ros.model import load_scenario
+    from taskupdate_ros.nodes.injector import Injector
+    from taskupdate_ros.nodes.monitor import Monitor
+    from taskupdate_ros.transport.dds import DdsTransport
+
+    env, _ = dds_env
+    path = tmp_path / "gen10.yaml"
+    path.write_text(yaml.safe_dump(generate_scenario(2, 10, 5)))
+    sc = load_scenario(path)
+    procs = []
+    for spec in ("robot1..robot5", "robot6..robot10"):
+        log = open(tmp_path / f"team-{spec}.log", "w")  # noqa: SIM115
+        procs.append(subprocess.Popen([sys.executable, "-m", "taskupdate_ros.cli.main", "team", str(path),
+                                       "--robots", spec, "--step-period", "0.2", "--wait-at-step",
+                                       str(sc.new_task.after_steps), "--transport", "dds"],
+                                      env=env, stdout=log, stderr=subprocess.STDOUT))
+        log.close()
+    t = DdsTransport("test_monitor")
+    try:
+        mon = Monitor(t, max_events=500)
+        inj = Injector(t)
+        spin_until(t, lambda: all(mon.robots.get(r, {}).get("step", -1) >= sc.new_task.after_steps
+                                  for r in sc.robot_ids), 120, "ten robots up", tmp_path)
+        t.spin(timeout=2.5)  # start-up grace
+        tid, _ = inj.publish(list(sc.new_task.subtasks), task_id="wire-team-1")
+        spin_until(t, lambda: tid in mon.allocations, 120, "the allocation", tmp_path)
+        a = mon.allocations[tid]
+        assert len(a["alpha"]) == 5 and sorted(a["order"]) == sorted(sc.robot_ids)
+        t.spin(timeout=1.0)
+        assert len(mon.allocations) == 1 and all(p.poll() is None for p in procs), logs(tmp_path)
+        assert not [e for e in mon.all_events if e["kind"] in ("error", "robot_lost")]
+    finally:
+        t.shutdown()
+        stop_processes(procs)

@@ -20,6 +20,7 @@ SUBCOMMANDS: dict[str, tuple[str, str]] = {
     "plan": ("plan_cmd", "offline: execute, synthesize every robot and allocate the new task"),
     "experiment": ("experiment_cmd", "the paper's allocation experiments (robots / tasks sweeps)"),
     "robot": ("robot_cmd", "run one robot node"),
+    "team": ("team_cmd", "run many robot nodes in one process (one transport, shared synthesis workers)"),
     "inject": ("inject_cmd", "publish a new task (LTL sub-tasks) to the running robots"),
     "watch": ("watch_cmd", "live view of robots, token and allocations"),
     "demo": ("demo_cmd", "start one process per robot, inject the new task, watch until done"),

@@ -172,9 +172,41 @@ class SynthesisProcess:
             self._stop()
 
 
+class SynthesisPool:
+    """Worker processes shared by many planners in one process (``taskupdate team``): a job carries the robot's
+    model, snapshot and sub-tasks; :meth:`close` kills the workers (and what they compute) at once."""
+
+    def __init__(self, workers: int = 2) -> None:
+        from concurrent.futures import ProcessPoolExecutor
+
+        self._pool = ProcessPoolExecutor(max_workers=workers, mp_context=multiprocessing.get_context("forkserver"))
+        self._closed = False
+
+    def run(self, model: Any, snapshot: Any, subtasks: Sequence[str], suffix_weight: float, method: str,
+            budget: Budget) -> RobotTables:
+        if self._closed:
+            raise TaskUpdateError("synthesis pool stopped")
+        fut = self._pool.submit(tables_under_budget, model, snapshot, list(subtasks), suffix_weight, method, budget)
+        try:
+            return fut.result()
+        except TaskUpdateError:
+            raise
+        except Exception as exc:  # a worker killed at shutdown (BrokenProcessPool), a pickling problem...
+            raise TaskUpdateError(f"synthesis worker failed: {exc!r}") from None
+
+    def close(self) -> None:
+        if self._closed:
+            return
+        self._closed = True
+        procs = list(getattr(self._pool, "_processes", {}).values())  # no public way to stop a running job
+        self._pool.shutdown(wait=False, cancel_futures=True)
+        for p in procs:
+            p.kill()
+
+
 class ScenarioPlanner:
     def __init__(self, scenario: Any, robot_id: str, method: str = "shared", budget: Budget = DEFAULT_BUDGET,
-                 isolate: bool = False) -> None:
+                 isolate: bool = False, pool: SynthesisPool | None = None) -> None:
         from taskupdate_ros.synthesis import current_plan, start_execution, translate_cached
 
         if robot_id not in scenario.robots:
@@ -194,7 +226,9 @@ class ScenarioPlanner:
         self.switch_step: int | None = None
         self._satisfied: list[int] | None = None
         self.budget = budget
-        self._worker = SynthesisProcess(self.model, self.suffix_weight, method, budget) if isolate else None
+        self._worker = (SynthesisProcess(self.model, self.suffix_weight, method, budget)
+                        if isolate and pool is None else None)
+        self._pool = pool
 
     def close(self) -> None:
         """Stop the worker process (if any) and any computation in it."""
@@ -248,6 +282,8 @@ class ScenarioPlanner:
     def compute_tables(self, snapshot: Any, subtasks: Sequence[str]) -> RobotTables:
         if self._worker is not None:
             return self._worker.run(snapshot, subtasks)
+        if self._pool is not None:
+            return self._pool.run(self.model, snapshot, subtasks, self.suffix_weight, self.method, self.budget)
         return tables_under_budget(self.model, snapshot, subtasks, self.suffix_weight, self.method, self.budget)
 
     def switch_to(self, tables: RobotTables, subset: Sequence[int], subtasks: Sequence[str]) -> None:

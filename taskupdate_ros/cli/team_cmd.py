@@ -1,0 +1,97 @@
+"""`taskupdate team SCENARIO --robots 'robot1..robot50'`: many robot nodes in one process.
+
+Every node is the same :class:`~taskupdate_ros.nodes.robot.RobotNode` as `taskupdate robot` runs; they share
+one transport (one DDS participant: one reader and one writer per topic, samples between nodes of the process
+delivered locally) and one pool of synthesis worker processes (``--synthesis-workers``, default 2), so a
+100-robot team fits on a 2-core machine as a few processes.  ``--robots`` takes ids and ranges
+(``robot1..robot50,robot77``); every id must be a robot of the scenario.
+"""
+
+from __future__ import annotations
+
+import argparse
+import re
+
+from taskupdate_ros.cli._common import add_middleware_arguments, install_sigterm, open_transport, setup_logging
+from taskupdate_ros.cli.budget_args import add_budget_arguments, budget_from_args
+from taskupdate_ros.errors import TaskUpdateError
+from taskupdate_ros.transport.base import DEFAULT_NAMESPACE
+
+_RANGE = re.compile(r"^([A-Za-z_][A-Za-z0-9_]*?)(\d+)\.\.\1?(\d+)$")
+
+
+def parse_robots(spec: str, known: list[str]) -> list[str]:
+    """``'robot1..robot3,robot7'`` -> ``['robot1', 'robot2', 'robot3', 'robot7']``, each checked against ``known``."""
+    out: list[str] = []
+    for item in (s.strip() for s in spec.split(",")):
+        if not item:
+            continue
+        m = _RANGE.match(item)
+        if m:
+            prefix, lo, hi = m.group(1), int(m.group(2)), int(m.group(3))
+            if hi < lo or hi - lo > 10_000:
+                raise TaskUpdateError(f"team: bad robot range {item!r} (from {lo} to {hi})")
+            ids = [f"{prefix}{i}" for i in range(lo, hi + 1)]
+        elif ".." in item:
+            raise TaskUpdateError(f"team: bad robot range {item!r} (expected e.g. robot1..robot50)")
+        else:
+            ids = [item]
+        for rid in ids:
+            if rid not in known:
+                raise TaskUpdateError(f"team: no robot {rid!r} in the scenario (it has {len(known)}: "
+                                      f"{', '.join(known[:5])}{', ...' if len(known) > 5 else ''})")
+            if rid not in out:
+                out.append(rid)
+    if not out:
+        raise TaskUpdateError("team: --robots names no robot")
+    return out
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("scenario", help="scenario YAML")
+    parser.add_argument("--robots", required=True, help="robot ids and ranges, e.g. 'robot1..robot50,robot60'")
+    parser.add_argument("--step-period", type=float, default=0.2, help="seconds per step (default 0.2)")
+    parser.add_argument("--mode", choices=("token", "token+optimal"), default="token")
+    parser.add_argument("--wait-at-step", type=int, default=None, metavar="N",
+                        help="execute N steps, then hold until a new task arrives")
+    parser.add_argument("--liveness-timeout", type=float, default=None)
+    parser.add_argument("--token-retry", type=float, default=2.0)
+    parser.add_argument("--stall-timeout", type=float, default=None)
+    parser.add_argument("--startup-grace", type=float, default=None)
+    parser.add_argument("--synthesis-workers", type=int, default=2,
+                        help="worker processes computing tables for all the robots of this process (default 2)")
+    parser.add_argument("--duration", type=float, default=None, help="exit after this many seconds")
+    parser.add_argument("--log-level", default="WARNING")
+    add_budget_arguments(parser)
+    add_middleware_arguments(parser)
+
+
+def run(args: argparse.Namespace) -> int:
+    from taskupdate_ros.model import load_scenario
+    from taskupdate_ros.nodes.robot import RobotNode
+    from taskupdate_ros.nodes.scenario_planner import ScenarioPlanner, SynthesisPool
+
+    if args.synthesis_workers < 1:
+        raise TaskUpdateError(f"team: --synthesis-workers must be at least 1, got {args.synthesis_workers}")
+    scenario = load_scenario(args.scenario)
+    ids = parse_robots(args.robots, list(scenario.robot_ids))
+    setup_logging(args.log_level, "team ")
+    budget = budget_from_args(args)
+    pool = SynthesisPool(args.synthesis_workers)
+    planners = [ScenarioPlanner(scenario, rid, budget=budget, pool=pool) for rid in ids]  # current plans first
+    transport = open_transport(args.transport, f"taskupdate_team_{ids[0]}")
+    install_sigterm(transport)
+    try:
+        nodes = [RobotNode(transport, p, args.namespace or DEFAULT_NAMESPACE, args.step_period, args.mode,
+                           liveness_timeout=args.liveness_timeout, wait_at_step=args.wait_at_step,
+                           token_retry=args.token_retry, stall_timeout=args.stall_timeout,
+                           startup_grace=args.startup_grace) for p in planners]
+        transport.logger.warning("team of %d robots up (%s .. %s, %s transport)", len(nodes), ids[0], ids[-1],
+                                 transport.name)
+        transport.spin(timeout=args.duration)
+    except KeyboardInterrupt:
+        pass
+    finally:
+        pool.close()
+        transport.shutdown()
+    return 0

@@ -1,8 +1,17 @@
 """Soak (not a test): 10 robot processes over Cyclone DDS on loopback, 50 tasks injected over time, random
-SIGKILLs and restarts; reports tasks injected / allocated / completed / lost (goal: 0 lost).
+SIGKILLs and restarts, floods, undecodable samples and oversized tasks; reports tasks injected / allocated /
+completed / lost (goal: 0 lost).
 
     .venv/bin/python bench/soak.py [--robots 10] [--tasks 50] [--interval 3] [--kill-every 9] [--seed 1]
-                                   [--out docs/results/soak.md]
+                                   [--flood-every 30] [--flood-size 10] [--bad-every 5] [--out docs/results/soak.md]
+
+Hostile traffic, from a raw cyclonedds writer (no project code on the sending side) and the injector:
+* every ``--bad-every`` s: one non-UTF-8 sample on each of the five topics, plus one transient-local one held
+  on new_task for every robot that restarts;
+* every ``--flood-every`` s: a flood of ``--flood-size`` valid tasks within half a second (counted like the
+  others: each must be allocated) and 200 malformed messages (bad JSON, schema violations) on new_task and token;
+* every 10th task is oversized: a sub-task of 470 characters (the 22-F-goal conjunction of the issue), plus one
+  new_task over the 1 MB message limit and one with 17 sub-tasks (over the schema's 16), which must be dropped.
 
 Robots run the real node (RobotNode over the dds transport) with fixed random cost tables (a "synthesis"
 of 0.2-1.0 s each), so the soak exercises the protocol and the failure handling, not the synthesis.
@@ -33,6 +42,58 @@ from reliability_procs import Fleet  # noqa: E402
 
 from taskupdate_ros.nodes.monitor import final_owners  # noqa: E402
 
+TOPICS = ("new_task", "token", "allocation", "robot_state", "events")
+NOT_UTF8 = b'{"schema_version":1,"type":"new_task","sender":"x\xff\xfe","stamp":1,"task_id":"bad\xc3\x28"}'
+ACTIONS = ("pick_up", "drop_off", "pull_lever", "scan", "use_camera")
+BIG_FORMULA = " & ".join([f"F(room{r} & {a})" for a in ACTIONS for r in range(1, 6)][:22])  # 470 characters
+
+
+def json_new_task(tid: str, subtasks: list[str]) -> bytes:
+    import json
+
+    return json.dumps({"schema_version": 1, "type": "new_task", "sender": "soak", "stamp": time.time(),
+                       "task_id": tid, "subtasks": subtasks}).encode()
+
+
+def oversized_new_task(tid: str) -> bytes:
+    return json_new_task(tid, ["F a", "F b" + " " * 1_100_000])
+
+
+class RawWriters:
+    """Plain cyclonedds writers (their own String_ type, hand-made XCDR1 bytes) on the five topics."""
+
+    def __init__(self, domain: int, uri: str) -> None:
+        import os
+        from dataclasses import dataclass
+
+        from cyclonedds.core import Policy, Qos
+        from cyclonedds.domain import DomainParticipant
+        from cyclonedds.idl import IdlStruct
+        from cyclonedds.pub import DataWriter
+        from cyclonedds.topic import Topic
+
+        @dataclass
+        class String_(IdlStruct, typename="std_msgs::msg::dds_::String_"):  # noqa: N801
+            data: str
+
+        os.environ["CYCLONEDDS_URI"] = uri
+        self.dp = DomainParticipant(domain)
+        self.writers = {}
+        for name in TOPICS:
+            pol = [Policy.Reliability.Reliable(0), Policy.History.KeepLast(20),
+                   Policy.DataRepresentation(use_cdrv0_representation=True)]
+            if name in ("new_task", "allocation"):
+                pol += [Policy.Durability.TransientLocal,
+                        Policy.DurabilityService(cleanup_delay=0, history=Policy.History.KeepLast(20),
+                                                 max_samples=-1, max_instances=-1, max_samples_per_instance=-1)]
+            self.writers[name] = DataWriter(self.dp, Topic(self.dp, f"rt/taskupdate/{name}", String_), qos=Qos(*pol))
+
+    def send(self, name: str, payload: bytes) -> None:
+        from cyclonedds._clayer import ddspy_write
+
+        raw = b"\x00\x01\x00\x00" + len(payload + b"\0").to_bytes(4, "little") + payload + b"\0"
+        ddspy_write(self.writers[name]._ref, raw + b"\0" * (-len(raw) % 4))
+
 
 def random_costs(rng: random.Random, robots: list[str], m: int = 3) -> dict[str, dict[str, float]]:
     """Each robot can do each sub-task with probability 0.75 (additive costs), any feasible union too."""
@@ -60,6 +121,9 @@ def main() -> int:
     ap.add_argument("--settle", type=float, default=40.0, help="seconds to wait after the last injection")
     ap.add_argument("--out", default=str(ROOT / "docs" / "results" / "soak.md"))
     ap.add_argument("--logs", default=None, help="directory for the robots' logs")
+    ap.add_argument("--flood-every", type=float, default=30.0, help="seconds between floods (0: none)")
+    ap.add_argument("--flood-size", type=int, default=10, help="valid tasks per flood")
+    ap.add_argument("--bad-every", type=float, default=5.0, help="seconds between undecodable samples (0: none)")
     args = ap.parse_args()
 
     rng = random.Random(args.seed)
@@ -75,6 +139,9 @@ def main() -> int:
     injected: dict[str, float] = {}
     t_start = time.monotonic()
     try:
+        raw = RawWriters(int(fleet.env["ROS_DOMAIN_ID"]), fleet.env["CYCLONEDDS_URI"])
+        raw.send("new_task", NOT_UTF8)  # held by a live transient-local writer: every (re)started robot gets it
+        hostile = {"undecodable": 1, "malformed": 0, "oversized": 0, "flood_tasks": 0}
         fleet.start_all()
         fleet.open_watch()
         if not fleet.wait_robots(timeout=90):
@@ -83,12 +150,38 @@ def main() -> int:
         fleet.spin(timeout=3)
         t0 = time.monotonic()
         next_inject, next_kill = t0, t0 + rng.expovariate(1 / args.kill_every)
+        next_flood = t0 + args.flood_every if args.flood_every else float("inf")
+        next_bad = t0 + args.bad_every if args.bad_every else float("inf")
         k = 0
         while k < args.tasks or restarts_due:
             now = time.monotonic()
+            if now >= next_bad:
+                for topic in TOPICS:
+                    raw.send(topic, NOT_UTF8)
+                hostile["undecodable"] += len(TOPICS)
+                next_bad = now + args.bad_every
+            if k < args.tasks and now >= next_flood:
+                for i in range(args.flood_size):
+                    tid = f"flood{k:03d}-{i:02d}"
+                    fleet.inj.publish([f"F fa{k}{i}", f"F fb{k}{i}", f"F fc{k}{i}"], task_id=tid)
+                    injected[tid] = time.monotonic() - t0
+                    fleet.spin(timeout=0.5 / max(1, args.flood_size))
+                hostile["flood_tasks"] += args.flood_size
+                for i in range(100):
+                    raw.send("new_task", b'{"schema_version":1,"type":"new_task","sender":"x","stamp":1,'
+                                         b'"task_id":"m' + str(i).encode() + b'","subtasks":[1,2]}')
+                    raw.send("token", b"{not json" + bytes([i]))
+                hostile["malformed"] += 200
+                next_flood = now + args.flood_every
             if k < args.tasks and now >= next_inject:
                 tid = f"soak{k:03d}"
-                fleet.inj.publish([f"F a{k}", f"F b{k}", f"F c{k}"], task_id=tid)
+                if k % 10 == 9:  # oversized: a 470-character sub-task, and two messages that must be dropped
+                    fleet.inj.publish([BIG_FORMULA, f"F b{k}", f"F c{k}"], task_id=tid)
+                    raw.send("new_task", oversized_new_task(f"huge{k}"))
+                    raw.send("new_task", json_new_task(f"wide{k}", [f"F w{i}" for i in range(17)]))
+                    hostile["oversized"] += 2
+                else:
+                    fleet.inj.publish([f"F a{k}", f"F b{k}", f"F c{k}"], task_id=tid)
                 injected[tid] = now - t0
                 k += 1
                 # now and then two tasks at once
@@ -115,7 +208,10 @@ def main() -> int:
         duration = time.monotonic() - t0
         report = tally(fleet, injected)
         report.update(kills=kills, duration=duration, inject_span=t_last - t0, robots=len(robots),
-                      setup=time.monotonic() - t_start - duration)
+                      setup=time.monotonic() - t_start - duration, hostile=hostile,
+                      invalid_reports=len(fleet.events("invalid_message")),
+                      errors=len(fleet.events("error")),
+                      rogue=sorted(t for t in fleet.mon.allocations if t.startswith(("huge", "wide", "m"))))
     finally:
         fleet.stop_all()
     text = render(report, args)
@@ -171,7 +267,8 @@ def render(r: dict, args) -> str:
     return f"""# Soak: {r['robots']} robots, {r['injected']} tasks, random kills and restarts
 
 Command: `.venv/bin/python bench/soak.py --robots {args.robots} --tasks {args.tasks} --interval {args.interval:g} \
---kill-every {args.kill_every:g} --seed {args.seed}` ({time.strftime('%Y-%m-%d %H:%M UTC', time.gmtime())},
+--kill-every {args.kill_every:g} --seed {args.seed} --flood-every {args.flood_every:g} --flood-size {args.flood_size} \
+--bad-every {args.bad_every:g}` ({time.strftime('%Y-%m-%d %H:%M UTC', time.gmtime())},
 {platform.machine()}, Python {platform.python_version()}, Cyclone DDS on loopback, 2 cores shared with other work).
 
 Robot processes run the real node over the dds transport with fixed random cost tables (0.2-1.0 s per table
@@ -193,6 +290,12 @@ Time from injection to allocation: median {med:.2f} s, 95th percentile {p95:.2f}
 tasks and failures included).  Injection span {r['inject_span']:.0f} s, run {r['duration']:.0f} s after start-up.
 
 Lost: {', '.join(r['lost_ids']) or 'none'}.
+
+Hostile traffic: {r['hostile']['undecodable']} non-UTF-8 samples (raw cyclonedds writer, every topic, one held
+transient-local on new_task), {r['hostile']['flood_tasks']} valid tasks in floods of {args.flood_size} (counted
+above), {r['hostile']['malformed']} malformed messages, {r['hostile']['oversized']} oversized new_tasks (over 1 MB,
+17 sub-tasks) besides the tasks with a 470-character sub-task; {r['invalid_reports']} invalid_message events seen
+(rate-limited), {r['errors']} error events, allocations of rogue tasks: {r['rogue'] or 'none'}.
 
 Kills: {kills}.
 """

@@ -63,7 +63,8 @@ def test_the_22_goal_formula_stops_within_its_budget():
         with DEFAULT_BUDGET.start().section("sub-task 3"):
             translate(big_formula())
     assert info.value.label == "sub-task 3"
-    assert time.monotonic() - t0 < 30  # about 4 s idle: the edge limit is reached long before memory runs out
+    # about 4 s idle (50 s measured at a load average of 50): the transition limit, long before the time budget
+    assert time.monotonic() - t0 < DEFAULT_BUDGET.time_s
 
 
 def test_wall_time_and_memory_limits():
@@ -102,7 +103,7 @@ def test_planner_prices_the_other_subtasks_and_names_the_one_over_budget():
         assert sorted(r for r in plan.roles if r != "current") == sorted(s)
 
 
-def run_cli(*args, timeout=120):
+def run_cli(*args, timeout=400):
     t0 = time.monotonic()
     p = subprocess.run([sys.executable, "-m", "taskupdate_ros.cli.main", *args], cwd=ROOT, capture_output=True,
                        text=True, timeout=timeout)
@@ -129,7 +130,7 @@ def big_scenario(tmp_path_factory):
 def test_cli_ltl2ba_clean_error_within_budget():
     p, took = run_cli("ltl2ba", "--stats", big_formula())
     assert_one_line(p, "argument 1: automaton over 1,000,000 transitions")
-    assert took < 60
+    assert took < DEFAULT_BUDGET.time_s
     p, _ = run_cli("ltl2ba", "--stats", "--max-automaton-states", "50", big_formula(6))
     assert_one_line(p, "argument 1: automaton over 50 states")
     p, _ = run_cli("ltl2ba", "--stats", "--max-automaton-states", "100", big_formula(6))
@@ -139,9 +140,9 @@ def test_cli_ltl2ba_clean_error_within_budget():
 def test_cli_synth_and_plan_clean_error_within_budget(big_scenario):
     p, took = run_cli("synth", str(big_scenario), "--robot", "robot1")
     assert_one_line(p, "sub-task 3: automaton over 1,000,000 transitions")
-    assert took < 60
+    assert took < DEFAULT_BUDGET.time_s
     p, took = run_cli("plan", str(big_scenario), "--json", "--max-automaton-edges", "100000")
     assert_one_line(p, "sub-task 3: automaton over 100,000 transitions")
-    assert took < 60
+    assert took < DEFAULT_BUDGET.time_s
     p, _ = run_cli("plan", str(PAPER), "--json", "--time-budget", "-1")
     assert_one_line(p, "budget time_s must be a non-negative number")

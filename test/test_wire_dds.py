@@ -310,3 +310,46 @@ def test_team_processes_host_a_generated_ten_robot_scenario(dds_env, tmp_path):
     finally:
         t.shutdown()
         stop_processes(procs)
+
+
+def test_the_22_goal_formula_injected_gives_one_allocation_with_the_reason(dds_env, tmp_path):
+    """The paper's task plus the 22-F-goal conjunction (470 characters) as sub-task 3, default budgets: every robot
+    stops translating it at the transition limit (seconds, not 31 s and a MemoryError), keeps heartbeating, and
+    the team publishes ONE allocation: the paper's alpha for sub-tasks 0-2, sub-task 3 unassigned with the reason."""
+    from test_budget import big_formula
+
+    from taskupdate_ros.model import load_scenario
+    from taskupdate_ros.nodes.injector import Injector
+    from taskupdate_ros.nodes.monitor import Monitor
+    from taskupdate_ros.transport.dds import DdsTransport
+
+    env, _ = dds_env
+    sc = load_scenario(PAPER)
+    ids = sc.robot_ids
+    procs = start_robots(str(PAPER), ids, env, tmp_path, 0.2, "token", wait_at_step=sc.new_task.after_steps)
+    t = DdsTransport("test_monitor")
+    try:
+        mon = Monitor(t, max_events=200)
+        inj = Injector(t)
+        spin_until(t, lambda: all(mon.robots.get(r, {}).get("step", -1) >= sc.new_task.after_steps for r in ids),
+                   120, "robots up", tmp_path)
+        t.spin(timeout=1.0)
+        big = big_formula()
+        assert len(big) == 470
+        tid, _ = inj.publish(list(sc.new_task.subtasks) + [big], task_id="wire-big-1")
+        spin_until(t, lambda: tid in mon.allocations, 150, "the allocation", tmp_path)
+        t.spin(timeout=1.5)
+        a = mon.allocations[tid]
+        assert a["alpha"] == ["robot1", "robot1", "robot2", None] and a["unassigned"] == [3]
+        assert len(mon.allocations) == 1
+        over = [e for e in mon.all_events if e["kind"] == "subtask_over_budget"]
+        assert {e["sender"] for e in over} == set(ids)
+        assert all(e["details"]["reason"] == "sub-task 3: automaton over 1,000,000 transitions" for e in over)
+        un = [e for e in mon.all_events if e["kind"] == "task_unassignable" and e.get("task_id") == tid]
+        assert len(un) == 1 and un[0]["details"]["reasons"] == {"3": "sub-task 3: automaton over 1,000,000 "
+                                                                       "transitions"}
+        assert not [e for e in mon.all_events if e["kind"] in ("robot_lost", "synthesis_failed", "error")]
+        assert all(p.poll() is None for p in procs)
+    finally:
+        t.shutdown()
+        stop_processes(procs)

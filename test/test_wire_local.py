@@ -146,3 +146,37 @@ def test_synthesis_failure_keeps_the_robot_in_the_team_and_in_the_token():
     starts = [e for e in team.mon.all_events if e["kind"] == "token_started"]
     assert len(starts) == 1 and starts[0]["details"]["order"] == ["robot1", "robot2", "robot3"]
     assert len(team.allocation_texts()["t1"]) == 1
+
+
+def test_shared_decode_cache_validates_once_and_hands_out_copies():
+    import pytest
+
+    from taskupdate_ros.errors import MessageError
+    from taskupdate_ros.nodes import decode_cache, messages
+
+    text = messages.encode("new_task", messages.make("new_task", "inj", 1.0, task_id="t1", subtasks=["F a"]))
+    decode_cache.enable(size=2)
+    try:
+        before = decode_cache.hits
+        a, b = decode_cache.decode("new_task", text), decode_cache.decode("new_task", text)
+        assert a == b == messages.decode("new_task", text) and a is not b and a["subtasks"] is not b["subtasks"]
+        assert decode_cache.hits == before + 1
+        for _ in range(2):
+            with pytest.raises(MessageError, match="new_task"):
+                decode_cache.decode("new_task", '{"type": "new_task"}')
+        assert decode_cache.hits == before + 2
+        # a team on one bus with the cache on allocates exactly as without it
+        team = Team()
+        team.inj.publish(TASK, task_id="t1")
+        assert team.run(lambda: "t1" in team.mon.allocations)
+        assert decode_cache.hits > before + 10
+        assert_invariants(team, ["t1"])
+        assert team.mon.allocations["t1"]["alpha"] == reference_alpha()
+    finally:
+        decode_cache.disable()
+
+
+def reference_alpha():
+    from test_reliability_faults import reference
+
+    return reference(EVERYONE).alpha

@@ -2,7 +2,8 @@
 
 Every node is the same :class:`~taskupdate_ros.nodes.robot.RobotNode` as `taskupdate robot` runs; they share
 one transport (one DDS participant: one reader and one writer per topic, samples between nodes of the process
-delivered locally) and one pool of synthesis worker processes (``--synthesis-workers``, default 2), so a
+delivered locally), one decode per sample (:mod:`~taskupdate_ros.nodes.decode_cache`) and one pool of synthesis
+worker processes (``--synthesis-workers``, default 2), so a
 100-robot team fits on a 2-core machine as a few processes.  ``--robots`` takes ids and ranges
 (``robot1..robot50,robot77``); every id must be a robot of the scenario.
 """
@@ -68,6 +69,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 def run(args: argparse.Namespace) -> int:
     from taskupdate_ros.model import load_scenario
+    from taskupdate_ros.nodes import decode_cache
     from taskupdate_ros.nodes.robot import RobotNode
     from taskupdate_ros.nodes.scenario_planner import ScenarioPlanner, SynthesisPool
 
@@ -78,6 +80,7 @@ def run(args: argparse.Namespace) -> int:
     setup_logging(args.log_level, "team ")
     budget = budget_from_args(args)
     pool = SynthesisPool(args.synthesis_workers)
+    decode_cache.enable()  # one schema validation per sample for all the nodes of this process
     planners = [ScenarioPlanner(scenario, rid, budget=budget, pool=pool) for rid in ids]  # current plans first
     transport = open_transport(args.transport, f"taskupdate_team_{ids[0]}")
     install_sigterm(transport)

@@ -28,7 +28,7 @@ from typing import Any
 
 from taskupdate_ros.allocation import Token, TokenError
 from taskupdate_ros.errors import MessageError, TaskUpdateError
-from taskupdate_ros.nodes import messages, recovery
+from taskupdate_ros.nodes import decode_cache, messages, recovery
 from taskupdate_ros.nodes.events import EventPublisher, jsonable
 from taskupdate_ros.nodes.membership import Membership
 from taskupdate_ros.nodes.planner import Planner
@@ -152,7 +152,7 @@ class RobotNode:
     def _receiver(self, kind: str, handler: Handler) -> Callable[[Any], None]:
         def receive(data: Any) -> None:
             try:
-                msg = messages.decode(kind, data)
+                msg = decode_cache.decode(kind, data)  # messages.decode, shared by the nodes of a team process
             except MessageError as exc:
                 self.event("invalid_message", str(exc), "warning", topic=self.topics[kind], sample=str(data)[:120])
                 return

@@ -157,6 +157,7 @@ def one_case(case: str, per: int, step: float, tmp: Path, timeout: float) -> dic
                 "reported_s": round(a["time_from_injection"], 2), "unassigned": len(a["unassigned"]),
                 "token_bytes": sizes["token"], "allocation_bytes": sizes["allocation"],
                 "robot_state_bytes": sizes["robot_state"], "lost_events": len(lost),
+                "synthesis_failed": sum(1 for k in compute if k.startswith("failed:")),
                 "peak_host_mb": round(max(host), 0), "peak_worker_mb": round(max(workers, default=0), 0)}
     finally:
         t.shutdown()
@@ -171,6 +172,9 @@ def _on_event(data: str, ready: dict[str, float], compute: dict[str, float]) -> 
     if e.get("kind") == "tables_ready":
         ready.setdefault(e["sender"], time.monotonic())
         compute[e["sender"]] = float(e.get("details", {}).get("compute_s", 0.0))
+    elif e.get("kind") == "synthesis_failed":  # done too, without tables (counted in synthesis_failed)
+        ready.setdefault(e["sender"], time.monotonic())
+        compute.setdefault("failed:" + e["sender"], 0.0)
 
 
 def main() -> int:
@@ -196,8 +200,8 @@ def main() -> int:
 
 def write_md(path: Path, rows: list[dict], args: argparse.Namespace) -> None:
     cols = ["case", "n", "m", "processes", "ok", "latency_s", "synthesis_s", "slowest_compute_s", "protocol_s",
-            "hops", "unassigned", "token_bytes", "allocation_bytes", "robot_state_bytes", "lost_events",
-            "peak_host_mb", "peak_worker_mb"]
+            "hops", "unassigned", "synthesis_failed", "token_bytes", "allocation_bytes", "robot_state_bytes",
+            "lost_events", "peak_host_mb", "peak_worker_mb"]
     lines = ["# Scale: injection to allocation over DDS (bench/scale.py)", "",
              f"Command: `.venv/bin/python bench/scale.py --cases {args.cases} --per-process {args.per_process} "
              f"--step {args.step} --out {path}`", "",

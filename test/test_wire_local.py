@@ -180,3 +180,39 @@ def reference_alpha():
     from test_reliability_faults import reference
 
     return reference(EVERYONE).alpha
+
+
+def test_synthesis_pool_survives_a_killed_worker():
+    """A worker killed mid-job (out of memory, a stray signal) fails that job with one line; the next job gets a
+    fresh pool.  The job (12 sub-tasks on the paper's robot1) takes seconds, so it is killed while it runs."""
+    import os
+    import signal
+    import threading
+    import time
+
+    import pytest
+
+    from taskupdate_ros.errors import TaskUpdateError
+    from taskupdate_ros.model import load_scenario
+    from taskupdate_ros.nodes.scenario_planner import ScenarioPlanner, SynthesisPool
+    from test_wire_dds import EXTRA, PAPER
+
+    sc = load_scenario(PAPER)
+    pool = SynthesisPool(1)
+    p = ScenarioPlanner(sc, "robot1", pool=pool)
+    try:
+        def kill_worker():
+            deadline = time.monotonic() + 60
+            while not getattr(pool._pool, "_processes", None) and time.monotonic() < deadline:
+                time.sleep(0.02)
+            time.sleep(0.5)
+            for proc in list(pool._pool._processes.values()):
+                os.kill(proc.pid, signal.SIGKILL)
+
+        threading.Thread(target=kill_worker, daemon=True).start()
+        with pytest.raises(TaskUpdateError, match="^synthesis worker died: "):
+            p.compute_tables(p.snapshot(), list(sc.new_task.subtasks) + EXTRA)
+        assert pool.restarts == 1
+        assert p.compute_tables(p.snapshot(), list(sc.new_task.subtasks)).zeta == [1, 1, 0]
+    finally:
+        pool.close()

@@ -177,28 +177,52 @@ class SynthesisPool:
     model, snapshot and sub-tasks; :meth:`close` kills the workers (and what they compute) at once."""
 
     def __init__(self, workers: int = 2) -> None:
+        self.workers = workers
+        self._lock = threading.Lock()
+        self._pool = self._new_pool()
+        self._closed = False
+        self.restarts = 0
+
+    def _new_pool(self) -> Any:
         from concurrent.futures import ProcessPoolExecutor
 
-        self._pool = ProcessPoolExecutor(max_workers=workers, mp_context=multiprocessing.get_context("forkserver"))
-        self._closed = False
+        return ProcessPoolExecutor(max_workers=self.workers, mp_context=multiprocessing.get_context("forkserver"))
 
     def run(self, model: Any, snapshot: Any, subtasks: Sequence[str], suffix_weight: float, method: str,
             budget: Budget) -> RobotTables:
-        if self._closed:
-            raise TaskUpdateError("synthesis pool stopped")
-        fut = self._pool.submit(tables_under_budget, model, snapshot, list(subtasks), suffix_weight, method, budget)
+        from concurrent.futures.process import BrokenProcessPool
+
+        with self._lock:
+            if self._closed:
+                raise TaskUpdateError("synthesis pool stopped")
+            pool = self._pool
+            try:
+                fut = pool.submit(tables_under_budget, model, snapshot, list(subtasks), suffix_weight, method,
+                                  budget)
+            except BrokenProcessPool:  # broken by an earlier job: a fresh pool for this one
+                pool = self._pool = self._new_pool()
+                self.restarts += 1
+                fut = pool.submit(tables_under_budget, model, snapshot, list(subtasks), suffix_weight, method,
+                                  budget)
         try:
             return fut.result()
         except TaskUpdateError:
             raise
-        except Exception as exc:  # a worker killed at shutdown (BrokenProcessPool), a pickling problem...
+        except BrokenProcessPool as exc:  # a worker died (killed, out of memory): later jobs get a new pool
+            with self._lock:
+                if self._pool is pool and not self._closed:
+                    self._pool = self._new_pool()
+                    self.restarts += 1
+            raise TaskUpdateError(f"synthesis worker died: {exc}") from None
+        except Exception as exc:  # a pickling problem...
             raise TaskUpdateError(f"synthesis worker failed: {exc!r}") from None
 
     def close(self) -> None:
         if self._closed:
             return
-        self._closed = True
-        procs = list(getattr(self._pool, "_processes", {}).values())  # no public way to stop a running job
+        with self._lock:
+            self._closed = True
+        procs = list((getattr(self._pool, "_processes", None) or {}).values())  # no public way to stop a job
         self._pool.shutdown(wait=False, cancel_futures=True)
         for p in procs:
             p.kill()

@@ -184,12 +184,15 @@ def main() -> int:
     ap.add_argument("--step", type=float, default=1.0, help="step period of every robot (heartbeat period)")
     ap.add_argument("--timeout", type=float, default=600.0)
     ap.add_argument("--out", default=None)
+    ap.add_argument("--logs", default=None, help="keep the processes' logs (and scenarios) in this directory")
     args = ap.parse_args()
     rows = []
     with tempfile.TemporaryDirectory() as d:
+        work = Path(args.logs) if args.logs else Path(d)
+        work.mkdir(parents=True, exist_ok=True)
         for case in args.cases.split(","):
             t0 = time.monotonic()
-            r = one_case(case, args.per_process, args.step, Path(d), args.timeout)
+            r = one_case(case, args.per_process, args.step, work, args.timeout)
             r["wall_s"] = round(time.monotonic() - t0, 1)
             print(json.dumps(r), flush=True)
             rows.append(r)

@@ -191,11 +191,11 @@ def test_synthesis_pool_survives_a_killed_worker():
     import time
 
     import pytest
+    from test_wire_dds import EXTRA, PAPER
 
     from taskupdate_ros.errors import TaskUpdateError
     from taskupdate_ros.model import load_scenario
     from taskupdate_ros.nodes.scenario_planner import ScenarioPlanner, SynthesisPool
-    from test_wire_dds import EXTRA, PAPER
 
     sc = load_scenario(PAPER)
     pool = SynthesisPool(1)

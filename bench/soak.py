@@ -5,7 +5,7 @@ completed / lost (goal: 0 lost).
     .venv/bin/python bench/soak.py [--robots 10] [--tasks 50] [--interval 3] [--kill-every 9] [--seed 1]
                                    [--flood-every 30] [--flood-size 10] [--bad-every 5] [--out docs/results/soak.md]
 
-Hostile traffic, from a raw cyclonedds writer (no project code on the sending side) and the injector:
+Hostile traffic, from raw cyclonedds writers (hand-made XCDR1 bytes through ddspy_write) and the injector:
 * every ``--bad-every`` s: one non-UTF-8 sample on each of the five topics, plus one transient-local one held
   on new_task for every robot that restarts;
 * every ``--flood-every`` s: a flood of ``--flood-size`` valid tasks within half a second (counted like the
@@ -60,21 +60,17 @@ def oversized_new_task(tid: str) -> bytes:
 
 
 class RawWriters:
-    """Plain cyclonedds writers (their own String_ type, hand-made XCDR1 bytes) on the five topics."""
+    """Plain cyclonedds writers on the five topics writing hand-made XCDR1 bytes (ddspy_write)."""
 
     def __init__(self, domain: int, uri: str) -> None:
         import os
-        from dataclasses import dataclass
 
         from cyclonedds.core import Policy, Qos
         from cyclonedds.domain import DomainParticipant
-        from cyclonedds.idl import IdlStruct
         from cyclonedds.pub import DataWriter
         from cyclonedds.topic import Topic
 
-        @dataclass
-        class String_(IdlStruct, typename="std_msgs::msg::dds_::String_"):  # noqa: N801
-            data: str
+        from taskupdate_ros.transport.std_msgs_string import String_  # only its type name: bytes are hand-made
 
         os.environ["CYCLONEDDS_URI"] = uri
         self.dp = DomainParticipant(domain)

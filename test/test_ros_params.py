@@ -28,13 +28,13 @@ def test_every_cli_tunable_is_a_parameter_and_every_parameter_a_flag():
 
     p = argparse.ArgumentParser()
     robot_cmd.add_arguments(p)
-    flags = {a.dest for a in p._actions} - {"help", "duration", "log_level", "transport"}
+    flags = {a.dest for a in p._actions} - {"help", "duration", "log_level", "transport", "synthesis_in_thread"}
     assert flags == set(ros_params.SPECS)
     for spec in ros_params.ROBOT_PARAMS:
         assert spec.description and isinstance(spec.default, spec.type), spec.name
         assert ros_params.check_value(spec.name, spec.default) is None, spec.name  # every default is valid
     assert {n for n, s in ros_params.SPECS.items() if s.read_only} == {
-        "robot_id", "scenario", "namespace", "keys", "wait_at_step"}
+        "robot_id", "scenario", "namespace", "keys", "wait_at_step", *ros_params.BUDGET_PARAMS}
 
 
 def test_cli_values_fill_the_defaults():
@@ -65,7 +65,8 @@ def test_cli_values_fill_the_defaults():
     ("robot_id", 3, "robot_id must be a string, got 3"),
     ("colour", "red", "unknown parameter 'colour' (have robot_id, scenario, namespace, keys, wait_at_step, "
                       "step_period, mode, liveness_timeout, token_retry, stall_timeout, startup_grace, forget_after, "
-                      "event_rate)"),
+                      "event_rate, max_automaton_states, max_automaton_edges, max_joint_states, max_memory_mb, "
+                      "time_budget)"),
 ])
 def test_bad_values_are_refused_with_the_reason(name, value, reason):
     assert ros_params.check_value(name, value) == reason
@@ -194,3 +195,14 @@ def test_five_robot_scenario_loads_and_plans():
         assert main(["plan", str(FIVE), "--algorithm", "token", "--json"]) == 0
     res = json.loads(out.getvalue())
     assert res["alpha"] == ["inspector", "lifter", "courier", "picker"] and res["unassigned"] == []
+
+
+def test_budget_parameters_default_to_the_library_budget_and_zero_lifts_a_limit():
+    from taskupdate_ros.budget import DEFAULT_BUDGET
+
+    assert ros_params.budget({}) == DEFAULT_BUDGET
+    b = ros_params.budget({"max_automaton_states": 50, "time_budget": 0.0})
+    assert b.automaton_states == 50 and b.time_s == 0.0 and b.joint_states == DEFAULT_BUDGET.joint_states
+    assert ros_params.refusal({"max_joint_states": -1}, ros_params.defaults(), starting=True) is not None
+    reason = ros_params.refusal({"max_joint_states": 5}, ros_params.defaults())
+    assert reason is not None and reason.startswith("max_joint_states is read-only")

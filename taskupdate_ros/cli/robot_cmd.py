@@ -14,6 +14,7 @@ from taskupdate_ros.cli._common import (
     require_transport,
     setup_logging,
 )
+from taskupdate_ros.cli.budget_args import add_budget_arguments
 from taskupdate_ros.errors import TaskUpdateError
 from taskupdate_ros.transport import base
 
@@ -57,6 +58,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="team keystore for signed messages (ROS parameter: keys)")
     parser.add_argument("--duration", type=SECONDS, default=None, metavar="S",
                         help="exit after this many seconds (default: run until stopped)")
+    parser.add_argument("--synthesis-in-thread", action="store_true",
+                        help="compute tables in a thread of this process instead of a worker process (default: a "
+                             "worker process, so heartbeats never wait for synthesis)")
+    add_budget_arguments(parser)
     add_log_level_argument(parser)
     add_middleware_arguments(parser)
 
@@ -122,7 +127,8 @@ def run(args: argparse.Namespace) -> int:
                                   "are required")
         setup_logging(args.log_level, f"{values['robot_id']} ")
         scenario = load_scenario(values["scenario"])
-        planner = ScenarioPlanner(scenario, values["robot_id"])
+        planner = ScenarioPlanner(scenario, values["robot_id"], budget=ros_params.budget(values),
+                                  isolate=not args.synthesis_in_thread)
     except BaseException:
         if transport is not None:
             transport.shutdown()
@@ -143,5 +149,6 @@ def run(args: argparse.Namespace) -> int:
     except KeyboardInterrupt:
         pass
     finally:
+        planner.close()  # stops a computation in the worker process at once (SIGTERM / Ctrl-C exit fast)
         transport.shutdown()
     return 0

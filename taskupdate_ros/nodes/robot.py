@@ -28,7 +28,7 @@ from typing import Any
 
 from taskupdate_ros.allocation import Token, TokenError
 from taskupdate_ros.errors import MessageError, TaskUpdateError
-from taskupdate_ros.nodes import messages, recovery
+from taskupdate_ros.nodes import decode_cache, messages, recovery
 from taskupdate_ros.nodes.events import EventPublisher, jsonable
 from taskupdate_ros.nodes.membership import Membership
 from taskupdate_ros.nodes.planner import Planner
@@ -90,6 +90,8 @@ class RobotNode:
         for kind, handler in (("allocation", self.runner.on_allocation), ("new_task", self.runner.on_new_task),
                               ("token", self._on_token), ("robot_state", self._on_robot_state)):
             self.t.subscribe(self.topics[kind], self._receiver(kind, handler))
+        self.t.on_invalid_sample(lambda topic, reason: self.event(
+            "invalid_message", f"dropped a sample on {topic}: {reason}", "warning", topic=topic))
         self.timer = self.t.create_timer(self.config.step_period, self._tick)
         self.t.call_soon(self._publish_state)
 
@@ -166,7 +168,7 @@ class RobotNode:
     def _receiver(self, kind: str, handler: Handler) -> Callable[[Any], None]:
         def receive(data: Any) -> None:
             try:
-                msg = messages.decode(kind, data)
+                msg = decode_cache.decode(kind, data)  # messages.decode, shared by the nodes of a team process
             except MessageError as exc:
                 self.event("invalid_message", str(exc), "warning", topic=self.topics[kind], sample=str(data)[:120])
                 return
@@ -264,6 +266,10 @@ class RobotNode:
 
     # ------------------------------------------------------------------------------------------ every step
     def _tick(self) -> None:
+        stall = self.members.note_tick()
+        if stall:
+            self.t.logger.warning("own loop stalled for %.1f s: peers' silence during it is not held against them",
+                                  stall)
         try:
             self._watchdog()
         except Exception as exc:  # never let recovery break the heartbeat
@@ -279,6 +285,12 @@ class RobotNode:
                 run.status = "error"
             self.step += 1
         self._publish_state()
+        rec = self.book.current_record()
+        if rec is not None and rec.token.held is not None:  # a turn deferred while I was silent
+            try:
+                self.tokens.take_turn(rec)
+            except Exception as exc:
+                self._internal_error("resuming a held token", exc)
 
     def _watchdog(self) -> None:
         """Declare silent robots lost, keep the token moving, re-allocate orphaned sub-tasks."""
@@ -325,6 +337,7 @@ class RobotNode:
                            assigned=v.assigned, satisfied=v.satisfied)
             run.last_prefix_complete = v.prefix_complete
         cur = self.book.current_record()
+        self.members.note_beat()
         self._publish("robot_state", robot=self.robot_id, status=run.status,
                       task_id=self.book.current or run.current_task_of_behaviour, step=self.step, region=v.region,
                       actions=list(v.actions), buchi_state=jsonable(v.buchi_state),

@@ -20,6 +20,8 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+from taskupdate_ros.budget import DEFAULT_BUDGET as _B
+from taskupdate_ros.budget import Budget
 from taskupdate_ros.errors import TaskUpdateError
 from taskupdate_ros.nodes.reliability import ReliabilityConfig
 from taskupdate_ros.nodes.robot import MODES
@@ -73,7 +75,20 @@ ROBOT_PARAMS: tuple[ParamSpec, ...] = (
               "-1: max(30 s, 10 liveness_timeout) (live)", low=-1.0, high=86400.0, default_sentinel=True),
     ParamSpec("event_rate", float, 20.0, "invalid_message / error events per second at most (live)",
               low=0.1, high=10000.0),
+    # budgets (taskupdate_ros.budget; 0 lifts a limit): read-only, the synthesis worker starts with them
+    ParamSpec("max_automaton_states", int, int(_B.automaton_states or 0), "states of one sub-task's automaton; "
+              "0: no limit (read-only)", read_only=True, low=0, high=10**9),
+    ParamSpec("max_automaton_edges", int, int(_B.automaton_edges or 0), "transitions of one sub-task's automaton; "
+              "0: no limit (read-only)", read_only=True, low=0, high=10**10),
+    ParamSpec("max_joint_states", int, int(_B.joint_states or 0), "states of the joint synthesis search; "
+              "0: no limit (read-only)", read_only=True, low=0, high=10**11),
+    ParamSpec("max_memory_mb", float, float(_B.memory_mb or 0.0), "resident memory of the synthesis process, MiB; "
+              "0: no limit (read-only)", read_only=True, low=0.0, high=10.0**7),
+    ParamSpec("time_budget", float, float(_B.time_s or 0.0), "wall time of one translation / synthesis job, "
+              "seconds; 0: no limit (read-only)", read_only=True, low=0.0, high=86400.0),
 )
+BUDGET_PARAMS = {"max_automaton_states": "automaton_states", "max_automaton_edges": "automaton_edges",
+                 "max_joint_states": "joint_states", "max_memory_mb": "memory_mb", "time_budget": "time_s"}
 SPECS: dict[str, ParamSpec] = {p.name: p for p in ROBOT_PARAMS}
 LIVE = tuple(p.name for p in ROBOT_PARAMS if not p.read_only)
 PERIODS = ("liveness_timeout", "token_retry", "stall_timeout", "startup_grace", "forget_after")
@@ -163,6 +178,12 @@ def node_options(values: Mapping[str, Any]) -> dict[str, Any]:
     out["event_rate"] = float(v["event_rate"])
     out["wait_at_step"] = None if int(v["wait_at_step"]) < 0 else int(v["wait_at_step"])
     return out
+
+
+def budget(values: Mapping[str, Any]) -> Budget:
+    """The synthesis budget that parameter ``values`` mean (0: that limit lifted)."""
+    v = {**defaults(), **values}
+    return _B.with_(**{field: v[name] for name, field in BUDGET_PARAMS.items()})
 
 
 def node_name(robot_id: str) -> str:

@@ -76,7 +76,7 @@ def test_bad_formula_one_line_with_column_exit_2():
     assert line.startswith("taskupdate: error: ")
 
 
-@pytest.mark.parametrize("text", ["a U", '"unterminated', "a ∧ b", "(((a)", "F 7", ""])
+@pytest.mark.parametrize("text", ["a U", '"unterminated', "a ∧ ∧ b", "a € b", "(((a)", "F 7", ""])
 def test_other_bad_formulas(text):
     assert_clean_error(ltl2ba(text), "column")
 

@@ -34,7 +34,8 @@ def test_immutable_and_hashable():
         ("(!a) U b", "!a U b"),
         ("F(a) U b", "F a U b"),
         ('"pick up" & a', '"pick up" & a'),
-        ('"F" | Fa', '"F" | "Fa"'),
+        ('"F" | Fa', '"F" | F a'),
+        ('"Fa" | F1', '"Fa" | F1'),
         ("true & false", "1 & 0"),
     ],
 )

@@ -105,7 +105,7 @@ def test_atoms_identifiers_and_quoted():
     assert f.atoms() == {"pick up", "room1", "use_camera", "a b", "x_2"}
     assert parse('"F"') == ap("F")  # a quoted operator name is an atom
     assert parse('"true"') == ap("true")
-    assert parse("Foo") == ap("Foo")  # not only F/G/X letters: an identifier
+    assert parse('"Foo"') == ap("Foo")
     assert parse("a\n&\tb") == And(a, b)  # any whitespace
 
 
@@ -133,7 +133,8 @@ def test_error_column_and_message_for_missing_operand():
         ('"abc', 1, "unterminated"),
         ("a # b", 3, "unexpected character"),
         ("F 2", 3, "number"),
-        ("()", 2, "expected a formula"),
+        ("()", 3, "expected a formula"),  # () is Spot's X
+        ("( )", 3, "expected a formula"),
     ],
 )
 def test_errors(text, column, fragment):
@@ -159,3 +160,80 @@ def test_deep_but_reasonable_nesting_parses():
     f = parse("(" * 60 + "a" + ")" * 60 + " & " + "X" * 60 + " b")
     assert f.depth() == 62
     assert parse(" & ".join(f"F p{i}" for i in range(2000))).atoms() == {f"p{i}" for i in range(2000)}
+
+
+@pytest.mark.parametrize(
+    "text, expected",
+    [
+        # Spot's lexer: an identifier starting with F, G or X (not followed by a digit) starts with an operator
+        ("GFa", G(F(a))),
+        ("XXp", X(X(ap("p")))),
+        ("Fa & Xb", And(F(a), X(b))),
+        ("Foo", F(ap("oo"))),
+        ("FGXa", F(G(X(a)))),
+        ("GFroom1", G(F(ap("room1")))),
+        ("F1", ap("F1")),
+        ("X0a", ap("X0a")),
+        ("XF1", X(ap("F1"))),
+        ("Gate", G(ap("ate"))),
+        ("room1", ap("room1")),
+        ("pick_up", ap("pick_up")),
+        ("a.b", ap("a.b")),
+        # other letters start atoms (aUb is one atom) except right after an atom or ')'
+        ("aUb", ap("aUb")),
+        ("Ua", ap("Ua")),
+        ("a Ub", U(a, b)),
+        ("(a)Ub", U(a, b)),
+        ("a Wb", W(a, b)),
+        ("a Mb", M(a, b)),
+        ("a Rb", R(a, b)),
+        ("a Vb", R(a, b)),
+        ("a UFXb", U(a, F(X(b)))),
+        ("a U Gb", U(a, G(b))),
+        ("xorb", ap("xorb")),
+        ("trueish", ap("trueish")),
+        ("TRUE", TRUE),
+        ("False", FALSE),
+        # Spin's syntax
+        ("[]<>a && !b || c", Or(And(G(F(a)), Not(b)), c)),
+        ("a V b", R(a, b)),
+        ("()a", X(a)),
+        # Spot's UTF-8 operators and postfix negation
+        ("□◇a", G(F(a))),
+        ("○a ∧ ¬b ∨ c", Or(And(X(a), Not(b)), c)),
+        ("a → b ↔ c", Implies(a, Equiv(b, c))),
+        ("a ⊕ b", Xor(a, b)),
+        ("a\u0305 U b", U(Not(a), b)),
+        ("◇a\u0305", F(Not(a))),
+        ("a=0 U b=1", U(Not(a), b)),
+        ("p=0UFXq=1", U(Not(ap("p")), F(X(ap("q"))))),
+        # quoted atoms stay atoms, with escapes
+        ('"GFa"', ap("GFa")),
+        ('X"F"', X(ap("F"))),
+        ('"a\\"b"', ap('a"b')),
+    ],
+)
+def test_spot_lexer(text, expected):
+    assert parse(text) == expected
+
+
+@pytest.mark.parametrize("name", ["F", "GX", "Foo", "X1", "F1a", "a.b", "xor", "U", "true", "FALSE", 'q"x', "a\\b",
+                                  "first_match", "M1", "room1", "Room", "_x", ".x", "a b", "trueish"])
+def test_printing_round_trips_every_atom_name(name):
+    from taskupdate_ros.ltl.buchi import Guard
+    from taskupdate_ros.ltl.formula import quote_atom
+
+    f = And(ap(name), X(ap(name)), U(ap(name), F(ap(name))))
+    assert parse(str(f)) == f
+    g = Guard.cube([name], ["other"])
+    assert quote_atom(name) in str(g).split(" & ")
+    assert set(parse(str(g)).children) == {ap(name), Not(ap("other"))}
+
+
+@pytest.mark.parametrize("text, word", [("F & a", "F"), ("GX", "GX"), ("a U X", "X"), ("(G) | a", "G")])
+def test_operator_letters_used_as_a_name_get_a_hint(text, word):
+    with pytest.raises(LTLSyntaxError) as e:
+        parse(text)
+    assert "expected a formula" in str(e.value)
+    assert f'quoted: "{word}"' in str(e.value)
+    assert "\n" not in str(e.value)

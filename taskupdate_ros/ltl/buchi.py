@@ -20,6 +20,8 @@ from dataclasses import dataclass, field
 
 from taskupdate_ros.graph import strongly_connected_components
 
+from .formula import quote_atom
+
 Cube = tuple[frozenset[str], frozenset[str]]  # (atoms that must be true, atoms that must be false)
 
 
@@ -107,7 +109,7 @@ class Guard:
         parts = []
         for p, n in self._sorted_cubes():
             lits = sorted([(a, "") for a in p] + [(a, "!") for a in n])
-            parts.append(" & ".join(neg + _quote(a) for a, neg in lits))
+            parts.append(" & ".join(neg + quote_atom(a) for a, neg in lits))
         if len(parts) == 1:
             return parts[0]
         return " | ".join(f"({x})" if " & " in x else x for x in parts)
@@ -129,13 +131,6 @@ _TRUE = Guard(frozenset([(frozenset(), frozenset())]))
 _FALSE = Guard(frozenset())
 
 
-def _quote(atom: str) -> str:
-    import re
-
-    return atom if re.fullmatch(r"[A-Za-z_][A-Za-z0-9_]*", atom) and atom not in _RESERVED else f'"{atom}"'
-
-
-_RESERVED = frozenset({"true", "false", "X", "F", "G", "U", "R", "W", "M", "xor"})
 
 
 @dataclass

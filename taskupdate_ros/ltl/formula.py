@@ -29,8 +29,8 @@ _LEVEL = {"->": 1, "<->": 1, "|": 2, "xor": 3, "&": 4, "U": 5, "R": 5, "W": 5, "
 _UNARY_LEVEL = 6
 _ATOM_LEVEL = 7
 
-_IDENT = re.compile(r"[A-Za-z_][A-Za-z0-9_]*\Z")
-_RESERVED = frozenset({"true", "false", "X", "F", "G", "U", "R", "W", "M", "V", "xor"})
+_IDENT = re.compile(r"[A-Za-z_.][A-Za-z0-9_.]*\Z")
+_RESERVED = frozenset({"U", "R", "W", "M", "V", "xor", "first_match"})  # Spot's operator words (and F, G, X)
 
 
 class Formula:
@@ -155,10 +155,16 @@ def _key(f: Formula) -> _Key:
 # -- printing ----------------------------------------------------------------------------
 
 def quote_atom(name: str) -> str:
+    """``name`` as the parser reads it back: bare when Spot's lexer reads it as one atom, else quoted.
+
+    Bare: ``[A-Za-z_.][A-Za-z0-9_.]*`` not starting with ``F``, ``G`` or ``X`` unless a digit follows
+    (``GFa`` would be ``G(F(a))``), and not an operator or constant word.  Quoted: ``"..."`` with
+    ``\\`` and ``"`` escaped by a backslash.
+    """
     if _IDENT.match(name) and name not in _RESERVED and name.lower() not in ("true", "false") \
-            and not re.match(r"[FGX]", name):
+            and (name[0] not in "FGX" or name[1:2].isdigit()):
         return name
-    return '"' + name + '"'
+    return '"' + name.replace("\\", "\\\\").replace('"', '\\"') + '"'
 
 
 def _level(f: Formula) -> int:

@@ -177,6 +177,15 @@ class Buchi:
     def num_edges(self) -> int:
         return sum(len(row) for row in self.edges)
 
+    def is_deterministic(self) -> bool:
+        """At most one successor per state and letter (the guards leaving each state are disjoint)."""
+        for row in self.edges:
+            for i in range(len(row)):
+                for j in range(i + 1, len(row)):
+                    if not (row[i][0] & row[j][0]).is_false:
+                        return False
+        return True
+
     def stats(self) -> dict[str, int]:
         return {"states": self.num_states, "edges": self.num_edges(), "accepting": len(self.accepting)}
 

@@ -186,3 +186,117 @@ def _simp_node(g: Formula, kids: tuple[Formula, ...]) -> Formula:
     if b.op == "true":
         return _simp_node(F(a), (a,))
     return M(a, b)
+
+
+# -- eventual / universal rewrites (Spot's "suspendable" rules) ---------------------------------
+
+def is_eventual(f: Formula) -> bool:
+    """Syntactically *eventual* (prefix-invariant: ``F f ≡ f``): ``F _``, constants, and ``X``, ``&``,
+    ``|``, ``G`` of eventual formulas.  If it holds at a position it holds at every earlier one."""
+    op = f.op
+    if op in ("F", "true", "false"):
+        return True
+    if op in ("X", "&", "|", "G"):
+        return all(is_eventual(c) for c in f.children)
+    return False
+
+
+def is_universal(f: Formula) -> bool:
+    """Syntactically *universal* (suffix-closed: ``G f ≡ f``): ``G _``, constants, and ``X``, ``&``,
+    ``|``, ``F`` of universal formulas.  If it holds at a position it holds at every later one."""
+    op = f.op
+    if op in ("G", "true", "false"):
+        return True
+    if op in ("X", "&", "|", "F"):
+        return all(is_universal(c) for c in f.children)
+    return False
+
+
+def is_suspendable(f: Formula) -> bool:
+    """Both eventual and universal (``GF a``, ``FG a``, ...): its truth is the same at every position."""
+    return is_eventual(f) and is_universal(f)
+
+
+def _join(op: str, fs: list[Formula]) -> Formula:
+    return And(*fs) if op == "&" else Or(*fs)
+
+
+def _temporal_node(g: Formula) -> Formula:
+    """One step of the eventual/universal rules at the root of ``g`` (children already rewritten).
+
+    ``F e = e`` (e eventual), ``G u = u`` (u universal), ``X s = s`` (s suspendable); ``F X a = X F a``,
+    ``G X a = X G a``; ``F(a ∘ s) = F a ∘ s`` and ``G(a ∘ s) = G a ∘ s`` for ``∘`` in ``& |`` and s
+    suspendable; ``G(a & e) = G a & G e`` (e eventual); ``GF(a & e) = GF a & G e`` and its dual
+    ``FG(a | u) = FG a | F u``; ``GF a | GF b = GF(a | b)`` and ``FG a & FG b = FG(a & b)``.
+    Each keeps the language (an eventual formula true somewhere later is true now, so on ``GF`` words
+    it holds everywhere; dually for universal ones).
+    """
+    op = g.op
+    if op == "X":
+        (a,) = g.children
+        return a if is_suspendable(a) else g
+    if op in ("F", "G"):
+        (a,) = g.children
+        if (op == "F" and is_eventual(a)) or (op == "G" and is_universal(a)):
+            return a
+        if a.op == "X":  # F X b = X F b, G X b = X G b
+            return X(make(op, a.children[0]))
+        if a.op in NARY:
+            susp = [c for c in a.children if is_suspendable(c)]
+            if susp and len(susp) < len(a.children):
+                rest = [c for c in a.children if not is_suspendable(c)]
+                return _join(a.op, [make(op, _join(a.op, rest)), *susp])
+            if op == "G" and a.op == "&":  # G(a & e) = G a & G e
+                ev = [c for c in a.children if is_eventual(c)]
+                if ev and len(ev) < len(a.children):
+                    rest = [c for c in a.children if not is_eventual(c)]
+                    return And(G(And(*rest)), G(And(*ev)))
+        inner_op, split, keep = ("&", is_eventual, "G") if op == "G" else ("|", is_universal, "F")
+        if a.op == ("F" if op == "G" else "G") and a.children[0].op == inner_op:  # GF(a & e), FG(a | u)
+            kids = a.children[0].children
+            sel = [c for c in kids if split(c)]
+            if sel and len(sel) < len(kids):
+                rest = [c for c in kids if not split(c)]
+                return _join(inner_op, [make(op, make(a.op, _join(inner_op, rest))), make(keep, _join(inner_op, sel))])
+        return g
+    if op in NARY:  # GF a | GF b = GF(a | b), FG a & FG b = FG(a & b)
+        outer, inner = ("G", "F") if op == "|" else ("F", "G")
+        pairs = [c for c in g.children if c.op == outer and c.children[0].op == inner]
+        if len(pairs) > 1:
+            rest = [c for c in g.children if c not in pairs]
+            merged = make(outer, make(inner, _join(op, [c.children[0].children[0] for c in pairs])))
+            return _join(op, [*rest, merged])
+        return g
+    return g
+
+
+def _temporal_round(f: Formula) -> Formula:
+    """One bottom-up pass of :func:`simplify`'s node rules and :func:`_temporal_node` over ``f``."""
+    memo: dict[Formula, Formula] = {}
+    budget = [10_000]  # rule applications (the rules do not cycle; this only bounds the work)
+
+    def r(g: Formula) -> Formula:
+        hit = memo.get(g)
+        if hit is None:
+            kids = tuple(r(c) for c in g.children)
+            node = _simp_node(g, kids) if kids else g
+            node = _simp_node(node, node.children) if node.children else node
+            t = _temporal_node(node)
+            budget[0] -= 1
+            if t != node and budget[0] > 0:  # a rule built new nodes: rewrite them too
+                t = r(t)
+            hit = memo[g] = t
+        return hit
+
+    return simplify(r(f))
+
+
+def temporal_reduce(f: Formula, rounds: int = 8) -> Formula:
+    """:func:`simplify` and the eventual/universal rules of :func:`_temporal_node`, bottom-up, repeated until
+    nothing changes (at most ``rounds`` times).  ``f`` must be in negation normal form; so is the result."""
+    for _ in range(rounds):
+        g = _temporal_round(f)
+        if g == f:
+            break
+        f = g
+    return f

@@ -16,6 +16,7 @@ from .buchi import Guard
 from .quotient import join_edges, quotient, refine
 
 MERGE_MAX_EDGES = 20_000  # larger TGBAs get only the (cheaper) state-based bisimulation after degeneralization
+PARALLEL_ATOMS_MAX = 8  # atoms of a group of parallel edges up to which their letters are enumerated
 
 
 @dataclass
@@ -57,3 +58,44 @@ class Tgba:
         self.edges = [[(self.guard_number(g), t, m) for g, (t, m) in row] for row in rows]
         self.names = [self.names[qs[0]] for qs in members]
         self.init = 0
+
+    def merge_parallel(self) -> None:
+        """One edge per (source, target, marks), with disjoint guards: on each letter, parallel edges
+        (same source and target) become one edge whose marks are the union of theirs.
+
+        Sound and complete: a run that takes the merged edge infinitely often can take the original edges
+        in turn and sees every one of those sets infinitely often; a run of the original is one of the new
+        automaton with at least its marks.  This is what makes ``GF a`` a deterministic automaton whose
+        accepting copy loops on ``a`` (``a`` marked, ``!a`` not, instead of ``a`` marked and ``1`` not).
+        """
+        from .boolmin import letters_mask, mask_to_guard
+
+        guards = self.guards
+        for q, row in enumerate(self.edges):
+            by_target: dict[int, list[tuple[int, int]]] = {}
+            for g, t, m in row:
+                by_target.setdefault(t, []).append((g, m))
+            if all(len({m for _, m in es}) == 1 for es in by_target.values()):
+                continue
+            new_row: list[tuple[int, int, int]] = []
+            for t, es in by_target.items():
+                if len({m for _, m in es}) == 1:
+                    new_row.extend((g, t, m) for g, m in es)
+                    continue
+                atoms = tuple(sorted(set().union(*(guards[g].atoms() for g, _ in es))))
+                if len(atoms) > PARALLEL_ATOMS_MAX:
+                    new_row.extend((g, t, m) for g, m in es)
+                    continue
+                masks = [(letters_mask(guards[g], atoms), m) for g, m in es]
+                by_marks: dict[int, int] = {}
+                for letter in range(1 << len(atoms)):
+                    union, seen = 0, False
+                    for lm, m in masks:
+                        if lm >> letter & 1:
+                            union |= m
+                            seen = True
+                    if seen:
+                        by_marks[union] = by_marks.get(union, 0) | 1 << letter
+                for m, lm in by_marks.items():
+                    new_row.append((self.guard_number(mask_to_guard(lm, atoms)), t, m))
+            self.edges[q] = new_row

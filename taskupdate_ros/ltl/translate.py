@@ -30,7 +30,7 @@ from .degeneralize import degeneralize
 from .formula import Formula
 from .parser import parse
 from .reduce import bisimulation_quotient, trim
-from .rewrite import nnf, simplify
+from .rewrite import nnf, simplify, temporal_reduce
 from .simulation import affordable, simulation_reduce
 from .tableau import tableau
 
@@ -80,16 +80,24 @@ def _translate_spot(spot: ModuleType, f: Formula) -> Buchi:  # pragma: no cover 
 
 def translate_builtin(f: Formula) -> Buchi:
     """The built-in translator (see the module docstring)."""
-    tgba = tableau(simplify(nnf(simplify(f))))
+    tgba = tableau(temporal_reduce(simplify(nnf(simplify(f)))))
+    tgba.merge_parallel()
     tgba.merge_bisimilar()
     b = _reduce(degeneralize(tgba))
     if tgba.has_levels() and len(tgba.edges) <= TRY_BOTH_MAX:
         # the two degeneralization variants win on different formulas (G(p -> F s) vs GF p): keep the smaller
         b2 = _reduce(degeneralize(tgba, reset=True))
-        if (b2.num_states, b2.num_edges()) < (b.num_states, b.num_edges()):
+        if _preference(b2) < _preference(b):
             b = b2
     b.formula = str(f)
     return b
+
+
+def _preference(b: Buchi) -> tuple[int, int, int, int]:
+    """Order of preference between automata of one formula: fewer states, deterministic, more accepting
+    self-loops (a plan's cycle can stay in one place), fewer edges."""
+    loops = sum(1 for q in b.accepting for _, t in b.edges[q] if t == q)
+    return (b.num_states, 0 if b.is_deterministic() else 1, -loops, b.num_edges())
 
 
 def _reduce(b: Buchi) -> Buchi:

@@ -27,12 +27,14 @@ from types import ModuleType
 
 from .buchi import Buchi
 from .degeneralize import degeneralize
-from .formula import Formula
+from .formula import Formula, Not
 from .parser import parse
 from .reduce import bisimulation_quotient, trim
 from .rewrite import nnf, simplify, temporal_reduce
 from .simulation import affordable, simulation_reduce
 from .tableau import tableau
+from .wdba import ATOMS_MAX as WDBA_ATOMS_MAX
+from .wdba import minimize_wdba
 
 TRY_BOTH_MAX = 200  # TGBA states up to which both degeneralization variants are tried
 
@@ -80,6 +82,17 @@ def _translate_spot(spot: ModuleType, f: Formula) -> Buchi:  # pragma: no cover 
 
 def translate_builtin(f: Formula) -> Buchi:
     """The built-in translator (see the module docstring)."""
+    b = _pipeline(f)
+    if len(b.atoms) <= WDBA_ATOMS_MAX and (b.num_states > 1 or not b.is_deterministic()):
+        w = minimize_wdba(b, _pipeline(Not(f)))
+        if w is not None and _preference(w) < _preference(b):
+            b = w
+    b.formula = str(f)
+    return b
+
+
+def _pipeline(f: Formula) -> Buchi:
+    """Stages 1-4 (rewriting, tableau, degeneralization, reductions)."""
     tgba = tableau(temporal_reduce(simplify(nnf(simplify(f)))))
     tgba.merge_parallel()
     tgba.merge_bisimilar()
@@ -89,7 +102,6 @@ def translate_builtin(f: Formula) -> Buchi:
         b2 = _reduce(degeneralize(tgba, reset=True))
         if _preference(b2) < _preference(b):
             b = b2
-    b.formula = str(f)
     return b
 
 

@@ -221,13 +221,16 @@ def _join(op: str, fs: list[Formula]) -> Formula:
     return And(*fs) if op == "&" else Or(*fs)
 
 
-def _temporal_node(g: Formula) -> Formula:
+def _temporal_node(g: Formula, or_next: bool = True) -> Formula:
     """One step of the eventual/universal rules at the root of ``g`` (children already rewritten).
 
     ``F e = e`` (e eventual), ``G u = u`` (u universal), ``X s = s`` (s suspendable); ``F X a = X F a``,
-    ``G X a = X G a``; ``F(a ∘ s) = F a ∘ s`` and ``G(a ∘ s) = G a ∘ s`` for ``∘`` in ``& |`` and s
-    suspendable; ``G(a & e) = G a & G e`` (e eventual); ``GF(a & e) = GF a & G e`` and its dual
-    ``FG(a | u) = FG a | F u``; ``GF a | GF b = GF(a | b)`` and ``FG a & FG b = FG(a & b)``.
+    ``G X a = X G a``; ``F(a | e) = F a | e``, ``G(a & u) = G a & u``, ``F(a & s) = F a & s`` and
+    ``G(a | s) = G a | s`` (s suspendable); ``G(a & e) = G a & G e`` (e eventual); ``GF(a & e) = GF a & G e``
+    and its dual ``FG(a | u) = FG a | F u``; ``F a | F b = F(a | b)``, ``GF a | GF b = GF(a | b)``,
+    ``FG a & FG b = FG(a & b)``; ``X a ∘ X b = X(a ∘ b)`` for ``∘`` in ``& | U R W M`` (``|`` only with
+    ``or_next``: one obligation ``a | b`` instead of two successors, which can be larger); ``a | F a = F a``,
+    ``a & G a = G a``; ``a | b = 1`` and ``a & b = 0`` when ``b`` is the negation of ``a``.
     Each keeps the language (an eventual formula true somewhere later is true now, so on ``GF`` words
     it holds everywhere; dually for universal ones).
     """
@@ -242,15 +245,18 @@ def _temporal_node(g: Formula) -> Formula:
         if a.op == "X":  # F X b = X F b, G X b = X G b
             return X(make(op, a.children[0]))
         if a.op in NARY:
-            susp = [c for c in a.children if is_suspendable(c)]
-            if susp and len(susp) < len(a.children):
-                rest = [c for c in a.children if not is_suspendable(c)]
-                return _join(a.op, [make(op, _join(a.op, rest)), *susp])
+            # extractable children: eventual under F(|), universal under G(&), suspendable otherwise
+            same = (op == "F") == (a.op == "|")
+            test = (is_eventual if op == "F" else is_universal) if same else is_suspendable
+            out = [c for c in a.children if test(c)]
+            if out and len(out) < len(a.children):
+                rest = [c for c in a.children if not test(c)]
+                return _join(a.op, [make(op, _join(a.op, rest)), *out])
             if op == "G" and a.op == "&":  # G(a & e) = G a & G e
                 ev = [c for c in a.children if is_eventual(c)]
-                if ev and len(ev) < len(a.children):
+                if ev:
                     rest = [c for c in a.children if not is_eventual(c)]
-                    return And(G(And(*rest)), G(And(*ev)))
+                    return And(*([G(And(*rest))] if rest else []), *[G(e) for e in ev])
         inner_op, split, keep = ("&", is_eventual, "G") if op == "G" else ("|", is_universal, "F")
         if a.op == ("F" if op == "G" else "G") and a.children[0].op == inner_op:  # GF(a & e), FG(a | u)
             kids = a.children[0].children
@@ -259,18 +265,37 @@ def _temporal_node(g: Formula) -> Formula:
                 rest = [c for c in kids if not split(c)]
                 return _join(inner_op, [make(op, make(a.op, _join(inner_op, rest))), make(keep, _join(inner_op, sel))])
         return g
-    if op in NARY:  # GF a | GF b = GF(a | b), FG a & FG b = FG(a & b)
+    if op in NARY:
+        kids = g.children
+        absorbing = TRUE if op == "|" else FALSE
+        present = set(kids)
+        for c in kids:
+            if c.op not in ("ap", "!", "true", "false") and nnf(c, True) in present:
+                return absorbing
+        wrap = "F" if op == "|" else "G"  # a | F a = F a, a & G a = G a
+        wrapped = {c.children[0] for c in kids if c.op == wrap}
+        if wrapped & present:
+            return _join(op, [c for c in kids if c not in wrapped])
         outer, inner = ("G", "F") if op == "|" else ("F", "G")
-        pairs = [c for c in g.children if c.op == outer and c.children[0].op == inner]
-        if len(pairs) > 1:
-            rest = [c for c in g.children if c not in pairs]
+        pairs = [c for c in kids if c.op == outer and c.children[0].op == inner]
+        if len(pairs) > 1:  # GF a | GF b = GF(a | b), FG a & FG b = FG(a & b)
+            rest = [c for c in kids if c not in pairs]
             merged = make(outer, make(inner, _join(op, [c.children[0].children[0] for c in pairs])))
             return _join(op, [*rest, merged])
+        for merge_op in (("F", "X") if or_next and op == "|" else ("F",) if op == "|" else ("X",)):
+            group = [c for c in kids if c.op == merge_op]
+            if len(group) > 1:
+                rest = [c for c in kids if c.op != merge_op]
+                return _join(op, [*rest, make(merge_op, _join(op, [c.children[0] for c in group]))])
         return g
+    if op in ("U", "R", "W", "M"):
+        a, b = g.children
+        if a.op == "X" and b.op == "X":
+            return X(make(op, a.children[0], b.children[0]))
     return g
 
 
-def _temporal_round(f: Formula) -> Formula:
+def _temporal_round(f: Formula, or_next: bool) -> Formula:
     """One bottom-up pass of :func:`simplify`'s node rules and :func:`_temporal_node` over ``f``."""
     memo: dict[Formula, Formula] = {}
     budget = [10_000]  # rule applications (the rules do not cycle; this only bounds the work)
@@ -281,7 +306,7 @@ def _temporal_round(f: Formula) -> Formula:
             kids = tuple(r(c) for c in g.children)
             node = _simp_node(g, kids) if kids else g
             node = _simp_node(node, node.children) if node.children else node
-            t = _temporal_node(node)
+            t = _temporal_node(node, or_next)
             budget[0] -= 1
             if t != node and budget[0] > 0:  # a rule built new nodes: rewrite them too
                 t = r(t)
@@ -291,11 +316,11 @@ def _temporal_round(f: Formula) -> Formula:
     return simplify(r(f))
 
 
-def temporal_reduce(f: Formula, rounds: int = 8) -> Formula:
+def temporal_reduce(f: Formula, rounds: int = 8, or_next: bool = True) -> Formula:
     """:func:`simplify` and the eventual/universal rules of :func:`_temporal_node`, bottom-up, repeated until
     nothing changes (at most ``rounds`` times).  ``f`` must be in negation normal form; so is the result."""
     for _ in range(rounds):
-        g = _temporal_round(f)
+        g = _temporal_round(f, or_next)
         if g == f:
             break
         f = g

@@ -37,6 +37,7 @@ from .wdba import ATOMS_MAX as WDBA_ATOMS_MAX
 from .wdba import minimize_wdba
 
 TRY_BOTH_MAX = 200  # TGBA states up to which both degeneralization variants are tried
+VARIANTS_MAX_STATES = 64  # automaton states up to which both rewritings of the formula are translated
 
 
 def translate(formula: Formula | str, backend: str = "auto") -> Buchi:
@@ -92,8 +93,23 @@ def translate_builtin(f: Formula) -> Buchi:
 
 
 def _pipeline(f: Formula) -> Buchi:
-    """Stages 1-4 (rewriting, tableau, degeneralization, reductions)."""
-    tgba = tableau(temporal_reduce(simplify(nnf(simplify(f)))))
+    """Stages 1-4 (rewriting, tableau, degeneralization, reductions); for small automata both rewritings
+    (with and without ``X a | X b = X(a | b)``) are translated and the better automaton is kept."""
+    g = simplify(nnf(simplify(f)))
+    g1 = temporal_reduce(g)
+    b = _stages(g1)
+    if b.num_states <= VARIANTS_MAX_STATES:
+        g2 = temporal_reduce(g, or_next=False)
+        if g2 != g1:
+            b2 = _stages(g2)
+            if _preference(b2) < _preference(b):
+                b = b2
+    return b
+
+
+def _stages(g: Formula) -> Buchi:
+    """Stages 2-4 on the rewritten formula ``g``."""
+    tgba = tableau(g)
     tgba.merge_parallel()
     tgba.merge_bisimilar()
     b = _reduce(degeneralize(tgba))

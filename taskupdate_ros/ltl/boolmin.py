@@ -7,6 +7,8 @@ A letter over ``atoms`` is an int (bit ``i``: ``atoms[i]`` is true); a set of le
 
 from __future__ import annotations
 
+from functools import lru_cache
+
 from .buchi import Cube, Guard
 
 
@@ -29,8 +31,10 @@ def letters_mask(g: Guard, atoms: tuple[str, ...]) -> int:
     return mask
 
 
+@lru_cache(maxsize=65536)
 def mask_to_guard(mask: int, atoms: tuple[str, ...]) -> Guard:
-    """Minimal-ish DNF of the letters in ``mask`` (prime implicants + greedy cover)."""
+    """Minimal-ish DNF of the letters in ``mask`` (prime implicants + greedy cover; memoized: guards are
+    immutable)."""
     k = len(atoms)
     full = (1 << (1 << k)) - 1
     if mask == 0:

@@ -20,7 +20,7 @@ from .quotient import join_edges, quotient
 
 LETTERS_MAX = 16_000  # states * 2**atoms up to which letters are enumerated
 STATES_MAX = 120
-ATOMS_MAX = 10
+ATOMS_MAX = 8
 
 
 def affordable(b: Buchi) -> bool:

@@ -16,7 +16,7 @@ from .buchi import Guard
 from .quotient import join_edges, quotient, refine
 
 MERGE_MAX_EDGES = 20_000  # larger TGBAs get only the (cheaper) state-based bisimulation after degeneralization
-PARALLEL_ATOMS_MAX = 10  # atoms of a group of parallel edges up to which their letters are enumerated
+PARALLEL_ATOMS_MAX = 8  # atoms of a group of parallel edges up to which their letters are enumerated
 
 
 @dataclass

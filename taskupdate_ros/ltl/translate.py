@@ -85,8 +85,9 @@ def translate_builtin(f: Formula) -> Buchi:
     """The built-in translator (see the module docstring)."""
     b = _pipeline(f)
     if len(b.atoms) <= WDBA_ATOMS_MAX and (b.num_states > 1 or not b.is_deterministic()):
-        w = minimize_wdba(b, _pipeline(Not(f)))
-        if w is not None and _preference(w) < _preference(b):
+        pref = _preference(b)
+        w = minimize_wdba(b, lambda: _pipeline(Not(f)), lambda w: _preference(w) < pref)
+        if w is not None:
             b = w
     b.formula = str(f)
     return b

@@ -18,6 +18,8 @@ returned.  Letters are enumerated: for small alphabets and automata only (the li
 
 from __future__ import annotations
 
+from collections.abc import Callable
+
 from taskupdate_ros.graph import strongly_connected_components
 
 from .boolmin import letters_mask, mask_to_guard
@@ -90,11 +92,13 @@ def _nonempty_product(succ_a: list[list[int]], init_a: int, acc_a: set[int],
     return False
 
 
-def minimize_wdba(b: Buchi, negation: Buchi | None) -> Buchi | None:
-    """The minimal WDBA of ``b``'s language, or ``None`` (not an obligation, no ``negation`` automaton, or
-    beyond the limits).  ``negation`` is an automaton of the negated formula (used to check the result)."""
+def minimize_wdba(b: Buchi, negation: Callable[[], Buchi | None],
+                  better: Callable[[Buchi], bool] = lambda w: True) -> Buchi | None:
+    """The minimal WDBA of ``b``'s language, or ``None``: not an obligation, beyond the limits, or not
+    ``better`` than ``b`` (checked before the costly part).  ``negation()`` builds an automaton of the
+    negated formula, used to check the result (called only when needed)."""
     atoms = b.atoms
-    if negation is None or len(atoms) > ATOMS_MAX or len(negation.atoms) > ATOMS_MAX:
+    if len(atoms) > ATOMS_MAX:
         return None
     nl = 1 << len(atoms)
     succ = _letter_successors(b, atoms)
@@ -122,7 +126,7 @@ def minimize_wdba(b: Buchi, negation: Buchi | None) -> Buchi | None:
         delta.append(row)
         i += 1
     n = len(subsets)
-    if n * b.num_states * nl > PRODUCT_MAX or n * negation.num_states * (1 << len(negation.atoms)) > PRODUCT_MAX:
+    if n * b.num_states * nl > PRODUCT_MAX:
         return None
     comps = strongly_connected_components(range(n), {q: sorted(set(delta[q])) for q in range(n)})
     comp_of = [0] * n
@@ -131,22 +135,28 @@ def minimize_wdba(b: Buchi, negation: Buchi | None) -> Buchi | None:
             comp_of[q] = ci
     accepting_comp = [_holds_accepting_cycle(comp, comp_of, ci, delta, subsets, succ, b.accepting, nl)
                       for ci, comp in enumerate(comps)]
+    w = _minimize(delta, comps, comp_of, accepting_comp, atoms, b.formula)
+    if not better(w):
+        return None
     acc = {q for q in range(n) if accepting_comp[comp_of[q]]}
     wsucc = [[1 << delta[q][letter] for letter in range(nl)] for q in range(n)]
     # L(b) within L(W): b x complement(W) empty (W is weak and complete: complement = flipped acceptance)
     if _nonempty_product(succ, b.initial, set(b.accepting), wsucc, 0, set(range(n)) - acc, nl):
         return None
     # L(W) within L(b): W x (automaton of the negation) empty, letters over the union of the alphabets
-    union = tuple(sorted(set(atoms) | set(negation.atoms)))
-    if len(union) > ATOMS_MAX:
+    neg = negation()
+    if neg is None:
+        return None
+    union = tuple(sorted(set(atoms) | set(neg.atoms)))
+    if len(union) > ATOMS_MAX or n * neg.num_states * (1 << len(union)) > PRODUCT_MAX:
         return None
     nu = 1 << len(union)
     to_w = [_project(letter, union, atoms) for letter in range(nu)]
     wsucc_u = [[wsucc[q][to_w[letter]] for letter in range(nu)] for q in range(n)]
-    nsucc = _letter_successors(negation, union)
-    if _nonempty_product(wsucc_u, 0, acc, nsucc, negation.initial, set(negation.accepting), nu):
+    nsucc = _letter_successors(neg, union)
+    if _nonempty_product(wsucc_u, 0, acc, nsucc, neg.initial, set(neg.accepting), nu):
         return None
-    return _minimize(delta, comps, comp_of, accepting_comp, atoms, b.formula)
+    return w
 
 
 def _holds_accepting_cycle(comp: list[int], comp_of: list[int], ci: int, delta: list[list[int]],

@@ -1,8 +1,14 @@
 #!/usr/bin/env python3
 """Size benchmark of the built-in LTL-to-Büchi translator against `spin -f` and `lbt`.
 
-    .venv/bin/python bench/ltl_size.py            # writes docs/results/ltl_size.{md,csv}
+    .venv/bin/python bench/ltl_size.py            # writes docs/results/ltl_size.{md,csv} (+ the corpus part)
     .venv/bin/python bench/ltl_size.py --quick    # up to 6 goals in the conjunction families
+    .venv/bin/python bench/ltl_size.py --keep-others   # recompute ours only; spin/lbt columns from the old csv
+
+Spot corpus part (when ../shared/ltl-corpus exists, or ``--corpus DIR``): every formula of patterns.tsv and
+random.tsv translated by the built-in translator and compared with the size (``sba_states``) and the
+determinism of Spot 2.12.1's state-based Büchi automaton (``ltl2tgba -B``), with the targets of issue 13
+reported as met or not; rows in docs/results/ltl_size_corpus.csv.
 
 States and edges are counted the same way for every tool: an edge is a (source, destination)
 pair with a non-false guard (several guards between the same two states count once).
@@ -269,9 +275,100 @@ def ours(f: Formula) -> dict:
             "ms": best * 1000, "peak_kib": peak / 1024}
 
 
+CORPUS_DEFAULT = ROOT.parent / "shared" / "ltl-corpus"
+
+
+def corpus_rows(corpus: Path) -> list[dict]:
+    """Translate every corpus formula; CPU time per formula, peak memory (tracemalloc) of the whole run."""
+    out = []
+    for name in ("patterns.tsv", "random.tsv"):
+        with open(corpus / name, newline="", encoding="utf-8") as fh:
+            data = list(csv.DictReader(fh, delimiter="\t"))
+        for line, r in enumerate(data, 2):
+            f = parse(r["spot"])
+            t0 = time.process_time()
+            b = translate(f, backend="builtin")
+            dt = time.process_time() - t0
+            out.append({"file": name, "line": line, "formula": r["spot"], "ours_states": b.num_states,
+                        "ours_edges": sum(len({t for _, t in row}) for row in b.edges),
+                        "ours_det": int(b.is_deterministic()), "spot_states": int(r["sba_states"]),
+                        "spot_edges": int(r["sba_edges"]), "spot_det": int(r["sba_deterministic"]),
+                        "ours_ms": round(dt * 1000, 2)})
+    return out
+
+
+def corpus_peak_kib(corpus: Path) -> float:
+    """Peak traced memory of translating the whole corpus once (a separate run: tracemalloc is slow)."""
+    gc.collect()
+    tracemalloc.start()
+    for name in ("patterns.tsv", "random.tsv"):
+        with open(corpus / name, newline="", encoding="utf-8") as fh:
+            for r in csv.DictReader(fh, delimiter="\t"):
+                translate(parse(r["spot"]), backend="builtin")
+    _, peak = tracemalloc.get_traced_memory()
+    tracemalloc.stop()
+    return peak / 1024
+
+
+CORPUS_COLS = ["file", "line", "formula", "ours_states", "ours_edges", "ours_det", "spot_states", "spot_edges",
+               "spot_det", "ours_ms"]
+
+
+def corpus_md(rows: list[dict], peak_kib: float, corpus: Path) -> str:
+    lines = ["", "## Spot's corpus: sizes against Spot 2.12.1 (`ltl2tgba -B`)", "",
+             f"Every formula of `{corpus.name}/patterns.tsv` (482) and `random.tsv` (2,000) translated by "
+             "`translate(f, backend=\"builtin\")`; `sba_states` and `sba_deterministic` of the corpus are "
+             "Spot's state-based Büchi automata.  Ratio = our states / Spot's states.  Rows: "
+             "`docs/results/ltl_size_corpus.csv`.", "",
+             "| file | formulas | our states | Spot's states | mean ratio | worst ratio | more states | "
+             "equal | fewer | deterministic where Spot's is | CPU s (total) | slowest ms |",
+             "|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|"]
+    summary = {}
+    for name in ("patterns.tsv", "random.tsv"):
+        rs = [r for r in rows if r["file"] == name]
+        ratios = [r["ours_states"] / r["spot_states"] for r in rs]
+        spot_det = [r for r in rs if r["spot_det"]]
+        summary[name] = s = {
+            "n": len(rs), "mean": sum(ratios) / len(ratios), "worst": max(ratios),
+            "larger": [r for r in rs if r["ours_states"] > r["spot_states"]],
+            "equal": sum(1 for r in rs if r["ours_states"] == r["spot_states"]),
+            "smaller": sum(1 for r in rs if r["ours_states"] < r["spot_states"]),
+            "det_missing": [r for r in spot_det if not r["ours_det"]], "spot_det": len(spot_det),
+            "cpu": sum(r["ours_ms"] for r in rs) / 1000, "slowest": max(r["ours_ms"] for r in rs)}
+        lines.append(f"| {name} | {s['n']} | {sum(r['ours_states'] for r in rs)} | "
+                     f"{sum(r['spot_states'] for r in rs)} | {s['mean']:.3f} | {s['worst']:.2f} | "
+                     f"{len(s['larger'])} | {s['equal']} | {s['smaller']} | "
+                     f"{s['spot_det'] - len(s['det_missing'])} of {s['spot_det']} | {s['cpu']:.1f} | "
+                     f"{s['slowest']:.0f} |")
+    p, r = summary["patterns.tsv"], summary["random.tsv"]
+    lines += ["", f"Peak memory of translating the whole corpus in one process: {peak_kib / 1024:.1f} MiB "
+              "(tracemalloc, separate run).", "", "Targets (issue 13, item 2):", "",
+              f"- never more states than Spot on patterns.tsv: **{'met' if not p['larger'] else 'not met'}** "
+              f"({len(p['larger'])} of {p['n']} rows have more, listed below);",
+              f"- mean state ratio at most 1.05 on random.tsv: **{'met' if r['mean'] <= 1.05 else 'not met'}** "
+              f"({r['mean']:.3f});",
+              f"- deterministic on every patterns.tsv row where Spot's is: "
+              f"**{'met' if not p['det_missing'] else 'not met'}** ({len(p['det_missing'])} of {p['spot_det']} "
+              "rows are not, listed below).", "",
+              "patterns.tsv rows with more states than Spot (line: ours / Spot's, D = deterministic):", ""]
+
+    def show(x: dict) -> str:
+        f = x["formula"] if len(x["formula"]) <= 90 else x["formula"][:87] + "..."
+        return (f"- {x['line']}: {x['ours_states']}{' D' if x['ours_det'] else ''} / {x['spot_states']}"
+                f"{' D' if x['spot_det'] else ''} `{f.replace('|', chr(92) + '|')}`")
+
+    lines += [show(x) for x in sorted(p["larger"], key=lambda x: x["line"])]
+    lines += ["", "patterns.tsv rows where Spot's automaton is deterministic and ours is not:", ""]
+    lines += [show(x) for x in sorted(p["det_missing"], key=lambda x: x["line"])]
+    return "\n".join(lines) + "\n"
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true", help="conjunction families up to 6 goals")
+    ap.add_argument("--keep-others", action="store_true",
+                    help="recompute our columns only; spin and lbt columns from the existing csv")
+    ap.add_argument("--corpus", default=str(CORPUS_DEFAULT), help="Spot corpus directory (skipped if absent)")
     ap.add_argument("--out", default=str(ROOT / "docs" / "results" / "ltl_size"), help="output path stem")
     ap.add_argument("--from-csv", default=None, help="only regenerate the .md from an earlier .csv")
     args = ap.parse_args(argv)
@@ -282,12 +379,26 @@ def main(argv: list[str] | None = None) -> int:
         write_md(rows, Path(args.out), "bench/ltl_size.py" + ("" if len(rows) > 40 else " --quick"))
         return 0
     have_spin, have_lbt = shutil.which("spin"), shutil.which("lbt")
+    stem = Path(args.out)
+    old: dict[str, dict] = {}
+    if args.keep_others:
+        with open(stem.with_suffix(".csv")) as fh:
+            old = {r["group"]: r for r in csv.DictReader(fh)}
     rows = []
     for group, text in formula_set(6 if args.quick else 10):
         f = parse(text)
         o = ours(f)
         row = {"group": group, "formula": str(f), "ours_states": o["states"], "ours_edges": o["edges"],
                "ours_ms": round(o["ms"], 2), "ours_peak_kib": round(o["peak_kib"], 1)}
+        if group in old:
+            for c in COLS[4:]:
+                if c.startswith(("spin", "lbt")):
+                    v = old[group][c]
+                    row[c] = int(v) if v.isdigit() else float(v) if re.fullmatch(r"[0-9.]+", v) else v
+            rows.append(row)
+            print(f"{group:32s} ours {row['ours_states']:>5}/{row['ours_edges']:<6} {row['ours_ms']:8.1f} ms",
+                  flush=True)
+            continue
         s_text = to_spin(nnf(f)) if have_spin else None
         if s_text is not None:
             out, dt = run_tool(["spin", "-f", s_text], None)
@@ -314,7 +425,6 @@ def main(argv: list[str] | None = None) -> int:
               f" {row['ours_ms']:8.1f} ms", flush=True)
     cols = ["group", "formula", "ours_states", "ours_edges", "spin_states", "spin_edges", "lbt_states",
             "lbt_edges", "lbt_acc_sets", "ours_ms", "ours_peak_kib", "spin_ms", "lbt_ms"]
-    stem = Path(args.out)
     stem.parent.mkdir(parents=True, exist_ok=True)
     with open(stem.with_suffix(".csv"), "w", newline="") as fh:
         w = csv.DictWriter(fh, fieldnames=cols)
@@ -323,7 +433,17 @@ def main(argv: list[str] | None = None) -> int:
     larger = [r for r in rows if isinstance(r["spin_states"], int) and r["ours_states"] > r["spin_states"]]
     larger_e = [r for r in rows if isinstance(r["spin_edges"], int) and r["ours_edges"] > r["spin_edges"]]
     print(f"larger than spin in states: {len(larger)}, in edges: {len(larger_e)}")
-    write_md(rows, stem, " ".join(["bench/ltl_size.py", *(argv if argv is not None else sys.argv[1:])]))
+    extra = ""
+    corpus = Path(args.corpus)
+    if (corpus / "patterns.tsv").is_file() and (corpus / "random.tsv").is_file():
+        crows = corpus_rows(corpus)
+        with open(stem.parent / (stem.name + "_corpus.csv"), "w", newline="") as fh:
+            w = csv.DictWriter(fh, fieldnames=CORPUS_COLS)
+            w.writeheader()
+            w.writerows(crows)
+        extra = corpus_md(crows, corpus_peak_kib(corpus), corpus)
+        print(extra)
+    write_md(rows, stem, " ".join(["bench/ltl_size.py", *(argv if argv is not None else sys.argv[1:])]), extra)
     return 0
 
 
@@ -331,7 +451,7 @@ COLS = ["group", "formula", "ours_states", "ours_edges", "spin_states", "spin_ed
         "lbt_edges", "lbt_acc_sets", "ours_ms", "ours_peak_kib", "spin_ms", "lbt_ms"]
 
 
-def write_md(rows: list[dict], stem: Path, cmd: str) -> None:
+def write_md(rows: list[dict], stem: Path, cmd: str, extra: str = "") -> None:
     cols = COLS
     larger = [r for r in rows if isinstance(r["spin_states"], int) and r["ours_states"] > r["spin_states"]]
     larger_e = [r for r in rows if isinstance(r["spin_edges"], int) and r["ours_edges"] > r["spin_edges"]]
@@ -359,6 +479,7 @@ def write_md(rows: list[dict], stem: Path, cmd: str) -> None:
         fh.write(f"- Slowest translation: {worst['group']}, {worst['ours_ms']} ms CPU, peak "
                  f"{worst['ours_peak_kib']} KiB (tracemalloc).\n")
         fh.write(DISCUSSION)
+        fh.write(extra)
 
 
 if __name__ == "__main__":

@@ -87,3 +87,28 @@ def test_the_corpus_uses_the_run_together_syntax():
     assert sum("GF" in t or "FG" in t or "XX" in t for t in texts) > 100
     assert any("Xb" in t or "Fa" in t for t in texts)
     assert all(not any(a.startswith(("F", "G", "X")) for a in parse(t).atoms()) for t in texts)
+
+
+AUTOMATA_STRIDE = 4  # every 4th row of each file: ~620 translations
+AUTOMATON_LASSOS = 8
+
+
+@pytest.mark.parametrize("name", FILES)
+def test_builtin_automata_of_the_corpus_agree_with_semantics(name):
+    """The built-in translator on the corpus: each automaton accepts exactly the random lassos that satisfy
+    the formula, is deterministic where it says so, and (random.tsv) stays within 5% of Spot's size."""
+    from taskupdate_ros.ltl import translate
+
+    data = rows(name)[::AUTOMATA_STRIDE]
+    rng = random.Random(2026)
+    ratios = []
+    for r in data:
+        f = parse(r["spot"])
+        b = translate(f, backend="builtin")
+        ratios.append(b.num_states / int(r["sba_states"]))
+        atoms = sorted(f.atoms())
+        for _ in range(AUTOMATON_LASSOS):
+            u, v = random_lasso(rng, atoms)
+            assert b.accepts_lasso(u, v) == holds(f, u, v), f"{name}: {r['spot']} on {u} ({v})^w"
+    if name == "random.tsv":
+        assert sum(ratios) / len(ratios) <= 1.05

@@ -146,3 +146,47 @@ def test_regression_initial_state_merge():
     b = translate(f, backend="builtin")
     for u, v in [([], [frozenset({"b"})]), ([], [frozenset({"a", "b", "pick up"})]), ([], [frozenset()])]:
         assert b.accepts_lasso(u, v) == holds(f, u, v)
+
+
+@settings(max_examples=200, derandomize=True, deadline=None, database=None)
+@given(formulas(("a", "b", "c")), st.lists(lassos(("a", "b", "c")), min_size=6, max_size=6))
+def test_temporal_reduce_keeps_the_meaning(f, words):
+    """Spot's eventual/universal rewrites (both variants) against the direct semantics."""
+    from taskupdate_ros.ltl.rewrite import temporal_reduce
+
+    n = nnf(f)
+    variants = [temporal_reduce(n), temporal_reduce(n, or_next=False)]
+    for g in variants:
+        assert all(h.children[0].op == "ap" for h in g.subformulas() if h.op == "!")  # still NNF
+    for u, v in words:
+        expected = holds(f, u, v)
+        for g in variants:
+            assert holds(g, u, v) == expected, (str(f), str(g), u, v)
+
+
+def test_seeded_wdba_and_merged_edges_agree_with_semantics():
+    """The minimal WDBA (obligations) and the TGBA edge merge, each on its own, against the semantics:
+    the automata are built directly from the stages, so a wrong WDBA cannot hide behind the preference."""
+    from taskupdate_ros.ltl.translate import _pipeline
+    from taskupdate_ros.ltl.wdba import minimize_wdba
+
+    rng = random.Random(1313)
+    pairs = built = 0
+    for i in range(300):
+        atoms = ATOM_POOLS[i % 2]
+        f = _seeded_formula(rng, atoms, 4)
+        b = _pipeline(f)
+        w = minimize_wdba(b, lambda f=f: _pipeline(make("!", f)))
+        for aut in (b, w):
+            if aut is None:
+                continue
+            built += aut is w
+            for _ in range(4):
+                u = [frozenset(x for x in atoms if rng.random() < 0.5) for _ in range(rng.randint(0, 4))]
+                v = [frozenset(x for x in atoms if rng.random() < 0.5) for _ in range(rng.randint(1, 4))]
+                assert aut.accepts_lasso(u, v) == holds(f, u, v), (str(f), aut is w, u, v)
+                pairs += 1
+        if w is not None:
+            assert w.is_deterministic()
+    assert built > 60  # many random formulas are obligations: the WDBA is really exercised
+    assert pairs >= 1200 + 4 * built

@@ -2,6 +2,8 @@
 
 import operator
 
+import pytest
+
 from taskupdate_ros.ltl.boolmin import letters_mask, mask_to_guard
 from taskupdate_ros.ltl.buchi import Buchi, Guard
 from taskupdate_ros.ltl.quotient import join_edges, quotient, refine
@@ -55,3 +57,92 @@ def test_boolmin_round_trip_keeps_the_letters():
         for letter in range(8):
             assert g({a for i, a in enumerate(atoms) if letter >> i & 1}) == bool(mask >> letter & 1)
     assert str(mask_to_guard(letters_mask(Guard.cube(["a"]) | Guard.cube(["a"], ["b"]), atoms), atoms)) == "a"
+
+
+def test_gf_is_two_state_deterministic_with_an_accepting_self_loop():
+    """The planning shape of GF a: 0 -!a-> 0, 0 -a-> 1 (accepting), 1 -a-> 1, 1 -!a-> 0."""
+    from taskupdate_ros.ltl import translate
+
+    b = translate("GF r1", backend="builtin")
+    assert b.num_states == 2 and b.is_deterministic()
+    (acc,) = b.accepting
+    loops = [g for g, t in b.edges[acc] if t == acc]
+    assert [str(g) for g in loops] == ["r1"]
+    for src in range(2):
+        assert {str(g) for g, _ in b.edges[src]} == {"r1", "!r1"}
+
+
+def test_merge_parallel_unions_the_marks_letter_by_letter():
+    from taskupdate_ros.ltl.buchi import Guard
+    from taskupdate_ros.ltl.tgba import Tgba
+
+    t = Tgba(("a", "b"), 2)
+    t.edges = [[(t.guard_number(Guard.literal("a")), 0, 0b01), (t.guard_number(Guard.true()), 0, 0b00),
+                (t.guard_number(Guard.literal("b")), 0, 0b10)]]
+    t.names = ["q"]
+    t.merge_parallel()
+    got = {(str(t.guards[g]), m) for g, _, m in t.edges[0]}
+    assert got == {("a & b", 0b11), ("a & !b", 0b01), ("!a & b", 0b10), ("!a & !b", 0b00)}
+
+
+def test_merge_parallel_leaves_single_edges_and_equal_marks_alone():
+    from taskupdate_ros.ltl.buchi import Guard
+    from taskupdate_ros.ltl.tgba import Tgba
+
+    t = Tgba(("a",), 1)
+    t.edges = [[(t.guard_number(Guard.literal("a")), 0, 1), (t.guard_number(Guard.true()), 1, 0)], []]
+    before = [list(r) for r in t.edges]
+    t.merge_parallel()
+    assert t.edges == before
+
+
+@pytest.mark.parametrize("text, states", [
+    ("Xc -> F X c", 1),  # valid: one accepting state with a true self-loop
+    ("F a & F b", 4),
+    ("a U b", 2),
+    ("G a", 1),
+    ("F(a & X !a)", 3),
+    ("G(a -> X b) & F c", 4),
+])
+def test_obligations_get_their_minimal_weak_deterministic_automaton(text, states):
+    from taskupdate_ros.ltl import holds, parse, translate
+    from taskupdate_ros.ltl.translate import _pipeline
+    from taskupdate_ros.ltl.wdba import minimize_wdba
+
+    f = parse(text)
+    b = translate(f, backend="builtin")
+    assert b.is_deterministic() and b.num_states == states, str(b)
+    w = minimize_wdba(_pipeline(f), lambda: _pipeline(parse(f"!({text})")))
+    assert w is not None and w.num_states == states
+    letters = [frozenset(), frozenset("a"), frozenset("b"), frozenset("c"), frozenset("abc")]
+    for u in ([], [letters[1]], [letters[2], letters[0]]):
+        for v in ([letters[0]], [letters[1], letters[2]], [letters[4]], [letters[3], letters[1]]):
+            assert b.accepts_lasso(u, v) == holds(f, u, v)
+
+
+@pytest.mark.parametrize("text", ["GF a", "FG a", "G(a -> F b)"])
+def test_wdba_refuses_languages_that_are_not_obligations(text):
+    from taskupdate_ros.ltl import parse
+    from taskupdate_ros.ltl.translate import _pipeline
+    from taskupdate_ros.ltl.wdba import minimize_wdba
+
+    assert minimize_wdba(_pipeline(parse(text)), lambda: _pipeline(parse(f"!({text})"))) is None
+
+
+@pytest.mark.parametrize("text, reduced", [
+    ("G(p0 & XF(p1 & XF p2))", "G p0 & GF p1 & GF p2"),
+    ("GF a | GF b", "GF(a | b)"),
+    ("FG a & FG b", "FG(a & b)"),
+    ("F a | F b", "F(a | b)"),
+    ("X GF a", "GF a"),
+    ("G(F a & F b)", "GF a & GF b"),
+    ("F(a | GF b)", "F a | GF b"),
+    ("X a U X b", "X(a U b)"),
+    ("X(a U b) | X(!a R !b)", "1"),
+    ("a | F a", "F a"),
+])
+def test_temporal_reduce_rules(text, reduced):
+    from taskupdate_ros.ltl import parse
+    from taskupdate_ros.ltl.rewrite import nnf, temporal_reduce
+
+    assert temporal_reduce(nnf(parse(text))) == parse(reduced)

@@ -45,9 +45,12 @@ def _levels(t: Tgba) -> tuple[list[int], list[list[int] | None]]:
     return comp_of, relevant
 
 
-def degeneralize(t: Tgba, reset: bool = False) -> Buchi:
-    """State-based Büchi automaton of ``t`` (initial state 0, states in discovery order)."""
+def degeneralize(t: Tgba, reset: bool = False, rotate: int = 0) -> Buchi:
+    """State-based Büchi automaton of ``t`` (initial state 0, states in discovery order); ``rotate`` turns
+    the order in which each SCC's level counter expects its acceptance sets (any order is sound)."""
     comp_of, relevant = _levels(t)
+    if rotate:
+        relevant = [r[rotate % len(r):] + r[:rotate % len(r)] if r else r for r in relevant]
     start = (t.init, 0)
     ids = {start: 0}
     order = [start]

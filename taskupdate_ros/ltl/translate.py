@@ -37,6 +37,9 @@ from .wdba import ATOMS_MAX as WDBA_ATOMS_MAX
 from .wdba import minimize_wdba
 
 TRY_BOTH_MAX = 200  # TGBA states up to which both degeneralization variants are tried
+ROTATIONS_MAX = 3  # orders of the acceptance sets tried by the degeneralization (rotations) ...
+ROTATE_MAX = 40  # ... for TGBAs of up to this many states
+ROTATE_SETS_MAX = 4  # ... and acceptance sets
 VARIANTS_MAX_STATES = 64  # automaton states up to which both rewritings of the formula are translated
 
 
@@ -115,10 +118,13 @@ def _stages(g: Formula) -> Buchi:
     tgba.merge_bisimilar()
     b = _reduce(degeneralize(tgba))
     if tgba.has_levels() and len(tgba.edges) <= TRY_BOTH_MAX:
-        # the two degeneralization variants win on different formulas (G(p -> F s) vs GF p): keep the smaller
-        b2 = _reduce(degeneralize(tgba, reset=True))
-        if _preference(b2) < _preference(b):
-            b = b2
+        # the degeneralization variants win on different formulas (G(p -> F s) vs GF p): keep the best
+        small = len(tgba.edges) <= ROTATE_MAX and tgba.k <= ROTATE_SETS_MAX
+        rotations = range(1, min(tgba.k, ROTATIONS_MAX)) if small else range(0)
+        for reset, rotate in [(True, 0)] + [(r, k) for k in rotations for r in (False, True)]:
+            b2 = _reduce(degeneralize(tgba, reset=reset, rotate=rotate))
+            if _preference(b2) < _preference(b):
+                b = b2
     return b
 
 

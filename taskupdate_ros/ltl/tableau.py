@@ -34,6 +34,8 @@ Trans = tuple[int, int, int, int]  # (positive atoms, negative atoms, next oblig
 
 _EVENTUALITY = ("U", "F", "M")
 _DOMINATION_MAX = 32  # transitions per state up to which pairwise domination is checked
+_RESTRICT_MAX = 160  # transitions per state up to which letter-by-letter domination is applied ...
+_RESTRICT_BUDGET = 300_000  # ... while the pairs examined so far (the sum of their squares) stay within this
 
 
 def _bits(x: int) -> Iterator[int]:
@@ -129,6 +131,41 @@ def _prune(ts: list[Trans], dom_max: int = 16) -> list[Trans]:
     return out
 
 
+def _restrict_dominated(ts: list[Trans]) -> list[Trans]:
+    """Letter by letter domination: where ``t2`` also holds, drop ``t1`` when ``t2`` has a subset of its
+    obligations and of its postponements (not both equal).
+
+    This is :func:`_prune`'s domination applied to the letters on which both cubes hold (splitting the
+    cubes into letters changes nothing in its proof), so it keeps the language; ``t1``'s cube becomes a
+    disjoint union of cubes without those letters.  It is what makes ``F p1 & F p2`` deterministic: the
+    transition that postpones ``F p1`` no longer reads the letters with ``p1``.
+    """
+    out: list[Trans] = []
+    for i, (p1, n1, x1, e1) in enumerate(ts):
+        cubes = [(p1, n1)]
+        for j, (p2, n2, x2, e2) in enumerate(ts):
+            if i == j or x2 & ~x1 or e2 & ~e1 or (x2 == x1 and e2 == e1):
+                continue
+            nxt: list[tuple[int, int]] = []
+            for p, n in cubes:
+                if p & n2 or n & p2:  # disjoint from t2's cube: nothing to remove
+                    nxt.append((p, n))
+                    continue
+                # cube minus t2's cube: a disjoint union, one cube per literal of t2 the cube lacks
+                fixed_p, fixed_n = p, n
+                for bit in _bits(p2 & ~p):
+                    nxt.append((fixed_p, fixed_n | 1 << bit))
+                    fixed_p |= 1 << bit
+                for bit in _bits(n2 & ~n):
+                    nxt.append((fixed_p | 1 << bit, fixed_n))
+                    fixed_n |= 1 << bit
+            cubes = nxt
+            if not cubes:
+                break
+        out.extend((p, n, x1, e1) for p, n in cubes)
+    return out
+
+
 class _Expander:
     def __init__(self, cl: _Closure) -> None:
         self.cl = cl
@@ -206,15 +243,19 @@ def tableau(f: Formula) -> Tgba:
     t.edges.append([])
     cubes: dict[tuple[int, int], Cube] = {}
     singles: dict[tuple[int, int], int] = {}  # (p, n) -> number of the guard with that one cube
+    restrict_budget = _RESTRICT_BUDGET
     i = 0
     while i < len(order):
         state = order[i]
         trans = ex.state(state)
         if len(trans) > 16:
             trans = _prune(trans, _DOMINATION_MAX)
+        trans = [(p, n, cl.reduce(x), e) for p, n, x, e in trans]
+        if restrict_budget > 0 and 1 < len(trans) <= _RESTRICT_MAX:
+            restrict_budget -= len(trans) ** 2
+            trans = _restrict_dominated(trans)
         grouped: dict[tuple[int, int], list[tuple[int, int]]] = {}
         for p, n, x, e in trans:
-            x = cl.reduce(x)
             tid = ids.get(x)
             if tid is None:
                 tid = ids[x] = len(order)

@@ -97,17 +97,20 @@ def translate_builtin(f: Formula) -> Buchi:
 
 
 def _pipeline(f: Formula) -> Buchi:
-    """Stages 1-4 (rewriting, tableau, degeneralization, reductions); for small automata both rewritings
-    (with and without ``X a | X b = X(a | b)``) are translated and the better automaton is kept."""
+    """Stages 1-4 (rewriting, tableau, degeneralization, reductions); for small automata the other
+    rewritings (without ``X a | X b = X(a | b)``, and without :func:`temporal_reduce`) are translated too
+    and the preferred automaton is kept."""
     g = simplify(nnf(simplify(f)))
     g1 = temporal_reduce(g)
     b = _stages(g1)
     if b.num_states <= VARIANTS_MAX_STATES:
-        g2 = temporal_reduce(g, or_next=False)
-        if g2 != g1:
-            b2 = _stages(g2)
-            if _preference(b2) < _preference(b):
-                b = b2
+        tried = {g1}
+        for g2 in (temporal_reduce(g, or_next=False), g):
+            if g2 not in tried:
+                tried.add(g2)
+                b2 = _stages(g2)
+                if _preference(b2) < _preference(b):
+                    b = b2
     return b
 
 

@@ -27,14 +27,20 @@ from types import ModuleType
 
 from .buchi import Buchi
 from .degeneralize import degeneralize
-from .formula import Formula
+from .formula import Formula, Not
 from .parser import parse
 from .reduce import bisimulation_quotient, trim
-from .rewrite import nnf, simplify
+from .rewrite import nnf, simplify, temporal_reduce
 from .simulation import affordable, simulation_reduce
 from .tableau import tableau
+from .wdba import ATOMS_MAX as WDBA_ATOMS_MAX
+from .wdba import minimize_wdba
 
 TRY_BOTH_MAX = 200  # TGBA states up to which both degeneralization variants are tried
+ROTATIONS_MAX = 3  # orders of the acceptance sets tried by the degeneralization (rotations) ...
+ROTATE_MAX = 40  # ... for TGBAs of up to this many states
+ROTATE_SETS_MAX = 4  # ... and acceptance sets
+VARIANTS_MAX_STATES = 64  # automaton states up to which both rewritings of the formula are translated
 
 
 def translate(formula: Formula | str, backend: str = "auto") -> Buchi:
@@ -80,16 +86,56 @@ def _translate_spot(spot: ModuleType, f: Formula) -> Buchi:  # pragma: no cover 
 
 def translate_builtin(f: Formula) -> Buchi:
     """The built-in translator (see the module docstring)."""
-    tgba = tableau(simplify(nnf(simplify(f))))
+    b = _pipeline(f)
+    if len(b.atoms) <= WDBA_ATOMS_MAX and (b.num_states > 1 or not b.is_deterministic()):
+        pref = _preference(b)
+        w = minimize_wdba(b, lambda: _pipeline(Not(f)), lambda w: _preference(w) < pref)
+        if w is not None:
+            b = w
+    b.formula = str(f)
+    return b
+
+
+def _pipeline(f: Formula) -> Buchi:
+    """Stages 1-4 (rewriting, tableau, degeneralization, reductions); for small automata the other
+    rewritings (without ``X a | X b = X(a | b)``, and without :func:`temporal_reduce`) are translated too
+    and the preferred automaton is kept."""
+    g = simplify(nnf(simplify(f)))
+    g1 = temporal_reduce(g)
+    b = _stages(g1)
+    if b.num_states <= VARIANTS_MAX_STATES:
+        tried = {g1}
+        for g2 in (temporal_reduce(g, or_next=False), g):
+            if g2 not in tried:
+                tried.add(g2)
+                b2 = _stages(g2)
+                if _preference(b2) < _preference(b):
+                    b = b2
+    return b
+
+
+def _stages(g: Formula) -> Buchi:
+    """Stages 2-4 on the rewritten formula ``g``."""
+    tgba = tableau(g)
+    tgba.merge_parallel()
     tgba.merge_bisimilar()
     b = _reduce(degeneralize(tgba))
     if tgba.has_levels() and len(tgba.edges) <= TRY_BOTH_MAX:
-        # the two degeneralization variants win on different formulas (G(p -> F s) vs GF p): keep the smaller
-        b2 = _reduce(degeneralize(tgba, reset=True))
-        if (b2.num_states, b2.num_edges()) < (b.num_states, b.num_edges()):
-            b = b2
-    b.formula = str(f)
+        # the degeneralization variants win on different formulas (G(p -> F s) vs GF p): keep the best
+        small = len(tgba.edges) <= ROTATE_MAX and tgba.k <= ROTATE_SETS_MAX
+        rotations = range(1, min(tgba.k, ROTATIONS_MAX)) if small else range(0)
+        for reset, rotate in [(True, 0)] + [(r, k) for k in rotations for r in (False, True)]:
+            b2 = _reduce(degeneralize(tgba, reset=reset, rotate=rotate))
+            if _preference(b2) < _preference(b):
+                b = b2
     return b
+
+
+def _preference(b: Buchi) -> tuple[int, int, int, int]:
+    """Order of preference between automata of one formula: fewer states, deterministic, more accepting
+    self-loops (a plan's cycle can stay in one place), fewer edges."""
+    loops = sum(1 for q in b.accepting for _, t in b.edges[q] if t == q)
+    return (b.num_states, 0 if b.is_deterministic() else 1, -loops, b.num_edges())
 
 
 def _reduce(b: Buchi) -> Buchi:

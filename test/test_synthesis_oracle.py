@@ -3,11 +3,13 @@
 On small random scenarios the oracle rebuilds the robot's moves from the raw scenario dict
 (not from the model layer) and enumerates every lasso ``s_0 .. s_l .. s_{n-1} (-> s_l)`` of
 robot states up to length L; for each automaton it searches a run on that lasso
-(``Buchi.successors`` only) meeting the cost definition of docs/ARCHITECTURE.md: the run
-visits acceptance on the prefix ``s_0..s_l`` and on the cycle ``s_l..s_{n-1}``, and closes.
-The cost is ``cost(s_0..s_l) + w · cost(cycle)``.  The solver's cost must equal the oracle's
-minimum whenever the solver's plan fits in L steps, and never exceed it otherwise; every
-synthesized behaviour must satisfy its formulas by direct LTL semantics (``holds``), the
+(``Buchi.successors`` only) meeting the cost definition of docs/ARCHITECTURE.md: the run starts
+in any state consistent with the history (recomputed here from the labels), visits acceptance on
+the prefix ``s_0..s_l`` and on the cycle ``s_l..s_{n-1}``, and closes.  The cost is
+``cost(s_0..s_l) + w · cost(cycle)``, a cycle of stays in one state costing one stay.
+The solver's cost must equal the oracle's minimum whenever the solver's plan fits in L steps,
+and never exceed it otherwise; every synthesized behaviour must satisfy its formulas by direct
+LTL semantics (``holds``), the
 current task on the whole word including the execution history.
 """
 
@@ -62,7 +64,7 @@ def lasso_ok(buchi, z_init, fresh, word, loop):
     Forward over runs, tracking (state, state at the loop position, accepted on the prefix, on the cycle).
     """
     n = len(word)
-    first = buchi.successors(buchi.initial, word[0]) if fresh else (z_init,)
+    first = buchi.successors(buchi.initial, word[0]) if fresh else tuple(z_init)
     frontier = set()
     for z in first:
         a = buchi.is_accepting(z)
@@ -103,6 +105,8 @@ def oracle(states_succ, label, start, autos, w, max_len):
             if back is None:
                 continue
             cyc = costs[-1] - costs[loop] + back
+            if all(s == p[loop] for s in p[loop:]):
+                cyc = back  # k stays in one state: the robot's period is one stay
             total = costs[loop] + w * cyc
             okm = 0
             for i, (b, z, fresh) in enumerate(autos):
@@ -163,7 +167,12 @@ def test_costs_equal_the_exhaustive_minimum(seed):
 
     # the tables from the snapshot after after_steps
     st = ctx.exec_state
-    autos = [(b, z, False) for b, z in zip(st.automata, st.buchi_states, strict=True)]
+    autos = [(b, zs, False) for b, zs in zip(st.automata, st.consistent(), strict=True)]
+    for b, zs, z in zip(st.automata, st.consistent(), st.buchi_states, strict=True):  # history-consistent states
+        run = {b.initial}
+        for lab in st.history + [label(raw_state(st.robot_state))]:
+            run = {z2 for z1 in run for z2 in b.successors(z1, lab)}
+        assert set(zs) == run and z in run
     autos += [(b, None, True) for b in ctx.subtasks]
     rc = len(st.automata)
     L = _length_bound(succ, raw_state(st.robot_state))

@@ -123,7 +123,8 @@ def check_run(plan, exec_state, model):
     assert plan.cycle_cost == pytest.approx(costs[-1] - costs[len(plan.prefix)])
     first = steps[0]
     n_cur = len(exec_state.automata)
-    assert list(first.buchi[:n_cur]) == list(exec_state.buchi_states)
+    for z, zs in zip(first.buchi[:n_cur], exec_state.consistent(), strict=True):
+        assert z in zs  # the current task continues from a history-consistent state
     for b, z in zip(plan.automata[n_cur:], first.buchi[n_cur:], strict=True):
         assert z in b.successors(b.initial, first.label)
     pairs = list(zip(steps, steps[1:], strict=False)) + [(steps[-1], plan.cycle[0])]

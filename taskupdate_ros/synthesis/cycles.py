@@ -9,6 +9,7 @@ accepting sinks so that subsets share oracles.
 
 from __future__ import annotations
 
+import itertools
 from collections.abc import Callable, Sequence
 
 from taskupdate_ros.graph import strongly_connected_components
@@ -67,7 +68,11 @@ class CycleOracle:
       otherwise a chain of shortest paths inside the SCC (to the nearest state accepting for an
       automaton not yet met, until all are met, then back);
     * otherwise the cheapest one: Dijkstra over (state, mask of acceptance sets met on the
-      cycle) restricted to the SCC (a zero-cost stay is taken at once).
+      cycle) restricted to the SCC (a zero-cost stay is taken at once); when that costs more
+      than the robot's stay at ``s`` and the robot can stay at ``s`` for ever on a valid cycle
+      (stays only, through whatever automaton states the automata need, e.g. ``GF a`` whose
+      accepting state has no self-loop), that cycle of stays, priced at one stay: the robot's
+      behaviour is ``L(s)^ω`` either way, so the automaton's shape does not change its cost.
     """
 
     def __init__(self, product: Product, suffix_weight: float | None = None):
@@ -88,11 +93,55 @@ class CycleOracle:
             cid = self.comp_of[q]
             if self.comp_good[cid]:
                 res = self._greedy(q, cid) if self.suffix_weight == 0 else self._cheapest(q, cid)
+                if res is not None and self.suffix_weight != 0:
+                    c_stay = self._stay_cost(q[0])
+                    if c_stay is not None and c_stay < res[0]:
+                        res = self._stays(q, c_stay) or res
         self.memo[q] = res
         return res
 
-    def has_cycle(self, q: State) -> bool:
-        return self.cycle(q) is not None
+    def _stay_cost(self, s: int) -> float | None:
+        for s2, c in self.product.model.succ[s]:
+            if s2 == s:
+                return c
+        return None
+
+    def _stays(self, q: State, c_stay: float) -> Cycle | None:
+        """The shortest cycle of stays at ``q``'s robot state through ``q`` meeting every acceptance set.
+
+        Priced as one stay (the robot's period); its steps keep their real cumulative costs.
+        """
+        prod = self.product
+        s, zs0 = q
+        full = prod.full
+
+        def nxt(zs: tuple[int, ...]) -> list[tuple[int, ...]]:
+            choices = [v.step(z, s) for v, z in zip(prod.views, zs, strict=True)]
+            return [] if not all(choices) else list(itertools.product(*choices))
+
+        start = (zs0, prod.acc_mask(zs0))
+        pred: dict[tuple[tuple[int, ...], int], tuple[tuple[int, ...], int] | None] = {}
+        frontier = []
+        for zs in nxt(zs0):
+            node = (zs, start[1] | prod.acc_mask(zs))
+            if node not in pred:
+                pred[node] = None
+                frontier.append(node)
+        target = (zs0, full)
+        while frontier and target not in pred:
+            new = []
+            for node in frontier:
+                for zs in nxt(node[0]):
+                    n2 = (zs, node[1] | prod.acc_mask(zs))
+                    if n2 not in pred:
+                        pred[n2] = node
+                        new.append(n2)
+            frontier = new
+        if target not in pred:
+            return None
+        path = rebuild_path(pred, target)[:-1]  # the stays after q, up to (not including) q again
+        states = [q] + [(s, zs) for zs, _ in path]
+        return c_stay, states, [c_stay * k for k in range(len(states))]
 
     def _self_loop(self, q: State) -> Cycle | None:
         """A one-step cycle q -> q when it is certainly good enough.

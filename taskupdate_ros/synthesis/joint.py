@@ -144,7 +144,7 @@ def joint_search(model: RobotModel, exec_state: ExecutionState, subs: Sequence[B
         return tuple(dict.fromkeys(intern(z2, (mask | setb) & keep) for z2, setb, keep in zt))
 
     s0 = exec_state.robot_state
-    first_choices = [(z,) for z in exec_state.buchi_states] + [views[rc + l_].first(s0) or (DEAD,) for l_ in range(ry)]
+    first_choices = exec_state.consistent() + [views[rc + l_].first(s0) or (DEAD,) for l_ in range(ry)]
     heap: list[tuple[float, int]] = []
     for zs in itertools.product(*first_choices):
         setb, keep = bits(zs)

@@ -32,15 +32,20 @@ def build_plan(model: RobotModel, prefix_states: Sequence[State], prefix_costs: 
     ccost, cstates, ccosts = cycle
     prefix = make_steps(model, [p[0] for p in pre_states], prefix_costs[:-1], [p[1] for p in pre_states])
     cyc = make_steps(model, [p[0] for p in cstates], [pcost + c for c in ccosts], [p[1] for p in cstates])
-    return Plan(model.name, prefix, cyc, pcost, ccost, suffix_weight, list(automata), list(roles))
+    last, first = cstates[-1][0], cstates[0][0]
+    turn = ccosts[-1] + min(c for s2, c in model.succ[last] if s2 == first)
+    period = None if abs(turn - ccost) <= 1e-9 else ccost  # a cycle of stays: the cycle's cost is one stay's
+    return Plan(model.name, prefix, cyc, pcost, turn, suffix_weight, list(automata), list(roles), period)
 
 
-def min_lasso(model: RobotModel, start: int, automata: Sequence[Buchi], continuing: Sequence[int | None],
-              suffix_weight: float = 0.0, roles: Sequence[Any] | None = None) -> Plan | None:
+def min_lasso(model: RobotModel, start: int, automata: Sequence[Buchi],
+              continuing: Sequence[int | Sequence[int] | None], suffix_weight: float = 0.0,
+              roles: Sequence[Any] | None = None) -> Plan | None:
     """Reference solver: the minimum-cost valid lasso of ``model x automata`` from ``start``.
 
     ``continuing[i]`` is the state automaton ``i`` is already in at ``start`` (the current
-    task, continuing its run), or ``None`` for an automaton that starts at ``start`` and
+    task, continuing its run) or the set of states it may be in (all history-consistent ones: the
+    search starts from every combination), or ``None`` for an automaton that starts at ``start`` and
     reads ``L(start)`` first (a new sub-task).  Returns None if there is no valid lasso.
     """
     prod = Product(model, [view(model, b) for b in automata])

@@ -38,8 +38,11 @@ class Plan:
     ``automata[i]`` is the Büchi automaton whose states are ``step.buchi[i]``;
     ``roles[i]`` is ``"current"`` or the 0-based index of the new sub-task it encodes.
     ``prefix_cost`` is the cost of reaching ``cycle[0]``; ``cycle_cost`` the cost of one
-    turn of the cycle (including the closing move back to ``cycle[0]``); ``cost`` is
-    ``prefix_cost + suffix_weight * cycle_cost``.
+    turn of the cycle (including the closing move back to ``cycle[0]``); ``period_cost`` the cost
+    of one period of the robot's motion along it when that is shorter than a turn (a cycle of k
+    stays in one robot state through several automaton states: the robot's behaviour, the word
+    ``prefix · L(s)^ω``, is one stay repeated, so it costs one stay), else None; ``cost`` is
+    ``prefix_cost + suffix_weight * (period_cost or cycle_cost)``.
     """
 
     robot: str
@@ -50,10 +53,14 @@ class Plan:
     suffix_weight: float
     automata: list[Buchi] = field(repr=False)
     roles: list[Any] = field(default_factory=list)
+    period_cost: float | None = None
 
     @property
     def cost(self) -> float:
-        return self.prefix_cost + self.suffix_weight * self.cycle_cost if self.suffix_weight else self.prefix_cost
+        if not self.suffix_weight:
+            return self.prefix_cost
+        return self.prefix_cost + self.suffix_weight * (self.cycle_cost if self.period_cost is None
+                                                        else self.period_cost)
 
     # -- positions on the infinite run --------------------------------------
     def step_at(self, t: int) -> Step:
@@ -81,7 +88,9 @@ class Plan:
 
     # -- printing / export ---------------------------------------------------
     def format(self, indent: str = "") -> str:
-        lines = [f"{indent}cost {_fmt(self.cost)} (prefix {_fmt(self.prefix_cost)}, cycle {_fmt(self.cycle_cost)}"
+        period = "" if self.period_cost is None else f", period {_fmt(self.period_cost)}"
+        lines = [f"{indent}cost {_fmt(self.cost)} (prefix {_fmt(self.prefix_cost)}, "
+                 f"cycle {_fmt(self.cycle_cost)}{period}"
                  + (f", suffix weight {self.suffix_weight:g})" if self.suffix_weight else ")")]
         lines.append(f"{indent}prefix:" + ("" if self.prefix else " (empty)"))
         for i, s in enumerate(self.prefix):
@@ -100,6 +109,7 @@ class Plan:
             "cost": _num(self.cost),
             "prefix_cost": _num(self.prefix_cost),
             "cycle_cost": _num(self.cycle_cost),
+            **({} if self.period_cost is None else {"period_cost": _num(self.period_cost)}),
             "suffix_weight": self.suffix_weight,
             "automata": [{"formula": f, "role": r} for f, r in zip(self.formulas(), self.roles, strict=False)],
             "prefix": [s.to_json() for s in self.prefix],

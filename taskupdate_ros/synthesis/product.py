@@ -106,15 +106,19 @@ class Product:
             self._acc[zs] = m
         return m
 
-    def initial_states(self, s: int, continuing: Sequence[int | None]) -> list[State]:
+    def initial_states(self, s: int, continuing: Sequence[int | Sequence[int] | None]) -> list[State]:
         """Initial product states at robot state ``s``.
 
-        ``continuing[i]`` is the state automaton ``i`` is already in (it has read ``L(s)``),
-        or ``None`` for an automaton that starts now and reads ``L(s)`` first.
+        ``continuing[i]`` is the state automaton ``i`` is already in (it has read ``L(s)``), or the
+        set of states it may be in (every state consistent with the history it has read), or
+        ``None`` for an automaton that starts now and reads ``L(s)`` first.
         """
-        choices = []
+        choices: list[Sequence[int]] = []
         for v, z in zip(self.views, continuing, strict=False):
-            choices.append((z,) if z is not None else v.first(s))
+            if z is None:
+                choices.append(v.first(s))
+            else:
+                choices.append((z,) if isinstance(z, int) else tuple(z))
         return [(s, zs) for zs in itertools.product(*choices)]
 
     def successors(self, q: State) -> Iterator[tuple[State, float]]:

@@ -48,7 +48,7 @@ def solve_subset(model: RobotModel, exec_state: ExecutionState, subtasks: Sequen
     """Reference: the best plan for the current task plus the sub-tasks in ``subset`` (one search)."""
     chosen = sorted(subset)
     autos = list(exec_state.automata) + [subtasks[j] for j in chosen]
-    cont: list[int | None] = list(exec_state.buchi_states) + [None] * len(chosen)
+    cont: list[int | Sequence[int] | None] = [*exec_state.consistent(), *([None] * len(chosen))]
     roles: list[Any] = ["current"] * len(exec_state.automata) + chosen
     return min_lasso(model, exec_state.robot_state, autos, cont, suffix_weight, roles)
 

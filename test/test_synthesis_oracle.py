@@ -17,45 +17,13 @@ import itertools
 import math
 
 import pytest
-from synth_random_helpers import random_scenario
+from synth_random_helpers import random_scenario, raw_robot
 
 from taskupdate_ros.ltl import holds
 from taskupdate_ros.model import scenario_from_dict
 from taskupdate_ros.synthesis import synthesize_robot
 
 INF = math.inf
-
-
-def raw_robot(data, rid):
-    """Robot states (region, cap states...), labels and moves, straight from the scenario dict."""
-    ws = data["workspace"]
-    caps = [data["capabilities"][c] for c in data["robots"][rid]["capabilities"]]
-    region_moves = {r: {r: ws.get("stay_cost", 0.0)} for r in ws["regions"]}
-    for mv in ws["moves"]:
-        a, b, c = mv[0], mv[1], mv[2]
-        directed = len(mv) > 3 and mv[3].get("directed", False)
-        for x, y in [(a, b)] + ([] if directed else [(b, a)]):
-            region_moves[x][y] = min(c, region_moves[x].get(y, INF))
-    cap_moves = []
-    for cap in caps:
-        mv = {s: {s: 0.0} for s in cap["states"]}
-        for x, y, c in cap.get("transitions", []):
-            mv[x][y] = min(c, mv[x].get(y, INF))
-        cap_moves.append(mv)
-    states = list(itertools.product(ws["regions"], *[list(c["states"]) for c in caps]))
-
-    def label(st):
-        out = {st[0]}
-        for cap, s in zip(caps, st[1:], strict=True):
-            out |= set(cap["states"][s])
-        return frozenset(out)
-
-    def succ(st):
-        rows = [region_moves[st[0]].items()] + [cm[s].items() for cm, s in zip(cap_moves, st[1:], strict=True)]
-        for combo in itertools.product(*rows):
-            yield tuple(x for x, _ in combo), sum(c for _, c in combo)
-
-    return states, label, {st: dict(succ(st)) for st in states}
 
 
 def lasso_ok(buchi, z_init, fresh, word, loop):

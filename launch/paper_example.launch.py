@@ -1,6 +1,6 @@
 """Launch the paper example's three robot nodes (Fang and Kress-Gazit, Sec. III-C).
 
-    ros2 launch taskupdate_ros paper_example.launch.py [step_period:=0.2] [mode:=token|token+optimal]
+    ros2 launch taskupdate_ros paper_example.launch.py [step_period:=0.2] [mode:=token+optimal|token]
                                                        [namespace:=/taskupdate] [scenario:=<path>]
                                                        [wait_at_step:=1]
 
@@ -31,7 +31,7 @@ def generate_launch_description() -> LaunchDescription:
                               description="scenario YAML"),
         DeclareLaunchArgument("namespace", default_value="/taskupdate", description="topic namespace"),
         DeclareLaunchArgument("step_period", default_value="0.2", description="seconds per execution step"),
-        DeclareLaunchArgument("mode", default_value="token", description="token or token+optimal"),
+        DeclareLaunchArgument("mode", default_value="token+optimal", description="token+optimal (default) or token"),
         DeclareLaunchArgument("wait_at_step", default_value="1",
                               description="hold after this many steps until the new task arrives (-1: never)"),
     ]

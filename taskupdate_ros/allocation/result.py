@@ -17,7 +17,7 @@ from typing import Any
 from taskupdate_ros.errors import TaskUpdateError
 from taskupdate_ros.tables import INF, RobotTables
 
-ALGORITHMS = ("token", "optimal", "exhaustive")
+ALGORITHMS = ("token", "optimal", "exhaustive", "team")
 
 
 class AllocationError(TaskUpdateError, ValueError):

@@ -26,7 +26,7 @@ from taskupdate_ros.transport.base import DEFAULT_NAMESPACE
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("scenario", help="scenario YAML with a new_task (e.g. config/paper_example.yaml)")
     parser.add_argument("--step-period", type=float, default=0.2, help="seconds per execution step (default 0.2)")
-    parser.add_argument("--mode", choices=("token", "token+optimal"), default="token")
+    parser.add_argument("--mode", choices=("token", "token+optimal"), default="token+optimal")  # = DEFAULT_MODE
     parser.add_argument("--namespace", default=DEFAULT_NAMESPACE)
     parser.add_argument("--timeout", type=float, default=180.0, help="give up after this many seconds (exit 1)")
     parser.add_argument("--log-dir", default=None, help="robot logs go here (default: a new temporary directory)")

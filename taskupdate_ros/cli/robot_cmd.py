@@ -17,7 +17,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--step-period", type=float, default=None,
                         help="seconds per simulated execution step (default 0.2; ROS parameter: step_period)")
     parser.add_argument("--mode", choices=("token", "token+optimal"), default=None,
-                        help="allocation mode when this robot is the last holder (default token; ROS parameter: mode)")
+                        help="allocation mode when this robot is the last holder (default token+optimal: "
+                             "the team allocation, within 1% of the optimum; token: Alg. 3 alone; ROS parameter: mode)")
     parser.add_argument("--wait-at-step", type=int, default=None, metavar="N",
                         help="execute N steps, then hold until a new task arrives (the paper's scenario: "
                              "new_task.after_steps; ROS parameter: wait_at_step, -1 = never)")
@@ -38,14 +39,14 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 def run(args: argparse.Namespace) -> int:
     from taskupdate_ros.model import load_scenario
-    from taskupdate_ros.nodes.robot import MODES, RobotNode
+    from taskupdate_ros.nodes.robot import DEFAULT_MODE, MODES, RobotNode
     from taskupdate_ros.nodes.scenario_planner import ScenarioPlanner
 
     chosen = base.resolve_transport_name(args.transport)  # looked up at run time (tests patch it)
     params: dict[str, Any] = {"robot_id": args.robot_id or "", "scenario": args.scenario or "",
               "namespace": args.namespace or DEFAULT_NAMESPACE,
               "step_period": float(args.step_period if args.step_period is not None else 0.2),
-              "mode": args.mode or "token",
+              "mode": args.mode or DEFAULT_MODE,
               "wait_at_step": int(args.wait_at_step if args.wait_at_step is not None else -1),
               "liveness_timeout": float(args.liveness_timeout if args.liveness_timeout is not None else -1.0),
               "token_retry": float(args.token_retry if args.token_retry is not None else 2.0),

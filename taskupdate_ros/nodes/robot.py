@@ -39,9 +39,10 @@ from taskupdate_ros.nodes.tasks import TaskBook, TaskRecord, TaskState
 from taskupdate_ros.nodes.token_protocol import TokenProtocol
 from taskupdate_ros.transport.base import DEFAULT_NAMESPACE, Transport, qos_for, topic_name
 
-__all__ = ["MODES", "RobotNode", "TaskState", "reallocation_id"]
+__all__ = ["DEFAULT_MODE", "MODES", "RobotNode", "TaskState", "reallocation_id"]
 
 MODES = ("token", "token+optimal")
+DEFAULT_MODE = "token+optimal"  # the last holder's team allocation (within 1% of the optimum), Alg. 3 alone: "token"
 Handler = Callable[[dict[str, Any], "str | None"], None]
 
 
@@ -49,7 +50,7 @@ class RobotNode:
     """One robot; all methods run on the transport's callback thread (see transport.base)."""
 
     def __init__(self, transport: Transport, planner: Planner, namespace: str = DEFAULT_NAMESPACE,
-                 step_period: float = 0.2, mode: str = "token", liveness_timeout: float | None = None,
+                 step_period: float = 0.2, mode: str = DEFAULT_MODE, liveness_timeout: float | None = None,
                  event_rate: float = 20.0, wait_at_step: int | None = None, token_retry: float | None = None,
                  stall_timeout: float | None = None, startup_grace: float | None = None,
                  forget_after: float | None = None) -> None:

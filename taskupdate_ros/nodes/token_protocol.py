@@ -10,7 +10,7 @@ from __future__ import annotations
 from collections.abc import Callable
 from typing import Any
 
-from taskupdate_ros.allocation import Allocation, Token, new_token, optimal_allocate, token_turn
+from taskupdate_ros.allocation import Allocation, Token, new_token, team_allocate, token_turn
 from taskupdate_ros.errors import MessageError
 from taskupdate_ros.nodes.membership import Membership
 from taskupdate_ros.nodes.reliability import ReliabilityConfig
@@ -159,7 +159,8 @@ class TokenProtocol:
 
     def finalize(self, rec: TaskRecord, tok: Token) -> None:
         """The last turn is done: publish the allocation (mode ``token+optimal``: the cheaper of the token's
-        and the exact optimum over the tables it carries, both attached)."""
+        and the team allocation over the tables it carries, the exact optimum when it fits its time budget,
+        both attached)."""
         if rec.allocation is not None:
             return
         if not self.members.settled():  # cut off from the team (or just back): publish only with a quorum
@@ -174,7 +175,7 @@ class TokenProtocol:
         chosen: Allocation = token_alloc
         extra: dict[str, Any] = {}
         if rec.mode == "token+optimal":
-            opt = optimal_allocate([tok.tables[r] for r in order])
+            opt = team_allocate([tok.tables[r] for r in order], token_alloc)
             extra = {"token_result": token_alloc.to_json(), "optimal_result": opt.to_json()}
             if (len(opt.unassigned), opt.total_cost) < (len(token_alloc.unassigned), token_alloc.total_cost):
                 chosen = opt

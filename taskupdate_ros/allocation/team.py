@@ -16,6 +16,7 @@ from __future__ import annotations
 import math
 import time
 from collections.abc import Sequence
+from dataclasses import replace
 
 from taskupdate_ros.allocation.optimal import MAX_M, optimal_allocate
 from taskupdate_ros.allocation.result import Allocation, allocation_from_alpha, check_tables, cost_vector
@@ -52,8 +53,7 @@ def team_allocate(tables_list: Sequence[RobotTables], token: Allocation | None =
             best = token
     else:
         best = improve(tables_list, token, t0 + time_budget)
-    best.timings = {**best.timings, "allocation": time.perf_counter() - t0}
-    return best
+    return replace(best, timings={**best.timings, "allocation": time.perf_counter() - t0})
 
 
 def improve(tables_list: Sequence[RobotTables], start: Allocation, deadline: float) -> Allocation:

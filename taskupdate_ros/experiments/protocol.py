@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-ALGOS = ("token", "optimal", "exhaustive")
+ALGOS = ("token", "team", "optimal", "exhaustive")  # team: the nodes' default (allocation.team_allocate)
 
 
 @dataclass(frozen=True)

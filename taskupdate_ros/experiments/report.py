@@ -14,10 +14,10 @@ from taskupdate_ros.experiments.protocol import ALGOS, Protocol
 SynthKey = tuple[int, int, int]                   # (simulation, robot j, m)
 SynthResult = tuple[dict[str, Any], float, bool]  # (tables JSON, synthesis seconds, from the cache)
 
-RAW_FIELDS = ["experiment", "n", "m", "sim", "scenario_seed", "token_cost", "optimal_cost", "exhaustive_cost",
-              "token_assigned", "optimal_assigned", "exhaustive_assigned", "exhaustive_timed_out",
-              "exhaustive_skipped", "ratio", "token_time", "optimal_time", "exhaustive_time", "synth_time_sum",
-              "synth_time_max", "synth_cached"]
+RAW_FIELDS = ["experiment", "n", "m", "sim", "scenario_seed", "token_cost", "team_cost", "optimal_cost",
+              "exhaustive_cost", "token_assigned", "team_assigned", "optimal_assigned", "exhaustive_assigned",
+              "exhaustive_timed_out", "exhaustive_skipped", "ratio", "team_ratio", "token_time", "team_time",
+              "optimal_time", "exhaustive_time", "synth_time_sum", "synth_time_max", "synth_cached"]
 
 
 def write_outputs(proto: Protocol, out: Path, synthesized: Mapping[SynthKey, SynthResult],
@@ -37,9 +37,10 @@ def write_outputs(proto: Protocol, out: Path, synthesized: Mapping[SynthKey, Syn
             row = {"experiment": proto.kind, "n": n, "m": m, "sim": sim, "scenario_seed": proto.scenario_seed(sim),
                    **res, "synth_time_sum": sum(synth_times), "synth_time_max": max(synth_times),
                    "synth_cached": int(all(t[2] for t in team))}
-            ok = (res["token_assigned"] == res["optimal_assigned"] and math.isfinite(res["optimal_cost"])
-                  and res["optimal_cost"] > 0)
-            row["ratio"] = res["token_cost"] / res["optimal_cost"] if ok else math.nan
+            for algo, col in (("token", "ratio"), ("team", "team_ratio")):
+                ok = (res[f"{algo}_assigned"] == res["optimal_assigned"] and math.isfinite(res["optimal_cost"])
+                      and res["optimal_cost"] > 0)
+                row[col] = res[f"{algo}_cost"] / res["optimal_cost"] if ok else math.nan
             raw.append(row)
     summary = summarize(raw, proto)
     files = [write_csv(out / f"{proto.kind}_raw.csv", raw, RAW_FIELDS),
@@ -78,6 +79,10 @@ def summarize(raw: Sequence[dict[str, Any]], proto: Protocol) -> list[dict[str, 
         row["synth_time_sum_mean"] = _stats([r["synth_time_sum"] for r in rs])[0]
         ratio_mean, _, ratio_max = _stats([r["ratio"] for r in rs])
         row["ratio_mean"], row["ratio_worst"] = ratio_mean, ratio_max
+        row["team_ratio_mean"], _, row["team_ratio_worst"] = _stats([r["team_ratio"] for r in rs])
+        row["team_within_1pct"] = sum(1 for r in rs if r["team_ratio"] <= 1.01 and r["team_assigned"] == r[
+            "optimal_assigned"])
+        row["team_incomplete"] = sum(1 for r in rs if r["team_assigned"] < r["optimal_assigned"])
         row["token_optimal_equal"] = sum(1 for r in rs if r["ratio"] == r["ratio"] and r["ratio"] <= 1 + 1e-9)
         row["token_incomplete"] = sum(1 for r in rs if r["token_assigned"] < r["optimal_assigned"])
         row["optimal_incomplete"] = sum(1 for r in rs if r["optimal_assigned"] < m)
@@ -91,7 +96,7 @@ def summarize(raw: Sequence[dict[str, Any]], proto: Protocol) -> list[dict[str, 
 
 
 def markdown_table(summary: Sequence[dict[str, Any]], proto: Protocol) -> str:
-    """Per point: ratio mean/worst, exact matches, token incomplete, mean (max) time per algorithm."""
+    """Per point: token and team ratios mean/worst, exact matches, incomplete, mean (max) time per algorithm."""
     label = "n" if proto.kind == "robots" else "m"
 
     def t(r: dict[str, Any], key: str) -> str:
@@ -100,12 +105,15 @@ def markdown_table(summary: Sequence[dict[str, Any]], proto: Protocol) -> str:
     def x(v: float, fmt: str) -> str:
         return "-" if math.isnan(v) else format(v, fmt)
 
-    lines = [f"| {label} | token/opt mean | worst | token = opt | token incomplete | token s | optimal s | "
-             "exhaustive s | exh. timed out | synthesis s (slowest robot) |",
-             "| ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: |"]
+    lines = [f"| {label} | token/opt mean | worst | token = opt | token incomplete | team/opt mean | worst | "
+             "team within 1% | token s | team s | optimal s | exhaustive s | exh. timed out | "
+             "synthesis s (slowest robot) |",
+             "| ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: |"]
     for r in summary:
         lines.append(f"| {r[label]} | {x(r['ratio_mean'], '.4f')} | {x(r['ratio_worst'], '.3f')} | "
-                     f"{r['token_optimal_equal']}/{r['sims']} | {r['token_incomplete']} | {t(r, 'token_time')} | "
+                     f"{r['token_optimal_equal']}/{r['sims']} | {r['token_incomplete']} | "
+                     f"{x(r['team_ratio_mean'], '.4f')} | {x(r['team_ratio_worst'], '.3f')} | "
+                     f"{r['team_within_1pct']}/{r['sims']} | {t(r, 'token_time')} | {t(r, 'team_time')} | "
                      f"{t(r, 'optimal_time')} | {t(r, 'exhaustive_time')} | {r['exhaustive_timed_out']} | "
                      f"{t(r, 'synth_time_max')} |")
     return "\n".join(lines)
@@ -130,7 +138,7 @@ def plot(summary: Sequence[dict[str, Any]], proto: Protocol, out: Path, sims: in
     xs = [r["n"] if proto.kind == "robots" else r["m"] for r in summary]
     xlabel = "number of robots n" if proto.kind == "robots" else "number of new sub-tasks m"
     fixed = f"m = {proto.fixed} sub-tasks" if proto.kind == "robots" else f"n = {proto.fixed} robots"
-    styles = {"token": ("o-", "C0"), "optimal": ("s--", "C1"), "exhaustive": ("^:", "C2"),
+    styles = {"token": ("o-", "C0"), "team": ("x-", "C4"), "optimal": ("s--", "C1"), "exhaustive": ("^:", "C2"),
               "synthesis": ("d-.", "C3")}
     files = []
     for what in ("cost", "time"):
@@ -143,7 +151,7 @@ def plot(summary: Sequence[dict[str, Any]], proto: Protocol, out: Path, sims: in
             hi = [max(0.0, r[f"{key}_max"] - r[f"{key}_mean"]) for r in summary]
             offset = (i - 1) * 0.08  # keep the error bars apart
             style, color = styles[algo]
-            label = {"synthesis": "synthesis (slowest robot)",
+            label = {"synthesis": "synthesis (slowest robot)", "team": "team (the default: token, then the optimum)",
                      "exhaustive": "exhaustive (time-capped)" if what == "time" else "exhaustive (no time-out)",
                      }.get(algo, algo)
             ax.errorbar([x + offset for x in xs], mean, yerr=[lo, hi], fmt=style, color=color, capsize=3,

@@ -40,7 +40,7 @@ from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
 from pathlib import Path
 from typing import Any
 
-from taskupdate_ros.allocation import exhaustive_allocate, optimal_allocate, token_allocate
+from taskupdate_ros.allocation import exhaustive_allocate, optimal_allocate, team_allocate, token_allocate
 from taskupdate_ros.experiments.generator import generate_scenario, single_robot_scenario
 from taskupdate_ros.experiments.protocol import Protocol
 from taskupdate_ros.experiments.report import SynthKey, SynthResult, write_outputs
@@ -103,7 +103,18 @@ def _synth_job(args: tuple[dict[str, Any], str, str | None, str, SynthFn | None]
 
 def _alloc_one(team: list[RobotTables], limit: float, skip_exhaustive: bool) -> dict[str, Any]:
     out: dict[str, Any] = {}
-    for name, run in (("token", token_allocate), ("optimal", optimal_allocate),
+    token_result: list[Any] = []
+
+    def run_token(tl: list[RobotTables]) -> Any:
+        token_result.append(token_allocate(tl))
+        return token_result[0]
+
+    def run_team(tl: list[RobotTables]) -> Any:  # the last holder has the token's result (its time counts too)
+        alloc = team_allocate(tl, token_result[0])
+        alloc.timings["allocation"] += token_result[0].timings["allocation"]
+        return alloc
+
+    for name, run in (("token", run_token), ("team", run_team), ("optimal", optimal_allocate),
                       ("exhaustive", lambda tl: exhaustive_allocate(tl, limit))):
         if name == "exhaustive" and skip_exhaustive:
             out.update(exhaustive_cost=math.nan, exhaustive_assigned=-1, exhaustive_time=limit,

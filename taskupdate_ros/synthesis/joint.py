@@ -1,15 +1,24 @@
 """The shared joint search of Alg. 2: Γ for every subset of two or more feasible sub-tasks at once.
 
-A joint state is ``(robot state, current components' states, each feasible sub-task automaton's
-state or DEAD, acceptance mask)`` (PAPER_NOTES 11).  Subset T is a prefix candidate at a joint
-state iff the automata of T are alive and the mask covers the current components and T; the first
-candidates in increasing distance whose projection onto P_T lies on a valid cycle
-(:class:`~.cycles.CycleCache`) give Γ(T).  Every lasso of P_T lifts to a joint path of the same
-cost and every joint path projects to one, so the costs equal the per-subset searches'.
+A joint state is ``(robot state, one *run set* per automaton)`` (PAPER_NOTES 11): automaton i's run
+set is every ``(z, visited)`` its runs can be in after the robot's path so far, ``visited`` telling
+whether that run has met an accepting state on the prefix (the subset construction, with the
+prefix's acceptance bit inside it).  Every robot path thus has exactly one joint state per step: a
+nondeterministic automaton (``GF a`` guessing when it accepts, several runs consistent with the
+history) does not multiply the joint space, and the current task starts from its history-consistent
+states in one joint state.  A sub-task whose run set is empty is DEAD (it can never be in a candidate
+again, and the joint states that differ only in how it died are one).
+
+Subset T is a prefix candidate at a joint state iff every automaton of the current task and of T has
+a visited run there; the first candidates in increasing distance whose choice of automaton states
+(one visited run each) lies on a valid cycle of P_T (:class:`~.cycles.CycleCache`) give Γ(T).  A
+product lasso of P_T is a robot path with one run per automaton, and conversely, so the costs equal
+the per-subset searches' (tested against them and against exhaustive oracles).  The plan's run is
+read back along the path: each automaton picks, step by step from q*, a predecessor in its run set.
 
 This is the hot path, so it keeps its own Dijkstra over flat arrays (a joint state is an integer
-code ``part * N + s``; automaton parts are interned) instead of :func:`~.search.dijkstra`; plans are
-rebuilt with the shared :func:`~.search.rebuild_path`.
+code ``part * N + s``; run sets and tuples of them are interned) instead of :func:`~.search.dijkstra`;
+plans are rebuilt with the shared :func:`~.search.rebuild_path`.
 """
 
 from __future__ import annotations
@@ -31,222 +40,266 @@ from taskupdate_ros.synthesis.search import rebuild_path
 
 INF = math.inf
 Record = Callable[[frozenset[int], Plan | None], None]  # stores Γ(T) and the plan of subset T
+RunSet = tuple[int, ...]  # sorted codes 2·z + visited
 
 
 def joint_search(model: RobotModel, exec_state: ExecutionState, subs: Sequence[Buchi], Y: Sequence[int], w: float,
                  budget: int, record: Record, st: dict[str, Any]) -> bool:
     """The shared search.  Returns False (nothing recorded) if the joint space exceeds ``budget``."""
-    cur = list(exec_state.automata)
-    rc, ry = len(cur), len(Y)
-    autos = cur + [subs[j] for j in Y]
-    views = [view(model, b) for b in autos]
-    r = rc + ry
-    cur_bits = (1 << rc) - 1
-    N = model.num_states
+    js = JointSearch(model, exec_state, subs, Y, w)
+    if not js.run(budget):
+        st["joint_states"] = js.reached
+        return False
+    st["joint_states"] = js.reached
+    st["joint_settled"] = js.pops
+    st["joint_automaton_parts"] = len(js.parts)
+    st["searches"] += 1
+    js.record_all(record)
+    return True
 
-    sig_letters, groups = _signature_groups(model, views)
 
-    # distances, predecessors and settled flags, indexed by code = part * N + s (grown per part)
-    dist: list[float] = []
-    pred: list[int] = []
-    settled = bytearray()
-    inf_row, none_row, zero_row = [INF] * N, [-1] * N, bytes(N)
-    reached = 0
+class RunSets:
+    """Interned run sets of one automaton seen from one robot model, with their memoized moves."""
 
-    # interned automaton parts (zs, mask); zs alone is interned too, and the automata's moves are
-    # computed once per (zs, signature): a part's transition only ORs and clears mask bits
-    zid_of: dict[tuple[int, ...], int] = {}
-    z_list: list[tuple[int, ...]] = []
-    z_trans: list[list[tuple | None]] = []  # z_trans[zid][signature] -> ((zid2, set bits, kept bits), ...)
-    aid_of: dict[tuple[int, int], int] = {}
-    a_zs: list[tuple[int, ...]] = []
-    a_zid: list[int] = []
-    a_mask: list[int] = []
-    a_valid: list[int] = []  # local mask of sub-tasks that are candidates here, -1 if the current task is not met
-    accbit = [[(1 << i) if v.accepting[z] else 0 for z in range(v.buchi.num_states)] for i, v in enumerate(views)]
-    steps = [v.step_letter for v in views]
-    n_sigs = len(sig_letters)
-    all_bits = (1 << r) - 1
+    __slots__ = ("view", "sets", "ids", "visited", "moves")
 
-    def zid(zs: tuple[int, ...]) -> int:
-        z = zid_of.get(zs)
-        if z is None:
-            z = zid_of[zs] = len(z_list)
-            z_list.append(zs)
-            z_trans.append([None] * n_sigs)
-        return z
+    def __init__(self, v: AutomatonView):
+        self.view = v
+        self.sets: list[RunSet] = []
+        self.ids: dict[RunSet, int] = {}
+        self.visited: list[bool] = []  # some run of the set has met acceptance
+        self.moves: list[list[int | None]] = []  # moves[set][letter] -> set id or DEAD (None: not yet)
 
-    def intern(zs_id: int, mask: int) -> int:
-        key = (zs_id, mask)
-        a = aid_of.get(key)
-        if a is None:
-            zs = z_list[zs_id]
-            a = aid_of[key] = len(a_zs)
-            a_zs.append(zs)
-            a_zid.append(zs_id)
-            a_mask.append(mask)
-            dist.extend(inf_row)
-            pred.extend(none_row)
-            settled.extend(zero_row)
-            if mask & cur_bits == cur_bits:
-                alive = 0
-                for l_ in range(ry):
-                    if zs[rc + l_] != DEAD:
-                        alive |= 1 << l_
-                a_valid.append(alive & (mask >> rc))
-            else:
-                a_valid.append(-1)
-        return a
+    def intern(self, codes: RunSet) -> int:
+        if not codes:
+            return DEAD
+        i = self.ids.get(codes)
+        if i is None:
+            i = self.ids[codes] = len(self.sets)
+            self.sets.append(codes)
+            self.visited.append(any(c & 1 for c in codes))
+            self.moves.append([None] * len(self.view.letters))
+        return i
 
-    def bits(zs2: tuple[int, ...]) -> tuple[int, int]:
-        """(acceptance bits to set, bits to keep: a dead run forgets its acceptance so equivalent states merge)"""
-        setb, keep = 0, all_bits
-        for i in range(r):
-            z2 = zs2[i]
-            if z2 == DEAD:
-                keep &= ~(1 << i)
-            else:
-                setb |= accbit[i][z2]
-        return setb, keep
+    def start(self, states: Sequence[int]) -> int:
+        """The set of runs that are in ``states`` now (each visited iff its state accepts)."""
+        acc = self.view.accepting
+        return self.intern(tuple(sorted({2 * z + acc[z] for z in states})))
 
-    def z_transition(zs_id: int, sig: int) -> tuple:
-        zs = z_list[zs_id]
-        letters = sig_letters[sig]
-        choices: list[tuple[int, ...]] = []
-        for i in range(r):
-            z = zs[i]
-            if z == DEAD:
-                choices.append(_DEAD1)
-                continue
-            nxt = steps[i](z, letters[i])
-            if not nxt:
-                if i < rc:
-                    return ()
-                choices.append(_DEAD1)
-            else:
-                choices.append(nxt)
-        out = []
-        for zs2 in itertools.product(*choices):
-            out.append((zid(zs2), *bits(zs2)))
-        return tuple(dict.fromkeys(out))
-
-    trans: list[list[tuple[int, ...] | None]] = []  # trans[part][signature] -> successor parts
-
-    def transition(aid: int, sig: int) -> tuple[int, ...]:
-        zs_id = a_zid[aid]
-        zt = z_trans[zs_id][sig]
-        if zt is None:
-            zt = z_trans[zs_id][sig] = z_transition(zs_id, sig)
-        mask = a_mask[aid]
-        if len(zt) == 1:
-            z2, setb, keep = zt[0]
-            return (intern(z2, (mask | setb) & keep),)
-        return tuple(dict.fromkeys(intern(z2, (mask | setb) & keep) for z2, setb, keep in zt))
-
-    s0 = exec_state.robot_state
-    first_choices = exec_state.consistent() + [views[rc + l_].first(s0) or (DEAD,) for l_ in range(ry)]
-    heap: list[tuple[float, int]] = []
-    for zs in itertools.product(*first_choices):
-        setb, keep = bits(zs)
-        a = intern(zid(zs), setb & keep)
-        code = a * N + s0
-        if dist[code] != 0.0:
-            dist[code] = 0.0
-            reached += 1
-            heap.append((0.0, code))
-    heapq.heapify(heap)
-
-    full_local = (1 << ry) - 1
-    targets = [t for t in range(full_local + 1) if bin(t).count("1") >= 2]
-    unresolved: set[int] = set(targets)
-    best: dict[int, tuple[float, int, Cycle]] = {}
-    done_masks: set[int] = set()
-    cycles = CycleCache(model, views, w)
-    idx_of: dict[int, list[int]] = {}
-
-    def indices(t: int) -> list[int]:
-        hit = idx_of.get(t)
+    def step(self, sid: int, letter: int) -> int:
+        row = self.moves[sid]
+        hit = row[letter]
         if hit is None:
-            hit = idx_of[t] = list(range(rc)) + [rc + l_ for l_ in range(ry) if t >> l_ & 1]
+            v = self.view
+            acc = v.accepting
+            out = set()
+            for c in self.sets[sid]:
+                bit = c & 1
+                for z2 in v.step_letter(c >> 1, letter):
+                    out.add(2 * z2 + (bit or acc[z2]))
+            hit = row[letter] = self.intern(tuple(sorted(out)))
         return hit
 
-    pops = 0
-    push, pop = heapq.heappush, heapq.heappop
-    while heap and unresolved:
-        d, code = pop(heap)
-        if settled[code]:
-            continue
-        settled[code] = 1
-        aid, s = divmod(code, N)
-        pops += 1
-        M = a_valid[aid]
-        if M > 0 and M not in done_masks:
-            if w:
-                # close subsets whose best total cannot be beaten any more
-                for t in [t for t in unresolved if t in best and best[t][0] <= d]:
-                    unresolved.discard(t)
-            cands = _submasks_in(M, unresolved)
-            zs = a_zs[aid]
-            for t in cands:
-                cyc = cycles.cycle(s, zs, indices(t))
-                if cyc is None:
+    def chosen(self, sid: int) -> list[int]:
+        """Automaton states of the visited runs (candidates for q*)."""
+        return sorted({c >> 1 for c in self.sets[sid] if c & 1})
+
+
+class JointSearch:
+    """One joint search (module docstring); :meth:`run`, then :meth:`record_all`."""
+
+    def __init__(self, model: RobotModel, exec_state: ExecutionState, subs: Sequence[Buchi], Y: Sequence[int],
+                 w: float):
+        self.model = model
+        self.Y = list(Y)
+        self.w = w
+        self.autos = list(exec_state.automata) + [subs[j] for j in Y]
+        self.rc, self.ry = len(exec_state.automata), len(Y)
+        self.views = [view(model, b) for b in self.autos]
+        self.runsets = [RunSets(v) for v in self.views]
+        self.N = model.num_states
+        self.sig_letters, self.groups = _signature_groups(model, self.views)
+        self.s0 = exec_state.robot_state
+        self.start_sets = [rs.start(zs) for rs, zs in zip(self.runsets, exec_state.consistent(), strict=False)]
+        self.start_sets += [rs.start(rs.view.first(self.s0)) for rs in self.runsets[self.rc:]]
+        # parts: tuples of run-set ids, interned; per part its successor part per signature (-1: the
+        # current task died) and its candidate mask (sub-tasks with a visited run, -1 if the current
+        # task has none yet)
+        self.parts: list[tuple[int, ...]] = []
+        self.part_id: dict[tuple[int, ...], int] = {}
+        self.valid: list[int] = []
+        self.trans: list[list[int | None]] = []
+        self.dist: list[float] = []
+        self.pred: list[int] = []
+        self.reached = 0
+        self.pops = 0
+        self.best: dict[int, tuple[float, int, tuple[int, ...], Cycle]] = {}
+        self.cycles = CycleCache(model, self.views, w)
+
+    # -- interning -------------------------------------------------------------------------------
+    def part(self, sets: tuple[int, ...]) -> int:
+        p = self.part_id.get(sets)
+        if p is None:
+            p = self.part_id[sets] = len(self.parts)
+            self.parts.append(sets)
+            self.trans.append([None] * len(self.sig_letters))
+            self.dist.extend([INF] * self.N)
+            self.pred.extend([-1] * self.N)
+            rs, rc = self.runsets, self.rc
+            if all(rs[i].visited[sets[i]] for i in range(rc)):
+                m = 0
+                for l_ in range(self.ry):
+                    sid = sets[rc + l_]
+                    if sid != DEAD and rs[rc + l_].visited[sid]:
+                        m |= 1 << l_
+                self.valid.append(m)
+            else:
+                self.valid.append(-1)
+        return p
+
+    def successor(self, p: int, sig: int) -> int:
+        """The part after reading signature ``sig`` (-1 if the current task has no run left)."""
+        letters = self.sig_letters[sig]
+        out = []
+        for i, sid in enumerate(self.parts[p]):
+            if sid == DEAD:
+                out.append(DEAD)
+                continue
+            rs = self.runsets[i]
+            row = rs.moves[sid]
+            sid2 = row[letters[i]]
+            if sid2 is None:
+                sid2 = rs.step(sid, letters[i])
+            if sid2 == DEAD and i < self.rc:
+                self.trans[p][sig] = -1
+                return -1
+            out.append(sid2)
+        hit = self.trans[p][sig] = self.part(tuple(out))
+        return hit
+
+    def indices(self, t: int) -> list[int]:
+        return list(range(self.rc)) + [self.rc + l_ for l_ in range(self.ry) if t >> l_ & 1]
+
+    # -- the search ------------------------------------------------------------------------------
+    def run(self, budget: int) -> bool:
+        N, w = self.N, self.w
+        p0 = self.part(tuple(self.start_sets))
+        code0 = p0 * N + self.s0
+        self.dist[code0] = 0.0
+        self.reached = 1
+        heap: list[tuple[float, int]] = [(0.0, code0)]
+        targets = [t for t in range(1 << self.ry) if t.bit_count() >= 2]
+        unresolved: set[int] = set(targets)
+        done_masks: set[int] = set()
+        settled = bytearray(len(self.dist))
+        dist, pred, groups, valid, best = self.dist, self.pred, self.groups, self.valid, self.best
+        successor = self.successor
+        push, pop = heapq.heappush, heapq.heappop
+        while heap and unresolved:
+            d, code = pop(heap)
+            if settled[code]:
+                continue
+            settled[code] = 1
+            p, s = divmod(code, N)
+            self.pops += 1
+            M = valid[p]
+            if M > 0 and M not in done_masks:
+                if w:  # close subsets whose best total cannot be beaten any more
+                    for t in [t for t in unresolved if t in best and best[t][0] <= d]:
+                        unresolved.discard(t)
+                self._candidates(code, d, M, unresolved)
+                if not w and not _submasks_in(M, unresolved):
+                    done_masks.add(M)
+            if w and self.pops % 256 == 0 and all(t in best for t in unresolved):
+                if d >= max(best[t][0] for t in unresolved):
+                    break
+            trans_row = self.trans[p]
+            for sig, targets_ in groups[s]:
+                p2 = trans_row[sig]
+                if p2 is None:
+                    p2 = successor(p, sig)
+                if p2 < 0:
                     continue
-                total = d + w * cyc[0] if w else d
-                if t not in best or total < best[t][0]:
-                    best[t] = (total, code, cyc)
-                if not w:
-                    unresolved.discard(t)
-            if not w and not _submasks_in(M, unresolved):
-                done_masks.add(M)
-        if w and pops % 256 == 0 and all(t in best for t in unresolved):
-            if d >= max(best[t][0] for t in unresolved):
-                break
-        while len(trans) < len(a_zs):
-            trans.append([None] * n_sigs)
-        row = trans[aid]
-        for sig, targets_ in groups[s]:
-            nxt = row[sig]
-            if nxt is None:
-                nxt = row[sig] = transition(aid, sig)
-            for a2 in nxt:
-                base = a2 * N
+                base = p2 * N
+                if base >= len(settled):
+                    settled.extend(bytes(len(dist) - len(settled)))
                 for s2, c in targets_:
                     code2 = base + s2
                     nd = d + c
                     if nd < dist[code2]:
                         if dist[code2] == INF:
-                            reached += 1
+                            self.reached += 1
                         dist[code2] = nd
                         pred[code2] = code
                         push(heap, (nd, code2))
-        if reached > budget or len(a_zs) * N > 8 * budget:
-            st["joint_states"] = reached
-            return False
-    st["joint_states"] = reached
-    st["joint_settled"] = pops
-    st["joint_automaton_parts"] = len(a_zs)
-    st["searches"] += 1
-    for t in targets:
-        T = frozenset(Y[l_] for l_ in range(ry) if t >> l_ & 1)
-        hit = best.get(t)
-        if hit is None:
-            record(T, None)
-            continue
-        _, code, cyc = hit
-        idx = indices(t)
-        path = rebuild_path(pred, code, -1)
-        states = []
-        for c in path:
-            a, s = divmod(c, N)
-            zs = a_zs[a]
-            states.append((s, tuple(zs[i] for i in idx)))
-        roles: list[Any] = ["current"] * rc + sorted(T)
-        plan = build_plan(model, states, [dist[c] for c in path], cyc, [autos[i] for i in idx], roles, w)
-        record(T, plan)
-    return True
+            if self.reached > budget or len(self.parts) * N > 8 * budget:
+                return False
+        return True
 
+    def _candidates(self, code: int, d: float, M: int, unresolved: set[int]) -> None:
+        """Price every unresolved subset of ``M`` at the settled joint state ``code``."""
+        p, s = divmod(code, self.N)
+        sets = self.parts[p]
+        w, best = self.w, self.best
+        choices = [rs.chosen(sid) if sid != DEAD else [] for rs, sid in zip(self.runsets, sets, strict=True)]
+        for t in _submasks_in(M, unresolved):
+            idx = self.indices(t)
+            zs = [0] * len(sets)
+            for combo in itertools.product(*(choices[i] for i in idx)):
+                for i, z in zip(idx, combo, strict=True):
+                    zs[i] = z
+                cyc = self.cycles.cycle(s, zs, idx)
+                if cyc is None:
+                    continue
+                total = d + w * cyc[0] if w else d
+                if t not in best or total < best[t][0]:
+                    best[t] = (total, code, tuple(zs), cyc)
+                if not w:
+                    break  # prefix-only cost: any valid cycle will do
+            if not w and t in best:
+                unresolved.discard(t)
 
-_DEAD1 = (DEAD,)
+    # -- results ---------------------------------------------------------------------------------
+    def record_all(self, record: Record) -> None:
+        N = self.N
+        for t in range(1 << self.ry):
+            if t.bit_count() < 2:
+                continue
+            T = frozenset(self.Y[l_] for l_ in range(self.ry) if t >> l_ & 1)
+            hit = self.best.get(t)
+            if hit is None:
+                record(T, None)
+                continue
+            _, code, zs_end, cyc = hit
+            idx = self.indices(t)
+            path = rebuild_path(self.pred, code, -1)
+            runs = [self._run_back(path, i, zs_end[i]) for i in idx]
+            states = [(c % N, tuple(r[k] for r in runs)) for k, c in enumerate(path)]
+            roles: list[Any] = ["current"] * self.rc + sorted(T)
+            plan = build_plan(self.model, states, [self.dist[c] for c in path], cyc,
+                              [self.autos[i] for i in idx], roles, self.w)
+            record(T, plan)
+
+    def _run_back(self, path: Sequence[int], i: int, z_end: int) -> list[int]:
+        """A run of automaton ``i`` along ``path`` that ends in ``z_end`` having visited acceptance."""
+        N, rs = self.N, self.runsets[i]
+        v = self.views[i]
+        acc = v.accepting
+        out = [z_end]
+        code_now = 2 * z_end + 1  # (z, visited) at the last step
+        for k in range(len(path) - 1, 0, -1):
+            s_now = path[k] % N
+            prev = rs.sets[self.parts[path[k - 1] // N][i]]
+            z_now, bit_now = code_now >> 1, code_now & 1
+            for c in prev:
+                if z_now in v.step(c >> 1, s_now) and bit_now == ((c & 1) or acc[z_now]):
+                    code_now = c
+                    break
+            else:  # pragma: no cover - the run sets were built from exactly these moves
+                raise AssertionError("joint: no predecessor run")
+            out.append(code_now >> 1)
+        out.reverse()
+        return out
 
 
 def _signature_groups(model: RobotModel, views: Sequence[AutomatonView]
@@ -271,7 +324,7 @@ def _signature_groups(model: RobotModel, views: Sequence[AutomatonView]
 
 def _submasks_in(M: int, pool: set[int]) -> list[int]:
     """Members of ``pool`` that are subsets of ``M`` (enumerating whichever side is smaller)."""
-    k = bin(M).count("1")
+    k = M.bit_count()
     if (1 << k) <= len(pool):
         out = []
         sub = M

@@ -8,8 +8,13 @@ combination feasible).  Methods: ``shared`` (the joint search, default), ``level
 (one search per subset with pruning) and ``reference`` (one search per subset).
 
     .venv/bin/python bench/synthesis_tables.py [--max-m 10] [--methods shared,levelwise] [--out docs/results]
+        [--generated robots-0-23:robot16:10,...]
 
-Writes synthesis_tables.csv / .md / .png under --out.
+Writes synthesis_tables.csv / .md / .png under --out.  ``--generated SEED:ROBOT:M`` adds robots of the
+allocation experiments' generator (``taskupdate_ros.experiments.generator``, scenario seed, robot,
+number of new sub-tasks; e.g. the heaviest robots of the sweeps and 16 sub-tasks) as a second table,
+with the built-in automata and, where ``import spot`` works, Spot's.  Times are wall and CPU seconds
+(CPU is what the code costs when the machine is shared), memory the fresh process's peak RSS.
 """
 
 from __future__ import annotations
@@ -67,6 +72,37 @@ def scenario(m: int) -> dict:
     }
 
 
+def spot_available() -> bool:
+    try:
+        import spot  # noqa: F401
+    except ImportError:
+        return False
+    return True
+
+
+def run_generated(spec: str, backend: str) -> dict:
+    """One generated robot (``SEED:ROBOT:M``), synthesized as the experiments do, with ``backend``'s automata."""
+    import taskupdate_ros.ltl as ltl
+    from taskupdate_ros.experiments.generator import generate_scenario, single_robot_scenario
+    from taskupdate_ros.synthesis import api
+
+    seed, robot, m = spec.split(":")
+    n = int(robot.removeprefix("robot"))
+    data = single_robot_scenario(generate_scenario(seed, n, int(m)), robot)
+    translate = ltl.translate  # synthesis translates through ltl.translate ("auto": Spot when it imports)
+    ltl.translate = lambda text, backend_=backend: translate(text, backend=backend_)  # type: ignore[misc]
+    sc = scenario_from_dict(data, source=spec)
+    t0, c0 = time.perf_counter(), time.process_time()
+    tables, ctx = api.synthesize_robot(sc, robot)
+    dt, dc = time.perf_counter() - t0, time.process_time() - c0
+    rss = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
+    return {"robot": spec, "backend": backend, "seconds": round(dt, 2), "cpu_seconds": round(dc, 2),
+            "peak_mib": round(rss / 1024, 1), "feasible_subtasks": sum(tables.zeta),
+            "feasible_subsets": sum(1 for c in tables.costs.values() if math.isfinite(c)),
+            "joint_states": ctx.stats.get("joint_states", ""), "method": ctx.stats.get("method", ""),
+            "robot_states": ctx.model.num_states, "capabilities": ",".join(data["robots"][robot]["capabilities"])}
+
+
 def run(m: int, method: str) -> dict:
     sc = scenario_from_dict(scenario(m), source=f"bench m={m}")
     model = sc.robot_model("robot1")
@@ -75,12 +111,13 @@ def run(m: int, method: str) -> dict:
     state = execute(model, current_plan(model, autos), 0)
     stats: dict = {}
     rss0 = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.process_time()
     tables = compute_tables(model, state, subs, 0.0, method=method, stats=stats)
-    dt = time.perf_counter() - t0
+    dt, dc = time.perf_counter() - t0, time.process_time() - c0
     rss1 = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
     feasible = sum(1 for c in tables.costs.values() if math.isfinite(c))
-    return {"m": m, "method": method, "seconds": round(dt, 3), "peak_mib": round(rss1 / 1024, 1),
+    return {"m": m, "method": method, "seconds": round(dt, 3), "cpu_seconds": round(dc, 3),
+            "peak_mib": round(rss1 / 1024, 1),
             "growth_mib": round((rss1 - rss0) / 1024, 1),
             "subsets": len(tables.costs), "feasible": feasible, "searches": stats.get("searches"),
             "joint_states": stats.get("joint_states", ""), "robot_states": model.num_states,
@@ -88,9 +125,9 @@ def run(m: int, method: str) -> dict:
             "costs": {",".join(map(str, sorted(k))): c for k, c in tables.costs.items()}}
 
 
-def run_isolated(m: int, method: str) -> dict:
+def run_isolated(m: int | str, method: str, flag: str = "--single") -> dict:
     """One measurement in a fresh interpreter (so the peak RSS is this run's)."""
-    out = subprocess.run([sys.executable, __file__, "--single", str(m), method], check=True,
+    out = subprocess.run([sys.executable, __file__, flag, str(m), method], check=True,
                          capture_output=True, text=True).stdout
     return json.loads(out)
 
@@ -101,11 +138,24 @@ def main(argv=None) -> int:
     ap.add_argument("--methods", default="shared,levelwise")
     ap.add_argument("--levelwise-max-m", type=int, default=7, help="largest m for the per-subset methods")
     ap.add_argument("--out", default=str(ROOT / "docs" / "results"))
+    ap.add_argument("--generated", default="", help="comma-separated SEED:ROBOT:M generated robots")
     ap.add_argument("--single", nargs=2, metavar=("M", "METHOD"), help=argparse.SUPPRESS)
+    ap.add_argument("--single-generated", nargs=2, metavar=("SPEC", "BACKEND"), help=argparse.SUPPRESS)
     args = ap.parse_args(argv)
     if args.single:
         print(json.dumps(run(int(args.single[0]), args.single[1])))
         return 0
+    if args.single_generated:
+        print(json.dumps(run_generated(*args.single_generated)))
+        return 0
+    backends = ["builtin"] + (["spot"] if spot_available() else [])
+    generated = []
+    for spec in filter(None, args.generated.split(",")):
+        for backend in backends:
+            row = run_isolated(spec, backend, "--single-generated")
+            generated.append(row)
+            print(f"{spec:<24} {backend:<8} {row['seconds']:8.2f} s wall {row['cpu_seconds']:8.2f} s CPU  "
+                  f"peak {row['peak_mib']:7.1f} MiB  joint states {row['joint_states']}", flush=True)
     rows = []
     for m in range(1, args.max_m + 1):
         ref = None
@@ -121,13 +171,14 @@ def main(argv=None) -> int:
                     print(f"m={m}: {method} disagrees with {args.methods.split(',')[0]}", file=sys.stderr)
                     return 1
             rows.append(row)
-            print(f"m={m:2d} {method:<10} {row['seconds']:8.3f} s  peak {row['peak_mib']:7.1f} MiB  "
+            print(f"m={m:2d} {method:<10} {row['seconds']:8.3f} s  {row['cpu_seconds']:8.3f} s CPU  "
+                  f"peak {row['peak_mib']:7.1f} MiB  "
                   f"subsets {row['subsets']:5d} feasible {row['feasible']:5d}  joint states {row['joint_states']}",
                   flush=True)
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
-    fields = ["m", "method", "seconds", "peak_mib", "growth_mib", "subsets", "feasible", "searches", "joint_states",
-              "robot_states", "robot_moves"]
+    fields = ["m", "method", "seconds", "cpu_seconds", "peak_mib", "growth_mib", "subsets", "feasible", "searches",
+              "joint_states", "robot_states", "robot_moves"]
     with open(out / "synthesis_tables.csv", "w", newline="") as fh:
         w = csv.DictWriter(fh, fieldnames=fields, extrasaction="ignore")
         w.writeheader()
@@ -139,12 +190,29 @@ def main(argv=None) -> int:
              "`F(room_k & action)`, every combination feasible. Wall time of `compute_tables` (ζ by single "
              "searches, then Γ for all 2^m subsets) and the process's peak resident memory (each run in a fresh "
              "interpreter; growth = peak RSS increase during `compute_tables`).", "",
-             "| m | method | seconds | peak RSS MiB | growth MiB | subsets | feasible | searches | joint states |",
-             "|---|---|---|---|---|---|---|---|---|"]
+             "| m | method | seconds | CPU s | peak RSS MiB | growth MiB | subsets | feasible | searches | "
+             "joint states |",
+             "|---|---|---|---|---|---|---|---|---|---|"]
     for r in rows:
-        lines.append(f"| {r['m']} | {r['method']} | {r['seconds']} | {r['peak_mib']} | {r['growth_mib']} | "
+        lines.append(f"| {r['m']} | {r['method']} | {r['seconds']} | {r['cpu_seconds']} | {r['peak_mib']} | "
+                     f"{r['growth_mib']} | "
                      f"{r['subsets']} | "
                      f"{r['feasible']} | {r['searches']} | {r['joint_states']} |")
+    if generated:
+        spot = ("Spot's automata: " + ("the `spot` rows." if "spot" in backends else
+                "not measured, `import spot` fails on this machine (Spot is not installable from the registries "
+                "reachable here), so there is no Spot column."))
+        lines += ["", "## Generated robots (the allocation experiments' generator)", "",
+                  "`SEED:ROBOT:M`: scenario seed, robot and number of new sub-tasks of "
+                  "`taskupdate_ros.experiments.generator`, synthesized as the experiments do (execution to "
+                  f"`after_steps`, then ζ and Γ). {spot}", "",
+                  "| robot | automata | capabilities | robot states | seconds | CPU s | peak RSS MiB | feasible "
+                  "sub-tasks | feasible subsets | joint states | method |",
+                  "|---|---|---|---|---|---|---|---|---|---|---|"]
+        for r in generated:
+            lines.append(f"| {r['robot']} | {r['backend']} | {r['capabilities']} | {r['robot_states']} | "
+                         f"{r['seconds']} | {r['cpu_seconds']} | {r['peak_mib']} | {r['feasible_subtasks']} | "
+                         f"{r['feasible_subsets']} | {r['joint_states']} | {r['method']} |")
     (out / "synthesis_tables.md").write_text("\n".join(lines) + "\n")
     try:
         import matplotlib

@@ -18,7 +18,7 @@ How the work is cut without shrinking the protocol:
   packages, so a re-run, or a run after an allocation change, skips synthesis; the cached synthesis
   time is reported as measured when it was computed.
 - *Parallel workers* (``--jobs``) for synthesis and allocation; every time is measured inside its
-  own worker.
+  own worker (synthesis as the worker's CPU seconds, allocation as wall seconds).
 - The exhaustive baseline is capped by ``--exhaustive-limit`` seconds per run (reported
   ``timed_out``; its cost is then the best found so far, and the cost summary of a point where any
   run timed out leaves the exhaustive cost out).  Once it times out in a simulation, the larger
@@ -46,7 +46,7 @@ from taskupdate_ros.experiments.protocol import Protocol
 from taskupdate_ros.experiments.report import SynthKey, SynthResult, write_outputs
 from taskupdate_ros.tables import RobotTables
 
-CACHE_VERSION = 1
+CACHE_VERSION = 2  # 2: synthesis seconds are CPU seconds of the worker
 
 
 # --- synthesis with a disk cache ---------------------------------------------------------------------
@@ -89,9 +89,9 @@ def _synth_job(args: tuple[dict[str, Any], str, str | None, str, SynthFn | None]
             return data["tables"], float(data["synth_seconds"]), True
         except (ValueError, KeyError, OSError):
             pass  # a broken cache entry is recomputed
-    t0 = time.perf_counter()
+    t0 = time.process_time()  # CPU: on a shared machine wall time measures the machine's load, not the code
     tables = (synth or default_synthesize)(scenario_dict, robot)
-    seconds = time.perf_counter() - t0
+    seconds = time.process_time() - t0
     if path is not None:
         tmp = path.with_suffix(f".tmp{os.getpid()}")
         tmp.write_text(json.dumps({"robot": robot, "synth_seconds": seconds, "tables": tables.to_json()}))

@@ -48,7 +48,7 @@ def robot_env(domain_id: int | None = None) -> dict[str, str]:
 
 
 def start_robots(scenario: str, robot_ids: list[str], env: dict[str, str], log_dir: Path,
-                 step_period: float = 0.2, mode: str = "token", namespace: str = DEFAULT_NAMESPACE,
+                 step_period: float = 0.2, mode: str = "token+optimal", namespace: str = DEFAULT_NAMESPACE,
                  wait_at_step: int | None = None, extra: list[str] | None = None,
                  transport: str = "dds") -> list[subprocess.Popen]:
     """One ``taskupdate robot`` process per id; stdout/stderr to ``log_dir/<id>.log``."""

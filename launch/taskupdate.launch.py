@@ -23,7 +23,7 @@ ARGUMENTS = (  # name, default, description
     ("scenario", "", "scenario YAML (default: the package's config/paper_example.yaml)"),
     ("robots", "", "comma-separated subset of the scenario's robots to start here (default: all)"),
     ("step_period", "", "seconds per execution step (default 0.2)"),
-    ("mode", "", "token or token+optimal (default token)"),
+    ("mode", "", "token+optimal or token (default: the robot's, token+optimal)"),
     ("wait_at_step", "", "hold after this many steps until the new task arrives (default -1: never)"),
     ("params_file", "", "a parameters YAML for every robot (config/robot_params.yaml); arguments override it"),
     ("namespace", "", "namespace of the team (default /taskupdate, or the enclosing PushRosNamespace)"),

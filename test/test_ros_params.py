@@ -45,7 +45,7 @@ def test_cli_values_fill_the_defaults():
     v = robot_cmd.cli_values(p.parse_args([]))
     assert v == ros_params.defaults()
     assert (v["step_period"], v["mode"], v["token_retry"], v["liveness_timeout"], v["namespace"]) == (
-        0.2, "token", -1.0, -1.0, "")
+        0.2, "token+optimal", -1.0, -1.0, "")
     v = robot_cmd.cli_values(p.parse_args(["--forget-after", "40", "--event-rate", "5", "--wait-at-step", "2"]))
     assert (v["forget_after"], v["event_rate"], v["wait_at_step"]) == (40.0, 5.0, 2)
 
@@ -104,9 +104,9 @@ def test_reliability_config_from_values_with_the_derived_defaults():
 
 def test_applied_reports_only_what_changes():
     cur = ros_params.defaults()
-    assert ros_params.applied({"mode": "token"}, cur) == (None, None)
-    config, mode = ros_params.applied({"step_period": 0.5, "mode": "token+optimal"}, cur)
-    assert mode == "token+optimal" and config is not None and config.step_period == 0.5
+    assert ros_params.applied({"mode": "token+optimal"}, cur) == (None, None)  # the default: no change
+    config, mode = ros_params.applied({"step_period": 0.5, "mode": "token"}, cur)
+    assert mode == "token" and config is not None and config.step_period == 0.5
     assert config.liveness_timeout == 5.0  # the derived default follows
 
 

@@ -3,11 +3,13 @@
 On small random scenarios the oracle rebuilds the robot's moves from the raw scenario dict
 (not from the model layer) and enumerates every lasso ``s_0 .. s_l .. s_{n-1} (-> s_l)`` of
 robot states up to length L; for each automaton it searches a run on that lasso
-(``Buchi.successors`` only) meeting the cost definition of docs/ARCHITECTURE.md: the run
-visits acceptance on the prefix ``s_0..s_l`` and on the cycle ``s_l..s_{n-1}``, and closes.
-The cost is ``cost(s_0..s_l) + w · cost(cycle)``.  The solver's cost must equal the oracle's
-minimum whenever the solver's plan fits in L steps, and never exceed it otherwise; every
-synthesized behaviour must satisfy its formulas by direct LTL semantics (``holds``), the
+(``Buchi.successors`` only) meeting the cost definition of docs/ARCHITECTURE.md: the run starts
+in any state consistent with the history (recomputed here from the labels), visits acceptance on
+the prefix ``s_0..s_l`` and on the cycle ``s_l..s_{n-1}``, and closes.  The cost is
+``cost(s_0..s_l) + w · cost(cycle)``, a cycle of stays in one state costing one stay.
+The solver's cost must equal the oracle's minimum whenever the solver's plan fits in L steps,
+and never exceed it otherwise; every synthesized behaviour must satisfy its formulas by direct
+LTL semantics (``holds``), the
 current task on the whole word including the execution history.
 """
 
@@ -15,7 +17,7 @@ import itertools
 import math
 
 import pytest
-from synth_random_helpers import random_scenario
+from synth_random_helpers import random_scenario, raw_robot
 
 from taskupdate_ros.ltl import holds
 from taskupdate_ros.model import scenario_from_dict
@@ -24,45 +26,13 @@ from taskupdate_ros.synthesis import synthesize_robot
 INF = math.inf
 
 
-def raw_robot(data, rid):
-    """Robot states (region, cap states...), labels and moves, straight from the scenario dict."""
-    ws = data["workspace"]
-    caps = [data["capabilities"][c] for c in data["robots"][rid]["capabilities"]]
-    region_moves = {r: {r: ws.get("stay_cost", 0.0)} for r in ws["regions"]}
-    for mv in ws["moves"]:
-        a, b, c = mv[0], mv[1], mv[2]
-        directed = len(mv) > 3 and mv[3].get("directed", False)
-        for x, y in [(a, b)] + ([] if directed else [(b, a)]):
-            region_moves[x][y] = min(c, region_moves[x].get(y, INF))
-    cap_moves = []
-    for cap in caps:
-        mv = {s: {s: 0.0} for s in cap["states"]}
-        for x, y, c in cap.get("transitions", []):
-            mv[x][y] = min(c, mv[x].get(y, INF))
-        cap_moves.append(mv)
-    states = list(itertools.product(ws["regions"], *[list(c["states"]) for c in caps]))
-
-    def label(st):
-        out = {st[0]}
-        for cap, s in zip(caps, st[1:], strict=True):
-            out |= set(cap["states"][s])
-        return frozenset(out)
-
-    def succ(st):
-        rows = [region_moves[st[0]].items()] + [cm[s].items() for cm, s in zip(cap_moves, st[1:], strict=True)]
-        for combo in itertools.product(*rows):
-            yield tuple(x for x, _ in combo), sum(c for _, c in combo)
-
-    return states, label, {st: dict(succ(st)) for st in states}
-
-
 def lasso_ok(buchi, z_init, fresh, word, loop):
     """Is there a run of ``buchi`` on the lasso ``word`` (closing to ``loop``) meeting the cost definition?
 
     Forward over runs, tracking (state, state at the loop position, accepted on the prefix, on the cycle).
     """
     n = len(word)
-    first = buchi.successors(buchi.initial, word[0]) if fresh else (z_init,)
+    first = buchi.successors(buchi.initial, word[0]) if fresh else tuple(z_init)
     frontier = set()
     for z in first:
         a = buchi.is_accepting(z)
@@ -103,6 +73,8 @@ def oracle(states_succ, label, start, autos, w, max_len):
             if back is None:
                 continue
             cyc = costs[-1] - costs[loop] + back
+            if all(s == p[loop] for s in p[loop:]):
+                cyc = back  # k stays in one state: the robot's period is one stay
             total = costs[loop] + w * cyc
             okm = 0
             for i, (b, z, fresh) in enumerate(autos):
@@ -163,7 +135,12 @@ def test_costs_equal_the_exhaustive_minimum(seed):
 
     # the tables from the snapshot after after_steps
     st = ctx.exec_state
-    autos = [(b, z, False) for b, z in zip(st.automata, st.buchi_states, strict=True)]
+    autos = [(b, zs, False) for b, zs in zip(st.automata, st.consistent(), strict=True)]
+    for b, zs, z in zip(st.automata, st.consistent(), st.buchi_states, strict=True):  # history-consistent states
+        run = {b.initial}
+        for lab in st.history + [label(raw_state(st.robot_state))]:
+            run = {z2 for z1 in run for z2 in b.successors(z1, lab)}
+        assert set(zs) == run and z in run
     autos += [(b, None, True) for b in ctx.subtasks]
     rc = len(st.automata)
     L = _length_bound(succ, raw_state(st.robot_state))

@@ -52,7 +52,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("scenario", help="scenario YAML")
     parser.add_argument("--robots", required=True, help="robot ids and ranges, e.g. 'robot1..robot50,robot60'")
     parser.add_argument("--step-period", type=float, default=0.2, help="seconds per step (default 0.2)")
-    parser.add_argument("--mode", choices=("token", "token+optimal"), default="token")
+    parser.add_argument("--mode", choices=("token", "token+optimal"), default="token+optimal",
+                        help="allocation when a robot is the last holder (default token+optimal; token: Alg. 3)")
     parser.add_argument("--wait-at-step", type=int, default=None, metavar="N",
                         help="execute N steps, then hold until a new task arrives")
     parser.add_argument("--liveness-timeout", type=float, default=None)

@@ -24,7 +24,7 @@ from taskupdate_ros.budget import DEFAULT_BUDGET as _B
 from taskupdate_ros.budget import Budget
 from taskupdate_ros.errors import TaskUpdateError
 from taskupdate_ros.nodes.reliability import ReliabilityConfig
-from taskupdate_ros.nodes.robot import MODES
+from taskupdate_ros.nodes.robot import DEFAULT_MODE, MODES
 
 DEFAULT = -1.0  # the value of a period parameter that means "the default computed from step_period"
 
@@ -60,7 +60,8 @@ ROBOT_PARAMS: tuple[ParamSpec, ...] = (
               "(read-only: it applies at start-up)", read_only=True, low=-1, high=1_000_000),
     ParamSpec("step_period", float, 0.2, "seconds per simulated execution step = heartbeat period (live)",
               low=0.001, high=60.0),
-    ParamSpec("mode", str, "token", "allocation when this robot is the last holder: token or token+optimal "
+    ParamSpec("mode", str, DEFAULT_MODE, "allocation when this robot is the last holder: token+optimal (the team "
+              "allocation, within 1% of the optimum) or token (Alg. 3 alone) "
               "(live; applies to tasks received afterwards)", choices=MODES),
     ParamSpec("liveness_timeout", float, DEFAULT, "seconds without a heartbeat before a robot counts as lost; "
               "-1: max(3 s, 10 steps) (live)", low=-1.0, high=3600.0, default_sentinel=True),

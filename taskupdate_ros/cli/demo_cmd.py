@@ -34,7 +34,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--step-period", type=validation.number(0.01, 60.0), default=0.2, metavar="S",
                         help="seconds per execution step (default 0.2)")
     parser.add_argument("--mode", choices=("token", "token+optimal"), default="token+optimal",
-                        help="allocation: token+optimal, the team allocation at the last holder (within 1% of the "
+                        help="allocation: token+optimal, the team allocation at the last holder (within 1%% of the "
                              "optimum), or token, Alg. 3 alone (default token+optimal)")
     parser.add_argument("--namespace", type=validation.namespace, default=DEFAULT_NAMESPACE,
                         help=f"topic namespace of the robots (default {DEFAULT_NAMESPACE})")

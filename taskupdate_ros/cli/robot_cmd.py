@@ -34,7 +34,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="seconds per simulated execution step (default 0.2; ROS parameter: step_period)")
     parser.add_argument("--mode", choices=("token", "token+optimal"), default=None,
                         help="allocation mode when this robot is the last holder (default token+optimal: "
-                             "the team allocation, within 1% of the optimum; token: Alg. 3 alone; ROS parameter: mode)")
+                             "the team allocation, within 1%% of the optimum; token: Alg. 3 alone; ROS parameter: mode)")
     parser.add_argument("--wait-at-step", type=validation.integer(0, MAX_STEPS, allow_negative_one=True),
                         default=None, metavar="N",
                         help="execute N steps, then hold until a new task arrives (the paper's scenario: "

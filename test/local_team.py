@@ -11,6 +11,7 @@ from taskupdate_ros.nodes.injector import Injector
 from taskupdate_ros.nodes.monitor import Monitor
 from taskupdate_ros.nodes.planner import Planner, TablePlanner
 from taskupdate_ros.nodes.robot import RobotNode
+from taskupdate_ros.security import Security, generate_team
 from taskupdate_ros.transport.local import LocalBus, LocalTransport
 
 NS = "/taskupdate"
@@ -19,11 +20,17 @@ ROOT = Path(__file__).resolve().parents[1]
 
 class LocalTeam:
     """Robot nodes (one per entry of ``costs``, a TablePlanner each unless ``planner`` builds another),
-    a monitor and an injector on one LocalBus; ``settle`` simulated seconds of heartbeats first."""
+    a monitor and an injector on one LocalBus; ``settle`` simulated seconds of heartbeats first.
+
+    Every node signs: a throw-away team (``self.team``, ``self.keys``) with one key per robot of ``costs``
+    and ``extra_robots``, and the operator ``injector``; ``insecure=True`` runs without signatures."""
 
     def __init__(self, costs: Mapping[str, Any], *, step: float = 0.2, bus: LocalBus | None = None,
-                 planner: Callable[[str], Planner] | None = None, settle: float = 1.0, **kw: Any) -> None:
+                 planner: Callable[[str], Planner] | None = None, settle: float = 1.0, insecure: bool = False,
+                 extra_robots: tuple[str, ...] = (), **kw: Any) -> None:
         self.bus = bus or LocalBus()
+        self.insecure = insecure
+        self.team, self.keys = generate_team([*costs, *extra_robots], ["injector"])
         self.costs = dict(costs)
         self.step = step
         self.kw = kw
@@ -32,16 +39,26 @@ class LocalTeam:
         self.dead: set[str] = set()
         for rid in self.costs:
             self.start(rid)
-        self.mon = Monitor(LocalTransport("watch", self.bus), NS)
-        self.inj = Injector(LocalTransport("inject", self.bus), NS)
+        self.mon = Monitor(LocalTransport("watch", self.bus), NS, security=self.security(None))
+        self.inj = Injector(LocalTransport("inject", self.bus), NS, security=self.security("injector"))
         self.bus.run(duration=settle)
+
+    def security(self, member: str | None) -> Security | None:
+        if self.insecure:
+            return None
+        if member is not None and member not in self.keys:  # a newcomer: in the team file from the start
+            extra, keys = generate_team([member], [])
+            self.team.members.update(extra.members)
+            self.keys.update(keys)
+        return Security.in_memory(self.team, self.keys, member)
 
     def transport(self, rid: str) -> LocalTransport:
         return LocalTransport(rid, self.bus)
 
     def start(self, rid: str, **kw: Any) -> RobotNode:
         planner = self.planner(rid) if self.planner else TablePlanner(rid, self.costs[rid])
-        self.nodes[rid] = RobotNode(self.transport(rid), planner, NS, self.step, **{**self.kw, **kw})
+        kw = {"security": self.security(rid), **self.kw, **kw}
+        self.nodes[rid] = RobotNode(self.transport(rid), planner, NS, self.step, **kw)
         self.dead.discard(rid)
         return self.nodes[rid]
 

@@ -37,11 +37,11 @@ def test_roundtrip_and_compact():
     ("{", "not valid JSON"),
     ("[]", "not an object"),
     ('{"type": "token"}', "has type 'token'"),
-    ('{"type": "new_task", "schema_version": 2}', "schema_version"),
-    ('{"type":"new_task","schema_version":1,"sender":"x","stamp":1,"task_id":"t","subtasks":[]}', "subtasks"),
-    ('{"type":"new_task","schema_version":1,"sender":"x","stamp":NaN,"task_id":"t","subtasks":["a"]}', "JSON"),
-    ('{"type":"new_task","schema_version":1,"sender":"x y","stamp":1,"task_id":"t","subtasks":["a"]}', "sender"),
-    ('{"type":"new_task","schema_version":1,"sender":"x","stamp":1,"task_id":"t","subtasks":["a"],"z":1}',
+    ('{"type": "new_task", "schema_version": 1}', "schema_version"),
+    ('{"type":"new_task","schema_version":2,"sender":"x","stamp":1,"task_id":"t","subtasks":[]}', "subtasks"),
+    ('{"type":"new_task","schema_version":2,"sender":"x","stamp":NaN,"task_id":"t","subtasks":["a"]}', "JSON"),
+    ('{"type":"new_task","schema_version":2,"sender":"x y","stamp":1,"task_id":"t","subtasks":["a"]}', "sender"),
+    ('{"type":"new_task","schema_version":2,"sender":"x","stamp":1,"task_id":"t","subtasks":["a"],"z":1}',
      "Additional properties"),
     ("x" * (messages.MAX_MESSAGE_BYTES + 1), "over the"),
     (b"\xff\xfe", "JSON"),
@@ -68,7 +68,7 @@ def _node():
 
 
 def _envelopes():
-    base = st.fixed_dictionaries({"schema_version": st.sampled_from([1, 1, 1, 2, "1", None]),
+    base = st.fixed_dictionaries({"schema_version": st.sampled_from([2, 2, 2, 1, "2", None]),
                                   "type": st.sampled_from(list(messages.MESSAGE_TYPES) + ["x"]),
                                   "sender": st.sampled_from(["robot1", "robot2", "", "a b", 7]),
                                   "stamp": st.one_of(st.floats(allow_nan=False, allow_infinity=False),
@@ -87,7 +87,7 @@ def _envelopes():
                      base.flatmap(lambda d: st.just(json.dumps({**d, "token": {"task_id": d.get("task_id"), "m": 1,
                                                                                "order": ["robot2", "robot1"],
                                                                                "alpha": [None], "visited": [],
-                                                                               "tables": {}}}))))
+                                                                               "digests": {}}}))))
 
 
 @settings(max_examples=300, deadline=None, suppress_health_check=[HealthCheck.too_slow])

@@ -103,9 +103,9 @@ def test_queue_second_task_while_first_runs():
 def test_invalid_messages_dropped_with_event():
     bus, nodes, mon, inj = setup()
     t = LocalTransport("evil", bus)
-    bad = ["", "{", "[1,2]", '{"type":"token"}', json.dumps({"schema_version": 1, "type": "new_task",
+    bad = ["", "{", "[1,2]", '{"type":"token"}', json.dumps({"schema_version": 2, "type": "new_task",
            "sender": "x", "stamp": 1, "task_id": "t", "subtasks": []}), "x" * 2_000_000, "NaN",
-           json.dumps({"schema_version": 1, "type": "token", "sender": "x", "stamp": 1, "task_id": "t",
+           json.dumps({"schema_version": 2, "type": "token", "sender": "x", "stamp": 1, "task_id": "t",
                        "to": "robot1", "hop": 1, "token": {"task_id": "t", "m": 1, "order": ["robot9"],
                                                            "alpha": ["robot1"], "visited": [], "tables": {}}})]
     for topic in ("new_task", "token", "allocation", "robot_state"):
@@ -116,7 +116,7 @@ def test_invalid_messages_dropped_with_event():
     assert len(invalid) >= 3 * 4 * 3 - 5  # each robot reports; the rate limit may fold a few
     assert any("violates its schema" in e["message"] for e in invalid)
     assert any("over the" in e["message"] for e in invalid)
-    assert any("bad token" in e["message"] for e in invalid)
+    assert any("token message violates its schema" in e["message"] for e in invalid)  # v1 token: tables inline
     # and the team still works
     inj.publish(TASK, task_id="ok")
     assert bus.run(until=lambda: "ok" in mon.allocations, duration=10)

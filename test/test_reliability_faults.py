@@ -292,7 +292,7 @@ def test_lost_robot_comes_back_after_reallocation_drops_its_old_subtasks():
 # ---------------------------------------------------------------------------------------------------- several tasks
 def test_tasks_at_once_in_different_orders_are_all_allocated_once():
     team = Team()
-    inj2 = Injector(LocalTransport("inject2", team.bus), NS)
+    inj2 = Injector(LocalTransport("inject2", team.bus), NS, security=team.security("injector"))
     # robots hear the two injectors in different orders
     team.bus.fault = (lambda topic, data, s, r: [0.3] if topic.endswith("/new_task")
                       and (s == "inject") == (r in ("robot2", "robot4")) else None)
@@ -400,10 +400,10 @@ def test_bad_scenario_files_are_one_clear_error(tmp_path, content, needle, capsy
 
 
 def test_token_for_an_unknown_robot_is_reported_once():
-    team = Team()
+    team = Team(insecure=True)  # (signed teams drop it earlier: auth_failed, test_security_node.py)
     evil = LocalTransport("evil", team.bus)
-    tok = {"version": 1, "task_id": "x1", "m": 1, "order": ["ghost"], "alpha": [None], "visited": [], "tables": {}}
-    evil.publish(f"{NS}/token", json.dumps({"schema_version": 1, "type": "token", "sender": "evil", "stamp": 1.0,
+    tok = {"version": 2, "task_id": "x1", "m": 1, "order": ["ghost"], "alpha": [None], "visited": [], "digests": {}}
+    evil.publish(f"{NS}/token", json.dumps({"schema_version": 2, "type": "token", "sender": "evil", "stamp": 1.0,
                                             "task_id": "x1", "to": "ghost", "hop": 1, "token": tok}))
     team.bus.run(duration=0.5)
     ev = [e for e in team.events("invalid_message") if "ghost" in e["message"]]

@@ -17,6 +17,7 @@ from taskupdate_ros.allocation.exhaustive import DEFAULT_TIME_LIMIT, exhaustive_
 from taskupdate_ros.allocation.optimal import optimal_allocate
 from taskupdate_ros.allocation.result import ALGORITHMS, Allocation, AllocationError, allocation_from_alpha
 from taskupdate_ros.allocation.token import (
+    TablesMissing,
     Token,
     TokenError,
     new_token,
@@ -41,7 +42,8 @@ def allocate(tables_list: Sequence[RobotTables], algorithm: str = "token",
 
 
 __all__ = [
-    "ALGORITHMS", "Allocation", "AllocationError", "DEFAULT_TIME_LIMIT", "Token", "TokenError", "allocate",
+    "ALGORITHMS", "Allocation", "AllocationError", "DEFAULT_TIME_LIMIT", "TablesMissing", "Token", "TokenError",
+    "allocate",
     "allocation_from_alpha", "exhaustive_allocate", "new_token", "optimal_allocate", "self_assign",
     "token_allocate", "token_turn", "update_assignment",
 ]

@@ -34,22 +34,33 @@ from __future__ import annotations
 import json
 import math
 import time
-from collections.abc import Iterable, Mapping, Sequence
+from collections.abc import Callable, Iterable, Mapping, Sequence
 from dataclasses import dataclass, field
 from itertools import combinations
 from typing import Any
 
 from taskupdate_ros import resources
 from taskupdate_ros.allocation.result import Allocation, allocation_from_alpha, check_tables
+from taskupdate_ros.allocation.wire import digest_of
 from taskupdate_ros.errors import MessageError
 from taskupdate_ros.tables import RobotTables
 
-TOKEN_VERSION = 1
-TOKEN_SCHEMA = "token.schema.json#/$defs/token"  # the token object inside the token message
+TOKEN_VERSION = 1  # the full form (to_json): every visited robot's tables inline (offline use, tests)
+WIRE_VERSION = 2  # the wire form (to_wire): digests of the tables, which travel on their own topic
+TOKEN_SCHEMA = "token.schema.json#/$defs/token"  # the full token object
+WIRE_SCHEMA = "token.schema.json#/$defs/wire_token"  # the token object inside the token message
 
 
 class TokenError(MessageError, ValueError):
     """A malformed token (bad JSON, wrong types, inconsistent α / tables) or an invalid turn."""
+
+
+class TablesMissing(TokenError):
+    """A wire token names tables (by digest) that the receiver has not received yet: ``missing`` robots."""
+
+    def __init__(self, task_id: str, missing: list[str]) -> None:
+        self.missing = missing
+        super().__init__(f"token of {task_id} relies on tables not received yet from {', '.join(missing)}")
 
 
 @dataclass
@@ -62,6 +73,7 @@ class Token:
     alpha: list[str | None] = field(default_factory=list)
     visited: list[str] = field(default_factory=list)
     tables: dict[str, RobotTables] = field(default_factory=dict)
+    digests: dict[str, str] = field(default_factory=dict)  # robot -> digest of its encoded tables (cache)
 
     def __post_init__(self) -> None:
         if not self.alpha:
@@ -93,7 +105,15 @@ class Token:
         return allocation_from_alpha("token", self.alpha, tables, timings)
 
     def copy(self) -> Token:
-        return Token(self.task_id, self.m, list(self.order), list(self.alpha), list(self.visited), dict(self.tables))
+        return Token(self.task_id, self.m, list(self.order), list(self.alpha), list(self.visited), dict(self.tables),
+                     dict(self.digests))
+
+    def digest(self, robot: str) -> str:
+        """The digest of ``robot``'s carried tables (computed once)."""
+        d = self.digests.get(robot)
+        if d is None:
+            d = self.digests[robot] = digest_of(self.tables[robot])
+        return d
 
     # --- wire -------------------------------------------------------------------------------------
     def to_json(self) -> dict[str, Any]:
@@ -106,6 +126,45 @@ class Token:
             "visited": list(self.visited),
             "tables": {r: self.tables[r].to_json() for r in self.order if r in self.tables},
         }
+
+    def to_wire(self) -> dict[str, Any]:
+        """The token message's ``token``: α, order, visited and the digests of the tables it relied on."""
+        return {
+            "version": WIRE_VERSION,
+            "task_id": self.task_id,
+            "m": self.m,
+            "order": list(self.order),
+            "alpha": list(self.alpha),
+            "visited": list(self.visited),
+            "digests": {r: self.digest(r) for r in self.order if r in self.tables},
+        }
+
+    @staticmethod
+    def from_wire(data: Any, tables: Callable[[str], tuple[str, RobotTables] | None], *,
+                  schema_checked: bool = False) -> Token:
+        """Parse a wire token; ``tables(robot)`` gives (digest, tables) of what that robot published for this
+        task, or None.  Raises :class:`TablesMissing` when some named tables have not arrived, and
+        :class:`TokenError` when one does not match its digest or the token is inconsistent."""
+        violation = None if schema_checked else resources.first_violation(WIRE_SCHEMA, data)
+        if violation is not None:
+            raise TokenError(f"token violates its schema {violation}")
+        known = set(data["order"])
+        carried: dict[str, RobotTables] = {}
+        missing = []
+        for r, want in data["digests"].items():
+            if r not in known:
+                raise TokenError(f"token names tables of {r!r}, not a robot of its order")
+            got = tables(r)
+            if got is None:
+                missing.append(r)
+            elif got[0] != want:
+                raise TokenError(f"token names tables of {r!r} with digest {want[:12]}..., but {r!r} signed "
+                                 f"{got[0][:12]}...")
+            else:
+                carried[r] = got[1]
+        if missing:
+            raise TablesMissing(str(data["task_id"]), sorted(missing))
+        return Token._build(data, carried, dict(data["digests"]))
 
     def dumps(self) -> str:
         return json.dumps(self.to_json(), separators=(",", ":"), allow_nan=False)
@@ -131,6 +190,21 @@ class Token:
         violation = None if schema_checked else resources.first_violation(TOKEN_SCHEMA, data)
         if violation is not None:
             raise TokenError(f"token violates its schema {violation}")
+        tables: dict[str, RobotTables] = {}
+        known = set(data["order"])
+        for r, raw in data["tables"].items():
+            if r not in known:
+                raise TokenError(f"token carries tables of unknown robot {r!r}")
+            try:
+                tables[r] = RobotTables.from_json(raw)
+            except ValueError as exc:  # zeta or a subset key against m, a repeated index
+                raise TokenError(f"token tables of {r!r} are malformed: {exc}") from None
+        return Token._build(data, tables, {})
+
+    @staticmethod
+    def _build(data: Any, tables: dict[str, RobotTables], digests: dict[str, str]) -> Token:
+        """What a schema cannot say: α and the tables against m and the order, every holder has had its
+        turn and holds a feasible set."""
         m = int(data["m"])  # the schema admits 3.0 as an integer
         task_id, order, alpha, visited = (data[k] for k in ("task_id", "order", "alpha", "visited"))
         if len(alpha) != m:
@@ -142,25 +216,19 @@ class Token:
         for j, r in enumerate(visited):
             if r not in known:
                 raise TokenError(f"token visited[{j}] = {r!r} is not a robot of the order")
-        tables: dict[str, RobotTables] = {}
-        for r, raw in data["tables"].items():
-            if r not in known:
-                raise TokenError(f"token carries tables of unknown robot {r!r}")
-            try:
-                t = RobotTables.from_json(raw)
-            except ValueError as exc:  # zeta or a subset key against m, a repeated index
-                raise TokenError(f"token tables of {r!r} are malformed: {exc}") from None
+        for r, t in tables.items():
             if t.robot != r:
                 raise TokenError(f"token tables under {r!r} belong to {t.robot!r}")
             if t.m != m:
                 raise TokenError(f"token tables of {r!r} have m={t.m}, token has m={m}")
-            tables[r] = t
+            if r not in visited:
+                raise TokenError(f"token carries tables of {r!r}, a robot that has not had its turn")
         for j, r in enumerate(alpha):
             if r is not None and r not in tables:
                 raise TokenError(f"token alpha[{j}] = {r!r} but the token lacks {r!r}'s tables")
             if r is not None and r not in visited:
                 raise TokenError(f"token alpha[{j}] = {r!r}, a robot that has not had its turn")
-        token = Token(task_id, m, list(order), list(alpha), list(visited), tables)
+        token = Token(task_id, m, list(order), list(alpha), list(visited), tables, digests)
         for r in token.holders():
             if not math.isfinite(tables[r].cost(token.assigned(r))):
                 raise TokenError(f"token makes {r!r} hold an infeasible set {token.assigned(r)}")

@@ -7,7 +7,8 @@ import math
 from collections.abc import Callable
 from typing import Any
 
-RATE_LIMITED = ("invalid_message", "error")  # what hostile input or a recurring bug can produce in bulk
+RATE_LIMITED = ("invalid_message", "error", "auth_failed", "message_rejected", "message_held")  # what hostile
+# input or a recurring bug can produce in bulk
 MAX_EVENT_TEXT = 4000
 
 

@@ -14,6 +14,7 @@ from typing import Any
 
 from taskupdate_ros.errors import MessageError
 from taskupdate_ros.nodes import messages
+from taskupdate_ros.security import Security
 from taskupdate_ros.transport.base import DEFAULT_NAMESPACE, Transport, topic_name
 
 
@@ -22,9 +23,12 @@ def new_task_id() -> str:
 
 
 class Injector:
-    def __init__(self, transport: Transport, namespace: str = DEFAULT_NAMESPACE, sender: str = "injector") -> None:
+    def __init__(self, transport: Transport, namespace: str = DEFAULT_NAMESPACE, sender: str = "injector",
+                 security: Security | None = None) -> None:
+        """``security``: the operator's key and the team file (its member id is the sender); None: insecure."""
         self.t = transport
-        self.sender = sender
+        self.codec = messages.Codec(security, transport.now)
+        self.sender = security.member if self.codec.signer is not None and security and security.member else sender
         self.topics = {k: topic_name(namespace, k) for k in ("new_task", "allocation", "robot_state", "events")}
         self.t.advertise(self.topics["new_task"])
         self.robots: dict[str, float] = {}
@@ -38,14 +42,14 @@ class Injector:
 
     def _on_state(self, data: str) -> None:
         try:
-            msg = messages.decode("robot_state", data)
+            msg = self.codec.decode("robot_state", data)
         except MessageError:
             return
         self.robots[msg["robot"]] = self.t.now()
 
     def _on_event(self, data: str) -> None:
         try:
-            msg = messages.decode("event", data)
+            msg = self.codec.decode("event", data)
         except MessageError:
             return
         self.events.append(msg)
@@ -61,7 +65,7 @@ class Injector:
 
     def _on_allocation(self, data: str) -> None:
         try:
-            msg = messages.decode("allocation", data)
+            msg = self.codec.decode("allocation", data)
         except MessageError:
             return
         self.allocations.setdefault(msg["task_id"], msg)
@@ -77,7 +81,7 @@ class Injector:
         if names:
             extra["names"] = list(names)
         msg = messages.make("new_task", self.sender, stamp, task_id=tid, subtasks=list(subtasks), **extra)
-        self.t.publish(self.topics["new_task"], messages.encode("new_task", msg))
+        self.t.publish(self.topics["new_task"], self.codec.encode("new_task", msg))
         return tid, stamp
 
     def wait_for_robots(self, count: int = 1, timeout: float = 10.0) -> bool:

@@ -1,8 +1,11 @@
 """Encode and decode the JSON messages of every topic, checked against their schemas on send and on receive.
 
 Every message is one compact JSON object (``ros2 topic echo`` shows it on one line) with
-``schema_version``, ``type``, ``sender``, ``stamp`` and, where it applies, ``task_id``.  Decoding checks,
-in order: size limit, UTF-8 JSON, an object, the right ``type``, the JSON Schema.  Any failure raises
+``schema_version``, ``type``, ``sender``, ``stamp``, the signed envelope ``auth`` and, where it applies,
+``task_id``.  Decoding checks, in order: size limit, UTF-8 JSON, an object, the right ``type``, the JSON
+Schema.  :class:`Codec` is the one place where a node signs what it sends and verifies what it receives
+(:mod:`taskupdate_ros.security`): every node (robot, injector, monitor) encodes and decodes through one.
+Any failure raises
 :class:`~taskupdate_ros.errors.MessageError` with a one-line reason that names the message type and,
 for schema violations, the path of the offending field.
 """
@@ -11,14 +14,16 @@ from __future__ import annotations
 
 import json
 import math
+from collections.abc import Callable
 from typing import Any
 
 from taskupdate_ros import resources
 from taskupdate_ros.errors import MessageError
+from taskupdate_ros.security import AuthError, Security, Signer, Verifier
 
-SCHEMA_VERSION = 1
-MESSAGE_TYPES = ("new_task", "token", "allocation", "robot_state", "event")
-MAX_MESSAGE_BYTES = 1_000_000  # a token with 10 robots x 2^10 subsets stays well below this
+SCHEMA_VERSION = 2
+MESSAGE_TYPES = ("new_task", "token", "allocation", "robot_state", "event", "tables")
+MAX_MESSAGE_BYTES = 1_000_000  # one robot's tables at m = 16 (the largest message) stay below this
 
 
 schema_dir = resources.schema_dir  # where the ``*.schema.json`` files are (see taskupdate_ros.resources)
@@ -85,3 +90,51 @@ def decode(kind: str, data: str | bytes, max_bytes: int = MAX_MESSAGE_BYTES) -> 
     if isinstance(stamp, float) and not math.isfinite(stamp):
         raise MessageError(f"incoming {kind} message has a non-finite stamp")
     return obj
+
+
+class Codec:
+    """Encode (sign, then check) and decode (parse, verify, check) the messages of one node.
+
+    ``security``: the node's key and the team (``None`` or ``insecure``: nothing is signed or verified,
+    every message is accepted as far as its schema goes).  Verification raises
+    :class:`~taskupdate_ros.security.AuthError` (a MessageError) with its ``reason``; ``duplicate`` is
+    a durable message already accepted (transient-local replay, catch-up): the caller drops it silently."""
+
+    def __init__(self, security: Security | None, clock: Callable[[], float]) -> None:
+        self.security = security
+        self.insecure = security is None or security.insecure
+        self.signer: Signer | None = None
+        self.verifier: Verifier | None = None
+        if security is not None and not security.insecure:
+            if security.team is None:
+                raise MessageError("a secure codec needs the team file")
+            self.verifier = Verifier(security.team, clock, security.window, security.max_age)
+            if security.key is not None and security.member is not None:
+                self.signer = Signer(security.member, security.key)
+        self.duplicates = 0
+
+    @property
+    def team(self) -> Any:
+        return None if self.security is None or self.insecure else self.security.team
+
+    def encode(self, kind: str, msg: dict[str, Any], max_bytes: int = MAX_MESSAGE_BYTES) -> str:
+        if self.signer is not None:
+            try:
+                self.signer.sign(msg)
+            except (TypeError, ValueError) as exc:  # NaN, a set, ...: the schema check below names it
+                _check(kind, msg, "outgoing")
+                raise MessageError(f"outgoing {kind} message is not JSON-serializable: {exc}") from None
+        elif not self.insecure:
+            raise MessageError(f"outgoing {kind} message: this node has the team file but no private key")
+        return encode(kind, msg, max_bytes)
+
+    def decode(self, kind: str, data: str | bytes, max_bytes: int = MAX_MESSAGE_BYTES) -> dict[str, Any]:
+        obj = decode(kind, data, max_bytes)
+        if self.verifier is not None:
+            try:
+                self.verifier.verify(kind, obj)
+            except AuthError as exc:
+                if exc.reason == "duplicate":
+                    self.duplicates += 1
+                raise
+        return obj

@@ -1,4 +1,9 @@
-"""Monitor: a view model of the team (robots, token holder, allocations, events) and its text rendering."""
+"""Monitor: a view model of the team (robots, token holder, allocations, events) and its text rendering.
+
+Messages are verified like a robot does (:class:`~taskupdate_ros.nodes.messages.Codec`, the team file;
+``security=None``: insecure, everything schema-valid is shown), and every string of a message is cleaned
+of control characters on the way in (:func:`taskupdate_ros.security.clean`): remote text can never
+drive the terminal that shows it."""
 
 from __future__ import annotations
 
@@ -10,6 +15,7 @@ from typing import Any
 
 from taskupdate_ros.errors import MessageError
 from taskupdate_ros.nodes import messages
+from taskupdate_ros.security import AuthError, Security, clean
 from taskupdate_ros.transport.base import DEFAULT_NAMESPACE, Transport, topic_name
 
 
@@ -35,8 +41,11 @@ def final_owners(allocations: Mapping[str, Mapping[str, Any]], task_id: str,
 
 
 class Monitor:
-    def __init__(self, transport: Transport, namespace: str = DEFAULT_NAMESPACE, max_events: int = 12) -> None:
+    def __init__(self, transport: Transport, namespace: str = DEFAULT_NAMESPACE, max_events: int = 12,
+                 security: Security | None = None) -> None:
         self.t = transport
+        self.codec = messages.Codec(security, transport.now)
+        self.rejected = 0  # messages that failed authentication
         self.ns = namespace
         self.robots: dict[str, dict[str, Any]] = {}
         self.seen_at: dict[str, float] = {}
@@ -53,7 +62,10 @@ class Monitor:
 
     def _on(self, kind: str, data: str) -> None:
         try:
-            msg = messages.decode(kind, data)
+            msg = _cleaned(self.codec.decode(kind, data))
+        except AuthError:
+            self.rejected += 1
+            return
         except MessageError:
             self.invalid += 1
             return
@@ -137,6 +149,17 @@ class Monitor:
             for e in list(self.events)[-6:]:
                 lines.append(f"  [{e['level']}] {e['sender']}: {e['message']}"[:width])
         return "\n".join(lines)
+
+
+def _cleaned(x: Any) -> Any:
+    """Every string in ``x`` (keys too) without control characters."""
+    if isinstance(x, str):
+        return clean(x)
+    if isinstance(x, dict):
+        return {clean(k): _cleaned(v) for k, v in x.items()}
+    if isinstance(x, list):
+        return [_cleaned(v) for v in x]
+    return x
 
 
 def _fmt(c: Any) -> str:

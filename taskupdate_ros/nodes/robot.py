@@ -15,7 +15,13 @@ Protocol (docs/ARCHITECTURE.md, "Protocol"):
    behaviour for its assigned subset and resumes; robot_state reports when that behaviour's prefix is
    complete (``prefix_complete``, status ``cycling``) and which assigned sub-tasks hold on the executed word.
 
-A message that fails its checks is dropped with an ``invalid_message`` event; a bug met while handling one
+Every message is signed and verified in one place (:class:`~taskupdate_ros.nodes.messages.Codec`, used by
+``_publish`` and ``_receiver``); one that fails authentication is dropped with a rate-limited ``auth_failed``
+event naming the claimed sender and the reason.  Signed contents are then checked against what this robot
+knows (:mod:`taskupdate_ros.security.content`): an allocation or token that contradicts it is rejected with
+an event; one that relies on what has not arrived yet (its task, a robot's tables) is held, within
+``forget_after``.  A message that fails its checks is dropped with an ``invalid_message`` event; a bug
+met while handling one
 is an ``error`` event with the traceback in the log (``internal_errors`` counts them).  No handler raises.
 Failures (docs/RELIABILITY.md): the watchdog runs once per step; recovery decisions are in
 :mod:`~taskupdate_ros.nodes.recovery`.
@@ -23,10 +29,12 @@ Failures (docs/RELIABILITY.md): the watchdog runs once per step; recovery decisi
 
 from __future__ import annotations
 
+from collections import OrderedDict
 from collections.abc import Callable
 from typing import Any
 
-from taskupdate_ros.allocation import Token, TokenError
+from taskupdate_ros.allocation import TablesMissing, Token, TokenError
+from taskupdate_ros.allocation.wire import decode_tables, tables_digest
 from taskupdate_ros.errors import MessageError, TaskUpdateError
 from taskupdate_ros.nodes import messages, recovery
 from taskupdate_ros.nodes.events import EventPublisher, jsonable
@@ -37,12 +45,17 @@ from taskupdate_ros.nodes.reliability import ReliabilityConfig
 from taskupdate_ros.nodes.task_runner import TaskRunner
 from taskupdate_ros.nodes.tasks import TaskBook, TaskRecord, TaskState
 from taskupdate_ros.nodes.token_protocol import TokenProtocol
+from taskupdate_ros.security import AuthError, Security, clean
+from taskupdate_ros.security.content import ContentError, ContentPending, check_allocation, check_token
 from taskupdate_ros.transport.base import DEFAULT_NAMESPACE, Transport, qos_for, topic_name
 
 __all__ = ["MODES", "RobotNode", "TaskState", "reallocation_id"]
 
 MODES = ("token", "token+optimal")
 Handler = Callable[[dict[str, Any], "str | None"], None]
+MAX_HELD = 64  # allocations / tokens held for their task or tables, per node
+AUTH_REPORT_PERIOD = 5.0  # at most one auth_failed event per (claimed sender, reason) in this period
+MAX_REPORTED_SENDERS = 1024
 
 
 class RobotNode:
@@ -52,10 +65,11 @@ class RobotNode:
                  step_period: float = 0.2, mode: str = "token", liveness_timeout: float | None = None,
                  event_rate: float = 20.0, wait_at_step: int | None = None, token_retry: float | None = None,
                  stall_timeout: float | None = None, startup_grace: float | None = None,
-                 forget_after: float | None = None) -> None:
+                 forget_after: float | None = None, security: Security | None = None) -> None:
         """``wait_at_step``: execute that many steps, then hold (status ``waiting``) until a task arrives, as in
         the paper's scenario where the new task arrives after ``new_task.after_steps`` steps.  The periods
-        left ``None`` get the defaults of :meth:`ReliabilityConfig.from_options`."""
+        left ``None`` get the defaults of :meth:`ReliabilityConfig.from_options`.  ``security``: this robot's
+        key and the team file (None: insecure, nothing signed or verified; the heartbeats say so)."""
         if mode not in MODES:
             raise TaskUpdateError(f"unknown allocation mode {mode!r} (choose from {', '.join(MODES)})")
         self.config = ReliabilityConfig.from_options(
@@ -67,6 +81,10 @@ class RobotNode:
         self.ns = namespace
         self.step_period = self.config.step_period
         self.mode = mode
+        self.codec = messages.Codec(security, transport.now)
+        if security is not None and not self.codec.insecure and security.member != self.robot_id:
+            raise TaskUpdateError(f"robot {self.robot_id}: its key belongs to {security.member!r}")
+        self.insecure = self.codec.insecure
         self.members = Membership(self.robot_id, transport.now, self.config)
         self.boot = self.members.boot
         self.book = TaskBook()
@@ -75,6 +93,9 @@ class RobotNode:
         self.event = self.events.publish
         self.tokens = TokenProtocol(self.robot_id, self.config, transport.now, self.members, self._publish,
                                     self.event, self._adopt_own_allocation)
+        self.held: OrderedDict[tuple[str, str], tuple[float, str, dict[str, Any], str | None]] = OrderedDict()
+        self.auth_reported: dict[tuple[str, str], float] = {}
+        self.auth_suppressed = 0
         self.runner = TaskRunner(planner, mode, self.book, self.ledger, self.members, self.tokens,
                                  clock=transport.now, worker=transport.run_in_worker, event=self.event,
                                  on_error=self._internal_error, publish_state=self._publish_state,
@@ -87,10 +108,13 @@ class RobotNode:
             self.t.advertise(self.topics[kind])
         # allocation first: a (re)starting robot that gets both topics replayed learns which tasks are done
         # before it sees them as new (the dds loop takes readers in subscription order)
-        for kind, handler in (("allocation", self.runner.on_allocation), ("new_task", self.runner.on_new_task),
-                              ("token", self._on_token), ("robot_state", self._on_robot_state)):
+        for kind, handler in (("allocation", self._on_allocation), ("new_task", self._on_new_task),
+                              ("tables", self._on_tables), ("token", self._on_token),
+                              ("robot_state", self._on_robot_state)):
             self.t.subscribe(self.topics[kind], self._receiver(kind, handler))
         self.timer = self.t.create_timer(self.config.step_period, self._tick)
+        if self.insecure:
+            transport.logger.warning("%s runs INSECURE: it signs nothing and believes every message", self.robot_id)
         self.t.call_soon(self._publish_state)
 
     # ------------------------------------------------------------------------------------------ queries
@@ -140,9 +164,11 @@ class RobotNode:
     def _publish(self, kind: str, /, **fields: Any) -> tuple[dict[str, Any], str] | None:
         msg = messages.make(kind, self.robot_id, self.t.now(), **fields)
         try:
-            text = messages.encode(kind, msg)
-        except MessageError as exc:  # our own bug: log it, never crash the node
+            text = self.codec.encode(kind, msg)
+        except MessageError as exc:  # too big, or our own bug: an error event, never a crash
             self.t.logger.error("not sent: %s", exc)
+            if kind != "event":  # (an event that cannot be sent must not produce another)
+                self.event("error", f"{kind} message not sent: {exc}", "error", task_id=fields.get("task_id"))
             return None
         self.t.publish(self.topics[kind], text)
         return msg, text
@@ -150,17 +176,72 @@ class RobotNode:
     def _receiver(self, kind: str, handler: Handler) -> Callable[[Any], None]:
         def receive(data: Any) -> None:
             try:
-                msg = messages.decode(kind, data)
+                msg = self.codec.decode(kind, data)
+            except AuthError as exc:
+                self._auth_failed(kind, exc)
+                return
             except MessageError as exc:
-                self.event("invalid_message", str(exc), "warning", topic=self.topics[kind], sample=str(data)[:120])
+                self.event("invalid_message", str(exc), "warning", topic=self.topics[kind],
+                           sample=clean(data, 120))
                 return
             self._handle(kind, handler, msg, data if isinstance(data, str) else None)
         return receive
+
+    def _auth_failed(self, kind: str, exc: AuthError) -> None:
+        """One rate-limited event per (claimed sender, reason); one per unknown sender, ever."""
+        if exc.reason == "duplicate":  # a durable message accepted before (transient-local, catch-up)
+            return
+        sender = clean(exc.sender, 80)
+        key = (sender, exc.reason)
+        now = self.t.now()
+        last = self.auth_reported.get(key)
+        if last is not None and (exc.reason == "unknown_sender" or now - last < AUTH_REPORT_PERIOD):
+            self.auth_suppressed += 1
+            return
+        if len(self.auth_reported) >= MAX_REPORTED_SENDERS:
+            self.auth_reported.pop(next(iter(self.auth_reported)))
+        self.auth_reported[key] = now
+        self.event("auth_failed", f"{self.robot_id} dropped a {kind} message: {clean(exc.detail, 300)}", "warning",
+                   sender=sender, reason=exc.reason, topic=self.topics[kind], suppressed=self.auth_suppressed)
+
+    def _hold(self, what: str, msg: dict[str, Any], text: str | None, why: str) -> None:
+        """Keep a message that relies on something not received yet (re-handled when it arrives)."""
+        key = (what, str(msg["task_id"]))
+        if key not in self.held:
+            self.event("message_held", f"{self.robot_id} holds the {what} of {msg['task_id']}: {why}", "info",
+                       task_id=msg["task_id"], sender=msg["sender"])
+        elif self.held[key][2] is msg:
+            return
+        self.held[key] = (self.t.now() + self.config.forget_after, why, msg, text)
+        while len(self.held) > MAX_HELD:
+            (w, tid), (_, why_old, _, _) = self.held.popitem(last=False)
+            self.event("message_dropped", f"{self.robot_id} drops the held {w} of {tid} (too many held): {why_old}",
+                       "warning", task_id=tid)
+
+    def _release(self, task_id: str) -> None:
+        """Something for ``task_id`` arrived: try its held messages again."""
+        for what, handler in (("allocation", self._on_allocation), ("token", self._on_token)):
+            item = self.held.pop((what, task_id), None)
+            if item is not None:
+                self._handle(what, handler, item[2], item[3])
+
+    def _expire_held(self) -> None:
+        now = self.t.now()
+        for key, (deadline, why, _msg, _text) in list(self.held.items()):
+            if now > deadline:
+                del self.held[key]
+                self.event("message_dropped", f"{self.robot_id} drops the {key[0]} of {key[1]} it held for "
+                           f"{self.config.forget_after:g} s: {why}", "warning", task_id=key[1])
 
     def _handle(self, kind: str, handler: Handler, msg: dict[str, Any], text: str | None) -> None:
         """Run a handler; what is wrong with the message becomes ``invalid_message``, a bug an ``error``."""
         try:
             handler(msg, text)
+        except ContentError as exc:
+            self.event("message_rejected", f"{self.robot_id} rejected a {kind} message from "
+                       f"{clean(msg.get('sender'), 80)}: {clean(exc, 400)}", "warning",
+                       task_id=msg.get("task_id") if isinstance(msg.get("task_id"), str) else None,
+                       sender=clean(msg.get("sender"), 80), topic=self.topics[kind])
         except MessageError as exc:
             self.event("invalid_message", f"{kind} message rejected: {exc}", "warning",
                        task_id=msg.get("task_id") if isinstance(msg.get("task_id"), str) else None,
@@ -182,6 +263,9 @@ class RobotNode:
         rid = msg["robot"]
         if rid != msg["sender"]:
             raise MessageError(f"robot_state for {rid!r} sent by {msg['sender']!r}")
+        team = self.codec.team
+        if team is not None and team.role(rid) != "robot":  # (the codec lets only robots send robot_state)
+            raise ContentError(f"robot_state of {rid!r}, not a robot of the team file")
         if rid == self.robot_id:
             if msg.get("boot") not in (None, self.boot):
                 raise MessageError(f"robot_state of {rid!r} from another process (is the robot id used twice?)")
@@ -211,14 +295,37 @@ class RobotNode:
         return qos_for(self.topics["allocation"]).depth
 
     # ------------------------------------------------------------------------------------------ token
+    def _team_robots(self) -> list[str] | None:
+        team = self.codec.team
+        return team.robots() if team is not None else None
+
+    def _on_new_task(self, msg: dict[str, Any], text: str | None) -> None:
+        self.runner.on_new_task(msg, text)
+        self._release(msg["task_id"])
+
+    def _on_tables(self, msg: dict[str, Any], text: str | None) -> None:
+        """A robot's tables for a task (once per robot per task): kept, digest computed, held messages retried."""
+        tid, raw = msg["task_id"], msg["tables"]
+        if raw["robot"] != msg["sender"]:
+            raise ContentError(f"tables of {raw['robot']} for {tid} published by {msg['sender']}: a robot signs only "
+                               "its own tables")
+        tables = decode_tables(raw)
+        rec = self.book.get(tid)
+        if rec is not None and rec.state != TaskState.UNKNOWN and tables.m != len(rec.subtasks):
+            raise ContentError(f"tables of {raw['robot']} for {tid} have m={tables.m}, the task has "
+                               f"{len(rec.subtasks)} sub-tasks")
+        digest = tables_digest(raw)
+        old = self.tokens.store.get(tid, raw["robot"])
+        if old is not None:
+            if old[0] != digest:
+                raise ContentError(f"{raw['robot']} published a second, different table for {tid}: the first is kept")
+            return
+        self.tokens.store.put(tid, raw["robot"], digest, tables)
+        self._release(tid)
+
     def _on_token(self, msg: dict[str, Any], text: str | None) -> None:
         tid = msg["task_id"]
-        try:
-            tok = Token.from_json(msg["token"], schema_checked=True)
-        except TokenError as exc:
-            raise MessageError(f"bad token: {exc}") from None
-        if tok.task_id != tid:
-            raise MessageError(f"token for {tok.task_id!r} in a message for {tid!r}")
+        check_token(msg, self._team_robots())
         rec = self.book.get(tid)
         if rec is not None:
             self.tokens.observe(rec, msg)
@@ -226,6 +333,13 @@ class RobotNode:
             if not self.members.knows(msg["to"]) and self.members.is_coordinator():  # one report, not one per robot
                 raise MessageError(f"token for {tid} addressed to {msg['to']!r}, a robot nobody has heard from")
             return
+        try:  # the tables it names, each checked against the digest its robot signed
+            tok = Token.from_wire(msg["token"], self.tokens.store.lookup(tid), schema_checked=True)
+        except TablesMissing as exc:
+            self._hold("token", msg, text, str(exc))
+            return
+        except TokenError as exc:
+            raise ContentError(f"bad token: {exc}") from None
         if rec is None:  # the token overtook the new_task message: remember it until the task arrives
             rec = TaskRecord(tid, [], float(msg.get("injected_at", msg["stamp"])), "?", self.mode,
                              state=TaskState.UNKNOWN)
@@ -243,6 +357,34 @@ class RobotNode:
             self.tokens.take_turn(rec)
 
     # ------------------------------------------------------------------------------------------ allocation
+    def _entitled(self, tid: str, msg: dict[str, Any]) -> Callable[[str], bool]:
+        """Who may publish ``tid``'s allocation: a robot that had its turn on the token (``turns``, else the
+        robots whose tables it priced), the sender of the last hand-over seen, or the coordinator (recovery)."""
+        turns = set(msg.get("turns") or msg.get("order") or [])
+        rec = self.book.get(tid)
+        seen = rec.token.seen if rec is not None else None
+
+        def ok(sender: str) -> bool:
+            if sender in turns or (seen is not None and sender in (seen["sender"], seen["to"])):
+                return True
+            return self.members.coordinator(excluding=self.robot_id) == sender
+        return ok
+
+    def _on_allocation(self, msg: dict[str, Any], text: str | None) -> None:
+        tid = msg["task_id"]
+        rec = self.book.get(tid)
+        if rec is None or rec.state == TaskState.UNKNOWN:
+            self._hold("allocation", msg, text, "its task has not arrived")
+            return
+        if rec.allocation is None:
+            try:
+                check_allocation(msg, rec.subtasks, self.tokens.store.lookup(tid), self._team_robots(),
+                                 self._entitled(tid, msg))
+            except ContentPending as exc:
+                self._hold("allocation", msg, text, str(exc))
+                return
+        self.runner.on_allocation(msg, text)
+
     def _adopt_own_allocation(self, msg: dict[str, Any], text: str) -> None:
         self._handle("allocation", self.runner.on_allocation, msg, text)
 
@@ -266,6 +408,7 @@ class RobotNode:
 
     def _watchdog(self) -> None:
         """Declare silent robots lost, keep the token moving, re-allocate orphaned sub-tasks."""
+        self._expire_held()
         for rid, silent in self.members.detect_lost():
             self.event("robot_lost", f"{rid} silent for {silent:.1f} s: counted as lost", "warning", robot=rid)
         change = self.members.update_quorum()
@@ -317,4 +460,5 @@ class RobotNode:
                       prefix_complete=v.prefix_complete, assigned=list(v.assigned), satisfied=list(v.satisfied),
                       tables_ready=bool(cur is not None and cur.tables is not None),
                       token=cur.task_id if cur is not None and cur.token.held is not None else None,
-                      queued=self.queued(), boot=self.boot, allocated=self.book.allocated_ids())
+                      queued=self.queued(), boot=self.boot, allocated=self.book.allocated_ids(),
+                      **({"insecure": True} if self.insecure else {}))

@@ -3,21 +3,52 @@ lost messages and lost robots, and publish the allocation when the last turn is 
 
 One :class:`TokenProtocol` per node; it decides and sends token messages, and gives the allocation it
 publishes to ``adopt`` (the node applies its own message directly, without decoding it again).
+
+Tables travel once per robot per task on the ``tables`` topic (compact encoding,
+:mod:`taskupdate_ros.allocation.wire`), published when the robot takes its turn, before the token; the
+token names them by digest (:meth:`Token.to_wire`) and :class:`TablesStore` resolves the digests against
+the tables each robot signed.  A hand-over that cannot be sent (too big, a bug) is an ``error`` event and
+treated as a lost hand-over: the robot publishes the allocation from the turns taken so far, never a false
+``token_passed``.
 """
 
 from __future__ import annotations
 
+from collections import OrderedDict
 from collections.abc import Callable
 from typing import Any
 
-from taskupdate_ros.allocation import Allocation, Token, new_token, optimal_allocate, token_turn
+from taskupdate_ros.allocation import Allocation, TablesMissing, Token, new_token, optimal_allocate, token_turn
+from taskupdate_ros.allocation.wire import encode_tables, tables_digest
 from taskupdate_ros.errors import MessageError
 from taskupdate_ros.nodes.membership import Membership
 from taskupdate_ros.nodes.reliability import ReliabilityConfig
 from taskupdate_ros.nodes.tasks import TaskRecord, TaskState
+from taskupdate_ros.tables import RobotTables
 
 Publish = Callable[..., "tuple[dict[str, Any], str] | None"]  # (kind, **fields) -> (message, text) or None
 Adopt = Callable[[dict[str, Any], str], None]
+MAX_TASKS_STORED = 64  # tasks whose tables a node keeps
+
+
+class TablesStore:
+    """The tables each robot signed for each task (the first per robot and task), for the latest tasks."""
+
+    def __init__(self, max_tasks: int = MAX_TASKS_STORED) -> None:
+        self.max_tasks = max_tasks
+        self._by_task: OrderedDict[str, dict[str, tuple[str, RobotTables]]] = OrderedDict()
+
+    def get(self, task_id: str, robot: str) -> tuple[str, RobotTables] | None:
+        return self._by_task.get(task_id, {}).get(robot)
+
+    def put(self, task_id: str, robot: str, digest: str, tables: RobotTables) -> None:
+        self._by_task.setdefault(task_id, {})[robot] = (digest, tables)
+        self._by_task.move_to_end(task_id)
+        while len(self._by_task) > self.max_tasks:
+            self._by_task.popitem(last=False)
+
+    def lookup(self, task_id: str) -> Callable[[str], tuple[str, RobotTables] | None]:
+        return lambda robot: self.get(task_id, robot)
 
 
 class TokenProtocol:
@@ -30,6 +61,7 @@ class TokenProtocol:
         self.publish = publish
         self.event = event
         self.adopt = adopt
+        self.store = TablesStore()
 
     # ------------------------------------------------------------------------------------------ turns
     def maybe_start(self, rec: TaskRecord) -> None:
@@ -70,16 +102,40 @@ class TokenProtocol:
         if self.robot_id not in tr.held.order:  # joined after the token started: nothing to do on it
             tr.held = None
             return
-        if rec.tables is None:  # synthesis failed: a turn that takes nothing and adds no tables
-            tok = tr.held.copy()
+        digest = self.publish_tables(rec) if rec.tables is not None else None
+        if rec.tables is None or digest is None:  # synthesis failed (or its tables unsendable): a turn that
+            tok = tr.held.copy()                  # takes nothing and adds no tables
             tok.visited.append(self.robot_id)
         else:
             tok = token_turn(tr.held, rec.tables)
+            tok.digests[self.robot_id] = digest
         tr.turn_taken, tr.held, tr.progress_at = True, None, self.clock()
         nxt = self.pass_on(rec, tok, tr.hop + 1)
         if nxt is not None:
             self.event("token_passed", f"{self.robot_id} took its turn on {rec.task_id} and passed the token to "
                        f"{nxt}", task_id=rec.task_id, to=nxt, alpha=list(tok.alpha))
+
+    def publish_tables(self, rec: TaskRecord) -> str | None:
+        """My tables for ``rec`` on the tables topic (once per task); their digest, None if not sendable."""
+        assert rec.tables is not None
+        mine = self.store.get(rec.task_id, self.robot_id)
+        if mine is not None:
+            return mine[0]
+        encoded = encode_tables(rec.tables)
+        if self.publish("tables", task_id=rec.task_id, tables=encoded) is None:
+            self.event("error", f"{self.robot_id} could not send its tables for {rec.task_id}: it takes its turn "
+                       "without taking a sub-task", "error", task_id=rec.task_id)
+            return None
+        digest = tables_digest(encoded)
+        self.store.put(rec.task_id, self.robot_id, digest, rec.tables)
+        return digest
+
+    def wire_token(self, data: dict[str, Any]) -> Token | None:
+        """A token I sent or saw, with its tables resolved (None while some have not arrived)."""
+        try:
+            return Token.from_wire(data, self.store.lookup(str(data["task_id"])), schema_checked=True)
+        except TablesMissing:
+            return None
 
     def pass_on(self, rec: TaskRecord, tok: Token, hop: int) -> str | None:
         """Send ``tok`` (whose last turn is done) to the next live robot of its order, or finalize it;
@@ -92,9 +148,15 @@ class TokenProtocol:
             rec.token.held, rec.token.hop = tok, hop - 1
             self.take_turn(rec)
             return None
-        rec.token.sent = {"to": nxt, "hop": hop, "injected_at": rec.injected_at, "token": tok.to_json()}
-        rec.token.sent_at = self.clock()
-        self.publish("token", task_id=rec.task_id, **rec.token.sent)
+        sent = {"to": nxt, "hop": hop, "injected_at": rec.injected_at, "token": tok.to_wire()}
+        if self.publish("token", task_id=rec.task_id, **sent) is None:
+            # cannot be sent (the node reported why): a lost hand-over nobody can resend; finish with the
+            # turns taken so far instead of pretending the token moved on
+            self.event("token_unsendable", f"{self.robot_id} cannot hand the token of {rec.task_id} to {nxt}: "
+                       "publishing the allocation from the turns taken", "error", task_id=rec.task_id, to=nxt)
+            self.finalize(rec, tok)
+            return None
+        rec.token.sent, rec.token.sent_at = sent, self.clock()
         return nxt
 
     # ------------------------------------------------------------------------------------------ failures
@@ -111,7 +173,9 @@ class TokenProtocol:
             if sent["to"] not in live:
                 self.event("token_rerouted", f"{sent['to']} is lost while the token of {rec.task_id} is addressed "
                            f"to it: {self.robot_id} passes it on", "warning", task_id=rec.task_id, lost=sent["to"])
-                self.pass_on(rec, Token.from_json(sent["token"], schema_checked=True), sent["hop"] + 1)
+                tok = self.wire_token(sent["token"])
+                if tok is not None:
+                    self.pass_on(rec, tok, sent["hop"] + 1)
             elif now - rec.token.sent_at >= self.config.token_retry:
                 rec.token.sent_at = now
                 self.publish("token", task_id=rec.task_id, **sent)
@@ -121,8 +185,11 @@ class TokenProtocol:
         if seen["sender"] in live and seen["sender"] != self.robot_id:
             return  # its sender answers for it
         # the token's sender is lost too: the coordinator recovers from the last hand-over it saw
+        seen_tok = self.wire_token(seen["token"])
+        if seen_tok is None:
+            return  # its tables have not all arrived here: try again at the next step
+        tok = seen_tok
         rec.token.progress_at = now
-        tok = Token.from_json(seen["token"], schema_checked=True)
         if seen["to"] == self.robot_id:
             if rec.token.held is None and not rec.token.turn_taken:
                 rec.token.held, rec.token.hop = tok, int(seen["hop"])
@@ -184,7 +251,8 @@ class TokenProtocol:
             extra["origin"] = dict(rec.origin)
         sent = self.publish("allocation", task_id=rec.task_id, mode=rec.mode, subtasks=list(rec.subtasks),
                             injected_at=rec.injected_at, time_from_injection=max(0.0, self.clock() - rec.injected_at),
-                            order=order, **body, **extra)
+                            order=order, turns=list(tok.visited), digests={r: tok.digest(r) for r in order},
+                            **body, **extra)
         self.event("allocation_published", f"{self.robot_id} published the allocation of {rec.task_id}: "
                    f"alpha={chosen.alpha}", task_id=rec.task_id)
         if chosen.unassigned:
@@ -192,3 +260,6 @@ class TokenProtocol:
                        f"{rec.task_id}", "warning", task_id=rec.task_id, unassigned=list(chosen.unassigned))
         if sent is not None:  # applied now; our own copy arriving later is ignored as a duplicate
             self.adopt(*sent)
+        else:
+            self.event("allocation_unsendable", f"{self.robot_id} could not publish the allocation of "
+                       f"{rec.task_id}", "error", task_id=rec.task_id)

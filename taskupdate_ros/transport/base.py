@@ -46,6 +46,8 @@ TOPIC_QOS: dict[str, QosProfile] = {
     # late joiners (a restarted robot, `taskupdate watch`, `ros2 topic echo`) catch up on tasks and results
     "new_task": QosProfile("reliable", "transient_local", 20),
     "allocation": QosProfile("reliable", "transient_local", 20),
+    # each robot's tables, once per task (the token names them by digest): late joiners and recovery need them
+    "tables": QosProfile("reliable", "transient_local", 20),
     # the token is a point-to-point hand-over: reliable, never replayed to late joiners
     "token": QosProfile("reliable", "volatile", 50),
     # heartbeats: every robot publishes one per step period

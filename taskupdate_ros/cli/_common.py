@@ -21,6 +21,35 @@ def add_middleware_arguments(parser: argparse.ArgumentParser) -> None:
                              "default $TASKUPDATE_TRANSPORT or auto")
 
 
+def add_security_arguments(parser: argparse.ArgumentParser, need_key: bool = True) -> None:
+    """--keys / --key / --team / --insecure (docs/RELIABILITY.md, "Threat model")."""
+    g = parser.add_argument_group("keys (default: the keystore in $TASKUPDATE_KEYS)")
+    g.add_argument("--keys", default=None, metavar="DIR",
+                   help="keystore made by `taskupdate keys init`: DIR/team.yaml" + (" and DIR/<id>.key" if need_key
+                                                                                     else ""))
+    if need_key:
+        g.add_argument("--key", default=None, metavar="FILE", help="this member's private key file (with --team)")
+    g.add_argument("--team", default=None, metavar="FILE", help="the team file (public keys and roles)")
+    g.add_argument("--insecure", action="store_true",
+                   help="no signatures: send unsigned, believe everything (interop experiments only; "
+                        "also TASKUPDATE_INSECURE=1)")
+
+
+def security_from_args(args: argparse.Namespace, member: str | None, what: str, need_key: bool = True,
+                       params: dict[str, Any] | None = None) -> Any:
+    """The :class:`~taskupdate_ros.security.Security` of a command: flags (or ROS parameters ``keys``,
+    ``key``, ``team``, ``insecure``), then ``$TASKUPDATE_KEYS`` / ``$TASKUPDATE_INSECURE``."""
+    from taskupdate_ros.security import load_security
+
+    p = params or {}
+    insecure = bool(getattr(args, "insecure", False) or p.get("insecure")
+                    or os.environ.get("TASKUPDATE_INSECURE", "") not in ("", "0"))
+    return load_security(member=member, keys_dir=getattr(args, "keys", None) or p.get("keys") or None,
+                         key_file=getattr(args, "key", None) or p.get("key") or None,
+                         team_file=getattr(args, "team", None) or p.get("team") or None,
+                         insecure=insecure, need_key=need_key, what=what)
+
+
 def setup_logging(level: str = "INFO", prefix: str = "") -> None:
     logging.basicConfig(level=getattr(logging, level.upper(), logging.INFO), stream=sys.stderr,
                         format=f"[%(asctime)s] {prefix}%(levelname)s %(message)s", datefmt="%H:%M:%S")

@@ -31,6 +31,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--timeout", type=float, default=180.0, help="give up after this many seconds (exit 1)")
     parser.add_argument("--log-dir", default=None, help="robot logs go here (default: a new temporary directory)")
     parser.add_argument("--quiet", action="store_true", help="print only the final view")
+    parser.add_argument("--keys", default=None, metavar="DIR",
+                        help="keystore to use (default: a throw-away one in the log directory, for robots and 'demo')")
+    parser.add_argument("--insecure", action="store_true", help="run every process without signatures")
 
 
 def robot_env(domain_id: int | None = None) -> dict[str, str]:
@@ -95,6 +98,19 @@ def run(args: argparse.Namespace) -> int:
     os.environ.update({k: env[k] for k in ("ROS_DOMAIN_ID", "CYCLONEDDS_URI") if k in env})
     after = scenario.new_task.after_steps
     say = (lambda *a: None) if args.quiet else (lambda *a: print(*a, flush=True))
+    from taskupdate_ros.security import load_security
+    from taskupdate_ros.security.keys import write_keystore
+
+    keys_dir = args.keys
+    if not args.insecure and keys_dir is None:  # throw-away keystore: robots + the demo's own operator key
+        keys_dir = str(log_dir / "keys")
+        write_keystore(keys_dir, ids, ["demo"])
+    security = load_security(member="demo", keys_dir=keys_dir, insecure=args.insecure, what="demo")
+    if args.insecure:
+        env["TASKUPDATE_INSECURE"] = "1"
+    else:
+        assert keys_dir is not None
+        env["TASKUPDATE_KEYS"] = keys_dir
     say(f"demo: {len(ids)} robot processes ({', '.join(ids)}) over dds, ROS_DOMAIN_ID={domain}, logs in {log_dir}")
     procs = start_robots(args.scenario, ids, env, log_dir, args.step_period, args.mode, args.namespace, after)
     from taskupdate_ros.transport.dds import DdsTransport
@@ -103,8 +119,8 @@ def run(args: argparse.Namespace) -> int:
     tty = sys.stdout.isatty() and not args.quiet
     deadline = time.monotonic() + args.timeout
     try:
-        mon = Monitor(t, args.namespace)
-        inj = Injector(t, args.namespace, sender="demo")
+        mon = Monitor(t, args.namespace, security=security)
+        inj = Injector(t, args.namespace, sender="demo", security=security)
 
         def show() -> None:
             if not args.quiet:

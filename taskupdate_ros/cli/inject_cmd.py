@@ -7,7 +7,13 @@ import json
 import sys
 from pathlib import Path
 
-from taskupdate_ros.cli._common import add_middleware_arguments, install_sigterm, open_transport
+from taskupdate_ros.cli._common import (
+    add_middleware_arguments,
+    add_security_arguments,
+    install_sigterm,
+    open_transport,
+    security_from_args,
+)
 from taskupdate_ros.errors import TaskUpdateError
 from taskupdate_ros.transport.base import DEFAULT_NAMESPACE
 
@@ -26,6 +32,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--discovery-timeout", type=float, default=10.0,
                         help="seconds to wait for robots before publishing anyway (default 10)")
     add_middleware_arguments(parser)
+    add_security_arguments(parser)
+    parser.add_argument("--as", dest="member", default=None, metavar="ID",
+                        help="the operator (or robot) whose key signs the task (default: the --key's owner, else "
+                             "operator)")
 
 
 def load_subtasks(args: argparse.Namespace) -> list[str]:
@@ -71,10 +81,14 @@ def run(args: argparse.Namespace) -> int:
 
         if not re.fullmatch(r"[A-Za-z0-9_][A-Za-z0-9_.:/-]{0,79}", args.task_id):
             raise TaskUpdateError(f"inject: bad task id {args.task_id!r} (letters, digits, _ . : / -; max 80)")
+    member = args.member or (None if getattr(args, "key", None) else "operator")
+    security = security_from_args(args, member, "inject")
+    if security.insecure:
+        print("inject: INSECURE: the task is sent unsigned (signed robots drop it)", file=sys.stderr)
     transport = open_transport(args.transport, "taskupdate_inject")
     install_sigterm(transport)
     try:
-        inj = Injector(transport, args.namespace or DEFAULT_NAMESPACE)
+        inj = Injector(transport, args.namespace or DEFAULT_NAMESPACE, security=security)
         if not inj.wait_for_robots(max(1, args.robots), args.discovery_timeout):
             print(f"inject: warning: heard from {len(inj.robots)} robot(s), publishing anyway", file=sys.stderr)
         tid, _ = inj.publish(subtasks, args.task_id, args.mode)

@@ -23,6 +23,7 @@ SUBCOMMANDS: dict[str, tuple[str, str]] = {
     "inject": ("inject_cmd", "publish a new task (LTL sub-tasks) to the running robots"),
     "watch": ("watch_cmd", "live view of robots, token and allocations"),
     "demo": ("demo_cmd", "start one process per robot, inject the new task, watch until done"),
+    "keys": ("keys_cmd", "make the team's keys: `keys init SCENARIO --out DIR` (Ed25519, team file)"),
 }
 
 

@@ -5,7 +5,14 @@ from __future__ import annotations
 import argparse
 from typing import Any
 
-from taskupdate_ros.cli._common import add_middleware_arguments, install_sigterm, open_transport, setup_logging
+from taskupdate_ros.cli._common import (
+    add_middleware_arguments,
+    add_security_arguments,
+    install_sigterm,
+    open_transport,
+    security_from_args,
+    setup_logging,
+)
 from taskupdate_ros.errors import TaskUpdateError
 from taskupdate_ros.transport import base
 from taskupdate_ros.transport.base import DEFAULT_NAMESPACE
@@ -34,6 +41,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--duration", type=float, default=None, help="exit after this many seconds (tests)")
     parser.add_argument("--log-level", default="INFO")
     add_middleware_arguments(parser)
+    add_security_arguments(parser)  # ROS parameters: keys, key, team, insecure
 
 
 def run(args: argparse.Namespace) -> int:
@@ -50,7 +58,8 @@ def run(args: argparse.Namespace) -> int:
               "liveness_timeout": float(args.liveness_timeout if args.liveness_timeout is not None else -1.0),
               "token_retry": float(args.token_retry if args.token_retry is not None else 2.0),
               "stall_timeout": float(args.stall_timeout if args.stall_timeout is not None else -1.0),
-              "startup_grace": float(args.startup_grace if args.startup_grace is not None else -1.0)}
+              "startup_grace": float(args.startup_grace if args.startup_grace is not None else -1.0),
+              "keys": args.keys or "", "key": args.key or "", "team": args.team or "", "insecure": bool(args.insecure)}
     transport = None
     if chosen == "rclpy":  # parameters (e.g. from a launch file) override the command line
         transport = open_transport("rclpy", f"taskupdate_{params['robot_id'] or 'robot'}", parameters=params)
@@ -59,7 +68,8 @@ def run(args: argparse.Namespace) -> int:
         raise TaskUpdateError("robot: --scenario and --robot-id (or ROS parameters scenario, robot_id) are required")
     if params["mode"] not in MODES:
         raise TaskUpdateError(f"robot: unknown mode {params['mode']!r}")
-    setup_logging(args.log_level, f"{params['robot_id']} ")
+    security = security_from_args(args, params["robot_id"], f"robot {params['robot_id']}", params=params)
+    setup_logging(args.log_level, f"{params['robot_id']} " + ("INSECURE " if security.insecure else ""))
     scenario = load_scenario(params["scenario"])
     planner = ScenarioPlanner(scenario, params["robot_id"])
     if transport is None:
@@ -71,9 +81,11 @@ def run(args: argparse.Namespace) -> int:
                          wait_at_step=None if int(params["wait_at_step"]) < 0 else int(params["wait_at_step"]),
                          token_retry=float(params["token_retry"]),
                          stall_timeout=None if params["stall_timeout"] < 0 else float(params["stall_timeout"]),
-                         startup_grace=None if params["startup_grace"] < 0 else float(params["startup_grace"]))
-        transport.logger.info("robot %s up (%s transport, namespace %s, step %.3f s, mode %s)", node.robot_id,
-                              transport.name, params["namespace"], node.step_period, node.mode)
+                         startup_grace=None if params["startup_grace"] < 0 else float(params["startup_grace"]),
+                         security=security)
+        transport.logger.info("robot %s up (%s transport, namespace %s, step %.3f s, mode %s, %s)", node.robot_id,
+                              transport.name, params["namespace"], node.step_period, node.mode,
+                              "INSECURE: no signatures" if node.insecure else f"signed, team {security.team.source}")
         transport.spin(timeout=args.duration)
     except KeyboardInterrupt:
         pass

@@ -7,7 +7,13 @@ import json
 import sys
 import time
 
-from taskupdate_ros.cli._common import add_middleware_arguments, install_sigterm, open_transport
+from taskupdate_ros.cli._common import (
+    add_middleware_arguments,
+    add_security_arguments,
+    install_sigterm,
+    open_transport,
+    security_from_args,
+)
 from taskupdate_ros.transport.base import DEFAULT_NAMESPACE
 
 
@@ -19,16 +25,18 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--robots", type=int, default=1, help="with --once: wait for this many robots (default 1)")
     parser.add_argument("--json", action="store_true", help="print the state as JSON instead of the text view")
     add_middleware_arguments(parser)
+    add_security_arguments(parser, need_key=False)
 
 
 def run(args: argparse.Namespace) -> int:
     from taskupdate_ros.nodes.monitor import Monitor
 
+    security = security_from_args(args, None, "watch", need_key=False)
     transport = open_transport(args.transport, "taskupdate_watch")
     install_sigterm(transport)
     tty = sys.stdout.isatty()
     try:
-        mon = Monitor(transport, args.namespace or DEFAULT_NAMESPACE)
+        mon = Monitor(transport, args.namespace or DEFAULT_NAMESPACE, security=security)
         if args.once:
             transport.spin(until=lambda: len(mon.robots) >= args.robots,
                            timeout=args.duration if args.duration is not None else 10.0)

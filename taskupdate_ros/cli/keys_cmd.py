@@ -1,0 +1,47 @@
+"""`taskupdate keys init SCENARIO --out DIR`: one Ed25519 key pair per robot and operator, and the team file."""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+from taskupdate_ros.errors import TaskUpdateError
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    sub = parser.add_subparsers(dest="keys_command", metavar="ACTION")
+    init = sub.add_parser("init", help="write DIR/team.yaml (public) and DIR/<id>.key (private, mode 0600)")
+    init.add_argument("scenario", help="scenario YAML: every robot of it gets a key")
+    init.add_argument("--out", required=True, help="keystore directory (created; existing keys are not overwritten)")
+    init.add_argument("--operator", action="append", default=None, metavar="ID",
+                      help="an operator who may inject tasks (repeatable; default: operator)")
+    show = sub.add_parser("show", help="list the members of a team file")
+    show.add_argument("team", help="team file (DIR/team.yaml)")
+
+
+def run(args: argparse.Namespace) -> int:
+    from taskupdate_ros.security.keys import KEY_SUFFIX, TEAM_FILE, Team, write_keystore
+
+    if args.keys_command == "show":
+        team = Team.load(args.team)
+        for m in sorted(team.members.values(), key=lambda m: (m.role, m.id)):
+            print(f"{m.id:<20} {m.role:<9} {m.public_b64()}")
+        return 0
+    if args.keys_command != "init":
+        raise TaskUpdateError("keys: choose an action: init SCENARIO --out DIR, or show TEAM_FILE")
+    from taskupdate_ros.model import load_scenario
+
+    scenario = load_scenario(args.scenario)
+    operators = args.operator or ["operator"]
+    out = Path(args.out)
+    clash = sorted(set(scenario.robot_ids) & set(operators))
+    if clash:
+        raise TaskUpdateError(f"keys init: {clash} named both as robot and operator")
+    existing = [p.name for p in [out / TEAM_FILE, *(out / f"{i}{KEY_SUFFIX}" for i in [*scenario.robot_ids,
+                                                                                     *operators])] if p.exists()]
+    if existing:
+        raise TaskUpdateError(f"keys init: {out} already holds {', '.join(existing)}; choose another --out")
+    team = write_keystore(out, scenario.robot_ids, operators)
+    print(f"keys: {len(team.members)} members ({len(scenario.robot_ids)} robots, {len(operators)} operator(s)); "
+          f"team file {out / TEAM_FILE}, private keys {out}/<id>{KEY_SUFFIX} (mode 0600: copy each to its robot only)")
+    return 0

@@ -27,6 +27,16 @@ CONFIG = ROOT / "config" / "cyclonedds_localhost.xml"
 NS = "/taskupdate"
 
 
+def env_security(member: str | None, env: dict[str, str] | None = None) -> Any:
+    """The keystore of ``$TASKUPDATE_KEYS`` (set for the session by conftest.py) for ``member``; None if unset."""
+    from taskupdate_ros.security import load_security
+
+    env = dict(os.environ) if env is None else env
+    if not env.get("TASKUPDATE_KEYS"):
+        return None
+    return load_security(member=member, keys_dir=env["TASKUPDATE_KEYS"], need_key=member is not None, env=env)
+
+
 def dds_env(domain: int | None = None, config: Path | str = CONFIG) -> dict[str, str]:
     env = dict(os.environ)
     env["CYCLONEDDS_URI"] = config if isinstance(config, str) and config.startswith("file:") else Path(config).as_uri()
@@ -115,8 +125,8 @@ class Fleet:
                     os.environ.pop(k, None)
                 else:
                     os.environ[k] = v
-        self.mon = Monitor(self.t, NS, max_events=50)
-        self.inj = Injector(self.t, NS)
+        self.mon = Monitor(self.t, NS, max_events=50, security=env_security(None, self.env))
+        self.inj = Injector(self.t, NS, security=env_security("injector", self.env))
         self.alloc_texts: dict[str, set[str]] = {}
         self.visits: set[tuple[str, str]] = set()  # (robot, region) seen in robot_state
         self.t.subscribe(f"{NS}/allocation", self._on_alloc_text)
@@ -255,7 +265,7 @@ def observe_main(namespace: str) -> int:
 
     t = DdsTransport(f"observer{os.getpid()}")
     signal.signal(signal.SIGTERM, lambda *_: t.shutdown())
-    inj = Injector(t, namespace)
+    inj = Injector(t, namespace, security=env_security("injector"))
     for topic in ("allocation", "robot_state", "events"):
         t.subscribe(f"{namespace}/{topic}",
                     lambda d, topic=topic: print(json.dumps({"topic": topic, "data": d}), flush=True))
@@ -354,7 +364,8 @@ def main(argv: list[str] | None = None) -> int:
     signal.signal(signal.SIGTERM, lambda *_: t.shutdown())
     cls = CarryPlanner if args.carry else TablePlanner
     RobotNode(t, cls(args.id, json.loads(args.costs), compute_delay=args.delay), args.namespace, args.step,
-              liveness_timeout=args.liveness, token_retry=args.retry, startup_grace=args.grace)
+              liveness_timeout=args.liveness, token_retry=args.retry, startup_grace=args.grace,
+              security=env_security(args.id))
     try:
         t.spin()
     except KeyboardInterrupt:

@@ -169,7 +169,7 @@ def test_plain_cyclonedds_reader_receives_allocation(dds_env, tmp_path):
         assert len(got) == 1 and "\n" not in got[0]  # one compact JSON object per message
         msg = json.loads(got[0])
         assert msg["type"] == "allocation" and msg["task_id"] == "interop-1"
-        assert msg["alpha"] == ["robot1", "robot1", "robot2"] and msg["schema_version"] == 1
+        assert msg["alpha"] == ["robot1", "robot1", "robot2"] and msg["schema_version"] == 2
         # a late joiner (transient local, like `ros2 topic echo --qos-durability transient_local`) catches up
         dp2 = DomainParticipant(domain)
         late = DataReader(dp2, Topic(dp2, "rt/taskupdate/allocation", String_), qos=qos)

@@ -94,7 +94,7 @@ class RobotNode:
         self.tokens = TokenProtocol(self.robot_id, self.config, transport.now, self.members, self._publish,
                                     self.event, self._adopt_own_allocation)
         self.held: OrderedDict[tuple[str, str], tuple[float, str, dict[str, Any], str | None]] = OrderedDict()
-        self.auth_reported: dict[tuple[str, str], float] = {}
+        self.auth_reported: dict[tuple[str, str, str], float] = {}
         self.auth_suppressed = 0
         self.runner = TaskRunner(planner, mode, self.book, self.ledger, self.members, self.tokens,
                                  clock=transport.now, worker=transport.run_in_worker, event=self.event,
@@ -188,11 +188,12 @@ class RobotNode:
         return receive
 
     def _auth_failed(self, kind: str, exc: AuthError) -> None:
-        """One rate-limited event per (claimed sender, reason); one per unknown sender, ever."""
+        """At most one event per (claimed sender, reason, topic) every AUTH_REPORT_PERIOD; an unknown sender is
+        reported once per topic, ever (bounded memory)."""
         if exc.reason == "duplicate":  # a durable message accepted before (transient-local, catch-up)
             return
         sender = clean(exc.sender, 80)
-        key = (sender, exc.reason)
+        key = (sender, exc.reason, kind)
         now = self.t.now()
         last = self.auth_reported.get(key)
         if last is not None and (exc.reason == "unknown_sender" or now - last < AUTH_REPORT_PERIOD):

@@ -5,7 +5,9 @@ check on every new task; the tables come from fixed costs so that no hostile tas
 synthesis).  Every message goes through the very callbacks the node subscribed, one topic each.
 Asserted: no exception escapes a handler, no handler reports an internal error, no message takes more than
 a second (0 crashes, 0 hangs), at least 10,000 messages were fed, and afterwards the team still allocates a
-valid task correctly.
+valid task correctly.  The team signs (issue 10): a share of the messages is re-signed with a team member's
+real key (robot2, the absent robot3, the operator) around hostile contents, so they pass authentication and
+reach the content checks; no allocation the node adopts from them is inconsistent.
 """
 
 from __future__ import annotations
@@ -17,17 +19,21 @@ from pathlib import Path
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
+from taskupdate_ros.allocation import Allocation
 from taskupdate_ros.model import load_scenario
 from taskupdate_ros.nodes.injector import Injector
 from taskupdate_ros.nodes.monitor import Monitor
 from taskupdate_ros.nodes.planner import TablePlanner
 from taskupdate_ros.nodes.robot import RobotNode
 from taskupdate_ros.nodes.scenario_planner import ScenarioPlanner
+from taskupdate_ros.security import Security, Signer, generate_team
 from taskupdate_ros.transport.local import LocalBus, LocalTransport
 
 NS = "/taskupdate"
 ROOT = Path(__file__).resolve().parents[1]
-TOPICS = ("new_task", "token", "allocation", "robot_state")
+TOPICS = ("new_task", "token", "allocation", "robot_state", "tables")
+SIGNERS = ("robot2", "robot3", "injector")
+SIGNED_SHARE = 0.3  # of the messages that parse as JSON objects
 TARGET = 10_000
 DRAWN = 20  # messages hypothesis draws per example; each is fed as is and as MUTANTS cheap variants of it
 MUTANTS = 4
@@ -60,14 +66,14 @@ ltl = st.one_of(st.sampled_from(["F room1", "G F (room2 & scan)", "F (room1 &", 
 
 
 def token_obj(tid, order, m):
-    return {"version": 1, "task_id": tid, "m": m, "order": order, "alpha": [None] * m, "visited": [], "tables": {}}
+    return {"version": 2, "task_id": tid, "m": m, "order": order, "alpha": [None] * m, "visited": [], "digests": {}}
 
 
 @st.composite
 def plausible(draw):
     """A message that is nearly right: a valid envelope with hostile or inconsistent content."""
     kind = draw(st.sampled_from(TOPICS))
-    msg = {"schema_version": 1, "type": kind, "sender": draw(ids), "stamp": draw(st.floats(0, 2e6))}
+    msg = {"schema_version": 2, "type": kind, "sender": draw(ids), "stamp": draw(st.floats(0, 2e6))}
     tid = draw(task_ids)
     if kind == "new_task":
         msg.update(task_id=tid, subtasks=draw(st.lists(ltl, min_size=0, max_size=17)))
@@ -83,10 +89,7 @@ def plausible(draw):
         if draw(st.booleans()):
             tok["visited"] = draw(st.lists(ids, max_size=3))
         if draw(st.booleans()):
-            r = draw(ids)
-            tok["tables"] = {r: {"robot": r, "m": m, "zeta": [1] * m,
-                                 "costs": draw(st.dictionaries(st.sampled_from(["", "0", "1", "0,1", "9", "x"]),
-                                                               st.one_of(st.none(), numbers), max_size=4))}}
+            tok["digests"] = {draw(ids): draw(st.sampled_from(["0" * 64, "f" * 64, "x", ""]))}
         msg.update(task_id=tid, to=draw(ids), hop=draw(st.integers(-3, 2**40)), token=tok)
     elif kind == "allocation":
         m = draw(st.integers(0, 3))
@@ -100,6 +103,13 @@ def plausible(draw):
                    total_cost=draw(st.one_of(st.none(), numbers)),
                    unassigned=[j for j, a in enumerate(alpha) if a is None], mode="token",
                    time_from_injection=draw(st.floats(0, 10)), subtasks=draw(st.lists(ltl, max_size=3)))
+    elif kind == "tables":
+        m = draw(st.integers(0, 3))
+        msg.update(task_id=tid, tables=draw(st.sampled_from([
+            wire_tables(draw(ids), m, draw(st.lists(numbers, min_size=1 << m, max_size=1 << m))),
+            {"encoding": "bitmap-f64-zlib", "robot": draw(ids), "m": m, "zeta": [1] * m,
+             "feasible": draw(st.sampled_from(["", "eJwDAAAAAAE=", "!!", "eJz7/w8AAwEB/w=="])),
+             "costs": draw(st.sampled_from(["", "eJwDAAAAAAE=", "eJxjYAAAAAEAAQ=="]))}])))
     else:
         rid = draw(ids)
         msg.update(robot=rid, status=draw(st.sampled_from(["executing", "cycling", "replanning", "zombie"])),
@@ -117,6 +127,17 @@ def plausible(draw):
     except (TypeError, ValueError, OverflowError):
         text = repr(msg)
     return kind, text
+
+
+def wire_tables(robot, m, costs):
+    """Tables in the wire encoding, any costs (negative, NaN, huge...) where the encoder would refuse them."""
+    import base64
+    import struct
+    import zlib
+    finite = [c if isinstance(c, float) else float(min(max(c, -1e300), 1e300)) for c in costs]
+    return {"encoding": "bitmap-f64-zlib", "robot": robot, "m": m, "zeta": [1] * m,
+            "feasible": base64.b64encode(zlib.compress(bytes([(1 << (1 << m)) - 1 & 0xFF]))).decode(),
+            "costs": base64.b64encode(zlib.compress(struct.pack(f"<{len(finite)}d", *finite))).decode()}
 
 
 hostile_text = st.one_of(
@@ -156,10 +177,14 @@ class Harness:
         self.bus = LocalBus()
         scenario = load_scenario(ROOT / "config" / "paper_example.yaml")
         kw = {"liveness_timeout": 2.0, "token_retry": 0.5, "startup_grace": 0.0}
-        self.nodes = [RobotNode(LocalTransport(r, self.bus), FuzzPlanner(scenario, r), NS, 0.2, **kw)
+        self.team, self.keys = generate_team(["robot1", "robot2", "robot3"], ["injector"])
+        sec = lambda member: Security.in_memory(self.team, self.keys, member)  # noqa: E731
+        self.nodes = [RobotNode(LocalTransport(r, self.bus), FuzzPlanner(scenario, r), NS, 0.2, security=sec(r), **kw)
                       for r in ("robot1", "robot2")]
-        self.mon = Monitor(LocalTransport("watch", self.bus), NS)
-        self.inj = Injector(LocalTransport("inject", self.bus), NS)
+        self.mon = Monitor(LocalTransport("watch", self.bus), NS, security=sec(None))
+        self.inj = Injector(LocalTransport("inject", self.bus), NS, security=sec("injector"))
+        self.signers = {m: Signer(m, self.keys[m]) for m in SIGNERS}  # (a second boot of robot2: its own seq)
+        self.signed = 0
         self.bus.run(duration=1.0)
         self.target = self.nodes[0]
         # the very callbacks robot1 subscribed, one per topic
@@ -167,6 +192,24 @@ class Harness:
                           for k in TOPICS}
         self.fed = 0
         self.slowest = 0.0
+
+    def signed_variant(self, text: str, rng) -> str | None:
+        """``text`` as a message of a team member, correctly signed and fresh: only its contents are hostile."""
+        try:
+            msg = json.loads(text)
+        except (ValueError, RecursionError):
+            return None
+        if not isinstance(msg, dict):
+            return None
+        member = rng.choice(SIGNERS)
+        msg.update(sender=member, stamp=self.target.t.now())
+        msg.pop("auth", None)
+        if msg.get("type") == "robot_state" and rng.random() < 0.8:
+            msg["robot"] = member
+        try:
+            return json.dumps(self.signers[member].sign(msg), allow_nan=False)
+        except (TypeError, ValueError, RecursionError):
+            return None
 
     def feed(self, kind: str, text: str) -> None:
         t0 = time.perf_counter()
@@ -185,14 +228,35 @@ def test_fuzz_10000_hostile_messages_no_crash_no_hang():
     def run(batch, rng):
         for kind, text in batch:
             h.feed(kind, text)
+            if rng.random() < SIGNED_SHARE:
+                signed = h.signed_variant(text, rng)
+                if signed is not None:
+                    h.feed(kind, signed)
+                    h.signed += 1
             for variant in mutants(text, rng):
                 h.feed(rng.choice(TOPICS) if rng.random() < 0.2 else kind, variant)
         h.bus.run(duration=0.5)  # let timers, workers and the other robot react
 
     run()
     elapsed = time.perf_counter() - started
-    print(f"fuzz: {h.fed} messages in {elapsed:.1f} s, slowest handler call {h.slowest * 1000:.1f} ms")
-    assert h.fed >= TARGET
+    print(f"fuzz: {h.fed} messages ({h.signed} signed by team members) in {elapsed:.1f} s, slowest handler "
+          f"call {h.slowest * 1000:.1f} ms")
+    assert h.fed >= TARGET and h.signed >= 500
+    # signed-but-hostile contents got past authentication and were rejected on their contents
+    assert any(e["kind"] == "message_rejected" for e in h.mon.all_events) or any(
+        "violates its schema" in e["message"] for e in h.mon.all_events if e["kind"] == "invalid_message")
+    # 0 adoptions of an inconsistent allocation: whatever robot1 adopted is consistent with the task it knows
+    for rec in h.target.book.records.values():
+        a = rec.allocation
+        if a is None:
+            continue
+        Allocation.from_json(a)  # alpha / assignments / unassigned agree
+        m = len(rec.subtasks)
+        assert len(a["alpha"]) == m and all(0 <= j < m for subs in a["assignments"].values() for j in subs)
+        assert all(c is None or (c == c and 0 <= c < float("inf")) for c in a["costs"].values())
+        for r in {x for x in a["alpha"] if x is not None}:
+            got = h.target.tokens.store.get(rec.task_id, r)
+            assert got is not None and got[1].feasible([j for j, x in enumerate(a["alpha"]) if x == r]), (a, r)
     assert h.slowest < 1.0, f"a handler call took {h.slowest:.2f} s"
     internal = [e for e in h.mon.all_events if e["kind"] == "error"]
     assert not internal, internal[:3]

@@ -249,7 +249,9 @@ class TokenProtocol:
         body["timings"] = dict(body.get("timings") or {})
         if rec.origin is not None:
             extra["origin"] = dict(rec.origin)
-        sent = self.publish("allocation", task_id=rec.task_id, mode=rec.mode, subtasks=list(rec.subtasks),
+        if rec.state != TaskState.UNKNOWN:  # (a robot that never received the task does not know them)
+            extra["subtasks"] = list(rec.subtasks)
+        sent = self.publish("allocation", task_id=rec.task_id, mode=rec.mode,
                             injected_at=rec.injected_at, time_from_injection=max(0.0, self.clock() - rec.injected_at),
                             order=order, turns=list(tok.visited), digests={r: tok.digest(r) for r in order},
                             **body, **extra)

@@ -85,7 +85,11 @@ class Signer:
         with self._lock:
             self._seq += 1
             msg[AUTH_FIELD] = {"boot": self.boot, "seq": self._seq}
-            sig = self.key.sign(canonical(msg))
+            try:
+                sig = self.key.sign(canonical(msg))
+            except (TypeError, ValueError):  # not JSON (NaN, a set ...): the caller reports it
+                del msg[AUTH_FIELD]
+                raise
         msg[AUTH_FIELD]["sig"] = base64.b64encode(sig).decode("ascii")
         return msg
 

@@ -35,24 +35,31 @@ from taskupdate_ros.model import load_scenario  # noqa: E402
 STARTUP_GRACE_S = 2.0  # the robot node's default startup_grace with the default liveness timeout
 
 
-def one_run(path: Path, step_period: float, mode: str, log_dir: Path) -> dict:
+def one_run(path: Path, step_period: float, mode: str, log_dir: Path, insecure: bool = False) -> dict:
     import os
 
     from taskupdate_ros.nodes.injector import Injector
     from taskupdate_ros.nodes.monitor import Monitor
+    from taskupdate_ros.security import load_security
+    from taskupdate_ros.security.keys import write_keystore
     from taskupdate_ros.transport.dds import DdsTransport
 
     sc = load_scenario(path)
     domain = random.randint(1, 200)
     env = robot_env(domain)
+    keys = tempfile.mkdtemp(prefix="bench-keys-")  # signed, as `taskupdate demo` runs (insecure: no keys)
+    write_keystore(keys, sc.robot_ids, ["bench"])
+    env.pop("TASKUPDATE_KEYS", None)
+    env["TASKUPDATE_KEYS" if not insecure else "TASKUPDATE_INSECURE"] = keys if not insecure else "1"
+    security = load_security(member="bench", keys_dir=keys, insecure=insecure)
     env["CYCLONEDDS_URI"] = (ROOT / "config" / "cyclonedds_localhost.xml").as_uri()
     os.environ["CYCLONEDDS_URI"] = env["CYCLONEDDS_URI"]
     procs = start_robots(str(path), sc.robot_ids, env, log_dir, step_period, mode,
                          wait_at_step=sc.new_task.after_steps)
     t = DdsTransport("bench", domain_id=domain)
     try:
-        mon = Monitor(t)
-        inj = Injector(t, sender="bench")
+        mon = Monitor(t, security=security)
+        inj = Injector(t, sender="bench", security=security)
         deadline = time.monotonic() + 120
         while not all(r in mon.robots and mon.robots[r]["step"] >= sc.new_task.after_steps for r in sc.robot_ids):
             if time.monotonic() > deadline:

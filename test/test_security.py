@@ -293,3 +293,59 @@ def test_late_allocation_held_until_its_task_then_dropped_after_forget_after(loc
     team.run(duration=node.config.forget_after + 1)
     assert ("allocation", "h1") not in node.held and node.allocation_of("h1") is None
     assert any(e["kind"] == "message_dropped" and e["sender"] == "robot2" for e in team.mon.all_events)
+
+
+def test_defaults_replay_window_and_boots(team):
+    tm, keys = team
+    clock = Clock()
+    v = Verifier(tm, clock)  # default window of 4,096 sequence numbers
+    s = Signer("robot1", keys["robot1"])
+    first = s.sign(event("robot1", clock.t))
+    s._seq = 4096  # the next message is seq 4097: the first one falls out of the window
+    v.verify("event", s.sign(event("robot1", clock.t)))
+    with pytest.raises(AuthError, match="replay"):
+        v.verify("event", first)
+    boots = [Signer("robot2", keys["robot2"]) for _ in range(9)]  # 9 restarts: the oldest boot is forgotten
+    for b in boots:
+        v.verify("event", b.sign(event("robot2", clock.t)))
+    assert len(v._seen["robot2"]) == 8
+
+
+def test_auth_failed_is_rate_limited_and_insecure_says_so(local_team):
+    from taskupdate_ros.nodes.robot import AUTH_REPORT_PERIOD
+    from taskupdate_ros.transport.local import LocalTransport
+
+    team = local_team({"robot1": {"": 1, "0": 2}, "robot2": {"": 1, "0": 3}})
+    evil = LocalTransport("evil", team.bus)
+    for _ in range(50):
+        evil.publish("/taskupdate/robot_state", json.dumps(messages.make(
+            "robot_state", "robot0", team.nodes["robot1"].t.now(), robot="robot0", status="executing", step=1)))
+    team.run(duration=0.5)
+    per_robot = [e for e in team.events("auth_failed") if e["sender"] == "robot1"]
+    assert len(per_robot) == 1 and per_robot[0]["details"]["reason"] == "unsigned"
+    team.run(duration=AUTH_REPORT_PERIOD)
+    evil.publish("/taskupdate/robot_state", json.dumps(messages.make(
+        "robot_state", "robot0", team.nodes["robot1"].t.now(), robot="robot0", status="executing", step=1)))
+    team.run(duration=0.5)
+    per_robot = [e for e in team.events("auth_failed") if e["sender"] == "robot1"]
+    assert len(per_robot) == 2 and per_robot[1]["details"]["suppressed"] == 49
+    assert "robot0" not in team.nodes["robot1"].members.peers
+    assert "insecure" not in team.mon.robots["robot1"]
+    loose = local_team({"robot1": {"": 1, "0": 2}}, insecure=True)
+    assert loose.mon.robots["robot1"]["insecure"] is True and loose.nodes["robot1"].insecure
+
+
+def test_robot_without_keys_refuses_to_start(monkeypatch, capsys):
+    monkeypatch.delenv("TASKUPDATE_KEYS", raising=False)
+    monkeypatch.delenv("TASKUPDATE_INSECURE", raising=False)
+    assert cli_main(["robot", "--scenario", PAPER, "--robot-id", "robot1", "--transport", "local"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "no keys: pass --keys DIR" in err[0]
+
+
+def test_wire_token_ids_are_checked_by_hand():
+    tok = new_token("t1", 1, ["robot1", "robot2"]).to_wire()
+    Token.id_check(tok)
+    for key, bad in (("order", ["robot1", "a b"]), ("visited", ["../x"]), ("digests", {"robot\x1b": "0" * 64})):
+        with pytest.raises(TaskUpdateError, match=f"token {key} names"):
+            Token.from_wire({**tok, key: bad}, lambda r: None)

@@ -31,8 +31,10 @@ robots can only take sub-tasks from holders, never hand theirs on.
 
 from __future__ import annotations
 
+import functools
 import json
 import math
+import re
 import time
 from collections.abc import Callable, Iterable, Mapping, Sequence
 from dataclasses import dataclass, field
@@ -148,6 +150,7 @@ class Token:
         violation = None if schema_checked else resources.first_violation(WIRE_SCHEMA, data)
         if violation is not None:
             raise TokenError(f"token violates its schema {violation}")
+        Token.id_check(data)
         known = set(data["order"])
         carried: dict[str, RobotTables] = {}
         missing = []
@@ -165,6 +168,16 @@ class Token:
         if missing:
             raise TablesMissing(str(data["task_id"]), sorted(missing))
         return Token._build(data, carried, dict(data["digests"]))
+
+    @staticmethod
+    def id_check(data: Any) -> None:
+        """Every id of a wire token matches the id pattern (the wire schema leaves this to here: a $ref per
+        item makes its validation 5x slower at n = 100)."""
+        id_ok = _id_pattern().fullmatch
+        for key in ("order", "visited", "digests"):
+            bad = next((r for r in data[key] if not id_ok(r)), None)
+            if bad is not None:
+                raise TokenError(f"token {key} names {str(bad)[:80]!r}, not a valid id")
 
     def dumps(self) -> str:
         return json.dumps(self.to_json(), separators=(",", ":"), allow_nan=False)
@@ -233,6 +246,11 @@ class Token:
             if not math.isfinite(tables[r].cost(token.assigned(r))):
                 raise TokenError(f"token makes {r!r} hold an infeasible set {token.assigned(r)}")
         return token
+
+
+@functools.cache
+def _id_pattern() -> re.Pattern[str]:
+    return re.compile(resources.load_schema("common.schema.json")["$defs"]["id"]["pattern"])
 
 
 def new_token(task_id: str, m: int, order: Sequence[str]) -> Token:

@@ -326,7 +326,11 @@ class RobotNode:
 
     def _on_token(self, msg: dict[str, Any], text: str | None) -> None:
         tid = msg["task_id"]
-        check_token(msg, self._team_robots())
+        try:
+            check_token(msg, self._team_robots())
+            Token.id_check(msg["token"])
+        except TokenError as exc:
+            raise ContentError(f"bad token: {exc}") from None
         rec = self.book.get(tid)
         if rec is not None:
             self.tokens.observe(rec, msg)

@@ -207,6 +207,9 @@ def test_allocation_content_checks():
         check_allocation(_alloc(sender="robot3"), ["a", "b", "c"], look, robots, lambda s: s == "robot2")
     with pytest.raises(ContentPending, match="robot2"):
         check_allocation(_alloc(), ["a", "b", "c"], {"robot1": store["robot1"]}.get, robots, lambda s: True)
+    # a robot catching up (allocation older than its start) does not wait for a dead robot's tables
+    check_allocation(_alloc(), ["a", "b", "c"], {"robot1": store["robot1"]}.get, robots, lambda s: True,
+                     catching_up=True)
 
 
 def test_token_content_checks():

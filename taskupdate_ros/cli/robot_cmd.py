@@ -68,10 +68,10 @@ def run(args: argparse.Namespace) -> int:
         raise TaskUpdateError("robot: --scenario and --robot-id (or ROS parameters scenario, robot_id) are required")
     if params["mode"] not in MODES:
         raise TaskUpdateError(f"robot: unknown mode {params['mode']!r}")
-    security = security_from_args(args, params["robot_id"], f"robot {params['robot_id']}", params=params)
-    setup_logging(args.log_level, f"{params['robot_id']} " + ("INSECURE " if security.insecure else ""))
     scenario = load_scenario(params["scenario"])
     planner = ScenarioPlanner(scenario, params["robot_id"])
+    security = security_from_args(args, params["robot_id"], f"robot {params['robot_id']}", params=params)
+    setup_logging(args.log_level, f"{params['robot_id']} " + ("INSECURE " if security.insecure else ""))
     if transport is None:
         transport = open_transport(chosen, f"taskupdate_{params['robot_id']}")
     install_sigterm(transport)

@@ -7,6 +7,8 @@ import math
 from collections.abc import Callable
 from typing import Any
 
+from taskupdate_ros.security import clean
+
 RATE_LIMITED = ("invalid_message", "error", "auth_failed", "message_rejected", "message_held")  # what hostile
 # input or a recurring bug can produce in bulk
 MAX_EVENT_TEXT = 4000
@@ -43,9 +45,9 @@ class EventPublisher:
                 self.suppressed = 0
         log = {"debug": self._logger.debug, "info": self._logger.info,
                "warning": self._logger.warning, "error": self._logger.error}[level]
-        log("%s: %s", kind, message)
-        self._send("event", level=level, kind=kind, message=printable(message[:MAX_EVENT_TEXT]), task_id=task_id,
-                   details=jsonable(details))
+        text = clean(message[:MAX_EVENT_TEXT])  # remote text in a log line or a terminal: no control characters
+        log("%s: %s", kind, text)
+        self._send("event", level=level, kind=kind, message=text, task_id=task_id, details=jsonable(details))
 
 
 def printable(text: str) -> str:

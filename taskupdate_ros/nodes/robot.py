@@ -384,7 +384,7 @@ class RobotNode:
         if rec.allocation is None:
             try:
                 check_allocation(msg, rec.subtasks, self.tokens.store.lookup(tid), self._team_robots(),
-                                 self._entitled(tid, msg))
+                                 self._entitled(tid, msg), catching_up=float(msg["stamp"]) < self.boot)
             except ContentPending as exc:
                 self._hold("allocation", msg, text, str(exc))
                 return

@@ -34,10 +34,13 @@ def _finite_or_null(value: Any, where: str) -> None:
 
 
 def check_allocation(msg: dict[str, Any], subtasks: Sequence[str], tables_of: TablesOf,
-                     robots: Collection[str] | None, entitled: Callable[[str], bool]) -> None:
+                     robots: Collection[str] | None, entitled: Callable[[str], bool],
+                     catching_up: bool = False) -> None:
     """An allocation for a task with these ``subtasks``: publisher entitled, α / assignments consistent,
     indices in range, costs finite >= 0 or null, every holder's set feasible (and priced) by its own signed
-    tables.  ``robots``: the team's robots (None: not checked)."""
+    tables.  ``robots``: the team's robots (None: not checked).  ``catching_up``: an allocation published
+    before this robot started (it gives it no sub-task; a dead robot's tables died with its writer): holders
+    whose tables are not here are not waited for."""
     tid, sender = msg.get("task_id"), msg.get("sender")
     m = len(subtasks)
     if "subtasks" in msg and list(msg["subtasks"]) != list(subtasks):
@@ -84,7 +87,7 @@ def check_allocation(msg: dict[str, Any], subtasks: Sequence[str], tables_of: Ta
         if claimed is None or abs(claimed - cost) > COST_TOLERANCE * max(1.0, abs(cost)):
             raise ContentError(f"allocation of {tid} prices {r}'s sub-tasks {held} at {claimed}, "
                                f"{r}'s own tables say {cost:.6g}")
-    if missing:
+    if missing and not catching_up:
         raise ContentPending(f"allocation of {tid} relies on tables not received yet from {', '.join(missing)}")
 
 

@@ -13,6 +13,7 @@
   <exec_depend>python3-jsonschema</exec_depend>
   <exec_depend>python3-networkx</exec_depend>
   <exec_depend>python3-matplotlib</exec_depend>
+  <exec_depend>python3-cryptography</exec_depend>
 
   <test_depend>python3-pytest</test_depend>
 

@@ -26,6 +26,7 @@ setup(
         "matplotlib>=3.7",
         "cyclonedds==11.0.1",
         "tqdm>=4",
+        "cryptography>=41",  # Ed25519 signatures of every message (taskupdate_ros.security)
     ],
     extras_require={"test": ["pytest>=7", "pytest-timeout>=2", "hypothesis>=6", "ruff",
                              "types-PyYAML", "types-jsonschema", "types-tqdm", "types-networkx",

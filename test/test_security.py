@@ -293,6 +293,7 @@ def test_late_allocation_held_until_its_task_then_dropped_after_forget_after(loc
     assert team.nodes["robot1"].allocation_of("h1") is not None  # (robot3 finished the token robot2 forwarded)
     node = team.nodes["robot2"]
     assert ("allocation", "h1") in node.held and node.allocation_of("h1") is None
+    assert len([e for e in team.events("message_held") if e["sender"] == "robot2"]) == 1
     team.run(duration=node.config.forget_after + 1)
     assert ("allocation", "h1") not in node.held and node.allocation_of("h1") is None
     assert any(e["kind"] == "message_dropped" and e["sender"] == "robot2" for e in team.mon.all_events)

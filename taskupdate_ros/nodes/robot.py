@@ -94,6 +94,7 @@ class RobotNode:
         self.tokens = TokenProtocol(self.robot_id, self.config, transport.now, self.members, self._publish,
                                     self.event, self._adopt_own_allocation)
         self.held: OrderedDict[tuple[str, str], tuple[float, str, dict[str, Any], str | None]] = OrderedDict()
+        self.held_noted: OrderedDict[tuple[str, str], None] = OrderedDict()
         self.auth_reported: dict[tuple[str, str, str], float] = {}
         self.auth_suppressed = 0
         self.runner = TaskRunner(planner, mode, self.book, self.ledger, self.members, self.tokens,
@@ -208,11 +209,12 @@ class RobotNode:
     def _hold(self, what: str, msg: dict[str, Any], text: str | None, why: str) -> None:
         """Keep a message that relies on something not received yet (re-handled when it arrives)."""
         key = (what, str(msg["task_id"]))
-        if key not in self.held:
+        if key not in self.held_noted:  # one event per held message, not one per retry
+            self.held_noted[key] = None
+            while len(self.held_noted) > 4 * MAX_HELD:
+                self.held_noted.popitem(last=False)
             self.event("message_held", f"{self.robot_id} holds the {what} of {msg['task_id']}: {why}", "info",
                        task_id=msg["task_id"], sender=msg["sender"])
-        elif self.held[key][2] is msg:
-            return
         self.held[key] = (self.t.now() + self.config.forget_after, why, msg, text)
         while len(self.held) > MAX_HELD:
             (w, tid), (_, why_old, _, _) = self.held.popitem(last=False)

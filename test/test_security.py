@@ -353,3 +353,21 @@ def test_wire_token_ids_are_checked_by_hand():
     for key, bad in (("order", ["robot1", "a b"]), ("visited", ["../x"]), ("digests", {"robot\x1b": "0" * 64})):
         with pytest.raises(TaskUpdateError, match=f"token {key} names"):
             Token.from_wire({**tok, key: bad}, lambda r: None)
+
+
+def test_bounds_of_held_messages_and_stored_tables(local_team):
+    from taskupdate_ros.nodes.robot import MAX_HELD
+    from taskupdate_ros.nodes.token_protocol import MAX_TASKS_STORED, TablesStore
+
+    assert (MAX_HELD, MAX_TASKS_STORED) == (64, 64)
+    store = TablesStore()
+    for k in range(MAX_TASKS_STORED + 5):
+        store.put(f"t{k}", "robot1", "d", T1)
+    assert store.get("t4", "robot1") is None and store.get("t5", "robot1") is not None
+    team = local_team({"robot1": {"": 1, "0": 2}})
+    node = team.nodes["robot1"]
+    for k in range(MAX_HELD + 3):
+        node._hold("allocation", {"task_id": f"x{k}", "sender": "robot1"}, None, "its task has not arrived")
+    assert len(node.held) == MAX_HELD and ("allocation", "x0") not in node.held
+    team.run(duration=0.5)
+    assert len([e for e in team.events("message_dropped") if "too many held" in e["message"]]) == 3

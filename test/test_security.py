@@ -371,3 +371,13 @@ def test_bounds_of_held_messages_and_stored_tables(local_team):
     assert len(node.held) == MAX_HELD and ("allocation", "x0") not in node.held
     team.run(duration=0.5)
     assert len([e for e in team.events("message_dropped") if "too many held" in e["message"]]) == 3
+
+
+def test_reported_senders_are_bounded(local_team):
+    from taskupdate_ros.nodes.robot import MAX_REPORTED_SENDERS
+
+    node = local_team({"robot1": {"": 1, "0": 2}}).nodes["robot1"]
+    for k in range(MAX_REPORTED_SENDERS + 10):
+        node._auth_failed("robot_state", AuthError("unknown_sender", f"ghost{k}", "not a member"))
+    assert len(node.auth_reported) == MAX_REPORTED_SENDERS == 1024
+    assert ("ghost0", "unknown_sender", "robot_state") not in node.auth_reported

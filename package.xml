@@ -26,6 +26,7 @@
   <exec_depend>python3-cyclonedds-pip</exec_depend>
   <!-- optional: RViz for `rviz:=true` -->
   <exec_depend>rviz2</exec_depend>
+  <exec_depend>python3-cryptography</exec_depend>
 
   <test_depend>python3-pytest</test_depend>
   <test_depend>python3-pytest-timeout</test_depend>

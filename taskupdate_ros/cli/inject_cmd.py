@@ -9,9 +9,11 @@ import sys
 from taskupdate_ros import validation
 from taskupdate_ros.cli._common import (
     add_middleware_arguments,
+    add_security_arguments,
     install_sigterm,
     open_transport,
     require_transport,
+    security_from_args,
     topic_namespace,
 )
 from taskupdate_ros.errors import TaskUpdateError
@@ -36,6 +38,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--discovery-timeout", type=validation.number(0.0, 86400.0), default=10.0, metavar="S",
                         help="seconds to wait for robots before publishing anyway (default 10)")
     add_middleware_arguments(parser)
+    add_security_arguments(parser)
+    parser.add_argument("--as", dest="member", default=None, metavar="ID",
+                        help="the operator (or robot) whose key signs the task (default: the --key's owner, else "
+                             "operator)")
 
 
 def load_subtasks(args: argparse.Namespace) -> list[str]:
@@ -77,16 +83,20 @@ def run(args: argparse.Namespace) -> int:
     check_syntax(subtasks)  # before anything goes on the wire
     if args.task_id and validation.id_problem(args.task_id):
         raise TaskUpdateError(f"inject: --task-id: bad task id {args.task_id!r} ({validation.ID_RULE})")
+    member = args.member or (None if getattr(args, "key", None) else "operator")
+    security = security_from_args(args, member, "inject")
+    if security.insecure:
+        print("inject: INSECURE: the task is sent unsigned (signed robots drop it)", file=sys.stderr)
     transport = open_transport(args.transport, "taskupdate_inject")
     install_sigterm(transport)
     try:
         namespace = topic_namespace(args.namespace, transport)
-        inj = Injector(transport, namespace)
+        inj = Injector(transport, namespace, security=security)
         mon = None
         if args.when_waiting:
             from taskupdate_ros.nodes.monitor import Monitor
 
-            mon = Monitor(transport, namespace)
+            mon = Monitor(transport, namespace, security=security)
         t0 = transport.now()
         if not inj.wait_for_robots(max(1, args.robots), args.discovery_timeout):
             print(f"inject: warning: heard from {len(inj.robots)} robot(s), publishing anyway", file=sys.stderr)

@@ -9,9 +9,11 @@ from taskupdate_ros import validation
 from taskupdate_ros.cli._common import (
     add_log_level_argument,
     add_middleware_arguments,
+    add_security_arguments,
     install_sigterm,
     open_transport,
     require_transport,
+    security_from_args,
     setup_logging,
 )
 from taskupdate_ros.cli.budget_args import add_budget_arguments
@@ -34,7 +36,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="seconds per simulated execution step (default 0.2; ROS parameter: step_period)")
     parser.add_argument("--mode", choices=("token", "token+optimal"), default=None,
                         help="allocation mode when this robot is the last holder (default token+optimal: "
-                             "the team allocation, within 1%% of the optimum; token: Alg. 3 alone; ROS parameter: mode)")
+                             "the team allocation, within 1%% of the optimum; token: Alg. 3; ROS parameter: mode)")
     parser.add_argument("--wait-at-step", type=validation.integer(0, MAX_STEPS, allow_negative_one=True),
                         default=None, metavar="N",
                         help="execute N steps, then hold until a new task arrives (the paper's scenario: "
@@ -55,8 +57,6 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                              "(default max(30, 10 liveness timeouts))")
     parser.add_argument("--event-rate", type=validation.number(0.1, 10000.0), default=None, metavar="N",
                         help="invalid_message / error events per second at most (default 20)")
-    parser.add_argument("--keys", default=None, metavar="DIR",
-                        help="team keystore for signed messages (ROS parameter: keys)")
     parser.add_argument("--duration", type=SECONDS, default=None, metavar="S",
                         help="exit after this many seconds (default: run until stopped)")
     parser.add_argument("--synthesis-in-thread", action="store_true",
@@ -65,6 +65,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     add_budget_arguments(parser)
     add_log_level_argument(parser)
     add_middleware_arguments(parser)
+    add_security_arguments(parser)  # ROS parameters: keys, key, team, insecure
 
 
 def cli_values(args: argparse.Namespace) -> dict[str, Any]:
@@ -126,8 +127,9 @@ def run(args: argparse.Namespace) -> int:
                                       "--scenario and --robot-id instead, or source ROS 2 Jazzy")
             raise TaskUpdateError("robot: --scenario and --robot-id (or ROS parameters scenario, robot_id) "
                                   "are required")
-        setup_logging(args.log_level, f"{values['robot_id']} ")
         scenario = load_scenario(values["scenario"])
+        security = security_from_args(args, values["robot_id"], f"robot {values['robot_id']}", params=values)
+        setup_logging(args.log_level, f"{values['robot_id']} " + ("INSECURE " if security.insecure else ""))
         planner = ScenarioPlanner(scenario, values["robot_id"], budget=ros_params.budget(values),
                                   isolate=not args.synthesis_in_thread)
     except BaseException:
@@ -140,12 +142,10 @@ def run(args: argparse.Namespace) -> int:
     namespace = base.choose_namespace(values["namespace"], transport, ros_argv())
     try:
         node = RobotNode(transport, planner, namespace, float(values["step_period"]), values["mode"],
-                         **ros_params.node_options(values))
-        if values["keys"]:
-            transport.logger.warning("keys %s given: this build does not sign messages (parameter reserved)",
-                                     values["keys"])
-        transport.logger.info("robot %s up (%s transport, namespace %s, step %.3f s, mode %s)", node.robot_id,
-                              transport.name, namespace, node.step_period, node.mode)
+                         security=security, **ros_params.node_options(values))
+        transport.logger.info("robot %s up (%s transport, namespace %s, step %.3f s, mode %s, %s)", node.robot_id,
+                              transport.name, namespace, node.step_period, node.mode,
+                              "INSECURE: no signatures" if node.insecure else f"signed, team {security.team.source}")
         transport.spin(timeout=args.duration)
     except KeyboardInterrupt:
         pass

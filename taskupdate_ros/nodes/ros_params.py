@@ -54,8 +54,13 @@ ROBOT_PARAMS: tuple[ParamSpec, ...] = (
     ParamSpec("scenario", str, "", "path of the scenario YAML (read-only)", read_only=True),
     ParamSpec("namespace", str, "", "topic namespace; empty: the node's namespace (default /taskupdate, "
               "moved by -r __ns:=/team2 or PushRosNamespace) (read-only)", read_only=True),
-    ParamSpec("keys", str, "", "keystore of the team for signed messages (reserved: this build does not sign; "
-              "read-only)", read_only=True),
+    ParamSpec("keys", str, "", "keystore made by `taskupdate keys init` (team.yaml and <robot_id>.key); empty: "
+              "$TASKUPDATE_KEYS (read-only)", read_only=True),
+    ParamSpec("key", str, "", "this robot's private key file, with team (instead of keys; read-only)",
+              read_only=True),
+    ParamSpec("team", str, "", "the team file: members, roles, public keys (read-only)", read_only=True),
+    ParamSpec("insecure", bool, False, "no signatures: send unsigned, believe everything (interop experiments "
+              "only; read-only)", read_only=True),
     ParamSpec("wait_at_step", int, -1, "execute N steps, then hold until a new task arrives; -1: never "
               "(read-only: it applies at start-up)", read_only=True, low=-1, high=1_000_000),
     ParamSpec("step_period", float, 0.2, "seconds per simulated execution step = heartbeat period (live)",
@@ -109,6 +114,9 @@ def check_value(name: str, value: Any) -> str | None:
             return f"{name} must be a number of seconds (a double), got {value!r}"
         if not math.isfinite(value):
             return f"{name} must be finite, got {value!r}"
+    elif spec.type is bool:
+        if not isinstance(value, bool):
+            return f"{name} must be true or false, got {value!r}"
     elif spec.type is int:
         if isinstance(value, bool) or not isinstance(value, int):
             return f"{name} must be an integer, got {value!r}"

@@ -13,8 +13,18 @@ from __future__ import annotations
 import argparse
 import re
 
-from taskupdate_ros.cli._common import add_middleware_arguments, install_sigterm, open_transport, setup_logging
+from taskupdate_ros import validation
+from taskupdate_ros.cli._common import (
+    LOG_LEVELS,
+    add_middleware_arguments,
+    add_security_arguments,
+    install_sigterm,
+    open_transport,
+    security_from_args,
+    setup_logging,
+)
 from taskupdate_ros.cli.budget_args import add_budget_arguments, budget_from_args
+from taskupdate_ros.cli.robot_cmd import MAX_PERIOD, MAX_STEPS, SECONDS
 from taskupdate_ros.errors import TaskUpdateError
 from taskupdate_ros.transport.base import DEFAULT_NAMESPACE
 
@@ -51,21 +61,30 @@ def parse_robots(spec: str, known: list[str]) -> list[str]:
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("scenario", help="scenario YAML")
     parser.add_argument("--robots", required=True, help="robot ids and ranges, e.g. 'robot1..robot50,robot60'")
-    parser.add_argument("--step-period", type=float, default=0.2, help="seconds per step (default 0.2)")
+    parser.add_argument("--step-period", type=SECONDS, default=0.2, metavar="S", help="seconds per step (default 0.2)")
     parser.add_argument("--mode", choices=("token", "token+optimal"), default="token+optimal",
                         help="allocation when a robot is the last holder (default token+optimal; token: Alg. 3)")
-    parser.add_argument("--wait-at-step", type=int, default=None, metavar="N",
-                        help="execute N steps, then hold until a new task arrives")
-    parser.add_argument("--liveness-timeout", type=float, default=None)
-    parser.add_argument("--token-retry", type=float, default=2.0)
-    parser.add_argument("--stall-timeout", type=float, default=None)
-    parser.add_argument("--startup-grace", type=float, default=None)
-    parser.add_argument("--synthesis-workers", type=int, default=2,
+    parser.add_argument("--wait-at-step", type=validation.integer(0, MAX_STEPS), default=None, metavar="N",
+                        help="execute N steps, then hold until a new task arrives (default: never hold)")
+    parser.add_argument("--liveness-timeout", type=SECONDS, default=None, metavar="S",
+                        help="seconds without a heartbeat before a robot counts as gone (default max(3, 10 steps))")
+    parser.add_argument("--token-retry", type=SECONDS, default=None, metavar="S",
+                        help="seconds before a token hand-over nobody passed on is sent again "
+                             "(default max(1, 5 steps))")
+    parser.add_argument("--stall-timeout", type=SECONDS, default=None, metavar="S",
+                        help="seconds without token progress before the coordinator recovers the token "
+                             "(default liveness timeout + 2 token retries)")
+    parser.add_argument("--startup-grace", type=validation.number(0.0, MAX_PERIOD), default=None, metavar="S",
+                        help="seconds a robot listens before it starts a token (default min(2, liveness timeout))")
+    parser.add_argument("--synthesis-workers", type=validation.integer(1, 64), default=2, metavar="N",
                         help="worker processes computing tables for all the robots of this process (default 2)")
-    parser.add_argument("--duration", type=float, default=None, help="exit after this many seconds")
-    parser.add_argument("--log-level", default="WARNING")
+    parser.add_argument("--duration", type=SECONDS, default=None, metavar="S",
+                        help="exit after this many seconds (default: run until stopped)")
+    parser.add_argument("--log-level", type=str.upper, choices=LOG_LEVELS, default="WARNING",
+                        help="log messages of this level and above go to stderr (default WARNING)")
     add_budget_arguments(parser)
     add_middleware_arguments(parser)
+    add_security_arguments(parser, need_key=False)  # each robot signs with DIR/<robot id>.key
 
 
 def run(args: argparse.Namespace) -> int:
@@ -82,6 +101,7 @@ def run(args: argparse.Namespace) -> int:
     budget = budget_from_args(args)
     pool = SynthesisPool(args.synthesis_workers)
     decode_cache.enable()  # one schema validation per sample for all the nodes of this process
+    securities = [security_from_args(args, rid, f"team robot {rid}") for rid in ids]
     planners = [ScenarioPlanner(scenario, rid, budget=budget, pool=pool) for rid in ids]  # current plans first
     transport = open_transport(args.transport, f"taskupdate_team_{ids[0]}")
     install_sigterm(transport)
@@ -89,7 +109,7 @@ def run(args: argparse.Namespace) -> int:
         nodes = [RobotNode(transport, p, args.namespace or DEFAULT_NAMESPACE, args.step_period, args.mode,
                            liveness_timeout=args.liveness_timeout, wait_at_step=args.wait_at_step,
                            token_retry=args.token_retry, stall_timeout=args.stall_timeout,
-                           startup_grace=args.startup_grace) for p in planners]
+                           startup_grace=args.startup_grace, security=sec) for p, sec in zip(planners, securities, strict=True)]
         transport.logger.warning("team of %d robots up (%s .. %s, %s transport)", len(nodes), ids[0], ids[-1],
                                  transport.name)
         transport.spin(timeout=args.duration)

@@ -109,7 +109,8 @@ def run(args: argparse.Namespace) -> int:
         nodes = [RobotNode(transport, p, args.namespace or DEFAULT_NAMESPACE, args.step_period, args.mode,
                            liveness_timeout=args.liveness_timeout, wait_at_step=args.wait_at_step,
                            token_retry=args.token_retry, stall_timeout=args.stall_timeout,
-                           startup_grace=args.startup_grace, security=sec) for p, sec in zip(planners, securities, strict=True)]
+                           startup_grace=args.startup_grace, security=sec)
+                 for p, sec in zip(planners, securities, strict=True)]
         transport.logger.warning("team of %d robots up (%s .. %s, %s transport)", len(nodes), ids[0], ids[-1],
                                  transport.name)
         transport.spin(timeout=args.duration)

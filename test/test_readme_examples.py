@@ -29,16 +29,23 @@ def taskupdate() -> list[str]:
     return [str(script)] if script.exists() else [sys.executable, "-m", "taskupdate_ros.cli.main"]
 
 
-def test_without_ros_block_runs_as_written_and_gives_the_promised_alpha():
+def test_without_ros_block_runs_as_written_and_gives_the_promised_alpha(tmp_path):
     lines = readme_block()
+    keys = [ln for ln in lines if ln.startswith("taskupdate keys")]
     robots = [ln for ln in lines if ln.startswith("taskupdate robot")]
-    rest = [ln for ln in lines if not ln.startswith("taskupdate robot") and not ln.startswith("kill ")]
+    rest = [ln for ln in lines if not ln.startswith(("taskupdate robot", "taskupdate keys", "kill "))]
     assert len(robots) == 3 and all(ln.rstrip().endswith("&") for ln in robots)
     promised = re.search(r"alpha (\[[^\]]+\])", rest[0])
     assert promised, rest[0]
     env = {**os.environ, "ROS_DOMAIN_ID": os.environ.get("ROS_DOMAIN_ID") or str(random.randint(1, 200)),
            "CYCLONEDDS_URI": (ROOT / "config" / "cyclonedds_localhost.xml").as_uri()}
     env.pop("TASKUPDATE_TRANSPORT", None)
+    assert len(keys) == 1 and "--out keys" in keys[0], keys  # then `export TASKUPDATE_KEYS=$PWD/keys`
+    args = shlex.split(keys[0], comments=True)[1:]
+    args[args.index("--out") + 1] = str(tmp_path / "keys")  # not into the checkout
+    made = subprocess.run(taskupdate() + args, cwd=ROOT, env=env, capture_output=True, text=True, timeout=60)
+    assert made.returncode == 0, made.stderr
+    env["TASKUPDATE_KEYS"] = str(tmp_path / "keys")
     procs = [subprocess.Popen(taskupdate() + shlex.split(ln.rstrip().rstrip("&"), comments=True)[1:], cwd=ROOT,
                               env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL) for ln in robots]
     try:

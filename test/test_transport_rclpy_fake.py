@@ -379,7 +379,7 @@ def test_node_name_init_args_typed_parameters_qos_and_logging(fake_rclpy):
     assert world.signal_options.name == "NO"  # rclpy installs no handlers: the transport's own do
     values = t.declare_parameters(ros_params.ROBOT_PARAMS, lambda c: None, lambda c: None)
     assert [n for n, _ in t.node.declared] == [p.name for p in ros_params.ROBOT_PARAMS]
-    assert values["robot_id"] == "robot7" and values["step_period"] == 0.5 and values["mode"] == "token"
+    assert values["robot_id"] == "robot7" and values["step_period"] == 0.5 and values["mode"] == "token+optimal"
     d = t.node.descriptors
     assert d["robot_id"].read_only and d["scenario"].read_only and d["namespace"].read_only and d["keys"].read_only
     assert not d["step_period"].read_only and not d["mode"].read_only

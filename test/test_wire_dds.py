@@ -146,6 +146,7 @@ def test_non_utf8_samples_on_every_topic_keep_every_robot_and_watch_up(dds_env, 
 EXTRA = ["F(room4 & drop_off)", "F(room5 & pick_up)", "F(room2 & scan)", "F(room3 & use_camera)",
          "F(room5 & pull_lever)", "F(room1 & pick_up)", "F(room4 & use_camera)", "F(room2 & drop_off)",
          "F(room3 & scan)"]
+MORE = ["F(room1 & scan)", "F(room5 & use_camera)", "F(room4 & pick_up)", "F(room2 & pull_lever)"]  # to 16
 
 
 def test_robots_computing_longer_than_the_liveness_timeout_are_never_lost(dds_env, tmp_path):
@@ -205,7 +206,7 @@ def test_sigterm_during_synthesis_exits_within_two_seconds(dds_env, tmp_path):
         mon = Monitor(t, max_events=200)
         inj = Injector(t)
         spin_until(t, lambda: mon.robots.get("robot3", {}).get("step", -1) >= 1, 120, "robot3 up", tmp_path)
-        inj.publish(list(sc.new_task.subtasks) + EXTRA, task_id="wire-term-1")
+        inj.publish(list(sc.new_task.subtasks) + EXTRA + MORE, task_id="wire-term-1")  # robot3: ~5 s
         spin_until(t, lambda: mon.robots.get("robot3", {}).get("status") == "replanning", 30, "synthesis", tmp_path)
         t.spin(timeout=1.0)  # well inside its ~4.5 s computation
         assert procs[0].poll() is None

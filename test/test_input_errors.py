@@ -334,7 +334,7 @@ def test_version_and_help_for_every_flag() -> None:
             assert action.help, f"{name} {action.option_strings or action.dest}: no help"
             if action.option_strings and action.default not in (None, False, []) and action.nargs != 0:
                 assert "default" in sub._get_formatter()._get_help_string(action), (name, action.dest)
-        assert "(default" in text or name == "ltl2ba"
+        assert "(default" in text or name in ("ltl2ba", "keys")  # keys: actions only (init, show)
 
 
 def test_demo_takes_the_robots_own_error_line(tmp_path) -> None:

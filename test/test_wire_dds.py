@@ -28,6 +28,7 @@ from cyclonedds.domain import DomainParticipant  # noqa: E402
 from cyclonedds.idl import IdlStruct  # noqa: E402
 from cyclonedds.pub import DataWriter  # noqa: E402
 from cyclonedds.topic import Topic  # noqa: E402
+from reliability_procs import env_security  # noqa: E402
 
 from taskupdate_ros.cli.demo_cmd import robot_env, start_robots, stop_processes  # noqa: E402
 
@@ -110,8 +111,8 @@ def test_non_utf8_samples_on_every_topic_keep_every_robot_and_watch_up(dds_env, 
                               "--transport", "dds"], env=env, stdout=watch_log, stderr=subprocess.STDOUT)
     t = DdsTransport("test_monitor")
     try:
-        mon = Monitor(t, max_events=200)
-        inj = Injector(t)
+        mon = Monitor(t, max_events=200, security=env_security(None))
+        inj = Injector(t, security=env_security("injector"))
         spin_until(t, lambda: all(mon.robots.get(r, {}).get("step", -1) >= sc.new_task.after_steps for r in ids),
                    120, "robots up", tmp_path)
         for name in TOPICS:
@@ -165,8 +166,8 @@ def test_robots_computing_longer_than_the_liveness_timeout_are_never_lost(dds_en
                          extra=["--liveness-timeout", str(liveness)])
     t = DdsTransport("test_monitor")
     try:
-        mon = Monitor(t, max_events=200)
-        inj = Injector(t)
+        mon = Monitor(t, max_events=200, security=env_security(None))
+        inj = Injector(t, security=env_security("injector"))
         beats: dict[str, list[float]] = {r: [] for r in ids}
         t.subscribe("/taskupdate/robot_state",
                     lambda d: beats.get(json.loads(d)["robot"], []).append(time.monotonic()))
@@ -203,8 +204,8 @@ def test_sigterm_during_synthesis_exits_within_two_seconds(dds_env, tmp_path):
     procs = start_robots(str(PAPER), ["robot3"], env, tmp_path, 0.2, "token", wait_at_step=1)
     t = DdsTransport("test_monitor")
     try:
-        mon = Monitor(t, max_events=200)
-        inj = Injector(t)
+        mon = Monitor(t, max_events=200, security=env_security(None))
+        inj = Injector(t, security=env_security("injector"))
         spin_until(t, lambda: mon.robots.get("robot3", {}).get("step", -1) >= 1, 120, "robot3 up", tmp_path)
         inj.publish(list(sc.new_task.subtasks) + EXTRA + MORE, task_id="wire-term-1")  # robot3: ~5 s
         spin_until(t, lambda: mon.robots.get("robot3", {}).get("status") == "replanning", 30, "synthesis", tmp_path)
@@ -296,8 +297,8 @@ def test_team_processes_host_a_generated_ten_robot_scenario(dds_env, tmp_path):
         log.close()
     t = DdsTransport("test_monitor")
     try:
-        mon = Monitor(t, max_events=500)
-        inj = Injector(t)
+        mon = Monitor(t, max_events=500, security=env_security(None))
+        inj = Injector(t, security=env_security("injector"))
         spin_until(t, lambda: all(mon.robots.get(r, {}).get("step", -1) >= sc.new_task.after_steps
                                   for r in sc.robot_ids), 120, "ten robots up", tmp_path)
         t.spin(timeout=2.5)  # start-up grace
@@ -330,8 +331,8 @@ def test_the_22_goal_formula_injected_gives_one_allocation_with_the_reason(dds_e
     procs = start_robots(str(PAPER), ids, env, tmp_path, 0.2, "token", wait_at_step=sc.new_task.after_steps)
     t = DdsTransport("test_monitor")
     try:
-        mon = Monitor(t, max_events=200)
-        inj = Injector(t)
+        mon = Monitor(t, max_events=200, security=env_security(None))
+        inj = Injector(t, security=env_security("injector"))
         spin_until(t, lambda: all(mon.robots.get(r, {}).get("step", -1) >= sc.new_task.after_steps for r in ids),
                    120, "robots up", tmp_path)
         t.spin(timeout=1.0)

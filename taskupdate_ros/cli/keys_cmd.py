@@ -9,10 +9,11 @@ from taskupdate_ros.errors import TaskUpdateError
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    sub = parser.add_subparsers(dest="keys_command", metavar="ACTION")
+    sub = parser.add_subparsers(dest="keys_command", metavar="ACTION", help="init: make a keystore; show: list a team")
     init = sub.add_parser("init", help="write DIR/team.yaml (public) and DIR/<id>.key (private, mode 0600)")
     init.add_argument("scenario", help="scenario YAML: every robot of it gets a key")
-    init.add_argument("--out", required=True, help="keystore directory (created; existing keys are not overwritten)")
+    init.add_argument("--out", required=True, metavar="DIR",
+                      help="keystore directory (created; existing keys are not overwritten)")
     init.add_argument("--operator", action="append", default=None, metavar="ID",
                       help="an operator who may inject tasks (repeatable; default: operator)")
     show = sub.add_parser("show", help="list the members of a team file")

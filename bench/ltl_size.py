@@ -458,6 +458,10 @@ def write_md(rows: list[dict], stem: Path, cmd: str, extra: str = "") -> None:
     comparable = [r for r in rows if isinstance(r["spin_states"], int)]
     with open(stem.with_suffix(".md"), "w") as fh:
         fh.write(HEADER.format(n=len(rows), cmd=cmd))
+        if "--keep-others" in cmd:
+            fh.write("With `--keep-others` only our columns are recomputed; the spin and lbt columns are those of the "
+                     "previous run of this script (the same tools on the same formulas; they are not installed on "
+                     "the machine of this run).\n\n")
         fh.write("| pattern | formula | ours states | ours edges | spin states | spin edges | lbt states | "
                  "lbt edges | lbt sets | ours ms (CPU) | ours peak KiB | spin ms | lbt ms |\n")
         fh.write("|---|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|\n")

@@ -16,7 +16,8 @@ from .buchi import Guard
 from .quotient import join_edges, quotient, refine
 
 MERGE_MAX_EDGES = 20_000  # larger TGBAs get only the (cheaper) state-based bisimulation after degeneralization
-PARALLEL_ATOMS_MAX = 8  # atoms of a group of parallel edges up to which their letters are enumerated
+PARALLEL_ATOMS_MAX = 8  # atoms of a group of parallel edges up to which their letters are enumerated ...
+PARALLEL_EDGES_MAX = 16  # ... and edges in the group (more: the letter-exact guards only slow the later stages)
 
 
 @dataclass
@@ -83,7 +84,7 @@ class Tgba:
                     new_row.extend((g, t, m) for g, m in es)
                     continue
                 atoms = tuple(sorted(set().union(*(guards[g].atoms() for g, _ in es))))
-                if len(atoms) > PARALLEL_ATOMS_MAX:
+                if len(atoms) > PARALLEL_ATOMS_MAX or len(es) > PARALLEL_EDGES_MAX:
                     new_row.extend((g, t, m) for g, m in es)
                     continue
                 masks = [(letters_mask(guards[g], atoms), m) for g, m in es]

@@ -67,14 +67,15 @@ DISCUSSION = """
 - **States: never more than spin** on the formulas spin answers.  Fewer where spin's never claim keeps
   states that our direct-simulation quotient merges (eqs. 1 and 10, response, response after q, nested
   until/release).
-- **Edges**: never more than spin on this set either.  Before the second degeneralization variant was
-  added, recurrence formulas had one more edge per goal than spin (`GF p`: 4 against 3; 4 GF-goals: 19
-  against 15): our accepting copy moved on with a letter-exact split, spin's returns to its initial
-  state on `true`.  Both variants are now built for small TGBAs and the smaller is kept.
+- **Edges**: more than spin only on the recurrence formulas (`GF p`: 4 against 3; 2 GF-goals: 8 against
+  6; 4 GF-goals: 19 against 15; paper eqs. 3 and 11), on purpose: of two automata with as many states the
+  translator prefers the deterministic one with more accepting self-loops, and for `GF p` that is
+  `0 -!p-> 0, 0 -p-> 1, 1 -p-> 1, 1 -!p-> 0`: a robot that stays where `p` holds pays a one-step cycle,
+  while on spin's automaton (`1 -1-> 0`, one edge fewer) its cheapest cycle has two steps (issue 13).
 - **Conjunctions of F-goals**: 2^n states and 3^n edges, the same as spin for n <= 6 (spin needs more
   than 30 s from n = 7, lbt from n = 9).  2^n states are necessary for a state-based Büchi automaton
   (it must remember which goals are still to reach); 3^n edges because from a state with k goals left
-  every subset of them can be met by one letter.
+  every subset of them can be met by one letter.  Up to n = 7 the automaton is deterministic.
 - **Conjunctions of GF-goals**: n + 1 states (one level per goal after SCC-aware degeneralization);
   spin needs more than 30 s from n = 5; lbt's generalized automaton grows as 2^n states.
 """
@@ -310,6 +311,33 @@ def corpus_peak_kib(corpus: Path) -> float:
     return peak / 1024
 
 
+CORPUS_DISCUSSION = """
+### Why the misses (analysis, not generated)
+
+- Before issue 13 the same translator had 2,906 states on patterns.tsv (117 rows above Spot, mean ratio
+  1.21, deterministic on 173 of the 318 rows where Spot's is) and 10,186 on random.tsv (mean ratio 1.15).
+  The gains come from Spot's eventual/universal rewrites (`G(p0 & XF(p1 & XFp2))` is `G p0 & GF p1 & GF p2`),
+  the letter-by-letter edge merge and domination (deterministic `GF a`, `F p1 & F p2`), the minimal WDBA
+  of obligation languages, and trying several rewritings and degeneralization orders for small automata.
+- Mixed recurrence/persistence formulas (`GFp0 -> GFp1`, `FGp0 | GFp1`, `(GFp1 | FGp2) & ...`, rows
+  124-153, 302, 336, 398-409): one or a few states more than Spot. Ours degeneralize each SCC of the
+  TGBA on its own and simulate only the state-based result; Spot also reduces the transition-based
+  automaton (simulation) before degeneralizing, which is what we lack here.
+- Response chains under `G` (`G(p0 -> G(p1 -> Fp2))`, rows 56, 82, 86, 96, 106, 248): recurrence languages, so
+  the WDBA (obligations only) does not apply, and the tableau's obligation sets keep one state more than
+  Spot's automata; for 82, 86 and 248 they stay nondeterministic (no determinization for recurrence
+  languages is implemented).
+- Row 160 (`G(p0 -> Fp1) & ((Xp0 U p1) | !X(p0 U (p0 & p1)))`, 7 against 2) and 47: Spot's simplifier
+  reduces these further (it can also use language-containment checks); our rewrites are syntactic only.
+- Rows 230, 232: nine atoms, beyond the letter enumeration of the simulation (8 atoms): 3 states instead of 2.
+- Rows 90, 100, 110, 177, 180, 260, 293, 334: large nested formulas where Spot's BDD-based translation with
+  simulation on the generalized automaton is stronger.
+- Rows 354 (`F p1 & ... & F p8`) and 370 (`GF p1 & ... & GF p8`): as many states as Spot, deterministic up to
+  7 goals; at 8 the letter-by-letter domination and edge merge stop at their time budgets (a 8-GF
+  conjunction would otherwise take 1 s instead of 0.08 s).
+- Row 194 (`GF(!(p1 <-> Xp1) | !(p0 <-> Xp0))`): same size as Spot, not deterministic (X inside GF).
+"""
+
 CORPUS_COLS = ["file", "line", "formula", "ours_states", "ours_edges", "ours_det", "spot_states", "spot_edges",
                "spot_det", "ours_ms"]
 
@@ -360,7 +388,7 @@ def corpus_md(rows: list[dict], peak_kib: float, corpus: Path) -> str:
     lines += [show(x) for x in sorted(p["larger"], key=lambda x: x["line"])]
     lines += ["", "patterns.tsv rows where Spot's automaton is deterministic and ours is not:", ""]
     lines += [show(x) for x in sorted(p["det_missing"], key=lambda x: x["line"])]
-    return "\n".join(lines) + "\n"
+    return "\n".join(lines) + "\n" + CORPUS_DISCUSSION
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -112,3 +112,11 @@ def test_builtin_automata_of_the_corpus_agree_with_semantics(name):
             assert b.accepts_lasso(u, v) == holds(f, u, v), f"{name}: {r['spot']} on {u} ({v})^w"
     if name == "random.tsv":
         assert sum(ratios) / len(ratios) <= 1.05
+
+
+def test_an_absent_corpus_skips_cleanly(monkeypatch, tmp_path):
+    import sys
+
+    monkeypatch.setattr(sys.modules[__name__], "CORPUS", tmp_path / "no-corpus")
+    with pytest.raises(pytest.skip.Exception, match="LTL corpus not found"):
+        rows("patterns.tsv")

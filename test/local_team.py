@@ -35,6 +35,12 @@ class LocalTeam:
         self.mon = Monitor(LocalTransport("watch", self.bus), NS)
         self.inj = Injector(LocalTransport("inject", self.bus), NS)
         self.bus.run(duration=settle)
+        # ready once the team's sequencer is in office (startup_grace after boot): tasks injected before wait
+        self.bus.run(until=self.sequencer, duration=10.0)
+
+    def sequencer(self) -> str | None:
+        """The robot sequencing the team's tasks now (nodes/task_order.py), if any."""
+        return next((r for r, n in self.nodes.items() if r not in self.dead and n.order.sequencing), None)
 
     def transport(self, rid: str) -> LocalTransport:
         return LocalTransport(rid, self.bus)

@@ -17,7 +17,8 @@ from taskupdate_ros import resources
 from taskupdate_ros.errors import MessageError
 
 SCHEMA_VERSION = 1
-MESSAGE_TYPES = ("new_task", "token", "allocation", "robot_state", "event")
+MESSAGE_TYPES = ("new_task", "token", "allocation", "robot_state", "event",
+                 "task_order", "order_request")  # the last two: nodes/task_order.py
 MAX_MESSAGE_BYTES = 1_000_000  # a token with 10 robots x 2^10 subsets stays well below this
 
 

@@ -34,6 +34,7 @@ from taskupdate_ros.nodes.membership import Membership
 from taskupdate_ros.nodes.planner import Planner
 from taskupdate_ros.nodes.recovery import reallocation_id
 from taskupdate_ros.nodes.reliability import ReliabilityConfig
+from taskupdate_ros.nodes.task_order import AdmissionLimits, TaskOrder
 from taskupdate_ros.nodes.task_runner import TaskRunner
 from taskupdate_ros.nodes.tasks import TaskBook, TaskRecord, TaskState
 from taskupdate_ros.nodes.token_protocol import TokenProtocol
@@ -52,10 +53,11 @@ class RobotNode:
                  step_period: float = 0.2, mode: str = "token", liveness_timeout: float | None = None,
                  event_rate: float = 20.0, wait_at_step: int | None = None, token_retry: float | None = None,
                  stall_timeout: float | None = None, startup_grace: float | None = None,
-                 forget_after: float | None = None) -> None:
+                 forget_after: float | None = None, admission: AdmissionLimits | None = None) -> None:
         """``wait_at_step``: execute that many steps, then hold (status ``waiting``) until a task arrives, as in
         the paper's scenario where the new task arrives after ``new_task.after_steps`` steps.  The periods
-        left ``None`` get the defaults of :meth:`ReliabilityConfig.from_options`."""
+        left ``None`` get the defaults of :meth:`ReliabilityConfig.from_options`; ``admission`` bounds the
+        queue this robot admits while it is the sequencer (default :class:`AdmissionLimits`)."""
         if mode not in MODES:
             raise TaskUpdateError(f"unknown allocation mode {mode!r} (choose from {', '.join(MODES)})")
         self.config = ReliabilityConfig.from_options(
@@ -79,6 +81,9 @@ class RobotNode:
                                  clock=transport.now, worker=transport.run_in_worker, event=self.event,
                                  on_error=self._internal_error, publish_state=self._publish_state,
                                  wait_at_step=wait_at_step)
+        # the agreed task order: new_task goes to intake, entries reach the runner in seq order
+        self.order = TaskOrder(self.robot_id, self.config, transport.now, self.members, self._publish, self.event,
+                               self.runner.on_new_task, self.runner.is_done, admission, soon=transport.call_soon)
         self.internal_errors = 0
         self.step = 0
         self.topics = {name: topic_name(namespace, name) for name in messages.MESSAGE_TYPES}
@@ -87,7 +92,8 @@ class RobotNode:
             self.t.advertise(self.topics[kind])
         # allocation first: a (re)starting robot that gets both topics replayed learns which tasks are done
         # before it sees them as new (the dds loop takes readers in subscription order)
-        for kind, handler in (("allocation", self.runner.on_allocation), ("new_task", self.runner.on_new_task),
+        for kind, handler in (("allocation", self.runner.on_allocation), ("task_order", self.order.on_task_order),
+                              ("new_task", self.order.on_new_task), ("order_request", self.order.on_order_request),
                               ("token", self._on_token), ("robot_state", self._on_robot_state)):
             self.t.subscribe(self.topics[kind], self._receiver(kind, handler))
         self.timer = self.t.create_timer(self.config.step_period, self._tick)
@@ -134,7 +140,7 @@ class RobotNode:
     def summary(self) -> dict[str, Any]:
         return {"robot": self.robot_id, "status": self.runner.status, "current": self.book.current,
                 "queue": self.queued(), "tasks": {t: str(r.state) for t, r in self.book.records.items()},
-                "internal_errors": self.internal_errors}
+                "internal_errors": self.internal_errors, "order": self.order.summary()}
 
     # ------------------------------------------------------------------------------------------ messaging
     def _publish(self, kind: str, /, **fields: Any) -> tuple[dict[str, Any], str] | None:
@@ -286,6 +292,7 @@ class RobotNode:
             for re in recovery.orphans(self.book, self.members, self.ledger):
                 self._reallocate(re)
         self._republish(recovery.due_answers(self.book, self.members, self.t.now()))
+        self.order.tick()
         self.runner.retry_pending()
         self.runner.start_next()
 
@@ -295,7 +302,7 @@ class RobotNode:
                    f"{re.indices} of {re.origin_task}: re-allocating them among the survivors as {re.task_id}",
                    "warning", task_id=re.task_id, origin_task=re.origin_task, robot=re.robot, subtasks=re.indices)
         if sent is not None:
-            self._handle("new_task", self.runner.on_new_task, *sent)
+            self._handle("new_task", self.order.on_new_task, *sent)
 
     def _publish_state(self) -> None:
         v = self.planner.view()

@@ -47,7 +47,13 @@ class TaskRunner:
         self.current_task_of_behaviour: str | None = None
         self.last_prefix_complete = False
 
-    def on_new_task(self, msg: dict[str, Any], text: str | None) -> None:
+    def is_done(self, task_id: str) -> bool:
+        """Nothing is left to decide about ``task_id`` here: allocated, or unusable for this robot."""
+        rec = self.book.get(task_id)
+        return rec is not None and (rec.allocation is not None or rec.state in (TaskState.DONE, TaskState.REJECTED))
+
+    def on_new_task(self, msg: dict[str, Any], text: str | None, seq: int | None = None) -> None:
+        """A task delivered by the task order (``seq``: its place in the team's sequence)."""
         tid = msg["task_id"]
         early = self.book.get(tid)
         if early is not None and early.state != TaskState.UNKNOWN:
@@ -56,6 +62,7 @@ class TaskRunner:
             return  # a duplicate, or the transient-local replay of a task we know
         rec = TaskRecord(tid, list(msg["subtasks"]), float(msg["stamp"]), msg["sender"], msg.get("mode", self.mode))
         rec.new_task_text = text
+        rec.seq = seq
         rec.token.progress_at = self.clock()
         if msg.get("origin") is not None:
             self._note_origin(rec, msg["origin"])
@@ -68,6 +75,8 @@ class TaskRunner:
             rec.state = TaskState.REJECTED
             self.event("task_rejected", f"task {tid} rejected: {exc}", "warning", task_id=tid)
             return
+        except Exception as exc:  # a planner bug: reported; the task keeps its place in the order (synthesis
+            self.on_error(f"checking task {tid}", exc)  # decides what this robot can take), so nothing blocks
         self.book.enqueue(tid)
         busy = self.book.current
         self.event("task_received", f"{self.robot_id} received task {tid} ({len(rec.subtasks)} sub-tasks)"
@@ -146,6 +155,8 @@ class TaskRunner:
         cur = self.book.current_record()
         if cur is None or cur.token.in_flight() or cur.allocation is not None:
             return
+        if cur.seq is not None and rec.seq is not None and cur.seq < rec.seq:
+            return  # the team's order says mine comes first: that token waits for its turn
         self.event("task_preempted", f"{self.robot_id} sets {cur.task_id} aside: the token of {rec.task_id} "
                    "is already travelling", task_id=cur.task_id, by=rec.task_id)
         cur.state, cur.tables, cur.failed = TaskState.QUEUED, None, False

@@ -1,6 +1,7 @@
 """What a robot knows about each task: its state, its token as seen from here, its allocation; the queue.
 
-Tasks run one at a time in (injection stamp, task_id) order.  State of a record:
+Tasks run one at a time in the team's order (``seq``, from nodes/task_order.py; then injection stamp,
+task_id).  State of a record:
 
 * ``UNKNOWN``: only a token has been seen (it overtook the new_task message);
 * ``QUEUED``: received, waiting for the current task;
@@ -68,10 +69,16 @@ class TaskRecord:
     new_task_text: str | None = None  # the new_task message as received (republished for late joiners)
     allocation_text: str | None = None  # the adopted allocation message as received
     answered: dict[str, float | None] = field(default_factory=dict)  # sender of a late token -> when to answer it
+    seq: int | None = None  # place in the team's task order (None: not delivered by it, e.g. token first)
 
     @property
     def key(self) -> tuple[float, str]:
         return (self.injected_at, self.task_id)
+
+    @property
+    def run_key(self) -> tuple[float, float, str]:
+        """Queue order: the team's sequence first."""
+        return (float(self.seq) if self.seq is not None else float("inf"), self.injected_at, self.task_id)
 
     @property
     def allocation_stamp(self) -> float:
@@ -103,7 +110,7 @@ class TaskBook:
 
     def enqueue(self, task_id: str) -> None:
         self.queue.append(task_id)
-        self.queue.sort(key=lambda t: self.records[t].key)
+        self.queue.sort(key=lambda t: self.records[t].run_key)
 
     def dequeue(self, task_id: str) -> bool:
         if task_id in self.queue:
@@ -113,7 +120,7 @@ class TaskBook:
 
     def put_first(self, task_id: str, requeued: str) -> None:
         """``task_id`` runs next; ``requeued`` (the current task, set aside) goes back in key order."""
-        rest = sorted((t for t in [*self.queue, requeued] if t != task_id), key=lambda t: self.records[t].key)
+        rest = sorted((t for t in [*self.queue, requeued] if t != task_id), key=lambda t: self.records[t].run_key)
         self.queue = [task_id, *rest]
 
     def allocated_ids(self, last: int = 20) -> list[str]:

@@ -19,7 +19,7 @@ from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 from typing import Any
 
-TOPICS = ("new_task", "token", "allocation", "robot_state", "events")
+TOPICS = ("new_task", "token", "allocation", "robot_state", "events", "task_order", "order_request")
 DEFAULT_NAMESPACE = "/taskupdate"
 TRANSPORTS = ("auto", "rclpy", "dds", "local")
 
@@ -44,13 +44,19 @@ class QosProfile:
 # One profile per topic (documented in docs/ARCHITECTURE.md, "Messages and topics").
 TOPIC_QOS: dict[str, QosProfile] = {
     # late joiners (a restarted robot, `taskupdate watch`, `ros2 topic echo`) catch up on tasks and results
-    "new_task": QosProfile("reliable", "transient_local", 20),
+    # new_task: deep enough that a flood (2,000 tasks in a second) reaches the sequencer whole, so every
+    # task it does not admit is rejected visibly rather than lost in a reader's history
+    "new_task": QosProfile("reliable", "transient_local", 4096),
     "allocation": QosProfile("reliable", "transient_local", 20),
     # the token is a point-to-point hand-over: reliable, never replayed to late joiners
     "token": QosProfile("reliable", "volatile", 50),
     # heartbeats: every robot publishes one per step period
     "robot_state": QosProfile("reliable", "volatile", 50),
     "events": QosProfile("reliable", "volatile", 100),
+    # the agreed task order (nodes/task_order.py): batches of entries with the tasks' texts; late joiners
+    # get the latest batches, anything older on request (order_request)
+    "task_order": QosProfile("reliable", "transient_local", 64),
+    "order_request": QosProfile("reliable", "volatile", 50),
 }
 
 

@@ -3,6 +3,11 @@
 The new_task topic is reliable + transient-local, so robots that are not yet matched when the task is
 published still receive it; the injector stays up until the robots acknowledge it (``task_received``
 events) or a timeout passes, because a transient-local sample lives only as long as its writer.
+
+The team's sequencer admits or rejects each task (nodes/task_order.py): the injector learns a rejection
+from the sequencer's ``task_rejected`` event and from the ``rejected`` list of the task_order topic
+(reliable, transient-local: the authoritative copy, should events be lost), and the place of an admitted
+task from its entry (``accepted``: task_id -> seq).
 """
 
 from __future__ import annotations
@@ -25,16 +30,20 @@ class Injector:
     def __init__(self, transport: Transport, namespace: str = DEFAULT_NAMESPACE, sender: str = "injector") -> None:
         self.t = transport
         self.sender = sender
-        self.topics = {k: topic_name(namespace, k) for k in ("new_task", "allocation", "robot_state", "events")}
+        self.topics = {k: topic_name(namespace, k)
+                       for k in ("new_task", "allocation", "robot_state", "events", "task_order")}
         self.t.advertise(self.topics["new_task"])
         self.robots: dict[str, float] = {}
         self.acks: dict[str, set[str]] = {}
         self.rejections: dict[str, dict[str, str]] = {}  # task_id -> robot -> reason
         self.allocations: dict[str, dict[str, Any]] = {}
+        self.admission_rejected: dict[str, str] = {}  # task_id -> the sequencer's reason
+        self.accepted: dict[str, int] = {}  # task_id -> its seq in the team's order
         self.events: list[dict[str, Any]] = []
         self.t.subscribe(self.topics["robot_state"], self._on_state)
         self.t.subscribe(self.topics["events"], self._on_event)
         self.t.subscribe(self.topics["allocation"], self._on_allocation)
+        self.t.subscribe(self.topics["task_order"], self._on_task_order)
 
     def _on_state(self, data: str) -> None:
         try:
@@ -51,11 +60,37 @@ class Injector:
         self.events.append(msg)
         if msg["kind"] in ("task_received", "task_rejected") and msg.get("task_id"):
             self.acks.setdefault(msg["task_id"], set()).add(msg["sender"])
-        if msg["kind"] == "task_rejected" and msg.get("task_id"):
+        details = msg.get("details") or {}
+        if msg["kind"] == "task_rejected" and details.get("admission"):
+            for tid in details.get("task_ids") or []:  # the sequencer's, for the whole team
+                if isinstance(tid, str):
+                    self.admission_rejected.setdefault(tid, str(details.get("reason") or msg["message"]))
+        elif msg["kind"] == "task_rejected" and msg.get("task_id"):
             self.rejections.setdefault(msg["task_id"], {})[msg["sender"]] = msg["message"]
+
+    def _on_task_order(self, data: str) -> None:
+        try:
+            msg = messages.decode("task_order", data)
+        except MessageError:
+            return
+        for r in msg.get("rejected") or []:
+            self.admission_rejected.setdefault(r["task_id"], r["reason"])
+        for e in msg["entries"]:
+            if e["task_id"] is not None:
+                self.accepted.setdefault(e["task_id"], e["seq"])
+
+    def rejection(self, task_id: str) -> str | None:
+        """Why the team rejected ``task_id``: the sequencer's reason, or every robot's (the first), else None."""
+        if task_id in self.admission_rejected:
+            return self.admission_rejected[task_id]
+        if self.rejected_by_all(task_id):
+            return next(iter(self.rejections[task_id].values()))
+        return None
 
     def rejected_by_all(self, task_id: str) -> bool:
         """Every robot heard from (at least one) rejected the task (bad propositions, ...)."""
+        if task_id in self.admission_rejected:
+            return True
         rej = self.rejections.get(task_id, {})
         return bool(rej) and set(self.robots) <= set(rej)
 
@@ -86,6 +121,8 @@ class Injector:
     def wait_for_acks(self, task_id: str, timeout: float = 5.0) -> bool:
         """Until every robot heard from so far (at least one) has acknowledged ``task_id``."""
         def done() -> bool:
+            if task_id in self.admission_rejected:
+                return True
             acks = self.acks.get(task_id, set())
             return bool(acks) and set(self.robots) <= acks
         return self.t.spin(until=done, timeout=timeout)

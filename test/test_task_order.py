@@ -1,0 +1,262 @@
+"""The team's task order under load (nodes/task_order.py), on the deterministic local bus.
+
+Flood goal of issue 11 item 3 at CI scale: 300 valid tasks within one second from one operator, then one
+more from another: every admitted task is allocated exactly once, every robot runs the tasks in the same
+order (the sequencer's), every task not admitted is reported, the last one is allocated within 10 s of
+reaching the head of the queue.  Also: lost order messages are fetched, the sequencer's loss and a
+sequencer that others think lost (no split brain), newcomers, the queue bounds and the inject CLI.
+"""
+
+from __future__ import annotations
+
+import json
+import random
+from typing import Any
+
+import pytest
+from local_team import NS, LocalTeam
+
+from taskupdate_ros.errors import TaskUpdateError
+from taskupdate_ros.nodes.injector import Injector
+from taskupdate_ros.nodes.task_order import DEFAULT_PER_OPERATOR, DEFAULT_TOTAL, AdmissionLimits, beats
+from taskupdate_ros.transport.local import LocalBus, LocalTransport
+
+COSTS = {
+    "robot1": {"": 1, "0": 3, "1": 4, "0,1": 6},
+    "robot2": {"": 1, "0": 5, "1": 3, "0,1": 7},
+    "robot3": {"": 1, "0": 4, "1": 5, "0,1": 8},
+}
+KW = {"liveness_timeout": 1.0, "token_retry": 0.5, "startup_grace": 0.2}
+
+
+class SlowTransport(LocalTransport):
+    """Worker jobs (synthesis) take ``delay`` simulated seconds."""
+
+    def __init__(self, name: str, bus: LocalBus, delay: float) -> None:
+        super().__init__(name, bus)
+        self.delay = delay
+
+    def run_in_worker(self, fn, on_done):
+        def job():
+            if self.is_shutdown:
+                return
+            try:
+                result, err = fn(), None
+            except Exception as exc:
+                result, err = None, exc
+            self.bus.schedule(self.delay, lambda: (not self.is_shutdown) and on_done(result, err))
+        self.bus.schedule(0.0, job)
+
+
+class Team(LocalTeam):
+    def __init__(self, costs=COSTS, delay: float = 0.05, **kw: Any) -> None:
+        self.delay = delay
+        super().__init__(costs, **{**KW, **kw})
+
+    def transport(self, rid):
+        return SlowTransport(rid, self.bus, self.delay)
+
+    def received_order(self, rid: str) -> list[str]:
+        """The tasks robot ``rid`` queued, in the order it queued them (its task_received events)."""
+        out = []
+        for _, sender, topic, data in self.bus.log:
+            if sender == rid and topic.endswith("/events"):
+                e = json.loads(data)
+                if e["kind"] == "task_received":
+                    out.append(e["task_id"])
+        return out
+
+    def sequence(self) -> list[str]:
+        """The team's order: every entry published on task_order, by seq (one task per seq)."""
+        seqs: dict[int, str | None] = {}
+        for d in self.bus.messages("/task_order"):
+            for e in json.loads(d)["entries"]:
+                assert seqs.setdefault(e["seq"], e["task_id"]) == e["task_id"], f"seq {e['seq']} decided twice"
+        return [seqs[s] for s in sorted(seqs) if seqs[s] is not None]
+
+
+def flood(team: Team, n: int, operator: str = "flooder", seconds: float = 1.0, bursts: int = 10) -> list[str]:
+    inj = Injector(LocalTransport(operator, team.bus), NS, sender=operator)
+    ids = [f"f{k:04d}" for k in range(n)]
+    per = n // bursts
+    for b in range(bursts):
+        for tid in ids[b * per:(b + 1) * per]:
+            inj.publish(["F a", "F b"], task_id=tid)
+        team.bus.run(duration=seconds / bursts)
+    team.flood_injector = inj  # type: ignore[attr-defined]
+    return ids
+
+
+def assert_agreed(team: Team, ids: list[str], robots: list[str] | None = None) -> list[str]:
+    """Exactly-once allocation of every admitted task, the same order on every robot; returns the order."""
+    order = team.sequence()
+    assert len(order) == len(set(order)), "a task has two seqs"
+    texts = team.allocation_texts()
+    for tid in order:
+        assert len(texts.get(tid, ())) == 1, f"{tid}: {len(texts.get(tid, ()))} allocations"
+    admitted = [t for t in order if t in set(ids)]
+    for rid in robots or team.live():
+        assert [t for t in team.received_order(rid) if t in set(ids)] == admitted, f"{rid} ran another order"
+    return admitted
+
+
+def test_flood_300_tasks_one_operator_then_one_more():
+    team = Team()
+    ids = flood(team, 300)
+    team.bus.run(duration=1.0)  # "then one more", a second after the flood, from another operator
+    last_inj = Injector(LocalTransport("operator2", team.bus), NS, sender="operator2")
+    last, _ = last_inj.publish(["F a", "F b"], task_id="last")
+    assert team.run(lambda: "last" in team.mon.allocations, duration=120)
+    team.bus.run(duration=1.0)
+    admitted = assert_agreed(team, ids + ["last"])
+    print(f"admitted {len(admitted)}, rejected {len(team.flood_injector.admission_rejected)}")
+    inj = team.flood_injector
+    rejected = set(inj.admission_rejected)
+    # every task is admitted or rejected, never both, never neither; the rejections were reported
+    assert set(admitted) | rejected == set(ids) | {"last"} and not set(admitted) & rejected
+    assert DEFAULT_PER_OPERATOR <= len(admitted) - 1 < 300 and len(rejected) >= 300 - 150
+    ev = [e for e in team.events("task_rejected") if e["details"].get("admission")]
+    assert {t for e in ev for t in e["details"]["task_ids"]} == rejected
+    assert all(e["sender"] == "robot1" and "limit 32 per operator" in e["message"] for e in ev)
+    # the queue bound held: never more than 32 of the flooder's tasks admitted and unallocated
+    alloc_at = {tid: a["stamp"] for tid, a in team.mon.allocations.items()}
+    admitted_at = {}
+    for t, _, topic, d in team.bus.log:
+        if topic.endswith("/task_order"):
+            for e in json.loads(d)["entries"]:
+                admitted_at.setdefault(e["task_id"], t)
+    for t in sorted(admitted_at.values()):
+        waiting = sum(1 for tid, a in admitted_at.items() if tid != "last" and a <= t and alloc_at[tid] > t)
+        assert waiting <= DEFAULT_PER_OPERATOR
+    # the last one: allocated within 10 s of reaching the head of the queue (its predecessor's allocation)
+    pos = admitted.index("last")
+    head_at = max(alloc_at[admitted[pos - 1]], admitted_at["last"]) if pos else admitted_at["last"]
+    assert alloc_at["last"] - head_at < 10.0
+    assert last_inj.accepted.get("last") == len(team.sequence())
+    assert all(n.internal_errors == 0 for n in team.nodes.values())
+
+
+def test_lost_order_messages_and_new_tasks_are_fetched():
+    """Each robot hears a different random subset of the flood's new_task messages and robot3 loses a third
+    of the task_order messages: it fetches the missing entries (order_request) and runs the same order."""
+    team = Team()
+    rng = random.Random(7)
+
+    def fault(topic, data, sender, receiver):
+        if topic.endswith("/new_task") and receiver.startswith("robot") and receiver != "robot1":
+            return [] if rng.random() < 0.6 else None
+        if topic.endswith("/task_order") and receiver == "robot3" and rng.random() < 0.33:
+            return []
+        return None
+
+    team.bus.fault = fault
+    ids = flood(team, 120, bursts=4)
+    assert team.run(lambda: all(not n.book.queue and n.current_task is None for n in team.nodes.values())
+                    and len(team.mon.allocations) >= len(team.sequence()), duration=120)
+    team.bus.fault = None
+    admitted = assert_agreed(team, ids)
+    assert len(admitted) >= DEFAULT_PER_OPERATOR
+    assert any(json.loads(d)["sender"] == "robot3" for d in team.bus.messages("/order_request"))
+
+
+def test_sequencer_dies_mid_flood_the_next_one_takes_over():
+    team = Team(delay=0.1)
+    ids = flood(team, 90, bursts=3)
+    team.kill("robot1")
+    assert team.run(lambda: team.sequencer() == "robot2", duration=10)
+    more = Injector(LocalTransport("op2", team.bus), NS, sender="op2")
+    for k in range(5):
+        more.publish(["F a"], task_id=f"after{k}")
+    assert team.run(lambda: all(f"after{k}" in team.mon.allocations for k in range(5)), duration=120)
+    team.bus.run(duration=1.0)
+    order = team.sequence()
+    admitted = assert_agreed(team, ids + [f"after{k}" for k in range(5)], robots=["robot2", "robot3"])
+    assert all(f"after{k}" in admitted for k in range(5))
+    assert all(t in team.mon.allocations for t in order)
+    started = [e for e in team.events("sequencer_started")]
+    assert [e["sender"] for e in started] == ["robot1", "robot2"]
+    assert started[1]["details"]["term"] == [2, "robot2"]
+
+
+def test_sequencer_that_others_think_lost_steps_down_no_split_brain():
+    """robot2 and robot3 stop hearing robot1's heartbeats (robot1 still hears them and still sequences):
+    robot2 takes over with a newer term, robot1 steps down when it sees it, nothing is decided twice."""
+    team = Team(delay=0.1)
+    ids = flood(team, 40, bursts=2)
+    team.bus.fault = (lambda topic, data, s, r: [] if topic.endswith("/robot_state") and s == "robot1" else None)
+    extra = Injector(LocalTransport("op2", team.bus), NS, sender="op2")
+    for k in range(10):
+        extra.publish(["F b"], task_id=f"x{k}")
+        team.bus.run(duration=0.3)
+    assert team.run(lambda: team.nodes["robot2"].order.sequencing, duration=10)
+    team.bus.fault = None
+    assert team.run(lambda: all(f"x{k}" in team.mon.allocations or f"x{k}" in extra.admission_rejected
+                                for k in range(10)), duration=120)
+    assert team.run(lambda: all(not n.book.queue and n.current_task is None for n in team.nodes.values()),
+                    duration=60)
+    assert not team.nodes["robot1"].order.sequencing
+    assert any(e["kind"] == "sequencer_changed" and e["sender"] == "robot1" for e in team.mon.all_events)
+    order = team.sequence()  # asserts one task per seq
+    assert_agreed(team, ids + [f"x{k}" for k in range(10)])
+    assert not team.events("order_conflict")
+    admitted_x = [f"x{k}" for k in range(10) if f"x{k}" in order]
+    assert admitted_x == [f"x{k}" for k in range(10)]  # none lost in the hand-over
+
+
+def test_newcomer_after_a_flood_starts_at_done_below_and_runs_the_rest_in_order():
+    team = Team(delay=0.2)
+    ids = flood(team, 60, bursts=2)
+    team.costs["robot4"] = COSTS["robot3"]
+    node = team.start("robot4")
+    assert team.run(lambda: all(not n.book.queue and n.current_task is None for n in team.nodes.values()),
+                    duration=120)
+    admitted = assert_agreed(team, ids, robots=["robot1", "robot2", "robot3"])
+    mine = [t for t in team.received_order("robot4") if t in set(ids)]
+    assert mine == admitted[len(admitted) - len(mine):]  # a suffix of the order: the tasks still open + a few
+    assert node.order.cursor == len(team.sequence()) + 1
+
+
+def test_total_queue_bound():
+    """Five operators of 32 tasks each, nothing allocated meanwhile (slow synthesis): 128 admitted, the rest
+    rejected as 'the team's queue is full'."""
+    team = Team(delay=30.0)
+    injs = [Injector(LocalTransport(f"op{k}", team.bus), NS, sender=f"op{k}") for k in range(5)]
+    for k, inj in enumerate(injs):
+        for i in range(32):
+            inj.publish(["F a"], task_id=f"o{k}-{i}")
+    team.bus.run(duration=1.0)
+    seq = team.nodes["robot1"].order
+    assert seq.limits == AdmissionLimits(DEFAULT_PER_OPERATOR, DEFAULT_TOTAL) == AdmissionLimits(32, 128)
+    assert len(seq.open) == 128 and len(team.sequence()) == 128
+    assert set(injs[4].admission_rejected) == {f"o4-{i}" for i in range(32)}
+    assert all("queue is full (128 tasks, limit 128)" in r for r in injs[4].admission_rejected.values())
+
+
+def test_admission_limits_are_settable_and_checked():
+    team = Team(delay=30.0, admission=AdmissionLimits(per_operator=2, total=3))
+    for i in range(3):
+        team.inj.publish(["F a"], task_id=f"a{i}")
+    team.bus.run(duration=1.0)
+    assert set(team.inj.admission_rejected) == {"a2"}
+    assert "limit 2 per operator" in team.inj.rejection("a2")
+    for bad in (0, -1, 1.5, True):
+        with pytest.raises(TaskUpdateError, match="admission limit per_operator must be a positive integer"):
+            AdmissionLimits(per_operator=bad)
+
+
+def test_terms_order():
+    assert beats((2, "robot3"), (1, "robot1")) and beats((1, "robot1"), (1, "robot2")) and beats((1, "r"), None)
+    assert not beats((1, "robot2"), (1, "robot1")) and not beats((1, "robot1"), (1, "robot1"))
+
+
+def test_inject_prints_task_rejected(monkeypatch, capsys):
+    from taskupdate_ros.cli import inject_cmd
+    from taskupdate_ros.cli.main import main
+
+    team = Team(delay=30.0, admission=AdmissionLimits(per_operator=1, total=10))
+    team.inj.publish(["F a"], task_id="first")  # the operator "injector" has its one task queued
+    team.bus.run(duration=0.5)
+    monkeypatch.setattr(inject_cmd, "open_transport", lambda *a, **k: LocalTransport("taskupdate_inject", team.bus))
+    assert main(["inject", "F b", "--task-id", "second", "--robots", "3"]) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and "task_rejected" in err and "second" in err and "limit 1 per operator" in err

@@ -14,7 +14,7 @@ import random
 from typing import Any
 
 import pytest
-from local_team import NS, LocalTeam
+from local_team import NS, ROOT, LocalTeam
 
 from taskupdate_ros.errors import TaskUpdateError
 from taskupdate_ros.nodes.injector import Injector
@@ -240,8 +240,18 @@ def test_admission_limits_are_settable_and_checked():
     assert set(team.inj.admission_rejected) == {"a2"}
     assert "limit 2 per operator" in team.inj.rejection("a2")
     for bad in (0, -1, 1.5, True):
-        with pytest.raises(TaskUpdateError, match="admission limit per_operator must be a positive integer"):
+        with pytest.raises(TaskUpdateError, match=r"admission limit per_operator \(max_queued_per_operator\) must"):
             AdmissionLimits(per_operator=bad)
+
+
+def test_robot_cli_checks_the_limits(capsys):
+    from taskupdate_ros.cli.main import main
+
+    argv = ["robot", "--transport", "local", "--scenario", str(ROOT / "config" / "paper_example.yaml"), "--robot-id",
+            "robot1"]
+    assert main([*argv, "--max-queued", "0"]) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and "admission limit total (max_queued) must be a positive integer" in err
 
 
 def test_terms_order():

@@ -56,12 +56,12 @@ def test_pubsub_late_joiner_gets_transient_local_history(domain):
     a, b = DdsTransport("a"), DdsTransport("b")
     assert a.domain_id == domain
     try:
-        for i in range(25):
-            a.publish("/tu/new_task", f"task{i}")
+        for i in range(25):  # (allocation: transient-local, depth 20; new_task is 4096 deep, for floods)
+            a.publish("/tu/allocation", f"task{i}")
         a.publish("/tu/token", "not replayed")
         time.sleep(0.2)
         got, tokens = [], []
-        b.subscribe("/tu/new_task", got.append)
+        b.subscribe("/tu/allocation", got.append)
         b.subscribe("/tu/token", tokens.append)
         assert spin_until(b, lambda: len(got) >= 20)
         b.spin(timeout=0.3)

@@ -60,7 +60,8 @@ class AdmissionLimits:
     total: int = DEFAULT_TOTAL
 
     def __post_init__(self) -> None:
-        for name, v in (("per_operator", self.per_operator), ("total", self.total)):
+        for name, v in (("per_operator (max_queued_per_operator)", self.per_operator),
+                        ("total (max_queued)", self.total)):
             if isinstance(v, bool) or not isinstance(v, int) or v < 1:
                 raise TaskUpdateError(f"admission limit {name} must be a positive integer, got {v!r}")
 

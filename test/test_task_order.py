@@ -270,3 +270,27 @@ def test_inject_prints_task_rejected(monkeypatch, capsys):
     assert main(["inject", "F b", "--task-id", "second", "--robots", "3"]) == 2
     err = capsys.readouterr().err.strip()
     assert len(err.splitlines()) == 1 and "task_rejected" in err and "second" in err and "limit 1 per operator" in err
+
+
+def test_hostile_task_order_messages_do_not_stop_the_team():
+    """A seq absurdly far ahead is invalid_message; a forged newer term held by nobody live is taken over."""
+    team = Team()
+    team.inj.publish(["F a"], task_id="t0")
+    assert team.run(lambda: "t0" in team.mon.allocations, duration=20)
+    evil = LocalTransport("evil", team.bus)
+
+    def order(**kw):
+        msg = {"schema_version": 1, "type": "task_order", "sender": "evil", "stamp": team.bus.time, "base": 0,
+               "top": 1, "done_below": 1, "entries": [], **kw}
+        evil.publish(f"{NS}/task_order", json.dumps(msg))
+
+    order(term=[1, "robot1"], top=10**9)
+    team.bus.run(duration=0.5)
+    bad = [e for e in team.events("invalid_message") if "over 10000 beyond" in e["message"]]
+    assert {e["sender"] for e in bad} == set(team.nodes)
+    order(term=[1000, "evil"])
+    assert team.run(lambda: team.nodes["robot1"].order.term == (1001, "robot1"), duration=10)
+    team.inj.publish(["F b"], task_id="t1")
+    assert team.run(lambda: "t1" in team.mon.allocations, duration=20)
+    assert team.sequence() == ["t0", "t1"]
+    assert all(n.internal_errors == 0 for n in team.nodes.values())

@@ -49,6 +49,8 @@ BATCH_CHARS = 400_000  # ... and the batch is cut at this many characters of ent
 REJECTED_PER_MESSAGE = 1024
 REMEMBERED_REJECTIONS = 20_000
 FETCH_CHUNK = 256
+MAX_AHEAD = 10_000  # a task_order naming a seq this far beyond what a robot knows is invalid (hostile or broken)
+KEPT_BEHIND = 2_000  # entries kept below the cursor (for fetches and takeovers); older ones are forgotten
 REPLAYED_BEHIND = 20  # a newcomer runs this many allocated entries before done_below (to learn their allocations)
 
 
@@ -279,6 +281,11 @@ class TaskOrder:
                 self.deliver(e.as_new_task(), self.texts.get(e.task_id), e.seq)
 
     def on_task_order(self, msg: dict[str, Any], text: str | None = None) -> None:
+        if self.cursor is not None:
+            far = max([int(msg["top"])] + [int(d["seq"]) for d in msg["entries"]])
+            if far > max(self.top, self.cursor) + MAX_AHEAD:
+                raise MessageError(f"task_order names seq {far}, over {MAX_AHEAD} beyond this robot's order "
+                                   f"(at {max(self.top, self.cursor)})")
         if self.takeover_since is not None:
             self.answers.add(msg["sender"])
         if msg["term"] is None:  # the answer to a takeover query from a robot that knows no term yet
@@ -352,7 +359,18 @@ class TaskOrder:
                        task_ids=ids, operator=op, reason=rs[-1]["reason"], admission=True)
 
     # ------------------------------------------------------------------------------------------ every step
+    def _prune(self) -> None:
+        if self.cursor is None or len(self.log) <= 2 * KEPT_BEHIND:
+            return
+        for seq in [q for q in self.log if q < self.cursor - KEPT_BEHIND]:
+            e = self.log.pop(seq)
+            if e.task_id is not None and self.index.get(e.task_id) == seq:
+                del self.index[e.task_id]
+                self.rejected.setdefault(e.task_id, "decided long ago")  # still a duplicate if it comes again
+                self.texts.pop(e.task_id, None)
+
     def tick(self) -> None:
+        self._prune()
         if self.cursor is None and self.heard and self.members.up_for_grace():
             # a (re)started robot: the replayed batches are in; everything below done_below is allocated.  It
             # still runs the last REPLAYED_BEHIND of those it has (as it would replayed new_tasks): their

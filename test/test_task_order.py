@@ -17,7 +17,7 @@ import pytest
 from local_team import NS, ROOT, LocalTeam
 
 from taskupdate_ros.errors import TaskUpdateError
-from taskupdate_ros.nodes.injector import Injector
+from taskupdate_ros.nodes import messages
 from taskupdate_ros.nodes.task_order import DEFAULT_PER_OPERATOR, DEFAULT_TOTAL, AdmissionLimits, beats
 from taskupdate_ros.transport.local import LocalBus, LocalTransport
 
@@ -75,15 +75,20 @@ class Team(LocalTeam):
         return [seqs[s] for s in sorted(seqs) if seqs[s] is not None]
 
 
+def publish(team: Team, operator: str, tid: str, subtasks: list[str] | None = None) -> None:
+    """A new_task from ``operator`` (a plain publisher: the team's injector ``team.inj`` sees the outcome)."""
+    t = team.__dict__.setdefault("operators", {}).setdefault(operator, LocalTransport(operator, team.bus))
+    msg = messages.make("new_task", operator, team.bus.time, task_id=tid, subtasks=subtasks or ["F a", "F b"])
+    t.publish(f"{NS}/new_task", messages.encode("new_task", msg))
+
+
 def flood(team: Team, n: int, operator: str = "flooder", seconds: float = 1.0, bursts: int = 10) -> list[str]:
-    inj = Injector(LocalTransport(operator, team.bus), NS, sender=operator)
     ids = [f"f{k:04d}" for k in range(n)]
     per = n // bursts
     for b in range(bursts):
         for tid in ids[b * per:(b + 1) * per]:
-            inj.publish(["F a", "F b"], task_id=tid)
+            publish(team, operator, tid)
         team.bus.run(duration=seconds / bursts)
-    team.flood_injector = inj  # type: ignore[attr-defined]
     return ids
 
 
@@ -104,14 +109,11 @@ def test_flood_300_tasks_one_operator_then_one_more():
     team = Team()
     ids = flood(team, 300)
     team.bus.run(duration=1.0)  # "then one more", a second after the flood, from another operator
-    last_inj = Injector(LocalTransport("operator2", team.bus), NS, sender="operator2")
-    last, _ = last_inj.publish(["F a", "F b"], task_id="last")
+    publish(team, "operator2", "last")
     assert team.run(lambda: "last" in team.mon.allocations, duration=120)
     team.bus.run(duration=1.0)
     admitted = assert_agreed(team, ids + ["last"])
-    print(f"admitted {len(admitted)}, rejected {len(team.flood_injector.admission_rejected)}")
-    inj = team.flood_injector
-    rejected = set(inj.admission_rejected)
+    rejected = set(team.inj.admission_rejected)
     # every task is admitted or rejected, never both, never neither; the rejections were reported
     assert set(admitted) | rejected == set(ids) | {"last"} and not set(admitted) & rejected
     assert DEFAULT_PER_OPERATOR <= len(admitted) - 1 < 300 and len(rejected) >= 300 - 150
@@ -132,7 +134,7 @@ def test_flood_300_tasks_one_operator_then_one_more():
     pos = admitted.index("last")
     head_at = max(alloc_at[admitted[pos - 1]], admitted_at["last"]) if pos else admitted_at["last"]
     assert alloc_at["last"] - head_at < 10.0
-    assert last_inj.accepted.get("last") == len(team.sequence())
+    assert team.inj.accepted.get("last") == len(team.sequence())
     assert all(n.internal_errors == 0 for n in team.nodes.values())
 
 
@@ -164,9 +166,8 @@ def test_sequencer_dies_mid_flood_the_next_one_takes_over():
     ids = flood(team, 90, bursts=3)
     team.kill("robot1")
     assert team.run(lambda: team.sequencer() == "robot2", duration=10)
-    more = Injector(LocalTransport("op2", team.bus), NS, sender="op2")
     for k in range(5):
-        more.publish(["F a"], task_id=f"after{k}")
+        publish(team, "op2", f"after{k}", ["F a"])
     assert team.run(lambda: all(f"after{k}" in team.mon.allocations for k in range(5)), duration=120)
     team.bus.run(duration=1.0)
     order = team.sequence()
@@ -184,13 +185,12 @@ def test_sequencer_that_others_think_lost_steps_down_no_split_brain():
     team = Team(delay=0.1)
     ids = flood(team, 40, bursts=2)
     team.bus.fault = (lambda topic, data, s, r: [] if topic.endswith("/robot_state") and s == "robot1" else None)
-    extra = Injector(LocalTransport("op2", team.bus), NS, sender="op2")
     for k in range(10):
-        extra.publish(["F b"], task_id=f"x{k}")
+        publish(team, "op2", f"x{k}", ["F b"])
         team.bus.run(duration=0.3)
     assert team.run(lambda: team.nodes["robot2"].order.sequencing, duration=10)
     team.bus.fault = None
-    assert team.run(lambda: all(f"x{k}" in team.mon.allocations or f"x{k}" in extra.admission_rejected
+    assert team.run(lambda: all(f"x{k}" in team.mon.allocations or f"x{k}" in team.inj.admission_rejected
                                 for k in range(10)), duration=120)
     assert team.run(lambda: all(not n.book.queue and n.current_task is None for n in team.nodes.values()),
                     duration=60)
@@ -220,16 +220,15 @@ def test_total_queue_bound():
     """Five operators of 32 tasks each, nothing allocated meanwhile (slow synthesis): 128 admitted, the rest
     rejected as 'the team's queue is full'."""
     team = Team(delay=30.0)
-    injs = [Injector(LocalTransport(f"op{k}", team.bus), NS, sender=f"op{k}") for k in range(5)]
-    for k, inj in enumerate(injs):
+    for k in range(5):
         for i in range(32):
-            inj.publish(["F a"], task_id=f"o{k}-{i}")
+            publish(team, f"op{k}", f"o{k}-{i}", ["F a"])
     team.bus.run(duration=1.0)
     seq = team.nodes["robot1"].order
     assert seq.limits == AdmissionLimits(DEFAULT_PER_OPERATOR, DEFAULT_TOTAL) == AdmissionLimits(32, 128)
     assert len(seq.open) == 128 and len(team.sequence()) == 128
-    assert set(injs[4].admission_rejected) == {f"o4-{i}" for i in range(32)}
-    assert all("queue is full (128 tasks, limit 128)" in r for r in injs[4].admission_rejected.values())
+    assert set(team.inj.admission_rejected) == {f"o4-{i}" for i in range(32)}
+    assert all("queue is full (128 tasks, limit 128)" in r for r in team.inj.admission_rejected.values())
 
 
 def test_admission_limits_are_settable_and_checked():

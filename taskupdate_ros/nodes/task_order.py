@@ -149,6 +149,7 @@ class TaskOrder:
         self.batch_rejected: list[dict[str, str]] = []
         self.takeover_since: float | None = None
         self.fetch_at = -1e18
+        self.gap_since: float | None = None  # when the cursor started waiting for a missing entry
         self.status_at = -1e18
         self.conflicts = 0
         self.heard = False  # a task_order message was received
@@ -239,6 +240,7 @@ class TaskOrder:
     def _remember_rejection(self, tid: str, reason: str) -> None:
         self.rejected[tid] = reason
         self.pending.pop(tid, None)
+        self.texts.pop(tid, None)
         while len(self.rejected) > REMEMBERED_REJECTIONS:
             self.rejected.popitem(last=False)
 
@@ -282,7 +284,7 @@ class TaskOrder:
 
     def on_task_order(self, msg: dict[str, Any], text: str | None = None) -> None:
         if self.cursor is not None:
-            far = max([int(msg["top"])] + [int(d["seq"]) for d in msg["entries"]])
+            far = max([int(msg["top"]), int(msg["done_below"])] + [int(d["seq"]) for d in msg["entries"]])
             if far > max(self.top, self.cursor) + MAX_AHEAD:
                 raise MessageError(f"task_order names seq {far}, over {MAX_AHEAD} beyond this robot's order "
                                    f"(at {max(self.top, self.cursor)})")
@@ -403,8 +405,19 @@ class TaskOrder:
 
     def _fetch(self) -> None:
         if self.cursor is None or self.cursor > self.top or self.cursor in self.log:
+            self.gap_since = None
             return
         now = self.clock()
+        if self.gap_since is None:
+            self.gap_since = now
+        elif now - self.gap_since > self.config.stall_timeout and self.cursor < self.done_below_heard:
+            # nobody answers for these (forgotten, or their holders gone) and they are all allocated: go on
+            # from done_below; their allocations reach this robot as allocations do
+            self.event("order_skipped", f"{self.robot_id} skips seqs {self.cursor}..{self.done_below_heard - 1} "
+                       "(allocated; no robot sent them)", "warning", first=self.cursor, last=self.done_below_heard - 1)
+            self.cursor, self.gap_since = self.done_below_heard, None
+            self._deliver()
+            return
         if now - self.fetch_at < self.config.token_retry:
             return
         self.fetch_at = now

@@ -20,7 +20,8 @@ def _schema_files():
 
 def test_schemas_are_package_data_and_valid():
     names = _schema_files()
-    assert {"common", "new_task", "token", "allocation", "robot_state", "event", "scenario"} == {
+    assert {"common", "new_task", "token", "allocation", "robot_state", "event", "scenario", "task_order",
+            "order_request"} == {
         n.removesuffix(".schema.json") for n in names}
     for name in names:
         schema = resources.load_schema(name)
@@ -32,7 +33,7 @@ def test_id_pattern_and_envelope_are_written_once():
     texts = {n: (resources.schema_dir() / n).read_text(encoding="utf-8") for n in _schema_files()}
     assert sum(t.count(json.dumps(ID_PATTERN)[1:-1]) for t in texts.values()) == 1
     assert sum(t.count("publication time, seconds") for t in texts.values()) == 1
-    for kind in ("new_task", "token", "allocation", "robot_state", "event"):
+    for kind in ("new_task", "token", "allocation", "robot_state", "event", "task_order", "order_request"):
         props = resources.load_schema(f"{kind}.schema.json")["properties"]
         for key in ("schema_version", "sender", "stamp"):
             assert props[key] == {"$ref": f"common.schema.json#/$defs/{key}"}, (kind, key)

@@ -150,6 +150,8 @@ class TaskOrder:
         self.takeover_since: float | None = None
         self.fetch_at = -1e18
         self.gap_since: float | None = None  # when the cursor started waiting for a missing entry
+        self.unpublished: set[int] = set()  # my admitted seqs not yet published: not delivered before they are
+        self.yield_until: float | None = None  # a robot is taking over: admit nothing until then
         self.status_at = -1e18
         self.conflicts = 0
         self.heard = False  # a task_order message was received
@@ -159,6 +161,11 @@ class TaskOrder:
     @property
     def sequencing(self) -> bool:
         return self.my_term is not None and self.my_term == self.term
+
+    def admitting(self) -> bool:
+        """Sequencing, with a settled quorum, and not yielding to a robot that is taking over."""
+        return (self.sequencing and self.members.settled()
+                and (self.yield_until is None or self.clock() >= self.yield_until))
 
     def holder(self) -> str | None:
         return self.term[1] if self.term is not None else None
@@ -183,7 +190,7 @@ class TaskOrder:
             self.texts[tid] = text
         if tid in self.index or tid in self.rejected or tid in self.pending:
             return  # a duplicate, or the transient-local replay of a task already decided
-        if self.sequencing and self.members.settled():
+        if self.admitting():
             self._admit(msg)
             return
         self.pending[tid] = (msg, text)
@@ -204,6 +211,7 @@ class TaskOrder:
         entry = Entry(self.next_seq, self.my_term, tid, entry_fields(msg))
         self.next_seq += 1
         self.open[tid] = operator
+        self.unpublished.add(entry.seq)
         self.batch.append(entry)
         self.batch_chars += sum(len(s) for s in entry.fields["subtasks"]) + 200
         self._add(entry)
@@ -252,22 +260,23 @@ class TaskOrder:
         if self.term is not None and beats(self.term, e.term) and e.seq > self.base and old is None:
             # a deposed sequencer's entry beyond its successor's base: not part of the order; the task
             # goes back to intake, where the current sequencer admits it
-            if e.task_id is not None and e.task_id not in self.index and e.task_id not in self.rejected:
-                self.pending.setdefault(e.task_id, (e.as_new_task(), None))
-                if self.sequencing and self.members.settled():
-                    self._admit_pending()
+            self._readmit(e)
             return
         if old is not None:
-            if old.task_id == e.task_id or e.task_id is None or not (old.task_id is None or beats(e.term, old.term)):
-                return  # the same, a skip (never replaces a task), or an older term's
-            if self.cursor is not None and e.seq < self.cursor:
+            if old.task_id == e.task_id:
+                return
+            if not beats(e.term, old.term):
+                self._readmit(e)  # an older term's decision for this seq: the task gets another seq
+                return
+            if self.cursor is not None and e.seq < self.cursor:  # already ran the older decision: keep it
                 self.conflicts += 1
                 self.event("order_conflict", f"{self.robot_id}: seq {e.seq} is {e.task_id} in term {list(e.term)} "
                            f"but it already ran {old.task_id}", "error", task_id=e.task_id, seq=e.seq)
+                self._readmit(e)
                 return
             if old.task_id is not None and self.index.get(old.task_id) == e.seq:
                 del self.index[old.task_id]
-                self.pending.setdefault(old.task_id, (old.as_new_task(), self.texts.get(old.task_id)))
+            self._readmit(old)  # the newer term decided this seq otherwise: the task gets another seq
         self.log[e.seq] = e
         if e.task_id is not None:
             if e.task_id not in self.index or self.index[e.task_id] > e.seq:
@@ -275,21 +284,40 @@ class TaskOrder:
             self.pending.pop(e.task_id, None)
         self._deliver()
 
+    def _drop_unpublished(self) -> None:
+        """Deposed with admissions not yet sent: they were never part of the order; back to intake."""
+        batch, self.batch, self.batch_chars = self.batch, [], 0
+        for e in batch:
+            if self.log.get(e.seq) is e:
+                del self.log[e.seq]
+                if e.task_id is not None and self.index.get(e.task_id) == e.seq:
+                    del self.index[e.task_id]
+            self._readmit(e)
+        self.unpublished.clear()
+
+    def _readmit(self, e: Entry) -> None:
+        """``e``'s task lost its seq to another decision: back to intake (the sequencer admits it again)."""
+        if e.task_id is None or e.task_id in self.index or e.task_id in self.rejected:
+            return
+        self.pending.setdefault(e.task_id, (e.as_new_task(), self.texts.get(e.task_id)))
+        if self.admitting():
+            self._admit_pending()
+
     def _deliver(self) -> None:
-        while self.cursor is not None and self.cursor in self.log:
+        while self.cursor is not None and self.cursor in self.log and self.cursor not in self.unpublished:
             e = self.log[self.cursor]
             self.cursor += 1
             if e.task_id is not None and self.index.get(e.task_id) == e.seq:
                 self.deliver(e.as_new_task(), self.texts.get(e.task_id), e.seq)
 
     def on_task_order(self, msg: dict[str, Any], text: str | None = None) -> None:
+        if self.takeover_since is not None and msg.get("answers") == self.robot_id:
+            self.answers.add(msg["sender"])
         if self.cursor is not None:
             far = max([int(msg["top"]), int(msg["done_below"])] + [int(d["seq"]) for d in msg["entries"]])
             if far > max(self.top, self.cursor) + MAX_AHEAD:
                 raise MessageError(f"task_order names seq {far}, over {MAX_AHEAD} beyond this robot's order "
                                    f"(at {max(self.top, self.cursor)})")
-        if self.takeover_since is not None:
-            self.answers.add(msg["sender"])
         if msg["term"] is None:  # the answer to a takeover query from a robot that knows no term yet
             self.top = max(self.top, int(msg["top"]))
             return
@@ -300,7 +328,7 @@ class TaskOrder:
             if stepped_down:
                 self.event("sequencer_changed", f"{self.robot_id} stops sequencing: {term[1]} holds a newer term "
                            f"{list(term)}", "warning", term=list(term))
-                self.batch, self.batch_chars = [], 0
+                self._drop_unpublished()
         elif term == self.term:
             self.base = max(self.base, int(msg["base"]))
         self.top = max(self.top, int(msg["top"]))
@@ -318,8 +346,17 @@ class TaskOrder:
             return
         lo, hi = int(msg["from_seq"]), min(int(msg["to_seq"]), self.top)
         if msg.get("takeover"):  # every robot answers, with what it holds above lo (maybe nothing)
-            entries = [self.log[s] for s in range(lo, min(hi, lo + FETCH_CHUNK - 1) + 1) if s in self.log]
-            self._send(entries, [], allow_no_term=True)
+            if self.sequencing:
+                # someone is taking over (I am lost to it): decide nothing more until its term appears (or
+                # stall_timeout passes), so what I answer is all I decided
+                self.flush()
+                if self.yield_until is None:
+                    self.event("sequencer_yielding", f"{self.robot_id} admits nothing while {msg['sender']} takes "
+                               "over the task order", "warning", to=msg["sender"])
+                self.yield_until = self.clock() + self.config.stall_timeout
+                hi = min(int(msg["to_seq"]), self.top)
+            entries = [self.log[s] for s in range(lo, min(hi, lo + 8 * FETCH_CHUNK - 1) + 1) if s in self.log]
+            self._send(entries, [], allow_no_term=True, answers=msg["sender"])
             return
         if hi < lo:
             return
@@ -333,7 +370,8 @@ class TaskOrder:
         if entries:
             self._send(entries, [])
 
-    def _send(self, entries: list[Entry], rejected: list[dict[str, str]], allow_no_term: bool = False) -> None:
+    def _send(self, entries: list[Entry], rejected: list[dict[str, str]], allow_no_term: bool = False,
+              answers: str | None = None) -> None:
         term = self.term or (None if allow_no_term else (1, self.robot_id))
         done_below = self.done_below()
         for k, chunk in enumerate(chunks(entries)):
@@ -341,7 +379,8 @@ class TaskOrder:
             for r0 in range(0, max(1, len(rej)), REJECTED_PER_MESSAGE):
                 self.publish("task_order", term=list(term) if term else None, base=self.base, top=self.top,
                              done_below=done_below, entries=[e.to_json() for e in chunk] if r0 == 0 else [],
-                             **({"rejected": rej[r0:r0 + REJECTED_PER_MESSAGE]} if rej else {}))
+                             **({"rejected": rej[r0:r0 + REJECTED_PER_MESSAGE]} if rej else {}),
+                             **({"answers": answers} if answers else {}))
 
     def flush(self) -> None:
         """Publish the admitted entries and rejections not yet sent (the sequencer)."""
@@ -350,6 +389,8 @@ class TaskOrder:
         batch, rejected = self.batch, self.batch_rejected
         self.batch, self.batch_chars, self.batch_rejected = [], 0, []
         self._send(batch, rejected)
+        self.unpublished.difference_update(e.seq for e in batch)
+        self._deliver()  # my own entries run once they are on the wire
         self.status_at = self.clock()
         by_op: dict[str, list[dict[str, str]]] = {}
         for r in rejected:
@@ -384,7 +425,9 @@ class TaskOrder:
             self._deliver()
         self._lead()
         if self.sequencing:
-            if self.members.settled():
+            if self.yield_until is not None and self.clock() >= self.yield_until:
+                self.yield_until = None  # nobody took over: carry on
+            if self.admitting():
                 self._admit_pending()
             self.flush()
             now = self.clock()
@@ -426,6 +469,13 @@ class TaskOrder:
             hi += 1
         self.publish("order_request", from_seq=self.cursor, to_seq=hi)
 
+    def _first_gap(self) -> int:
+        """The lowest seq from the cursor on that this robot lacks (top + 1 when it lacks none)."""
+        s = self.cursor if self.cursor is not None else max(1, self.done_below_heard)
+        while s in self.log:
+            s += 1
+        return s
+
     def _lead(self) -> None:
         """Take office as the sequencer when the coordinator rule and a settled quorum say so."""
         if self.sequencing:
@@ -442,10 +492,12 @@ class TaskOrder:
         if self.takeover_since is None:
             self.takeover_since, self.answers = now, set()
             if peers:
-                self.publish("order_request", from_seq=self.top + 1, to_seq=10**9, takeover=True)
+                self.publish("order_request", from_seq=self._first_gap(), to_seq=10**9, takeover=True)
                 return
-        if peers - self.answers and now - self.takeover_since < self.config.token_retry:
-            return  # collecting what the others hold above my top (every live robot answers)
+        expected = peers | ({holder} if holder is not None and holder != self.robot_id else set())
+        if expected - self.answers and now - self.takeover_since < self.config.token_retry:
+            return  # collecting what the others hold from my first gap on (every robot answers, the old
+            # sequencer too if it is only silent to me: it may hold entries nobody else got)
         self.takeover_since = None
         holder = self.holder()
         if holder is not None and holder != self.robot_id and self.members.is_live(holder):

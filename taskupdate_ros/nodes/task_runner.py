@@ -155,8 +155,6 @@ class TaskRunner:
         cur = self.book.current_record()
         if cur is None or cur.token.in_flight() or cur.allocation is not None:
             return
-        if cur.seq is not None and rec.seq is not None and cur.seq < rec.seq:
-            return  # the team's order says mine comes first: that token waits for its turn
         self.event("task_preempted", f"{self.robot_id} sets {cur.task_id} aside: the token of {rec.task_id} "
                    "is already travelling", task_id=cur.task_id, by=rec.task_id)
         cur.state, cur.tables, cur.failed = TaskState.QUEUED, None, False

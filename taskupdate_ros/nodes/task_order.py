@@ -18,12 +18,14 @@ replicated to all (docs/RELIABILITY.md, "Task admission and order"):
   ``order_request``; the sequencer answers (the coordinator, when the sequencer is lost).  A robot
   starting from nothing begins at the first ``done_below`` it hears (earlier entries are allocated).
 * **Terms.**  The sequencer is the coordinator (Membership.is_coordinator) that sees a settled quorum and
-  finds no live holder of the current term.  Taking office it asks every robot for entries above what it
-  knows (``takeover``), waits ``token_retry``, then opens term [n + 1, itself] at base = the highest seq
-  heard of; seqs up to the base that nobody holds become skips.  A higher term wins; an entry of a lower
-  term is accepted only at a seq up to the current term's base (a deposed sequencer that has not heard
-  of its successor cannot add tasks; its late entries go back to ``pending`` and the new sequencer admits
-  them).  A sequencer that sees a higher term steps down; one without a settled quorum admits nothing.
+  finds no live holder of the current term.  Taking office it asks every robot for the entries it lacks
+  (``takeover``; the old holder, if it hears this, *yields*: it admits nothing more and answers with all it
+  decided), waits for the answers or ``token_retry``, then opens term [n + 1, itself] at base = the
+  highest seq heard of; seqs up to the base that nobody holds become skips.  A higher term wins; an entry
+  of a lower term is accepted only at a seq up to the current term's base (a deposed sequencer that has
+  not heard of its successor cannot add tasks); a task that loses its seq goes back to ``pending`` and the
+  current sequencer admits it again.  A sequencer runs its own entries only once they are published; it
+  steps down when it sees a higher term; without a settled quorum it admits nothing.
 """
 
 from __future__ import annotations

@@ -298,3 +298,38 @@ def test_hostile_task_order_messages_do_not_stop_the_team():
     assert team.run(lambda: "t1" in team.mon.allocations, duration=20)
     assert team.sequence() == ["t0", "t1"]
     assert all(n.internal_errors == 0 for n in team.nodes.values())
+
+
+@pytest.mark.parametrize("seed", [13])
+def test_sequencer_silent_to_the_others_during_a_flood_with_delayed_messages(seed):
+    """Tasks from three operators; 5 % of all deliveries delayed up to 0.3 s (reordered); robot1's heartbeats
+    stop reaching anyone for a while, so robot2 takes over while robot1 still sequences.  Seed 13 once
+    skipped a seq robot1 had decided (robot2 took office before robot1's last entries arrived): now robot1
+    yields on the takeover query and its answer is awaited.  Every task admitted once, allocated once, run
+    in the same order by every robot, no order conflict."""
+    rng = random.Random(seed)
+    team = Team(delay=rng.choice([0.05, 0.1, 0.3]))
+    rng.random()  # (keeps the draws of the stress run that found the race)
+    cut = [False]
+
+    def fault(topic, data, s, r):
+        if topic.endswith("/robot_state") and s == "robot1" and cut[0]:
+            return []
+        return [rng.uniform(0, 0.3)] if rng.random() < 0.05 else None
+
+    team.bus.fault = fault
+    ids = []
+    for k in range(60):
+        ids.append(f"s{k}")
+        publish(team, rng.choice(["a", "b", "c"]), f"s{k}", ["F a"])
+        team.bus.run(duration=rng.uniform(0, 0.1))
+        cut[0] = 20 <= k < 45
+    assert team.run(lambda: all(not n.book.queue and n.current_task is None for n in team.nodes.values())
+                    and all(t in team.mon.allocations for t in team.sequence()), duration=200)
+    team.bus.fault = None
+    team.bus.run(duration=3)
+    order = team.sequence()
+    assert set(ids) <= set(order)
+    assert_agreed(team, order)
+    assert not team.events("order_conflict")
+    assert len({tuple(team.received_order(r)) for r in team.nodes}) == 1

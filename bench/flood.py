@@ -38,12 +38,16 @@ def main() -> int:
     ap.add_argument("--flood-seconds", type=float, default=1.0)
     ap.add_argument("--runs", type=int, default=1)
     ap.add_argument("--timeout", type=float, default=240.0)
+    ap.add_argument("--scenario", type=Path, default=None,
+                    help="real `taskupdate robot` processes of this scenario (real synthesis; every task is its "
+                         "new_task) instead of fixed tables")
     ap.add_argument("--out", type=Path, default=None, help="write a Markdown report here")
     args = ap.parse_args()
     rows = []
     for k in range(args.runs):
         t0 = time.monotonic()
-        r = run_flood(args.tasks, args.robots, args.delay, args.flood_seconds, 1.0, args.timeout)
+        r = run_flood(args.tasks, args.robots, args.delay, args.flood_seconds, 1.0, args.timeout,
+                      scenario=args.scenario)
         s = r.summary()
         s["run"] = k + 1
         rows.append(s)
@@ -54,12 +58,16 @@ def main() -> int:
         lines = [
             "# Flood: 2,000 tasks in one second, then one more (issue 11 item 3)", "",
             f"Command: `.venv/bin/python bench/flood.py --tasks {args.tasks} --robots {args.robots} "
-            f"--delay {args.delay} --runs {args.runs} --out {args.out}`", "",
+            f"--delay {args.delay} --runs {args.runs}" + (f" --scenario {args.scenario}" if args.scenario else "")
+            + f" --out {args.out}`", "",
             f"Machine: {platform.machine()}, {os.cpu_count()} cores, Python {platform.python_version()}, "
             f"load average at the end {load[0]:.1f} (other work shares the machine); "
             f"{time.strftime('%Y-%m-%d %H:%M UTC', time.gmtime())}.", "",
-            f"{args.robots} robot processes over Cyclone DDS (loopback), fixed tables, {args.delay} s of 'synthesis' "
-            "per task and robot; default admission limits (32 unallocated tasks per operator, 128 in total). "
+            (f"The robot processes of `{args.scenario}` (`taskupdate robot`, real synthesis; every task is the "
+             "scenario's new_task) over Cyclone DDS (loopback); " if args.scenario else
+             f"{args.robots} robot processes over Cyclone DDS (loopback), fixed tables, {args.delay} s of "
+             "'synthesis' per task and robot; ") +
+            "default admission limits (32 unallocated tasks per operator, 128 in total). "
             f"Operator `flooder` publishes {args.tasks} valid tasks within {args.flood_seconds:g} s; 1 s later "
             "operator `operator2` publishes task `last`.", "",
             "| run | tasks | admitted | rejected (reported) | neither | allocated once | allocated twice+ | "

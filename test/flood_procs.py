@@ -14,6 +14,7 @@ from __future__ import annotations
 import json
 import os
 import resource
+import sys
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -93,16 +94,30 @@ def _vm_hwm_mib(pid: int) -> float | None:
 
 
 def run_flood(n: int = 300, robots: int = 3, delay: float = 0.1, flood_seconds: float = 1.0,
-              last_after: float = 1.0, timeout: float = 120.0, log_dir: Path | None = None) -> FloodResult:
+              last_after: float = 1.0, timeout: float = 120.0, log_dir: Path | None = None,
+              scenario: Path | None = None) -> FloodResult:
+    """``scenario``: real ``taskupdate robot`` processes of that scenario (real synthesis), every task its
+    new_task's sub-tasks; otherwise fixed tables (``robots`` processes, ``delay`` s per synthesis)."""
     from taskupdate_ros.nodes import messages
     from taskupdate_ros.nodes.injector import Injector
 
     t_start = time.monotonic()
     costs = costs_for(robots)
+    subtasks = SUBTASKS
     domain = os.environ.get("ROS_DOMAIN_ID")  # honoured when set; a random domain otherwise
+    if scenario is not None:
+        import yaml
+
+        data = yaml.safe_load(Path(scenario).read_text(encoding="utf-8"))
+        costs = {str(r): {} for r in data["robots"]}
+        subtasks = list(data["new_task"]["subtasks"])
     fleet = Fleet(costs, delays={r: delay for r in costs}, log_dir=log_dir,
                   env=dds_env(int(domain) if domain and domain.isdigit() else None))
-    res = FloodResult(n, robots)
+    if scenario is not None:
+        fleet.argv = lambda rid: [sys.executable, "-m", "taskupdate_ros.cli.main", "robot", "--transport", "dds",
+                                  "--scenario", str(scenario), "--robot-id", rid, "--step-period", "0.2",
+                                  "--liveness-timeout", "3", "--token-retry", "1"]
+    res = FloodResult(n, len(costs))
     order_msgs: list[dict[str, Any]] = []
     try:
         fleet.start_all()
@@ -117,7 +132,7 @@ def run_flood(n: int = 300, robots: int = 3, delay: float = 0.1, flood_seconds: 
         # an attacker's script: the messages are ready (valid, schema-checked) and go out as fast as the
         # writer takes them, spread over flood_seconds; this process handles nothing meanwhile
         texts = [messages.encode("new_task", messages.make("new_task", "flooder", fleet.t.now(), task_id=tid,
-                                                           subtasks=SUBTASKS)) for tid in ids]
+                                                           subtasks=subtasks)) for tid in ids]
         t0 = time.monotonic()
         chunk = max(1, n // 20)
         for k in range(0, n, chunk):
@@ -126,7 +141,7 @@ def run_flood(n: int = 300, robots: int = 3, delay: float = 0.1, flood_seconds: 
             time.sleep(max(0.0, t0 + flood_seconds * (k + chunk) / n - time.monotonic()))
         res.publish_seconds = time.monotonic() - t0
         fleet.spin(timeout=last_after)
-        _, last_stamp = op2.publish(SUBTASKS, task_id="last")
+        _, last_stamp = op2.publish(subtasks, task_id="last")
         mon = fleet.mon
 
         def seqs() -> dict[int, str]:

@@ -4,9 +4,10 @@ Protocol (docs/ARCHITECTURE.md, "Protocol"):
 
 1. Every robot publishes ``robot_state`` once per step period; these are the heartbeats liveness is
    derived from (:mod:`~taskupdate_ros.nodes.membership`).
-2. ``new_task`` (task_id, LTL sub-tasks): each robot acknowledges with a ``task_received`` event and
-   queues the task (:mod:`~taskupdate_ros.nodes.tasks`).  Tasks run one at a time in the order
-   (injection stamp, task_id).
+2. ``new_task`` (task_id, LTL sub-tasks): the sequencer admits it into the team's order or rejects it
+   (:mod:`~taskupdate_ros.nodes.task_order`, topic ``task_order``); for each entry, in seq order, each
+   robot acknowledges with a ``task_received`` event and queues the task (:mod:`~taskupdate_ros.nodes.tasks`).
+   Tasks run one at a time in that order.
 3. Starting a task: snapshot the execution state, hold position (status ``replanning``) and compute
    ζ, Γ in a worker; heartbeats go on.
 4. The token (:mod:`~taskupdate_ros.nodes.token_protocol`): the coordinator starts it, each robot takes

@@ -41,13 +41,16 @@ def main() -> int:
     ap.add_argument("--scenario", type=Path, default=None,
                     help="real `taskupdate robot` processes of this scenario (real synthesis; every task is its "
                          "new_task) instead of fixed tables")
+    ap.add_argument("--max-queued-per-operator", type=int, default=None,
+                    help="with --scenario: the robots' admission limit per operator (each admitted copy of the "
+                         "scenario's task adds its sub-tasks to a robot's obligations, so synthesis grows with them)")
     ap.add_argument("--out", type=Path, default=None, help="write a Markdown report here")
     args = ap.parse_args()
     rows = []
     for k in range(args.runs):
         t0 = time.monotonic()
         r = run_flood(args.tasks, args.robots, args.delay, args.flood_seconds, 1.0, args.timeout,
-                      scenario=args.scenario)
+                      scenario=args.scenario, per_operator=args.max_queued_per_operator)
         s = r.summary()
         s["run"] = k + 1
         rows.append(s)
@@ -59,6 +62,7 @@ def main() -> int:
             "# Flood: 2,000 tasks in one second, then one more (issue 11 item 3)", "",
             f"Command: `.venv/bin/python bench/flood.py --tasks {args.tasks} --robots {args.robots} "
             f"--delay {args.delay} --runs {args.runs}" + (f" --scenario {args.scenario}" if args.scenario else "")
+            + (f" --max-queued-per-operator {args.max_queued_per_operator}" if args.max_queued_per_operator else "")
             + f" --out {args.out}`", "",
             f"Machine: {platform.machine()}, {os.cpu_count()} cores, Python {platform.python_version()}, "
             f"load average at the end {load[0]:.1f} (other work shares the machine); "
@@ -67,12 +71,15 @@ def main() -> int:
              "scenario's new_task) over Cyclone DDS (loopback); " if args.scenario else
              f"{args.robots} robot processes over Cyclone DDS (loopback), fixed tables, {args.delay} s of "
              "'synthesis' per task and robot; ") +
-            "default admission limits (32 unallocated tasks per operator, 128 in total). "
+            (f"admission limits {args.max_queued_per_operator} per operator, 128 in total. "
+             if args.max_queued_per_operator else
+             "default admission limits (32 unallocated tasks per operator, 128 in total). ") +
             f"Operator `flooder` publishes {args.tasks} valid tasks within {args.flood_seconds:g} s; 1 s later "
             "operator `operator2` publishes task `last`.", "",
             "| run | tasks | admitted | rejected (reported) | neither | allocated once | allocated twice+ | "
             "same order on every robot | flood published in (s) | last: head of queue to allocation (s) | "
-            "last: injection to allocation (s) | all admitted allocated after (s) | peak RSS per robot (MiB) | "
+            "last: injection to allocation (s) | all admitted allocated, after the flood began (s) | "
+            "peak RSS per robot (MiB) | "
             "watcher+operators (MiB) | wall (s) | goal met |",
             "|" + "---|" * 16,
         ]
@@ -85,7 +92,9 @@ def main() -> int:
                 f"{s['last_head_to_allocation_s']} | {s['last_injection_to_allocation_s']} | "
                 f"{s['all_allocated_after_s']} | {robots} | {rss.get('watcher+operators')} | {s['wall_s']} | "
                 f"{s['ok']} |")
-        lines += ["", "'Same order' compares each robot's `task_received` events the watcher received (a "
+        lines += ["", "'admitted' counts the re-allocation tasks robots added to the order (a robot that "
+                  "counted as lost under the load has its sub-tasks re-allocated: `reallocations` in the JSON).",
+                  "", "'Same order' compares each robot's `task_received` events the watcher received (a "
                   "subsequence under load: the watcher publishes the flood and loses events meanwhile) with "
                   "the sequencer's order from the `task_order` topic; robots queue tasks only through that order.",
                   "", "Raw results (one JSON object per run):", "", "```"]

@@ -37,6 +37,7 @@ class FloodResult:
     admitted: list[str] = field(default_factory=list)  # in seq order
     rejected: dict[str, str] = field(default_factory=dict)
     neither: list[str] = field(default_factory=list)
+    foreign: list[str] = field(default_factory=list)  # in the order but not ours (another test on the domain?)
     both: list[str] = field(default_factory=list)
     decisions: dict[str, int] = field(default_factory=dict)  # admitted task -> distinct allocations
     robot_orders: dict[str, list[str]] = field(default_factory=dict)  # task_received events seen, per robot
@@ -60,6 +61,7 @@ class FloodResult:
 
     def summary(self) -> dict[str, Any]:
         return {"tasks": self.n + 1, "robots": self.robots, "admitted": len(self.admitted),
+                "reallocations": sum(1 for t in self.admitted if "/re-" in t), "foreign": self.foreign[:5],
                 "rejected": len(self.rejected), "neither": len(self.neither), "both": len(self.both),
                 "allocated_once": sum(1 for v in self.decisions.values() if v == 1),
                 "allocated_twice_or_more": sum(1 for v in self.decisions.values() if v > 1),
@@ -95,9 +97,10 @@ def _vm_hwm_mib(pid: int) -> float | None:
 
 def run_flood(n: int = 300, robots: int = 3, delay: float = 0.1, flood_seconds: float = 1.0,
               last_after: float = 1.0, timeout: float = 120.0, log_dir: Path | None = None,
-              scenario: Path | None = None) -> FloodResult:
+              scenario: Path | None = None, per_operator: int | None = None) -> FloodResult:
     """``scenario``: real ``taskupdate robot`` processes of that scenario (real synthesis), every task its
-    new_task's sub-tasks; otherwise fixed tables (``robots`` processes, ``delay`` s per synthesis)."""
+    new_task's sub-tasks; otherwise fixed tables (``robots`` processes, ``delay`` s per synthesis).
+    ``per_operator``: the robots' --max-queued-per-operator (scenario runs only; default theirs)."""
     from taskupdate_ros.nodes import messages
     from taskupdate_ros.nodes.injector import Injector
 
@@ -116,7 +119,8 @@ def run_flood(n: int = 300, robots: int = 3, delay: float = 0.1, flood_seconds: 
     if scenario is not None:
         fleet.argv = lambda rid: [sys.executable, "-m", "taskupdate_ros.cli.main", "robot", "--transport", "dds",
                                   "--scenario", str(scenario), "--robot-id", rid, "--step-period", "0.2",
-                                  "--liveness-timeout", "3", "--token-retry", "1"]
+                                  "--liveness-timeout", "3", "--token-retry", "1"] + (
+                                      ["--max-queued-per-operator", str(per_operator)] if per_operator else [])
     res = FloodResult(n, len(costs))
     order_msgs: list[dict[str, Any]] = []
     try:
@@ -133,7 +137,7 @@ def run_flood(n: int = 300, robots: int = 3, delay: float = 0.1, flood_seconds: 
         # writer takes them, spread over flood_seconds; this process handles nothing meanwhile
         texts = [messages.encode("new_task", messages.make("new_task", "flooder", fleet.t.now(), task_id=tid,
                                                            subtasks=subtasks)) for tid in ids]
-        t0 = time.monotonic()
+        t0, wall0 = time.monotonic(), fleet.t.now()
         chunk = max(1, n // 20)
         for k in range(0, n, chunk):
             for text in texts[k:k + chunk]:
@@ -158,7 +162,8 @@ def run_flood(n: int = 300, robots: int = 3, delay: float = 0.1, flood_seconds: 
             s = seqs()
             return all(t in mon.allocations for t in s.values())
         fleet.spin(settled, timeout=timeout)
-        res.all_allocated_after = time.monotonic() - t0 if settled() else None
+        if settled():  # by the allocations' stamps (this process lags: it decodes the whole flood too)
+            res.all_allocated_after = max(mon.allocations[t]["stamp"] for t in seqs().values()) - wall0
         fleet.spin(timeout=1.0)
         for rid, p in fleet.procs.items():
             hwm = _vm_hwm_mib(p.pid)
@@ -174,6 +179,7 @@ def run_flood(n: int = 300, robots: int = 3, delay: float = 0.1, flood_seconds: 
                 res.rejected.setdefault(r["task_id"], r["reason"])
         admitted = set(res.admitted)
         res.neither = sorted(everyone - admitted - set(res.rejected))
+        res.foreign = sorted(t for t in admitted - everyone if "/re-" not in t)
         res.both = sorted(admitted & set(res.rejected))
         res.decisions = {t: len(fleet.decisions(t)) for t in res.admitted}
         res.rejected_events = sum(1 for e in mon.all_events

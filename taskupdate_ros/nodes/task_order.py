@@ -207,8 +207,7 @@ class TaskOrder:
             self.batch_rejected.append({"task_id": tid, "operator": operator, "reason": reason})
             if len(self.batch_rejected) >= REJECTED_PER_MESSAGE:
                 self.flush()
-            self._schedule_flush()
-            return
+            return  # rejections go out with the next entries or at the next step: few messages in a flood
         assert self.my_term is not None
         entry = Entry(self.next_seq, self.my_term, tid, entry_fields(msg))
         self.next_seq += 1

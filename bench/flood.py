@@ -92,11 +92,12 @@ def main() -> int:
                 f"{s['last_head_to_allocation_s']} | {s['last_injection_to_allocation_s']} | "
                 f"{s['all_allocated_after_s']} | {robots} | {rss.get('watcher+operators')} | {s['wall_s']} | "
                 f"{s['ok']} |")
-        lines += ["", "'admitted' counts the re-allocation tasks robots added to the order (a robot that "
+        lines += ["", "'Same order': for each robot, the `task_received` events this process received and the "
+                  "queue (current task, then queued ones) shown by every heartbeat it received with two or more "
+                  "tasks (`queue_snapshots`) follow the sequencer's order from the `task_order` topic.",
+                  "", "'admitted' counts the re-allocation tasks robots added to the order (a robot that "
                   "counted as lost under the load has its sub-tasks re-allocated: `reallocations` in the JSON).",
-                  "", "'Same order' compares each robot's `task_received` events the watcher received (a "
-                  "subsequence under load: the watcher publishes the flood and loses events meanwhile) with "
-                  "the sequencer's order from the `task_order` topic; robots queue tasks only through that order.",
+
                   "", "Raw results (one JSON object per run):", "", "```"]
         lines += [json.dumps(s) for s in rows] + ["```", ""]
         args.out.write_text("\n".join(lines))

@@ -41,6 +41,7 @@ class FloodResult:
     both: list[str] = field(default_factory=list)
     decisions: dict[str, int] = field(default_factory=dict)  # admitted task -> distinct allocations
     robot_orders: dict[str, list[str]] = field(default_factory=dict)  # task_received events seen, per robot
+    queue_snapshots: dict[str, int] = field(default_factory=dict)  # heartbeats showing >= 2 queued tasks
     order_ok: dict[str, bool] = field(default_factory=dict)
     rejected_events: int = 0
     publish_seconds: float = 0.0
@@ -68,6 +69,7 @@ class FloodResult:
                 "not_allocated": sum(1 for v in self.decisions.values() if v == 0),
                 "same_order": all(self.order_ok.values()),
                 "task_received_seen": {r: len(o) for r, o in self.robot_orders.items()},
+                "queue_snapshots": self.queue_snapshots,
                 "rejected_events": self.rejected_events, "publish_s": round(self.publish_seconds, 3),
                 "last_head_to_allocation_s": _r(self.last_head_to_allocation),
                 "last_injection_to_allocation_s": _r(self.last_injection_to_allocation),
@@ -123,10 +125,21 @@ def run_flood(n: int = 300, robots: int = 3, delay: float = 0.1, flood_seconds: 
                                       ["--max-queued-per-operator", str(per_operator)] if per_operator else [])
     res = FloodResult(n, len(costs))
     order_msgs: list[dict[str, Any]] = []
+    queues: dict[str, list[list[str]]] = {}  # robot -> [current task, *queued] of each heartbeat (2+ tasks)
+
+    def on_state(data: str) -> None:
+        try:
+            m = json.loads(data)
+            q = ([m["task_id"]] if m.get("task_id") and m.get("status") == "replanning" else []) + list(m["queued"])
+        except (ValueError, KeyError, TypeError):
+            return
+        if len(q) >= 2:
+            queues.setdefault(str(m["robot"]), []).append(q)
     try:
         fleet.start_all()
         fleet.open_watch()
         fleet.t.subscribe(f"{NS}/task_order", lambda d: order_msgs.append(json.loads(d)))
+        fleet.t.subscribe(f"{NS}/robot_state", on_state)
         assert fleet.wait_robots(timeout=60), "robots did not come up"
         # the team is ready once its sequencer announced its term
         assert fleet.spin(lambda: any(m.get("term") for m in order_msgs), timeout=30), "no sequencer"
@@ -144,7 +157,8 @@ def run_flood(n: int = 300, robots: int = 3, delay: float = 0.1, flood_seconds: 
                 fleet.t.publish(f"{NS}/new_task", text)
             time.sleep(max(0.0, t0 + flood_seconds * (k + chunk) / n - time.monotonic()))
         res.publish_seconds = time.monotonic() - t0
-        fleet.spin(timeout=last_after)
+        # not spin(): this process would first decode the whole flood (seconds) and publish `last` late
+        time.sleep(max(0.0, t0 + res.publish_seconds + last_after - time.monotonic()))
         _, last_stamp = op2.publish(subtasks, task_id="last")
         mon = fleet.mon
 
@@ -188,7 +202,12 @@ def run_flood(n: int = 300, robots: int = 3, delay: float = 0.1, flood_seconds: 
             seen = [e["task_id"] for e in mon.all_events if e["sender"] == rid and e["kind"] == "task_received"
                     and e.get("task_id") in everyone]
             res.robot_orders[rid] = seen
-            res.order_ok[rid] = bool(seen) and _is_subsequence(seen, res.admitted)
+            snaps = queues.get(rid, [])
+            res.queue_snapshots[rid] = len(snaps)
+            # its task_received events (those this process got) and every queue it showed in a heartbeat
+            # follow the sequencer's order
+            res.order_ok[rid] = (bool(seen) or bool(snaps)) and _is_subsequence(seen, res.admitted) and all(
+                _is_subsequence(q, res.admitted) for q in snaps)
         if "last" in mon.allocations and "last" in admitted:
             last_alloc = mon.allocations["last"]["stamp"]
             res.last_injection_to_allocation = last_alloc - last_stamp

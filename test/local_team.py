@@ -42,6 +42,12 @@ class LocalTeam:
         self.mon = Monitor(LocalTransport("watch", self.bus), NS, security=self.security(None))
         self.inj = Injector(LocalTransport("inject", self.bus), NS, security=self.security("injector"))
         self.bus.run(duration=settle)
+        # ready once the team's sequencer is in office (startup_grace after boot): tasks injected before wait
+        self.bus.run(until=self.sequencer, duration=10.0)
+
+    def sequencer(self) -> str | None:
+        """The robot sequencing the team's tasks now (nodes/task_order.py), if any."""
+        return next((r for r, n in self.nodes.items() if r not in self.dead and n.order.sequencing), None)
 
     def security(self, member: str | None) -> Security | None:
         if self.insecure:

@@ -35,7 +35,7 @@ def test_every_cli_tunable_is_a_parameter_and_every_parameter_a_flag():
         assert ros_params.check_value(spec.name, spec.default) is None, spec.name  # every default is valid
     assert {n for n, s in ros_params.SPECS.items() if s.read_only} == {
         "robot_id", "scenario", "namespace", "keys", "key", "team", "insecure", "wait_at_step",
-        *ros_params.BUDGET_PARAMS}
+        "max_queued_per_operator", "max_queued", *ros_params.BUDGET_PARAMS}
 
 
 def test_cli_values_fill_the_defaults():
@@ -67,7 +67,8 @@ def test_cli_values_fill_the_defaults():
     ("colour", "red", "unknown parameter 'colour' (have robot_id, scenario, namespace, keys, key, team, insecure, "
                       "wait_at_step, "
                       "step_period, mode, liveness_timeout, token_retry, stall_timeout, startup_grace, forget_after, "
-                      "event_rate, max_automaton_states, max_automaton_edges, max_joint_states, max_memory_mb, "
+                      "event_rate, max_queued_per_operator, max_queued, max_automaton_states, max_automaton_edges, "
+                      "max_joint_states, max_memory_mb, "
                       "time_budget)"),
 ])
 def test_bad_values_are_refused_with_the_reason(name, value, reason):
@@ -203,6 +204,8 @@ def test_budget_parameters_default_to_the_library_budget_and_zero_lifts_a_limit(
     from taskupdate_ros.budget import DEFAULT_BUDGET
 
     assert ros_params.budget({}) == DEFAULT_BUDGET
+    assert ros_params.admission({}) == ros_params.AdmissionLimits()  # the sequencer's default queue bounds
+    assert ros_params.admission({"max_queued": 5}).total == 5
     b = ros_params.budget({"max_automaton_states": 50, "time_budget": 0.0})
     assert b.automaton_states == 50 and b.time_s == 0.0 and b.joint_states == DEFAULT_BUDGET.joint_states
     assert ros_params.refusal({"max_joint_states": -1}, ros_params.defaults(), starting=True) is not None

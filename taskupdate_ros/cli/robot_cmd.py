@@ -59,6 +59,13 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="invalid_message / error events per second at most (default 20)")
     parser.add_argument("--duration", type=SECONDS, default=None, metavar="S",
                         help="exit after this many seconds (default: run until stopped)")
+    parser.add_argument("--max-queued-per-operator", type=validation.integer(1, 1_000_000), default=None, metavar="N",
+                        help="as the team's sequencer, admit at most N unallocated tasks per operator (new_task "
+                             "sender); the excess is rejected with task_rejected (default 32; ROS parameter: "
+                             "max_queued_per_operator)")
+    parser.add_argument("--max-queued", type=validation.integer(1, 1_000_000), default=None, metavar="N",
+                        help="as the sequencer, admit at most N unallocated tasks in total (default 128; ROS "
+                             "parameter: max_queued)")
     parser.add_argument("--synthesis-in-thread", action="store_true",
                         help="compute tables in a thread of this process instead of a worker process (default: a "
                              "worker process, so heartbeats never wait for synthesis)")
@@ -142,7 +149,8 @@ def run(args: argparse.Namespace) -> int:
     namespace = base.choose_namespace(values["namespace"], transport, ros_argv())
     try:
         node = RobotNode(transport, planner, namespace, float(values["step_period"]), values["mode"],
-                         security=security, **ros_params.node_options(values))
+                         security=security, admission=ros_params.admission(values),
+                         **ros_params.node_options(values))
         transport.logger.info("robot %s up (%s transport, namespace %s, step %.3f s, mode %s, %s)", node.robot_id,
                               transport.name, namespace, node.step_period, node.mode,
                               "INSECURE: no signatures" if node.insecure else f"signed, team {security.team.source}")

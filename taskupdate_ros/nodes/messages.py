@@ -22,7 +22,8 @@ from taskupdate_ros.errors import MessageError
 from taskupdate_ros.security import AuthError, Security, Signer, Verifier
 
 SCHEMA_VERSION = 2
-MESSAGE_TYPES = ("new_task", "token", "allocation", "robot_state", "event", "tables")
+MESSAGE_TYPES = ("new_task", "token", "allocation", "robot_state", "event", "tables",
+                 "task_order", "order_request")  # the last two: nodes/task_order.py
 MAX_MESSAGE_BYTES = 1_000_000  # one robot's tables at m = 16 (the largest message) stay below this
 
 

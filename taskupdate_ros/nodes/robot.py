@@ -4,9 +4,10 @@ Protocol (docs/ARCHITECTURE.md, "Protocol"):
 
 1. Every robot publishes ``robot_state`` once per step period; these are the heartbeats liveness is
    derived from (:mod:`~taskupdate_ros.nodes.membership`).
-2. ``new_task`` (task_id, LTL sub-tasks): each robot acknowledges with a ``task_received`` event and
-   queues the task (:mod:`~taskupdate_ros.nodes.tasks`).  Tasks run one at a time in the order
-   (injection stamp, task_id).
+2. ``new_task`` (task_id, LTL sub-tasks): the sequencer admits it into the team's order or rejects it
+   (:mod:`~taskupdate_ros.nodes.task_order`, topic ``task_order``); for each entry, in seq order, each
+   robot acknowledges with a ``task_received`` event and queues the task (:mod:`~taskupdate_ros.nodes.tasks`).
+   Tasks run one at a time in that order.
 3. Starting a task: snapshot the execution state, hold position (status ``replanning``) and compute
    ζ, Γ in a worker; heartbeats go on.
 4. The token (:mod:`~taskupdate_ros.nodes.token_protocol`): the coordinator starts it, each robot takes
@@ -42,6 +43,7 @@ from taskupdate_ros.nodes.membership import Membership
 from taskupdate_ros.nodes.planner import Planner
 from taskupdate_ros.nodes.recovery import reallocation_id
 from taskupdate_ros.nodes.reliability import ReliabilityConfig
+from taskupdate_ros.nodes.task_order import AdmissionLimits, TaskOrder
 from taskupdate_ros.nodes.task_runner import TaskRunner
 from taskupdate_ros.nodes.tasks import TaskBook, TaskRecord, TaskState
 from taskupdate_ros.nodes.token_protocol import TokenProtocol
@@ -66,11 +68,14 @@ class RobotNode:
                  step_period: float = 0.2, mode: str = DEFAULT_MODE, liveness_timeout: float | None = None,
                  event_rate: float = 20.0, wait_at_step: int | None = None, token_retry: float | None = None,
                  stall_timeout: float | None = None, startup_grace: float | None = None,
-                 forget_after: float | None = None, security: Security | None = None) -> None:
+                 forget_after: float | None = None, security: Security | None = None,
+                 admission: AdmissionLimits | None = None) -> None:
         """``wait_at_step``: execute that many steps, then hold (status ``waiting``) until a task arrives, as in
         the paper's scenario where the new task arrives after ``new_task.after_steps`` steps.  The periods
         left ``None`` get the defaults of :meth:`ReliabilityConfig.from_options`.  ``security``: this robot's
-        key and the team file (None: insecure, nothing signed or verified; the heartbeats say so)."""
+        key and the team file (None: insecure, nothing signed or verified; the heartbeats say so);
+        ``admission`` bounds the queue this robot admits while it is the sequencer (default
+        :class:`AdmissionLimits`)."""
         if mode not in MODES:
             raise TaskUpdateError(f"unknown allocation mode {mode!r} (choose from {', '.join(MODES)})")
         self.config = ReliabilityConfig.from_options(
@@ -102,6 +107,9 @@ class RobotNode:
                                  clock=transport.now, worker=transport.run_in_worker, event=self.event,
                                  on_error=self._internal_error, publish_state=self._publish_state,
                                  wait_at_step=wait_at_step)
+        # the agreed task order: new_task goes to intake, entries reach the runner in seq order
+        self.order = TaskOrder(self.robot_id, self.config, transport.now, self.members, self._publish, self.event,
+                               self._on_new_task, self.runner.is_done, admission, soon=transport.call_soon)
         self.internal_errors = 0
         self.step = 0
         self.topics = {name: topic_name(namespace, name) for name in messages.MESSAGE_TYPES}
@@ -110,7 +118,8 @@ class RobotNode:
             self.t.advertise(self.topics[kind])
         # allocation first: a (re)starting robot that gets both topics replayed learns which tasks are done
         # before it sees them as new (the dds loop takes readers in subscription order)
-        for kind, handler in (("allocation", self._on_allocation), ("new_task", self._on_new_task),
+        for kind, handler in (("allocation", self._on_allocation), ("task_order", self.order.on_task_order),
+                              ("new_task", self.order.on_new_task), ("order_request", self.order.on_order_request),
                               ("tables", self._on_tables), ("token", self._on_token),
                               ("robot_state", self._on_robot_state)):
             self.t.subscribe(self.topics[kind], self._receiver(kind, handler))
@@ -162,7 +171,7 @@ class RobotNode:
     def summary(self) -> dict[str, Any]:
         return {"robot": self.robot_id, "status": self.runner.status, "current": self.book.current,
                 "queue": self.queued(), "tasks": {t: str(r.state) for t, r in self.book.records.items()},
-                "internal_errors": self.internal_errors}
+                "internal_errors": self.internal_errors, "order": self.order.summary()}
 
     def retune(self, config: ReliabilityConfig | None = None, mode: str | None = None) -> None:
         """Apply new periods and/or allocation mode to the running node (a ROS parameter set): every part
@@ -321,8 +330,8 @@ class RobotNode:
         team = self.codec.team
         return team.robots() if team is not None else None
 
-    def _on_new_task(self, msg: dict[str, Any], text: str | None) -> None:
-        self.runner.on_new_task(msg, text)
+    def _on_new_task(self, msg: dict[str, Any], text: str | None, seq: int | None = None) -> None:
+        self.runner.on_new_task(msg, text, seq)
         self._release(msg["task_id"])
 
     def _on_tables(self, msg: dict[str, Any], text: str | None) -> None:
@@ -465,6 +474,7 @@ class RobotNode:
             for re in recovery.orphans(self.book, self.members, self.ledger):
                 self._reallocate(re)
         self._republish(recovery.due_answers(self.book, self.members, self.t.now()))
+        self.order.tick()
         self.runner.retry_pending()
         self.runner.start_next()
 
@@ -474,7 +484,7 @@ class RobotNode:
                    f"{re.indices} of {re.origin_task}: re-allocating them among the survivors as {re.task_id}",
                    "warning", task_id=re.task_id, origin_task=re.origin_task, robot=re.robot, subtasks=re.indices)
         if sent is not None:
-            self._handle("new_task", self.runner.on_new_task, *sent)
+            self._handle("new_task", self.order.on_new_task, *sent)
 
     def _publish_state(self) -> None:
         v = self.planner.view()

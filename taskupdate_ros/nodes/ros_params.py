@@ -25,6 +25,7 @@ from taskupdate_ros.budget import Budget
 from taskupdate_ros.errors import TaskUpdateError
 from taskupdate_ros.nodes.reliability import ReliabilityConfig
 from taskupdate_ros.nodes.robot import DEFAULT_MODE, MODES
+from taskupdate_ros.nodes.task_order import DEFAULT_PER_OPERATOR, DEFAULT_TOTAL, AdmissionLimits
 
 DEFAULT = -1.0  # the value of a period parameter that means "the default computed from step_period"
 
@@ -81,6 +82,10 @@ ROBOT_PARAMS: tuple[ParamSpec, ...] = (
               "-1: max(30 s, 10 liveness_timeout) (live)", low=-1.0, high=86400.0, default_sentinel=True),
     ParamSpec("event_rate", float, 20.0, "invalid_message / error events per second at most (live)",
               low=0.1, high=10000.0),
+    ParamSpec("max_queued_per_operator", int, DEFAULT_PER_OPERATOR, "as the sequencer, admit at most this many "
+              "unallocated tasks per operator (read-only)", read_only=True, low=1, high=1_000_000),
+    ParamSpec("max_queued", int, DEFAULT_TOTAL, "as the sequencer, admit at most this many unallocated tasks in "
+              "total (read-only)", read_only=True, low=1, high=1_000_000),
     # budgets (taskupdate_ros.budget; 0 lifts a limit): read-only, the synthesis worker starts with them
     ParamSpec("max_automaton_states", int, int(_B.automaton_states or 0), "states of one sub-task's automaton; "
               "0: no limit (read-only)", read_only=True, low=0, high=10**9),
@@ -193,6 +198,12 @@ def budget(values: Mapping[str, Any]) -> Budget:
     """The synthesis budget that parameter ``values`` mean (0: that limit lifted)."""
     v = {**defaults(), **values}
     return _B.with_(**{field: v[name] for name, field in BUDGET_PARAMS.items()})
+
+
+def admission(values: Mapping[str, Any]) -> AdmissionLimits:
+    """The sequencer's queue bounds that parameter ``values`` mean."""
+    v = {**defaults(), **values}
+    return AdmissionLimits(int(v["max_queued_per_operator"]), int(v["max_queued"]))
 
 
 def node_name(robot_id: str) -> str:

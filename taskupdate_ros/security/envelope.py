@@ -41,10 +41,11 @@ from taskupdate_ros.security.keys import DEFAULT_MAX_AGE, DEFAULT_WINDOW, Team
 
 AUTH_FIELD = "auth"
 ROLE_TYPES: dict[str, frozenset[str]] = {
-    "robot": frozenset({"token", "allocation", "robot_state", "tables", "event", "new_task"}),
+    "robot": frozenset({"token", "allocation", "robot_state", "tables", "event", "new_task", "task_order",
+                        "order_request"}),
     "operator": frozenset({"new_task"}),
 }
-DURABLE = frozenset({"new_task", "allocation", "tables"})
+DURABLE = frozenset({"new_task", "allocation", "tables", "task_order"})
 REPLAY_WINDOW = 4096
 MAX_BOOTS = 8  # boots remembered per sender
 

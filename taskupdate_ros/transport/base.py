@@ -89,19 +89,20 @@ class Transport(ABC):
         """Call ``handler(topic, reason)`` (on the callback thread) for every sample dropped because it could not
         be taken or decoded (not UTF-8, not a ``std_msgs/String``, a middleware error while taking); the nodes
         report it as ``invalid_message``.  Without a handler such samples are logged (at most one line a second)."""
-        self._invalid_handlers.append(handler)
+        self.__dict__.setdefault("_invalid_handlers", []).append(handler)  # (also where __init__ was not called)
 
     def _invalid_sample(self, topic: str, reason: str) -> None:
         """Count and report one dropped sample; never raises (called from a transport's take path)."""
-        self.invalid_samples += 1
-        if not self._invalid_handlers:
+        self.invalid_samples = getattr(self, "invalid_samples", 0) + 1
+        handlers = self.__dict__.get("_invalid_handlers") or []
+        if not handlers:
             now = time.monotonic()
             if now >= getattr(self, "_invalid_log_at", 0.0):
                 self._invalid_log_at = now + 1.0
                 self.logger.warning("dropped an undecodable sample on %s (%d so far): %s", topic,
                                     self.invalid_samples, reason)
             return
-        for h in list(self._invalid_handlers):
+        for h in list(handlers):
             try:
                 h(topic, reason)
             except Exception:  # a reporting bug must not take the node down either

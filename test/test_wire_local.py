@@ -51,13 +51,15 @@ class FreezableTransport(LocalTransport):
     def freeze(self) -> None:
         self.frozen = True
 
-    def thaw(self) -> None:
+    def thaw(self, drop: tuple[str, ...] = ()) -> None:
+        """``drop``: topics whose backlog is lost (the robot never hears those messages)."""
         self.frozen = False
         results, backlog, self._results, self._backlog = self._results, self._backlog, [], []
         for on_done, result, err in results:
             on_done(result, err)
         for topic, data, cb in backlog:
-            super()._take(topic, data, cb)
+            if topic not in drop:
+                super()._take(topic, data, cb)
 
 
 class FreezeTeam(Team):
@@ -216,3 +218,25 @@ def test_synthesis_pool_survives_a_killed_worker():
         assert p.compute_tables(p.snapshot(), list(sc.new_task.subtasks)).zeta == [1, 1, 0]
     finally:
         pool.close()
+
+
+def test_a_robot_whose_hand_over_lost_the_race_with_the_take_over_takes_its_turn_on_the_surviving_chain():
+    # as above, but robot2 never hears the take-over (its token backlog is lost): it takes its turn and passes
+    # hop 2 to robot3, which already has robot1's hop 2 and drops it; robot3 later passes the surviving chain to
+    # robot2, which had "had its turn" on a dead copy: it takes its turn on the live chain (no deadlock)
+    team = FreezeTeam(delays={"robot2": 1.0, "robot3": 4.0})
+    team.inj.publish(TASK, task_id="t1")
+    assert team.run(lambda: team.nodes["robot2"].holds_token("t1"), duration=5)
+    t2 = team.nodes["robot2"].t
+    t2.freeze()
+    assert team.run(lambda: bool(team.events("token_rerouted")), duration=5)
+    team.bus.run(duration=1.0)
+    t2.thaw(drop=("/taskupdate/token",))
+    assert team.run(lambda: "t1" in team.mon.allocations, duration=20)
+    team.bus.run(duration=2)
+    msgs = token_messages(team, "t1")
+    assert {m["sender"] for m in msgs if m["hop"] == 2} == {"robot1", "robot2"}  # the race
+    assert [e["sender"] for e in team.mon.all_events if e["kind"] == "token_returned"] == ["robot2"]
+    a = team.mon.allocations["t1"]
+    assert sorted(a["order"]) == ["robot1", "robot2", "robot3", "robot4"]
+    assert_invariants(team, ["t1"])

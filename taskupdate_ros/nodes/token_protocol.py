@@ -55,9 +55,18 @@ class TokenProtocol:
     def accept(self, rec: TaskRecord, tok: Token, msg: dict[str, Any]) -> bool:
         """A token addressed to me: keep it until I can take my turn (False: stale, duplicate or too late)."""
         tr = rec.token
-        if rec.allocation is not None or tr.turn_taken or msg["hop"] <= tr.hop:
-            return False  # already allocated, already had my turn, or a stale / duplicated copy
-        if self.robot_id in tok.visited:
+        if rec.allocation is not None or msg["hop"] <= tr.hop:
+            return False  # already allocated, or a stale / duplicated copy
+        if tr.turn_taken:
+            if self.robot_id in tok.visited:
+                return False  # already had my turn on this chain
+            # my turn went into a copy the team did not continue (I was counted as lost and my hand-over lost the
+            # race with the take-over): the chain that survived never saw me, so I take my turn on it
+            self.event("token_returned", f"{self.robot_id} takes its turn on {rec.task_id} again (hop {msg['hop']}): "
+                       "its earlier hand-over was superseded by a take-over", "warning", task_id=rec.task_id,
+                       hop=msg["hop"])
+            tr.turn_taken = False
+        elif self.robot_id in tok.visited:
             raise MessageError(f"token for {rec.task_id} says {self.robot_id} already had its turn")
         if rec.state in (TaskState.REJECTED, TaskState.DONE):
             return False

@@ -42,7 +42,7 @@ from typing import Any
 
 from taskupdate_ros.allocation import exhaustive_allocate, optimal_allocate, team_allocate, token_allocate
 from taskupdate_ros.experiments.generator import generate_scenario, single_robot_scenario
-from taskupdate_ros.experiments.protocol import Protocol
+from taskupdate_ros.experiments.protocol import ALGOS, Protocol
 from taskupdate_ros.experiments.report import SynthKey, SynthResult, write_outputs
 from taskupdate_ros.tables import RobotTables
 
@@ -254,7 +254,8 @@ def run_experiment(proto: Protocol, out_dir: str | Path, jobs: int = 1, exhausti
     seconds = time.perf_counter() - t_start
     cached = sum(1 for r in synthesized.values() if r[2])
     if log:
-        log(f"experiment {proto.kind}: {len(state['raw'])} allocations x 3 algorithms, {len(jobs_in)} syntheses "
+        log(f"experiment {proto.kind}: {len(state['raw'])} allocations x {len(ALGOS)} algorithms, "
+            f"{len(jobs_in)} syntheses "
             f"({cached} cached, {t_synth:.1f} s of synthesis) in {seconds:.1f} s wall, jobs={jobs}")
     return {"raw": state["raw"], "summary": state["summary"], "files": [str(f) for f in state["files"]],
             "seconds": seconds, "synthesis_seconds": t_synth, "syntheses": len(jobs_in), "cached": cached}

@@ -10,10 +10,11 @@ The robot list is read from the scenario when the launch runs (an OpaqueFunction
 ``taskupdate_<robot_id>``.  Empty arguments leave the node's default (or ``params_file``'s value).  The
 nodes live in ``/taskupdate`` unless ``namespace:=`` or an enclosing ``PushRosNamespace`` moves them;
 their topics are relative, so a namespace moves a whole team.  ``keys`` is passed to every robot as
-its read-only ``keys`` parameter (signed messages).
+its read-only ``keys`` parameter (signed messages); without ``keys:=`` and ``$TASKUPDATE_KEYS`` the launch
+makes a throw-away keystore for the scenario in the temporary directory and logs its path.
 """
 
-from launch.actions import DeclareLaunchArgument, OpaqueFunction
+from launch.actions import DeclareLaunchArgument, LogInfo, OpaqueFunction
 from launch.substitutions import LaunchConfiguration
 from launch_ros.actions import Node
 
@@ -27,7 +28,8 @@ ARGUMENTS = (  # name, default, description
     ("wait_at_step", "", "hold after this many steps until the new task arrives (default -1: never)"),
     ("params_file", "", "a parameters YAML for every robot (config/robot_params.yaml); arguments override it"),
     ("namespace", "", "namespace of the team (default /taskupdate, or the enclosing PushRosNamespace)"),
-    ("keys", "", "team keystore for signed messages, passed as each robot's keys parameter"),
+    ("keys", "", "team keystore for signed messages, passed as each robot's keys parameter (default "
+                 "$TASKUPDATE_KEYS, else a throw-away one made for the scenario, its path logged)"),
     ("rviz", "false", "true: also start the viz node and RViz with config/taskupdate.rviz"),
 )
 
@@ -40,7 +42,7 @@ def robot_actions(context, *args, **kwargs):
     """The actions for the scenario's robots (run when the launch runs, so the scenario is read then)."""
     from taskupdate_ros import resources
     from taskupdate_ros.errors import TaskUpdateError
-    from taskupdate_ros.nodes.ros_params import launch_robots, node_name
+    from taskupdate_ros.nodes.ros_params import launch_keystore, launch_robots, node_name
 
     scenario = _arg(context, "scenario") or str(resources.config_path("paper_example.yaml"))
     try:
@@ -54,12 +56,15 @@ def robot_actions(context, *args, **kwargs):
                 except ValueError:
                     what = "an integer" if kind is int else "a number"
                     raise TaskUpdateError(f"{name}:={raw}: expected {what}") from None
+        keys, made = launch_keystore(scenario, overrides.get("keys", ""))  # keys:=, $TASKUPDATE_KEYS or a new one
+        overrides["keys"] = keys
     except TaskUpdateError as exc:
         raise RuntimeError(f"taskupdate launch: {exc}") from None  # launch prints this one line
     ns = _arg(context, "namespace")
     where = {"namespace": ns} if ns else {}
     params_file = _arg(context, "params_file")
-    actions = []
+    actions: list = [LogInfo(msg=f"taskupdate keystore {keys}{' (made now)' if made else ''}: export "
+                                 f"TASKUPDATE_KEYS={keys} for inject_task and watch")]
     for rid in robots:
         actions.append(Node(package="taskupdate_ros", executable="robot_node", name=node_name(rid),
                             output="screen", emulate_tty=True,

@@ -41,7 +41,7 @@ def fake_launch(monkeypatch):
         "launch_ros.actions": types.ModuleType("launch_ros.actions"),
     }
     mods["launch"].LaunchDescription = type("LaunchDescription", (Rec,), {})
-    for name in ("DeclareLaunchArgument", "OpaqueFunction", "IncludeLaunchDescription"):
+    for name in ("DeclareLaunchArgument", "OpaqueFunction", "IncludeLaunchDescription", "LogInfo"):
         setattr(mods["launch.actions"], name, type(name, (Rec,), {}))
     mods["launch.substitutions"].LaunchConfiguration = LaunchConfiguration
     mods["launch.launch_description_sources"].PythonLaunchDescriptionSource = type("Src", (Rec,), {})
@@ -57,8 +57,14 @@ def load(name):
     return mod
 
 
-def run_launch(monkeypatch, **values):
-    """Generate the description of taskupdate.launch.py and run its OpaqueFunction with these arguments."""
+def run_launch(monkeypatch, logs=None, keys_env="/session-keys", **values):
+    """Generate the description of taskupdate.launch.py and run its OpaqueFunction with these arguments and
+    ``$TASKUPDATE_KEYS`` = ``keys_env`` (None: unset); returns the declared arguments and the Node actions
+    (the LogInfo messages go to ``logs``)."""
+    if keys_env is None:
+        monkeypatch.delenv("TASKUPDATE_KEYS", raising=False)
+    else:
+        monkeypatch.setenv("TASKUPDATE_KEYS", keys_env)
     fake_launch(monkeypatch)
     mod = load("taskupdate.launch.py")
     ld = mod.generate_launch_description()
@@ -66,7 +72,10 @@ def run_launch(monkeypatch, **values):
     declared = {a.args[0]: a.kwargs["default_value"] for a in entities if type(a).__name__ == "DeclareLaunchArgument"}
     (opaque,) = [a for a in entities if type(a).__name__ == "OpaqueFunction"]
     context = types.SimpleNamespace(values=values, defaults=declared)
-    return declared, opaque.kwargs["function"](context)
+    actions = opaque.kwargs["function"](context)
+    if logs is not None:
+        logs.extend(a.kwargs["msg"] for a in actions if type(a).__name__ == "LogInfo")
+    return declared, [a for a in actions if type(a).__name__ == "Node"]
 
 
 def test_one_node_per_scenario_robot_with_unique_names(monkeypatch):
@@ -77,7 +86,8 @@ def test_one_node_per_scenario_robot_with_unique_names(monkeypatch):
                                                  "taskupdate_inspector", "taskupdate_picker"]
     for n, rid in zip(nodes, ["scout", "lifter", "courier", "inspector", "picker"], strict=True):
         assert n.kwargs["package"] == "taskupdate_ros" and n.kwargs["executable"] == "robot_node"
-        assert n.kwargs["parameters"] == [{"scenario": str(FIVE), "step_period": 0.1, "robot_id": rid}]
+        assert n.kwargs["parameters"] == [{"scenario": str(FIVE), "step_period": 0.1, "keys": "/session-keys",
+                                           "robot_id": rid}]
         assert "namespace" not in n.kwargs  # /taskupdate, or an enclosing PushRosNamespace
 
 
@@ -89,6 +99,25 @@ def test_subset_namespace_params_file_keys_and_typed_arguments(monkeypatch, tmp_
     assert nodes[0].kwargs["namespace"] == "/team2"
     assert nodes[0].kwargs["parameters"] == [pf, {"scenario": str(FIVE), "mode": "token+optimal", "wait_at_step": 1,
                                                   "keys": "/keys", "robot_id": "picker"}]
+
+
+def test_without_keys_the_launch_makes_a_throw_away_keystore_and_logs_it(monkeypatch, tmp_path):
+    import tempfile
+
+    from taskupdate_ros.security.keys import Team
+
+    monkeypatch.setattr(tempfile, "tempdir", str(tmp_path))
+    logs: list[str] = []
+    _, nodes = run_launch(monkeypatch, logs, keys_env=None, scenario=str(FIVE))
+    keys = nodes[0].kwargs["parameters"][0]["keys"]
+    assert Path(keys).parent == tmp_path and all(n.kwargs["parameters"][0]["keys"] == keys for n in nodes)
+    team = Team.load(Path(keys) / "team.yaml")
+    assert {"scout", "lifter", "courier", "inspector", "picker", "operator"} <= set(team.members)
+    assert all((Path(keys) / f"{m}.key").stat().st_mode & 0o077 == 0 for m in ("scout", "operator"))
+    assert logs == [f"taskupdate keystore {keys} (made now): export TASKUPDATE_KEYS={keys} for inject_task and watch"]
+    logs.clear()
+    _, again = run_launch(monkeypatch, logs, keys_env=None, scenario=str(FIVE))  # the next launch reuses it
+    assert again[0].kwargs["parameters"][0]["keys"] == keys and "(made now)" not in logs[0]
 
 
 def test_default_scenario_is_the_paper_example_and_rviz_adds_viz_and_rviz2(monkeypatch):

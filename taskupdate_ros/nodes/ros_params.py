@@ -267,6 +267,32 @@ def launch_robots(scenario_path: str, robots: str = "") -> list[str]:
     return list(dict.fromkeys(wanted))
 
 
+def launch_keystore(scenario_path: str, keys: str = "", environ: Mapping[str, str] | None = None,
+                    root: str | None = None) -> tuple[str, bool]:
+    """The keystore a launch file gives its robots: ``keys:=``, else ``$TASKUPDATE_KEYS``, else a throw-away
+    one for the scenario's robots and an ``operator`` in the temporary directory (one per scenario file,
+    reused by the next launch; made with mode 0700/0600).  Returns (directory, made now)."""
+    import hashlib
+    import os
+    import tempfile
+
+    from taskupdate_ros.model import load_scenario
+    from taskupdate_ros.security.keys import TEAM_FILE, write_keystore
+
+    env = os.environ if environ is None else environ
+    if keys:
+        return keys, False
+    if env.get("TASKUPDATE_KEYS"):
+        return env["TASKUPDATE_KEYS"], False
+    path = Path(scenario_path).resolve()
+    tag = hashlib.sha256(str(path).encode("utf-8")).hexdigest()[:10]
+    where = Path(root or tempfile.gettempdir()) / f"taskupdate-keys-{path.stem}-{tag}"
+    if (where / TEAM_FILE).is_file():
+        return str(where), False
+    write_keystore(where, list(load_scenario(str(path)).robots))
+    return str(where), True
+
+
 VIZ_PARAMS: tuple[ParamSpec, ...] = (
     ParamSpec("scenario", str, "", "path of the scenario YAML whose regions and robots are drawn (read-only)",
               read_only=True),

@@ -49,11 +49,11 @@ class LocalTeam:
         """The robot sequencing the team's tasks now (nodes/task_order.py), if any."""
         return next((r for r, n in self.nodes.items() if r not in self.dead and n.order.sequencing), None)
 
-    def security(self, member: str | None) -> Security | None:
+    def security(self, member: str | None, role: str = "robot") -> Security | None:
         if self.insecure:
             return None
         if member is not None and member not in self.keys:  # a newcomer: in the team file from the start
-            extra, keys = generate_team([member], [])
+            extra, keys = generate_team([member], []) if role == "robot" else generate_team([], [member])
             self.team.members.update(extra.members)
             self.keys.update(keys)
         return Security.in_memory(self.team, self.keys, member)

@@ -82,9 +82,13 @@ class Team(LocalTeam):
 
 def publish(team: Team, operator: str, tid: str, subtasks: list[str] | None = None) -> None:
     """A new_task from ``operator`` (a plain publisher: the team's injector ``team.inj`` sees the outcome)."""
-    t = team.__dict__.setdefault("operators", {}).setdefault(operator, LocalTransport(operator, team.bus))
+    ops = team.__dict__.setdefault("operators", {})
+    if operator not in ops:  # each operator signs with its own key (a member of the team file)
+        ops[operator] = (LocalTransport(operator, team.bus),
+                         messages.Codec(team.security(operator, role="operator"), lambda: team.bus.time))
+    t, codec = ops[operator]
     msg = messages.make("new_task", operator, team.bus.time, task_id=tid, subtasks=subtasks or ["F a", "F b"])
-    t.publish(f"{NS}/new_task", messages.encode("new_task", msg))
+    t.publish(f"{NS}/new_task", codec.encode("new_task", msg))
 
 
 def flood(team: Team, n: int, operator: str = "flooder", seconds: float = 1.0, bursts: int = 10) -> list[str]:
@@ -253,9 +257,13 @@ def test_robot_cli_checks_the_limits(capsys):
 
     argv = ["robot", "--transport", "local", "--scenario", str(ROOT / "config" / "paper_example.yaml"), "--robot-id",
             "robot1"]
-    assert main([*argv, "--max-queued", "0"]) == 2
+    with pytest.raises(SystemExit) as stop:  # argparse: one line, exit 2
+        main([*argv, "--max-queued", "0"])
+    assert stop.value.code == 2
     err = capsys.readouterr().err.strip()
-    assert len(err.splitlines()) == 1 and "admission limit total (max_queued) must be a positive integer" in err
+    assert len(err.splitlines()) == 1 and "argument --max-queued: must be >= 1 (got 0)" in err
+    with pytest.raises(TaskUpdateError, match="admission limit total \\(max_queued\\) must be a positive integer"):
+        AdmissionLimits(per_operator=1, total=0)  # the library's own check (RobotNode(admission=...))
 
 
 def test_terms_order():
@@ -263,30 +271,36 @@ def test_terms_order():
     assert not beats((1, "robot2"), (1, "robot1")) and not beats((1, "robot1"), (1, "robot1"))
 
 
-def test_inject_prints_task_rejected(monkeypatch, capsys):
+def test_inject_prints_task_rejected(monkeypatch, capsys, tmp_path):
     from taskupdate_ros.cli import inject_cmd
     from taskupdate_ros.cli.main import main
+    from taskupdate_ros.security.keys import write_private_key
 
     team = Team(delay=30.0, admission=AdmissionLimits(per_operator=1, total=10))
     team.inj.publish(["F a"], task_id="first")  # the operator "injector" has its one task queued
     team.bus.run(duration=0.5)
     monkeypatch.setattr(inject_cmd, "open_transport", lambda *a, **k: LocalTransport("taskupdate_inject", team.bus))
-    assert main(["inject", "F b", "--task-id", "second", "--robots", "3"]) == 2
+    team.team.dump(tmp_path / "team.yaml")  # the CLI signs as the team's injector, from a keystore on disk
+    write_private_key(tmp_path / "injector.key", team.keys["injector"])
+    monkeypatch.setenv("TASKUPDATE_KEYS", str(tmp_path))
+    assert main(["inject", "F b", "--task-id", "second", "--robots", "3", "--as", "injector"]) == 2
     err = capsys.readouterr().err.strip()
     assert len(err.splitlines()) == 1 and "task_rejected" in err and "second" in err and "limit 1 per operator" in err
 
 
 def test_hostile_task_order_messages_do_not_stop_the_team():
-    """A seq absurdly far ahead is invalid_message; a forged newer term held by nobody live is taken over."""
+    """From a team member with a valid key (a stolen robot key: anyone else is dropped unverified): a seq
+    absurdly far ahead is invalid_message; a forged newer term held by nobody live is taken over."""
     team = Team()
     team.inj.publish(["F a"], task_id="t0")
     assert team.run(lambda: "t0" in team.mon.allocations, duration=20)
     evil = LocalTransport("evil", team.bus)
+    codec = messages.Codec(team.security("evil"), lambda: team.bus.time)
 
     def order(**kw):
-        msg = {"schema_version": 1, "type": "task_order", "sender": "evil", "stamp": team.bus.time, "base": 0,
-               "top": 1, "done_below": 1, "entries": [], **kw}
-        evil.publish(f"{NS}/task_order", json.dumps(msg))
+        msg = messages.make("task_order", "evil", team.bus.time, **{"base": 0, "top": 1, "done_below": 1,
+                                                                    "entries": [], **kw})
+        evil.publish(f"{NS}/task_order", codec.encode("task_order", msg))
 
     order(term=[1, "robot1"], top=10**9)
     team.bus.run(duration=0.5)

@@ -13,7 +13,7 @@ from taskupdate_ros.security.keys import write_keystore
 # members of the session keystore: every robot id the DDS tests start processes for (never robot0: the
 # hostile-traffic test uses it as a phantom), and the operators of the injectors they use
 SESSION_ROBOTS = [f"robot{i}" for i in range(1, 41)]
-SESSION_OPERATORS = ["operator", "injector", "demo"]
+SESSION_OPERATORS = ["operator", "injector", "demo", "flooder", "operator2"]
 
 
 @pytest.fixture(scope="session", autouse=True)

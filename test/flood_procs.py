@@ -20,7 +20,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from reliability_procs import NS, Fleet, dds_env
+from reliability_procs import NS, Fleet, dds_env, env_security
 
 SUBTASKS = ["F a", "F b"]
 
@@ -116,8 +116,15 @@ def run_flood(n: int = 300, robots: int = 3, delay: float = 0.1, flood_seconds: 
         data = yaml.safe_load(Path(scenario).read_text(encoding="utf-8"))
         costs = {str(r): {} for r in data["robots"]}
         subtasks = list(data["new_task"]["subtasks"])
-    fleet = Fleet(costs, delays={r: delay for r in costs}, log_dir=log_dir,
-                  env=dds_env(int(domain) if domain and domain.isdigit() else None))
+    env = dds_env(int(domain) if domain and domain.isdigit() else None)
+    if not env.get("TASKUPDATE_KEYS"):  # the benchmark outside pytest: a throw-away keystore of its own
+        import tempfile
+
+        from taskupdate_ros.security.keys import write_keystore
+
+        env["TASKUPDATE_KEYS"] = tempfile.mkdtemp(prefix="taskupdate-flood-keys-")
+        write_keystore(env["TASKUPDATE_KEYS"], list(costs), ["injector", "flooder", "operator2"])
+    fleet = Fleet(costs, delays={r: delay for r in costs}, log_dir=log_dir, env=env)
     if scenario is not None:
         fleet.argv = lambda rid: [sys.executable, "-m", "taskupdate_ros.cli.main", "robot", "--transport", "dds",
                                   "--scenario", str(scenario), "--robot-id", rid, "--step-period", "0.2",
@@ -143,13 +150,14 @@ def run_flood(n: int = 300, robots: int = 3, delay: float = 0.1, flood_seconds: 
         assert fleet.wait_robots(timeout=60), "robots did not come up"
         # the team is ready once its sequencer announced its term
         assert fleet.spin(lambda: any(m.get("term") for m in order_msgs), timeout=30), "no sequencer"
-        flooder = Injector(fleet.t, NS, sender="flooder")  # (its rejections)
-        op2 = Injector(fleet.t, NS, sender="operator2")
+        flooder = Injector(fleet.t, NS, sender="flooder", security=env_security("flooder", env))  # (its rejections)
+        op2 = Injector(fleet.t, NS, sender="operator2", security=env_security("operator2", env))
+        codec = messages.Codec(env_security("flooder", env), fleet.t.now)
         ids = [f"flood{k:04d}" for k in range(n)]
         # an attacker's script: the messages are ready (valid, schema-checked) and go out as fast as the
         # writer takes them, spread over flood_seconds; this process handles nothing meanwhile
-        texts = [messages.encode("new_task", messages.make("new_task", "flooder", fleet.t.now(), task_id=tid,
-                                                           subtasks=subtasks)) for tid in ids]
+        texts = [codec.encode("new_task", messages.make("new_task", "flooder", fleet.t.now(), task_id=tid,
+                                                        subtasks=subtasks)) for tid in ids]
         t0, wall0 = time.monotonic(), fleet.t.now()
         chunk = max(1, n // 20)
         for k in range(0, n, chunk):

@@ -7,6 +7,7 @@ exactly one allocation message per task_id, and that no sub-task is lost (each e
 
 from __future__ import annotations
 
+import json
 import sys
 import time
 from pathlib import Path
@@ -112,7 +113,7 @@ def test_sigkill_after_assignment_reallocates_then_restart_catches_up(tmp_path):
         f.start(victim)
         assert f.spin(lambda: {"a1", rid} <= set(f.state(victim).get("allocated", []))
                       and f.state(victim).get("step", 99) < 50 and not f.state(victim).get("queued")
-                      and f.state(victim).get("status") in ("executing", "cycling"), 30), f.state(victim)
+                      and f.state(victim).get("status") in ("executing", "cycling"), 30), json.dumps(f.state(victim))
         f.spin(timeout=3)
         assert f.events("robot_rejoined")
         f.check_invariants(["a1", rid])

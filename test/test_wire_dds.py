@@ -151,8 +151,9 @@ MORE = ["F(room1 & scan)", "F(room5 & use_camera)", "F(room4 & pick_up)", "F(roo
 
 
 def test_robots_computing_longer_than_the_liveness_timeout_are_never_lost(dds_env, tmp_path):
-    """12 sub-tasks on the paper robots: robot1 and robot3 take several seconds each (idle: 3.8 s, 4.5 s), with a
-    liveness timeout of 1 s; synthesis runs in a worker process, so the heartbeats never pause."""
+    """16 sub-tasks on the paper robots (12 are priced within a second since the run-set joint search):
+    each robot takes seconds, with a liveness timeout of 1 s; synthesis runs in a worker process, so the
+    heartbeats never pause."""
     from taskupdate_ros.model import load_scenario
     from taskupdate_ros.nodes.injector import Injector
     from taskupdate_ros.nodes.monitor import Monitor
@@ -175,7 +176,7 @@ def test_robots_computing_longer_than_the_liveness_timeout_are_never_lost(dds_en
                    120, "robots up", tmp_path)
         t.spin(timeout=1.0)
         t0 = time.monotonic()
-        tid, _ = inj.publish(list(sc.new_task.subtasks) + EXTRA, task_id="wire-busy-1")
+        tid, _ = inj.publish(list(sc.new_task.subtasks) + EXTRA + MORE, task_id="wire-busy-1")
         spin_until(t, lambda: tid in mon.allocations, 180, "the allocation", tmp_path)
         t.spin(timeout=1.0)
         took = {e["sender"]: e["details"]["compute_s"] for e in mon.all_events if e["kind"] == "tables_ready"}
@@ -187,7 +188,7 @@ def test_robots_computing_longer_than_the_liveness_timeout_are_never_lost(dds_en
         for r in ids:  # heartbeats kept coming while the robot computed (period 0.2 s)
             gaps = [b - a for a, b in zip(beats[r], beats[r][1:], strict=False) if a >= t0]
             assert gaps and max(gaps) < liveness, (r, max(gaps, default=None), took)
-        assert len(mon.allocations) == 1 and len(mon.allocations[tid]["alpha"]) == 12
+        assert len(mon.allocations) == 1 and len(mon.allocations[tid]["alpha"]) == 16
     finally:
         t.shutdown()
         stop_processes(procs)

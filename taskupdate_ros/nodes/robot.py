@@ -257,6 +257,9 @@ class RobotNode:
                 self._handle(what, handler, item[2], item[3])
 
     def _expire_held(self) -> None:
+        for _what, tid in [k for k, v in self.held.items()
+                           if k[0] == "allocation" and self._caught_up_by_allocation(k[1], v[2])]:
+            self._release(tid)  # the order went past its task: catch up from the allocation itself
         now = self.t.now()
         for key, (deadline, why, _msg, _text) in list(self.held.items()):
             if now > deadline:
@@ -409,7 +412,16 @@ class RobotNode:
         tid = msg["task_id"]
         rec = self.book.get(tid)
         if rec is None or rec.state == TaskState.UNKNOWN:
-            self._hold("allocation", msg, text, "its task has not arrived")
+            if not self._caught_up_by_allocation(tid, msg) or not isinstance(msg.get("subtasks"), list):
+                self._hold("allocation", msg, text, "its task has not arrived")
+                return
+            try:  # catch-up: checked against the task as the allocation states it and the signed tables
+                check_allocation(msg, list(msg["subtasks"]), self.tokens.store.lookup(tid), self._team_robots(),
+                                 self._entitled(tid, msg), catching_up=True)
+            except ContentPending as exc:
+                self._hold("allocation", msg, text, str(exc))
+                return
+            self.runner.on_allocation(msg, text)
             return
         if rec.allocation is None:
             try:
@@ -419,6 +431,12 @@ class RobotNode:
                 self._hold("allocation", msg, text, str(exc))
                 return
         self.runner.on_allocation(msg, text)
+
+    def _caught_up_by_allocation(self, tid: str, msg: dict[str, Any]) -> bool:
+        """An allocation made before this robot started, once it knows where the team's order stands (a restart:
+        the order replays only its last entries): the allocation, checked against the signed tables, is all this
+        robot will learn of that task.  Any other allocation waits for its task (held, within forget_after)."""
+        return self.order.cursor is not None and float(msg["stamp"]) < self.boot
 
     def _adopt_own_allocation(self, msg: dict[str, Any], text: str) -> None:
         self._handle("allocation", self.runner.on_allocation, msg, text)

@@ -181,6 +181,15 @@ class TaskOrder:
             s += 1
         return s
 
+    def passed(self, task_id: str) -> bool:
+        """The order will not deliver ``task_id`` to this robot any more: its cursor is past the task's seq (a
+        restarted robot starts near done_below), or the task is in no entry it knows and none is pending.  Its
+        allocation is then all this robot learns of it (catch-up)."""
+        if self.cursor is None or task_id in self.pending:
+            return False
+        seq = self.index.get(task_id)
+        return seq is None or seq < self.cursor
+
     def summary(self) -> dict[str, Any]:
         return {"term": list(self.term) if self.term else None, "sequencer": self.sequencing, "cursor": self.cursor,
                 "top": self.top, "pending": len(self.pending), "open": len(self.open)}

@@ -193,7 +193,7 @@ def test_synthesis_pool_survives_a_killed_worker():
     import time
 
     import pytest
-    from test_wire_dds import EXTRA, PAPER
+    from test_wire_dds import EXTRA, MORE, PAPER
 
     from taskupdate_ros.errors import TaskUpdateError
     from taskupdate_ros.model import load_scenario
@@ -213,7 +213,7 @@ def test_synthesis_pool_survives_a_killed_worker():
 
         threading.Thread(target=kill_worker, daemon=True).start()
         with pytest.raises(TaskUpdateError, match="^synthesis worker died: "):
-            p.compute_tables(p.snapshot(), list(sc.new_task.subtasks) + EXTRA)
+            p.compute_tables(p.snapshot(), list(sc.new_task.subtasks) + EXTRA + MORE)  # seconds: killed in it
         assert pool.restarts == 1
         assert p.compute_tables(p.snapshot(), list(sc.new_task.subtasks)).zeta == [1, 1, 0]
     finally:

@@ -25,6 +25,21 @@ MAX_STEPS = 100_000  # the scenario's new_task.after_steps bound
 SECONDS = validation.number(0.0, MAX_PERIOD, exclusive_minimum=True)
 
 
+def add_period_arguments(parser: argparse.ArgumentParser) -> None:
+    """The reliability periods (docs/RELIABILITY.md), shared with `taskupdate team`; None: computed default."""
+    parser.add_argument("--liveness-timeout", type=SECONDS, default=None, metavar="S",
+                        help="seconds without a heartbeat before a robot counts as gone (default max(3, 10 steps))")
+    parser.add_argument("--token-retry", type=SECONDS, default=None, metavar="S",
+                        help="seconds before a token hand-over nobody passed on is sent again "
+                             "(default max(1, 5 steps))")
+    parser.add_argument("--stall-timeout", type=SECONDS, default=None, metavar="S",
+                        help="seconds without token progress before the coordinator recovers a token whose sender is "
+                             "lost too (default liveness timeout + 2 token retries; docs/RELIABILITY.md)")
+    parser.add_argument("--startup-grace", type=validation.number(0.0, MAX_PERIOD), default=None, metavar="S",
+                        help="seconds a (re)started or reconnected robot listens before it starts a token or "
+                             "publishes an allocation (default min(2, liveness timeout))")
+
+
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.usage = "%(prog)s --scenario FILE --robot-id ID [options]"
     parser.epilog = ("example: taskupdate robot --scenario config/paper_example.yaml --robot-id robot1 "
@@ -41,17 +56,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         default=None, metavar="N",
                         help="execute N steps, then hold until a new task arrives (the paper's scenario: "
                              "new_task.after_steps; ROS parameter: wait_at_step; default -1 = never hold)")
-    parser.add_argument("--liveness-timeout", type=SECONDS, default=None, metavar="S",
-                        help="seconds without a heartbeat before a robot counts as gone (default max(3, 10 steps))")
-    parser.add_argument("--token-retry", type=SECONDS, default=None, metavar="S",
-                        help="seconds before a token hand-over nobody passed on is sent again "
-                             "(default max(1, 5 steps))")
-    parser.add_argument("--stall-timeout", type=SECONDS, default=None, metavar="S",
-                        help="seconds without token progress before the coordinator recovers a token whose sender is "
-                             "lost too (default liveness timeout + 2 token retries; docs/RELIABILITY.md)")
-    parser.add_argument("--startup-grace", type=validation.number(0.0, MAX_PERIOD), default=None, metavar="S",
-                        help="seconds a (re)started or reconnected robot listens before it starts a token or "
-                             "publishes an allocation (default min(2, liveness timeout))")
+    add_period_arguments(parser)
     parser.add_argument("--forget-after", type=SECONDS, default=None, metavar="S",
                         help="seconds a lost robot stays in the team the quorum is counted in "
                              "(default max(30, 10 liveness timeouts))")

@@ -24,7 +24,7 @@ from taskupdate_ros.cli._common import (
     setup_logging,
 )
 from taskupdate_ros.cli.budget_args import add_budget_arguments, budget_from_args
-from taskupdate_ros.cli.robot_cmd import MAX_PERIOD, MAX_STEPS, SECONDS
+from taskupdate_ros.cli.robot_cmd import MAX_STEPS, SECONDS, add_period_arguments
 from taskupdate_ros.errors import TaskUpdateError
 from taskupdate_ros.transport.base import DEFAULT_NAMESPACE
 
@@ -66,16 +66,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="allocation when a robot is the last holder (default token+optimal; token: Alg. 3)")
     parser.add_argument("--wait-at-step", type=validation.integer(0, MAX_STEPS), default=None, metavar="N",
                         help="execute N steps, then hold until a new task arrives (default: never hold)")
-    parser.add_argument("--liveness-timeout", type=SECONDS, default=None, metavar="S",
-                        help="seconds without a heartbeat before a robot counts as gone (default max(3, 10 steps))")
-    parser.add_argument("--token-retry", type=SECONDS, default=None, metavar="S",
-                        help="seconds before a token hand-over nobody passed on is sent again "
-                             "(default max(1, 5 steps))")
-    parser.add_argument("--stall-timeout", type=SECONDS, default=None, metavar="S",
-                        help="seconds without token progress before the coordinator recovers the token "
-                             "(default liveness timeout + 2 token retries)")
-    parser.add_argument("--startup-grace", type=validation.number(0.0, MAX_PERIOD), default=None, metavar="S",
-                        help="seconds a robot listens before it starts a token (default min(2, liveness timeout))")
+    add_period_arguments(parser)
     parser.add_argument("--synthesis-workers", type=validation.integer(1, 64), default=2, metavar="N",
                         help="worker processes computing tables for all the robots of this process (default 2)")
     parser.add_argument("--duration", type=SECONDS, default=None, metavar="S",

@@ -255,7 +255,10 @@ def test_token_of_a_stopped_robot_is_taken_over_by_exactly_one_robot(tmp_path):
         takeovers = [e["sender"] for e in f.mon.all_events
                      if e["kind"] in ("token_rerouted", "token_recovered") and e.get("task_id") == "s1"]
         assert takeovers == ["robot1"], takeovers
-        assert [e["sender"] for e in f.events("token_superseded", "s1")] == ["robot2"]
+        # robot2 drops its copy (token_superseded) or, when it had passed it on just before it stopped and that
+        # hand-over lost the race, takes its turn on the surviving chain (token_returned): never both, never twice
+        back = f.events("token_superseded", "s1") + f.events("token_returned", "s1")
+        assert [e["sender"] for e in back] == ["robot2"], back
         f.check_invariants(["s1"])
     finally:
         f.stop_all()

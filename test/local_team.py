@@ -92,3 +92,20 @@ class LocalTeam:
         return [e for e in self.mon.all_events if e["kind"] == kind]
 
 
+class SlowTransport(LocalTransport):
+    """A local transport whose worker jobs take ``delay`` simulated seconds (per robot synthesis time)."""
+
+    def __init__(self, name: str, bus: LocalBus, delay: float) -> None:
+        super().__init__(name, bus)
+        self.delay = delay
+
+    def run_in_worker(self, fn, on_done):
+        def job():
+            if self.is_shutdown:
+                return
+            try:
+                result, err = fn(), None
+            except Exception as exc:
+                result, err = None, exc
+            self.bus.schedule(self.delay, lambda: (not self.is_shutdown) and on_done(result, err))
+        self.bus.schedule(0.0, job)

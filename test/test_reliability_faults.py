@@ -12,7 +12,7 @@ import random
 from pathlib import Path
 
 import pytest
-from local_team import LocalTeam  # noqa: E402
+from local_team import LocalTeam, SlowTransport  # noqa: E402
 
 from taskupdate_ros.allocation import token_allocate
 from taskupdate_ros.nodes.injector import Injector
@@ -32,25 +32,6 @@ EVERYONE = {
 }
 TASK = ["F a", "F b", "F c"]
 KW = {"liveness_timeout": 1.0, "token_retry": 0.5, "startup_grace": 0.2}
-
-
-class SlowTransport(LocalTransport):
-    """A local transport whose worker jobs take ``delay`` simulated seconds (per robot synthesis time)."""
-
-    def __init__(self, name: str, bus: LocalBus, delay: float) -> None:
-        super().__init__(name, bus)
-        self.delay = delay
-
-    def run_in_worker(self, fn, on_done):
-        def job():
-            if self.is_shutdown:
-                return
-            try:
-                result, err = fn(), None
-            except Exception as exc:
-                result, err = None, exc
-            self.bus.schedule(self.delay, lambda: (not self.is_shutdown) and on_done(result, err))
-        self.bus.schedule(0.0, job)
 
 
 class Team(LocalTeam):

@@ -14,12 +14,12 @@ import random
 from typing import Any
 
 import pytest
-from local_team import NS, ROOT, LocalTeam
+from local_team import NS, ROOT, LocalTeam, SlowTransport
 
 from taskupdate_ros.errors import TaskUpdateError
 from taskupdate_ros.nodes import messages
 from taskupdate_ros.nodes.task_order import DEFAULT_PER_OPERATOR, DEFAULT_TOTAL, AdmissionLimits, beats
-from taskupdate_ros.transport.local import LocalBus, LocalTransport
+from taskupdate_ros.transport.local import LocalTransport
 
 COSTS = {
     "robot1": {"": 1, "0": 3, "1": 4, "0,1": 6},
@@ -27,25 +27,6 @@ COSTS = {
     "robot3": {"": 1, "0": 4, "1": 5, "0,1": 8},
 }
 KW = {"liveness_timeout": 1.0, "token_retry": 0.5, "startup_grace": 0.2}
-
-
-class SlowTransport(LocalTransport):
-    """Worker jobs (synthesis) take ``delay`` simulated seconds."""
-
-    def __init__(self, name: str, bus: LocalBus, delay: float) -> None:
-        super().__init__(name, bus)
-        self.delay = delay
-
-    def run_in_worker(self, fn, on_done):
-        def job():
-            if self.is_shutdown:
-                return
-            try:
-                result, err = fn(), None
-            except Exception as exc:
-                result, err = None, exc
-            self.bus.schedule(self.delay, lambda: (not self.is_shutdown) and on_done(result, err))
-        self.bus.schedule(0.0, job)
 
 
 class Team(LocalTeam):

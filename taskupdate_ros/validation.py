@@ -352,10 +352,15 @@ def number(minimum: float | None = None, maximum: float | None = None, *, exclus
 _NAMESPACE = re.compile(r"/?([A-Za-z_][A-Za-z0-9_]*(/[A-Za-z_][A-Za-z0-9_]*)*)?/?")
 
 
+def namespace_problem(text: str) -> bool:
+    """True unless ``text`` is a ROS 2 topic namespace (``/taskupdate``, ``team1/taskupdate``; ``/`` = the
+    root): names of letters, digits and ``_`` (not starting with a digit) separated by single ``/``."""
+    return len(text) > 200 or not _NAMESPACE.fullmatch(text)
+
+
 def namespace(text: str) -> str:
-    """An argparse ``type=``: a ROS 2 topic namespace (``/taskupdate``, ``team1/taskupdate``; ``/`` = the root):
-    names of letters, digits and ``_`` (not starting with a digit) separated by single ``/``."""
-    if len(text) > 200 or not _NAMESPACE.fullmatch(text):
+    """An argparse ``type=``: a ROS 2 topic namespace (:func:`namespace_problem`)."""
+    if namespace_problem(text):
         raise argparse.ArgumentTypeError(f"{text!r} is not a ROS 2 namespace (names of letters, digits and _, "
                                          "not starting with a digit, separated by single /)")
     return text

@@ -20,6 +20,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+from taskupdate_ros import validation
 from taskupdate_ros.budget import DEFAULT_BUDGET as _B
 from taskupdate_ros.budget import Budget
 from taskupdate_ros.errors import TaskUpdateError
@@ -136,8 +137,7 @@ def check_value(name: str, value: Any) -> str | None:
             return f"{name} must not be negative (or -1 for the default), got {value!r}"
         if not spec.non_negative and value <= 0:
             return f"{name} must be positive (or -1 for the default), got {value!r}"
-    if name == "namespace" and value and not re.fullmatch(r"/?[A-Za-z_][A-Za-z0-9_]*(/[A-Za-z_][A-Za-z0-9_]*)*/?",
-                                                          value):
+    if name == "namespace" and value and validation.namespace_problem(value):
         return f"namespace must be a ROS namespace such as /team2, got {value!r}"
     return None
 

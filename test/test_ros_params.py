@@ -130,6 +130,7 @@ def test_retune_restarts_the_heartbeat_and_changes_the_periods_and_mode():
     assert 3 <= len(bus.messages("/robot_state")) - n <= 5  # 1 a second now
     assert node.step_period == 1.0 and node.mode == node.runner.mode == "token+optimal"
     assert node.members.config.liveness_timeout == node.tokens.config.liveness_timeout == 1.5
+    assert node.order.config is node.config  # the task order's fetch and takeover periods follow too
     assert node.events.rate == 20.0
     with pytest.raises(TaskUpdateError, match="unknown allocation mode 'bogus'"):
         node.retune(mode="bogus")

@@ -182,7 +182,7 @@ class RobotNode:
             self.mode = self.runner.mode = mode
         if config is not None:
             old, self.config = self.config, config
-            self.members.config = self.tokens.config = config
+            self.members.config = self.tokens.config = self.order.config = config
             self.events.rate = config.event_rate
             self.step_period = config.step_period
             if config.step_period != old.step_period:

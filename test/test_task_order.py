@@ -328,3 +328,17 @@ def test_sequencer_silent_to_the_others_during_a_flood_with_delayed_messages(see
     assert_agreed(team, order)
     assert not team.events("order_conflict")
     assert len({tuple(team.received_order(r)) for r in team.nodes}) == 1
+
+
+def test_injector_follows_the_sequencer_and_ignores_a_forged_term():
+    """The demo injects once a sequencer is in office (Injector.sequencer, from signed task_order messages):
+    the new term after a takeover replaces the old one; an unsigned announcement changes nothing."""
+    team = Team()
+    assert team.inj.sequencer == "robot1"
+    forged = messages.make("task_order", "robot3", team.inj.t.now(), term=[9, "robot3"], base=0, top=0, done_below=1,
+                           entries=[])
+    LocalTransport("forger", team.bus).publish(f"{NS}/task_order", messages.encode("task_order", forged))
+    team.bus.run(duration=0.5)
+    assert team.inj.sequencer == "robot1"
+    team.kill("robot1")
+    assert team.run(lambda: team.inj.sequencer == "robot2", duration=10)

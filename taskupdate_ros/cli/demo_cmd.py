@@ -166,8 +166,8 @@ def _demo(args: argparse.Namespace, scenario, ids: list[str], domain: int, env: 
             if not args.quiet:
                 print(("\x1b[H\x1b[2J" if tty else "") + mon.render() + ("" if tty else "\n"), flush=True)
 
-        def ready() -> bool:
-            return all(r in mon.robots and mon.robots[r]["step"] >= after for r in ids)
+        def ready() -> bool:  # every robot past the scenario's steps, and the team admits tasks
+            return all(r in mon.robots and mon.robots[r]["step"] >= after for r in ids) and inj.sequencer is not None
 
         while not ready():
             if (exited := _exited_robot(procs, ids, log_dir)) is not None:
@@ -175,8 +175,8 @@ def _demo(args: argparse.Namespace, scenario, ids: list[str], domain: int, env: 
             if time.monotonic() > deadline:
                 return _fail(procs, log_dir, "robots did not come up")
             t.spin(timeout=0.5)
-        say(f"demo: every robot executed {after} step(s) of its current task; injecting the new task "
-            f"({len(scenario.new_task.subtasks)} sub-tasks)")
+        say(f"demo: every robot executed {after} step(s) of its current task and {inj.sequencer} sequences the "
+            f"team's tasks; injecting the new task ({len(scenario.new_task.subtasks)} sub-tasks)")
         tid, _ = inj.publish(list(scenario.new_task.subtasks), task_id=f"{scenario.name}-demo")
         last = 0.0
         while not mon.all_switched_and_complete(tid, ids):

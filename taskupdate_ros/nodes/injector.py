@@ -43,6 +43,8 @@ class Injector:
         self.allocations: dict[str, dict[str, Any]] = {}
         self.admission_rejected: dict[str, str] = {}  # task_id -> the sequencer's reason
         self.accepted: dict[str, int] = {}  # task_id -> its seq in the team's order
+        self.sequencer: str | None = None  # the robot that announced the newest term (None: none heard yet)
+        self._term: tuple[int, str] | None = None
         self.events: list[dict[str, Any]] = []
         self.t.subscribe(self.topics["robot_state"], self._on_state)
         self.t.subscribe(self.topics["events"], self._on_event)
@@ -74,9 +76,12 @@ class Injector:
 
     def _on_task_order(self, data: str) -> None:
         try:
-            msg = messages.decode("task_order", data)
-        except MessageError:
+            msg = self.codec.decode("task_order", data)  # signed like every robot message: a forger cannot
+        except MessageError:  # make the injector report a rejection or a sequencer
             return
+        term = msg.get("term")
+        if term is not None and term[1] == msg["sender"] and (self._term is None or tuple(term) > self._term):
+            self._term, self.sequencer = (int(term[0]), str(term[1])), str(term[1])
         for r in msg.get("rejected") or []:
             self.admission_rejected.setdefault(r["task_id"], r["reason"])
         for e in msg["entries"]:
@@ -121,6 +126,11 @@ class Injector:
 
     def wait_for_robots(self, count: int = 1, timeout: float = 10.0) -> bool:
         return self.t.spin(until=lambda: len(self.robots) >= count, timeout=timeout)
+
+    def wait_for_sequencer(self, timeout: float = 10.0) -> bool:
+        """Until a robot announces that it sequences the team's tasks: the team admits tasks from then on
+        (one injected earlier waits in every robot's queue for the sequencer's start-up grace)."""
+        return self.t.spin(until=lambda: self.sequencer is not None, timeout=timeout)
 
     def wait_for_acks(self, task_id: str, timeout: float = 5.0) -> bool:
         """Until every robot heard from so far (at least one) has acknowledged ``task_id``."""

@@ -23,6 +23,9 @@ setup(
         "networkx>=3",
         "PyYAML>=6",
         "jsonschema>=4",
+        # the fast path of every message's schema check (resources.fast_validator); optional: no rosdep key,
+        # so a ROS install without it checks with jsonschema alone
+        "jsonschema-rs>=0.29",
         "matplotlib>=3.7",
         "cyclonedds==11.0.1",
         "tqdm>=4",

@@ -96,6 +96,15 @@ def one_case(case: str, per: int, step: float, tmp: Path, timeout: float) -> dic
     liveness = max(3.0, 10 * step)
     log_dir = tmp / case
     log_dir.mkdir(exist_ok=True)
+    # signed, as the product runs: a throw-away keystore for the robots and the benchmark's operator key
+    from taskupdate_ros.security import load_security
+    from taskupdate_ros.security.keys import write_keystore
+
+    keys = log_dir / "keys"
+    write_keystore(str(keys), ids, ["bench"])
+    env["TASKUPDATE_KEYS"] = str(keys)
+    env.pop("TASKUPDATE_INSECURE", None)
+    security = load_security(member="bench", keys_dir=str(keys), insecure=False, what="bench")
     if kind == "p":
         procs = start_robots(str(path), ids, env, log_dir, step, "token", wait_at_step=sc.new_task.after_steps)
     else:
@@ -119,8 +128,8 @@ def one_case(case: str, per: int, step: float, tmp: Path, timeout: float) -> dic
                 peaks[pid] = max(peaks.get(pid, 0.0), hwm_mb(pid))
 
     try:
-        mon = Monitor(t, max_events=10)
-        inj = Injector(t, sender="bench")
+        mon = Monitor(t, max_events=10, security=security)
+        inj = Injector(t, sender="bench", security=security)
         for topic in sizes:
             t.subscribe(f"/taskupdate/{topic}",
                         lambda d, topic=topic: sizes.__setitem__(topic, max(sizes[topic], len(d.encode()))))
@@ -132,8 +141,9 @@ def one_case(case: str, per: int, step: float, tmp: Path, timeout: float) -> dic
             if time.monotonic() - t0 > 300:
                 raise RuntimeError(f"{case}: robots did not come up ({len(mon.robots)} of {n})")
             t.spin(timeout=0.2)
+        if not inj.wait_for_sequencer(timeout=120):
+            raise RuntimeError(f"{case}: no sequencer in office")
         up = time.monotonic() - t0
-        t.spin(timeout=3.0)  # start-up grace
         sizes["robot_state"] = 0
         tid, _ = inj.publish(list(sc.new_task.subtasks), task_id=f"scale-{case}")
         t_inj = time.monotonic()

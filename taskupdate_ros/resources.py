@@ -97,11 +97,48 @@ def validator(ref: str) -> Validator:
     return cls(schema, registry=registry)
 
 
+@cache
+def fast_validator(ref: str) -> Any | None:
+    """The same schema compiled by jsonschema-rs (a Rust validator, about 500 times faster than jsonschema
+    on a heartbeat), or None where that package is not installed (a ROS install from rosdep)."""
+    try:
+        import jsonschema_rs
+    except ImportError:
+        return None
+    name, _, pointer = ref.partition("#")
+    root = load_schema(name)
+    schema = root
+    if pointer:
+        schema = {"$schema": root.get("$schema", DIALECT), "$ref": f"{root['$id']}#{pointer}"}
+    try:
+        registry = jsonschema_rs.Registry(resources=list(_schemas().items()))
+        return jsonschema_rs.validator_for(schema, registry=registry)
+    except Exception:  # noqa: BLE001 - an unsupported construct: jsonschema alone judges this schema
+        return None
+
+
 def first_violation(ref: str, instance: Any) -> str | None:
-    """None if ``instance`` is valid against ``ref``, else one line: ``at <path>: <problem> (+N more)``."""
+    """None if ``instance`` is valid against ``ref``, else one line: ``at <path>: <problem> (+N more)``.
+
+    jsonschema-rs decides first, where installed (it is stricter: a pattern's ``$`` does not match before a
+    trailing newline, as Python's ``re`` does); jsonschema words the problem, as it did before, and where
+    it finds none, jsonschema-rs's own first error is given."""
+    fast = fast_validator(ref)
+    if fast is not None:
+        try:
+            if fast.is_valid(instance):
+                return None
+        except (ValueError, TypeError, OverflowError, RecursionError):  # an instance it cannot read
+            fast = None
     errors = sorted(validator(ref).iter_errors(instance), key=lambda e: list(e.absolute_path))
     if not errors:
-        return None
+        if fast is None:
+            return None
+        first = next(iter(fast.iter_errors(instance)), None)
+        if first is None:
+            return None
+        where = "/".join(str(p) for p in first.instance_path) or "(top level)"
+        return f"at {where}: {first.message}"
     e = errors[0]
     where = "/".join(str(p) for p in e.absolute_path) or "(top level)"
     more = f" (+{len(errors) - 1} more)" if len(errors) > 1 else ""

@@ -19,7 +19,7 @@ from typing import Any
 
 from taskupdate_ros import resources
 from taskupdate_ros.errors import MessageError
-from taskupdate_ros.security import AuthError, Security, Signer, Verifier
+from taskupdate_ros.security import AuthError, Security, SignatureMemo, Signer, Verifier
 
 SCHEMA_VERSION = 2
 MESSAGE_TYPES = ("new_task", "token", "allocation", "robot_state", "event", "tables",
@@ -102,11 +102,13 @@ class Codec:
     a durable message already accepted (transient-local replay, catch-up): the caller drops it silently."""
 
     def __init__(self, security: Security | None, clock: Callable[[], float],
-                 parse: Callable[[str, Any], dict[str, Any]] | None = None) -> None:
+                 parse: Callable[[str, Any], dict[str, Any]] | None = None,
+                 memo: SignatureMemo | None = None) -> None:
         """``parse``: size, JSON and schema checks (default :func:`decode`; ``taskupdate team`` shares one
-        per sample among its nodes: nodes.decode_cache)."""
+        per sample among its nodes: nodes.decode_cache); ``memo``: signature checks shared the same way."""
         self.security = security
         self._parse = parse
+        self._memo = memo
         self.insecure = security is None or security.insecure
         self.signer: Signer | None = None
         self.verifier: Verifier | None = None
@@ -137,7 +139,7 @@ class Codec:
         obj = self._parse(kind, data) if self._parse is not None else decode(kind, data, max_bytes)
         if self.verifier is not None:
             try:
-                self.verifier.verify(kind, obj)
+                self.verifier.verify(kind, obj, data if isinstance(data, str) else None, self._memo)
             except AuthError as exc:
                 if exc.reason == "duplicate":
                     self.duplicates += 1

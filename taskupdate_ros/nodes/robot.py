@@ -87,7 +87,7 @@ class RobotNode:
         self.ns = namespace
         self.step_period = self.config.step_period
         self.mode = mode
-        self.codec = messages.Codec(security, transport.now, decode_cache.decode)
+        self.codec = messages.Codec(security, transport.now, decode_cache.decode, decode_cache.signatures())
         if security is not None and not self.codec.insecure and security.member != self.robot_id:
             raise TaskUpdateError(f"robot {self.robot_id}: its key belongs to {security.member!r}")
         self.insecure = self.codec.insecure

@@ -11,6 +11,7 @@ from taskupdate_ros.security.envelope import (
     AUTH_FIELD,
     ROLE_TYPES,
     AuthError,
+    SignatureMemo,
     Signer,
     Verifier,
     canonical,
@@ -18,5 +19,5 @@ from taskupdate_ros.security.envelope import (
 from taskupdate_ros.security.keys import KeyError_, Member, Security, Team, generate_team, load_security
 from taskupdate_ros.security.text import clean
 
-__all__ = ["AUTH_FIELD", "ROLE_TYPES", "AuthError", "KeyError_", "Member", "Security", "Signer", "Team",
-           "Verifier", "canonical", "clean", "generate_team", "load_security"]
+__all__ = ["AUTH_FIELD", "ROLE_TYPES", "AuthError", "KeyError_", "Member", "Security", "SignatureMemo", "Signer",
+           "Team", "Verifier", "canonical", "clean", "generate_team", "load_security"]

@@ -30,6 +30,7 @@ import binascii
 import json
 import secrets
 import threading
+from collections import OrderedDict
 from collections.abc import Callable
 from typing import Any
 
@@ -106,6 +107,36 @@ class _Seen:
         self.last_used = 0.0
 
 
+class SignatureMemo:
+    """The received texts whose signature already checked, for the nodes of one process (``taskupdate team``).
+
+    Twenty-five nodes on one transport receive every sample once each; an Ed25519 check of the same bytes
+    against the same public key gives the same answer, so it is done once.  The key is (the claimed sender's
+    public key, the exact text received): a text that differs in one byte, or a team file with another key
+    for that sender, is checked afresh.  Freshness and replay stay each node's own (:meth:`Verifier.verify`).
+    Bounded: the oldest entries go first."""
+
+    def __init__(self, size: int = 4096) -> None:
+        self.size = size
+        self._seen: OrderedDict[tuple[bytes, str], None] = OrderedDict()
+        self._lock = threading.Lock()
+        self.hits = 0
+
+    def checked(self, key: tuple[bytes, str]) -> bool:
+        with self._lock:
+            if key in self._seen:
+                self._seen.move_to_end(key)
+                self.hits += 1
+                return True
+            return False
+
+    def add(self, key: tuple[bytes, str]) -> None:
+        with self._lock:
+            self._seen[key] = None
+            while len(self._seen) > self.size:
+                self._seen.popitem(last=False)
+
+
 class Verifier:
     """Checks the envelope of incoming messages against the team file (see the module docstring)."""
 
@@ -118,9 +149,11 @@ class Verifier:
         self.replay_window = replay_window
         self._seen: dict[str, dict[str, _Seen]] = {}  # sender -> boot -> accepted seqs
 
-    def verify(self, kind: str, msg: dict[str, Any]) -> None:
+    def verify(self, kind: str, msg: dict[str, Any], text: str | None = None,
+               memo: SignatureMemo | None = None) -> None:
         """Raise :class:`AuthError` unless ``msg`` is a fresh, correctly signed message its sender may send;
-        on success the (boot, seq) is recorded."""
+        on success the (boot, seq) is recorded.  ``text``: the received text ``msg`` was parsed from, whose
+        signature ``memo`` may already have seen checked."""
         sender_raw = msg.get("sender")
         sender = sender_raw if isinstance(sender_raw, str) else repr(sender_raw)
         auth = msg.get(AUTH_FIELD)
@@ -131,12 +164,16 @@ class Verifier:
         member = self.team.members.get(sender)
         if member is None:
             raise AuthError("unknown_sender", sender, f"{kind} message from {sender[:80]}, not a member of the team")
-        try:
-            sig = base64.b64decode(auth["sig"], validate=True)
-            member.public_key.verify(sig, canonical(msg))
-        except (binascii.Error, ValueError, InvalidSignature, UnicodeEncodeError):
-            raise AuthError("bad_signature", sender,
-                            f"{kind} message claimed by {sender} has a bad signature") from None
+        memo_key = (member.public_raw(), text) if text is not None else None
+        if memo is None or memo_key is None or not memo.checked(memo_key):
+            try:
+                sig = base64.b64decode(auth["sig"], validate=True)
+                member.public_key.verify(sig, canonical(msg))
+            except (binascii.Error, ValueError, InvalidSignature, UnicodeEncodeError):
+                raise AuthError("bad_signature", sender,
+                                f"{kind} message claimed by {sender} has a bad signature") from None
+            if memo is not None and memo_key is not None:
+                memo.add(memo_key)
         if kind not in ROLE_TYPES.get(member.role, frozenset()):
             raise AuthError("role", sender, f"{sender} is a {member.role} and may not send {kind} messages")
         stamp = msg.get("stamp")

@@ -52,6 +52,14 @@ class Member:
     def public_b64(self) -> str:
         return public_b64(self.public_key)
 
+    def public_raw(self) -> bytes:
+        """The 32 raw bytes of the public key (computed once)."""
+        raw = self.__dict__.get("_raw")
+        if raw is None:
+            raw = self.public_key.public_bytes(serialization.Encoding.Raw, serialization.PublicFormat.Raw)
+            object.__setattr__(self, "_raw", raw)
+        return raw
+
 
 def public_b64(key: Ed25519PublicKey) -> str:
     raw = key.public_bytes(serialization.Encoding.Raw, serialization.PublicFormat.Raw)

@@ -117,6 +117,18 @@ def fast_validator(ref: str) -> Any | None:
         return None
 
 
+def fast_verdict(ref: str, instance: Any) -> bool | None:
+    """jsonschema-rs's answer, or None without it or for an instance it cannot read (a lone surrogate in a
+    string, an integer past 64 bits): jsonschema decides those."""
+    fast = fast_validator(ref)
+    if fast is None:
+        return None
+    try:
+        return bool(fast.is_valid(instance))
+    except (ValueError, TypeError, OverflowError, RecursionError):
+        return None
+
+
 def first_violation(ref: str, instance: Any) -> str | None:
     """None if ``instance`` is valid against ``ref``, else one line: ``at <path>: <problem> (+N more)``.
 
@@ -124,12 +136,11 @@ def first_violation(ref: str, instance: Any) -> str | None:
     trailing newline, as Python's ``re`` does); jsonschema words the problem, as it did before, and where
     it finds none, jsonschema-rs's own first error is given."""
     fast = fast_validator(ref)
-    if fast is not None:
-        try:
-            if fast.is_valid(instance):
-                return None
-        except (ValueError, TypeError, OverflowError, RecursionError):  # an instance it cannot read
-            fast = None
+    verdict = fast_verdict(ref, instance)
+    if verdict:
+        return None
+    if verdict is None:
+        fast = None
     errors = sorted(validator(ref).iter_errors(instance), key=lambda e: list(e.absolute_path))
     if not errors:
         if fast is None:

@@ -160,6 +160,43 @@ def test_codec_signs_and_checks_and_insecure_passes_everything(team):
         a.encode("event", event("robot1", clock.t, details={"x": float("nan")}))
 
 
+def test_signature_memo_checks_each_text_once_but_never_a_changed_one(team, monkeypatch):
+    """The nodes of one process share one Ed25519 check per received text (SignatureMemo): the second node
+    skips the crypto; a text changed in one byte, or a team file with another key for the sender, is checked
+    afresh and fails; freshness and replay stay each node's own."""
+    from taskupdate_ros.security import SignatureMemo, envelope
+
+    tm, keys = team
+    clock = Clock()
+    crypto = []
+    real_canonical = envelope.canonical
+    monkeypatch.setattr(envelope, "canonical", lambda msg: crypto.append(1) or real_canonical(msg))
+    memo = SignatureMemo(size=4)
+    nodes = [Codec(Security.in_memory(tm, keys, r), clock, memo=memo) for r in ("robot1", "robot2")]
+    sender = Codec(Security.in_memory(tm, keys, "robot1"), clock)
+    text = sender.encode("event", event("robot1", clock.t))
+    crypto.clear()  # (signing used it too)
+    assert nodes[0].decode("event", text)["message"] == "hi"
+    assert (len(crypto), memo.hits) == (1, 0)
+    assert nodes[1].decode("event", text)["message"] == "hi"
+    assert (len(crypto), memo.hits) == (1, 1)  # the second node took the first one's check
+    with pytest.raises(AuthError, match="replay"):  # each node's replay window is its own
+        nodes[1].decode("event", text)
+    changed = text.replace('"hi"', '"ho"')
+    with pytest.raises(AuthError) as err:
+        nodes[0].decode("event", changed)
+    assert err.value.reason == "bad_signature" and len(crypto) == 2
+    # another team file, where robot1 has another key: the entry made under the real key does not apply
+    other, other_keys = generate_team(["robot1", "robot2"], [])
+    stranger = Codec(Security.in_memory(other, other_keys, "robot2"), clock, memo=memo)
+    with pytest.raises(AuthError) as err:
+        stranger.decode("event", text)
+    assert err.value.reason == "bad_signature"
+    for k in range(6):  # bounded: the oldest entries go
+        nodes[0].decode("event", sender.encode("event", event("robot1", clock.t, details={"k": k})))
+    assert len(memo._seen) == 4
+
+
 def test_clean_strips_control_characters():
     s = "robot1\x1b[2J\x1b]0;pwned\x07 on\tfire\x9b31m\u202eevil\r\n\ud800"
     out = clean(s)

@@ -240,3 +240,29 @@ def test_a_robot_whose_hand_over_lost_the_race_with_the_take_over_takes_its_turn
     a = team.mon.allocations["t1"]
     assert sorted(a["order"]) == ["robot1", "robot2", "robot3", "robot4"]
     assert_invariants(team, ["t1"])
+
+
+def test_synthesis_workers_run_at_a_lower_cpu_priority():
+    """Both kinds of synthesis worker (a robot's own process, a team's shared pool) run at SYNTHESIS_NICE more
+    than the node, so that tables being computed never starve the heartbeats on a loaded machine."""
+    import os
+
+    from test_wire_dds import PAPER
+
+    from taskupdate_ros.model import load_scenario
+    from taskupdate_ros.nodes.scenario_planner import SYNTHESIS_NICE, ScenarioPlanner, SynthesisPool
+
+    sc = load_scenario(PAPER)
+    mine = os.getpriority(os.PRIO_PROCESS, 0)
+    pool = SynthesisPool(1)
+    own = ScenarioPlanner(sc, "robot2", isolate=True)
+    try:
+        shared = ScenarioPlanner(sc, "robot1", pool=pool)
+        assert shared.compute_tables(shared.snapshot(), list(sc.new_task.subtasks)).zeta == [1, 1, 0]
+        assert own.compute_tables(own.snapshot(), list(sc.new_task.subtasks)).zeta == [0, 0, 1]
+        workers = [p.pid for p in pool._pool._processes.values()] + [own._worker._proc.pid]
+        assert len(workers) == 2
+        assert [os.getpriority(os.PRIO_PROCESS, pid) for pid in workers] == [min(19, mine + SYNTHESIS_NICE)] * 2
+    finally:
+        pool.close()
+        own.close()

@@ -77,11 +77,26 @@ def tables_under_budget(model: Any, snapshot: Any, subtasks: Sequence[str], suff
     return BudgetedTables(part.robot, m, zeta, costs, behaviors, failures)
 
 
-def _serve(conn: Any, model: Any, suffix_weight: float, method: str, budget: Budget) -> None:
-    """The worker process: one job at a time from ``conn`` until the parent closes it."""
+SYNTHESIS_NICE = 10  # worker processes yield the CPU to the nodes' own loops (heartbeats, token hand-overs)
+
+
+def _worker_init() -> None:
+    """In every synthesis worker: Ctrl-C is the parent's to handle (it terminates us), and a lower CPU
+    priority, so that on a loaded machine the robots' heartbeats are never starved by tables being computed
+    (measured at n = 100 on 2 cores: 10-21 s stalls of the nodes' loops at equal priority)."""
+    import os
     import signal
 
-    signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C is the parent's to handle; it terminates us
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    try:
+        os.nice(SYNTHESIS_NICE)
+    except OSError:  # not permitted here: same priority as the node
+        pass
+
+
+def _serve(conn: Any, model: Any, suffix_weight: float, method: str, budget: Budget) -> None:
+    """The worker process: one job at a time from ``conn`` until the parent closes it."""
+    _worker_init()
     while True:
         try:
             snapshot, subtasks = conn.recv()
@@ -186,7 +201,8 @@ class SynthesisPool:
     def _new_pool(self) -> Any:
         from concurrent.futures import ProcessPoolExecutor
 
-        return ProcessPoolExecutor(max_workers=self.workers, mp_context=multiprocessing.get_context("forkserver"))
+        return ProcessPoolExecutor(max_workers=self.workers, mp_context=multiprocessing.get_context("forkserver"),
+                                   initializer=_worker_init)
 
     def run(self, model: Any, snapshot: Any, subtasks: Sequence[str], suffix_weight: float, method: str,
             budget: Budget) -> RobotTables:

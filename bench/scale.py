@@ -136,6 +136,15 @@ def one_case(case: str, per: int, step: float, tmp: Path, timeout: float) -> dic
         ready: dict[str, float] = {}
         compute: dict[str, float] = {}
         t.subscribe("/taskupdate/events", lambda d: _on_event(d, ready, compute))
+        hops: list[tuple[float, int, str]] = []  # (arrival, hop, addressee) of every token message
+
+        def on_token(d: str) -> None:
+            try:
+                msg = json.loads(d)
+                hops.append((time.monotonic(), int(msg["hop"]), str(msg["to"])))
+            except (ValueError, KeyError, TypeError):
+                pass
+        t.subscribe("/taskupdate/token", on_token)
         t0 = time.monotonic()
         while not all(mon.robots.get(r, {}).get("step", -1) >= sc.new_task.after_steps for r in ids):
             if time.monotonic() - t0 > 300:
@@ -157,6 +166,11 @@ def one_case(case: str, per: int, step: float, tmp: Path, timeout: float) -> dic
                     "peak_host_mb": max((peaks.get(p.pid, 0) for p in procs), default=0)}
         a = mon.allocations[tid]
         last_ready = max(ready.values(), default=t_inj)
+        # the protocol share, split: token hops after the last robot's tables were ready (each one a receive,
+        # checks, Alg. 3's turn, encode, sign, send), and the last holder's final allocation
+        late = sorted(h for h in hops if h[0] >= last_ready)
+        gaps = [b[0] - a_[0] for a_, b in zip(late, late[1:], strict=False)]
+        last_hop = max((h[0] for h in hops), default=last_ready)
         host = [peaks.get(p.pid, 0.0) for p in procs]
         workers = [v for pid, v in peaks.items() if pid not in {p.pid for p in procs}]
         return {"case": case, "n": n, "m": len(sc.new_task.subtasks), "ok": True, "up_s": round(up, 1),
@@ -164,6 +178,10 @@ def one_case(case: str, per: int, step: float, tmp: Path, timeout: float) -> dic
                 "synthesis_s": round(last_ready - t_inj, 2), "slowest_compute_s": round(max(compute.values(),
                                                                                           default=0), 2),
                 "protocol_s": round(t_alloc - max(last_ready, t_inj), 2), "hops": len(a["order"]),
+                "hops_after_ready": len(late),
+                "median_hop_s": round(sorted(gaps)[len(gaps) // 2], 3) if gaps else None,
+                "max_hop_s": round(max(gaps), 3) if gaps else None,
+                "last_hop_to_allocation_s": round(t_alloc - max(last_hop, last_ready), 2),
                 "reported_s": round(a["time_from_injection"], 2), "unassigned": len(a["unassigned"]),
                 "token_bytes": sizes["token"], "allocation_bytes": sizes["allocation"],
                 "robot_state_bytes": sizes["robot_state"], "lost_events": len(lost),
@@ -213,8 +231,9 @@ def main() -> int:
 
 def write_md(path: Path, rows: list[dict], args: argparse.Namespace) -> None:
     cols = ["case", "n", "m", "processes", "ok", "latency_s", "synthesis_s", "slowest_compute_s", "protocol_s",
-            "hops", "unassigned", "synthesis_failed", "token_bytes", "allocation_bytes", "robot_state_bytes",
-            "lost_events", "peak_host_mb", "peak_worker_mb"]
+            "hops_after_ready", "median_hop_s", "max_hop_s", "last_hop_to_allocation_s", "hops", "unassigned",
+            "synthesis_failed", "token_bytes", "allocation_bytes", "robot_state_bytes", "lost_events",
+            "peak_host_mb", "peak_worker_mb"]
     lines = ["# Scale: injection to allocation over DDS (bench/scale.py)", "",
              f"Command: `.venv/bin/python bench/scale.py --cases {args.cases} --per-process {args.per_process} "
              f"--step {args.step} --out {path}`", "",

@@ -29,9 +29,11 @@ Counting, per injected task (re-allocation tasks are followed through to their o
 from __future__ import annotations
 
 import argparse
+import os
 import platform
 import random
 import sys
+import tempfile
 import time
 from pathlib import Path
 
@@ -129,6 +131,12 @@ def main() -> int:
     log_dir = Path(args.logs) if args.logs else None
     if log_dir:
         log_dir.mkdir(parents=True, exist_ok=True)
+    if not os.environ.get("TASKUPDATE_KEYS"):  # signed, as the product runs: a throw-away keystore
+        from taskupdate_ros.security.keys import write_keystore
+
+        keys = tempfile.mkdtemp(prefix="soak-keys-")
+        write_keystore(keys, robots, ["injector", "flooder"])
+        os.environ["TASKUPDATE_KEYS"] = keys
     fleet = Fleet(costs, delays, step=0.2, liveness=2.0, retry=0.5, grace=1.0, log_dir=log_dir, carry=True)
     kills: list[tuple[float, str, float]] = []  # (t, robot, down for)
     restarts_due: dict[str, float] = {}

@@ -174,6 +174,16 @@ def test_shared_decode_cache_validates_once_and_hands_out_copies():
         assert decode_cache.hits > before + 10
         assert_invariants(team, ["t1"])
         assert team.mon.allocations["t1"]["alpha"] == reference_alpha()
+        # every node holds the one decoded copy of each robot's tables (not one copy per node)
+        for robot in team.nodes:  # (a robot's own tables are the ones it computed)
+            held = {id(n.tokens.store.get("t1", robot)[1]) for r, n in team.nodes.items() if r != robot}
+            assert len(held) == 1, robot
+        # hostile tables fail the same way every time (cached as the reason)
+        from taskupdate_ros.allocation.wire import TablesWireError
+
+        for _ in range(2):
+            with pytest.raises(TablesWireError, match="encoding"):
+                decode_cache.tables('{"x": 1}', {"encoding": "other"})
     finally:
         decode_cache.disable()
 

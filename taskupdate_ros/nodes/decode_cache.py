@@ -15,9 +15,11 @@ import json
 from collections import OrderedDict
 from typing import Any
 
+from taskupdate_ros.allocation.wire import TablesWireError, decode_tables, tables_digest
 from taskupdate_ros.errors import MessageError
 from taskupdate_ros.nodes import messages
 from taskupdate_ros.security import SignatureMemo
+from taskupdate_ros.tables import RobotTables
 
 _SIZE = 512
 _cache: OrderedDict[tuple[str, str], str] | None = None  # "": passed, else why not
@@ -30,11 +32,13 @@ def enable(size: int = _SIZE) -> None:
     _SIZE = size
     _cache = OrderedDict()
     _signatures = SignatureMemo(8 * size)
+    global _tables
+    _tables = OrderedDict()
 
 
 def disable() -> None:
-    global _cache, _signatures
-    _cache = _signatures = None
+    global _cache, _signatures, _tables
+    _cache = _signatures = _tables = None
 
 
 def signatures() -> SignatureMemo | None:
@@ -70,3 +74,29 @@ def _store(key: tuple[str, str], value: str) -> None:
     _cache[key] = value
     while len(_cache) > _SIZE:
         _cache.popitem(last=False)
+
+
+_tables: OrderedDict[str, tuple[str, RobotTables] | str] | None = None
+_TABLES_SIZE = 1024  # more than the tables of one task at n = 100 robots
+
+
+def tables(text: str | None, raw: Any) -> tuple[str, RobotTables]:
+    """(digest, decoded tables) of a tables message's ``tables`` field, once per distinct sample text while
+    enabled: every node of the process then holds the same (read-only) tables object, not a copy each
+    (n = 100, m = 10: 25 copies of 100 robots' tables were most of a team process's 600 MB)."""
+    if _tables is None or text is None:
+        return tables_digest(raw), decode_tables(raw)
+    hit = _tables.get(text)
+    if hit is None:
+        try:
+            hit = (tables_digest(raw), decode_tables(raw))
+        except TablesWireError as exc:
+            hit = str(exc)
+        _tables[text] = hit
+        while len(_tables) > _TABLES_SIZE:
+            _tables.popitem(last=False)
+    else:
+        _tables.move_to_end(text)
+    if isinstance(hit, str):
+        raise TablesWireError(hit)
+    return hit

@@ -35,7 +35,6 @@ from collections.abc import Callable
 from typing import Any
 
 from taskupdate_ros.allocation import TablesMissing, Token, TokenError
-from taskupdate_ros.allocation.wire import decode_tables, tables_digest
 from taskupdate_ros.errors import MessageError, TaskUpdateError
 from taskupdate_ros.nodes import decode_cache, messages, recovery
 from taskupdate_ros.nodes.events import EventPublisher, jsonable
@@ -343,12 +342,11 @@ class RobotNode:
         if raw["robot"] != msg["sender"]:
             raise ContentError(f"tables of {raw['robot']} for {tid} published by {msg['sender']}: a robot signs only "
                                "its own tables")
-        tables = decode_tables(raw)
+        digest, tables = decode_cache.tables(text, raw)
         rec = self.book.get(tid)
         if rec is not None and rec.state != TaskState.UNKNOWN and tables.m != len(rec.subtasks):
             raise ContentError(f"tables of {raw['robot']} for {tid} have m={tables.m}, the task has "
                                f"{len(rec.subtasks)} sub-tasks")
-        digest = tables_digest(raw)
         old = self.tokens.store.get(tid, raw["robot"])
         if old is not None:
             if old[0] != digest:

@@ -3,7 +3,8 @@
 ``ROS_DOMAIN_ID`` when it is set: on a machine with live ROS 2 systems (or a CI runner shared by several
 jobs) give the test run a domain of its own, e.g. ``ROS_DOMAIN_ID=$((100 + RANDOM % 100)) pytest``, and
 every DDS test uses it (the tests run one after another, each stops its processes).  Unset (the default,
-as in .ci/run), each test picks a random domain in 1..200, so a leftover from one test cannot meet the next.
+as in .ci/run), each test picks a random domain in 1..200, drawn without replacement for the session (a
+shuffled deck, reshuffled when used up), so a leftover from one test cannot meet the next.
 """
 
 from __future__ import annotations
@@ -20,4 +21,9 @@ def pick_domain() -> int:
         if not raw.isdigit() or int(raw) > MAX_DOMAIN:
             raise ValueError(f"ROS_DOMAIN_ID={raw!r}: expected an integer in 0..{MAX_DOMAIN}")
         return int(raw)
-    return random.randint(1, 200)
+    if not _deck:
+        _deck.extend(random.sample(range(1, 201), 200))
+    return _deck.pop()
+
+
+_deck: list[int] = []

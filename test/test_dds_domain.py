@@ -13,8 +13,8 @@ def test_ros_domain_id_is_honoured(monkeypatch):
 
 def test_unset_picks_random_domains(monkeypatch):
     monkeypatch.delenv("ROS_DOMAIN_ID", raising=False)
-    got = {pick_domain() for _ in range(50)}
-    assert len(got) > 1 and all(1 <= d <= 200 for d in got)
+    got = [pick_domain() for _ in range(200)]
+    assert len(set(got)) == 200 and all(1 <= d <= 200 for d in got)  # no domain twice before all are used
     monkeypatch.setenv("ROS_DOMAIN_ID", "  ")
     assert 1 <= pick_domain() <= 200
 

@@ -7,12 +7,13 @@ then the inject and watch lines in order, on an isolated DDS domain with the loo
 from __future__ import annotations
 
 import os
-import random
 import re
 import shlex
 import subprocess
 import sys
 from pathlib import Path
+
+from dds_domain import pick_domain
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -37,7 +38,7 @@ def test_without_ros_block_runs_as_written_and_gives_the_promised_alpha(tmp_path
     assert len(robots) == 3 and all(ln.rstrip().endswith("&") for ln in robots)
     promised = re.search(r"alpha (\[[^\]]+\])", rest[0])
     assert promised, rest[0]
-    env = {**os.environ, "ROS_DOMAIN_ID": os.environ.get("ROS_DOMAIN_ID") or str(random.randint(1, 200)),
+    env = {**os.environ, "ROS_DOMAIN_ID": str(pick_domain()),
            "CYCLONEDDS_URI": (ROOT / "config" / "cyclonedds_localhost.xml").as_uri()}
     env.pop("TASKUPDATE_TRANSPORT", None)
     assert len(keys) == 1 and "--out keys" in keys[0], keys  # then `export TASKUPDATE_KEYS=$PWD/keys`

@@ -11,8 +11,6 @@ alpha [robot1, robot1, robot2] exactly once), no phantom member, no believed res
 
 import base64
 import json
-import os
-import random
 import secrets
 import sys
 import time
@@ -31,6 +29,7 @@ from cyclonedds.pub import DataWriter  # noqa: E402
 from cyclonedds.sub import DataReader  # noqa: E402
 from cyclonedds.topic import Topic  # noqa: E402
 from cyclonedds.util import duration  # noqa: E402
+from dds_domain import pick_domain
 
 pytestmark = [pytest.mark.dds, pytest.mark.timeout(240)]
 ROOT = Path(__file__).resolve().parents[1]
@@ -134,7 +133,7 @@ def test_hostile_traffic_changes_no_allocation(tmp_path, monkeypatch):
     from taskupdate_ros.security import load_security
     from taskupdate_ros.transport.dds import DdsTransport
 
-    domain = int(os.environ.get("ROS_DOMAIN_ID") or random.randint(1, 200))
+    domain = pick_domain()
     env = robot_env(domain)
     env["CYCLONEDDS_URI"] = CONFIG.as_uri()
     for k in ("ROS_DOMAIN_ID", "CYCLONEDDS_URI"):

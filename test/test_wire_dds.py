@@ -10,7 +10,6 @@
 """
 
 import json
-import random
 import signal
 import subprocess
 import sys
@@ -28,6 +27,7 @@ from cyclonedds.domain import DomainParticipant  # noqa: E402
 from cyclonedds.idl import IdlStruct  # noqa: E402
 from cyclonedds.pub import DataWriter  # noqa: E402
 from cyclonedds.topic import Topic  # noqa: E402
+from dds_domain import pick_domain
 from reliability_procs import env_security  # noqa: E402
 
 from taskupdate_ros.cli.demo_cmd import robot_env, start_robots, stop_processes  # noqa: E402
@@ -55,7 +55,7 @@ def xcdr1_string(payload: bytes) -> bytes:
 
 @pytest.fixture
 def dds_env(monkeypatch):
-    domain = random.randint(1, 200)
+    domain = pick_domain()
     env = robot_env(domain)
     env["CYCLONEDDS_URI"] = CONFIG.as_uri()
     for k in ("ROS_DOMAIN_ID", "CYCLONEDDS_URI", "TASKUPDATE_TRANSPORT"):

@@ -1,0 +1,79 @@
+"""Benchmark: the CPU a `taskupdate team` process spends on a quiet team (heartbeats only, no task).
+
+    .venv/bin/python bench/team_idle.py [--step 1.0] [--per-process 25] [--measure 30]
+
+Hosts config/scale_100.yaml's 100 robots, ``--per-process`` to a `taskupdate team` process over Cyclone DDS on
+loopback, signed (a throw-away keystore); after 25 s of start-up it reads each process's CPU time (utime +
+stime from /proc) over ``--measure`` seconds and prints the share of one core per process, with the
+robot_lost events and own-loop stalls its log shows.  Every heartbeat of 100 robots reaches every node of
+every process: this is the price of membership at n = 100, paid before any synthesis.  Not a test.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import random
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+
+from taskupdate_ros.cli.demo_cmd import robot_env  # noqa: E402
+from taskupdate_ros.model import load_scenario  # noqa: E402
+from taskupdate_ros.security.keys import write_keystore  # noqa: E402
+
+
+def cpu_seconds(pid: int) -> float:
+    fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
+    return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--step", type=float, default=1.0, help="step (heartbeat) period of every robot")
+    ap.add_argument("--per-process", type=int, default=25)
+    ap.add_argument("--measure", type=float, default=30.0, help="seconds measured after 25 s of start-up")
+    args = ap.parse_args()
+    path = ROOT / "config" / "scale_100.yaml"
+    ids = load_scenario(path).robot_ids
+    with tempfile.TemporaryDirectory() as tmp:
+        write_keystore(f"{tmp}/keys", ids, ["bench"])
+        env = robot_env(random.randint(1, 200))
+        env["CYCLONEDDS_URI"] = (ROOT / "config" / "cyclonedds_localhost.xml").as_uri()
+        env["TASKUPDATE_KEYS"] = f"{tmp}/keys"
+        procs, logs = [], []
+        for k in range(0, len(ids), args.per_process):
+            log = Path(tmp) / f"team{k}.log"
+            logs.append(log)
+            with open(log, "w") as out:
+                procs.append(subprocess.Popen(
+                    [sys.executable, "-m", "taskupdate_ros.cli.main", "team", str(path), "--robots",
+                     ",".join(ids[k:k + args.per_process]), "--step-period", str(args.step),
+                     "--liveness-timeout", str(max(3.0, 10 * args.step)), "--transport", "dds"],
+                    env=env, stdout=out, stderr=subprocess.STDOUT, cwd=ROOT))
+        try:
+            time.sleep(25)
+            before, t0 = [cpu_seconds(p.pid) for p in procs], time.monotonic()
+            time.sleep(args.measure)
+            after, dt = [cpu_seconds(p.pid) for p in procs], time.monotonic() - t0
+        finally:
+            for p in procs:
+                p.terminate()
+            for p in procs:
+                p.wait()
+        shares = [round((b - a) / dt, 3) for a, b in zip(before, after, strict=True)]
+        print(f"n={len(ids)} step={args.step} s, {len(procs)} processes of {args.per_process}: CPU share of one core "
+              f"per process {shares} (load average {os.getloadavg()[0]:.1f})")
+        for log in logs:
+            text = log.read_text()
+            print(f"  {log.name}: {text.count('robot_lost')} robot_lost, {text.count('stalled')} stalls")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

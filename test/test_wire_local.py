@@ -276,3 +276,33 @@ def test_synthesis_workers_run_at_a_lower_cpu_priority():
     finally:
         pool.close()
         own.close()
+
+
+def test_missing_tables_are_asked_for_in_the_heartbeat_and_sent_again():
+    """robot3 loses the first copy of every other robot's tables message (a restart, or the tables topic's
+    history moved on under a flood): it holds the token, names the robots in its heartbeat's wants_tables,
+    they send their signed tables again byte for byte, and the task allocates as if nothing was lost (the
+    soak on DDS lost 70 of 90 tasks behind one robot stuck like this)."""
+    first_seen: set[str] = set()
+
+    def fault(topic, data, sender, receiver):
+        if topic.endswith("/tables") and receiver == "robot3" and sender != "robot3" and sender not in first_seen:
+            first_seen.add(sender)
+            return []
+        return None
+
+    team = Team()
+    team.bus.fault = fault
+    team.inj.publish(TASK, task_id="t1")
+    assert team.run(lambda: "t1" in team.mon.allocations and team.mon.all_switched_and_complete("t1"), duration=60)
+    assert first_seen == set(EVERYONE) - {"robot3"}
+    assert team.mon.allocations["t1"]["alpha"] == reference_alpha()
+    assert_invariants(team, ["t1"])
+    wants = [json.loads(d).get("wants_tables") for d in team.bus.messages("/robot_state")
+             if json.loads(d)["robot"] == "robot3"]
+    asked = {r for w in wants if w for item in w if item["task_id"] == "t1" for r in item["robots"]}
+    assert asked and asked <= first_seen  # (only the tables it relied on)
+    for r in asked:  # sent again, the same signed text (the others drop the copy as a duplicate)
+        texts = [d for d in team.bus.messages("/tables") if json.loads(d)["sender"] == r]
+        assert len(texts) >= 2 and len(set(texts)) == 1, r
+    assert not team.events("message_dropped")

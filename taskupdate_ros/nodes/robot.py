@@ -56,6 +56,7 @@ MODES = ("token", "token+optimal")
 DEFAULT_MODE = "token+optimal"  # the last holder's team allocation (within 1% of the optimum), Alg. 3 alone: "token"
 Handler = Callable[[dict[str, Any], "str | None"], None]
 MAX_HELD = 64  # allocations / tokens held for their task or tables, per node
+MAX_WANTED = 8  # tasks whose missing tables one heartbeat asks for (robot_state.schema.json: wants_tables)
 AUTH_REPORT_PERIOD = 5.0  # at most one auth_failed event per (claimed sender, reason) in this period
 MAX_REPORTED_SENDERS = 1024
 
@@ -100,6 +101,7 @@ class RobotNode:
                                     self.event, self._adopt_own_allocation)
         self.held: OrderedDict[tuple[str, str], tuple[float, str, dict[str, Any], str | None]] = OrderedDict()
         self.held_noted: OrderedDict[tuple[str, str], None] = OrderedDict()
+        self.wanted_tables: dict[tuple[str, str], tuple[str, ...]] = {}  # held message -> robots whose tables
         self.auth_reported: dict[tuple[str, str, str], float] = {}
         self.auth_suppressed = 0
         self.runner = TaskRunner(planner, mode, self.book, self.ledger, self.members, self.tokens,
@@ -233,9 +235,15 @@ class RobotNode:
         self.event("auth_failed", f"{self.robot_id} dropped a {kind} message: {clean(exc.detail, 300)}", "warning",
                    sender=sender, reason=exc.reason, topic=self.topics[kind], suppressed=self.auth_suppressed)
 
-    def _hold(self, what: str, msg: dict[str, Any], text: str | None, why: str) -> None:
-        """Keep a message that relies on something not received yet (re-handled when it arrives)."""
+    def _hold(self, what: str, msg: dict[str, Any], text: str | None, why: str,
+              missing_tables: tuple[str, ...] = ()) -> None:
+        """Keep a message that relies on something not received yet (re-handled when it arrives).
+        ``missing_tables``: the robots whose tables it waits for, asked for in every heartbeat meanwhile."""
         key = (what, str(msg["task_id"]))
+        if missing_tables:
+            self.wanted_tables[key] = tuple(sorted(missing_tables))
+        else:
+            self.wanted_tables.pop(key, None)
         if key not in self.held_noted:  # one event per held message, not one per retry
             self.held_noted[key] = None
             while len(self.held_noted) > 4 * MAX_HELD:
@@ -245,6 +253,7 @@ class RobotNode:
         self.held[key] = (self.t.now() + self.config.forget_after, why, msg, text)
         while len(self.held) > MAX_HELD:
             (w, tid), (_, why_old, _, _) = self.held.popitem(last=False)
+            self.wanted_tables.pop((w, tid), None)
             self.event("message_dropped", f"{self.robot_id} drops the held {w} of {tid} (too many held): {why_old}",
                        "warning", task_id=tid)
 
@@ -252,6 +261,7 @@ class RobotNode:
         """Something for ``task_id`` arrived: try its held messages again."""
         for what, handler in (("allocation", self._on_allocation), ("token", self._on_token)):
             item = self.held.pop((what, task_id), None)
+            self.wanted_tables.pop((what, task_id), None)
             if item is not None:
                 self._handle(what, handler, item[2], item[3])
 
@@ -263,6 +273,7 @@ class RobotNode:
         for key, (deadline, why, _msg, _text) in list(self.held.items()):
             if now > deadline:
                 del self.held[key]
+                self.wanted_tables.pop(key, None)
                 self.event("message_dropped", f"{self.robot_id} drops the {key[0]} of {key[1]} it held for "
                            f"{self.config.forget_after:g} s: {why}", "warning", task_id=key[1])
 
@@ -304,6 +315,11 @@ class RobotNode:
                 raise MessageError(f"robot_state of {rid!r} from another process (is the robot id used twice?)")
             return
         heard = self.members.heard(msg)
+        for want in msg.get("wants_tables") or []:  # my own tables it lacks: sent again, byte for byte
+            if self.robot_id in want["robots"]:
+                resend = self.tokens.tables_to_resend(want["task_id"])
+                if resend is not None:
+                    self.t.publish(self.topics["tables"], resend)
         tid = msg.get("task_id")
         if tid and msg.get("prefix_complete") and msg["status"] in ("executing", "cycling"):
             known = self.book.get(tid)
@@ -372,7 +388,7 @@ class RobotNode:
         try:  # the tables it names, each checked against the digest its robot signed
             tok = Token.from_wire(msg["token"], self.tokens.store.lookup(tid), schema_checked=True)
         except TablesMissing as exc:
-            self._hold("token", msg, text, str(exc))
+            self._hold("token", msg, text, str(exc), tuple(exc.missing))
             return
         except TokenError as exc:
             raise ContentError(f"bad token: {exc}") from None
@@ -417,7 +433,7 @@ class RobotNode:
                 check_allocation(msg, list(msg["subtasks"]), self.tokens.store.lookup(tid), self._team_robots(),
                                  self._entitled(tid, msg), catching_up=True)
             except ContentPending as exc:
-                self._hold("allocation", msg, text, str(exc))
+                self._hold("allocation", msg, text, str(exc), exc.missing)
                 return
             self.runner.on_allocation(msg, text)
             return
@@ -426,7 +442,7 @@ class RobotNode:
                 check_allocation(msg, rec.subtasks, self.tokens.store.lookup(tid), self._team_robots(),
                                  self._entitled(tid, msg), catching_up=float(msg["stamp"]) < self.boot)
             except ContentPending as exc:
-                self._hold("allocation", msg, text, str(exc))
+                self._hold("allocation", msg, text, str(exc), exc.missing)
                 return
         self.runner.on_allocation(msg, text)
 
@@ -524,4 +540,14 @@ class RobotNode:
                       tables_ready=bool(cur is not None and cur.tables is not None),
                       token=cur.task_id if cur is not None and cur.token.held is not None else None,
                       queued=self.queued(), boot=self.boot, allocated=self.book.allocated_ids(),
-                      **({"insecure": True} if self.insecure else {}))
+                      **({"insecure": True} if self.insecure else {}), **self._wants_tables())
+
+    def _wants_tables(self) -> dict[str, Any]:
+        """The heartbeat's ``wants_tables``: the tables my held tokens and allocations wait for (the oldest
+        first, as many as the schema allows)."""
+        wants: dict[str, set[str]] = {}
+        for (_what, tid), robots in self.wanted_tables.items():
+            if tid in wants or len(wants) < MAX_WANTED:
+                wants.setdefault(tid, set()).update(r for r in robots if r != self.robot_id)
+        out = [{"task_id": tid, "robots": sorted(rs)[:128]} for tid, rs in wants.items() if rs]
+        return {"wants_tables": out} if out else {}

@@ -62,6 +62,8 @@ class TokenProtocol:
         self.event = event
         self.adopt = adopt
         self.store = TablesStore()
+        self.sent_tables: OrderedDict[str, str] = OrderedDict()  # task_id -> my tables message as sent
+        self.resent_at: dict[str, float] = {}
 
     # ------------------------------------------------------------------------------------------ turns
     def maybe_start(self, rec: TaskRecord) -> None:
@@ -143,13 +145,29 @@ class TokenProtocol:
         if mine is not None:
             return mine[0]
         encoded = encode_tables(rec.tables)
-        if self.publish("tables", task_id=rec.task_id, tables=encoded) is None:
+        sent = self.publish("tables", task_id=rec.task_id, tables=encoded)
+        if sent is None:
             self.event("error", f"{self.robot_id} could not send its tables for {rec.task_id}: it takes its turn "
                        "without taking a sub-task", "error", task_id=rec.task_id)
             return None
         digest = tables_digest(encoded)
         self.store.put(rec.task_id, self.robot_id, digest, rec.tables)
+        self.sent_tables[rec.task_id] = sent[1]
+        while len(self.sent_tables) > self.store.max_tasks:
+            self.sent_tables.popitem(last=False)
         return digest
+
+    def tables_to_resend(self, task_id: str) -> str | None:
+        """My signed tables message for ``task_id``, to be sent again byte for byte (a robot asked for it in its
+        heartbeat; the others drop the copy as a duplicate); at most once per token_retry per task."""
+        text = self.sent_tables.get(task_id)
+        now = self.clock()
+        if text is None or now < self.resent_at.get(task_id, -1e18) + self.config.token_retry:
+            return None
+        self.resent_at[task_id] = now
+        while len(self.resent_at) > self.store.max_tasks:
+            self.resent_at.pop(next(iter(self.resent_at)))
+        return text
 
     def wire_token(self, data: dict[str, Any]) -> Token | None:
         """A token I sent or saw, with its tables resolved (None while some have not arrived)."""

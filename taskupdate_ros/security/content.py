@@ -23,7 +23,11 @@ class ContentError(MessageError):
 
 
 class ContentPending(MessageError):
-    """A message that relies on something not received yet (the task, a robot's tables)."""
+    """A message that relies on something not received yet (the task, a robot's tables: ``missing``)."""
+
+    def __init__(self, message: str, missing: tuple[str, ...] = ()) -> None:
+        super().__init__(message)
+        self.missing = missing
 
 
 def _finite_or_null(value: Any, where: str) -> None:
@@ -88,7 +92,8 @@ def check_allocation(msg: dict[str, Any], subtasks: Sequence[str], tables_of: Ta
             raise ContentError(f"allocation of {tid} prices {r}'s sub-tasks {held} at {claimed}, "
                                f"{r}'s own tables say {cost:.6g}")
     if missing and not catching_up:
-        raise ContentPending(f"allocation of {tid} relies on tables not received yet from {', '.join(missing)}")
+        raise ContentPending(f"allocation of {tid} relies on tables not received yet from {', '.join(missing)}",
+                             tuple(missing))
 
 
 def check_token(msg: dict[str, Any], robots: Collection[str] | None) -> None:

@@ -165,6 +165,40 @@ def test_holder_and_its_sender_die_coordinator_recovers():
     assert_invariants(team, ["t1"])
 
 
+def test_holder_and_its_sender_restart_before_they_count_as_lost():
+    """robot3 holds the token (slow tables) and robot2 sent it; both are killed and back within 0.3 s, so
+    neither is ever counted lost and neither remembers the hand-over: the coordinator recovers from the last
+    hand-over it saw, its sender having restarted since (the DDS soak stalled here for good)."""
+    team = Team(delays={"robot3": 2.0})
+    team.inj.publish(TASK, task_id="t1")
+    assert team.run(lambda: team.nodes["robot3"].holds_token("t1"), duration=5)
+    team.kill("robot3")
+    team.kill("robot2")
+    team.bus.run(duration=0.3)
+    team.start("robot2")
+    team.start("robot3")
+    assert team.run(lambda: "t1" in team.mon.allocations, duration=20)
+    team.bus.run(duration=3)
+    assert_invariants(team, ["t1"])
+
+
+def test_restarted_coordinator_restarting_a_token_revives_the_stuck_one():
+    """The holder, its sender and the coordinator all restart while the token waits at the holder: the new
+    coordinator knows nothing and starts a fresh chain, which the robots that had their turn drop as stale;
+    they answer with the latest hand-over they saw, the old chain goes on, one allocation."""
+    team = Team(delays={"robot4": 2.0})
+    team.inj.publish(TASK, task_id="t1")
+    assert team.run(lambda: team.nodes["robot4"].holds_token("t1"), duration=5)
+    for r in ("robot4", "robot3", "robot1"):  # robot2 keeps its memory of its turn
+        team.kill(r)
+    team.bus.run(duration=0.3)
+    for r in ("robot1", "robot3", "robot4"):
+        team.start(r)
+    assert team.run(lambda: "t1" in team.mon.allocations, duration=30)
+    team.bus.run(duration=3)
+    assert_invariants(team, ["t1"])
+
+
 def test_assigned_robot_dies_its_subtasks_are_reallocated():
     team = Team(step=0.5)  # prefixes take a few steps: time to die before finishing
     team.inj.publish(TASK, task_id="t1")

@@ -268,6 +268,10 @@ def test_fuzz_10000_hostile_messages_no_crash_no_hang():
         assert not n.t.is_shutdown
     h.bus.run(duration=5.0)
     tid, _ = h.inj.publish(["F(room1 & scan)", "F(room3 & use_camera)"], task_id="after-fuzz")
-    assert h.bus.run(until=lambda: tid in h.mon.allocations, duration=60)
+    ok = h.bus.run(until=lambda: tid in h.mon.allocations, duration=60)
+    assert ok, ("after-fuzz task not allocated: " + "; ".join(
+        f"{e['sender']} {e['kind']}: {e['message'][:160]}" for e in h.mon.all_events[-400:]
+        if e.get("task_id") == tid or e["kind"] in ("token_answered", "token_recovered"))[-3000:]
+        + " | " + "; ".join(f"{n.robot_id} current {n.book.current} order {n.order.summary()}" for n in h.nodes))
     a = h.mon.allocations[tid]
     assert sorted(j for subs in a["assignments"].values() for j in subs) == [0, 1]

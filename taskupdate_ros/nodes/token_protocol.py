@@ -64,6 +64,7 @@ class TokenProtocol:
         self.store = TablesStore()
         self.sent_tables: OrderedDict[str, str] = OrderedDict()  # task_id -> my tables message as sent
         self.resent_at: dict[str, float] = {}
+        self.answered_stale: dict[str, float] = {}  # task_id -> when I last answered a stale token for it
 
     # ------------------------------------------------------------------------------------------ turns
     def maybe_start(self, rec: TaskRecord) -> None:
@@ -89,8 +90,11 @@ class TokenProtocol:
     def accept(self, rec: TaskRecord, tok: Token, msg: dict[str, Any]) -> bool:
         """A token addressed to me: keep it until I can take my turn (False: stale, duplicate or too late)."""
         tr = rec.token
-        if rec.allocation is not None or msg["hop"] <= tr.hop:
-            return False  # already allocated, or a stale / duplicated copy
+        if rec.allocation is not None:
+            return False
+        if msg["hop"] <= tr.hop:  # a stale or duplicated copy
+            self._answer_stale(rec, msg)
+            return False
         if tr.turn_taken:
             if self.robot_id in tok.visited:
                 return False  # already had my turn on this chain
@@ -106,6 +110,25 @@ class TokenProtocol:
             return False
         tr.held, tr.hop = tok, int(msg["hop"])
         return True
+
+    def _answer_stale(self, rec: TaskRecord, msg: dict[str, Any]) -> None:
+        """A token older than the chain I took my turn on (a restarted coordinator that forgot the travelling
+        token starts another): I answer with the latest hand-over I saw, at most once per token_retry, so the
+        chain that has every turn so far goes on (its holder, if it restarted, takes its turn on it) and the
+        restarted robot sees that a token is under way."""
+        seen = rec.token.seen
+        now = self.clock()
+        if seen is None or seen["hop"] <= msg["hop"] or now - self.answered_stale.get(rec.task_id, -1e18) < \
+                self.config.token_retry:
+            return
+        self.answered_stale[rec.task_id] = now
+        while len(self.answered_stale) > self.store.max_tasks:
+            self.answered_stale.pop(next(iter(self.answered_stale)))
+        self.event("token_answered", f"{self.robot_id} answers a stale token of {rec.task_id} (hop {msg['hop']} from "
+                   f"{msg['sender']}) with the latest hand-over it saw (hop {seen['hop']} to {seen['to']})", "warning",
+                   task_id=rec.task_id, hop=seen["hop"])
+        self.publish("token", task_id=rec.task_id, **{k: seen[k] for k in ("to", "hop", "injected_at", "token")
+                                                      if k in seen})
 
     def take_turn(self, rec: TaskRecord) -> None:
         tr = rec.token
@@ -221,9 +244,10 @@ class TokenProtocol:
             return
         if seen is None or now - rec.token.progress_at < self.config.stall_timeout or not self.members.is_coordinator():
             return
-        if seen["sender"] in live and seen["sender"] != self.robot_id:
-            return  # its sender answers for it
-        # the token's sender is lost too: the coordinator recovers from the last hand-over it saw
+        if (seen["sender"] in live and seen["sender"] != self.robot_id
+                and not self.members.restarted_since(seen["sender"], float(seen["stamp"]))):
+            return  # its sender answers for it (unless it restarted since, and forgot the hand-over)
+        # the token's sender is lost or restarted too: the coordinator recovers from the last hand-over it saw
         seen_tok = self.wire_token(seen["token"])
         if seen_tok is None:
             return  # its tables have not all arrived here: try again at the next step
@@ -234,8 +258,9 @@ class TokenProtocol:
                 rec.token.held, rec.token.hop = tok, int(seen["hop"])
                 self.take_turn(rec)
             return
+        why = "restarted" if seen["sender"] in live else "lost"
         self.event("token_recovered", f"{self.robot_id} recovers the token of {rec.task_id} (hop {seen['hop']}, "
-                   f"sender {seen['sender']} lost)", "warning", task_id=rec.task_id)
+                   f"sender {seen['sender']} {why})", "warning", task_id=rec.task_id)
         if seen["to"] in live:
             self.publish("token", task_id=rec.task_id, **{k: seen[k] for k in ("to", "hop", "injected_at", "token")
                                                           if k in seen})

@@ -23,7 +23,9 @@ Counting, per injected task (re-allocation tasks are followed through to their o
   region ``do:<sub-task>``: the robots keep unfinished sub-tasks when they replan for a new task);
 * lost: not allocated by the end, more than one decision, or a sub-task whose final owner is dead and was not
   re-allocated;
-* not yet completed: allocated, nothing lost, but some sub-task not done when the soak stopped.
+* not yet completed: allocated, nothing lost, but some sub-task not done when the soak stopped;
+* rejected: refused by the sequencer's admission control (the per-operator queue bound) and reported to the
+  injector with ``task_rejected``: the operator knows, nothing is lost.
 """
 
 from __future__ import annotations
@@ -205,7 +207,7 @@ def main() -> int:
         t_last = time.monotonic()
 
         def settled() -> bool:
-            return all(t in fleet.mon.allocations for t in injected)
+            return all(t in fleet.mon.allocations or t in fleet.inj.admission_rejected for t in injected)
 
         fleet.spin(settled, timeout=args.settle)
         fleet.spin(timeout=8)  # re-allocations and prefixes finish
@@ -234,8 +236,14 @@ def tally(fleet: Fleet, injected: dict[str, float]) -> dict:
         return final_owners(allocs, tid)
 
     rows = {"injected": len(injected), "allocated": 0, "completed": 0, "unassignable": 0, "pending": 0,
-            "lost": 0, "multi_decision": 0, "reallocation_tasks": len(reallocs), "lost_ids": [], "latency": []}
+            "lost": 0, "multi_decision": 0, "reallocation_tasks": len(reallocs), "lost_ids": [], "latency": [],
+            "rejected": 0, "rejected_reasons": {}}
     for tid in injected:
+        if tid not in allocs and tid in fleet.inj.admission_rejected:  # refused by admission control and
+            rows["rejected"] += 1  # reported to the operator (task_rejected): not lost, never run
+            reason = fleet.inj.admission_rejected[tid]
+            rows["rejected_reasons"][reason] = rows["rejected_reasons"].get(reason, 0) + 1
+            continue
         if tid not in allocs:
             rows["lost"] += 1
             rows["lost_ids"].append(f"{tid} (never allocated)")
@@ -287,6 +295,7 @@ computation), step 0.2 s, liveness timeout 2 s, token retry 0.5 s.  Tasks of 3 s
 | completed (every sub-task done by its final owner) | {r['completed']} |
 | allocated with sub-tasks no robot can do (reported unassignable) | {r['unassignable']} |
 | allocated, not yet completed when the soak stopped | {r['pending']} |
+| rejected by admission control and reported to the injector (`task_rejected`) | {r['rejected']} |
 | **lost** (never allocated, two decisions, or a sub-task left with a dead robot) | **{r['lost']}** |
 | re-allocation tasks created for lost robots | {r['reallocation_tasks']} |
 
@@ -294,6 +303,8 @@ Time from injection to allocation: median {med:.2f} s, 95th percentile {p95:.2f}
 tasks and failures included).  Injection span {r['inject_span']:.0f} s, run {r['duration']:.0f} s after start-up.
 
 Lost: {', '.join(r['lost_ids']) or 'none'}.
+
+Rejected: {'; '.join(f"{n} x {why}" for why, n in r['rejected_reasons'].items()) or 'none'}.
 
 Hostile traffic: {r['hostile']['undecodable']} non-UTF-8 samples (raw cyclonedds writer, every topic, one held
 transient-local on new_task), {r['hostile']['flood_tasks']} valid tasks in floods of {args.flood_size} (counted

@@ -10,7 +10,7 @@ setup(
     version="0.1.0",
     packages=find_packages(exclude=["test", "test.*"]),
     # the schemas are package data (importlib.resources finds them in every install); share/ keeps a copy
-    package_data={package_name: ["py.typed", "msg_schemas/*.json"]},
+    package_data={package_name: ["py.typed", "msg_schemas/*.json", "dashboard/static/*"]},
     data_files=[
         ("share/ament_index/resource_index/packages", ["resource/" + package_name]),
         ("share/" + package_name, ["package.xml"]),
@@ -30,10 +30,12 @@ setup(
         "cyclonedds==11.0.1",
         "tqdm>=4",
         "cryptography>=41",  # Ed25519 signatures of every message (taskupdate_ros.security)
+        "aiohttp>=3.9",  # `taskupdate dashboard` only (imported by that command alone)
     ],
     extras_require={"test": ["pytest>=7", "pytest-timeout>=2", "hypothesis>=6", "ruff",
                              "types-PyYAML", "types-jsonschema", "types-tqdm", "types-networkx",
-                             "mypy>=1.10", "import-linter>=2.1"]},
+                             "mypy>=1.10", "import-linter>=2.1",
+                             "selenium>=4.10"]},  # the dashboard's browser tests (Debian's chromium-driver)
     python_requires=">=3.10",
     zip_safe=True,
     maintainer="taskupdate_ros developers",

@@ -24,19 +24,20 @@ SUBCOMMANDS: dict[str, tuple[str, str]] = {
     "team": ("team_cmd", "run many robot nodes in one process (one transport, shared synthesis workers)"),
     "inject": ("inject_cmd", "publish a new task (LTL sub-tasks) to the running robots"),
     "watch": ("watch_cmd", "live view of robots, token and allocations"),
+    "dashboard": ("dashboard_cmd", "live web page of the team (map, plans, allocations, events; inject as operator)"),
     "demo": ("demo_cmd", "start one process per robot, inject the new task, watch until done"),
     "keys": ("keys_cmd", "make the team's keys: `keys init SCENARIO --out DIR` (Ed25519, team file)"),
 }
 
 
 # the sub-commands that talk to a middleware: ROS_DOMAIN_ID is checked before any of them starts
-MIDDLEWARE_COMMANDS = ("robot", "inject", "watch", "demo")
+MIDDLEWARE_COMMANDS = ("robot", "inject", "watch", "dashboard", "demo")
 
 DESCRIPTION = """\
 Automated task updates of LTL specifications for a team of heterogeneous robots: each robot computes
 which sub-tasks of a new task it can add to its current one and at what cost, and the team allocates
 them by passing a token.  Offline: ltl2ba, synth, plot, plan, experiment.  Distributed (one process
-per robot, over DDS or ROS 2): robot, inject, watch; demo runs the whole example."""
+per robot, over DDS or ROS 2): robot, inject, watch, dashboard; demo runs the whole example."""
 
 EPILOG = """\
 examples:

@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import secrets
 import time
+from collections import deque
 from collections.abc import Sequence
 from typing import Any
 
@@ -45,7 +46,7 @@ class Injector:
         self.accepted: dict[str, int] = {}  # task_id -> its seq in the team's order
         self.sequencer: str | None = None  # the robot that announced the newest term (None: none heard yet)
         self._term: tuple[int, str] | None = None
-        self.events: list[dict[str, Any]] = []
+        self.events: deque[dict[str, Any]] = deque(maxlen=1000)  # the latest only: a dashboard runs for days
         self.t.subscribe(self.topics["robot_state"], self._on_state)
         self.t.subscribe(self.topics["events"], self._on_event)
         self.t.subscribe(self.topics["allocation"], self._on_allocation)

@@ -42,7 +42,9 @@ def final_owners(allocations: Mapping[str, Mapping[str, Any]], task_id: str,
 
 class Monitor:
     def __init__(self, transport: Transport, namespace: str = DEFAULT_NAMESPACE, max_events: int = 12,
-                 security: Security | None = None) -> None:
+                 security: Security | None = None, history: int | None = None) -> None:
+        """``history``: keep at most this many events in ``all_events`` (None: all of them, for the tests and
+        the demo, which run for minutes; a long-running view such as the dashboard bounds it)."""
         self.t = transport
         self.codec = messages.Codec(security, transport.now)
         self.rejected = 0  # messages that failed authentication
@@ -54,7 +56,7 @@ class Monitor:
         self.last_allocation: dict[str, Any] | None = None
         self.tasks: dict[str, dict[str, Any]] = {}
         self.events: deque[dict[str, Any]] = deque(maxlen=max_events)
-        self.all_events: list[dict[str, Any]] = []
+        self.all_events: deque[dict[str, Any]] = deque(maxlen=history)
         self.invalid = 0
         for kind, topic in (("robot_state", "robot_state"), ("token", "token"), ("allocation", "allocation"),
                             ("event", "events"), ("new_task", "new_task")):

@@ -46,6 +46,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--keys", default=None, metavar="DIR",
                         help="keystore to use (default: a throw-away one in the log directory, for robots and 'demo')")
     parser.add_argument("--insecure", action="store_true", help="run every process without signatures")
+    parser.add_argument("--dashboard", action="store_true",
+                        help="also run `taskupdate dashboard` (the web page, operator key 'operator') on "
+                             "127.0.0.1:--dashboard-port, and keep the team running after the demo until Ctrl-C")
+    parser.add_argument("--dashboard-port", type=validation.integer(1, 65535), default=8080, metavar="N",
+                        help="the dashboard's port (default 8080)")
 
 
 def robot_env(domain_id: int | None = None) -> dict[str, str]:
@@ -144,7 +149,7 @@ def _demo(args: argparse.Namespace, scenario, ids: list[str], domain: int, env: 
     keys_dir = args.keys
     if not args.insecure and keys_dir is None:  # throw-away keystore: robots + the demo's own operator key
         keys_dir = str(log_dir / "keys")
-        write_keystore(keys_dir, ids, ["demo"])
+        write_keystore(keys_dir, ids, ["demo", "operator"])  # operator: the dashboard's own key
     security = load_security(member="demo", keys_dir=keys_dir, insecure=args.insecure, what="demo")
     if args.insecure:
         env["TASKUPDATE_INSECURE"] = "1"
@@ -153,6 +158,7 @@ def _demo(args: argparse.Namespace, scenario, ids: list[str], domain: int, env: 
         env["TASKUPDATE_KEYS"] = keys_dir
     say(f"demo: {len(ids)} robot processes ({', '.join(ids)}) over dds, ROS_DOMAIN_ID={domain}, logs in {log_dir}")
     procs = start_robots(args.scenario, ids, env, log_dir, args.step_period, args.mode, args.namespace, after)
+    board = start_dashboard(args, env, log_dir) if args.dashboard else None
     from taskupdate_ros.transport.dds import DdsTransport
 
     t = DdsTransport("taskupdate_demo", domain_id=domain)
@@ -193,12 +199,44 @@ def _demo(args: argparse.Namespace, scenario, ids: list[str], domain: int, env: 
         print(f"demo: done: allocation alpha={a['alpha']} total cost {a['total_cost']} "
               f"({a['time_from_injection']:.3f} s from injection); every robot completed the prefix of its new "
               "behaviour and is cycling", flush=True)
+        if board is not None:
+            return _keep_running(board, procs, ids, log_dir, t)
         return 0
     except KeyboardInterrupt:
-        return 130
+        return 0 if board is not None else 130
     finally:
         t.shutdown()
-        stop_processes(procs)
+        stop_processes(procs + ([board] if board is not None else []))
+
+
+def start_dashboard(args: argparse.Namespace, env: dict[str, str], log_dir: Path) -> subprocess.Popen:
+    """`taskupdate dashboard` beside the robots (same domain, keystore, namespace), its output in the log dir."""
+    cmd = [sys.executable, "-m", "taskupdate_ros.cli.main", "dashboard", str(args.scenario), "--transport", "dds",
+           "--namespace", args.namespace, "--port", str(args.dashboard_port), "--bind", "127.0.0.1"]
+    log = open(log_dir / "dashboard.log", "w")  # noqa: SIM115 (closed with the process)
+    proc = subprocess.Popen(cmd, env=env, stdout=log, stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL)
+    log.close()
+    print(f"demo: dashboard on http://127.0.0.1:{args.dashboard_port}/ (log {log_dir / 'dashboard.log'})", flush=True)
+    return proc
+
+
+def _keep_running(board: subprocess.Popen, procs: list[subprocess.Popen], ids: list[str], log_dir: Path,
+                  t) -> int:
+    """After the demo, with --dashboard: the team runs on (inject more from the page) until Ctrl-C / SIGTERM."""
+    import signal
+
+    signal.signal(signal.SIGTERM, lambda *_: t.shutdown())
+    print("demo: the robots keep running for the dashboard; Ctrl-C to stop", flush=True)
+    while not t.is_shutdown:
+        if board.poll() is not None:
+            why = validation.shorten(last_error_line(log_dir / "dashboard.log"), 300)
+            print(f"taskupdate: error: the dashboard exited with code {board.returncode}: {why}", file=sys.stderr,
+                  flush=True)
+            return 1
+        if (exited := _exited_robot(procs, ids, log_dir)) is not None:
+            return exited
+        t.spin(timeout=0.5)
+    return 0
 
 
 def last_error_line(log: Path) -> str:

@@ -27,6 +27,7 @@
   <!-- optional: RViz for `rviz:=true` -->
   <exec_depend>rviz2</exec_depend>
   <exec_depend>python3-cryptography</exec_depend>
+  <exec_depend>python3-aiohttp</exec_depend>  <!-- taskupdate dashboard -->
 
   <test_depend>python3-pytest</test_depend>
   <test_depend>python3-pytest-timeout</test_depend>

@@ -101,6 +101,18 @@ def test_paper_example_injected_from_the_page(env, tmp_path, driver):
             assert len({strokes[r][0] for r in ids}) == 3
             kinds = set(texts(driver, "#events .ev-kind"))
             assert {"allocation_published", "prefix_complete"} <= kinds
+            # the event stream is filterable by level and by text
+            visible = """return [...document.querySelectorAll('#events li.event')].filter(li => !li.hidden)
+                           .map(li => [li.getAttribute('data-level'), li.textContent]);"""
+            assert any(level == "info" for level, _ in driver.execute_script(visible))
+            driver.find_element(By.CSS_SELECTOR, '#event-filters input[value="info"]').click()
+            assert all(level != "info" for level, _ in driver.execute_script(visible))
+            driver.find_element(By.CSS_SELECTOR, '#event-filters input[value="info"]').click()
+            driver.find_element(By.ID, "event-text").send_keys("prefix_complete")
+            shown = driver.execute_script(visible)
+            assert shown and all("prefix_complete" in text for _, text in shown)
+            driver.find_element(By.ID, "event-text").clear()
+            driver.execute_script("document.getElementById('event-text').dispatchEvent(new Event('input'))")
             shot = os.environ.get("DASHBOARD_SCREENSHOT")
             if shot:  # docs/results/dashboard.png is taken this way
                 time.sleep(1.0)

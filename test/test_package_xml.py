@@ -12,9 +12,11 @@ ROOT = Path(__file__).resolve().parents[1]
 # PyPI name -> rosdep key
 KEYS = {"networkx": "python3-networkx", "PyYAML": "python3-yaml", "jsonschema": "python3-jsonschema",
         "matplotlib": "python3-matplotlib", "cyclonedds": "python3-cyclonedds-pip", "tqdm": "python3-tqdm",
-        "cryptography": "python3-cryptography",
+        "cryptography": "python3-cryptography", "aiohttp": "python3-aiohttp",
         "pytest": "python3-pytest", "pytest-timeout": "python3-pytest-timeout", "hypothesis": "python3-hypothesis"}
-DEV_ONLY = {"ruff", "types-PyYAML", "types-jsonschema", "types-tqdm", "types-networkx", "mypy", "import-linter"}
+# selenium: only the dashboard's browser tests, which skip without it (and without chromium), as under colcon
+DEV_ONLY = {"ruff", "types-PyYAML", "types-jsonschema", "types-tqdm", "types-networkx", "mypy", "import-linter",
+            "selenium"}
 
 
 def setup_requirements():

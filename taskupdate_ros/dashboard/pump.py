@@ -41,7 +41,8 @@ class Pump:
 
         self.t = transport
         self.mon = DashboardMonitor(transport, namespace, security=security)
-        self.injector = Injector(transport, namespace, security=operator) if operator is not None else None
+        self.injector = (Injector(transport, namespace, security=operator, track_robots=False)
+                         if operator is not None else None)
         self.state = DashboardState(map_model, lost_after=lost_after)
         self.on_frame = on_frame
         self.batch, self.keepalive = batch, keepalive
@@ -105,7 +106,10 @@ class Pump:
     def frame(self) -> None:
         """Build one snapshot and the new events and hand them to ``on_frame`` (pump thread only)."""
         self.mon.dirty = False
-        rejection = self.injector.rejection if self.injector is not None else None
+        rejection = None
+        if self.injector is not None:
+            self.injector.robots = dict(self.mon.seen_at)  # "rejected by every robot" means the monitor's robots
+            rejection = self.injector.rejection
         snap = self.state.snapshot(self.mon, self.t.now(), rejection)
         events, _ = self.mon.events_after(self._sent_seq)
         if events:

@@ -99,7 +99,7 @@ async def ws_handler(request: web.Request) -> web.StreamResponse:
     hub = request.app[HUB_KEY]
     if len(hub.clients) >= hub.max_clients:
         return _error(503, f"dashboard: at most {hub.max_clients} pages at once")
-    ws = web.WebSocketResponse(heartbeat=20.0, max_msg_size=4096)
+    ws = web.WebSocketResponse(heartbeat=20.0, max_msg_size=4096, compress=False)  # loopback: CPU over bytes
     await ws.prepare(request)
     sender = asyncio.ensure_future(hub.serve(ws.send_str))
     try:
@@ -174,6 +174,14 @@ async def state(request: web.Request) -> web.Response:
     return web.Response(text=hub.state_text or "null", content_type="application/json")
 
 
+async def stats(request: web.Request) -> web.Response:
+    """The hub's counters: pages connected, dropped for being slow, states coalesced (benchmarks, operators)."""
+    hub = request.app[HUB_KEY]
+    return web.json_response({"clients": len(hub.clients), "dropped": hub.dropped, "posts": hub.posts,
+                              "frames": sum(c.frames for c in hub.clients),
+                              "skipped": sum(c.skipped for c in hub.clients), "events_kept": len(hub.events)})
+
+
 def make_app(hub: Hub, pump: Pump, token: str, operator: str | None, map_model: MapModel,
              hosts: list[str] | None) -> web.Application:
     """``hosts``: the Host values accepted (None: any, for a non-loopback bind)."""
@@ -185,6 +193,7 @@ def make_app(hub: Hub, pump: Pump, token: str, operator: str | None, map_model: 
     app.router.add_get("/static/{name}", static)
     app.router.add_get("/ws", ws_handler)
     app.router.add_get("/api/state", state)
+    app.router.add_get("/api/stats", stats)
     app.router.add_post("/api/check", check)
     app.router.add_post("/api/inject", inject)
     return app

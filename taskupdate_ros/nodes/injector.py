@@ -30,8 +30,10 @@ def new_task_id() -> str:
 
 class Injector:
     def __init__(self, transport: Transport, namespace: str = DEFAULT_NAMESPACE, sender: str = "injector",
-                 security: Security | None = None) -> None:
-        """``security``: the operator's key and the team file (its member id is the sender); None: insecure."""
+                 security: Security | None = None, track_robots: bool = True) -> None:
+        """``security``: the operator's key and the team file (its member id is the sender); None: insecure.
+        ``track_robots=False``: no robot_state subscription (``robots`` stays empty; the dashboard has its own
+        monitor and would otherwise verify every heartbeat twice)."""
         self.t = transport
         self.codec = messages.Codec(security, transport.now)
         self.sender = security.member if self.codec.signer is not None and security and security.member else sender
@@ -47,7 +49,8 @@ class Injector:
         self.sequencer: str | None = None  # the robot that announced the newest term (None: none heard yet)
         self._term: tuple[int, str] | None = None
         self.events: deque[dict[str, Any]] = deque(maxlen=1000)  # the latest only: a dashboard runs for days
-        self.t.subscribe(self.topics["robot_state"], self._on_state)
+        if track_robots:
+            self.t.subscribe(self.topics["robot_state"], self._on_state)
         self.t.subscribe(self.topics["events"], self._on_event)
         self.t.subscribe(self.topics["allocation"], self._on_allocation)
         self.t.subscribe(self.topics["task_order"], self._on_task_order)

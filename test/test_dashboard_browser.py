@@ -127,13 +127,14 @@ EVIL_MESSAGE = '<img src=x onerror="window.__pwned=2"><script>window.__pwned=3</
 
 def test_remote_markup_is_shown_as_text(env, driver, session_keystore):
     """A signed robot_state whose region, and an event whose message, hold a script and markup: the page shows
-    them verbatim as text and creates no element from them."""
+    them verbatim as text and creates no element from them.  Then the robot falls silent (shown lost at once)
+    and comes back (shown rejoined)."""
     from taskupdate_ros.nodes import messages
     from taskupdate_ros.security import load_security
     from taskupdate_ros.transport.dds import DdsTransport
 
     sec = load_security(member="robot1", keys_dir=session_keystore)
-    with dashboard([str(PAPER), "--transport", "dds"], env) as url:
+    with dashboard([str(PAPER), "--transport", "dds", "--lost-after", "2"], env) as url:
         t = DdsTransport("test_dashboard_evil", domain_id=int(env["ROS_DOMAIN_ID"]))
         try:
             codec = messages.Codec(sec, t.now)
@@ -163,6 +164,20 @@ def test_remote_markup_is_shown_as_text(env, driver, session_keystore):
             assert EVIL_REGION in labels  # a region the scenario does not know, drawn as text on the map
             page = driver.find_element(By.TAG_NAME, "body").text
             assert EVIL_REGION in page and EVIL_MESSAGE in page
+            # silent for longer than --lost-after: shown lost at once (row, map, alert); back: rejoined
+            wait_for(driver, lambda d: rows(d)["robot1"]["status"] == "lost", 30, "robot1 shown lost")
+            assert "robot1 lost" in texts(driver, "#alerts .alert-lost")
+            assert texts(driver, '#robot-marks g.robot.st-lost[data-robot="robot1"] .lost-label') == ["lost"]
+
+            def back(d) -> bool:
+                send()
+                t.spin(timeout=0.3)
+                return rows(d)["robot1"]["status"] == "executing"
+
+            wait_for(driver, back, 30, "robot1 back")
+            assert "robot1 rejoined" in texts(driver, "#alerts .alert-rejoined")
+            assert texts(driver, '#robots tr[data-robot="robot1"] .badge.rejoined') == ["rejoined"]
+            assert driver.execute_script("return window.__pwned === undefined")
         finally:
             t.shutdown()
 

@@ -98,7 +98,7 @@
     const n = robots.length, at = {};
     robots.forEach((r, i) => {
       const colour = palette[r.colour % palette.length];
-      const [dx, dy] = offset(i, n, Math.min(18, 4 + n));
+      const [dx, dy] = offset(i, n, Math.max(12, Math.min(20, 4 + n)));
       const pt = (reg) => (reg in where ? [where[reg][0] + dx, where[reg][1] + dy] : null);
       const path = (regs, closed) => {
         const pts = regs.map(pt).filter(Boolean);
@@ -126,8 +126,14 @@
       const g = s("g", { class: "robot st-" + (STATUSES.has(r.status) ? r.status : "other") + (r.rejoined ? " rejoined" : "") });
       g.setAttribute("data-robot", r.id);
       g.append(s("circle", { cx: here[0], cy: here[1], r: 9, fill: colour }));
-      g.append(s("text", { x: here[0] + 12, y: here[1] - 10, class: "robot-label", fill: colour }, r.id));
-      if (r.status === "lost") g.append(s("text", { x: here[0] + 12, y: here[1] + 16, class: "lost-label" }, "lost"));
+      const left = dx < -0.5, below = dy > 0.5;  // the label away from the region's centre
+      const lx = here[0] + (left ? -12 : 12), ly = here[1] + (below ? 18 : -10);
+      g.append(s("text", { x: lx, y: ly, class: "robot-label", fill: colour, "text-anchor": left ? "end" : "start" },
+        r.id));
+      if (r.status === "lost") {
+        g.append(s("text", { x: lx, y: ly + (below ? 13 : -13), class: "lost-label",
+          "text-anchor": left ? "end" : "start" }, "lost"));
+      }
       marks.append(g);
     });
     const t = state.token;

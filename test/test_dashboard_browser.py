@@ -26,7 +26,7 @@ from taskupdate_ros.cli.demo_cmd import robot_env, start_robots, stop_processes 
 from taskupdate_ros.model import load_scenario  # noqa: E402
 from taskupdate_ros.security.keys import write_keystore  # noqa: E402
 
-pytestmark = [pytest.mark.dds, pytest.mark.timeout(420)]
+pytestmark = [pytest.mark.dds, pytest.mark.slow, pytest.mark.timeout(420)]
 PAPER = ROOT / "config" / "paper_example.yaml"
 CONFIG = ROOT / "config" / "cyclonedds_localhost.xml"
 

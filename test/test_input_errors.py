@@ -91,7 +91,8 @@ SCENARIO = "{d}/s.yaml"
 ROWS: list[Row] = []
 for cmd in (["synth", SCENARIO, "--robot", "robot1"], ["plan", SCENARIO], ["plot", SCENARIO, "--robot", "robot1",
             "-o", "{d}/x.png"], ["robot", "--transport", "local", "--scenario", SCENARIO, "--robot-id", "robot1"],
-            ["demo", SCENARIO], ["inject", "--file", SCENARIO]):
+            ["demo", SCENARIO], ["inject", "--file", SCENARIO],
+            ["dashboard", SCENARIO, "--transport", "local", "--port", "0"]):
     ROWS += [Row(f"binary-{cmd[0]}", cmd, "s.yaml", "not UTF-8", {"s.yaml": BINARY}),
              Row(f"latin1-{cmd[0]}", cmd, "s.yaml: line 10, column 10", "not UTF-8", {"s.yaml": LATIN1})]
 for cmd in (["synth", SCENARIO, "--robot", "robot1"],
@@ -198,6 +199,10 @@ ROWS += [
     Row("demo-no-behaviour", ["demo", SCENARIO, "--quiet", "--log-dir", "{d}/logs"], "robot robot3 exited with code 2",
         "its current task has no behaviour", {"s.yaml": NO_BEHAVIOUR}, seconds=DEMO_SECONDS),
     Row("plan-time-limit-nan", ["plan", str(PAPER), "--time-limit", "nan"], "--time-limit", "finite"),
+    Row("dashboard-port-big", ["dashboard", "--port", "65536"], "--port", "<= 65535"),
+    Row("dashboard-batch-0", ["dashboard", "--batch", "0"], "--batch", "must be >= 0.02"),
+    Row("dashboard-lost-after-nan", ["dashboard", "--lost-after", "nan"], "--lost-after", "finite"),
+    Row("dashboard-namespace-space", ["dashboard", "--namespace", "a b"], "--namespace", "not a ROS 2 namespace"),
     Row("experiment-jobs-zero", ["experiment", "robots", "--jobs", "0"], "--jobs", "must be >= 1"),
     Row("ltl2ba-binary-file", ["ltl2ba", "-F", "{d}/f.ltl"], "f.ltl: line 2", "not UTF-8", {"f.ltl": BINARY}),
     Row("ltl2ba-nested", ["ltl2ba", NESTED_FORMULA], "column 201", "nested too deeply"),

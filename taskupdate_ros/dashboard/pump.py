@@ -79,8 +79,10 @@ class Pump:
 
     def _poke(self) -> None:
         self._wake.set()
+        if self.t.name == "local":  # its bus is single-threaded, and its spin returns at once anyway
+            return
         try:
-            self.t.call_soon(lambda: None)  # ends the current spin early
+            self.t.call_soon(lambda: None)  # ends the current spin early (thread-safe on dds and rclpy)
         except Exception:  # noqa: BLE001 - a transport already shut down: the loop ends anyway
             pass
 

@@ -6,6 +6,9 @@ domain (``ROS_DOMAIN_ID``, random unless set) with the shipped loopback Cyclone 
 and holds; then this command injects the scenario's new task, shows the monitor, and exits 0 once every
 robot runs its new behaviour and has completed its prefix (the recurring part would run forever).
 
+With ``--dashboard`` a `taskupdate dashboard` process runs beside the robots (the throw-away keystore has an
+``operator`` key for it), and after the demo the team keeps running for the page until Ctrl-C or SIGTERM.
+
 If a robot process exits, the demo stops with that robot's own last error line (exit status 2 for a robot that
 rejected its input, 1 otherwise) and keeps the log directory; a temporary log directory of a demo that
 succeeded is removed.

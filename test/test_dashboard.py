@@ -406,3 +406,27 @@ def test_cli_bad_input_is_one_line(tmp_path):
     assert out.returncode == 2 and len(out.stderr.strip().splitlines()) == 1 and "missing.yaml" in out.stderr
     assert "dashboard" in subprocess.run([sys.executable, "-m", "taskupdate_ros.cli.main", "--help"],
                                          capture_output=True, text=True).stdout
+
+
+def test_a_durable_duplicate_is_not_counted_as_rejected():
+    """The transient-local new_task reaches the monitor twice (its writer and a late reader's replay): shown once,
+    not counted as a message that failed authentication."""
+    from taskupdate_ros.security import Security, generate_team
+
+    team, keys = generate_team(["robot1"], ["operator"])
+    bus = LocalBus()
+    mon = DashboardMonitor(LocalTransport("dash", bus), NS, security=Security.in_memory(team, keys, None))
+    pub = LocalTransport("op", bus)
+    codec = messages.Codec(Security.in_memory(team, keys, "operator"), pub.now)
+    text = codec.encode("new_task", messages.make("new_task", "operator", pub.now(), task_id="t1",
+                                                   subtasks=["F room1"]))
+    for _ in range(2):
+        pub.publish(f"{NS}/new_task", text)
+        bus.run(duration=0.1)
+    assert list(mon.tasks) == ["t1"] and mon.rejected == 0
+    forged = json.loads(codec.encode("new_task", messages.make("new_task", "operator", pub.now(), task_id="t2",
+                                                               subtasks=["F room2"])))
+    forged["subtasks"] = ["F room3"]  # changed after signing
+    pub.publish(f"{NS}/new_task", json.dumps(forged))
+    bus.run(duration=0.1)
+    assert mon.rejected == 1 and list(mon.tasks) == ["t1"]

@@ -70,8 +70,9 @@ class Monitor:
     def _on(self, kind: str, data: str) -> None:
         try:
             msg = _cleaned(self.codec.decode(kind, data))
-        except AuthError:
-            self.rejected += 1
+        except AuthError as exc:
+            if exc.reason != "duplicate":  # a transient-local copy of one already shown is not an attack
+                self.rejected += 1
             return
         except MessageError:
             self.invalid += 1

@@ -217,6 +217,8 @@ def run(args: argparse.Namespace) -> dict:
             "return new Set([...document.querySelectorAll('#plans path')].map(p => p.getAttribute('data-robot'))).size")
         lost_shown = driver.execute_script("return document.querySelectorAll('#robots tr.row-lost').length")
         stats = json.loads(urllib.request.urlopen(url + "api/stats", timeout=5).read())
+        if args.screenshot:
+            driver.save_screenshot(args.screenshot)
         wall = c1[3] - c0[3]
         lat = [x * 1000 for x in st["lat"]]
         return {
@@ -295,6 +297,7 @@ def main() -> int:
     p.add_argument("--batch", type=float, default=0.1, help="the dashboard's --batch")
     p.add_argument("--slow-client", action="store_true", help="also connect a websocket client that never reads")
     p.add_argument("--out", default=None, help="write the Markdown report here")
+    p.add_argument("--screenshot", default=None, metavar="PNG", help="save the page at the end of the window")
     p.add_argument("--publish", action="store_true", help=argparse.SUPPRESS)
     p.add_argument("--keys", help=argparse.SUPPRESS)
     p.add_argument("--domain", type=int, help=argparse.SUPPRESS)

@@ -96,6 +96,9 @@ def test_snapshot_robots_plans_lost_and_rejoined(paper):
     wire.state("newbot", region="hall")  # not in the scenario: shown, next colour
     snap = state.snapshot(mon, mon.t.now())
     assert snap["robots"][-1]["id"] == "newbot" and snap["robots"][-1]["colour"] == 3
+    assert snap["token"] is None
+    mon.token = {"task_id": "t1", "to": "robot2", "alpha": [None], "hop": 1}  # a hand-over seen on the wire
+    assert state.snapshot(mon, mon.t.now())["token"] == {"task_id": "t1", "to": "robot2", "alpha": [None], "hop": 1}
     assert json.loads(dumps(snap))["version"] == snap["version"]
 
 

@@ -96,9 +96,25 @@
     const plans = $("plans"), marks = $("robot-marks"), tok = $("token");
     plans.replaceChildren(); marks.replaceChildren(); tok.replaceChildren();
     const n = robots.length, at = {};
+    // where each robot stands: robots of one region on rings around it (8, then 14, 20, ... per ring)
+    const byRegion = {};
+    for (const r of robots) if (r.region in where) (byRegion[r.region] ||= []).push(r.id);
+    const slot = {};
+    for (const ids of Object.values(byRegion)) {
+      let ring = 0, start = 0;
+      while (start < ids.length) {
+        const cap = ring === 0 ? 8 : 8 + 6 * ring, k = Math.min(cap, ids.length - start);
+        for (let j = 0; j < k; j++) {
+          const [ox, oy] = ids.length === 1 ? [0, 0] : offset(j, k, 16 + 11 * ring);
+          slot[ids[start + j]] = [ox, oy];
+        }
+        start += k; ring += 1;
+      }
+    }
+    const crowded = Object.values(byRegion).some((ids) => ids.length > 8);
     robots.forEach((r, i) => {
       const colour = palette[r.colour % palette.length];
-      const [dx, dy] = offset(i, n, Math.max(12, Math.min(20, 4 + n)));
+      const [dx, dy] = offset(i, n, Math.min(10, 2 + n));  // plans: a small offset per robot keeps them apart
       const pt = (reg) => (reg in where ? [where[reg][0] + dx, where[reg][1] + dy] : null);
       const path = (regs, closed) => {
         const pts = regs.map(pt).filter(Boolean);
@@ -120,16 +136,20 @@
         p.setAttribute("data-robot", r.id);
         plans.append(p);
       }
-      const here = pt(r.region);
-      if (!here) return;
+      if (!(r.region in where)) return;
+      const [sx, sy] = slot[r.id];
+      const here = [where[r.region][0] + sx, where[r.region][1] + sy];
       at[r.id] = here;
       const g = s("g", { class: "robot st-" + (STATUSES.has(r.status) ? r.status : "other") + (r.rejoined ? " rejoined" : "") });
       g.setAttribute("data-robot", r.id);
-      g.append(s("circle", { cx: here[0], cy: here[1], r: 9, fill: colour }));
-      const left = dx < -0.5, below = dy > 0.5;  // the label away from the region's centre
+      g.append(s("title", {}, `${r.id}: ${r.status ?? ""} in ${r.region}`));  // hover: who is who in a crowd
+      g.append(s("circle", { cx: here[0], cy: here[1], r: crowded ? 6 : 9, fill: colour }));
+      const left = sx < -0.5, below = sy > 0.5;  // the label away from the region's centre
       const lx = here[0] + (left ? -12 : 12), ly = here[1] + (below ? 18 : -10);
-      g.append(s("text", { x: lx, y: ly, class: "robot-label", fill: colour, "text-anchor": left ? "end" : "start" },
-        r.id));
+      if (!crowded || r.status === "lost") {  // a crowd shows its labels on hover only; a lost robot always
+        g.append(s("text", { x: lx, y: ly, class: "robot-label", fill: colour, "text-anchor": left ? "end" : "start" },
+          r.id));
+      }
       if (r.status === "lost") {
         g.append(s("text", { x: lx, y: ly + (below ? 13 : -13), class: "lost-label",
           "text-anchor": left ? "end" : "start" }, "lost"));

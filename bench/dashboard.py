@@ -205,11 +205,13 @@ def run(args: argparse.Namespace) -> dict:
         time.sleep(args.warmup)
         driver.execute_script("const s = window.__taskupdateDashboard; s.latencies = []; s.frames = 0;")
         browser_pid = driver.service.process.pid
+        load0 = os.getloadavg()[0]
         c0 = (cpu_seconds(dash.pid), cpu_seconds(pub.pid), tree_cpu(browser_pid), time.monotonic())
         rss0 = rss_mib(dash.pid)
         time.sleep(args.duration)
         c1 = (cpu_seconds(dash.pid), cpu_seconds(pub.pid), tree_cpu(browser_pid), time.monotonic())
         rss1 = rss_mib(dash.pid)
+        load1 = os.getloadavg()[0]
         st = driver.execute_script(
             "const s = window.__taskupdateDashboard; return {lat: s.latencies, frames: s.frames};")
         robots_shown = driver.execute_script("return document.querySelectorAll('#robots tbody tr').length")
@@ -228,6 +230,7 @@ def run(args: argparse.Namespace) -> dict:
             "mean": statistics.fmean(lat) if lat else float("nan"), "frames_per_s": st["frames"] / wall,
             "cpu_dashboard": (c1[0] - c0[0]) / wall, "cpu_publisher": (c1[1] - c0[1]) / wall,
             "cpu_browser": (c1[2] - c0[2]) / wall, "rss0": rss0, "rss1": rss1, "robots_shown": robots_shown,
+            "load": (load0, load1),
             "plans_shown": plans_shown, "lost_shown": lost_shown, "hub": stats,
             "slow_client": None if slow is None else (
                 f"dropped by the server (hub.dropped = {stats['dropped']})" if stats["dropped"] else "still connected"),
@@ -251,7 +254,8 @@ def report(r: dict, argv: list[str]) -> str:
     return f"""# Dashboard under load: {r['robots']} robots heartbeating at {r['rate']:g} Hz
 
 Command: `.venv/bin/python bench/dashboard.py {' '.join(argv)}` (machine: {platform.machine()}, {cpu} cores,
-Python {platform.python_version()}, shared with other benchmarks; numbers are one run).
+Python {platform.python_version()}, shared with other benchmarks: load average {r['load'][0]:.1f} at the start of
+the window, {r['load'][1]:.1f} at its end; numbers are one run and move with that load).
 
 Setup: `{r['cmd']}` as its own process over Cyclone DDS on loopback; a publisher process sends signed
 `robot_state` messages for robot1..robot{r['robots']} at {r['rate']:g} Hz each ({r['robots'] * r['rate']:g} messages/s,

@@ -433,3 +433,55 @@ def test_a_durable_duplicate_is_not_counted_as_rejected():
     pub.publish(f"{NS}/new_task", json.dumps(forged))
     bus.run(duration=0.1)
     assert mon.rejected == 1 and list(mon.tasks) == ["t1"]
+
+
+def test_a_stuck_page_is_dropped_and_disconnected():
+    """A websocket client that never reads (a raw socket, small receive buffer): once the server's sends back up
+    it is dropped within the send timeout and its connection closed; a second page still gets updates."""
+    import base64
+    import socket
+
+    from aiohttp.test_utils import TestClient, TestServer
+
+    from taskupdate_ros.dashboard.server import make_app
+
+    async def main():
+        hub = Hub({"map": {}}, send_timeout=0.3)
+        app = make_app(hub, FakePump(), "tok", None, map_model(None), None)
+        server = TestServer(app)
+        async with TestClient(server) as client:
+            loop = asyncio.get_running_loop()
+            sock = socket.socket()
+            sock.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 4096)
+            sock.setblocking(False)
+            await loop.sock_connect(sock, (server.host, server.port))
+            key = base64.b64encode(b"0123456789abcdef").decode()
+            await loop.sock_sendall(sock, (f"GET /ws?token=tok HTTP/1.1\r\nHost: {server.host}:{server.port}\r\n"
+                                           "Upgrade: websocket\r\nConnection: Upgrade\r\n"
+                                           f"Sec-WebSocket-Key: {key}\r\nSec-WebSocket-Version: 13\r\n\r\n").encode())
+            head = b""
+            while b"\r\n\r\n" not in head:
+                head += await loop.sock_recv(sock, 1)
+            assert b" 101 " in head
+            good = await client.ws_connect("/ws?token=tok")
+            await good.receive()  # hello
+            big = json.dumps({"version": 0, "pad": "x" * 1_000_000})
+            for v in range(1, 40):  # 1 MB states: the stuck socket's buffers fill at once
+                hub.post(v, big.replace('"version": 0', f'"version": {v}'), [])
+                await asyncio.sleep(0.05)
+                if hub.dropped:
+                    break
+            dropped = hub.dropped
+            got = json.loads((await asyncio.wait_for(good.receive(), 10)).data)
+            await good.close()
+            closed = False  # the server closes the stuck connection: reading now ends in EOF
+            for _ in range(4000):
+                data = await asyncio.wait_for(loop.sock_recv(sock, 1 << 20), 15)
+                if not data:
+                    closed = True
+                    break
+            sock.close()
+            return dropped, got, closed
+
+    dropped, got, closed = asyncio.run(main())
+    assert dropped == 1 and got["type"] == "update" and closed

@@ -96,26 +96,34 @@ async def static(request: web.Request) -> web.Response:
 
 
 async def ws_handler(request: web.Request) -> web.StreamResponse:
+    """The page's live feed: the hub sends, this reads (pings, the close); whichever ends first ends both, so a
+    client the hub dropped for being slow is also disconnected."""
     hub = request.app[HUB_KEY]
     if len(hub.clients) >= hub.max_clients:
         return _error(503, f"dashboard: at most {hub.max_clients} pages at once")
-    ws = web.WebSocketResponse(heartbeat=20.0, max_msg_size=4096, compress=False)  # loopback: CPU over bytes
+    ws = web.WebSocketResponse(heartbeat=20.0, max_msg_size=4096, compress=False,  # loopback: CPU over bytes
+                               timeout=5.0)
     await ws.prepare(request)
+
+    async def read() -> None:
+        async for msg in ws:  # the page sends nothing that matters
+            if msg.type == WSMsgType.ERROR:
+                break
+
     sender = asyncio.ensure_future(hub.serve(ws.send_str))
+    reader = asyncio.ensure_future(read())
     try:
-        async for msg in ws:  # the page sends nothing; reading processes pings and the close
-            if msg.type in (WSMsgType.ERROR, WSMsgType.CLOSE):
-                break
-            if sender.done():
-                break
+        await asyncio.wait({sender, reader}, return_when=asyncio.FIRST_COMPLETED)
     finally:
-        sender.cancel()
-        try:
-            await sender
-        except (asyncio.CancelledError, asyncio.TimeoutError, TooManyClients, ConnectionError):
-            pass  # closed, too slow (dropped), or full
-        except Exception:  # noqa: BLE001 - a bug must show in the log, not as a silent page
-            log.exception("dashboard: websocket sender failed")
+        for task in (sender, reader):
+            task.cancel()
+        for task in (sender, reader):
+            try:
+                await task
+            except (asyncio.CancelledError, asyncio.TimeoutError, TooManyClients, ConnectionError):
+                pass  # closed, too slow (dropped), or full
+            except Exception:  # noqa: BLE001 - a bug must show in the log, not as a silent page
+                log.exception("dashboard: websocket task failed")
         await ws.close()
     return ws
 

@@ -14,6 +14,8 @@ KEYS = {"networkx": "python3-networkx", "PyYAML": "python3-yaml", "jsonschema": 
         "matplotlib": "python3-matplotlib", "cyclonedds": "python3-cyclonedds-pip", "tqdm": "python3-tqdm",
         "cryptography": "python3-cryptography", "aiohttp": "python3-aiohttp",
         "pytest": "python3-pytest", "pytest-timeout": "python3-pytest-timeout", "hypothesis": "python3-hypothesis"}
+# optional at run time, with no rosdep key (setup.py): jsonschema-rs is the schema check's fast path only
+NO_ROSDEP_KEY = {"jsonschema-rs"}
 # selenium: only the dashboard's browser tests, which skip without it (and without chromium), as under colcon
 DEV_ONLY = {"ruff", "types-PyYAML", "types-jsonschema", "types-tqdm", "types-networkx", "mypy", "import-linter",
             "selenium"}
@@ -36,7 +38,7 @@ def test_every_dependency_has_its_rosdep_key():
     test = {e.text for e in root.findall("test_depend")}
     install, tests = setup_requirements()
     for req in install:
-        assert KEYS[req] in run, req
+        assert req in NO_ROSDEP_KEY or KEYS[req] in run, req
     for req in tests:
         assert req in DEV_ONLY or KEYS[req] in test, req
     assert {"rclpy", "std_msgs", "visualization_msgs", "geometry_msgs", "launch_ros", "rcl_interfaces"} <= run

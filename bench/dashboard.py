@@ -284,8 +284,10 @@ Reading: the page keeps up: heartbeats reach it within about one batch period pl
 time (median {r['p50']:.0f} ms with a 100 ms batch), no robot is shown lost (which would mean heartbeats
 queued for longer than `--lost-after`), and the RSS does not grow over the window.  The dashboard's cost is
 the monitor's, per message: the JSON Schema check and the Ed25519 verification (docs/results/security_cost.md)
-on the transport thread, about 1 ms per heartbeat in all, so 500 heartbeats/s take roughly half a core; a
-snapshot of all robots is about 2.5 ms and 45 KB of JSON, built once per frame and sent to every page.  Fewer
+on the transport thread; the process's CPU over the heartbeats it received is
+{1000 * r['cpu_dashboard'] / (r['robots'] * r['rate']):.2f} ms per heartbeat, snapshots and websocket sends
+included.  A snapshot of all robots is a few ms and about 45 KB of JSON, built once per frame and sent to every
+page; the browser's share is the page redrawing the table and the map at every frame.  Fewer
 than 1/batch frames per second reach the page when a transport round (`spin` drains every queued sample before
 it returns) takes longer than the batch on a loaded machine; the heartbeats are then coalesced, never queued.
 The client that never reads is dropped after the hub's 5 s send timeout, with no memory kept for it.

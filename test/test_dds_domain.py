@@ -12,7 +12,10 @@ def test_ros_domain_id_is_honoured(monkeypatch):
 
 
 def test_unset_picks_random_domains(monkeypatch):
+    import dds_domain
+
     monkeypatch.delenv("ROS_DOMAIN_ID", raising=False)
+    monkeypatch.setattr(dds_domain, "_deck", [])  # a fresh deck: earlier DDS tests of the session drew from it
     got = [pick_domain() for _ in range(200)]
     assert len(set(got)) == 200 and all(1 <= d <= 200 for d in got)  # no domain twice before all are used
     monkeypatch.setenv("ROS_DOMAIN_ID", "  ")

@@ -263,7 +263,11 @@ def tally(fleet: Fleet, injected: dict[str, float]) -> dict:
             rows["lost"] += 1
             rows["lost_ids"].append(f"{tid} (sub-tasks {dead} with a dead robot)")
             continue
-        complete = all(r is None or (r, f"do:{allocs[t]['subtasks'][i]}") in fleet.visits for r, t, i in own.values())
+        def text(t: str, i: int) -> str:  # (an allocation need not repeat its sub-tasks: the task has them)
+            subs = allocs[t].get("subtasks") or (fleet.mon.tasks.get(t) or {}).get("subtasks") or []
+            return subs[i] if i < len(subs) else f"#{i}"
+
+        complete = all(r is None or (r, f"do:{text(t, i)}") in fleet.visits for r, t, i in own.values())
         if complete:
             rows["completed"] += 1
         else:

@@ -11,6 +11,8 @@ from __future__ import annotations
 
 import os
 import random
+from pathlib import Path
+from typing import Any
 
 MAX_DOMAIN = 232  # the highest domain id ROS 2 / Cyclone can map to ports with the default port mapping
 
@@ -27,3 +29,18 @@ def pick_domain() -> int:
 
 
 _deck: list[int] = []
+
+
+LOOPBACK_CONFIG = Path(__file__).resolve().parents[1] / "config" / "cyclonedds_localhost.xml"
+
+
+def use_dds_domain(monkeypatch: Any) -> dict[str, str]:
+    """For a test that starts robot processes: a domain of its own (:func:`pick_domain`) and the loopback
+    Cyclone profile, set in this process's environment too; returns the robots' environment."""
+    from taskupdate_ros.cli.demo_cmd import robot_env
+
+    env = robot_env(pick_domain())
+    env["CYCLONEDDS_URI"] = LOOPBACK_CONFIG.as_uri()
+    for k in ("ROS_DOMAIN_ID", "CYCLONEDDS_URI", "TASKUPDATE_TRANSPORT"):
+        monkeypatch.setenv(k, env[k])
+    return env

@@ -13,7 +13,7 @@ import time
 
 import pytest
 from dashboard_util import ROOT, chrome, chrome_paths, dashboard, wait_for
-from dds_domain import pick_domain
+from dds_domain import use_dds_domain
 
 pytest.importorskip("cyclonedds")
 pytest.importorskip("aiohttp")
@@ -22,23 +22,17 @@ if isinstance(chrome_paths(), str):
 
 from selenium.webdriver.common.by import By  # noqa: E402
 
-from taskupdate_ros.cli.demo_cmd import robot_env, start_robots, stop_processes  # noqa: E402
+from taskupdate_ros.cli.demo_cmd import start_robots, stop_processes  # noqa: E402
 from taskupdate_ros.model import load_scenario  # noqa: E402
 from taskupdate_ros.security.keys import write_keystore  # noqa: E402
 
 pytestmark = [pytest.mark.dds, pytest.mark.slow, pytest.mark.timeout(420)]
 PAPER = ROOT / "config" / "paper_example.yaml"
-CONFIG = ROOT / "config" / "cyclonedds_localhost.xml"
 
 
 @pytest.fixture
 def env(monkeypatch):
-    domain = pick_domain()
-    e = robot_env(domain)
-    e["CYCLONEDDS_URI"] = CONFIG.as_uri()
-    for k in ("ROS_DOMAIN_ID", "CYCLONEDDS_URI", "TASKUPDATE_TRANSPORT"):
-        monkeypatch.setenv(k, e[k])
-    return e
+    return use_dds_domain(monkeypatch)
 
 
 @pytest.fixture(scope="module")

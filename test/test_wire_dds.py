@@ -27,15 +27,14 @@ from cyclonedds.domain import DomainParticipant  # noqa: E402
 from cyclonedds.idl import IdlStruct  # noqa: E402
 from cyclonedds.pub import DataWriter  # noqa: E402
 from cyclonedds.topic import Topic  # noqa: E402
-from dds_domain import pick_domain
+from dds_domain import use_dds_domain
 from reliability_procs import env_security  # noqa: E402
 
-from taskupdate_ros.cli.demo_cmd import robot_env, start_robots, stop_processes  # noqa: E402
+from taskupdate_ros.cli.demo_cmd import start_robots, stop_processes  # noqa: E402
 
 pytestmark = [pytest.mark.dds, pytest.mark.slow]
 ROOT = Path(__file__).resolve().parents[1]
 PAPER = ROOT / "config" / "paper_example.yaml"
-CONFIG = ROOT / "config" / "cyclonedds_localhost.xml"
 TOPICS = ("new_task", "token", "allocation", "robot_state", "events")
 TRANSIENT = ("new_task", "allocation")
 NOT_UTF8 = b'{"schema_version":1,"type":"new_task","sender":"x\xff\xfe","stamp":1,"task_id":"bad\xc3\x28"}'
@@ -55,12 +54,8 @@ def xcdr1_string(payload: bytes) -> bytes:
 
 @pytest.fixture
 def dds_env(monkeypatch):
-    domain = pick_domain()
-    env = robot_env(domain)
-    env["CYCLONEDDS_URI"] = CONFIG.as_uri()
-    for k in ("ROS_DOMAIN_ID", "CYCLONEDDS_URI", "TASKUPDATE_TRANSPORT"):
-        monkeypatch.setenv(k, env[k])
-    return env, domain
+    env = use_dds_domain(monkeypatch)
+    return env, int(env["ROS_DOMAIN_ID"])
 
 
 class RawWriters:

@@ -342,3 +342,27 @@ def test_injector_follows_the_sequencer_and_ignores_a_forged_term():
     assert team.inj.sequencer == "robot1"
     team.kill("robot1")
     assert team.run(lambda: team.inj.sequencer == "robot2", duration=10)
+
+
+def test_sequencer_killed_and_back_before_it_counts_as_lost_is_replaced():
+    """The sequencer restarts within 0.3 s, so nobody counts it lost, and its new process knows no term: the
+    coordinator sees it restarted since its term began and takes over; tasks before and after allocate."""
+    team = Team(costs={r: COSTS["robot1"] for r in ("robot1", "robot2", "robot3")})
+    publish(team, "op", "before", ["F a"])
+    assert team.run(lambda: "before" in team.mon.allocations, duration=30)
+    # robot2 becomes the sequencer (robot1 lost), then robot1 is back as the coordinator beside it
+    assert team.sequencer() == "robot1"
+    team.kill("robot1")
+    assert team.run(lambda: team.sequencer() == "robot2", duration=10)
+    team.start("robot1")
+    team.bus.run(duration=3.0)
+    assert team.sequencer() == "robot2"
+    team.kill("robot2")
+    team.bus.run(duration=0.3)
+    team.start("robot2")  # back before it counts as lost, its term forgotten
+    assert team.run(lambda: team.sequencer() == "robot1", duration=15)
+    publish(team, "op", "after", ["F b"])
+    assert team.run(lambda: "after" in team.mon.allocations, duration=30)
+    started = [e["details"]["term"] for e in team.events("sequencer_started")]
+    assert started[-1][1] == "robot1" and started[-1][0] > started[-2][0]
+

@@ -139,6 +139,7 @@ class TaskOrder:
         self.top = 0  # highest seq heard of
         self.done_below_heard = 1
         self.term: Term | None = None  # the newest term heard of
+        self.term_at: float | None = None  # when I first heard of it
         self.base = 0  # the base of ``term``
         self.my_term: Term | None = None  # the term this process sequences in
         self.next_seq = 1
@@ -335,6 +336,7 @@ class TaskOrder:
         if beats(term, self.term):
             stepped_down = self.sequencing
             self.term, self.base = term, int(msg["base"])
+            self.term_at = self.clock()
             if stepped_down:
                 self.event("sequencer_changed", f"{self.robot_id} stops sequencing: {term[1]} holds a newer term "
                            f"{list(term)}", "warning", term=list(term))
@@ -486,6 +488,14 @@ class TaskOrder:
             s += 1
         return s
 
+    def _holder_in_office(self, holder: str) -> bool:
+        """The term's holder is live and has not restarted since I heard of its term: a sequencer killed and back
+        before anyone counted it lost forgot its term (it sequences nothing), so the coordinator takes over
+        (the soak stalled the team's order for good when that happened)."""
+        if not self.members.is_live(holder):
+            return False
+        return self.term_at is None or not self.members.restarted_since(holder, self.term_at)
+
     def _lead(self) -> None:
         """Take office as the sequencer when the coordinator rule and a settled quorum say so."""
         if self.sequencing:
@@ -494,7 +504,7 @@ class TaskOrder:
         if not (self.members.is_coordinator() and self.members.settled()):
             self.takeover_since = None
             return
-        if holder is not None and holder != self.robot_id and self.members.is_live(holder):
+        if holder is not None and holder != self.robot_id and self._holder_in_office(holder):
             self.takeover_since = None
             return  # a live sequencer holds the term
         now = self.clock()
@@ -510,7 +520,7 @@ class TaskOrder:
             # sequencer too if it is only silent to me: it may hold entries nobody else got)
         self.takeover_since = None
         holder = self.holder()
-        if holder is not None and holder != self.robot_id and self.members.is_live(holder):
+        if holder is not None and holder != self.robot_id and self._holder_in_office(holder):
             return  # an answer told me of a live sequencer
         n = self.term[0] + 1 if self.term is not None else 1
         self.my_term = self.term = (n, self.robot_id)

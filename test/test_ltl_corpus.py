@@ -13,6 +13,7 @@ Skips (cleanly) when the corpus is absent; CI runs on a machine where it is pres
 from __future__ import annotations
 
 import csv
+import os
 import random
 from pathlib import Path
 
@@ -23,7 +24,8 @@ from taskupdate_ros.ltl.formula import Formula, make
 from taskupdate_ros.ltl.semantics import holds
 
 ROOT = Path(__file__).resolve().parents[1]
-CORPUS = ROOT.parent / "shared" / "ltl-corpus"
+# the workplace's corpus beside the checkout, or wherever $TASKUPDATE_LTL_CORPUS says (a clone elsewhere)
+CORPUS = Path(os.environ.get("TASKUPDATE_LTL_CORPUS") or ROOT.parent / "shared" / "ltl-corpus")
 FILES = ("patterns.tsv", "random.tsv")
 LASSOS_PER_ROW = 30
 COMMUTATIVE = ("&", "|", "xor", "<->")

@@ -306,3 +306,30 @@ def test_missing_tables_are_asked_for_in_the_heartbeat_and_sent_again():
         texts = [d for d in team.bus.messages("/tables") if json.loads(d)["sender"] == r]
         assert len(texts) >= 2 and len(set(texts)) == 1, r
     assert not team.events("message_dropped")
+
+
+def test_missing_tables_of_a_robot_that_restarted_since_are_sent_by_the_coordinator():
+    """robot3 lost robot2's tables, and robot2 restarted since (its own copy of the signed text is gone): the
+    coordinator, which kept the text it received, sends it again, byte for byte (found by the soak: a robot
+    held a token for good behind tables whose owner had restarted)."""
+    dropped: list[str] = []
+
+    def fault(topic, data, sender, receiver):
+        if topic.endswith("/tables") and receiver == "robot3" and sender == "robot2" and not dropped:
+            dropped.append(data)
+            return []
+        return None
+
+    team = Team()
+    team.bus.fault = fault
+    team.inj.publish(TASK, task_id="t1")
+    assert team.run(lambda: bool(dropped) and ("token", "t1") in team.nodes["robot3"].held, duration=30)
+    team.kill("robot2")
+    team.bus.run(duration=0.2)
+    team.start("robot2")  # back at once: not lost, but it no longer has its tables message for t1
+    assert team.run(lambda: "t1" in team.mon.allocations, duration=60)
+    resent = [d for _, sender, topic, d in team.bus.log if topic.endswith("/tables") and d == dropped[0]
+              and sender != "robot2"]
+    assert resent, "the coordinator did not send robot2's tables again"
+    team.bus.run(duration=3)
+    assert_invariants(team, ["t1"])

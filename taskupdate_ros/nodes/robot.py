@@ -315,11 +315,15 @@ class RobotNode:
                 raise MessageError(f"robot_state of {rid!r} from another process (is the robot id used twice?)")
             return
         heard = self.members.heard(msg)
-        for want in msg.get("wants_tables") or []:  # my own tables it lacks: sent again, byte for byte
-            if self.robot_id in want["robots"]:
-                resend = self.tokens.tables_to_resend(want["task_id"])
-                if resend is not None:
-                    self.t.publish(self.topics["tables"], resend)
+        # tables it lacks, sent again byte for byte: my own, and (the coordinator for it) any robot's whose signed
+        # message I kept, since their owner may have restarted since and lost it
+        answer_all = bool(msg.get("wants_tables")) and self.members.is_coordinator(excluding=rid)
+        for want in msg.get("wants_tables") or []:
+            for owner in want["robots"]:
+                if owner == self.robot_id or answer_all:
+                    resend = self.tokens.tables_to_resend(want["task_id"], owner)
+                    if resend is not None:
+                        self.t.publish(self.topics["tables"], resend)
         tid = msg.get("task_id")
         if tid and msg.get("prefix_complete") and msg["status"] in ("executing", "cycling"):
             known = self.book.get(tid)
@@ -369,6 +373,8 @@ class RobotNode:
                 raise ContentError(f"{raw['robot']} published a second, different table for {tid}: the first is kept")
             return
         self.tokens.store.put(tid, raw["robot"], digest, tables)
+        if text is not None:
+            self.tokens.keep_text(tid, raw["robot"], text)
         self._release(tid)
 
     def _on_token(self, msg: dict[str, Any], text: str | None) -> None:

@@ -29,6 +29,7 @@ from taskupdate_ros.tables import RobotTables
 Publish = Callable[..., "tuple[dict[str, Any], str] | None"]  # (kind, **fields) -> (message, text) or None
 Adopt = Callable[[dict[str, Any], str], None]
 MAX_TASKS_STORED = 64  # tasks whose tables a node keeps
+TEXT_TASKS = 16  # tasks whose tables messages (signed texts) a robot keeps to answer wants_tables
 
 
 class TablesStore:
@@ -62,8 +63,10 @@ class TokenProtocol:
         self.event = event
         self.adopt = adopt
         self.store = TablesStore()
-        self.sent_tables: OrderedDict[str, str] = OrderedDict()  # task_id -> my tables message as sent
-        self.resent_at: dict[str, float] = {}
+        # task_id -> robot -> its signed tables message as received (mine as sent), for the latest TEXT_TASKS
+        # tasks: what a robot that missed them asks for in its heartbeat (robot_state.wants_tables)
+        self.tables_texts: OrderedDict[str, dict[str, str]] = OrderedDict()
+        self.resent_at: dict[tuple[str, str], float] = {}
         self.answered_stale: dict[str, float] = {}  # task_id -> when I last answered a stale token for it
 
     # ------------------------------------------------------------------------------------------ turns
@@ -175,20 +178,26 @@ class TokenProtocol:
             return None
         digest = tables_digest(encoded)
         self.store.put(rec.task_id, self.robot_id, digest, rec.tables)
-        self.sent_tables[rec.task_id] = sent[1]
-        while len(self.sent_tables) > self.store.max_tasks:
-            self.sent_tables.popitem(last=False)
+        self.keep_text(rec.task_id, self.robot_id, sent[1])
         return digest
 
-    def tables_to_resend(self, task_id: str) -> str | None:
-        """My signed tables message for ``task_id``, to be sent again byte for byte (a robot asked for it in its
-        heartbeat; the others drop the copy as a duplicate); at most once per token_retry per task."""
-        text = self.sent_tables.get(task_id)
+    def keep_text(self, task_id: str, robot: str, text: str) -> None:
+        """Keep ``robot``'s signed tables message for ``task_id`` (bounded: the latest TEXT_TASKS tasks)."""
+        self.tables_texts.setdefault(task_id, {})[robot] = text
+        self.tables_texts.move_to_end(task_id)
+        while len(self.tables_texts) > TEXT_TASKS:
+            self.tables_texts.popitem(last=False)
+
+    def tables_to_resend(self, task_id: str, robot: str) -> str | None:
+        """``robot``'s signed tables message for ``task_id``, to be sent again byte for byte (a robot asked for it
+        in its heartbeat; the others drop the copy as a duplicate); at most once per token_retry each."""
+        text = self.tables_texts.get(task_id, {}).get(robot)
         now = self.clock()
-        if text is None or now < self.resent_at.get(task_id, -1e18) + self.config.token_retry:
+        key = (task_id, robot)
+        if text is None or now < self.resent_at.get(key, -1e18) + self.config.token_retry:
             return None
-        self.resent_at[task_id] = now
-        while len(self.resent_at) > self.store.max_tasks:
+        self.resent_at[key] = now
+        while len(self.resent_at) > 4 * TEXT_TASKS:
             self.resent_at.pop(next(iter(self.resent_at)))
         return text
 

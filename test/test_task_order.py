@@ -366,3 +366,20 @@ def test_sequencer_killed_and_back_before_it_counts_as_lost_is_replaced():
     started = [e["details"]["term"] for e in team.events("sequencer_started")]
     assert started[-1][1] == "robot1" and started[-1][0] > started[-2][0]
 
+
+
+def test_sequencer_that_is_the_coordinator_killed_and_back_takes_office_again():
+    """The coordinator is the sequencer; killed and back within 0.3 s (never counted lost), its new process
+    must take office again in a newer term (nobody else may: it is the coordinator) and go on."""
+    team = Team(costs={r: COSTS["robot1"] for r in ("robot1", "robot2", "robot3")})
+    publish(team, "op", "before", ["F a"])
+    assert team.run(lambda: "before" in team.mon.allocations, duration=30)
+    assert team.sequencer() == "robot1"
+    team.kill("robot1")
+    team.bus.run(duration=0.3)
+    team.start("robot1")
+    publish(team, "op", "after", ["F b"])
+    assert team.run(lambda: "after" in team.mon.allocations, duration=30), [
+        (r, n.order.summary()) for r, n in team.nodes.items()]
+    started = [e["details"]["term"] for e in team.events("sequencer_started")]
+    assert started[-1] == [2, "robot1"], started

@@ -32,7 +32,7 @@ from __future__ import annotations
 
 from collections import OrderedDict
 from collections.abc import Callable
-from typing import Any
+from typing import Any, NamedTuple
 
 from taskupdate_ros.allocation import TablesMissing, Token, TokenError
 from taskupdate_ros.errors import MessageError, TaskUpdateError
@@ -55,10 +55,21 @@ __all__ = ["DEFAULT_MODE", "MODES", "RobotNode", "TaskState", "reallocation_id"]
 MODES = ("token", "token+optimal")
 DEFAULT_MODE = "token+optimal"  # the last holder's team allocation (within 1% of the optimum), Alg. 3 alone: "token"
 Handler = Callable[[dict[str, Any], "str | None"], None]
+
 MAX_HELD = 64  # allocations / tokens held for their task or tables, per node
 MAX_WANTED = 8  # tasks whose missing tables one heartbeat asks for (robot_state.schema.json: wants_tables)
 AUTH_REPORT_PERIOD = 5.0  # at most one auth_failed event per (claimed sender, reason) in this period
 MAX_REPORTED_SENDERS = 1024
+
+
+class Held(NamedTuple):
+    """A message kept until what it relies on arrives (``_hold``)."""
+
+    deadline: float
+    why: str
+    msg: dict[str, Any]
+    text: str | None
+    missing_tables: tuple[str, ...]  # the robots whose tables it waits for: asked for in every heartbeat
 
 
 class RobotNode:
@@ -99,9 +110,8 @@ class RobotNode:
         self.event = self.events.publish
         self.tokens = TokenProtocol(self.robot_id, self.config, transport.now, self.members, self._publish,
                                     self.event, self._adopt_own_allocation)
-        self.held: OrderedDict[tuple[str, str], tuple[float, str, dict[str, Any], str | None]] = OrderedDict()
+        self.held: OrderedDict[tuple[str, str], Held] = OrderedDict()
         self.held_noted: OrderedDict[tuple[str, str], None] = OrderedDict()
-        self.wanted_tables: dict[tuple[str, str], tuple[str, ...]] = {}  # held message -> robots whose tables
         self.auth_reported: dict[tuple[str, str, str], float] = {}
         self.auth_suppressed = 0
         self.runner = TaskRunner(planner, mode, self.book, self.ledger, self.members, self.tokens,
@@ -240,40 +250,33 @@ class RobotNode:
         """Keep a message that relies on something not received yet (re-handled when it arrives).
         ``missing_tables``: the robots whose tables it waits for, asked for in every heartbeat meanwhile."""
         key = (what, str(msg["task_id"]))
-        if missing_tables:
-            self.wanted_tables[key] = tuple(sorted(missing_tables))
-        else:
-            self.wanted_tables.pop(key, None)
         if key not in self.held_noted:  # one event per held message, not one per retry
             self.held_noted[key] = None
             while len(self.held_noted) > 4 * MAX_HELD:
                 self.held_noted.popitem(last=False)
             self.event("message_held", f"{self.robot_id} holds the {what} of {msg['task_id']}: {why}", "info",
                        task_id=msg["task_id"], sender=msg["sender"])
-        self.held[key] = (self.t.now() + self.config.forget_after, why, msg, text)
+        self.held[key] = Held(self.t.now() + self.config.forget_after, why, msg, text, tuple(sorted(missing_tables)))
         while len(self.held) > MAX_HELD:
-            (w, tid), (_, why_old, _, _) = self.held.popitem(last=False)
-            self.wanted_tables.pop((w, tid), None)
-            self.event("message_dropped", f"{self.robot_id} drops the held {w} of {tid} (too many held): {why_old}",
+            (w, tid), old = self.held.popitem(last=False)
+            self.event("message_dropped", f"{self.robot_id} drops the held {w} of {tid} (too many held): {old.why}",
                        "warning", task_id=tid)
 
     def _release(self, task_id: str) -> None:
         """Something for ``task_id`` arrived: try its held messages again."""
         for what, handler in (("allocation", self._on_allocation), ("token", self._on_token)):
             item = self.held.pop((what, task_id), None)
-            self.wanted_tables.pop((what, task_id), None)
             if item is not None:
-                self._handle(what, handler, item[2], item[3])
+                self._handle(what, handler, item.msg, item.text)
 
     def _expire_held(self) -> None:
         for _what, tid in [k for k, v in self.held.items()
-                           if k[0] == "allocation" and self._caught_up_by_allocation(k[1], v[2])]:
+                           if k[0] == "allocation" and self._caught_up_by_allocation(k[1], v.msg)]:
             self._release(tid)  # the order went past its task: catch up from the allocation itself
         now = self.t.now()
-        for key, (deadline, why, _msg, _text) in list(self.held.items()):
+        for key, (deadline, why, _msg, _text, _missing) in list(self.held.items()):
             if now > deadline:
                 del self.held[key]
-                self.wanted_tables.pop(key, None)
                 self.event("message_dropped", f"{self.robot_id} drops the {key[0]} of {key[1]} it held for "
                            f"{self.config.forget_after:g} s: {why}", "warning", task_id=key[1])
 
@@ -552,8 +555,8 @@ class RobotNode:
         """The heartbeat's ``wants_tables``: the tables my held tokens and allocations wait for (the oldest
         first, as many as the schema allows)."""
         wants: dict[str, set[str]] = {}
-        for (_what, tid), robots in self.wanted_tables.items():
-            if tid in wants or len(wants) < MAX_WANTED:
-                wants.setdefault(tid, set()).update(r for r in robots if r != self.robot_id)
+        for (_what, tid), item in self.held.items():
+            if item.missing_tables and (tid in wants or len(wants) < MAX_WANTED):
+                wants.setdefault(tid, set()).update(r for r in item.missing_tables if r != self.robot_id)
         out = [{"task_id": tid, "robots": sorted(rs)[:128]} for tid, rs in wants.items() if rs]
         return {"wants_tables": out} if out else {}

@@ -24,15 +24,16 @@ from taskupdate_ros.tables import RobotTables
 _SIZE = 512
 _cache: OrderedDict[tuple[str, str], str] | None = None  # "": passed, else why not
 _signatures: SignatureMemo | None = None
+_tables: OrderedDict[str, tuple[str, RobotTables] | str] | None = None  # tables text -> (digest, tables) or why not
+_TABLES_SIZE = 1024  # more than the tables of one task at n = 100 robots
 hits = 0
 
 
 def enable(size: int = _SIZE) -> None:
-    global _cache, _SIZE, _signatures
+    global _cache, _SIZE, _signatures, _tables
     _SIZE = size
     _cache = OrderedDict()
     _signatures = SignatureMemo(8 * size)
-    global _tables
     _tables = OrderedDict()
 
 
@@ -75,9 +76,6 @@ def _store(key: tuple[str, str], value: str) -> None:
     while len(_cache) > _SIZE:
         _cache.popitem(last=False)
 
-
-_tables: OrderedDict[str, tuple[str, RobotTables] | str] | None = None
-_TABLES_SIZE = 1024  # more than the tables of one task at n = 100 robots
 
 
 def tables(text: str | None, raw: Any) -> tuple[str, RobotTables]:

@@ -66,8 +66,8 @@ class TokenProtocol:
         # task_id -> robot -> its signed tables message as received (mine as sent), for the latest TEXT_TASKS
         # tasks: what a robot that missed them asks for in its heartbeat (robot_state.wants_tables)
         self.tables_texts: OrderedDict[str, dict[str, str]] = OrderedDict()
-        self.resent_at: dict[tuple[str, str], float] = {}
-        self.answered_stale: dict[str, float] = {}  # task_id -> when I last answered a stale token for it
+        self.resent_at: dict[Any, float] = {}  # (task_id, robot) -> when I last resent its tables
+        self.answered_stale: dict[Any, float] = {}  # task_id -> when I last answered a stale token for it
 
     # ------------------------------------------------------------------------------------------ turns
     def maybe_start(self, rec: TaskRecord) -> None:
@@ -120,13 +120,8 @@ class TokenProtocol:
         chain that has every turn so far goes on (its holder, if it restarted, takes its turn on it) and the
         restarted robot sees that a token is under way."""
         seen = rec.token.seen
-        now = self.clock()
-        if seen is None or seen["hop"] <= msg["hop"] or now - self.answered_stale.get(rec.task_id, -1e18) < \
-                self.config.token_retry:
+        if seen is None or seen["hop"] <= msg["hop"] or not self._due(self.answered_stale, rec.task_id):
             return
-        self.answered_stale[rec.task_id] = now
-        while len(self.answered_stale) > self.store.max_tasks:
-            self.answered_stale.pop(next(iter(self.answered_stale)))
         self.event("token_answered", f"{self.robot_id} answers a stale token of {rec.task_id} (hop {msg['hop']} from "
                    f"{msg['sender']}) with the latest hand-over it saw (hop {seen['hop']} to {seen['to']})", "warning",
                    task_id=rec.task_id, hop=seen["hop"])
@@ -192,14 +187,21 @@ class TokenProtocol:
         """``robot``'s signed tables message for ``task_id``, to be sent again byte for byte (a robot asked for it
         in its heartbeat; the others drop the copy as a duplicate); at most once per token_retry each."""
         text = self.tables_texts.get(task_id, {}).get(robot)
-        now = self.clock()
-        key = (task_id, robot)
-        if text is None or now < self.resent_at.get(key, -1e18) + self.config.token_retry:
+        if text is None or not self._due(self.resent_at, (task_id, robot)):
             return None
-        self.resent_at[key] = now
-        while len(self.resent_at) > 4 * TEXT_TASKS:
-            self.resent_at.pop(next(iter(self.resent_at)))
         return text
+
+    def _due(self, last: dict[Any, float], key: Any) -> bool:
+        """At most once per token_retry per ``key`` (``last``: when each key was last due; the oldest keys are
+        forgotten past 4 * TEXT_TASKS)."""
+        now = self.clock()
+        if now - last.get(key, -1e18) < self.config.token_retry:
+            return False
+        last.pop(key, None)
+        last[key] = now
+        while len(last) > 4 * TEXT_TASKS:
+            last.pop(next(iter(last)))
+        return True
 
     def wire_token(self, data: dict[str, Any]) -> Token | None:
         """A token I sent or saw, with its tables resolved (None while some have not arrived)."""

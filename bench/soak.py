@@ -117,10 +117,12 @@ def main() -> int:
     ap.add_argument("--interval", type=float, default=3.0, help="seconds between injections")
     ap.add_argument("--kill-every", type=float, default=9.0, help="mean seconds between kills")
     ap.add_argument("--min-live", type=int, default=7)
+    ap.add_argument("--kill-sequencer", type=float, default=0.0,
+                    help="probability that a kill hits the team's sequencer (the injector's latest term holder)")
     ap.add_argument("--seed", type=int, default=1)
     ap.add_argument("--settle", type=float, default=40.0, help="seconds to wait after the last injection")
     ap.add_argument("--out", default=str(ROOT / "docs" / "results" / "soak.md"))
-    ap.add_argument("--logs", default=None, help="directory for the robots' logs")
+    ap.add_argument("--logs", default=None, help="directory for the robots' logs (with the task order's DEBUG lines)")
     ap.add_argument("--flood-every", type=float, default=30.0, help="seconds between floods (0: none)")
     ap.add_argument("--flood-size", type=int, default=10, help="valid tasks per flood")
     ap.add_argument("--bad-every", type=float, default=5.0, help="seconds between undecodable samples (0: none)")
@@ -133,6 +135,7 @@ def main() -> int:
     log_dir = Path(args.logs) if args.logs else None
     if log_dir:
         log_dir.mkdir(parents=True, exist_ok=True)
+        os.environ["TASKUPDATE_DEBUG_ORDER"] = "1"  # robots log why they do or do not sequence (DEBUG)
     if not os.environ.get("TASKUPDATE_KEYS"):  # signed, as the product runs: a throw-away keystore
         from taskupdate_ros.security.keys import write_keystore
 
@@ -194,6 +197,8 @@ def main() -> int:
                 next_inject = now + (0.05 if rng.random() < 0.15 else args.interval * rng.uniform(0.5, 1.5))
             if k < args.tasks and now >= next_kill and len(fleet.live()) > args.min_live:
                 victim = rng.choice(fleet.live())
+                if args.kill_sequencer and rng.random() < args.kill_sequencer and fleet.inj.sequencer in fleet.live():
+                    victim = fleet.inj.sequencer
                 down = rng.choice([rng.uniform(0.3, 1.5), rng.uniform(4, 10)])  # back in time / counted lost
                 fleet.kill(victim)
                 restarts_due[victim] = now + down
@@ -280,11 +285,13 @@ def render(r: dict, args) -> str:
     med = lat[len(lat) // 2] if lat else float("nan")
     p95 = lat[min(len(lat) - 1, int(0.95 * len(lat)))] if lat else float("nan")
     kills = ", ".join(f"{t}s {v} (down {d}s)" for t, v, d in r["kills"]) or "none"
+    extra = (f" --kill-sequencer {args.kill_sequencer:g}" if args.kill_sequencer else "") + (
+        f" --settle {args.settle:g}" if args.settle != 40 else "")
     return f"""# Soak: {r['robots']} robots, {r['injected']} tasks, random kills and restarts
 
 Command: `.venv/bin/python bench/soak.py --robots {args.robots} --tasks {args.tasks} --interval {args.interval:g} \
 --kill-every {args.kill_every:g} --seed {args.seed} --flood-every {args.flood_every:g} --flood-size {args.flood_size} \
---bad-every {args.bad_every:g}` ({time.strftime('%Y-%m-%d %H:%M UTC', time.gmtime())},
+--bad-every {args.bad_every:g}{extra}` ({time.strftime('%Y-%m-%d %H:%M UTC', time.gmtime())},
 {platform.machine()}, Python {platform.python_version()}, Cyclone DDS on loopback, 2 cores shared with other work).
 
 Robot processes run the real node over the dds transport with fixed random cost tables (0.2-1.0 s per table

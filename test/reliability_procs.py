@@ -361,6 +361,8 @@ def main(argv: list[str] | None = None) -> int:
     from taskupdate_ros.transport.dds import DdsTransport
 
     logging.basicConfig(level=logging.INFO, format=f"[%(asctime)s] {args.id} %(levelname)s %(message)s")
+    if os.environ.get("TASKUPDATE_DEBUG_ORDER"):  # the soak's --logs: why each robot does or does not sequence
+        logging.getLogger("taskupdate_ros.nodes.task_order").setLevel(logging.DEBUG)
     t = DdsTransport(f"robot_{args.id}")
     signal.signal(signal.SIGTERM, lambda *_: t.shutdown())
     cls = CarryPlanner if args.carry else TablePlanner

@@ -188,6 +188,41 @@ def test_shared_decode_cache_validates_once_and_hands_out_copies():
         decode_cache.disable()
 
 
+def test_shared_decode_caches_are_bounded_by_their_defaults():
+    """``taskupdate team`` calls ``enable()`` with no argument: 512 decoded samples, 4096 signature checks and
+    1024 tables texts are kept, the oldest go first, and an evicted text decodes (and fails) as before."""
+    import pytest
+
+    from taskupdate_ros.allocation.wire import TablesWireError
+    from taskupdate_ros.nodes import decode_cache, messages
+
+    decode_cache.enable()
+    try:
+        memo = decode_cache.signatures()
+        assert memo is not None and memo.size == 4096
+        texts = [messages.encode("new_task", messages.make("new_task", "inj", 1.0, task_id=f"t{k}",
+                                                              subtasks=["F a"])) for k in range(513)]
+        for text in texts:
+            decode_cache.decode("new_task", text)
+        assert decode_cache._cache is not None and len(decode_cache._cache) == 512
+        assert ("new_task", texts[0]) not in decode_cache._cache  # the oldest went first
+        before = decode_cache.hits
+        assert decode_cache.decode("new_task", texts[0])["task_id"] == "t0"  # decoded afresh, not a hit
+        assert decode_cache.hits == before
+        for k in range(4097):
+            memo.add((b"key", f"text{k}"))
+        assert len(memo._seen) == 4096 and not memo.checked((b"key", "text0")) and memo.checked((b"key", "text1"))
+        for k in range(1025):
+            with pytest.raises(TablesWireError):
+                decode_cache.tables(f'{{"k": {k}}}', {"encoding": "other"})
+        assert decode_cache._tables is not None and len(decode_cache._tables) == 1024
+        assert '{"k": 0}' not in decode_cache._tables
+        with pytest.raises(TablesWireError, match="encoding"):  # evicted: checked again, fails the same way
+            decode_cache.tables('{"k": 0}', {"encoding": "other"})
+    finally:
+        decode_cache.disable()
+
+
 def reference_alpha():
     from test_reliability_faults import reference
 

@@ -31,6 +31,7 @@ replicated to all (docs/RELIABILITY.md, "Task admission and order"):
 from __future__ import annotations
 
 import json
+import logging
 from collections import OrderedDict
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -54,6 +55,8 @@ FETCH_CHUNK = 256
 MAX_AHEAD = 10_000  # a task_order naming a seq this far beyond what a robot knows is invalid (hostile or broken)
 KEPT_BEHIND = 2_000  # entries kept below the cursor (for fetches and takeovers); older ones are forgotten
 REPLAYED_BEHIND = 20  # a newcomer runs this many allocated entries before done_below (to learn their allocations)
+
+_log = logging.getLogger(__name__)  # DEBUG: why a robot does or does not take office (soak diagnostics)
 
 
 @dataclass(frozen=True)
@@ -159,6 +162,7 @@ class TaskOrder:
         self.conflicts = 0
         self.heard = False  # a task_order message was received
         self.answers: set[str] = set()  # robots that answered my takeover query
+        self._lead_state = ""  # the last reason _lead gave (logged at DEBUG when it changes)
 
     # ------------------------------------------------------------------------------------------ views
     @property
@@ -496,20 +500,30 @@ class TaskOrder:
             return False
         return self.term_at is None or not self.members.restarted_since(holder, self.term_at)
 
+    def _trace(self, state: str) -> None:
+        if state != self._lead_state:
+            self._lead_state = state
+            _log.debug("%s task order: %s (term %s, term_at %s, live %s, settled %s)", self.robot_id, state,
+                       self.term, self.term_at, self.members.live(), self.members.settled())
+
     def _lead(self) -> None:
         """Take office as the sequencer when the coordinator rule and a settled quorum say so."""
         if self.sequencing:
+            self._trace("sequencing")
             return
         holder = self.holder()
         if not (self.members.is_coordinator() and self.members.settled()):
+            self._trace("follower" if self.members.settled() else "not settled")
             self.takeover_since = None
             return
         if holder is not None and holder != self.robot_id and self._holder_in_office(holder):
+            self._trace(f"coordinator, {holder} in office")
             self.takeover_since = None
             return  # a live sequencer holds the term
         now = self.clock()
         peers = set(self.members.live()) - {self.robot_id}
         if self.takeover_since is None:
+            self._trace(f"taking over from {holder}, asking {sorted(peers)}")
             self.takeover_since, self.answers = now, set()
             if peers:
                 self.publish("order_request", from_seq=self._first_gap(), to_seq=10**9, takeover=True)
@@ -521,6 +535,7 @@ class TaskOrder:
         self.takeover_since = None
         holder = self.holder()
         if holder is not None and holder != self.robot_id and self._holder_in_office(holder):
+            self._trace(f"answers told of {holder} in office (unanswered {sorted(expected - self.answers)})")
             return  # an answer told me of a live sequencer
         n = self.term[0] + 1 if self.term is not None else 1
         self.my_term = self.term = (n, self.robot_id)

@@ -16,6 +16,7 @@ import json
 import time
 from pathlib import Path
 
+import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
@@ -275,3 +276,31 @@ def test_fuzz_10000_hostile_messages_no_crash_no_hang():
         + " | " + "; ".join(f"{n.robot_id} current {n.book.current} order {n.order.summary()}" for n in h.nodes))
     a = h.mon.allocations[tid]
     assert sorted(j for subs in a["assignments"].values() for j in subs) == [0, 1]
+
+
+@pytest.mark.parametrize("token_first", [True, False])
+def test_signed_token_whose_sub_task_count_differs_from_the_task_is_rejected(token_first):
+    """Found by the fuzz run: a team member's token for a task of one sub-task claiming m = 0 was accepted (it
+    arrived before the task, or after it), and every step robot1 failed its turn with an internal error.  It is
+    rejected on its contents (message_rejected) whichever arrives first; the node reports no error."""
+    from taskupdate_ros.nodes.tasks import TaskState
+
+    h = Harness()
+    tid = "m-mismatch"
+
+    def send() -> None:
+        msg = {"schema_version": 2, "type": "token", "sender": "robot2", "stamp": h.target.t.now(), "task_id": tid,
+               "to": "robot1", "hop": 5, "token": token_obj(tid, ["robot2", "robot1"], 0)}
+        h.feed("token", json.dumps(h.signers["robot2"].sign(msg)))
+
+    if token_first:
+        send()
+    h.inj.publish(["F(room1 & scan)"], task_id=tid)
+    known = lambda: (rec := h.target.book.get(tid)) is not None and rec.state != TaskState.UNKNOWN  # noqa: E731
+    assert h.bus.run(until=known, duration=10)
+    if not token_first:
+        send()
+    h.bus.run(duration=3)
+    assert not [e for e in h.mon.all_events if e["kind"] == "error"]
+    rejected = [e for e in h.mon.all_events if e["kind"] == "message_rejected" and e.get("task_id") == tid]
+    assert any("0 sub-task(s), the task has 1" in e["message"] for e in rejected), rejected

@@ -383,3 +383,34 @@ def test_sequencer_that_is_the_coordinator_killed_and_back_takes_office_again():
         (r, n.order.summary()) for r, n in team.nodes.items()]
     started = [e["details"]["term"] for e in team.events("sequencer_started")]
     assert started[-1] == [2, "robot1"], started
+
+
+def test_restarted_sequencer_that_hears_only_a_stale_term_takes_office_again():
+    """The soak's seed-2 stall.  robot1 (coordinator) sequences term 3, after robot2's term 2; killed and back
+    before anyone counts it lost, its new process hears only the history that live writers still hold: robot3's
+    answer to robot1's takeover, naming robot2's term 2 (robot1's own status messages died with its process).
+    robot2 is live, so that term looked in office, and robot2, a follower of term 3, waits for robot1: nobody
+    sequenced again.  The heartbeat says who sequences: robot2 does not claim term 2, so robot1 takes over."""
+    team = Team(costs={r: COSTS["robot1"] for r in ("robot1", "robot2", "robot3")})
+    publish(team, "op", "before", ["F a"])
+    assert team.run(lambda: "before" in team.mon.allocations, duration=30)
+    assert team.sequencer() == "robot1"
+    team.kill("robot1")  # counted lost: robot2 takes term 2
+    assert team.run(lambda: team.sequencer() == "robot2", duration=10)
+    team.start("robot1")
+    team.bus.run(duration=3.0)
+    team.kill("robot2")  # back before it counts as lost: robot1, the coordinator, takes term 3
+    team.bus.run(duration=0.3)
+    team.start("robot2")
+    assert team.run(lambda: team.sequencer() == "robot1", duration=15)
+    publish(team, "op", "middle", ["F b"])
+    assert team.run(lambda: "middle" in team.mon.allocations, duration=30)
+    term = team.nodes["robot1"].order.term
+    team.kill("robot1")  # the sequencer and coordinator, back before it counts as lost
+    team.bus.run(duration=0.3)
+    team.start("robot1")
+    publish(team, "op", "after", ["F c"])
+    assert team.run(lambda: "after" in team.mon.allocations, duration=30), [
+        (r, n.order.summary()) for r, n in team.nodes.items()]
+    started = [e["details"]["term"] for e in team.events("sequencer_started")]
+    assert started[-1][1] == "robot1" and beats(tuple(started[-1]), term), (started, term)

@@ -370,6 +370,31 @@ def test_missing_tables_of_a_robot_that_restarted_since_are_sent_by_the_coordina
     assert_invariants(team, ["t1"])
 
 
+def test_missing_tables_whose_owner_and_coordinator_both_restarted_come_from_the_next_robot_in_turn():
+    """The holder robot4, the owner of tables it relied on (robot3) and the coordinator robot1 all restart;
+    robot2 remembers its turn and revives the old chain (token_answered), so robot4 needs robot3's old signed
+    tables, which only robot2 kept (received live; on DDS a dead writer's history is gone).  robot2 sends them in
+    its turn: rank 1 among the robots but the asker, once robot4 has asked for token_retry; one allocation."""
+    team = Team(delays={"robot4": 2.0})
+    team.inj.publish(TASK, task_id="t1")
+    assert team.run(lambda: team.nodes["robot4"].holds_token("t1"), duration=5)
+    old = [d for _, sender, topic, d in team.bus.log if topic.endswith("/tables") and sender == "robot3"]
+    for r in ("robot4", "robot3", "robot1"):
+        team.kill(r)
+    team.bus.run(duration=0.3)
+    for r in ("robot1", "robot3", "robot4"):
+        team.start(r)
+    assert team.run(lambda: "t1" in team.mon.allocations, duration=30)
+    asked = [t for t, sender, topic, d in team.bus.log if sender == "robot4" and topic.endswith("/robot_state")
+             and any(w["task_id"] == "t1" and "robot3" in w["robots"] for w in json.loads(d).get("wants_tables", []))]
+    resent = [(t, sender) for t, sender, topic, d in team.bus.log if topic.endswith("/tables") and d in old]
+    resent = [(t, s) for t, s in resent if t > asked[0] - 1e-9] if asked else resent
+    assert asked and resent and {s for _, s in resent} == {"robot2"}, (asked[:1], resent)
+    assert resent[0][0] - asked[0] >= team.nodes["robot2"].config.token_retry - 1e-6, (asked[0], resent)
+    team.bus.run(duration=3)
+    assert_invariants(team, ["t1"])
+
+
 def test_wants_tables_and_kept_texts_are_bounded_by_their_defaults():
     """A heartbeat asks for the tables of at most MAX_WANTED (8) held tasks and stays schema-valid; a node keeps
     the signed tables texts of the latest TEXT_TASKS (16) tasks and resends each at most once per token_retry."""

@@ -318,15 +318,12 @@ class RobotNode:
                 raise MessageError(f"robot_state of {rid!r} from another process (is the robot id used twice?)")
             return
         heard = self.members.heard(msg)
-        # tables it lacks, sent again byte for byte: my own, and (the coordinator for it) any robot's whose signed
-        # message I kept, since their owner may have restarted since and lost it
-        answer_all = bool(msg.get("wants_tables")) and self.members.is_coordinator(excluding=rid)
-        for want in msg.get("wants_tables") or []:
-            for owner in want["robots"]:
-                if owner == self.robot_id or answer_all:
-                    resend = self.tokens.tables_to_resend(want["task_id"], owner)
-                    if resend is not None:
-                        self.t.publish(self.topics["tables"], resend)
+        # tables it lacks, sent again byte for byte: my own, and any robot's whose signed message I kept, since
+        # their owner may have restarted since and lost it (the robots that kept it answer in turn: below)
+        for task_id, owner in self.tokens.wants_to_answer(rid, msg.get("wants_tables") or []):
+            resend = self.tokens.tables_to_resend(task_id, owner)
+            if resend is not None:
+                self.t.publish(self.topics["tables"], resend)
         tid = msg.get("task_id")
         if tid and msg.get("prefix_complete") and msg["status"] in ("executing", "cycling"):
             known = self.book.get(tid)
@@ -549,7 +546,9 @@ class RobotNode:
                       tables_ready=bool(cur is not None and cur.tables is not None),
                       token=cur.task_id if cur is not None and cur.token.held is not None else None,
                       queued=self.queued(), boot=self.boot, allocated=self.book.allocated_ids(),
-                      **({"insecure": True} if self.insecure else {}), **self._wants_tables())
+                      **({"insecure": True} if self.insecure else {}), **self._wants_tables(),
+                      **({"sequencing": list(self.order.my_term)} if self.order.sequencing and self.order.my_term
+                         else {}))
 
     def _wants_tables(self) -> dict[str, Any]:
         """The heartbeat's ``wants_tables``: the tables my held tokens and allocations wait for (the oldest

@@ -493,12 +493,21 @@ class TaskOrder:
         return s
 
     def _holder_in_office(self, holder: str) -> bool:
-        """The term's holder is live and has not restarted since I heard of its term: a sequencer killed and back
-        before anyone counted it lost forgot its term (it sequences nothing), so the coordinator takes over
-        (the soak stalled the team's order for good when that happened)."""
+        """The term's holder is live, has not restarted since I heard of its term, and its heartbeat says it
+        sequences that term (or a newer one); a term heard of less than liveness_timeout ago is given that long
+        for the heartbeat to say so.
+
+        Each a soak stall: a sequencer killed and back before anyone counted it lost forgot its term; and a
+        restarted sequencer may hear only an older term (the history live writers still hold: another robot's
+        answer to an old takeover), whose holder is live but a follower of the newer term: both wait."""
         if not self.members.is_live(holder):
             return False
-        return self.term_at is None or not self.members.restarted_since(holder, self.term_at)
+        if self.term_at is not None and self.members.restarted_since(holder, self.term_at):
+            return False
+        claims = self.members.info(holder).get("sequencing")
+        if isinstance(claims, list) and self.term is not None and not beats(self.term, (int(claims[0]), claims[1])):
+            return True
+        return self.term_at is None or self.clock() - self.term_at <= self.config.liveness_timeout
 
     def _trace(self, state: str) -> None:
         if state != self._lead_state:

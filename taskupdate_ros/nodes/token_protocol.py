@@ -24,12 +24,14 @@ from taskupdate_ros.errors import MessageError
 from taskupdate_ros.nodes.membership import Membership
 from taskupdate_ros.nodes.reliability import ReliabilityConfig
 from taskupdate_ros.nodes.tasks import TaskRecord, TaskState
+from taskupdate_ros.security.content import ContentError
 from taskupdate_ros.tables import RobotTables
 
 Publish = Callable[..., "tuple[dict[str, Any], str] | None"]  # (kind, **fields) -> (message, text) or None
 Adopt = Callable[[dict[str, Any], str], None]
 MAX_TASKS_STORED = 64  # tasks whose tables a node keeps
 TEXT_TASKS = 16  # tasks whose tables messages (signed texts) a robot keeps to answer wants_tables
+WANTS_ASKERS = 256  # robots whose standing wants_tables a robot tracks (wants_to_answer)
 
 
 class TablesStore:
@@ -68,6 +70,8 @@ class TokenProtocol:
         self.tables_texts: OrderedDict[str, dict[str, str]] = OrderedDict()
         self.resent_at: dict[Any, float] = {}  # (task_id, robot) -> when I last resent its tables
         self.answered_stale: dict[Any, float] = {}  # task_id -> when I last answered a stale token for it
+        # asker -> (task_id, robot) -> since when its heartbeats have asked for those tables (wants_to_answer)
+        self.wanted_since: OrderedDict[str, dict[tuple[str, str], float]] = OrderedDict()
 
     # ------------------------------------------------------------------------------------------ turns
     def maybe_start(self, rec: TaskRecord) -> None:
@@ -95,6 +99,8 @@ class TokenProtocol:
         tr = rec.token
         if rec.allocation is not None:
             return False
+        if rec.state != TaskState.UNKNOWN and tok.m != len(rec.subtasks):
+            raise ContentError(f"token for {rec.task_id} has {tok.m} sub-task(s), the task has {len(rec.subtasks)}")
         if msg["hop"] <= tr.hop:  # a stale or duplicated copy
             self._answer_stale(rec, msg)
             return False
@@ -146,6 +152,11 @@ class TokenProtocol:
         if self.robot_id not in tr.held.order:  # joined after the token started: nothing to do on it
             tr.held = None
             return
+        if tr.held.m != len(rec.subtasks):  # (held before the task arrived: checked now, never taken)
+            self.event("message_rejected", f"{self.robot_id} drops the token of {rec.task_id}: it has {tr.held.m} "
+                       f"sub-task(s), the task has {len(rec.subtasks)}", "warning", task_id=rec.task_id)
+            tr.held = None
+            return
         digest = self.publish_tables(rec) if rec.tables is not None else None
         if rec.tables is None or digest is None:  # synthesis failed (or its tables unsendable): a turn that
             tok = tr.held.copy()                  # takes nothing and adds no tables
@@ -182,6 +193,25 @@ class TokenProtocol:
         self.tables_texts.move_to_end(task_id)
         while len(self.tables_texts) > TEXT_TASKS:
             self.tables_texts.popitem(last=False)
+
+    def wants_to_answer(self, asker: str, wants: list[dict[str, Any]]) -> list[tuple[str, str]]:
+        """The (task_id, robot) of ``asker``'s heartbeat ``wants_tables`` that I should send again now: my own at
+        once; another robot's (if I kept its signed message) in turn: the k-th live robot but the asker (k = 0:
+        the coordinator for it) once the want has lasted k * token_retry.  Usually the owner or the coordinator
+        has it and the want is gone before anyone else sends; when both restarted (the soak's holder, owner and
+        coordinator all killed and back), the robots that received it live are next, one at a time, not all."""
+        now = self.clock()
+        before = self.wanted_since.pop(asker, {})
+        since = {(str(w["task_id"]), str(r)): before.get((str(w["task_id"]), str(r)), now)
+                 for w in wants for r in w["robots"]}
+        if since:
+            self.wanted_since[asker] = since
+            while len(self.wanted_since) > WANTS_ASKERS:
+                self.wanted_since.popitem(last=False)
+        others = [r for r in self.members.live() if r != asker]
+        rank = others.index(self.robot_id) if self.robot_id in others else len(others)
+        return [(tid, r) for (tid, r), t0 in since.items()
+                if r == self.robot_id or now - t0 >= rank * self.config.token_retry]
 
     def tables_to_resend(self, task_id: str, robot: str) -> str | None:
         """``robot``'s signed tables message for ``task_id``, to be sent again byte for byte (a robot asked for it

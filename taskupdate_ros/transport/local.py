@@ -7,8 +7,9 @@ runs concurrently: the bus keeps one event queue ordered by (simulated time, ins
 Faults are injected per delivery with ``bus.fault = fn(topic, data, sender, receiver) -> deliveries``
 where ``deliveries`` is a list of delays in seconds: ``[]`` loses the message, ``[0.0, 0.0]`` duplicates
 it, ``[0.5]`` delays it (and so reorders it after later messages).  ``None`` means the default
-``[bus.latency]``.  Transient-local topics replay their last ``depth`` messages to late subscribers,
-as DDS does.
+``[bus.latency]``.  Transient-local topics replay each live writer's last ``depth`` messages to late
+subscribers, as DDS does: the history is the writer's, so it is gone with the writer's transport (a killed
+robot's last task_order status is not replayed to its next process, as on the wire).
 """
 
 from __future__ import annotations
@@ -36,7 +37,8 @@ class LocalBus:
         self._events: list[tuple[float, int, Callable[[], None]]] = []
         self._seq = itertools.count()
         self._subs: dict[str, list[tuple[LocalTransport, Callable[[str], None], QosProfile]]] = defaultdict(list)
-        self._retained: dict[str, deque[tuple[str, str | bytes]]] = {}
+        # topic -> writer -> its last ``depth`` samples (a writer's history dies with it: detach)
+        self._retained: dict[str, dict[LocalTransport, deque[str | bytes]]] = {}
         self.log: list[tuple[float, str, str, str]] = []  # (time, sender, topic, data) of every publish
 
     # -- scheduling ------------------------------------------------------------------------------------
@@ -69,8 +71,8 @@ class LocalBus:
             self.log.append((self.time, sender.node_name, topic, data))
         qos = qos_for(topic)
         if qos.durability == "transient_local":
-            q = self._retained.setdefault(topic, deque(maxlen=qos.depth))
-            q.append((sender.node_name, data))
+            writers = self._retained.setdefault(topic, {})
+            writers.setdefault(sender, deque(maxlen=qos.depth)).append(data)
         for receiver, cb, _ in list(self._subs.get(topic, ())):
             self._deliver(topic, data, sender.node_name, receiver, cb)
 
@@ -89,12 +91,15 @@ class LocalBus:
     def subscribe(self, receiver: LocalTransport, topic: str, cb: Callable[[str], None], qos: QosProfile) -> None:
         self._subs[topic].append((receiver, cb, qos))
         if qos.durability == "transient_local":
-            for sender, data in list(self._retained.get(topic, ())):
-                self._deliver(topic, data, sender, receiver, cb)
+            for writer, history in list(self._retained.get(topic, {}).items()):
+                for data in list(history):
+                    self._deliver(topic, data, writer.node_name, receiver, cb)
 
     def detach(self, transport: LocalTransport) -> None:
         for topic in list(self._subs):
             self._subs[topic] = [s for s in self._subs[topic] if s[0] is not transport]
+        for writers in self._retained.values():
+            writers.pop(transport, None)
 
     def messages(self, topic_suffix: str) -> list[str]:
         """Every message published so far on topics ending with ``topic_suffix`` (for assertions)."""

@@ -37,6 +37,7 @@ from typing import Any, NamedTuple
 from taskupdate_ros.allocation import TablesMissing, Token, TokenError
 from taskupdate_ros.errors import MessageError, TaskUpdateError
 from taskupdate_ros.nodes import decode_cache, messages, recovery
+from taskupdate_ros.nodes.context import NodeContext
 from taskupdate_ros.nodes.events import EventPublisher, jsonable
 from taskupdate_ros.nodes.membership import Membership
 from taskupdate_ros.nodes.planner import Planner
@@ -108,8 +109,8 @@ class RobotNode:
         self.ledger = recovery.Ledger()
         self.events = EventPublisher(self._publish, transport.logger, transport.now, self.config.event_rate)
         self.event = self.events.publish
-        self.tokens = TokenProtocol(self.robot_id, self.config, transport.now, self.members, self._publish,
-                                    self.event, self._adopt_own_allocation)
+        ctx = NodeContext(self.robot_id, self.config, transport.now, self.members, self._publish, self.event)
+        self.tokens = TokenProtocol(ctx, self._adopt_own_allocation)
         self.held: OrderedDict[tuple[str, str], Held] = OrderedDict()
         self.held_noted: OrderedDict[tuple[str, str], None] = OrderedDict()
         self.auth_reported: dict[tuple[str, str, str], float] = {}
@@ -119,8 +120,7 @@ class RobotNode:
                                  on_error=self._internal_error, publish_state=self._publish_state,
                                  wait_at_step=wait_at_step)
         # the agreed task order: new_task goes to intake, entries reach the runner in seq order
-        self.order = TaskOrder(self.robot_id, self.config, transport.now, self.members, self._publish, self.event,
-                               self._on_new_task, self.runner.is_done, admission, soon=transport.call_soon)
+        self.order = TaskOrder(ctx, self._on_new_task, self.runner.is_done, admission, soon=transport.call_soon)
         self.internal_errors = 0
         self.step = 0
         self.topics = {name: topic_name(namespace, name) for name in messages.MESSAGE_TYPES}

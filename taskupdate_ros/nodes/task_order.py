@@ -38,11 +38,9 @@ from dataclasses import dataclass
 from typing import Any
 
 from taskupdate_ros.errors import MessageError, TaskUpdateError
-from taskupdate_ros.nodes.membership import Membership
-from taskupdate_ros.nodes.reliability import ReliabilityConfig
+from taskupdate_ros.nodes.context import Duty, NodeContext
 
 Term = tuple[int, str]
-Publish = Callable[..., "tuple[dict[str, Any], str] | None"]
 Deliver = Callable[[dict[str, Any], "str | None", int], None]  # (new_task-like message, its text, seq)
 
 DEFAULT_PER_OPERATOR = 32
@@ -116,21 +114,15 @@ def entry_fields(msg: dict[str, Any]) -> dict[str, Any]:
     return f
 
 
-class TaskOrder:
+class TaskOrder(Duty):
     """One robot's copy of the task order, and the sequencer's duties when it holds the term."""
 
-    def __init__(self, robot_id: str, config: ReliabilityConfig, clock: Callable[[], float], members: Membership,
-                 publish: Publish, event: Callable[..., None], deliver: Deliver, is_done: Callable[[str], bool],
+    def __init__(self, ctx: NodeContext, deliver: Deliver, is_done: Callable[[str], bool],
                  limits: AdmissionLimits | None = None,
                  soon: Callable[[Callable[[], None]], None] | None = None) -> None:
         """``soon``: the transport's call_soon; admitted entries are published once the burst of messages
         being handled is done (one batch), and before any token for them can start."""
-        self.robot_id = robot_id
-        self.config = config
-        self.clock = clock
-        self.members = members
-        self.publish = publish
-        self.event = event
+        super().__init__(ctx)
         self.deliver = deliver
         self.is_done = is_done
         self.limits = limits or AdmissionLimits()

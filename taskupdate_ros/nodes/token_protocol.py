@@ -21,13 +21,11 @@ from typing import Any
 from taskupdate_ros.allocation import Allocation, TablesMissing, Token, new_token, team_allocate, token_turn
 from taskupdate_ros.allocation.wire import encode_tables, tables_digest
 from taskupdate_ros.errors import MessageError
-from taskupdate_ros.nodes.membership import Membership
-from taskupdate_ros.nodes.reliability import ReliabilityConfig
+from taskupdate_ros.nodes.context import Duty, NodeContext
 from taskupdate_ros.nodes.tasks import TaskRecord, TaskState
 from taskupdate_ros.security.content import ContentError
 from taskupdate_ros.tables import RobotTables
 
-Publish = Callable[..., "tuple[dict[str, Any], str] | None"]  # (kind, **fields) -> (message, text) or None
 Adopt = Callable[[dict[str, Any], str], None]
 MAX_TASKS_STORED = 64  # tasks whose tables a node keeps
 TEXT_TASKS = 16  # tasks whose tables messages (signed texts) a robot keeps to answer wants_tables
@@ -54,15 +52,9 @@ class TablesStore:
         return lambda robot: self.get(task_id, robot)
 
 
-class TokenProtocol:
-    def __init__(self, robot_id: str, config: ReliabilityConfig, clock: Callable[[], float], members: Membership,
-                 publish: Publish, event: Callable[..., None], adopt: Adopt) -> None:
-        self.robot_id = robot_id
-        self.config = config
-        self.clock = clock
-        self.members = members
-        self.publish = publish
-        self.event = event
+class TokenProtocol(Duty):
+    def __init__(self, ctx: NodeContext, adopt: Adopt) -> None:
+        super().__init__(ctx)
         self.adopt = adopt
         self.store = TablesStore()
         # task_id -> robot -> its signed tables message as received (mine as sent), for the latest TEXT_TASKS

@@ -414,3 +414,39 @@ def test_restarted_sequencer_that_hears_only_a_stale_term_takes_office_again():
         (r, n.order.summary()) for r, n in team.nodes.items()]
     started = [e["details"]["term"] for e in team.events("sequencer_started")]
     assert started[-1][1] == "robot1" and beats(tuple(started[-1]), term), (started, term)
+
+
+def test_a_new_sequencer_counts_as_queued_only_what_is_above_done_below():
+    """A restarted robot that takes office knows few allocations (their history is the writers'), so counting
+    every entry of its log it does not know as allocated made the soak's new sequencers reject tasks of an
+    operator it believed had 37 queued (limit 32).  Entries below done_below (the old sequencer's word: all
+    allocated) are not queued: 45 entries, done_below 40 -> 6 open, and the operator's next task is admitted."""
+    from taskupdate_ros.nodes.context import NodeContext
+    from taskupdate_ros.nodes.membership import Membership
+    from taskupdate_ros.nodes.reliability import ReliabilityConfig
+    from taskupdate_ros.nodes.task_order import TaskOrder
+
+    now = [100.0]
+    clock = lambda: now[0]  # noqa: E731
+    config = ReliabilityConfig.from_options(0.2, liveness_timeout=1.0, token_retry=0.5, startup_grace=0.2)
+    members = Membership("robot1", clock, config)
+    sent: list[tuple[str, dict[str, Any]]] = []
+    ctx = NodeContext("robot1", config, clock, members, lambda kind, **f: sent.append((kind, f)), lambda *a, **k: None)
+    order = TaskOrder(ctx, lambda msg, text, seq: None, lambda tid: False)
+    entries = [{"seq": s, "term": [1, "robot2"], "task_id": f"t{s}", "operator": "op", "injected_at": 1.0,
+                "subtasks": ["F a"]} for s in range(1, 46)]
+    order.on_task_order({"sender": "robot2", "term": [1, "robot2"], "base": 0, "top": 45, "done_below": 40,
+                         "entries": entries})
+    for r in ("robot2", "robot3"):
+        members.heard({"robot": r, "status": "executing", "boot": 1.0})
+    now[0] += 2.0  # robot2 silent since: lost; robot3 still heard
+    members.heard({"robot": "robot3", "status": "executing", "boot": 1.0})
+    for _ in range(4):
+        members.note_beat()  # (its own heartbeat: the node publishes one every step)
+        order.tick()
+        now[0] += 0.3
+        members.heard({"robot": "robot3", "status": "executing", "boot": 1.0})
+    assert order.sequencing, order.summary()
+    assert sorted(order.open) == [f"t{s}" for s in range(40, 46)]
+    order.on_new_task({"task_id": "next", "sender": "op", "stamp": 2.0, "subtasks": ["F b"]}, None)
+    assert "next" in order.index and "next" not in order.rejected

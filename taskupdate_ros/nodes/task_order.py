@@ -545,8 +545,11 @@ class TaskOrder(Duty):
         if self.cursor is None:
             self.cursor = min(max(1, self.done_below_heard), self.next_seq)
         skips = [Entry(s, self.my_term, None, {}) for s in range(self.cursor, self.base + 1) if s not in self.log]
+        # queued: what is not allocated as far as I know, above the done_below the old sequencer announced (all
+        # allocated: a restarted robot knows few of those allocations, and would count them against the bounds)
         self.open = {e.task_id: str(e.fields.get("operator")) for s, e in self.log.items()
-                     if e.task_id is not None and not e.fields.get("origin") and not self.is_done(e.task_id)}
+                     if s >= self.done_below_heard and e.task_id is not None and not e.fields.get("origin")
+                     and not self.is_done(e.task_id)}
         self.event("sequencer_started", f"{self.robot_id} sequences the team's tasks from seq {self.next_seq} "
                    f"(term {list(self.my_term)}" + (f", {len(skips)} unknown seq(s) skipped" if skips else "") + ")",
                    term=list(self.my_term), base=self.base)

@@ -35,7 +35,7 @@ def test_every_cli_tunable_is_a_parameter_and_every_parameter_a_flag():
         assert ros_params.check_value(spec.name, spec.default) is None, spec.name  # every default is valid
     assert {n for n, s in ros_params.SPECS.items() if s.read_only} == {
         "robot_id", "scenario", "namespace", "keys", "key", "team", "insecure", "wait_at_step",
-        "max_queued_per_operator", "max_queued", *ros_params.BUDGET_PARAMS}
+        *ros_params.BUDGET_PARAMS}
 
 
 def test_cli_values_fill_the_defaults():
@@ -134,6 +134,33 @@ def test_retune_restarts_the_heartbeat_and_changes_the_periods_and_mode():
     assert node.events.rate == 20.0
     with pytest.raises(TaskUpdateError, match="unknown allocation mode 'bogus'"):
         node.retune(mode="bogus")
+
+
+def test_live_admission_limits_bound_the_next_tasks_the_sequencer_admits():
+    """max_queued_per_operator / max_queued are live: a set is checked (refusal), turned into the new bounds
+    (admission_applied: None when nothing changes) and applied by retune; tasks admitted before stay, the
+    next ones over the new bound are rejected with the new limit in the reason."""
+    cur = ros_params.defaults()
+    assert ros_params.refusal({"max_queued_per_operator": 2}, cur) is None  # live: no "read-only"
+    assert ros_params.refusal({"max_queued": 0}, cur) == "max_queued must be in [1, 1000000], got 0"
+    assert ros_params.admission_applied({"max_queued": 128}, cur) is None  # the default: no change
+    limits = ros_params.admission_applied({"max_queued_per_operator": 2}, cur)
+    assert limits == ros_params.AdmissionLimits(per_operator=2, total=128)
+    bus = LocalBus()
+    node = _node(bus, startup_grace=0.2)
+    assert bus.run(until=lambda: node.order.sequencing, duration=5)
+    node.order.is_done = lambda tid: False  # (nothing gets allocated: every admitted task stays queued)
+    new_task = lambda k: {"task_id": f"t{k}", "sender": "op", "stamp": 1.0 + k, "subtasks": ["F a"]}  # noqa: E731
+    for k in range(3):
+        node.order.on_new_task(new_task(k), None)
+    node.retune(admission=limits)
+    for k in range(3, 5):
+        node.order.on_new_task(new_task(k), None)
+    assert [t for t in (f"t{k}" for k in range(5)) if t in node.order.index] == ["t0", "t1", "t2"]
+    assert node.order.rejected["t3"].startswith("operator op has 3 tasks queued (limit 2 per operator)")
+    node.retune(admission=ros_params.AdmissionLimits(per_operator=10))
+    node.order.on_new_task(new_task(5), None)
+    assert "t5" in node.order.index
 
 
 def test_a_retuned_liveness_timeout_decides_when_a_peer_is_lost():

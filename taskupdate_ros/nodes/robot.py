@@ -184,9 +184,13 @@ class RobotNode:
                 "queue": self.queued(), "tasks": {t: str(r.state) for t, r in self.book.records.items()},
                 "internal_errors": self.internal_errors, "order": self.order.summary()}
 
-    def retune(self, config: ReliabilityConfig | None = None, mode: str | None = None) -> None:
-        """Apply new periods and/or allocation mode to the running node (a ROS parameter set): every part
-        reads the new config from now on, and the heartbeat timer restarts at the new step period."""
+    def retune(self, config: ReliabilityConfig | None = None, mode: str | None = None,
+               admission: AdmissionLimits | None = None) -> None:
+        """Apply new periods, allocation mode and/or queue bounds to the running node (a ROS parameter set):
+        every part reads the new config from now on, the heartbeat timer restarts at the new step period, and
+        the bounds decide the next task this robot admits as the sequencer (admitted ones stay)."""
+        if admission is not None:
+            self.order.limits = admission
         if mode is not None:
             if mode not in MODES:
                 raise TaskUpdateError(f"unknown allocation mode {mode!r} (choose from {', '.join(MODES)})")

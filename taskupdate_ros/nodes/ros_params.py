@@ -84,9 +84,9 @@ ROBOT_PARAMS: tuple[ParamSpec, ...] = (
     ParamSpec("event_rate", float, 20.0, "invalid_message / error events per second at most (live)",
               low=0.1, high=10000.0),
     ParamSpec("max_queued_per_operator", int, DEFAULT_PER_OPERATOR, "as the sequencer, admit at most this many "
-              "unallocated tasks per operator (read-only)", read_only=True, low=1, high=1_000_000),
+              "unallocated tasks per operator (live; applies to tasks admitted afterwards)", low=1, high=1_000_000),
     ParamSpec("max_queued", int, DEFAULT_TOTAL, "as the sequencer, admit at most this many unallocated tasks in "
-              "total (read-only)", read_only=True, low=1, high=1_000_000),
+              "total (live; applies to tasks admitted afterwards)", low=1, high=1_000_000),
     # budgets (taskupdate_ros.budget; 0 lifts a limit): read-only, the synthesis worker starts with them
     ParamSpec("max_automaton_states", int, int(_B.automaton_states or 0), "states of one sub-task's automaton; "
               "0: no limit (read-only)", read_only=True, low=0, high=10**9),
@@ -182,6 +182,12 @@ def applied(changes: Mapping[str, Any], current: Mapping[str, Any]) -> tuple[Rel
     config = new if new != reliability_config(current) else None
     mode = changes.get("mode") if changes.get("mode", current.get("mode")) != current.get("mode") else None
     return config, mode
+
+
+def admission_applied(changes: Mapping[str, Any], current: Mapping[str, Any]) -> AdmissionLimits | None:
+    """The sequencer's new queue bounds after accepted live ``changes`` (``None``: unchanged)."""
+    new = admission({**current, **changes})
+    return new if new != admission(current) else None
 
 
 def node_options(values: Mapping[str, Any]) -> dict[str, Any]:

@@ -735,9 +735,21 @@ def test_parameters_set_live_or_refused_with_a_reason(fake_rclpy, monkeypatch, r
         marks["set"] = time.time()
         set_("step_period", 0.4)
         set_("mode", "token+optimal")
+        set_("max_queued_per_operator", 3)  # live: the sequencer's bound for the next tasks
+        set_("max_joint_states", 5)  # a budget: read-only
         time.sleep(2.5)
         os.kill(os.getpid(), signal.SIGINT)  # Ctrl-C ends the node
 
+    from taskupdate_ros.nodes.robot import RobotNode
+
+    limits_set = []
+    real_retune = RobotNode.retune
+
+    def retune(node, config=None, mode=None, admission=None):
+        real_retune(node, config, mode, admission)
+        limits_set.append(node.order.limits)
+
+    monkeypatch.setattr(RobotNode, "retune", retune)
     threading.Thread(target=later).start()
     rc = cli_main.main(["robot", "--duration", "60", "--transport", "rclpy", "--ros-args", "-p", "robot_id:=robot2",
                         "-p", "scenario:=config/paper_example.yaml", "-p", "step_period:=0.05"])
@@ -749,6 +761,9 @@ def test_parameters_set_live_or_refused_with_a_reason(fake_rclpy, monkeypatch, r
     assert reasons["step_period"][0] is False
     assert reasons["step_period2"] == (True, "") and reasons["mode2"] == (True, "")
     assert reasons["use_sim_time"] == (True, "")  # not ours: left to rclpy
+    assert reasons["max_queued_per_operator"] == (True, "")
+    assert reasons["max_joint_states"] == (False, "Trying to set a read-only parameter: max_joint_states.")
+    assert limits_set and limits_set[-1].per_operator == 3 and limits_set[-1].total == 128
     params = world.nodes[0].params
     assert params["step_period"].value == 0.4 and params["robot_id"].value == "robot2"
     assert params["liveness_timeout"].value == -1.0 and params["mode"].value == "token+optimal"

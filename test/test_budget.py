@@ -103,6 +103,31 @@ def test_planner_prices_the_other_subtasks_and_names_the_one_over_budget():
         assert sorted(r for r in plan.roles if r != "current") == sorted(s)
 
 
+@pytest.mark.parametrize("isolate", [True, False])
+def test_a_changed_budget_applies_to_the_next_tables_also_for_a_cached_automaton(isolate):
+    """``ros2 param set max_automaton_states`` sets the planner's budget: the worker process (each job carries
+    its budget) and the in-process path apply it to the next computation; a sub-task whose automaton is already
+    cached from the first job is checked against the new limit too, and fails with the reason."""
+    from taskupdate_ros.model import load_scenario
+    from taskupdate_ros.nodes.scenario_planner import ScenarioPlanner
+
+    sc = load_scenario(PAPER)
+    p = ScenarioPlanner(sc, "robot1", isolate=isolate)
+    try:
+        subtasks = list(sc.new_task.subtasks)
+        first = p.compute_tables(p.snapshot(), subtasks)
+        assert not first.failures and sum(first.zeta) > 0
+        p.budget = DEFAULT_BUDGET.with_(automaton_states=1)
+        second = p.compute_tables(p.snapshot(), subtasks)
+        assert second.zeta == [0] * len(subtasks)
+        assert set(second.failures.values()) == {f"sub-task {j}: automaton over 1 states"
+                                                 for j in range(len(subtasks))}
+        p.budget = DEFAULT_BUDGET
+        assert p.compute_tables(p.snapshot(), subtasks).zeta == first.zeta
+    finally:
+        p.close()
+
+
 def run_cli(*args, timeout=400):
     t0 = time.monotonic()
     p = subprocess.run([sys.executable, "-m", "taskupdate_ros.cli.main", *args], cwd=ROOT, capture_output=True,

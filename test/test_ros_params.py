@@ -34,8 +34,7 @@ def test_every_cli_tunable_is_a_parameter_and_every_parameter_a_flag():
         assert spec.description and isinstance(spec.default, spec.type), spec.name
         assert ros_params.check_value(spec.name, spec.default) is None, spec.name  # every default is valid
     assert {n for n, s in ros_params.SPECS.items() if s.read_only} == {
-        "robot_id", "scenario", "namespace", "keys", "key", "team", "insecure", "wait_at_step",
-        *ros_params.BUDGET_PARAMS}
+        "robot_id", "scenario", "namespace", "keys", "key", "team", "insecure", "wait_at_step"}
 
 
 def test_cli_values_fill_the_defaults():
@@ -237,5 +236,6 @@ def test_budget_parameters_default_to_the_library_budget_and_zero_lifts_a_limit(
     b = ros_params.budget({"max_automaton_states": 50, "time_budget": 0.0})
     assert b.automaton_states == 50 and b.time_s == 0.0 and b.joint_states == DEFAULT_BUDGET.joint_states
     assert ros_params.refusal({"max_joint_states": -1}, ros_params.defaults(), starting=True) is not None
-    reason = ros_params.refusal({"max_joint_states": 5}, ros_params.defaults())
-    assert reason is not None and reason.startswith("max_joint_states is read-only")
+    assert ros_params.refusal({"max_joint_states": 5}, ros_params.defaults()) is None  # live
+    assert ros_params.budget_applied({"time_budget": float(DEFAULT_BUDGET.time_s or 0)}, ros_params.defaults()) is None
+    assert ros_params.budget_applied({"max_joint_states": 5}, ros_params.defaults()).joint_states == 5

@@ -707,8 +707,9 @@ def test_robot_node_exits_0_without_traceback_on_sigint_and_sigterm(fake_rclpy, 
 
 
 def test_parameters_set_live_or_refused_with_a_reason(fake_rclpy, monkeypatch, recorded_signals):
-    """`ros2 param set`: step_period changes the heartbeat rate of the running node; read-only identity,
-    a bad mode or an invalid period are refused with a reason and change nothing."""
+    """`ros2 param set`: step_period changes the heartbeat rate of the running node, a queue bound the
+    sequencer's limits, a budget the planner's; read-only identity, a bad mode or an invalid period are refused
+    with a reason and change nothing."""
     from taskupdate_ros.cli import main as cli_main
 
     _, world = fake_rclpy
@@ -736,18 +737,19 @@ def test_parameters_set_live_or_refused_with_a_reason(fake_rclpy, monkeypatch, r
         set_("step_period", 0.4)
         set_("mode", "token+optimal")
         set_("max_queued_per_operator", 3)  # live: the sequencer's bound for the next tasks
-        set_("max_joint_states", 5)  # a budget: read-only
+        set_("max_joint_states", 5)  # a budget: the next tables the planner computes
         time.sleep(2.5)
         os.kill(os.getpid(), signal.SIGINT)  # Ctrl-C ends the node
 
     from taskupdate_ros.nodes.robot import RobotNode
 
-    limits_set = []
+    limits_set, nodes = [], []
     real_retune = RobotNode.retune
 
     def retune(node, config=None, mode=None, admission=None):
         real_retune(node, config, mode, admission)
         limits_set.append(node.order.limits)
+        nodes.append(node)
 
     monkeypatch.setattr(RobotNode, "retune", retune)
     threading.Thread(target=later).start()
@@ -762,7 +764,8 @@ def test_parameters_set_live_or_refused_with_a_reason(fake_rclpy, monkeypatch, r
     assert reasons["step_period2"] == (True, "") and reasons["mode2"] == (True, "")
     assert reasons["use_sim_time"] == (True, "")  # not ours: left to rclpy
     assert reasons["max_queued_per_operator"] == (True, "")
-    assert reasons["max_joint_states"] == (False, "Trying to set a read-only parameter: max_joint_states.")
+    assert reasons["max_joint_states"] == (True, "")
+    assert nodes and nodes[-1].planner.budget.joint_states == 5
     assert limits_set and limits_set[-1].per_operator == 3 and limits_set[-1].total == 128
     params = world.nodes[0].params
     assert params["step_period"].value == 0.4 and params["robot_id"].value == "robot2"

@@ -116,9 +116,12 @@ def run(args: argparse.Namespace) -> int:
         def apply(changes: dict[str, Any]) -> None:
             config, mode = ros_params.applied(changes, current)
             limits = ros_params.admission_applied(changes, current)
+            budget = ros_params.budget_applied(changes, current)
             current.update(changes)
             if node is not None:
                 node.retune(config, mode, limits)
+                if budget is not None and isinstance(node.planner, ScenarioPlanner):
+                    node.planner.budget = budget  # the next tables computed (each job carries its budget)
                 ros.logger.info("parameters set: %s", ", ".join(f"{k}={v!r}" for k, v in changes.items()))
 
         specs = [replace(spec, default=values[spec.name]) for spec in ros_params.ROBOT_PARAMS]

@@ -87,17 +87,17 @@ ROBOT_PARAMS: tuple[ParamSpec, ...] = (
               "unallocated tasks per operator (live; applies to tasks admitted afterwards)", low=1, high=1_000_000),
     ParamSpec("max_queued", int, DEFAULT_TOTAL, "as the sequencer, admit at most this many unallocated tasks in "
               "total (live; applies to tasks admitted afterwards)", low=1, high=1_000_000),
-    # budgets (taskupdate_ros.budget; 0 lifts a limit): read-only, the synthesis worker starts with them
+    # budgets (taskupdate_ros.budget; 0 lifts a limit): live, each job of the synthesis worker carries its own
     ParamSpec("max_automaton_states", int, int(_B.automaton_states or 0), "states of one sub-task's automaton; "
-              "0: no limit (read-only)", read_only=True, low=0, high=10**9),
+              "0: no limit (live: the next tables computed)", low=0, high=10**9),
     ParamSpec("max_automaton_edges", int, int(_B.automaton_edges or 0), "transitions of one sub-task's automaton; "
-              "0: no limit (read-only)", read_only=True, low=0, high=10**10),
+              "0: no limit (live: the next tables computed)", low=0, high=10**10),
     ParamSpec("max_joint_states", int, int(_B.joint_states or 0), "states of the joint synthesis search; "
-              "0: no limit (read-only)", read_only=True, low=0, high=10**11),
+              "0: no limit (live: the next tables computed)", low=0, high=10**11),
     ParamSpec("max_memory_mb", float, float(_B.memory_mb or 0.0), "resident memory of the synthesis process, MiB; "
-              "0: no limit (read-only)", read_only=True, low=0.0, high=10.0**7),
+              "0: no limit (live: the next tables computed)", low=0.0, high=10.0**7),
     ParamSpec("time_budget", float, float(_B.time_s or 0.0), "wall time of one translation / synthesis job, "
-              "seconds; 0: no limit (read-only)", read_only=True, low=0.0, high=86400.0),
+              "seconds; 0: no limit (live: the next tables computed)", low=0.0, high=86400.0),
 )
 BUDGET_PARAMS = {"max_automaton_states": "automaton_states", "max_automaton_edges": "automaton_edges",
                  "max_joint_states": "joint_states", "max_memory_mb": "memory_mb", "time_budget": "time_s"}
@@ -182,6 +182,12 @@ def applied(changes: Mapping[str, Any], current: Mapping[str, Any]) -> tuple[Rel
     config = new if new != reliability_config(current) else None
     mode = changes.get("mode") if changes.get("mode", current.get("mode")) != current.get("mode") else None
     return config, mode
+
+
+def budget_applied(changes: Mapping[str, Any], current: Mapping[str, Any]) -> Budget | None:
+    """The synthesis budget after accepted live ``changes`` (``None``: unchanged)."""
+    new = budget({**current, **changes})
+    return new if new != budget(current) else None
 
 
 def admission_applied(changes: Mapping[str, Any], current: Mapping[str, Any]) -> AdmissionLimits | None:

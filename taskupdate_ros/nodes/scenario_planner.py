@@ -53,7 +53,11 @@ def tables_under_budget(model: Any, snapshot: Any, subtasks: Sequence[str], suff
     for j, text in enumerate(subtasks):
         try:
             with meter.section(f"sub-task {j}"):
-                autos.append(translate_cached(text))
+                auto = translate_cached(text)
+                # (a cached automaton was checked under the budget of its first job: check it against this one)
+                meter.check("automaton_states", auto.num_states)
+                meter.check("automaton_edges", sum(len(e) for e in auto.edges))
+                autos.append(auto)
         except BudgetExceeded as exc:
             failures[j] = str(exc)
     ok = [j for j in range(m) if j not in failures]
@@ -94,12 +98,13 @@ def _worker_init() -> None:
         pass
 
 
-def _serve(conn: Any, model: Any, suffix_weight: float, method: str, budget: Budget) -> None:
-    """The worker process: one job at a time from ``conn`` until the parent closes it."""
+def _serve(conn: Any, model: Any, suffix_weight: float, method: str) -> None:
+    """The worker process: one job at a time from ``conn`` until the parent closes it (each job carries its
+    budget: a ``ros2 param set`` of one applies to the next tables computed)."""
     _worker_init()
     while True:
         try:
-            snapshot, subtasks = conn.recv()
+            snapshot, subtasks, budget = conn.recv()
         except (EOFError, OSError):
             return
         try:
@@ -123,8 +128,9 @@ class SynthesisProcess:
 
     POLL_S = 0.05
 
-    def __init__(self, model: Any, suffix_weight: float, method: str, budget: Budget) -> None:
-        self._args = (model, suffix_weight, method, budget)
+    def __init__(self, model: Any, suffix_weight: float, method: str, budget: Budget = DEFAULT_BUDGET) -> None:
+        self._args = (model, suffix_weight, method)
+        self.budget = budget  # of the jobs that name none
         self._lock = threading.Lock()
         self._proc: Any = None
         self._conn: Any = None
@@ -148,7 +154,7 @@ class SynthesisProcess:
             proc.kill()
             proc.join(1.0)
 
-    def run(self, snapshot: Any, subtasks: Sequence[str]) -> RobotTables:
+    def run(self, snapshot: Any, subtasks: Sequence[str], budget: Budget | None = None) -> RobotTables:
         with self._lock:
             if self._closed:
                 raise TaskUpdateError("synthesis worker stopped")
@@ -161,7 +167,7 @@ class SynthesisProcess:
                 self._start()
             conn = self._conn
             self._busy = True
-            conn.send((snapshot, list(subtasks)))
+            conn.send((snapshot, list(subtasks), budget or self.budget))
         try:
             while True:
                 if self._closed or job != self._job:
@@ -321,7 +327,7 @@ class ScenarioPlanner:
 
     def compute_tables(self, snapshot: Any, subtasks: Sequence[str]) -> RobotTables:
         if self._worker is not None:
-            return self._worker.run(snapshot, subtasks)
+            return self._worker.run(snapshot, subtasks, self.budget)
         if self._pool is not None:
             return self._pool.run(self.model, snapshot, subtasks, self.suffix_weight, self.method, self.budget)
         return tables_under_budget(self.model, snapshot, subtasks, self.suffix_weight, self.method, self.budget)

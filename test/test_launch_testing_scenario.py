@@ -68,7 +68,7 @@ class TestTeam(unittest.TestCase):
         self.assertIn("read-only", param_set("robot_id", "robot9"))
         self.assertIn("Set parameter successful", param_set("step_period", "0.5"))
         proc_output.assertWaitFor("parameters set: step_period=0.5", timeout=10)
-        self.assertIn("Set parameter successful", param_set("max_queued", "64"))  # live since session 5
+        self.assertIn("Set parameter successful", param_set("max_queued", "64"))  # live, as are the budgets
         self.assertIn("Set parameter successful", param_set("time_budget", "60.0"))
 
 

@@ -287,7 +287,10 @@ the monitor's, per message: the JSON Schema check and the Ed25519 verification (
 on the transport thread; the process's CPU over the heartbeats it received is
 {1000 * r['cpu_dashboard'] / (r['robots'] * r['rate']):.2f} ms per heartbeat, snapshots and websocket sends
 included.  A snapshot of all robots is a few ms and about 45 KB of JSON, built once per frame and sent to every
-page; the browser's share is the page redrawing the table and the map at every frame.  Fewer
+page; the browser's share is the page redrawing what changed: the map, the allocations and each robot's
+table row are rebuilt only when their input changed (rebuilding all of them at every frame took 90 % of a
+core against 51 % in two consecutive runs of this benchmark, 2026-12-17; the heartbeats here change every
+robot's step, so each row is still redrawn at every frame).  Fewer
 than 1/batch frames per second reach the page when a transport round (`spin` drains every queued sample before
 it returns) takes longer than the batch on a loaded machine; the heartbeats are then coalesced, never queued.
 The client that never reads is dropped after the hub's 5 s send timeout, with no memory kept for it.

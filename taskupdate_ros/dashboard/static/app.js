@@ -168,24 +168,55 @@
   }
 
   // ---- tables ------------------------------------------------------------------------------------------
+  // what each part of the page was last drawn from: a part (a table row) is rebuilt only when its input
+  // changed, not at every frame (100 robots at 5 Hz: the page's redraws were most of the browser's CPU)
+  const drawn = {};
+  function changed(part, ...inputs) {
+    const key = JSON.stringify(inputs);
+    if (drawn[part] === key) return false;
+    drawn[part] = key;
+    return true;
+  }
+
+  const rows = new Map();  // robot id -> { key, tr }
   function drawRobots() {
     const body = document.querySelector("#robots tbody");
-    body.replaceChildren();
+    const seen = new Set();
+    let prev = null;
     for (const r of state.robots) {
-      const sw = h("span", "swatch");
-      sw.style.backgroundColor = palette[r.colour % palette.length];  // CSSOM, not a style attribute
-      const st = h("span", "status st-" + (STATUSES.has(r.status) ? r.status : "other"), r.status ?? "");
-      const cells = [h("td", null, sw, r.id), h("td", null, st)];
-      if (r.rejoined) cells[1].append(h("span", "badge rejoined", "rejoined"));
-      if (r.insecure) cells[1].append(h("span", "badge insecure", "insecure"));
-      const assigned = r.assigned.map((j, k) => (r.subtasks[k] ? `${j}: ${r.subtasks[k]}` : String(j))).join("; ");
-      cells.push(h("td", null, r.region ?? "-"), h("td", "num", r.step ?? "-"), h("td", null, r.task_id ?? "-"),
-        h("td", "formula", assigned || "-"), h("td", null, list(r.satisfied)),
-        h("td", r.prefix_complete ? "done" : null, r.prefix_complete ? "complete" : "-"));
-      const tr = h("tr", r.status === "lost" ? "row-lost" : null, ...cells);
-      tr.setAttribute("data-robot", r.id);
-      body.append(tr);
+      const key = JSON.stringify([r.id, r.colour, r.status, r.rejoined, r.insecure, r.assigned, r.subtasks,
+        r.region, r.step, r.task_id, r.satisfied, r.prefix_complete]);
+      let row = rows.get(r.id);
+      if (!row || row.key !== key) {
+        const tr = robotRow(r);
+        if (row) row.tr.replaceWith(tr);
+        row = { key, tr };
+        rows.set(r.id, row);
+      }
+      const next = prev ? prev.nextSibling : body.firstChild;
+      if (row.tr !== next) body.insertBefore(row.tr, next);
+      prev = row.tr;
+      seen.add(r.id);
     }
+    for (const [id, row] of rows) {
+      if (!seen.has(id)) { row.tr.remove(); rows.delete(id); }
+    }
+  }
+
+  function robotRow(r) {
+    const sw = h("span", "swatch");
+    sw.style.backgroundColor = palette[r.colour % palette.length];  // CSSOM, not a style attribute
+    const st = h("span", "status st-" + (STATUSES.has(r.status) ? r.status : "other"), r.status ?? "");
+    const cells = [h("td", null, sw, r.id), h("td", null, st)];
+    if (r.rejoined) cells[1].append(h("span", "badge rejoined", "rejoined"));
+    if (r.insecure) cells[1].append(h("span", "badge insecure", "insecure"));
+    const assigned = r.assigned.map((j, k) => (r.subtasks[k] ? `${j}: ${r.subtasks[k]}` : String(j))).join("; ");
+    cells.push(h("td", null, r.region ?? "-"), h("td", "num", r.step ?? "-"), h("td", null, r.task_id ?? "-"),
+      h("td", "formula", assigned || "-"), h("td", null, list(r.satisfied)),
+      h("td", r.prefix_complete ? "done" : null, r.prefix_complete ? "complete" : "-"));
+    const tr = h("tr", r.status === "lost" ? "row-lost" : null, ...cells);
+    tr.setAttribute("data-robot", r.id);
+    return tr;
   }
 
   function allocationBlock(a) {
@@ -380,6 +411,9 @@
     if (msg.type === "hello") {
       const first = hello === null;
       hello = msg;
+      for (const part of Object.keys(drawn)) delete drawn[part];  // a new layout or palette: draw all again
+      rows.clear();
+      document.querySelector("#robots tbody").replaceChildren();
       palette = hello.map.palette && hello.map.palette.length ? hello.map.palette : palette;
       $("scenario-name").textContent = hello.map.name || "";
       computeLayout();
@@ -399,7 +433,13 @@
           if (stats.latencies.length > 20000) stats.latencies.splice(0, 10000);
         }
       }
-      drawHeader(); drawDynamic(); drawRobots(); drawAllocations(); drawInjections(); alertChanges();
+      if (changed("header", state.counters, state.namespace)) drawHeader();
+      if (changed("map", state.robots.map((r) => [r.id, r.colour, r.region, r.status, r.rejoined, r.plan]),
+        state.token, extraRegions.length)) drawDynamic();
+      drawRobots();
+      if (changed("allocations", state.allocations)) drawAllocations();
+      if (changed("injections", state.injections, lastInjected)) drawInjections();
+      alertChanges();
     }
     if (msg.events && msg.events.length) addEvents(msg.events, msg.gap);
   }

@@ -192,6 +192,9 @@ class TokenProtocol(Duty):
         the coordinator for it) once the want has lasted k * token_retry.  Usually the owner or the coordinator
         has it and the want is gone before anyone else sends; when both restarted (the soak's holder, owner and
         coordinator all killed and back), the robots that received it live are next, one at a time, not all."""
+        if not wants:  # (every heartbeat comes here: nothing to do for the usual one)
+            self.wanted_since.pop(asker, None)
+            return []
         now = self.clock()
         before = self.wanted_since.pop(asker, {})
         since = {(str(w["task_id"]), str(r)): before.get((str(w["task_id"]), str(r)), now)

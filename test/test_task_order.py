@@ -37,6 +37,12 @@ class Team(LocalTeam):
     def transport(self, rid):
         return SlowTransport(rid, self.bus, self.delay)
 
+    def bounce(self, rid: str, down: float = 0.3) -> None:
+        """Kill ``rid`` and start it again ``down`` seconds later: back before anyone counts it lost."""
+        self.kill(rid)
+        self.bus.run(duration=down)
+        self.start(rid)
+
     def received_order(self, rid: str) -> list[str]:
         """The tasks robot ``rid`` queued, in the order it queued them (its task_received events)."""
         out = []
@@ -357,9 +363,7 @@ def test_sequencer_killed_and_back_before_it_counts_as_lost_is_replaced():
     team.start("robot1")
     team.bus.run(duration=3.0)
     assert team.sequencer() == "robot2"
-    team.kill("robot2")
-    team.bus.run(duration=0.3)
-    team.start("robot2")  # back before it counts as lost, its term forgotten
+    team.bounce("robot2")  # back before it counts as lost, its term forgotten
     assert team.run(lambda: team.sequencer() == "robot1", duration=15)
     publish(team, "op", "after", ["F b"])
     assert team.run(lambda: "after" in team.mon.allocations, duration=30)
@@ -375,9 +379,7 @@ def test_sequencer_that_is_the_coordinator_killed_and_back_takes_office_again():
     publish(team, "op", "before", ["F a"])
     assert team.run(lambda: "before" in team.mon.allocations, duration=30)
     assert team.sequencer() == "robot1"
-    team.kill("robot1")
-    team.bus.run(duration=0.3)
-    team.start("robot1")
+    team.bounce("robot1")
     publish(team, "op", "after", ["F b"])
     assert team.run(lambda: "after" in team.mon.allocations, duration=30), [
         (r, n.order.summary()) for r, n in team.nodes.items()]
@@ -399,16 +401,12 @@ def test_restarted_sequencer_that_hears_only_a_stale_term_takes_office_again():
     assert team.run(lambda: team.sequencer() == "robot2", duration=10)
     team.start("robot1")
     team.bus.run(duration=3.0)
-    team.kill("robot2")  # back before it counts as lost: robot1, the coordinator, takes term 3
-    team.bus.run(duration=0.3)
-    team.start("robot2")
+    team.bounce("robot2")  # back before it counts as lost: robot1, the coordinator, takes term 3
     assert team.run(lambda: team.sequencer() == "robot1", duration=15)
     publish(team, "op", "middle", ["F b"])
     assert team.run(lambda: "middle" in team.mon.allocations, duration=30)
     term = team.nodes["robot1"].order.term
-    team.kill("robot1")  # the sequencer and coordinator, back before it counts as lost
-    team.bus.run(duration=0.3)
-    team.start("robot1")
+    team.bounce("robot1")  # the sequencer and coordinator, back before it counts as lost
     publish(team, "op", "after", ["F c"])
     assert team.run(lambda: "after" in team.mon.allocations, duration=30), [
         (r, n.order.summary()) for r, n in team.nodes.items()]

@@ -78,9 +78,10 @@ def test_snapshot_robots_plans_lost_and_rejoined(paper):
     wire = Wire(bus)
     state = DashboardState(map_model(paper), lost_after=3.0)
     wire.state("robot1", region="room2", plan={"prefix": ["room2", "room3"], "cycle": ["room1", "room2"]},
-               assigned=[0], satisfied=[], task_id="t1")
+               assigned=[0], satisfied=[], task_id="t1", sequencing=[1, "robot1"])
     snap = state.snapshot(mon, mon.t.now())
     r = {x["id"]: x for x in snap["robots"]}
+    assert r["robot1"]["sequencer"] and not r["robot2"].get("sequencer")  # its heartbeat claims the term
     assert [x["id"] for x in snap["robots"]] == ["robot1", "robot2", "robot3"]  # scenario order: the colours
     assert r["robot1"]["plan"] == {"prefix": ["room2", "room3"], "cycle": ["room1", "room2"]}
     assert r["robot1"]["status"] == "executing" and not r["robot1"]["lost"]
@@ -90,6 +91,7 @@ def test_snapshot_robots_plans_lost_and_rejoined(paper):
     bus.run(duration=5.0)  # silent for longer than lost_after
     r = {x["id"]: x for x in state.snapshot(mon, mon.t.now())["robots"]}
     assert r["robot1"]["status"] == "lost" and r["robot1"]["wire_status"] == "executing"
+    assert not r["robot1"]["sequencer"]  # a lost robot is not shown sequencing
     wire.state("robot1", region="room3")
     r = {x["id"]: x for x in state.snapshot(mon, mon.t.now())["robots"]}
     assert r["robot1"]["status"] == "executing" and r["robot1"]["rejoined"]

@@ -45,7 +45,8 @@ def driver():
 ROWS_JS = """return [...document.querySelectorAll('#robots tbody tr')].map(tr => {
   const td = [...tr.children].map(c => c.textContent);
   return [tr.getAttribute('data-robot'), {status: tr.querySelector('.status').textContent, region: td[2], step: td[3],
-          task: td[4], assigned: td[5], satisfied: td[6], prefix: td[7]}];
+          task: td[4], assigned: td[5], satisfied: td[6], prefix: td[7],
+          sequencer: tr.querySelector('.badge.sequencer') !== null}];
 });"""
 
 
@@ -85,6 +86,7 @@ def test_paper_example_injected_from_the_page(env, tmp_path, driver):
                                            for r in ids), 120, "every robot's prefix complete")
             table = rows(driver)
             assert table["robot1"]["satisfied"] == "[0, 1]" and table["robot2"]["satisfied"] == "[2]"
+            assert sum(table[r]["sequencer"] for r in ids) == 1  # the heartbeats name one sequencer
             strokes = driver.execute_script("""const out = {};
               for (const p of document.querySelectorAll('#plans path')) {
                 (out[p.getAttribute('data-robot')] ||= []).push(p.getAttribute('stroke')); }

@@ -196,6 +196,7 @@ class DashboardState:
                 "assigned": assigned, "satisfied": list(st.get("satisfied") or []),
                 "subtasks": [subs[j] if 0 <= j < len(subs) else None for j in assigned],
                 "token": st.get("token"), "insecure": bool(st.get("insecure")), "stamp": st.get("stamp"),
+                "sequencer": isinstance(st.get("sequencing"), list) and not lost,
                 "age": age}
 
     def injected(self, task_id: str, subtasks: Sequence[str], at: float) -> None:

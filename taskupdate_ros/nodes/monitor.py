@@ -115,6 +115,13 @@ class Monitor:
         return True
 
     # -- rendering ---------------------------------------------------------------------------------------
+    def sequencer(self) -> tuple[int, str] | None:
+        """(term, robot) of the newest term a live robot's heartbeat claims to sequence (robot_state.sequencing)."""
+        now = self.t.now()
+        claims = [(int(st["sequencing"][0]), str(st["sequencing"][1])) for rid, st in self.robots.items()
+                  if isinstance(st.get("sequencing"), list) and now - self.seen_at.get(rid, now) <= 3.0]
+        return min(claims, key=lambda c: (-c[0], c[1]), default=None)  # a higher term; then the smaller id
+
     def render(self, width: int = 160) -> str:
         now = self.t.now()
         lines = [f"taskupdate watch  namespace {self.ns}  robots {len(self.robots)}"]
@@ -131,6 +138,8 @@ class Monitor:
             lines.append(f"{rid:<10} {st['status']:<11} {str(st.get('region')):<10} {st['step']:>5}  "
                          f"{st.get('phase', ''):<7} {p:<9} {str(st.get('task_id') or '-'):<{tw}} "
                          f"{st.get('assigned', [])}/{st.get('satisfied', [])}{stale}")
+        seq = self.sequencer()
+        lines.append(f"task order: sequencer {seq[1]} (term {seq[0]})" if seq else "task order: no sequencer heard")
         if self.token:
             lines.append(f"token: task {self.token['task_id']} -> {self.token['to']} (hop {self.token['hop']}), "
                          f"alpha {self.token['alpha']}")

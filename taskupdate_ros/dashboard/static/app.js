@@ -184,7 +184,7 @@
     const seen = new Set();
     let prev = null;
     for (const r of state.robots) {
-      const key = JSON.stringify([r.id, r.colour, r.status, r.rejoined, r.insecure, r.assigned, r.subtasks,
+      const key = JSON.stringify([r.id, r.colour, r.status, r.rejoined, r.insecure, r.sequencer, r.assigned, r.subtasks,
         r.region, r.step, r.task_id, r.satisfied, r.prefix_complete]);
       let row = rows.get(r.id);
       if (!row || row.key !== key) {
@@ -210,6 +210,7 @@
     const cells = [h("td", null, sw, r.id), h("td", null, st)];
     if (r.rejoined) cells[1].append(h("span", "badge rejoined", "rejoined"));
     if (r.insecure) cells[1].append(h("span", "badge insecure", "insecure"));
+    if (r.sequencer) cells[1].append(h("span", "badge sequencer", "sequencer"));  // orders the team's tasks
     const assigned = r.assigned.map((j, k) => (r.subtasks[k] ? `${j}: ${r.subtasks[k]}` : String(j))).join("; ");
     cells.push(h("td", null, r.region ?? "-"), h("td", "num", r.step ?? "-"), h("td", null, r.task_id ?? "-"),
       h("td", "formula", assigned || "-"), h("td", null, list(r.satisfied)),

@@ -304,3 +304,47 @@ def test_signed_token_whose_sub_task_count_differs_from_the_task_is_rejected(tok
     assert not [e for e in h.mon.all_events if e["kind"] == "error"]
     rejected = [e for e in h.mon.all_events if e["kind"] == "message_rejected" and e.get("task_id") == tid]
     assert any("0 sub-task(s), the task has 1" in e["message"] for e in rejected), rejected
+
+
+def test_token_for_a_task_nobody_received_ending_at_a_robot_is_dropped_not_an_internal_error():
+    """Found by the fuzz run: a team member's token for a task robot1 never received, with robot1 the only
+    robot of its order; after stall_timeout robot1 passes it on without a turn, finds itself last and
+    finalized it over no tables (team_allocate raised, an internal error).  Nobody priced the task and robot1
+    does not know it: the token is dropped with a token_dropped event, and no allocation is published."""
+    h = Harness()
+    tid = "never-received"
+    msg = {"schema_version": 2, "type": "token", "sender": "robot2", "stamp": h.target.t.now(), "task_id": tid,
+           "to": "robot1", "hop": 1, "token": token_obj(tid, ["robot1"], 2)}
+    h.feed("token", json.dumps(h.signers["robot2"].sign(msg)))
+    h.bus.run(duration=3 * h.target.config.stall_timeout)
+    assert not [e for e in h.mon.all_events if e["kind"] == "error"]
+    assert any(e["kind"] == "token_forwarded" and e.get("task_id") == tid for e in h.mon.all_events)
+    assert any(e["kind"] == "token_dropped" and e.get("task_id") == tid for e in h.mon.all_events)
+    assert tid not in h.mon.allocations
+
+
+def test_all_syntheses_failed_in_token_optimal_mode_gives_an_all_unassigned_allocation():
+    """Every robot of the token took its turn without tables (its synthesis failed: ζ = 0): in the default
+    mode token+optimal the team allocation over no tables raised (an internal error); the allocation is the
+    token's, every sub-task unassigned, and it is published once."""
+    from taskupdate_ros.nodes.planner import TablePlanner
+
+    class Failing(TablePlanner):
+        def compute_tables(self, snapshot, subtasks):
+            raise RuntimeError("synthesis failed on purpose")
+
+    bus = LocalBus()
+    kw = {"liveness_timeout": 2.0, "token_retry": 0.5, "startup_grace": 0.2}
+    nodes = [RobotNode(LocalTransport(r, bus), Failing(r, {"": 1, "0": 2}), NS, 0.2, **kw)
+             for r in ("robot1", "robot2")]
+    mon = Monitor(LocalTransport("watch", bus), NS)
+    inj = Injector(LocalTransport("inject", bus), NS)
+    bus.run(duration=2.0)
+    inj.publish(["F a"], task_id="t1")
+    assert bus.run(until=lambda: "t1" in mon.allocations, duration=30), [
+        (e["kind"], e["message"][:120]) for e in list(mon.all_events)[-20:]]
+    assert not [e for e in mon.all_events if e["kind"] == "error"], [
+        e["message"] for e in mon.all_events if e["kind"] == "error"]
+    a = mon.allocations["t1"]
+    assert a["alpha"] == [None] and a["unassigned"] == [0] and a["mode"] == "token+optimal"
+    assert all(n.internal_errors == 0 for n in nodes)

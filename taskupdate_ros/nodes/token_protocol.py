@@ -338,10 +338,16 @@ class TokenProtocol(Duty):
             rec.token.pending_final = tok
             return
         order = [r for r in tok.order if r in tok.tables]
+        if not order and rec.state == TaskState.UNKNOWN:
+            # nobody priced the task and I never received it: nothing to allocate, and nothing I could check
+            # an allocation against (a token for a task no robot knows: forged, or its new_task lost by all)
+            self.event("token_dropped", f"{self.robot_id} drops the finished token of {rec.task_id}: no robot of "
+                       "its order priced the task, and this robot never received it", "warning", task_id=rec.task_id)
+            return
         token_alloc = tok.allocation()
         chosen: Allocation = token_alloc
         extra: dict[str, Any] = {}
-        if rec.mode == "token+optimal":
+        if rec.mode == "token+optimal" and order:  # (no tables at all, every synthesis failed: the token's)
             opt = team_allocate([tok.tables[r] for r in order], token_alloc)
             extra = {"token_result": token_alloc.to_json(), "optimal_result": opt.to_json()}
             if (len(opt.unassigned), opt.total_cost) < (len(token_alloc.unassigned), token_alloc.total_cost):

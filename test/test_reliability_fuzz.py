@@ -271,9 +271,12 @@ def test_fuzz_10000_hostile_messages_no_crash_no_hang():
     tid, _ = h.inj.publish(["F(room1 & scan)", "F(room3 & use_camera)"], task_id="after-fuzz")
     ok = h.bus.run(until=lambda: tid in h.mon.allocations, duration=60)
     assert ok, ("after-fuzz task not allocated: " + "; ".join(
-        f"{e['sender']} {e['kind']}: {e['message'][:160]}" for e in h.mon.all_events[-400:]
+        f"{e['sender']} {e['kind']}: {e['message'][:160]}" for e in list(h.mon.all_events)[-400:]
         if e.get("task_id") == tid or e["kind"] in ("token_answered", "token_recovered"))[-3000:]
-        + " | " + "; ".join(f"{n.robot_id} current {n.book.current} order {n.order.summary()}" for n in h.nodes))
+        + " | " + "; ".join(f"{n.robot_id} current {n.book.current} "
+                            f"({(r := n.book.current_record()) and r.state}, token {r and r.token.held is not None}) "
+                            f"queued {n.queued()[:5]} live {n.members.live()} team {n.members.team()} "
+                            f"order {n.order.summary()}" for n in h.nodes))
     a = h.mon.allocations[tid]
     assert sorted(j for subs in a["assignments"].values() for j in subs) == [0, 1]
 
@@ -348,3 +351,27 @@ def test_all_syntheses_failed_in_token_optimal_mode_gives_an_all_unassigned_allo
     a = mon.allocations["t1"]
     assert a["alpha"] == [None] and a["unassigned"] == [0] and a["mode"] == "token+optimal"
     assert all(n.internal_errors == 0 for n in nodes)
+
+
+def test_a_hand_over_in_a_live_robots_name_that_it_never_made_stalls_the_task_only_until_forget_after():
+    """Found by the fuzz run (about one run in 30): a token for the current task signed with robot2's key
+    (another boot), addressed to robot3, which nobody hears, reached robot1 alone.  robot1, the coordinator, saw a
+    token on its way, so it started none, and waited for robot2 to answer for its hand-over, which robot2 never
+    made: the task stalled for good.  The coordinator now waits for a live sender at most forget_after, then
+    recovers the token itself, and the task is allocated once."""
+    h = Harness()
+    tid = "stalled"
+    h.bus.worker_delay = 1.0  # tables take a simulated second: the forged hand-over arrives before any token
+    h.inj.publish(["F(room1 & scan)"], task_id=tid)
+    assert h.bus.run(until=lambda: h.target.book.get(tid) is not None, duration=10)
+    msg = {"schema_version": 2, "type": "token", "sender": "robot2", "stamp": h.target.t.now(), "task_id": tid,
+           "to": "robot3", "hop": 5, "token": token_obj(tid, ["robot3", "robot1", "robot2"], 1)}
+    h.feed("token", json.dumps(h.signers["robot2"].sign(msg)))
+    forget = h.target.config.forget_after
+    assert not h.bus.run(until=lambda: tid in h.mon.allocations, duration=forget / 2)  # (the stall)
+    assert h.bus.run(until=lambda: tid in h.mon.allocations, duration=forget + 10)
+    assert any(e["kind"] == "token_recovered" and e.get("task_id") == tid for e in h.mon.all_events)
+    h.bus.run(duration=3)
+    assert len({json.dumps(json.loads(d)["alpha"]) for d in h.bus.messages("/allocation")
+                if json.loads(d)["task_id"] == tid}) == 1
+    assert not [e for e in h.mon.all_events if e["kind"] == "error"]

@@ -281,8 +281,11 @@ class TokenProtocol(Duty):
         if seen is None or now - rec.token.progress_at < self.config.stall_timeout or not self.members.is_coordinator():
             return
         if (seen["sender"] in live and seen["sender"] != self.robot_id
-                and not self.members.restarted_since(seen["sender"], float(seen["stamp"]))):
-            return  # its sender answers for it (unless it restarted since, and forgot the hand-over)
+                and not self.members.restarted_since(seen["sender"], float(seen["stamp"]))
+                and now - rec.token.progress_at < self.config.forget_after):
+            return  # its sender answers for it (unless it restarted since, and forgot the hand-over), for up to
+            # forget_after: an honest sender re-routes at once when the addressee is lost; one silent that long
+            # never made the hand-over (a hostile one in its name, seen by me alone) and the task must go on
         # the token's sender is lost or restarted too: the coordinator recovers from the last hand-over it saw
         seen_tok = self.wire_token(seen["token"])
         if seen_tok is None:

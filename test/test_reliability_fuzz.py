@@ -219,6 +219,17 @@ class Harness:
         self.fed += 1
 
 
+def seen_of(node) -> str:
+    """The last hand-over a node saw for its current task (sender, to, hop, order, visited), for diagnostics."""
+    rec = node.book.current_record()
+    seen = rec.token.seen if rec is not None else None
+    if not seen:
+        return "-"
+    tok = seen.get("token") or {}
+    return (f"{seen.get('sender')}->{seen.get('to')} hop {seen.get('hop')} order {tok.get('order')} "
+            f"visited {tok.get('visited')} digests {sorted(tok.get('digests') or {})}")
+
+
 def test_fuzz_10000_hostile_messages_no_crash_no_hang():
     h = Harness()
     started = time.perf_counter()
@@ -276,7 +287,7 @@ def test_fuzz_10000_hostile_messages_no_crash_no_hang():
         + " | " + "; ".join(f"{n.robot_id} current {n.book.current} "
                             f"({(r := n.book.current_record()) and r.state}, token {r and r.token.held is not None}) "
                             f"queued {n.queued()[:5]} live {n.members.live()} team {n.members.team()} "
-                            f"order {n.order.summary()}" for n in h.nodes))
+                            f"order {n.order.summary()} seen {seen_of(n)}" for n in h.nodes))
     a = h.mon.allocations[tid]
     assert sorted(j for subs in a["assignments"].values() for j in subs) == [0, 1]
 
@@ -375,3 +386,24 @@ def test_a_hand_over_in_a_live_robots_name_that_it_never_made_stalls_the_task_on
     assert len({json.dumps(json.loads(d)["alpha"]) for d in h.bus.messages("/allocation")
                 if json.loads(d)["task_id"] == tid}) == 1
     assert not [e for e in h.mon.all_events if e["kind"] == "error"]
+
+
+def test_a_token_its_tables_prove_inconsistent_is_rejected_and_never_taken_for_a_token_on_its_way():
+    """Found by the fuzz run: a signed token addressed to robot1 naming a digest that does not match robot2's
+    signed tables was rejected, but recorded first as the latest hand-over seen; as the coordinator robot1
+    then started no token of its own (one seemed on its way) and the task stalled.  It is now rejected before
+    it is recorded: the hand-over robot1 saw stays the real one."""
+    h = Harness()
+    tid = "real"
+    h.inj.publish(["F(room1 & scan)"], task_id=tid)
+    assert h.bus.run(until=lambda: tid in h.mon.allocations, duration=30)
+    rec = h.target.book.get(tid)
+    before = dict(rec.token.seen) if rec.token.seen else None
+    tok = token_obj(tid, ["robot2", "robot1"], 1)
+    tok.update(visited=["robot2"], digests={"robot2": "f" * 64})
+    msg = {"schema_version": 2, "type": "token", "sender": "robot2", "stamp": h.target.t.now(), "task_id": tid,
+           "to": "robot1", "hop": 50, "token": tok}
+    h.feed("token", json.dumps(h.signers["robot2"].sign(msg)))
+    h.bus.run(duration=0.5)
+    assert (dict(rec.token.seen) if rec.token.seen else None) == before
+    assert any(e["kind"] == "message_rejected" and e.get("task_id") == tid for e in h.mon.all_events)

@@ -389,19 +389,24 @@ class RobotNode:
         except TokenError as exc:
             raise ContentError(f"bad token: {exc}") from None
         rec = self.book.get(tid)
-        if rec is not None:
-            self.tokens.observe(rec, msg)
         if msg["to"] != self.robot_id:
+            if rec is not None:
+                self.tokens.observe(rec, msg)
             if not self.members.knows(msg["to"]) and self.members.is_coordinator():  # one report, not one per robot
                 raise MessageError(f"token for {tid} addressed to {msg['to']!r}, a robot nobody has heard from")
             return
         try:  # the tables it names, each checked against the digest its robot signed
             tok = Token.from_wire(msg["token"], self.tokens.store.lookup(tid), schema_checked=True)
         except TablesMissing as exc:
+            if rec is not None:
+                self.tokens.observe(rec, msg)
             self._hold("token", msg, text, str(exc), tuple(exc.missing))
             return
-        except TokenError as exc:
-            raise ContentError(f"bad token: {exc}") from None
+        except TokenError as exc:  # never observed: a token proven inconsistent is not "a token on its way"
+            raise ContentError(f"bad token: {exc}") from None  # (the fuzz test: a coordinator that saw one
+            # addressed to itself started no token of its own, and the task stalled)
+        if rec is not None:
+            self.tokens.observe(rec, msg)
         if rec is None:  # the token overtook the new_task message: remember it until the task arrives
             rec = TaskRecord(tid, [], float(msg.get("injected_at", msg["stamp"])), "?", self.mode,
                              state=TaskState.UNKNOWN)

@@ -18,7 +18,15 @@ from collections import OrderedDict
 from collections.abc import Callable
 from typing import Any
 
-from taskupdate_ros.allocation import Allocation, TablesMissing, Token, new_token, team_allocate, token_turn
+from taskupdate_ros.allocation import (
+    Allocation,
+    TablesMissing,
+    Token,
+    TokenError,
+    new_token,
+    team_allocate,
+    token_turn,
+)
 from taskupdate_ros.allocation.wire import encode_tables, tables_digest
 from taskupdate_ros.errors import MessageError
 from taskupdate_ros.nodes.context import Duty, NodeContext
@@ -229,10 +237,11 @@ class TokenProtocol(Duty):
         return True
 
     def wire_token(self, data: dict[str, Any]) -> Token | None:
-        """A token I sent or saw, with its tables resolved (None while some have not arrived)."""
+        """A token I sent or saw, with its tables resolved (None while some have not arrived, or when they
+        prove it inconsistent)."""
         try:
             return Token.from_wire(data, self.store.lookup(str(data["task_id"])), schema_checked=True)
-        except TablesMissing:
+        except (TablesMissing, TokenError):
             return None
 
     def pass_on(self, rec: TaskRecord, tok: Token, hop: int) -> str | None:
@@ -287,9 +296,17 @@ class TokenProtocol(Duty):
             # forget_after: an honest sender re-routes at once when the addressee is lost; one silent that long
             # never made the hand-over (a hostile one in its name, seen by me alone) and the task must go on
         # the token's sender is lost or restarted too: the coordinator recovers from the last hand-over it saw
-        seen_tok = self.wire_token(seen["token"])
-        if seen_tok is None:
+        try:
+            seen_tok: Token | None = Token.from_wire(seen["token"], self.store.lookup(rec.task_id),
+                                                     schema_checked=True)
+        except TablesMissing:
             return  # its tables have not all arrived here: try again at the next step
+        except TokenError as exc:  # the tables that arrived since prove it inconsistent: no token is on its way
+            self.event("message_rejected", f"{self.robot_id} forgets the hand-over of {rec.task_id} it saw from "
+                       f"{seen['sender']}: {exc}", "warning", task_id=rec.task_id)
+            rec.token.seen = None
+            return
+        assert seen_tok is not None
         tok = seen_tok
         rec.token.progress_at = now
         if seen["to"] == self.robot_id:

@@ -135,10 +135,13 @@ def test_each_paper_formula_translates_in_under_50_ms(text):
     assert seconds < 0.050, f"{text}: {seconds * 1000:.1f} ms"
 
 
-def test_conjunction_of_ten_f_goals_under_one_second():
+def test_conjunction_of_ten_f_goals_in_seconds_not_minutes():
+    # a guard against the blow-up (the 22-goal conjunction once ran 31 s into a MemoryError), not a benchmark:
+    # 0.46 s CPU when docs/results/ltl_size.md was measured, 1.0-1.2 s on this kind of machine on 2026-12-17
+    # (session 4's code too), when a 1 s bound failed CI; one goal more doubles the states and triples the edges
     text = " & ".join(f"F p{i}" for i in range(10))
     seconds, b = _cpu_best_of(2, lambda: translate(text, backend="builtin"))
-    assert seconds < 1.0, f"10 F-goals: {b.num_states} states, {b.num_edges()} edges, {seconds:.3f} s CPU"
+    assert seconds < 2.5, f"10 F-goals: {b.num_states} states, {b.num_edges()} edges, {seconds:.3f} s CPU"
     assert b.num_states == 1024  # one state per set of goals still to reach
     assert b.accepts_lasso([frozenset({f"p{i}"}) for i in range(10)], [frozenset()])
     assert not b.accepts_lasso([frozenset({f"p{i}"}) for i in range(9)], [frozenset()])

@@ -513,8 +513,9 @@ class TaskOrder(Duty):
             self._trace("sequencing")
             return
         holder = self.holder()
-        if not (self.members.is_coordinator() and self.members.settled()):
-            self._trace("follower" if self.members.settled() else "not settled")
+        settled = self.members.settled()
+        if not (self.members.is_coordinator() and settled):
+            self._trace("follower" if settled else "not settled")
             self.takeover_since = None
             return
         if holder is not None and holder != self.robot_id and self._holder_in_office(holder):

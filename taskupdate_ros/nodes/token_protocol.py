@@ -297,8 +297,7 @@ class TokenProtocol(Duty):
             # never made the hand-over (a hostile one in its name, seen by me alone) and the task must go on
         # the token's sender is lost or restarted too: the coordinator recovers from the last hand-over it saw
         try:
-            seen_tok: Token | None = Token.from_wire(seen["token"], self.store.lookup(rec.task_id),
-                                                     schema_checked=True)
+            tok = Token.from_wire(seen["token"], self.store.lookup(rec.task_id), schema_checked=True)
         except TablesMissing:
             return  # its tables have not all arrived here: try again at the next step
         except TokenError as exc:  # the tables that arrived since prove it inconsistent: no token is on its way
@@ -306,8 +305,6 @@ class TokenProtocol(Duty):
                        f"{seen['sender']}: {exc}", "warning", task_id=rec.task_id)
             rec.token.seen = None
             return
-        assert seen_tok is not None
-        tok = seen_tok
         rec.token.progress_at = now
         if seen["to"] == self.robot_id:
             if rec.token.held is None and not rec.token.turn_taken:

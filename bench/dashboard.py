@@ -159,7 +159,7 @@ def stuck_client(url: str, token: str, seconds: float) -> None:
 
 
 def run(args: argparse.Namespace) -> dict:
-    from dashboard_util import chrome
+    from helpers.dashboard_util import chrome
 
     from taskupdate_ros.cli.demo_cmd import robot_env
     from taskupdate_ros.security.keys import write_keystore

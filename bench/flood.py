@@ -4,10 +4,10 @@ one more from another operator a second later, over Cyclone DDS robot processes 
     .venv/bin/python bench/flood.py [--tasks 2000] [--robots 3] [--delay 0.2] [--runs 1]
                                     [--out docs/results/flood.md]
 
-Robots are the real RobotNode (test/reliability_procs.py) with fixed tables and a ``--delay`` s "synthesis"
+Robots are the real RobotNode (test/helpers/reliability_procs.py) with fixed tables and a ``--delay`` s "synthesis"
 per task, so the run measures admission, ordering and the token protocol, not synthesis.  The flood is
 published from this process as fast as the writer takes it (pre-encoded messages).  Reported (see
-test/flood_procs.py): tasks admitted / rejected (every rejection reported on task_order and in the
+test/helpers/flood_procs.py): tasks admitted / rejected (every rejection reported on task_order and in the
 sequencer's task_rejected events) / neither; allocations per admitted task; whether every robot queued
 the tasks in the sequencer's order; the last task's time from reaching the head of the queue to its
 allocation (goal < 10 s) and from injection; the time until every admitted task was allocated; peak RSS
@@ -27,7 +27,7 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT / "test"))
 
-from flood_procs import run_flood  # noqa: E402
+from helpers.flood_procs import run_flood  # noqa: E402
 
 
 def main() -> int:

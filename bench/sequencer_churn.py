@@ -24,7 +24,7 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT / "test"))
 sys.path.insert(0, str(ROOT / "bench"))
 
-from reliability_procs import Fleet  # noqa: E402
+from helpers.reliability_procs import Fleet  # noqa: E402
 from soak import random_costs  # noqa: E402
 
 from taskupdate_ros.security.keys import write_keystore  # noqa: E402

@@ -42,7 +42,7 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT / "test"))
 
-from reliability_procs import Fleet  # noqa: E402
+from helpers.reliability_procs import Fleet  # noqa: E402
 
 from taskupdate_ros.nodes.monitor import final_owners  # noqa: E402
 

@@ -1,12 +1,22 @@
-"""Shared test fixtures."""
+"""Shared test fixtures, and the tier markers applied by folder.
+
+test/unit      pure core: no bus, no processes                            (marker ``unit``)
+test/protocol  in-process nodes on the local bus (and the fake rclpy)      (marker ``protocol``)
+test/slow      pure core, but long: randomised, exhaustive, corpus checks (marker ``slow``)
+test/system    DDS processes, rclpy, netns, browser, CLI subprocesses      (marker ``system``)
+
+The inner loop is ``pytest test/unit test/protocol``; ``python -m pytest -q`` runs every tier (.ci/run).
+Shared helpers live in the package test/helpers/ (``from helpers.local_team import LocalTeam``).
+"""
 
 from __future__ import annotations
 
 import os
 from collections.abc import Callable, Iterator
+from pathlib import Path
 
 import pytest
-from local_team import LocalTeam
+from helpers.local_team import LocalTeam
 
 from taskupdate_ros.security.keys import write_keystore
 
@@ -14,6 +24,24 @@ from taskupdate_ros.security.keys import write_keystore
 # hostile-traffic test uses it as a phantom), and the operators of the injectors they use
 SESSION_ROBOTS = [f"robot{i}" for i in range(1, 41)]
 SESSION_OPERATORS = ["operator", "injector", "demo", "flooder", "operator2"]
+
+HERE = Path(__file__).resolve().parent
+# folder -> the markers every test in it gets (registered in pyproject.toml)
+TIER_MARKERS = {"unit": ("unit",), "protocol": ("protocol",), "slow": ("slow",), "system": ("system",)}
+
+
+def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item]) -> None:
+    """Mark each test with its tier, from the folder it is in under test/ (a file outside a tier is an error:
+    every test belongs to exactly one)."""
+    for item in items:
+        try:
+            tier = item.path.resolve().relative_to(HERE).parts[0]
+        except ValueError:  # a test outside test/ (a path given on the command line)
+            continue
+        if tier not in TIER_MARKERS:
+            raise pytest.UsageError(f"{item.nodeid}: a test file must be in one of test/{{{','.join(TIER_MARKERS)}}}/")
+        for name in TIER_MARKERS[tier]:
+            item.add_marker(name)
 
 
 @pytest.fixture(scope="session", autouse=True)

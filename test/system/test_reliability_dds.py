@@ -1,0 +1,182 @@
+"""Robot failure over Cyclone DDS processes on loopback: SIGKILL at each failure point of issue 6.
+
+Four robot processes (fixed-cost tables, so a "synthesis" takes a chosen time), one task of three sub-tasks
+that every robot could do alone.  Each test kills a robot at one point and asserts the final allocation,
+exactly one allocation message per task_id, and that no sub-task is lost (each ends with a live robot).
+"""
+
+from __future__ import annotations
+
+import json
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+pytest.importorskip("cyclonedds")
+
+from helpers.reliability_procs import Fleet  # noqa: E402
+
+from taskupdate_ros.nodes.robot import reallocation_id  # noqa: E402
+
+pytestmark = [pytest.mark.dds, pytest.mark.timeout(120)]
+COSTS = {
+    "robot1": {"": 1, "0": 3, "1": 4, "2": 6, "0,1": 6, "0,2": 8, "1,2": 9, "0,1,2": 12},
+    "robot2": {"": 1, "0": 5, "1": 3, "2": 3, "0,1": 7, "0,2": 7, "1,2": 5, "0,1,2": 11},
+    "robot3": {"": 1, "0": 4, "1": 5, "2": 2, "0,1": 8, "0,2": 5, "1,2": 6, "0,1,2": 10},
+    "robot4": {"": 1, "0": 6, "1": 6, "2": 6, "0,1": 11, "0,2": 11, "1,2": 11, "0,1,2": 16},
+}
+TASK = ["F a", "F b", "F c"]
+LIVENESS, RETRY = 1.5, 0.5
+
+
+def fleet(tmp_path, delays=None, step=0.2):
+    f = Fleet(COSTS, delays, step=step, liveness=LIVENESS, retry=RETRY, grace=1.0, log_dir=tmp_path)
+    f.start_all()
+    f.open_watch()
+    assert f.wait_robots(timeout=40), f"robots not up: {sorted(f.mon.robots)}"
+    f.spin(timeout=1.5)  # every robot has heard every other one
+    return f
+
+
+def publish(f, tid):
+    f.inj.publish(TASK, task_id=tid)
+    assert f.spin(lambda: len({e["sender"] for e in f.events("task_received", tid)}) == len(f.live()), 15)
+
+
+def bound(f):
+    """The configured bound on the extra time a failure costs: liveness timeout, one step, a few retries."""
+    return LIVENESS + f.step + 3 * RETRY + 3.0  # + slack for a loaded 2-core machine
+
+
+def test_sigkill_while_computing_tables(tmp_path):
+    f = fleet(tmp_path, {"robot1": 0.3, "robot2": 0.3, "robot3": 6.0, "robot4": 0.3})
+    try:
+        publish(f, "c1")
+        assert f.spin(lambda: f.state("robot3").get("status") == "replanning", 5)
+        f.kill("robot3")  # in the middle of its 6 s table computation
+        t0 = time.monotonic()
+        assert f.spin(lambda: "c1" in f.mon.allocations, 0.6 + bound(f) + 5)
+        took = time.monotonic() - t0
+        a = f.mon.allocations["c1"]
+        assert not a["assignments"].get("robot3")
+        assert sorted(j for s in a["assignments"].values() for j in s) == [0, 1, 2]
+        assert took < 0.6 + bound(f), took
+        f.spin(timeout=2)
+        f.check_invariants(["c1"])
+    finally:
+        f.stop_all()
+
+
+def test_sigkill_while_holding_the_token(tmp_path):
+    f = fleet(tmp_path, {"robot1": 0.2, "robot2": 5.0, "robot3": 0.2, "robot4": 0.2})
+    try:
+        publish(f, "h1")
+        # robot2 gets the token before its tables are ready and holds it
+        assert f.spin(lambda: f.state("robot2").get("token") == "h1", 15)
+        f.kill("robot2")
+        t0 = time.monotonic()
+        assert f.spin(lambda: "h1" in f.mon.allocations, bound(f) + 5)
+        assert time.monotonic() - t0 < bound(f)
+        a = f.mon.allocations["h1"]
+        assert not a["assignments"].get("robot2") and a["unassigned"] == []
+        assert f.events("token_rerouted", "h1")
+        f.spin(timeout=2)
+        f.check_invariants(["h1"])
+    finally:
+        f.stop_all()
+
+
+def test_sigkill_after_assignment_reallocates_then_restart_catches_up(tmp_path):
+    f = fleet(tmp_path, step=0.6)  # a prefix of k sub-tasks takes k+1 steps: time to die before finishing
+    try:
+        publish(f, "a1")
+        assert f.spin(lambda: "a1" in f.mon.allocations, 20)
+        a = f.mon.allocations["a1"]
+        victim = max((r for r in a["assignments"] if a["assignments"][r]), key=lambda r: len(a["assignments"][r]))
+        f.kill(victim)
+        rid = reallocation_id("a1", victim)
+        t0 = time.monotonic()
+        assert f.spin(lambda: rid in f.mon.allocations, bound(f) + 10)
+        assert time.monotonic() - t0 < bound(f) + 3
+        ev = f.events("subtasks_reallocated", rid)
+        assert ev and ev[0]["details"]["robot"] == victim
+        ra = f.mon.allocations[rid]
+        assert ra["origin"] == {"task_id": "a1", "robot": victim, "subtasks": a["assignments"][victim]}
+        assert ra["unassigned"] == [] and not ra["assignments"].get(victim)
+        f.check_invariants(["a1", rid])
+        # the survivors that got the orphans execute them to completion
+        takers = [r for r, s in ra["assignments"].items() if s]
+        assert f.spin(lambda: f.mon.all_switched_and_complete(rid, takers), 30)
+        # the lost robot restarts: it catches up with both allocations and does not allocate anything again
+        f.start(victim)
+        assert f.spin(lambda: {"a1", rid} <= set(f.state(victim).get("allocated", []))
+                      and f.state(victim).get("step", 99) < 50 and not f.state(victim).get("queued")
+                      and f.state(victim).get("status") in ("executing", "cycling"), 30), json.dumps(f.state(victim))
+        f.spin(timeout=3)
+        assert f.events("robot_rejoined")
+        f.check_invariants(["a1", rid])
+        assert f.state(victim).get("assigned") == []  # its old sub-tasks stay with the survivors
+    finally:
+        f.stop_all()
+
+
+def test_sigkill_assigned_robot_restarts_before_it_counts_as_lost(tmp_path):
+    """A robot with unfinished sub-tasks is killed and restarted at once: it never counts as lost, but its
+    memory is gone, so its previous life's sub-tasks are re-allocated (the new life may take them again); the
+    restarted robot catches up with the allocation; no second allocation of the task."""
+    f = fleet(tmp_path, step=0.6)
+    try:
+        publish(f, "p1")
+        assert f.spin(lambda: {e["sender"] for e in f.events("behaviour_switched", "p1")} == set(COSTS), 20)
+        a = f.mon.allocations["p1"]
+        victim = max((r for r in a["assignments"] if a["assignments"][r]), key=lambda r: len(a["assignments"][r]))
+        f.kill(victim)
+        f.start(victim)
+        rid = reallocation_id("p1", victim)
+        assert f.spin(lambda: rid in f.mon.allocations, 30)
+        assert not f.events("robot_lost")  # back within the liveness timeout
+        assert f.events("robot_restarted")
+        assert f.spin(lambda: {"p1", rid} <= set(f.state(victim).get("allocated", []))
+                      and f.state(victim).get("step", 99) < 80, 30), f.state(victim)
+        f.spin(timeout=2)
+        f.check_invariants(["p1", rid])
+        assert f.mon.allocations[rid]["origin"]["subtasks"] == a["assignments"][victim]
+    finally:
+        f.stop_all()
+
+
+def test_paper_robots_real_synthesis_assigned_robot_killed_its_subtasks_replanned(tmp_path):
+    """The paper's three robots (`taskupdate robot`, real synthesis): robot1, assigned two sub-tasks, is killed
+    before finishing them; the survivors synthesize tables for those sub-tasks from where they stand, one of
+    them takes them and executes them until they are satisfied (checked by LTL semantics on its word)."""
+    import yaml
+
+    root = Path(__file__).resolve().parents[2]
+    paper = root / "config" / "paper_example.yaml"
+    subtasks = yaml.safe_load(paper.read_text())["new_task"]["subtasks"]
+    f = Fleet({r: {} for r in ("robot1", "robot2", "robot3")}, step=0.5, liveness=LIVENESS, log_dir=tmp_path)
+    f.argv = lambda rid: [sys.executable, "-m", "taskupdate_ros.cli.main", "robot", "--transport", "dds",
+                          "--scenario", str(paper), "--robot-id", rid, "--step-period", "0.5", "--wait-at-step", "1",
+                          "--liveness-timeout", str(LIVENESS), "--token-retry", str(RETRY)]
+    try:
+        f.start_all()
+        f.open_watch()
+        assert f.spin(lambda: all(f.state(r).get("step", 0) >= 1 for r in f.costs), 90), sorted(f.mon.robots)
+        f.spin(timeout=2.5)  # past the robots' start-up grace
+        f.inj.publish(subtasks, task_id="paper")
+        assert f.spin(lambda: "paper" in f.mon.allocations, 60)
+        a = f.mon.allocations["paper"]
+        assert a["alpha"] == ["robot1", "robot1", "robot2"]
+        f.kill("robot1")
+        rid = reallocation_id("paper", "robot1")
+        assert f.spin(lambda: rid in f.mon.allocations, 60)
+        ra = f.mon.allocations[rid]
+        assert ra["origin"] == {"task_id": "paper", "robot": "robot1", "subtasks": [0, 1]}
+        assert ra["subtasks"] == subtasks[:2] and ra["unassigned"] == []
+        f.check_invariants(["paper", rid])
+        takers = [r for r, s in ra["assignments"].items() if s]
+        assert f.spin(lambda: f.mon.all_switched_and_complete(rid, takers), 90), {r: f.state(r) for r in takers}
+    finally:
+        f.stop_all()

@@ -1,0 +1,169 @@
+"""Cyclone DDS transport: ROS 2 wire conventions, QoS per topic, late joiners, interop with plain cyclonedds."""
+
+import os
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+import pytest
+from helpers.dds_domain import pick_domain
+
+pytest.importorskip("cyclonedds")
+
+from cyclonedds.builtin import BuiltinDataReader, BuiltinTopicDcpsParticipant, BuiltinTopicDcpsPublication  # noqa: E402
+from cyclonedds.core import Policy, Qos  # noqa: E402
+from cyclonedds.domain import DomainParticipant  # noqa: E402
+from cyclonedds.idl import IdlStruct  # noqa: E402
+from cyclonedds.pub import DataWriter  # noqa: E402
+from cyclonedds.sub import DataReader  # noqa: E402
+from cyclonedds.topic import Topic  # noqa: E402
+from cyclonedds.util import duration  # noqa: E402
+
+from taskupdate_ros.transport.dds import USER_DATA, DdsTransport, dds_topic_name, domain_id_from_env  # noqa: E402
+
+pytestmark = pytest.mark.dds
+CONFIG = Path(__file__).resolve().parents[2] / "config" / "cyclonedds_localhost.xml"
+
+
+@dataclass
+class PlainString(IdlStruct, typename="std_msgs::msg::dds_::String_"):
+    data: str
+
+
+@pytest.fixture
+def domain(monkeypatch):
+    monkeypatch.setenv("CYCLONEDDS_URI", CONFIG.as_uri())
+    d = pick_domain()
+    monkeypatch.setenv("ROS_DOMAIN_ID", str(d))
+    return d
+
+
+def spin_until(t, pred, timeout=5.0):
+    t.spin(until=pred, timeout=timeout)
+    return pred()
+
+
+def test_names_and_domain(monkeypatch):
+    assert dds_topic_name("/taskupdate/token") == "rt/taskupdate/token"
+    assert dds_topic_name("taskupdate/token") == "rt/taskupdate/token"
+    monkeypatch.setenv("ROS_DOMAIN_ID", "17")
+    assert domain_id_from_env() == 17
+    monkeypatch.delenv("ROS_DOMAIN_ID")
+    assert domain_id_from_env() == 0
+
+
+def test_pubsub_late_joiner_gets_transient_local_history(domain):
+    a, b = DdsTransport("a"), DdsTransport("b")
+    assert a.domain_id == domain
+    try:
+        for i in range(25):  # (allocation: transient-local, depth 20; new_task is 4096 deep, for floods)
+            a.publish("/tu/allocation", f"task{i}")
+        a.publish("/tu/token", "not replayed")
+        time.sleep(0.2)
+        got, tokens = [], []
+        b.subscribe("/tu/allocation", got.append)
+        b.subscribe("/tu/token", tokens.append)
+        assert spin_until(b, lambda: len(got) >= 20)
+        b.spin(timeout=0.3)
+        assert got == [f"task{i}" for i in range(5, 25)]  # depth 20, DurabilityService history = depth
+        assert tokens == []
+        a.publish("/tu/token", "live")
+        assert spin_until(b, lambda: tokens == ["live"])
+    finally:
+        a.shutdown()
+        b.shutdown()
+
+
+def test_plain_cyclonedds_interop_and_user_data(domain):
+    """A reader/writer that knows nothing of the project (as ROS 2 would be) talks to the transport."""
+    t = DdsTransport("proj")
+    dp = DomainParticipant(domain)
+    try:
+        t.advertise("/taskupdate/allocation")
+        got = []
+        t.subscribe("/taskupdate/new_task", got.append)
+        # new_task readers request TRANSIENT_LOCAL, so a writer must offer it (ros2 topic pub --qos-durability)
+        w = DataWriter(dp, Topic(dp, "rt/taskupdate/new_task", PlainString),
+                       qos=Qos(Policy.Reliability.Reliable(duration(seconds=1)), Policy.Durability.TransientLocal))
+        r = DataReader(dp, Topic(dp, "rt/taskupdate/allocation", PlainString),
+                       qos=Qos(Policy.Reliability.Reliable(duration(seconds=1)), Policy.Durability.TransientLocal,
+                               Policy.History.KeepLast(10)))
+        t.publish("/taskupdate/allocation", '{"a": 1}')
+        deadline = time.time() + 5
+        plain = []
+        while time.time() < deadline and not plain:
+            plain = [s.data for s in r.take(N=10)]
+            time.sleep(0.05)
+        assert plain == ['{"a": 1}']
+        deadline = time.time() + 5
+        while time.time() < deadline and not got:
+            w.write(PlainString(data="hello"))
+            t.spin(timeout=0.1)
+        assert got and got[0] == "hello"
+        # endpoint and participant USER_DATA carry the ROS 2 type hash; the type name is ROS's
+        pubs = BuiltinDataReader(dp, BuiltinTopicDcpsPublication)
+        parts = BuiltinDataReader(dp, BuiltinTopicDcpsParticipant)
+        deadline = time.time() + 5
+        mine, pud = None, []
+        while time.time() < deadline and (mine is None or not pud):
+            for s in pubs.take(N=50):
+                if s.topic_name == "rt/taskupdate/allocation" and s.participant_key != dp.guid:
+                    mine = s
+            pud += [p.qos[Policy.Userdata] for p in parts.take(N=50) if p.key != dp.guid]
+            time.sleep(0.05)
+        assert mine is not None and mine.type_name == "std_msgs::msg::dds_::String_"
+        assert mine.qos[Policy.Userdata].data == USER_DATA
+        assert mine.qos[Policy.Durability] == Policy.Durability.TransientLocal
+        assert any(u is not None and u.data == USER_DATA for u in pud)
+    finally:
+        t.shutdown()
+
+
+def test_worker_does_not_block_callbacks(domain):
+    t = DdsTransport("w")
+    try:
+        ticks, done = [], []
+        t.create_timer(0.05, lambda: ticks.append(time.monotonic()))
+        t.run_in_worker(lambda: time.sleep(0.6) or "ok", lambda r, e: done.append(r))
+        assert spin_until(t, lambda: bool(done), timeout=3)
+        assert done == ["ok"] and len(ticks) >= 8
+    finally:
+        t.shutdown()
+
+
+def test_domain_isolation(domain, monkeypatch):
+    a = DdsTransport("a")
+    monkeypatch.setenv("ROS_DOMAIN_ID", str(domain % 200 + 1))
+    b = DdsTransport("b")
+    try:
+        got = []
+        b.subscribe("/tu/allocation", got.append)
+        a.publish("/tu/allocation", "x")
+        b.spin(timeout=1.0)
+        assert got == []
+    finally:
+        a.shutdown()
+        b.shutdown()
+
+
+def test_samples_are_xcdr1(domain):
+    """ROS readers reject XCDR2: the writer's QoS says XCDR1 and the serialized header is CDR (0x0001 LE)."""
+    from taskupdate_ros.transport.base import qos_for
+    from taskupdate_ros.transport.dds import dds_qos
+    from taskupdate_ros.transport.std_msgs_string import String_
+
+    q = dds_qos(qos_for("/x/token"), writer=True)
+    assert q[Policy.DataRepresentation] == Policy.DataRepresentation(use_cdrv0_representation=True)
+    assert String_(data="x").serialize()[:2] in (b"\x00\x01", b"\x00\x00")  # CDR_LE / CDR_BE, not XCDR2 (0x0006+)
+
+
+def test_cyclonedds_uri_is_honoured(tmp_path):
+    """A broken CYCLONEDDS_URI stops the transport with a clear one-line error (so it is read), exit 2."""
+    import subprocess
+    import sys
+
+    env = dict(os.environ, CYCLONEDDS_URI=(tmp_path / "missing.xml").as_uri(), ROS_DOMAIN_ID="7")
+    out = subprocess.run([sys.executable, "-m", "taskupdate_ros.cli.main", "watch", "--once", "--duration", "1",
+                          "--transport", "dds"], env=env, capture_output=True, text=True, timeout=30)
+    assert out.returncode == 2 and "cannot start Cyclone DDS on domain 7" in out.stderr
+    assert "missing.xml" in out.stderr

@@ -358,11 +358,20 @@ def namespace_problem(text: str) -> bool:
     return len(text) > 200 or not _NAMESPACE.fullmatch(text)
 
 
+def namespace_reason(text: str) -> str | None:
+    """Why ``text`` is not a ROS 2 topic namespace (``None``: it is); the words of the ``--namespace`` flags
+    and of the robot's ``namespace`` parameter."""
+    if not namespace_problem(text):
+        return None
+    return (f"namespace must be a ROS 2 namespace (names of letters, digits and _, not starting with a digit, "
+            f"separated by single /), got {text!r}")
+
+
 def namespace(text: str) -> str:
     """An argparse ``type=``: a ROS 2 topic namespace (:func:`namespace_problem`)."""
-    if namespace_problem(text):
-        raise argparse.ArgumentTypeError(f"{text!r} is not a ROS 2 namespace (names of letters, digits and _, "
-                                         "not starting with a digit, separated by single /)")
+    reason = namespace_reason(text)
+    if reason is not None:
+        raise argparse.ArgumentTypeError(reason)
     return text
 
 

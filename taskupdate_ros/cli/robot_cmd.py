@@ -3,6 +3,8 @@
 from __future__ import annotations
 
 import argparse
+import re
+from collections.abc import Callable, Sequence
 from typing import Any
 
 from taskupdate_ros import validation
@@ -20,24 +22,52 @@ from taskupdate_ros.cli.budget_args import add_budget_arguments
 from taskupdate_ros.errors import TaskUpdateError
 from taskupdate_ros.transport import base
 
-MAX_PERIOD = 86400.0  # a day: larger periods are a typo
-MAX_STEPS = 100_000  # the scenario's new_task.after_steps bound
-SECONDS = validation.number(0.0, MAX_PERIOD, exclusive_minimum=True)
+MAX_PERIOD = 86400.0  # a day: larger durations are a typo
+DURATION = validation.number(0.0, MAX_PERIOD, exclusive_minimum=True)
+
+# the flags of `taskupdate robot` made from the parameter table (nodes/ros_params.py), in --help order
+NODE_FLAGS = ("step_period", "mode", "wait_at_step")
+PERIOD_FLAGS = ("liveness_timeout", "token_retry", "stall_timeout", "startup_grace", "forget_after", "event_rate")
+QUEUE_FLAGS = ("max_queued_per_operator", "max_queued")
+TUNING_FLAGS = NODE_FLAGS + PERIOD_FLAGS + QUEUE_FLAGS  # shared with `taskupdate team`
+
+
+def flag_type(spec: Any) -> Callable[[str], Any]:
+    """The argparse ``type=`` of a parameter's flag: the parameter's own check (ParamSpec.from_text), so a
+    flag and ``ros2 param set`` refuse the same values in the same words."""
+    from taskupdate_ros.nodes.ros_params import ParamError
+
+    def parse(text: str) -> Any:
+        try:
+            return spec.from_text(text)
+        except ParamError as exc:
+            raise argparse.ArgumentTypeError(str(exc)) from None
+
+    parse.__name__ = spec.type.__name__
+    return parse
+
+
+def add_param_arguments(parser: Any, names: Sequence[str], ros: bool = True) -> None:
+    """One flag per parameter of ``names`` (``--step-period`` for step_period), typed, checked and described
+    by its ParamSpec; absent: ``None`` (the parameter's default).  ``ros``: a robot's command (the help names
+    the ROS parameter and says which are live)."""
+    from taskupdate_ros.nodes.ros_params import SPECS
+
+    for name in names:
+        spec = SPECS[name]
+        metavar = ("{" + ",".join(spec.choices) + "}" if spec.choices
+                   else {float: "X", int: "N"}.get(spec.type, "TEXT"))
+        limits = "" if spec.choices else spec.constraints()  # (choices: the metavar lists them)
+        about = spec.description if ros else re.sub(r"\s*\((live|read-only)[^)]*\)", "", spec.description)
+        text = f"{about}{'; ' + limits if limits else ''} (default {spec.default}" + (
+            f"; ROS parameter {name})" if ros else ")")
+        parser.add_argument(spec.flag, type=flag_type(spec), default=None, metavar=metavar,
+                            help=text.replace("%", "%%"))
 
 
 def add_period_arguments(parser: argparse.ArgumentParser) -> None:
     """The reliability periods (docs/RELIABILITY.md), shared with `taskupdate team`; None: computed default."""
-    parser.add_argument("--liveness-timeout", type=SECONDS, default=None, metavar="S",
-                        help="seconds without a heartbeat before a robot counts as gone (default max(3, 10 steps))")
-    parser.add_argument("--token-retry", type=SECONDS, default=None, metavar="S",
-                        help="seconds before a token hand-over nobody passed on is sent again "
-                             "(default max(1, 5 steps))")
-    parser.add_argument("--stall-timeout", type=SECONDS, default=None, metavar="S",
-                        help="seconds without token progress before the coordinator recovers a token whose sender is "
-                             "lost too (default liveness timeout + 2 token retries; docs/RELIABILITY.md)")
-    parser.add_argument("--startup-grace", type=validation.number(0.0, MAX_PERIOD), default=None, metavar="S",
-                        help="seconds a (re)started or reconnected robot listens before it starts a token or "
-                             "publishes an allocation (default min(2, liveness timeout))")
+    add_param_arguments(parser, PERIOD_FLAGS)
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -47,34 +77,13 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     need = parser.add_argument_group("required (here or as ROS parameters scenario, robot_id)")
     need.add_argument("--scenario", metavar="FILE", help="scenario YAML (ROS parameter: scenario)")
     need.add_argument("--robot-id", metavar="ID", help="robot of the scenario this node runs (ROS parameter: robot_id)")
-    parser.add_argument("--step-period", type=SECONDS, default=None, metavar="S",
-                        help="seconds per simulated execution step (default 0.2; ROS parameter: step_period)")
-    parser.add_argument("--mode", choices=("token", "token+optimal"), default=None,
-                        help="allocation mode when this robot is the last holder (default token+optimal: "
-                             "the team allocation, within 1%% of the optimum; token: Alg. 3; ROS parameter: mode)")
-    parser.add_argument("--wait-at-step", type=validation.integer(0, MAX_STEPS, allow_negative_one=True),
-                        default=None, metavar="N",
-                        help="execute N steps, then hold until a new task arrives (the paper's scenario: "
-                             "new_task.after_steps; ROS parameter: wait_at_step; default -1 = never hold)")
-    add_period_arguments(parser)
-    parser.add_argument("--forget-after", type=SECONDS, default=None, metavar="S",
-                        help="seconds a lost robot stays in the team the quorum is counted in "
-                             "(default max(30, 10 liveness timeouts))")
-    parser.add_argument("--event-rate", type=validation.number(0.1, 10000.0), default=None, metavar="N",
-                        help="invalid_message / error events per second at most (default 20)")
-    parser.add_argument("--duration", type=SECONDS, default=None, metavar="S",
+    add_param_arguments(parser, TUNING_FLAGS)
+    parser.add_argument("--duration", type=DURATION, default=None, metavar="S",
                         help="exit after this many seconds (default: run until stopped)")
-    parser.add_argument("--max-queued-per-operator", type=validation.integer(1, 1_000_000), default=None, metavar="N",
-                        help="as the team's sequencer, admit at most N unallocated tasks per operator (new_task "
-                             "sender); the excess is rejected with task_rejected (default 32; ROS parameter: "
-                             "max_queued_per_operator)")
-    parser.add_argument("--max-queued", type=validation.integer(1, 1_000_000), default=None, metavar="N",
-                        help="as the sequencer, admit at most N unallocated tasks in total (default 128; ROS "
-                             "parameter: max_queued)")
     parser.add_argument("--synthesis-in-thread", action="store_true",
                         help="compute tables in a thread of this process instead of a worker process (default: a "
                              "worker process, so heartbeats never wait for synthesis)")
-    add_budget_arguments(parser)
+    add_budget_arguments(parser, ros=True)
     add_log_level_argument(parser)
     add_middleware_arguments(parser)
     add_security_arguments(parser)  # ROS parameters: keys, key, team, insecure
@@ -103,34 +112,25 @@ def run(args: argparse.Namespace) -> int:
 
     chosen = require_transport(args.transport)  # looked up at run time (tests patch it)
     values = cli_values(args)
-    current = dict(values)
+    live = ros_params.LiveParams(values)
     node: RobotNode | None = None
     transport = None
     if chosen == "rclpy":  # parameters (launch file, -p, --params-file) override the command line
         rid = args.robot_id or ros_params.robot_id_from_ros_args(ros_argv()) or ""
         ros = transport = open_transport("rclpy", ros_params.node_name(rid))
 
-        def validate(changes: dict[str, Any]) -> str | None:
-            return ros_params.refusal(changes, current)
-
         def apply(changes: dict[str, Any]) -> None:
-            config, mode = ros_params.applied(changes, current)
-            limits = ros_params.admission_applied(changes, current)
-            budget = ros_params.budget_applied(changes, current)
-            current.update(changes)
+            live.apply(changes, node)
             if node is not None:
-                node.retune(config, mode, limits)
-                if budget is not None and isinstance(node.planner, ScenarioPlanner):
-                    node.planner.budget = budget  # the next tables computed (each job carries its budget)
                 ros.logger.info("parameters set: %s", ", ".join(f"{k}={v!r}" for k, v in changes.items()))
 
         specs = [replace(spec, default=values[spec.name]) for spec in ros_params.ROBOT_PARAMS]
         try:
-            values = transport.declare_parameters(specs, validate, apply)  # type: ignore[attr-defined]
+            values = transport.declare_parameters(specs, live.refusal, apply)  # type: ignore[attr-defined]
         except TaskUpdateError:
             transport.shutdown()
             raise
-        current.update(values)
+        live.values.update(values)
     try:
         reason = ros_params.refusal(values, ros_params.defaults(), starting=True)
         if reason is not None:

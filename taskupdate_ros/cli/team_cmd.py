@@ -24,7 +24,7 @@ from taskupdate_ros.cli._common import (
     setup_logging,
 )
 from taskupdate_ros.cli.budget_args import add_budget_arguments, budget_from_args
-from taskupdate_ros.cli.robot_cmd import MAX_STEPS, SECONDS, add_period_arguments
+from taskupdate_ros.cli.robot_cmd import DURATION, TUNING_FLAGS, add_param_arguments, cli_values
 from taskupdate_ros.errors import TaskUpdateError
 from taskupdate_ros.transport.base import DEFAULT_NAMESPACE
 
@@ -61,15 +61,10 @@ def parse_robots(spec: str, known: list[str]) -> list[str]:
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("scenario", help="scenario YAML")
     parser.add_argument("--robots", required=True, help="robot ids and ranges, e.g. 'robot1..robot50,robot60'")
-    parser.add_argument("--step-period", type=SECONDS, default=0.2, metavar="S", help="seconds per step (default 0.2)")
-    parser.add_argument("--mode", choices=("token", "token+optimal"), default="token+optimal",
-                        help="allocation when a robot is the last holder (default token+optimal; token: Alg. 3)")
-    parser.add_argument("--wait-at-step", type=validation.integer(0, MAX_STEPS), default=None, metavar="N",
-                        help="execute N steps, then hold until a new task arrives (default: never hold)")
-    add_period_arguments(parser)
+    add_param_arguments(parser, TUNING_FLAGS, ros=False)  # every robot's; checked as `taskupdate robot` checks them
     parser.add_argument("--synthesis-workers", type=validation.integer(1, 64), default=2, metavar="N",
                         help="worker processes computing tables for all the robots of this process (default 2)")
-    parser.add_argument("--duration", type=SECONDS, default=None, metavar="S",
+    parser.add_argument("--duration", type=DURATION, default=None, metavar="S",
                         help="exit after this many seconds (default: run until stopped)")
     parser.add_argument("--log-level", type=str.upper, choices=LOG_LEVELS, default="WARNING",
                         help="log messages of this level and above go to stderr (default WARNING)")
@@ -80,12 +75,16 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 def run(args: argparse.Namespace) -> int:
     from taskupdate_ros.model import load_scenario
-    from taskupdate_ros.nodes import decode_cache
+    from taskupdate_ros.nodes import decode_cache, ros_params
     from taskupdate_ros.nodes.robot import RobotNode
     from taskupdate_ros.nodes.scenario_planner import ScenarioPlanner, SynthesisPool
 
     if args.synthesis_workers < 1:
         raise TaskUpdateError(f"team: --synthesis-workers must be at least 1, got {args.synthesis_workers}")
+    values = cli_values(args)  # the robot parameters, refused as `taskupdate robot` refuses them
+    reason = ros_params.refusal(values, ros_params.defaults(), starting=True)
+    if reason is not None:
+        raise TaskUpdateError(f"team: {reason}")
     scenario = load_scenario(args.scenario)
     ids = parse_robots(args.robots, list(scenario.robot_ids))
     setup_logging(args.log_level, "team ")
@@ -97,10 +96,9 @@ def run(args: argparse.Namespace) -> int:
     transport = open_transport(args.transport, f"taskupdate_team_{ids[0]}")
     install_sigterm(transport)
     try:
-        nodes = [RobotNode(transport, p, args.namespace or DEFAULT_NAMESPACE, args.step_period, args.mode,
-                           liveness_timeout=args.liveness_timeout, wait_at_step=args.wait_at_step,
-                           token_retry=args.token_retry, stall_timeout=args.stall_timeout,
-                           startup_grace=args.startup_grace, security=sec)
+        nodes = [RobotNode(transport, p, args.namespace or DEFAULT_NAMESPACE, float(values["step_period"]),
+                           values["mode"], security=sec, admission=ros_params.admission(values),
+                           **ros_params.node_options(values))
                  for p, sec in zip(planners, securities, strict=True)]
         transport.logger.warning("team of %d robots up (%s .. %s, %s transport)", len(nodes), ids[0], ids[-1],
                                  transport.name)

@@ -77,6 +77,10 @@ def main(argv: list[str] | None = None) -> int:
     try:
         values = transport.declare_parameters(ros_params.VIZ_PARAMS, lambda c: "viz parameters are read-only",
                                               lambda c: None)
+        for spec in ros_params.VIZ_PARAMS:  # a -p override out of range: the parameter's own words
+            reason = spec.problem(values[spec.name])
+            if reason is not None:
+                raise TaskUpdateError(f"viz: {reason}")
         if not values["scenario"]:
             raise TaskUpdateError("viz: the scenario parameter is required (-p scenario:=<path>)")
         drawing = scenario_drawing(load_scenario(values["scenario"]))

@@ -15,6 +15,7 @@ from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import Any, Protocol
 
+from taskupdate_ros.budget import DEFAULT_BUDGET, Budget
 from taskupdate_ros.tables import RobotTables, Subset
 
 
@@ -62,6 +63,9 @@ class Planner(Protocol):
     def switch_to(self, tables: RobotTables, subset: Sequence[int], subtasks: Sequence[str]) -> None:
         """Adopt the behaviour for ``subset`` (computed from the snapshot); execution resumes from it."""
 
+    def set_budget(self, budget: Budget) -> None:
+        """The budget of the next tables computed (a live ``ros2 param set``; tables under way keep theirs)."""
+
 
 class TablePlanner:
     """A planner with fixed tables and a fixed route: the protocol without synthesis (tests, benchmarks).
@@ -83,6 +87,10 @@ class TablePlanner:
         self.compute_delay = compute_delay
         self.fail = fail
         self.computed = 0
+        self.budget = DEFAULT_BUDGET  # fixed tables: kept, not applied
+
+    def set_budget(self, budget: Budget) -> None:
+        self.budget = budget
 
     def view(self) -> ExecView:
         n = len(self.prefix)

@@ -18,12 +18,13 @@ import re
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import Any, Protocol
 
 from taskupdate_ros import validation
 from taskupdate_ros.budget import DEFAULT_BUDGET as _B
 from taskupdate_ros.budget import Budget
 from taskupdate_ros.errors import TaskUpdateError
+from taskupdate_ros.nodes.planner import Planner
 from taskupdate_ros.nodes.reliability import ReliabilityConfig
 from taskupdate_ros.nodes.robot import DEFAULT_MODE, MODES
 from taskupdate_ros.nodes.task_order import DEFAULT_PER_OPERATOR, DEFAULT_TOTAL, AdmissionLimits
@@ -33,14 +34,18 @@ DEFAULT = -1.0  # the value of a period parameter that means "the default comput
 
 @dataclass(frozen=True)
 class ParamSpec:
-    """One parameter: ROS type (``str``, ``float``, ``int``), default, description, range, read-only."""
+    """One parameter: ROS type (``str``, ``float``, ``int``, ``bool``), default, description, range, read-only.
+
+    The one place its checks live: :meth:`problem` is what ``ros2 param set`` (the rclpy on-set callback, via
+    :func:`refusal`), a ``-p`` override at start-up and the command-line flag (:meth:`from_text`) all refuse
+    with, in the same words."""
 
     name: str
     type: type
     default: Any
     description: str
     read_only: bool = False
-    low: float | None = None  # inclusive range (ROS FloatingPointRange / IntegerRange)
+    low: float | None = None  # inclusive range
     high: float | None = None
     choices: tuple[str, ...] = ()
     default_sentinel: bool = False  # -1 means "derived default" (the description says which)
@@ -49,6 +54,80 @@ class ParamSpec:
     @property
     def flag(self) -> str:
         return "--" + self.name.replace("_", "-")
+
+    @property
+    def live(self) -> bool:
+        """Settable on a running node (``ros2 param set``); read-only ones are fixed at start-up."""
+        return not self.read_only
+
+    def problem(self, value: Any) -> str | None:
+        """Why ``value`` is not a valid value of this parameter (``None``: it is)."""
+        reason = self._type_problem(value)
+        if reason is not None:
+            return reason
+        if self.choices and value not in self.choices:
+            return f"{self.name} must be one of {', '.join(self.choices)}, got {value!r}"
+        if self.low is not None and self.high is not None and not self.low <= value <= self.high:
+            return f"{self.name} must be in [{_num(self.low)}, {_num(self.high)}], got {value!r}"
+        if self.default_sentinel and value != DEFAULT:
+            if self.non_negative and value < 0:
+                return f"{self.name} must not be negative (or -1 for the default), got {value!r}"
+            if not self.non_negative and value <= 0:
+                return f"{self.name} must be positive (or -1 for the default), got {value!r}"
+        if self.name == "namespace" and value:
+            return validation.namespace_reason(value)
+        return None
+
+    def _type_problem(self, value: Any) -> str | None:
+        if self.type is float:
+            if isinstance(value, bool) or not isinstance(value, (int, float)):
+                return f"{self.name} must be a number (a double), got {value!r}"
+            if not math.isfinite(value):
+                return f"{self.name} must be finite, got {value!r}"
+        elif self.type is bool:
+            if not isinstance(value, bool):
+                return f"{self.name} must be true or false, got {value!r}"
+        elif self.type is int:
+            if isinstance(value, bool) or not isinstance(value, int):
+                return f"{self.name} must be an integer, got {value!r}"
+        elif not isinstance(value, str):
+            return f"{self.name} must be a string, got {value!r}"
+        return None
+
+    def from_text(self, text: str) -> Any:
+        """The value a command-line flag's ``text`` gives, checked as a ROS parameter set is (the same
+        refusal, :class:`ParamError` with :meth:`problem`'s words).  Text that is not of the type is refused
+        as that text."""
+        value: Any = text
+        try:
+            if self.type is float:
+                value = float(text)
+            elif self.type is int:
+                value = int(text)
+            elif self.type is bool:
+                value = {"true": True, "false": False}.get(text.strip().lower(), text)
+        except ValueError:
+            pass
+        reason = self.problem(value)
+        if reason is not None:
+            raise ParamError(reason)
+        return value
+
+    def constraints(self) -> str:
+        """The accepted values in words (the ROS descriptor's additional_constraints, the flag's help)."""
+        parts: list[str] = []
+        if self.choices:
+            parts.append("one of: " + ", ".join(self.choices))
+        if self.low is not None and self.high is not None:
+            rng = f"in [{_num(self.low)}, {_num(self.high)}]"
+            if self.default_sentinel:
+                rng += ", " + ("not negative" if self.non_negative else "positive") + ", or -1 for the default"
+            parts.append(rng)
+        return "; ".join(parts)
+
+
+class ParamError(TaskUpdateError):
+    """A parameter value refused (the message is :meth:`ParamSpec.problem`'s)."""
 
 
 ROBOT_PARAMS: tuple[ParamSpec, ...] = (
@@ -102,7 +181,7 @@ ROBOT_PARAMS: tuple[ParamSpec, ...] = (
 BUDGET_PARAMS = {"max_automaton_states": "automaton_states", "max_automaton_edges": "automaton_edges",
                  "max_joint_states": "joint_states", "max_memory_mb": "memory_mb", "time_budget": "time_s"}
 SPECS: dict[str, ParamSpec] = {p.name: p for p in ROBOT_PARAMS}
-LIVE = tuple(p.name for p in ROBOT_PARAMS if not p.read_only)
+LIVE = tuple(p.name for p in ROBOT_PARAMS if p.live)
 PERIODS = ("liveness_timeout", "token_retry", "stall_timeout", "startup_grace", "forget_after")
 
 
@@ -115,31 +194,7 @@ def check_value(name: str, value: Any) -> str | None:
     spec = SPECS.get(name)
     if spec is None:
         return f"unknown parameter {name!r} (have {', '.join(SPECS)})"
-    if spec.type is float:
-        if isinstance(value, bool) or not isinstance(value, (int, float)):
-            return f"{name} must be a number of seconds (a double), got {value!r}"
-        if not math.isfinite(value):
-            return f"{name} must be finite, got {value!r}"
-    elif spec.type is bool:
-        if not isinstance(value, bool):
-            return f"{name} must be true or false, got {value!r}"
-    elif spec.type is int:
-        if isinstance(value, bool) or not isinstance(value, int):
-            return f"{name} must be an integer, got {value!r}"
-    elif not isinstance(value, str):
-        return f"{name} must be a string, got {value!r}"
-    if spec.choices and value not in spec.choices:
-        return f"{name} must be one of {', '.join(spec.choices)}, got {value!r}"
-    if spec.low is not None and spec.high is not None and not spec.low <= value <= spec.high:
-        return f"{name} must be in [{_num(spec.low)}, {_num(spec.high)}], got {value!r}"
-    if spec.default_sentinel and value != DEFAULT:
-        if spec.non_negative and value < 0:
-            return f"{name} must not be negative (or -1 for the default), got {value!r}"
-        if not spec.non_negative and value <= 0:
-            return f"{name} must be positive (or -1 for the default), got {value!r}"
-    if name == "namespace" and value and validation.namespace_problem(value):
-        return f"namespace must be a ROS namespace such as /team2, got {value!r}"
-    return None
+    return spec.problem(value)
 
 
 def _num(x: float) -> str:
@@ -194,6 +249,39 @@ def admission_applied(changes: Mapping[str, Any], current: Mapping[str, Any]) ->
     """The sequencer's new queue bounds after accepted live ``changes`` (``None``: unchanged)."""
     new = admission({**current, **changes})
     return new if new != admission(current) else None
+
+
+class Tunable(Protocol):
+    """What :class:`LiveParams` changes on a running robot (:class:`~taskupdate_ros.nodes.robot.RobotNode`)."""
+
+    planner: Planner
+
+    def retune(self, config: ReliabilityConfig | None = None, mode: str | None = None,
+               admission: AdmissionLimits | None = None) -> None: ...
+
+
+class LiveParams:
+    """The parameters of a running robot: the one object that refuses a change (``ros2 param set``: the rclpy
+    transport's on-set callback asks :meth:`refusal`) or applies an accepted one (:meth:`apply`: the node's
+    periods, mode and queue bounds through ``retune``, the synthesis budget through its planner)."""
+
+    def __init__(self, values: Mapping[str, Any]) -> None:
+        self.values: dict[str, Any] = {**defaults(), **values}
+
+    def refusal(self, changes: Mapping[str, Any]) -> str | None:
+        return refusal(changes, self.values)
+
+    def apply(self, changes: Mapping[str, Any], node: Tunable | None) -> None:
+        """Apply accepted ``changes``: they become the current values; ``node`` (``None``: not started yet)
+        gets what they change."""
+        config, mode = applied(changes, self.values)
+        limits = admission_applied(changes, self.values)
+        new_budget = budget_applied(changes, self.values)
+        self.values.update(changes)
+        if node is not None:
+            node.retune(config, mode, limits)
+            if new_budget is not None:
+                node.planner.set_budget(new_budget)
 
 
 def node_options(values: Mapping[str, Any]) -> dict[str, Any]:

@@ -276,6 +276,10 @@ class ScenarioPlanner:
                         if isolate and pool is None else None)
         self._pool = pool
 
+    def set_budget(self, budget: Budget) -> None:
+        """The budget of the next tables computed (each job carries its own: one under way keeps its budget)."""
+        self.budget = budget
+
     def close(self) -> None:
         """Stop the worker process (if any) and any computation in it."""
         if self._worker is not None:

@@ -14,9 +14,9 @@ moved by ``--ros-args -r __ns:=/team2`` or launch's ``PushRosNamespace``) and ev
 by its *relative* name (``token``), so ROS resolves and remaps it; :meth:`RclpyTransport.topic_namespace` is
 the namespace the nodes build their topic names from.
 
-Parameters (:meth:`RclpyTransport.declare_parameters`): typed from their defaults, with description, range
-and read-only flag; an on-set callback refuses a bad value with the reason the caller's ``validate`` gives
-and applies an accepted one on the callback thread (``apply`` through ``call_soon``).
+Parameters (:meth:`RclpyTransport.declare_parameters`): typed from their defaults, with description, the
+accepted values in words and read-only flag; an on-set callback refuses a bad value with the reason the
+caller's ``validate`` gives and applies an accepted one on the callback thread (``apply`` through ``call_soon``).
 
 Signals: this transport handles SIGINT and SIGTERM itself (``rclpy.init`` with
 ``SignalHandlerOptions.NO``): the first one ends ``spin`` (it returns False) and the node, the executor and
@@ -42,7 +42,7 @@ from collections.abc import Callable, Sequence
 from typing import Any
 
 import rclpy
-from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor, SetParametersResult
+from rcl_interfaces.msg import ParameterDescriptor, SetParametersResult
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
@@ -105,15 +105,13 @@ class _RosLogHandler(logging.Handler):
 
 
 def parameter_descriptor(spec: Any) -> ParameterDescriptor:
-    """A typed ParameterDescriptor for ``spec`` (attributes name, type, description, read_only, low, high,
-    choices: :class:`taskupdate_ros.nodes.ros_params.ParamSpec`); the type is the default value's."""
+    """A typed ParameterDescriptor for ``spec`` (:class:`taskupdate_ros.nodes.ros_params.ParamSpec`: name,
+    description, read_only, and its accepted values in words as additional_constraints); the type is the
+    default value's.  The range is not a floating_point_range / integer_range: rclpy would refuse an
+    out-of-range value in its own words before the on-set callback, and a flag, a ``-p`` override and
+    ``ros2 param set`` are to refuse the same values with the same message (ParamSpec.problem)."""
     d = ParameterDescriptor(name=spec.name, description=spec.description, read_only=bool(spec.read_only))
-    if spec.choices:
-        d.additional_constraints = "one of: " + ", ".join(spec.choices)
-    if spec.type is float and spec.low is not None and spec.high is not None:
-        d.floating_point_range = [FloatingPointRange(from_value=float(spec.low), to_value=float(spec.high), step=0.0)]
-    elif spec.type is int and spec.low is not None and spec.high is not None:
-        d.integer_range = [IntegerRange(from_value=int(spec.low), to_value=int(spec.high), step=1)]
+    d.additional_constraints = spec.constraints()
     return d
 
 

@@ -51,17 +51,18 @@ def test_cli_values_fill_the_defaults():
 
 
 @pytest.mark.parametrize("name, value, reason", [
-    ("step_period", "not_a_number", "step_period must be a number of seconds (a double), got 'not_a_number'"),
+    ("step_period", "not_a_number", "step_period must be a number (a double), got 'not_a_number'"),
     ("step_period", 0.0, "step_period must be in [0.001, 60], got 0.0"),
     ("step_period", math.nan, "step_period must be finite, got nan"),
-    ("step_period", True, "step_period must be a number of seconds (a double), got True"),
+    ("step_period", True, "step_period must be a number (a double), got True"),
     ("mode", "bogus", "mode must be one of token, token+optimal, got 'bogus'"),
     ("liveness_timeout", -0.5, "liveness_timeout must be positive (or -1 for the default), got -0.5"),
     ("liveness_timeout", 0.0, "liveness_timeout must be positive (or -1 for the default), got 0.0"),
     ("startup_grace", -0.5, "startup_grace must not be negative (or -1 for the default), got -0.5"),
     ("wait_at_step", 1.5, "wait_at_step must be an integer, got 1.5"),
     ("wait_at_step", -2, "wait_at_step must be in [-1, 1000000], got -2"),
-    ("namespace", "team 2", "namespace must be a ROS namespace such as /team2, got 'team 2'"),
+    ("namespace", "team 2", "namespace must be a ROS 2 namespace (names of letters, digits and _, not starting "
+                                     "with a digit, separated by single /), got 'team 2'"),
     ("robot_id", 3, "robot_id must be a string, got 3"),
     ("colour", "red", "unknown parameter 'colour' (have robot_id, scenario, namespace, keys, key, team, insecure, "
                       "wait_at_step, "

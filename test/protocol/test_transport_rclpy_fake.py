@@ -384,8 +384,9 @@ def test_node_name_init_args_typed_parameters_qos_and_logging(fake_rclpy):
     assert d["robot_id"].read_only and d["scenario"].read_only and d["namespace"].read_only and d["keys"].read_only
     assert not d["step_period"].read_only and not d["mode"].read_only
     assert "heartbeat" in d["step_period"].description and "token+optimal" in d["mode"].additional_constraints
-    r = d["step_period"].floating_point_range[0]
-    assert (r.from_value, r.to_value) == (0.001, 60.0) and d["wait_at_step"].integer_range[0].from_value == -1
+    # the range in words, not a floating_point_range: rclpy would refuse in its own words before our callback
+    assert d["step_period"].additional_constraints == "in [0.001, 60]" and not d["step_period"].floating_point_range
+    assert d["wait_at_step"].additional_constraints == "in [-1, 1000000]" and not d["wait_at_step"].integer_range
     t.shutdown()
 
 
@@ -399,9 +400,9 @@ def test_a_wrong_type_or_out_of_range_override_is_one_line(fake_rclpy):
         t.declare_parameters(ros_params.ROBOT_PARAMS, lambda c: None, lambda c: None)
     t.shutdown()
     u = mod.RclpyTransport("tu_b", ros_args=["x", "--ros-args", "-p", "step_period:=100.0"])
-    with pytest.raises(TaskUpdateError, match="ROS parameter step_period: .*out of range"):
-        u.declare_parameters(ros_params.ROBOT_PARAMS, lambda c: None, lambda c: None)
-    u.shutdown()
+    values = u.declare_parameters(ros_params.ROBOT_PARAMS, lambda c: None, lambda c: None)
+    u.shutdown()  # out of range: the node's start-up check refuses it, in the words of `--step-period 100`
+    assert ros_params.refusal(values, ros_params.defaults(), starting=True) == _flag_refusal("--step-period", "100")
 
 
 def test_topics_are_relative_to_the_node_namespace_and_follow_a_ns_remap(fake_rclpy):
@@ -706,6 +707,19 @@ def test_robot_node_exits_0_without_traceback_on_sigint_and_sigterm(fake_rclpy, 
     assert world.messages("/taskupdate/robot_state") and world.nodes[0].destroyed == 1 and not world.ok
 
 
+def _flag_refusal(flag, text):
+    """What `taskupdate robot FLAG TEXT` says is wrong with the value (argparse's "argument FLAG: " stripped)."""
+    import argparse
+
+    from taskupdate_ros.cli import robot_cmd
+
+    p = argparse.ArgumentParser(exit_on_error=False)
+    robot_cmd.add_arguments(p)
+    with pytest.raises(argparse.ArgumentError) as err:
+        p.parse_args([flag, text])
+    return str(err.value).removeprefix(f"argument {flag}: ")
+
+
 def test_parameters_set_live_or_refused_with_a_reason(fake_rclpy, monkeypatch, recorded_signals):
     """`ros2 param set`: step_period changes the heartbeat rate of the running node, a queue bound the
     sequencer's limits, a budget the planner's; read-only identity, a bad mode or an invalid period are refused
@@ -721,7 +735,10 @@ def test_parameters_set_live_or_refused_with_a_reason(fake_rclpy, monkeypatch, r
     def set_(name, value):
         node = world.nodes[0]
         (res,) = node.set_parameters([types.SimpleNamespace(name=name, value=value)])
-        results[name if name not in results else name + "2"] = res
+        key = name
+        while key in results:
+            key += "2"
+        results[key] = res
 
     def later():
         deadline = time.monotonic() + 30
@@ -733,6 +750,8 @@ def test_parameters_set_live_or_refused_with_a_reason(fake_rclpy, monkeypatch, r
         set_("mode", "bogus")
         set_("liveness_timeout", -0.5)
         set_("step_period", "not_a_number")
+        set_("step_period", 100.0)  # out of range: refused in the parameter's own words, as the flag is
+        set_("event_rate", 0.05)
         marks["set"] = time.time()
         set_("step_period", 0.4)
         set_("mode", "token+optimal")
@@ -761,7 +780,10 @@ def test_parameters_set_live_or_refused_with_a_reason(fake_rclpy, monkeypatch, r
     assert reasons["mode"] == (False, "mode must be one of token, token+optimal, got 'bogus'")
     assert reasons["liveness_timeout"] == (False, "liveness_timeout must be positive (or -1 for the default), got -0.5")
     assert reasons["step_period"][0] is False
-    assert reasons["step_period2"] == (True, "") and reasons["mode2"] == (True, "")
+    assert reasons["step_period2"] == (False, _flag_refusal("--step-period", "100.0"))
+    assert reasons["step_period2"][1] == "step_period must be in [0.001, 60], got 100.0"
+    assert reasons["event_rate"] == (False, _flag_refusal("--event-rate", "0.05"))
+    assert reasons["step_period22"] == (True, "") and reasons["mode2"] == (True, "")
     assert reasons["use_sim_time"] == (True, "")  # not ours: left to rclpy
     assert reasons["max_queued_per_operator"] == (True, "")
     assert reasons["max_joint_states"] == (True, "")

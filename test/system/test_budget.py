@@ -170,4 +170,4 @@ def test_cli_synth_and_plan_clean_error_within_budget(big_scenario):
     assert_one_line(p, "sub-task 3: automaton over 100,000 transitions")
     assert took < DEFAULT_BUDGET.time_s
     p, _ = run_cli("plan", str(PAPER), "--json", "--time-budget", "-1")
-    assert_one_line(p, "--time-budget: must be >= 0")
+    assert_one_line(p, "--time-budget: time_budget must be in [0, 86400], got -1.0")

@@ -15,7 +15,7 @@ line naming the file, key, flag or variable and the problem:
   (an LTL operator or constant, or read as prefix operators under Spot's lexer);
 - :func:`check_wire_subtasks`, :func:`check_id`: the limits of the wire (``new_task.schema.json``,
   ``common.schema.json``), checked before anything is published;
-- :func:`domain_id_from_env`: ``ROS_DOMAIN_ID``;
+- :func:`domain_id_from_env`: ``ROS_DOMAIN_ID`` (defined in :mod:`taskupdate_ros.domain`, the one parser);
 - :func:`number`, :func:`integer`: argparse ``type=`` functions (finite, in range).
 """
 
@@ -23,7 +23,6 @@ from __future__ import annotations
 
 import argparse
 import math
-import os
 import re
 from collections.abc import Callable, Mapping
 from functools import cache
@@ -36,10 +35,12 @@ from taskupdate_ros.errors import LTLSyntaxError, TaskUpdateError
 if TYPE_CHECKING:
     import yaml
 
+# ROS_DOMAIN_ID has its own leaf module (the dds transport, which may not import this one, parses it too)
+from taskupdate_ros.domain import MAX_DOMAIN_ID, domain_id_from_env  # noqa: E402, F401
+
 MAX_FILE_BYTES = 1 << 20  # 1 MiB: a scenario is a few KB
 MAX_YAML_DEPTH = 32  # a scenario nests 6 levels deep
 MAX_YAML_NODES = 200_000  # scalars, sequences and mappings with every alias expanded
-MAX_DOMAIN_ID = 232  # the largest domain whose DDS ports fit (ROS 2's range 0..232)
 
 ErrorType = type[TaskUpdateError]
 
@@ -306,21 +307,6 @@ def shorten(text: str, limit: int = 60) -> str:
 # --------------------------------------------------------------------------- environment
 
 
-def domain_id_from_env(environ: Mapping[str, str] | None = None) -> int | None:
-    """``ROS_DOMAIN_ID`` as an int, None if unset; an empty, non-integer or out-of-range value is an error."""
-    env = os.environ if environ is None else environ
-    if "ROS_DOMAIN_ID" not in env:
-        return None
-    raw = env["ROS_DOMAIN_ID"]
-    if not raw.strip():
-        raise TaskUpdateError("ROS_DOMAIN_ID is set but empty (unset it, or give an integer 0..232)")
-    try:
-        value = int(raw.strip())
-    except ValueError:
-        raise TaskUpdateError(f"ROS_DOMAIN_ID={raw!r} is not an integer (0..{MAX_DOMAIN_ID})") from None
-    if not 0 <= value <= MAX_DOMAIN_ID:
-        raise TaskUpdateError(f"ROS_DOMAIN_ID={value} is outside 0..{MAX_DOMAIN_ID}")
-    return value
 
 
 # --------------------------------------------------------------------------- argparse types

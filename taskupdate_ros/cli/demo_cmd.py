@@ -29,6 +29,7 @@ from pathlib import Path
 from taskupdate_ros import validation
 from taskupdate_ros.cli._common import localhost_config
 from taskupdate_ros.errors import TaskUpdateError
+from taskupdate_ros.modes import DEFAULT_MODE, MODES
 from taskupdate_ros.transport.base import DEFAULT_NAMESPACE
 
 
@@ -36,7 +37,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("scenario", help="scenario YAML with a new_task (e.g. config/paper_example.yaml)")
     parser.add_argument("--step-period", type=validation.number(0.01, 60.0), default=0.2, metavar="S",
                         help="seconds per execution step (default 0.2)")
-    parser.add_argument("--mode", choices=("token", "token+optimal"), default="token+optimal",
+    parser.add_argument("--mode", choices=MODES, default=DEFAULT_MODE,
                         help="allocation: token+optimal, the team allocation at the last holder (within 1%% of the "
                              "optimum), or token, Alg. 3 alone (default token+optimal)")
     parser.add_argument("--namespace", type=validation.namespace, default=DEFAULT_NAMESPACE,
@@ -71,7 +72,7 @@ def robot_env(domain_id: int | None = None) -> dict[str, str]:
 
 
 def start_robots(scenario: str, robot_ids: list[str], env: dict[str, str], log_dir: Path,
-                 step_period: float = 0.2, mode: str = "token+optimal", namespace: str = DEFAULT_NAMESPACE,
+                 step_period: float = 0.2, mode: str = DEFAULT_MODE, namespace: str = DEFAULT_NAMESPACE,
                  wait_at_step: int | None = None, extra: list[str] | None = None,
                  transport: str = "dds") -> list[subprocess.Popen]:
     """One ``taskupdate robot`` process per id; stdout/stderr to ``log_dir/<id>.log``."""

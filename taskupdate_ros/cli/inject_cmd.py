@@ -17,6 +17,7 @@ from taskupdate_ros.cli._common import (
     topic_namespace,
 )
 from taskupdate_ros.errors import TaskUpdateError
+from taskupdate_ros.modes import MODES
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -24,7 +25,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--file", metavar="FILE",
                         help="YAML/JSON: a list of formulas, {subtasks: [...]} or a scenario (its new_task)")
     parser.add_argument("--task-id", metavar="ID", help="task id (default: generated)")
-    parser.add_argument("--mode", choices=("token", "token+optimal"), default=None,
+    parser.add_argument("--mode", choices=MODES, default=None,
                         help="allocation mode for this task (default: the robots' own)")
     parser.add_argument("--wait", action="store_true", help="wait for the allocation and print it")
     parser.add_argument("--timeout", type=validation.number(0.0, 86400.0, exclusive_minimum=True), default=60.0,

@@ -31,7 +31,7 @@ SUBCOMMANDS: dict[str, tuple[str, str]] = {
 
 
 # the sub-commands that talk to a middleware: ROS_DOMAIN_ID is checked before any of them starts
-MIDDLEWARE_COMMANDS = ("robot", "inject", "watch", "dashboard", "demo")
+MIDDLEWARE_COMMANDS = ("robot", "team", "inject", "watch", "dashboard", "demo")
 
 DESCRIPTION = """\
 Automated task updates of LTL specifications for a team of heterogeneous robots: each robot computes

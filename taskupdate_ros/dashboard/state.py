@@ -17,6 +17,7 @@ from typing import Any
 
 from taskupdate_ros import validation
 from taskupdate_ros.errors import LTLSyntaxError, TaskUpdateError
+from taskupdate_ros.modes import MODES
 from taskupdate_ros.nodes.markers import PALETTE, layout
 from taskupdate_ros.nodes.monitor import Monitor
 from taskupdate_ros.security import Security
@@ -27,7 +28,6 @@ ALLOCATION_HISTORY = 20  # latest allocations shown
 KEEP_TASKS = 200  # allocations / tasks kept in the monitor before the oldest are forgotten
 INJECTION_HISTORY = 20
 MAX_INJECT_BODY = 64 * 1024  # bytes of an inject POST
-MODES = ("token", "token+optimal")
 REJOINED_SHOWN = 10.0  # seconds a robot that came back is marked "rejoined"
 
 

@@ -36,6 +36,7 @@ from typing import Any, NamedTuple
 
 from taskupdate_ros.allocation import TablesMissing, Token, TokenError
 from taskupdate_ros.errors import MessageError, TaskUpdateError
+from taskupdate_ros.modes import DEFAULT_MODE, MODES  # the allocation modes (one definition)
 from taskupdate_ros.nodes import decode_cache, messages, recovery
 from taskupdate_ros.nodes.context import NodeContext
 from taskupdate_ros.nodes.events import EventPublisher, jsonable
@@ -52,9 +53,6 @@ from taskupdate_ros.security.content import ContentError, ContentPending, check_
 from taskupdate_ros.transport.base import DEFAULT_NAMESPACE, Transport, qos_for, topic_name
 
 __all__ = ["DEFAULT_MODE", "MODES", "RobotNode", "TaskState", "reallocation_id"]
-
-MODES = ("token", "token+optimal")
-DEFAULT_MODE = "token+optimal"  # the last holder's team allocation (within 1% of the optimum), Alg. 3 alone: "token"
 Handler = Callable[[dict[str, Any], "str | None"], None]
 
 MAX_HELD = 64  # allocations / tokens held for their task or tables, per node

@@ -24,9 +24,9 @@ from taskupdate_ros import validation
 from taskupdate_ros.budget import DEFAULT_BUDGET as _B
 from taskupdate_ros.budget import Budget
 from taskupdate_ros.errors import TaskUpdateError
+from taskupdate_ros.modes import DEFAULT_MODE, MODES
 from taskupdate_ros.nodes.planner import Planner
 from taskupdate_ros.nodes.reliability import ReliabilityConfig
-from taskupdate_ros.nodes.robot import DEFAULT_MODE, MODES
 from taskupdate_ros.nodes.task_order import DEFAULT_PER_OPERATOR, DEFAULT_TOTAL, AdmissionLimits
 
 DEFAULT = -1.0  # the value of a period parameter that means "the default computed from step_period"

@@ -29,6 +29,7 @@ from taskupdate_ros.allocation import (
 )
 from taskupdate_ros.allocation.wire import encode_tables, tables_digest
 from taskupdate_ros.errors import MessageError
+from taskupdate_ros.modes import AllocationMode
 from taskupdate_ros.nodes.context import Duty, NodeContext
 from taskupdate_ros.nodes.tasks import TaskRecord, TaskState
 from taskupdate_ros.security.content import ContentError
@@ -364,7 +365,7 @@ class TokenProtocol(Duty):
         token_alloc = tok.allocation()
         chosen: Allocation = token_alloc
         extra: dict[str, Any] = {}
-        if rec.mode == "token+optimal" and order:  # (no tables at all, every synthesis failed: the token's)
+        if rec.mode == AllocationMode.TOKEN_OPTIMAL and order:  # (no tables at all, all synthesis failed: the token)
             opt = team_allocate([tok.tables[r] for r in order], token_alloc)
             extra = {"token_result": token_alloc.to_json(), "optimal_result": opt.to_json()}
             if (len(opt.unassigned), opt.total_cost) < (len(token_alloc.unassigned), token_alloc.total_cost):

@@ -63,20 +63,11 @@ def dds_topic_name(ros_name: str) -> str:
 
 
 def domain_id_from_env() -> int:
-    raw = os.environ.get("ROS_DOMAIN_ID", "").strip()
-    if not raw:
-        return 0
-    try:
-        value = int(raw)
-    except ValueError as exc:
-        from taskupdate_ros.errors import TaskUpdateError
+    """``ROS_DOMAIN_ID`` (unset: 0), parsed and checked by the one parser (taskupdate_ros.domain)."""
+    from taskupdate_ros.domain import domain_id_from_env as parse
 
-        raise TaskUpdateError(f"ROS_DOMAIN_ID={raw!r} is not an integer") from exc
-    if not 0 <= value <= 232:
-        from taskupdate_ros.errors import TaskUpdateError
-
-        raise TaskUpdateError(f"ROS_DOMAIN_ID={value} is outside 0..232")
-    return value
+    value = parse()
+    return 0 if value is None else value
 
 
 def dds_qos(profile: QosProfile, writer: bool) -> Qos:

@@ -175,6 +175,10 @@ ROWS += [
     Row("domain-abc", ["demo", str(PAPER)], "ROS_DOMAIN_ID='abc'", "not an integer", env={"ROS_DOMAIN_ID": "abc"}),
     Row("domain-empty", ["demo", str(PAPER)], "ROS_DOMAIN_ID", "empty", env={"ROS_DOMAIN_ID": ""}),
     Row("domain-999", ["demo", str(PAPER)], "ROS_DOMAIN_ID=999", "outside 0..232", env={"ROS_DOMAIN_ID": "999"}),
+    Row("domain-999-team", ["team", str(PAPER), "--robots", "robot1", "--transport", "local"], "ROS_DOMAIN_ID=999",
+        "outside 0..232", env={"ROS_DOMAIN_ID": "999"}),
+    Row("team-step-period-0", ["team", str(PAPER), "--robots", "robot1", "--step-period", "0"], "--step-period",
+        "step_period must be in [0.001, 60], got 0.0"),  # the robot's words: the flags are made from one table
     Row("domain-empty-robot", ["robot", "--transport", "local", "--scenario", str(PAPER), "--robot-id", "robot1"],
         "ROS_DOMAIN_ID", "empty", env={"ROS_DOMAIN_ID": ""}),
     Row("robot-step-period-inf", ["robot", "--step-period", "inf"], "--step-period", "finite"),

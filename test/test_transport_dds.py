@@ -167,3 +167,39 @@ def test_cyclonedds_uri_is_honoured(tmp_path):
                           "--transport", "dds"], env=env, capture_output=True, text=True, timeout=30)
     assert out.returncode == 2 and "cannot start Cyclone DDS on domain 7" in out.stderr
     assert "missing.xml" in out.stderr
+
+
+def test_a_writer_that_sends_forged_samples_is_quarantined_and_others_are_not(domain):
+    """Samples whose callback calls reject_sample charge their DDS writer: after QUARANTINE_AFTER of them the
+    writer's later samples reach no callback, while another writer on the same topic is heard as before."""
+    from taskupdate_ros.transport import dds as dds_mod
+
+    t = DdsTransport("victim")
+    got: list[str] = []
+
+    def on(data: str) -> None:
+        got.append(data)
+        if data.startswith("bad"):
+            t.reject_sample("bad_signature")
+
+    t.subscribe("/tu/robot_state", on)
+    dp = DomainParticipant(domain)
+    topic = Topic(dp, "rt/tu/robot_state", PlainString)
+    qos = Qos(Policy.Reliability.Reliable(duration(seconds=1)), Policy.History.KeepLast(1000))
+    bad, good = DataWriter(dp, topic, qos=qos), DataWriter(dp, topic, qos=qos)
+    try:
+        assert spin_until(t, lambda: len(bad.get_matched_subscriptions()) > 0 and
+                          len(good.get_matched_subscriptions()) > 0)
+        n = dds_mod.QUARANTINE_AFTER
+        for i in range(n):
+            bad.write(PlainString(data=f"bad{i}"))
+        assert spin_until(t, lambda: sum(d.startswith("bad") for d in got) == n)
+        for i in range(20):  # (robot_state readers keep the last 50)
+            bad.write(PlainString(data=f"bad-late{i}"))
+            good.write(PlainString(data=f"good{i}"))
+        assert spin_until(t, lambda: sum(d.startswith("good") for d in got) == 20)
+        t.spin(timeout=0.3)
+        assert not [d for d in got if d.startswith("bad-late")]  # dropped unread
+        assert t.quarantined_samples == 20
+    finally:
+        t.shutdown()

@@ -15,7 +15,7 @@ from typing import Any
 
 from taskupdate_ros.errors import MessageError
 from taskupdate_ros.nodes import messages
-from taskupdate_ros.security import AuthError, Security, clean
+from taskupdate_ros.security import FORGED, AuthError, Security, clean
 from taskupdate_ros.transport.base import DEFAULT_NAMESPACE, Transport, topic_name
 
 
@@ -73,9 +73,12 @@ class Monitor:
         except AuthError as exc:
             if exc.reason != "duplicate":  # a transient-local copy of one already shown is not an attack
                 self.rejected += 1
+            if exc.reason in FORGED:
+                self.t.reject_sample(exc.reason)
             return
         except MessageError:
             self.invalid += 1
+            self.t.reject_sample("invalid")
             return
         if kind == "robot_state":
             self.robots[msg["robot"]] = msg

@@ -47,7 +47,7 @@ from taskupdate_ros.nodes.task_order import AdmissionLimits, TaskOrder
 from taskupdate_ros.nodes.task_runner import TaskRunner
 from taskupdate_ros.nodes.tasks import TaskBook, TaskRecord, TaskState
 from taskupdate_ros.nodes.token_protocol import TokenProtocol
-from taskupdate_ros.security import AuthError, Security, clean
+from taskupdate_ros.security import FORGED, AuthError, Security, clean
 from taskupdate_ros.security.content import ContentError, ContentPending, check_allocation, check_token
 from taskupdate_ros.transport.base import DEFAULT_NAMESPACE, Transport, qos_for, topic_name
 
@@ -61,6 +61,7 @@ MAX_HELD = 64  # allocations / tokens held for their task or tables, per node
 MAX_WANTED = 8  # tasks whose missing tables one heartbeat asks for (robot_state.schema.json: wants_tables)
 AUTH_REPORT_PERIOD = 5.0  # at most one auth_failed event per (claimed sender, reason) in this period
 MAX_REPORTED_SENDERS = 1024
+
 
 
 class Held(NamedTuple):
@@ -222,9 +223,12 @@ class RobotNode:
             try:
                 msg = self.codec.decode(kind, data)
             except AuthError as exc:
+                if exc.reason in FORGED:
+                    self.t.reject_sample(exc.reason)
                 self._auth_failed(kind, exc)
                 return
             except MessageError as exc:
+                self.t.reject_sample("invalid")
                 self.event("invalid_message", str(exc), "warning", topic=self.topics[kind],
                            sample=clean(data, 120))
                 return

@@ -9,6 +9,7 @@ beyond the key and team files).
 
 from taskupdate_ros.security.envelope import (
     AUTH_FIELD,
+    FORGED,
     ROLE_TYPES,
     AuthError,
     SignatureMemo,
@@ -19,5 +20,6 @@ from taskupdate_ros.security.envelope import (
 from taskupdate_ros.security.keys import KeyError_, Member, Security, Team, generate_team, load_security
 from taskupdate_ros.security.text import clean
 
-__all__ = ["AUTH_FIELD", "ROLE_TYPES", "AuthError", "KeyError_", "Member", "Security", "SignatureMemo", "Signer",
+__all__ = ["AUTH_FIELD", "FORGED", "ROLE_TYPES", "AuthError", "KeyError_", "Member", "Security", "SignatureMemo",
+           "Signer",
            "Team", "Verifier", "canonical", "clean", "generate_team", "load_security"]

@@ -47,6 +47,10 @@ ROLE_TYPES: dict[str, frozenset[str]] = {
     "operator": frozenset({"new_task"}),
 }
 DURABLE = frozenset({"new_task", "allocation", "tables", "task_order"})
+# the reasons only a forger produces (a real member's message may be stale, a replay or a duplicate, but is never
+# unsigned where the team runs secure, from a name outside the team file or badly signed): a transport may stop
+# spending time on the writer that sent it (transport.base.Transport.reject_sample)
+FORGED = frozenset({"bad_signature", "unsigned", "unknown_sender"})
 REPLAY_WINDOW = 4096
 MAX_BOOTS = 8  # boots remembered per sender
 

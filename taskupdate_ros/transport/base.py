@@ -134,6 +134,11 @@ class Transport(ABC):
             except Exception:  # a reporting bug must not take the node down either
                 self.logger.exception("invalid-sample handler failed")
 
+    def reject_sample(self, reason: str) -> None:  # noqa: B027 (optional hook)
+        """The sample whose callback is running is forged or malformed (a bad signature, no signature, an unknown
+        sender, not the schema): a transport that knows the sample's writer may stop spending time on that writer
+        (dds: quarantine); others ignore it.  Called only from inside a subscription callback."""
+
     @abstractmethod
     def publish(self, topic: str, data: str) -> None:
         """Publish one string on a ROS topic name (thread-safe)."""

@@ -55,6 +55,17 @@ __all__ = ["DdsTransport", "String_", "STRING_TYPENAME", "STRING_TYPEHASH", "USE
 USER_DATA = f"typehash={STRING_TYPEHASH};".encode()
 MAX_WAIT_S = 0.1  # the loop wakes at least this often (Ctrl-C stays responsive)
 TAKE_MAX = 4096  # samples taken from one reader per round (the other readers and timers get their turn)
+TAKE_BATCH = 256  # samples taken from one reader before the next reader's turn within a round
+ROUND_BUDGET_S = 0.025  # a round of taking ends after this long: timers (heartbeats) and call_soon run on time
+COALESCE_S = 0.005  # after a round that took samples, the loop lets more arrive for this long (batched takes)
+# The middleware drops a sample whose serialized size exceeds this (Cyclone's Internal/MaxSampleSize), before it
+# is reassembled or handed to Python: the messages' own limit is 1,000,000 bytes (nodes/messages.py)
+MAX_SAMPLE_BYTES = 1_100_000
+QUARANTINE_AFTER = 16  # bad samples (forged, unsigned, malformed) from one DDS writer within QUARANTINE_WINDOW_S
+QUARANTINE_WINDOW_S = 2.0
+QUARANTINE_FIRST_S = 10.0  # then its samples are dropped unread for this long, doubling per repeat offence
+QUARANTINE_MAX_S = 300.0
+MAX_SOURCES = 4096  # writers tracked (the oldest entry goes first)
 
 
 def dds_topic_name(ros_name: str) -> str:
@@ -77,6 +88,67 @@ def domain_id_from_env() -> int:
 
         raise TaskUpdateError(f"ROS_DOMAIN_ID={value} is outside 0..232")
     return value
+
+
+try:  # the serialized take: samples and their SampleInfo, deserialized by the caller (cyclonedds-python 11)
+    from cyclonedds._clayer import ddspy_take as _ddspy_take  # type: ignore[import-not-found,unused-ignore]
+except ImportError:  # pragma: no cover - another cyclonedds-python: the public take, one sample at a time
+    _ddspy_take = None
+
+_ANY_STATE = SampleState.Any | ViewState.Any | InstanceState.Any
+
+
+def _take_serialized(reader: DataReader, n: int) -> list[tuple[Any, Any]]:
+    """Up to ``n`` samples of ``reader`` as (serialized bytes, SampleInfo), not yet deserialized."""
+    if _ddspy_take is not None:
+        ret = _ddspy_take(reader._ref, _ANY_STATE, n)
+        if isinstance(ret, int):
+            raise DDSException(ret, "while taking")
+        return list(ret)
+    out: list[tuple[Any, Any]] = []
+    for _ in range(n):
+        try:
+            samples = reader.take(N=1)
+        except DDSException:
+            raise
+        except Exception as exc:  # this sample is undecodable (the deserializer raised): the caller reports it
+            out.append((exc, None))
+            continue
+        if not samples:
+            break
+        out += [(smp, getattr(smp, "sample_info", None)) for smp in samples]
+    return out
+
+
+def size_limit_config(max_bytes: int = MAX_SAMPLE_BYTES) -> str:
+    """The Cyclone configuration fragment that makes the middleware drop samples over ``max_bytes``."""
+    return (f'<CycloneDDS><Domain Id="any"><Internal><MaxSampleSize>{int(max_bytes)}B</MaxSampleSize>'
+            '</Internal></Domain></CycloneDDS>')
+
+
+def _with_size_limit(config: str) -> str:
+    """``config`` (a CYCLONEDDS_URI value: URIs and XML fragments, comma-separated) followed by the size limit."""
+    limit = size_limit_config()
+    if limit in config:
+        return config
+    return f"{config},{limit}" if config.strip() else limit
+
+
+def _apply_size_limit() -> None:
+    """Make the domain this process creates next drop oversized samples.  Cyclone creates a domain implicitly from
+    ``CYCLONEDDS_URI`` with its first participant and deletes it with the last: the limit is appended to that
+    variable (idempotent; child processes inherit it, harmless).  A domain already running in this process keeps
+    the configuration it was created with."""
+    os.environ["CYCLONEDDS_URI"] = _with_size_limit(os.environ.get("CYCLONEDDS_URI", ""))
+
+
+class _Source:
+    """What one remote DDS writer has cost this process: bad samples in the current window, quarantine."""
+
+    __slots__ = ("window_start", "bad", "until", "offences", "dropped")
+
+    def __init__(self, now: float) -> None:
+        self.window_start, self.bad, self.until, self.offences, self.dropped = now, 0, 0.0, 0, 0
 
 
 def dds_qos(profile: QosProfile, writer: bool) -> Qos:
@@ -112,7 +184,9 @@ class DdsTransport(ThreadPoolWorkers, Transport):
         self.domain_id = domain_id_from_env() if domain_id is None else int(domain_id)
         # CYCLONEDDS_URI is read by Cyclone itself; ``config`` (URI or XML text) overrides it for this process.
         try:
-            self._domain = Domain(self.domain_id, config) if config else None
+            if not config:
+                _apply_size_limit()
+            self._domain = Domain(self.domain_id, _with_size_limit(config)) if config else None
             self.participant = DomainParticipant(self.domain_id, qos=Qos(Policy.Userdata(USER_DATA)))
         except DDSException as exc:
             from taskupdate_ros.errors import TaskUpdateError
@@ -133,6 +207,13 @@ class DdsTransport(ThreadPoolWorkers, Transport):
         self._tseq = itertools.count()
         self._start_workers(node_name)
         self._shutdown = threading.Event()
+        self._sources: dict[int, _Source] = {}
+        self._next_reader = 0
+        self._last_round_took = False
+        self._current_source: int | None = None  # the writer of the sample being dispatched
+        self._current_charged = False
+        self._current_topic = "?"
+        self.quarantined_samples = 0  # samples dropped unread because their writer is quarantined
 
     # -- entities -------------------------------------------------------------------------------------
     def _topic(self, ros_name: str) -> Topic:
@@ -191,32 +272,125 @@ class DdsTransport(ThreadPoolWorkers, Transport):
         return time.time()
 
     def _take_all(self) -> None:
-        """Take every sample of every reader; a sample that cannot be taken or decoded is dropped on its own.
+        """Take the samples of every reader; a sample that cannot be taken or decoded is dropped on its own.
 
         Samples are taken one by one (a batch take deserializes all of them and raises on the first bad
         one, losing the rest): a non-UTF-8 string raises UnicodeDecodeError inside cyclonedds' deserializer,
         after the sample has left the reader, so the next take gets the next sample.  A middleware error
-        while taking ends this round for that reader (the WaitSet wakes the loop again)."""
-        for reader, _cond, callbacks in list(self._readers):
-            topic = self._topic_of(reader)
-            for _ in range(TAKE_MAX):
+        while taking ends this round for that reader (the WaitSet wakes the loop again).
+
+        Fairness under load: readers take turns, :data:`TAKE_BATCH` samples each, in subscription order; the
+        round ends after :data:`ROUND_BUDGET_S` (the loop then fires timers and call_soon, and the next round
+        starts with the reader after the one that was cut short), so a flood on one topic can neither starve
+        the others nor delay the heartbeat timer.  A sample from a quarantined writer (:meth:`reject_sample`)
+        is dropped before any callback sees it."""
+        readers = list(self._readers)
+        self._last_round_took = False
+        if not readers:
+            return
+        deadline = time.monotonic() + ROUND_BUDGET_S
+        start = self._next_reader % len(readers)
+        order = readers[start:] + readers[:start]
+        taken = {id(r[0]): 0 for r in readers}
+        active = list(order)
+        while active:
+            still = []
+            for i, (reader, _cond, callbacks) in enumerate(active):
+                more = self._take_batch(reader, callbacks, taken)
+                if time.monotonic() >= deadline:
+                    self._next_reader = (readers.index(active[i]) + (0 if more else 1)) % len(readers)
+                    return
+                if more:
+                    still.append((reader, _cond, callbacks))
+            active = still
+        self._next_reader = 0
+
+    def _take_batch(self, reader: DataReader, callbacks: list[Callable[[str], None]],
+                    taken: dict[int, int]) -> bool:
+        """Take up to TAKE_BATCH samples of one reader; True if it may have more (and is under TAKE_MAX).
+
+        The serialized samples are taken in one call and deserialized one by one, after their writer was
+        checked: a quarantined writer's sample costs no deserialization, a bad sample is dropped on its own."""
+        topic = self._topic_of(reader)
+        n = min(TAKE_BATCH, TAKE_MAX - taken[id(reader)])
+        if n <= 0:
+            return False
+        try:
+            raw = _take_serialized(reader, n)
+        except DDSException as exc:
+            self._invalid_sample(topic, f"middleware error while taking: {exc}")
+            return False
+        taken[id(reader)] += len(raw)
+        if raw:
+            self._last_round_took = True
+        for blob, info in raw:
+            handle = getattr(info, "publication_handle", None)
+            if handle is not None and self._quarantined(handle):
+                continue
+            if not getattr(info, "valid_data", True):
+                continue  # an instance-state change (a writer went away), not a message
+            self._current_source, self._current_charged, self._current_topic = handle, False, topic
+            try:
                 try:
-                    samples = reader.take(N=1)
-                except DDSException as exc:
-                    self._invalid_sample(topic, f"middleware error while taking: {exc}")
-                    break
-                except Exception as exc:  # the deserializer's error: this one sample is bad
+                    if isinstance(blob, Exception):
+                        raise blob
+                    data = String_.deserialize(blob).data if isinstance(blob, bytes) else blob.data
+                except Exception as exc:  # the deserializer's error (not UTF-8, ...): this one sample is bad
                     self._invalid_sample(topic, f"undecodable sample ({type(exc).__name__}: {exc})"[:300])
+                    self.reject_sample("undecodable")
                     continue
-                if not samples:
-                    break
-                for s in samples:
-                    data = getattr(s, "data", None)
-                    if isinstance(data, str):
-                        for cb in list(callbacks):
-                            self._safe(cb, data)
-                    elif getattr(s, "sample_info", None) is not None and getattr(s.sample_info, "valid_data", True):
-                        self._invalid_sample(topic, f"sample without a string 'data' ({type(data).__name__})")
+                if isinstance(data, str):
+                    for cb in list(callbacks):
+                        self._safe(cb, data)
+                else:
+                    self._invalid_sample(topic, f"sample without a string 'data' ({type(data).__name__})")
+                    self.reject_sample("not a string")
+            finally:
+                self._current_source = None
+        return len(raw) == n
+
+    # -- writers that send garbage ------------------------------------------------------------------------
+    def reject_sample(self, reason: str) -> None:
+        """The sample being dispatched is forged or malformed (called by a node's callback): its writer is
+        charged once per sample; :data:`QUARANTINE_AFTER` charges within :data:`QUARANTINE_WINDOW_S` quarantine
+        it (its later samples are dropped unread) for :data:`QUARANTINE_FIRST_S`, doubling per offence.  A real
+        node's writer only ever sends signed, well-formed messages, so only a hostile writer is quarantined."""
+        handle = self._current_source
+        if handle is None or self._current_charged:
+            return
+        self._current_charged = True
+        now = time.monotonic()
+        src = self._sources.get(handle)
+        if src is None:
+            if len(self._sources) >= MAX_SOURCES:
+                self._sources.pop(next(iter(self._sources)))
+            src = self._sources[handle] = _Source(now)
+        if now - src.window_start > QUARANTINE_WINDOW_S:
+            src.window_start, src.bad = now, 0
+        src.bad += 1
+        if src.bad >= QUARANTINE_AFTER and now >= src.until:
+            period = min(QUARANTINE_MAX_S, QUARANTINE_FIRST_S * 2 ** src.offences)
+            src.offences += 1
+            src.until, src.bad = now + period, 0
+            self._invalid_sample(self._current_topic, f"a DDS writer (instance handle {handle}) sent "
+                                 f"{QUARANTINE_AFTER} forged or malformed samples within {QUARANTINE_WINDOW_S:g} s "
+                                 f"(last: {reason}); "
+                                 f"its samples are dropped unread for {period:g} s")
+
+    def _quarantined(self, handle: int) -> bool:
+        src = self._sources.get(handle)
+        if src is None or src.until == 0.0:
+            return False
+        if time.monotonic() < src.until:
+            src.dropped += 1
+            self.quarantined_samples += 1
+            return True
+        if src.dropped:
+            self.logger.warning("dds: quarantine of writer %d ended; %d of its samples were dropped unread",
+                                handle, src.dropped)
+            src.dropped = 0
+        src.until = 0.0
+        return False
 
     def _topic_of(self, reader: DataReader) -> str:
         for name, idx in self._reader_by_topic.items():
@@ -253,6 +427,8 @@ class DdsTransport(ThreadPoolWorkers, Transport):
             if end is not None:
                 wait = min(wait, max(0.0, end - now))
             if wait > 0:
+                if self._last_round_took:  # samples come in bursts: take the next ones in one round, not one each
+                    time.sleep(min(wait, COALESCE_S))
                 self._waitset.wait(duration(seconds=wait))
         return False
 

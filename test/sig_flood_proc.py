@@ -1,0 +1,129 @@
+"""A hostile process on the domain, with no project code: plain cyclonedds, a hand-written std_msgs/String type.
+
+It listens to the team's topics until it has a real message of each kind, then republishes copies of them with a
+fresh sequence number and a signature of random bytes, ``--rate`` messages a second spread over every topic: each
+copy is well-formed (it passes size, JSON and schema checks, claims a real member of the team), so a receiver has to
+check its Ed25519 signature to find it forged.  ``--big N --big-mib M`` instead sends N samples of M MiB of text on
+new_task.  Run as ``python test/sig_flood_proc.py --domain D --seconds S``; it prints one JSON line with what it sent.
+"""
+
+
+import argparse
+import base64
+import json
+import os
+import random
+import sys
+import time
+from dataclasses import dataclass
+
+from cyclonedds.core import Policy, Qos
+from cyclonedds.domain import DomainParticipant
+from cyclonedds.idl import IdlStruct
+from cyclonedds.pub import DataWriter
+from cyclonedds.sub import DataReader
+from cyclonedds.topic import Topic
+from cyclonedds.util import duration
+
+TOPICS = ("robot_state", "token", "tables", "allocation", "new_task", "task_order", "order_request", "events")
+
+
+@dataclass
+class Str(IdlStruct, typename="std_msgs::msg::dds_::String_"):
+    data: str
+
+
+def _forge(rng: random.Random, obj: dict) -> str:
+    """A copy of a real message with a new sequence number, a fresh stamp and a signature of random bytes."""
+    obj = dict(obj)
+    auth = dict(obj["auth"])
+    auth["seq"] = int(auth.get("seq", 0)) + rng.randrange(1, 1_000_000)
+    auth["sig"] = base64.b64encode(rng.randbytes(64)).decode()
+    obj["auth"] = auth
+    obj["stamp"] = time.time()
+    return json.dumps(obj, separators=(",", ":"))
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--domain", type=int, default=int(os.environ.get("ROS_DOMAIN_ID", "0") or 0))
+    ap.add_argument("--namespace", default="taskupdate")
+    ap.add_argument("--rate", type=float, default=3400.0, help="forged messages a second, all topics together")
+    ap.add_argument("--seconds", type=float, default=60.0)
+    ap.add_argument("--big", type=int, default=0, help="send this many oversized samples on new_task instead")
+    ap.add_argument("--big-mib", type=float, default=64.0)
+    ap.add_argument("--seed", type=int, default=1)
+    a = ap.parse_args()
+    rng = random.Random(a.seed)
+    dp = DomainParticipant(a.domain)
+    wq = Qos(Policy.Reliability.Reliable(duration(seconds=1)), Policy.Durability.TransientLocal,  # matches every reader
+             Policy.History.KeepLast(64))
+    rq = Qos(Policy.Reliability.Reliable(duration(seconds=1)), Policy.Durability.Volatile,
+             Policy.History.KeepLast(100))
+    writers, readers = {}, {}
+    for name in TOPICS:
+        topic = Topic(dp, f"rt/{a.namespace.strip('/')}/{name}", Str)
+        writers[name] = DataWriter(dp, topic, qos=wq)
+        readers[name] = DataReader(dp, topic, qos=rq)
+    end = time.monotonic() + a.seconds
+    if a.big:
+        w = writers["new_task"]
+        while len(w.get_matched_subscriptions()) < 2 and time.monotonic() < end:  # discovery
+            time.sleep(0.1)
+        time.sleep(0.5)
+        blob = "x" * int(a.big_mib * 1024 * 1024)
+        for _ in range(a.big):
+            w.write(Str(data=blob))
+        acked = bool(w.wait_for_acks(duration(seconds=max(1.0, end - time.monotonic()))))
+        print(json.dumps({"big": a.big, "mib": a.big_mib, "readers": len(w.get_matched_subscriptions()),
+                          "acked": acked}), flush=True)
+        return 0
+    templates: dict[str, list[dict]] = {}
+    pool: list[tuple[str, str]] = []
+    refresh = 0.0
+    start = time.monotonic()
+    sent = 0
+    next_t = time.monotonic()
+    period = 1.0 / a.rate if a.rate > 0 else 1.0
+    while time.monotonic() < end:
+        for name, r in readers.items():  # keep learning: more senders, later steps
+            for s in r.take(N=50):
+                try:
+                    obj = json.loads(s.data)
+                except ValueError:
+                    continue
+                if isinstance(obj, dict) and isinstance(obj.get("auth"), dict):
+                    lst = templates.setdefault(name, [])
+                    if len(lst) < 20:
+                        lst.append(obj)
+                    else:
+                        lst[rng.randrange(20)] = obj
+        if not templates:
+            time.sleep(0.05)
+            next_t = time.monotonic()
+            continue
+        if time.monotonic() >= refresh:  # a pool of forged texts, remade every second from the newest templates
+            pool = [(name, _forge(rng, obj)) for name, objs in templates.items() for obj in objs
+                    for _ in range(max(1, 2048 // max(1, len(objs) * len(templates))))]
+            rng.shuffle(pool)
+            refresh = time.monotonic() + 1.0
+        batch_end = time.monotonic() + 0.05
+        while time.monotonic() < batch_end:
+            now = time.monotonic()
+            if now < next_t:
+                time.sleep(min(next_t - now, 0.002))
+                continue
+            name, text = pool[sent % len(pool)]
+            writers[name].write(Str(data=text))
+            sent += 1
+            next_t += period
+            if next_t < now - 0.5:  # fell behind: do not burst to catch up
+                next_t = now
+            if sent % 5000 == 0:
+                print(json.dumps({"sent": sent, "at": round(time.monotonic() - start, 2)}), flush=True)
+    print(json.dumps({"sent": sent, "topics": sorted(templates), "seconds": a.seconds}), flush=True)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

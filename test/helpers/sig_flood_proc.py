@@ -4,7 +4,8 @@ It listens to the team's topics until it has a real message of each kind, then r
 fresh sequence number and a signature of random bytes, ``--rate`` messages a second spread over every topic: each
 copy is well-formed (it passes size, JSON and schema checks, claims a real member of the team), so a receiver has to
 check its Ed25519 signature to find it forged.  ``--big N --big-mib M`` instead sends N samples of M MiB of text on
-new_task.  Run as ``python test/sig_flood_proc.py --domain D --seconds S``; it prints one JSON line with what it sent.
+new_task.  Run as ``python test/helpers/sig_flood_proc.py --domain D --seconds S``; it prints JSON lines: progress
+every 5,000 messages, then what it sent.
 """
 
 
@@ -67,37 +68,48 @@ def main() -> int:
         readers[name] = DataReader(dp, topic, qos=rq)
     end = time.monotonic() + a.seconds
     if a.big:
-        w = writers["new_task"]
-        while len(w.get_matched_subscriptions()) < 2 and time.monotonic() < end:  # discovery
-            time.sleep(0.1)
-        time.sleep(0.5)
-        blob = "x" * int(a.big_mib * 1024 * 1024)
-        for _ in range(a.big):
-            w.write(Str(data=blob))
-        acked = bool(w.wait_for_acks(duration(seconds=max(1.0, end - time.monotonic()))))
-        print(json.dumps({"big": a.big, "mib": a.big_mib, "readers": len(w.get_matched_subscriptions()),
-                          "acked": acked}), flush=True)
-        return 0
+        return _big(writers["new_task"], a.big, a.big_mib, end)
+    return _flood(rng, writers, readers, a.rate, end)
+
+
+def _big(w: DataWriter, count: int, mib: float, end: float) -> int:
+    while len(w.get_matched_subscriptions()) < 2 and time.monotonic() < end:  # discovery
+        time.sleep(0.1)
+    time.sleep(0.5)
+    blob = "x" * int(mib * 1024 * 1024)
+    for _ in range(count):
+        w.write(Str(data=blob))
+    acked = bool(w.wait_for_acks(duration(seconds=max(1.0, end - time.monotonic()))))
+    print(json.dumps({"big": count, "mib": mib, "readers": len(w.get_matched_subscriptions()),
+                      "acked": acked}), flush=True)
+    return 0
+
+
+def _learn(rng: random.Random, readers: dict, templates: dict[str, list[dict]]) -> None:
+    for name, r in readers.items():  # keep learning: more senders, later steps
+        for s in r.take(N=50):
+            try:
+                obj = json.loads(s.data)
+            except ValueError:
+                continue
+            if isinstance(obj, dict) and isinstance(obj.get("auth"), dict):
+                lst = templates.setdefault(name, [])
+                if len(lst) < 20:
+                    lst.append(obj)
+                else:
+                    lst[rng.randrange(20)] = obj
+
+
+def _flood(rng: random.Random, writers: dict, readers: dict, rate: float, end: float) -> int:
     templates: dict[str, list[dict]] = {}
     pool: list[tuple[str, str]] = []
     refresh = 0.0
     start = time.monotonic()
     sent = 0
     next_t = time.monotonic()
-    period = 1.0 / a.rate if a.rate > 0 else 1.0
+    period = 1.0 / rate if rate > 0 else 1.0
     while time.monotonic() < end:
-        for name, r in readers.items():  # keep learning: more senders, later steps
-            for s in r.take(N=50):
-                try:
-                    obj = json.loads(s.data)
-                except ValueError:
-                    continue
-                if isinstance(obj, dict) and isinstance(obj.get("auth"), dict):
-                    lst = templates.setdefault(name, [])
-                    if len(lst) < 20:
-                        lst.append(obj)
-                    else:
-                        lst[rng.randrange(20)] = obj
+        _learn(rng, readers, templates)
         if not templates:
             time.sleep(0.05)
             next_t = time.monotonic()
@@ -121,9 +133,8 @@ def main() -> int:
                 next_t = now
             if sent % 5000 == 0:
                 print(json.dumps({"sent": sent, "at": round(time.monotonic() - start, 2)}), flush=True)
-    print(json.dumps({"sent": sent, "topics": sorted(templates), "seconds": a.seconds}), flush=True)
+    print(json.dumps({"sent": sent, "topics": sorted(templates)}), flush=True)
     return 0
-
 
 if __name__ == "__main__":
     sys.exit(main())

@@ -1,6 +1,6 @@
 """Hostile volume over real DDS (issue 21 item 6): cost bounded before trust.
 
-An outsider with no key and no project code (test/sig_flood_proc.py: plain cyclonedds) on the team's domain:
+An outsider with no key and no project code (test/helpers/sig_flood_proc.py: plain cyclonedds) on the team's domain:
 - republishes copies of the team's own messages with random signatures, 3,400 a second over every topic, while
   `taskupdate demo` runs the paper's example: the demo still allocates alpha [robot1, robot1, robot2], no robot is
   counted lost, and the whole demo takes under 3x the wall time of a quiet demo run in the same test;
@@ -22,12 +22,12 @@ import pytest
 
 pytest.importorskip("cyclonedds")
 
-from dds_domain import use_dds_domain  # noqa: E402
+from helpers.dds_domain import use_dds_domain  # noqa: E402
 
 pytestmark = [pytest.mark.dds, pytest.mark.slow, pytest.mark.timeout(400)]
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 PAPER = ROOT / "config" / "paper_example.yaml"
-FLOODER = Path(__file__).resolve().parent / "sig_flood_proc.py"
+FLOODER = Path(__file__).resolve().parents[1] / "helpers" / "sig_flood_proc.py"
 ALPHA = "alpha=['robot1', 'robot1', 'robot2']"
 
 

@@ -1,0 +1,169 @@
+"""The team's decisions, as log entry payloads (docs/PROTOCOL.md, "The ledger").
+
+Each command is a frozen dataclass with ``to_dict`` and a validating ``from_dict`` (via :func:`command_from_dict`);
+the ledger (:mod:`.ledger`) decides what applying one does.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import re
+from dataclasses import dataclass
+from typing import Any, ClassVar
+
+from taskupdate_ros.consensus import validate as v
+from taskupdate_ros.consensus.validate import MAX_SUBTASKS, MAX_TEXT, ConsensusError
+
+_HEX64 = re.compile(r"[0-9a-f]{64}\Z")
+
+
+def task_digest(subtasks: tuple[str, ...] | list[str], mode: str) -> str:
+    """The content digest of a task: sha-256 over its sub-tasks' text and its mode (canonical JSON)."""
+    text = json.dumps([list(subtasks), mode], ensure_ascii=False, separators=(",", ":"))
+    return hashlib.sha256(text.encode("utf-8", "surrogatepass")).hexdigest()
+
+
+def _digest(d: dict[str, Any], where: str) -> str:
+    s = v.string(d, "digest", where, 64)
+    if not _HEX64.match(s):
+        raise ConsensusError(f"{where}: digest must be 64 lower-case hex digits")
+    return s
+
+
+@dataclass(frozen=True)
+class Noop:
+    """A new leader's first entry (commits the entries of earlier terms)."""
+
+    kind: ClassVar[str] = "noop"
+
+    def to_dict(self) -> dict[str, Any]:
+        return {"kind": self.kind}
+
+    @classmethod
+    def from_dict(cls, d: dict[str, Any], where: str) -> Noop:
+        return cls()
+
+
+@dataclass(frozen=True)
+class AdmitTask:
+    """An operator's task admitted into the team's order."""
+
+    task_id: str
+    digest: str
+    operator: str
+    subtasks: tuple[str, ...]
+    mode: str = "token"
+    kind: ClassVar[str] = "admit"
+
+    def to_dict(self) -> dict[str, Any]:
+        return {"kind": self.kind, "task_id": self.task_id, "digest": self.digest, "operator": self.operator,
+                "subtasks": list(self.subtasks), "mode": self.mode}
+
+    @classmethod
+    def from_dict(cls, d: dict[str, Any], where: str) -> AdmitTask:
+        subtasks = v.strings(d, "subtasks", where, MAX_SUBTASKS, MAX_TEXT)
+        if not subtasks:
+            raise ConsensusError(f"{where}: subtasks must not be empty")
+        return cls(v.string(d, "task_id", where), _digest(d, where), v.string(d, "operator", where), subtasks,
+                   v.string(d, "mode", where, 32))
+
+    @classmethod
+    def of(cls, task_id: str, operator: str, subtasks: tuple[str, ...], mode: str = "token") -> AdmitTask:
+        return cls(task_id, task_digest(subtasks, mode), operator, tuple(subtasks), mode)
+
+
+@dataclass(frozen=True)
+class Allocate:
+    """The allocation of a task: one robot (or none) per sub-task, made by ``holder`` over the ``turns``."""
+
+    task_id: str
+    digest: str
+    alpha: tuple[str | None, ...]
+    holder: str
+    turns: tuple[str, ...]
+    kind: ClassVar[str] = "allocate"
+
+    def to_dict(self) -> dict[str, Any]:
+        return {"kind": self.kind, "task_id": self.task_id, "digest": self.digest, "alpha": list(self.alpha),
+                "holder": self.holder, "turns": list(self.turns)}
+
+    @classmethod
+    def from_dict(cls, d: dict[str, Any], where: str) -> Allocate:
+        raw = v.array(d, "alpha", where, MAX_SUBTASKS)
+        alpha = tuple(None if a is None else v.text(a, f"alpha[{i}]", where) for i, a in enumerate(raw))
+        return cls(v.string(d, "task_id", where), _digest(d, where), alpha, v.string(d, "holder", where),
+                   v.strings(d, "turns", where, 1024))
+
+
+@dataclass(frozen=True)
+class DeclareLost:
+    """A robot (that boot of it) declared lost by the team."""
+
+    robot: str
+    boot: str
+    kind: ClassVar[str] = "lost"
+
+    def to_dict(self) -> dict[str, Any]:
+        return {"kind": self.kind, "robot": self.robot, "boot": self.boot}
+
+    @classmethod
+    def from_dict(cls, d: dict[str, Any], where: str) -> DeclareLost:
+        return cls(v.string(d, "robot", where), v.string(d, "boot", where))
+
+
+@dataclass(frozen=True)
+class Reallocate:
+    """A new task made of a lost robot's unfinished sub-tasks (indices into the origin task)."""
+
+    task_id: str
+    origin: str
+    robot: str
+    boot: str
+    subtasks: tuple[int, ...]
+    kind: ClassVar[str] = "realloc"
+
+    def to_dict(self) -> dict[str, Any]:
+        return {"kind": self.kind, "task_id": self.task_id, "origin": self.origin, "robot": self.robot,
+                "boot": self.boot, "subtasks": list(self.subtasks)}
+
+    @classmethod
+    def from_dict(cls, d: dict[str, Any], where: str) -> Reallocate:
+        raw = v.array(d, "subtasks", where, MAX_SUBTASKS)
+        for i, s in enumerate(raw):
+            if isinstance(s, bool) or not isinstance(s, int) or not 0 <= s < MAX_SUBTASKS:
+                raise ConsensusError(f"{where}: subtasks[{i}] must be a sub-task index, got {str(s)[:20]!r}")
+        if not raw or len(set(raw)) != len(raw):
+            raise ConsensusError(f"{where}: subtasks must be distinct indices, at least one")
+        return cls(v.string(d, "task_id", where), v.string(d, "origin", where), v.string(d, "robot", where),
+                   v.string(d, "boot", where), tuple(raw))
+
+
+@dataclass(frozen=True)
+class Cancel:
+    """An operator withdraws a task not yet allocated."""
+
+    task_id: str
+    operator: str
+    kind: ClassVar[str] = "cancel"
+
+    def to_dict(self) -> dict[str, Any]:
+        return {"kind": self.kind, "task_id": self.task_id, "operator": self.operator}
+
+    @classmethod
+    def from_dict(cls, d: dict[str, Any], where: str) -> Cancel:
+        return cls(v.string(d, "task_id", where), v.string(d, "operator", where))
+
+
+Command = Noop | AdmitTask | Allocate | DeclareLost | Reallocate | Cancel
+_KINDS: dict[str, Any] = {c.kind: c for c in (Noop, AdmitTask, Allocate, DeclareLost, Reallocate, Cancel)}
+
+
+def command_from_dict(d: Any, where: str = "command") -> Command:
+    d = v.obj(d, where)
+    kind = d.get("kind")
+    cls = _KINDS.get(kind) if isinstance(kind, str) else None
+    if cls is None:
+        raise ConsensusError(f"{where}: unknown command kind {str(kind)[:40]!r}")
+    cmd: Command = cls.from_dict(d, where)
+    return cmd

@@ -1,0 +1,235 @@
+"""The team's ledger: the deterministic state machine every robot applies the committed log to
+(docs/PROTOCOL.md, "The ledger").  The same entries in the same order give every robot the same outcomes and
+the same :meth:`TeamLedger.fingerprint`."""
+
+from __future__ import annotations
+
+import hashlib
+import json
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from typing import Any
+
+from taskupdate_ros.consensus import validate as v
+from taskupdate_ros.consensus.commands import (
+    AdmitTask,
+    Allocate,
+    Cancel,
+    DeclareLost,
+    Noop,
+    Reallocate,
+    command_from_dict,
+    task_digest,
+)
+from taskupdate_ros.consensus.messages import Entry
+from taskupdate_ros.consensus.validate import ConsensusError
+
+OPEN, ALLOCATED, CANCELLED = "open", "allocated", "cancelled"
+
+
+@dataclass(frozen=True)
+class LedgerLimits:
+    """Must be the same on every robot (they are part of the state machine)."""
+
+    per_operator: int = 32  # open (admitted, not allocated) tasks per operator
+    total: int = 128  # open tasks in all
+    max_tasks: int = 10_000  # task ids remembered for the team's life (then: a new team epoch)
+
+
+@dataclass(frozen=True)
+class Outcome:
+    index: int
+    status: str  # admitted | duplicate | refused | allocated | lost | cancelled | noop
+    task_id: str | None = None
+    reason: str = ""
+
+
+@dataclass
+class Task:
+    admit: AdmitTask
+    index: int  # the entry that admitted it: its place in the team's order
+    status: str = OPEN
+    alloc: Allocate | None = None
+    alloc_index: int = 0
+    origin: Reallocate | None = None
+    moved: set[int] = field(default_factory=set)  # sub-tasks re-allocated away from their robot
+
+    def to_dict(self) -> dict[str, Any]:
+        return {"admit": self.admit.to_dict(), "index": self.index, "status": self.status,
+                "alloc": self.alloc.to_dict() if self.alloc else None, "alloc_index": self.alloc_index,
+                "origin": self.origin.to_dict() if self.origin else None, "moved": sorted(self.moved)}
+
+    @classmethod
+    def from_dict(cls, d: Any, where: str) -> Task:
+        d = v.obj(d, where)
+        admit, alloc, origin = (command_from_dict(d[k], f"{where}.{k}") if d.get(k) is not None else None
+                                for k in ("admit", "alloc", "origin"))
+        status = v.string(d, "status", where, 16)
+        if not isinstance(admit, AdmitTask) or not isinstance(alloc, (Allocate, type(None))) \
+                or not isinstance(origin, (Reallocate, type(None))) or status not in (OPEN, ALLOCATED, CANCELLED):
+            raise ConsensusError(f"{where}: not a ledger task")
+        moved = v.array(d, "moved", where, 64)
+        if not all(isinstance(i, int) and not isinstance(i, bool) for i in moved):
+            raise ConsensusError(f"{where}: moved must be sub-task indices")
+        return cls(admit, v.integer(d, "index", where, 1), status, alloc, v.integer(d, "alloc_index", where),
+                   origin, set(moved))
+
+
+class TeamLedger:
+    def __init__(self, team: Sequence[str], limits: LedgerLimits | None = None) -> None:
+        self.team = frozenset(team)
+        self.limits = limits or LedgerLimits()
+        self.tasks: dict[str, Task] = {}  # admission order
+        self.lost: dict[tuple[str, str], int] = {}  # (robot, boot) -> the index that declared it lost
+        self.open_by: dict[str, int] = {}  # operator -> open tasks
+        self.applied = 0
+        self._fp = hashlib.sha256(b"team-ledger").hexdigest()
+
+    # ------------------------------------------------------------------------------------------ queries
+    def fingerprint(self) -> str:
+        """A digest of every outcome so far (equal on robots that applied the same entries)."""
+        return self._fp
+
+    def task(self, task_id: str) -> Task | None:
+        return self.tasks.get(task_id)
+
+    def open_tasks(self) -> list[str]:
+        return [t for t, r in self.tasks.items() if r.status == OPEN]
+
+    # ------------------------------------------------------------------------------------------ apply
+    def apply(self, entry: Entry) -> Outcome:
+        if entry.index != self.applied + 1:
+            raise ValueError(f"ledger at {self.applied} cannot apply entry {entry.index}")
+        c = entry.command
+        if isinstance(c, AdmitTask):
+            out = self._admit(entry.index, c, None)
+        elif isinstance(c, Allocate):
+            out = self._allocate(entry.index, c)
+        elif isinstance(c, DeclareLost):
+            out = self._lost(entry.index, c)
+        elif isinstance(c, Reallocate):
+            out = self._reallocate(entry.index, c)
+        elif isinstance(c, Cancel):
+            out = self._cancel(entry.index, c)
+        else:
+            assert isinstance(c, Noop)
+            out = Outcome(entry.index, "noop")
+        self.applied = entry.index
+        blob = json.dumps([self._fp, out.index, out.status, out.task_id, out.reason], ensure_ascii=False)
+        self._fp = hashlib.sha256(blob.encode("utf-8", "surrogatepass")).hexdigest()
+        return out
+
+    def _admit(self, i: int, c: AdmitTask, origin: Reallocate | None) -> Outcome:
+        old = self.tasks.get(c.task_id)
+        if old is not None:
+            if old.admit.digest == c.digest:
+                return Outcome(i, "duplicate", c.task_id, f"task {c.task_id} is already {old.status} "
+                               f"(entry {old.index}), same content")
+            return Outcome(i, "refused", c.task_id, f"task id {c.task_id} was admitted before with other content "
+                           f"(digest {old.admit.digest[:12]}, this one {c.digest[:12]})")
+        if task_digest(c.subtasks, c.mode) != c.digest:
+            return Outcome(i, "refused", c.task_id, f"task {c.task_id}: digest does not match its content")
+        if len(self.tasks) >= self.limits.max_tasks:
+            return Outcome(i, "refused", c.task_id, f"ledger full ({self.limits.max_tasks} task ids): "
+                           "start a new team epoch")
+        if origin is None:
+            mine, total = self.open_by.get(c.operator, 0), sum(self.open_by.values())
+            if mine >= self.limits.per_operator:
+                return Outcome(i, "refused", c.task_id, f"operator {c.operator} has {mine} tasks queued "
+                               f"(limit {self.limits.per_operator} per operator)")
+            if total >= self.limits.total:
+                return Outcome(i, "refused", c.task_id, f"the team's queue is full ({total} tasks, "
+                               f"limit {self.limits.total})")
+        self.tasks[c.task_id] = Task(c, i, origin=origin)
+        self.open_by[c.operator] = self.open_by.get(c.operator, 0) + 1
+        return Outcome(i, "admitted", c.task_id)
+
+    def _close(self, t: Task, status: str) -> None:
+        t.status = status
+        op = t.admit.operator
+        self.open_by[op] -= 1
+        if not self.open_by[op]:
+            del self.open_by[op]
+
+    def _allocate(self, i: int, c: Allocate) -> Outcome:
+        t = self.tasks.get(c.task_id)
+        if t is None or t.admit.digest != c.digest:
+            return Outcome(i, "refused", c.task_id, f"allocation for a task {c.task_id} not admitted with this "
+                           "content")
+        if t.status == ALLOCATED:
+            return Outcome(i, "noop", c.task_id, f"task {c.task_id} already has its committed allocation "
+                           f"(entry {t.alloc_index})")
+        if t.status == CANCELLED:
+            return Outcome(i, "noop", c.task_id, f"task {c.task_id} was cancelled")
+        if len(c.alpha) != len(t.admit.subtasks):
+            return Outcome(i, "refused", c.task_id, f"allocation has {len(c.alpha)} entries for "
+                           f"{len(t.admit.subtasks)} sub-tasks")
+        strangers = sorted({r for r in (*c.alpha, c.holder, *c.turns) if r is not None and r not in self.team})
+        if strangers:
+            return Outcome(i, "refused", c.task_id, f"allocation names robots not in the team: {strangers[:3]}")
+        self._close(t, ALLOCATED)
+        t.alloc, t.alloc_index = c, i
+        return Outcome(i, "allocated", c.task_id)
+
+    def _lost(self, i: int, c: DeclareLost) -> Outcome:
+        if c.robot not in self.team:
+            return Outcome(i, "refused", None, f"{c.robot} is not a robot of the team")
+        if (c.robot, c.boot) in self.lost:
+            return Outcome(i, "noop", None, f"{c.robot} (boot {c.boot}) was declared lost at entry "
+                           f"{self.lost[(c.robot, c.boot)]}")
+        self.lost[(c.robot, c.boot)] = i
+        return Outcome(i, "lost", None, c.robot)
+
+    def _reallocate(self, i: int, c: Reallocate) -> Outcome:
+        o = self.tasks.get(c.origin)
+        if o is None or o.status != ALLOCATED or o.alloc is None:
+            return Outcome(i, "refused", c.task_id, f"origin {c.origin} has no committed allocation")
+        declared = self.lost.get((c.robot, c.boot))
+        if declared is None or declared < o.alloc_index:
+            return Outcome(i, "refused", c.task_id, f"{c.robot} (boot {c.boot}) was not declared lost after "
+                           f"{c.origin} was allocated")
+        bad = [s for s in c.subtasks if s >= len(o.alloc.alpha) or o.alloc.alpha[s] != c.robot or s in o.moved]
+        if bad:
+            return Outcome(i, "refused", c.task_id, f"sub-tasks {bad} of {c.origin} are not {c.robot}'s to "
+                           "re-allocate")
+        subtasks = tuple(o.admit.subtasks[s] for s in c.subtasks)
+        admit = AdmitTask(c.task_id, task_digest(subtasks, o.admit.mode), o.admit.operator, subtasks, o.admit.mode)
+        out = self._admit(i, admit, c)
+        if out.status == "admitted":
+            o.moved.update(c.subtasks)
+        return out
+
+    def _cancel(self, i: int, c: Cancel) -> Outcome:
+        t = self.tasks.get(c.task_id)
+        if t is None or t.admit.operator != c.operator:
+            return Outcome(i, "noop", c.task_id, f"{c.operator} has no task {c.task_id}")
+        if t.status != OPEN:
+            return Outcome(i, "noop", c.task_id, f"task {c.task_id} is already {t.status}")
+        self._close(t, CANCELLED)
+        return Outcome(i, "cancelled", c.task_id)
+
+    # ------------------------------------------------------------------------------------------ snapshots
+    def snapshot(self) -> dict[str, Any]:
+        return {"version": 1, "applied": self.applied, "fingerprint": self._fp,
+                "tasks": [t.to_dict() for t in self.tasks.values()],
+                "lost": [[r, b, i] for (r, b), i in self.lost.items()]}
+
+    @classmethod
+    def from_snapshot(cls, data: Any, team: Sequence[str], limits: LedgerLimits | None = None) -> TeamLedger:
+        """The ledger a snapshot describes; ConsensusError (one line) if it is not one."""
+        led = cls(team, limits)
+        d = v.obj(data, "snapshot data")
+        if d.get("version") != 1:
+            raise ConsensusError(f"snapshot data: unknown version {str(d.get('version'))[:20]!r}")
+        led.applied = v.integer(d, "applied", "snapshot data")
+        led._fp = v.string(d, "fingerprint", "snapshot data", 64)
+        for k, raw in enumerate(v.array(d, "tasks", "snapshot data", led.limits.max_tasks)):
+            t = Task.from_dict(raw, f"snapshot data.tasks[{k}]")
+            led.tasks[t.admit.task_id] = t
+            if t.status == OPEN:
+                led.open_by[t.admit.operator] = led.open_by.get(t.admit.operator, 0) + 1
+        for k, item in enumerate(v.array(d, "lost", "snapshot data", 100_000)):
+            if not (isinstance(item, list) and len(item) == 3 and isinstance(item[2], int)):
+                raise ConsensusError(f"snapshot data.lost[{k}]: expected [robot, boot, index]")
+            led.lost[(v.text(item[0], "robot", "lost"), v.text(item[1], "boot", "lost"))] = item[2]
+        return led

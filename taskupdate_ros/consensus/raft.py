@@ -1,0 +1,338 @@
+"""A Raft node as a pure state machine (after etcd-raft's design): no I/O, no clock (docs/PROTOCOL.md).
+
+The caller drives it: :meth:`RaftNode.tick` from its monotonic timer, :meth:`RaftNode.step` for each message
+received, :meth:`RaftNode.propose` for a decision; then :meth:`RaftNode.ready` gives what to do (persist the
+hard state and entries, then send the messages, then apply the committed entries) and
+:meth:`RaftNode.advance` acknowledges it.  :class:`~taskupdate_ros.consensus.replica.Replica` is that loop.
+"""
+
+from __future__ import annotations
+
+import random
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+from taskupdate_ros.consensus.commands import Command, Noop
+from taskupdate_ros.consensus.log import CommittedConflict, RaftLog
+from taskupdate_ros.consensus.messages import (
+    MAX_ENTRIES_PER_MESSAGE,
+    Append,
+    AppendResponse,
+    Entry,
+    HardState,
+    InstallSnapshot,
+    Message,
+    Snapshot,
+    VoteRequest,
+    VoteResponse,
+)
+
+FOLLOWER, PRE_CANDIDATE, CANDIDATE, LEADER = "follower", "pre-candidate", "candidate", "leader"
+
+
+@dataclass(frozen=True)
+class RaftConfig:
+    election_ticks: int = 10  # an election timeout is drawn from [election_ticks, 2 election_ticks)
+    heartbeat_ticks: int = 1
+    max_entries_per_message: int = MAX_ENTRIES_PER_MESSAGE
+    max_uncommitted: int = 1024  # a leader refuses proposals beyond this many entries not yet committed
+    max_apply: int = 256  # committed entries per Ready
+    pre_vote: bool = True
+    check_quorum: bool = True
+
+
+@dataclass(frozen=True)
+class Proposal:
+    accepted: bool
+    index: int = 0
+    term: int = 0
+    reason: str = ""
+
+
+@dataclass(frozen=True)
+class Ready:
+    hard_state: HardState | None  # to persist (None: unchanged)
+    entries: tuple[Entry, ...]  # to persist: replace the stored log from entries[0].index on
+    snapshot: Snapshot | None  # received from the leader: persist it and restore the state machine from it
+    committed: tuple[Entry, ...]  # to apply, in order, once the above is on disk
+    messages: tuple[Message, ...]  # to send, once the above is on disk
+
+    def empty(self) -> bool:
+        return not (self.hard_state or self.entries or self.snapshot or self.committed or self.messages)
+
+
+class RaftNode:
+    def __init__(self, node_id: str, team: Sequence[str], rng: random.Random, config: RaftConfig | None = None,
+                 *, hard_state: HardState | None = None, snapshot: Snapshot | None = None,
+                 entries: Sequence[Entry] = (), applied: int = 0, voter: bool = True) -> None:
+        if node_id not in team:
+            raise ValueError(f"{node_id} is not in the team {list(team)}")
+        self.id, self.team, self.voter = node_id, tuple(team), voter
+        self.peers = tuple(p for p in self.team if p != node_id)
+        self.majority = len(self.team) // 2 + 1
+        self.rng, self.cfg = rng, config or RaftConfig()
+        hs = hard_state or HardState()
+        self.term, self.vote = hs.term, hs.vote
+        self.log = RaftLog(snapshot, entries, hs.commit, applied)
+        self.persisted = HardState(self.term, self.vote, self.log.committed)
+        self.role, self.leader = FOLLOWER, None  # type: str, str | None
+        self.now = self.elapsed = self.hb_elapsed = 0
+        self.timeout = 0
+        self._reset_timer()
+        self.votes: dict[str, bool] = {}
+        self.next: dict[str, int] = {}
+        self.match: dict[str, int] = {}
+        self.peer_voter: dict[str, bool] = {p: True for p in self.peers}
+        self.active: set[str] = set()
+        self.heard: dict[str, int] = {}
+        self.msgs: list[Message] = []
+        self.refused = 0  # appends refused for changing a committed entry (broken or hostile leaders)
+
+    # ------------------------------------------------------------------------------------------ views
+    def reachable(self) -> int:
+        """This robot and those heard from within election_ticks."""
+        return 1 + sum(1 for p in self.peers if self.now - self.heard.get(p, -10**9) < self.cfg.election_ticks)
+
+    def no_quorum(self) -> str:
+        k, n = self.reachable(), len(self.team)
+        if k < self.majority:
+            return f"no quorum: {k} of {n} robots reachable"
+        return f"no leader yet (election in progress): {k} of {n} robots reachable"
+
+    # ------------------------------------------------------------------------------------------ input
+    def tick(self) -> None:
+        self.now += 1
+        self.elapsed += 1
+        if self.role == LEADER:
+            self.hb_elapsed += 1
+            if self.elapsed >= self.cfg.election_ticks:
+                self.elapsed = 0
+                if self.cfg.check_quorum and 1 + len(self.active) < self.majority:
+                    self._become_follower(self.term, None)  # lost touch with a majority: step down
+                    return
+                self.active = set()
+            if self.hb_elapsed >= self.cfg.heartbeat_ticks:
+                self.hb_elapsed = 0
+                self._broadcast()
+        elif self.voter and self.elapsed >= self.timeout:
+            self._campaign(pre=self.cfg.pre_vote)
+
+    def propose(self, command: Command) -> Proposal:
+        if self.role != LEADER:
+            if self.leader is not None and self.leader != self.id:
+                return Proposal(False, reason=f"not leader, leader is {self.leader}")
+            return Proposal(False, reason=self.no_quorum())
+        if self.reachable() < self.majority:
+            return Proposal(False, reason=self.no_quorum())
+        if self.log.last_index() - self.log.committed >= self.cfg.max_uncommitted:
+            return Proposal(False, reason=f"busy: {self.cfg.max_uncommitted} decisions not yet committed")
+        e = Entry(self.log.last_index() + 1, self.term, command)
+        self.log.append([e])
+        self._broadcast()
+        self._maybe_commit()
+        return Proposal(True, e.index, e.term)
+
+    def step(self, m: Message) -> None:
+        if m.dst != self.id or m.src == self.id or m.src not in self.team:
+            return
+        self.heard[m.src] = self.now
+        if m.term > self.term:
+            if isinstance(m, VoteRequest) and self.cfg.check_quorum and self.leader is not None \
+                    and self.elapsed < self.cfg.election_ticks:
+                return  # in the lease of a live leader: a vote request does not disrupt it
+            if not ((isinstance(m, VoteRequest) and m.pre) or (isinstance(m, VoteResponse) and m.pre and m.granted)):
+                self._become_follower(m.term, m.src if isinstance(m, (Append, InstallSnapshot)) else None)
+        elif m.term < self.term:
+            if isinstance(m, (Append, InstallSnapshot)):  # an old leader: tell it the term (it steps down)
+                self._send(AppendResponse(self.term, self.id, m.src, False, 0, self.voter))
+            elif isinstance(m, VoteRequest) and m.pre:
+                self._send(VoteResponse(self.term, self.id, m.src, True, False))
+            return
+        if isinstance(m, VoteRequest):
+            self._on_vote(m)
+        elif isinstance(m, VoteResponse):
+            self._on_vote_response(m)
+        elif isinstance(m, Append):
+            self._on_append(m)
+        elif isinstance(m, AppendResponse):
+            self._on_append_response(m)
+        elif isinstance(m, InstallSnapshot):
+            self._on_snapshot(m)
+
+    # ------------------------------------------------------------------------------------------ output
+    def has_ready(self) -> bool:
+        log = self.log
+        return bool(self.msgs or log.unstable <= log.last_index() or log.pending_snapshot is not None
+                    or log.applied < log.committed or self.term != self.persisted.term
+                    or self.vote != self.persisted.vote or log.committed != self.persisted.commit)
+
+    def ready(self) -> Ready:
+        hs = HardState(self.term, self.vote, self.log.committed)
+        return Ready(hs if hs != self.persisted else None, tuple(self.log.unstable_entries()),
+                     self.log.pending_snapshot, tuple(self.log.to_apply(self.cfg.max_apply)), tuple(self.msgs))
+
+    def advance(self, rd: Ready) -> None:
+        if rd.hard_state is not None:
+            self.persisted = rd.hard_state
+        if rd.entries:
+            self.log.unstable = max(self.log.unstable, rd.entries[-1].index + 1)
+        if rd.snapshot is not None:
+            self.log.pending_snapshot = None
+        if rd.committed:
+            self.log.applied = max(self.log.applied, rd.committed[-1].index)
+        del self.msgs[:len(rd.messages)]
+
+    def compact(self, snapshot: Snapshot) -> None:
+        self.log.compact(snapshot)
+
+    # ------------------------------------------------------------------------------------------ roles
+    def _reset_timer(self) -> None:
+        self.elapsed = 0
+        self.timeout = self.rng.randrange(self.cfg.election_ticks, 2 * self.cfg.election_ticks)
+
+    def _become_follower(self, term: int, leader: str | None) -> None:
+        if term > self.term:
+            self.term, self.vote = term, None
+        self.role, self.leader, self.votes = FOLLOWER, leader, {}
+        self._reset_timer()
+
+    def _campaign(self, pre: bool) -> None:
+        if pre:
+            self.role = PRE_CANDIDATE
+        else:
+            self.role, self.term, self.vote = CANDIDATE, self.term + 1, self.id
+        self.leader, self.votes = None, {self.id: True}
+        self._reset_timer()
+        if not self._tally(pre):
+            term = self.term + 1 if pre else self.term
+            for p in self.peers:
+                self._send(VoteRequest(term, self.id, p, pre, self.log.last_index(), self.log.last_term()))
+
+    def _tally(self, pre: bool) -> bool:
+        granted = sum(1 for g in self.votes.values() if g)
+        if granted >= self.majority:
+            if pre:
+                self._campaign(pre=False)
+            else:
+                self._become_leader()
+            return True
+        if len(self.votes) - granted > len(self.team) - self.majority:
+            self._become_follower(self.term, None)
+            return True
+        return False
+
+    def _become_leader(self) -> None:
+        self.role, self.leader, self.votes = LEADER, self.id, {}
+        self.next = {p: self.log.last_index() + 1 for p in self.peers}
+        self.match = {p: 0 for p in self.peers}
+        self.active, self.hb_elapsed, self.elapsed = set(), 0, 0
+        self.log.append([Entry(self.log.last_index() + 1, self.term, Noop())])
+        self._broadcast()
+        self._maybe_commit()
+
+    # ------------------------------------------------------------------------------------------ handlers
+    def _on_vote(self, m: VoteRequest) -> None:
+        can = (self.vote == m.src or (self.vote is None and self.leader is None) or (m.pre and m.term > self.term))
+        if self.voter and can and self.log.up_to_date(m.last_index, m.last_term):
+            if not m.pre:
+                self.vote = m.src
+                self._reset_timer()
+            self._send(VoteResponse(m.term, self.id, m.src, m.pre, True))
+        else:
+            self._send(VoteResponse(self.term, self.id, m.src, m.pre, False))
+
+    def _on_vote_response(self, m: VoteResponse) -> None:
+        if m.pre and self.role == PRE_CANDIDATE and (m.term == self.term + 1 if m.granted else m.term == self.term):
+            self.votes[m.src] = m.granted
+            self._tally(pre=True)
+        elif not m.pre and self.role == CANDIDATE and m.term == self.term:
+            self.votes[m.src] = m.granted
+            self._tally(pre=False)
+
+    def _follow(self, leader: str) -> bool:
+        if self.role == LEADER:
+            return False  # two leaders in one term: impossible among honest robots; ignore
+        if self.role != FOLLOWER:
+            self._become_follower(self.term, leader)
+        self.leader, self.elapsed = leader, 0
+        return True
+
+    def _on_append(self, m: Append) -> None:
+        if not self._follow(m.src):
+            return
+        if m.prev_index < self.log.committed:
+            self._send(AppendResponse(self.term, self.id, m.src, True, self.log.committed, self.voter))
+            return
+        end = m.prev_index + len(m.entries)
+        if end - max(self.log.committed, min(m.commit, end)) > self.cfg.max_uncommitted + len(m.entries):
+            self.refused += 1  # an honest leader never has this many entries uncommitted: bound the log
+            return
+        try:
+            last = self.log.maybe_append(m.prev_index, m.prev_term, m.entries, m.commit)
+        except CommittedConflict:
+            self.refused += 1
+            return
+        if last is None:
+            hint = max(self.log.committed, min(m.prev_index - 1, self.log.last_index()))
+            t = self.log.term(hint)
+            while hint > self.log.committed and self.log.term(hint) == t:
+                hint -= 1  # the whole term may differ: resend from its first entry (Raft section 5.3)
+            self._send(AppendResponse(self.term, self.id, m.src, False, hint, self.voter))
+        else:
+            self._send(AppendResponse(self.term, self.id, m.src, True, last, self.voter))
+
+    def _on_snapshot(self, m: InstallSnapshot) -> None:
+        if not self._follow(m.src):
+            return
+        s = m.snapshot
+        if s.index > self.log.committed:
+            if self.log.term(s.index) == s.term:
+                self.log.commit_to(s.index)
+            else:
+                self.log.restore(s)
+        self._send(AppendResponse(self.term, self.id, m.src, True, self.log.committed, self.voter))
+
+    def _on_append_response(self, m: AppendResponse) -> None:
+        if self.role != LEADER:
+            return
+        p = m.src
+        self.peer_voter[p] = m.voter
+        if m.voter:
+            self.active.add(p)
+        match = min(m.match, self.log.last_index())
+        if m.success:
+            self.match[p] = max(self.match[p], match)
+            self.next[p] = max(self.next[p], match + 1)
+            self._maybe_commit()
+            if self.next[p] <= self.log.last_index():
+                self._send_append(p)
+        else:
+            self.next[p] = max(self.match[p] + 1, min(self.next[p] - 1, match + 1))
+            self._send_append(p)
+
+    # ------------------------------------------------------------------------------------------ leader
+    def _maybe_commit(self) -> None:
+        acks = sorted([self.log.last_index()] + [self.match[p] for p in self.peers if self.peer_voter[p]],
+                      reverse=True)
+        if len(acks) < self.majority:
+            return
+        n = acks[self.majority - 1]
+        if n > self.log.committed and self.log.term(n) == self.term:  # only entries of the current term count
+            self.log.commit_to(n)
+            self._broadcast()
+
+    def _broadcast(self) -> None:
+        for p in self.peers:
+            self._send_append(p)
+
+    def _send_append(self, p: str) -> None:
+        prev = self.next[p] - 1
+        prev_term = self.log.term(prev)
+        if prev_term is None:  # compacted away: catch the follower up from the snapshot
+            self._send(InstallSnapshot(self.term, self.id, p, self.log.snapshot))
+            return
+        entries = tuple(self.log.slice(prev + 1, prev + self.cfg.max_entries_per_message))
+        self._send(Append(self.term, self.id, p, prev, prev_term, entries, self.log.committed))
+
+    def _send(self, m: Message) -> None:
+        self.msgs.append(m)

@@ -1,0 +1,319 @@
+"""A deterministic simulator of the quorum-committed log: N replicas, a seeded scheduler of faults (drop,
+duplicate, reorder, delay, partitions that heal, crash and restart with or without the disk, clocks that tick
+faster or slower, hostile bytes, replays), the invariants of docs/PROTOCOL.md after every step, and at the end
+(faults stopped) that everything committed is applied everywhere and a new proposal commits within a bound.
+
+``python -m taskupdate_ros.consensus.simulate --seed N`` runs one seed (exit 0: every invariant held; 1: the
+violation and the trace that led to it).  The same seed gives the same run.
+"""
+
+from __future__ import annotations
+
+import argparse
+import random
+import sys
+from dataclasses import dataclass, field
+from typing import Any
+
+from taskupdate_ros.consensus.commands import AdmitTask, Allocate, Cancel, Command, DeclareLost, Reallocate
+from taskupdate_ros.consensus.invariants import Checker
+from taskupdate_ros.consensus.messages import Message, message_from_dict
+from taskupdate_ros.consensus.raft import LEADER, RaftConfig
+from taskupdate_ros.consensus.replica import Replica
+from taskupdate_ros.consensus.storage import MemoryStorage, Storage
+from taskupdate_ros.consensus.validate import ConsensusError
+
+
+@dataclass(frozen=True)
+class Faults:
+    drop: float = 0.08
+    duplicate: float = 0.04
+    delay: float = 0.3  # share of messages delayed by 1..max_delay extra steps (others take 1 step)
+    max_delay: int = 8
+    partition: float = 0.01  # per step, when none is in force
+    partition_steps: tuple[int, int] = (5, 80)
+    crash: float = 0.006  # per robot and step
+    crash_after_save: float = 0.002  # per processed Ready: crash after the save, before sending
+    down_steps: tuple[int, int] = (2, 40)
+    lose_disk: float = 0.3  # share of restarts without the disk (learners, at most N - majority)
+    drift: tuple[float, float] = (0.5, 2.0)  # ticks per step of each robot's clock
+    hostile: float = 0.02  # per step: mangled bytes (must be refused) or the replay of an old message
+
+
+@dataclass(frozen=True)
+class SimConfig:
+    robots: int = 0  # 0: 3 or 5, from the seed
+    steps: int = 250  # with faults
+    settle: int = 250  # without, at the end (liveness within this bound)
+    propose: float = 0.2  # per step
+    wire: float = 0.25  # share of messages delivered through to_dict / message_from_dict
+    compact_after: int = 12
+    sqlite_dir: str | None = None  # robots keep SQLiteStorage there instead of MemoryStorage
+    faults: Faults = field(default_factory=Faults)
+
+
+@dataclass
+class Result:
+    seed: int
+    violations: list[str]
+    trace: list[str]
+    committed: int = 0
+    steps: int = 0
+
+    @property
+    def ok(self) -> bool:
+        return not self.violations
+
+
+class Sim:
+    def __init__(self, seed: int, cfg: SimConfig | None = None) -> None:
+        self.seed, self.cfg = seed, cfg or SimConfig()
+        self.rng = random.Random(seed)
+        n = self.cfg.robots or self.rng.choice((3, 5))
+        self.team = tuple(f"r{i}" for i in range(1, n + 1))
+        self.raft = RaftConfig(election_ticks=self.rng.choice((8, 10, 16)),
+                               heartbeat_ticks=self.rng.choice((1, 2, 3)))
+        self.rate = {r: self.rng.uniform(*self.cfg.faults.drift) for r in self.team}
+        self.acc = dict.fromkeys(self.team, 0.0)
+        self.disk: dict[str, Storage] = {r: self._new_storage(r, 0) for r in self.team}
+        self.lives = dict.fromkeys(self.team, 0)
+        self.up: dict[str, Replica] = {r: self._start(r) for r in self.team}
+        self.down: dict[str, int] = {}  # robot -> step it restarts at
+        self.learners: set[str] = set()
+        self.side: dict[str, int] | None = None  # partition: robot -> its side
+        self.heal_at = 0
+        self.net: list[tuple[int, int, Message]] = []  # (due step, order, message)
+        self.history: list[Message] = []
+        self.order = 0
+        self.now = 0
+        self.tasks: list[str] = []
+        self.check = Checker()
+        self.trace: list[str] = [f"seed {seed}: {n} robots, election_ticks {self.raft.election_ticks}, ticks per "
+                                 "step " + ", ".join(f"{r} {v:.2f}" for r, v in self.rate.items())]
+        self.violations: list[str] = []
+
+    # ------------------------------------------------------------------------------------------ robots
+    def _new_storage(self, robot: str, life: int) -> Storage:
+        if self.cfg.sqlite_dir is None:
+            return MemoryStorage()
+        from taskupdate_ros.consensus.storage import SQLiteStorage
+        return SQLiteStorage(f"{self.cfg.sqlite_dir}/{self.seed}-{robot}-{life}.db", self.team)
+
+    def _start(self, r: str) -> Replica:
+        return Replica(r, self.team, self.disk[r], random.Random(f"{self.seed}/{r}/{self.lives[r]}"), self.raft,
+                       compact_after=self.cfg.compact_after)
+
+    def _crash(self, r: str, why: str) -> None:
+        del self.up[r]
+        f = self.cfg.faults
+        self.down[r] = self.now + self.rng.randint(*f.down_steps)
+        self.trace.append(f"{self.now}: crash {r} ({why})")
+
+    def _restart(self, r: str, keep_disk: bool) -> None:
+        self.lives[r] += 1
+        if not keep_disk:
+            self.disk[r] = self._new_storage(r, self.lives[r])
+            self.disk[r].set_voter(False)
+            self.learners.add(r)
+        del self.down[r]
+        self.up[r] = self._start(r)
+        how = "with its disk" if keep_disk else "WITHOUT its disk (learner)"
+        self.trace.append(f"{self.now}: restart {r} {how}")
+
+    def _process(self, rep: Replica, faulty: bool) -> None:
+        msgs, outcomes = rep.process()
+        applied = rep.last_applied
+        if outcomes:
+            self.violations += self.check.applied(rep.id, outcomes, [e.command for e in applied])
+        if faulty and self.rng.random() < self.cfg.faults.crash_after_save:
+            self._crash(rep.id, "after its save, before sending")
+            return
+        for m in msgs:
+            self._send(m, faulty)
+
+    def _send(self, m: Message, faulty: bool) -> None:
+        f = self.cfg.faults
+        copies = 1
+        if faulty:
+            if self.rng.random() < f.drop:
+                return
+            if self.rng.random() < f.duplicate:
+                copies = 2
+        for _ in range(copies):
+            delay = 1 + (self.rng.randint(1, f.max_delay) if faulty and self.rng.random() < f.delay else 0)
+            self.order += 1
+            self.net.append((self.now + delay, self.order, m))
+        if len(self.history) < 400:
+            self.history.append(m)
+        else:
+            self.history[self.rng.randrange(400)] = m
+
+    def _deliver(self, m: Message) -> None:
+        rep = self.up.get(m.dst)
+        if rep is None or (self.side is not None and self.side[m.src] != self.side[m.dst]):
+            return
+        if self.rng.random() < self.cfg.wire:
+            m = message_from_dict(m.to_dict(), self.team)  # through the wire form, as the node will
+        rep.step(m)
+        self._process(rep, self.faulty)
+
+    # ------------------------------------------------------------------------------------------ faults
+    def _faults(self) -> None:
+        f = self.cfg.faults
+        if self.side is None and self.rng.random() < f.partition:
+            cut = set(self.rng.sample(self.team, self.rng.randint(1, len(self.team) - 1)))
+            self.side = {r: int(r in cut) for r in self.team}
+            self.heal_at = self.now + self.rng.randint(*f.partition_steps)
+            self.trace.append(f"{self.now}: partition {sorted(cut)} | {sorted(set(self.team) - cut)}")
+        elif self.side is not None and self.now >= self.heal_at:
+            self.side = None
+            self.trace.append(f"{self.now}: partition healed")
+        for r in list(self.up):
+            if self.rng.random() < f.crash:
+                self._crash(r, "at a step")
+        majority = len(self.team) // 2 + 1
+        for r, at in list(self.down.items()):
+            if self.now >= at:
+                lose = (self.rng.random() < f.lose_disk and r not in self.learners
+                        and len(self.learners) < len(self.team) - majority)
+                self._restart(r, keep_disk=not lose)
+        if self.rng.random() < f.hostile:
+            self._hostile()
+
+    def _hostile(self) -> None:
+        """Mangled bytes must be refused with ConsensusError; an old genuine message is replayed as it was."""
+        if not self.history:
+            return
+        m = self.rng.choice(self.history)
+        if self.rng.random() < 0.5:
+            self.order += 1
+            self.net.append((self.now + 1, self.order, m))
+            return
+        d: dict[str, Any] = m.to_dict()
+        key = self.rng.choice(sorted(d))
+        d[key] = self.rng.choice([None, -1, 2**70, "x" * 300, [], [{}] * 100, {"kind": "noop"}, 1.5, True])
+        try:
+            message_from_dict(d, self.team)
+        except ConsensusError:
+            return
+        except Exception as exc:  # anything else is a bug: a node would crash on it
+            self.violations.append(f"hostile message: {type(exc).__name__}: {exc} for {str(d)[:200]}")
+
+    # ------------------------------------------------------------------------------------------ workload
+    def _command(self) -> Command:
+        rng, k = self.rng, len(self.tasks)
+        roll = rng.random()
+        if roll < 0.45 or not self.tasks:
+            tid = f"t{k}" if rng.random() < 0.85 or not self.tasks else rng.choice(self.tasks)
+            if tid == f"t{k}":
+                self.tasks.append(tid)
+            text = f"F(a{tid})" if rng.random() < 0.8 else f"G(b{rng.randint(0, 3)})"
+            return AdmitTask.of(tid, rng.choice(("op1", "op2")), (text, "F(home)"))
+        tid = rng.choice(self.tasks)
+        if roll < 0.8:
+            alpha = tuple(rng.choice((*self.team, None)) for _ in range(2))
+            return Allocate(tid, AdmitTask.of(tid, "op1", (f"F(a{tid})", "F(home)")).digest, alpha,
+                            self.team[-1], self.team)
+        if roll < 0.88:
+            return DeclareLost(rng.choice(self.team), f"b{rng.randint(0, 2)}")
+        if roll < 0.96:
+            return Reallocate(f"{tid}/re{k}", tid, rng.choice(self.team), f"b{rng.randint(0, 2)}", (rng.randint(0, 1),))
+        return Cancel(tid, rng.choice(("op1", "op2")))
+
+    def _propose(self, cmd: Command) -> bool:
+        if not self.up:
+            return False
+        rep = self.up[self.rng.choice(sorted(self.up))]
+        res = rep.propose(cmd)
+        if not res.accepted and res.reason.startswith("not leader, leader is "):
+            other = self.up.get(res.reason.rsplit(" ", 1)[1])
+            if other is not None:
+                rep, res = other, other.propose(cmd)
+        if res.accepted:
+            self.trace.append(f"{self.now}: {rep.id} (term {res.term}) accepted {cmd.kind} at {res.index}")
+            self._process(rep, self.faulty)
+        return res.accepted
+
+    # ------------------------------------------------------------------------------------------ run
+    def step(self) -> None:
+        self.now += 1
+        if self.faulty:
+            self._faults()
+        for r in sorted(self.up):
+            self.acc[r] += self.rate[r]
+            while self.acc[r] >= 1.0 and r in self.up:
+                self.acc[r] -= 1.0
+                rep = self.up[r]
+                was = rep.node.role
+                rep.tick()
+                self._process(rep, self.faulty)
+                if r in self.up and rep.node.role == LEADER and was != LEADER:
+                    self.trace.append(f"{self.now}: {r} leader of term {rep.node.term}")
+        due = [x for x in self.net if x[0] <= self.now]
+        self.net = [x for x in self.net if x[0] > self.now]
+        if self.faulty:
+            self.rng.shuffle(due)  # reorder
+        else:
+            due.sort(key=lambda x: x[1])
+        for _, _, m in due:
+            self._deliver(m)
+        if self.faulty and self.rng.random() < self.cfg.propose:
+            self._propose(self._command())
+        self.violations += self.check.check(self.up.values())
+
+    def run(self) -> Result:
+        self.faulty = True
+        for _ in range(self.cfg.steps):
+            self.step()
+            if self.violations:
+                return self._result()
+        self.faulty = False
+        self.side = None
+        for r in list(self.down):
+            self._restart(r, keep_disk=True)
+        self.trace.append(f"{self.now}: faults stop")
+        start, marker, done = self.now, AdmitTask.of("liveness", "liveness", ("F(done)",)), False
+        proposed_at = None
+        while self.now - start < self.cfg.settle and not self.violations:
+            self.step()
+            if proposed_at is None or self.now - proposed_at >= 4 * self.raft.election_ticks:
+                if self._propose(marker):  # (again if it was lost with a leader: the copy is a duplicate)
+                    proposed_at = self.now
+            tops = {rep.ledger.applied for rep in self.up.values()}
+            if len(tops) == 1 and all(rep.ledger.task("liveness") is not None for rep in self.up.values()):
+                done = True
+                break
+        if not self.violations:
+            fps = {rep.ledger.fingerprint() for rep in self.up.values()}
+            if not done:
+                self.violations.append(f"liveness: the marker proposal did not commit and apply everywhere within "
+                                       f"{self.cfg.settle} steps after the faults stopped (applied: "
+                                       + ", ".join(f"{r.id} {r.ledger.applied}" for r in self.up.values()) + ")")
+            elif len(fps) != 1:
+                self.violations.append("state machine safety: ledgers differ after settling")
+        return self._result()
+
+    def _result(self) -> Result:
+        return Result(self.seed, self.violations, self.trace, self.check.top, self.now)
+
+
+def run_seed(seed: int, cfg: SimConfig | None = None) -> Result:
+    return Sim(seed, cfg).run()
+
+
+def main(argv: list[str] | None = None) -> int:
+    p = argparse.ArgumentParser(prog="python -m taskupdate_ros.consensus.simulate", description=__doc__)
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--trace", action="store_true", help="print the trace even when every invariant held")
+    a = p.parse_args(argv)
+    res = run_seed(a.seed)
+    if not res.ok or a.trace:
+        print("\n".join(res.trace))
+    for v in res.violations:
+        print(f"VIOLATION (seed {a.seed}, step {res.steps}): {v}")
+    print(f"seed {a.seed}: {'ok' if res.ok else 'FAILED'}, {res.committed} entries committed in {res.steps} steps")
+    return 0 if res.ok else 1
+
+
+if __name__ == "__main__":
+    sys.exit(main())

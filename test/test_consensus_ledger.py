@@ -1,0 +1,130 @@
+"""TeamLedger: the deterministic state machine of the team's decisions."""
+
+from __future__ import annotations
+
+import pytest
+
+from taskupdate_ros.consensus import (
+    AdmitTask,
+    Allocate,
+    Cancel,
+    ConsensusError,
+    DeclareLost,
+    Entry,
+    LedgerLimits,
+    Noop,
+    Reallocate,
+    TeamLedger,
+)
+
+TEAM = ("r1", "r2", "r3")
+
+
+class Run:
+    def __init__(self, limits=None):
+        self.led = TeamLedger(TEAM, limits)
+
+    def __call__(self, cmd):
+        return self.led.apply(Entry(self.led.applied + 1, 1, cmd))
+
+
+T1 = AdmitTask.of("t1", "op", ("F(a)", "F(b)", "F(c)"))
+
+
+def alloc(task=T1, alpha=("r1", "r2", "r2")):
+    return Allocate(task.task_id, task.digest, alpha, "r3", TEAM)
+
+
+def test_admission_duplicates_and_other_content():
+    run = Run()
+    assert run(T1).status == "admitted"
+    same = run(AdmitTask.of("t1", "someone-else", ("F(a)", "F(b)", "F(c)")))
+    assert same.status == "duplicate" and "same content" in same.reason
+    other = run(AdmitTask.of("t1", "op", ("F(z)",)))
+    assert other.status == "refused" and "admitted before with other content" in other.reason
+    forged = run(AdmitTask("t2", T1.digest, "op", ("F(q)",), "token"))
+    assert forged.status == "refused" and "digest does not match" in forged.reason
+
+
+def test_at_most_one_allocation_per_task_ever():
+    run = Run()
+    run(T1)
+    assert run(alloc()).status == "allocated"
+    second = run(alloc(alpha=("r3", "r3", "r3")))
+    assert second.status == "noop" and "already has its committed allocation (entry 2)" in second.reason
+    assert run.led.task("t1").alloc.alpha == ("r1", "r2", "r2")
+    assert run(T1).status == "duplicate"  # and the same content again is the existing result
+    assert run(alloc(AdmitTask.of("t9", "op", ("F(a)",)))).status == "refused"  # never admitted
+    wrong = run(Allocate("t1", "f" * 64, ("r1",) * 3, "r3", TEAM))
+    assert wrong.status == "refused"
+
+
+def test_allocation_shape_and_members():
+    run = Run()
+    run(T1)
+    assert "2 entries for 3 sub-tasks" in run(alloc(alpha=("r1", "r2"))).reason
+    assert "not in the team" in run(alloc(alpha=("r1", "r9", None))).reason
+    assert run(alloc(alpha=(None, None, None))).status == "allocated"
+
+
+def test_reallocation_only_of_a_robot_the_log_declared_lost():
+    run = Run()
+    run(T1)
+    early = run(DeclareLost("r2", "b1"))  # lost before the allocation: gives no right over it
+    run(alloc())
+    re = Reallocate("t1/re-r2", "t1", "r2", "b1", (1, 2))
+    assert "not declared lost after t1 was allocated" in run(re).reason
+    assert early.status == "lost"
+    assert run(DeclareLost("r2", "b2")).status == "lost"
+    assert run(DeclareLost("r2", "b2")).status == "noop"
+    assert "not r2's to re-allocate" in run(Reallocate("x", "t1", "r2", "b2", (0,))).reason  # r1's sub-task
+    ok = run(Reallocate("t1/re-r2", "t1", "r2", "b2", (1, 2)))
+    assert ok.status == "admitted"
+    new = run.led.task("t1/re-r2")
+    assert new.admit.subtasks == ("F(b)", "F(c)") and new.origin.robot == "r2"
+    assert "not r2's to re-allocate" in run(Reallocate("again", "t1", "r2", "b2", (2,))).reason  # moved already
+    assert "no committed allocation" in run(Reallocate("y", "t9", "r2", "b2", (0,))).reason
+    assert run(DeclareLost("r9", "b")).status == "refused"
+
+
+def test_limits_cancel_and_retention():
+    run = Run(LedgerLimits(per_operator=2, total=3, max_tasks=4))
+    assert [run(AdmitTask.of(f"a{i}", "op1", ("F(a)",))).status for i in range(3)] == ["admitted"] * 2 + ["refused"]
+    assert run(AdmitTask.of("b0", "op2", ("F(a)",))).status == "admitted"
+    assert "queue is full" in run(AdmitTask.of("b1", "op2", ("F(a)",))).reason
+    assert run(Cancel("a0", "op2")).status == "noop"  # not op2's
+    assert run(Cancel("a0", "op1")).status == "cancelled"
+    assert run(Cancel("a0", "op1")).status == "noop"
+    assert run(AdmitTask.of("b1", "op2", ("F(a)",))).status == "admitted"
+    a1 = AdmitTask.of("a1", "op1", ("F(a)",))
+    assert run(Allocate("a1", a1.digest, ("r1",), "r3", TEAM)).status == "allocated"
+    assert "ledger full" in run(AdmitTask.of("c", "op3", ("F(a)",))).reason
+    assert run(Noop()).status == "noop"
+
+
+def test_snapshot_round_trip_and_fingerprint():
+    run = Run()
+    for cmd in (T1, alloc(), DeclareLost("r2", "b"), Reallocate("t1/re", "t1", "r2", "b", (1,)), Cancel("t1/re", "op")):
+        run(cmd)
+    copy = TeamLedger.from_snapshot(run.led.snapshot(), TEAM)
+    assert copy.snapshot() == run.led.snapshot() and copy.fingerprint() == run.led.fingerprint()
+    nxt = Entry(run.led.applied + 1, 2, alloc())
+    assert copy.apply(nxt) == run.led.apply(nxt) and copy.fingerprint() == run.led.fingerprint()
+    other = Run()
+    other(T1)
+    other(alloc(alpha=("r3", "r3", "r3")))
+    assert other.led.fingerprint() != TeamLedger.from_snapshot(Run().led.snapshot(), TEAM).fingerprint()
+
+
+@pytest.mark.parametrize("data", [None, {"version": 2}, {"version": 1, "applied": -1},
+                                  {"version": 1, "applied": 1, "fingerprint": "x", "tasks": [{"admit": 5}], "lost": []},
+                                  {"version": 1, "applied": 1, "fingerprint": "x", "tasks": [], "lost": [[1]]}])
+def test_bad_snapshot_data_is_one_line(data):
+    with pytest.raises(ConsensusError) as exc:
+        TeamLedger.from_snapshot(data, TEAM)
+    assert "\n" not in str(exc.value)
+
+
+def test_entries_apply_in_order_only():
+    with pytest.raises(ValueError):
+        TeamLedger(TEAM).apply(Entry(2, 1, Noop()))

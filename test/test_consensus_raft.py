@@ -1,0 +1,224 @@
+"""RaftNode and Replica on a small perfect network the test controls: elections, commits, the minority side,
+pre-vote, fencing, learners, hostile appends, compaction and snapshot catch-up."""
+
+from __future__ import annotations
+
+import random
+
+from taskupdate_ros.consensus import AdmitTask, DeclareLost, Entry, MemoryStorage, RaftConfig, Replica
+from taskupdate_ros.consensus.messages import Append, InstallSnapshot
+from taskupdate_ros.consensus.raft import LEADER
+
+TEAM = ("r1", "r2", "r3")
+CFG = RaftConfig(election_ticks=10)
+
+
+class Cluster:
+    def __init__(self, team=TEAM, learners=(), compact_after=256, seed=0):
+        self.team, self.compact_after, self.seed = team, compact_after, seed
+        self.disk = {r: MemoryStorage() for r in team}
+        for r in learners:
+            self.disk[r].set_voter(False)
+        self.reps = {r: self._start(r) for r in team}
+        self.net = []
+        self.cut = set()  # robots cut off from everyone
+        self.down = set()
+        self.outcomes = {r: [] for r in team}
+
+    def _start(self, r):
+        return Replica(r, self.team, self.disk[r], random.Random(f"{self.seed}{r}"), CFG,
+                       compact_after=self.compact_after)
+
+    def process(self, r):
+        msgs, outs = self.reps[r].process()
+        self.outcomes[r] += outs
+        self.net += msgs
+
+    def step(self, ticks=1):
+        for _ in range(ticks):
+            for r in self.team:
+                if r not in self.down:
+                    self.reps[r].tick()
+                    self.process(r)
+            for _ in range(20):
+                batch, self.net = self.net, []
+                for m in batch:
+                    if m.dst in self.down or ({m.src, m.dst} & self.cut):
+                        continue
+                    self.reps[m.dst].step(m)
+                    self.process(m.dst)
+                if not self.net:
+                    break
+
+    def leaders(self):
+        return [r for r, rep in self.reps.items() if r not in self.down and rep.node.role == LEADER]
+
+    def leader(self):
+        for _ in range(100):
+            ls = self.leaders()
+            if len(ls) == 1:
+                return ls[0]
+            self.step()
+        raise AssertionError(f"no single leader: {self.leaders()}")
+
+    def propose(self, r, cmd):
+        res = self.reps[r].propose(cmd)
+        self.process(r)
+        return res
+
+    def applied(self, r):
+        return [o.task_id for o in self.outcomes[r] if o.status == "admitted"]
+
+
+def task(i):
+    return AdmitTask.of(f"t{i}", "op", (f"F(a{i})",))
+
+
+def test_one_leader_commits_on_every_robot():
+    c = Cluster()
+    lead = c.leader()
+    assert c.propose(lead, task(1)).accepted
+    c.step(3)
+    assert all(c.applied(r) == ["t1"] for r in TEAM)
+    follower = next(r for r in TEAM if r != lead)
+    res = c.propose(follower, task(2))
+    assert not res.accepted and res.reason == f"not leader, leader is {lead}"
+
+
+def test_minority_side_decides_nothing_and_says_so_then_catches_up():
+    c = Cluster()
+    old = c.leader()
+    c.cut = {old}
+    lost = c.propose(old, task(1))  # accepted by the cut-off leader before it knows: never committed
+    assert lost.accepted
+    c.step(2 * CFG.election_ticks)
+    assert c.reps[old].node.role != LEADER  # check-quorum: it stepped down
+    res = c.propose(old, task(2))
+    assert not res.accepted and res.reason == "no quorum: 1 of 3 robots reachable"
+    new = c.leader()
+    assert new != old
+    assert c.propose(new, task(3)).accepted
+    c.step(3)
+    c.cut = set()
+    c.step(3 * CFG.election_ticks)
+    assert c.leader() == new  # the one that rejoined did not take over
+    for r in TEAM:
+        assert c.applied(r) == ["t3"], r  # t1 (proposed in the minority) was replaced, never applied
+    assert len({rep.ledger.fingerprint() for rep in c.reps.values()}) == 1
+
+
+def test_pre_vote_a_rejoining_robot_does_not_disrupt_the_leader():
+    c = Cluster()
+    lead = c.leader()
+    term = c.reps[lead].node.term
+    other = next(r for r in TEAM if r != lead)
+    c.cut = {other}
+    c.step(10 * CFG.election_ticks)  # many election timeouts alone
+    assert c.reps[other].node.term == term  # pre-votes failed: its term did not move
+    c.cut = set()
+    c.step(3 * CFG.election_ticks)
+    assert c.leaders() == [lead] and c.reps[lead].node.term == term
+
+
+def test_fencing_an_older_terms_leader_steps_down_and_commits_nothing():
+    c = Cluster()
+    old = c.leader()
+    old_term = c.reps[old].node.term
+    c.cut = {old}
+    c.step(2 * CFG.election_ticks)
+    new = c.leader()
+    assert c.reps[new].node.term > old_term
+    # the old leader's append (its term) reaches the new majority: refused and answered with the newer term
+    stale = Append(old_term, old, new, 0, 0, (Entry(1, old_term, task(9)),), 1)
+    c.reps[new].step(stale)
+    c.process(new)
+    assert c.reps[new].node.role == LEADER and c.reps[new].ledger.task("t9") is None
+    c.cut = set()
+    c.step(2)
+    assert c.reps[old].node.role != LEADER and c.reps[old].node.term == c.reps[new].node.term
+
+
+def test_a_learner_neither_votes_nor_counts_for_a_commit():
+    c = Cluster(learners=("r3",))
+    lead = c.leader()
+    assert lead != "r3"
+    assert c.propose(lead, task(1)).accepted
+    c.step(3)
+    assert c.applied("r3") == ["t1"]  # it follows the log
+    voter = next(r for r in ("r1", "r2") if r != lead)
+    c.down = {voter}
+    assert c.propose(lead, task(2)).accepted
+    c.step(5)
+    assert c.reps[lead].ledger.task("t2") is None  # the leader and the learner are not a majority
+    c.down = set()
+    c.step(3)
+    assert all(c.reps[r].ledger.task("t2") is not None for r in TEAM)
+
+
+def test_a_hostile_append_cannot_rewrite_committed_entries():
+    c = Cluster()
+    lead = c.leader()
+    c.propose(lead, task(1))
+    c.step(3)
+    victim = next(r for r in TEAM if r != lead)
+    rep = c.reps[victim]
+    committed = rep.node.log.committed
+    before = (committed, rep.ledger.fingerprint(), rep.node.log.slice(1, committed))
+    term = rep.node.term + 5
+    for prev, prev_term in ((0, 0), (committed, 99)):  # below the commit index; a prev it does not hold
+        forged = Append(term, lead, victim, prev, prev_term, (Entry(prev + 1, term, DeclareLost("r1", "b")),
+                                                              Entry(prev + 2, term, task(66))), prev + 2)
+        rep.step(forged)
+        c.process(victim)
+        assert (rep.node.log.committed, rep.ledger.fingerprint(), rep.node.log.slice(1, committed)) == before
+
+
+def test_compaction_bounds_the_log_and_a_late_follower_gets_the_snapshot():
+    c = Cluster(compact_after=5)
+    lead = c.leader()
+    late = next(r for r in TEAM if r != lead)
+    c.down = {late}
+    for i in range(30):
+        assert c.propose(lead, task(i)).accepted
+        c.step()
+    c.step(3)
+    assert len(c.reps[lead].node.log.entries) <= 6 and c.disk[lead].state.snapshot is not None
+    assert len(c.disk[lead].state.entries) <= 6
+    sent = []
+    c.down = set()
+    real = c.reps[late].step
+
+    def spy(m):
+        sent.append(type(m))
+        real(m)
+
+    c.reps[late].step = spy
+    c.step(5)
+    assert InstallSnapshot in sent
+    assert len({rep.ledger.fingerprint() for rep in c.reps.values()}) == 1
+    assert c.reps[late].ledger.task("t29") is not None
+
+
+def test_restart_with_disk_reloads_term_vote_log_and_applied():
+    c = Cluster()
+    lead = c.leader()
+    for i in range(3):
+        c.propose(lead, task(i))
+    c.step(3)
+    r = next(x for x in TEAM if x != lead)
+    before = c.reps[r]
+    c.reps[r] = c._start(r)
+    after = c.reps[r]
+    assert (after.node.term, after.node.vote, after.node.log.last_index(), after.ledger.applied,
+            after.ledger.fingerprint()) == (before.node.term, before.node.vote, before.node.log.last_index(),
+                                            before.ledger.applied, before.ledger.fingerprint())
+    msgs, outs = after.process()
+    assert outs == []  # what it applied before is not applied (acted on) again
+
+
+def test_a_team_of_one():
+    c = Cluster(team=("solo",))
+    assert c.leader() == "solo"
+    assert c.propose("solo", task(1)).accepted
+    c.step()
+    assert c.applied("solo") == ["t1"]

@@ -307,6 +307,8 @@ class RaftNode:
             if self.next[p] <= self.log.last_index():
                 self._send_append(p)
         else:
+            if not m.voter:  # a learner may have lost its disk since it last matched: believe its hint
+                self.match[p] = min(self.match[p], match)
             self.next[p] = max(self.match[p] + 1, min(self.next[p] - 1, match + 1))
             self._send_append(p)
 

@@ -33,8 +33,8 @@ class Faults:
     partition: float = 0.01  # per step, when none is in force
     partition_steps: tuple[int, int] = (5, 80)
     crash: float = 0.006  # per robot and step
-    crash_after_save: float = 0.002  # per processed Ready: crash after the save, before sending
-    down_steps: tuple[int, int] = (2, 40)
+    crash_after_save: float = 0.004  # per processed Ready: crash after the save, before sending
+    down_steps: tuple[int, int] = (1, 40)
     lose_disk: float = 0.3  # share of restarts without the disk (learners, at most N - majority)
     drift: tuple[float, float] = (0.5, 2.0)  # ticks per step of each robot's clock
     hostile: float = 0.02  # per step: mangled bytes (must be refused) or the replay of an old message
@@ -91,6 +91,7 @@ class Sim:
         self.trace: list[str] = [f"seed {seed}: {n} robots, election_ticks {self.raft.election_ticks}, ticks per "
                                  "step " + ", ".join(f"{r} {v:.2f}" for r, v in self.rate.items())]
         self.violations: list[str] = []
+        self.refused = self.replayed = 0  # hostile messages refused by from_dict; old messages replayed
 
     # ------------------------------------------------------------------------------------------ robots
     def _new_storage(self, robot: str, life: int) -> Storage:
@@ -188,6 +189,7 @@ class Sim:
         if self.rng.random() < 0.5:
             self.order += 1
             self.net.append((self.now + 1, self.order, m))
+            self.replayed += 1
             return
         d: dict[str, Any] = m.to_dict()
         key = self.rng.choice(sorted(d))
@@ -195,6 +197,7 @@ class Sim:
         try:
             message_from_dict(d, self.team)
         except ConsensusError:
+            self.refused += 1
             return
         except Exception as exc:  # anything else is a bug: a node would crash on it
             self.violations.append(f"hostile message: {type(exc).__name__}: {exc} for {str(d)[:200]}")

@@ -1,0 +1,86 @@
+"""The deterministic simulator of the quorum-committed log: a few hundred seeds hold every invariant, a seed
+replays exactly, SQLite disks work the same, and the checker finds each classic bug when it is put back
+(the old rule "a majority of the robots heard from" among them)."""
+
+from __future__ import annotations
+
+import pytest
+
+from taskupdate_ros.consensus import raft, replica, storage
+from taskupdate_ros.consensus.messages import HardState
+from taskupdate_ros.consensus.simulate import SimConfig, main, run_seed
+
+CI_SEEDS = range(300)
+
+
+def test_every_invariant_holds_for_a_few_hundred_seeds():
+    failed = [r for r in (run_seed(s) for s in CI_SEEDS) if not r.ok]
+    assert not failed, "\n".join(failed[0].trace[-40:] + failed[0].violations) + f"\n{len(failed)} seeds failed"
+
+
+def test_a_seed_replays_exactly():
+    a, b = run_seed(11), run_seed(11)
+    assert a.trace == b.trace and a.committed == b.committed and a.steps == b.steps
+    assert run_seed(12).trace != a.trace
+
+
+def test_robots_on_sqlite_disks(tmp_path):
+    for seed in range(3):
+        res = run_seed(seed, SimConfig(sqlite_dir=str(tmp_path), steps=150))
+        assert res.ok, res.violations
+        assert res.committed > 0
+
+
+def test_cli_exit_status(capsys):
+    assert main(["--seed", "3"]) == 0
+    assert "seed 3: ok" in capsys.readouterr().out
+
+
+class HeardMajority(raft.RaftNode):
+    """The old TaskOrder rule: a majority of the robots heard from."""
+
+    @property  # type: ignore[override]
+    def majority(self) -> int:
+        return self.reachable() // 2 + 1
+
+    @majority.setter
+    def majority(self, value: int) -> None:
+        pass
+
+
+class VotesForAnyLog(raft.RaftNode):
+    """Grants votes without the up-to-date check of Raft section 5.4.1."""
+
+    def _on_vote(self, m):
+        self.log.up_to_date = lambda a, b: True  # type: ignore[method-assign]
+        super()._on_vote(m)
+
+
+class ForgetsItsVote(raft.RaftNode):
+    """Does not persist its vote (a restarted robot may vote twice in one term)."""
+
+    def ready(self):
+        rd = super().ready()
+        if rd.hard_state is None:
+            return rd
+        return raft.Ready(HardState(rd.hard_state.term, None, rd.hard_state.commit), rd.entries, rd.snapshot,
+                          rd.committed, rd.messages)
+
+
+@pytest.mark.parametrize("bug", ["heard-majority", "any-log-vote", "forgets-vote", "disk-loss-voter"])
+def test_the_checker_finds_each_bug_put_back(bug, monkeypatch):
+    """Each is a rule the protocol needs for safety: without it the simulator finds a violation (the seed that
+    first finds it is in the message; docs/results/consensus_sim.md lists them)."""
+    node = {"heard-majority": HeardMajority, "any-log-vote": VotesForAnyLog,
+            "forgets-vote": ForgetsItsVote}.get(bug, raft.RaftNode)
+    monkeypatch.setattr(replica, "RaftNode", node)
+    if bug == "disk-loss-voter":  # a robot back without its disk votes again (no learner rule)
+        monkeypatch.setattr(storage.MemoryStorage, "set_voter", lambda self, voter: None)
+    for seed in range(150):
+        res = run_seed(seed)
+        if not res.ok:
+            assert any(v.split(":")[0] in ("election safety", "leader completeness", "state machine safety",
+                                           "log matching", "one allocation per task") for v in res.violations)
+            print(f"{bug}: seed {seed}: {res.violations[0]}")
+            return
+    pytest.fail(f"{bug}: no seed of 150 found a violation")

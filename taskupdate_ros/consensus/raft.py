@@ -10,12 +10,11 @@ from __future__ import annotations
 
 import random
 from collections.abc import Sequence
-from dataclasses import dataclass
 
 from taskupdate_ros.consensus.commands import Command, Noop
+from taskupdate_ros.consensus.config import Proposal, RaftConfig, Ready
 from taskupdate_ros.consensus.log import CommittedConflict, RaftLog
 from taskupdate_ros.consensus.messages import (
-    MAX_ENTRIES_PER_MESSAGE,
     Append,
     AppendResponse,
     Entry,
@@ -26,42 +25,14 @@ from taskupdate_ros.consensus.messages import (
     VoteRequest,
     VoteResponse,
 )
+from taskupdate_ros.consensus.replication import LEADER, Replication
 
-FOLLOWER, PRE_CANDIDATE, CANDIDATE, LEADER = "follower", "pre-candidate", "candidate", "leader"
+__all__ = ["CANDIDATE", "FOLLOWER", "LEADER", "PRE_CANDIDATE", "Proposal", "RaftConfig", "RaftNode", "Ready"]
 
-
-@dataclass(frozen=True)
-class RaftConfig:
-    election_ticks: int = 10  # an election timeout is drawn from [election_ticks, 2 election_ticks)
-    heartbeat_ticks: int = 1
-    max_entries_per_message: int = MAX_ENTRIES_PER_MESSAGE
-    max_uncommitted: int = 1024  # a leader refuses proposals beyond this many entries not yet committed
-    max_apply: int = 256  # committed entries per Ready
-    pre_vote: bool = True
-    check_quorum: bool = True
+FOLLOWER, PRE_CANDIDATE, CANDIDATE = "follower", "pre-candidate", "candidate"
 
 
-@dataclass(frozen=True)
-class Proposal:
-    accepted: bool
-    index: int = 0
-    term: int = 0
-    reason: str = ""
-
-
-@dataclass(frozen=True)
-class Ready:
-    hard_state: HardState | None  # to persist (None: unchanged)
-    entries: tuple[Entry, ...]  # to persist: replace the stored log from entries[0].index on
-    snapshot: Snapshot | None  # received from the leader: persist it and restore the state machine from it
-    committed: tuple[Entry, ...]  # to apply, in order, once the above is on disk
-    messages: tuple[Message, ...]  # to send, once the above is on disk
-
-    def empty(self) -> bool:
-        return not (self.hard_state or self.entries or self.snapshot or self.committed or self.messages)
-
-
-class RaftNode:
+class RaftNode(Replication):
     def __init__(self, node_id: str, team: Sequence[str], rng: random.Random, config: RaftConfig | None = None,
                  *, hard_state: HardState | None = None, snapshot: Snapshot | None = None,
                  entries: Sequence[Entry] = (), applied: int = 0, voter: bool = True) -> None:
@@ -291,50 +262,6 @@ class RaftNode:
             else:
                 self.log.restore(s)
         self._send(AppendResponse(self.term, self.id, m.src, True, self.log.committed, self.voter))
-
-    def _on_append_response(self, m: AppendResponse) -> None:
-        if self.role != LEADER:
-            return
-        p = m.src
-        self.peer_voter[p] = m.voter
-        if m.voter:
-            self.active.add(p)
-        match = min(m.match, self.log.last_index())
-        if m.success:
-            self.match[p] = max(self.match[p], match)
-            self.next[p] = max(self.next[p], match + 1)
-            self._maybe_commit()
-            if self.next[p] <= self.log.last_index():
-                self._send_append(p)
-        else:
-            if not m.voter:  # a learner may have lost its disk since it last matched: believe its hint
-                self.match[p] = min(self.match[p], match)
-            self.next[p] = max(self.match[p] + 1, min(self.next[p] - 1, match + 1))
-            self._send_append(p)
-
-    # ------------------------------------------------------------------------------------------ leader
-    def _maybe_commit(self) -> None:
-        acks = sorted([self.log.last_index()] + [self.match[p] for p in self.peers if self.peer_voter[p]],
-                      reverse=True)
-        if len(acks) < self.majority:
-            return
-        n = acks[self.majority - 1]
-        if n > self.log.committed and self.log.term(n) == self.term:  # only entries of the current term count
-            self.log.commit_to(n)
-            self._broadcast()
-
-    def _broadcast(self) -> None:
-        for p in self.peers:
-            self._send_append(p)
-
-    def _send_append(self, p: str) -> None:
-        prev = self.next[p] - 1
-        prev_term = self.log.term(prev)
-        if prev_term is None:  # compacted away: catch the follower up from the snapshot
-            self._send(InstallSnapshot(self.term, self.id, p, self.log.snapshot))
-            return
-        entries = tuple(self.log.slice(prev + 1, prev + self.cfg.max_entries_per_message))
-        self._send(Append(self.term, self.id, p, prev, prev_term, entries, self.log.committed))
 
     def _send(self, m: Message) -> None:
         self.msgs.append(m)

@@ -222,3 +222,27 @@ def test_a_team_of_one():
     assert c.propose("solo", task(1)).accepted
     c.step()
     assert c.applied("solo") == ["t1"]
+
+
+def test_appends_are_bounded_by_their_text():
+    c = Cluster()
+    lead = c.leader()
+    late = next(r for r in TEAM if r != lead)
+    c.down = {late}
+    big = [AdmitTask.of(f"big{i}", "op", tuple(f"F(a{i}_{k}{'x' * 1900})" for k in range(60))) for i in range(6)]
+    for t in big:
+        assert c.propose(lead, t).accepted
+    c.step()
+    c.down = set()
+    seen = []
+    real = c.reps[late].step
+
+    def spy(m):
+        if isinstance(m, Append):
+            seen.append(len(m.entries))
+        real(m)
+
+    c.reps[late].step = spy
+    c.step(8)
+    assert c.reps[late].ledger.task("big5") is not None
+    assert max(seen) == 1  # ~115,000 characters each: one entry per append (limit 200,000)

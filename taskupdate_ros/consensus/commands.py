@@ -155,6 +155,11 @@ class Cancel:
         return cls(v.string(d, "task_id", where), v.string(d, "operator", where))
 
 
+def size_hint(c: Command) -> int:
+    """About how many characters ``c`` takes on the wire (its texts, plus a fixed share for the rest)."""
+    return 256 + (sum(len(t) for t in c.subtasks) if isinstance(c, AdmitTask) else 0)
+
+
 Command = Noop | AdmitTask | Allocate | DeclareLost | Reallocate | Cancel
 _KINDS: dict[str, Any] = {c.kind: c for c in (Noop, AdmitTask, Allocate, DeclareLost, Reallocate, Cancel)}
 

@@ -12,6 +12,8 @@ class RaftConfig:
     election_ticks: int = 10  # an election timeout is drawn from [election_ticks, 2 election_ticks)
     heartbeat_ticks: int = 1
     max_entries_per_message: int = MAX_ENTRIES_PER_MESSAGE
+    max_append_chars: int = 200_000  # an append carries entries up to about this much text (one at least), so
+    # that its wire form stays under the transport's 1 MB (an entry is at most 64 x 2,000 characters)
     max_uncommitted: int = 1024  # a leader refuses proposals beyond this many entries not yet committed
     max_apply: int = 256  # committed entries per Ready
     pre_vote: bool = True

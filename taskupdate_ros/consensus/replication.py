@@ -3,9 +3,10 @@ lacks (entries, or the snapshot once they are compacted away), and the commit ru
 
 from __future__ import annotations
 
+from taskupdate_ros.consensus.commands import size_hint
 from taskupdate_ros.consensus.config import RaftConfig
 from taskupdate_ros.consensus.log import RaftLog
-from taskupdate_ros.consensus.messages import Append, AppendResponse, InstallSnapshot, Message
+from taskupdate_ros.consensus.messages import Append, AppendResponse, Entry, InstallSnapshot, Message
 
 LEADER = "leader"
 
@@ -68,5 +69,11 @@ class Replication:
         if prev_term is None:  # compacted away: catch the follower up from the snapshot
             self._send(InstallSnapshot(self.term, self.id, p, self.log.snapshot))
             return
-        entries = tuple(self.log.slice(prev + 1, prev + self.cfg.max_entries_per_message))
-        self._send(Append(self.term, self.id, p, prev, prev_term, entries, self.log.committed))
+        entries: list[Entry] = []
+        size = 0
+        for e in self.log.slice(prev + 1, prev + self.cfg.max_entries_per_message):
+            size += size_hint(e.command)
+            if entries and size > self.cfg.max_append_chars:
+                break
+            entries.append(e)
+        self._send(Append(self.term, self.id, p, prev, prev_term, tuple(entries), self.log.committed))

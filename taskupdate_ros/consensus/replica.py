@@ -59,6 +59,7 @@ class Replica:
 
     def process(self) -> tuple[list[Message], list[Outcome]]:
         """Persist what the node decided, apply what is committed; the messages to send now (after the save)."""
+        self.last_applied = ()
         if not self.node.has_ready():
             return [], []
         rd = self.node.ready()

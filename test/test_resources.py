@@ -21,7 +21,7 @@ def _schema_files():
 def test_schemas_are_package_data_and_valid():
     names = _schema_files()
     assert {"common", "new_task", "token", "allocation", "robot_state", "event", "tables", "scenario", "task_order",
-            "order_request"} == {
+            "order_request", "raft"} == {
         n.removesuffix(".schema.json") for n in names}
     for name in names:
         schema = resources.load_schema(name)
@@ -33,7 +33,8 @@ def test_id_pattern_and_envelope_are_written_once():
     texts = {n: (resources.schema_dir() / n).read_text(encoding="utf-8") for n in _schema_files()}
     assert sum(t.count(json.dumps(ID_PATTERN)[1:-1]) for t in texts.values()) == 1
     assert sum(t.count("publication time, seconds") for t in texts.values()) == 1
-    for kind in ("new_task", "token", "allocation", "robot_state", "event", "tables", "task_order", "order_request"):
+    for kind in ("new_task", "token", "allocation", "robot_state", "event", "tables", "task_order", "order_request",
+                 "raft"):
         props = resources.load_schema(f"{kind}.schema.json")["properties"]
         for key in ("schema_version", "sender", "stamp", "auth"):
             assert props[key] == {"$ref": f"common.schema.json#/$defs/{key}"}, (kind, key)

@@ -23,7 +23,8 @@ from taskupdate_ros.security import AuthError, Security, SignatureMemo, Signer, 
 
 SCHEMA_VERSION = 2
 MESSAGE_TYPES = ("new_task", "token", "allocation", "robot_state", "event", "tables",
-                 "task_order", "order_request")  # the last two: nodes/task_order.py
+                 "task_order", "order_request",  # these two: nodes/task_order.py
+                 "raft")  # the quorum-committed log (nodes/consensus_node.py, docs/PROTOCOL.md)
 MAX_MESSAGE_BYTES = 1_000_000  # one robot's tables at m = 16 (the largest message) stay below this
 
 

@@ -20,7 +20,7 @@ from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 from typing import Any
 
-TOPICS = ("new_task", "token", "allocation", "robot_state", "events", "task_order", "order_request")
+TOPICS = ("new_task", "token", "allocation", "robot_state", "events", "task_order", "order_request", "raft")
 DEFAULT_NAMESPACE = "/taskupdate"
 TRANSPORTS = ("auto", "rclpy", "dds", "local")
 
@@ -60,6 +60,8 @@ TOPIC_QOS: dict[str, QosProfile] = {
     # get the latest batches, anything older on request (order_request)
     "task_order": QosProfile("reliable", "transient_local", 64),
     "order_request": QosProfile("reliable", "volatile", 50),
+    # the quorum-committed log (docs/PROTOCOL.md): resent by the protocol itself, never replayed to late joiners
+    "raft": QosProfile("reliable", "volatile", 100),
 }
 
 

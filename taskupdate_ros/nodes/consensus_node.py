@@ -1,0 +1,122 @@
+"""The quorum-committed log on the wire (docs/PROTOCOL.md): one robot's consensus Replica, driven by the
+transport's monotonic timer, its messages on the signed ``raft`` topic through the node's codec.
+
+Not yet used by :class:`~taskupdate_ros.nodes.robot.RobotNode` (TaskOrder still decides; PROTOCOL.md, "How the
+node will use it").  Each Ready of the replica is one ``raft`` message (its raft messages, at most 64 a
+publication): signed once, heard by every robot, each robot taking those addressed to it.  A raft message
+whose ``src`` is not the signed sender, or that fails its checks, is dropped and counted; nothing a peer sends
+raises out of the handler.
+"""
+
+from __future__ import annotations
+
+import logging
+import random
+from collections.abc import Callable, Sequence
+from typing import Any
+
+from taskupdate_ros.consensus import (
+    Command,
+    ConsensusError,
+    Entry,
+    LedgerLimits,
+    Message,
+    Outcome,
+    Proposal,
+    RaftConfig,
+    Replica,
+    Storage,
+    message_from_dict,
+)
+from taskupdate_ros.consensus.replica import DEFAULT_COMPACT_AFTER
+from taskupdate_ros.errors import MessageError
+from taskupdate_ros.nodes import messages
+from taskupdate_ros.transport.base import DEFAULT_NAMESPACE, Transport, topic_name
+
+KIND = "raft"
+PER_PUBLICATION = 64  # raft messages in one wire message (msg_schemas/raft.schema.json)
+OnCommit = Callable[[Outcome, Entry], None]
+
+
+class ConsensusNode:
+    def __init__(self, transport: Transport, codec: messages.Codec, robot_id: str, team: Sequence[str],
+                 storage: Storage, *, namespace: str = DEFAULT_NAMESPACE, tick_period: float = 0.1,
+                 config: RaftConfig | None = None, limits: LedgerLimits | None = None,
+                 compact_after: int = DEFAULT_COMPACT_AFTER, seed: str | None = None,
+                 on_commit: OnCommit | None = None, logger: logging.Logger | None = None) -> None:
+        """``seed``: of the election timeouts (default: the robot id and this process's start, so two robots, or
+        two boots of one, draw different timeouts)."""
+        self.t, self.codec, self.id = transport, codec, robot_id
+        self.team = tuple(team)
+        self.on_commit = on_commit
+        self.log = logger or logging.getLogger(__name__)
+        rng = random.Random(seed if seed is not None else f"{robot_id}/{transport.now()!r}")
+        self.replica = Replica(robot_id, self.team, storage, rng, config, limits, compact_after)
+        self.topic = topic_name(namespace, KIND)
+        self.invalid = 0  # wire messages or raft messages dropped (bad form, signature, a src not the sender)
+        transport.advertise(self.topic)
+        transport.subscribe(self.topic, self._receive)
+        self.timer = transport.create_timer(tick_period, self.tick)
+
+    # ------------------------------------------------------------------------------------------ driving
+    def tick(self) -> None:
+        self.replica.tick()
+        self._flush()
+
+    def propose(self, command: Command) -> Proposal:
+        res = self.replica.propose(command)
+        self._flush()
+        return res
+
+    def status(self) -> dict[str, Any]:
+        """For the heartbeat, ``watch`` and the dashboard: role, term, leader, commit, and who is reachable."""
+        n = self.replica.node
+        reachable = n.reachable()
+        return {"role": n.role, "term": n.term, "leader": n.leader, "commit": n.log.committed,
+                "applied": self.replica.ledger.applied, "reachable": reachable, "team": len(self.team),
+                "quorum": reachable >= n.majority, **({} if n.voter else {"learner": True})}
+
+    def close(self) -> None:
+        self.timer.cancel()
+
+    # ------------------------------------------------------------------------------------------ wire
+    def _receive(self, data: Any) -> None:
+        try:
+            msg = self.codec.decode(KIND, data)
+        except MessageError as exc:  # (AuthError too) one line, counted; never raised
+            self._drop(f"raft message dropped: {exc}")
+            return
+        for d in msg["msgs"]:
+            if d.get("dst") != self.id:
+                continue  # addressed to another robot (cheap: before the full check)
+            try:
+                m = message_from_dict(d, self.team)
+            except ConsensusError as exc:
+                self._drop(f"raft message from {msg['sender']} dropped: {exc}")
+                continue
+            if m.src != msg["sender"]:
+                self._drop(f"raft message claims src {m.src} but is signed by {msg['sender']}")
+                continue
+            self.replica.step(m)
+        self._flush()
+
+    def _drop(self, why: str) -> None:
+        self.invalid += 1
+        self.log.debug("%s: %s", self.id, why)
+
+    def _flush(self) -> None:
+        msgs, outcomes = self.replica.process()
+        for k in range(0, len(msgs), PER_PUBLICATION):
+            self._publish(msgs[k:k + PER_PUBLICATION])
+        if self.on_commit is not None:
+            for o, e in zip(outcomes, self.replica.last_applied, strict=True):
+                self.on_commit(o, e)
+
+    def _publish(self, msgs: list[Message]) -> None:
+        wire = messages.make(KIND, self.id, self.t.now(), msgs=[m.to_dict() for m in msgs])
+        try:
+            text = self.codec.encode(KIND, wire)
+        except MessageError as exc:  # too big or a bug: Raft resends what matters (heartbeats, appends)
+            self.log.error("%s: raft message not sent: %s", self.id, exc)
+            return
+        self.t.publish(self.topic, text)

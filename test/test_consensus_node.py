@@ -1,0 +1,112 @@
+"""The consensus adapter on the local bus: three robots' replicas over the ``raft`` topic through the node's
+codec elect a leader, commit on every robot, keep deciding with two, decide nothing alone (and say so), drop
+raft messages whose src is not their sender, and restart from their SQLite store."""
+
+from __future__ import annotations
+
+import json
+
+from taskupdate_ros.consensus import AdmitTask, MemoryStorage, RaftConfig, SQLiteStorage
+from taskupdate_ros.nodes import messages
+from taskupdate_ros.nodes.consensus_node import ConsensusNode
+from taskupdate_ros.transport.local import LocalBus, LocalTransport
+
+TEAM = ("robot1", "robot2", "robot3")
+
+
+class Team:
+    def __init__(self, disks=None):
+        self.bus = LocalBus()
+        self.cut: set[str] = set()
+        self.bus.fault = lambda topic, data, src, dst: [] if ({src, dst} & self.cut and src != dst) else None
+        self.disks = disks or {r: MemoryStorage() for r in TEAM}
+        self.committed: dict[str, list[str]] = {r: [] for r in TEAM}
+        self.nodes = {r: self.start(r) for r in TEAM}
+
+    def start(self, r):
+        t = LocalTransport(r, self.bus)
+        return ConsensusNode(t, messages.Codec(None, t.now), r, TEAM, self.disks[r], tick_period=0.1,
+                             config=RaftConfig(election_ticks=10), seed=f"test/{r}",
+                             on_commit=lambda o, e, r=r: self.committed[r].append(o.task_id or o.status))
+
+    def leader(self, among=TEAM):
+        found: list[str] = []
+
+        def one():
+            found[:] = [r for r in among if self.nodes[r].status()["role"] == "leader"]
+            return len(found) == 1
+        assert self.bus.run(until=one, duration=30.0), [self.nodes[r].status() for r in TEAM]
+        return found[0]
+
+    def admitted(self, r):
+        return [x for x in self.committed[r] if x.startswith("t")]
+
+
+def task(i):
+    return AdmitTask.of(f"t{i}", "operator", (f"F(a{i})",))
+
+
+def test_three_robots_commit_on_every_robot():
+    team = Team()
+    lead = team.leader()
+    assert team.nodes[lead].propose(task(1)).accepted
+    assert team.bus.run(until=lambda: all(team.admitted(r) == ["t1"] for r in TEAM), duration=5.0)
+    other = next(r for r in TEAM if r != lead)
+    res = team.nodes[other].propose(task(2))
+    assert not res.accepted and res.reason == f"not leader, leader is {lead}"
+    assert all(n.invalid == 0 for n in team.nodes.values())
+
+
+def test_two_keep_deciding_one_alone_decides_nothing_and_says_so():
+    team = Team()
+    lead = team.leader()
+    team.cut = {lead}
+    rest = tuple(r for r in TEAM if r != lead)
+    new = team.leader(among=rest)
+    team.bus.run(duration=3.0)
+    alone = team.nodes[lead]
+    assert alone.status()["quorum"] is False and alone.status()["role"] != "leader"
+    res = alone.propose(task(9))
+    assert not res.accepted and res.reason == "no quorum: 1 of 3 robots reachable"
+    assert team.nodes[new].propose(task(2)).accepted
+    assert team.bus.run(until=lambda: all(team.admitted(r) == ["t2"] for r in rest), duration=5.0)
+    assert team.admitted(lead) == []
+    team.cut = set()
+    assert team.bus.run(until=lambda: team.admitted(lead) == ["t2"], duration=10.0)  # caught up
+
+
+def test_a_raft_message_not_from_its_sender_is_dropped():
+    team = Team()
+    lead = team.leader()
+    victim = next(r for r in TEAM if r != lead)
+    term = team.nodes[victim].status()["term"]
+    forged = {"kind": "append", "term": term + 3, "src": lead, "dst": victim, "prev_index": 0, "prev_term": 0,
+              "entries": [], "commit": 0}
+    mallory = LocalTransport("mallory", team.bus)
+    third = next(r for r in TEAM if r not in (lead, victim))
+    codec = messages.Codec(None, mallory.now)
+    mallory.publish(team.nodes[victim].topic, codec.encode("raft", messages.make("raft", third, mallory.now(),
+                                                                                  msgs=[forged])))
+    mallory.publish(team.nodes[victim].topic, json.dumps({"type": "raft"}))
+    team.bus.run(duration=0.5)
+    assert team.nodes[victim].invalid == 2 and team.nodes[victim].status()["term"] == term
+
+
+def test_restart_from_the_sqlite_store(tmp_path):
+    disks = {r: SQLiteStorage(tmp_path / f"{r}.db", TEAM) for r in TEAM}
+    team = Team(disks)
+    lead = team.leader()
+    for i in range(3):
+        assert team.nodes[lead].propose(task(i)).accepted
+    assert team.bus.run(until=lambda: all(len(team.admitted(r)) == 3 for r in TEAM), duration=5.0)
+    for r in TEAM:  # a whole-team power cut: every robot stops at once, then starts from its store
+        team.nodes[r].t.shutdown()
+        team.nodes[r].close()
+        disks[r].close()
+        team.disks[r] = SQLiteStorage(tmp_path / f"{r}.db", TEAM)
+    team.committed = {r: [] for r in TEAM}
+    team.nodes = {r: team.start(r) for r in TEAM}
+    assert all(team.nodes[r].replica.ledger.task("t2") is not None for r in TEAM)
+    lead = team.leader()
+    assert team.nodes[lead].propose(task(3)).accepted
+    assert team.bus.run(until=lambda: all(team.admitted(r) == ["t3"] for r in TEAM), duration=5.0)  # none re-run

@@ -27,10 +27,14 @@ class LocalTeam:
 
     def __init__(self, costs: Mapping[str, Any], *, step: float = 0.2, bus: LocalBus | None = None,
                  planner: Callable[[str], Planner] | None = None, settle: float = 1.0, insecure: bool = False,
-                 extra_robots: tuple[str, ...] = (), **kw: Any) -> None:
+                 extra_robots: tuple[str, ...] = (), team_keys: Any = None, state_root: Path | None = None,
+                 **kw: Any) -> None:
+        """``team_keys``: (team, keys) of an earlier team (a new run of the same team); ``state_root``: each
+        robot keeps its state in ``state_root/<robot>`` (the state_dir parameter)."""
         self.bus = bus or LocalBus()
         self.insecure = insecure
-        self.team, self.keys = generate_team([*costs, *extra_robots], ["injector"])
+        self.state_root = state_root
+        self.team, self.keys = team_keys or generate_team([*costs, *extra_robots], ["injector"])
         self.costs = dict(costs)
         self.step = step
         self.kw = kw
@@ -64,6 +68,8 @@ class LocalTeam:
     def start(self, rid: str, **kw: Any) -> RobotNode:
         planner = self.planner(rid) if self.planner else TablePlanner(rid, self.costs[rid])
         kw = {"security": self.security(rid), **self.kw, **kw}
+        if self.state_root is not None:
+            kw.setdefault("state_dir", str(self.state_root / rid))
         self.nodes[rid] = RobotNode(self.transport(rid), planner, NS, self.step, **kw)
         self.dead.discard(rid)
         return self.nodes[rid]

@@ -34,7 +34,7 @@ def test_every_cli_tunable_is_a_parameter_and_every_parameter_a_flag():
         assert spec.description and isinstance(spec.default, spec.type), spec.name
         assert ros_params.check_value(spec.name, spec.default) is None, spec.name  # every default is valid
     assert {n for n, s in ros_params.SPECS.items() if s.read_only} == {
-        "robot_id", "scenario", "namespace", "keys", "key", "team", "insecure", "wait_at_step"}
+        "robot_id", "scenario", "namespace", "keys", "key", "team", "insecure", "wait_at_step", "state_dir"}
 
 
 def test_cli_values_fill_the_defaults():
@@ -63,8 +63,8 @@ def test_cli_values_fill_the_defaults():
     ("wait_at_step", -2, "wait_at_step must be in [-1, 1000000], got -2"),
     ("namespace", "team 2", "namespace must be a ROS namespace such as /team2, got 'team 2'"),
     ("robot_id", 3, "robot_id must be a string, got 3"),
-    ("colour", "red", "unknown parameter 'colour' (have robot_id, scenario, namespace, keys, key, team, insecure, "
-                      "wait_at_step, "
+    ("colour", "red", "unknown parameter 'colour' (have robot_id, scenario, namespace, keys, key, team, state_dir, "
+                      "insecure, wait_at_step, "
                       "step_period, mode, liveness_timeout, token_retry, stall_timeout, startup_grace, forget_after, "
                       "event_rate, max_queued_per_operator, max_queued, max_automaton_states, max_automaton_edges, "
                       "max_joint_states, max_memory_mb, "

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import functools
 import json
 import math
 import os
@@ -19,7 +20,7 @@ from taskupdate_ros.nodes import messages
 from taskupdate_ros.nodes.messages import Codec
 from taskupdate_ros.security import AuthError, Security, Signer, Team, Verifier, clean, generate_team, load_security
 from taskupdate_ros.security.content import ContentError, ContentPending, check_allocation, check_token
-from taskupdate_ros.security.keys import DEFAULT_MAX_AGE, DEFAULT_WINDOW, KeyError_, write_keystore
+from taskupdate_ros.security.keys import KeyError_, write_keystore
 from taskupdate_ros.tables import RobotTables
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
@@ -53,7 +54,6 @@ def test_keys_init_writes_0600_keys_and_a_team_file_that_loads(tmp_path, capsys)
         assert stat.S_IMODE((out / f"{mid}.key").stat().st_mode) == 0o600
     sec = load_security(member="robot2", keys_dir=str(out))
     assert sec.member == "robot2" and sec.role == "robot" and not sec.insecure
-    assert (sec.window, sec.max_age) == (DEFAULT_WINDOW, DEFAULT_MAX_AGE) == (30.0, 3600.0)
     # --key + --team: the member is found by its public key
     assert load_security(key_file=str(out / "bob.key"), team_file=str(out / "team.yaml")).member == "bob"
     # the environment variable
@@ -116,14 +116,20 @@ def test_every_reason_to_drop(team):
     op = Signer("operator", keys["operator"])
     assert reason("event", op.sign(event("operator", clock.t))) == "role"  # operators only inject tasks
     v.verify("new_task", op.sign(messages.make("new_task", "operator", clock.t, task_id="t", subtasks=["F a"])))
-    assert reason("event", s1.sign(event("robot1", clock.t - 31))) == "stale"
-    assert reason("event", s1.sign(event("robot1", clock.t + 31))) == "stale"
-    # durable types: old is fine (catch-up), up to max_age; a second copy is a silent duplicate
+    # no acceptance depends on a stamp: a day off either way is accepted (replay is by boot and seq)
+    v.verify("event", s1.sign(event("robot1", clock.t - 86400)))
+    v.verify("event", s1.sign(event("robot1", clock.t + 86400)))
+    # durable types: a second copy is a silent duplicate
     old = s1.sign(messages.make("new_task", "robot1", clock.t - 600, task_id="t2", subtasks=["F a"]))
     v.verify("new_task", old)
     assert reason("new_task", old) == "duplicate"
-    assert reason("new_task", s1.sign(messages.make("new_task", "robot1", clock.t - 3601, task_id="t3",
-                                                    subtasks=["F a"]))) == "stale"
+    # a newer boot of robot1 fences the older one, on every type
+    s1b = Signer("robot1", keys["robot1"])
+    assert s1b.epoch > s1.epoch
+    v.verify("event", s1b.sign(event("robot1", clock.t)))
+    assert reason("event", s1.sign(event("robot1", clock.t))) == "old_boot"
+    # (a durable message of the older boot of this run is still history: a table, an allocation resent)
+    v.verify("new_task", s1.sign(messages.make("new_task", "robot1", clock.t, task_id="t4", subtasks=["F a"])))
     with pytest.raises(TaskUpdateError, match="refusing to sign"):
         s1.sign(event("robot2", clock.t))
 
@@ -142,6 +148,84 @@ def test_replay_window_accepts_reordering_across_topics(team):
         v.verify("event", msgs[5])  # already seen
     # a new boot (restart) starts a new sequence
     v.verify("event", Signer("robot2", keys["robot2"]).sign(event("robot2", clock.t)))
+
+
+def test_boot_epochs_increase_even_when_the_wall_clock_goes_back(tmp_path):
+    from taskupdate_ros.nodes.state import next_boot
+
+    first = next_boot(str(tmp_path), 5_000_000_000_000)
+    assert first >= 5_000_000_000_000
+    assert next_boot(str(tmp_path), 1_000) > first  # the clock went back: the persisted epoch + 1
+    later = next_boot(str(tmp_path), 6_000_000_000_000)
+    assert later >= 6_000_000_000_000
+
+
+def test_a_recording_of_an_earlier_run_is_refused_by_the_next_run(team, tmp_path):
+    """Receiver robot2 keeps the newest boot and seq of every sender in peers.db; its next process refuses
+    the earlier run's messages (volatile: replay / old_boot; durable of the boot it knew: kept until that
+    boot is heard live, which it never is), and takes robot1's new boot and robot1's live boot's history."""
+    from taskupdate_ros.nodes.state import PeerBoots
+
+    tm, keys = team
+    clock = Clock()
+    yesterday = Signer("robot1", keys["robot1"])
+    op_yesterday = Signer("operator", keys["operator"])
+    older = [yesterday.sign(event("robot1", clock.t)) for _ in range(3)]
+    yesterday2 = Signer("robot1", keys["robot1"])  # robot1 restarted during that run
+    recorded = [yesterday2.sign(messages.make("robot_state", "robot1", clock.t, robot="robot1", status="executing",
+                                              step=i)) for i in range(3)]
+    alloc = yesterday2.sign(messages.make("new_task", "robot1", clock.t, task_id="t", subtasks=["F a"]))
+    task = op_yesterday.sign(messages.make("new_task", "operator", clock.t, task_id="old-1", subtasks=["F a"]))
+    store = PeerBoots(str(tmp_path))
+    run1 = Verifier(tm, clock)
+    for m in older + recorded:
+        run1.verify(m["type"], m)
+    run1.verify("new_task", alloc)
+    run1.verify("new_task", task)
+    store.save(run1.progress())
+    store.close()
+
+    run2 = Verifier(tm, clock, known=PeerBoots(str(tmp_path)).load())
+
+    def reason(msg):
+        with pytest.raises(AuthError) as err:
+            run2.verify(msg["type"], msg)
+        return err.value.reason
+
+    assert [reason(m) for m in older] == ["old_boot"] * 3
+    assert [reason(m) for m in recorded] == ["replay"] * 3
+    assert reason(alloc) == "unconfirmed" and reason(task) == "replay"
+    # robot1's new process: accepted, and yesterday's boot is now fenced for good
+    today = Signer("robot1", keys["robot1"])
+    run2.verify("event", today.sign(event("robot1", clock.t)))
+    assert run2.confirmed("robot1") and reason(alloc) == "old_boot"
+    # the other case: robot1 did not restart, robot2 did: CONFIRM_BEATS heartbeats of its boot with new seqs
+    run3 = Verifier(tm, clock, known=PeerBoots(str(tmp_path)).load())
+    with pytest.raises(AuthError, match="unconfirmed"):
+        run3.verify("new_task", alloc)
+    for i in range(3):
+        assert not run3.confirmed("robot1")
+        run3.verify("robot_state", yesterday2.sign(messages.make("robot_state", "robot1", clock.t, robot="robot1",
+                                                                 status="executing", step=10 + i)))
+    assert run3.confirmed("robot1")
+    run3.verify("new_task", alloc)  # the live boot's history: accepted now
+
+
+def test_two_live_boots_of_one_robot_are_told_apart_from_a_restart(team):
+    tm, keys = team
+    clock = Clock()
+    v = Verifier(tm, clock)
+    a, b = Signer("robot1", keys["robot1"]), Signer("robot1", keys["robot1"])
+    v.verify("event", a.sign(event("robot1", clock.t)))
+    stale = a.sign(event("robot1", clock.t))  # in flight when b started
+    v.verify("event", b.sign(event("robot1", clock.t)))
+    clock.t += 5
+    with pytest.raises(AuthError) as err:
+        v.verify("event", stale)
+    assert err.value.reason == "old_boot" and err.value.fresh and err.value.fenced_for == 5.0
+    with pytest.raises(AuthError) as err:  # the same text again: not a new message of the old boot
+        v.verify("event", stale)
+    assert not err.value.fresh
 
 
 def test_codec_signs_and_checks_and_insecure_passes_everything(team):
@@ -348,10 +432,19 @@ def test_defaults_replay_window_and_boots(team):
     v.verify("event", s.sign(event("robot1", clock.t)))
     with pytest.raises(AuthError, match="replay"):
         v.verify("event", first)
-    boots = [Signer("robot2", keys["robot2"]) for _ in range(9)]  # 9 restarts: the oldest boot is forgotten
+    boots = [Signer("robot2", keys["robot2"]) for _ in range(9)]  # 9 restarts: a robot has one live boot
     for b in boots:
         v.verify("event", b.sign(event("robot2", clock.t)))
-    assert len(v._seen["robot2"]) == 8
+    assert len(v._seen["robot2"]) == 8  # (bounded)
+    consoles = [Signer("operator", keys["operator"]) for _ in range(9)]  # an operator: up to 8 side by side
+    task = functools.partial(messages.make, "new_task", "operator", clock.t, subtasks=["F a"])
+    for i, c in enumerate(consoles):
+        v.verify("new_task", c.sign(task(task_id=f"c{i}")))
+    for i, c in enumerate(consoles[1:]):
+        v.verify("new_task", c.sign(task(task_id=f"d{i}")))
+    assert len(v._seen["operator"]) == 8
+    with pytest.raises(AuthError, match="old_boot"):  # the oldest console fell out
+        v.verify("new_task", consoles[0].sign(task(task_id="e")))
 
 
 def test_auth_failed_is_rate_limited_and_insecure_says_so(local_team):

@@ -97,7 +97,7 @@ def run(args: argparse.Namespace) -> int:
             from taskupdate_ros.nodes.monitor import Monitor
 
             mon = Monitor(transport, namespace, security=security)
-        t0 = transport.now()
+        t0 = transport.monotonic()
         if not inj.wait_for_robots(max(1, args.robots), args.discovery_timeout):
             print(f"inject: warning: heard from {len(inj.robots)} robot(s), publishing anyway", file=sys.stderr)
         elif mon is not None:
@@ -105,7 +105,7 @@ def run(args: argparse.Namespace) -> int:
                 return len(mon.robots) >= args.robots and all(st.get("status") == "waiting"
                                                               for st in mon.robots.values())
 
-            left = max(0.0, args.discovery_timeout - (transport.now() - t0))
+            left = max(0.0, args.discovery_timeout - (transport.monotonic() - t0))
             if not transport.spin(until=held, timeout=left):
                 print("inject: warning: not every robot is waiting (--wait-at-step), publishing anyway",
                       file=sys.stderr)

@@ -71,6 +71,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--max-queued", type=validation.integer(1, 1_000_000), default=None, metavar="N",
                         help="as the sequencer, admit at most N unallocated tasks in total (default 128; ROS "
                              "parameter: max_queued)")
+    parser.add_argument("--state-dir", default=None, metavar="DIR",
+                        help="keep this robot's boot epoch and the newest boot of every sender here between runs "
+                             "(boot.db, peers.db), so that a recording of an earlier run is refused (ROS parameter: "
+                             "state_dir; default: nothing kept)")
     parser.add_argument("--synthesis-in-thread", action="store_true",
                         help="compute tables in a thread of this process instead of a worker process (default: a "
                              "worker process, so heartbeats never wait for synthesis)")
@@ -159,7 +163,7 @@ def run(args: argparse.Namespace) -> int:
     try:
         node = RobotNode(transport, planner, namespace, float(values["step_period"]), values["mode"],
                          security=security, admission=ros_params.admission(values),
-                         **ros_params.node_options(values))
+                         state_dir=values["state_dir"] or None, **ros_params.node_options(values))
         transport.logger.info("robot %s up (%s transport, namespace %s, step %.3f s, mode %s, %s)", node.robot_id,
                               transport.name, namespace, node.step_period, node.mode,
                               "INSECURE: no signatures" if node.insecure else f"signed, team {security.team.source}")
@@ -167,6 +171,8 @@ def run(args: argparse.Namespace) -> int:
     except KeyboardInterrupt:
         pass
     finally:
+        if node is not None:
+            node.close()
         planner.close()  # stops a computation in the worker process at once (SIGTERM / Ctrl-C exit fast)
         transport.shutdown()
     return 0

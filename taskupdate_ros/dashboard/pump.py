@@ -112,7 +112,7 @@ class Pump:
         if self.injector is not None:
             self.injector.robots = dict(self.mon.seen_at)  # "rejected by every robot" means the monitor's robots
             rejection = self.injector.rejection
-        snap = self.state.snapshot(self.mon, self.t.now(), rejection)
+        snap = self.state.snapshot(self.mon, self.t.monotonic(), rejection)
         events, _ = self.mon.events_after(self._sent_seq)
         if events:
             self._sent_seq = events[-1]["seq"]

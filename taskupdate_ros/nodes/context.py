@@ -21,6 +21,7 @@ class NodeContext:
     members: Membership
     publish: Publish  # sign, check and send one message (None: not sent, and why was reported)
     event: Callable[..., None]  # publish an event (rate-limited, logged)
+    wall: Callable[[], float] | None = None  # the wall clock (stamps, display); ``clock`` is monotonic
 
 
 class Duty:
@@ -31,6 +32,7 @@ class Duty:
         self.robot_id = ctx.robot_id
         self.config = ctx.config
         self.clock = ctx.clock
+        self.wall = ctx.wall or ctx.clock
         self.members = ctx.members
         self.publish = ctx.publish
         self.event = ctx.event

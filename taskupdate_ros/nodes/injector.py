@@ -35,7 +35,7 @@ class Injector:
         ``track_robots=False``: no robot_state subscription (``robots`` stays empty; the dashboard has its own
         monitor and would otherwise verify every heartbeat twice)."""
         self.t = transport
-        self.codec = messages.Codec(security, transport.now)
+        self.codec = messages.Codec(security, transport.monotonic)
         self.sender = security.member if self.codec.signer is not None and security and security.member else sender
         self.topics = {k: topic_name(namespace, k)
                        for k in ("new_task", "allocation", "robot_state", "events", "task_order")}
@@ -60,7 +60,7 @@ class Injector:
             msg = self.codec.decode("robot_state", data)
         except MessageError:
             return
-        self.robots[msg["robot"]] = self.t.now()
+        self.robots[msg["robot"]] = self.t.monotonic()
 
     def _on_event(self, data: str) -> None:
         try:
@@ -118,7 +118,7 @@ class Injector:
                 names: Sequence[str] | None = None) -> tuple[str, float]:
         """Publish the task; returns (task_id, stamp)."""
         tid = task_id or new_task_id()
-        stamp = self.t.now()
+        stamp = self.t.wall()
         extra: dict[str, Any] = {}
         if mode:
             extra["mode"] = mode

@@ -36,17 +36,21 @@ class Heard:
 class Membership:
     """Peers and their liveness (a robot is live while its last heartbeat is younger than liveness_timeout)."""
 
-    def __init__(self, robot_id: str, clock: Callable[[], float], config: ReliabilityConfig) -> None:
+    def __init__(self, robot_id: str, clock: Callable[[], float], config: ReliabilityConfig,
+                 wall: Callable[[], float] | None = None) -> None:
+        """``clock``: monotonic (every liveness decision); ``wall``: the wall clock (default ``clock``), read
+        once for ``boot``, the start stamp this robot's heartbeats carry."""
         self.robot_id = robot_id
         self.clock = clock
         self.config = config
-        self.boot = clock()
-        self.peers: dict[str, Peer] = {robot_id: Peer(self.boot, "executing")}
+        self.started = clock()
+        self.boot = (wall or clock)()  # wall-clock stamp of this process's start (heartbeat ``boot``)
+        self.peers: dict[str, Peer] = {robot_id: Peer(self.started, "executing")}
         self.lost: set[str] = set()  # robots declared lost (silent for longer than liveness_timeout)
-        self.restarts: dict[str, float] = {}  # robot -> boot stamp of its latest restart
-        self._quorum_since: float | None = self.boot
-        self.last_tick = self.boot  # when this robot's own loop last ran its watchdog
-        self.last_beat = self.boot  # when this robot last published its heartbeat
+        self.restarts: dict[str, float] = {}  # robot -> boot stamp of its latest restart (its wall clock)
+        self._quorum_since: float | None = self.started
+        self.last_tick = self.started  # when this robot's own loop last ran its watchdog
+        self.last_beat = self.started  # when this robot last published its heartbeat
         self.stalls = 0  # own-loop stalls longer than liveness_timeout seen so far
 
     # ------------------------------------------------------------------------------------------ views
@@ -80,7 +84,7 @@ class Membership:
         return 2 * len(live) > len(team) or (2 * len(live) == len(team) and team[0] in live)
 
     def up_for_grace(self) -> bool:
-        return self.clock() - self.boot >= self.config.startup_grace
+        return self.clock() - self.started >= self.config.startup_grace
 
     def settled(self) -> bool:
         """Up for startup_grace and in a quorum for startup_grace (time to hear the team's state first)."""
@@ -112,7 +116,7 @@ class Membership:
         if rejoined:
             self.lost.discard(rid)
         elif restarted:
-            self.restarts[rid] = float(msg.get("boot") or now)
+            self.restarts[rid] = float(msg.get("boot") or 0.0)
         return Heard(new=prev is None, rejoined=rejoined, restarted=restarted)
 
     def restarted_since(self, robot: str, stamp: float) -> bool:

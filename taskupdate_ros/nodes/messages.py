@@ -14,7 +14,8 @@ from __future__ import annotations
 
 import json
 import math
-from collections.abc import Callable
+from collections import OrderedDict
+from collections.abc import Callable, Mapping
 from typing import Any
 
 from taskupdate_ros import resources
@@ -93,19 +94,26 @@ def decode(kind: str, data: str | bytes, max_bytes: int = MAX_MESSAGE_BYTES) -> 
     return obj
 
 
+MAX_UNCONFIRMED = 512  # durable messages kept until their sender's boot is confirmed live, per node
+
+
 class Codec:
     """Encode (sign, then check) and decode (parse, verify, check) the messages of one node.
 
     ``security``: the node's key and the team (``None`` or ``insecure``: nothing is signed or verified,
     every message is accepted as far as its schema goes).  Verification raises
     :class:`~taskupdate_ros.security.AuthError` (a MessageError) with its ``reason``; ``duplicate`` is
-    a durable message already accepted (transient-local replay, catch-up): the caller drops it silently."""
+    a durable message already accepted (transient-local replay, catch-up): the caller drops it silently;
+    ``unconfirmed`` is kept here (:meth:`keep`) until :meth:`released` hands it back."""
 
     def __init__(self, security: Security | None, clock: Callable[[], float],
                  parse: Callable[[str, Any], dict[str, Any]] | None = None,
-                 memo: SignatureMemo | None = None) -> None:
-        """``parse``: size, JSON and schema checks (default :func:`decode`; ``taskupdate team`` shares one
-        per sample among its nodes: nodes.decode_cache); ``memo``: signature checks shared the same way."""
+                 memo: SignatureMemo | None = None, boot: int | None = None,
+                 known: Mapping[str, tuple[int, int]] | None = None) -> None:
+        """``clock``: monotonic.  ``parse``: size, JSON and schema checks (default :func:`decode`; ``taskupdate
+        team`` shares one per sample among its nodes: nodes.decode_cache); ``memo``: signature checks shared
+        the same way.  ``boot``: this node's boot epoch (default: from the wall clock); ``known``: the
+        senders' newest boots and seqs of this node's previous run (nodes/state.py)."""
         self.security = security
         self._parse = parse
         self._memo = memo
@@ -115,10 +123,29 @@ class Codec:
         if security is not None and not security.insecure:
             if security.team is None:
                 raise MessageError("a secure codec needs the team file")
-            self.verifier = Verifier(security.team, clock, security.window, security.max_age)
+            self.verifier = Verifier(security.team, clock, known=known)
             if security.key is not None and security.member is not None:
-                self.signer = Signer(security.member, security.key)
+                self.signer = Signer(security.member, security.key, boot)
         self.duplicates = 0
+        self._unconfirmed: OrderedDict[int, tuple[str, str, Any]] = OrderedDict()  # n -> (sender, kind, data)
+        self._n = 0
+
+    def keep(self, sender: str, kind: str, data: Any) -> None:
+        """An ``unconfirmed`` message: kept (bounded, the oldest dropped) until its sender's boot is known."""
+        self._n += 1
+        self._unconfirmed[self._n] = (sender, kind, data)
+        while len(self._unconfirmed) > MAX_UNCONFIRMED:
+            self._unconfirmed.popitem(last=False)
+
+    def released(self, sender: str) -> list[tuple[str, Any]]:
+        """The kept messages of ``sender`` once its boot is confirmed live or fenced by a newer one: (kind,
+        data) to decode again (they now pass, or fail as ``old_boot``)."""
+        if not self._unconfirmed or self.verifier is None or not self.verifier.confirmed(sender):
+            return []
+        out = [(n, kind, data) for n, (s, kind, data) in self._unconfirmed.items() if s == sender]
+        for n, _, _ in out:
+            del self._unconfirmed[n]
+        return [(kind, data) for _, kind, data in out]
 
     @property
     def team(self) -> Any:

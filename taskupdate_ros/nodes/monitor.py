@@ -46,7 +46,7 @@ class Monitor:
         """``history``: keep at most this many events in ``all_events`` (None: all of them, for the tests and
         the demo, which run for minutes; a long-running view such as the dashboard bounds it)."""
         self.t = transport
-        self.codec = messages.Codec(security, transport.now)
+        self.codec = messages.Codec(security, transport.monotonic)
         self.rejected = 0  # messages that failed authentication
         self.ns = namespace
         self.robots: dict[str, dict[str, Any]] = {}
@@ -79,7 +79,7 @@ class Monitor:
             return
         if kind == "robot_state":
             self.robots[msg["robot"]] = msg
-            self.seen_at[msg["robot"]] = self.t.now()
+            self.seen_at[msg["robot"]] = self.t.monotonic()
         elif kind == "token":
             self.token = {"task_id": msg["task_id"], "to": msg["to"], "alpha": msg["token"]["alpha"],
                           "hop": msg["hop"]}
@@ -117,13 +117,13 @@ class Monitor:
     # -- rendering ---------------------------------------------------------------------------------------
     def sequencer(self) -> tuple[int, str] | None:
         """(term, robot) of the newest term a live robot's heartbeat claims to sequence (robot_state.sequencing)."""
-        now = self.t.now()
+        now = self.t.monotonic()
         claims = [(int(st["sequencing"][0]), str(st["sequencing"][1])) for rid, st in self.robots.items()
                   if isinstance(st.get("sequencing"), list) and now - self.seen_at.get(rid, now) <= 3.0]
         return min(claims, key=lambda c: (-c[0], c[1]), default=None)  # a higher term; then the smaller id
 
     def render(self, width: int = 160) -> str:
-        now = self.t.now()
+        now = self.t.monotonic()
         lines = [f"taskupdate watch  namespace {self.ns}  robots {len(self.robots)}"]
         tw = max([20] + [len(str(st.get("task_id") or "-")) for st in self.robots.values()])  # ids shown whole
         lines.append(f"{'robot':<10} {'status':<11} {'region':<10} {'step':>5}  {'phase':<7} {'progress':<9} "

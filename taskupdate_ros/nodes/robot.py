@@ -36,7 +36,7 @@ from typing import Any, NamedTuple
 
 from taskupdate_ros.allocation import TablesMissing, Token, TokenError
 from taskupdate_ros.errors import MessageError, TaskUpdateError
-from taskupdate_ros.nodes import decode_cache, messages, recovery
+from taskupdate_ros.nodes import decode_cache, messages, recovery, state
 from taskupdate_ros.nodes.context import NodeContext
 from taskupdate_ros.nodes.events import EventPublisher, jsonable
 from taskupdate_ros.nodes.membership import Membership
@@ -81,13 +81,14 @@ class RobotNode:
                  event_rate: float = 20.0, wait_at_step: int | None = None, token_retry: float | None = None,
                  stall_timeout: float | None = None, startup_grace: float | None = None,
                  forget_after: float | None = None, security: Security | None = None,
-                 admission: AdmissionLimits | None = None) -> None:
+                 admission: AdmissionLimits | None = None, state_dir: str | None = None) -> None:
         """``wait_at_step``: execute that many steps, then hold (status ``waiting``) until a task arrives, as in
         the paper's scenario where the new task arrives after ``new_task.after_steps`` steps.  The periods
         left ``None`` get the defaults of :meth:`ReliabilityConfig.from_options`.  ``security``: this robot's
         key and the team file (None: insecure, nothing signed or verified; the heartbeats say so);
         ``admission`` bounds the queue this robot admits while it is the sequencer (default
-        :class:`AdmissionLimits`)."""
+        :class:`AdmissionLimits`).  ``state_dir``: where this robot keeps its boot epoch and the newest boot
+        of every sender between runs (:mod:`~taskupdate_ros.nodes.state`; None: nothing kept)."""
         if mode not in MODES:
             raise TaskUpdateError(f"unknown allocation mode {mode!r} (choose from {', '.join(MODES)})")
         self.config = ReliabilityConfig.from_options(
@@ -99,30 +100,36 @@ class RobotNode:
         self.ns = namespace
         self.step_period = self.config.step_period
         self.mode = mode
-        self.codec = messages.Codec(security, transport.now, decode_cache.decode, decode_cache.signatures())
+        secure = security is not None and not security.insecure
+        self.peer_boots = state.PeerBoots(state_dir) if state_dir and secure else None
+        self.codec = messages.Codec(security, transport.monotonic, decode_cache.decode, decode_cache.signatures(),
+                                    boot=state.next_boot(state_dir, int(transport.wall() * 1000)) if secure else None,
+                                    known=self.peer_boots.load() if self.peer_boots is not None else None)
         if security is not None and not self.codec.insecure and security.member != self.robot_id:
             raise TaskUpdateError(f"robot {self.robot_id}: its key belongs to {security.member!r}")
         self.insecure = self.codec.insecure
-        self.members = Membership(self.robot_id, transport.now, self.config)
+        self.members = Membership(self.robot_id, transport.monotonic, self.config, wall=transport.wall)
         self.boot = self.members.boot
         self.book = TaskBook()
         self.ledger = recovery.Ledger()
-        self.events = EventPublisher(self._publish, transport.logger, transport.now, self.config.event_rate)
+        self.events = EventPublisher(self._publish, transport.logger, transport.monotonic, self.config.event_rate)
         self.event = self.events.publish
-        ctx = NodeContext(self.robot_id, self.config, transport.now, self.members, self._publish, self.event)
+        ctx = NodeContext(self.robot_id, self.config, transport.monotonic, self.members, self._publish, self.event,
+                          wall=transport.wall)
         self.tokens = TokenProtocol(ctx, self._adopt_own_allocation)
         self.held: OrderedDict[tuple[str, str], Held] = OrderedDict()
         self.held_noted: OrderedDict[tuple[str, str], None] = OrderedDict()
         self.auth_reported: dict[tuple[str, str, str], float] = {}
         self.auth_suppressed = 0
         self.runner = TaskRunner(planner, mode, self.book, self.ledger, self.members, self.tokens,
-                                 clock=transport.now, worker=transport.run_in_worker, event=self.event,
+                                 clock=transport.monotonic, worker=transport.run_in_worker, event=self.event,
                                  on_error=self._internal_error, publish_state=self._publish_state,
                                  wait_at_step=wait_at_step)
         # the agreed task order: new_task goes to intake, entries reach the runner in seq order
         self.order = TaskOrder(ctx, self._on_new_task, self.runner.is_done, admission, soon=transport.call_soon)
         self.internal_errors = 0
         self.step = 0
+        self._receivers: dict[str, Callable[[Any], None]] = {}
         self.topics = {name: topic_name(namespace, name) for name in messages.MESSAGE_TYPES}
         self.topics["event"] = topic_name(namespace, "events")
         for kind in messages.MESSAGE_TYPES:
@@ -206,7 +213,7 @@ class RobotNode:
 
     # ------------------------------------------------------------------------------------------ messaging
     def _publish(self, kind: str, /, **fields: Any) -> tuple[dict[str, Any], str] | None:
-        msg = messages.make(kind, self.robot_id, self.t.now(), **fields)
+        msg = messages.make(kind, self.robot_id, self.t.wall(), **fields)
         try:
             text = self.codec.encode(kind, msg)
         except MessageError as exc:  # too big, or our own bug: an error event, never a crash
@@ -222,6 +229,9 @@ class RobotNode:
             try:
                 msg = self.codec.decode(kind, data)
             except AuthError as exc:
+                if exc.reason == "unconfirmed":  # kept until its sender's boot is heard live (messages.Codec)
+                    self.codec.keep(exc.sender, kind, data)
+                    return
                 self._auth_failed(kind, exc)
                 return
             except MessageError as exc:
@@ -229,6 +239,9 @@ class RobotNode:
                            sample=clean(data, 120))
                 return
             self._handle(kind, handler, msg, data if isinstance(data, str) else None)
+            for again, text in self.codec.released(msg["sender"]):
+                self._receivers[again](text)
+        self._receivers[kind] = receive
         return receive
 
     def _auth_failed(self, kind: str, exc: AuthError) -> None:
@@ -238,7 +251,7 @@ class RobotNode:
             return
         sender = clean(exc.sender, 80)
         key = (sender, exc.reason, kind)
-        now = self.t.now()
+        now = self.t.monotonic()
         last = self.auth_reported.get(key)
         if last is not None and (exc.reason == "unknown_sender" or now - last < AUTH_REPORT_PERIOD):
             self.auth_suppressed += 1
@@ -260,7 +273,8 @@ class RobotNode:
                 self.held_noted.popitem(last=False)
             self.event("message_held", f"{self.robot_id} holds the {what} of {msg['task_id']}: {why}", "info",
                        task_id=msg["task_id"], sender=msg["sender"])
-        self.held[key] = Held(self.t.now() + self.config.forget_after, why, msg, text, tuple(sorted(missing_tables)))
+        self.held[key] = Held(self.t.monotonic() + self.config.forget_after, why, msg, text,
+                              tuple(sorted(missing_tables)))
         while len(self.held) > MAX_HELD:
             (w, tid), old = self.held.popitem(last=False)
             self.event("message_dropped", f"{self.robot_id} drops the held {w} of {tid} (too many held): {old.why}",
@@ -277,7 +291,7 @@ class RobotNode:
         for _what, tid in [k for k, v in self.held.items()
                            if k[0] == "allocation" and self._caught_up_by_allocation(k[1], v.msg)]:
             self._release(tid)  # the order went past its task: catch up from the allocation itself
-        now = self.t.now()
+        now = self.t.monotonic()
         for key, (deadline, why, _msg, _text, _missing) in list(self.held.items()):
             if now > deadline:
                 del self.held[key]
@@ -345,7 +359,7 @@ class RobotNode:
             rec = self.book.get(tid)
             if (rec is not None and rec.allocation_text and rid not in rec.answered
                     and self.members.is_coordinator(excluding=rid)):
-                rec.answered[rid] = self.t.now() + self.config.token_retry
+                rec.answered[rid] = self.t.monotonic() + self.config.token_retry
         self.runner.retry_pending()
 
     def _allocation_depth(self) -> int:
@@ -415,7 +429,7 @@ class RobotNode:
         if rec.allocation is not None and rec.allocation_text and msg["sender"] not in rec.answered:
             # a token for an allocated task: if its sender still does not list the task as allocated after
             # token_retry (it joined late, or was cut off), the watchdog sends it the allocation
-            rec.answered[msg["sender"]] = self.t.now() + self.config.token_retry
+            rec.answered[msg["sender"]] = self.t.monotonic() + self.config.token_retry
         if not self.tokens.accept(rec, tok, msg):
             return
         if rec.state == TaskState.QUEUED and self.book.current not in (None, tid):
@@ -471,7 +485,20 @@ class RobotNode:
         self._handle("allocation", self.runner.on_allocation, msg, text)
 
     # ------------------------------------------------------------------------------------------ every step
+    def close(self) -> None:
+        """Keep what this run learned of the senders' boots (``state_dir``); the node stays usable."""
+        self._save_peer_boots()
+
+    def _save_peer_boots(self) -> None:
+        if self.peer_boots is None or self.codec.verifier is None:
+            return
+        try:
+            self.peer_boots.save(self.codec.verifier.progress())
+        except TaskUpdateError as exc:
+            self.event("error", f"{self.robot_id} cannot keep the peers' boots: {exc}", "error")
+
     def _tick(self) -> None:
+        self._save_peer_boots()
         stall = self.members.note_tick()
         if stall:
             self.t.logger.warning("own loop stalled for %.1f s: peers' silence during it is not held against them",
@@ -520,7 +547,7 @@ class RobotNode:
         if self.members.settled():
             for re in recovery.orphans(self.book, self.members, self.ledger):
                 self._reallocate(re)
-        self._republish(recovery.due_answers(self.book, self.members, self.t.now()))
+        self._republish(recovery.due_answers(self.book, self.members, self.t.monotonic()))
         self.order.tick()
         self.runner.retry_pending()
         self.runner.start_next()

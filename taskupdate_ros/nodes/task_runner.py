@@ -63,7 +63,7 @@ class TaskRunner:
         rec = TaskRecord(tid, list(msg["subtasks"]), float(msg["stamp"]), msg["sender"], msg.get("mode", self.mode))
         rec.new_task_text = text
         rec.seq = seq
-        rec.token.progress_at = self.clock()
+        rec.token.progress_at = rec.received_at = self.clock()
         if msg.get("origin") is not None:
             self._note_origin(rec, msg["origin"])
         if early is not None:  # a token for it came first

@@ -71,6 +71,7 @@ class TaskRecord:
     answered: dict[str, float | None] = field(default_factory=dict)  # sender of a late token -> when to answer it
     reasons: dict[int, str] = field(default_factory=dict)  # sub-task -> why it is infeasible here (over budget)
     seq: int | None = None  # place in the team's task order (None: not delivered by it, e.g. token first)
+    received_at: float | None = None  # when this robot received the task (its monotonic clock)
 
     @property
     def key(self) -> tuple[float, str]:

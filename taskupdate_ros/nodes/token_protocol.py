@@ -375,8 +375,11 @@ class TokenProtocol(Duty):
             extra["origin"] = dict(rec.origin)
         if rec.state != TaskState.UNKNOWN:  # (a robot that never received the task does not know them)
             extra["subtasks"] = list(rec.subtasks)
+        # time since this robot received the task, on its own monotonic clock (a stamp difference across
+        # two hosts' wall clocks is garbage when they disagree)
+        since = max(0.0, self.clock() - rec.received_at) if rec.received_at is not None else 0.0
         sent = self.publish("allocation", task_id=rec.task_id, mode=rec.mode,
-                            injected_at=rec.injected_at, time_from_injection=max(0.0, self.clock() - rec.injected_at),
+                            injected_at=rec.injected_at, time_from_injection=since,
                             order=order, turns=list(tok.visited), digests={r: tok.digest(r) for r in order},
                             **body, **extra)
         self.event("allocation_published", f"{self.robot_id} published the allocation of {rec.task_id}: "

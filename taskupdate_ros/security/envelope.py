@@ -1,10 +1,16 @@
 """The signed envelope of every message: canonical encoding, signing, verification, replay protection.
 
-A signed message carries ``auth = {"boot": <16 hex digits, random per process start>, "seq": <int,
-strictly increasing per sender and boot>, "sig": <base64 Ed25519 signature>}``.  The signature covers the
-**canonical encoding** of the whole message with ``auth.sig`` removed (sender, boot, seq, stamp, type and
-body): ``json.dumps(msg, sort_keys=True, separators=(",", ":"), ensure_ascii=False, allow_nan=False)`` in
-UTF-8.  The message stays readable JSON (``ros2 topic echo`` shows everything).
+A signed message carries ``auth = {"boot": <16 hex digits>, "seq": <int, strictly increasing per sender and
+boot>, "sig": <base64 Ed25519 signature>}``.  The signature covers the **canonical encoding** of the whole
+message with ``auth.sig`` removed (sender, boot, seq, stamp, type and body): ``json.dumps(msg, sort_keys=True,
+separators=(",", ":"), ensure_ascii=False, allow_nan=False)`` in UTF-8.  The message stays readable JSON
+(``ros2 topic echo`` shows everything).
+
+**Boot epochs.**  ``boot`` is the sender process's *epoch*, a 64-bit integer in hex that increases across the
+sender's restarts: ``max(the epoch persisted in its state directory + 1, its wall clock in ms at start)``
+(:func:`issue_boot`; nodes/state.py persists it), so it increases even when the wall clock went back, as long
+as the state directory is kept.  No acceptance depends on a message's ``stamp`` or on the receiver's clock:
+freshness is (sender, boot, seq).
 
 :meth:`Verifier.verify` drops, with an :class:`AuthError` whose ``reason`` is one of
 
@@ -12,11 +18,19 @@ UTF-8.  The message stays readable JSON (``ros2 topic echo`` shows everything).
 * ``unknown_sender``: the claimed sender is not in the team file;
 * ``bad_signature``;
 * ``role``: the sender's role may not send that type (robots: every type; operators: new_task only);
+* ``old_boot``: a volatile message (heartbeat, token, event, ...) of a boot older than the newest this
+  receiver has seen from that robot (a robot has one live boot: its newest fences the older ones; durable
+  messages of an older boot of this run stay valid history, a table or an allocation resent byte for byte),
+  or any message of a boot older than the newest the receiver's previous run saw from that sender (``known``:
+  a recording of an earlier run replayed into this one); operators may run several processes at once, so
+  up to MAX_BOOTS boots of one sender are tracked side by side;
 * ``replay``: a (boot, seq) already accepted from that sender, or older than the last ``replay_window``
   sequence numbers of that boot (messages of one sender on different topics may arrive out of order, so
-  the check is a sliding window, as in IPsec/DTLS);
-* ``stale``: a volatile message (token, robot_state, event) whose stamp is more than ``window`` seconds away
-  from the receiver's clock, or a durable one (new_task, allocation, tables) older than ``max_age``.
+  the check is a sliding window, as in IPsec/DTLS), or one the receiver's previous run already accepted;
+* ``unconfirmed``: a durable message of a robot's boot that the receiver's previous run knew, with a seq it
+  already saw then: it may be the live boot's history (the receiver restarted, the sender did not) or a
+  recording of an earlier run.  The caller keeps it until CONFIRM_BEATS heartbeats of that boot with newer
+  seqs confirm the boot is live (:meth:`Verifier.confirmed`), then decodes it again; a newer boot drops it.
 
 Durable messages are redelivered by design (transient-local history to late joiners, the coordinator's
 byte-for-byte catch-up): a copy of one already accepted is a ``duplicate`` (reason), which the node drops
@@ -28,17 +42,17 @@ from __future__ import annotations
 import base64
 import binascii
 import json
-import secrets
 import threading
+import time
 from collections import OrderedDict
-from collections.abc import Callable
+from collections.abc import Callable, Mapping
 from typing import Any
 
 from cryptography.exceptions import InvalidSignature
 from cryptography.hazmat.primitives.asymmetric.ed25519 import Ed25519PrivateKey
 
 from taskupdate_ros.errors import MessageError
-from taskupdate_ros.security.keys import DEFAULT_MAX_AGE, DEFAULT_WINDOW, Team
+from taskupdate_ros.security.keys import Team
 
 AUTH_FIELD = "auth"
 ROLE_TYPES: dict[str, frozenset[str]] = {
@@ -48,14 +62,41 @@ ROLE_TYPES: dict[str, frozenset[str]] = {
 }
 DURABLE = frozenset({"new_task", "allocation", "tables", "task_order"})
 REPLAY_WINDOW = 4096
-MAX_BOOTS = 8  # boots remembered per sender
+MAX_BOOTS = 8  # boots of one sender whose messages are tracked (an operator's consoles side by side)
+MAX_FENCED = 1024
+CONFIRM_BEATS = 3  # heartbeats with new seqs that confirm a boot the receiver's previous run knew is live
+BOOT_DIGITS = 16
+_issued = 0  # the last boot issued in this process
+_issued_lock = threading.Lock()
+
+
+def issue_boot(wall_ms: int | None = None, floor: int = 0) -> int:
+    """A new boot epoch: ``max(floor, wall_ms, the last one issued in this process + 1)``; ``wall_ms``:
+    the wall clock in ms (default: now), ``floor``: the persisted epoch of the previous run + 1."""
+    global _issued
+    ms = int(time.time() * 1000) if wall_ms is None else int(wall_ms)
+    with _issued_lock:
+        _issued = max(floor, ms, _issued + 1)
+        return _issued
+
+
+def boot_text(boot: int) -> str:
+    return f"{boot:0{BOOT_DIGITS}x}"
 
 
 class AuthError(MessageError):
-    """A message that fails authentication; ``reason`` is a short code, ``sender`` the claimed sender."""
+    """A message that fails authentication; ``reason`` is a short code, ``sender`` the claimed sender.
 
-    def __init__(self, reason: str, sender: str, detail: str) -> None:
+    For ``old_boot`` from a robot in this run: ``boot``, ``newest`` (the boot that fenced it), ``fresh``
+    (a seq above any seen from that old boot: that process still sends) and ``fenced_for`` (seconds on the
+    verifier's clock since the newer boot appeared): two live boots of one key."""
+
+    def __init__(self, reason: str, sender: str, detail: str, **info: Any) -> None:
         self.reason, self.sender, self.detail = reason, sender, detail
+        self.boot: int | None = info.get("boot")
+        self.newest: int | None = info.get("newest")
+        self.fresh: bool = bool(info.get("fresh", False))
+        self.fenced_for: float = float(info.get("fenced_for", 0.0))
         super().__init__(f"{reason}: {detail}")
 
 
@@ -70,12 +111,14 @@ def canonical(msg: dict[str, Any]) -> bytes:
 
 
 class Signer:
-    """Signs every outgoing message of one process (one boot id, one sequence)."""
+    """Signs every outgoing message of one process (one boot epoch, one sequence)."""
 
-    def __init__(self, member: str, key: Ed25519PrivateKey, boot: str | None = None) -> None:
+    def __init__(self, member: str, key: Ed25519PrivateKey, boot: int | None = None) -> None:
+        """``boot``: this process's epoch (:func:`issue_boot`; default: a new one from the wall clock)."""
         self.member = member
         self.key = key
-        self.boot = boot or secrets.token_hex(8)
+        self.epoch = issue_boot() if boot is None else int(boot)
+        self.boot = boot_text(self.epoch)
         self._seq = 0
         self._lock = threading.Lock()  # publish may be called from any thread
 
@@ -138,22 +181,54 @@ class SignatureMemo:
 
 
 class Verifier:
-    """Checks the envelope of incoming messages against the team file (see the module docstring)."""
+    """Checks the envelope of incoming messages against the team file (see the module docstring).
 
-    def __init__(self, team: Team, clock: Callable[[], float], window: float = DEFAULT_WINDOW,
-                 max_age: float = DEFAULT_MAX_AGE, replay_window: int = REPLAY_WINDOW) -> None:
+    ``clock``: a monotonic clock (LRU and the age of a fence only; nothing is refused by time).  ``known``:
+    sender -> (newest boot, its top seq) as the receiver's previous run left them (nodes/state.py), so a
+    recording of that run replayed into this one is refused; :meth:`progress` gives what to persist."""
+
+    def __init__(self, team: Team, clock: Callable[[], float], replay_window: int = REPLAY_WINDOW,
+                 known: Mapping[str, tuple[int, int]] | None = None) -> None:
         self.team = team
         self.clock = clock
-        self.window = window
-        self.max_age = max_age
         self.replay_window = replay_window
-        self._seen: dict[str, dict[str, _Seen]] = {}  # sender -> boot -> accepted seqs
+        self.known: dict[str, tuple[int, int]] = dict(known or {})
+        self._seen: dict[str, dict[int, _Seen]] = {}  # sender -> boot -> accepted seqs
+        self._fenced: dict[tuple[str, int], int] = {}  # (robot, older boot) -> top volatile seq seen from it
+        self._fenced_at: dict[str, float] = {}  # robot -> when its newest boot fenced the older ones
+        self._beats: dict[str, int] = {}  # robot -> heartbeats of its known boot with new seqs
+        self._confirmed: set[str] = set()
+        self._dirty: set[str] = set()
+
+    def confirmed(self, sender: str) -> bool:
+        """The boot of ``sender`` that the previous run knew is heard live, or a newer one was: its kept
+        ``unconfirmed`` messages can be decided."""
+        k = self.known.get(sender)
+        if k is None or sender in self._confirmed:
+            return True
+        boots = self._seen.get(sender) or {}
+        return bool(boots) and max(boots) > k[0]
+
+    def newest_boot(self, sender: str) -> int | None:
+        boots = self._seen.get(sender)
+        return max(boots) if boots else None
+
+    def progress(self) -> dict[str, tuple[int, int]]:
+        """Sender -> (newest boot, its top seq) for the senders that changed since the last call."""
+        out = {}
+        for sender in self._dirty:
+            boots = self._seen.get(sender)
+            if boots:
+                b = max(boots)
+                out[sender] = (b, boots[b].top)
+        self._dirty.clear()
+        return out
 
     def verify(self, kind: str, msg: dict[str, Any], text: str | None = None,
                memo: SignatureMemo | None = None) -> None:
-        """Raise :class:`AuthError` unless ``msg`` is a fresh, correctly signed message its sender may send;
-        on success the (boot, seq) is recorded.  ``text``: the received text ``msg`` was parsed from, whose
-        signature ``memo`` may already have seen checked."""
+        """Raise :class:`AuthError` unless ``msg`` is a correctly signed message its sender may send, of a
+        boot not fenced and a seq not seen; on success the (boot, seq) is recorded.  ``text``: the received
+        text ``msg`` was parsed from, whose signature ``memo`` may already have seen checked."""
         sender_raw = msg.get("sender")
         sender = sender_raw if isinstance(sender_raw, str) else repr(sender_raw)
         auth = msg.get(AUTH_FIELD)
@@ -176,32 +251,69 @@ class Verifier:
                 memo.add(memo_key)
         if kind not in ROLE_TYPES.get(member.role, frozenset()):
             raise AuthError("role", sender, f"{sender} is a {member.role} and may not send {kind} messages")
-        stamp = msg.get("stamp")
-        now = self.clock()
-        if not isinstance(stamp, (int, float)) or isinstance(stamp, bool):
-            raise AuthError("stale", sender, f"{kind} message from {sender} has no numeric stamp")
-        if kind in DURABLE:
-            if now - stamp > self.max_age or stamp - now > self.window:
-                raise AuthError("stale", sender, f"{kind} message from {sender} stamped {now - stamp:+.1f} s ago, "
-                                f"outside [-{self.window:g}, {self.max_age:g}] s")
-        elif abs(now - stamp) > self.window:
-            raise AuthError("stale", sender, f"{kind} message from {sender} stamped {now - stamp:+.1f} s ago, "
-                            f"outside the {self.window:g} s window")
-        self._check_replay(kind, sender, auth["boot"], auth["seq"], now)
+        try:
+            boot = int(auth["boot"], 16)
+        except ValueError:
+            raise AuthError("unsigned", sender, f"{kind} message from {sender} has a malformed boot") from None
+        self._check_boot(kind, sender, member.role == "robot", boot, auth["seq"])
 
-    def _check_replay(self, kind: str, sender: str, boot: str, seq: int, now: float) -> None:
+    def _check_boot(self, kind: str, sender: str, robot: bool, boot: int, seq: int) -> None:
+        now = self.clock()
+        durable = kind in DURABLE
+        known = self.known.get(sender)
         boots = self._seen.setdefault(sender, {})
+        newest = max(boots) if boots else None
+        if known is not None:
+            kb, ktop = known
+            if boot < kb:
+                raise AuthError("old_boot", sender, f"{kind} message from {sender} of boot {boot_text(boot)}, "
+                                f"older than boot {boot_text(kb)} this robot saw in an earlier run (a replay)")
+            if boot == kb and seq <= ktop and sender not in self._confirmed:
+                if newest is not None and newest > kb:
+                    raise AuthError("old_boot", sender, f"{kind} message from {sender} of boot {boot_text(boot)}"
+                                    f" seq {seq}, seen before this robot restarted; its boot now is "
+                                    f"{boot_text(newest)} (a replay)")
+                if robot and durable:
+                    raise AuthError("unconfirmed", sender, f"{kind} message from {sender} of boot "
+                                    f"{boot_text(boot)} seq {seq}, seen before this robot restarted: kept "
+                                    "until that boot is heard live")
+                raise AuthError("replay", sender, f"{kind} message from {sender} replays boot {boot_text(boot)} "
+                                f"seq {seq}, accepted before this robot restarted (last {ktop})")
+        if robot and newest is not None and boot < newest and not durable:
+            # a robot has one live boot: its newest fences the older ones (durable messages of an older boot
+            # of this run stay valid history: a table, an allocation resent byte for byte)
+            old = boots.get(boot)
+            top = max(old.top if old is not None else 0, self._fenced.get((sender, boot), 0))
+            fresh = seq > top
+            if fresh:
+                self._fenced[(sender, boot)] = seq
+                while len(self._fenced) > MAX_FENCED:
+                    del self._fenced[next(iter(self._fenced))]
+            raise AuthError("old_boot", sender, f"{kind} message from {sender} of boot {boot_text(boot)}, "
+                            f"older than its boot {boot_text(newest)}", boot=boot, newest=newest, fresh=fresh,
+                            fenced_for=now - self._fenced_at.get(sender, now))
         seen = boots.get(boot)
         if seen is None:
-            if len(boots) >= MAX_BOOTS:  # forget the boot used least recently
-                del boots[min(boots, key=lambda b: boots[b].last_used)]
+            if len(boots) >= MAX_BOOTS:
+                oldest = min(boots)
+                if boot < oldest:
+                    raise AuthError("old_boot", sender, f"{kind} message from {sender} of boot "
+                                    f"{boot_text(boot)}, older than the {MAX_BOOTS} boots of it accepted")
+                del boots[oldest]
+            if robot and newest is not None and boot > newest:  # a restart: the newer boot fences the older
+                self._fenced_at[sender] = now
             seen = boots[boot] = _Seen()
         if seq in seen.recent or seq <= seen.top - self.replay_window:
-            reason = "duplicate" if kind in DURABLE else "replay"
-            raise AuthError(reason, sender, f"{kind} message from {sender} replays boot {boot[:16]} seq {seq} "
-                            f"(last accepted {seen.top})")
+            reason = "duplicate" if durable else "replay"
+            raise AuthError(reason, sender, f"{kind} message from {sender} replays boot {boot_text(boot)} "
+                            f"seq {seq} (last accepted {seen.top})")
         seen.recent.add(seq)
         seen.last_used = now
+        self._dirty.add(sender)
+        if known is not None and boot == known[0] and seq > known[1] and kind == "robot_state":
+            self._beats[sender] = self._beats.get(sender, 0) + 1
+            if self._beats[sender] >= CONFIRM_BEATS:
+                self._confirmed.add(sender)
         if seq > seen.top:
             seen.top = seq
             if len(seen.recent) > 2 * self.replay_window:

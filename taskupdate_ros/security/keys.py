@@ -35,8 +35,6 @@ ROLES = ("robot", "operator")
 TEAM_FILE = "team.yaml"
 KEY_SUFFIX = ".key"
 TEAM_VERSION = 1
-DEFAULT_WINDOW = 30.0  # seconds: how far a volatile message's stamp may be from the receiver's clock
-DEFAULT_MAX_AGE = 3600.0  # seconds: how old a durable (new_task, allocation, tables) message may be
 
 
 class KeyError_(TaskUpdateError):  # noqa: N801 (KeyError is a builtin)
@@ -200,14 +198,12 @@ class Security:
     """What one process needs to sign and verify: its identity and private key, the team; or insecure.
 
     ``insecure``: no signature is made or checked (interop experiments only; every log line and heartbeat
-    of a robot says so).  ``window`` / ``max_age``: the freshness bounds of :class:`~.envelope.Verifier`."""
+    of a robot says so)."""
 
     member: str | None = None
     key: Ed25519PrivateKey | None = None
     team: Team | None = None
     insecure: bool = False
-    window: float = DEFAULT_WINDOW
-    max_age: float = DEFAULT_MAX_AGE
 
     @property
     def role(self) -> str | None:
@@ -222,7 +218,6 @@ class Security:
 
 def load_security(*, member: str | None = None, keys_dir: str | None = None, key_file: str | None = None,
                   team_file: str | None = None, insecure: bool = False, need_key: bool = True,
-                  window: float = DEFAULT_WINDOW, max_age: float = DEFAULT_MAX_AGE,
                   env: Mapping[str, str] | None = None, what: str = "this node") -> Security:
     """Resolve the key material from flags, then ``$TASKUPDATE_KEYS`` (a keystore directory); or insecure.
 
@@ -246,7 +241,7 @@ def load_security(*, member: str | None = None, keys_dir: str | None = None, key
                         "--team FILE, set TASKUPDATE_KEYS=DIR, or run --insecure (no signatures)")
     team = Team.load(team_file)
     if not need_key and not key_file:
-        return Security(member=member, team=team, window=window, max_age=max_age)
+        return Security(member=member, team=team)
     if not key_file:
         raise KeyError_(f"{what}: --team given without --key FILE")
     key = load_private_key(key_file)
@@ -255,4 +250,4 @@ def load_security(*, member: str | None = None, keys_dir: str | None = None, key
         raise KeyError_(f"private key file {key_file}: its public key is not in team file {team.source}")
     if member is not None and owner != member:
         raise KeyError_(f"private key file {key_file} belongs to {owner!r} in {team.source}, not to {member!r}")
-    return Security(owner, key, team, window=window, max_age=max_age)
+    return Security(owner, key, team)

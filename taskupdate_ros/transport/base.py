@@ -147,7 +147,7 @@ class Transport(ABC):
 
     @abstractmethod
     def create_timer(self, period: float, callback: Callable[[], None]) -> Timer:
-        """Call ``callback()`` every ``period`` seconds (of :meth:`now`'s clock)."""
+        """Call ``callback()`` every ``period`` seconds (of :meth:`monotonic`'s clock)."""
 
     @abstractmethod
     def call_soon(self, callback: Callable[[], None]) -> None:
@@ -157,9 +157,22 @@ class Transport(ABC):
     def run_in_worker(self, fn: Callable[[], Any], on_done: Callable[[Any, BaseException | None], None]) -> None:
         """Run ``fn()`` off the callback thread; then ``on_done(result, error)`` on the callback thread."""
 
-    @abstractmethod
+    def monotonic(self) -> float:
+        """Seconds on a clock that never jumps (``time.monotonic``; simulated for ``local``): every timeout,
+        liveness and rate decision of the nodes is made on it.  Only differences of its values mean anything,
+        and only within one process."""
+        return time.monotonic()
+
+    def wall(self) -> float:
+        """Seconds since the UNIX epoch on this host's clock (simulated for ``local``, plus the node's
+        ``wall_offset``): used only for the ``stamp`` of outgoing messages, for display and for estimating a
+        peer's clock offset; no acceptance or timing decision depends on it."""
+        return time.time()
+
     def now(self) -> float:
-        """Seconds: wall clock (UNIX time) for the middleware transports, simulated for ``local``."""
+        """The wall clock (:meth:`wall`); kept for callers that only stamp or display.  Time a timeout on
+        :meth:`monotonic`."""
+        return self.wall()
 
     @abstractmethod
     def spin(self, until: Callable[[], bool] | None = None, timeout: float | None = None) -> bool:

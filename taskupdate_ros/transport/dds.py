@@ -187,7 +187,10 @@ class DdsTransport(ThreadPoolWorkers, Transport):
         except Exception:  # participant already deleted during shutdown
             pass
 
-    def now(self) -> float:
+    def monotonic(self) -> float:
+        return time.monotonic()
+
+    def wall(self) -> float:
         return time.time()
 
     def _take_all(self) -> None:

@@ -1,5 +1,8 @@
 """In-process transport: a deterministic bus with a simulated clock, for fast protocol tests.
 
+Both clocks of a node are the bus's simulated time (:meth:`LocalTransport.monotonic`), the wall clock plus
+an optional per-node ``wall_offset`` (a skewed host: :meth:`LocalTransport.wall`).
+
 Every :class:`LocalTransport` attached to one :class:`LocalBus` sees the others' messages.  Nothing
 runs concurrently: the bus keeps one event queue ordered by (simulated time, insertion order) and
 :meth:`LocalBus.run` executes events one by one, so a test is exactly reproducible.
@@ -124,9 +127,12 @@ class _LocalTimer(Timer):
 class LocalTransport(Transport):
     name = "local"
 
-    def __init__(self, node_name: str, bus: LocalBus, **_: Any) -> None:
+    def __init__(self, node_name: str, bus: LocalBus, wall_offset: float = 0.0, **_: Any) -> None:
+        """``wall_offset``: seconds this node's wall clock is ahead of the bus's simulated time (a skewed
+        host clock; its monotonic clock is the bus's time, like every node's)."""
         super().__init__(node_name)
         self.bus = bus
+        self.wall_offset = wall_offset
         self._shutdown = False
         self.logger = logging.getLogger(f"taskupdate.local.{node_name}")
 
@@ -177,8 +183,11 @@ class LocalTransport(Transport):
 
         self.bus.schedule(0.0, job)
 
-    def now(self) -> float:
+    def monotonic(self) -> float:
         return self.bus.time
+
+    def wall(self) -> float:
+        return self.bus.time + self.wall_offset
 
     def spin(self, until: Callable[[], bool] | None = None, timeout: float | None = None) -> bool:
         return self.bus.run(until=lambda: self._shutdown or (until is not None and until()),

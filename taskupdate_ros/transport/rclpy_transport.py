@@ -271,7 +271,7 @@ class RclpyTransport(ThreadPoolWorkers, Transport):
         except Exception:  # already destroyed by shutdown (rclpy raises InvalidHandle)
             pass
 
-    def now(self) -> float:
+    def wall(self) -> float:
         return self.node.get_clock().now().nanoseconds / 1e9
 
     def spin(self, until: Callable[[], bool] | None = None, timeout: float | None = None) -> bool:

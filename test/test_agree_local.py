@@ -84,3 +84,76 @@ def test_robots_minutes_apart_on_the_wall_clock_allocate_once():
     assert 0 <= alloc["time_from_injection"] < 5.0
     assert all(n.internal_errors == 0 for n in team.nodes.values())
     assert KW["liveness_timeout"] == 1.0 and not team.events("robot_lost")
+    # reported once per (reporter, robot), with the figure; robot1 and the monitor see the same
+    skews = {(e["sender"], e["details"]["robot"]): e["message"] for e in team.events("clock_skew")}
+    assert len(team.events("clock_skew")) == len(skews) == 6
+    assert skews[("robot1", "robot2")].startswith("robot2's clock is 600.0 s ahead of robot1's")
+    assert skews[("robot1", "robot3")].startswith("robot3's clock is 600.0 s behind robot1's")
+    assert skews[("robot3", "robot2")].startswith("robot2's clock is 1200.0 s ahead of robot3's")
+    assert "robot2's clock is 600.0 s ahead of this host's" in team.mon.render()
+    assert any("key_compromise" in w or "clock_skew" in w for w in team.mon.warnings())
+
+
+def test_a_task_id_reused_with_other_content_is_refused_and_the_same_content_gets_the_existing_result():
+    from taskupdate_ros.nodes.injector import Injector
+
+    team = Team(THREE)
+    team.inj.publish(TASK, task_id="old-1")
+    assert team.run(lambda: "old-1" in team.mon.allocations and all(n.allocation_of("old-1")
+                                                                     for n in team.nodes.values()), duration=20)
+    first = team.mon.allocations["old-1"]
+    other = Injector(LocalTransport("inject2", team.bus), "/taskupdate", security=team.security("injector"))
+    team.bus.run(duration=0.5)  # (it hears the allocation topic's history: old-1's allocation among it)
+    other.publish(["F c", "F a"], task_id="old-1")
+    assert other.wait_for_allocation("old-1", timeout=10) is None
+    why = other.rejection("old-1")
+    assert why is not None and "old-1 was used before for other sub-tasks" in why
+    assert team.inj.rejection("old-1") is None  # the first injector's task is not the one refused
+    for node in team.nodes.values():
+        assert node.allocation_of("old-1") == first and node.internal_errors == 0
+    again = Injector(LocalTransport("inject3", team.bus), "/taskupdate", security=team.security("injector"))
+    team.bus.run(duration=0.5)
+    again.publish(TASK, task_id="old-1")
+    assert again.wait_for_allocation("old-1", timeout=10) == first and again.rejection("old-1") is None
+    assert len(team.allocation_texts()["old-1"]) == 1
+
+
+def test_inject_wait_never_reports_an_earlier_tasks_allocation(tmp_path):
+    """A writer still holds, in the allocation topic's transient-local history, run 1's allocation of old-1;
+    run 2 (robots with their state directories) gets old-1 again with other sub-tasks: the injector reports
+    run 2's allocation of what it published, never the old one it heard first."""
+    from taskupdate_ros.nodes.injector import Injector
+
+    run1 = Team(THREE, state_root=tmp_path)
+    run1.inj.publish(TASK, task_id="old-1")
+    assert run1.run(lambda: all(n.allocation_of("old-1") for n in run1.nodes.values()), duration=20)
+    for node in run1.nodes.values():
+        node.close()
+    old = [d for _, _, t, d in run1.bus.log if t.endswith("/allocation")]
+    bus = LocalBus(start=run1.bus.time + 600.0)
+    run2 = Team(THREE, bus=bus, team_keys=(run1.team, run1.keys), state_root=tmp_path)
+    holder = LocalTransport("recorder", bus)
+    for d in old:
+        holder.publish("/taskupdate/allocation", d)  # kept as its writer's history, replayed to late joiners
+    inj = Injector(LocalTransport("inject2", bus), "/taskupdate", security=run2.security("injector"))
+    bus.run(duration=0.5)
+    assert "old-1" in inj.candidates  # it heard the old allocation
+    inj.publish(["F c", "F a", "F b"], task_id="old-1")
+    alloc = inj.wait_for_allocation("old-1", timeout=20)
+    assert alloc is not None and alloc["subtasks"] == ["F c", "F a", "F b"]
+    assert json.loads(old[0])["subtasks"] == TASK
+
+
+def test_clock_offsets_are_the_median_and_reported_once():
+    from taskupdate_ros.nodes.clocks import ClockOffsets
+
+    now = [1000.0]
+    c = ClockOffsets(lambda: now[0], bound=5.0)
+    got = [c.sample("robot2", now[0] + 120.0 + d) for d in (0.01, 0.02, 30.0, 0.01, 0.02)]  # one delayed beat
+    assert got[:2] == [None, None] and got[2] is not None and abs(got[2] - 120.02) < 1e-9
+    assert got[3:] == [None, None] and abs(c.offset("robot2") - 120.02) < 1e-9  # once; the outlier ignored
+    assert c.to_local("robot2", 1120.02) == 1000.0 and c.offset("operator") == 0.0
+    for _ in range(15):  # its clock was fixed: back within bound/2, then off again: reported again
+        c.sample("robot2", now[0])
+    assert c.skewed() == {} and "robot2" not in c.reported
+    assert [c.sample("robot2", now[0] - 60.0) for _ in range(15)].count(None) == 14

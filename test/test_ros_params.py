@@ -34,7 +34,8 @@ def test_every_cli_tunable_is_a_parameter_and_every_parameter_a_flag():
         assert spec.description and isinstance(spec.default, spec.type), spec.name
         assert ros_params.check_value(spec.name, spec.default) is None, spec.name  # every default is valid
     assert {n for n, s in ros_params.SPECS.items() if s.read_only} == {
-        "robot_id", "scenario", "namespace", "keys", "key", "team", "insecure", "wait_at_step", "state_dir"}
+        "robot_id", "scenario", "namespace", "keys", "key", "team", "insecure", "wait_at_step", "state_dir",
+        "max_clock_offset"}
 
 
 def test_cli_values_fill_the_defaults():
@@ -66,7 +67,8 @@ def test_cli_values_fill_the_defaults():
     ("colour", "red", "unknown parameter 'colour' (have robot_id, scenario, namespace, keys, key, team, state_dir, "
                       "insecure, wait_at_step, "
                       "step_period, mode, liveness_timeout, token_retry, stall_timeout, startup_grace, forget_after, "
-                      "event_rate, max_queued_per_operator, max_queued, max_automaton_states, max_automaton_edges, "
+                      "event_rate, max_clock_offset, max_queued_per_operator, max_queued, max_automaton_states, "
+                      "max_automaton_edges, "
                       "max_joint_states, max_memory_mb, "
                       "time_budget)"),
 ])
@@ -100,7 +102,7 @@ def test_reliability_config_from_values_with_the_derived_defaults():
     assert (c.liveness_timeout, c.startup_grace, c.event_rate) == (4.0, 0.0, 5.0)
     opts = ros_params.node_options({"wait_at_step": 1, "stall_timeout": 9.0})
     assert opts == {"liveness_timeout": None, "token_retry": None, "stall_timeout": 9.0, "startup_grace": None,
-                    "forget_after": None, "event_rate": 20.0, "wait_at_step": 1}
+                    "forget_after": None, "event_rate": 20.0, "wait_at_step": 1, "max_clock_offset": 5.0}
     assert ros_params.node_options({})["wait_at_step"] is None
 
 

@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 import json
 import sys
+from typing import Any
 
 from taskupdate_ros import validation
 from taskupdate_ros.cli._common import (
@@ -109,6 +110,7 @@ def run(args: argparse.Namespace) -> int:
             if not transport.spin(until=held, timeout=left):
                 print("inject: warning: not every robot is waiting (--wait-at-step), publishing anyway",
                       file=sys.stderr)
+        report_clocks(inj)
         tid, _ = inj.publish(subtasks, args.task_id, args.mode)
         print(tid, flush=True)
         if not args.wait:
@@ -126,10 +128,11 @@ def run(args: argparse.Namespace) -> int:
         if alloc is None:
             print(f"inject: no allocation for {tid} within {args.timeout:g} s", file=sys.stderr)
             return 1
+        report_clocks(inj)
         if args.json:
             print(json.dumps(alloc, separators=(",", ":")), flush=True)
         else:
-            print(describe_allocation(alloc), flush=True)
+            print(describe_allocation(alloc, inj.allocated_after.get(tid)), flush=True)
         return 0
     except KeyboardInterrupt:
         return 130
@@ -137,9 +140,28 @@ def run(args: argparse.Namespace) -> int:
         transport.shutdown()
 
 
-def describe_allocation(a: dict) -> str:
+def report_clocks(inj: Any) -> None:
+    """One stderr line per robot whose clock is off (this host's estimate, and the robots' clock_skew events
+    heard), each once per run of inject."""
+    from taskupdate_ros.nodes.clocks import describe
+
+    told: set[str] = getattr(inj, "_clocks_told", set())
+    lines = [describe(r, off, "this host's") for r, off in inj.clocks.skewed().items()]
+    lines += [str(e["message"]).split(": nothing depends", 1)[0] + f" (reported by {e['sender']})"
+              for e in inj.events if e.get("kind") == "clock_skew"]
+    for line in lines:
+        if line not in told:
+            told.add(line)
+            print(f"inject: warning: {line}", file=sys.stderr)
+    inj._clocks_told = told
+
+
+def describe_allocation(a: dict, mine: float | None = None) -> str:
+    """``mine``: seconds from this injector's publish to the allocation's arrival (its own clock), else the
+    publisher's measure from its receipt of the task."""
     from taskupdate_ros.allocation import Allocation
 
     text = Allocation.from_json(a).describe(a.get("subtasks"))
-    return (f"task {a['task_id']} (mode {a['mode']}, published by {a['sender']}, "
-            f"{a['time_from_injection']:.3f} s after injection)\n{text}")
+    when = (f"{mine:.3f} s after injection" if mine is not None
+            else f"{a['time_from_injection']:.3f} s after the publisher received it")
+    return f"task {a['task_id']} (mode {a['mode']}, published by {a['sender']}, {when})\n{text}"

@@ -71,6 +71,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--max-queued", type=validation.integer(1, 1_000_000), default=None, metavar="N",
                         help="as the sequencer, admit at most N unallocated tasks in total (default 128; ROS "
                              "parameter: max_queued)")
+    parser.add_argument("--max-clock-offset", type=validation.number(0.001, 86400.0), default=None, metavar="S",
+                        help="report a peer whose wall clock is more than S seconds off this robot's (clock_skew "
+                             "event, once; nothing depends on wall clocks; default 5)")
     parser.add_argument("--state-dir", default=None, metavar="DIR",
                         help="keep this robot's boot epoch and the newest boot of every sender here between runs "
                              "(boot.db, peers.db), so that a recording of an earlier run is refused (ROS parameter: "

@@ -166,7 +166,8 @@ class DashboardState:
                                 "reason": i.reason,
                                 "allocation": allocation_json(mon.allocations[i.task_id])
                                 if i.task_id in mon.allocations else None} for i in reversed(self.injections)],
-                "counters": {"rejected": mon.rejected, "invalid": mon.invalid, "robots": len(mon.robots)}}
+                "counters": {"rejected": mon.rejected, "invalid": mon.invalid, "robots": len(mon.robots)},
+                "warnings": mon.warnings()}
 
     def _robot(self, rid: str, st: Mapping[str, Any] | None, age: float | None, now: float,
                mon: Monitor) -> dict[str, Any]:

@@ -20,8 +20,12 @@ from typing import Any
 
 from taskupdate_ros.errors import MessageError
 from taskupdate_ros.nodes import messages
+from taskupdate_ros.nodes.clocks import ClockOffsets
 from taskupdate_ros.security import Security
+from taskupdate_ros.security.content import task_digest
 from taskupdate_ros.transport.base import DEFAULT_NAMESPACE, Transport, topic_name
+
+MAX_CANDIDATES = 10_000
 
 
 def new_task_id() -> str:
@@ -41,9 +45,15 @@ class Injector:
                        for k in ("new_task", "allocation", "robot_state", "events", "task_order")}
         self.t.advertise(self.topics["new_task"])
         self.robots: dict[str, float] = {}
+        self.clocks = ClockOffsets(transport.wall)  # each robot's wall clock against this host's
+        self.published_at: dict[str, float] = {}  # task_id -> when I published it (monotonic)
+        self.allocated_after: dict[str, float] = {}  # task_id -> seconds from my publish to its allocation
+        self._modes: dict[str, str | None] = {}
         self.acks: dict[str, set[str]] = {}
         self.rejections: dict[str, dict[str, str]] = {}  # task_id -> robot -> reason
-        self.allocations: dict[str, dict[str, Any]] = {}
+        self.allocations: dict[str, dict[str, Any]] = {}  # task_id -> the allocation of what I published
+        self.candidates: dict[str, list[dict[str, Any]]] = {}  # task_id -> allocations heard before I published
+        self.published: dict[str, str] = {}  # task_id -> task_digest of what I published under it
         self.admission_rejected: dict[str, str] = {}  # task_id -> the sequencer's reason
         self.accepted: dict[str, int] = {}  # task_id -> its seq in the team's order
         self.sequencer: str | None = None  # the robot that announced the newest term (None: none heard yet)
@@ -61,6 +71,7 @@ class Injector:
         except MessageError:
             return
         self.robots[msg["robot"]] = self.t.monotonic()
+        self.clocks.sample(msg["robot"], msg["stamp"])
 
     def _on_event(self, data: str) -> None:
         try:
@@ -71,6 +82,8 @@ class Injector:
         if msg["kind"] in ("task_received", "task_rejected") and msg.get("task_id"):
             self.acks.setdefault(msg["task_id"], set()).add(msg["sender"])
         details = msg.get("details") or {}
+        if details.get("conflict") and details.get("digest") != self.published.get(str(msg.get("task_id"))):
+            return  # an id conflict with another injection than mine
         if msg["kind"] == "task_rejected" and details.get("admission"):
             for tid in details.get("task_ids") or []:  # the sequencer's, for the whole team
                 if isinstance(tid, str):
@@ -112,7 +125,27 @@ class Injector:
             msg = self.codec.decode("allocation", data)
         except MessageError:
             return
-        self.allocations.setdefault(msg["task_id"], msg)
+        tid = msg["task_id"]
+        if tid in self.allocations:
+            return
+        if tid in self.published:
+            if self._matches(tid, msg):
+                self.allocations[tid] = msg
+                self.allocated_after[tid] = self.t.monotonic() - self.published_at.get(tid, self.t.monotonic())
+            return
+        kept = self.candidates.setdefault(tid, [])  # (heard before I published: an earlier task of that id?)
+        if len(kept) < 4 and len(self.candidates) <= MAX_CANDIDATES:
+            kept.append(msg)
+
+    def _matches(self, tid: str, alloc: dict[str, Any]) -> bool:
+        """``alloc`` allocates the task I published as ``tid`` (its sub-tasks and mode), not an earlier one of
+        that id (the transient-local history of the allocation topic holds old ones)."""
+        subs = alloc.get("subtasks")
+        if not isinstance(subs, list):
+            return False
+        mine = self.published[tid]
+        return task_digest(subs, self._modes.get(tid)) == mine and (
+            self._modes.get(tid) is None or alloc.get("mode") == self._modes[tid])
 
     def publish(self, subtasks: Sequence[str], task_id: str | None = None, mode: str | None = None,
                 names: Sequence[str] | None = None) -> tuple[str, float]:
@@ -125,7 +158,17 @@ class Injector:
         if names:
             extra["names"] = list(names)
         msg = messages.make("new_task", self.sender, stamp, task_id=tid, subtasks=list(subtasks), **extra)
+        self.published[tid] = task_digest(list(subtasks), mode or None)
+        self._modes[tid] = mode or None
+        while len(self.published) > MAX_CANDIDATES:
+            old = next(iter(self.published))
+            del self.published[old]
+            self._modes.pop(old, None)
         self.t.publish(self.topics["new_task"], self.codec.encode("new_task", msg))
+        self.published_at[tid] = self.t.monotonic()
+        for alloc in self.candidates.pop(tid, []):
+            if tid not in self.allocations and self._matches(tid, alloc):
+                self.allocations[tid] = alloc  # the same content injected again: the existing result
         return tid, stamp
 
     def wait_for_robots(self, count: int = 1, timeout: float = 10.0) -> bool:

@@ -10,6 +10,7 @@ from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any
 
+from taskupdate_ros.nodes.clocks import DEFAULT_BOUND, ClockOffsets
 from taskupdate_ros.nodes.reliability import ReliabilityConfig
 
 
@@ -27,6 +28,7 @@ class Heard:
     new: bool = False
     rejoined: bool = False
     restarted: bool = False
+    skew: float | None = None  # its clock has just been found off mine by more than the bound (seconds)
 
     @property
     def appeared(self) -> bool:
@@ -37,14 +39,16 @@ class Membership:
     """Peers and their liveness (a robot is live while its last heartbeat is younger than liveness_timeout)."""
 
     def __init__(self, robot_id: str, clock: Callable[[], float], config: ReliabilityConfig,
-                 wall: Callable[[], float] | None = None) -> None:
-        """``clock``: monotonic (every liveness decision); ``wall``: the wall clock (default ``clock``), read
-        once for ``boot``, the start stamp this robot's heartbeats carry."""
+                 wall: Callable[[], float] | None = None, max_clock_offset: float = DEFAULT_BOUND) -> None:
+        """``clock``: monotonic (every liveness decision); ``wall``: the wall clock (default ``clock``): ``boot``,
+        the start stamp this robot's heartbeats carry, and the peers' clock offsets (reported beyond
+        ``max_clock_offset`` seconds; :mod:`~taskupdate_ros.nodes.clocks`)."""
         self.robot_id = robot_id
         self.clock = clock
         self.config = config
         self.started = clock()
         self.boot = (wall or clock)()  # wall-clock stamp of this process's start (heartbeat ``boot``)
+        self.clocks = ClockOffsets(wall or clock, max_clock_offset)
         self.peers: dict[str, Peer] = {robot_id: Peer(self.started, "executing")}
         self.lost: set[str] = set()  # robots declared lost (silent for longer than liveness_timeout)
         self.restarts: dict[str, float] = {}  # robot -> boot stamp of its latest restart (its wall clock)
@@ -113,13 +117,20 @@ class Membership:
         rejoined = rid in self.lost
         old_boot = prev.info.get("boot") if prev is not None else None
         restarted = not rejoined and old_boot is not None and msg.get("boot") != old_boot
+        stamp = msg.get("stamp")
+        skew = self.clocks.sample(rid, stamp) if isinstance(stamp, (int, float)) else None
         if rejoined:
             self.lost.discard(rid)
         elif restarted:
-            self.restarts[rid] = float(msg.get("boot") or 0.0)
-        return Heard(new=prev is None, rejoined=rejoined, restarted=restarted)
+            self.restarts[rid] = self.clocks.to_local(rid, float(msg.get("boot") or 0.0))
+        return Heard(new=prev is None, rejoined=rejoined, restarted=restarted, skew=skew)
+
+    def local_stamp(self, sender: str | None, stamp: float) -> float:
+        """A stamp of ``sender``'s wall clock on mine (its estimated offset removed; 0 for an operator)."""
+        return self.clocks.to_local(sender, stamp)
 
     def restarted_since(self, robot: str, stamp: float) -> bool:
+        """``robot`` restarted after ``stamp`` (on my wall clock: :meth:`local_stamp`)."""
         return robot in self.restarts and stamp < self.restarts[robot]
 
     def note_tick(self) -> float:

@@ -15,8 +15,12 @@ from typing import Any
 
 from taskupdate_ros.errors import MessageError
 from taskupdate_ros.nodes import messages
+from taskupdate_ros.nodes.clocks import ClockOffsets
+from taskupdate_ros.nodes.clocks import describe as describe_skew
 from taskupdate_ros.security import AuthError, Security, clean
 from taskupdate_ros.transport.base import DEFAULT_NAMESPACE, Transport, topic_name
+
+ALERTS = ("clock_skew", "key_compromise", "team_mismatch")  # events watch and the dashboard keep in view
 
 
 def final_owners(allocations: Mapping[str, Mapping[str, Any]], task_id: str,
@@ -58,6 +62,8 @@ class Monitor:
         self.events: deque[dict[str, Any]] = deque(maxlen=max_events)
         self.all_events: deque[dict[str, Any]] = deque(maxlen=history)
         self.invalid = 0
+        self.clocks = ClockOffsets(transport.wall)  # each robot's wall clock against this host's
+        self.alerts: dict[str, dict[str, Any]] = {}  # (clock_skew, key_compromise, team_mismatch) key -> event
         for kind, topic in (("robot_state", "robot_state"), ("token", "token"), ("allocation", "allocation"),
                             ("event", "events"), ("new_task", "new_task")):
             self.t.subscribe(topic_name(namespace, topic), functools.partial(self._on, kind))
@@ -80,6 +86,7 @@ class Monitor:
         if kind == "robot_state":
             self.robots[msg["robot"]] = msg
             self.seen_at[msg["robot"]] = self.t.monotonic()
+            self.clocks.sample(msg["robot"], msg["stamp"])
         elif kind == "token":
             self.token = {"task_id": msg["task_id"], "to": msg["to"], "alpha": msg["token"]["alpha"],
                           "hop": msg["hop"]}
@@ -92,6 +99,11 @@ class Monitor:
         elif kind == "event":
             self.events.append(msg)
             self.all_events.append(msg)
+            if msg["kind"] in ALERTS:  # kept apart: the event list scrolls, these must stay in view
+                about = (msg.get("details") or {}).get("robot") or msg["sender"]
+                self.alerts[f"{msg['kind']}:{about}"] = msg
+                while len(self.alerts) > 64:
+                    self.alerts.pop(next(iter(self.alerts)))
         elif kind == "new_task":
             self.tasks.setdefault(msg["task_id"], msg)
 
@@ -121,6 +133,13 @@ class Monitor:
         claims = [(int(st["sequencing"][0]), str(st["sequencing"][1])) for rid, st in self.robots.items()
                   if isinstance(st.get("sequencing"), list) and now - self.seen_at.get(rid, now) <= 3.0]
         return min(claims, key=lambda c: (-c[0], c[1]), default=None)  # a higher term; then the smaller id
+
+    def warnings(self) -> list[str]:
+        """What must stay in view: robots whose clock is off this host's, and the alerts (clock_skew,
+        key_compromise, team_mismatch events) heard."""
+        out = [describe_skew(r, o, "this host's") for r, o in self.clocks.skewed().items()]
+        out += [f"{a['kind']}: {a['sender']}: {a['message']}" for a in self.alerts.values()]
+        return out
 
     def render(self, width: int = 160) -> str:
         now = self.t.monotonic()
@@ -162,6 +181,8 @@ class Monitor:
                     lines.append(f"  {key.split('_')[0]}: alpha {a[key]['alpha']} total {_fmt(a[key]['total_cost'])}")
         else:
             lines.append("last allocation: -")
+        for warning in self.warnings():
+            lines.append(f"WARNING {warning}"[:width])
         if self.events:
             lines.append("events:")
             for e in list(self.events)[-6:]:

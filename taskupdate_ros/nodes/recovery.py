@@ -116,7 +116,7 @@ def orphans(book: TaskBook, members: Membership, ledger: Ledger) -> list[Realloc
         alloc = rec.allocation
         if alloc is None or not rec.subtasks:
             continue
-        stamp = rec.allocation_stamp
+        stamp = members.local_stamp(alloc.get("sender"), rec.allocation_stamp)  # (on my clock: see Ledger)
         for rid, subs in sorted(alloc["assignments"].items()):
             if not subs or not (rid in members.lost or members.restarted_since(rid, stamp)):
                 continue

@@ -37,6 +37,8 @@ from typing import Any, NamedTuple
 from taskupdate_ros.allocation import TablesMissing, Token, TokenError
 from taskupdate_ros.errors import MessageError, TaskUpdateError
 from taskupdate_ros.nodes import decode_cache, messages, recovery, state
+from taskupdate_ros.nodes.clocks import DEFAULT_BOUND
+from taskupdate_ros.nodes.clocks import describe as describe_skew
 from taskupdate_ros.nodes.context import NodeContext
 from taskupdate_ros.nodes.events import EventPublisher, jsonable
 from taskupdate_ros.nodes.membership import Membership
@@ -48,7 +50,13 @@ from taskupdate_ros.nodes.task_runner import TaskRunner
 from taskupdate_ros.nodes.tasks import TaskBook, TaskRecord, TaskState
 from taskupdate_ros.nodes.token_protocol import TokenProtocol
 from taskupdate_ros.security import AuthError, Security, clean
-from taskupdate_ros.security.content import ContentError, ContentPending, check_allocation, check_token
+from taskupdate_ros.security.content import (
+    ContentError,
+    ContentPending,
+    check_allocation,
+    check_token,
+    task_digest,
+)
 from taskupdate_ros.transport.base import DEFAULT_NAMESPACE, Transport, qos_for, topic_name
 
 __all__ = ["DEFAULT_MODE", "MODES", "RobotNode", "TaskState", "reallocation_id"]
@@ -61,6 +69,7 @@ MAX_HELD = 64  # allocations / tokens held for their task or tables, per node
 MAX_WANTED = 8  # tasks whose missing tables one heartbeat asks for (robot_state.schema.json: wants_tables)
 AUTH_REPORT_PERIOD = 5.0  # at most one auth_failed event per (claimed sender, reason) in this period
 MAX_REPORTED_SENDERS = 1024
+MAX_TASK_DIGESTS = 20_000  # task ids whose content this robot remembers (a reused id with other content)
 
 
 class Held(NamedTuple):
@@ -81,14 +90,17 @@ class RobotNode:
                  event_rate: float = 20.0, wait_at_step: int | None = None, token_retry: float | None = None,
                  stall_timeout: float | None = None, startup_grace: float | None = None,
                  forget_after: float | None = None, security: Security | None = None,
-                 admission: AdmissionLimits | None = None, state_dir: str | None = None) -> None:
+                 admission: AdmissionLimits | None = None, state_dir: str | None = None,
+                 max_clock_offset: float = DEFAULT_BOUND) -> None:
         """``wait_at_step``: execute that many steps, then hold (status ``waiting``) until a task arrives, as in
         the paper's scenario where the new task arrives after ``new_task.after_steps`` steps.  The periods
         left ``None`` get the defaults of :meth:`ReliabilityConfig.from_options`.  ``security``: this robot's
         key and the team file (None: insecure, nothing signed or verified; the heartbeats say so);
         ``admission`` bounds the queue this robot admits while it is the sequencer (default
         :class:`AdmissionLimits`).  ``state_dir``: where this robot keeps its boot epoch and the newest boot
-        of every sender between runs (:mod:`~taskupdate_ros.nodes.state`; None: nothing kept)."""
+        of every sender between runs (:mod:`~taskupdate_ros.nodes.state`; None: nothing kept).
+        ``max_clock_offset``: a peer whose wall clock is further than this from mine is reported
+        (``clock_skew``, once)."""
         if mode not in MODES:
             raise TaskUpdateError(f"unknown allocation mode {mode!r} (choose from {', '.join(MODES)})")
         self.config = ReliabilityConfig.from_options(
@@ -108,7 +120,8 @@ class RobotNode:
         if security is not None and not self.codec.insecure and security.member != self.robot_id:
             raise TaskUpdateError(f"robot {self.robot_id}: its key belongs to {security.member!r}")
         self.insecure = self.codec.insecure
-        self.members = Membership(self.robot_id, transport.monotonic, self.config, wall=transport.wall)
+        self.members = Membership(self.robot_id, transport.monotonic, self.config, wall=transport.wall,
+                                  max_clock_offset=max_clock_offset)
         self.boot = self.members.boot
         self.book = TaskBook()
         self.ledger = recovery.Ledger()
@@ -120,6 +133,9 @@ class RobotNode:
         self.held: OrderedDict[tuple[str, str], Held] = OrderedDict()
         self.held_noted: OrderedDict[tuple[str, str], None] = OrderedDict()
         self.auth_reported: dict[tuple[str, str, str], float] = {}
+        self.task_digests: OrderedDict[str, str] = OrderedDict()  # task id -> task_digest of its content
+        self.conflicts_reported: OrderedDict[tuple[str, str], None] = OrderedDict()
+        self.dup_answered: dict[str, float] = {}  # task id -> when a same-content new_task may be answered again
         self.auth_suppressed = 0
         self.runner = TaskRunner(planner, mode, self.book, self.ledger, self.members, self.tokens,
                                  clock=transport.monotonic, worker=transport.run_in_worker, event=self.event,
@@ -137,7 +153,7 @@ class RobotNode:
         # allocation first: a (re)starting robot that gets both topics replayed learns which tasks are done
         # before it sees them as new (the dds loop takes readers in subscription order)
         for kind, handler in (("allocation", self._on_allocation), ("task_order", self.order.on_task_order),
-                              ("new_task", self.order.on_new_task), ("order_request", self.order.on_order_request),
+                              ("new_task", self._on_new_task_msg), ("order_request", self.order.on_order_request),
                               ("tables", self._on_tables), ("token", self._on_token),
                               ("robot_state", self._on_robot_state)):
             self.t.subscribe(self.topics[kind], self._receiver(kind, handler))
@@ -345,8 +361,15 @@ class RobotNode:
         tid = msg.get("task_id")
         if tid and msg.get("prefix_complete") and msg["status"] in ("executing", "cycling"):
             known = self.book.get(tid)
-            stamp = known.allocation_stamp if known is not None and known.allocation is not None else None
+            stamp = (self.members.local_stamp(known.allocation.get("sender"), known.allocation_stamp)
+                     if known is not None and known.allocation is not None else None)  # (on my clock)
             self.ledger.completed(tid, rid, msg.get("satisfied", []), stamp)
+        if heard.skew is not None:
+            mine = f"{self.robot_id}'s"
+            self.event("clock_skew", f"{describe_skew(rid, heard.skew, mine)}: nothing depends on "
+                       "it (timeouts are monotonic, replay protection is by boot and seq), but check its time "
+                       "service", "warning", robot=rid, offset_s=round(heard.skew, 3),
+                       bound_s=self.members.clocks.bound)
         if heard.rejoined:
             self.event("robot_rejoined", f"{rid} is back after being lost", robot=rid)
         elif heard.restarted:
@@ -371,8 +394,57 @@ class RobotNode:
         return team.robots() if team is not None else None
 
     def _on_new_task(self, msg: dict[str, Any], text: str | None, seq: int | None = None) -> None:
+        self._remember_content(msg["task_id"], task_digest(msg["subtasks"], msg.get("mode")))
         self.runner.on_new_task(msg, text, seq)
         self._release(msg["task_id"])
+
+    def _remember_content(self, tid: str, digest: str) -> None:
+        self.task_digests[tid] = digest
+        self.task_digests.move_to_end(tid)
+        while len(self.task_digests) > MAX_TASK_DIGESTS:
+            self.task_digests.popitem(last=False)
+
+    def _content_of(self, tid: str) -> str | None:
+        """The digest of what ``tid`` stands for here (a task delivered, in the order's log or pending)."""
+        known = self.task_digests.get(tid)
+        if known is not None:
+            return known
+        seq = self.order.index.get(tid)
+        entry = self.order.log.get(seq) if seq is not None else None
+        if entry is not None and "subtasks" in entry.fields:
+            return task_digest(entry.fields["subtasks"], entry.fields.get("mode"))
+        pending = self.order.pending.get(tid)
+        return task_digest(pending[0]["subtasks"], pending[0].get("mode")) if pending is not None else None
+
+    def _on_new_task_msg(self, msg: dict[str, Any], text: str | None) -> None:
+        """A new_task: a task id is bound to its content for the life of the team.  The same id with other
+        sub-tasks or mode is refused (``task_rejected`` with ``admission``, which ``inject`` prints and exits 2
+        with); the same content again gets the existing allocation resent (by the coordinator)."""
+        tid = msg["task_id"]
+        digest = task_digest(msg["subtasks"], msg.get("mode"))
+        known = self._content_of(tid)
+        if known is not None and known != digest:
+            key = (tid, digest)
+            if key not in self.conflicts_reported:
+                self.conflicts_reported[key] = None
+                while len(self.conflicts_reported) > MAX_TASK_DIGESTS:
+                    self.conflicts_reported.popitem(last=False)
+                reason = (f"task id {tid} was used before for other sub-tasks or another mode; a task id stands "
+                          "for one task for the life of the team: choose a new id")
+                self.event("task_rejected", f"{self.robot_id} refused {clean(msg['sender'], 80)}'s task {tid}: "
+                           f"{reason}", "warning", task_id=tid, task_ids=[tid], operator=msg["sender"],
+                           reason=reason, admission=True, conflict=True, digest=digest)
+            return
+        if known is not None:
+            rec = self.book.get(tid)
+            now = self.t.monotonic()
+            if (rec is not None and rec.allocation_text and self.members.is_coordinator()
+                    and now >= self.dup_answered.get(tid, -1e18)):
+                self.dup_answered[tid] = now + self.config.token_retry
+                while len(self.dup_answered) > MAX_HELD:
+                    self.dup_answered.pop(next(iter(self.dup_answered)))
+                self.t.publish(self.topics["allocation"], rec.allocation_text)
+        self.order.on_new_task(msg, text)
 
     def _on_tables(self, msg: dict[str, Any], text: str | None) -> None:
         """A robot's tables for a task (once per robot per task): kept, digest computed, held messages retried."""
@@ -469,7 +541,7 @@ class RobotNode:
         if rec.allocation is None:
             try:
                 check_allocation(msg, rec.subtasks, self.tokens.store.lookup(tid), self._team_robots(),
-                                 self._entitled(tid, msg), catching_up=float(msg["stamp"]) < self.boot)
+                                 self._entitled(tid, msg), catching_up=self._made_before_me(msg))
             except ContentPending as exc:
                 self._hold("allocation", msg, text, str(exc), exc.missing)
                 return
@@ -479,7 +551,11 @@ class RobotNode:
         """An allocation made before this robot started, once it knows where the team's order stands (a restart:
         the order replays only its last entries): the allocation, checked against the signed tables, is all this
         robot will learn of that task.  Any other allocation waits for its task (held, within forget_after)."""
-        return self.order.cursor is not None and float(msg["stamp"]) < self.boot
+        return self.order.cursor is not None and self._made_before_me(msg)
+
+    def _made_before_me(self, msg: dict[str, Any]) -> bool:
+        """``msg`` was sent before this process started (its stamp on my clock: the sender's offset removed)."""
+        return self.members.local_stamp(msg["sender"], float(msg["stamp"])) < self.boot
 
     def _adopt_own_allocation(self, msg: dict[str, Any], text: str) -> None:
         self._handle("allocation", self.runner.on_allocation, msg, text)

@@ -86,6 +86,9 @@ ROBOT_PARAMS: tuple[ParamSpec, ...] = (
               "-1: max(30 s, 10 liveness_timeout) (live)", low=-1.0, high=86400.0, default_sentinel=True),
     ParamSpec("event_rate", float, 20.0, "invalid_message / error events per second at most (live)",
               low=0.1, high=10000.0),
+    ParamSpec("max_clock_offset", float, 5.0, "seconds a peer's wall clock may be off this robot's before it is "
+              "reported (clock_skew, once; nothing depends on wall clocks) (read-only)", read_only=True,
+              low=0.001, high=86400.0),
     ParamSpec("max_queued_per_operator", int, DEFAULT_PER_OPERATOR, "as the sequencer, admit at most this many "
               "unallocated tasks per operator (live; applies to tasks admitted afterwards)", low=1, high=1_000_000),
     ParamSpec("max_queued", int, DEFAULT_TOTAL, "as the sequencer, admit at most this many unallocated tasks in "
@@ -205,6 +208,7 @@ def node_options(values: Mapping[str, Any]) -> dict[str, Any]:
     out: dict[str, Any] = {k: (None if v[k] == DEFAULT and SPECS[k].default_sentinel else float(v[k]))
                            for k in PERIODS}
     out["event_rate"] = float(v["event_rate"])
+    out["max_clock_offset"] = float(v["max_clock_offset"])
     out["wait_at_step"] = None if int(v["wait_at_step"]) < 0 else int(v["wait_at_step"])
     return out
 

@@ -95,7 +95,8 @@ class TaskRunner:
     def start_next(self) -> None:
         while self.book.current is None and self.book.queue:
             head = self.book.records[self.book.queue[0]]
-            if head.injected_at < self.boot and not self.members.up_for_grace():
+            if (self.members.local_stamp(head.sender, head.injected_at) < self.boot
+                    and not self.members.up_for_grace()):
                 return  # a replay of a task older than me: wait for its allocation's replay first (watchdog)
             rec = self.book.records[self.book.queue.pop(0)]
             if rec.allocation is not None and not self.mine(rec):
@@ -209,7 +210,7 @@ class TaskRunner:
     def mine(self, rec: TaskRecord) -> list[int]:
         if rec.allocation is None:
             return []
-        if rec.allocation_stamp < self.boot:
+        if self.members.local_stamp(rec.allocation.get("sender"), rec.allocation_stamp) < self.boot:
             # allocated before this process started: the sub-tasks were my previous life's; the coordinator
             # re-allocates those it had not finished (it saw my restart), among the live robots, me included
             return []

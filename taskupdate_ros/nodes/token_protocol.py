@@ -290,7 +290,8 @@ class TokenProtocol(Duty):
         if seen is None or now - rec.token.progress_at < self.config.stall_timeout or not self.members.is_coordinator():
             return
         if (seen["sender"] in live and seen["sender"] != self.robot_id
-                and not self.members.restarted_since(seen["sender"], float(seen["stamp"]))
+                and not self.members.restarted_since(seen["sender"],
+                                                     self.members.local_stamp(seen["sender"], float(seen["stamp"])))
                 and now - rec.token.progress_at < self.config.forget_after):
             return  # its sender answers for it (unless it restarted since, and forgot the hand-over), for up to
             # forget_after: an honest sender re-routes at once when the addressee is lost; one silent that long

@@ -7,6 +7,8 @@ the message) or :class:`ContentPending` (something it relies on has not arrived 
 
 from __future__ import annotations
 
+import hashlib
+import json
 import math
 from collections.abc import Callable, Collection, Sequence
 from typing import Any
@@ -28,6 +30,14 @@ class ContentPending(MessageError):
     def __init__(self, message: str, missing: tuple[str, ...] = ()) -> None:
         super().__init__(message)
         self.missing = missing
+
+
+def task_digest(subtasks: Sequence[str], mode: str | None) -> str:
+    """What a task id stands for: SHA-256 (hex) of its sub-tasks' text and its mode (None: not given).  A task
+    id is bound to its content for the life of the team: the same id with another digest is refused."""
+    body = json.dumps({"subtasks": list(subtasks), "mode": mode}, sort_keys=True, separators=(",", ":"),
+                      ensure_ascii=False)
+    return hashlib.sha256(body.encode("utf-8", "surrogatepass")).hexdigest()
 
 
 def _finite_or_null(value: Any, where: str) -> None:

@@ -27,9 +27,9 @@ freshness is (sender, boot, seq).
 * ``replay``: a (boot, seq) already accepted from that sender, or older than the last ``replay_window``
   sequence numbers of that boot (messages of one sender on different topics may arrive out of order, so
   the check is a sliding window, as in IPsec/DTLS), or one the receiver's previous run already accepted;
-* ``unconfirmed``: a durable message of a robot's boot that the receiver's previous run knew, with a seq it
-  already saw then: it may be the live boot's history (the receiver restarted, the sender did not) or a
-  recording of an earlier run.  The caller keeps it until CONFIRM_BEATS heartbeats of that boot with newer
+* ``unconfirmed``: a durable message of the robot's boot that the receiver's previous run knew last: it may
+  be the live boot's history (the receiver restarted, the sender did not) or a recording of an earlier run.
+  The caller keeps it until CONFIRM_BEATS heartbeats of that boot with newer
   seqs confirm the boot is live (:meth:`Verifier.confirmed`), then decodes it again; a newer boot drops it.
 
 Durable messages are redelivered by design (transient-local history to late joiners, the coordinator's
@@ -268,17 +268,18 @@ class Verifier:
             if boot < kb:
                 raise AuthError("old_boot", sender, f"{kind} message from {sender} of boot {boot_text(boot)}, "
                                 f"older than boot {boot_text(kb)} this robot saw in an earlier run (a replay)")
-            if boot == kb and seq <= ktop and sender not in self._confirmed:
+            if boot == kb and sender not in self._confirmed:
                 if newest is not None and newest > kb:
                     raise AuthError("old_boot", sender, f"{kind} message from {sender} of boot {boot_text(boot)}"
-                                    f" seq {seq}, seen before this robot restarted; its boot now is "
+                                    f" seq {seq}, the boot this robot knew before it restarted; its boot now is "
                                     f"{boot_text(newest)} (a replay)")
                 if robot and durable:
                     raise AuthError("unconfirmed", sender, f"{kind} message from {sender} of boot "
-                                    f"{boot_text(boot)} seq {seq}, seen before this robot restarted: kept "
-                                    "until that boot is heard live")
-                raise AuthError("replay", sender, f"{kind} message from {sender} replays boot {boot_text(boot)} "
-                                f"seq {seq}, accepted before this robot restarted (last {ktop})")
+                                    f"{boot_text(boot)} seq {seq}, the boot this robot knew before it restarted: "
+                                    "kept until that boot is heard live")
+                if seq <= ktop:
+                    raise AuthError("replay", sender, f"{kind} message from {sender} replays boot "
+                                    f"{boot_text(boot)} seq {seq}, accepted before this robot restarted (last {ktop})")
         if robot and newest is not None and boot < newest and not durable:
             # a robot has one live boot: its newest fences the older ones (durable messages of an older boot
             # of this run stay valid history: a table, an allocation resent byte for byte)

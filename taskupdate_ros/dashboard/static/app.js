@@ -273,6 +273,8 @@
     const c = state.counters;
     $("counters").textContent = `robots ${c.robots} · rejected ${c.rejected} · invalid ${c.invalid}`;
     $("namespace").textContent = "namespace " + state.namespace;
+    const box = $("warnings");  // clock offsets, key compromise, team file mismatch: they stay in view
+    box.replaceChildren(...(state.warnings || []).map((w) => h("div", "warning", w)));
   }
 
   function alertChanges() {
@@ -434,7 +436,7 @@
           if (stats.latencies.length > 20000) stats.latencies.splice(0, 10000);
         }
       }
-      if (changed("header", state.counters, state.namespace)) drawHeader();
+      if (changed("header", state.counters, state.namespace, state.warnings)) drawHeader();
       if (changed("map", state.robots.map((r) => [r.id, r.colour, r.region, r.status, r.rejoined, r.plan]),
         state.token, extraRegions.length)) drawDynamic();
       drawRobots();

@@ -54,8 +54,11 @@ class Fleet:
 
     def __init__(self, costs: dict[str, dict[str, float]], delays: dict[str, float] | None = None,
                  step: float = 0.2, liveness: float = 1.5, retry: float = 0.5, grace: float = 1.0,
-                 env: dict[str, str] | None = None, log_dir: Path | None = None, carry: bool = False) -> None:
+                 env: dict[str, str] | None = None, log_dir: Path | None = None, carry: bool = False,
+                 state_root: Path | None = None) -> None:
+        """``state_root``: each robot keeps its state in ``state_root/<robot>`` (its state_dir)."""
         self.carry = carry
+        self.state_root = state_root
         self.costs = costs
         self.delays = delays or {}
         self.step, self.liveness, self.retry, self.grace = step, liveness, retry, grace
@@ -73,7 +76,8 @@ class Fleet:
         return [sys.executable, str(Path(__file__).resolve()), "--id", rid, "--costs", json.dumps(self.costs[rid]),
                 "--delay", str(self.delays.get(rid, 0.2)), "--step", str(self.step),
                 "--liveness", str(self.liveness), "--retry", str(self.retry), "--grace", str(self.grace)] + (
-                    ["--carry"] if self.carry else [])
+                    ["--carry"] if self.carry else []) + (
+                    ["--state-dir", str(self.state_root / rid)] if self.state_root is not None else [])
 
     def start(self, rid: str) -> None:
         out: Any = subprocess.DEVNULL
@@ -152,7 +156,7 @@ class Fleet:
 
     def wait_robots(self, robots: list[str] | None = None, timeout: float = 30.0) -> bool:
         want = set(robots or self.live())
-        now = self.t.now
+        now = self.t.monotonic
         return self.spin(lambda: all(r in self.mon.seen_at and now() - self.mon.seen_at[r] < 1.0 for r in want),
                          timeout)
 
@@ -347,6 +351,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--retry", type=float, default=0.5)
     ap.add_argument("--grace", type=float, default=1.0)
     ap.add_argument("--namespace", default=NS)
+    ap.add_argument("--state-dir", default=None, help="the robot's state_dir (boot epoch, peers' boots)")
     ap.add_argument("--carry", action="store_true", help="CarryPlanner (keeps unfinished sub-tasks) instead of "
                     "TablePlanner")
     args = ap.parse_args(argv)
@@ -366,14 +371,15 @@ def main(argv: list[str] | None = None) -> int:
     t = DdsTransport(f"robot_{args.id}")
     signal.signal(signal.SIGTERM, lambda *_: t.shutdown())
     cls = CarryPlanner if args.carry else TablePlanner
-    RobotNode(t, cls(args.id, json.loads(args.costs), compute_delay=args.delay), args.namespace, args.step,
-              liveness_timeout=args.liveness, token_retry=args.retry, startup_grace=args.grace,
-              security=env_security(args.id))
+    node = RobotNode(t, cls(args.id, json.loads(args.costs), compute_delay=args.delay), args.namespace, args.step,
+                     liveness_timeout=args.liveness, token_retry=args.retry, startup_grace=args.grace,
+                     security=env_security(args.id), state_dir=args.state_dir)
     try:
         t.spin()
     except KeyboardInterrupt:
         pass
     finally:
+        node.close()
         t.shutdown()
     return 0
 

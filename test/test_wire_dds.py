@@ -127,7 +127,7 @@ def test_non_utf8_samples_on_every_topic_keep_every_robot_and_watch_up(dds_env, 
         for name in TOPICS:  # and once more after the allocation
             raw.send_raw(name, NOT_UTF8)
         t.spin(timeout=2.0)
-        now = t.now()
+        now = t.monotonic()
         assert all(now - mon.seen_at[r] < 2.0 for r in ids), "a robot stopped heartbeating"
         assert all(p.poll() is None for p in procs), logs(tmp_path)
         assert watch.poll() is None, (tmp_path / "watch.log").read_text()[-2000:]

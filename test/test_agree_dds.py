@@ -1,0 +1,232 @@
+"""Issue 21 over real DDS processes on loopback: robots minutes apart on the wall clock (libfaketime), a
+recording of an earlier run replayed into a new run, a task id reused with other content, two live boots of
+one robot, a stolen robot key, origin floods.
+
+The recording and the replay use a plain cyclonedds reader and writer and no project code (as
+test/flood_procs.py's attackers do); robots are test/reliability_procs.py processes (the real RobotNode with
+fixed tables) or ``taskupdate robot`` processes with real synthesis for the paper's example.
+"""
+
+
+import json
+import subprocess
+import sys
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+import pytest
+
+pytest.importorskip("cyclonedds")
+
+from cyclonedds.core import Policy, Qos  # noqa: E402
+from cyclonedds.domain import DomainParticipant  # noqa: E402
+from cyclonedds.idl import IdlStruct  # noqa: E402
+from cyclonedds.pub import DataWriter  # noqa: E402
+from cyclonedds.sub import DataReader  # noqa: E402
+from cyclonedds.topic import Topic  # noqa: E402
+from cyclonedds.util import duration  # noqa: E402
+from dds_domain import pick_domain  # noqa: E402
+from reliability_procs import Fleet, dds_env  # noqa: E402
+
+pytestmark = [pytest.mark.dds, pytest.mark.timeout(300)]
+ROOT = Path(__file__).resolve().parents[1]
+PAPER = ROOT / "config" / "paper_example.yaml"
+CONFIG = ROOT / "config" / "cyclonedds_localhost.xml"
+TOPICS = ("new_task", "token", "allocation", "robot_state", "events", "tables", "task_order", "order_request")
+FAKETIME_LIBS = [Path("/usr/lib/x86_64-linux-gnu/faketime/libfaketime.so.1"),
+                 Path("/usr/lib/aarch64-linux-gnu/faketime/libfaketime.so.1"),
+                 Path("/usr/lib/faketime/libfaketime.so.1")]
+COSTS = {
+    "robot1": {"": 1, "0": 3, "1": 4, "2": 6, "0,1": 6, "0,2": 8, "1,2": 9, "0,1,2": 12},
+    "robot2": {"": 1, "0": 5, "1": 3, "2": 3, "0,1": 7, "0,2": 7, "1,2": 5, "0,1,2": 11},
+    "robot3": {"": 1, "0": 4, "1": 5, "2": 2, "0,1": 8, "0,2": 5, "1,2": 6, "0,1,2": 10},
+}
+TASK = ["F a", "F b", "F c"]
+
+
+@dataclass
+class Str(IdlStruct, typename="std_msgs::msg::dds_::String_"):
+    data: str
+
+
+class Tap:
+    """A plain cyclonedds participant: a reader on every topic (recording) and a writer on every topic."""
+
+    def __init__(self, domain: int) -> None:
+        self.dp = DomainParticipant(domain)
+        rqos = Qos(Policy.Reliability.Reliable(duration(seconds=1)), Policy.Durability.Volatile,
+                   Policy.History.KeepLast(5000))
+        self.r = {n: DataReader(self.dp, Topic(self.dp, f"rt/taskupdate/{n}", Str), qos=rqos) for n in TOPICS}
+        self.w: dict[str, DataWriter] = {}
+        self.recorded: list[tuple[str, str]] = []
+
+    def record(self) -> None:
+        for name, reader in self.r.items():
+            self.recorded += [(name, s.data) for s in reader.take(N=5000)]
+
+    def send(self, topic: str, text: str) -> None:
+        if topic not in self.w:
+            qos = Qos(Policy.Reliability.Reliable(duration(seconds=1)), Policy.Durability.TransientLocal,
+                      Policy.History.KeepLast(5000))
+            self.w[topic] = DataWriter(self.dp, Topic(self.dp, f"rt/taskupdate/{topic}", Str), qos=qos)
+        self.w[topic].write(Str(data=text))
+
+
+def inject_cli(env, *args, timeout=120):
+    cmd = [sys.executable, "-m", "taskupdate_ros.cli.main", "inject", "--transport", "dds", *args]
+    return subprocess.run(cmd, env=env, capture_output=True, text=True, timeout=timeout)
+
+
+def logs(d: Path) -> str:
+    return "\n".join(f"--- {p.name}\n{p.read_text()[-3000:]}" for p in sorted(d.glob("*.log")))
+
+
+def faketime_lib() -> Path | None:
+    return next((p for p in FAKETIME_LIBS if p.exists()), None)
+
+
+def test_robots_two_minutes_apart_allocate_the_papers_alpha_once_and_the_skew_is_reported(tmp_path, monkeypatch):
+    """robot2's wall clock 120 s ahead, robot3's 120 s behind (libfaketime; monotonic clocks untouched, as on
+    real hosts), robot1 and the operator on time; real synthesis: the paper's alpha [robot1, robot1, robot2],
+    one allocation, every robot's clock_skew report, and inject's own line."""
+    from taskupdate_ros.cli.demo_cmd import robot_env, start_robots, stop_processes
+    from taskupdate_ros.model import load_scenario
+    from taskupdate_ros.nodes.monitor import Monitor
+    from taskupdate_ros.security import load_security
+    from taskupdate_ros.transport.dds import DdsTransport
+
+    lib = faketime_lib()
+    if lib is None:
+        pytest.skip("libfaketime is not installed (Debian: apt-get install faketime)")
+    domain = pick_domain()
+    env = robot_env(domain)
+    env["CYCLONEDDS_URI"] = CONFIG.as_uri()
+    for k in ("ROS_DOMAIN_ID", "CYCLONEDDS_URI"):
+        monkeypatch.setenv(k, env[k])
+    sc = load_scenario(PAPER)
+    procs = []
+    for rid, fake in (("robot1", None), ("robot2", "+120"), ("robot3", "-120")):
+        e = dict(env)
+        if fake is not None:
+            e.update(LD_PRELOAD=str(lib), FAKETIME=fake, FAKETIME_DONT_FAKE_MONOTONIC="1",
+                     FAKETIME_DONT_RESET="1")
+        procs += start_robots(str(PAPER), [rid], e, tmp_path, 0.2, "token", wait_at_step=sc.new_task.after_steps)
+    t = DdsTransport("agree_skew_watch", domain_id=domain)
+    try:
+        mon = Monitor(t, max_events=500, security=load_security(need_key=False))
+        deadline = time.monotonic() + 120
+        while not all(r in mon.robots and mon.robots[r]["step"] >= sc.new_task.after_steps for r in sc.robot_ids):
+            assert time.monotonic() < deadline and all(p.poll() is None for p in procs), logs(tmp_path)
+            t.spin(timeout=0.2)
+        out = inject_cli(env, "--file", str(PAPER), "--task-id", "skew-1", "--wait", "--json", "--robots", "3",
+                         "--timeout", "120", timeout=150)
+        assert out.returncode == 0, out.stderr + logs(tmp_path)
+        alloc = json.loads(out.stdout.strip().splitlines()[1])
+        assert alloc["alpha"] == ["robot1", "robot1", "robot2"], logs(tmp_path)
+        assert 0 <= alloc["time_from_injection"] < 60
+        assert "robot2's clock is 120.0 s ahead of this host's" in out.stderr, out.stderr
+        assert "robot3's clock is 120.0 s behind this host's" in out.stderr, out.stderr
+        deadline = time.monotonic() + 60
+        while not mon.all_switched_and_complete("skew-1", sc.robot_ids):
+            assert time.monotonic() < deadline, json.dumps(mon.robots)[:2000] + logs(tmp_path)
+            t.spin(timeout=0.2)
+        t.spin(timeout=1.0)
+        assert list(mon.allocations) == ["skew-1"]
+        skews = {(e["sender"], e["details"]["robot"]): e["message"] for e in mon.all_events
+                 if e["kind"] == "clock_skew"}
+        assert "robot2's clock is 120.0 s ahead of robot1's" in skews.get(("robot1", "robot2"), ""), skews
+        assert "robot3's clock is 120.0 s behind robot1's" in skews.get(("robot1", "robot3"), ""), skews
+        assert "robot2's clock is 240.0 s ahead of robot3's" in skews.get(("robot3", "robot2"), ""), skews
+        assert any("robot2's clock is 120.0 s ahead of this host's" in w for w in mon.warnings())
+        kinds = [e["kind"] for e in mon.all_events]
+        for bad in ("robot_lost", "error", "quorum_lost", "auth_failed"):
+            assert bad not in kinds, [e["message"] for e in mon.all_events if e["kind"] == bad]
+    finally:
+        t.shutdown()
+        stop_processes(procs)
+
+
+def test_a_recorded_run_replayed_into_the_next_run_changes_nothing(tmp_path):
+    """Run 1 (three robot processes with state directories) allocates old-1 while a plain reader records every
+    topic; run 2 = new processes of the same team (same keystore, same state directories); the recording is
+    replayed by a plain writer before and after run 2's robots meet: nothing of it adopted, no restart
+    believed, and run 2's task allocated once."""
+    env = dds_env()
+    (tmp_path / "run1").mkdir()
+    (tmp_path / "run2").mkdir()
+    domain = int(env["ROS_DOMAIN_ID"])
+    tap = Tap(domain)
+    fleet = Fleet(COSTS, env=env, log_dir=tmp_path / "run1", state_root=tmp_path / "state")
+    try:
+        fleet.start_all()
+        fleet.open_watch()
+        assert fleet.wait_robots(timeout=60), logs(tmp_path / "run1")
+        fleet.spin(timeout=2.0)
+        tid, _ = fleet.inj.publish(TASK, task_id="old-1")
+        assert fleet.spin(lambda: all(fleet.state(r).get("allocated") == ["old-1"] for r in COSTS), 60), \
+            logs(tmp_path / "run1")
+        fleet.spin(timeout=1.0)
+        tap.record()
+    finally:
+        for p in fleet.procs.values():  # SIGTERM: they keep their state (close) as a normal stop does
+            if p.poll() is None:
+                p.terminate()
+        for p in fleet.procs.values():
+            p.wait(timeout=20)
+        if fleet.t is not None:
+            fleet.t.shutdown()
+    recording = list(tap.recorded)
+    assert {"allocation", "robot_state", "task_order", "token", "tables"} <= {n for n, _ in recording}
+    time.sleep(1.0)
+
+    fleet2 = Fleet(COSTS, env=env, log_dir=tmp_path / "run2", state_root=tmp_path / "state")
+    try:
+        fleet2.start_all()
+        for topic, text in recording:  # while run 2's robots start: before they hear each other
+            tap.send(topic, text)
+        fleet2.open_watch()
+        assert fleet2.wait_robots(timeout=60), logs(tmp_path / "run2")
+        for topic, text in recording:  # and once they did
+            tap.send(topic, text)
+        fleet2.spin(timeout=4.0)
+        for r in COSTS:
+            st = fleet2.state(r)
+            assert st.get("allocated") in ([], None) and st.get("queued") in ([], None), st
+        kinds = [e["kind"] for e in fleet2.mon.all_events]
+        for bad in ("robot_restarted", "caught_up", "task_received", "error"):
+            assert bad not in kinds, [e["message"] for e in fleet2.mon.all_events if e["kind"] == bad]
+        fleet2.inj.publish(TASK, task_id="new-1")
+        assert fleet2.spin(lambda: all(fleet2.state(r).get("allocated") == ["new-1"] for r in COSTS), 60), \
+            logs(tmp_path / "run2")
+        fleet2.spin(timeout=1.0)
+        assert len(fleet2.decisions("new-1")) == 1
+        # (this test's own monitor keeps no state: it shows the replayed old-1 allocation, the robots refuse it)
+        assert all(fleet2.state(r).get("allocated") == ["new-1"] for r in COSTS)
+    finally:
+        fleet2.stop_all()
+
+
+def test_a_task_id_reused_with_new_content_is_refused_and_inject_exits_2(tmp_path):
+    env = dds_env()
+    fleet = Fleet(COSTS, env=env, log_dir=tmp_path)
+    try:
+        fleet.start_all()
+        fleet.open_watch()
+        assert fleet.wait_robots(timeout=60), logs(tmp_path)
+        fleet.spin(timeout=2.0)
+        out = inject_cli(env, *TASK, "--task-id", "old-1", "--wait", "--json", "--robots", "3", "--timeout", "60")
+        assert out.returncode == 0, out.stderr + logs(tmp_path)
+        first = json.loads(out.stdout.strip().splitlines()[1])
+        assert first["subtasks"] == TASK
+        out = inject_cli(env, "F c", "F a", "--task-id", "old-1", "--wait", "--robots", "3", "--timeout", "30")
+        assert out.returncode == 2, (out.returncode, out.stdout, out.stderr)
+        assert "old-1 was used before for other sub-tasks" in out.stderr and out.stderr.count("\n") <= 3, out.stderr
+        out = inject_cli(env, *TASK, "--task-id", "old-1", "--wait", "--json", "--robots", "3", "--timeout", "30")
+        assert out.returncode == 0, out.stderr
+        assert json.loads(out.stdout.strip().splitlines()[1]) == first  # the same content: the existing result
+        fleet.spin(timeout=1.0)
+        assert len(fleet.decisions("old-1")) == 1
+        assert all(fleet.state(r).get("allocated") == ["old-1"] for r in COSTS)
+    finally:
+        fleet.stop_all()

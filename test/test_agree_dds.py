@@ -230,3 +230,32 @@ def test_a_task_id_reused_with_new_content_is_refused_and_inject_exits_2(tmp_pat
         assert all(fleet.state(r).get("allocated") == ["old-1"] for r in COSTS)
     finally:
         fleet.stop_all()
+
+
+def test_two_live_boots_of_one_robot_are_reported_by_every_robot(tmp_path):
+    """A second process with robot3's key (a copied key) while robot3 runs: every robot, robot3 included,
+    reports key_compromise; a restart of robot2 before it is not one."""
+    env = dds_env()
+    fleet = Fleet(COSTS, env=env, log_dir=tmp_path)
+    copy = None
+    try:
+        fleet.start_all()
+        fleet.open_watch()
+        assert fleet.wait_robots(timeout=60), logs(tmp_path)
+        fleet.kill("robot2")
+        fleet.start("robot2")
+        assert fleet.wait_robots(timeout=60), logs(tmp_path)
+        fleet.spin(timeout=5.0)
+        assert not fleet.events("key_compromise")
+        with open(tmp_path / "robot3-copy.log", "w") as out:
+            copy = subprocess.Popen(fleet.argv("robot3"), env=env, stdout=out, stderr=subprocess.STDOUT)
+
+        def reporters() -> set[str]:
+            return {e["sender"] for e in fleet.events("key_compromise") if e["details"].get("robot") == "robot3"}
+        assert fleet.spin(lambda: reporters() >= set(COSTS), 60), (reporters(), logs(tmp_path))
+        assert any(w.startswith("key_compromise") for w in fleet.mon.warnings())
+    finally:
+        if copy is not None and copy.poll() is None:
+            copy.kill()
+            copy.wait(timeout=10)
+        fleet.stop_all()

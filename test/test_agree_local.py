@@ -157,3 +157,44 @@ def test_clock_offsets_are_the_median_and_reported_once():
         c.sample("robot2", now[0])
     assert c.skewed() == {} and "robot2" not in c.reported
     assert [c.sample("robot2", now[0] - 60.0) for _ in range(15)].count(None) == 14
+
+
+def test_two_live_boots_of_one_robot_are_reported_as_a_key_compromise_by_every_robot():
+    team = Team(THREE)
+    copy = team.nodes["robot3"]
+    planner = type(copy.planner)("robot3", EVERYONE["robot3"])
+    team.nodes["robot3-copy"] = type(copy)(team.transport("robot3-copy"), planner, "/taskupdate", team.step,
+                                           security=team.security("robot3"), **KW)
+    assert team.run(lambda: {e["sender"] for e in team.events("key_compromise")} >= {"robot1", "robot2", "robot3"},
+                    duration=20)
+    for e in team.events("key_compromise"):
+        assert e["details"]["robot"] == "robot3" and "two live processes" in e["message"]
+    assert any(w.startswith("key_compromise") for w in team.mon.warnings())
+
+
+def test_a_restart_is_no_key_compromise():
+    team = Team(THREE)
+    team.kill("robot3")
+    team.start("robot3")
+    team.bus.run(duration=10)
+    assert not team.events("key_compromise")
+
+
+def test_a_robot_with_another_team_file_is_reported_and_not_counted():
+    from taskupdate_ros.security import Security, generate_team
+    from taskupdate_ros.security import Team as TeamFile
+
+    team = Team(THREE, extra_robots=("robot4",))
+    other = TeamFile(dict(team.team.members))  # robot4's copy lists one more operator
+    other.members.update(generate_team([], ["mallory"])[0].members)
+    team.costs["robot4"] = EVERYONE["robot4"]
+    node = team.start("robot4", security=Security("robot4", team.keys["robot4"], other))
+    assert node.team_digest != team.nodes["robot1"].team_digest
+    team.bus.run(duration=3)
+    reports = {(e["sender"], e["details"]["robot"]) for e in team.events("team_mismatch")}
+    assert {("robot1", "robot4"), ("robot2", "robot4"), ("robot3", "robot4"), ("robot4", "robot1")} <= reports
+    assert "robot4" not in team.nodes["robot1"].live_robots() and team.nodes["robot4"].live_robots() == ["robot4"]
+    team.inj.publish(TASK, task_id="t1")
+    assert team.run(lambda: "t1" in team.mon.allocations and all(team.nodes[r].allocation_of("t1") for r in THREE),
+                    duration=20)
+    assert "robot4" not in team.mon.allocations["t1"]["order"]

@@ -513,3 +513,23 @@ def test_reported_senders_are_bounded(local_team):
         node._auth_failed("robot_state", AuthError("unknown_sender", f"ghost{k}", "not a member"))
     assert len(node.auth_reported) == MAX_REPORTED_SENDERS == 1024
     assert ("ghost0", "unknown_sender", "robot_state") not in node.auth_reported
+
+
+def test_a_key_owned_by_another_user_or_a_keystore_others_can_write_is_refused(tmp_path, capsys):
+    out = tmp_path / "ks"
+    write_keystore(out, ["robot1"], ["operator"])
+    os.chmod(out, 0o777)
+    with pytest.raises(KeyError_, match=r"keystore .*ks: mode 0777 lets others write to it \(chmod 700 it\)") as err:
+        load_security(member="robot1", keys_dir=str(out))
+    assert "\n" not in str(err.value)
+    with pytest.raises(KeyError_, match="its folder .*mode 0777"):  # --key FILE --team FILE: the same folder
+        load_security(key_file=str(out / "robot1.key"), team_file=str(out / "team.yaml"))
+    assert cli_main(["inject", "F a", "--keys", str(out), "--transport", "local"]) == 2
+    assert "lets others write to it" in capsys.readouterr().err
+    os.chmod(out, 0o700)
+    assert load_security(member="robot1", keys_dir=str(out)).member == "robot1"
+    if os.getuid() != 0:
+        pytest.skip("chown to another user needs root")
+    os.chown(out / "robot1.key", 12345, -1)
+    with pytest.raises(KeyError_, match=r"robot1.key: owned by uid 12345, not by this user \(uid 0\)"):
+        load_security(member="robot1", keys_dir=str(out))

@@ -51,6 +51,7 @@ class Membership:
         self.clocks = ClockOffsets(wall or clock, max_clock_offset)
         self.peers: dict[str, Peer] = {robot_id: Peer(self.started, "executing")}
         self.lost: set[str] = set()  # robots declared lost (silent for longer than liveness_timeout)
+        self.outsiders: dict[str, float] = {}  # robots whose team file differs -> last heard (note_outsider)
         self.restarts: dict[str, float] = {}  # robot -> boot stamp of its latest restart (its wall clock)
         self._quorum_since: float | None = self.started
         self.last_tick = self.started  # when this robot's own loop last ran its watchdog
@@ -65,10 +66,19 @@ class Membership:
         return sorted(live)
 
     def team(self) -> list[str]:
-        """The robots the quorum is counted in: every robot heard from, less those lost for ``forget_after``."""
+        """The robots the quorum is counted in: every robot heard from, less those lost for ``forget_after``;
+        outsiders (a robot of my team file whose team file differs) count here but are never live, so neither
+        side of a team-file mismatch decides alone."""
         now = self.clock()
         return sorted({self.robot_id} | {r for r, p in self.peers.items()
-                                         if now - p.last_seen <= self.config.forget_after})
+                                         if now - p.last_seen <= self.config.forget_after}
+                      | {r for r, at in self.outsiders.items() if now - at <= self.config.forget_after})
+
+    def note_outsider(self, robot: str) -> None:
+        """A heartbeat of ``robot`` whose team file differs from mine: not a member (never live)."""
+        self.outsiders[robot] = self.clock()  # (a member before keeps its entry: it goes lost if it stays so)
+        while len(self.outsiders) > 1024:
+            self.outsiders.pop(next(iter(self.outsiders)))
 
     def coordinator(self, excluding: str | None = None) -> str | None:
         """The first live robot (sorted ids) other than ``excluding``: it answers for what ``excluding``
@@ -111,6 +121,7 @@ class Membership:
     def heard(self, msg: dict[str, Any]) -> Heard:
         """Record a peer's heartbeat (its robot_state message)."""
         rid = msg["robot"]
+        self.outsiders.pop(rid, None)
         prev = self.peers.get(rid)
         now = self.clock()
         self.peers[rid] = Peer(now, msg["status"], msg)

@@ -133,6 +133,9 @@ class RobotNode:
         self.held: OrderedDict[tuple[str, str], Held] = OrderedDict()
         self.held_noted: OrderedDict[tuple[str, str], None] = OrderedDict()
         self.auth_reported: dict[tuple[str, str, str], float] = {}
+        self.compromise_reported: set[str] = set()
+        self.mismatch_reported: OrderedDict[tuple[str, str], None] = OrderedDict()
+        self.outsiders: set[str] = set()  # robots whose heartbeats carry another team file's digest
         self.task_digests: OrderedDict[str, str] = OrderedDict()  # task id -> task_digest of its content
         self.conflicts_reported: OrderedDict[tuple[str, str], None] = OrderedDict()
         self.dup_answered: dict[str, float] = {}  # task id -> when a same-content new_task may be answered again
@@ -254,17 +257,39 @@ class RobotNode:
                 self.event("invalid_message", str(exc), "warning", topic=self.topics[kind],
                            sample=clean(data, 120))
                 return
+            if msg["sender"] in self.outsiders and kind != "robot_state" and not self.members.knows(msg["sender"]):
+                return  # a robot with another team file, never a member: nothing it says counts
             self._handle(kind, handler, msg, data if isinstance(data, str) else None)
             for again, text in self.codec.released(msg["sender"]):
                 self._receivers[again](text)
         self._receivers[kind] = receive
         return receive
 
+    @property
+    def team_digest(self) -> str | None:
+        """The digest of my team file (None: insecure), announced in every heartbeat."""
+        team = self.codec.team
+        return team.digest() if team is not None else None
+
+    def _compromised(self, robot: str, how: str) -> None:
+        """Two live processes sign as ``robot``: its key was copied.  Reported once per robot (an error event,
+        which watch and the dashboard keep in view)."""
+        if robot in self.compromise_reported:
+            return
+        self.compromise_reported.add(robot)
+        self.event("key_compromise", f"{robot}'s key is used by two live processes at once ({how}): the key "
+                   f"was copied; replace it (a new team file without it) and find the second process", "error",
+                   robot=robot)
+
     def _auth_failed(self, kind: str, exc: AuthError) -> None:
         """At most one event per (claimed sender, reason, topic) every AUTH_REPORT_PERIOD; an unknown sender is
-        reported once per topic, ever (bounded memory)."""
+        reported once per topic, ever (bounded memory).  A robot's older boot still sending new heartbeats
+        well after a newer one appeared (not a restart's last messages in flight) is a key compromise."""
         if exc.reason == "duplicate":  # a durable message accepted before (transient-local, catch-up)
             return
+        if (exc.reason == "old_boot" and exc.fresh and kind == "robot_state" and exc.newest is not None
+                and exc.fenced_for > 2 * self.config.liveness_timeout):
+            self._compromised(exc.sender, f"boots {exc.boot:016x} and {exc.newest:016x} both send heartbeats")
         sender = clean(exc.sender, 80)
         key = (sender, exc.reason, kind)
         now = self.t.monotonic()
@@ -349,8 +374,23 @@ class RobotNode:
             raise ContentError(f"robot_state of {rid!r}, not a robot of the team file")
         if rid == self.robot_id:
             if msg.get("boot") not in (None, self.boot):
-                raise MessageError(f"robot_state of {rid!r} from another process (is the robot id used twice?)")
+                self._compromised(rid, "a heartbeat of its own id from another process, signed with its key")
             return
+        if self.team_digest is not None and msg.get("team_digest") != self.team_digest:
+            key = (rid, str(msg.get("team_digest")))
+            if key not in self.mismatch_reported:
+                self.mismatch_reported[key] = None
+                while len(self.mismatch_reported) > MAX_REPORTED_SENDERS:
+                    self.mismatch_reported.popitem(last=False)
+                theirs = str(msg.get("team_digest") or "none")[:12]
+                self.event("team_mismatch", f"{rid}'s team file differs from {self.robot_id}'s (digest {theirs}, "
+                           f"mine {self.team_digest[:12]}): it is not counted as a member until both use the "
+                           "same team file", "error", robot=rid, theirs=msg.get("team_digest"),
+                           mine=self.team_digest)
+            self.members.note_outsider(rid)
+            self.outsiders.add(rid)
+            return  # not a member for me: never live (but in the quorum's count: neither side decides alone)
+        self.outsiders.discard(rid)
         heard = self.members.heard(msg)
         # tables it lacks, sent again byte for byte: my own, and any robot's whose signed message I kept, since
         # their owner may have restarted since and lost it (the robots that kept it answer in turn: below)
@@ -659,6 +699,7 @@ class RobotNode:
                       token=cur.task_id if cur is not None and cur.token.held is not None else None,
                       queued=self.queued(), boot=self.boot, allocated=self.book.allocated_ids(),
                       **({"insecure": True} if self.insecure else {}), **self._wants_tables(),
+                      **({"team_digest": self.team_digest} if self.team_digest else {}),
                       **({"sequencing": list(self.order.my_term)} if self.order.sequencing and self.order.my_term
                          else {}))
 

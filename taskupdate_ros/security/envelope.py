@@ -292,7 +292,7 @@ class Verifier:
                     del self._fenced[next(iter(self._fenced))]
             raise AuthError("old_boot", sender, f"{kind} message from {sender} of boot {boot_text(boot)}, "
                             f"older than its boot {boot_text(newest)}", boot=boot, newest=newest, fresh=fresh,
-                            fenced_for=now - self._fenced_at.get(sender, now))
+                            fenced_for=now - self._fenced_at.setdefault(sender, now))
         seen = boots.get(boot)
         if seen is None:
             if len(boots) >= MAX_BOOTS:

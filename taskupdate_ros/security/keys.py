@@ -17,6 +17,8 @@ from __future__ import annotations
 
 import base64
 import binascii
+import hashlib
+import json
 import os
 import stat
 from collections.abc import Iterable, Mapping
@@ -86,6 +88,17 @@ class Team:
         """The member whose public key matches ``private_key``."""
         mine = public_b64(private_key.public_key())
         return next((m.id for m in self.members.values() if m.public_b64() == mine), None)
+
+    def digest(self) -> str:
+        """SHA-256 (hex) of the canonical team file (members, roles, keys; not comments or layout): robots
+        announce it in every heartbeat and count as members only robots whose team file is the same."""
+        memo = self.__dict__.get("_digest")
+        if memo is not None and memo[0] == len(self.members):  # (members are only ever added, by tests)
+            return str(memo[1])
+        body = json.dumps(self.to_dict(), sort_keys=True, separators=(",", ":"))
+        digest = hashlib.sha256(body.encode("utf-8")).hexdigest()
+        self.__dict__["_digest"] = (len(self.members), digest)
+        return digest
 
     def to_dict(self) -> dict[str, Any]:
         return {"version": TEAM_VERSION,
@@ -171,6 +184,10 @@ def load_private_key(path: str | os.PathLike[str]) -> Ed25519PrivateKey:
     if st.st_mode & (stat.S_IRWXG | stat.S_IRWXO):
         raise KeyError_(f"private key file {p}: mode {stat.S_IMODE(st.st_mode):04o} lets others read it "
                         "(chmod 600 it)")
+    if hasattr(os, "getuid") and st.st_uid != os.getuid():
+        raise KeyError_(f"private key file {p}: owned by uid {st.st_uid}, not by this user (uid {os.getuid()}): "
+                        "another account could have replaced it (chown it)")
+    check_folder(p.parent, f"private key file {p}: its folder")
     try:
         key = serialization.load_pem_private_key(data, password=None)
     except (ValueError, TypeError, UnsupportedAlgorithm) as exc:
@@ -178,6 +195,16 @@ def load_private_key(path: str | os.PathLike[str]) -> Ed25519PrivateKey:
     if not isinstance(key, Ed25519PrivateKey):
         raise KeyError_(f"private key file {p}: not an Ed25519 key")
     return key
+
+
+def check_folder(d: Path, what: str) -> None:
+    """A folder holding keys must not be writable by group or others (one could swap a key or the team file)."""
+    try:
+        st = d.stat()
+    except OSError as exc:
+        raise KeyError_(f"{what} {d}: cannot be read ({exc.strerror or exc})") from None
+    if st.st_mode & (stat.S_IWGRP | stat.S_IWOTH) and not st.st_mode & stat.S_ISVTX:
+        raise KeyError_(f"{what} {d}: mode {stat.S_IMODE(st.st_mode):04o} lets others write to it (chmod 700 it)")
 
 
 def write_keystore(out: str | os.PathLike[str], robots: Iterable[str],
@@ -231,6 +258,7 @@ def load_security(*, member: str | None = None, keys_dir: str | None = None, key
         keys_dir = env.get("TASKUPDATE_KEYS") or None
     if keys_dir:
         d = Path(keys_dir)
+        check_folder(d, "keystore")
         team_file = team_file or str(d / TEAM_FILE)
         if need_key and not key_file:
             if member is None:

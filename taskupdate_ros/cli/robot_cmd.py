@@ -30,6 +30,7 @@ NODE_FLAGS = ("step_period", "mode", "wait_at_step")
 PERIOD_FLAGS = ("liveness_timeout", "token_retry", "stall_timeout", "startup_grace", "forget_after", "event_rate")
 QUEUE_FLAGS = ("max_queued_per_operator", "max_queued")
 TUNING_FLAGS = NODE_FLAGS + PERIOD_FLAGS + QUEUE_FLAGS  # shared with `taskupdate team`
+STATE_FLAGS = ("max_clock_offset", "state_dir")  # one robot's own (a team process has no single state directory)
 
 
 def flag_type(spec: Any) -> Callable[[str], Any]:
@@ -80,6 +81,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     add_param_arguments(parser, TUNING_FLAGS)
     parser.add_argument("--duration", type=DURATION, default=None, metavar="S",
                         help="exit after this many seconds (default: run until stopped)")
+    add_param_arguments(parser, STATE_FLAGS)
     parser.add_argument("--synthesis-in-thread", action="store_true",
                         help="compute tables in a thread of this process instead of a worker process (default: a "
                              "worker process, so heartbeats never wait for synthesis)")
@@ -159,7 +161,7 @@ def run(args: argparse.Namespace) -> int:
     try:
         node = RobotNode(transport, planner, namespace, float(values["step_period"]), values["mode"],
                          security=security, admission=ros_params.admission(values),
-                         **ros_params.node_options(values))
+                         state_dir=values["state_dir"] or None, **ros_params.node_options(values))
         transport.logger.info("robot %s up (%s transport, namespace %s, step %.3f s, mode %s, %s)", node.robot_id,
                               transport.name, namespace, node.step_period, node.mode,
                               "INSECURE: no signatures" if node.insecure else f"signed, team {security.team.source}")
@@ -167,6 +169,8 @@ def run(args: argparse.Namespace) -> int:
     except KeyboardInterrupt:
         pass
     finally:
+        if node is not None:
+            node.close()
         planner.close()  # stops a computation in the worker process at once (SIGTERM / Ctrl-C exit fast)
         transport.shutdown()
     return 0

@@ -10,6 +10,7 @@ from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any
 
+from taskupdate_ros.nodes.clocks import DEFAULT_BOUND, ClockOffsets
 from taskupdate_ros.nodes.reliability import ReliabilityConfig
 
 
@@ -27,6 +28,7 @@ class Heard:
     new: bool = False
     rejoined: bool = False
     restarted: bool = False
+    skew: float | None = None  # its clock has just been found off mine by more than the bound (seconds)
 
     @property
     def appeared(self) -> bool:
@@ -36,17 +38,24 @@ class Heard:
 class Membership:
     """Peers and their liveness (a robot is live while its last heartbeat is younger than liveness_timeout)."""
 
-    def __init__(self, robot_id: str, clock: Callable[[], float], config: ReliabilityConfig) -> None:
+    def __init__(self, robot_id: str, clock: Callable[[], float], config: ReliabilityConfig,
+                 wall: Callable[[], float] | None = None, max_clock_offset: float = DEFAULT_BOUND) -> None:
+        """``clock``: monotonic (every liveness decision); ``wall``: the wall clock (default ``clock``): ``boot``,
+        the start stamp this robot's heartbeats carry, and the peers' clock offsets (reported beyond
+        ``max_clock_offset`` seconds; :mod:`~taskupdate_ros.nodes.clocks`)."""
         self.robot_id = robot_id
         self.clock = clock
         self.config = config
-        self.boot = clock()
-        self.peers: dict[str, Peer] = {robot_id: Peer(self.boot, "executing")}
+        self.started = clock()
+        self.boot = (wall or clock)()  # wall-clock stamp of this process's start (heartbeat ``boot``)
+        self.clocks = ClockOffsets(wall or clock, max_clock_offset)
+        self.peers: dict[str, Peer] = {robot_id: Peer(self.started, "executing")}
         self.lost: set[str] = set()  # robots declared lost (silent for longer than liveness_timeout)
-        self.restarts: dict[str, float] = {}  # robot -> boot stamp of its latest restart
-        self._quorum_since: float | None = self.boot
-        self.last_tick = self.boot  # when this robot's own loop last ran its watchdog
-        self.last_beat = self.boot  # when this robot last published its heartbeat
+        self.outsiders: dict[str, float] = {}  # robots whose team file differs -> last heard (note_outsider)
+        self.restarts: dict[str, float] = {}  # robot -> boot stamp of its latest restart (its wall clock)
+        self._quorum_since: float | None = self.started
+        self.last_tick = self.started  # when this robot's own loop last ran its watchdog
+        self.last_beat = self.started  # when this robot last published its heartbeat
         self.stalls = 0  # own-loop stalls longer than liveness_timeout seen so far
 
     # ------------------------------------------------------------------------------------------ views
@@ -57,10 +66,19 @@ class Membership:
         return sorted(live)
 
     def team(self) -> list[str]:
-        """The robots the quorum is counted in: every robot heard from, less those lost for ``forget_after``."""
+        """The robots the quorum is counted in: every robot heard from, less those lost for ``forget_after``;
+        outsiders (a robot of my team file whose team file differs) count here but are never live, so neither
+        side of a team-file mismatch decides alone."""
         now = self.clock()
         return sorted({self.robot_id} | {r for r, p in self.peers.items()
-                                         if now - p.last_seen <= self.config.forget_after})
+                                         if now - p.last_seen <= self.config.forget_after}
+                      | {r for r, at in self.outsiders.items() if now - at <= self.config.forget_after})
+
+    def note_outsider(self, robot: str) -> None:
+        """A heartbeat of ``robot`` whose team file differs from mine: not a member (never live)."""
+        self.outsiders[robot] = self.clock()  # (a member before keeps its entry: it goes lost if it stays so)
+        while len(self.outsiders) > 1024:
+            self.outsiders.pop(next(iter(self.outsiders)))
 
     def coordinator(self, excluding: str | None = None) -> str | None:
         """The first live robot (sorted ids) other than ``excluding``: it answers for what ``excluding``
@@ -80,7 +98,7 @@ class Membership:
         return 2 * len(live) > len(team) or (2 * len(live) == len(team) and team[0] in live)
 
     def up_for_grace(self) -> bool:
-        return self.clock() - self.boot >= self.config.startup_grace
+        return self.clock() - self.started >= self.config.startup_grace
 
     def settled(self) -> bool:
         """Up for startup_grace and in a quorum for startup_grace (time to hear the team's state first)."""
@@ -103,19 +121,27 @@ class Membership:
     def heard(self, msg: dict[str, Any]) -> Heard:
         """Record a peer's heartbeat (its robot_state message)."""
         rid = msg["robot"]
+        self.outsiders.pop(rid, None)
         prev = self.peers.get(rid)
         now = self.clock()
         self.peers[rid] = Peer(now, msg["status"], msg)
         rejoined = rid in self.lost
         old_boot = prev.info.get("boot") if prev is not None else None
         restarted = not rejoined and old_boot is not None and msg.get("boot") != old_boot
+        stamp = msg.get("stamp")
+        skew = self.clocks.sample(rid, stamp) if isinstance(stamp, (int, float)) else None
         if rejoined:
             self.lost.discard(rid)
         elif restarted:
-            self.restarts[rid] = float(msg.get("boot") or now)
-        return Heard(new=prev is None, rejoined=rejoined, restarted=restarted)
+            self.restarts[rid] = self.clocks.to_local(rid, float(msg.get("boot") or 0.0))
+        return Heard(new=prev is None, rejoined=rejoined, restarted=restarted, skew=skew)
+
+    def local_stamp(self, sender: str | None, stamp: float) -> float:
+        """A stamp of ``sender``'s wall clock on mine (its estimated offset removed; 0 for an operator)."""
+        return self.clocks.to_local(sender, stamp)
 
     def restarted_since(self, robot: str, stamp: float) -> bool:
+        """``robot`` restarted after ``stamp`` (on my wall clock: :meth:`local_stamp`)."""
         return robot in self.restarts and stamp < self.restarts[robot]
 
     def note_tick(self) -> float:

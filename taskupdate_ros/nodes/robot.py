@@ -37,7 +37,9 @@ from typing import Any, NamedTuple
 from taskupdate_ros.allocation import TablesMissing, Token, TokenError
 from taskupdate_ros.errors import MessageError, TaskUpdateError
 from taskupdate_ros.modes import DEFAULT_MODE, MODES  # the allocation modes (one definition)
-from taskupdate_ros.nodes import decode_cache, messages, recovery
+from taskupdate_ros.nodes import decode_cache, messages, recovery, state
+from taskupdate_ros.nodes.clocks import DEFAULT_BOUND
+from taskupdate_ros.nodes.clocks import describe as describe_skew
 from taskupdate_ros.nodes.context import NodeContext
 from taskupdate_ros.nodes.events import EventPublisher, jsonable
 from taskupdate_ros.nodes.membership import Membership
@@ -49,7 +51,13 @@ from taskupdate_ros.nodes.task_runner import TaskRunner
 from taskupdate_ros.nodes.tasks import TaskBook, TaskRecord, TaskState
 from taskupdate_ros.nodes.token_protocol import TokenProtocol
 from taskupdate_ros.security import FORGED, AuthError, Security, clean
-from taskupdate_ros.security.content import ContentError, ContentPending, check_allocation, check_token
+from taskupdate_ros.security.content import (
+    ContentError,
+    ContentPending,
+    check_allocation,
+    check_token,
+    task_digest,
+)
 from taskupdate_ros.transport.base import DEFAULT_NAMESPACE, Transport, qos_for, topic_name
 
 __all__ = ["DEFAULT_MODE", "MODES", "RobotNode", "TaskState", "reallocation_id"]
@@ -59,6 +67,7 @@ MAX_HELD = 64  # allocations / tokens held for their task or tables, per node
 MAX_WANTED = 8  # tasks whose missing tables one heartbeat asks for (robot_state.schema.json: wants_tables)
 AUTH_REPORT_PERIOD = 5.0  # at most one auth_failed event per (claimed sender, reason) in this period
 MAX_REPORTED_SENDERS = 1024
+MAX_TASK_DIGESTS = 20_000  # task ids whose content this robot remembers (a reused id with other content)
 
 
 
@@ -80,13 +89,17 @@ class RobotNode:
                  event_rate: float = 20.0, wait_at_step: int | None = None, token_retry: float | None = None,
                  stall_timeout: float | None = None, startup_grace: float | None = None,
                  forget_after: float | None = None, security: Security | None = None,
-                 admission: AdmissionLimits | None = None) -> None:
+                 admission: AdmissionLimits | None = None, state_dir: str | None = None,
+                 max_clock_offset: float = DEFAULT_BOUND) -> None:
         """``wait_at_step``: execute that many steps, then hold (status ``waiting``) until a task arrives, as in
         the paper's scenario where the new task arrives after ``new_task.after_steps`` steps.  The periods
         left ``None`` get the defaults of :meth:`ReliabilityConfig.from_options`.  ``security``: this robot's
         key and the team file (None: insecure, nothing signed or verified; the heartbeats say so);
         ``admission`` bounds the queue this robot admits while it is the sequencer (default
-        :class:`AdmissionLimits`)."""
+        :class:`AdmissionLimits`).  ``state_dir``: where this robot keeps its boot epoch and the newest boot
+        of every sender between runs (:mod:`~taskupdate_ros.nodes.state`; None: nothing kept).
+        ``max_clock_offset``: a peer whose wall clock is further than this from mine is reported
+        (``clock_skew``, once)."""
         if mode not in MODES:
             raise TaskUpdateError(f"unknown allocation mode {mode!r} (choose from {', '.join(MODES)})")
         self.config = ReliabilityConfig.from_options(
@@ -98,30 +111,43 @@ class RobotNode:
         self.ns = namespace
         self.step_period = self.config.step_period
         self.mode = mode
-        self.codec = messages.Codec(security, transport.now, decode_cache.decode, decode_cache.signatures())
+        secure = security is not None and not security.insecure
+        self.peer_boots = state.PeerBoots(state_dir) if state_dir and secure else None
+        self.codec = messages.Codec(security, transport.monotonic, decode_cache.decode, decode_cache.signatures(),
+                                    boot=state.next_boot(state_dir, int(transport.wall() * 1000)) if secure else None,
+                                    known=self.peer_boots.load() if self.peer_boots is not None else None)
         if security is not None and not self.codec.insecure and security.member != self.robot_id:
             raise TaskUpdateError(f"robot {self.robot_id}: its key belongs to {security.member!r}")
         self.insecure = self.codec.insecure
-        self.members = Membership(self.robot_id, transport.now, self.config)
+        self.members = Membership(self.robot_id, transport.monotonic, self.config, wall=transport.wall,
+                                  max_clock_offset=max_clock_offset)
         self.boot = self.members.boot
         self.book = TaskBook()
         self.ledger = recovery.Ledger()
-        self.events = EventPublisher(self._publish, transport.logger, transport.now, self.config.event_rate)
+        self.events = EventPublisher(self._publish, transport.logger, transport.monotonic, self.config.event_rate)
         self.event = self.events.publish
-        ctx = NodeContext(self.robot_id, self.config, transport.now, self.members, self._publish, self.event)
+        ctx = NodeContext(self.robot_id, self.config, transport.monotonic, self.members, self._publish, self.event,
+                          wall=transport.wall)
         self.tokens = TokenProtocol(ctx, self._adopt_own_allocation)
         self.held: OrderedDict[tuple[str, str], Held] = OrderedDict()
         self.held_noted: OrderedDict[tuple[str, str], None] = OrderedDict()
         self.auth_reported: dict[tuple[str, str, str], float] = {}
+        self.compromise_reported: set[str] = set()
+        self.mismatch_reported: OrderedDict[tuple[str, str], None] = OrderedDict()
+        self.outsiders: set[str] = set()  # robots whose heartbeats carry another team file's digest
+        self.task_digests: OrderedDict[str, str] = OrderedDict()  # task id -> task_digest of its content
+        self.conflicts_reported: OrderedDict[tuple[str, str], None] = OrderedDict()
+        self.dup_answered: dict[str, float] = {}  # task id -> when a same-content new_task may be answered again
         self.auth_suppressed = 0
         self.runner = TaskRunner(planner, mode, self.book, self.ledger, self.members, self.tokens,
-                                 clock=transport.now, worker=transport.run_in_worker, event=self.event,
+                                 clock=transport.monotonic, worker=transport.run_in_worker, event=self.event,
                                  on_error=self._internal_error, publish_state=self._publish_state,
                                  wait_at_step=wait_at_step)
         # the agreed task order: new_task goes to intake, entries reach the runner in seq order
         self.order = TaskOrder(ctx, self._on_new_task, self.runner.is_done, admission, soon=transport.call_soon)
         self.internal_errors = 0
         self.step = 0
+        self._receivers: dict[str, Callable[[Any], None]] = {}
         self.topics = {name: topic_name(namespace, name) for name in messages.MESSAGE_TYPES}
         self.topics["event"] = topic_name(namespace, "events")
         for kind in messages.MESSAGE_TYPES:
@@ -129,7 +155,7 @@ class RobotNode:
         # allocation first: a (re)starting robot that gets both topics replayed learns which tasks are done
         # before it sees them as new (the dds loop takes readers in subscription order)
         for kind, handler in (("allocation", self._on_allocation), ("task_order", self.order.on_task_order),
-                              ("new_task", self.order.on_new_task), ("order_request", self.order.on_order_request),
+                              ("new_task", self._on_new_task_msg), ("order_request", self.order.on_order_request),
                               ("tables", self._on_tables), ("token", self._on_token),
                               ("robot_state", self._on_robot_state)):
             self.t.subscribe(self.topics[kind], self._receiver(kind, handler))
@@ -205,7 +231,7 @@ class RobotNode:
 
     # ------------------------------------------------------------------------------------------ messaging
     def _publish(self, kind: str, /, **fields: Any) -> tuple[dict[str, Any], str] | None:
-        msg = messages.make(kind, self.robot_id, self.t.now(), **fields)
+        msg = messages.make(kind, self.robot_id, self.t.wall(), **fields)
         try:
             text = self.codec.encode(kind, msg)
         except MessageError as exc:  # too big, or our own bug: an error event, never a crash
@@ -221,6 +247,9 @@ class RobotNode:
             try:
                 msg = self.codec.decode(kind, data)
             except AuthError as exc:
+                if exc.reason == "unconfirmed":  # kept until its sender's boot is heard live (messages.Codec)
+                    self.codec.keep(exc.sender, kind, data)
+                    return
                 if exc.reason in FORGED:
                     self.t.reject_sample(exc.reason)
                 self._auth_failed(kind, exc)
@@ -230,17 +259,42 @@ class RobotNode:
                 self.event("invalid_message", str(exc), "warning", topic=self.topics[kind],
                            sample=clean(data, 120))
                 return
+            if msg["sender"] in self.outsiders and kind != "robot_state" and not self.members.knows(msg["sender"]):
+                return  # a robot with another team file, never a member: nothing it says counts
             self._handle(kind, handler, msg, data if isinstance(data, str) else None)
+            for again, text in self.codec.released(msg["sender"]):
+                self._receivers[again](text)
+        self._receivers[kind] = receive
         return receive
+
+    @property
+    def team_digest(self) -> str | None:
+        """The digest of my team file (None: insecure), announced in every heartbeat."""
+        team = self.codec.team
+        return team.digest() if team is not None else None
+
+    def _compromised(self, robot: str, how: str) -> None:
+        """Two live processes sign as ``robot``: its key was copied.  Reported once per robot (an error event,
+        which watch and the dashboard keep in view)."""
+        if robot in self.compromise_reported:
+            return
+        self.compromise_reported.add(robot)
+        self.event("key_compromise", f"{robot}'s key is used by two live processes at once ({how}): the key "
+                   f"was copied; replace it (a new team file without it) and find the second process", "error",
+                   robot=robot)
 
     def _auth_failed(self, kind: str, exc: AuthError) -> None:
         """At most one event per (claimed sender, reason, topic) every AUTH_REPORT_PERIOD; an unknown sender is
-        reported once per topic, ever (bounded memory)."""
+        reported once per topic, ever (bounded memory).  A robot's older boot still sending new heartbeats
+        well after a newer one appeared (not a restart's last messages in flight) is a key compromise."""
         if exc.reason == "duplicate":  # a durable message accepted before (transient-local, catch-up)
             return
+        if (exc.reason == "old_boot" and exc.fresh and kind == "robot_state" and exc.newest is not None
+                and exc.fenced_for > 2 * self.config.liveness_timeout):
+            self._compromised(exc.sender, f"boots {exc.boot:016x} and {exc.newest:016x} both send heartbeats")
         sender = clean(exc.sender, 80)
         key = (sender, exc.reason, kind)
-        now = self.t.now()
+        now = self.t.monotonic()
         last = self.auth_reported.get(key)
         if last is not None and (exc.reason == "unknown_sender" or now - last < AUTH_REPORT_PERIOD):
             self.auth_suppressed += 1
@@ -262,7 +316,8 @@ class RobotNode:
                 self.held_noted.popitem(last=False)
             self.event("message_held", f"{self.robot_id} holds the {what} of {msg['task_id']}: {why}", "info",
                        task_id=msg["task_id"], sender=msg["sender"])
-        self.held[key] = Held(self.t.now() + self.config.forget_after, why, msg, text, tuple(sorted(missing_tables)))
+        self.held[key] = Held(self.t.monotonic() + self.config.forget_after, why, msg, text,
+                              tuple(sorted(missing_tables)))
         while len(self.held) > MAX_HELD:
             (w, tid), old = self.held.popitem(last=False)
             self.event("message_dropped", f"{self.robot_id} drops the held {w} of {tid} (too many held): {old.why}",
@@ -279,7 +334,7 @@ class RobotNode:
         for _what, tid in [k for k, v in self.held.items()
                            if k[0] == "allocation" and self._caught_up_by_allocation(k[1], v.msg)]:
             self._release(tid)  # the order went past its task: catch up from the allocation itself
-        now = self.t.now()
+        now = self.t.monotonic()
         for key, (deadline, why, _msg, _text, _missing) in list(self.held.items()):
             if now > deadline:
                 del self.held[key]
@@ -321,8 +376,23 @@ class RobotNode:
             raise ContentError(f"robot_state of {rid!r}, not a robot of the team file")
         if rid == self.robot_id:
             if msg.get("boot") not in (None, self.boot):
-                raise MessageError(f"robot_state of {rid!r} from another process (is the robot id used twice?)")
+                self._compromised(rid, "a heartbeat of its own id from another process, signed with its key")
             return
+        if self.team_digest is not None and msg.get("team_digest") != self.team_digest:
+            key = (rid, str(msg.get("team_digest")))
+            if key not in self.mismatch_reported:
+                self.mismatch_reported[key] = None
+                while len(self.mismatch_reported) > MAX_REPORTED_SENDERS:
+                    self.mismatch_reported.popitem(last=False)
+                theirs = str(msg.get("team_digest") or "none")[:12]
+                self.event("team_mismatch", f"{rid}'s team file differs from {self.robot_id}'s (digest {theirs}, "
+                           f"mine {self.team_digest[:12]}): it is not counted as a member until both use the "
+                           "same team file", "error", robot=rid, theirs=msg.get("team_digest"),
+                           mine=self.team_digest)
+            self.members.note_outsider(rid)
+            self.outsiders.add(rid)
+            return  # not a member for me: never live (but in the quorum's count: neither side decides alone)
+        self.outsiders.discard(rid)
         heard = self.members.heard(msg)
         # tables it lacks, sent again byte for byte: my own, and any robot's whose signed message I kept, since
         # their owner may have restarted since and lost it (the robots that kept it answer in turn: below)
@@ -333,8 +403,15 @@ class RobotNode:
         tid = msg.get("task_id")
         if tid and msg.get("prefix_complete") and msg["status"] in ("executing", "cycling"):
             known = self.book.get(tid)
-            stamp = known.allocation_stamp if known is not None and known.allocation is not None else None
+            stamp = (self.members.local_stamp(known.allocation.get("sender"), known.allocation_stamp)
+                     if known is not None and known.allocation is not None else None)  # (on my clock)
             self.ledger.completed(tid, rid, msg.get("satisfied", []), stamp)
+        if heard.skew is not None:
+            mine = f"{self.robot_id}'s"
+            self.event("clock_skew", f"{describe_skew(rid, heard.skew, mine)}: nothing depends on "
+                       "it (timeouts are monotonic, replay protection is by boot and seq), but check its time "
+                       "service", "warning", robot=rid, offset_s=round(heard.skew, 3),
+                       bound_s=self.members.clocks.bound)
         if heard.rejoined:
             self.event("robot_rejoined", f"{rid} is back after being lost", robot=rid)
         elif heard.restarted:
@@ -347,7 +424,7 @@ class RobotNode:
             rec = self.book.get(tid)
             if (rec is not None and rec.allocation_text and rid not in rec.answered
                     and self.members.is_coordinator(excluding=rid)):
-                rec.answered[rid] = self.t.now() + self.config.token_retry
+                rec.answered[rid] = self.t.monotonic() + self.config.token_retry
         self.runner.retry_pending()
 
     def _allocation_depth(self) -> int:
@@ -359,8 +436,57 @@ class RobotNode:
         return team.robots() if team is not None else None
 
     def _on_new_task(self, msg: dict[str, Any], text: str | None, seq: int | None = None) -> None:
+        self._remember_content(msg["task_id"], task_digest(msg["subtasks"], msg.get("mode")))
         self.runner.on_new_task(msg, text, seq)
         self._release(msg["task_id"])
+
+    def _remember_content(self, tid: str, digest: str) -> None:
+        self.task_digests[tid] = digest
+        self.task_digests.move_to_end(tid)
+        while len(self.task_digests) > MAX_TASK_DIGESTS:
+            self.task_digests.popitem(last=False)
+
+    def _content_of(self, tid: str) -> str | None:
+        """The digest of what ``tid`` stands for here (a task delivered, in the order's log or pending)."""
+        known = self.task_digests.get(tid)
+        if known is not None:
+            return known
+        seq = self.order.index.get(tid)
+        entry = self.order.log.get(seq) if seq is not None else None
+        if entry is not None and "subtasks" in entry.fields:
+            return task_digest(entry.fields["subtasks"], entry.fields.get("mode"))
+        pending = self.order.pending.get(tid)
+        return task_digest(pending[0]["subtasks"], pending[0].get("mode")) if pending is not None else None
+
+    def _on_new_task_msg(self, msg: dict[str, Any], text: str | None) -> None:
+        """A new_task: a task id is bound to its content for the life of the team.  The same id with other
+        sub-tasks or mode is refused (``task_rejected`` with ``admission``, which ``inject`` prints and exits 2
+        with); the same content again gets the existing allocation resent (by the coordinator)."""
+        tid = msg["task_id"]
+        digest = task_digest(msg["subtasks"], msg.get("mode"))
+        known = self._content_of(tid)
+        if known is not None and known != digest:
+            key = (tid, digest)
+            if key not in self.conflicts_reported:
+                self.conflicts_reported[key] = None
+                while len(self.conflicts_reported) > MAX_TASK_DIGESTS:
+                    self.conflicts_reported.popitem(last=False)
+                reason = (f"task id {tid} was used before for other sub-tasks or another mode; a task id stands "
+                          "for one task for the life of the team: choose a new id")
+                self.event("task_rejected", f"{self.robot_id} refused {clean(msg['sender'], 80)}'s task {tid}: "
+                           f"{reason}", "warning", task_id=tid, task_ids=[tid], operator=msg["sender"],
+                           reason=reason, admission=True, conflict=True, digest=digest)
+            return
+        if known is not None:
+            rec = self.book.get(tid)
+            now = self.t.monotonic()
+            if (rec is not None and rec.allocation_text and self.members.is_coordinator()
+                    and now >= self.dup_answered.get(tid, -1e18)):
+                self.dup_answered[tid] = now + self.config.token_retry
+                while len(self.dup_answered) > MAX_HELD:
+                    self.dup_answered.pop(next(iter(self.dup_answered)))
+                self.t.publish(self.topics["allocation"], rec.allocation_text)
+        self.order.on_new_task(msg, text)
 
     def _on_tables(self, msg: dict[str, Any], text: str | None) -> None:
         """A robot's tables for a task (once per robot per task): kept, digest computed, held messages retried."""
@@ -417,7 +543,7 @@ class RobotNode:
         if rec.allocation is not None and rec.allocation_text and msg["sender"] not in rec.answered:
             # a token for an allocated task: if its sender still does not list the task as allocated after
             # token_retry (it joined late, or was cut off), the watchdog sends it the allocation
-            rec.answered[msg["sender"]] = self.t.now() + self.config.token_retry
+            rec.answered[msg["sender"]] = self.t.monotonic() + self.config.token_retry
         if not self.tokens.accept(rec, tok, msg):
             return
         if rec.state == TaskState.QUEUED and self.book.current not in (None, tid):
@@ -457,7 +583,7 @@ class RobotNode:
         if rec.allocation is None:
             try:
                 check_allocation(msg, rec.subtasks, self.tokens.store.lookup(tid), self._team_robots(),
-                                 self._entitled(tid, msg), catching_up=float(msg["stamp"]) < self.boot)
+                                 self._entitled(tid, msg), catching_up=self._made_before_me(msg))
             except ContentPending as exc:
                 self._hold("allocation", msg, text, str(exc), exc.missing)
                 return
@@ -467,13 +593,30 @@ class RobotNode:
         """An allocation made before this robot started, once it knows where the team's order stands (a restart:
         the order replays only its last entries): the allocation, checked against the signed tables, is all this
         robot will learn of that task.  Any other allocation waits for its task (held, within forget_after)."""
-        return self.order.cursor is not None and float(msg["stamp"]) < self.boot
+        return self.order.cursor is not None and self._made_before_me(msg)
+
+    def _made_before_me(self, msg: dict[str, Any]) -> bool:
+        """``msg`` was sent before this process started (its stamp on my clock: the sender's offset removed)."""
+        return self.members.local_stamp(msg["sender"], float(msg["stamp"])) < self.boot
 
     def _adopt_own_allocation(self, msg: dict[str, Any], text: str) -> None:
         self._handle("allocation", self.runner.on_allocation, msg, text)
 
     # ------------------------------------------------------------------------------------------ every step
+    def close(self) -> None:
+        """Keep what this run learned of the senders' boots (``state_dir``); the node stays usable."""
+        self._save_peer_boots()
+
+    def _save_peer_boots(self) -> None:
+        if self.peer_boots is None or self.codec.verifier is None:
+            return
+        try:
+            self.peer_boots.save(self.codec.verifier.progress())
+        except TaskUpdateError as exc:
+            self.event("error", f"{self.robot_id} cannot keep the peers' boots: {exc}", "error")
+
     def _tick(self) -> None:
+        self._save_peer_boots()
         stall = self.members.note_tick()
         if stall:
             self.t.logger.warning("own loop stalled for %.1f s: peers' silence during it is not held against them",
@@ -522,7 +665,7 @@ class RobotNode:
         if self.members.settled():
             for re in recovery.orphans(self.book, self.members, self.ledger):
                 self._reallocate(re)
-        self._republish(recovery.due_answers(self.book, self.members, self.t.now()))
+        self._republish(recovery.due_answers(self.book, self.members, self.t.monotonic()))
         self.order.tick()
         self.runner.retry_pending()
         self.runner.start_next()
@@ -558,6 +701,7 @@ class RobotNode:
                       token=cur.task_id if cur is not None and cur.token.held is not None else None,
                       queued=self.queued(), boot=self.boot, allocated=self.book.allocated_ids(),
                       **({"insecure": True} if self.insecure else {}), **self._wants_tables(),
+                      **({"team_digest": self.team_digest} if self.team_digest else {}),
                       **({"sequencing": list(self.order.my_term)} if self.order.sequencing and self.order.my_term
                          else {}))
 

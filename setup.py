@@ -1,7 +1,7 @@
 """Setup for taskupdate_ros: an ament_python package that also installs with plain pip."""
 from glob import glob
 
-from setuptools import find_packages, setup
+from setuptools import Extension, find_packages, setup
 
 package_name = "taskupdate_ros"
 
@@ -19,6 +19,10 @@ setup(
         ("share/" + package_name + "/msg_schemas", glob(package_name + "/msg_schemas/*.json")),
     ],
     include_package_data=True,
+    # the compiled kernel of the joint synthesis search; optional: without a C compiler the install goes on
+    # and synthesis runs its pure-Python reference loop (same results; taskupdate_ros.synthesis.kernel)
+    ext_modules=[Extension("taskupdate_ros.synthesis._jointc", ["taskupdate_ros/synthesis/_jointc.c"],
+                           extra_compile_args=["-O2"], optional=True)],
     install_requires=[
         "networkx>=3",
         "PyYAML>=6",

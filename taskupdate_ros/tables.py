@@ -45,7 +45,8 @@ class RobotTables:
     m: int
     zeta: list[int]
     costs: dict[Subset, float]
-    behaviors: dict[Subset, Any] = field(default_factory=dict)  # synthesis plans, not sent on the wire
+    # synthesis plans, not sent on the wire (a mapping: synthesis builds most of them when first asked for)
+    behaviors: Mapping[Subset, Any] = field(default_factory=dict)
 
     def cost(self, subset: Iterable[int]) -> float:
         """Γ_i(subset); ``inf`` if infeasible or never computed (pruned)."""

@@ -43,17 +43,27 @@ class CycleCache:
         """A valid cycle through ``(s, zs restricted to idx)`` in the product of ``views[idx]``."""
         sink = self.sink
         keep = tuple(i for i in idx if not sink[i][zs[i]])
+        res = self.reduced(s, keep, tuple(zs[i] for i in keep))
+        if res is None:
+            return None
+        return lift(res, keep, {i: zs[i] for i in idx}, idx)
+
+    def reduced(self, s: int, keep: tuple[int, ...], zk: tuple[int, ...]) -> Cycle | None:
+        """A valid cycle through ``(s, zk)`` in the product of ``views[keep]`` (automata not in a sink)."""
         orc = self.oracles.get(keep)
         if orc is None:
             orc = self.oracles[keep] = CycleOracle(Product(self.model, [self.views[i] for i in keep]),
                                                    self.suffix_weight)
-        res = orc.cycle((s, tuple(zs[i] for i in keep)))
-        if res is None:
-            return None
-        cost, states, costs = res
-        pos = {i: k for k, i in enumerate(keep)}
-        lifted = [(s2, tuple(zk[pos[i]] if i in pos else zs[i] for i in idx)) for s2, zk in states]
-        return cost, lifted, costs
+        return orc.cycle((s, zk))
+
+
+def lift(cyc: Cycle, keep: Sequence[int], fixed: dict[int, int], idx: Sequence[int]) -> Cycle:
+    """A cycle of the automata ``keep`` (:meth:`CycleCache.reduced`) as one of ``idx``, the others staying
+    in their accepting sinks ``fixed[i]``."""
+    cost, states, costs = cyc
+    pos = {i: k for k, i in enumerate(keep)}
+    lifted = [(s2, tuple(zk[pos[i]] if i in pos else fixed[i] for i in idx)) for s2, zk in states]
+    return cost, lifted, costs
 
 
 class CycleOracle:

@@ -1,4 +1,4 @@
-"""The shared joint search of Alg. 2: Γ for every subset of two or more feasible sub-tasks at once.
+"""The shared joint search of Alg. 2: Γ for many subsets of sub-tasks at once.
 
 A joint state is ``(robot state, one *run set* per automaton)`` (PAPER_NOTES 11): automaton i's run
 set is every ``(z, visited)`` its runs can be in after the robot's path so far, ``visited`` telling
@@ -16,9 +16,18 @@ product lasso of P_T is a robot path with one run per automaton, and conversely,
 the per-subset searches' (tested against them and against exhaustive oracles).  The plan's run is
 read back along the path: each automaton picks, step by step from q*, a predecessor in its run set.
 
+:class:`JointContext` holds what the searches of one table computation share (automaton views, run
+sets, cycle oracles); :meth:`JointContext.search` runs one search for the sub-tasks ``Y`` and a list of
+target subsets of them: Γ(∅) (``Y = []``), Γ({j}) (``Y = [j]``) and every subset of two or more
+feasible sub-tasks (:func:`joint_search`).
+
 This is the hot path, so it keeps its own Dijkstra over flat arrays (a joint state is an integer
-code ``part * N + s``; run sets and tuples of them are interned) instead of :func:`~.search.dijkstra`;
-plans are rebuilt with the shared :func:`~.search.rebuild_path`.
+code ``part * N + s``; run sets and tuples of them are interned) instead of :func:`~.search.dijkstra`.
+The loop has two implementations with the same semantics, step for step: :meth:`JointSearch.run_python`
+(the reference, and the fallback) and the compiled kernel of :mod:`._jointc` (C, built where a compiler
+is present; :mod:`.kernel` loads it).  Both settle joint states in the same order (least distance,
+ties to the least code), intern parts in the same order and call the same Python code for the
+candidates, so their tables and plans are identical (test/test_synthesis_fast.py).
 """
 
 from __future__ import annotations
@@ -26,15 +35,17 @@ from __future__ import annotations
 import heapq
 import itertools
 import math
-from collections.abc import Callable, Sequence
+from array import array
+from collections.abc import Callable, Iterator, Mapping, Sequence
 from typing import Any
 
 from taskupdate_ros.budget import checkpoint
 from taskupdate_ros.ltl.buchi import Buchi
 from taskupdate_ros.model.robot import RobotModel
-from taskupdate_ros.synthesis.cycles import Cycle, CycleCache
+from taskupdate_ros.synthesis import kernel
+from taskupdate_ros.synthesis.cycles import Cycle, CycleCache, lift
 from taskupdate_ros.synthesis.execution import ExecutionState
-from taskupdate_ros.synthesis.lasso import build_plan
+from taskupdate_ros.synthesis.lasso import build_plan, lasso_cost
 from taskupdate_ros.synthesis.plan import Plan
 from taskupdate_ros.synthesis.product import DEAD, AutomatonView, view
 from taskupdate_ros.synthesis.search import rebuild_path
@@ -44,19 +55,67 @@ Record = Callable[[frozenset[int], Plan | None], None]  # stores Γ(T) and the p
 RunSet = tuple[int, ...]  # sorted codes 2·z + visited
 
 
-def joint_search(model: RobotModel, exec_state: ExecutionState, subs: Sequence[Buchi], Y: Sequence[int], w: float,
-                 budget: int, record: Record, st: dict[str, Any]) -> bool:
-    """The shared search.  Returns False (nothing recorded) if the joint space exceeds ``budget``."""
-    js = JointSearch(model, exec_state, subs, Y, w)
-    if not js.run(budget):
-        st["joint_states"] = js.reached
-        return False
+def joint_search(ctx: JointContext, Y: Sequence[int], budget: int, st: dict[str, Any]) -> JointSearch | None:
+    """Every subset of two or more of ``Y`` in one search; None over ``budget``.
+
+    The search is compacted (:meth:`JointSearch.compact`): its :meth:`~JointSearch.results` give the costs
+    and :meth:`~JointSearch.plan` builds a subset's plan when asked (:class:`Behaviors`).
+    """
+    targets = [t for t in range(1 << len(Y)) if t.bit_count() >= 2]
+    js = ctx.search(Y, targets, budget)
     st["joint_states"] = js.reached
+    if not js.ok:
+        return None
     st["joint_settled"] = js.pops
+    st["joint_edges"] = js.edges
     st["joint_automaton_parts"] = len(js.parts)
+    st["joint_kernel"] = js.kernel
     st["searches"] += 1
-    js.record_all(record)
-    return True
+    js.compact()
+    return js
+
+
+class Behaviors(Mapping[frozenset[int], Plan]):
+    """Subset -> plan, the joint search's plans built on first access (then kept).
+
+    Pricing 2^m subsets needs their costs only; a robot follows the plan of the one subset it is
+    allocated, so plans are not built (nor held: thousands of steps each) until asked for.  Iterating,
+    ``dict(...)`` and pickling build them all.
+    """
+
+    def __init__(self) -> None:
+        self._built: dict[frozenset[int], Plan] = {}
+        self._lazy: dict[frozenset[int], tuple[JointSearch, int]] = {}
+
+    def add(self, subset: frozenset[int], plan: Plan) -> None:
+        self._built[subset] = plan
+
+    def add_lazy(self, subset: frozenset[int], js: JointSearch, target: int) -> None:
+        self._lazy[subset] = (js, target)
+
+    def __getitem__(self, subset: frozenset[int]) -> Plan:
+        hit = self._built.get(subset)
+        if hit is None:
+            js, t = self._lazy[subset]  # KeyError: no plan (infeasible or never computed)
+            hit = self._built[subset] = js.plan(t)
+            self._lazy.pop(subset, None)
+        return hit
+
+    def __iter__(self) -> Iterator[frozenset[int]]:
+        yield from list(self._built)
+        yield from list(self._lazy)
+
+    def __len__(self) -> int:
+        return len(self._built) + len(self._lazy)
+
+    def __contains__(self, subset: object) -> bool:
+        return subset in self._built or subset in self._lazy
+
+    def __reduce__(self) -> tuple[Any, ...]:
+        return dict, (dict(self.items()),)
+
+    def __repr__(self) -> str:
+        return f"Behaviors({len(self._built)} built, {len(self._lazy)} on demand)"
 
 
 class RunSets:
@@ -101,28 +160,63 @@ class RunSets:
             hit = row[letter] = self.intern(tuple(sorted(out)))
         return hit
 
+    def step_code(self, sid: int, letter: int) -> int:
+        """:meth:`step` for the compiled kernel: ``-1`` (DEAD) or ``2 * set id + visited``."""
+        hit = self.step(sid, letter)
+        return DEAD if hit == DEAD else 2 * hit + self.visited[hit]
+
     def chosen(self, sid: int) -> list[int]:
         """Automaton states of the visited runs (candidates for q*)."""
         return sorted({c >> 1 for c in self.sets[sid] if c & 1})
 
 
-class JointSearch:
-    """One joint search (module docstring); :meth:`run`, then :meth:`record_all`."""
+class JointContext:
+    """What the searches of one table computation share: views, run sets and cycle oracles.
 
-    def __init__(self, model: RobotModel, exec_state: ExecutionState, subs: Sequence[Buchi], Y: Sequence[int],
-                 w: float):
+    Automata are numbered globally: the current task's components first, then the sub-tasks.
+    """
+
+    def __init__(self, model: RobotModel, exec_state: ExecutionState, subs: Sequence[Buchi], w: float,
+                 use_kernel: bool | None = None):
         self.model = model
-        self.Y = list(Y)
         self.w = w
-        self.autos = list(exec_state.automata) + [subs[j] for j in Y]
-        self.rc, self.ry = len(exec_state.automata), len(Y)
+        self.use_kernel = use_kernel  # None: the compiled kernel where it loads; False: pure Python; True: C
+        self.rc = len(exec_state.automata)
+        self.autos = list(exec_state.automata) + list(subs)
         self.views = [view(model, b) for b in self.autos]
         self.runsets = [RunSets(v) for v in self.views]
-        self.N = model.num_states
-        self.sig_letters, self.groups = _signature_groups(model, self.views)
+        self.cycles = CycleCache(model, self.views, w)
         self.s0 = exec_state.robot_state
         self.start_sets = [rs.start(zs) for rs, zs in zip(self.runsets, exec_state.consistent(), strict=False)]
         self.start_sets += [rs.start(rs.view.first(self.s0)) for rs in self.runsets[self.rc:]]
+
+    def search(self, Y: Sequence[int], targets: Sequence[int], budget: int) -> JointSearch:
+        """One search over the sub-tasks ``Y`` for the ``targets`` (masks over positions in ``Y``)."""
+        js = JointSearch(self, Y, targets)
+        js.run(budget, self.use_kernel)
+        return js
+
+
+class JointSearch:
+    """One joint search (module docstring): :meth:`run`, then :meth:`results` and :meth:`plan`."""
+
+    def __init__(self, ctx: JointContext, Y: Sequence[int], targets: Sequence[int]):
+        self.ctx = ctx
+        self.model = ctx.model
+        self.Y = list(Y)
+        self.w = ctx.w
+        self.rc, self.ry = ctx.rc, len(self.Y)
+        self.ids = list(range(self.rc)) + [self.rc + j for j in self.Y]  # local automaton -> global
+        self.runsets = [ctx.runsets[g] for g in self.ids]
+        self.views = [ctx.views[g] for g in self.ids]
+        self.N = self.model.num_states
+        self.sig_letters, self.groups = _signature_groups(self.model, self.views)
+        self.s0 = ctx.s0
+        self.start = tuple(ctx.start_sets[g] for g in self.ids)
+        self.targets = list(targets)
+        self.unresolved: set[int] = set(self.targets)
+        self.done = bytearray(1 << self.ry)  # masks all of whose target submasks are resolved
+        self.closing: list[tuple[float, int]] = []  # (best total, target) when w > 0
         # parts: tuples of run-set ids, interned; per part its successor part per signature (-1: the
         # current task died) and its candidate mask (sub-tasks with a visited run, -1 if the current
         # task has none yet)
@@ -130,24 +224,31 @@ class JointSearch:
         self.part_id: dict[tuple[int, ...], int] = {}
         self.valid: list[int] = []
         self.trans: list[list[int | None]] = []
-        self.dist: list[float] = []
-        self.pred: list[int] = []
+        self.dist: Sequence[float] = []
+        self.pred: Sequence[int] = []
         self.reached = 0
         self.pops = 0
-        self.best: dict[int, tuple[float, int, tuple[int, ...], Cycle]] = {}
-        self.cycles = CycleCache(model, self.views, w)
+        self.edges = 0
+        self.ok = False
+        self.kernel = ""
+        # per target: (total, q*'s code, per automaton its sink state or None, (cycle cost, automata outside
+        # sinks, their states at q*, their cycle))
+        self.best: dict[int, tuple[float, int, tuple[int | None, ...], tuple[float, tuple[int, ...],
+                                                                               tuple[int, ...], Cycle]]] = {}
+        self.tree: dict[int, tuple[int, float]] = {}
 
-    # -- interning -------------------------------------------------------------------------------
+    # -- interning (the reference path) ---------------------------------------------------------
     def part(self, sets: tuple[int, ...]) -> int:
         p = self.part_id.get(sets)
         if p is None:
             p = self.part_id[sets] = len(self.parts)
             self.parts.append(sets)
             self.trans.append([None] * len(self.sig_letters))
+            assert isinstance(self.dist, list) and isinstance(self.pred, list)
             self.dist.extend([INF] * self.N)
             self.pred.extend([-1] * self.N)
             rs, rc = self.runsets, self.rc
-            if all(rs[i].visited[sets[i]] for i in range(rc)):
+            if all(sets[i] != DEAD and rs[i].visited[sets[i]] for i in range(rc)):
                 m = 0
                 for l_ in range(self.ry):
                     sid = sets[rc + l_]
@@ -167,8 +268,7 @@ class JointSearch:
                 out.append(DEAD)
                 continue
             rs = self.runsets[i]
-            row = rs.moves[sid]
-            sid2 = row[letters[i]]
+            sid2 = rs.moves[sid][letters[i]]
             if sid2 is None:
                 sid2 = rs.step(sid, letters[i])
             if sid2 == DEAD and i < self.rc:
@@ -182,41 +282,58 @@ class JointSearch:
         return list(range(self.rc)) + [self.rc + l_ for l_ in range(self.ry) if t >> l_ & 1]
 
     # -- the search ------------------------------------------------------------------------------
-    def run(self, budget: int) -> bool:
-        N, w = self.N, self.w
-        p0 = self.part(tuple(self.start_sets))
+    def run(self, budget: int, use_kernel: bool | None = None) -> bool:
+        """The search; False if the joint space exceeds ``budget`` states (``8 * budget`` codes).
+
+        ``use_kernel``: None takes the compiled kernel where it loads, True requires it, False runs
+        the pure-Python reference.
+        """
+        if not self.unresolved or any(self.start[i] == DEAD for i in range(self.rc)):
+            self.ok = True  # nothing to price, or the current task has no run: every target infeasible
+            return True
+        k = kernel.load() if use_kernel is not False else None
+        if use_kernel and k is None:
+            raise RuntimeError("the compiled joint-search kernel is not available")
+        if k is not None and any(not 0 <= c < INF for row in self.model.succ for _, c in row):
+            k = None  # the kernel's queue needs finite non-negative costs (robot models have them)
+        if k is not None:
+            self.ok = self._run_kernel(k, budget)
+            self.kernel = "c"
+        else:
+            self.ok = self.run_python(budget)
+            self.kernel = "python"
+        return self.ok
+
+    def run_python(self, budget: int) -> bool:
+        """The reference loop (and the fallback); :mod:`._jointc` is the same loop in C."""
+        N = self.N
+        self.dist, self.pred = [], []
+        p0 = self.part(self.start)
         code0 = p0 * N + self.s0
-        self.dist[code0] = 0.0
+        dist, pred = self.dist, self.pred
+        assert isinstance(dist, list) and isinstance(pred, list)
+        dist[code0] = 0.0
         self.reached = 1
         heap: list[tuple[float, int]] = [(0.0, code0)]
-        targets = [t for t in range(1 << self.ry) if t.bit_count() >= 2]
-        unresolved: set[int] = set(targets)
-        done_masks: set[int] = set()
-        settled = bytearray(len(self.dist))
-        dist, pred, groups, valid, best = self.dist, self.pred, self.groups, self.valid, self.best
-        successor = self.successor
+        settled = bytearray(len(dist))
+        groups, valid, done, parts, trans = self.groups, self.valid, self.done, self.parts, self.trans
+        successor, settle, periodic = self.successor, self._settle, self._periodic
         push, pop = heapq.heappush, heapq.heappop
-        while heap and unresolved:
+        limit_codes = 8 * budget
+        edges = 0
+        while heap:
             d, code = pop(heap)
             if settled[code]:
                 continue
             settled[code] = 1
-            p, s = divmod(code, N)
             self.pops += 1
-            if not self.pops & 1023:
-                checkpoint("time")  # wall time and memory of the active budget
+            p, s = divmod(code, N)
             M = valid[p]
-            if M > 0 and M not in done_masks:
-                if w:  # close subsets whose best total cannot be beaten any more
-                    for t in [t for t in unresolved if t in best and best[t][0] <= d]:
-                        unresolved.discard(t)
-                self._candidates(code, d, M, unresolved)
-                if not w and not _submasks_in(M, unresolved):
-                    done_masks.add(M)
-            if w and self.pops % 256 == 0 and all(t in best for t in unresolved):
-                if d >= max(best[t][0] for t in unresolved):
-                    break
-            trans_row = self.trans[p]
+            if M >= 0 and not done[M] and settle(code, d, M, parts[p]):
+                break
+            if not self.pops & 255 and periodic(d):
+                break
+            trans_row = trans[p]
             for sig, targets_ in groups[s]:
                 p2 = trans_row[sig]
                 if p2 is None:
@@ -226,6 +343,7 @@ class JointSearch:
                 base = p2 * N
                 if base >= len(settled):
                     settled.extend(bytes(len(dist) - len(settled)))
+                edges += len(targets_)
                 for s2, c in targets_:
                     code2 = base + s2
                     nd = d + c
@@ -235,53 +353,185 @@ class JointSearch:
                         dist[code2] = nd
                         pred[code2] = code
                         push(heap, (nd, code2))
-            if self.reached > budget or len(self.parts) * N > 8 * budget:
+            if self.reached > budget or len(parts) * N > limit_codes:
+                self.edges = edges
                 return False
+        self.edges = edges
         return True
 
-    def _candidates(self, code: int, d: float, M: int, unresolved: set[int]) -> None:
-        """Price every unresolved subset of ``M`` at the settled joint state ``code``."""
-        p, s = divmod(code, self.N)
-        sets = self.parts[p]
-        w, best = self.w, self.best
-        choices = [rs.chosen(sid) if sid != DEAD else [] for rs, sid in zip(self.runsets, sets, strict=True)]
-        for t in _submasks_in(M, unresolved):
-            idx = self.indices(t)
-            zs = [0] * len(sets)
-            for combo in itertools.product(*(choices[i] for i in idx)):
-                for i, z in zip(idx, combo, strict=True):
-                    zs[i] = z
-                cyc = self.cycles.cycle(s, zs, idx)
-                if cyc is None:
-                    continue
-                total = d + w * cyc[0] if w else d
-                if t not in best or total < best[t][0]:
-                    best[t] = (total, code, tuple(zs), cyc)
-                if not w:
-                    break  # prefix-only cost: any valid cycle will do
-            if not w and t in best:
+    def _run_kernel(self, k: Any, budget: int) -> bool:
+        N, K = self.N, len(self.ids)
+        grp_off, grp_sig, grp_eoff, e_s2, e_cost = array("i", [0]), array("i"), array("i", [0]), array("i"), \
+            array("d")
+        for s in range(N):
+            for sig, targets_ in self.groups[s]:
+                grp_sig.append(sig)
+                for s2, c in targets_:
+                    e_s2.append(s2)
+                    e_cost.append(c)
+                grp_eoff.append(len(e_s2))
+            grp_off.append(len(grp_sig))
+        sig_letters = array("i", [x for letters in self.sig_letters for x in letters])
+        n_letters = array("i", [len(v.letters) for v in self.views])
+        start_vis = bytes(int(sid != DEAD and rs.visited[sid]) for rs, sid in zip(self.runsets, self.start,
+                                                                                     strict=True))
+        steppers = [rs.step_code for rs in self.runsets]
+
+        def step(i: int, sid: int, letter: int) -> int:
+            return steppers[i](sid, letter)
+
+        ok, reached, pops, edges, parts, dist, pred = k.search(
+            N, K, self.rc, self.ry, self.s0, self.start, start_vis, n_letters, len(self.sig_letters), sig_letters,
+            grp_off, grp_sig, grp_eoff, e_s2, e_cost, step, self._settle, self._periodic, self.done, budget)
+        self.reached, self.pops, self.edges = reached, pops, edges
+        flat = memoryview(parts).cast("i")
+        self.parts = [tuple(flat[i:i + K]) for i in range(0, len(flat), K)]
+        self.dist = memoryview(dist).cast("d")
+        self.pred = memoryview(pred).cast("i")
+        return bool(ok)
+
+    # -- candidates (shared by both loops) -------------------------------------------------------
+    def _settle(self, code: int, d: float, M: int, sets: tuple[int, ...]) -> bool:
+        """Price every unresolved target within mask ``M`` at the settled state ``code``; true: all done."""
+        unresolved = self.unresolved
+        if self.w:
+            self._close(d)
+        subs = _submasks_in(M, unresolved)
+        if subs:
+            self._candidates(code, d, sets, subs)
+        if not subs or (not self.w and not any(t in unresolved for t in subs)):
+            self.done[M] = 1
+        return not unresolved
+
+    def _periodic(self, d: float) -> bool:
+        """Every 256 settled states: the budget's clock and memory; with w > 0, close what cannot improve."""
+        checkpoint("time")  # wall time and memory of the active budget
+        if self.w:
+            self._close(d)
+            return not self.unresolved
+        return False
+
+    def _close(self, d: float) -> None:
+        """With w > 0: a target whose best total is at most the distance now cannot be beaten any more."""
+        closing, best, unresolved = self.closing, self.best, self.unresolved
+        while closing and closing[0][0] <= d:
+            _, t = heapq.heappop(closing)
+            if t in unresolved and best[t][0] <= d:
+                unresolved.discard(t)
+
+    def _candidates(self, code: int, d: float, sets: tuple[int, ...], subs: list[int]) -> None:
+        """Price the unresolved targets ``subs`` at the settled joint state ``code`` (run sets ``sets``).
+
+        Automaton i's candidate states for q* are its visited runs' states.  One in an accepting sink is
+        taken where there is one (the automaton then constrains no cycle, :class:`~.cycles.CycleCache`, so
+        no other choice has a cheaper or more valid cycle); the cycle then depends only on the target's
+        automata outside sinks, and targets that share them share the cycle check.
+        """
+        s = code % self.N
+        w, best, unresolved, ids, rc = self.w, self.best, self.unresolved, self.ids, self.rc
+        cycles = self.ctx.cycles
+        sink = cycles.sink
+        fixed: list[int | None] = []  # the sink state taken, per automaton (None: not in a sink, or dead)
+        opts: list[list[int]] = []  # the visited runs' states of an automaton outside sinks
+        free = 0  # sub-tasks (bits) outside sinks
+        for i, sid in enumerate(sets):
+            zs = self.runsets[i].chosen(sid) if sid != DEAD else []
+            sk = sink[ids[i]]
+            z_sink = next((z for z in zs if sk[z]), None)
+            fixed.append(z_sink)
+            opts.append([] if z_sink is not None else zs)
+            if z_sink is None and i >= rc:
+                free |= 1 << (i - rc)
+        cur = tuple(i for i in range(rc) if fixed[i] is None)
+        fixed_t = tuple(fixed)
+        memo: dict[int, tuple[float, tuple[int, ...], tuple[int, ...], Cycle] | None] = {}
+        for t in subs:
+            km = t & free
+            if km in memo:
+                hit = memo[km]
+            else:
+                keep = cur + tuple(rc + l_ for l_ in range(self.ry) if km >> l_ & 1)
+                gkeep = tuple(ids[i] for i in keep)
+                hit = None
+                for combo in itertools.product(*(opts[i] for i in keep)):
+                    cyc = cycles.reduced(s, gkeep, combo)
+                    if cyc is None:
+                        continue
+                    if hit is None or cyc[0] < hit[0]:
+                        hit = (cyc[0], keep, combo, cyc)
+                    if not w:
+                        break  # prefix-only cost: any valid cycle will do
+                memo[km] = hit
+            if hit is None:
+                continue
+            total = lasso_cost(self.model, d, hit[3], w)
+            if t not in best or total < best[t][0]:
+                best[t] = (total, code, fixed_t, hit)
+                if w:
+                    heapq.heappush(self.closing, (total, t))
+            if not w:
                 unresolved.discard(t)
 
     # -- results ---------------------------------------------------------------------------------
-    def record_all(self, record: Record) -> None:
-        N = self.N
-        for t in range(1 << self.ry):
-            if t.bit_count() < 2:
-                continue
+    def results(self) -> list[tuple[int, frozenset[int], float | None]]:
+        """``(target, subset, cost or None if infeasible)`` per target."""
+        out = []
+        for t in self.targets:
             T = frozenset(self.Y[l_] for l_ in range(self.ry) if t >> l_ & 1)
             hit = self.best.get(t)
-            if hit is None:
-                record(T, None)
-                continue
-            _, code, zs_end, cyc = hit
-            idx = self.indices(t)
+            out.append((t, T, hit[0] if hit is not None else None))
+        return out
+
+    def record_all(self, record: Record) -> None:
+        """``record(T, plan)`` for every target, the plans built now."""
+        for t, T, cost in self.results():
+            record(T, self.plan(t) if cost is not None else None)
+
+    def compact(self) -> None:
+        """Keep only what :meth:`plan` needs: the shortest-path tree of the targets' q*, not the search."""
+        tree: dict[int, tuple[int, float]] = {}
+        pred, dist = self.pred, self.dist
+        for hit in self.best.values():
+            c = hit[1]
+            while c >= 0 and c not in tree:
+                p = pred[c]
+                tree[c] = (p, dist[c])
+                c = p
+        self.tree = tree
+        self.pred, self.dist = [], []
+        self.trans = []
+        self.part_id = {}
+        self.ctx_autos = self.ctx.autos
+        self.ctx = None  # type: ignore[assignment]  # the cycle oracles are no longer needed
+
+    def plan(self, t: int) -> Plan:
+        """The plan of target ``t`` (which has a candidate)."""
+        N = self.N
+        total, code, fixed, (ccost, keep, combo, cyc) = self.best[t]
+        T = sorted(self.Y[l_] for l_ in range(self.ry) if t >> l_ & 1)
+        idx = self.indices(t)
+        pos = {i: k for k, i in enumerate(keep)}
+        z_end = {i: combo[pos[i]] if i in pos else fixed[i] for i in idx}
+        assert all(z is not None for z in z_end.values())
+        if self.tree:
+            path, dists = [], []
+            c = code
+            while c >= 0:
+                p_, dd = self.tree[c]
+                path.append(c)
+                dists.append(dd)
+                c = p_
+            path.reverse()
+            dists.reverse()
+        else:
             path = rebuild_path(self.pred, code, -1)
-            runs = [self._run_back(path, i, zs_end[i]) for i in idx]
-            states = [(c % N, tuple(r[k] for r in runs)) for k, c in enumerate(path)]
-            roles: list[Any] = ["current"] * self.rc + sorted(T)
-            plan = build_plan(self.model, states, [self.dist[c] for c in path], cyc,
-                              [self.autos[i] for i in idx], roles, self.w)
-            record(T, plan)
+            dists = [self.dist[c] for c in path]
+        runs = [self._run_back(path, i, z_end[i]) for i in idx]  # type: ignore[arg-type]
+        states = [(c % N, tuple(r[k] for r in runs)) for k, c in enumerate(path)]
+        roles: list[Any] = ["current"] * self.rc + T
+        autos = self.ctx.autos if self.ctx is not None else self.ctx_autos
+        return build_plan(self.model, states, dists, lift(cyc, keep, z_end, idx),  # type: ignore[arg-type]
+                          [autos[self.ids[i]] for i in idx], roles, self.w)
 
     def _run_back(self, path: Sequence[int], i: int, z_end: int) -> list[int]:
         """A run of automaton ``i`` along ``path`` that ends in ``z_end`` having visited acceptance."""
@@ -331,9 +581,10 @@ def _submasks_in(M: int, pool: set[int]) -> list[int]:
     if (1 << k) <= len(pool):
         out = []
         sub = M
-        while sub:
+        while True:
             if sub in pool:
                 out.append(sub)
+            if not sub:
+                return out
             sub = (sub - 1) & M
-        return out
     return [t for t in pool if t & ~M == 0]

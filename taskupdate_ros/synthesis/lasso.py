@@ -29,13 +29,28 @@ def build_plan(model: RobotModel, prefix_states: Sequence[State], prefix_costs: 
     """A :class:`Plan` from a prefix path ending at ``q*`` (included) and a cycle through ``q*``."""
     pre_states = list(prefix_states[:-1])
     pcost = prefix_costs[-1]
-    ccost, cstates, ccosts = cycle
+    _, cstates, ccosts = cycle
     prefix = make_steps(model, [p[0] for p in pre_states], prefix_costs[:-1], [p[1] for p in pre_states])
     cyc = make_steps(model, [p[0] for p in cstates], [pcost + c for c in ccosts], [p[1] for p in cstates])
+    turn, period = _turn(model, cycle)
+    return Plan(model.name, prefix, cyc, pcost, turn, suffix_weight, list(automata), list(roles), period)
+
+
+def _turn(model: RobotModel, cycle: Cycle) -> tuple[float, float | None]:
+    """A cycle's turn (closing move included) and period cost (None unless it is a cycle of stays)."""
+    ccost, cstates, ccosts = cycle
     last, first = cstates[-1][0], cstates[0][0]
     turn = ccosts[-1] + min(c for s2, c in model.succ[last] if s2 == first)
     period = None if abs(turn - ccost) <= 1e-9 else ccost  # a cycle of stays: the cycle's cost is one stay's
-    return Plan(model.name, prefix, cyc, pcost, turn, suffix_weight, list(automata), list(roles), period)
+    return turn, period
+
+
+def lasso_cost(model: RobotModel, prefix_cost: float, cycle: Cycle, suffix_weight: float) -> float:
+    """``build_plan(...).cost`` without building the plan (the same arithmetic)."""
+    if not suffix_weight:
+        return prefix_cost
+    turn, period = _turn(model, cycle)
+    return prefix_cost + suffix_weight * (turn if period is None else period)
 
 
 def min_lasso(model: RobotModel, start: int, automata: Sequence[Buchi],

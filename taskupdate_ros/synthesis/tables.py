@@ -23,7 +23,7 @@ from typing import Any
 from taskupdate_ros.ltl.buchi import Buchi
 from taskupdate_ros.model.robot import RobotModel
 from taskupdate_ros.synthesis.execution import ExecutionState
-from taskupdate_ros.synthesis.joint import Record, joint_search
+from taskupdate_ros.synthesis.joint import Behaviors, JointContext, Record, joint_search
 from taskupdate_ros.synthesis.lasso import min_lasso
 from taskupdate_ros.synthesis.plan import Plan
 from taskupdate_ros.tables import RobotTables
@@ -55,32 +55,36 @@ def solve_subset(model: RobotModel, exec_state: ExecutionState, subtasks: Sequen
 
 def compute_tables(model: RobotModel, exec_state: ExecutionState, subtasks: Sequence[Buchi | str],
                    suffix_weight: float = 0.0, *, method: str = "shared",
-                   state_budget: int = DEFAULT_STATE_BUDGET, stats: dict[str, Any] | None = None) -> RobotTables:
+                   state_budget: int = DEFAULT_STATE_BUDGET, stats: dict[str, Any] | None = None,
+                   kernel: bool | None = None) -> RobotTables:
     """ζ_i, Γ_i and the behaviour for every feasible subset, from the snapshot ``exec_state``.
 
     ``method``: ``"shared"`` (joint search, the default), ``"levelwise"`` (per-subset
     searches with superset pruning) or ``"reference"`` (per-subset searches of every subset
-    of the feasible sub-tasks, no pruning: for tests).
+    of the feasible sub-tasks, no pruning: for tests).  ``kernel`` (``"shared"``): None runs the joint
+    searches on the compiled kernel where it loads, False on the pure-Python reference loop, True requires
+    the kernel (the same tables and plans either way).
     """
     subs = [as_buchi(s) for s in subtasks]
     m = len(subs)
     w = suffix_weight
     costs: dict[frozenset[int], float] = {}
-    behaviors: dict[frozenset[int], Plan] = {}
+    behaviors = Behaviors()
     st = stats if stats is not None else {}
     st.setdefault("searches", 0)
 
     def record(subset: frozenset[int], plan: Plan | None) -> None:
         costs[subset] = round(plan.cost, 9) if plan is not None else INF  # no float noise like 4.6000000000000005
         if plan is not None:
-            behaviors[subset] = plan
+            behaviors.add(subset, plan)
 
-    base = solve_subset(model, exec_state, subs, (), w)
+    zeta = [0] * m
+    ctx = JointContext(model, exec_state, subs, w, kernel) if method == "shared" else None
+    base = _single(ctx, model, exec_state, subs, [], w, state_budget)
     st["searches"] += 1
     record(frozenset(), base)
-    zeta = [0] * m
     for j in range(m):
-        plan = solve_subset(model, exec_state, subs, (j,), w) if base is not None else None
+        plan = _single(ctx, model, exec_state, subs, [j], w, state_budget) if base is not None else None
         st["searches"] += 1
         record(frozenset([j]), plan)
         zeta[j] = int(plan is not None)
@@ -88,20 +92,39 @@ def compute_tables(model: RobotModel, exec_state: ExecutionState, subtasks: Sequ
     st["method"] = method
     if len(Y) >= 2:
         if method == "shared":
-            ok = joint_search(model, exec_state, subs, Y, w, state_budget, record, st)
-            if not ok:
+            assert ctx is not None
+            js = joint_search(ctx, Y, state_budget, st)
+            if js is not None:
+                for t, T, cost in js.results():
+                    costs[T] = round(cost, 9) if cost is not None else INF
+                    if cost is not None:
+                        behaviors.add_lazy(T, js, t)
+            else:
                 st["method"] = "levelwise (joint space over budget)"
                 _levelwise(model, exec_state, subs, Y, w, costs, record, st)
         elif method == "levelwise":
             _levelwise(model, exec_state, subs, Y, w, costs, record, st)
         elif method == "reference":
             for k in range(2, len(Y) + 1):
-                for T in itertools.combinations(Y, k):
-                    record(frozenset(T), solve_subset(model, exec_state, subs, T, w))
+                for combo in itertools.combinations(Y, k):
+                    record(frozenset(combo), solve_subset(model, exec_state, subs, combo, w))
                     st["searches"] += 1
         else:
             raise ValueError(f"unknown method {method!r}")
     return RobotTables(model.name, m, zeta, costs, behaviors)
+
+
+def _single(ctx: JointContext | None, model: RobotModel, exec_state: ExecutionState, subs: Sequence[Buchi],
+            Y: list[int], w: float, state_budget: int) -> Plan | None:
+    """Γ(∅) (``Y = []``) or Γ({j}) (``Y = [j]``): a joint search of one target where ``ctx`` is given,
+    the reference solver otherwise and where that search is over budget."""
+    if ctx is not None:
+        js = ctx.search(Y, [(1 << len(Y)) - 1], state_budget)
+        if js.ok:
+            out: list[Plan | None] = []
+            js.record_all(lambda _T, plan: out.append(plan))
+            return out[0]
+    return solve_subset(model, exec_state, subs, Y, w)
 
 
 def _levelwise(model: RobotModel, exec_state: ExecutionState, subs: Sequence[Buchi], Y: Sequence[int], w: float,

@@ -23,7 +23,8 @@
 #define DEAD (-1)
 
 typedef struct {
-    double d;
+    double key; /* g + heuristic, the order */
+    double g;   /* the distance the entry was queued with */
     int32_t code;
 } Entry;
 
@@ -44,11 +45,15 @@ typedef struct {
     const int32_t *e_s2;
     const double *e_cost;
     const uint8_t *done;
-    PyObject *step_cb, *settle_cb, *periodic_cb;
+    const uint8_t *unres;
+    PyObject *step_cb, *settle_cb, *periodic_cb, *lb_cb;
     /* per automaton: run-set moves (rows x n_letters, UNKNOWN until asked) and visited bits */
     int32_t **tab;
     uint8_t **vis;
+    double **lb; /* rows x N: lower bound of the cost to a visited run */
     int64_t *rows;
+    double *vals; /* ry scratch */
+    int *order;   /* ry scratch */
     /* parts */
     int32_t *parts; /* cap_parts * K */
     int32_t *trans; /* cap_parts * nsig */
@@ -60,7 +65,6 @@ typedef struct {
     PyObject *dist_obj, *pred_obj; /* bytearrays of double / int32, cap_parts * N entries */
     double *dist;
     int32_t *pred;
-    uint8_t *settled;
     /* priority queue of (distance, code) entries, lazy deletion like the reference's heapq */
     Bucket *buckets; /* 65 */
     uint64_t last;
@@ -73,16 +77,19 @@ static void js_free(JS *js) {
         for (int i = 0; i < js->K; i++) {
             PyMem_Free(js->tab[i]);
             PyMem_Free(js->vis[i]);
+            PyMem_Free(js->lb[i]);
         }
     }
     PyMem_Free(js->tab);
     PyMem_Free(js->vis);
+    PyMem_Free(js->lb);
+    PyMem_Free(js->vals);
+    PyMem_Free(js->order);
     PyMem_Free(js->rows);
     PyMem_Free(js->parts);
     PyMem_Free(js->trans);
     PyMem_Free(js->valid);
     PyMem_Free(js->hash);
-    PyMem_Free(js->settled);
     if (js->buckets)
         for (int i = 0; i < 65; i++) PyMem_Free(js->buckets[i].v);
     PyMem_Free(js->buckets);
@@ -99,14 +106,19 @@ static int ensure_rows(JS *js, int i, int64_t sid) {
     int32_t *t = PyMem_Realloc(js->tab[i], (size_t)(rows * L) * sizeof(int32_t));
     if (!t) { PyErr_NoMemory(); return -1; }
     for (int64_t k = js->rows[i] * L; k < rows * L; k++) t[k] = UNKNOWN;
-    uint8_t *v = PyMem_Realloc(js->vis[i], (size_t)rows);
-    if (!v) { js->tab[i] = t; PyErr_NoMemory(); return -1; }
-    memset(v + js->rows[i], 0, (size_t)(rows - js->rows[i]));
     js->tab[i] = t;
+    uint8_t *v = PyMem_Realloc(js->vis[i], (size_t)rows);
+    if (!v) { PyErr_NoMemory(); return -1; }
+    memset(v + js->rows[i], 0, (size_t)(rows - js->rows[i]));
     js->vis[i] = v;
+    double *lb = PyMem_Realloc(js->lb[i], (size_t)(rows * js->N) * sizeof(double));
+    if (!lb) { PyErr_NoMemory(); return -1; }
+    js->lb[i] = lb;
     js->rows[i] = rows;
     return 0;
 }
+
+static int learn(JS *js, int i, int32_t sid, int visited);
 
 static uint64_t hash_part(const int32_t *p, int K) {
     uint64_t h = 1469598103934665603ULL;
@@ -156,9 +168,6 @@ static int grow_parts(JS *js) {
     int64_t *valid = PyMem_Realloc(js->valid, (size_t)cap * sizeof(int64_t));
     if (!valid) { PyErr_NoMemory(); return -1; }
     js->valid = valid;
-    uint8_t *settled = PyMem_Realloc(js->settled, (size_t)(cap * N));
-    if (!settled) { PyErr_NoMemory(); return -1; }
-    js->settled = settled;
     if (grow_bytearray(js->dist_obj, (Py_ssize_t)(cap * N) * (Py_ssize_t)sizeof(double)) < 0) return -1;
     if (grow_bytearray(js->pred_obj, (Py_ssize_t)(cap * N) * (Py_ssize_t)sizeof(int32_t)) < 0) return -1;
     js->dist = (double *)PyByteArray_AS_STRING(js->dist_obj);
@@ -185,11 +194,11 @@ static int64_t intern(JS *js) {
     int64_t m = 0;
     int ok = 1;
     for (int i = 0; i < js->rc; i++)
-        if (key[i] == DEAD || !js->vis[i][key[i]]) { ok = 0; break; }
+        if (key[i] == DEAD || !(js->vis[i][key[i]] & 1)) { ok = 0; break; }
     if (ok) {
         for (int l = 0; l < js->ry; l++) {
             int32_t sid = key[js->rc + l];
-            if (sid != DEAD && js->vis[js->rc + l][sid]) m |= (int64_t)1 << l;
+            if (sid != DEAD && (js->vis[js->rc + l][sid] & 1)) m |= (int64_t)1 << l;
         }
     }
     js->valid[p] = ok ? m : -1;
@@ -197,7 +206,6 @@ static int64_t intern(JS *js) {
     for (int64_t c = p * N; c < (p + 1) * N; c++) {
         js->dist[c] = HUGE_VAL;
         js->pred[c] = -1;
-        js->settled[c] = 0;
     }
     js->hash[k] = p;
     if (2 * js->nparts > js->hcap && rehash(js, js->hcap * 2) < 0) return -1;
@@ -223,8 +231,8 @@ static int64_t successor(JS *js, int64_t p, int sig) {
                 sid2 = DEAD;
             } else {
                 sid2 = (int32_t)(code >> 1);
-                if (ensure_rows(js, i, sid2) < 0) return -2;
-                js->vis[i][sid2] = (uint8_t)(code & 1);
+                if (sid2 >= js->rows[i] || !(js->vis[i][sid2] & 2))
+                    if (learn(js, i, sid2, (int)(code & 1)) < 0) return -2;
             }
             js->tab[i][(int64_t)sid * js->n_letters[i] + letter] = sid2;
         }
@@ -238,6 +246,58 @@ static int64_t successor(JS *js, int64_t p, int sig) {
     if (p2 < 0) return -2;
     js->trans[p * js->nsig + sig] = (int32_t)p2;
     return p2;
+}
+
+/* Run set sid of automaton i is new to the kernel: its visited bit and its row of lower bounds. */
+static int learn(JS *js, int i, int32_t sid, int visited) {
+    if (ensure_rows(js, i, sid) < 0) return -1;
+    js->vis[i][sid] = (uint8_t)(visited ? 3 : 2); /* bit 0: visited, bit 1: known */
+    PyObject *r = PyObject_CallFunction(js->lb_cb, "ii", i, (int)sid);
+    if (!r) return -1;
+    Py_buffer b;
+    if (PyObject_GetBuffer(r, &b, PyBUF_C_CONTIGUOUS) < 0) { Py_DECREF(r); return -1; }
+    int ok = b.len == (Py_ssize_t)(js->N * (int64_t)sizeof(double));
+    if (ok) memcpy(js->lb[i] + (int64_t)sid * js->N, b.buf, (size_t)b.len);
+    PyBuffer_Release(&b);
+    Py_DECREF(r);
+    if (!ok) { PyErr_SetString(PyExc_ValueError, "joint kernel: a lower-bound row of the wrong size"); return -1; }
+    return 0;
+}
+
+/* JointSearch.heuristic: the least over unresolved targets of the largest automaton bound (inf: none). */
+static double heuristic(JS *js, int64_t p, int64_t s) {
+    const int32_t *sets = js->parts + p * js->K;
+    int64_t N = js->N;
+    int rc = js->rc, ry = js->ry;
+    double hc = 0.0;
+    for (int i = 0; i < rc; i++) {
+        double v = js->lb[i][(int64_t)sets[i] * N + s];
+        if (v > hc) hc = v;
+    }
+    if (js->unres[0]) return hc;
+    double *vals = js->vals;
+    int *order = js->order;
+    for (int l = 0; l < ry; l++) {
+        int32_t sid = sets[rc + l];
+        double v = sid == DEAD ? HUGE_VAL : js->lb[rc + l][(int64_t)sid * N + s];
+        /* insertion by (value, index), the reference's sort of (value, index) pairs */
+        int k = l;
+        while (k > 0 && vals[k - 1] > v) {
+            vals[k] = vals[k - 1];
+            order[k] = order[k - 1];
+            k--;
+        }
+        vals[k] = v;
+        order[k] = l;
+    }
+    int64_t S = 0;
+    for (int k = 0; k < ry; k++) {
+        double v = vals[k];
+        if (v == HUGE_VAL) return HUGE_VAL;
+        S |= (int64_t)1 << order[k];
+        if (js->unres[S]) return v > hc ? v : hc;
+    }
+    return HUGE_VAL;
 }
 
 /* -- the priority queue: a radix heap of (distance, code) entries ----------------------------------
@@ -303,9 +363,9 @@ static Entry zero_pop(Bucket *b) {
     return top;
 }
 
-static int push(JS *js, double d, int32_t code) {
-    Entry e = {d, code};
-    int b = bucket_of(key_bits(d), js->last);
+static int push(JS *js, double key, double g, int32_t code) {
+    Entry e = {key, g, code};
+    int b = bucket_of(key_bits(key), js->last);
     js->hsize++;
     return b == 0 ? zero_push(&js->buckets[0], e) : bucket_append(&js->buckets[b], e);
 }
@@ -317,15 +377,15 @@ static int pop(JS *js, Entry *out) {
         int i = 1;
         while (js->buckets[i].n == 0) i++;
         Bucket *b = &js->buckets[i];
-        uint64_t m = key_bits(b->v[0].d);
+        uint64_t m = key_bits(b->v[0].key);
         for (int64_t k = 1; k < b->n; k++) {
-            uint64_t x = key_bits(b->v[k].d);
+            uint64_t x = key_bits(b->v[k].key);
             if (x < m) m = x;
         }
         js->last = m;
         for (int64_t k = 0; k < b->n; k++) {
             Entry e = b->v[k];
-            int t = bucket_of(key_bits(e.d), m);
+            int t = bucket_of(key_bits(e.key), m);
             if ((t == 0 ? zero_push(z, e) : bucket_append(&js->buckets[t], e)) < 0) return -1;
         }
         b->n = 0;
@@ -366,10 +426,10 @@ static PyObject *search(PyObject *self, PyObject *args) {
     long long N_, s0, budget;
     int K, rc, ry, nsig;
     PyObject *start, *start_vis_o, *n_letters_o, *sig_o, *goff_o, *gsig_o, *geoff_o, *es2_o, *ecost_o;
-    PyObject *step_cb, *settle_cb, *periodic_cb, *done_o;
-    if (!PyArg_ParseTuple(args, "LiiiLO!OOi" "OOOOOOOOOO" "L", &N_, &K, &rc, &ry, &s0, &PyTuple_Type, &start,
+    PyObject *step_cb, *settle_cb, *periodic_cb, *lb_cb, *done_o, *unres_o;
+    if (!PyArg_ParseTuple(args, "LiiiLO!OOi" "OOOOOOOOOOOO" "L", &N_, &K, &rc, &ry, &s0, &PyTuple_Type, &start,
                           &start_vis_o, &n_letters_o, &nsig, &sig_o, &goff_o, &gsig_o, &geoff_o, &es2_o, &ecost_o,
-                          &step_cb, &settle_cb, &periodic_cb, &done_o, &budget))
+                          &step_cb, &settle_cb, &periodic_cb, &lb_cb, &done_o, &unres_o, &budget))
         return NULL;
     if (N_ <= 0 || K <= 0 || rc < 0 || ry < 0 || ry > 40 || rc + ry != K || nsig <= 0 || s0 < 0 || s0 >= N_ ||
         PyTuple_GET_SIZE(start) != K) {
@@ -389,6 +449,7 @@ static PyObject *search(PyObject *self, PyObject *args) {
     js.step_cb = step_cb;
     js.settle_cb = settle_cb;
     js.periodic_cb = periodic_cb;
+    js.lb_cb = lb_cb;
     const uint8_t *start_vis = get_buf(&bufs, start_vis_o, 1, K, "start_vis");
     if (!start_vis) goto fail;
     if (!(js.n_letters = get_buf(&bufs, n_letters_o, 4, K, "n_letters"))) goto fail;
@@ -401,6 +462,7 @@ static PyObject *search(PyObject *self, PyObject *args) {
     if (!(js.e_s2 = get_buf(&bufs, es2_o, 4, nedges, "e_s2"))) goto fail;
     if (!(js.e_cost = get_buf(&bufs, ecost_o, 8, nedges, "e_cost"))) goto fail;
     if (!(js.done = get_buf(&bufs, done_o, 1, (Py_ssize_t)1 << ry, "done"))) goto fail;
+    if (!(js.unres = get_buf(&bufs, unres_o, 1, (Py_ssize_t)1 << ry, "unres"))) goto fail;
     for (Py_ssize_t g = 0; g < ngroups; g++)
         if (js.grp_sig[g] < 0 || js.grp_sig[g] >= nsig) { PyErr_SetString(PyExc_ValueError, "joint kernel: bad signature"); goto fail; }
     for (Py_ssize_t e = 0; e < nedges; e++)
@@ -412,6 +474,10 @@ static PyObject *search(PyObject *self, PyObject *args) {
 
     js.tab = PyMem_Calloc((size_t)K, sizeof(int32_t *));
     js.vis = PyMem_Calloc((size_t)K, sizeof(uint8_t *));
+    js.lb = PyMem_Calloc((size_t)K, sizeof(double *));
+    js.vals = PyMem_Calloc((size_t)ry + 1, sizeof(double));
+    js.order = PyMem_Calloc((size_t)ry + 1, sizeof(int));
+    if (!js.lb || !js.vals || !js.order) { PyErr_NoMemory(); goto fail; }
     js.rows = PyMem_Calloc((size_t)K, sizeof(int64_t));
     js.scratch = PyMem_Calloc((size_t)K, sizeof(int32_t));
     js.buckets = PyMem_Calloc(65, sizeof(Bucket));
@@ -422,10 +488,7 @@ static PyObject *search(PyObject *self, PyObject *args) {
         if (sid == -1 && PyErr_Occurred()) goto fail;
         if (sid < DEAD || sid > INT32_MAX / 2) { PyErr_SetString(PyExc_ValueError, "joint kernel: bad start"); goto fail; }
         js.scratch[i] = (int32_t)sid;
-        if (sid >= 0) {
-            if (ensure_rows(&js, i, sid) < 0) goto fail;
-            js.vis[i][sid] = start_vis[i] ? 1 : 0;
-        }
+        if (sid >= 0 && learn(&js, i, (int32_t)sid, start_vis[i]) < 0) goto fail;
     }
     js.dist_obj = PyByteArray_FromStringAndSize(NULL, 0);
     js.pred_obj = PyByteArray_FromStringAndSize(NULL, 0);
@@ -436,18 +499,21 @@ static PyObject *search(PyObject *self, PyObject *args) {
     if (p0 < 0) goto fail;
     int64_t N = N_;
     int32_t code0 = (int32_t)(p0 * N + s0);
-    js.dist[code0] = 0.0;
-    int64_t reached = 1, pops = 0, edges = 0;
+    int64_t reached = 0, pops = 0, edges = 0;
     int64_t limit_codes = budget > INT64_MAX / 8 ? INT64_MAX : 8 * budget;
     int ok = 1;
-    if (push(&js, 0.0, code0) < 0) goto fail;
+    double h0 = heuristic(&js, p0, s0);
+    if (h0 != HUGE_VAL) {
+        js.dist[code0] = 0.0;
+        reached = 1;
+        if (push(&js, h0, 0.0, code0) < 0) goto fail;
+    }
     while (js.hsize > 0) {
         Entry top;
         if (pop(&js, &top) < 0) goto fail;
         int32_t code = top.code;
-        if (js.settled[code]) continue;
-        js.settled[code] = 1;
-        double d = top.d;
+        double g = top.g, f = top.key;
+        if (g != js.dist[code]) continue; /* a better entry of this code was queued since */
         pops++;
         int64_t p = code / N, s = code % N;
         int64_t M = js.valid[p];
@@ -459,7 +525,7 @@ static PyObject *search(PyObject *self, PyObject *args) {
                 if (!x) { Py_DECREF(sets); goto fail; }
                 PyTuple_SET_ITEM(sets, i, x);
             }
-            PyObject *r = PyObject_CallFunction(settle_cb, "LdLN", (long long)code, d, (long long)M, sets);
+            PyObject *r = PyObject_CallFunction(settle_cb, "LdLN", (long long)code, g, (long long)M, sets);
             if (!r) goto fail;
             int stop = PyObject_IsTrue(r);
             Py_DECREF(r);
@@ -467,15 +533,15 @@ static PyObject *search(PyObject *self, PyObject *args) {
             if (stop) break;
         }
         if (!(pops & 255)) {
-            PyObject *r = PyObject_CallFunction(periodic_cb, "d", d);
+            PyObject *r = PyObject_CallFunction(periodic_cb, "d", f);
             if (!r) goto fail;
             int stop = PyObject_IsTrue(r);
             Py_DECREF(r);
             if (stop < 0) goto fail;
             if (stop) break;
         }
-        for (int32_t g = js.grp_off[s]; g < js.grp_off[s + 1]; g++) {
-            int sig = js.grp_sig[g];
+        for (int32_t gi = js.grp_off[s]; gi < js.grp_off[s + 1]; gi++) {
+            int sig = js.grp_sig[gi];
             int64_t p2 = js.trans[p * nsig + sig];
             if (p2 == UNKNOWN) {
                 p2 = successor(&js, p, sig);
@@ -485,16 +551,22 @@ static PyObject *search(PyObject *self, PyObject *args) {
             int64_t base = p2 * N;
             double *dist = js.dist;
             int32_t *pred = js.pred;
-            int32_t e1 = js.grp_eoff[g + 1];
-            edges += e1 - js.grp_eoff[g];
-            for (int32_t e = js.grp_eoff[g]; e < e1; e++) {
+            int32_t e1 = js.grp_eoff[gi + 1];
+            edges += e1 - js.grp_eoff[gi];
+            for (int32_t e = js.grp_eoff[gi]; e < e1; e++) {
                 int32_t code2 = (int32_t)(base + js.e_s2[e]);
-                double nd = d + js.e_cost[e];
+                double nd = g + js.e_cost[e];
                 if (nd < dist[code2]) {
+                    double h = heuristic(&js, p2, js.e_s2[e]);
+                    if (h == HUGE_VAL) {
+                        dist[code2] = -HUGE_VAL; /* no unresolved target from here, now or later */
+                        continue;
+                    }
                     if (dist[code2] == HUGE_VAL) reached++;
                     dist[code2] = nd;
                     pred[code2] = code;
-                    if (push(&js, nd, code2) < 0) goto fail;
+                    double key = nd + h;
+                    if (push(&js, key >= f ? key : f, nd, code2) < 0) goto fail;
                 }
             }
         }
@@ -524,7 +596,7 @@ static struct PyModuleDef module = {PyModuleDef_HEAD_INIT, "_jointc", "Compiled 
 PyMODINIT_FUNC PyInit__jointc(void) {
     PyObject *m = PyModule_Create(&module);
     if (!m) return NULL;
-    if (PyModule_AddIntConstant(m, "ABI", 1) < 0) {
+    if (PyModule_AddIntConstant(m, "ABI", 2) < 0) {
         Py_DECREF(m);
         return NULL;
     }

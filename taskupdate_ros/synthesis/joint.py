@@ -121,10 +121,12 @@ class Behaviors(Mapping[frozenset[int], Plan]):
 class RunSets:
     """Interned run sets of one automaton seen from one robot model, with their memoized moves."""
 
-    __slots__ = ("view", "sets", "ids", "visited", "moves")
+    __slots__ = ("view", "sets", "ids", "visited", "moves", "lb", "_to_accept")
 
     def __init__(self, v: AutomatonView):
         self.view = v
+        self.lb: list[list[float] | None] = []  # per set: lower bound of the cost to a visited run, per s
+        self._to_accept: list[list[float]] | None = None
         self.sets: list[RunSet] = []
         self.ids: dict[RunSet, int] = {}
         self.visited: list[bool] = []  # some run of the set has met acceptance
@@ -139,6 +141,7 @@ class RunSets:
             self.sets.append(codes)
             self.visited.append(any(c & 1 for c in codes))
             self.moves.append([None] * len(self.view.letters))
+            self.lb.append(None)
         return i
 
     def start(self, states: Sequence[int]) -> int:
@@ -164,6 +167,30 @@ class RunSets:
         """:meth:`step` for the compiled kernel: ``-1`` (DEAD) or ``2 * set id + visited``."""
         hit = self.step(sid, letter)
         return DEAD if hit == DEAD else 2 * hit + self.visited[hit]
+
+    def lb_row(self, sid: int, model: RobotModel) -> list[float]:
+        """Per robot state s: a lower bound of the cost of any path from ``(s, this run set)`` to a joint
+        state where the set has a visited run (0 if it has one now; inf: never).  Consistent: it drops by
+        at most a move's cost along the move."""
+        row = self.lb[sid]
+        if row is None:
+            dz = self._to_accept
+            if dz is None:
+                dz = self._to_accept = _to_acceptance(model, self.view)
+            n = model.num_states
+            row = [INF] * n
+            for c in self.sets[sid]:
+                if c & 1:
+                    row = [0.0] * n
+                    break
+                dr = dz[c >> 1]
+                row = [a if a <= b else b for a, b in zip(row, dr, strict=True)]
+            self.lb[sid] = row
+        return row
+
+    def lb_bytes(self, sid: int, model: RobotModel) -> bytes:
+        """:meth:`lb_row` for the compiled kernel (doubles)."""
+        return array("d", self.lb_row(sid, model)).tobytes()
 
     def chosen(self, sid: int) -> list[int]:
         """Automaton states of the visited runs (candidates for q*)."""
@@ -216,6 +243,9 @@ class JointSearch:
         self.targets = list(targets)
         self.unresolved: set[int] = set(self.targets)
         self.done = bytearray(1 << self.ry)  # masks all of whose target submasks are resolved
+        self.unres = bytearray(1 << self.ry)  # 1: an unresolved target
+        for t in self.targets:
+            self.unres[t] = 1
         self.closing: list[tuple[float, int]] = []  # (best total, target) when w > 0
         # parts: tuples of run-set ids, interned; per part its successor part per signature (-1: the
         # current task died) and its candidate mask (sub-tasks with a visited run, -1 if the current
@@ -305,33 +335,40 @@ class JointSearch:
         return self.ok
 
     def run_python(self, budget: int) -> bool:
-        """The reference loop (and the fallback); :mod:`._jointc` is the same loop in C."""
+        """The reference loop (and the fallback); :mod:`._jointc` is the same loop in C.
+
+        A* (:meth:`heuristic`) with lazy deletion: an entry ``(key, code, g)`` is expanded iff ``g`` is
+        still the code's distance; a code the heuristic rules out for every unresolved target is never
+        queued (its distance is marked ``-inf``).  Keys never fall below the key being expanded.
+        """
         N = self.N
         self.dist, self.pred = [], []
         p0 = self.part(self.start)
         code0 = p0 * N + self.s0
         dist, pred = self.dist, self.pred
         assert isinstance(dist, list) and isinstance(pred, list)
+        h0 = self.heuristic(p0, self.s0)
+        if h0 == INF:
+            self.ok = True
+            return True
         dist[code0] = 0.0
         self.reached = 1
-        heap: list[tuple[float, int]] = [(0.0, code0)]
-        settled = bytearray(len(dist))
+        heap: list[tuple[float, int, float]] = [(h0, code0, 0.0)]
         groups, valid, done, parts, trans = self.groups, self.valid, self.done, self.parts, self.trans
-        successor, settle, periodic = self.successor, self._settle, self._periodic
+        successor, settle, periodic, heuristic = self.successor, self._settle, self._periodic, self.heuristic
         push, pop = heapq.heappush, heapq.heappop
         limit_codes = 8 * budget
         edges = 0
         while heap:
-            d, code = pop(heap)
-            if settled[code]:
-                continue
-            settled[code] = 1
+            f, code, g = pop(heap)
+            if g != dist[code]:
+                continue  # a better entry of this code was queued since
             self.pops += 1
             p, s = divmod(code, N)
             M = valid[p]
-            if M >= 0 and not done[M] and settle(code, d, M, parts[p]):
+            if M >= 0 and not done[M] and settle(code, g, M, parts[p]):
                 break
-            if not self.pops & 255 and periodic(d):
+            if not self.pops & 255 and periodic(f):
                 break
             trans_row = trans[p]
             for sig, targets_ in groups[s]:
@@ -341,23 +378,59 @@ class JointSearch:
                 if p2 < 0:
                     continue
                 base = p2 * N
-                if base >= len(settled):
-                    settled.extend(bytes(len(dist) - len(settled)))
                 edges += len(targets_)
                 for s2, c in targets_:
                     code2 = base + s2
-                    nd = d + c
+                    nd = g + c
                     if nd < dist[code2]:
+                        h = heuristic(p2, s2)
+                        if h == INF:
+                            dist[code2] = -INF  # no unresolved target from here, now or later
+                            continue
                         if dist[code2] == INF:
                             self.reached += 1
                         dist[code2] = nd
                         pred[code2] = code
-                        push(heap, (nd, code2))
+                        key = nd + h
+                        push(heap, (key if key >= f else f, code2, nd))
             if self.reached > budget or len(parts) * N > limit_codes:
                 self.edges = edges
                 return False
         self.edges = edges
         return True
+
+    def heuristic(self, p: int, s: int) -> float:
+        """A lower bound of the cost from joint state ``(p, s)`` to a candidate of an unresolved target.
+
+        Every automaton of the current task and of the target needs a visited run; automaton i cannot
+        have one sooner than its :meth:`RunSets.lb_row`.  Over the unresolved targets (an up-set: a
+        target is resolved no later than any subset of it), the least of the largest bound is found by
+        adding sub-tasks in increasing bound until the set is an unresolved target.  inf: no unresolved
+        target can be reached.  Consistent for a fixed set of unresolved targets, and it only grows as
+        targets are resolved; the search re-expands a state reached again at a lower cost.
+        """
+        sets = self.parts[p]
+        rs, rc, model, unres = self.runsets, self.rc, self.model, self.unres
+        hc = 0.0
+        for i in range(rc):
+            v = rs[i].lb_row(sets[i], model)[s]
+            if v > hc:
+                hc = v
+        if unres[0]:
+            return hc
+        vals = []
+        for l_ in range(self.ry):
+            sid = sets[rc + l_]
+            vals.append((rs[rc + l_].lb_row(sid, model)[s] if sid != DEAD else INF, l_))
+        vals.sort()
+        S = 0
+        for v, l_ in vals:
+            if v == INF:
+                return INF
+            S |= 1 << l_
+            if unres[S]:
+                return v if v > hc else hc
+        return INF
 
     def _run_kernel(self, k: Any, budget: int) -> bool:
         N, K = self.N, len(self.ids)
@@ -380,9 +453,16 @@ class JointSearch:
         def step(i: int, sid: int, letter: int) -> int:
             return steppers[i](sid, letter)
 
+        model = self.model
+        runsets = self.runsets
+
+        def lb(i: int, sid: int) -> bytes:
+            return runsets[i].lb_bytes(sid, model)
+
         ok, reached, pops, edges, parts, dist, pred = k.search(
             N, K, self.rc, self.ry, self.s0, self.start, start_vis, n_letters, len(self.sig_letters), sig_letters,
-            grp_off, grp_sig, grp_eoff, e_s2, e_cost, step, self._settle, self._periodic, self.done, budget)
+            grp_off, grp_sig, grp_eoff, e_s2, e_cost, step, self._settle, self._periodic, lb, self.done, self.unres,
+            budget)
         self.reached, self.pops, self.edges = reached, pops, edges
         flat = memoryview(parts).cast("i")
         self.parts = [tuple(flat[i:i + K]) for i in range(0, len(flat), K)]
@@ -418,6 +498,7 @@ class JointSearch:
             _, t = heapq.heappop(closing)
             if t in unresolved and best[t][0] <= d:
                 unresolved.discard(t)
+                self.unres[t] = 0
 
     def _candidates(self, code: int, d: float, sets: tuple[int, ...], subs: list[int]) -> None:
         """Price the unresolved targets ``subs`` at the settled joint state ``code`` (run sets ``sets``).
@@ -471,6 +552,7 @@ class JointSearch:
                     heapq.heappush(self.closing, (total, t))
             if not w:
                 unresolved.discard(t)
+                self.unres[t] = 0
 
     # -- results ---------------------------------------------------------------------------------
     def results(self) -> list[tuple[int, frozenset[int], float | None]]:
@@ -573,6 +655,44 @@ def _signature_groups(model: RobotModel, views: Sequence[AutomatonView]
             g.setdefault(sig_of[s2], []).append((s2, c))
         groups.append(list(g.items()))
     return list(sig_ids), groups  # in id order: ids are given in insertion order
+
+
+def _to_acceptance(model: RobotModel, v: AutomatonView) -> list[list[float]]:
+    """``D[z][s]``: the cheapest path cost from product state ``(s, z)`` of ``model x v`` to a state with an
+    accepting automaton state (0 where ``z`` accepts; inf: none).  A backward Dijkstra over the product."""
+    n, nz = model.num_states, v.buchi.num_states
+    acc = v.accepting
+    # inverse moves: (s2, z2) <- (s, z) iff s -> s2 and z2 in delta(z, L(s2))
+    back_z: dict[tuple[int, int], list[int]] = {}  # (letter, z2) -> [z]
+    for z in range(nz):
+        for li in range(len(v.letters)):
+            for z2 in v.step_letter(z, li):
+                back_z.setdefault((li, z2), []).append(z)
+    back_s: list[list[tuple[int, float]]] = [[] for _ in range(n)]
+    for s in range(n):
+        for s2, c in model.succ[s]:
+            back_s[s2].append((s, c))
+    D = [[INF] * n for _ in range(nz)]
+    heap: list[tuple[float, int, int]] = []
+    for z in range(nz):
+        if acc[z]:
+            for s in range(n):
+                D[z][s] = 0.0
+                heap.append((0.0, z, s))
+    heapq.heapify(heap)
+    letter_of = v.letter_of
+    while heap:
+        d, z2, s2 = heapq.heappop(heap)
+        if d > D[z2][s2]:
+            continue
+        for z in back_z.get((letter_of[s2], z2), ()):
+            row = D[z]
+            for s, c in back_s[s2]:
+                nd = d + c
+                if nd < row[s]:
+                    row[s] = nd
+                    heapq.heappush(heap, (nd, z, s))
+    return D
 
 
 def _submasks_in(M: int, pool: set[int]) -> list[int]:

@@ -17,7 +17,7 @@ from types import ModuleType
 log = logging.getLogger("taskupdate_ros.synthesis")
 ENV = "TASKUPDATE_PURE_PYTHON"
 MODULE = "taskupdate_ros.synthesis._jointc"
-ABI = 1  # the _jointc interface this code calls
+ABI = 2  # the _jointc interface this code calls
 
 _state: dict[str, ModuleType | None] = {}
 

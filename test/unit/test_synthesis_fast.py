@@ -16,14 +16,14 @@ import sys
 from pathlib import Path
 
 import pytest
-from synth_random_helpers import random_scenario
+from helpers.synth_random_helpers import random_scenario
 
 from taskupdate_ros.experiments.generator import generate_scenario, single_robot_scenario
 from taskupdate_ros.model import load_scenario, scenario_from_dict
 from taskupdate_ros.synthesis import compute_tables, initial_execution, kernel
 from taskupdate_ros.synthesis.joint import Behaviors
 
-PAPER = Path(__file__).resolve().parents[1] / "config" / "paper_example.yaml"
+PAPER = Path(__file__).resolve().parents[2] / "config" / "paper_example.yaml"
 
 
 def _kernel_or_skip():

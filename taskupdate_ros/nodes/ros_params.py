@@ -50,6 +50,7 @@ class ParamSpec:
     choices: tuple[str, ...] = ()
     default_sentinel: bool = False  # -1 means "derived default" (the description says which)
     non_negative: bool = False  # 0 is a valid value (else a period must be positive)
+    path: bool = False  # a file or directory name: no control characters (empty: none)
 
     @property
     def flag(self) -> str:
@@ -76,6 +77,8 @@ class ParamSpec:
                 return f"{self.name} must be positive (or -1 for the default), got {value!r}"
         if self.name == "namespace" and value:
             return validation.namespace_reason(value)
+        if self.path and any(ord(c) < 32 or ord(c) == 127 for c in value):
+            return f"{self.name} must be a path without control characters, got {value!r}"
         return None
 
     def _type_problem(self, value: Any) -> str | None:
@@ -142,7 +145,7 @@ ROBOT_PARAMS: tuple[ParamSpec, ...] = (
     ParamSpec("team", str, "", "the team file: members, roles, public keys (read-only)", read_only=True),
     ParamSpec("state_dir", str, "", "directory where this robot keeps its boot epoch and the newest boot of every "
               "sender between runs (boot.db, peers.db: a recording of an earlier run is refused); empty: nothing "
-              "kept (read-only)", read_only=True),
+              "kept (read-only)", read_only=True, path=True),
     ParamSpec("insecure", bool, False, "no signatures: send unsigned, believe everything (interop experiments "
               "only; read-only)", read_only=True),
     ParamSpec("wait_at_step", int, -1, "execute N steps, then hold until a new task arrives; -1: never "

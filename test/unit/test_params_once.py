@@ -35,6 +35,8 @@ def boundary_values(spec: ParamSpec) -> list[object]:
             out += [lo, hi, math.nextafter(lo, -math.inf), math.nextafter(hi, math.inf), math.nan, math.inf]
     if spec.default_sentinel:
         out += [DEFAULT, 0.0, -0.5, math.nextafter(0.0, 1.0), -1.5]
+    if spec.path:
+        out += ["/tmp/taskupdate-state", "state\ndir", "a\x7fb"]
     if spec.type is int:
         out += [1.5]  # an int parameter's flag refuses "1.5" as the parameter refuses 1.5 (here: as the text)
     return out
@@ -118,7 +120,8 @@ def test_every_flag_of_the_table_is_generated_from_it():
         a = actions[spec.name]
         assert a.option_strings == [spec.flag] and a.default is None, spec.name
         assert spec.description.split(";")[0].replace("%", "%%") in a.help, spec.name
-    assert set(robot_cmd.TUNING_FLAGS) | set(ros_params.BUDGET_PARAMS) == {s.name for s in FLAGGED}
+    assert (set(robot_cmd.TUNING_FLAGS) | set(robot_cmd.STATE_FLAGS) | set(ros_params.BUDGET_PARAMS)
+            == {s.name for s in FLAGGED})
 
 
 def test_the_namespace_flag_and_parameter_say_the_same():

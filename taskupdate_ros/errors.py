@@ -5,6 +5,15 @@ class TaskUpdateError(Exception):
     """Base of every user-facing error (bad formula, bad scenario, bad message, ...)."""
 
 
+class InputError(TaskUpdateError, ValueError):
+    """A library call given a value it cannot use (an unknown method or backend, a negative cost, ...), refused
+    before any work starts.  Also a ``ValueError``, as it was before the package had its own types."""
+
+
+class InputTypeError(InputError, TypeError):
+    """A library call given an argument of the wrong type (also a ``TypeError``)."""
+
+
 class LTLSyntaxError(TaskUpdateError):
     """A formula that does not parse; ``column`` is 1-based, ``text`` the input."""
 

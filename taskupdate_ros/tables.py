@@ -17,6 +17,8 @@ from collections.abc import Iterable, Mapping
 from dataclasses import dataclass, field
 from typing import Any
 
+from taskupdate_ros.errors import InputError
+
 INF = math.inf
 Subset = frozenset[int]
 
@@ -27,13 +29,13 @@ def subset_key(subset: Iterable[int]) -> str:
 
 
 def parse_subset_key(key: str) -> Subset:
-    """Inverse of :func:`subset_key`; raises ``ValueError`` on anything else."""
+    """Inverse of :func:`subset_key`; raises ``ValueError`` (:class:`InputError` or int's own) on anything else."""
     key = key.strip()
     if not key:
         return frozenset()
     items = [int(p) for p in key.split(",")]
     if any(i < 0 for i in items) or len(set(items)) != len(items):
-        raise ValueError(f"bad subset key {key!r}")
+        raise InputError(f"bad subset key {key!r}")
     return frozenset(items)
 
 
@@ -71,9 +73,9 @@ class RobotTables:
         for key, c in dict(data["costs"]).items():
             s = parse_subset_key(key)
             if any(i >= m for i in s):
-                raise ValueError(f"subset {key!r} names a sub-task beyond m={m}")
+                raise InputError(f"subset {key!r} names a sub-task beyond m={m}")
             costs[s] = INF if c is None else float(c)
         zeta = [int(z) for z in data["zeta"]]
         if len(zeta) != m:
-            raise ValueError(f"zeta has {len(zeta)} entries for m={m}")
+            raise InputError(f"zeta has {len(zeta)} entries for m={m}")
         return RobotTables(str(data["robot"]), m, zeta, costs)

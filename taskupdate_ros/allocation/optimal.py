@@ -26,6 +26,7 @@ from functools import lru_cache
 from operator import add
 
 from taskupdate_ros.allocation.result import Allocation, allocation_from_alpha, check_tables, cost_vector, from_mask
+from taskupdate_ros.errors import InputError
 from taskupdate_ros.tables import INF, RobotTables
 
 MAX_M = 16  # 3^16 = 43M submask pairs: beyond that the program is not the right tool
@@ -51,7 +52,7 @@ def _submask_lists(m: int) -> tuple[tuple[list[int], list[int]], ...]:
 def optimal_masks(vectors: Sequence[Sequence[float]], m: int) -> tuple[list[int], float]:
     """The core program over cost vectors indexed by bitmask; returns (mask per robot, total)."""
     if m > MAX_M:
-        raise ValueError(f"optimal allocation supports m <= {MAX_M}, got {m}")
+        raise InputError(f"optimal allocation supports m <= {MAX_M}, got {m}")
     size = 1 << m
     lists = _submask_lists(m)
     layers = [[0.0] + [INF] * (size - 1)]

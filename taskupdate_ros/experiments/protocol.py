@@ -4,6 +4,8 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+from taskupdate_ros.errors import InputError
+
 ALGOS = ("token", "team", "optimal", "exhaustive")  # team: the nodes' default (allocation.team_allocate)
 
 
@@ -37,7 +39,7 @@ def protocol(kind: str, quick: bool = False, sims: int | None = None, seed: int 
         if quick:
             p = Protocol("tasks", (1, 2, 3), 2, 2, seed)
     else:
-        raise ValueError(f"unknown experiment {kind!r} (robots or tasks)")
+        raise InputError(f"unknown experiment {kind!r} (robots or tasks)")
     if sims is not None:
         p = Protocol(p.kind, p.points, p.fixed, sims, p.seed, p.regions)
     return p

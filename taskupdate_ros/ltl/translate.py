@@ -25,6 +25,7 @@ from __future__ import annotations
 from functools import lru_cache
 from types import ModuleType
 
+from ..errors import InputError, InputTypeError
 from .buchi import Buchi
 from .degeneralize import degeneralize
 from .formula import Formula, Not
@@ -40,24 +41,23 @@ TRY_BOTH_MAX = 200  # TGBA states up to which both degeneralization variants are
 ROTATIONS_MAX = 3  # orders of the acceptance sets tried by the degeneralization (rotations) ...
 ROTATE_MAX = 40  # ... for TGBAs of up to this many states
 ROTATE_SETS_MAX = 4  # ... and acceptance sets
+BACKENDS = ("auto", "builtin", "spot")
 VARIANTS_MAX_STATES = 64  # automaton states up to which both rewritings of the formula are translated
 
 
 def translate(formula: Formula | str, backend: str = "auto") -> Buchi:
     """Translate an LTL formula (object or Spot text) into a state-based :class:`Buchi`."""
-    f = parse(formula) if isinstance(formula, str) else formula
-    if not isinstance(f, Formula):
-        raise TypeError(f"expected a Formula or a string, got {type(formula).__name__}")
-    if backend not in ("auto", "builtin", "spot"):
-        raise ValueError(f"unknown backend {backend!r} (auto, builtin or spot)")
+    if backend not in BACKENDS:  # every input mistake is one of the package's errors, found before any work
+        raise InputError(f"translate: unknown backend {backend!r} ({', '.join(BACKENDS)})")
+    if not isinstance(formula, (str, Formula)):
+        raise InputTypeError(f"translate: expected a Formula or a string, got {type(formula).__name__}")
+    f = parse(formula) if isinstance(formula, str) else formula  # LTLSyntaxError (a TaskUpdateError)
     if backend in ("auto", "spot"):
         spot = _import_spot()
         if spot is not None:
             return _translate_spot(spot, f)
         if backend == "spot":
-            from ..errors import TaskUpdateError
-
-            raise TaskUpdateError("backend 'spot' requested but the Python module 'spot' does not import")
+            raise InputError("translate: backend 'spot' requested but the Python module 'spot' does not import")
     return translate_builtin(f)
 
 

@@ -11,6 +11,8 @@ from __future__ import annotations
 from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass, field
 
+from taskupdate_ros.errors import InputError
+
 
 @dataclass(frozen=True)
 class WTS:
@@ -52,7 +54,7 @@ class WTS:
         names = tuple(states)
         index = {s: i for i, s in enumerate(names)}
         if initial not in index:
-            raise ValueError(f"initial state {initial!r} is not a state of {name!r}")
+            raise InputError(f"initial state {initial!r} is not a state of {name!r}")
         best: list[dict[int, float]] = [dict() for _ in names]
         for i in range(len(names)):
             best[i][i] = float(stay_cost)
@@ -60,7 +62,7 @@ class WTS:
             i, j = index[a], index[b]
             c = float(c)
             if c < 0:
-                raise ValueError(f"negative cost {c} on {a}->{b} in {name!r}")
+                raise InputError(f"negative cost {c} on {a}->{b} in {name!r}")
             if j not in best[i] or c < best[i][j]:
                 best[i][j] = c
         succ = tuple(tuple(sorted(row.items())) for row in best)

@@ -20,6 +20,7 @@ import math
 from collections.abc import Iterable, Sequence
 from typing import Any
 
+from taskupdate_ros.errors import InputError
 from taskupdate_ros.ltl.buchi import Buchi
 from taskupdate_ros.model.robot import RobotModel
 from taskupdate_ros.synthesis.execution import ExecutionState
@@ -33,6 +34,7 @@ INF = math.inf
 # 10 sub-tasks of which 2 recurrences on 3 capabilities, peaks at 678 MiB and takes 45 s), so 8M states
 # stay within ~3.5 GiB; the level-wise fallback is far slower (that robot: > 20 min at a 1M budget).
 DEFAULT_STATE_BUDGET = 8_000_000
+METHODS = ("shared", "levelwise", "reference")  # compute_tables(method=...)
 
 
 def as_buchi(sub: Buchi | str) -> Buchi:
@@ -60,8 +62,15 @@ def compute_tables(model: RobotModel, exec_state: ExecutionState, subtasks: Sequ
 
     ``method``: ``"shared"`` (joint search, the default), ``"levelwise"`` (per-subset
     searches with superset pruning) or ``"reference"`` (per-subset searches of every subset
-    of the feasible sub-tasks, no pruning: for tests).
+    of the feasible sub-tasks, no pruning: for tests).  A bad argument is an :class:`InputError` before any
+    search starts.
     """
+    if method not in METHODS:
+        raise InputError(f"compute_tables: unknown method {method!r} ({', '.join(METHODS)})")
+    if not (isinstance(suffix_weight, (int, float)) and math.isfinite(suffix_weight) and suffix_weight >= 0):
+        raise InputError(f"compute_tables: suffix_weight must be a finite number >= 0, got {suffix_weight!r}")
+    if isinstance(state_budget, bool) or not isinstance(state_budget, int) or state_budget < 1:
+        raise InputError(f"compute_tables: state_budget must be a positive integer, got {state_budget!r}")
     subs = [as_buchi(s) for s in subtasks]
     m = len(subs)
     w = suffix_weight
@@ -94,13 +103,11 @@ def compute_tables(model: RobotModel, exec_state: ExecutionState, subtasks: Sequ
                 _levelwise(model, exec_state, subs, Y, w, costs, record, st)
         elif method == "levelwise":
             _levelwise(model, exec_state, subs, Y, w, costs, record, st)
-        elif method == "reference":
+        else:  # "reference"
             for k in range(2, len(Y) + 1):
                 for T in itertools.combinations(Y, k):
                     record(frozenset(T), solve_subset(model, exec_state, subs, T, w))
                     st["searches"] += 1
-        else:
-            raise ValueError(f"unknown method {method!r}")
     return RobotTables(model.name, m, zeta, costs, behaviors)
 
 

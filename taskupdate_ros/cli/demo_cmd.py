@@ -154,7 +154,8 @@ def _demo(args: argparse.Namespace, scenario, ids: list[str], domain: int, env: 
     if not args.insecure and keys_dir is None:  # throw-away keystore: robots + the demo's own operator key
         keys_dir = str(log_dir / "keys")
         write_keystore(keys_dir, ids, ["demo", "operator"])  # operator: the dashboard's own key
-    security = load_security(member="demo", keys_dir=keys_dir, insecure=args.insecure, what="demo")
+    member = "demo" if args.insecure else demo_member(keys_dir, bool(args.dashboard))
+    security = load_security(member=member, keys_dir=keys_dir, insecure=args.insecure, what="demo")
     if args.insecure:
         env["TASKUPDATE_INSECURE"] = "1"
     else:
@@ -170,7 +171,7 @@ def _demo(args: argparse.Namespace, scenario, ids: list[str], domain: int, env: 
     deadline = time.monotonic() + args.timeout
     try:
         mon = Monitor(t, args.namespace, security=security)
-        inj = Injector(t, args.namespace, sender="demo", security=security)
+        inj = Injector(t, args.namespace, sender=member, security=security)
 
         def show() -> None:
             if not args.quiet:
@@ -211,6 +212,33 @@ def _demo(args: argparse.Namespace, scenario, ids: list[str], domain: int, env: 
     finally:
         t.shutdown()
         stop_processes(procs + ([board] if board is not None else []))
+
+
+def demo_member(keys_dir: str | None, dashboard: bool) -> str:
+    """The operator the demo injects as: ``demo`` where the keystore has it (the throw-away one does), else the
+    ``operator`` of a keystore made by `taskupdate keys init` - unless the dashboard, which signs as
+    ``operator``, runs too (two processes must not sign as one member: each would look like a replay of the
+    other).  A keystore that has neither is one line saying how to make one."""
+    from taskupdate_ros.security.keys import KEY_SUFFIX, TEAM_FILE, Team
+
+    if keys_dir is None:
+        return "demo"  # load_security names the missing keystore
+    d = Path(keys_dir)
+    if not (d / TEAM_FILE).is_file():
+        return "demo"  # load_security says what is missing
+    team = Team.load(d / TEAM_FILE)
+
+    def has(mid: str) -> bool:
+        return team.role(mid) == "operator" and (d / f"{mid}{KEY_SUFFIX}").is_file()
+
+    if has("demo"):
+        return "demo"
+    if has("operator") and not dashboard:
+        return "operator"
+    need = "operators 'demo' (the demo) and 'operator' (the dashboard)" if dashboard else "an operator key"
+    raise TaskUpdateError(f"demo: keystore {keys_dir} has no {'demo key' if dashboard else 'operator key'}: the "
+                          f"demo needs {need}; make it with `taskupdate keys init SCENARIO --out DIR"
+                          f"{' --operator demo --operator operator' if dashboard else ''}`")
 
 
 def start_dashboard(args: argparse.Namespace, env: dict[str, str], log_dir: Path) -> subprocess.Popen:

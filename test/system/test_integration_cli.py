@@ -70,6 +70,25 @@ def test_demo_paper_example_exits_0(env, tmp_path):
 
 
 @pytest.mark.dds
+@pytest.mark.slow
+def test_demo_with_a_keys_init_keystore_exits_0(env, tmp_path):
+    """`taskupdate keys init` then `taskupdate demo --keys DIR`: the demo injects as the keystore's operator
+    (it failed: "private key file DIR/demo.key: cannot be read")."""
+    keys = tmp_path / "keys"
+    out = cli("keys", "init", str(PAPER), "--out", str(keys), env=env)
+    assert out.returncode == 0, out.stderr
+    env.pop("TASKUPDATE_KEYS", None)
+    env["TMPDIR"] = str(tmp_path)
+    out = cli("demo", str(PAPER), "--keys", str(keys), "--quiet", "--timeout", "120", env=env, timeout=150)
+    assert out.returncode == 0, out.stdout + out.stderr
+    assert "alpha=['robot1', 'robot1', 'robot2']" in out.stdout
+    # with the dashboard (which signs as operator) the demo needs its own key: one line saying how
+    out = cli("demo", str(PAPER), "--keys", str(keys), "--dashboard", "--quiet", env=env, timeout=60)
+    assert out.returncode == 2 and len(out.stderr.strip().splitlines()) == 1, out.stderr
+    assert "--operator demo --operator operator" in out.stderr
+
+
+@pytest.mark.dds
 def test_inject_reports_a_task_every_robot_rejects(env, tmp_path):
     procs = start_robots(str(PAPER), ["robot1", "robot2"], env, tmp_path, 0.1, "token")
     try:

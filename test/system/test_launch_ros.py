@@ -59,15 +59,19 @@ def ctrl_c(proc, timeout=30):
 
 
 @pytest.fixture
-def team():
-    """`ros2 launch taskupdate_ros taskupdate.launch.py` with the five-robot scenario in its own namespace,
-    and a monitor on it; yields (namespace, monitor, transport, launch process)."""
+def team(tmp_path):
+    """`ros2 launch taskupdate_ros taskupdate.launch.py` with the five-robot scenario in its own namespace and
+    a keystore of its own robots (the session's, in $TASKUPDATE_KEYS, has robot1..robot40 only: no robot of
+    this scenario would find its key), and a monitor on it; yields (namespace, monitor, transport, launch)."""
     from taskupdate_ros.nodes.monitor import Monitor
+    from taskupdate_ros.security.keys import write_keystore
     from taskupdate_ros.transport.rclpy_transport import RclpyTransport
 
+    keys = tmp_path / "keys"
+    write_keystore(keys, FIVE_IDS)
     ns = f"/tu_launch_{random.randint(0, 10**6)}"
     proc = subprocess.Popen(["ros2", "launch", "taskupdate_ros", "taskupdate.launch.py", f"scenario:={FIVE}",
-                             "step_period:=0.1", f"namespace:={ns}"], stdout=subprocess.PIPE,
+                             "step_period:=0.1", f"namespace:={ns}", f"keys:={keys}"], stdout=subprocess.PIPE,
                             stderr=subprocess.STDOUT, text=True, start_new_session=True)
     t = RclpyTransport("tu_launch_test_monitor")
     mon = Monitor(t, ns)

@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import random
 from itertools import combinations
+from typing import Any
 
 from taskupdate_ros.tables import RobotTables
 
@@ -43,5 +44,5 @@ def random_tables(rng: random.Random, robot: str, m: int, p_able: float = 0.6, p
     return RobotTables(robot, m, zeta, costs)
 
 
-def random_team(rng: random.Random, n: int, m: int, **kwargs) -> list[RobotTables]:
+def random_team(rng: random.Random, n: int, m: int, **kwargs: Any) -> list[RobotTables]:
     return [random_tables(rng, f"r{i}", m, **kwargs) for i in range(n)]

@@ -25,12 +25,17 @@ import sys
 import tempfile
 import time
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from taskupdate_ros import validation
 from taskupdate_ros.cli._common import localhost_config
 from taskupdate_ros.errors import TaskUpdateError
 from taskupdate_ros.modes import DEFAULT_MODE, MODES
 from taskupdate_ros.transport.base import DEFAULT_NAMESPACE
+
+if TYPE_CHECKING:
+    from taskupdate_ros.model.scenario import Scenario
+    from taskupdate_ros.transport.base import Transport
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -139,7 +144,7 @@ def run(args: argparse.Namespace) -> int:
     return code
 
 
-def _demo(args: argparse.Namespace, scenario, ids: list[str], domain: int, env: dict[str, str],
+def _demo(args: argparse.Namespace, scenario: Scenario, ids: list[str], domain: int, env: dict[str, str],
           log_dir: Path) -> int:
     from taskupdate_ros.nodes.injector import Injector
     from taskupdate_ros.nodes.monitor import Monitor
@@ -253,7 +258,7 @@ def start_dashboard(args: argparse.Namespace, env: dict[str, str], log_dir: Path
 
 
 def _keep_running(board: subprocess.Popen, procs: list[subprocess.Popen], ids: list[str], log_dir: Path,
-                  t) -> int:
+                  t: Transport) -> int:
     """After the demo, with --dashboard: the team runs on (inject more from the page) until Ctrl-C / SIGTERM."""
     import signal
 

@@ -14,12 +14,16 @@ import argparse
 import json
 import sys
 import time
+from typing import TYPE_CHECKING
 
 from taskupdate_ros import validation
 from taskupdate_ros.allocation import ALGORITHMS, DEFAULT_TIME_LIMIT, allocate
 from taskupdate_ros.budget import DEFAULT_BUDGET, Budget
 from taskupdate_ros.cli.budget_args import add_budget_arguments, budget_from_args
 from taskupdate_ros.tables import INF, RobotTables
+
+if TYPE_CHECKING:
+    from taskupdate_ros.model.scenario import Scenario
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -34,7 +38,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     add_budget_arguments(parser)
 
 
-def synthesize_team(scenario, budget: Budget = DEFAULT_BUDGET) -> tuple[list[RobotTables], dict[str, float]]:
+def synthesize_team(scenario: Scenario, budget: Budget = DEFAULT_BUDGET) -> tuple[list[RobotTables], dict[str, float]]:
     """Execution to after_steps and tables for every robot, in scenario order, under ``budget`` (one line
     naming the sub-task or robot past it); timings per phase."""
     from taskupdate_ros.synthesis import compute_tables, initial_execution, translate_cached

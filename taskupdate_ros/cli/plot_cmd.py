@@ -13,8 +13,13 @@ import argparse
 import math
 import os
 from pathlib import Path
+from typing import TYPE_CHECKING, Any
 
 from taskupdate_ros.errors import TaskUpdateError
+
+if TYPE_CHECKING:
+    from taskupdate_ros.model.scenario import Scenario
+
 
 ACTION_COLORS = ["tab:red", "tab:green", "tab:purple", "tab:brown", "tab:pink", "tab:olive", "tab:cyan", "gold"]
 
@@ -31,18 +36,19 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="allocation used to choose the subset (default token)")
 
 
-def _layout(scenario):
+def _layout(scenario: Scenario) -> dict[str, tuple[float, float]]:
     pos = dict(scenario.workspace.positions)
     missing = [r for r in scenario.workspace.regions if r not in pos]
     if missing:
         import networkx as nx
 
-        g = nx.Graph()
+        g: Any = nx.Graph()
         g.add_nodes_from(scenario.workspace.regions)
         g.add_weighted_edges_from((m.a, m.b, m.cost) for m in scenario.workspace.moves)
         auto = nx.spring_layout(g, seed=0, pos=pos or None, fixed=list(pos) or None)
         for r in missing:
-            pos[r] = tuple(float(x) for x in auto[r])
+            x, y = auto[r]
+            pos[r] = (float(x), float(y))
     return pos
 
 
@@ -78,7 +84,7 @@ def parse_subset(text: str, m: int) -> frozenset[int]:
     return subset
 
 
-def choose_subset(scenario, robot: str, algorithm: str = "token"):
+def choose_subset(scenario: Scenario, robot: str, algorithm: str = "token") -> frozenset[int]:
     """The sub-tasks the allocation assigns to ``robot`` (synthesizing every robot)."""
     from taskupdate_ros.allocation import allocate
     from taskupdate_ros.synthesis import synthesize_robot
@@ -134,11 +140,11 @@ def run(args: argparse.Namespace) -> int:
         ax.add_patch(plt.Circle((x, y), 0.22, fc="whitesmoke", ec="0.3", lw=1.2, zorder=3))
         ax.text(x, y + 0.3, r, ha="center", va="bottom", fontsize=10, weight="bold", zorder=6)
 
-    def offset(r, dx, dy):
+    def offset(r: str, dx: float, dy: float) -> tuple[float, float]:
         x, y = pos[r]
         return x + dx, y + dy
 
-    def draw_path(states, color, d, rad):
+    def draw_path(states: list[Any], color: str, d: float, rad: float) -> None:
         for a, b in zip(states, states[1:], strict=False):
             ra, rb = model.region(a), model.region(b)
             if ra == rb:

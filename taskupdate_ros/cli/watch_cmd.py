@@ -6,6 +6,7 @@ import argparse
 import json
 import sys
 import time
+from typing import TYPE_CHECKING
 
 from taskupdate_ros import validation
 from taskupdate_ros.cli._common import (
@@ -16,6 +17,9 @@ from taskupdate_ros.cli._common import (
     security_from_args,
     topic_namespace,
 )
+
+if TYPE_CHECKING:
+    from taskupdate_ros.nodes.monitor import Monitor
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -62,7 +66,7 @@ def run(args: argparse.Namespace) -> int:
         transport.shutdown()
 
 
-def frame(mon, as_json: bool) -> str:
+def frame(mon: Monitor, as_json: bool) -> str:
     if as_json:
         return json.dumps({"robots": mon.robots, "token": mon.token, "last_allocation": mon.last_allocation},
                           separators=(",", ":"))

@@ -13,7 +13,7 @@ numbers only); robot ids and the new task's limits are the wire's (``common.sche
 from __future__ import annotations
 
 import math
-from collections.abc import Mapping
+from collections.abc import Callable, Iterable, Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
@@ -22,6 +22,8 @@ from taskupdate_ros import resources, validation
 from taskupdate_ros.errors import ScenarioError, TaskUpdateError
 from taskupdate_ros.model.robot import RobotModel, build_robot_model
 from taskupdate_ros.model.ts import WTS, motion_model
+
+Fail = Callable[[str, str], None]  # fail(key path, problem): raises the file's ScenarioError
 
 if TYPE_CHECKING:
     from jsonschema.protocols import Validator
@@ -130,7 +132,7 @@ def _validator() -> Validator:
     return resources.validator(SCHEMA_NAME)  # cached there
 
 
-def _fmt_path(parts) -> str:
+def _fmt_path(parts: Iterable[str | int]) -> str:
     return validation.format_path(list(parts))
 
 
@@ -152,7 +154,7 @@ def _validate_schema(data: Any, source: str) -> None:
     raise ScenarioError(f"{source}: {_fmt_path(err.absolute_path)}: {_problem(err)}")
 
 
-def _problem(err) -> str:
+def _problem(err: Any) -> str:  # a jsonschema ValidationError
     v = err.validator
     if "propertyNames" in err.schema_path:  # a robot id: the instance is the key
         return validation.id_problem(str(err.instance)) or err.message
@@ -301,13 +303,13 @@ def _build(data: Mapping[str, Any], source: str) -> Scenario:
     return Scenario(str(data["name"]), source, w, workspace, caps, robots, new_task, dict(data))
 
 
-def _check_atom_name(name: str, path: str, what: str, fail) -> None:
+def _check_atom_name(name: str, path: str, what: str, fail: Fail) -> None:
     problem = validation.atom_problem(name)
     if problem:
         fail(path, f"{what} name {name!r} {problem}; formulas could not name it")
 
 
-def _check_formula(text: str, path: str, atoms: set[str], fail) -> None:
+def _check_formula(text: str, path: str, atoms: set[str], fail: Fail) -> None:
     from taskupdate_ros.ltl import parse
 
     try:

@@ -11,7 +11,9 @@ Shared helpers live in the package test/helpers/ (``from helpers.local_team impo
 
 from __future__ import annotations
 
+import importlib
 import os
+import sys
 from collections.abc import Callable, Iterator
 from pathlib import Path
 
@@ -26,22 +28,35 @@ SESSION_ROBOTS = [f"robot{i}" for i in range(1, 41)]
 SESSION_OPERATORS = ["operator", "injector", "demo", "flooder", "operator2"]
 
 HERE = Path(__file__).resolve().parent
+
+# The helpers' names before the split (``from local_team import LocalTeam``), for test files written on other
+# branches meanwhile: the same module objects as ``helpers.<name>`` (one random-domain deck, one of each).
+# New code imports ``helpers.<name>``; drop this once no test uses the old names.
+OLD_HELPER_NAMES = ("local_team", "dds_domain", "flood_procs", "reliability_procs", "netns_util", "dashboard_util",
+                    "synth_random_helpers")
+for _name in OLD_HELPER_NAMES:
+    sys.modules.setdefault(_name, importlib.import_module(f"helpers.{_name}"))
 # folder -> the markers every test in it gets (registered in pyproject.toml)
 TIER_MARKERS = {"unit": ("unit",), "protocol": ("protocol",), "slow": ("slow",), "system": ("system",)}
 
 
 def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item]) -> None:
-    """Mark each test with its tier, from the folder it is in under test/ (a file outside a tier is an error:
-    every test belongs to exactly one)."""
+    """Mark each test with its tier, from the folder it is in under test/.  A test file directly in test/
+    (not moved into a tier yet) counts as system, outside the inner loop, with a warning naming it."""
+    flat: set[str] = set()
     for item in items:
         try:
-            tier = item.path.resolve().relative_to(HERE).parts[0]
+            parts = item.path.resolve().relative_to(HERE).parts
         except ValueError:  # a test outside test/ (a path given on the command line)
             continue
-        if tier not in TIER_MARKERS:
-            raise pytest.UsageError(f"{item.nodeid}: a test file must be in one of test/{{{','.join(TIER_MARKERS)}}}/")
+        tier = parts[0] if len(parts) > 1 and parts[0] in TIER_MARKERS else "system"
+        if len(parts) == 1 or parts[0] not in TIER_MARKERS:
+            flat.add(str(item.path.relative_to(HERE.parent)))
         for name in TIER_MARKERS[tier]:
             item.add_marker(name)
+    for path in sorted(flat):
+        config.issue_config_time_warning(pytest.PytestWarning(
+            f"{path}: not in a tier folder (test/{{{','.join(TIER_MARKERS)}}}/): counted as system"), stacklevel=2)
 
 
 @pytest.fixture(scope="session", autouse=True)

@@ -30,7 +30,7 @@ from typing import TYPE_CHECKING
 from taskupdate_ros import validation
 from taskupdate_ros.cli._common import localhost_config
 from taskupdate_ros.errors import TaskUpdateError
-from taskupdate_ros.modes import DEFAULT_MODE, MODES
+from taskupdate_ros.modes import DEFAULT_MODE
 from taskupdate_ros.transport.base import DEFAULT_NAMESPACE
 
 if TYPE_CHECKING:
@@ -40,11 +40,10 @@ if TYPE_CHECKING:
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("scenario", help="scenario YAML with a new_task (e.g. config/paper_example.yaml)")
-    parser.add_argument("--step-period", type=validation.number(0.01, 60.0), default=0.2, metavar="S",
-                        help="seconds per execution step (default 0.2)")
-    parser.add_argument("--mode", choices=MODES, default=DEFAULT_MODE,
-                        help="allocation: token+optimal, the team allocation at the last holder (within 1%% of the "
-                             "optimum), or token, Alg. 3 alone (default token+optimal)")
+    from taskupdate_ros.cli.robot_cmd import add_param_arguments
+
+    # the robots' own flags (their parameter specs), passed on to every robot process
+    add_param_arguments(parser, ("step_period", "mode"), ros=False, fill_defaults=True)
     parser.add_argument("--namespace", type=validation.namespace, default=DEFAULT_NAMESPACE,
                         help=f"topic namespace of the robots (default {DEFAULT_NAMESPACE})")
     parser.add_argument("--timeout", type=validation.number(0.0, 86400.0, exclusive_minimum=True), default=180.0,

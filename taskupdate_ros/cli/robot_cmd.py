@@ -47,10 +47,10 @@ def flag_type(spec: Any) -> Callable[[str], Any]:
     return parse
 
 
-def add_param_arguments(parser: Any, names: Sequence[str], ros: bool = True) -> None:
+def add_param_arguments(parser: Any, names: Sequence[str], ros: bool = True, fill_defaults: bool = False) -> None:
     """One flag per parameter of ``names`` (``--step-period`` for step_period), typed, checked and described
-    by its ParamSpec; absent: ``None`` (the parameter's default).  ``ros``: a robot's command (the help names
-    the ROS parameter and says which are live)."""
+    by its ParamSpec; absent: ``None`` (the parameter's default; ``fill_defaults``: that default itself).
+    ``ros``: a robot's command (the help names the ROS parameter and says which are live)."""
     from taskupdate_ros.nodes.ros_params import SPECS
 
     for name in names:
@@ -61,7 +61,8 @@ def add_param_arguments(parser: Any, names: Sequence[str], ros: bool = True) -> 
         about = spec.description if ros else re.sub(r"\s*\((live|read-only)[^)]*\)", "", spec.description)
         text = f"{about}{'; ' + limits if limits else ''} (default {spec.default}" + (
             f"; ROS parameter {name})" if ros else ")")
-        parser.add_argument(spec.flag, type=flag_type(spec), default=None, metavar=metavar,
+        parser.add_argument(spec.flag, type=flag_type(spec), default=spec.default if fill_defaults else None,
+                            metavar=metavar,
                             help=text.replace("%", "%%"))
 
 

@@ -248,7 +248,7 @@ def test_robot_cli_checks_the_limits(capsys):
         main([*argv, "--max-queued", "0"])
     assert stop.value.code == 2
     err = capsys.readouterr().err.strip()
-    assert len(err.splitlines()) == 1 and "argument --max-queued: must be >= 1 (got 0)" in err
+    assert len(err.splitlines()) == 1 and "argument --max-queued: max_queued must be in [1, 1000000], got 0" in err
     with pytest.raises(TaskUpdateError, match="admission limit total \\(max_queued\\) must be a positive integer"):
         AdmissionLimits(per_operator=1, total=0)  # the library's own check (RobotNode(admission=...))
 

@@ -199,7 +199,8 @@ ROWS += [
     Row("demo-namespace-digit", ["demo", str(PAPER), "--namespace", "/1team"], "--namespace",
         "must be a ROS 2 namespace"),
     Row("watch-duration-nan", ["watch", "--duration", "nan"], "--duration", "finite"),
-    Row("demo-step-period-0", ["demo", str(PAPER), "--step-period", "0"], "--step-period", "must be >= 0.01"),
+    Row("demo-step-period-0", ["demo", str(PAPER), "--step-period", "0"], "--step-period",
+        "step_period must be in [0.001, 60], got 0.0"),  # the robot's own check: demo passes it on
     Row("demo-timeout-inf", ["demo", str(PAPER), "--timeout", "inf"], "--timeout", "finite"),
     Row("demo-log-dir-file", ["demo", str(PAPER), "--log-dir", "{d}/f"], "--log-dir", "cannot write",
         {"f": "x"}),

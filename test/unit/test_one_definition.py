@@ -27,13 +27,13 @@ def test_every_mode_flag_parameter_node_and_dashboard_take_the_same_modes():
     from taskupdate_ros.nodes import robot, ros_params
 
     assert modes.MODES == ("token", "token+optimal") and modes.DEFAULT_MODE == "token+optimal"
-    assert _choices("demo_cmd") == _choices("inject_cmd") == modes.MODES
+    assert _choices("inject_cmd") == modes.MODES
     assert ros_params.SPECS["mode"].choices == modes.MODES and ros_params.SPECS["mode"].default == modes.DEFAULT_MODE
-    # robot and team: the flag is the parameter's (its check lists the modes)
-    for module in ("robot_cmd", "team_cmd"):
+    # robot, team and demo (which passes it on to its robots): the flag is the parameter's (its check lists them)
+    for module in ("robot_cmd", "team_cmd", "demo_cmd"):
         p = argparse.ArgumentParser(exit_on_error=False)
         __import__(f"taskupdate_ros.cli.{module}", fromlist=["x"]).add_arguments(p)
-        extra = ["s.yaml", "--robots", "r"] if module == "team_cmd" else []
+        extra = {"team_cmd": ["s.yaml", "--robots", "r"], "demo_cmd": ["s.yaml"]}.get(module, [])
         for m in modes.MODES:
             assert p.parse_args([*extra, "--mode", m]).mode == m
         with pytest.raises(argparse.ArgumentError, match="mode must be one of token, token"):

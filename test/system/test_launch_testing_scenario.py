@@ -66,6 +66,9 @@ class TestTeam(unittest.TestCase):
 
         self.assertIn("mode must be one of token, token+optimal, got 'bogus'", param_set("mode", "bogus"))
         self.assertIn("read-only", param_set("robot_id", "robot9"))
+        # out of range: the on-set callback's words, those of `taskupdate robot --step-period 100`
+        # (test/unit/test_params_once.py), not rclpy's own range message
+        self.assertIn("step_period must be in [0.001, 60], got 100.0", param_set("step_period", "100.0"))
         self.assertIn("Set parameter successful", param_set("step_period", "0.5"))
         proc_output.assertWaitFor("parameters set: step_period=0.5", timeout=10)
         self.assertIn("Set parameter successful", param_set("max_queued", "64"))  # live, as are the budgets

@@ -1,9 +1,13 @@
 """The robot node's parameters, as pure data and functions (no ROS import): the one table the CLI flags,
 the ROS 2 parameter declarations (types, descriptions, ranges, read-only) and the live re-tuning share.
 
-* :data:`ROBOT_PARAMS` - every parameter of ``taskupdate robot`` / ``ros2 run taskupdate_ros robot_node``.
-* :func:`refusal` - the reason a set of new values is refused (``None``: accepted); the rclpy transport's
-  on-set callback answers ``ros2 param set`` with it.
+* :data:`ROBOT_PARAMS` - every parameter of ``taskupdate robot`` / ``ros2 run taskupdate_ros robot_node``, one
+  :class:`ParamSpec` each: its ROS declaration, its flag (``cli/robot_cmd.add_param_arguments``: the argparse
+  type is :meth:`ParamSpec.from_text`) and its one check, :meth:`ParamSpec.problem`, whose words a flag, a
+  ``-p`` override and ``ros2 param set`` all refuse with.
+* :func:`refusal` - the reason a set of new values is refused (``None``: accepted); :class:`LiveParams` - the
+  running node's values: the rclpy transport's on-set callback answers ``ros2 param set`` with its
+  ``refusal``, and its ``apply`` retunes the node and gives the planner a new budget.
 * :func:`reliability_config` - the :class:`ReliabilityConfig` that a set of values means (``-1``: the
   default derived from ``step_period``).
 * :func:`robot_id_from_ros_args` - the robot id from ``--ros-args -p robot_id:=...`` / ``--params-file``,

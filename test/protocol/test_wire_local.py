@@ -238,7 +238,7 @@ def test_synthesis_pool_survives_a_killed_worker():
     import time
 
     import pytest
-    from test_wire_dds import EXTRA, MORE, PAPER
+    from helpers.paper_tasks import EXTRA, MORE, PAPER
 
     from taskupdate_ros.errors import TaskUpdateError
     from taskupdate_ros.model import load_scenario
@@ -292,7 +292,7 @@ def test_synthesis_workers_run_at_a_lower_cpu_priority():
     than the node, so that tables being computed never starve the heartbeats on a loaded machine."""
     import os
 
-    from test_wire_dds import PAPER
+    from helpers.paper_tasks import PAPER
 
     from taskupdate_ros.model import load_scenario
     from taskupdate_ros.nodes.scenario_planner import SYNTHESIS_NICE, ScenarioPlanner, SynthesisPool

@@ -28,6 +28,7 @@ from cyclonedds.idl import IdlStruct  # noqa: E402
 from cyclonedds.pub import DataWriter  # noqa: E402
 from cyclonedds.topic import Topic  # noqa: E402
 from helpers.dds_domain import use_dds_domain
+from helpers.paper_tasks import EXTRA, MORE  # noqa: E402
 from helpers.reliability_procs import env_security  # noqa: E402
 
 from taskupdate_ros.cli.demo_cmd import start_robots, stop_processes  # noqa: E402
@@ -139,10 +140,6 @@ def test_non_utf8_samples_on_every_topic_keep_every_robot_and_watch_up(dds_env, 
         watch_log.close()
 
 
-EXTRA = ["F(room4 & drop_off)", "F(room5 & pick_up)", "F(room2 & scan)", "F(room3 & use_camera)",
-         "F(room5 & pull_lever)", "F(room1 & pick_up)", "F(room4 & use_camera)", "F(room2 & drop_off)",
-         "F(room3 & scan)"]
-MORE = ["F(room1 & scan)", "F(room5 & use_camera)", "F(room4 & pick_up)", "F(room2 & pull_lever)"]  # to 16
 
 
 def test_robots_computing_longer_than_the_liveness_timeout_are_never_lost(dds_env, tmp_path):

@@ -25,21 +25,25 @@ import sys
 import tempfile
 import time
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from taskupdate_ros import validation
 from taskupdate_ros.cli._common import localhost_config
 from taskupdate_ros.errors import TaskUpdateError
-from taskupdate_ros.modes import DEFAULT_MODE, MODES
+from taskupdate_ros.modes import DEFAULT_MODE
 from taskupdate_ros.transport.base import DEFAULT_NAMESPACE
+
+if TYPE_CHECKING:
+    from taskupdate_ros.model.scenario import Scenario
+    from taskupdate_ros.transport.base import Transport
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("scenario", help="scenario YAML with a new_task (e.g. config/paper_example.yaml)")
-    parser.add_argument("--step-period", type=validation.number(0.01, 60.0), default=0.2, metavar="S",
-                        help="seconds per execution step (default 0.2)")
-    parser.add_argument("--mode", choices=MODES, default=DEFAULT_MODE,
-                        help="allocation: token+optimal, the team allocation at the last holder (within 1%% of the "
-                             "optimum), or token, Alg. 3 alone (default token+optimal)")
+    from taskupdate_ros.cli.robot_cmd import add_param_arguments
+
+    # the robots' own flags (their parameter specs), passed on to every robot process
+    add_param_arguments(parser, ("step_period", "mode"), ros=False, fill_defaults=True)
     parser.add_argument("--namespace", type=validation.namespace, default=DEFAULT_NAMESPACE,
                         help=f"topic namespace of the robots (default {DEFAULT_NAMESPACE})")
     parser.add_argument("--timeout", type=validation.number(0.0, 86400.0, exclusive_minimum=True), default=180.0,
@@ -139,7 +143,7 @@ def run(args: argparse.Namespace) -> int:
     return code
 
 
-def _demo(args: argparse.Namespace, scenario, ids: list[str], domain: int, env: dict[str, str],
+def _demo(args: argparse.Namespace, scenario: Scenario, ids: list[str], domain: int, env: dict[str, str],
           log_dir: Path) -> int:
     from taskupdate_ros.nodes.injector import Injector
     from taskupdate_ros.nodes.monitor import Monitor
@@ -154,7 +158,8 @@ def _demo(args: argparse.Namespace, scenario, ids: list[str], domain: int, env: 
     if not args.insecure and keys_dir is None:  # throw-away keystore: robots + the demo's own operator key
         keys_dir = str(log_dir / "keys")
         write_keystore(keys_dir, ids, ["demo", "operator"])  # operator: the dashboard's own key
-    security = load_security(member="demo", keys_dir=keys_dir, insecure=args.insecure, what="demo")
+    member = "demo" if args.insecure else demo_member(keys_dir, bool(args.dashboard))
+    security = load_security(member=member, keys_dir=keys_dir, insecure=args.insecure, what="demo")
     if args.insecure:
         env["TASKUPDATE_INSECURE"] = "1"
     else:
@@ -170,7 +175,7 @@ def _demo(args: argparse.Namespace, scenario, ids: list[str], domain: int, env: 
     deadline = time.monotonic() + args.timeout
     try:
         mon = Monitor(t, args.namespace, security=security)
-        inj = Injector(t, args.namespace, sender="demo", security=security)
+        inj = Injector(t, args.namespace, sender=member, security=security)
 
         def show() -> None:
             if not args.quiet:
@@ -213,6 +218,33 @@ def _demo(args: argparse.Namespace, scenario, ids: list[str], domain: int, env: 
         stop_processes(procs + ([board] if board is not None else []))
 
 
+def demo_member(keys_dir: str | None, dashboard: bool) -> str:
+    """The operator the demo injects as: ``demo`` where the keystore has it (the throw-away one does), else the
+    ``operator`` of a keystore made by `taskupdate keys init` - unless the dashboard, which signs as
+    ``operator``, runs too (two processes must not sign as one member: each would look like a replay of the
+    other).  A keystore that has neither is one line saying how to make one."""
+    from taskupdate_ros.security.keys import KEY_SUFFIX, TEAM_FILE, Team
+
+    if keys_dir is None:
+        return "demo"  # load_security names the missing keystore
+    d = Path(keys_dir)
+    if not (d / TEAM_FILE).is_file():
+        return "demo"  # load_security says what is missing
+    team = Team.load(d / TEAM_FILE)
+
+    def has(mid: str) -> bool:
+        return team.role(mid) == "operator" and (d / f"{mid}{KEY_SUFFIX}").is_file()
+
+    if has("demo"):
+        return "demo"
+    if has("operator") and not dashboard:
+        return "operator"
+    need = "operators 'demo' (the demo) and 'operator' (the dashboard)" if dashboard else "an operator key"
+    raise TaskUpdateError(f"demo: keystore {keys_dir} has no {'demo key' if dashboard else 'operator key'}: the "
+                          f"demo needs {need}; make it with `taskupdate keys init SCENARIO --out DIR"
+                          f"{' --operator demo --operator operator' if dashboard else ''}`")
+
+
 def start_dashboard(args: argparse.Namespace, env: dict[str, str], log_dir: Path) -> subprocess.Popen:
     """`taskupdate dashboard` beside the robots (same domain, keystore, namespace), its output in the log dir."""
     cmd = [sys.executable, "-m", "taskupdate_ros.cli.main", "dashboard", str(args.scenario), "--transport", "dds",
@@ -225,7 +257,7 @@ def start_dashboard(args: argparse.Namespace, env: dict[str, str], log_dir: Path
 
 
 def _keep_running(board: subprocess.Popen, procs: list[subprocess.Popen], ids: list[str], log_dir: Path,
-                  t) -> int:
+                  t: Transport) -> int:
     """After the demo, with --dashboard: the team runs on (inject more from the page) until Ctrl-C / SIGTERM."""
     import signal
 

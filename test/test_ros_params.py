@@ -34,7 +34,8 @@ def test_every_cli_tunable_is_a_parameter_and_every_parameter_a_flag():
         assert spec.description and isinstance(spec.default, spec.type), spec.name
         assert ros_params.check_value(spec.name, spec.default) is None, spec.name  # every default is valid
     assert {n for n, s in ros_params.SPECS.items() if s.read_only} == {
-        "robot_id", "scenario", "namespace", "keys", "key", "team", "insecure", "wait_at_step"}
+        "robot_id", "scenario", "namespace", "keys", "key", "team", "insecure", "wait_at_step", "executor",
+        "step_timeout_factor", "nav2_action"}
 
 
 def test_cli_values_fill_the_defaults():
@@ -68,7 +69,7 @@ def test_cli_values_fill_the_defaults():
                       "step_period, mode, liveness_timeout, token_retry, stall_timeout, startup_grace, forget_after, "
                       "event_rate, max_queued_per_operator, max_queued, max_automaton_states, max_automaton_edges, "
                       "max_joint_states, max_memory_mb, "
-                      "time_budget)"),
+                      "time_budget, executor, step_timeout_factor, nav2_action)"),
 ])
 def test_bad_values_are_refused_with_the_reason(name, value, reason):
     assert ros_params.check_value(name, value) == reason

@@ -56,6 +56,16 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         default=None, metavar="N",
                         help="execute N steps, then hold until a new task arrives (the paper's scenario: "
                              "new_task.after_steps; ROS parameter: wait_at_step; default -1 = never hold)")
+    parser.add_argument("--executor", choices=("sim", "topic", "nav2"), default=None,
+                        help="who executes the plan's steps: sim (default: one step per step period, no body), topic "
+                             "(a robot stack on <ns>/<robot_id>/step_command and step_feedback, e.g. `taskupdate "
+                             "simulate`) or nav2 (NavigateToPose goals; docs/EXECUTION.md; ROS parameter: executor)")
+    parser.add_argument("--step-timeout-factor", type=validation.number(0.001, 86400.0), default=None, metavar="S",
+                        help="with a body: a step's time bound is its model cost times S seconds, at least 2 s "
+                             "(default 30; ROS parameter: step_timeout_factor)")
+    parser.add_argument("--nav2-action", default=None, metavar="NAME",
+                        help="executor nav2: the NavigateToPose action (default /<robot_id>/navigate_to_pose; ROS "
+                             "parameter: nav2_action)")
     add_period_arguments(parser)
     parser.add_argument("--forget-after", type=SECONDS, default=None, metavar="S",
                         help="seconds a lost robot stays in the team the quorum is counted in "
@@ -159,7 +169,7 @@ def run(args: argparse.Namespace) -> int:
     try:
         node = RobotNode(transport, planner, namespace, float(values["step_period"]), values["mode"],
                          security=security, admission=ros_params.admission(values),
-                         **ros_params.node_options(values))
+                         **ros_params.node_options(values), **ros_params.body_options(values))
         transport.logger.info("robot %s up (%s transport, namespace %s, step %.3f s, mode %s, %s)", node.robot_id,
                               transport.name, namespace, node.step_period, node.mode,
                               "INSECURE: no signatures" if node.insecure else f"signed, team {security.team.source}")
@@ -167,6 +177,8 @@ def run(args: argparse.Namespace) -> int:
     except KeyboardInterrupt:
         pass
     finally:
+        if node is not None and node.body is not None:
+            node.body.close()  # a goal in flight is cancelled
         planner.close()  # stops a computation in the worker process at once (SIGTERM / Ctrl-C exit fast)
         transport.shutdown()
     return 0

@@ -67,6 +67,25 @@ class NewTask:
     after_steps: int = 0
 
 
+@dataclass(frozen=True)
+class RegionPose:
+    """Where a region is for a robot's body: the goal pose of a move there (docs/EXECUTION.md)."""
+
+    x: float
+    y: float
+    yaw: float = 0.0
+    frame_id: str = "map"
+
+
+@dataclass
+class Execution:
+    """The optional ``execution`` section: a pose per region (``workspace.positions`` as the fallback) and the
+    action propositions that complete at once."""
+
+    poses: dict[str, RegionPose] = field(default_factory=dict)
+    instantaneous: frozenset[str] = frozenset()
+
+
 @dataclass
 class Scenario:
     """A validated scenario.  ``robot_model(id)`` builds (and caches) A_i."""
@@ -79,6 +98,7 @@ class Scenario:
     robots: dict[str, RobotSpec]
     new_task: NewTask
     raw: dict[str, Any] = field(default_factory=dict, repr=False)
+    execution: Execution = field(default_factory=Execution)
     _models: dict[str, RobotModel] = field(default_factory=dict, repr=False, compare=False)
 
     @property
@@ -95,6 +115,14 @@ class Scenario:
                                     [self.capabilities[c] for c in spec.capabilities],
                                     spec.start_region, spec.start_states)
             self._models[robot_id] = hit
+        return hit
+
+    def pose(self, region: str) -> RegionPose | None:
+        """The pose of ``region``: ``execution.poses``, else ``workspace.positions`` (yaw 0, frame map)."""
+        hit = self.execution.poses.get(region)
+        if hit is None and region in self.workspace.positions:
+            x, y = self.workspace.positions[region]
+            hit = RegionPose(x, y)
         return hit
 
     def all_atoms(self) -> frozenset[str]:
@@ -298,7 +326,18 @@ def _build(data: Mapping[str, Any], source: str) -> Scenario:
         _check_formula(f, f"new_task.subtasks[{j}]", all_atoms, fail)
     new_task = NewTask(tuple(subtasks), int(nt.get("after_steps", 0)))
     w = float((data.get("cost") or {}).get("suffix_weight", 0.0))
-    return Scenario(str(data["name"]), source, w, workspace, caps, robots, new_task, dict(data))
+    ex = data.get("execution") or {}
+    poses: dict[str, RegionPose] = {}
+    for r, pd in (ex.get("poses") or {}).items():
+        if r not in region_set:
+            fail(f"execution.poses.{r}", f"unknown region {r!r}")
+        poses[r] = RegionPose(float(pd["x"]), float(pd["y"]), float(pd.get("yaw", 0.0)), str(pd.get("frame_id", "map")))
+    instant = list(ex.get("instantaneous") or [])
+    for j, a in enumerate(instant):
+        if a not in all_atoms or a in region_set:
+            fail(f"execution.instantaneous[{j}]", f"{a!r} is not an action proposition of a capability")
+    return Scenario(str(data["name"]), source, w, workspace, caps, robots, new_task, dict(data),
+                    Execution(poses, frozenset(instant)))
 
 
 def _check_atom_name(name: str, path: str, what: str, fail) -> None:

@@ -24,6 +24,9 @@ from taskupdate_ros.security import AuthError, Security, SignatureMemo, Signer, 
 SCHEMA_VERSION = 2
 MESSAGE_TYPES = ("new_task", "token", "allocation", "robot_state", "event", "tables",
                  "task_order", "order_request")  # the last two: nodes/task_order.py
+# a robot and its body, on per-robot topics <ns>/<robot>/step_command and .../step_feedback (nodes/executor.py,
+# docs/EXECUTION.md); not among MESSAGE_TYPES, which every robot node publishes and subscribes team-wide
+BODY_TYPES = ("step_command", "step_feedback")
 MAX_MESSAGE_BYTES = 1_000_000  # one robot's tables at m = 16 (the largest message) stay below this
 
 
@@ -31,7 +34,7 @@ schema_dir = resources.schema_dir  # where the ``*.schema.json`` files are (see 
 
 
 def _check(kind: str, obj: Any, direction: str) -> None:
-    if kind not in MESSAGE_TYPES:
+    if kind not in MESSAGE_TYPES and kind not in BODY_TYPES:
         raise MessageError(f"unknown message type {kind!r}")
     violation = resources.first_violation(f"{kind}.schema.json", obj)
     if violation is not None:

@@ -36,9 +36,10 @@ from typing import Any, NamedTuple
 
 from taskupdate_ros.allocation import TablesMissing, Token, TokenError
 from taskupdate_ros.errors import MessageError, TaskUpdateError
-from taskupdate_ros.nodes import decode_cache, messages, recovery
+from taskupdate_ros.nodes import body, decode_cache, messages, recovery
 from taskupdate_ros.nodes.context import NodeContext
 from taskupdate_ros.nodes.events import EventPublisher, jsonable
+from taskupdate_ros.nodes.executor import DEFAULT_STEP_TIMEOUT_FACTOR
 from taskupdate_ros.nodes.membership import Membership
 from taskupdate_ros.nodes.planner import Planner
 from taskupdate_ros.nodes.recovery import reallocation_id
@@ -81,13 +82,16 @@ class RobotNode:
                  event_rate: float = 20.0, wait_at_step: int | None = None, token_retry: float | None = None,
                  stall_timeout: float | None = None, startup_grace: float | None = None,
                  forget_after: float | None = None, security: Security | None = None,
-                 admission: AdmissionLimits | None = None) -> None:
+                 admission: AdmissionLimits | None = None, executor: Any = "sim",
+                 step_timeout_factor: float = DEFAULT_STEP_TIMEOUT_FACTOR, nav2_action: str = "") -> None:
         """``wait_at_step``: execute that many steps, then hold (status ``waiting``) until a task arrives, as in
         the paper's scenario where the new task arrives after ``new_task.after_steps`` steps.  The periods
         left ``None`` get the defaults of :meth:`ReliabilityConfig.from_options`.  ``security``: this robot's
         key and the team file (None: insecure, nothing signed or verified; the heartbeats say so);
         ``admission`` bounds the queue this robot admits while it is the sequencer (default
-        :class:`AdmissionLimits`)."""
+        :class:`AdmissionLimits`); ``executor``: ``sim`` (advance one step per step period, as always), ``topic``,
+        ``nav2`` or an Executor object (nodes/executor.py, nodes/body.py), ``step_timeout_factor`` its steps' time
+        bound per unit of model cost, ``nav2_action`` the NavigateToPose action (default /<robot_id>/...)."""
         if mode not in MODES:
             raise TaskUpdateError(f"unknown allocation mode {mode!r} (choose from {', '.join(MODES)})")
         self.config = ReliabilityConfig.from_options(
@@ -123,6 +127,7 @@ class RobotNode:
         self.order = TaskOrder(ctx, self._on_new_task, self.runner.is_done, admission, soon=transport.call_soon)
         self.internal_errors = 0
         self.step = 0
+        self.body = body.driver_for(self, executor, step_timeout_factor, nav2_action)  # None: executor sim
         self.topics = {name: topic_name(namespace, name) for name in messages.MESSAGE_TYPES}
         self.topics["event"] = topic_name(namespace, "events")
         for kind in messages.MESSAGE_TYPES:
@@ -483,7 +488,9 @@ class RobotNode:
         run = self.runner
         if run.wait_at_step is not None and self.step >= run.wait_at_step and run.status in ("executing", "cycling"):
             run.status = "waiting"
-        if run.status in ("executing", "cycling"):
+        if self.body is not None:  # a real body: its reports advance the plan (nodes/body.py)
+            self.body.tick()
+        elif run.status in ("executing", "cycling"):
             try:
                 self.planner.advance()
             except Exception as exc:

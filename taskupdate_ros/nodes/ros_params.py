@@ -24,6 +24,7 @@ from taskupdate_ros import validation
 from taskupdate_ros.budget import DEFAULT_BUDGET as _B
 from taskupdate_ros.budget import Budget
 from taskupdate_ros.errors import TaskUpdateError
+from taskupdate_ros.nodes.executor import DEFAULT_EXECUTOR, DEFAULT_STEP_TIMEOUT_FACTOR, EXECUTORS
 from taskupdate_ros.nodes.reliability import ReliabilityConfig
 from taskupdate_ros.nodes.robot import DEFAULT_MODE, MODES
 from taskupdate_ros.nodes.task_order import DEFAULT_PER_OPERATOR, DEFAULT_TOTAL, AdmissionLimits
@@ -98,6 +99,15 @@ ROBOT_PARAMS: tuple[ParamSpec, ...] = (
               "0: no limit (live: the next tables computed)", low=0.0, high=10.0**7),
     ParamSpec("time_budget", float, float(_B.time_s or 0.0), "wall time of one translation / synthesis job, "
               "seconds; 0: no limit (live: the next tables computed)", low=0.0, high=86400.0),
+    # executing the plan on a body (nodes/executor.py, docs/EXECUTION.md)
+    ParamSpec("executor", str, DEFAULT_EXECUTOR, "who executes the plan's steps: sim (one step per step_period, "
+              "no body), topic (the step_command / step_feedback topics) or nav2 (NavigateToPose; docs/EXECUTION.md) "
+              "(read-only)", read_only=True, choices=EXECUTORS),
+    ParamSpec("step_timeout_factor", float, DEFAULT_STEP_TIMEOUT_FACTOR, "a step's time bound with a body: its "
+              "model cost times this many seconds (at least 2 s; read-only)", read_only=True, low=0.001,
+              high=86400.0),
+    ParamSpec("nav2_action", str, "", "executor nav2: the NavigateToPose action; empty: /<robot_id>/navigate_to_pose "
+              "(read-only)", read_only=True),
 )
 BUDGET_PARAMS = {"max_automaton_states": "automaton_states", "max_automaton_edges": "automaton_edges",
                  "max_joint_states": "joint_states", "max_memory_mb": "memory_mb", "time_budget": "time_s"}
@@ -204,6 +214,13 @@ def node_options(values: Mapping[str, Any]) -> dict[str, Any]:
     out["event_rate"] = float(v["event_rate"])
     out["wait_at_step"] = None if int(v["wait_at_step"]) < 0 else int(v["wait_at_step"])
     return out
+
+
+def body_options(values: Mapping[str, Any]) -> dict[str, Any]:
+    """RobotNode keyword arguments of the executor (nodes/executor.py) from parameter values."""
+    v = {**defaults(), **values}
+    return {"executor": str(v["executor"]), "step_timeout_factor": float(v["step_timeout_factor"]),
+            "nav2_action": str(v["nav2_action"])}
 
 
 def budget(values: Mapping[str, Any]) -> Budget:

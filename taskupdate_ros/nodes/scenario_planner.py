@@ -287,6 +287,9 @@ class ScenarioPlanner:
         plan = st.plan
         assert plan is not None
         step = plan.step_at(st.position)
+        if step.state != st.robot_state:  # the body ended a step elsewhere; re-planning (nodes/body.py)
+            step = dataclasses.replace(step, region=self.model.region(st.robot_state),
+                                       actions=self.model.actions(st.robot_state))
         v = ExecView(step.region, list(step.actions), list(st.buchi_states), [s.region for s in plan.prefix],
                      [s.region for s in plan.cycle], st.position, list(self.assigned), [])
         if self.switch_step is not None and v.prefix_complete:
@@ -310,6 +313,19 @@ class ScenarioPlanner:
         from taskupdate_ros.synthesis import advance
 
         self.state = advance(self.state, self.model, 1)
+
+    # -- a real body (nodes/body.py) ---------------------------------------------------------------------
+    def replace_state(self, state: Any) -> None:
+        """The execution state as it really is (a step that ended elsewhere: synthesis.reality.relocate)."""
+        self.state = state
+        self._satisfied = None
+
+    def adopt_replanned(self, plan: Any) -> None:
+        """Follow ``plan``, re-planned from the current state for the same sub-tasks (synthesis.reality)."""
+        from taskupdate_ros.synthesis import adopt
+
+        self.state = adopt(self.state, plan)
+        self._satisfied = None
 
     # -- tasks ---------------------------------------------------------------------------------------
     def snapshot(self) -> Any:

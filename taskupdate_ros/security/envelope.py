@@ -43,8 +43,11 @@ from taskupdate_ros.security.keys import DEFAULT_MAX_AGE, DEFAULT_WINDOW, Team
 AUTH_FIELD = "auth"
 ROLE_TYPES: dict[str, frozenset[str]] = {
     "robot": frozenset({"token", "allocation", "robot_state", "tables", "event", "new_task", "task_order",
-                        "order_request"}),
+                        "order_request", "step_command"}),
     "operator": frozenset({"new_task"}),
+    # a robot's body (its robot stack, or `taskupdate simulate`): member <robot_id>.body, answers only the steps
+    # of that robot (nodes/topic_executor.py checks the name); never holds a robot's key
+    "body": frozenset({"step_feedback"}),
 }
 DURABLE = frozenset({"new_task", "allocation", "tables", "task_order"})
 REPLAY_WINDOW = 4096

@@ -31,7 +31,7 @@ from cryptography.hazmat.primitives.asymmetric.ed25519 import Ed25519PrivateKey,
 
 from taskupdate_ros.errors import TaskUpdateError
 
-ROLES = ("robot", "operator")
+ROLES = ("robot", "operator", "body")
 TEAM_FILE = "team.yaml"
 KEY_SUFFIX = ".key"
 TEAM_VERSION = 1
@@ -138,11 +138,11 @@ class Team:
         Path(path).write_text(text, encoding="utf-8")
 
 
-def generate_team(robots: Iterable[str],
-                  operators: Iterable[str] = ("operator",)) -> tuple[Team, dict[str, Ed25519PrivateKey]]:
-    """A fresh team: one new key pair per member (in memory)."""
+def generate_team(robots: Iterable[str], operators: Iterable[str] = ("operator",),
+                  bodies: Iterable[str] = ()) -> tuple[Team, dict[str, Ed25519PrivateKey]]:
+    """A fresh team: one new key pair per member (in memory); ``bodies``: member ids of role body."""
     team, keys = Team(), {}
-    for role, ids in (("robot", robots), ("operator", operators)):
+    for role, ids in (("robot", robots), ("operator", operators), ("body", bodies)):
         for mid in ids:
             if mid in team.members:
                 raise KeyError_(f"member {mid!r} is listed twice")
@@ -183,11 +183,11 @@ def load_private_key(path: str | os.PathLike[str]) -> Ed25519PrivateKey:
 
 
 def write_keystore(out: str | os.PathLike[str], robots: Iterable[str],
-                   operators: Iterable[str] = ("operator",)) -> Team:
+                   operators: Iterable[str] = ("operator",), bodies: Iterable[str] = ()) -> Team:
     """``out/team.yaml`` and ``out/<id>.key`` (0600) for every member; ``out`` is created (mode 0700)."""
     d = Path(out)
     d.mkdir(parents=True, exist_ok=True, mode=0o700)
-    team, keys = generate_team(robots, operators)
+    team, keys = generate_team(robots, operators, bodies)
     for mid, key in keys.items():
         write_private_key(d / f"{mid}{KEY_SUFFIX}", key)
     team.dump(d / TEAM_FILE)

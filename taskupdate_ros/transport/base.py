@@ -21,6 +21,7 @@ from dataclasses import dataclass
 from typing import Any
 
 TOPICS = ("new_task", "token", "allocation", "robot_state", "events", "task_order", "order_request")
+BODY_TOPICS = ("step_command", "step_feedback")  # per robot: <namespace>/<robot_id>/step_command, .../step_feedback
 DEFAULT_NAMESPACE = "/taskupdate"
 TRANSPORTS = ("auto", "rclpy", "dds", "local")
 
@@ -60,6 +61,9 @@ TOPIC_QOS: dict[str, QosProfile] = {
     # get the latest batches, anything older on request (order_request)
     "task_order": QosProfile("reliable", "transient_local", 64),
     "order_request": QosProfile("reliable", "volatile", 50),
+    # a robot and its body (docs/EXECUTION.md): never replayed (a stale step must not move a robot)
+    "step_command": QosProfile("reliable", "volatile", 10),
+    "step_feedback": QosProfile("reliable", "volatile", 50),
 }
 
 

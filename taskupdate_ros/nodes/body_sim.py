@@ -1,0 +1,268 @@
+"""`taskupdate simulate`: every robot's body, over the topic interface (docs/EXECUTION.md).
+
+:class:`BodySimulator` answers each robot's ``step_command`` on its ``step_feedback`` topic like a robot stack
+would: a move goes from the pose of the region the robot is in to the pose of the target region
+(``execution.poses``, else ``workspace.positions``; a region without either is 1 m away) at ``speed`` metres per
+second, with ``progress`` feedback and the pose on the way; the step's actions take ``action_time`` seconds
+after it arrives (``reached``, then ``done``); a stay is done at once.  Failures are injected from
+:class:`Faults` (flags of ``taskupdate simulate``, or drawn from a seeded schedule): a move that fails (the robot
+stays where it was), a robot blocked for a while (it makes no progress), a robot that ends up in another region.
+
+It signs its feedback as each robot's body (member ``<robot_id>.body``) when given the keys.
+"""
+
+from __future__ import annotations
+
+import math
+import random
+from collections.abc import Callable, Mapping
+from dataclasses import dataclass, field
+from typing import Any
+
+from taskupdate_ros.errors import MessageError, TaskUpdateError
+from taskupdate_ros.nodes import messages
+from taskupdate_ros.nodes.topic_executor import body_member, body_topics
+from taskupdate_ros.transport.base import Transport
+
+DEFAULT_SPEED = 1.0  # metres per second
+DEFAULT_PERIOD = 0.05  # seconds between two simulation steps
+UNPLACED_DISTANCE = 1.0  # metres between regions without a pose
+
+
+@dataclass
+class Faults:
+    """What goes wrong.  ``fail_moves``: (robot, n): the robot's n-th move (1-based) fails half-way, the robot
+    stays in its region; ``misroute``: (robot, n, region): its n-th move ends in ``region``; ``block``:
+    (robot, at_s, seconds): from simulated second ``at_s`` on the robot is stuck for ``seconds``;
+    ``failure_rate`` with ``seed``: every move fails with that probability (a reproducible schedule)."""
+
+    fail_moves: set[tuple[str, int]] = field(default_factory=set)
+    misroute: dict[tuple[str, int], str] = field(default_factory=dict)
+    block: list[tuple[str, float, float]] = field(default_factory=list)
+    failure_rate: float = 0.0
+    seed: int = 0
+
+    @staticmethod
+    def parse(fail_moves: list[str] | None = None, misroute: list[str] | None = None,
+              block: list[str] | None = None, failure_rate: float = 0.0, seed: int = 0) -> Faults:
+        """From the command line: ``robot1:2`` (fail), ``robot1:2:room3`` (misroute), ``robot1:5:10`` (block)."""
+        f = Faults(failure_rate=failure_rate, seed=seed)
+        for text in fail_moves or []:
+            rid, n = _split(text, 2, "--fail-move ROBOT:N")
+            f.fail_moves.add((rid, _int(n, text)))
+        for text in misroute or []:
+            rid, n, region = _split(text, 3, "--misroute ROBOT:N:REGION")
+            f.misroute[(rid, _int(n, text))] = region
+        for text in block or []:
+            rid, at, secs = _split(text, 3, "--block ROBOT:AT_S:SECONDS")
+            f.block.append((rid, _float(at, text), _float(secs, text)))
+        return f
+
+
+def _split(text: str, n: int, form: str) -> list[str]:
+    parts = text.split(":")
+    if len(parts) != n or not all(parts):
+        raise TaskUpdateError(f"{text!r}: expected {form}")
+    return parts
+
+
+def _int(s: str, text: str) -> int:
+    try:
+        v = int(s)
+    except ValueError:
+        raise TaskUpdateError(f"{text!r}: {s!r} is not a whole number") from None
+    if v < 1:
+        raise TaskUpdateError(f"{text!r}: moves are counted from 1")
+    return v
+
+
+def _float(s: str, text: str) -> float:
+    try:
+        v = float(s)
+    except ValueError:
+        raise TaskUpdateError(f"{text!r}: {s!r} is not a number") from None
+    if not math.isfinite(v) or v < 0:
+        raise TaskUpdateError(f"{text!r}: {s!r} must be a finite number >= 0")
+    return v
+
+
+@dataclass
+class Body:
+    robot: str
+    region: str
+    x: float
+    y: float
+    yaw: float = 0.0
+    frame_id: str = "map"
+    cmd: dict[str, Any] | None = None
+    phase: str = "idle"  # idle | moving | acting
+    target: tuple[float, float] = (0.0, 0.0)
+    start: tuple[float, float] = (0.0, 0.0)
+    left: float = 0.0  # seconds of the phase left (acting) or metres (moving)
+    moves: int = 0
+    fail_at: float | None = None  # metres left at which this move fails
+    end_in: str | None = None
+    visited: list[str] = field(default_factory=list)  # regions, each step done (tests: the real trajectory)
+
+
+class BodySimulator:
+    def __init__(self, transport: Transport, scenario: Any, namespace: str, robots: list[str] | None = None,
+                 speed: float = DEFAULT_SPEED, action_time: float = 0.0, faults: Faults | None = None,
+                 codecs: Mapping[str, messages.Codec] | None = None, period: float = DEFAULT_PERIOD,
+                 on_pose: Callable[[Body], None] | None = None) -> None:
+        """``codecs``: per robot, the codec its body signs with (None: insecure)."""
+        if speed <= 0:
+            raise TaskUpdateError(f"simulate: speed must be positive, got {speed!r}")
+        self.t = transport
+        self.scenario = scenario
+        self.ns = namespace
+        self.speed = speed
+        self.action_time = action_time
+        self.faults = faults or Faults()
+        self.rng = random.Random(self.faults.seed)
+        self.period = period
+        self.on_pose = on_pose
+        ids = robots or list(scenario.robots)
+        unknown = [r for r in ids if r not in scenario.robots]
+        if unknown:
+            raise TaskUpdateError(f"simulate: {', '.join(unknown)} not in {scenario.source}")
+        self.codecs = dict(codecs or {})
+        self.bodies: dict[str, Body] = {}
+        self.topics: dict[str, tuple[str, str]] = {}
+        self.log: list[dict[str, Any]] = []  # every feedback sent (tests, `--verbose`)
+        for rid in ids:
+            region = scenario.robots[rid].start_region
+            x, y = self._xy(region)
+            self.bodies[rid] = Body(rid, region, x, y, visited=[region])
+            self.topics[rid] = body_topics(namespace, rid)
+            transport.advertise(self.topics[rid][1])
+            transport.subscribe(self.topics[rid][0], self._receiver(rid))
+        self.timer = transport.create_timer(period, self._tick)
+        self.last = self.t0 = transport.now()
+
+    def _xy(self, region: str) -> tuple[float, float]:
+        p = self.scenario.pose(region)
+        if p is not None:
+            return p.x, p.y
+        i = list(self.scenario.workspace.regions).index(region)
+        return float(i) * UNPLACED_DISTANCE, 0.0
+
+    def _codec(self, rid: str) -> messages.Codec:
+        c = self.codecs.get(rid)
+        if c is None:
+            c = self.codecs[rid] = messages.Codec(None, self.t.now)
+        return c
+
+    # ------------------------------------------------------------------------------------------ commands
+    def _receiver(self, rid: str) -> Callable[[Any], None]:
+        def receive(data: Any) -> None:
+            try:
+                msg = self._codec(rid).decode("step_command", data)
+            except MessageError as exc:
+                self.t.logger.warning("simulate: dropped a step command for %s: %s", rid, exc)
+                return
+            if msg["robot"] != rid or (not self._codec(rid).insecure and msg["sender"] != rid):
+                self.t.logger.warning("simulate: dropped a step command for %s from %s", rid, msg["sender"])
+                return
+            self._command(self.bodies[rid], msg)
+        return receive
+
+    def _command(self, b: Body, msg: dict[str, Any]) -> None:
+        if msg["command"] == "cancel":
+            if b.cmd is not None and b.cmd["step"] == msg["step"]:
+                b.cmd, b.phase = None, "idle"
+            return
+        b.cmd = msg
+        target = msg.get("region") or b.region
+        if target == b.region:
+            self._arrived(b)
+            return
+        b.moves += 1
+        b.start, b.target = (b.x, b.y), self._xy(target)
+        b.left = math.hypot(b.target[0] - b.x, b.target[1] - b.y) or 1e-6
+        b.phase = "moving"
+        key = (b.robot, b.moves)
+        fails = key in self.faults.fail_moves or (self.faults.failure_rate > 0
+                                                  and self.rng.random() < self.faults.failure_rate)
+        b.fail_at = b.left / 2 if fails else None
+        b.end_in = self.faults.misroute.get(key)
+        if b.end_in is not None and b.end_in not in self.scenario.workspace.regions:
+            self.t.logger.warning("simulate: --misroute to unknown region %s ignored", b.end_in)
+            b.end_in = None
+
+    # ------------------------------------------------------------------------------------------ time
+    def _blocked(self, rid: str, now: float) -> bool:
+        return any(r == rid and at <= now - self.t0 < at + secs for r, at, secs in self.faults.block)
+
+    def _tick(self) -> None:
+        now = self.t.now()
+        dt, self.last = max(0.0, now - self.last), now
+        for b in self.bodies.values():
+            if b.cmd is None or self._blocked(b.robot, now):
+                continue
+            if b.phase == "moving":
+                self._move(b, dt)
+            elif b.phase == "acting":
+                b.left -= dt
+                if b.left <= 0:
+                    self._done(b)
+
+    def _move(self, b: Body, dt: float) -> None:
+        assert b.cmd is not None
+        b.left = max(0.0, b.left - self.speed * dt)
+        total = math.hypot(b.target[0] - b.start[0], b.target[1] - b.start[1]) or 1e-6
+        if b.fail_at is not None and b.left <= b.fail_at:
+            b.x, b.y = b.start  # it turned back: still in its region
+            self._send(b, "failed", reason=f"simulated failure: the move {b.region} -> {b.cmd['region']} failed")
+            b.cmd, b.phase = None, "idle"
+            return
+        f = 1.0 - b.left / total
+        b.x = b.start[0] + (b.target[0] - b.start[0]) * f
+        b.y = b.start[1] + (b.target[1] - b.start[1]) * f
+        b.yaw = math.atan2(b.target[1] - b.start[1], b.target[0] - b.start[0])
+        if b.left > 0:
+            self._send(b, "progress", progress=round(f, 4))
+            return
+        if b.end_in is not None:
+            b.region = b.end_in
+            b.x, b.y = self._xy(b.end_in)
+            b.visited.append(b.region)
+            self._send(b, "done", reason=f"simulated: ended in {b.end_in}, not {b.cmd['region']}")
+            b.cmd, b.phase = None, "idle"
+            return
+        b.region = b.cmd["region"]
+        self._arrived(b)
+
+    def _arrived(self, b: Body) -> None:
+        assert b.cmd is not None
+        if b.cmd.get("actions") and self.action_time > 0:
+            self._send(b, "reached")
+            b.phase, b.left = "acting", self.action_time
+            return
+        self._done(b)
+
+    def _done(self, b: Body) -> None:
+        b.visited.append(b.region)
+        self._send(b, "done", actions=list((b.cmd or {}).get("actions") or []))
+        b.cmd, b.phase = None, "idle"
+
+    def _send(self, b: Body, status: str, **fields: Any) -> None:
+        assert b.cmd is not None
+        msg = messages.make("step_feedback", body_member(b.robot), self.t.now(), robot=b.robot, step=b.cmd["step"],
+                            status=status, region=b.region,
+                            pose={"x": round(b.x, 4), "y": round(b.y, 4), "yaw": round(b.yaw, 4),
+                                  "frame_id": b.frame_id}, **fields)
+        try:
+            text = self._codec(b.robot).encode("step_feedback", msg)
+        except MessageError as exc:
+            self.t.logger.error("simulate: feedback not sent: %s", exc)
+            return
+        self.log.append(msg)
+        if len(self.log) > 10_000:
+            del self.log[:5_000]
+        self.t.publish(self.topics[b.robot][1], text)
+        if self.on_pose is not None:
+            self.on_pose(b)
+
+    def close(self) -> None:
+        self.timer.cancel()

@@ -52,6 +52,12 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--dashboard", action="store_true",
                         help="also run `taskupdate dashboard` (the web page, operator key 'operator') on "
                              "127.0.0.1:--dashboard-port, and keep the team running after the demo until Ctrl-C")
+    parser.add_argument("--executor", choices=("sim", "topic"), default="sim",
+                        help="sim (default): each robot advances its plan on its timer; topic: the robots send their "
+                             "steps over the topic interface and a `taskupdate simulate` process plays their bodies "
+                             "(docs/EXECUTION.md)")
+    parser.add_argument("--sim-speed", type=validation.number(0.0, 1000.0, exclusive_minimum=True), default=4.0,
+                        metavar="M_S", help="with --executor topic: the simulated robots' speed (default 4.0 m/s)")
     parser.add_argument("--dashboard-port", type=validation.integer(1, 65535), default=8080, metavar="N",
                         help="the dashboard's port (default 8080)")
 
@@ -152,7 +158,8 @@ def _demo(args: argparse.Namespace, scenario, ids: list[str], domain: int, env: 
     keys_dir = args.keys
     if not args.insecure and keys_dir is None:  # throw-away keystore: robots + the demo's own operator key
         keys_dir = str(log_dir / "keys")
-        write_keystore(keys_dir, ids, ["demo", "operator"])  # operator: the dashboard's own key
+        bodies = [f"{r}.body" for r in ids] if args.executor == "topic" else []  # the simulator's keys
+        write_keystore(keys_dir, ids, ["demo", "operator"], bodies)  # operator: the dashboard's own key
     security = load_security(member="demo", keys_dir=keys_dir, insecure=args.insecure, what="demo")
     if args.insecure:
         env["TASKUPDATE_INSECURE"] = "1"
@@ -160,7 +167,13 @@ def _demo(args: argparse.Namespace, scenario, ids: list[str], domain: int, env: 
         assert keys_dir is not None
         env["TASKUPDATE_KEYS"] = keys_dir
     say(f"demo: {len(ids)} robot processes ({', '.join(ids)}) over dds, ROS_DOMAIN_ID={domain}, logs in {log_dir}")
-    procs = start_robots(args.scenario, ids, env, log_dir, args.step_period, args.mode, args.namespace, after)
+    topic = args.executor == "topic"
+    procs = start_robots(args.scenario, ids, env, log_dir, args.step_period, args.mode, args.namespace, after,
+                         extra=["--executor", "topic"] if topic else None)
+    if topic:  # the robots' bodies: one `taskupdate simulate` process (watched like a robot)
+        procs.append(start_simulator(args, env, log_dir))
+        ids = [*ids, "simulate"]
+    robots = [r for r in ids if r != "simulate"]
     board = start_dashboard(args, env, log_dir) if args.dashboard else None
     from taskupdate_ros.transport.dds import DdsTransport
 
@@ -176,7 +189,7 @@ def _demo(args: argparse.Namespace, scenario, ids: list[str], domain: int, env: 
                 print(("\x1b[H\x1b[2J" if tty else "") + mon.render() + ("" if tty else "\n"), flush=True)
 
         def ready() -> bool:  # every robot past the scenario's steps, and the team admits tasks
-            return all(r in mon.robots and mon.robots[r]["step"] >= after for r in ids) and inj.sequencer is not None
+            return all(r in mon.robots and mon.robots[r]["step"] >= after for r in robots) and inj.sequencer is not None
 
         while not ready():
             if (exited := _exited_robot(procs, ids, log_dir)) is not None:
@@ -188,7 +201,7 @@ def _demo(args: argparse.Namespace, scenario, ids: list[str], domain: int, env: 
             f"team's tasks; injecting the new task ({len(scenario.new_task.subtasks)} sub-tasks)")
         tid, _ = inj.publish(list(scenario.new_task.subtasks), task_id=f"{scenario.name}-demo")
         last = 0.0
-        while not mon.all_switched_and_complete(tid, ids):
+        while not mon.all_switched_and_complete(tid, robots):
             if time.monotonic() > deadline:
                 return _fail(procs, log_dir, "timed out before every robot completed its new prefix")
             if (exited := _exited_robot(procs, ids, log_dir)) is not None:
@@ -210,6 +223,16 @@ def _demo(args: argparse.Namespace, scenario, ids: list[str], domain: int, env: 
     finally:
         t.shutdown()
         stop_processes(procs + ([board] if board is not None else []))
+
+
+def start_simulator(args: argparse.Namespace, env: dict[str, str], log_dir: Path) -> subprocess.Popen:
+    """`taskupdate simulate` for every robot of the scenario (same domain, keystore, namespace)."""
+    cmd = [sys.executable, "-m", "taskupdate_ros.cli.main", "simulate", str(args.scenario), "--transport", "dds",
+           "--namespace", args.namespace, "--speed", str(args.sim_speed)]
+    log = open(log_path(log_dir, "simulate"), "w")  # noqa: SIM115 (closed with the process)
+    proc = subprocess.Popen(cmd, env=env, stdout=log, stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL)
+    log.close()
+    return proc
 
 
 def start_dashboard(args: argparse.Namespace, env: dict[str, str], log_dir: Path) -> subprocess.Popen:

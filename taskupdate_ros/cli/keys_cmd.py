@@ -16,6 +16,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                       help="keystore directory (created; existing keys are not overwritten)")
     init.add_argument("--operator", action="append", default=None, metavar="ID",
                       help="an operator who may inject tasks (repeatable; default: operator)")
+    init.add_argument("--bodies", action="store_true",
+                      help="also a key per robot's body, <robot_id>.body (role body: answers that robot's steps on "
+                           "the topic interface; docs/EXECUTION.md)")
     show = sub.add_parser("show", help="list the members of a team file")
     show.add_argument("team", help="team file (DIR/team.yaml)")
 
@@ -38,11 +41,14 @@ def run(args: argparse.Namespace) -> int:
     clash = sorted(set(scenario.robot_ids) & set(operators))
     if clash:
         raise TaskUpdateError(f"keys init: {clash} named both as robot and operator")
+    bodies = [f"{r}.body" for r in scenario.robot_ids] if args.bodies else []
     existing = [p.name for p in [out / TEAM_FILE, *(out / f"{i}{KEY_SUFFIX}" for i in [*scenario.robot_ids,
-                                                                                     *operators])] if p.exists()]
+                                                                                     *operators, *bodies])]
+                if p.exists()]
     if existing:
         raise TaskUpdateError(f"keys init: {out} already holds {', '.join(existing)}; choose another --out")
-    team = write_keystore(out, scenario.robot_ids, operators)
-    print(f"keys: {len(team.members)} members ({len(scenario.robot_ids)} robots, {len(operators)} operator(s)); "
+    team = write_keystore(out, scenario.robot_ids, operators, bodies)
+    print(f"keys: {len(team.members)} members ({len(scenario.robot_ids)} robots, {len(operators)} operator(s)"
+          f"{f', {len(bodies)} bodies' if bodies else ''}); "
           f"team file {out / TEAM_FILE}, private keys {out}/<id>{KEY_SUFFIX} (mode 0600: copy each to its robot only)")
     return 0

@@ -26,12 +26,13 @@ SUBCOMMANDS: dict[str, tuple[str, str]] = {
     "watch": ("watch_cmd", "live view of robots, token and allocations"),
     "dashboard": ("dashboard_cmd", "live web page of the team (map, plans, allocations, events; inject as operator)"),
     "demo": ("demo_cmd", "start one process per robot, inject the new task, watch until done"),
+    "simulate": ("simulate_cmd", "play every robot's body over the topic interface (robots run --executor topic)"),
     "keys": ("keys_cmd", "make the team's keys: `keys init SCENARIO --out DIR` (Ed25519, team file)"),
 }
 
 
 # the sub-commands that talk to a middleware: ROS_DOMAIN_ID is checked before any of them starts
-MIDDLEWARE_COMMANDS = ("robot", "inject", "watch", "dashboard", "demo")
+MIDDLEWARE_COMMANDS = ("robot", "inject", "watch", "dashboard", "demo", "simulate")
 
 DESCRIPTION = """\
 Automated task updates of LTL specifications for a team of heterogeneous robots: each robot computes

@@ -1,0 +1,179 @@
+"""Plans executed on bodies (issue 24): the topic executor and `taskupdate simulate` on the local bus.
+
+The paper's example with every robot's body played by the simulator over the topic interface: the allocation
+is the paper's, every robot completes its new prefix, and the word each robot executed (the regions the
+simulated body really visited) satisfies its assigned sub-tasks by direct LTL semantics (``ltl.holds``).  A move
+failed by the simulator, a robot that ends up in another region, a step over its time bound: the robot re-plans
+from where it really is and still satisfies its sub-tasks.
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import pytest
+
+from taskupdate_ros.ltl import holds
+from taskupdate_ros.model import load_scenario
+from taskupdate_ros.nodes.body_sim import BodySimulator, Faults
+from taskupdate_ros.nodes.injector import Injector
+from taskupdate_ros.nodes.messages import Codec, make
+from taskupdate_ros.nodes.monitor import Monitor
+from taskupdate_ros.nodes.robot import RobotNode
+from taskupdate_ros.nodes.scenario_planner import ScenarioPlanner
+from taskupdate_ros.nodes.topic_executor import body_member, body_topics
+from taskupdate_ros.security import Security, generate_team
+from taskupdate_ros.transport.local import LocalBus, LocalTransport
+
+ROOT = Path(__file__).resolve().parents[1]
+NS = "/taskupdate"
+PAPER_ALPHA = ["robot1", "robot1", "robot2"]
+
+
+class Team:
+    """The paper's robots with executor topic, signed; the simulator signs as each robot's body."""
+
+    def __init__(self, faults: Faults | None = None, speed: float = 2.0, **node_kw):
+        self.sc = load_scenario(ROOT / "config" / "paper_example.yaml")
+        ids = list(self.sc.robots)
+        self.team, self.keys = generate_team(ids, ["injector"], [body_member(r) for r in ids])
+        self.bus = LocalBus()
+
+        def sec(member):
+            return Security.in_memory(self.team, self.keys, member)
+
+        st = LocalTransport("sim", self.bus)
+        codecs = {r: Codec(sec(body_member(r)), st.now) for r in ids}
+        self.sim = BodySimulator(st, self.sc, NS, speed=speed, faults=faults, codecs=codecs)
+        self.nodes = {r: RobotNode(LocalTransport(r, self.bus), ScenarioPlanner(self.sc, r), NS, 0.2,
+                                   executor="topic", wait_at_step=1, security=sec(r), **node_kw) for r in ids}
+        self.mon = Monitor(LocalTransport("watch", self.bus), NS, security=Security.in_memory(self.team, {}, None))
+        self.inj = Injector(LocalTransport("inject", self.bus), NS, security=sec("injector"))
+
+    def run_paper(self, duration: float = 120.0) -> str:
+        assert self.bus.run(until=lambda: all(n.step >= 1 for n in self.nodes.values())
+                            and self.inj.sequencer is not None, duration=30)
+        tid, _ = self.inj.publish(list(self.sc.new_task.subtasks), task_id="paper")
+        assert self.bus.run(until=lambda: self.mon.all_switched_and_complete(tid, list(self.nodes)),
+                            duration=duration), self.diag()
+        return tid
+
+    def events(self, kind: str, robot: str | None = None) -> list[dict]:
+        return [e for e in self.mon.all_events if e["kind"] == kind and robot in (None, e["sender"])]
+
+    def diag(self) -> str:
+        return json.dumps({"events": [(e["sender"], e["kind"], e["message"][:160]) for e in self.mon.all_events
+                                      if e["kind"] not in ("token_passed",)][-40:],
+                           "status": {r: n.status for r, n in self.nodes.items()}}, indent=1)
+
+    def check_executed_word(self, rid: str) -> None:
+        """The regions the body visited are the executed word's, and it satisfies the robot's sub-tasks."""
+        p = self.nodes[rid].planner
+        st = p.state
+        regions = set(self.sc.workspace.regions)
+        visited = [next(iter(lab & regions)) for lab in st.history] + [p.model.region(st.robot_state)]
+        body = self.sim.bodies[rid].visited  # (its report of a step just done may still be on its way)
+        assert body[:len(visited)] == visited and len(body) - len(visited) <= 1, (visited, body)
+        executed = st.history[p.switch_step:]
+        cycle = [s.label for s in st.plan.cycle]
+        r = (st.position - len(st.plan.prefix)) % len(cycle)
+        cycle = cycle[r:] + cycle[:r]
+        for j in self.nodes[rid].assigned("paper"):
+            assert holds(self.sc.new_task.subtasks[j], executed, cycle), (rid, j)
+        for f in self.sc.robots[rid].task:  # its own task too
+            assert holds(f, st.history, cycle) or holds(f, executed, cycle), (rid, f)
+
+
+def test_topic_executor_with_the_simulator_gives_the_paper_allocation_and_every_prefix():
+    team = Team()
+    tid = team.run_paper()
+    assert team.mon.allocations[tid]["alpha"] == PAPER_ALPHA
+    for rid, node in team.nodes.items():
+        assert node.body is not None and node.body.steps_done == node.step > 1
+        assert node.status == "cycling" and node.internal_errors == 0
+        team.check_executed_word(rid)
+    assert not team.events("step_failed") and not team.events("replanned")
+    assert not team.events("invalid_message") and not team.events("auth_failed")
+    # the steps really went over the topics: one command per step, answered by the body
+    for rid in team.nodes:
+        cmd, fb = body_topics(NS, rid)
+        cmds = [json.loads(d) for d in team.bus.messages(cmd)]
+        assert cmds and all(c["sender"] == rid and "auth" in c for c in cmds)
+        assert {json.loads(d)["sender"] for d in team.bus.messages(fb)} == {body_member(rid)}
+
+
+def test_a_move_failed_by_the_simulator_makes_the_robot_replan_from_where_it_is():
+    team = Team(Faults.parse(fail_moves=["robot1:2"]))  # robot1's first move after the allocation
+    tid = team.run_paper()
+    assert team.mon.allocations[tid]["alpha"] == PAPER_ALPHA
+    failed = team.events("step_failed", "robot1")
+    assert len(failed) == 1 and "simulated failure" in failed[0]["details"]["reason"]
+    re = team.events("replanned", "robot1")
+    assert len(re) == 1 and "failed" in re[0]["details"]["reason"]
+    here = failed[0]["details"]["origin"]
+    assert re[0]["details"]["region"] == here and re[0]["details"]["prefix"][0] == here  # from where it stands
+    assert team.nodes["robot1"].planner.view().satisfied == [0, 1]
+    team.check_executed_word("robot1")
+    assert not team.events("step_failed", "robot2") and not team.events("step_failed", "robot3")
+
+
+def test_a_robot_that_ends_up_in_another_region_replans_from_there():
+    team = Team(Faults.parse(misroute=["robot1:2:room1"]))
+    team.run_paper()
+    re = team.events("replanned", "robot1")
+    assert len(re) == 1 and re[0]["details"]["region"] == "room1" and "room1" in re[0]["details"]["reason"]
+    assert "room1" in team.sim.bodies["robot1"].visited[2:3]
+    team.check_executed_word("robot1")  # the word with room1 in it, as the body really went
+    assert team.nodes["robot1"].planner.view().satisfied == [0, 1]
+
+
+def test_a_step_over_its_time_bound_fails_with_the_reason_and_the_robot_carries_on():
+    # robot2 is blocked from the start for 5 s: its first step (bound: 2 s) times out, then it goes on
+    team = Team(Faults.parse(block=["robot2:0:5"]), step_timeout_factor=0.5)
+    tid = team.run_paper()
+    failed = team.events("step_failed", "robot2")
+    assert failed and all("timeout" in e["details"]["reason"] for e in failed)
+    assert "step_timeout_factor 0.5" in failed[0]["details"]["reason"]
+    assert team.mon.allocations[tid]["alpha"] == PAPER_ALPHA
+    team.check_executed_word("robot2")
+
+
+def test_feedback_from_anyone_but_the_robots_body_is_dropped():
+    team = Team(speed=0.01)  # robot1's first move is still under way
+    assert team.bus.run(until=lambda: team.inj.sequencer is not None, duration=30)
+    node = team.nodes["robot1"]
+    step = node.body.inflight
+    assert step is not None
+    _, fb = body_topics(NS, "robot1")
+    tr = LocalTransport("forger", team.bus)
+    for member in ("robot2", body_member("robot2")):  # a robot's key; another robot's body
+        c = Codec(Security.in_memory(team.team, team.keys, member), tr.now)
+        tr.publish(fb, c.encode("step_feedback", make("step_feedback", member, tr.now(), robot="robot1",
+                                                        step=step.index, status="failed", region="room5",
+                                                        reason="forged")))
+    team.bus.run(duration=0.05)
+    bad = team.events("invalid_message", "robot1")
+    assert len(bad) == 2, team.diag()
+    assert any("may not send step_feedback" in e["message"] for e in bad)
+    assert any("only robot1.body answers for robot1" in e["message"] for e in bad)
+    assert not team.events("step_failed")
+
+
+def test_sim_executor_is_the_timer_stepping():
+    sc = load_scenario(ROOT / "config" / "paper_example.yaml")
+    bus = LocalBus()
+    node = RobotNode(LocalTransport("robot1", bus), ScenarioPlanner(sc, "robot1"), NS, 0.2)
+    assert node.body is None
+    bus.run(duration=1.01)
+    assert node.step == 5  # one step per step period, no body involved
+    assert not bus.messages("/robot1/step_command")
+
+
+@pytest.mark.parametrize("text, problem", [("robot1", "ROBOT:N"), ("robot1:x", "not a whole number"),
+                                           ("robot1:0", "counted from 1")])
+def test_bad_fault_flags_are_one_line(text, problem):
+    from taskupdate_ros.errors import TaskUpdateError
+
+    with pytest.raises(TaskUpdateError, match=problem):
+        Faults.parse(fail_moves=[text])

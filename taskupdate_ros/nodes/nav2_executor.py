@@ -181,7 +181,7 @@ class Nav2Executor:
                 self.step = None
             outer(replace(rep, actions=step.actions if rep.status == "done" else rep.actions))
 
-        self.actions.start(replace(step, origin=step.region), forward)
+        self.actions.start(replace(step, origin=step.region, actions=rest), forward)
 
     def _fail(self, gen: int, reason: str, region: str | None = None) -> None:
         if not self._live(gen):

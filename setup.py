@@ -48,6 +48,7 @@ setup(
             "robot_node = taskupdate_ros.cli.main:robot_node_entry",
             "inject_task = taskupdate_ros.cli.main:inject_entry",
             "watch = taskupdate_ros.cli.main:watch_entry",
+            "simulate = taskupdate_ros.cli.main:simulate_entry",
             "viz = taskupdate_ros.cli.viz_node:main",
         ],
     },

@@ -30,6 +30,7 @@ ARGUMENTS = (  # name, default, description
     ("namespace", "", "namespace of the team (default /taskupdate, or the enclosing PushRosNamespace)"),
     ("keys", "", "team keystore for signed messages, passed as each robot's keys parameter (default "
                  "$TASKUPDATE_KEYS, else a throw-away one made for the scenario, its path logged)"),
+    ("executor", "", "sim, topic or nav2: who executes the plans' steps (default sim; docs/EXECUTION.md)"),
     ("rviz", "false", "true: also start the viz node and RViz with config/taskupdate.rviz"),
 )
 
@@ -48,7 +49,8 @@ def robot_actions(context, *args, **kwargs):
     try:
         robots = launch_robots(scenario, _arg(context, "robots"))
         overrides = {"scenario": scenario}
-        for name, kind in (("step_period", float), ("mode", str), ("wait_at_step", int), ("keys", str)):
+        for name, kind in (("step_period", float), ("mode", str), ("wait_at_step", int), ("keys", str),
+                           ("executor", str)):
             raw = _arg(context, name)
             if raw:
                 try:

@@ -154,5 +154,10 @@ def watch_entry() -> int:
     return _entry("watch")
 
 
+def simulate_entry() -> int:
+    """`ros2 run taskupdate_ros simulate SCENARIO`."""
+    return _entry("simulate")
+
+
 if __name__ == "__main__":
     sys.exit(main())

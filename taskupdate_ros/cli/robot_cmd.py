@@ -170,8 +170,9 @@ def run(args: argparse.Namespace) -> int:
         node = RobotNode(transport, planner, namespace, float(values["step_period"]), values["mode"],
                          security=security, admission=ros_params.admission(values),
                          **ros_params.node_options(values), **ros_params.body_options(values))
-        transport.logger.info("robot %s up (%s transport, namespace %s, step %.3f s, mode %s, %s)", node.robot_id,
-                              transport.name, namespace, node.step_period, node.mode,
+        transport.logger.info("robot %s up (%s transport, namespace %s, step %.3f s, mode %s, executor %s, %s)",
+                              node.robot_id, transport.name, namespace, node.step_period, node.mode,
+                              values["executor"],
                               "INSECURE: no signatures" if node.insecure else f"signed, team {security.team.source}")
         transport.spin(timeout=args.duration)
     except KeyboardInterrupt:

@@ -1,0 +1,33 @@
+"""`taskupdate demo --executor topic` as a user runs it: robot processes over DDS with `taskupdate simulate`
+playing their bodies (signed as <robot_id>.body), the paper's allocation and every prefix complete."""
+
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+from dds_domain import pick_domain
+
+from taskupdate_ros.cli.demo_cmd import robot_env
+
+ROOT = Path(__file__).resolve().parents[1]
+PAPER = ROOT / "config" / "paper_example.yaml"
+
+
+@pytest.mark.dds
+@pytest.mark.slow
+def test_demo_executor_topic_reaches_the_paper_allocation(tmp_path):
+    env = robot_env(pick_domain())
+    env["CYCLONEDDS_URI"] = (ROOT / "config" / "cyclonedds_localhost.xml").as_uri()
+    logs = tmp_path / "logs"
+    out = subprocess.run([sys.executable, "-m", "taskupdate_ros.cli.main", "demo", str(PAPER), "--executor", "topic",
+                          "--quiet", "--timeout", "150", "--log-dir", str(logs)], env=env, cwd=ROOT,
+                         capture_output=True, text=True, timeout=180)
+    assert out.returncode == 0, out.stdout + out.stderr
+    assert "alpha=['robot1', 'robot1', 'robot2']" in out.stdout
+    assert "every robot completed the prefix of its new behaviour" in out.stdout
+    sim_log = (logs / "simulate.log").read_text()
+    assert "bodies of robot1, robot2, robot3" in sim_log and "dropped" not in sim_log
+    for rid in ("robot1", "robot2", "robot3"):
+        text = (logs / f"{rid}.log").read_text()
+        assert "executor topic" in text and "auth_failed" not in text and "invalid_message" not in text

@@ -62,3 +62,57 @@ def test_the_example_client_of_docs_drives_a_robot(tmp_path):
         assert step >= 3, (tmp_path / "robot1.log").read_text()[-2000:]
     finally:
         stop_processes(procs)
+
+
+@pytest.mark.dds
+@pytest.mark.slow
+def test_a_move_failed_by_the_simulator_over_dds_makes_the_robot_replan(tmp_path):
+    """Robot processes with --executor topic, `taskupdate simulate --fail-move robot1:2` over DDS: the paper's
+    allocation, robot1 reports step_failed and replanned from where it is, and still satisfies [0, 1]."""
+    import time
+
+    from taskupdate_ros.cli.demo_cmd import start_robots, stop_processes
+    from taskupdate_ros.nodes.injector import Injector
+    from taskupdate_ros.nodes.monitor import Monitor
+    from taskupdate_ros.security import load_security
+    from taskupdate_ros.security.keys import write_keystore
+    from taskupdate_ros.transport.dds import DdsTransport
+
+    domain = pick_domain()
+    env = robot_env(domain)
+    env["CYCLONEDDS_URI"] = (ROOT / "config" / "cyclonedds_localhost.xml").as_uri()
+    keys = tmp_path / "keys"
+    ids = ["robot1", "robot2", "robot3"]
+    write_keystore(keys, ids, ["operator"], [f"{r}.body" for r in ids])
+    env["TASKUPDATE_KEYS"] = str(keys)
+    procs = start_robots(str(PAPER), ids, env, tmp_path, 0.2, wait_at_step=1, extra=["--executor", "topic"])
+    sim_log = open(tmp_path / "simulate.log", "w")  # noqa: SIM115
+    procs.append(subprocess.Popen([sys.executable, "-m", "taskupdate_ros.cli.main", "simulate", str(PAPER),
+                                   "--transport", "dds", "--speed", "4", "--fail-move", "robot1:2"], env=env,
+                                  cwd=ROOT, stdout=sim_log, stderr=subprocess.STDOUT))
+    t = DdsTransport("test_monitor", domain_id=domain)
+    try:
+        sec = load_security(member="operator", keys_dir=str(keys))
+        mon = Monitor(t, security=sec)
+        inj = Injector(t, sender="operator", security=sec)
+        deadline = time.monotonic() + 90
+        while not (all(r in mon.robots and mon.robots[r]["step"] >= 1 for r in ids) and inj.sequencer):
+            assert time.monotonic() < deadline and all(p.poll() is None for p in procs), sorted(mon.robots)
+            t.spin(timeout=0.2)
+        tid, _ = inj.publish(["(!drop_off U (room2 & pick_up)) & (!drop_off U (room3 & drop_off))",
+                              "F(room3 & pull_lever)", "GF(room1 & scan & use_camera)"], task_id="dds-fail")
+        deadline = time.monotonic() + 120
+        while not mon.all_switched_and_complete(tid, ids):
+            assert time.monotonic() < deadline, [(e["sender"], e["kind"]) for e in mon.all_events][-30:]
+            t.spin(timeout=0.2)
+        assert mon.allocations[tid]["alpha"] == ["robot1", "robot1", "robot2"]
+        failed = [e for e in mon.all_events if e["kind"] == "step_failed"]
+        replanned = [e for e in mon.all_events if e["kind"] == "replanned"]
+        assert [e["sender"] for e in failed] == ["robot1"] and "simulated failure" in failed[0]["message"]
+        assert [e["sender"] for e in replanned] == ["robot1"]
+        assert replanned[0]["details"]["region"] == failed[0]["details"]["origin"]
+        assert mon.robots["robot1"]["satisfied"] == [0, 1]
+    finally:
+        t.shutdown()
+        stop_processes(procs)
+        sim_log.close()

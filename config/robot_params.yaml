@@ -14,3 +14,5 @@
     forget_after: -1.0          # live: max(30 s, 10 liveness_timeout)
     event_rate: 20.0            # live: invalid_message / error events per second
     wait_at_step: -1            # read-only: hold after N steps until a task arrives (-1: never)
+    executor: sim               # read-only: sim | topic | nav2 (docs/EXECUTION.md)
+    step_timeout_factor: 30.0   # read-only: a step's time bound = model cost x this, seconds (>= 2 s)

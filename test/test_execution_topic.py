@@ -46,8 +46,9 @@ class Team:
         st = LocalTransport("sim", self.bus)
         codecs = {r: Codec(sec(body_member(r)), st.now) for r in ids}
         self.sim = BodySimulator(st, self.sc, NS, speed=speed, faults=faults, codecs=codecs)
+        node_kw.setdefault("wait_at_step", 1)
         self.nodes = {r: RobotNode(LocalTransport(r, self.bus), ScenarioPlanner(self.sc, r), NS, 0.2,
-                                   executor="topic", wait_at_step=1, security=sec(r), **node_kw) for r in ids}
+                                   executor="topic", security=sec(r), **node_kw) for r in ids}
         self.mon = Monitor(LocalTransport("watch", self.bus), NS, security=Security.in_memory(self.team, {}, None))
         self.inj = Injector(LocalTransport("inject", self.bus), NS, security=sec("injector"))
 
@@ -177,3 +178,20 @@ def test_bad_fault_flags_are_one_line(text, problem):
 
     with pytest.raises(TaskUpdateError, match=problem):
         Faults.parse(fail_moves=[text])
+
+
+def test_a_task_that_arrives_while_steps_are_in_flight_is_executed_from_where_the_robots_really_are():
+    """No wait_at_step: robots keep moving (slowly), so a move is under way when the task's snapshot is taken;
+    each robot records where its body really ended and re-plans from there if that is not its plan's start."""
+    team = Team(speed=0.5, wait_at_step=None)
+    assert team.bus.run(until=lambda: team.inj.sequencer is not None
+                        and all(n.body.inflight is not None for n in team.nodes.values()), duration=30)
+    in_flight = {r: n.body.inflight.region for r, n in team.nodes.items()}
+    tid, _ = team.inj.publish(list(team.sc.new_task.subtasks), task_id="paper")
+    assert team.bus.run(until=lambda: team.mon.all_switched_and_complete(tid, list(team.nodes)), duration=120), \
+        team.diag()
+    # (the local bus is deterministic: here robot3's move ends while the task is allocated)
+    assert any("the body reports" in e["details"]["reason"] for e in team.events("replanned")), team.diag()
+    for rid, node in team.nodes.items():
+        assert node.internal_errors == 0 and in_flight[rid] in team.sim.bodies[rid].visited
+        team.check_executed_word(rid)

@@ -195,3 +195,31 @@ def test_a_task_that_arrives_while_steps_are_in_flight_is_executed_from_where_th
     for rid, node in team.nodes.items():
         assert node.internal_errors == 0 and in_flight[rid] in team.sim.bodies[rid].visited
         team.check_executed_word(rid)
+
+
+@pytest.mark.parametrize("argv, needle", [
+    (["simulate", str(ROOT / "config" / "paper_example.yaml"), "--fail-move", "robot1"], "ROBOT:N"),
+    (["simulate", str(ROOT / "config" / "paper_example.yaml"), "--robots", "robot9"], "robot9 not in"),
+    (["simulate", str(ROOT / "config" / "paper_example.yaml"), "--speed", "0"], "--speed"),
+    (["robot", "--scenario", str(ROOT / "config" / "paper_example.yaml"), "--robot-id", "robot1",
+      "--executor", "nav2", "--synthesis-in-thread"], "executor nav2 needs the rclpy transport"),
+    (["robot", "--scenario", str(ROOT / "config" / "paper_example.yaml"), "--robot-id", "robot1",
+      "--executor", "warp"], "--executor"),
+])
+def test_cli_bad_executor_input_is_one_line(argv, needle, capsys):
+    from taskupdate_ros.cli.main import main
+
+    try:
+        code = main([*argv, "--transport", "local", "--insecure"])
+    except SystemExit as exc:  # argparse's own errors
+        code = exc.code
+    assert code == 2
+    err = capsys.readouterr().err.strip()
+    assert needle in err and len(err.splitlines()) == 1, err
+
+
+def test_simulate_runs_on_the_local_transport(capsys):
+    from taskupdate_ros.cli.main import main
+
+    assert main(["simulate", str(ROOT / "config" / "paper_example.yaml"), "--transport", "local", "--insecure",
+                 "--duration", "0.2", "--failure-rate", "0.5", "--seed", "7"]) == 0

@@ -223,3 +223,21 @@ def test_simulate_runs_on_the_local_transport(capsys):
 
     assert main(["simulate", str(ROOT / "config" / "paper_example.yaml"), "--transport", "local", "--insecure",
                  "--duration", "0.2", "--failure-rate", "0.5", "--seed", "7"]) == 0
+
+
+def test_the_heartbeat_shows_the_move_under_way_and_the_dashboard_draws_it_there():
+    from taskupdate_ros.dashboard.state import _moving
+
+    team = Team(speed=0.05)  # robot1's first move (room2 -> room4, 1 m) takes 20 s
+    team.bus.run(duration=6.0)
+    step = team.nodes["robot1"].body.inflight
+    assert step is not None and step.moves
+    st = team.mon.robots["robot1"]
+    assert st["region"] == step.origin and st["body"]["executor"] == "topic" and st["body"]["to"] == step.region
+    assert 0.1 < st["body"]["progress"] < 0.5 and {"x", "y", "frame_id"} <= set(st["body"]["pose"])
+    assert _moving(st["body"]) == {"moving_to": step.region, "move_progress": st["body"]["progress"]}
+    assert _moving(None) == {} and _moving({"to": None}) == {}
+    sim = LocalBus()  # executor sim: no body field at all
+    node = RobotNode(LocalTransport("robot1", sim), ScenarioPlanner(team.sc, "robot1"), NS, 0.2)
+    sim.run(duration=0.5)
+    assert node.body is None and all('"body"' not in d for d in sim.messages("/robot_state"))

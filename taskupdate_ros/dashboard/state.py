@@ -197,7 +197,7 @@ class DashboardState:
                 "subtasks": [subs[j] if 0 <= j < len(subs) else None for j in assigned],
                 "token": st.get("token"), "insecure": bool(st.get("insecure")), "stamp": st.get("stamp"),
                 "sequencer": isinstance(st.get("sequencing"), list) and not lost,
-                "age": age}
+                **_moving(st.get("body")), "age": age}
 
     def injected(self, task_id: str, subtasks: Sequence[str], at: float) -> None:
         self.injections.append(Injection(task_id, list(subtasks), at))
@@ -329,3 +329,14 @@ def _subtasks(data: Mapping[str, Any], what: str, allow_empty_text: bool) -> lis
     if not allow_empty_text:
         validation.check_wire_subtasks(subs, f"{what}: subtasks", InjectError)
     return list(subs)
+
+
+def _moving(body: Any) -> dict[str, Any]:
+    """A robot's move under way from robot_state's ``body`` (docs/EXECUTION.md): the page draws it that far
+    along the way to ``moving_to``; nothing for a robot without a body or standing still."""
+    if not isinstance(body, Mapping) or not isinstance(body.get("to"), str):
+        return {}
+    p = body.get("progress")
+    return {"moving_to": str(body["to"]),
+            "move_progress": max(0.0, min(1.0, float(p))) if isinstance(p, (int, float)) else 0.0}
+

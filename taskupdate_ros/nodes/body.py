@@ -67,6 +67,7 @@ class BodyDriver:
         self.region: str | None = None  # where the body last said the robot is
         self.actions: tuple[str, ...] = ()
         self.pose: Pose | None = None
+        self.progress = 0.0  # of the move in flight, as the body last reported it
         self.replanning = False
         self.stuck: Any = None  # the state a failed re-plan left the robot in (it holds until a new behaviour)
         self.hold_until = 0.0
@@ -99,13 +100,23 @@ class BodyDriver:
             self.on_error("preparing the next step", exc)
             self.hold_until = now + MAX_BACKOFF
             return
-        self.inflight, self.started_at = nxt, now
+        self.inflight, self.started_at, self.progress = nxt, now, 0.0
         try:
             self.executor.start(nxt, self._on_report)
         except Exception as exc:
             self.inflight = None
             self.on_error(f"sending step {nxt.index} to the {self.executor.name} executor", exc)
             self.hold_until = now + MAX_BACKOFF
+
+    def heartbeat(self) -> dict[str, Any]:
+        """robot_state's ``body``: the move under way and the last pose (the dashboard draws the robot there)."""
+        step = self.inflight
+        moving = step is not None and step.moves
+        out: dict[str, Any] = {"executor": self.executor.name, "to": step.region if moving and step else None,
+                               "progress": round(self.progress, 3) if moving else 0.0}
+        if self.pose is not None:
+            out["pose"] = self.pose.to_json()
+        return {"body": out}
 
     def _next_step(self) -> Step:
         st = self.planner.state
@@ -130,6 +141,8 @@ class BodyDriver:
             self.actions = tuple(rep.actions)
         if rep.pose is not None:
             self.pose = rep.pose
+        if rep.status == "progress" and isinstance(rep.progress, (int, float)):
+            self.progress = max(0.0, min(1.0, float(rep.progress)))
         if rep.status == "done":
             self.inflight = None
             self.failures = 0

@@ -563,6 +563,7 @@ class RobotNode:
                       token=cur.task_id if cur is not None and cur.token.held is not None else None,
                       queued=self.queued(), boot=self.boot, allocated=self.book.allocated_ids(),
                       **({"insecure": True} if self.insecure else {}), **self._wants_tables(),
+                      **(self.body.heartbeat() if self.body is not None else {}),
                       **({"sequencing": list(self.order.my_term)} if self.order.sequencing and self.order.my_term
                          else {}))
 

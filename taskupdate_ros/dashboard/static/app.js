@@ -138,7 +138,11 @@
       }
       if (!(r.region in where)) return;
       const [sx, sy] = slot[r.id];
-      const here = [where[r.region][0] + sx, where[r.region][1] + sy];
+      let here = [where[r.region][0] + sx, where[r.region][1] + sy];
+      if (r.moving_to in where && r.moving_to !== r.region) {  // a body on its way (docs/EXECUTION.md)
+        const f = r.move_progress || 0, to = where[r.moving_to];
+        here = [here[0] + (to[0] - where[r.region][0]) * f, here[1] + (to[1] - where[r.region][1]) * f];
+      }
       at[r.id] = here;
       const g = s("g", { class: "robot st-" + (STATUSES.has(r.status) ? r.status : "other") + (r.rejoined ? " rejoined" : "") });
       g.setAttribute("data-robot", r.id);
@@ -435,7 +439,8 @@
         }
       }
       if (changed("header", state.counters, state.namespace)) drawHeader();
-      if (changed("map", state.robots.map((r) => [r.id, r.colour, r.region, r.status, r.rejoined, r.plan]),
+      if (changed("map", state.robots.map((r) => [r.id, r.colour, r.region, r.status, r.rejoined, r.plan,
+        r.moving_to, r.move_progress]),
         state.token, extraRegions.length)) drawDynamic();
       drawRobots();
       if (changed("allocations", state.allocations)) drawAllocations();

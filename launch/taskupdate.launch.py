@@ -2,7 +2,7 @@
 
     ros2 launch taskupdate_ros taskupdate.launch.py [scenario:=<path>] [robots:=scout,lifter]
         [step_period:=0.2] [mode:=token|token+optimal] [wait_at_step:=N] [params_file:=<yaml>]
-        [namespace:=/team2] [keys:=<dir>] [rviz:=true]
+        [namespace:=/team2] [keys:=<dir>] [executor:=sim|topic|nav2] [rviz:=true]
 
 The robot list is read from the scenario when the launch runs (an OpaqueFunction; the list itself is
 ``taskupdate_ros.nodes.ros_params.launch_robots``): every robot of the file, or the ``robots:=`` subset

@@ -207,6 +207,9 @@ class BodyDriver:
             self.replanning = False
             if planner.state is not snapshot:
                 return  # a new behaviour (an allocation) came meanwhile: it was computed from this state
+            if err is not None and not self.active():
+                return  # superseded by a new task's tables (one synthesis job at a time): its behaviour is
+                # computed from this state, and the next tick compares the body's region with it again
             plan = getattr(tables, "behaviors", {}).get(frozenset()) if err is None else None
             if plan is None:
                 self._cannot(reason, f"{err}" if err is not None else "no behaviour satisfies its task from "

@@ -30,6 +30,7 @@ NODE_FLAGS = ("step_period", "mode", "wait_at_step")
 PERIOD_FLAGS = ("liveness_timeout", "token_retry", "stall_timeout", "startup_grace", "forget_after", "event_rate")
 QUEUE_FLAGS = ("max_queued_per_operator", "max_queued")
 TUNING_FLAGS = NODE_FLAGS + PERIOD_FLAGS + QUEUE_FLAGS  # shared with `taskupdate team`
+EXECUTOR_FLAGS = ("executor", "step_timeout_factor", "nav2_action")  # the plan's steps on a body (docs/EXECUTION.md)
 STATE_FLAGS = ("max_clock_offset", "state_dir")  # one robot's own (a team process has no single state directory)
 
 
@@ -80,6 +81,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     need.add_argument("--scenario", metavar="FILE", help="scenario YAML (ROS parameter: scenario)")
     need.add_argument("--robot-id", metavar="ID", help="robot of the scenario this node runs (ROS parameter: robot_id)")
     add_param_arguments(parser, TUNING_FLAGS)
+    add_param_arguments(parser, EXECUTOR_FLAGS)
     parser.add_argument("--duration", type=DURATION, default=None, metavar="S",
                         help="exit after this many seconds (default: run until stopped)")
     add_param_arguments(parser, STATE_FLAGS)
@@ -162,15 +164,19 @@ def run(args: argparse.Namespace) -> int:
     try:
         node = RobotNode(transport, planner, namespace, float(values["step_period"]), values["mode"],
                          security=security, admission=ros_params.admission(values),
-                         state_dir=values["state_dir"] or None, **ros_params.node_options(values))
-        transport.logger.info("robot %s up (%s transport, namespace %s, step %.3f s, mode %s, %s)", node.robot_id,
-                              transport.name, namespace, node.step_period, node.mode,
+                         state_dir=values["state_dir"] or None, **ros_params.node_options(values),
+                         **ros_params.body_options(values))
+        transport.logger.info("robot %s up (%s transport, namespace %s, step %.3f s, mode %s, executor %s, %s)",
+                              node.robot_id, transport.name, namespace, node.step_period, node.mode,
+                              values["executor"],
                               "INSECURE: no signatures" if node.insecure else f"signed, team {security.team.source}")
         transport.spin(timeout=args.duration)
     except KeyboardInterrupt:
         pass
     finally:
         if node is not None:
+            if node.body is not None:
+                node.body.close()  # a goal in flight is cancelled
             node.close()
         planner.close()  # stops a computation in the worker process at once (SIGTERM / Ctrl-C exit fast)
         transport.shutdown()

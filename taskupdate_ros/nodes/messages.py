@@ -26,6 +26,9 @@ SCHEMA_VERSION = 2
 MESSAGE_TYPES = ("new_task", "token", "allocation", "robot_state", "event", "tables",
                  "task_order", "order_request",  # these two: nodes/task_order.py
                  "raft")  # the quorum-committed log (nodes/consensus_node.py, docs/PROTOCOL.md)
+# a robot and its body, on per-robot topics <ns>/<robot>/step_command and .../step_feedback (nodes/executor.py,
+# docs/EXECUTION.md); not among MESSAGE_TYPES, which every robot node publishes and subscribes team-wide
+BODY_TYPES = ("step_command", "step_feedback")
 MAX_MESSAGE_BYTES = 1_000_000  # one robot's tables at m = 16 (the largest message) stay below this
 
 
@@ -33,7 +36,7 @@ schema_dir = resources.schema_dir  # where the ``*.schema.json`` files are (see 
 
 
 def _check(kind: str, obj: Any, direction: str) -> None:
-    if kind not in MESSAGE_TYPES:
+    if kind not in MESSAGE_TYPES and kind not in BODY_TYPES:
         raise MessageError(f"unknown message type {kind!r}")
     violation = resources.first_violation(f"{kind}.schema.json", obj)
     if violation is not None:

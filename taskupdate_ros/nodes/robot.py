@@ -37,11 +37,12 @@ from typing import Any, NamedTuple
 from taskupdate_ros.allocation import TablesMissing, Token, TokenError
 from taskupdate_ros.errors import MessageError, TaskUpdateError
 from taskupdate_ros.modes import DEFAULT_MODE, MODES  # the allocation modes (one definition)
-from taskupdate_ros.nodes import decode_cache, messages, recovery, state
+from taskupdate_ros.nodes import body, decode_cache, messages, recovery, state
 from taskupdate_ros.nodes.clocks import DEFAULT_BOUND
 from taskupdate_ros.nodes.clocks import describe as describe_skew
 from taskupdate_ros.nodes.context import NodeContext
 from taskupdate_ros.nodes.events import EventPublisher, jsonable
+from taskupdate_ros.nodes.executor import DEFAULT_STEP_TIMEOUT_FACTOR
 from taskupdate_ros.nodes.membership import Membership
 from taskupdate_ros.nodes.planner import Planner
 from taskupdate_ros.nodes.recovery import reallocation_id
@@ -90,7 +91,8 @@ class RobotNode:
                  stall_timeout: float | None = None, startup_grace: float | None = None,
                  forget_after: float | None = None, security: Security | None = None,
                  admission: AdmissionLimits | None = None, state_dir: str | None = None,
-                 max_clock_offset: float = DEFAULT_BOUND) -> None:
+                 max_clock_offset: float = DEFAULT_BOUND, executor: Any = "sim",
+                 step_timeout_factor: float = DEFAULT_STEP_TIMEOUT_FACTOR, nav2_action: str = "") -> None:
         """``wait_at_step``: execute that many steps, then hold (status ``waiting``) until a task arrives, as in
         the paper's scenario where the new task arrives after ``new_task.after_steps`` steps.  The periods
         left ``None`` get the defaults of :meth:`ReliabilityConfig.from_options`.  ``security``: this robot's
@@ -99,7 +101,10 @@ class RobotNode:
         :class:`AdmissionLimits`).  ``state_dir``: where this robot keeps its boot epoch and the newest boot
         of every sender between runs (:mod:`~taskupdate_ros.nodes.state`; None: nothing kept).
         ``max_clock_offset``: a peer whose wall clock is further than this from mine is reported
-        (``clock_skew``, once)."""
+        (``clock_skew``, once).
+        ``executor``: ``sim`` (advance one step per step period, as always), ``topic``,
+        ``nav2`` or an Executor object (nodes/executor.py, nodes/body.py), ``step_timeout_factor`` its steps' time
+        bound per unit of model cost, ``nav2_action`` the NavigateToPose action (default /<robot_id>/...)."""
         if mode not in MODES:
             raise TaskUpdateError(f"unknown allocation mode {mode!r} (choose from {', '.join(MODES)})")
         self.config = ReliabilityConfig.from_options(
@@ -148,6 +153,7 @@ class RobotNode:
         self.internal_errors = 0
         self.step = 0
         self._receivers: dict[str, Callable[[Any], None]] = {}
+        self.body = body.driver_for(self, executor, step_timeout_factor, nav2_action)  # None: executor sim
         self.topics = {name: topic_name(namespace, name) for name in messages.MESSAGE_TYPES}
         self.topics["event"] = topic_name(namespace, "events")
         for kind in messages.MESSAGE_TYPES:
@@ -628,7 +634,9 @@ class RobotNode:
         run = self.runner
         if run.wait_at_step is not None and self.step >= run.wait_at_step and run.status in ("executing", "cycling"):
             run.status = "waiting"
-        if run.status in ("executing", "cycling"):
+        if self.body is not None:  # a real body: its reports advance the plan (nodes/body.py)
+            self.body.tick()
+        elif run.status in ("executing", "cycling"):
             try:
                 self.planner.advance()
             except Exception as exc:
@@ -702,6 +710,7 @@ class RobotNode:
                       queued=self.queued(), boot=self.boot, allocated=self.book.allocated_ids(),
                       **({"insecure": True} if self.insecure else {}), **self._wants_tables(),
                       **({"team_digest": self.team_digest} if self.team_digest else {}),
+                      **(self.body.heartbeat() if self.body is not None else {}),
                       **({"sequencing": list(self.order.my_term)} if self.order.sequencing and self.order.my_term
                          else {}))
 

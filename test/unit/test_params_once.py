@@ -120,7 +120,8 @@ def test_every_flag_of_the_table_is_generated_from_it():
         a = actions[spec.name]
         assert a.option_strings == [spec.flag] and a.default is None, spec.name
         assert spec.description.split(";")[0].replace("%", "%%") in a.help, spec.name
-    assert (set(robot_cmd.TUNING_FLAGS) | set(robot_cmd.STATE_FLAGS) | set(ros_params.BUDGET_PARAMS)
+    assert (set(robot_cmd.TUNING_FLAGS) | set(robot_cmd.STATE_FLAGS) | set(robot_cmd.EXECUTOR_FLAGS)
+            | set(ros_params.BUDGET_PARAMS)
             == {s.name for s in FLAGGED})
 
 

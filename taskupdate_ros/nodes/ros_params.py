@@ -56,6 +56,7 @@ class ParamSpec:
     default_sentinel: bool = False  # -1 means "derived default" (the description says which)
     non_negative: bool = False  # 0 is a valid value (else a period must be positive)
     path: bool = False  # a file or directory name: no control characters (empty: none)
+    ros_name: bool = False  # a ROS 2 name (topic, action): letters, digits and _ separated by / (empty: default)
 
     @property
     def flag(self) -> str:
@@ -82,6 +83,9 @@ class ParamSpec:
                 return f"{self.name} must be positive (or -1 for the default), got {value!r}"
         if self.name == "namespace" and value:
             return validation.namespace_reason(value)
+        if self.ros_name and value and validation.namespace_problem(value):
+            return (f"{self.name} must be a ROS 2 name (names of letters, digits and _, not starting with a digit, "
+                    f"separated by single /), got {value!r}")
         if self.path and any(ord(c) < 32 or ord(c) == 127 for c in value):
             return f"{self.name} must be a path without control characters, got {value!r}"
         return None
@@ -199,7 +203,7 @@ ROBOT_PARAMS: tuple[ParamSpec, ...] = (
               "model cost times this many seconds (at least 2 s; read-only)", read_only=True, low=0.001,
               high=86400.0),
     ParamSpec("nav2_action", str, "", "executor nav2: the NavigateToPose action; empty: /<robot_id>/navigate_to_pose "
-              "(read-only)", read_only=True),
+              "(read-only)", read_only=True, ros_name=True),
 )
 BUDGET_PARAMS = {"max_automaton_states": "automaton_states", "max_automaton_edges": "automaton_edges",
                  "max_joint_states": "joint_states", "max_memory_mb": "memory_mb", "time_budget": "time_s"}

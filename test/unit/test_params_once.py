@@ -35,6 +35,8 @@ def boundary_values(spec: ParamSpec) -> list[object]:
             out += [lo, hi, math.nextafter(lo, -math.inf), math.nextafter(hi, math.inf), math.nan, math.inf]
     if spec.default_sentinel:
         out += [DEFAULT, 0.0, -0.5, math.nextafter(0.0, 1.0), -1.5]
+    if spec.ros_name:
+        out += ["/robot1/navigate_to_pose", "robot1/navigate_to_pose", "bad name", "//x", "/1abc"]
     if spec.path:
         out += ["/tmp/taskupdate-state", "state\ndir", "a\x7fb"]
     if spec.type is int:

@@ -21,7 +21,7 @@ def _schema_files():
 def test_schemas_are_package_data_and_valid():
     names = _schema_files()
     assert {"common", "new_task", "token", "allocation", "robot_state", "event", "tables", "scenario", "task_order",
-            "order_request", "raft"} == {
+            "order_request", "raft", "step_command", "step_feedback"} == {
         n.removesuffix(".schema.json") for n in names}
     for name in names:
         schema = resources.load_schema(name)
@@ -34,7 +34,7 @@ def test_id_pattern_and_envelope_are_written_once():
     assert sum(t.count(json.dumps(ID_PATTERN)[1:-1]) for t in texts.values()) == 1
     assert sum(t.count("publication time, seconds") for t in texts.values()) == 1
     for kind in ("new_task", "token", "allocation", "robot_state", "event", "tables", "task_order", "order_request",
-                 "raft"):
+                 "raft", "step_command", "step_feedback"):
         props = resources.load_schema(f"{kind}.schema.json")["properties"]
         for key in ("schema_version", "sender", "stamp", "auth"):
             assert props[key] == {"$ref": f"common.schema.json#/$defs/{key}"}, (kind, key)

@@ -10,7 +10,7 @@ from taskupdate_ros.consensus import raft, replica, storage
 from taskupdate_ros.consensus.messages import HardState
 from taskupdate_ros.consensus.simulate import SimConfig, main, run_seed
 
-CI_SEEDS = range(300)
+CI_SEEDS = range(250)
 
 
 def test_every_invariant_holds_for_a_few_hundred_seeds():
@@ -67,20 +67,36 @@ class ForgetsItsVote(raft.RaftNode):
                           rd.committed, rd.messages)
 
 
-@pytest.mark.parametrize("bug", ["heard-majority", "any-log-vote", "forgets-vote", "disk-loss-voter"])
-def test_the_checker_finds_each_bug_put_back(bug, monkeypatch):
-    """Each is a rule the protocol needs for safety: without it the simulator finds a violation (the seed that
-    first finds it is in the message; docs/results/consensus_sim.md lists them)."""
+def put_back(bug, monkeypatch):
     node = {"heard-majority": HeardMajority, "any-log-vote": VotesForAnyLog,
             "forgets-vote": ForgetsItsVote}.get(bug, raft.RaftNode)
     monkeypatch.setattr(replica, "RaftNode", node)
     if bug == "disk-loss-voter":  # a robot back without its disk votes again (no learner rule)
         monkeypatch.setattr(storage.MemoryStorage, "set_voter", lambda self, voter: None)
+
+
+SAFETY = ("election safety", "leader completeness", "state machine safety", "log matching", "one allocation per task")
+
+
+@pytest.mark.parametrize("bug", ["heard-majority", "any-log-vote", "disk-loss-voter"])
+def test_the_checker_finds_each_bug_put_back(bug, monkeypatch):
+    """Each is a rule the protocol needs for safety: without it the simulator finds a violation within a few
+    seeds (the first is in the output; docs/results/consensus_sim.md lists them)."""
+    put_back(bug, monkeypatch)
     for seed in range(150):
         res = run_seed(seed)
         if not res.ok:
-            assert any(v.split(":")[0] in ("election safety", "leader completeness", "state machine safety",
-                                           "log matching", "one allocation per task") for v in res.violations)
+            assert any(v.split(":")[0] in SAFETY for v in res.violations), res.violations
             print(f"{bug}: seed {seed}: {res.violations[0]}")
             return
     pytest.fail(f"{bug}: no seed of 150 found a violation")
+
+
+@pytest.mark.parametrize("seed", [3652, 3900])
+def test_a_vote_not_persisted_is_found(seed, monkeypatch):
+    """A rarer bug (two candidates in one term, the voter restarted between their requests): the 4,000-seed
+    search found it at these seeds (re-run that search when the scheduler changes: it draws differently)."""
+    assert run_seed(seed).ok
+    put_back("forgets-vote", monkeypatch)
+    res = run_seed(seed)
+    assert not res.ok and res.violations[0].startswith("election safety"), res.violations

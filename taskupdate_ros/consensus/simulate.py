@@ -12,57 +12,18 @@ from __future__ import annotations
 import argparse
 import random
 import sys
-from dataclasses import dataclass, field
 from typing import Any
 
-from taskupdate_ros.consensus.commands import AdmitTask, Allocate, Cancel, Command, DeclareLost, Reallocate
+from taskupdate_ros.consensus.commands import AdmitTask, Command
 from taskupdate_ros.consensus.invariants import Checker
-from taskupdate_ros.consensus.messages import Message, message_from_dict
+from taskupdate_ros.consensus.messages import Message, VoteResponse, message_from_dict
 from taskupdate_ros.consensus.raft import LEADER, RaftConfig
 from taskupdate_ros.consensus.replica import Replica
+from taskupdate_ros.consensus.simconfig import Faults, Result, SimConfig, workload
+
+__all__ = ["Faults", "Result", "Sim", "SimConfig", "main", "run_seed"]
 from taskupdate_ros.consensus.storage import MemoryStorage, Storage
 from taskupdate_ros.consensus.validate import ConsensusError
-
-
-@dataclass(frozen=True)
-class Faults:
-    drop: float = 0.08
-    duplicate: float = 0.04
-    delay: float = 0.3  # share of messages delayed by 1..max_delay extra steps (others take 1 step)
-    max_delay: int = 8
-    partition: float = 0.01  # per step, when none is in force
-    partition_steps: tuple[int, int] = (5, 80)
-    crash: float = 0.006  # per robot and step
-    crash_after_save: float = 0.004  # per processed Ready: crash after the save, before sending
-    down_steps: tuple[int, int] = (1, 40)
-    lose_disk: float = 0.3  # share of restarts without the disk (learners, at most N - majority)
-    drift: tuple[float, float] = (0.5, 2.0)  # ticks per step of each robot's clock
-    hostile: float = 0.02  # per step: mangled bytes (must be refused) or the replay of an old message
-
-
-@dataclass(frozen=True)
-class SimConfig:
-    robots: int = 0  # 0: 3 or 5, from the seed
-    steps: int = 250  # with faults
-    settle: int = 250  # without, at the end (liveness within this bound)
-    propose: float = 0.2  # per step
-    wire: float = 0.25  # share of messages delivered through to_dict / message_from_dict
-    compact_after: int = 12
-    sqlite_dir: str | None = None  # robots keep SQLiteStorage there instead of MemoryStorage
-    faults: Faults = field(default_factory=Faults)
-
-
-@dataclass
-class Result:
-    seed: int
-    violations: list[str]
-    trace: list[str]
-    committed: int = 0
-    steps: int = 0
-
-    @property
-    def ok(self) -> bool:
-        return not self.violations
 
 
 class Sim:
@@ -82,6 +43,7 @@ class Sim:
         self.learners: set[str] = set()
         self.side: dict[str, int] | None = None  # partition: robot -> its side
         self.heal_at = 0
+        self.cuts: dict[tuple[str, str], int] = {}  # one-way links cut: (src, dst) -> the step they heal at
         self.net: list[tuple[int, int, Message]] = []  # (due step, order, message)
         self.history: list[Message] = []
         self.order = 0
@@ -104,10 +66,9 @@ class Sim:
         return Replica(r, self.team, self.disk[r], random.Random(f"{self.seed}/{r}/{self.lives[r]}"), self.raft,
                        compact_after=self.cfg.compact_after)
 
-    def _crash(self, r: str, why: str) -> None:
+    def _crash(self, r: str, why: str, down: int | None = None) -> None:
         del self.up[r]
-        f = self.cfg.faults
-        self.down[r] = self.now + self.rng.randint(*f.down_steps)
+        self.down[r] = self.now + (down if down is not None else self.rng.randint(*self.cfg.faults.down_steps))
         self.trace.append(f"{self.now}: crash {r} ({why})")
 
     def _restart(self, r: str, keep_disk: bool) -> None:
@@ -131,6 +92,9 @@ class Sim:
             return
         for m in msgs:
             self._send(m, faulty)
+        if faulty and self.rng.random() < self.cfg.faults.crash_after_vote \
+                and any(isinstance(m, VoteResponse) and m.granted and not m.pre for m in msgs):
+            self._crash(rep.id, "right after it voted", down=self.rng.randint(1, 3))
 
     def _send(self, m: Message, faulty: bool) -> None:
         f = self.cfg.faults
@@ -151,7 +115,8 @@ class Sim:
 
     def _deliver(self, m: Message) -> None:
         rep = self.up.get(m.dst)
-        if rep is None or (self.side is not None and self.side[m.src] != self.side[m.dst]):
+        if rep is None or (self.side is not None and self.side[m.src] != self.side[m.dst]) \
+                or (m.src, m.dst) in self.cuts:
             return
         if self.rng.random() < self.cfg.wire:
             m = message_from_dict(m.to_dict(), self.team)  # through the wire form, as the node will
@@ -169,6 +134,14 @@ class Sim:
         elif self.side is not None and self.now >= self.heal_at:
             self.side = None
             self.trace.append(f"{self.now}: partition healed")
+        for link, at in list(self.cuts.items()):
+            if self.now >= at:
+                del self.cuts[link]
+                self.trace.append(f"{self.now}: link {link[0]} -> {link[1]} healed")
+        if self.rng.random() < f.link_cut:
+            src, dst = self.rng.sample(self.team, 2)
+            self.cuts[(src, dst)] = self.now + self.rng.randint(*f.partition_steps)
+            self.trace.append(f"{self.now}: link {src} -> {dst} cut (one way)")
         for r in list(self.up):
             if self.rng.random() < f.crash:
                 self._crash(r, "at a step")
@@ -203,26 +176,6 @@ class Sim:
             self.violations.append(f"hostile message: {type(exc).__name__}: {exc} for {str(d)[:200]}")
 
     # ------------------------------------------------------------------------------------------ workload
-    def _command(self) -> Command:
-        rng, k = self.rng, len(self.tasks)
-        roll = rng.random()
-        if roll < 0.45 or not self.tasks:
-            tid = f"t{k}" if rng.random() < 0.85 or not self.tasks else rng.choice(self.tasks)
-            if tid == f"t{k}":
-                self.tasks.append(tid)
-            text = f"F(a{tid})" if rng.random() < 0.8 else f"G(b{rng.randint(0, 3)})"
-            return AdmitTask.of(tid, rng.choice(("op1", "op2")), (text, "F(home)"))
-        tid = rng.choice(self.tasks)
-        if roll < 0.8:
-            alpha = tuple(rng.choice((*self.team, None)) for _ in range(2))
-            return Allocate(tid, AdmitTask.of(tid, "op1", (f"F(a{tid})", "F(home)")).digest, alpha,
-                            self.team[-1], self.team)
-        if roll < 0.88:
-            return DeclareLost(rng.choice(self.team), f"b{rng.randint(0, 2)}")
-        if roll < 0.96:
-            return Reallocate(f"{tid}/re{k}", tid, rng.choice(self.team), f"b{rng.randint(0, 2)}", (rng.randint(0, 1),))
-        return Cancel(tid, rng.choice(("op1", "op2")))
-
     def _propose(self, cmd: Command) -> bool:
         if not self.up:
             return False
@@ -261,7 +214,7 @@ class Sim:
         for _, _, m in due:
             self._deliver(m)
         if self.faulty and self.rng.random() < self.cfg.propose:
-            self._propose(self._command())
+            self._propose(workload(self.rng, self.tasks, self.team))
         self.violations += self.check.check(self.up.values())
 
     def run(self) -> Result:
@@ -272,6 +225,7 @@ class Sim:
                 return self._result()
         self.faulty = False
         self.side = None
+        self.cuts.clear()
         for r in list(self.down):
             self._restart(r, keep_disk=True)
         self.trace.append(f"{self.now}: faults stop")

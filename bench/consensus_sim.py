@@ -31,6 +31,7 @@ def main() -> int:
     a = p.parse_args()
     wall, cpu = time.perf_counter(), time.process_time()
     failed: list[tuple[int, str]] = []
+    settled: list[int] = []
     totals = {"robots 3": 0, "robots 5": 0, "steps": 0, "committed entries": 0, "crashes": 0,
               "crashes after a save, before sending": 0, "restarts without the disk": 0, "partitions": 0,
               "mangled messages refused": 0, "old messages replayed": 0}
@@ -45,6 +46,8 @@ def main() -> int:
             totals["crashes after a save, before sending"] += "before sending" in line
             totals["restarts without the disk"] += "WITHOUT its disk" in line
             totals["partitions"] += ": partition [" in line
+        if res.settled_in is not None:
+            settled.append(res.settled_in)
         totals["mangled messages refused"] += sim.refused
         totals["old messages replayed"] += sim.replayed
         if not res.ok:
@@ -73,6 +76,11 @@ def main() -> int:
         f"| seeds per second (wall) | {a.seeds / wall:.1f} |",
         f"| seeds per second (CPU) | {a.seeds / cpu:.1f} |",
     ] + [f"| {k} | {v} |" for k, v in totals.items()]
+    if settled:
+        settled.sort()
+        q = [settled[min(len(settled) - 1, int(f * len(settled)))] for f in (0.5, 0.99)]
+        lines.append(f"| steps from the end of the faults to a new proposal applied on every robot | median {q[0]}, "
+                     f"p99 {q[1]}, max {settled[-1]} (bound {250}) |")
     if failed:
         lines += ["", "Failing seeds (replay: `python -m taskupdate_ros.consensus.simulate --seed N`):", ""]
         lines += [f"* {s}: {v}" for s, v in failed[:50]]

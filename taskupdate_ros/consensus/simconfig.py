@@ -45,6 +45,7 @@ class Result:
     trace: list[str]
     committed: int = 0
     steps: int = 0
+    settled_in: int | None = None  # steps from the end of the faults until the new proposal was applied everywhere
 
     @property
     def ok(self) -> bool:

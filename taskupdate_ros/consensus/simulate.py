@@ -54,6 +54,7 @@ class Sim:
                                  "step " + ", ".join(f"{r} {v:.2f}" for r, v in self.rate.items())]
         self.violations: list[str] = []
         self.refused = self.replayed = 0  # hostile messages refused by from_dict; old messages replayed
+        self.settled_in: int | None = None
 
     # ------------------------------------------------------------------------------------------ robots
     def _new_storage(self, robot: str, life: int) -> Storage:
@@ -239,6 +240,7 @@ class Sim:
             tops = {rep.ledger.applied for rep in self.up.values()}
             if len(tops) == 1 and all(rep.ledger.task("liveness") is not None for rep in self.up.values()):
                 done = True
+                self.settled_in = self.now - start
                 break
         if not self.violations:
             fps = {rep.ledger.fingerprint() for rep in self.up.values()}
@@ -251,7 +253,7 @@ class Sim:
         return self._result()
 
     def _result(self) -> Result:
-        return Result(self.seed, self.violations, self.trace, self.check.top, self.now)
+        return Result(self.seed, self.violations, self.trace, self.check.top, self.now, self.settled_in)
 
 
 def run_seed(seed: int, cfg: SimConfig | None = None) -> Result:

@@ -246,3 +246,14 @@ def test_appends_are_bounded_by_their_text():
     c.step(8)
     assert c.reps[late].ledger.task("big5") is not None
     assert max(seen) == 1  # ~115,000 characters each: one entry per append (limit 200,000)
+
+
+def test_a_flood_of_proposals_is_bounded():
+    c = Cluster()
+    lead = c.leader()
+    c.reps[lead].node.cfg = RaftConfig(election_ticks=10, max_uncommitted=3)
+    c.down = set(TEAM) - {lead}  # nothing commits now (the followers were heard from just now)
+    results = [c.propose(lead, task(i)) for i in range(5)]
+    assert [r.accepted for r in results] == [True, True, True, False, False]
+    assert results[3].reason == "busy: 3 decisions not yet committed"
+    assert c.reps[lead].node.log.last_index() - c.reps[lead].node.log.committed == 3

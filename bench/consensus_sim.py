@@ -64,8 +64,9 @@ def main() -> int:
         "",
         "Each seed: 3 or 5 robots (`RaftNode` + `TeamLedger` + `MemoryStorage`), 250 steps of faults (drop 8 %, "
         "duplicate 4 %, 30 % of messages delayed 1-8 steps, every delivery reordered, partitions of 5-80 steps, "
-        "crashes at a step or after a save before sending, restarts after 1-40 steps, 30 % of them without the "
-        "disk (learners), clocks ticking 0.5-2x, mangled and replayed messages), then up to 250 steps without "
+        "one-way link cuts, crashes at a step, after a save before sending and right after granting a vote, "
+        "restarts after 1-40 steps (1-3 after a vote), 30 % of them without the disk (learners), clocks ticking "
+        "0.5-2x, mangled and replayed messages), then up to 250 steps without "
         "faults in which a new proposal must commit and apply on every robot. The invariants of docs/PROTOCOL.md "
         "are checked after every step.",
         "",

@@ -20,8 +20,8 @@ from taskupdate_ros.consensus import (
     MemoryStorage,
     RaftConfig,
     Replica,
-    SQLiteStorage,
     Snapshot,
+    SQLiteStorage,
 )
 
 TEAM = ("r1", "r2", "r3")

@@ -4,12 +4,13 @@ raises, its log stays bounded, and it never applies an index twice or differentl
 
 from __future__ import annotations
 
+import json
 import random
 
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from taskupdate_ros.consensus import AdmitTask, Entry, MemoryStorage, Noop, RaftConfig, Replica, Snapshot, TeamLedger
+from taskupdate_ros.consensus import AdmitTask, Entry, MemoryStorage, Noop, RaftConfig, Replica, TeamLedger
 from taskupdate_ros.consensus.messages import Append, AppendResponse, InstallSnapshot, VoteRequest, VoteResponse
 
 TEAM = ("r1", "r2", "r3")
@@ -43,11 +44,15 @@ def build(rep: Replica, ev: tuple[int, int, int, int, int, int, bool, int]):
         return AppendResponse(term, src, "r1", flag, max(0, log.last_index() + a) * (10**6 if far == 8 else 1),
                               far != 0)
     if k == "snapshot":
-        index = max(0, log.committed + b)
+        index = max(1, log.committed + b)
         led = TeamLedger(TEAM)
-        data = led.snapshot() if flag else {"version": 1, "applied": index, "fingerprint": "f" * 64,
-                                            "tasks": [], "lost": []}
-        return InstallSnapshot(term, src, "r1", Snapshot(index, min(term, max(0, n.term + a)), data))
+        text = json.dumps(led.snapshot() if flag else {"version": 1, "applied": index, "fingerprint": "f" * 64,
+                                                       "tasks": [], "lost": []})
+        if far == 7:
+            text = text[:-1]  # not JSON once whole
+        cut = (len(text) * max(0, c)) // 6 if a > 0 else 0  # the whole text, or its tail from a cut
+        return InstallSnapshot(max(term, 1), src, "r1", index, max(1, min(max(term, 1), n.term + a)), cut, len(text),
+                               text[cut:] or "x")
     return k
 
 

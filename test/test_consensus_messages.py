@@ -17,7 +17,6 @@ from taskupdate_ros.consensus import (
     Entry,
     Noop,
     Reallocate,
-    Snapshot,
     message_from_dict,
 )
 from taskupdate_ros.consensus.messages import (
@@ -25,6 +24,7 @@ from taskupdate_ros.consensus.messages import (
     Append,
     AppendResponse,
     InstallSnapshot,
+    SnapshotResponse,
     VoteRequest,
     VoteResponse,
 )
@@ -37,7 +37,8 @@ MESSAGES = [
     VoteResponse(3, "r2", "r1", False, True),
     Append(4, "r1", "r3", 2, 1, tuple(Entry(3 + i, 4, c) for i, c in enumerate(COMMANDS)), 2),
     AppendResponse(4, "r3", "r1", True, 8, False),
-    InstallSnapshot(5, "r1", "r2", Snapshot(9, 4, {"version": 1})),
+    InstallSnapshot(5, "r1", "r2", 9, 4, 100, 250, "x" * 150),
+    SnapshotResponse(5, "r2", "r1", 9, 250),
 ]
 
 
@@ -83,8 +84,10 @@ def test_hostile_fields_are_named():
                         "subtasks": [1, 1]}
     assert "distinct" in bad(append_dict(entries=[entry]))
     snap = MESSAGES[4].to_dict()
-    snap["snapshot"]["term"] = 99
-    assert "snapshot term" in bad(snap)
+    assert "snap_term must be an integer in [1, 5]" in bad({**snap, "snap_term": 99})
+    assert "chunk must be a non-empty string of at most 150" in bad({**snap, "chunk": "x" * 151})  # past total
+    assert "total must be an integer" in bad({**snap, "total": 10**9})
+    assert "offset must be an integer" in bad({**snap, "offset": 250})
 
 
 def json_values():

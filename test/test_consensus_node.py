@@ -15,7 +15,8 @@ TEAM = ("robot1", "robot2", "robot3")
 
 
 class Team:
-    def __init__(self, disks=None):
+    def __init__(self, disks=None, compact_after=256, chunk=200_000):
+        self.compact_after, self.chunk = compact_after, chunk
         self.bus = LocalBus()
         self.cut: set[str] = set()
         self.bus.fault = lambda topic, data, src, dst: [] if ({src, dst} & self.cut and src != dst) else None
@@ -26,7 +27,8 @@ class Team:
     def start(self, r):
         t = LocalTransport(r, self.bus)
         return ConsensusNode(t, messages.Codec(None, t.now), r, TEAM, self.disks[r], tick_period=0.1,
-                             config=RaftConfig(election_ticks=10), seed=f"test/{r}",
+                             config=RaftConfig(election_ticks=10, snapshot_chunk=self.chunk),
+                             compact_after=self.compact_after, seed=f"test/{r}",
                              on_commit=lambda o, e, r=r: self.committed[r].append(o.task_id or o.status))
 
     def leader(self, among=TEAM):
@@ -110,3 +112,23 @@ def test_restart_from_the_sqlite_store(tmp_path):
     lead = team.leader()
     assert team.nodes[lead].propose(task(3)).accepted
     assert team.bus.run(until=lambda: all(team.admitted(r) == ["t3"] for r in TEAM), duration=5.0)  # none re-run
+
+
+def test_a_robot_behind_the_compaction_point_catches_up_from_the_snapshot_in_chunks():
+    team = Team(compact_after=5, chunk=500)
+    lead = team.leader()
+    late = next(r for r in TEAM if r != lead)
+    team.cut = {late}
+    for i in range(20):
+        assert team.nodes[lead].propose(task(i)).accepted
+        team.bus.run(duration=0.05)
+    others = [r for r in TEAM if r != late]
+    assert team.bus.run(until=lambda: all(len(team.admitted(r)) == 20 for r in others), duration=10.0)
+    assert team.nodes[lead].replica.node.log.offset > 0  # compacted: the late robot needs the snapshot
+    team.cut = set()
+    rep = team.nodes[late].replica
+    assert team.bus.run(until=lambda: rep.ledger.task("t19") is not None, duration=20.0)
+    assert rep.ledger.fingerprint() == team.nodes[lead].replica.ledger.fingerprint()
+    tail = team.admitted(late)  # what the snapshot brought is state; only the entries after it are applied
+    assert "t0" not in tail and tail == [f"t{i}" for i in range(20 - len(tail), 20)]
+    assert all(n.invalid == 0 for n in team.nodes.values())

@@ -5,6 +5,8 @@ from __future__ import annotations
 
 import random
 
+import pytest
+
 from taskupdate_ros.consensus import AdmitTask, DeclareLost, Entry, MemoryStorage, RaftConfig, Replica
 from taskupdate_ros.consensus.messages import Append, InstallSnapshot
 from taskupdate_ros.consensus.raft import LEADER
@@ -14,8 +16,8 @@ CFG = RaftConfig(election_ticks=10)
 
 
 class Cluster:
-    def __init__(self, team=TEAM, learners=(), compact_after=256, seed=0):
-        self.team, self.compact_after, self.seed = team, compact_after, seed
+    def __init__(self, team=TEAM, learners=(), compact_after=256, seed=0, cfg=CFG):
+        self.team, self.compact_after, self.seed, self.cfg = team, compact_after, seed, cfg
         self.disk = {r: MemoryStorage() for r in team}
         for r in learners:
             self.disk[r].set_voter(False)
@@ -26,7 +28,7 @@ class Cluster:
         self.outcomes = {r: [] for r in team}
 
     def _start(self, r):
-        return Replica(r, self.team, self.disk[r], random.Random(f"{self.seed}{r}"), CFG,
+        return Replica(r, self.team, self.disk[r], random.Random(f"{self.seed}{r}"), self.cfg,
                        compact_after=self.compact_after)
 
     def process(self, r):
@@ -173,8 +175,9 @@ def test_a_hostile_append_cannot_rewrite_committed_entries():
         assert (rep.node.log.committed, rep.ledger.fingerprint(), rep.node.log.slice(1, committed)) == before
 
 
-def test_compaction_bounds_the_log_and_a_late_follower_gets_the_snapshot():
-    c = Cluster(compact_after=5)
+@pytest.mark.parametrize("chunk", [200_000, 97])
+def test_compaction_bounds_the_log_and_a_late_follower_gets_the_snapshot(chunk):
+    c = Cluster(compact_after=5, cfg=RaftConfig(election_ticks=10, snapshot_chunk=chunk))
     lead = c.leader()
     late = next(r for r in TEAM if r != lead)
     c.down = {late}
@@ -189,12 +192,14 @@ def test_compaction_bounds_the_log_and_a_late_follower_gets_the_snapshot():
     real = c.reps[late].step
 
     def spy(m):
-        sent.append(type(m))
+        sent.append(m)
         real(m)
 
     c.reps[late].step = spy
-    c.step(5)
-    assert InstallSnapshot in sent
+    c.step(40)
+    chunks = [m for m in sent if isinstance(m, InstallSnapshot)]
+    assert chunks and max(len(m.chunk) for m in chunks) <= chunk
+    assert (len({m.offset for m in chunks}) > 10) == (chunk < 1000)  # the small chunks: many pieces
     assert len({rep.ledger.fingerprint() for rep in c.reps.values()}) == 1
     assert c.reps[late].ledger.task("t29") is not None
 

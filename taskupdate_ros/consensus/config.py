@@ -4,7 +4,14 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from taskupdate_ros.consensus.messages import MAX_ENTRIES_PER_MESSAGE, Entry, HardState, Message, Snapshot
+from taskupdate_ros.consensus.messages import (
+    MAX_CHUNK_CHARS,
+    MAX_ENTRIES_PER_MESSAGE,
+    Entry,
+    HardState,
+    Message,
+    Snapshot,
+)
 
 
 @dataclass(frozen=True)
@@ -14,6 +21,7 @@ class RaftConfig:
     max_entries_per_message: int = MAX_ENTRIES_PER_MESSAGE
     max_append_chars: int = 200_000  # an append carries entries up to about this much text (one at least), so
     # that its wire form stays under the transport's 1 MB (an entry is at most 64 x 2,000 characters)
+    snapshot_chunk: int = MAX_CHUNK_CHARS  # characters of snapshot text per message
     max_uncommitted: int = 1024  # a leader refuses proposals beyond this many entries not yet committed
     max_apply: int = 256  # committed entries per Ready
     pre_vote: bool = True

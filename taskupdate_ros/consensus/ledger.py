@@ -34,6 +34,7 @@ class LedgerLimits:
     per_operator: int = 32  # open (admitted, not allocated) tasks per operator
     total: int = 128  # open tasks in all
     max_tasks: int = 10_000  # task ids remembered for the team's life (then: a new team epoch)
+    max_chars: int = 8_000_000  # characters of sub-task text in all those tasks (a snapshot stays under 16 M)
 
 
 @dataclass(frozen=True)
@@ -83,6 +84,7 @@ class TeamLedger:
         self.lost: dict[tuple[str, str], int] = {}  # (robot, boot) -> the index that declared it lost
         self.open_by: dict[str, int] = {}  # operator -> open tasks
         self.applied = 0
+        self.chars = 0  # sub-task text of every task remembered
         self._fp = hashlib.sha256(b"team-ledger").hexdigest()
 
     # ------------------------------------------------------------------------------------------ queries
@@ -129,9 +131,10 @@ class TeamLedger:
                            f"(digest {old.admit.digest[:12]}, this one {c.digest[:12]})")
         if task_digest(c.subtasks, c.mode) != c.digest:
             return Outcome(i, "refused", c.task_id, f"task {c.task_id}: digest does not match its content")
-        if len(self.tasks) >= self.limits.max_tasks:
-            return Outcome(i, "refused", c.task_id, f"ledger full ({self.limits.max_tasks} task ids): "
-                           "start a new team epoch")
+        size = sum(len(t) for t in c.subtasks)
+        if len(self.tasks) >= self.limits.max_tasks or self.chars + size > self.limits.max_chars:
+            return Outcome(i, "refused", c.task_id, f"ledger full ({len(self.tasks)} task ids, {self.chars} "
+                           "characters of sub-tasks): start a new team epoch")
         if origin is None:
             mine, total = self.open_by.get(c.operator, 0), sum(self.open_by.values())
             if mine >= self.limits.per_operator:
@@ -141,6 +144,7 @@ class TeamLedger:
                 return Outcome(i, "refused", c.task_id, f"the team's queue is full ({total} tasks, "
                                f"limit {self.limits.total})")
         self.tasks[c.task_id] = Task(c, i, origin=origin)
+        self.chars += size
         self.open_by[c.operator] = self.open_by.get(c.operator, 0) + 1
         return Outcome(i, "admitted", c.task_id)
 
@@ -226,6 +230,7 @@ class TeamLedger:
         for k, raw in enumerate(v.array(d, "tasks", "snapshot data", led.limits.max_tasks)):
             t = Task.from_dict(raw, f"snapshot data.tasks[{k}]")
             led.tasks[t.admit.task_id] = t
+            led.chars += sum(len(x) for x in t.admit.subtasks)
             if t.status == OPEN:
                 led.open_by[t.admit.operator] = led.open_by.get(t.admit.operator, 0) + 1
         for k, item in enumerate(v.array(d, "lost", "snapshot data", 100_000)):

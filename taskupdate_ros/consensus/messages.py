@@ -15,6 +15,8 @@ from taskupdate_ros.consensus.commands import Command, command_from_dict
 from taskupdate_ros.consensus.validate import ConsensusError
 
 MAX_ENTRIES_PER_MESSAGE = 64
+MAX_CHUNK_CHARS = 200_000  # characters of snapshot text in one message
+MAX_SNAPSHOT_CHARS = 16_000_000  # characters of one snapshot's text (the ledger's max_chars keeps under it)
 
 
 @dataclass(frozen=True)
@@ -164,27 +166,57 @@ class AppendResponse:
 
 @dataclass(frozen=True)
 class InstallSnapshot:
+    """One chunk of the leader's snapshot (the canonical JSON text of its data): ``chunk`` is the text from
+    ``offset`` on, of ``total`` characters in all."""
+
     term: int
     src: str
     dst: str
-    snapshot: Snapshot
+    index: int
+    snap_term: int
+    offset: int
+    total: int
+    chunk: str
     kind: ClassVar[str] = "snapshot"
 
     def to_dict(self) -> dict[str, Any]:
-        return {"kind": self.kind, "term": self.term, "src": self.src, "dst": self.dst,
-                "snapshot": self.snapshot.to_dict()}
+        return {"kind": self.kind, "term": self.term, "src": self.src, "dst": self.dst, "index": self.index,
+                "snap_term": self.snap_term, "offset": self.offset, "total": self.total, "chunk": self.chunk}
 
     @classmethod
     def from_dict(cls, d: dict[str, Any], where: str, members: Collection[str] | None) -> InstallSnapshot:
         term, src, dst = _head(d, where, members)
-        snap = Snapshot.from_dict(d.get("snapshot"), where + ".snapshot")
-        if snap.term > term:
-            raise ConsensusError(f"{where}: snapshot term {snap.term} is above the message's term {term}")
-        return cls(term, src, dst, snap)
+        index, snap_term = v.integer(d, "index", where, 1), v.integer(d, "snap_term", where, 1, term)
+        total = v.integer(d, "total", where, 1, MAX_SNAPSHOT_CHARS)
+        offset = v.integer(d, "offset", where, 0, total - 1)
+        chunk = v.string(d, "chunk", where, min(MAX_CHUNK_CHARS, total - offset))
+        return cls(term, src, dst, index, snap_term, offset, total, chunk)
 
 
-Message = VoteRequest | VoteResponse | Append | AppendResponse | InstallSnapshot
-_KINDS: dict[str, Any] = {c.kind: c for c in (VoteRequest, VoteResponse, Append, AppendResponse, InstallSnapshot)}
+@dataclass(frozen=True)
+class SnapshotResponse:
+    """A follower holds the first ``offset`` characters of the leader's snapshot at ``index``."""
+
+    term: int
+    src: str
+    dst: str
+    index: int
+    offset: int
+    kind: ClassVar[str] = "snapshot_resp"
+
+    def to_dict(self) -> dict[str, Any]:
+        return {"kind": self.kind, "term": self.term, "src": self.src, "dst": self.dst, "index": self.index,
+                "offset": self.offset}
+
+    @classmethod
+    def from_dict(cls, d: dict[str, Any], where: str, members: Collection[str] | None) -> SnapshotResponse:
+        term, src, dst = _head(d, where, members)
+        return cls(term, src, dst, v.integer(d, "index", where), v.integer(d, "offset", where, 0, MAX_SNAPSHOT_CHARS))
+
+
+Message = VoteRequest | VoteResponse | Append | AppendResponse | InstallSnapshot | SnapshotResponse
+_KINDS: dict[str, Any] = {c.kind: c for c in (VoteRequest, VoteResponse, Append, AppendResponse, InstallSnapshot,
+                                              SnapshotResponse)}
 
 
 def message_from_dict(d: Any, members: Collection[str] | None = None, where: str = "raft message") -> Message:

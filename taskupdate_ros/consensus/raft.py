@@ -9,7 +9,7 @@ hard state and entries, then send the messages, then apply the committed entries
 from __future__ import annotations
 
 import random
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 
 from taskupdate_ros.consensus.commands import Command, Noop
 from taskupdate_ros.consensus.config import Proposal, RaftConfig, Ready
@@ -22,10 +22,13 @@ from taskupdate_ros.consensus.messages import (
     InstallSnapshot,
     Message,
     Snapshot,
+    SnapshotResponse,
     VoteRequest,
     VoteResponse,
 )
 from taskupdate_ros.consensus.replication import LEADER, Replication
+from taskupdate_ros.consensus.snapshots import Assembly, Outgoing
+from taskupdate_ros.consensus.validate import ConsensusError
 
 __all__ = ["CANDIDATE", "FOLLOWER", "LEADER", "PRE_CANDIDATE", "Proposal", "RaftConfig", "RaftNode", "Ready"]
 
@@ -35,7 +38,10 @@ FOLLOWER, PRE_CANDIDATE, CANDIDATE = "follower", "pre-candidate", "candidate"
 class RaftNode(Replication):
     def __init__(self, node_id: str, team: Sequence[str], rng: random.Random, config: RaftConfig | None = None,
                  *, hard_state: HardState | None = None, snapshot: Snapshot | None = None,
-                 entries: Sequence[Entry] = (), applied: int = 0, voter: bool = True) -> None:
+                 entries: Sequence[Entry] = (), applied: int = 0, voter: bool = True,
+                 accept_snapshot: Callable[[Snapshot], bool] | None = None) -> None:
+        """``accept_snapshot``: checks a snapshot received whole before the log is restored from it (the
+        replica: is it a ledger at its index)."""
         if node_id not in team:
             raise ValueError(f"{node_id} is not in the team {list(team)}")
         self.id, self.team, self.voter = node_id, tuple(team), voter
@@ -57,7 +63,11 @@ class RaftNode(Replication):
         self.active: set[str] = set()
         self.heard: dict[str, int] = {}
         self.msgs: list[Message] = []
-        self.refused = 0  # appends refused for changing a committed entry (broken or hostile leaders)
+        self.refused = 0  # appends and snapshots refused (broken or hostile leaders)
+        self.assembly = Assembly()
+        self.outgoing = Outgoing()
+        self.snap_sent: dict[str, tuple[int, int]] = {}  # leader: follower -> (snapshot index, chars it holds)
+        self.accept_snapshot = accept_snapshot
 
     # ------------------------------------------------------------------------------------------ views
     def reachable(self) -> int:
@@ -129,6 +139,8 @@ class RaftNode(Replication):
             self._on_append_response(m)
         elif isinstance(m, InstallSnapshot):
             self._on_snapshot(m)
+        elif isinstance(m, SnapshotResponse):
+            self._on_snapshot_response(m)
 
     # ------------------------------------------------------------------------------------------ output
     def has_ready(self) -> bool:
@@ -255,12 +267,23 @@ class RaftNode(Replication):
     def _on_snapshot(self, m: InstallSnapshot) -> None:
         if not self._follow(m.src):
             return
-        s = m.snapshot
-        if s.index > self.log.committed:
-            if self.log.term(s.index) == s.term:
-                self.log.commit_to(s.index)
-            else:
-                self.log.restore(s)
+        if m.index > self.log.committed and self.log.term(m.index) == m.snap_term:
+            self.log.commit_to(m.index)  # it holds the entry the snapshot ends at: nothing to restore
+        if m.index <= self.log.committed:
+            self._send(AppendResponse(self.term, self.id, m.src, True, self.log.committed, self.voter))
+            return
+        try:
+            held, snap = self.assembly.add(m)
+        except ConsensusError:
+            snap, held = None, 0
+            self.refused += 1
+        if snap is not None and self.accept_snapshot is not None and not self.accept_snapshot(snap):
+            snap, held = None, 0
+            self.refused += 1
+        if snap is None:
+            self._send(SnapshotResponse(self.term, self.id, m.src, m.index, held))
+            return
+        self.log.restore(snap)
         self._send(AppendResponse(self.term, self.id, m.src, True, self.log.committed, self.voter))
 
     def _send(self, m: Message) -> None:

@@ -8,7 +8,7 @@ from collections.abc import Sequence
 
 from taskupdate_ros.consensus.commands import Command
 from taskupdate_ros.consensus.ledger import LedgerLimits, Outcome, TeamLedger
-from taskupdate_ros.consensus.messages import Entry, InstallSnapshot, Message, Snapshot
+from taskupdate_ros.consensus.messages import Entry, Message, Snapshot
 from taskupdate_ros.consensus.raft import Proposal, RaftConfig, RaftNode
 from taskupdate_ros.consensus.storage import Storage
 from taskupdate_ros.consensus.validate import ConsensusError
@@ -30,7 +30,8 @@ class Replica:
             if self.ledger.applied < e.index <= min(p.applied, p.hard_state.commit):
                 self.ledger.apply(e)
         self.node = RaftNode(node_id, team, rng, config, hard_state=p.hard_state, snapshot=p.snapshot,
-                             entries=p.entries, applied=self.ledger.applied, voter=p.voter)
+                             entries=p.entries, applied=self.ledger.applied, voter=p.voter,
+                             accept_snapshot=self._accept)
         self._restored: tuple[Snapshot, TeamLedger] | None = None
         self.bad_snapshots = 0
         self.last_applied: tuple[Entry, ...] = ()  # the entries the last process() applied
@@ -46,16 +47,19 @@ class Replica:
         return self.node.propose(command)
 
     def step(self, m: Message) -> None:
-        if isinstance(m, InstallSnapshot) and m.dst == self.node.id:
-            try:
-                led = TeamLedger.from_snapshot(m.snapshot.data, self.team, self.limits)
-                if led.applied != m.snapshot.index:
-                    raise ConsensusError(f"snapshot at {m.snapshot.index} holds a ledger at {led.applied}")
-            except ConsensusError:
-                self.bad_snapshots += 1
-                return
-            self._restored = (m.snapshot, led)
         self.node.step(m)
+
+    def _accept(self, snap: Snapshot) -> bool:
+        """A snapshot received whole is a ledger at its index (kept for process(), which restores it)."""
+        try:
+            led = TeamLedger.from_snapshot(snap.data, self.team, self.limits)
+            if led.applied != snap.index:
+                raise ConsensusError(f"snapshot at {snap.index} holds a ledger at {led.applied}")
+        except ConsensusError:
+            self.bad_snapshots += 1
+            return False
+        self._restored = (snap, led)
+        return True
 
     def process(self) -> tuple[list[Message], list[Outcome]]:
         """Persist what the node decided, apply what is committed; the messages to send now (after the save)."""

@@ -6,7 +6,8 @@ from __future__ import annotations
 from taskupdate_ros.consensus.commands import size_hint
 from taskupdate_ros.consensus.config import RaftConfig
 from taskupdate_ros.consensus.log import RaftLog
-from taskupdate_ros.consensus.messages import Append, AppendResponse, Entry, InstallSnapshot, Message
+from taskupdate_ros.consensus.messages import Append, AppendResponse, Entry, InstallSnapshot, Message, SnapshotResponse
+from taskupdate_ros.consensus.snapshots import Outgoing
 
 LEADER = "leader"
 
@@ -25,6 +26,8 @@ class Replication:
     match: dict[str, int]
     peer_voter: dict[str, bool]
     active: set[str]
+    outgoing: Outgoing
+    snap_sent: dict[str, tuple[int, int]]
 
     def _send(self, m: Message) -> None:
         raise NotImplementedError
@@ -67,7 +70,7 @@ class Replication:
         prev = self.next[p] - 1
         prev_term = self.log.term(prev)
         if prev_term is None:  # compacted away: catch the follower up from the snapshot
-            self._send(InstallSnapshot(self.term, self.id, p, self.log.snapshot))
+            self._send_snapshot(p)
             return
         entries: list[Entry] = []
         size = 0
@@ -77,3 +80,19 @@ class Replication:
                 break
             entries.append(e)
         self._send(Append(self.term, self.id, p, prev, prev_term, tuple(entries), self.log.committed))
+
+    def _send_snapshot(self, p: str) -> None:
+        s = self.log.snapshot
+        text = self.outgoing.text(s)
+        index, held = self.snap_sent.get(p, (0, 0))
+        off = held if index == s.index and held < len(text) else 0
+        chunk = text[off:off + self.cfg.snapshot_chunk]
+        self._send(InstallSnapshot(self.term, self.id, p, s.index, s.term, off, len(text), chunk))
+
+    def _on_snapshot_response(self, m: SnapshotResponse) -> None:
+        if self.role != LEADER or m.index != self.log.snapshot.index:
+            return
+        if self.peer_voter[m.src]:
+            self.active.add(m.src)
+        self.snap_sent[m.src] = (m.index, m.offset)
+        self._send_snapshot(m.src)

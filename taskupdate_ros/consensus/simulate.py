@@ -33,7 +33,9 @@ class Sim:
         n = self.cfg.robots or self.rng.choice((3, 5))
         self.team = tuple(f"r{i}" for i in range(1, n + 1))
         self.raft = RaftConfig(election_ticks=self.rng.choice((8, 10, 16)),
-                               heartbeat_ticks=self.rng.choice((1, 2, 3)))
+                               heartbeat_ticks=self.rng.choice((1, 2, 3)),
+                               # (its own draw: the scheduler's draws stay those of the seed)
+                               snapshot_chunk=random.Random(f"{seed}/chunk").choice((300, 3000, 200_000)))
         self.rate = {r: self.rng.uniform(*self.cfg.faults.drift) for r in self.team}
         self.acc = dict.fromkeys(self.team, 0.0)
         self.disk: dict[str, Storage] = {r: self._new_storage(r, 0) for r in self.team}

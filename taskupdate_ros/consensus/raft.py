@@ -13,7 +13,8 @@ from collections.abc import Callable, Sequence
 
 from taskupdate_ros.consensus.commands import Command, Noop
 from taskupdate_ros.consensus.config import Proposal, RaftConfig, Ready
-from taskupdate_ros.consensus.log import CommittedConflict, RaftLog
+from taskupdate_ros.consensus.following import Following
+from taskupdate_ros.consensus.log import RaftLog
 from taskupdate_ros.consensus.messages import (
     Append,
     AppendResponse,
@@ -28,14 +29,13 @@ from taskupdate_ros.consensus.messages import (
 )
 from taskupdate_ros.consensus.replication import LEADER, Replication
 from taskupdate_ros.consensus.snapshots import Assembly, Outgoing
-from taskupdate_ros.consensus.validate import ConsensusError
 
 __all__ = ["CANDIDATE", "FOLLOWER", "LEADER", "PRE_CANDIDATE", "Proposal", "RaftConfig", "RaftNode", "Ready"]
 
 FOLLOWER, PRE_CANDIDATE, CANDIDATE = "follower", "pre-candidate", "candidate"
 
 
-class RaftNode(Replication):
+class RaftNode(Replication, Following):
     def __init__(self, node_id: str, team: Sequence[str], rng: random.Random, config: RaftConfig | None = None,
                  *, hard_state: HardState | None = None, snapshot: Snapshot | None = None,
                  entries: Sequence[Entry] = (), applied: int = 0, voter: bool = True,
@@ -239,52 +239,6 @@ class RaftNode(Replication):
             self._become_follower(self.term, leader)
         self.leader, self.elapsed = leader, 0
         return True
-
-    def _on_append(self, m: Append) -> None:
-        if not self._follow(m.src):
-            return
-        if m.prev_index < self.log.committed:
-            self._send(AppendResponse(self.term, self.id, m.src, True, self.log.committed, self.voter))
-            return
-        end = m.prev_index + len(m.entries)
-        if end - max(self.log.committed, min(m.commit, end)) > self.cfg.max_uncommitted + len(m.entries):
-            self.refused += 1  # an honest leader never has this many entries uncommitted: bound the log
-            return
-        try:
-            last = self.log.maybe_append(m.prev_index, m.prev_term, m.entries, m.commit)
-        except CommittedConflict:
-            self.refused += 1
-            return
-        if last is None:
-            hint = max(self.log.committed, min(m.prev_index - 1, self.log.last_index()))
-            t = self.log.term(hint)
-            while hint > self.log.committed and self.log.term(hint) == t:
-                hint -= 1  # the whole term may differ: resend from its first entry (Raft section 5.3)
-            self._send(AppendResponse(self.term, self.id, m.src, False, hint, self.voter))
-        else:
-            self._send(AppendResponse(self.term, self.id, m.src, True, last, self.voter))
-
-    def _on_snapshot(self, m: InstallSnapshot) -> None:
-        if not self._follow(m.src):
-            return
-        if m.index > self.log.committed and self.log.term(m.index) == m.snap_term:
-            self.log.commit_to(m.index)  # it holds the entry the snapshot ends at: nothing to restore
-        if m.index <= self.log.committed:
-            self._send(AppendResponse(self.term, self.id, m.src, True, self.log.committed, self.voter))
-            return
-        try:
-            held, snap = self.assembly.add(m)
-        except ConsensusError:
-            snap, held = None, 0
-            self.refused += 1
-        if snap is not None and self.accept_snapshot is not None and not self.accept_snapshot(snap):
-            snap, held = None, 0
-            self.refused += 1
-        if snap is None:
-            self._send(SnapshotResponse(self.term, self.id, m.src, m.index, held))
-            return
-        self.log.restore(snap)
-        self._send(AppendResponse(self.term, self.id, m.src, True, self.log.committed, self.voter))
 
     def _send(self, m: Message) -> None:
         self.msgs.append(m)

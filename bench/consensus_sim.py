@@ -66,7 +66,8 @@ def main() -> int:
         "duplicate 4 %, 30 % of messages delayed 1-8 steps, every delivery reordered, partitions of 5-80 steps, "
         "one-way link cuts, crashes at a step, after a save before sending and right after granting a vote, "
         "restarts after 1-40 steps (1-3 after a vote), 30 % of them without the disk (learners), clocks ticking "
-        "0.5-2x, mangled and replayed messages), then up to 250 steps without "
+        "0.5-2x, mangled and replayed messages; snapshots in chunks of 300, 3,000 or 200,000 characters), then up "
+        "to 250 steps without "
         "faults in which a new proposal must commit and apply on every robot. The invariants of docs/PROTOCOL.md "
         "are checked after every step.",
         "",

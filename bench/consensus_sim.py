@@ -31,6 +31,7 @@ def main() -> int:
     a = p.parse_args()
     wall, cpu = time.perf_counter(), time.process_time()
     failed: list[tuple[int, str]] = []
+    settled: list[int] = []
     totals = {"robots 3": 0, "robots 5": 0, "steps": 0, "committed entries": 0, "crashes": 0,
               "crashes after a save, before sending": 0, "restarts without the disk": 0, "partitions": 0,
               "mangled messages refused": 0, "old messages replayed": 0}
@@ -45,6 +46,8 @@ def main() -> int:
             totals["crashes after a save, before sending"] += "before sending" in line
             totals["restarts without the disk"] += "WITHOUT its disk" in line
             totals["partitions"] += ": partition [" in line
+        if res.settled_in is not None:
+            settled.append(res.settled_in)
         totals["mangled messages refused"] += sim.refused
         totals["old messages replayed"] += sim.replayed
         if not res.ok:
@@ -61,8 +64,10 @@ def main() -> int:
         "",
         "Each seed: 3 or 5 robots (`RaftNode` + `TeamLedger` + `MemoryStorage`), 250 steps of faults (drop 8 %, "
         "duplicate 4 %, 30 % of messages delayed 1-8 steps, every delivery reordered, partitions of 5-80 steps, "
-        "crashes at a step or after a save before sending, restarts after 1-40 steps, 30 % of them without the "
-        "disk (learners), clocks ticking 0.5-2x, mangled and replayed messages), then up to 250 steps without "
+        "one-way link cuts, crashes at a step, after a save before sending and right after granting a vote, "
+        "restarts after 1-40 steps (1-3 after a vote), 30 % of them without the disk (learners), clocks ticking "
+        "0.5-2x, mangled and replayed messages; snapshots in chunks of 300, 3,000 or 200,000 characters), then up "
+        "to 250 steps without "
         "faults in which a new proposal must commit and apply on every robot. The invariants of docs/PROTOCOL.md "
         "are checked after every step.",
         "",
@@ -73,6 +78,11 @@ def main() -> int:
         f"| seeds per second (wall) | {a.seeds / wall:.1f} |",
         f"| seeds per second (CPU) | {a.seeds / cpu:.1f} |",
     ] + [f"| {k} | {v} |" for k, v in totals.items()]
+    if settled:
+        settled.sort()
+        q = [settled[min(len(settled) - 1, int(f * len(settled)))] for f in (0.5, 0.99)]
+        lines.append(f"| steps from the end of the faults to a new proposal applied on every robot | median {q[0]}, "
+                     f"p99 {q[1]}, max {settled[-1]} (bound {250}) |")
     if failed:
         lines += ["", "Failing seeds (replay: `python -m taskupdate_ros.consensus.simulate --seed N`):", ""]
         lines += [f"* {s}: {v}" for s, v in failed[:50]]

@@ -9,11 +9,12 @@ hard state and entries, then send the messages, then apply the committed entries
 from __future__ import annotations
 
 import random
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 
 from taskupdate_ros.consensus.commands import Command, Noop
 from taskupdate_ros.consensus.config import Proposal, RaftConfig, Ready
-from taskupdate_ros.consensus.log import CommittedConflict, RaftLog
+from taskupdate_ros.consensus.following import Following
+from taskupdate_ros.consensus.log import RaftLog
 from taskupdate_ros.consensus.messages import (
     Append,
     AppendResponse,
@@ -22,20 +23,25 @@ from taskupdate_ros.consensus.messages import (
     InstallSnapshot,
     Message,
     Snapshot,
+    SnapshotResponse,
     VoteRequest,
     VoteResponse,
 )
 from taskupdate_ros.consensus.replication import LEADER, Replication
+from taskupdate_ros.consensus.snapshots import Assembly, Outgoing
 
 __all__ = ["CANDIDATE", "FOLLOWER", "LEADER", "PRE_CANDIDATE", "Proposal", "RaftConfig", "RaftNode", "Ready"]
 
 FOLLOWER, PRE_CANDIDATE, CANDIDATE = "follower", "pre-candidate", "candidate"
 
 
-class RaftNode(Replication):
+class RaftNode(Replication, Following):
     def __init__(self, node_id: str, team: Sequence[str], rng: random.Random, config: RaftConfig | None = None,
                  *, hard_state: HardState | None = None, snapshot: Snapshot | None = None,
-                 entries: Sequence[Entry] = (), applied: int = 0, voter: bool = True) -> None:
+                 entries: Sequence[Entry] = (), applied: int = 0, voter: bool = True,
+                 accept_snapshot: Callable[[Snapshot], bool] | None = None) -> None:
+        """``accept_snapshot``: checks a snapshot received whole before the log is restored from it (the
+        replica: is it a ledger at its index)."""
         if node_id not in team:
             raise ValueError(f"{node_id} is not in the team {list(team)}")
         self.id, self.team, self.voter = node_id, tuple(team), voter
@@ -57,7 +63,11 @@ class RaftNode(Replication):
         self.active: set[str] = set()
         self.heard: dict[str, int] = {}
         self.msgs: list[Message] = []
-        self.refused = 0  # appends refused for changing a committed entry (broken or hostile leaders)
+        self.refused = 0  # appends and snapshots refused (broken or hostile leaders)
+        self.assembly = Assembly()
+        self.outgoing = Outgoing()
+        self.snap_sent: dict[str, tuple[int, int]] = {}  # leader: follower -> (snapshot index, chars it holds)
+        self.accept_snapshot = accept_snapshot
 
     # ------------------------------------------------------------------------------------------ views
     def reachable(self) -> int:
@@ -129,6 +139,8 @@ class RaftNode(Replication):
             self._on_append_response(m)
         elif isinstance(m, InstallSnapshot):
             self._on_snapshot(m)
+        elif isinstance(m, SnapshotResponse):
+            self._on_snapshot_response(m)
 
     # ------------------------------------------------------------------------------------------ output
     def has_ready(self) -> bool:
@@ -227,41 +239,6 @@ class RaftNode(Replication):
             self._become_follower(self.term, leader)
         self.leader, self.elapsed = leader, 0
         return True
-
-    def _on_append(self, m: Append) -> None:
-        if not self._follow(m.src):
-            return
-        if m.prev_index < self.log.committed:
-            self._send(AppendResponse(self.term, self.id, m.src, True, self.log.committed, self.voter))
-            return
-        end = m.prev_index + len(m.entries)
-        if end - max(self.log.committed, min(m.commit, end)) > self.cfg.max_uncommitted + len(m.entries):
-            self.refused += 1  # an honest leader never has this many entries uncommitted: bound the log
-            return
-        try:
-            last = self.log.maybe_append(m.prev_index, m.prev_term, m.entries, m.commit)
-        except CommittedConflict:
-            self.refused += 1
-            return
-        if last is None:
-            hint = max(self.log.committed, min(m.prev_index - 1, self.log.last_index()))
-            t = self.log.term(hint)
-            while hint > self.log.committed and self.log.term(hint) == t:
-                hint -= 1  # the whole term may differ: resend from its first entry (Raft section 5.3)
-            self._send(AppendResponse(self.term, self.id, m.src, False, hint, self.voter))
-        else:
-            self._send(AppendResponse(self.term, self.id, m.src, True, last, self.voter))
-
-    def _on_snapshot(self, m: InstallSnapshot) -> None:
-        if not self._follow(m.src):
-            return
-        s = m.snapshot
-        if s.index > self.log.committed:
-            if self.log.term(s.index) == s.term:
-                self.log.commit_to(s.index)
-            else:
-                self.log.restore(s)
-        self._send(AppendResponse(self.term, self.id, m.src, True, self.log.committed, self.voter))
 
     def _send(self, m: Message) -> None:
         self.msgs.append(m)

@@ -5,6 +5,8 @@ from __future__ import annotations
 
 import random
 
+import pytest
+
 from taskupdate_ros.consensus import AdmitTask, DeclareLost, Entry, MemoryStorage, RaftConfig, Replica
 from taskupdate_ros.consensus.messages import Append, InstallSnapshot
 from taskupdate_ros.consensus.raft import LEADER
@@ -14,8 +16,8 @@ CFG = RaftConfig(election_ticks=10)
 
 
 class Cluster:
-    def __init__(self, team=TEAM, learners=(), compact_after=256, seed=0):
-        self.team, self.compact_after, self.seed = team, compact_after, seed
+    def __init__(self, team=TEAM, learners=(), compact_after=256, seed=0, cfg=CFG):
+        self.team, self.compact_after, self.seed, self.cfg = team, compact_after, seed, cfg
         self.disk = {r: MemoryStorage() for r in team}
         for r in learners:
             self.disk[r].set_voter(False)
@@ -26,7 +28,7 @@ class Cluster:
         self.outcomes = {r: [] for r in team}
 
     def _start(self, r):
-        return Replica(r, self.team, self.disk[r], random.Random(f"{self.seed}{r}"), CFG,
+        return Replica(r, self.team, self.disk[r], random.Random(f"{self.seed}{r}"), self.cfg,
                        compact_after=self.compact_after)
 
     def process(self, r):
@@ -173,8 +175,9 @@ def test_a_hostile_append_cannot_rewrite_committed_entries():
         assert (rep.node.log.committed, rep.ledger.fingerprint(), rep.node.log.slice(1, committed)) == before
 
 
-def test_compaction_bounds_the_log_and_a_late_follower_gets_the_snapshot():
-    c = Cluster(compact_after=5)
+@pytest.mark.parametrize("chunk", [200_000, 97])
+def test_compaction_bounds_the_log_and_a_late_follower_gets_the_snapshot(chunk):
+    c = Cluster(compact_after=5, cfg=RaftConfig(election_ticks=10, snapshot_chunk=chunk))
     lead = c.leader()
     late = next(r for r in TEAM if r != lead)
     c.down = {late}
@@ -189,12 +192,14 @@ def test_compaction_bounds_the_log_and_a_late_follower_gets_the_snapshot():
     real = c.reps[late].step
 
     def spy(m):
-        sent.append(type(m))
+        sent.append(m)
         real(m)
 
     c.reps[late].step = spy
-    c.step(5)
-    assert InstallSnapshot in sent
+    c.step(40)
+    chunks = [m for m in sent if isinstance(m, InstallSnapshot)]
+    assert chunks and max(len(m.chunk) for m in chunks) <= chunk
+    assert (len({m.offset for m in chunks}) > 10) == (chunk < 1000)  # the small chunks: many pieces
     assert len({rep.ledger.fingerprint() for rep in c.reps.values()}) == 1
     assert c.reps[late].ledger.task("t29") is not None
 
@@ -246,3 +251,14 @@ def test_appends_are_bounded_by_their_text():
     c.step(8)
     assert c.reps[late].ledger.task("big5") is not None
     assert max(seen) == 1  # ~115,000 characters each: one entry per append (limit 200,000)
+
+
+def test_a_flood_of_proposals_is_bounded():
+    c = Cluster()
+    lead = c.leader()
+    c.reps[lead].node.cfg = RaftConfig(election_ticks=10, max_uncommitted=3)
+    c.down = set(TEAM) - {lead}  # nothing commits now (the followers were heard from just now)
+    results = [c.propose(lead, task(i)) for i in range(5)]
+    assert [r.accepted for r in results] == [True, True, True, False, False]
+    assert results[3].reason == "busy: 3 decisions not yet committed"
+    assert c.reps[lead].node.log.last_index() - c.reps[lead].node.log.committed == 3

@@ -57,7 +57,7 @@ from taskupdate_ros.security.keys import Team
 AUTH_FIELD = "auth"
 ROLE_TYPES: dict[str, frozenset[str]] = {
     "robot": frozenset({"token", "allocation", "robot_state", "tables", "event", "new_task", "task_order",
-                        "order_request", "step_command"}),
+                        "order_request", "step_command", "raft"}),
     "operator": frozenset({"new_task"}),
     # a robot's body (its robot stack, or `taskupdate simulate`): member <robot_id>.body, answers only the steps
     # of that robot (nodes/topic_executor.py checks the name); never holds a robot's key

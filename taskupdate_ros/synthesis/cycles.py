@@ -50,11 +50,18 @@ class CycleCache:
 
     def reduced(self, s: int, keep: tuple[int, ...], zk: tuple[int, ...]) -> Cycle | None:
         """A valid cycle through ``(s, zk)`` in the product of ``views[keep]`` (automata not in a sink)."""
+        return self._oracle(keep).cycle((s, zk))
+
+    def exists(self, s: int, keep: tuple[int, ...], zk: tuple[int, ...]) -> bool:
+        """Whether :meth:`reduced` has a cycle, without building it (its strongly connected component)."""
+        return self._oracle(keep).exists((s, zk))
+
+    def _oracle(self, keep: tuple[int, ...]) -> CycleOracle:
         orc = self.oracles.get(keep)
         if orc is None:
             orc = self.oracles[keep] = CycleOracle(Product(self.model, [self.views[i] for i in keep]),
                                                    self.suffix_weight)
-        return orc.cycle((s, zk))
+        return orc
 
 
 def lift(cyc: Cycle, keep: Sequence[int], fixed: dict[int, int], idx: Sequence[int]) -> Cycle:
@@ -109,6 +116,15 @@ class CycleOracle:
                         res = self._stays(q, c_stay) or res
         self.memo[q] = res
         return res
+
+    def exists(self, q: State) -> bool:
+        """Whether :meth:`cycle` finds one: ``q``'s component is non-trivial and meets every acceptance set."""
+        hit = self.memo.get(q, False)
+        if hit is not False:
+            return hit is not None
+        if q not in self.comp_of:
+            self._classify(q)
+        return self.comp_good[self.comp_of[q]]
 
     def _stay_cost(self, s: int) -> float | None:
         for s2, c in self.product.model.succ[s]:

@@ -235,6 +235,7 @@ class JointSearch:
         self.rc, self.ry = ctx.rc, len(self.Y)
         self.ids = list(range(self.rc)) + [self.rc + j for j in self.Y]  # local automaton -> global
         self.runsets = [ctx.runsets[g] for g in self.ids]
+        self.cycles = ctx.cycles  # kept for the plans: with w = 0 a cycle is built with its plan
         self.views = [ctx.views[g] for g in self.ids]
         self.N = self.model.num_states
         self.sig_letters, self.groups = _signature_groups(self.model, self.views)
@@ -262,9 +263,9 @@ class JointSearch:
         self.ok = False
         self.kernel = ""
         # per target: (total, q*'s code, per automaton its sink state or None, (cycle cost, automata outside
-        # sinks, their states at q*, their cycle))
+        # sinks, their states at q*, their cycle; None with w = 0: built with the plan))
         self.best: dict[int, tuple[float, int, tuple[int | None, ...], tuple[float, tuple[int, ...],
-                                                                               tuple[int, ...], Cycle]]] = {}
+                                                                               tuple[int, ...], Cycle | None]]] = {}
         self.tree: dict[int, tuple[int, float]] = {}
 
     # -- interning (the reference path) ---------------------------------------------------------
@@ -476,12 +477,34 @@ class JointSearch:
         unresolved = self.unresolved
         if self.w:
             self._close(d)
-        subs = _submasks_in(M, unresolved)
+        subs = self._unresolved_within(M)
         if subs:
             self._candidates(code, d, sets, subs)
         if not subs or (not self.w and not any(t in unresolved for t in subs)):
             self.done[M] = 1
         return not unresolved
+
+    def _unresolved_within(self, M: int) -> list[int]:
+        """The unresolved targets that are subsets of ``M``.
+
+        Subsets are enumerated by removing bits in decreasing order (each once), and a resolved one is
+        not entered: its subsets are resolved too (the resolved targets are a down-set).
+        """
+        unres = self.unres
+        if not unres[M]:
+            return []
+        out = []
+        stack = [(M, M)]  # (subset, the bits that may still be removed)
+        while stack:
+            S, free = stack.pop()
+            out.append(S)
+            while free:
+                low = free & -free
+                free ^= low
+                S2 = S ^ low
+                if unres[S2]:
+                    stack.append((S2, (low - 1) & S2))
+        return out
 
     def _periodic(self, d: float) -> bool:
         """Every 256 settled states: the budget's clock and memory; with w > 0, close what cannot improve."""
@@ -509,7 +532,7 @@ class JointSearch:
         automata outside sinks, and targets that share them share the cycle check.
         """
         s = code % self.N
-        w, best, unresolved, ids, rc = self.w, self.best, self.unresolved, self.ids, self.rc
+        w, best, unresolved, ids, rc, unres = self.w, self.best, self.unresolved, self.ids, self.rc, self.unres
         cycles = self.ctx.cycles
         sink = cycles.sink
         fixed: list[int | None] = []  # the sink state taken, per automaton (None: not in a sink, or dead)
@@ -525,7 +548,7 @@ class JointSearch:
                 free |= 1 << (i - rc)
         cur = tuple(i for i in range(rc) if fixed[i] is None)
         fixed_t = tuple(fixed)
-        memo: dict[int, tuple[float, tuple[int, ...], tuple[int, ...], Cycle] | None] = {}
+        memo: dict[int, tuple[float, tuple[int, ...], tuple[int, ...], Cycle | None] | None] = {}
         for t in subs:
             km = t & free
             if km in memo:
@@ -535,24 +558,27 @@ class JointSearch:
                 gkeep = tuple(ids[i] for i in keep)
                 hit = None
                 for combo in itertools.product(*(opts[i] for i in keep)):
-                    cyc = cycles.reduced(s, gkeep, combo)
-                    if cyc is None:
+                    if not w:  # prefix-only cost: any valid cycle will do, built with the plan
+                        if cycles.exists(s, gkeep, combo):
+                            hit = (0.0, keep, combo, None)
+                            break
                         continue
-                    if hit is None or cyc[0] < hit[0]:
+                    cyc = cycles.reduced(s, gkeep, combo)
+                    if cyc is not None and (hit is None or cyc[0] < hit[0]):
                         hit = (cyc[0], keep, combo, cyc)
-                    if not w:
-                        break  # prefix-only cost: any valid cycle will do
                 memo[km] = hit
             if hit is None:
                 continue
+            if not w:  # the first candidate of an unresolved target is its best
+                best[t] = (d, code, fixed_t, hit)
+                unresolved.discard(t)
+                unres[t] = 0
+                continue
+            assert hit[3] is not None
             total = lasso_cost(self.model, d, hit[3], w)
             if t not in best or total < best[t][0]:
                 best[t] = (total, code, fixed_t, hit)
-                if w:
-                    heapq.heappush(self.closing, (total, t))
-            if not w:
-                unresolved.discard(t)
-                self.unres[t] = 0
+                heapq.heappush(self.closing, (total, t))
 
     # -- results ---------------------------------------------------------------------------------
     def results(self) -> list[tuple[int, frozenset[int], float | None]]:
@@ -584,7 +610,7 @@ class JointSearch:
         self.trans = []
         self.part_id = {}
         self.ctx_autos = self.ctx.autos
-        self.ctx = None  # type: ignore[assignment]  # the cycle oracles are no longer needed
+        self.ctx = None  # type: ignore[assignment]
 
     def plan(self, t: int) -> Plan:
         """The plan of target ``t`` (which has a candidate)."""
@@ -608,6 +634,9 @@ class JointSearch:
         else:
             path = rebuild_path(self.pred, code, -1)
             dists = [self.dist[c] for c in path]
+        if cyc is None:  # w = 0: the cycle was only known to exist
+            cyc = self.cycles.reduced(code % N, tuple(self.ids[i] for i in keep), combo)
+            assert cyc is not None
         runs = [self._run_back(path, i, z_end[i]) for i in idx]  # type: ignore[arg-type]
         states = [(c % N, tuple(r[k] for r in runs)) for k, c in enumerate(path)]
         roles: list[Any] = ["current"] * self.rc + T
@@ -693,18 +722,3 @@ def _to_acceptance(model: RobotModel, v: AutomatonView) -> list[list[float]]:
                     row[s] = nd
                     heapq.heappush(heap, (nd, z, s))
     return D
-
-
-def _submasks_in(M: int, pool: set[int]) -> list[int]:
-    """Members of ``pool`` that are subsets of ``M`` (enumerating whichever side is smaller)."""
-    k = M.bit_count()
-    if (1 << k) <= len(pool):
-        out = []
-        sub = M
-        while True:
-            if sub in pool:
-                out.append(sub)
-            if not sub:
-                return out
-            sub = (sub - 1) & M
-    return [t for t in pool if t & ~M == 0]

@@ -94,6 +94,36 @@ class Product:
         self.r = len(self.views)
         self.full = (1 << self.r) - 1
         self._acc: dict[tuple[int, ...], int] = {}
+        # robot moves with the letter signature of their target (one letter per automaton), and the
+        # automaton moves per (automaton states, signature), memoized: robot states with the same letters
+        # share them
+        sig_ids: dict[tuple[int, ...], int] = {}
+        sig_of = [sig_ids.setdefault(tuple(v.letter_of[t] for v in self.views), len(sig_ids))
+                  for t in range(model.num_states)]
+        self._sig_letters = list(sig_ids)
+        self._moves = [[(s2, c, sig_of[s2]) for s2, c in row] for row in model.succ]
+        self._next: dict[tuple[tuple[int, ...], int], list[tuple[int, ...]]] = {}
+
+    def _automata_moves(self, zs: tuple[int, ...], sig: int) -> list[tuple[int, ...]]:
+        """Every ``zs'`` with ``zs'[i] ∈ δ_i(zs[i], letter_i)`` for the letters of ``sig`` (in product order)."""
+        hit = self._next.get((zs, sig))
+        if hit is None:
+            letters = self._sig_letters[sig]
+            choices: list[tuple[int, ...]] = []
+            for v, z, li in zip(self.views, zs, letters, strict=True):
+                nxt = v.step_letter(z, li)
+                if not nxt:
+                    choices = []
+                    break
+                choices.append(nxt)
+            if not choices and self.r:
+                hit = []
+            elif all(len(ch) == 1 for ch in choices):
+                hit = [tuple(ch[0] for ch in choices)]
+            else:
+                hit = list(itertools.product(*choices))
+            self._next[(zs, sig)] = hit
+        return hit
 
     def acc_mask(self, zs: tuple[int, ...]) -> int:
         """Bit ``i`` set iff automaton ``i`` is in an accepting state (memoized per ``zs``)."""
@@ -124,24 +154,10 @@ class Product:
     def successors(self, q: State) -> Iterator[tuple[State, float]]:
         """``(q', cost)`` for every product move from ``q`` (one per automaton-state combination)."""
         s, zs = q
-        views = self.views
-        r = self.r
-        for s2, c in self.model.succ[s]:
-            choices = []
-            multi = False
-            for i in range(r):
-                nxt = views[i].step(zs[i], s2)
-                if not nxt:
-                    break
-                if len(nxt) > 1:
-                    multi = True
-                choices.append(nxt)
-            else:
-                if not multi:
-                    yield (s2, tuple([ch[0] for ch in choices])), c
-                else:
-                    for zs2 in itertools.product(*choices):
-                        yield (s2, zs2), c
+        moves = self._automata_moves
+        for s2, c, sig in self._moves[s]:
+            for zs2 in moves(zs, sig):
+                yield (s2, zs2), c
 
     def masked_successors(self, node: Masked) -> Iterator[tuple[Masked, float]]:
         """Moves over ``(q, mask)``: the mask gains the automata that accept in the target state."""

@@ -70,6 +70,7 @@ typedef struct {
     uint64_t last;
     int64_t hsize;
     int32_t *scratch; /* K */
+    int64_t *next_part; /* per group of one robot state: its successor part */
 } JS;
 
 static void js_free(JS *js) {
@@ -94,6 +95,7 @@ static void js_free(JS *js) {
         for (int i = 0; i < 65; i++) PyMem_Free(js->buckets[i].v);
     PyMem_Free(js->buckets);
     PyMem_Free(js->scratch);
+    PyMem_Free(js->next_part);
     Py_XDECREF(js->dist_obj);
     Py_XDECREF(js->pred_obj);
 }
@@ -463,6 +465,11 @@ static PyObject *search(PyObject *self, PyObject *args) {
     if (!(js.e_cost = get_buf(&bufs, ecost_o, 8, nedges, "e_cost"))) goto fail;
     if (!(js.done = get_buf(&bufs, done_o, 1, (Py_ssize_t)1 << ry, "done"))) goto fail;
     if (!(js.unres = get_buf(&bufs, unres_o, 1, (Py_ssize_t)1 << ry, "unres"))) goto fail;
+    Py_ssize_t max_groups = 1;
+    for (int64_t x = 0; x < N_; x++)
+        if (js.grp_off[x + 1] - js.grp_off[x] > max_groups) max_groups = js.grp_off[x + 1] - js.grp_off[x];
+    js.next_part = PyMem_Calloc((size_t)max_groups, sizeof(int64_t));
+    if (!js.next_part) { PyErr_NoMemory(); goto fail; }
     for (Py_ssize_t g = 0; g < ngroups; g++)
         if (js.grp_sig[g] < 0 || js.grp_sig[g] >= nsig) { PyErr_SetString(PyExc_ValueError, "joint kernel: bad signature"); goto fail; }
     for (Py_ssize_t e = 0; e < nedges; e++)
@@ -540,17 +547,27 @@ static PyObject *search(PyObject *self, PyObject *args) {
             if (stop < 0) goto fail;
             if (stop) break;
         }
-        for (int32_t gi = js.grp_off[s]; gi < js.grp_off[s + 1]; gi++) {
+        /* the successor parts first (interning in the reference's order), prefetching the targets'
+         * distances, then the relaxations: the distance loads are the search's cache misses */
+        int32_t g0 = js.grp_off[s], g1 = js.grp_off[s + 1];
+        for (int32_t gi = g0; gi < g1; gi++) {
             int sig = js.grp_sig[gi];
             int64_t p2 = js.trans[p * nsig + sig];
             if (p2 == UNKNOWN) {
                 p2 = successor(&js, p, sig);
                 if (p2 == -2) goto fail;
             }
+            js.next_part[gi - g0] = p2;
+            if (p2 >= 0)
+                for (int32_t e = js.grp_eoff[gi]; e < js.grp_eoff[gi + 1]; e++)
+                    __builtin_prefetch(js.dist + p2 * N + js.e_s2[e]);
+        }
+        double *dist = js.dist;
+        int32_t *pred = js.pred;
+        for (int32_t gi = g0; gi < g1; gi++) {
+            int64_t p2 = js.next_part[gi - g0];
             if (p2 < 0) continue;
             int64_t base = p2 * N;
-            double *dist = js.dist;
-            int32_t *pred = js.pred;
             int32_t e1 = js.grp_eoff[gi + 1];
             edges += e1 - js.grp_eoff[gi];
             for (int32_t e = js.grp_eoff[gi]; e < e1; e++) {

@@ -202,7 +202,7 @@ class CycleOracle:
             p = stack.pop()
             if p in succ:
                 continue
-            row = [t for t in dict.fromkeys(t for t, _ in prod.successors(p)) if t not in comp_of]
+            row = [t for t in prod.targets(p) if t not in comp_of]
             succ[p] = row
             stack.extend(t for t in row if t not in succ)
         for comp in strongly_connected_components(list(succ), succ):

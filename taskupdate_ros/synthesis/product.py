@@ -102,6 +102,12 @@ class Product:
                   for t in range(model.num_states)]
         self._sig_letters = list(sig_ids)
         self._moves = [[(s2, c, sig_of[s2]) for s2, c in row] for row in model.succ]
+        self._groups: list[list[tuple[int, list[int]]]] = []  # per s: (signature, targets with it)
+        for row in model.succ:
+            g: dict[int, list[int]] = {}
+            for s2, _ in row:
+                g.setdefault(sig_of[s2], []).append(s2)
+            self._groups.append(list(g.items()))
         self._next: dict[tuple[tuple[int, ...], int], list[tuple[int, ...]]] = {}
 
     def _automata_moves(self, zs: tuple[int, ...], sig: int) -> list[tuple[int, ...]]:
@@ -158,6 +164,16 @@ class Product:
         for s2, c, sig in self._moves[s]:
             for zs2 in moves(zs, sig):
                 yield (s2, zs2), c
+
+    def targets(self, q: State) -> list[State]:
+        """The distinct states one move from ``q`` (:meth:`successors` without costs, grouped by letters)."""
+        s, zs = q
+        moves = self._automata_moves
+        out: list[State] = []
+        for sig, s2s in self._groups[s]:
+            for zs2 in moves(zs, sig):
+                out.extend([(s2, zs2) for s2 in s2s])
+        return out
 
     def masked_successors(self, node: Masked) -> Iterator[tuple[Masked, float]]:
         """Moves over ``(q, mask)``: the mask gains the automata that accept in the target state."""

@@ -4,17 +4,20 @@
 10-region workspace (a 2x5 grid plus two diagonals), one robot with three capabilities
 (arm: idle/pick_up/drop_off, scan, camera: 10 x 3 x 2 x 2 = 120 states), a current task
 ``F(room1 & scan)``, and m = 1..10 reach sub-tasks ``F(room_k & action)`` (every
-combination feasible).  Methods: ``shared`` (the joint search, default), ``levelwise``
-(one search per subset with pruning) and ``reference`` (one search per subset).
+combination feasible).  Methods: ``shared`` (the joint search, default, on the compiled kernel where it
+is built), ``python`` (the same joint search on its pure-Python reference loop), ``levelwise`` (one search
+per subset with pruning) and ``reference`` (one search per subset).
 
-    .venv/bin/python bench/synthesis_tables.py [--max-m 10] [--methods shared,levelwise] [--out docs/results]
-        [--generated robots-0-23:robot16:10,...]
+    .venv/bin/python bench/synthesis_tables.py [--max-m 10] [--methods shared,python,levelwise] [--out docs/results]
+        [--generated robots-0-23:robot16:10,...] [--generated-python]
 
 Writes synthesis_tables.csv / .md / .png under --out.  ``--generated SEED:ROBOT:M`` adds robots of the
 allocation experiments' generator (``taskupdate_ros.experiments.generator``, scenario seed, robot,
 number of new sub-tasks; e.g. the heaviest robots of the sweeps and 16 sub-tasks) as a second table,
-with the built-in automata and, where ``import spot`` works, Spot's.  Times are wall and CPU seconds
-(CPU is what the code costs when the machine is shared), memory the fresh process's peak RSS.
+with the built-in automata and, where ``import spot`` works, Spot's (``--generated-python``: also on the
+pure-Python loop).  Times are wall and CPU seconds (CPU is what the code costs when the machine is shared),
+memory the fresh process's peak RSS; "settled" and "edges" are the joint states the pair search expanded
+and the joint moves it relaxed.
 """
 
 from __future__ import annotations
@@ -23,6 +26,7 @@ import argparse
 import csv
 import json
 import math
+import os
 import platform
 import resource
 import subprocess
@@ -100,6 +104,8 @@ def run_generated(spec: str, backend: str) -> dict:
             "peak_mib": round(rss / 1024, 1), "feasible_subtasks": sum(tables.zeta),
             "feasible_subsets": sum(1 for c in tables.costs.values() if math.isfinite(c)),
             "joint_states": ctx.stats.get("joint_states", ""), "method": ctx.stats.get("method", ""),
+            "joint_settled": ctx.stats.get("joint_settled", ""), "joint_edges": ctx.stats.get("joint_edges", ""),
+            "kernel": ctx.stats.get("joint_kernel", ""),
             "robot_states": ctx.model.num_states, "capabilities": ",".join(data["robots"][robot]["capabilities"])}
 
 
@@ -112,7 +118,8 @@ def run(m: int, method: str) -> dict:
     stats: dict = {}
     rss0 = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
     t0, c0 = time.perf_counter(), time.process_time()
-    tables = compute_tables(model, state, subs, 0.0, method=method, stats=stats)
+    tables = compute_tables(model, state, subs, 0.0, method="shared" if method == "python" else method, stats=stats,
+                            kernel=False if method == "python" else None)
     dt, dc = time.perf_counter() - t0, time.process_time() - c0
     rss1 = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
     feasible = sum(1 for c in tables.costs.values() if math.isfinite(c))
@@ -120,15 +127,18 @@ def run(m: int, method: str) -> dict:
             "peak_mib": round(rss1 / 1024, 1),
             "growth_mib": round((rss1 - rss0) / 1024, 1),
             "subsets": len(tables.costs), "feasible": feasible, "searches": stats.get("searches"),
-            "joint_states": stats.get("joint_states", ""), "robot_states": model.num_states,
+            "joint_states": stats.get("joint_states", ""), "joint_settled": stats.get("joint_settled", ""),
+            "joint_edges": stats.get("joint_edges", ""), "kernel": stats.get("joint_kernel", ""),
+            "robot_states": model.num_states,
             "robot_moves": model.num_transitions(),
             "costs": {",".join(map(str, sorted(k))): c for k, c in tables.costs.items()}}
 
 
-def run_isolated(m: int | str, method: str, flag: str = "--single") -> dict:
+def run_isolated(m: int | str, method: str, flag: str = "--single", pure: bool = False) -> dict:
     """One measurement in a fresh interpreter (so the peak RSS is this run's)."""
+    env = dict(os.environ, TASKUPDATE_PURE_PYTHON="1") if pure else None
     out = subprocess.run([sys.executable, __file__, flag, str(m), method], check=True,
-                         capture_output=True, text=True).stdout
+                         capture_output=True, text=True, env=env).stdout
     return json.loads(out)
 
 
@@ -139,6 +149,7 @@ def main(argv=None) -> int:
     ap.add_argument("--levelwise-max-m", type=int, default=7, help="largest m for the per-subset methods")
     ap.add_argument("--out", default=str(ROOT / "docs" / "results"))
     ap.add_argument("--generated", default="", help="comma-separated SEED:ROBOT:M generated robots")
+    ap.add_argument("--generated-python", action="store_true", help="generated robots on the pure-Python loop too")
     ap.add_argument("--single", nargs=2, metavar=("M", "METHOD"), help=argparse.SUPPRESS)
     ap.add_argument("--single-generated", nargs=2, metavar=("SPEC", "BACKEND"), help=argparse.SUPPRESS)
     args = ap.parse_args(argv)
@@ -152,15 +163,18 @@ def main(argv=None) -> int:
     generated = []
     for spec in filter(None, args.generated.split(",")):
         for backend in backends:
-            row = run_isolated(spec, backend, "--single-generated")
-            generated.append(row)
-            print(f"{spec:<24} {backend:<8} {row['seconds']:8.2f} s wall {row['cpu_seconds']:8.2f} s CPU  "
-                  f"peak {row['peak_mib']:7.1f} MiB  joint states {row['joint_states']}", flush=True)
+            for pure in [False, True] if args.generated_python else [False]:
+                row = run_isolated(spec, backend, "--single-generated", pure)
+                generated.append(row)
+                print(f"{spec:<24} {backend:<8} {row['kernel']:<6} {row['seconds']:8.2f} s wall "
+                      f"{row['cpu_seconds']:8.2f} s CPU  peak {row['peak_mib']:7.1f} MiB  "
+                      f"joint states {row['joint_states']} settled {row['joint_settled']} "
+                      f"edges {row['joint_edges']}", flush=True)
     rows = []
     for m in range(1, args.max_m + 1):
         ref = None
         for method in args.methods.split(","):
-            if method != "shared" and m > args.levelwise_max_m:
+            if method not in ("shared", "python") and m > args.levelwise_max_m:
                 continue
             row = run_isolated(m, method)
             if ref is None:
@@ -178,7 +192,7 @@ def main(argv=None) -> int:
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     fields = ["m", "method", "seconds", "cpu_seconds", "peak_mib", "growth_mib", "subsets", "feasible", "searches",
-              "joint_states", "robot_states", "robot_moves"]
+              "joint_states", "joint_settled", "joint_edges", "kernel", "robot_states", "robot_moves"]
     with open(out / "synthesis_tables.csv", "w", newline="") as fh:
         w = csv.DictWriter(fh, fieldnames=fields, extrasaction="ignore")
         w.writeheader()
@@ -190,14 +204,14 @@ def main(argv=None) -> int:
              "`F(room_k & action)`, every combination feasible. Wall time of `compute_tables` (ζ by single "
              "searches, then Γ for all 2^m subsets) and the process's peak resident memory (each run in a fresh "
              "interpreter; growth = peak RSS increase during `compute_tables`).", "",
-             "| m | method | seconds | CPU s | peak RSS MiB | growth MiB | subsets | feasible | searches | "
-             "joint states |",
-             "|---|---|---|---|---|---|---|---|---|---|"]
+             "| m | method | kernel | seconds | CPU s | peak RSS MiB | growth MiB | subsets | feasible | searches | "
+             "joint states | settled | edges |",
+             "|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
     for r in rows:
-        lines.append(f"| {r['m']} | {r['method']} | {r['seconds']} | {r['cpu_seconds']} | {r['peak_mib']} | "
-                     f"{r['growth_mib']} | "
-                     f"{r['subsets']} | "
-                     f"{r['feasible']} | {r['searches']} | {r['joint_states']} |")
+        lines.append(f"| {r['m']} | {r['method']} | {r['kernel']} | {r['seconds']} | {r['cpu_seconds']} | "
+                     f"{r['peak_mib']} | {r['growth_mib']} | {r['subsets']} | "
+                     f"{r['feasible']} | {r['searches']} | {r['joint_states']} | {r['joint_settled']} | "
+                     f"{r['joint_edges']} |")
     if generated:
         spot = ("Spot's automata: " + ("the `spot` rows." if "spot" in backends else
                 "not measured, `import spot` fails on this machine (Spot is not installable from the registries "
@@ -206,13 +220,14 @@ def main(argv=None) -> int:
                   "`SEED:ROBOT:M`: scenario seed, robot and number of new sub-tasks of "
                   "`taskupdate_ros.experiments.generator`, synthesized as the experiments do (execution to "
                   f"`after_steps`, then ζ and Γ). {spot}", "",
-                  "| robot | automata | capabilities | robot states | seconds | CPU s | peak RSS MiB | feasible "
-                  "sub-tasks | feasible subsets | joint states | method |",
-                  "|---|---|---|---|---|---|---|---|---|---|---|"]
+                  "| robot | automata | kernel | capabilities | robot states | seconds | CPU s | peak RSS MiB | "
+                  "feasible sub-tasks | feasible subsets | joint states | settled | edges | method |",
+                  "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
         for r in generated:
-            lines.append(f"| {r['robot']} | {r['backend']} | {r['capabilities']} | {r['robot_states']} | "
-                         f"{r['seconds']} | {r['cpu_seconds']} | {r['peak_mib']} | {r['feasible_subtasks']} | "
-                         f"{r['feasible_subsets']} | {r['joint_states']} | {r['method']} |")
+            lines.append(f"| {r['robot']} | {r['backend']} | {r['kernel']} | {r['capabilities']} | "
+                         f"{r['robot_states']} | {r['seconds']} | {r['cpu_seconds']} | {r['peak_mib']} | "
+                         f"{r['feasible_subtasks']} | {r['feasible_subsets']} | {r['joint_states']} | "
+                         f"{r['joint_settled']} | {r['joint_edges']} | {r['method']} |")
     (out / "synthesis_tables.md").write_text("\n".join(lines) + "\n")
     try:
         import matplotlib

@@ -2,12 +2,17 @@
 
 ``compute_tables(model, exec_state, subtasks, suffix_weight)``:
 
-1. Γ(∅) and ζ_j / Γ({j}) by single searches (reference solver :func:`~.lasso.min_lasso`, one per
-   sub-task).
+1. Γ(∅) and ζ_j / Γ({j}) by single searches (one-target joint searches sharing one
+   :class:`~.joint.JointContext`; the reference solver :func:`~.lasso.min_lasso` where such a search
+   is over ``state_budget`` and for the per-subset methods).
 2. For the feasible sub-tasks Y = {j : ζ_j = 1}, every subset of Y with two or more
-   elements from ONE Dijkstra over a joint space (:func:`~.joint.joint_search`, PAPER_NOTES 11).
+   elements from ONE search over a joint space (:func:`~.joint.joint_search`, PAPER_NOTES 11);
+   its plans are built when asked for (:class:`~.joint.Behaviors`).
 3. If the joint space exceeds ``state_budget`` states, fall back to a level-wise
    per-subset search that skips every subset with an infeasible sub-subset.
+
+The joint searches run on the compiled kernel (``synthesis/_jointc.c``) where it is built, on the
+pure-Python reference loop otherwise (same tables and plans; :mod:`.kernel`).
 
 Costs never decrease when a sub-task is added (the cost definition is monotone), and a
 subset that contains an infeasible one is infeasible.
@@ -15,9 +20,11 @@ subset that contains an infeasible one is infeasible.
 
 from __future__ import annotations
 
+import contextlib
+import gc
 import itertools
 import math
-from collections.abc import Iterable, Sequence
+from collections.abc import Iterable, Iterator, Sequence
 from typing import Any
 
 from taskupdate_ros.ltl.buchi import Buchi
@@ -53,6 +60,20 @@ def solve_subset(model: RobotModel, exec_state: ExecutionState, subtasks: Sequen
     return min_lasso(model, exec_state.robot_state, autos, cont, suffix_weight, roles)
 
 
+@contextlib.contextmanager
+def _no_cyclic_gc() -> Iterator[None]:
+    """The cyclic garbage collector off for the duration (on again if it was): synthesis allocates
+    hundreds of thousands of small tuples that are no cycles, and the collector's passes over them cost
+    10-15% of a table computation (measured).  Reference counting frees them as usual."""
+    enabled = gc.isenabled()
+    gc.disable()
+    try:
+        yield
+    finally:
+        if enabled:
+            gc.enable()
+
+
 def compute_tables(model: RobotModel, exec_state: ExecutionState, subtasks: Sequence[Buchi | str],
                    suffix_weight: float = 0.0, *, method: str = "shared",
                    state_budget: int = DEFAULT_STATE_BUDGET, stats: dict[str, Any] | None = None,
@@ -65,6 +86,13 @@ def compute_tables(model: RobotModel, exec_state: ExecutionState, subtasks: Sequ
     searches on the compiled kernel where it loads, False on the pure-Python reference loop, True requires
     the kernel (the same tables and plans either way).
     """
+    with _no_cyclic_gc():
+        return _compute_tables(model, exec_state, subtasks, suffix_weight, method, state_budget, stats, kernel)
+
+
+def _compute_tables(model: RobotModel, exec_state: ExecutionState, subtasks: Sequence[Buchi | str],
+                    suffix_weight: float, method: str, state_budget: int, stats: dict[str, Any] | None,
+                    kernel: bool | None) -> RobotTables:
     subs = [as_buchi(s) for s in subtasks]
     m = len(subs)
     w = suffix_weight

@@ -20,7 +20,7 @@ from synth_random_helpers import random_scenario
 
 from taskupdate_ros.experiments.generator import generate_scenario, single_robot_scenario
 from taskupdate_ros.model import load_scenario, scenario_from_dict
-from taskupdate_ros.synthesis import compute_tables, initial_execution, kernel
+from taskupdate_ros.synthesis import compute_tables, initial_execution, kernel, translate_cached
 from taskupdate_ros.synthesis.joint import Behaviors
 
 PAPER = Path(__file__).resolve().parents[1] / "config" / "paper_example.yaml"
@@ -175,3 +175,27 @@ def test_plans_are_built_on_demand_and_pickle_whole():
     back = pickle.loads(pickle.dumps(t))
     assert set(back.behaviors) == subsets and back.costs == t.costs
     assert t.behaviors.get(frozenset({0, 1, 2})) is None  # infeasible: no plan
+
+
+@pytest.mark.parametrize("use_kernel", [False, True])
+def test_time_and_memory_budgets_stop_either_loop(use_kernel):
+    """The budget's checkpoints run inside the joint search (every 256 expanded states), on both loops."""
+    from taskupdate_ros.budget import Budget, BudgetExceeded
+
+    if use_kernel:
+        _kernel_or_skip()
+    spec = "robots-0-23:robot16:10"  # ~0.5 s on the kernel, ~10 s on the reference loop
+    seed, robot, m = spec.split(":")
+    data = single_robot_scenario(generate_scenario(seed, 16, int(m)), robot)
+    sc = scenario_from_dict(data, source=spec)
+    model, _, _, state = initial_execution(sc, robot)
+    subs = [translate_cached(f) for f in sc.new_task.subtasks]  # translated here: the search meets the budget
+    with pytest.raises(BudgetExceeded, match=r"^synthesis: over the time budget of 0.02 s$"):
+        with Budget(time_s=0.02).start().section("synthesis"):
+            compute_tables(model, state, subs, sc.suffix_weight, kernel=use_kernel)
+    with pytest.raises(BudgetExceeded, match=r"^synthesis: over the memory budget of 1 MiB"):
+        with Budget(memory_mb=1).start().section("synthesis"):
+            compute_tables(model, state, subs, sc.suffix_weight, kernel=use_kernel)
+    # and the search still works afterwards (nothing left half-done in the kernel)
+    t = compute_tables(model, state, subs[:4], sc.suffix_weight, kernel=use_kernel)
+    assert sum(t.zeta) == 4

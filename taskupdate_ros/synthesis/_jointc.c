@@ -1,16 +1,19 @@
 /* The compiled kernel of the joint search (taskupdate_ros/synthesis/joint.py, JointSearch.run_python).
  *
- * The same loop as the pure-Python reference, step for step: joint states are codes part * N + s,
- * settled in increasing (distance, code) order (an indexed binary heap with decrease-key gives the
- * order of the reference's lazy heap of (distance, code) tuples); parts (one run-set id per automaton)
- * are interned in the order they are first reached; a part's successor is computed once per letter
- * signature; run-set moves the kernel has not seen yet are asked of Python (step(i, sid, letter) ->
- * -1 for DEAD or 2 * sid2 + visited), and so are the candidates of a settled state whose mask has
- * unresolved targets (settle(code, d, M, sets) -> stop?) and, every 256 settled states, the budget
- * (periodic(d) -> stop?).  Distances and predecessors live in bytearrays handed back to Python.
+ * The same loop as the pure-Python reference, step for step: joint states are codes part * N + s; the
+ * queue holds (key = distance + heuristic, code, distance) entries popped in (key, code) order (a radix
+ * heap over the keys' IEEE bits, equal keys by code: the order of the reference's heapq), an entry is
+ * expanded iff its distance is still the code's; parts (one run-set id per automaton) are interned in
+ * the order they are first reached; a part's successor is computed once per letter signature.  What
+ * the kernel has not seen yet is asked of Python: run-set moves (step(i, sid, letter) -> -1 for DEAD or
+ * 2 * sid2 + visited) with the new set's lower bounds (lb(i, sid) -> N doubles), the candidates of an
+ * expanded state whose mask has unresolved targets (settle(code, g, M, sets) -> stop?) and, every 256
+ * expanded states, the budget (periodic(key) -> stop?).  Python keeps the bytes `done` (masks with no
+ * unresolved target below) and `unres` (unresolved targets) up to date.  Distances and predecessors live
+ * in bytearrays handed back to Python.
  *
  * search(N, K, rc, ry, s0, start, start_vis, n_letters, nsig, sig_letters, grp_off, grp_sig, grp_eoff,
- *        e_s2, e_cost, step, settle, periodic, done, budget)
+ *        e_s2, e_cost, step, settle, periodic, lb, done, unres, budget)
  *   -> (ok, reached, pops, edges, parts, dist, pred)
  */
 #define PY_SSIZE_T_CLEAN

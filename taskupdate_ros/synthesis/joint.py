@@ -267,6 +267,7 @@ class JointSearch:
         self.best: dict[int, tuple[float, int, tuple[int | None, ...], tuple[float, tuple[int, ...],
                                                                                tuple[int, ...], Cycle | None]]] = {}
         self.tree: dict[int, tuple[int, float]] = {}
+        self._back: dict[tuple[int, int, int, int], int] = {}
 
     # -- interning (the reference path) ---------------------------------------------------------
     def part(self, sets: tuple[int, ...]) -> int:
@@ -649,18 +650,24 @@ class JointSearch:
         N, rs = self.N, self.runsets[i]
         v = self.views[i]
         acc = v.accepting
+        memo = self._back  # (automaton, run set before, robot state now, run now) -> run before: plans share paths
+        parts = self.parts
         out = [z_end]
         code_now = 2 * z_end + 1  # (z, visited) at the last step
         for k in range(len(path) - 1, 0, -1):
             s_now = path[k] % N
-            prev = rs.sets[self.parts[path[k - 1] // N][i]]
-            z_now, bit_now = code_now >> 1, code_now & 1
-            for c in prev:
-                if z_now in v.step(c >> 1, s_now) and bit_now == ((c & 1) or acc[z_now]):
-                    code_now = c
-                    break
-            else:  # pragma: no cover - the run sets were built from exactly these moves
-                raise AssertionError("joint: no predecessor run")
+            sid = parts[path[k - 1] // N][i]
+            key = (i, sid, s_now, code_now)
+            hit = memo.get(key)
+            if hit is None:
+                z_now, bit_now = code_now >> 1, code_now & 1
+                for c in rs.sets[sid]:
+                    if z_now in v.step(c >> 1, s_now) and bit_now == ((c & 1) or acc[z_now]):
+                        hit = memo[key] = c
+                        break
+                else:  # pragma: no cover - the run sets were built from exactly these moves
+                    raise AssertionError("joint: no predecessor run")
+            code_now = hit
             out.append(code_now >> 1)
         out.reverse()
         return out

@@ -131,5 +131,12 @@ def _num(x: float) -> float | None:
 
 
 def make_steps(model, states: Sequence[int], costs: Sequence[float], buchi: Sequence[tuple[int, ...]]) -> list[Step]:
-    return [Step(s, model.region(s), model.actions(s), model.labels[s], c, tuple(z))
-            for s, c, z in zip(states, costs, buchi, strict=False)]
+    info = model._cache.get("step_info")  # (region, actions, label) per robot state, computed once per model
+    if info is None:
+        info = model._cache["step_info"] = [(model.region(s), model.actions(s), model.labels[s])
+                                            for s in range(model.num_states)]
+    out = []
+    for s, c, z in zip(states, costs, buchi, strict=False):
+        region, actions, label = info[s]
+        out.append(Step(s, region, actions, label, c, tuple(z)))
+    return out

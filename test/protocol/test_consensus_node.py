@@ -132,3 +132,45 @@ def test_a_robot_behind_the_compaction_point_catches_up_from_the_snapshot_in_chu
     tail = team.admitted(late)  # what the snapshot brought is state; only the entries after it are applied
     assert "t0" not in tail and tail == [f"t{i}" for i in range(20 - len(tail), 20)]
     assert all(n.invalid == 0 for n in team.nodes.values())
+
+
+def test_signed_replicas_commit_and_a_forged_raft_message_changes_nothing(tmp_path):
+    """The raft topic under the team's signatures (the envelope's robot role includes it): three signed
+    replicas elect and commit; a vote request that claims robot2 but is signed with robot3's key is dropped as
+    a bad signature and leaves every term as it was."""
+    from taskupdate_ros.security import load_security
+    from taskupdate_ros.security.keys import write_keystore
+
+    write_keystore(str(tmp_path), list(TEAM), ["operator"])
+    bus = LocalBus()
+    committed: dict[str, list[str]] = {r: [] for r in TEAM}
+    nodes = {}
+    codecs = {}
+    for r in TEAM:
+        t = LocalTransport(r, bus)
+        codecs[r] = messages.Codec(load_security(member=r, keys_dir=str(tmp_path), what=r), t.monotonic)
+        nodes[r] = ConsensusNode(t, codecs[r], r, TEAM, MemoryStorage(), tick_period=0.1,
+                                 config=RaftConfig(election_ticks=10), seed=f"signed/{r}",
+                                 on_commit=lambda o, e, r=r: committed[r].append(o.task_id or o.status))
+
+    def leader():
+        found = [r for r in TEAM if nodes[r].status()["role"] == "leader"]
+        return found[0] if len(found) == 1 else None
+
+    assert bus.run(until=lambda: leader() is not None, duration=30.0)
+    lead = leader()
+    assert nodes[lead].propose(task(1)).accepted
+    assert bus.run(until=lambda: all([x for x in committed[r] if x.startswith("t")] == ["t1"] for r in TEAM),
+                   duration=5.0)
+    terms = {r: nodes[r].status()["term"] for r in TEAM}
+    grab = {"kind": "vote", "term": terms["robot2"] + 50, "src": "robot2", "dst": "robot1", "pre": False,
+            "last_index": 99, "last_term": terms["robot2"] + 49}
+    t3 = LocalTransport("thief", bus)  # holds robot3's key, claims robot2
+    thief = messages.Codec(load_security(member="robot3", keys_dir=str(tmp_path), what="thief"), t3.monotonic)
+    signed3 = json.loads(thief.encode("raft", messages.make("raft", "robot3", 0.0, msgs=[grab])))
+    forged = {**signed3, "sender": "robot2"}  # robot3's signature over robot3's message, now claiming robot2
+    t3.publish(nodes["robot1"].topic, json.dumps(forged))
+    t3.publish(nodes["robot1"].topic, json.dumps(signed3))  # and the honest-looking one: src is not its sender
+    bus.run(duration=1.0)
+    assert nodes["robot1"].status()["term"] == terms["robot1"]
+    assert nodes["robot1"].invalid >= 1  # the second: src robot2 from sender robot3

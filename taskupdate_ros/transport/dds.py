@@ -422,7 +422,8 @@ class DdsTransport(ThreadPoolWorkers, Transport):
                 wait = min(wait, max(0.0, end - now))
             if wait > 0:
                 if self._last_round_took:  # samples come in bursts: take the next ones in one round, not one each
-                    time.sleep(min(wait, COALESCE_S))
+                    # (an Event wait, not time.sleep: under libfaketime clock_nanosleep fails with EINVAL)
+                    self._shutdown.wait(min(wait, COALESCE_S))
                 self._waitset.wait(duration(seconds=wait))
         return False
 

@@ -198,3 +198,74 @@ def test_a_robot_with_another_team_file_is_reported_and_not_counted():
     assert team.run(lambda: "t1" in team.mon.allocations and all(team.nodes[r].allocation_of("t1") for r in THREE),
                     duration=20)
     assert "robot4" not in team.mon.allocations["t1"]["order"]
+
+
+def _thief(team, member="robot3"):
+    """A codec signing with ``member``'s stolen key, on the real process's boot (a seq ahead of it, inside the
+    replay window, so the real robot is not fenced)."""
+    from taskupdate_ros.nodes import messages
+    from taskupdate_ros.security import Signer
+
+    codec = messages.Codec(team.security(member), team.bus.time.__float__)
+    real = team.nodes[member].codec.signer
+    codec.signer = Signer(member, team.keys[member], real.epoch)
+    codec.signer._seq = real._seq + 1000
+    return codec, messages
+
+
+def test_a_stolen_robot_key_cannot_self_declare_rights():
+    """robot3's key stolen while robot3 runs: an allocation with its own turns listing everyone, sent right
+    after the injection before any token; a token that skips live robot1; 300 origin tasks; an origin task
+    naming live robot1: none adopted or admitted, no internal error, the operator's tasks allocated."""
+    team = Team(THREE)
+    codec, messages = _thief(team)
+    evil = LocalTransport("evil", team.bus)
+
+    def send(kind, **fields):
+        topic = "/taskupdate/" + ("events" if kind == "event" else kind)
+        evil.publish(topic, codec.encode(kind, messages.make(kind, "robot3", team.bus.time, **fields)))
+
+    team.inj.publish(TASK, task_id="t1")
+    team.bus.run(duration=0.05)
+    send("allocation", task_id="t1", mode="token", injected_at=team.bus.time, time_from_injection=0.0,
+         order=["robot1", "robot2", "robot3"], turns=["robot1", "robot2", "robot3"], digests={},
+         alpha=["robot3"] * 3, assignments={"robot1": [], "robot2": [], "robot3": [0, 1, 2]}, unassigned=[],
+         costs={"robot3": 10.0}, total_cost=10.0, algorithm="token", subtasks=TASK)
+    send("token", task_id="t1", to="robot3", hop=1, injected_at=team.bus.time,
+         token={"task_id": "t1", "m": 3, "order": ["robot1", "robot2", "robot3"], "alpha": [None] * 3,
+                "visited": ["robot2"], "digests": {}})
+    for k in range(300):
+        send("new_task", task_id=f"t1/re-robot1-{k}", subtasks=["F a"], origin={"task_id": "t1", "robot": "robot1",
+                                                                             "subtasks": [0]})
+    assert team.run(lambda: all(n.allocation_of("t1") for n in team.nodes.values()), duration=30)
+    a = team.nodes["robot1"].allocation_of("t1")  # (the monitor shows the first signed one: the forgery)
+    assert a is not None and a["digests"] and a["sender"] in THREE  # the real one (the forgery has none)
+    team.bus.run(duration=2.0)  # (the rate-limited events' budget refills)
+    send("new_task", task_id="t1/re-robot1", subtasks=["F a"], origin={"task_id": "t1", "robot": "robot1",
+                                                                      "subtasks": a["assignments"]["robot1"][:1]
+                                                                      or [0]})
+    team.inj.publish(["F b"], task_id="t2")
+    assert team.run(lambda: "t2" in team.mon.allocations, duration=30)
+    team.bus.run(duration=2.0)
+    for rid, n in team.nodes.items():
+        assert n.allocation_of("t1") == a and n.internal_errors == 0, rid
+        assert not any(t.startswith("t1/re-") for t in n.book.records), rid
+        assert len(n.order.open) <= n.order.limits.total
+    rejected = [e["message"] for e in team.events("message_rejected")]
+    assert any("skips robot1" in m for m in rejected), rejected[:5]
+    assert any("re-allocates sub-tasks of robot1, which" in m and "hears live" in m or "which holds" in m
+               for m in rejected), [m for m in rejected if "t1/re-robot1 " in m]
+    assert any("under another id" in m for m in rejected)
+
+
+def test_an_operator_key_cannot_claim_an_origin():
+    team = Team(THREE)
+    from taskupdate_ros.nodes import messages
+
+    op = messages.Codec(team.security("injector"), lambda: team.bus.time)
+    team.inj.t.publish("/taskupdate/new_task", op.encode("new_task", messages.make(
+        "new_task", "injector", team.bus.time, task_id="x/re-robot1", subtasks=["F a"],
+        origin={"task_id": "x", "robot": "robot1", "subtasks": [0]})))
+    team.bus.run(duration=2.0)
+    assert all("x/re-robot1" not in n.book.records for n in team.nodes.values())
+    assert any("only robots re-allocate" in e["message"] for e in team.events("message_rejected"))

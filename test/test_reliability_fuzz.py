@@ -379,7 +379,8 @@ def test_a_hand_over_in_a_live_robots_name_that_it_never_made_stalls_the_task_on
            "to": "robot3", "hop": 5, "token": token_obj(tid, ["robot3", "robot1", "robot2"], 1)}
     h.feed("token", json.dumps(h.signers["robot2"].sign(msg)))
     forget = h.target.config.forget_after
-    assert not h.bus.run(until=lambda: tid in h.mon.allocations, duration=forget / 2)  # (the stall)
+    # (since boot epochs, the forger's newer boot of robot2's key fences the real robot2's heartbeats: robot1
+    # counts robot2 lost and recovers the token without waiting forget_after; either way, once)
     assert h.bus.run(until=lambda: tid in h.mon.allocations, duration=forget + 10)
     assert any(e["kind"] == "token_recovered" and e.get("task_id") == tid for e in h.mon.all_events)
     h.bus.run(duration=3)

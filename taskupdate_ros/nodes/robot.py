@@ -456,11 +456,45 @@ class RobotNode:
         pending = self.order.pending.get(tid)
         return task_digest(pending[0]["subtasks"], pending[0].get("mode")) if pending is not None else None
 
+    def _check_origin(self, msg: dict[str, Any]) -> None:
+        """A re-allocation (``origin``) is entitled by what I know, not by its own claim: sent by a robot, with
+        the id every survivor computes, for sub-tasks the origin allocation gave that robot, and only for a
+        robot I count as lost or restarted since that allocation, never one I hear live."""
+        origin, sender = msg["origin"], msg["sender"]
+        team = self.codec.team
+        if team is not None and team.role(sender) != "robot":
+            raise ContentError(f"task {msg['task_id']} from {sender} claims to re-allocate {origin['robot']}'s "
+                               "sub-tasks: only robots re-allocate")
+        if msg["task_id"] != reallocation_id(origin["task_id"], origin["robot"]):
+            raise ContentError(f"task {msg['task_id']} re-allocates {origin['robot']}'s sub-tasks of "
+                               f"{origin['task_id']} under another id than "
+                               f"{reallocation_id(origin['task_id'], origin['robot'])}")
+        robot = origin["robot"]
+        rec = self.book.get(origin["task_id"])
+        alloc = rec.allocation if rec is not None else None
+        if alloc is not None:
+            held = set(alloc["assignments"].get(robot, []))
+            if not set(origin["subtasks"]) <= held:
+                raise ContentError(f"task {msg['task_id']} re-allocates sub-tasks {sorted(origin['subtasks'])} of "
+                                   f"{origin['task_id']} from {robot}, which holds {sorted(held)}")
+            since = self.members.local_stamp(alloc.get("sender"), float(alloc.get("stamp", 0.0)))
+            if robot == self.robot_id:  # my previous life's sub-tasks (I restarted since that allocation)
+                gone = since < self.boot
+            else:
+                gone = robot in self.members.lost or self.members.restarted_since(robot, since)
+        else:  # (an allocation of me I do not know is my previous life's)
+            gone = robot in self.members.lost or robot == self.robot_id
+        if not gone and (robot == self.robot_id or self.members.is_live(robot)):
+            raise ContentError(f"task {msg['task_id']} from {sender} re-allocates sub-tasks of {robot}, which "
+                               f"{self.robot_id} hears live and has not restarted")
+
     def _on_new_task_msg(self, msg: dict[str, Any], text: str | None) -> None:
         """A new_task: a task id is bound to its content for the life of the team.  The same id with other
         sub-tasks or mode is refused (``task_rejected`` with ``admission``, which ``inject`` prints and exits 2
         with); the same content again gets the existing allocation resent (by the coordinator)."""
         tid = msg["task_id"]
+        if msg.get("origin") is not None:
+            self._check_origin(msg)
         digest = task_digest(msg["subtasks"], msg.get("mode"))
         known = self._content_of(tid)
         if known is not None and known != digest:
@@ -514,6 +548,7 @@ class RobotNode:
             Token.id_check(msg["token"])
         except TokenError as exc:
             raise ContentError(f"bad token: {exc}") from None
+        self._check_no_skip(msg)  # (before it is observed: a skipping hand-over entitles nobody)
         rec = self.book.get(tid)
         if msg["to"] != self.robot_id:
             if rec is not None:
@@ -544,24 +579,66 @@ class RobotNode:
             rec.answered[msg["sender"]] = self.t.monotonic() + self.config.token_retry
         if not self.tokens.accept(rec, tok, msg):
             return
+        if text is not None:
+            rec.token.handover_text = text  # (my allocation, if I am the last holder, quotes it)
         if rec.state == TaskState.QUEUED and self.book.current not in (None, tid):
             self.runner.maybe_preempt(rec)
         if rec.state != TaskState.UNKNOWN:
             self.tokens.take_turn(rec)
 
     # ------------------------------------------------------------------------------------------ allocation
-    def _entitled(self, tid: str, msg: dict[str, Any]) -> Callable[[str], bool]:
-        """Who may publish ``tid``'s allocation: a robot that had its turn on the token (``turns``, else the
-        robots whose tables it priced), the sender of the last hand-over seen, or the coordinator (recovery)."""
-        turns = set(msg.get("turns") or msg.get("order") or [])
+    def _entitled(self, tid: str, msg: dict[str, Any], catching_up: bool = False) -> Callable[[str], bool]:
+        """Who may publish ``tid``'s allocation, from what this robot itself saw, never from the message's own
+        fields (``turns``, ``order``): the holder of the last hand-over it saw (or that hand-over's sender), or
+        the coordinator (recovery).  ``catching_up`` (an allocation made before this robot started, or of a
+        task it never received): it saw no token, so any robot of the team (the committed log of
+        docs/PROTOCOL.md closes this)."""
         rec = self.book.get(tid)
         seen = rec.token.seen if rec is not None else None
+        robots = self._team_robots()
 
         def ok(sender: str) -> bool:
-            if sender in turns or (seen is not None and sender in (seen["sender"], seen["to"])):
+            if seen is not None and sender in (seen["sender"], seen["to"]):
                 return True
+            if self._handed_to(tid, sender, msg.get("handover")):
+                return True
+            if catching_up and seen is None:
+                return robots is None or sender in robots
             return self.members.coordinator(excluding=self.robot_id) == sender
         return ok
+
+    def _handed_to(self, tid: str, publisher: str, handover: Any) -> bool:
+        """``handover`` is a token message for ``tid``, signed by a robot of the team, that gave ``publisher`` its
+        turn and skips no robot I hear live: proof that it held the token (a hand-over I missed myself)."""
+        if not isinstance(handover, str) or self.codec.verifier is None and not self.insecure:
+            return False
+        try:
+            inner = messages.decode("token", handover)
+            if self.codec.verifier is not None and not self.codec.verifier.signed_by("token", inner):
+                return False
+            if inner["task_id"] != tid or inner["to"] != publisher or inner["sender"] == publisher:
+                return False
+            check_token(inner, self._team_robots())
+            self._check_no_skip(inner)
+        except (MessageError, KeyError, TypeError):
+            return False
+        return True
+
+    def _check_no_skip(self, msg: dict[str, Any]) -> None:
+        """A token hand-over must not skip a robot I hear live (its heartbeat fresher than half the liveness
+        timeout, so a robot the sender has just counted as lost is not held against it)."""
+        tok = msg["token"]
+        order, visited, to = tok["order"], set(tok["visited"]), msg["to"]
+        fresh = self.config.liveness_timeout / 2
+        now = self.t.monotonic()
+        for r in order[:order.index(to)] if to in order else []:
+            if r in visited or r in (msg["sender"], self.robot_id):  # (others may count me lost: not mine to judge)
+                continue
+            peer = self.members.peers.get(r)
+            live = peer is not None and now - peer.last_seen <= fresh
+            if live and r not in self.members.lost:
+                raise ContentError(f"token of {msg['task_id']} from {msg['sender']} to {to} skips {r}, which "
+                                   f"{self.robot_id} hears live and which had no turn")
 
     def _on_allocation(self, msg: dict[str, Any], text: str | None) -> None:
         tid = msg["task_id"]
@@ -572,7 +649,7 @@ class RobotNode:
                 return
             try:  # catch-up: checked against the task as the allocation states it and the signed tables
                 check_allocation(msg, list(msg["subtasks"]), self.tokens.store.lookup(tid), self._team_robots(),
-                                 self._entitled(tid, msg), catching_up=True)
+                                 self._entitled(tid, msg, catching_up=True), catching_up=True)
             except ContentPending as exc:
                 self._hold("allocation", msg, text, str(exc), exc.missing)
                 return
@@ -580,12 +657,22 @@ class RobotNode:
             return
         if rec.allocation is None:
             try:
+                before = self._made_before_me(msg)
                 check_allocation(msg, rec.subtasks, self.tokens.store.lookup(tid), self._team_robots(),
-                                 self._entitled(tid, msg), catching_up=self._made_before_me(msg))
+                                 self._entitled(tid, msg, catching_up=before), catching_up=before)
+                self._check_executable(rec, msg)
             except ContentPending as exc:
                 self._hold("allocation", msg, text, str(exc), exc.missing)
                 return
         self.runner.on_allocation(msg, text)
+
+    def _check_executable(self, rec: TaskRecord, msg: dict[str, Any]) -> None:
+        """An allocation that gives me a set my own tables have no behaviour for is rejected before adoption."""
+        mine = sorted(j for j, r in enumerate(msg["alpha"]) if r == self.robot_id)
+        can = getattr(self.planner, "can_execute", None)
+        if mine and rec.tables is not None and can is not None and not can(rec.tables, mine):
+            raise ContentError(f"allocation of {rec.task_id} gives {self.robot_id} sub-tasks {mine}, for which its "
+                               "own tables have no behaviour")
 
     def _caught_up_by_allocation(self, tid: str, msg: dict[str, Any]) -> bool:
         """An allocation made before this robot started, once it knows where the team's order stands (a restart:

@@ -332,6 +332,10 @@ class ScenarioPlanner:
             return self._pool.run(self.model, snapshot, subtasks, self.suffix_weight, self.method, self.budget)
         return tables_under_budget(self.model, snapshot, subtasks, self.suffix_weight, self.method, self.budget)
 
+    def can_execute(self, tables: RobotTables, subset: Sequence[int]) -> bool:
+        """These tables hold a behaviour for ``subset`` (what :meth:`switch_to` needs)."""
+        return not subset or frozenset(subset) in tables.behaviors
+
     def switch_to(self, tables: RobotTables, subset: Sequence[int], subtasks: Sequence[str]) -> None:
         from taskupdate_ros.synthesis import adopt
 

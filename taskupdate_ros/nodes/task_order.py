@@ -9,7 +9,7 @@ replicated to all (docs/RELIABILITY.md, "Task admission and order"):
 * **Admission.**  The sequencer admits a task if its operator (the new_task's ``sender``) has fewer than
   ``per_operator`` tasks admitted and not yet allocated, and the team fewer than ``total``; otherwise it
   rejects it (``task_rejected`` event, one per batch and operator, and the ``rejected`` list of the
-  task_order message, which ``taskupdate inject`` reads).  Re-allocations (``origin``) are always admitted.
+  task_order message, which ``taskupdate inject`` reads).  Re-allocations (``origin``) count against ``total`` only.
 * **Log.**  An admitted task gets the next ``seq`` and becomes an *entry* (seq, term, task_id, operator,
   stamp, the sub-tasks' text, mode, origin) published in batches on ``task_order`` (reliable,
   transient-local).  Every robot delivers entries to its :class:`~taskupdate_ros.nodes.task_runner.TaskRunner`
@@ -207,7 +207,8 @@ class TaskOrder(Duty):
 
     def _admit(self, msg: dict[str, Any]) -> None:
         tid, operator = msg["task_id"], msg["sender"]
-        reason = None if msg.get("origin") is not None else self._over_limit(operator)
+        # re-allocations (origin) are bounded by the total only (a lost robot's backlog is not one operator's)
+        reason = self._over_limit(operator, total_only=msg.get("origin") is not None)
         if reason is not None:
             self._remember_rejection(tid, reason)
             self.batch_rejected.append({"task_id": tid, "operator": operator, "reason": reason})
@@ -236,14 +237,14 @@ class TaskOrder(Duty):
         if self.sequencing:
             self.flush()
 
-    def _over_limit(self, operator: str) -> str | None:
+    def _over_limit(self, operator: str, total_only: bool = False) -> str | None:
         for attempt in range(2):
             mine = sum(1 for op in self.open.values() if op == operator)
-            if mine < self.limits.per_operator and len(self.open) < self.limits.total:
+            if (total_only or mine < self.limits.per_operator) and len(self.open) < self.limits.total:
                 return None
             if attempt == 0:
                 self._purge_open()
-        if mine >= self.limits.per_operator:
+        if mine >= self.limits.per_operator and not total_only:
             return (f"operator {operator} has {mine} tasks queued (limit {self.limits.per_operator} per operator); "
                     "try again once some are allocated")
         return f"the team's queue is full ({len(self.open)} tasks, limit {self.limits.total})"

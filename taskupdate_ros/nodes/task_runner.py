@@ -68,6 +68,7 @@ class TaskRunner:
             self._note_origin(rec, msg["origin"])
         if early is not None:  # a token for it came first
             rec.token.held, rec.token.hop, rec.token.seen = early.token.held, early.token.hop, early.token.seen
+            rec.token.handover_text = early.token.handover_text
         self.book.add(rec)
         try:
             self.planner.check_task(rec.subtasks)
@@ -221,7 +222,13 @@ class TaskRunner:
         assert rec.allocation is not None
         mine = self.mine(rec)
         rec.state = TaskState.DONE
-        if rec.tables is not None and self.robot_id in rec.allocation["assignments"]:
+        can = getattr(self.planner, "can_execute", None)
+        if rec.tables is not None and mine and can is not None and not can(rec.tables, mine):
+            # (adopted before my tables were ready; the robots that checked it had only my signed costs)
+            self.event("allocation_unexecutable", f"{self.robot_id} has no behaviour for sub-tasks {mine} of "
+                       f"{rec.task_id} that the allocation gives it: it keeps its current behaviour", "error",
+                       task_id=rec.task_id, assigned=mine)
+        elif rec.tables is not None and self.robot_id in rec.allocation["assignments"]:
             try:
                 self.planner.switch_to(rec.tables, mine, rec.subtasks)
                 self.current_task_of_behaviour = rec.task_id

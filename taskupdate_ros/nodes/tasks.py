@@ -45,6 +45,7 @@ class TokenTrack:
     seen: dict[str, Any] | None = None  # the latest hand-over observed for this task (any robot)
     progress_at: float = 0.0  # last time the allocation of this task visibly moved on
     pending_final: Token | None = None  # a finished token waiting for a quorum to be published
+    handover_text: str | None = None  # the signed hand-over that gave me my turn (the allocation carries it)
 
     def in_flight(self) -> bool:
         """A token for this task exists somewhere (seen, sent, held or my turn done)."""

@@ -382,6 +382,7 @@ class TokenProtocol(Duty):
         sent = self.publish("allocation", task_id=rec.task_id, mode=rec.mode,
                             injected_at=rec.injected_at, time_from_injection=since,
                             order=order, turns=list(tok.visited), digests={r: tok.digest(r) for r in order},
+                            **({"handover": rec.token.handover_text} if rec.token.handover_text else {}),
                             **body, **extra)
         self.event("allocation_published", f"{self.robot_id} published the allocation of {rec.task_id}: "
                    f"alpha={chosen.alpha}", task_id=rec.task_id)

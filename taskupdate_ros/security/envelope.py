@@ -224,6 +224,21 @@ class Verifier:
         self._dirty.clear()
         return out
 
+    def signed_by(self, kind: str, msg: dict[str, Any]) -> bool:
+        """``msg`` carries a good signature of its sender, a member whose role may send ``kind`` (a message
+        quoted inside another, e.g. an allocation's hand-over; no replay state is touched)."""
+        member = self.team.members.get(msg.get("sender"))  # type: ignore[arg-type]
+        auth = msg.get(AUTH_FIELD)
+        if member is None or not isinstance(auth, dict) or not isinstance(auth.get("sig"), str):
+            return False
+        if kind not in ROLE_TYPES.get(member.role, frozenset()):
+            return False
+        try:
+            member.public_key.verify(base64.b64decode(auth["sig"], validate=True), canonical(msg))
+        except (binascii.Error, ValueError, InvalidSignature, UnicodeEncodeError, TypeError):
+            return False
+        return True
+
     def verify(self, kind: str, msg: dict[str, Any], text: str | None = None,
                memo: SignatureMemo | None = None) -> None:
         """Raise :class:`AuthError` unless ``msg`` is a correctly signed message its sender may send, of a

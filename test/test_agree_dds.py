@@ -65,12 +65,19 @@ class Tap:
         for name, reader in self.r.items():
             self.recorded += [(name, s.data) for s in reader.take(N=5000)]
 
+    def advertise(self, *topics: str) -> None:
+        for t in topics:
+            self._writer(t)
+
     def send(self, topic: str, text: str) -> None:
+        self._writer(topic).write(Str(data=text))
+
+    def _writer(self, topic: str) -> DataWriter:
         if topic not in self.w:
             qos = Qos(Policy.Reliability.Reliable(duration(seconds=1)), Policy.Durability.TransientLocal,
                       Policy.History.KeepLast(5000))
             self.w[topic] = DataWriter(self.dp, Topic(self.dp, f"rt/taskupdate/{topic}", Str), qos=qos)
-        self.w[topic].write(Str(data=text))
+        return self.w[topic]
 
 
 def inject_cli(env, *args, timeout=120):
@@ -258,4 +265,84 @@ def test_two_live_boots_of_one_robot_are_reported_by_every_robot(tmp_path):
         if copy is not None and copy.poll() is None:
             copy.kill()
             copy.wait(timeout=10)
+        fleet.stop_all()
+
+
+def _sign(key, msg: dict, boot: str, seq: int) -> str:
+    """Sign as the protocol does, written out here (the thief uses no project code)."""
+    import base64
+
+    msg = dict(msg, auth={"boot": boot, "seq": seq})
+    text = json.dumps(msg, sort_keys=True, separators=(",", ":"), ensure_ascii=False).encode()
+    msg["auth"]["sig"] = base64.b64encode(key.sign(text)).decode()
+    return json.dumps(msg)
+
+
+def test_a_stolen_robot3_key_self_declares_no_right(tmp_path):
+    """robot3's key is stolen while robot3 runs (the thief reads robot3's boot off the wire and signs ahead of
+    its seq): an allocation with its own turns listing everyone (alpha [robot1]*3), sent 0.3 s after the
+    injection before any token; a token that skips live robot1; 300 origin tasks; then an origin task naming
+    live robot1 under the right id.  None adopted or admitted, no internal error, the tasks allocated as
+    without the thief (alpha [robot1, robot2, robot3])."""
+    from taskupdate_ros.security import load_security
+
+    env = dds_env()
+    domain = int(env["ROS_DOMAIN_ID"])
+    tap = Tap(domain)
+    key = load_security(member="robot3", keys_dir=env["TASKUPDATE_KEYS"]).key
+    fleet = Fleet(COSTS, delays={r: 1.5 for r in COSTS}, env=env, log_dir=tmp_path)  # (tables take 1.5 s)
+    try:
+        tap.advertise("allocation", "token", "new_task")  # (matched before the race below)
+        fleet.start_all()
+        fleet.open_watch()
+        assert fleet.wait_robots(timeout=60), logs(tmp_path)
+        fleet.spin(timeout=2.0)
+        tap.record()
+        beats = [json.loads(t) for n, t in tap.recorded if n == "robot_state" and '"sender":"robot3"' in t]
+        boot, seq = beats[-1]["auth"]["boot"], beats[-1]["auth"]["seq"] + 2000
+
+        def send(kind: str, **body) -> None:
+            nonlocal seq
+            seq += 1
+            msg = {"schema_version": 2, "type": kind, "sender": "robot3", "stamp": time.time(), **body}
+            tap.send("events" if kind == "event" else kind, _sign(key, msg, boot, seq))
+
+        fleet.inj.publish(TASK, task_id="t1")
+        fleet.spin(timeout=0.3)
+        send("allocation", task_id="t1", mode="token", injected_at=time.time(), time_from_injection=0.0,
+             order=["robot1", "robot2", "robot3"], turns=["robot1", "robot2", "robot3"], digests={},
+             alpha=["robot1"] * 3, assignments={"robot1": [0, 1, 2], "robot2": [], "robot3": []}, unassigned=[],
+             costs={"robot1": 12.0}, total_cost=12.0, algorithm="token", subtasks=TASK)
+        send("token", task_id="t1", to="robot3", hop=1, injected_at=time.time(),
+             token={"version": 2, "task_id": "t1", "m": 3, "order": ["robot1", "robot2", "robot3"],
+                    "alpha": [None] * 3, "visited": ["robot2"], "digests": {}})
+        assert fleet.spin(lambda: all(fleet.state(r).get("allocated") == ["t1"] for r in COSTS), 60), logs(tmp_path)
+        fleet.spin(timeout=1.0)
+        switched = {e["sender"]: e["details"]["assigned"] for e in fleet.events("behaviour_switched", "t1")}
+        assert switched == {"robot1": [0], "robot2": [1], "robot3": [2]}, switched  # not the forgery's
+        rejected = " | ".join(e["message"] for e in fleet.events("message_rejected"))
+        assert "skips robot1" in rejected and "had no turn on its token" in rejected, rejected[:3000]
+        for k in range(300):
+            send("new_task", task_id=f"t1/re-x{k}", subtasks=["F a"],
+                 origin={"task_id": "t1", "robot": "robot1", "subtasks": [0]})
+        fleet.spin(timeout=3.0)  # (the rate-limited events' budget refills)
+        send("new_task", task_id="t1/re-robot1", subtasks=["F a"],
+             origin={"task_id": "t1", "robot": "robot1", "subtasks": [0]})
+        fleet.spin(timeout=2.0)
+        fleet.inj.publish(["F b"], task_id="t2")
+        assert fleet.spin(lambda: all(fleet.state(r).get("allocated") == ["t1", "t2"] for r in COSTS), 60), \
+            logs(tmp_path)
+        fleet.spin(timeout=1.0)
+        assigned = {r: fleet.state(r).get("assigned") for r in COSTS}
+        for r in COSTS:
+            assert fleet.state(r).get("status") != "error" and not fleet.state(r).get("queued"), fleet.state(r)
+        kinds = [e["kind"] for e in fleet.mon.all_events]
+        assert "error" not in kinds, [e["message"] for e in fleet.mon.all_events if e["kind"] == "error"]
+        received = {e["task_id"] for e in fleet.mon.all_events if e["kind"] == "task_received"}
+        assert received == {"t1", "t2"}, sorted(received)[:10]
+        assert assigned, assigned
+        rejected = " | ".join(e["message"] for e in fleet.events("message_rejected"))
+        assert "t1/re-robot1 from robot3 re-allocates sub-tasks of robot1, which" in rejected
+        assert "under another id than t1/re-robot1" in rejected
+    finally:
         fleet.stop_all()

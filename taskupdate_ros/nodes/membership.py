@@ -57,6 +57,7 @@ class Membership:
         self.last_tick = self.started  # when this robot's own loop last ran its watchdog
         self.last_beat = self.started  # when this robot last published its heartbeat
         self.stalls = 0  # own-loop stalls longer than liveness_timeout seen so far
+        self.last_stall_at: float | None = None
 
     # ------------------------------------------------------------------------------------------ views
     def live(self) -> list[str]:
@@ -154,6 +155,7 @@ class Membership:
         if gap <= self.config.liveness_timeout:
             return 0.0
         self.stalls += 1
+        self.last_stall_at = now
         for rid, p in self.peers.items():
             if rid != self.robot_id:
                 p.last_seen = min(now, p.last_seen + gap)
@@ -161,6 +163,12 @@ class Membership:
 
     def note_beat(self) -> None:
         self.last_beat = self.clock()
+
+    def stalled_lately(self) -> bool:
+        """My own loop stalled (or my heartbeats paused) within ``stall_timeout``: the others may have counted
+        me lost meanwhile (and a hand-over made then may still be resent)."""
+        at = self.last_stall_at
+        return self.self_silent() or (at is not None and self.clock() - at <= self.config.stall_timeout)
 
     def self_silent(self) -> bool:
         """My last heartbeat is older than liveness_timeout: the others may count me as lost right now and

@@ -626,16 +626,20 @@ class RobotNode:
 
     def _check_no_skip(self, msg: dict[str, Any]) -> None:
         """A token hand-over must not skip a robot I hear live (its heartbeat fresher than half the liveness
-        timeout, so a robot the sender has just counted as lost is not held against it)."""
+        timeout, so a robot the sender has just counted as lost is not held against it), nor me unless my own
+        loop stalled lately (then the others may rightly have counted me lost)."""
         tok = msg["token"]
         order, visited, to = tok["order"], set(tok["visited"]), msg["to"]
         fresh = self.config.liveness_timeout / 2
         now = self.t.monotonic()
         for r in order[:order.index(to)] if to in order else []:
-            if r in visited or r in (msg["sender"], self.robot_id):  # (others may count me lost: not mine to judge)
+            if r in visited or r == msg["sender"]:
                 continue
-            peer = self.members.peers.get(r)
-            live = peer is not None and now - peer.last_seen <= fresh
+            if r == self.robot_id:
+                live = not self.members.stalled_lately()
+            else:
+                peer = self.members.peers.get(r)
+                live = peer is not None and now - peer.last_seen <= fresh
             if live and r not in self.members.lost:
                 raise ContentError(f"token of {msg['task_id']} from {msg['sender']} to {to} skips {r}, which "
                                    f"{self.robot_id} hears live and which had no turn")

@@ -247,7 +247,7 @@ def test_codec_signs_and_checks_and_insecure_passes_everything(team):
 def test_signature_memo_checks_each_text_once_but_never_a_changed_one(team, monkeypatch):
     """The nodes of one process share one Ed25519 check per received text (SignatureMemo): the second node
     skips the crypto; a text changed in one byte, or a team file with another key for the sender, is checked
-    afresh and fails; freshness and replay stay each node's own."""
+    afresh and fails; boot and replay checks stay each node's own."""
     from taskupdate_ros.security import SignatureMemo, envelope
 
     tm, keys = team

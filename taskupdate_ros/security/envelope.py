@@ -156,7 +156,7 @@ class SignatureMemo:
     Twenty-five nodes on one transport receive every sample once each; an Ed25519 check of the same bytes
     against the same public key gives the same answer, so it is done once.  The key is (the claimed sender's
     public key, the exact text received): a text that differs in one byte, or a team file with another key
-    for that sender, is checked afresh.  Freshness and replay stay each node's own (:meth:`Verifier.verify`).
+    for that sender, is checked afresh.  Boot and replay checks stay each node's own (:meth:`Verifier.verify`).
     Bounded: the oldest entries go first."""
 
     def __init__(self, size: int = 4096) -> None:

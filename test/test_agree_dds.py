@@ -65,6 +65,15 @@ class Tap:
         for name, reader in self.r.items():
             self.recorded += [(name, s.data) for s in reader.take(N=5000)]
 
+    def close(self) -> None:
+        """Delete the participant (and its writers' transient-local history) now: a later test on the same
+        domain must not receive this one's recording."""
+        from cyclonedds.core import Entity
+
+        dp, self.dp, self.w, self.r = self.dp, None, {}, {}
+        if dp is not None:
+            Entity.__del__(dp)
+
     def advertise(self, *topics: str) -> None:
         for t in topics:
             self._writer(t)
@@ -78,6 +87,19 @@ class Tap:
                       Policy.History.KeepLast(5000))
             self.w[topic] = DataWriter(self.dp, Topic(self.dp, f"rt/taskupdate/{topic}", Str), qos=qos)
         return self.w[topic]
+
+
+@pytest.fixture
+def taps():
+    """``taps(domain)`` -> a :class:`Tap`, closed after the test whatever happens."""
+    made: list[Tap] = []
+
+    def make(domain: int) -> Tap:
+        made.append(Tap(domain))
+        return made[-1]
+    yield make
+    for t in made:
+        t.close()
 
 
 def inject_cli(env, *args, timeout=120):
@@ -154,7 +176,7 @@ def test_robots_two_minutes_apart_allocate_the_papers_alpha_once_and_the_skew_is
         stop_processes(procs)
 
 
-def test_a_recorded_run_replayed_into_the_next_run_changes_nothing(tmp_path):
+def test_a_recorded_run_replayed_into_the_next_run_changes_nothing(tmp_path, taps):
     """Run 1 (three robot processes with state directories) allocates old-1 while a plain reader records every
     topic; run 2 = new processes of the same team (same keystore, same state directories); the recording is
     replayed by a plain writer before and after run 2's robots meet: nothing of it adopted, no restart
@@ -163,7 +185,7 @@ def test_a_recorded_run_replayed_into_the_next_run_changes_nothing(tmp_path):
     (tmp_path / "run1").mkdir()
     (tmp_path / "run2").mkdir()
     domain = int(env["ROS_DOMAIN_ID"])
-    tap = Tap(domain)
+    tap = taps(domain)
     fleet = Fleet(COSTS, env=env, log_dir=tmp_path / "run1", state_root=tmp_path / "state")
     try:
         fleet.start_all()
@@ -278,7 +300,7 @@ def _sign(key, msg: dict, boot: str, seq: int) -> str:
     return json.dumps(msg)
 
 
-def test_a_stolen_robot3_key_self_declares_no_right(tmp_path):
+def test_a_stolen_robot3_key_self_declares_no_right(tmp_path, taps):
     """robot3's key is stolen while robot3 runs (the thief reads robot3's boot off the wire and signs ahead of
     its seq): an allocation with its own turns listing everyone (alpha [robot1]*3), sent 0.3 s after the
     injection before any token; a token that skips live robot1; 300 origin tasks; then an origin task naming
@@ -288,7 +310,7 @@ def test_a_stolen_robot3_key_self_declares_no_right(tmp_path):
 
     env = dds_env()
     domain = int(env["ROS_DOMAIN_ID"])
-    tap = Tap(domain)
+    tap = taps(domain)
     key = load_security(member="robot3", keys_dir=env["TASKUPDATE_KEYS"]).key
     fleet = Fleet(COSTS, delays={r: 1.5 for r in COSTS}, env=env, log_dir=tmp_path)  # (tables take 1.5 s)
     try:

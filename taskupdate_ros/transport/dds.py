@@ -32,6 +32,7 @@ from typing import Any
 
 from cyclonedds.core import (
     DDSException,
+    Entity,
     GuardCondition,
     InstanceState,
     Policy,
@@ -133,6 +134,7 @@ class DdsTransport(ThreadPoolWorkers, Transport):
         self._tseq = itertools.count()
         self._start_workers(node_name)
         self._shutdown = threading.Event()
+        self._spinning = False
 
     # -- entities -------------------------------------------------------------------------------------
     def _topic(self, ros_name: str) -> Topic:
@@ -143,6 +145,8 @@ class DdsTransport(ThreadPoolWorkers, Transport):
 
     def advertise(self, topic: str, qos: QosProfile | None = None) -> None:
         """Create the writer now so discovery runs before the first publish."""
+        if self._shutdown.is_set():
+            return
         with self._lock:
             if topic not in self._writers:
                 self._writers[topic] = DataWriter(self.participant, self._topic(topic),
@@ -152,11 +156,14 @@ class DdsTransport(ThreadPoolWorkers, Transport):
         if self._shutdown.is_set():
             return
         self.advertise(topic)
-        self._writers[topic].write(String_(data=data))
+        writer = self._writers.get(topic)
+        if writer is not None:  # (None: shut down meanwhile, by another thread)
+            writer.write(String_(data=data))
 
     def matched_subscriptions(self, topic: str) -> int:
         self.advertise(topic)
-        return len(self._writers[topic].get_matched_subscriptions())
+        w = self._writers.get(topic)
+        return len(w.get_matched_subscriptions()) if w is not None else 0
 
     def wait_for_acks(self, topic: str, timeout: float) -> bool:
         """Block until every matched reliable reader acknowledged ``topic``'s samples (or timeout)."""
@@ -164,6 +171,8 @@ class DdsTransport(ThreadPoolWorkers, Transport):
         return True if w is None else bool(w.wait_for_acks(duration(seconds=timeout)))
 
     def subscribe(self, topic: str, callback: Callable[[str], None], qos: QosProfile | None = None) -> None:
+        if self._shutdown.is_set():
+            return
         with self._lock:
             idx = self._reader_by_topic.get(topic)
             if idx is not None:
@@ -238,6 +247,15 @@ class DdsTransport(ThreadPoolWorkers, Transport):
             self._safe(t.cb)
 
     def spin(self, until: Callable[[], bool] | None = None, timeout: float | None = None) -> bool:
+        self._spinning = True
+        try:
+            return self._spin(until, timeout)
+        finally:
+            self._spinning = False
+            if self._shutdown.is_set():
+                self._release()
+
+    def _spin(self, until: Callable[[], bool] | None, timeout: float | None) -> bool:
         end = None if timeout is None else time.monotonic() + timeout
         while not self._shutdown.is_set():
             self._guard.set(False)  # cleared before draining: a later call_soon re-triggers the wait
@@ -265,6 +283,22 @@ class DdsTransport(ThreadPoolWorkers, Transport):
         self._shutdown.set()
         self._stop_workers()
         self._wake()
+        if not self._spinning:  # (from a callback: spin releases the participant when it returns)
+            self._release()
+
+    def _release(self) -> None:
+        """Delete the participant now (its readers, writers and their transient-local history): a process
+        that goes on (a test, the dashboard) must not keep serving this node's history on the domain."""
+        with self._lock:
+            participant, self._writers, self._readers = self.participant, {}, []
+            self._reader_by_topic.clear()
+            if getattr(self, "_released", False):
+                return
+            self._released = True
+        try:
+            Entity.__del__(participant)
+        except Exception:  # already gone with the domain, or Cyclone refuses: nothing more to release
+            pass
 
     @property
     def is_shutdown(self) -> bool:

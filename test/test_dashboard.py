@@ -487,3 +487,24 @@ def test_a_stuck_page_is_dropped_and_disconnected():
 
     dropped, got, closed = asyncio.run(main())
     assert dropped == 1 and got["type"] == "update" and closed
+
+
+def test_snapshot_warns_of_a_skewed_clock_and_a_key_compromise(paper):
+    """The page's header keeps what must stay in view: a robot whose clock is off the dashboard host's (its
+    own estimate from the heartbeats' stamps) and a key_compromise event, after the event list scrolled on."""
+    bus = LocalBus()
+    mon = DashboardMonitor(LocalTransport("dash", bus), NS)
+    wire = Wire(bus)
+    skewed = Wire(bus)
+    skewed.t.wall_offset = 120.0
+    state = DashboardState(map_model(paper), lost_after=3.0)
+    for _ in range(4):
+        wire.state("robot1")
+        skewed.state("robot2")
+    wire.event("robot3's key is used by two live processes at once", "error", kind="key_compromise")
+    for k in range(30):
+        wire.event(f"noise {k}")
+    warnings = state.snapshot(mon, mon.t.now())["warnings"]
+    assert any(w.startswith("robot2's clock is 120.0 s ahead of this host's") for w in warnings), warnings
+    assert any(w.startswith("key_compromise: robot1: robot3's key") for w in warnings), warnings
+    assert not any("robot1's clock" in w for w in warnings)

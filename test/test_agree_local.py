@@ -269,3 +269,24 @@ def test_an_operator_key_cannot_claim_an_origin():
     team.bus.run(duration=2.0)
     assert all("x/re-robot1" not in n.book.records for n in team.nodes.values())
     assert any("only robots re-allocate" in e["message"] for e in team.events("message_rejected"))
+
+
+def test_a_stolen_key_cannot_pass_a_forged_old_allocation_off_as_catch_up():
+    """An allocation stamped long ago (catch-up: made before the receivers started) for a task not injected
+    yet, signed with robot3's stolen key and no hand-over: not adopted, so the task, injected later, runs."""
+    team = Team(THREE)
+    codec, messages = _thief(team)
+    evil = LocalTransport("evil", team.bus)
+    forged = messages.make("allocation", "robot3", team.bus.time - 3600.0, task_id="future-1", mode="token",
+                           injected_at=team.bus.time - 3600.0, time_from_injection=0.0, order=list(THREE),
+                           turns=list(THREE), digests={}, alpha=["robot3"] * 3,
+                           assignments={"robot1": [], "robot2": [], "robot3": [0, 1, 2]}, unassigned=[],
+                           costs={"robot3": 10.0}, total_cost=10.0, algorithm="token", subtasks=TASK)
+    evil.publish("/taskupdate/allocation", codec.encode("allocation", forged))
+    team.bus.run(duration=1.0)
+    assert all(n.allocation_of("future-1") is None for n in team.nodes.values())
+    team.inj.publish(TASK, task_id="future-1")
+    assert team.run(lambda: all(n.allocation_of("future-1") for n in team.nodes.values()), duration=30)
+    real = team.nodes["robot1"].allocation_of("future-1")
+    assert real is not None and real["digests"] and real.get("handover")
+    assert all(n.allocation_of("future-1") == real for n in team.nodes.values())

@@ -589,10 +589,10 @@ class RobotNode:
     # ------------------------------------------------------------------------------------------ allocation
     def _entitled(self, tid: str, msg: dict[str, Any], catching_up: bool = False) -> Callable[[str], bool]:
         """Who may publish ``tid``'s allocation, from what this robot itself saw, never from the message's own
-        fields (``turns``, ``order``): the holder of the last hand-over it saw (or that hand-over's sender), or
-        the coordinator (recovery).  ``catching_up`` (an allocation made before this robot started, or of a
-        task it never received): it saw no token, so any robot of the team (the committed log of
-        docs/PROTOCOL.md closes this)."""
+        fields (``turns``, ``order``): the holder of the last hand-over it saw (or that hand-over's sender), a
+        robot that quotes the signed hand-over that gave it its turn (``handover``), or the coordinator
+        (recovery).  ``catching_up`` (an allocation made before this robot started, or of a task it never
+        received): it saw no token, so the quoted hand-over or the coordinator (insecure: any robot)."""
         rec = self.book.get(tid)
         seen = rec.token.seen if rec is not None else None
         robots = self._team_robots()
@@ -600,16 +600,17 @@ class RobotNode:
         def ok(sender: str) -> bool:
             if seen is not None and sender in (seen["sender"], seen["to"]):
                 return True
-            if self._handed_to(tid, sender, msg.get("handover")):
+            if self._handed_to(tid, sender, msg.get("handover"), skips_checked=not catching_up):
                 return True
-            if catching_up and seen is None:
+            if catching_up and seen is None and self.insecure:
                 return robots is None or sender in robots
             return self.members.coordinator(excluding=self.robot_id) == sender
         return ok
 
-    def _handed_to(self, tid: str, publisher: str, handover: Any) -> bool:
+    def _handed_to(self, tid: str, publisher: str, handover: Any, skips_checked: bool = True) -> bool:
         """``handover`` is a token message for ``tid``, signed by a robot of the team, that gave ``publisher`` its
-        turn and skips no robot I hear live: proof that it held the token (a hand-over I missed myself)."""
+        turn and (``skips_checked``) skips no robot I hear live: proof that it held the token (a hand-over I
+        missed myself; catching up, an old one: who was live then is not what I hear now)."""
         if not isinstance(handover, str) or self.codec.verifier is None and not self.insecure:
             return False
         try:
@@ -619,7 +620,8 @@ class RobotNode:
             if inner["task_id"] != tid or inner["to"] != publisher or inner["sender"] == publisher:
                 return False
             check_token(inner, self._team_robots())
-            self._check_no_skip(inner)
+            if skips_checked:
+                self._check_no_skip(inner)
         except (MessageError, KeyError, TypeError):
             return False
         return True

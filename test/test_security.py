@@ -438,13 +438,16 @@ def test_defaults_replay_window_and_boots(team):
     assert len(v._seen["robot2"]) == 8  # (bounded)
     consoles = [Signer("operator", keys["operator"]) for _ in range(9)]  # an operator: up to 8 side by side
     task = functools.partial(messages.make, "new_task", "operator", clock.t, subtasks=["F a"])
+    dashboard = consoles[0]
     for i, c in enumerate(consoles):
+        clock.t += 1
         v.verify("new_task", c.sign(task(task_id=f"c{i}")))
-    for i, c in enumerate(consoles[1:]):
-        v.verify("new_task", c.sign(task(task_id=f"d{i}")))
-    assert len(v._seen["operator"]) == 8
-    with pytest.raises(AuthError, match="old_boot"):  # the oldest console fell out
-        v.verify("new_task", consoles[0].sign(task(task_id="e")))
+        v.verify("new_task", dashboard.sign(task(task_id=f"dash{i}")))  # a long-lived console keeps sending
+    assert len(v._seen["operator"]) == 8 and dashboard.epoch in v._seen["operator"]  # least recently used out
+    old = consoles[1].sign(task(task_id="late"))
+    v.verify("new_task", old)  # a forgotten console's new message is taken again (its task id is bound)
+    with pytest.raises(AuthError, match="duplicate"):
+        v.verify("new_task", old)
 
 
 def test_auth_failed_is_rate_limited_and_insecure_says_so(local_team):

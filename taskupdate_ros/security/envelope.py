@@ -22,8 +22,10 @@ freshness is (sender, boot, seq).
   receiver has seen from that robot (a robot has one live boot: its newest fences the older ones; durable
   messages of an older boot of this run stay valid history, a table or an allocation resent byte for byte),
   or any message of a boot older than the newest the receiver's previous run saw from that sender (``known``:
-  a recording of an earlier run replayed into this one); operators may run several processes at once, so
-  up to MAX_BOOTS boots of one sender are tracked side by side;
+  a recording of an earlier run replayed into this one); operators may run several processes at once (a
+  dashboard and `inject` commands), so up to MAX_BOOTS boots of one sender are tracked side by side, the one
+  used least recently forgotten first (a task id is bound to its content, so a replayed task of a forgotten
+  boot changes nothing);
 * ``replay``: a (boot, seq) already accepted from that sender, or older than the last ``replay_window``
   sequence numbers of that boot (messages of one sender on different topics may arrive out of order, so
   the check is a sliding window, as in IPsec/DTLS), or one the receiver's previous run already accepted;
@@ -310,12 +312,10 @@ class Verifier:
                             fenced_for=now - self._fenced_at.setdefault(sender, now))
         seen = boots.get(boot)
         if seen is None:
-            if len(boots) >= MAX_BOOTS:
-                oldest = min(boots)
-                if boot < oldest:
-                    raise AuthError("old_boot", sender, f"{kind} message from {sender} of boot "
-                                    f"{boot_text(boot)}, older than the {MAX_BOOTS} boots of it accepted")
-                del boots[oldest]
+            if len(boots) >= MAX_BOOTS:  # forget the boot used least recently (never the newest: it fences)
+                newest_now = max(boots)
+                lru = min((b for b in boots if b != newest_now), key=lambda b: boots[b].last_used)
+                del boots[lru]
             if robot and newest is not None and boot > newest:  # a restart: the newer boot fences the older
                 self._fenced_at[sender] = now
             seen = boots[boot] = _Seen()

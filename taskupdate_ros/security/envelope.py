@@ -22,8 +22,10 @@ freshness is (sender, boot, seq).
   receiver has seen from that robot (a robot has one live boot: its newest fences the older ones; durable
   messages of an older boot of this run stay valid history, a table or an allocation resent byte for byte),
   or any message of a boot older than the newest the receiver's previous run saw from that sender (``known``:
-  a recording of an earlier run replayed into this one); operators may run several processes at once, so
-  up to MAX_BOOTS boots of one sender are tracked side by side;
+  a recording of an earlier run replayed into this one); operators may run several processes at once (a
+  dashboard and `inject` commands), so up to MAX_BOOTS boots of one sender are tracked side by side, the one
+  used least recently forgotten first (a task id is bound to its content, so a replayed task of a forgotten
+  boot changes nothing);
 * ``replay``: a (boot, seq) already accepted from that sender, or older than the last ``replay_window``
   sequence numbers of that boot (messages of one sender on different topics may arrive out of order, so
   the check is a sliding window, as in IPsec/DTLS), or one the receiver's previous run already accepted;
@@ -163,7 +165,7 @@ class SignatureMemo:
     Twenty-five nodes on one transport receive every sample once each; an Ed25519 check of the same bytes
     against the same public key gives the same answer, so it is done once.  The key is (the claimed sender's
     public key, the exact text received): a text that differs in one byte, or a team file with another key
-    for that sender, is checked afresh.  Freshness and replay stay each node's own (:meth:`Verifier.verify`).
+    for that sender, is checked afresh.  Boot and replay checks stay each node's own (:meth:`Verifier.verify`).
     Bounded: the oldest entries go first."""
 
     def __init__(self, size: int = 4096) -> None:
@@ -230,6 +232,21 @@ class Verifier:
                 out[sender] = (b, boots[b].top)
         self._dirty.clear()
         return out
+
+    def signed_by(self, kind: str, msg: dict[str, Any]) -> bool:
+        """``msg`` carries a good signature of its sender, a member whose role may send ``kind`` (a message
+        quoted inside another, e.g. an allocation's hand-over; no replay state is touched)."""
+        member = self.team.members.get(msg.get("sender"))  # type: ignore[arg-type]
+        auth = msg.get(AUTH_FIELD)
+        if member is None or not isinstance(auth, dict) or not isinstance(auth.get("sig"), str):
+            return False
+        if kind not in ROLE_TYPES.get(member.role, frozenset()):
+            return False
+        try:
+            member.public_key.verify(base64.b64decode(auth["sig"], validate=True), canonical(msg))
+        except (binascii.Error, ValueError, InvalidSignature, UnicodeEncodeError, TypeError):
+            return False
+        return True
 
     def verify(self, kind: str, msg: dict[str, Any], text: str | None = None,
                memo: SignatureMemo | None = None) -> None:
@@ -302,12 +319,10 @@ class Verifier:
                             fenced_for=now - self._fenced_at.setdefault(sender, now))
         seen = boots.get(boot)
         if seen is None:
-            if len(boots) >= MAX_BOOTS:
-                oldest = min(boots)
-                if boot < oldest:
-                    raise AuthError("old_boot", sender, f"{kind} message from {sender} of boot "
-                                    f"{boot_text(boot)}, older than the {MAX_BOOTS} boots of it accepted")
-                del boots[oldest]
+            if len(boots) >= MAX_BOOTS:  # forget the boot used least recently (never the newest: it fences)
+                newest_now = max(boots)
+                lru = min((b for b in boots if b != newest_now), key=lambda b: boots[b].last_used)
+                del boots[lru]
             if robot and newest is not None and boot > newest:  # a restart: the newer boot fences the older
                 self._fenced_at[sender] = now
             seen = boots[boot] = _Seen()

@@ -82,3 +82,25 @@ def test_shutdown_stops_delivery():
     b.shutdown()
     bus.run()
     assert got == [] and b.is_shutdown
+
+
+def test_per_node_clock_offset_and_drift():
+    """A node's local clock: the bus clock plus its offset and drift; its timers run in that local time."""
+    bus = LocalBus()
+    plain = LocalTransport("plain", bus)
+    ahead = LocalTransport("ahead", bus, clock_offset=120.0)
+    fast = LocalTransport("fast", bus, clock_offset=-5.0, drift=0.25)
+    t0 = bus.time
+    assert plain.now() == t0 and ahead.now() == t0 + 120.0 and fast.now() == t0 - 5.0
+    ticks: list[float] = []
+    fast.create_timer(1.0, lambda: ticks.append(round(fast.now() - (t0 - 5.0), 6)))
+    bus.run(duration=4.2)
+    assert round(plain.now() - t0, 6) == 4.2 and round(ahead.now() - t0, 6) == 124.2
+    assert round(fast.now() - (t0 - 5.0), 6) == 5.25  # 4.2 s of bus time are 5.25 s of its clock
+    assert ticks == [1.0, 2.0, 3.0, 4.0, 5.0]  # every local second (0.8 s of bus time)
+    try:
+        LocalTransport("bad", bus, drift=-1.0)
+    except ValueError as exc:
+        assert "drift" in str(exc)
+    else:
+        raise AssertionError("a drift of -1 (a stopped clock) must be refused")

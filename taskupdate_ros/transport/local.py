@@ -10,6 +10,10 @@ it, ``[0.5]`` delays it (and so reorders it after later messages).  ``None`` mea
 ``[bus.latency]``.  Transient-local topics replay each live writer's last ``depth`` messages to late
 subscribers, as DDS does: the history is the writer's, so it is gone with the writer's transport (a killed
 robot's last task_order status is not replayed to its next process, as on the wire).
+
+Each transport reads the bus clock through its own ``clock_offset`` (seconds) and ``drift`` (rate error:
+0.001 runs 1 ms per second fast), as hosts without synchronized clocks do: ``now()`` is the node's local
+time, and its timers' periods are in that local time.  Both default to 0 (every node on the bus clock).
 """
 
 from __future__ import annotations
@@ -31,6 +35,7 @@ class LocalBus:
 
     def __init__(self, latency: float = 0.001, worker_delay: float = 0.0, start: float = 1_000_000.0) -> None:
         self.time = start
+        self.start = start
         self.latency = latency
         self.worker_delay = worker_delay  # simulated duration of run_in_worker jobs
         self.fault: FaultFn | None = None
@@ -109,12 +114,12 @@ class LocalBus:
 class _LocalTimer(Timer):
     def __init__(self, bus: LocalBus, owner: LocalTransport, period: float, cb: Callable[[], None]) -> None:
         self.bus, self.owner, self.period, self.cb, self.cancelled = bus, owner, period, cb, False
-        bus.schedule(period, self._fire)
+        bus.schedule(period / (1.0 + owner.drift), self._fire)  # ``period`` of the owner's local clock
 
     def _fire(self) -> None:
         if self.cancelled or self.owner.is_shutdown:
             return
-        self.bus.schedule(self.period, self._fire)  # schedule first: the callback may cancel
+        self.bus.schedule(self.period / (1.0 + self.owner.drift), self._fire)  # first: the callback may cancel
         self.cb()
 
     def cancel(self) -> None:
@@ -124,9 +129,14 @@ class _LocalTimer(Timer):
 class LocalTransport(Transport):
     name = "local"
 
-    def __init__(self, node_name: str, bus: LocalBus, **_: Any) -> None:
+    def __init__(self, node_name: str, bus: LocalBus, clock_offset: float = 0.0, drift: float = 0.0,
+                 **_: Any) -> None:
         super().__init__(node_name)
+        if not drift > -1.0:
+            raise ValueError(f"drift must be above -1, got {drift!r}")
         self.bus = bus
+        self.clock_offset = float(clock_offset)
+        self.drift = float(drift)
         self._shutdown = False
         self.logger = logging.getLogger(f"taskupdate.local.{node_name}")
 
@@ -178,7 +188,10 @@ class LocalTransport(Transport):
         self.bus.schedule(0.0, job)
 
     def now(self) -> float:
-        return self.bus.time
+        """The node's local clock: the bus clock, plus its offset and its drift since the bus started."""
+        if not self.clock_offset and not self.drift:
+            return self.bus.time
+        return self.bus.time + self.clock_offset + self.drift * (self.bus.time - self.bus.start)
 
     def spin(self, until: Callable[[], bool] | None = None, timeout: float | None = None) -> bool:
         return self.bus.run(until=lambda: self._shutdown or (until is not None and until()),

@@ -1,0 +1,114 @@
+"""The invariants the simulator checks, after every adoption and every simulated step, and at the end.
+
+Safety (any time):
+
+* ``agreement``: at most one allocation per task id: every robot (every life of it) that adopted an
+  allocation of task T adopted the same decision (α and assignments);
+* ``order``: every robot executes allocations in the same order: one seq of the task order is one task on
+  every robot that ran it, and the tasks two robots both took their turn on were adopted in the same
+  relative order (a task admitted again at a later seq, which a restarted sequencer does, is counted in the
+  run's ``readmitted`` statistic, not a violation: robots that know it ignore the second entry);
+* ``feasible``: no robot holds a sub-task set its own tables say is infeasible;
+* ``internal``: no internal error (``RobotNode.internal_errors``) on any robot;
+* ``rerun``: a task allocated before a robot's process started is never computed again: that process catches
+  up from the allocation, it takes no turn on the task;
+* ``revoked``: a robot's sub-tasks are re-allocated away (revoked) only after some robot declared it lost or
+  restarted.
+
+Liveness (once the faults stopped and the team settled): every task the operator injected was admitted or
+rejected (``lost`` otherwise), and every admitted task is allocated on every live robot (``allocated``), a robot
+that restarted after the task's allocation excepted when it never heard of the task.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import TYPE_CHECKING
+
+from taskupdate_ros.nodes.tasks import TaskState
+
+if TYPE_CHECKING:
+    from taskupdate_ros.sim.world import Adoption, Life, World
+
+
+def violate(w: World, kind: str, what: str) -> None:
+    if not any(k == kind and x == what for _, k, x in w.violations):
+        w.violations.append((w.now(), kind, what))
+        w.note(f"VIOLATION {kind}: {what}")
+
+
+def on_adoption(w: World, life: Life, a: Adoption) -> None:
+    first = w.decisions.get(a.task_id)
+    if first is None:
+        w.decisions[a.task_id] = (a.decision, a)
+    elif first[0] != a.decision:
+        violate(w, "agreement", f"two allocations for {a.task_id}: {first[1].robot} (life {first[1].life}) adopted "
+                f"{first[0]} at {first[1].time:.3f}, {a.robot} (life {a.life}) adopted {a.decision} at {a.time:.3f}")
+    if first is not None and a.turn_taken and first[1].time < life.started:
+        violate(w, "rerun", f"{a.robot} (life {a.life}, started at {life.started:.3f}) took its turn on {a.task_id} "
+                f"again: allocated at {first[1].time:.3f} by {first[1].robot} (life {first[1].life})")
+    if a.seq is not None:
+        other = w.seq_tasks.setdefault(a.seq, a.task_id)
+        if other != a.task_id:
+            violate(w, "order", f"{a.robot} (life {a.life}) ran {a.task_id} at seq {a.seq}, where another robot ran "
+                    f"{other}")
+    if not a.turn_taken:
+        return
+    mine = life.position
+    mine[a.task_id] = len(mine)
+    before = [t for t, i in mine.items() if i < mine[a.task_id]]
+    for other_life in w.history:
+        pos = other_life.position
+        if other_life is life or a.task_id not in pos:
+            continue
+        for t in before:
+            if t in pos and pos[t] > pos[a.task_id]:
+                violate(w, "order", f"{life.robot} (life {life.n}) adopted {t} before {a.task_id}, "
+                        f"{other_life.robot} (life {other_life.n}) adopted them the other way round")
+
+
+def check_step(w: World) -> None:
+    for life in w.live():
+        node = life.node
+        if node.internal_errors:
+            msgs = w.errors.get(life.robot) or ["(no error event seen)"]
+            violate(w, "internal", f"{life.robot}: {node.internal_errors} internal error(s): {msgs[-1][:300]}")
+        for tid, rec in node.book.records.items():
+            if rec.allocation is None or rec.tables is None or tid in life.checked_tables:
+                continue
+            if rec.state != TaskState.DONE:
+                continue
+            life.checked_tables.add(tid)
+            held = node.runner.mine(rec)
+            if held and not math.isfinite(rec.tables.cost(held)):
+                violate(w, "feasible", f"{life.robot} holds sub-tasks {held} of {tid}, infeasible by its own tables "
+                        f"(allocation from {rec.allocation.get('sender')})")
+        for tid, by_robot in node.ledger.revoked.items():
+            for robot, subs in by_robot.items():
+                if (tid, robot) in life.revocations_seen or not subs:
+                    continue
+                life.revocations_seen.add((tid, robot))
+                if not w.lost_events.get(robot):
+                    violate(w, "revoked", f"{life.robot} revoked sub-tasks {sorted(subs)} of {tid} from {robot}, "
+                            "which no robot declared lost or restarted")
+
+
+def unsettled(w: World) -> list[tuple[str, str]]:
+    """What the liveness invariants still miss: (kind, what); empty once the team has settled."""
+    out: list[tuple[str, str]] = []
+    for tid in w.injected:
+        if tid not in w.admitted and tid not in w.rejected:
+            out.append(("lost", f"task {tid} was neither admitted nor rejected"))
+    for tid in sorted(w.admitted):
+        decided = w.decisions.get(tid)
+        for life in w.live():
+            node = life.node
+            rec = node.book.get(tid)
+            if rec is not None and (rec.allocation is not None or rec.state == TaskState.REJECTED):
+                continue
+            if rec is None and decided is not None and decided[1].time < life.started:
+                continue  # allocated before this process started and never heard of since: nothing to do here
+            state = "unknown" if rec is None else str(rec.state)
+            out.append(("allocated", f"admitted task {tid} is not allocated on {life.robot} (life {life.n}, "
+                        f"{state}; current {node.book.current}, live {node.members.live()})"))
+    return out

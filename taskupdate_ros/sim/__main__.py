@@ -8,10 +8,9 @@ schedule minimized by delta debugging, and the command that replays it), 2 on ba
 from __future__ import annotations
 
 import argparse
-import os
 import sys
 
-from taskupdate_ros.sim.faults import parse_faults, schedule, workload
+from taskupdate_ros.sim.faults import HOSTILE_FORGERIES, parse_faults, schedule, workload
 from taskupdate_ros.sim.runner import HORIZON, render, run, shrink
 
 
@@ -54,6 +53,11 @@ def main(argv: list[str] | None = None) -> int:
                    help="team size (default: drawn from the seed, 3-5)")
     p.add_argument("--horizon", type=float, default=HORIZON,
                    help=f"simulated seconds within which tasks and faults happen (default {HORIZON:g})")
+    p.add_argument("--forgeries", type=lambda t: tuple(x for x in t.split(",") if x),
+                   help="hostile: the forgeries the stolen key's holder chooses from (default all: "
+                   + ",".join(HOSTILE_FORGERIES) + ")")
+    p.add_argument("--per-operator", type=int, metavar="N", help="the robots' admission bound per operator "
+                   "(default 32: never reached), and the admission invariant checked")
     p.add_argument("--no-shrink", action="store_true", help="report a failure without minimizing its schedule")
     p.add_argument("--trace", action="store_true", help="print the whole trace (heartbeats and events too)")
     p.add_argument("--schedule", action="store_true", help="print the seed's fault schedule and exit")
@@ -62,37 +66,41 @@ def main(argv: list[str] | None = None) -> int:
         kinds = parse_faults(args.faults, args.mix)
     except ValueError as exc:
         p.error(str(exc))
+    unknown = sorted(set(args.forgeries or ()) - set(HOSTILE_FORGERIES))
+    if unknown:
+        p.error(f"unknown forgeries {', '.join(unknown)} (choose from {', '.join(HOSTILE_FORGERIES)})")
     if args.schedule:
         for s in args.seeds or [args.seed]:
             wl = workload(s, args.planner, args.robots, args.horizon)
-            for i, f in enumerate(schedule(s, kinds, wl, args.horizon)):
+            for i, f in enumerate(schedule(s, kinds, wl, args.horizon, args.forgeries)):
                 print(f"seed {s} #{i}: {f.describe()}")
         return 0
     if args.seeds is not None:
         failed = 0
         for s in args.seeds:
-            r = run(s, kinds, planner=args.planner, horizon=args.horizon, robots=args.robots)
+            r = run(s, kinds, planner=args.planner, horizon=args.horizon, robots=args.robots, forgeries=args.forgeries,
+                    per_operator=args.per_operator)
             first = r.violations[0] if r.violations else None
             print(f"seed {s}: {'ok' if r.ok else 'FAILED'} ({r.wall:.2f} s)"
                   + (f" [{first[1]}] {first[2][:200]}" if first else ""), flush=True)
             failed += not r.ok
         print(f"{len(args.seeds) - failed} of {len(args.seeds)} seeds ok")
         return 1 if failed else 0
-    r = run(args.seed, kinds, only=args.only, planner=args.planner, horizon=args.horizon, robots=args.robots)
-    full = len(schedule(args.seed, kinds, r.workload, args.horizon))
+    r = run(args.seed, kinds, only=args.only, planner=args.planner, horizon=args.horizon, robots=args.robots,
+            forgeries=args.forgeries, per_operator=args.per_operator)
+    full = len(schedule(args.seed, kinds, r.workload, args.horizon, args.forgeries))
     if r.ok or args.no_shrink:
         print(render(r, full, whole=args.trace))
+        print(f"({r.wall:.2f} s wall)", file=sys.stderr)
         return 0 if r.ok else 1
     print(f"seed {args.seed} failed ([{r.violations[0][1]}] {r.violations[0][2][:300]}); shrinking its "
           f"{len(r.faults)} fault event(s) ...", flush=True)
     small, runs = shrink(r)
     print(f"shrunk to {len(small.faults)} fault event(s) in {runs} run(s)")
+    print(f"({r.wall:.2f} s wall for the first run)", file=sys.stderr)
     print(render(small, full, whole=args.trace))
     return 1
 
 
 if __name__ == "__main__":
-    if os.environ.get("PYTHONHASHSEED") != "0":  # set iteration order too must not differ between replays
-        os.environ["PYTHONHASHSEED"] = "0"
-        os.execv(sys.executable, [sys.executable, "-m", "taskupdate_ros.sim", *sys.argv[1:]])
     sys.exit(main())

@@ -43,7 +43,8 @@ MIXES: dict[str, tuple[str, ...]] = {
     "powercut": ("powercut",),
     "all": KINDS,
 }
-HOSTILE_FORGERIES = ("alloc_self", "alloc_other", "token_skip", "origin_live", "origin_flood", "token_ghost")
+HOSTILE_FORGERIES = ("alloc_self", "alloc_other", "token_skip", "origin_live", "origin_flood", "token_ghost",
+                     "token_unknown", "token_baddigest", "token_early_digest")
 
 
 def parse_faults(faults: str | None, mix: str | None) -> tuple[str, ...]:
@@ -139,8 +140,10 @@ def workload(seed: int, planner: str | None = None, robots: int | None = None, h
     return Workload(names, tuple(tasks), kind)
 
 
-def schedule(seed: int, kinds: tuple[str, ...], wl: Workload, horizon: float) -> list[Fault]:
-    """The seeded fault events of ``kinds`` within ``[0, horizon]`` (sorted by time)."""
+def schedule(seed: int, kinds: tuple[str, ...], wl: Workload, horizon: float,
+             forgeries: tuple[str, ...] | None = None) -> list[Fault]:
+    """The seeded fault events of ``kinds`` within ``[0, horizon]`` (sorted by time); ``forgeries``: the ones
+    the stolen key's holder chooses from (default: all of HOSTILE_FORGERIES)."""
     rng = random.Random(f"{seed}/faults")
     robots = list(wl.robots)
     out: list[Fault] = []
@@ -190,7 +193,7 @@ def schedule(seed: int, kinds: tuple[str, ...], wl: Workload, horizon: float) ->
         stolen = rng.choice(robots)
         for _ in range(rng.randint(1, 4)):
             t_at, tid, subs = rng.choice(wl.tasks)
-            forgery = rng.choice(HOSTILE_FORGERIES)
+            forgery = rng.choice(forgeries or HOSTILE_FORGERIES)
             out.append(Fault("hostile", round(t_at + rng.uniform(0.05, 3.0), 3), robot=stolen,
                              params={"forgery": forgery, "task": tid,
                                      "victim": rng.choice([r for r in robots if r != stolen] or robots)}))

@@ -10,6 +10,11 @@ robot runs.  It listens like any member can (every message is readable) and forg
 * ``token_skip``: a token addressed to the last robot of the order claiming every other robot had its turn;
 * ``token_ghost``: a hand-over in the stolen robot's name to the spare robot (in the team file, never
   started), delivered to the coordinator alone (the fuzz test's stalled task);
+* ``token_unknown``: a token for a task nobody received, addressed to the first robot, the only one of its order;
+* ``token_baddigest``: tables in the stolen robot's name (unless its real ones are out), then a token addressed
+  to the coordinator claiming the stolen robot's turn with another digest (provably inconsistent on arrival);
+* ``token_early_digest``: a token addressed to the first robot claiming the victim's turn with a digest that is
+  not the one of the victim's tables, sent before the victim's tables exist;
 * ``origin_live``: a re-allocation task naming the victim (live) and its sub-tasks of the task;
 * ``origin_flood``: 40 re-allocation tasks (the ``origin`` field bypasses the admission bounds).
 
@@ -107,6 +112,26 @@ class Attacker:
             tok = {"version": 2, "task_id": tid, "m": m, "order": [spare, *robots], "alpha": [None] * m,
                    "visited": [], "digests": {}}
             self.send("token", only=robots[0], task_id=tid, to=spare, hop=5, injected_at=stamp, token=tok)
+        elif forgery == "token_unknown":
+            ghost_tid = f"{tid}-ghost"
+            tok = {"version": 2, "task_id": ghost_tid, "m": 2, "order": [robots[0]], "alpha": [None, None],
+                   "visited": [], "digests": {}}
+            self.send("token", task_id=ghost_tid, to=robots[0], hop=1, injected_at=stamp, token=tok)
+        elif forgery == "token_baddigest":
+            # the stolen robot's tables first (unless its real ones are out), then a token claiming its turn with
+            # another digest: a receiver that has the tables proves the token inconsistent at once
+            first = robots[0] if robots[0] != self.stolen else robots[1]
+            if (tid, self.stolen) not in self.tables:
+                self.send("tables", task_id=tid, tables=forged_tables(self.stolen, m))
+            tok = {"version": 2, "task_id": tid, "m": m, "order": [self.stolen, first], "alpha": [None] * m,
+                   "visited": [self.stolen], "digests": {self.stolen: "f" * 64}}
+            self.send("token", only=first, task_id=tid, to=first, hop=50, injected_at=stamp, token=tok)
+        elif forgery == "token_early_digest":
+            if victim == robots[0]:
+                victim = robots[1]
+            tok = {"version": 2, "task_id": tid, "m": m, "order": [victim, robots[0]], "alpha": [None] * m,
+                   "visited": [victim], "digests": {victim: "f" * 64}}
+            self.send("token", only=robots[0], task_id=tid, to=robots[0], hop=50, injected_at=stamp, token=tok)
         elif forgery == "origin_live":
             alloc = self.allocations.get(tid)
             subs_of = list(alloc["assignments"].get(victim, [])) if alloc else list(range(m))

@@ -12,6 +12,9 @@ Safety (any time):
 * ``internal``: no internal error (``RobotNode.internal_errors``) on any robot;
 * ``rerun``: a task allocated before a robot's process started is never computed again: that process catches
   up from the allocation, it takes no turn on the task;
+* ``admission`` (only with ``--per-operator N``): a task is rejected for its operator's bound only while the
+  operator has that many tasks admitted and not yet allocated (allocations up to 5 s old count as not yet
+  known to the sequencer);
 * ``revoked``: a robot's sub-tasks are re-allocated away (revoked) only after some robot declared it lost or
   restarted.
 
@@ -65,6 +68,23 @@ def on_adoption(w: World, life: Life, a: Adoption) -> None:
             if t in pos and pos[t] > pos[a.task_id]:
                 violate(w, "order", f"{life.robot} (life {life.n}) adopted {t} before {a.task_id}, "
                         f"{other_life.robot} (life {other_life.n}) adopted them the other way round")
+
+
+ADMISSION_LAG = 5.0  # an allocation may take this long to reach the sequencer (liveness + token_retry, rounded up)
+
+
+def on_rejection(w: World, sequencer: str, r: dict[str, str]) -> None:
+    """A task rejected for its operator's bound while that operator had fewer tasks queued than the bound (its
+    admitted tasks not allocated, or allocated less than ADMISSION_LAG ago)."""
+    assert w.limits is not None
+    if "per operator" not in r["reason"]:
+        return
+    now = w.now()
+    queued = [t for t in w.admitted if t in w.injected
+              and (t not in w.decisions or now - w.decisions[t][1].time < ADMISSION_LAG)]
+    if len(queued) < w.limits.per_operator:
+        violate(w, "admission", f"{sequencer} rejected {r['task_id']} ({r['reason']}) while {r['operator']} had "
+                f"{len(queued)} task(s) admitted and not allocated: {sorted(queued)}")
 
 
 def check_step(w: World) -> None:

@@ -48,6 +48,8 @@ class Result:
     stats: dict[str, int] = field(default_factory=dict)
     horizon: float = HORIZON
     robots: int | None = None
+    forgeries: tuple[str, ...] | None = None
+    per_operator: int | None = None
 
     @property
     def ok(self) -> bool:
@@ -58,23 +60,27 @@ class Result:
         planner = f" --planner {self.workload.planner}" if self.workload.planner != "tables" else ""
         size = f" --robots {self.robots}" if self.robots is not None else ""
         horizon = f" --horizon {self.horizon:g}" if self.horizon != HORIZON else ""
-        return f"python -m taskupdate_ros.sim --seed {self.seed} {mix_name(self.kinds)}{only}{planner}{size}{horizon}"
+        forged = f" --forgeries {','.join(self.forgeries)}" if self.forgeries else ""
+        forged += f" --per-operator {self.per_operator}" if self.per_operator is not None else ""
+        return (f"python -m taskupdate_ros.sim --seed {self.seed} {mix_name(self.kinds)}{only}{planner}{size}"
+                f"{horizon}{forged}")
 
 
 def run(seed: int, kinds: Sequence[str], only: Sequence[int] | None = None, planner: str | None = None,
-        horizon: float = HORIZON, robots: int | None = None) -> Result:
+        horizon: float = HORIZON, robots: int | None = None, forgeries: tuple[str, ...] | None = None,
+        per_operator: int | None = None) -> Result:
     """Run one seed with the fault kinds ``kinds`` (``only``: just these events of its schedule); ``horizon``:
     faults and tasks within that many simulated seconds; ``robots``: the team's size (default: drawn, 3-5)."""
     t0 = time.perf_counter()
     kinds = tuple(kinds)
     wl = workload(seed, planner, robots, horizon)
-    full = schedule(seed, kinds, wl, horizon)
+    full = schedule(seed, kinds, wl, horizon, forgeries)
     indices = list(range(len(full))) if only is None else [i for i in only if 0 <= i < len(full)]
     faults = [full[i] for i in indices]
     quiet_from = max([f.at + f.duration for f in faults] + [at for at, _, _ in wl.tasks] + [0.0])
     quiet_from += max([8.0 for f in faults if f.kind in ("crash", "powercut")] + [0.0]) + QUIET
     with DecodeCache(), quiet_logs():
-        w = World(seed, wl, faults, kinds)
+        w = World(seed, wl, faults, kinds, per_operator)
         end = horizon + SETTLE
         while w.now() < end:
             w.bus.run(duration=CHECK_EVERY)
@@ -92,7 +98,7 @@ def run(seed: int, kinds: Sequence[str], only: Sequence[int] | None = None, plan
              "rejected": len(w.rejected), "decided": len(w.decisions), "messages": len(w.bus.log),
              "lives": len(w.history), "readmitted": sum(1 for s in w.seqs_of.values() if len(s) > 1)}
     return Result(seed, kinds, wl, faults, indices, list(w.violations), w.trace, w.now(),
-                  time.perf_counter() - t0, stats, horizon, robots)
+                  time.perf_counter() - t0, stats, horizon, robots, forgeries, per_operator)
 
 
 def shrink(failing: Result, max_runs: int = 60, max_seconds: float = 120.0) -> tuple[Result, int]:
@@ -107,7 +113,8 @@ def shrink(failing: Result, max_runs: int = 60, max_seconds: float = 120.0) -> t
     def fails(idx: list[int]) -> Result | None:
         nonlocal runs
         runs += 1
-        r = run(seed, kinds, only=idx, planner=planner, horizon=failing.horizon, robots=failing.robots)
+        r = run(seed, kinds, only=idx, planner=planner, horizon=failing.horizon, robots=failing.robots,
+                forgeries=failing.forgeries, per_operator=failing.per_operator)
         return r if any(v[1] == kind for v in r.violations) else None
 
     def budget_left() -> bool:
@@ -150,8 +157,8 @@ def render(r: Result, full: int, tail: int = 80, whole: bool = False) -> str:
     """The report of a run: seed, mix, workload, the fault events run, violations, the replay command and the
     trace (messages other than heartbeats and events, fault actions; the last ``tail`` lines unless ``whole``)."""
     wl = r.workload
-    lines = [f"seed {r.seed} {mix_name(r.kinds)}: {'ok' if r.ok else 'FAILED'} after {r.sim_time:.2f} simulated s "
-             f"({r.wall:.2f} s wall); {len(wl.robots)} robots ({wl.planner} planner), "
+    lines = [f"seed {r.seed} {mix_name(r.kinds)}: {'ok' if r.ok else 'FAILED'} after {r.sim_time:.2f} simulated s; "
+             f"{len(wl.robots)} robots ({wl.planner} planner), "
              f"{len(wl.tasks)} operator task(s), {r.stats.get('admitted', 0)} admitted, "
              f"{r.stats.get('decided', 0)} allocated, {len(r.faults)} of {full} fault event(s)"]
     for i, f in zip(r.indices, r.faults, strict=True):

@@ -32,6 +32,7 @@ from taskupdate_ros.allocation.wire import encode_tables, tables_digest
 from taskupdate_ros.nodes import decode_cache, messages
 from taskupdate_ros.nodes.planner import Planner, TablePlanner
 from taskupdate_ros.nodes.robot import RobotNode
+from taskupdate_ros.nodes.task_order import AdmissionLimits
 from taskupdate_ros.security import Security
 from taskupdate_ros.security.keys import Member, Team
 from taskupdate_ros.sim.faults import Fault, Workload
@@ -188,8 +189,11 @@ class Life:
 class World:
     """One seed's team, operator, faults and records (see the module docstring)."""
 
-    def __init__(self, seed: int, wl: Workload, faults: Sequence[Fault], kinds: Sequence[str]) -> None:
+    def __init__(self, seed: int, wl: Workload, faults: Sequence[Fault], kinds: Sequence[str],
+                 per_operator: int | None = None) -> None:
+        """``per_operator``: the robots' admission bound per operator (None: AdmissionLimits' default)."""
         self.seed = seed
+        self.limits = None if per_operator is None else AdmissionLimits(per_operator, max(8, 4 * per_operator))
         self.wl = wl
         self.faults = list(faults)
         self.kinds = tuple(kinds)
@@ -271,7 +275,8 @@ class World:
         self.life_count[rid] = n
         offset, drift = self.clock.get(rid, (0.0, 0.0))
         tr = SimTransport(rid, self.bus, compute=self.compute_time, cpu=self.cpu, clock_offset=offset, drift=drift)
-        node = RobotNode(tr, self.planner(rid), NS, STEP, security=Security.in_memory(self.team, self.keys, rid))
+        node = RobotNode(tr, self.planner(rid), NS, STEP, security=Security.in_memory(self.team, self.keys, rid),
+                         admission=self.limits)
         self._deterministic_boot(node.codec, rid, n)
         life = Life(rid, n, node, self.now())
         self.lives[rid] = life
@@ -407,6 +412,10 @@ class World:
                     self.seqs_of.setdefault(e["task_id"], set()).add(int(e["seq"]))
             for r in msg.get("rejected") or []:
                 self.rejected.setdefault(r["task_id"], r["reason"])
+                if self.limits is not None:
+                    from taskupdate_ros.sim import invariants
+
+                    invariants.on_rejection(self, sender, r)
 
     def _event(self, sender: str, ev: str, data: str) -> None:
         msg = json.loads(data)

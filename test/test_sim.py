@@ -1,0 +1,135 @@
+"""The deterministic team simulator (taskupdate_ros/sim, docs/SIMULATOR.md) in CI.
+
+SEEDS seeds of the default fault mix (drop, dup, delay, healing partitions, crash/restart) at the CI profile
+(3 robots, faults and tasks within 12 simulated seconds, then until everything admitted is allocated): every
+invariant holds, except on the seeds of KNOWN, where the simulator finds a bug of the current protocol
+(docs/results/sim.md): those are strict xfails, so a fix (the quorum log of issue 21) turns them into
+failures to be removed from the list.  Seeds 7, 57 and 107 run the paper scenario's real synthesis.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+from taskupdate_ros.sim import MIXES, parse_faults, render, run, schedule, shrink, workload
+
+ROOT = Path(__file__).resolve().parents[1]
+DEFAULT = MIXES["default"]
+PROFILE = {"robots": 3, "horizon": 12.0}
+SEEDS = range(1, 201)
+# seed -> (the invariant it breaks on main today, why): docs/results/sim.md
+KNOWN = {
+    32: ("allocated", "after two restarts of robot1 a re-allocation of its sub-tasks is never allocated"),
+    40: ("agreement", "a restarted last holder, cut off within liveness_timeout, publishes an allocation while "
+                      "the token's sender, once it counts it lost, publishes another"),
+    150: ("allocated", "a restarted robot waits for good on a task the others allocated"),
+}
+_walls: list[float] = []
+
+
+def _params() -> list:
+    out = []
+    for s in SEEDS:
+        if s in KNOWN:
+            out.append(pytest.param(s, marks=pytest.mark.xfail(strict=True, raises=AssertionError,
+                                                                reason=f"{KNOWN[s][0]}: {KNOWN[s][1]}")))
+        else:
+            out.append(s)
+    return out
+
+
+@pytest.mark.parametrize("seed", _params())
+def test_default_mix_seed(seed):
+    r = run(seed, DEFAULT, **PROFILE)
+    _walls.append(r.wall)
+    full = len(schedule(seed, DEFAULT, r.workload, PROFILE["horizon"]))
+    assert r.ok, render(r, full)
+    assert r.stats["decided"] >= 1 and r.stats["admitted"] >= len(r.workload.tasks) - r.stats["rejected"]
+
+
+def test_seeds_per_second_is_reported():
+    """Not a bound (the machine is shared): the speed of the seeds above, for docs/results/sim.md."""
+    if not _walls:
+        pytest.skip("run with the seeds above")
+    print(f"{len(_walls)} seeds, {sum(_walls):.1f} s, {len(_walls) / sum(_walls):.2f} seeds/s")
+
+
+def _digest(lines: list[str]) -> str:
+    return hashlib.sha256("\n".join(lines).encode()).hexdigest()
+
+
+def test_same_seed_same_trace_byte_for_byte():
+    """Two runs of one seed give the same trace (every message's digest, every fault action), a different seed
+    another; also across processes with other hash seeds (set iteration order does not leak into the run)."""
+    a = run(5, DEFAULT, **PROFILE)
+    b = run(5, DEFAULT, **PROFILE)
+    assert a.trace == b.trace and len(a.trace) > 100
+    assert any(" crash " in ln or "fault " in ln for ln in a.trace)
+    assert run(6, DEFAULT, **PROFILE).trace != a.trace
+    code = ("import hashlib;from taskupdate_ros.sim import run, MIXES;"
+            "r = run(5, MIXES['default'], robots=3, horizon=12.0);"
+            "print(hashlib.sha256(chr(10).join(r.trace).encode()).hexdigest())")
+    for hash_seed in ("1", "2"):
+        out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True, cwd=ROOT,
+                             env={"PYTHONHASHSEED": hash_seed, "PATH": "/usr/bin:/bin"})
+        assert out.stdout.strip() == _digest(a.trace)
+
+
+def test_cli_replays_a_seed_exactly_and_exits_with_its_verdict():
+    cmd = [sys.executable, "-m", "taskupdate_ros.sim", "--robots", "3", "--horizon", "12"]
+    ok = subprocess.run([*cmd, "--seed", "5", "--trace"], capture_output=True, text=True, cwd=ROOT)
+    again = subprocess.run([*cmd, "--seed", "5", "--trace"], capture_output=True, text=True, cwd=ROOT)
+    assert ok.returncode == 0, ok.stdout[-2000:] + ok.stderr[-2000:]
+    assert ok.stdout == again.stdout and "seed 5 --mix default: ok" in ok.stdout
+    bad = subprocess.run([*cmd, "--seed", "1", "--mix", "nonsense"], capture_output=True, text=True, cwd=ROOT)
+    assert bad.returncode == 2 and "unknown mix 'nonsense'" in bad.stderr
+
+
+def test_a_failing_seed_is_shrunk_to_fewer_faults_that_fail_the_same_way_and_replay():
+    """Seed 40 breaks agreement on main today (KNOWN); ddmin keeps a subset of its faults that still does, and
+    `--only` with those indices replays that run exactly."""
+    r = run(40, DEFAULT, **PROFILE)
+    if r.ok:
+        pytest.skip("seed 40 no longer fails: pick another failing seed of docs/results/sim.md")
+    small, runs = shrink(r, max_runs=30)
+    assert not small.ok and small.violations[0][1] == r.violations[0][1]
+    assert len(small.faults) < len(r.faults) and runs >= 1
+    again = run(40, DEFAULT, only=small.indices, **PROFILE)
+    assert again.trace == small.trace
+    text = render(small, len(r.faults))
+    assert "--only " + ",".join(map(str, small.indices)) in text and "VIOLATION" in text
+
+
+def test_fault_mixes_and_schedules():
+    assert parse_faults(None, None) == DEFAULT
+    assert set(DEFAULT) == {"drop", "dup", "delay", "partition", "crash"}
+    assert parse_faults("net,clock", None) == ("drop", "dup", "delay", "clock")
+    for bad in (("drop,warp", None), (None, "nope"), ("drop", "default")):
+        with pytest.raises(ValueError):
+            parse_faults(*bad)
+    wl = workload(3, robots=3, horizon=12.0)
+    for mix, kinds in MIXES.items():
+        faults = schedule(3, kinds, wl, 12.0)
+        assert {f.kind for f in faults} <= set(kinds), mix
+        assert schedule(3, kinds, wl, 12.0) == faults  # from the seed alone
+    crashes = [f for f in schedule(11, DEFAULT, workload(11, robots=3, horizon=12.0), 12.0)
+               if f.kind in ("crash", "partition")]
+    for a in crashes:  # one robot impaired at a time: a majority stays up and connected
+        for b in crashes:
+            if a is not b:
+                assert a.at + a.duration < b.at or b.at + b.duration < a.at
+
+
+def test_paper_scenario_seed_runs_real_synthesis():
+    t0 = time.perf_counter()
+    r = run(7, DEFAULT, **PROFILE)
+    assert r.workload.planner == "paper" and r.workload.tasks[0][1] == "paper-alpha"
+    assert r.ok, render(r, len(r.faults))
+    assert "paper-alpha" in {ln.split()[4] for ln in r.trace if " allocation " in ln}
+    assert time.perf_counter() - t0 < 60

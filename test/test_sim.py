@@ -30,7 +30,6 @@ KNOWN = {
                       "the token's sender, once it counts it lost, publishes another"),
     150: ("allocated", "a restarted robot waits for good on a task the others allocated"),
 }
-_walls: list[float] = []
 
 
 def _params() -> list:
@@ -47,17 +46,9 @@ def _params() -> list:
 @pytest.mark.parametrize("seed", _params())
 def test_default_mix_seed(seed):
     r = run(seed, DEFAULT, **PROFILE)
-    _walls.append(r.wall)
     full = len(schedule(seed, DEFAULT, r.workload, PROFILE["horizon"]))
     assert r.ok, render(r, full)
     assert r.stats["decided"] >= 1 and r.stats["admitted"] >= len(r.workload.tasks) - r.stats["rejected"]
-
-
-def test_seeds_per_second_is_reported():
-    """Not a bound (the machine is shared): the speed of the seeds above, for docs/results/sim.md."""
-    if not _walls:
-        pytest.skip("run with the seeds above")
-    print(f"{len(_walls)} seeds, {sum(_walls):.1f} s, {len(_walls) / sum(_walls):.2f} seeds/s")
 
 
 def _digest(lines: list[str]) -> str:

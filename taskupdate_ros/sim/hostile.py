@@ -69,7 +69,8 @@ class Attacker:
         self.t.publish(topic_name(self.ns, "events" if kind == "event" else kind), text)
 
     def forge(self, f: Fault) -> None:
-        from taskupdate_ros.sim.world import forged_tables, tables_digest
+        from taskupdate_ros.allocation.wire import tables_digest
+        from taskupdate_ros.sim.world import forged_tables
 
         w = self.world
         tid = str(f.params["task"])

@@ -28,7 +28,7 @@ from typing import Any
 from cryptography.hazmat.primitives.asymmetric.ed25519 import Ed25519PrivateKey
 
 from taskupdate_ros.allocation.random_tables import random_tables
-from taskupdate_ros.allocation.wire import encode_tables, tables_digest
+from taskupdate_ros.allocation.wire import encode_tables
 from taskupdate_ros.nodes import decode_cache, messages
 from taskupdate_ros.nodes.planner import Planner, TablePlanner
 from taskupdate_ros.nodes.robot import RobotNode
@@ -426,9 +426,6 @@ class World:
             if isinstance(robot, str):
                 self.lost_events.setdefault(robot, []).append(self.now())
 
-    def allocation_depth(self) -> int:
-        return qos_for(topic_name(NS, "allocation")).depth
-
 
 def summary(kind: str, data: str) -> str:
     """The few fields of a message a reader of the trace needs (heartbeats and events: none)."""
@@ -465,10 +462,6 @@ def forged_tables(robot: str, m: int) -> dict[str, Any]:
 
     costs = {frozenset(c): 0.0 for k in range(m + 1) for c in combinations(range(m), k)}
     return encode_tables(RobotTables(robot, m, [1] * m, costs))
-
-
-def digest_of(encoded: dict[str, Any]) -> str:
-    return tables_digest(encoded)
 
 
 def bad_signature(seed: int, k: int) -> str:

@@ -1,6 +1,6 @@
 """Benchmark of the deterministic team simulator: many seeds of one fault mix, violations and seeds per second.
 
-    .venv/bin/python bench/sim.py --seeds 1..10000 --robots 3 --horizon 12            # the CI profile
+    .venv/bin/python bench/sim.py --seeds 1..10000                  # the defaults of --seed N (3 robots, 12 s)
     .venv/bin/python bench/sim.py --seeds 1..500 --mix clock
 
 Prints one line per failing seed (its first violation and the command that replays and shrinks it) and, at the
@@ -20,7 +20,8 @@ from pathlib import Path
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from taskupdate_ros.sim import parse_faults, run  # noqa: E402
-from taskupdate_ros.sim.__main__ import _seeds  # noqa: E402
+from taskupdate_ros.sim.__main__ import _robots, _seeds  # noqa: E402
+from taskupdate_ros.sim.runner import HORIZON, ROBOTS  # noqa: E402
 
 
 def main() -> int:
@@ -28,8 +29,8 @@ def main() -> int:
     p.add_argument("--seeds", type=_seeds, default=_seeds("1..10000"))
     p.add_argument("--mix")
     p.add_argument("--faults")
-    p.add_argument("--robots", type=int)
-    p.add_argument("--horizon", type=float, default=12.0)
+    p.add_argument("--robots", type=_robots, default=ROBOTS)
+    p.add_argument("--horizon", type=float, default=HORIZON)
     p.add_argument("--planner", choices=("tables", "moving", "paper"))
     args = p.parse_args()
     kinds = parse_faults(args.faults, args.mix)
@@ -51,7 +52,7 @@ def main() -> int:
             el = time.perf_counter() - started
             print(f"... {done} seeds, {len(failing)} failing, {done / el:.2f} seeds/s", flush=True)
     wall = time.perf_counter() - started
-    size = f" --robots {args.robots}" if args.robots else ""
+    size = f" --robots {args.robots or 'any'}"
     mix = f"--mix {args.mix}" if args.mix else (f"--faults {args.faults}" if args.faults else "--mix default")
     print()
     print(f"command: `.venv/bin/python bench/sim.py --seeds {args.seeds.start}..{args.seeds.stop - 1} {mix}{size} "

@@ -1,10 +1,11 @@
 """The deterministic team simulator (taskupdate_ros/sim, docs/SIMULATOR.md) in CI.
 
-SEEDS seeds of the default fault mix (drop, dup, delay, healing partitions, crash/restart) at the CI profile
-(3 robots, faults and tasks within 12 simulated seconds, then until everything admitted is allocated): every
-invariant holds, except on the seeds of KNOWN, where the simulator finds a bug of the current protocol
-(docs/results/sim.md): those are strict xfails, so a fix (the quorum log of issue 21) turns them into
-failures to be removed from the list.  Seeds 7, 57 and 107 run the paper scenario's real synthesis.
+SEEDS seeds of the default fault mix (drop, dup, delay, healing partitions, crash/restart), each exactly what
+``python -m taskupdate_ros.sim --seed N`` runs (3 robots, faults and tasks within 12 simulated seconds, then
+until everything admitted is allocated): every invariant holds, except on the seeds of KNOWN, where the
+simulator finds a bug of the current protocol (docs/results/sim.md): those are strict xfails, so a fix (the
+quorum log of issue 21) turns them into failures to be removed from the list.  Seeds 7, 57 and 107 run the
+paper scenario's real synthesis.
 """
 
 from __future__ import annotations
@@ -18,10 +19,10 @@ from pathlib import Path
 import pytest
 
 from taskupdate_ros.sim import MIXES, parse_faults, render, run, schedule, shrink, workload
+from taskupdate_ros.sim.runner import HORIZON
 
 ROOT = Path(__file__).resolve().parents[1]
 DEFAULT = MIXES["default"]
-PROFILE = {"robots": 3, "horizon": 12.0}
 SEEDS = range(1, 201)
 # seed -> (the invariant it breaks on main today, why): docs/results/sim.md
 KNOWN = {
@@ -45,8 +46,8 @@ def _params() -> list:
 
 @pytest.mark.parametrize("seed", _params())
 def test_default_mix_seed(seed):
-    r = run(seed, DEFAULT, **PROFILE)
-    full = len(schedule(seed, DEFAULT, r.workload, PROFILE["horizon"]))
+    r = run(seed, DEFAULT)
+    full = len(schedule(seed, DEFAULT, r.workload, HORIZON))
     assert r.ok, render(r, full)
     assert r.stats["decided"] >= 1 and r.stats["admitted"] >= len(r.workload.tasks) - r.stats["rejected"]
 
@@ -58,13 +59,13 @@ def _digest(lines: list[str]) -> str:
 def test_same_seed_same_trace_byte_for_byte():
     """Two runs of one seed give the same trace (every message's digest, every fault action), a different seed
     another; also across processes with other hash seeds (set iteration order does not leak into the run)."""
-    a = run(5, DEFAULT, **PROFILE)
-    b = run(5, DEFAULT, **PROFILE)
+    a = run(5, DEFAULT)
+    b = run(5, DEFAULT)
     assert a.trace == b.trace and len(a.trace) > 100
     assert any(" crash " in ln or "fault " in ln for ln in a.trace)
-    assert run(6, DEFAULT, **PROFILE).trace != a.trace
+    assert run(6, DEFAULT).trace != a.trace
     code = ("import hashlib;from taskupdate_ros.sim import run, MIXES;"
-            "r = run(5, MIXES['default'], robots=3, horizon=12.0);"
+            "r = run(5, MIXES['default']);"
             "print(hashlib.sha256(chr(10).join(r.trace).encode()).hexdigest())")
     for hash_seed in ("1", "2"):
         out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True, cwd=ROOT,
@@ -73,7 +74,7 @@ def test_same_seed_same_trace_byte_for_byte():
 
 
 def test_cli_replays_a_seed_exactly_and_exits_with_its_verdict():
-    cmd = [sys.executable, "-m", "taskupdate_ros.sim", "--robots", "3", "--horizon", "12"]
+    cmd = [sys.executable, "-m", "taskupdate_ros.sim"]
     ok = subprocess.run([*cmd, "--seed", "5", "--trace"], capture_output=True, text=True, cwd=ROOT)
     again = subprocess.run([*cmd, "--seed", "5", "--trace"], capture_output=True, text=True, cwd=ROOT)
     assert ok.returncode == 0, ok.stdout[-2000:] + ok.stderr[-2000:]
@@ -85,13 +86,13 @@ def test_cli_replays_a_seed_exactly_and_exits_with_its_verdict():
 def test_a_failing_seed_is_shrunk_to_fewer_faults_that_fail_the_same_way_and_replay():
     """Seed 40 breaks agreement on main today (KNOWN); ddmin keeps a subset of its faults that still does, and
     `--only` with those indices replays that run exactly."""
-    r = run(40, DEFAULT, **PROFILE)
+    r = run(40, DEFAULT)
     if r.ok:
         pytest.skip("seed 40 no longer fails: pick another failing seed of docs/results/sim.md")
     small, runs = shrink(r, max_runs=30)
     assert not small.ok and small.violations[0][1] == r.violations[0][1]
     assert len(small.faults) < len(r.faults) and runs >= 1
-    again = run(40, DEFAULT, only=small.indices, **PROFILE)
+    again = run(40, DEFAULT, only=small.indices)
     assert again.trace == small.trace
     text = render(small, len(r.faults))
     assert "--only " + ",".join(map(str, small.indices)) in text and "VIOLATION" in text
@@ -119,7 +120,7 @@ def test_fault_mixes_and_schedules():
 
 def test_paper_scenario_seed_runs_real_synthesis():
     t0 = time.perf_counter()
-    r = run(7, DEFAULT, **PROFILE)
+    r = run(7, DEFAULT)
     assert r.workload.planner == "paper" and r.workload.tasks[0][1] == "paper-alpha"
     assert r.ok, render(r, len(r.faults))
     assert "paper-alpha" in {ln.split()[4] for ln in r.trace if " allocation " in ln}

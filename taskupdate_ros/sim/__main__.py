@@ -11,7 +11,7 @@ import argparse
 import sys
 
 from taskupdate_ros.sim.faults import HOSTILE_FORGERIES, parse_faults, schedule, workload
-from taskupdate_ros.sim.runner import HORIZON, render, run, shrink
+from taskupdate_ros.sim.runner import HORIZON, ROBOTS, render, run, shrink
 
 
 def _seeds(text: str) -> range:
@@ -24,6 +24,18 @@ def _seeds(text: str) -> range:
     if b < a:
         raise argparse.ArgumentTypeError(f"empty range {text!r}")
     return range(a, b + 1)
+
+
+def _robots(text: str) -> int | None:
+    if text == "any":
+        return None
+    try:
+        n = int(text)
+    except ValueError:
+        n = 0
+    if not 2 <= n <= 9:
+        raise argparse.ArgumentTypeError(f"expected a team size 2-9 or any, got {text!r}")
+    return n
 
 
 def _only(text: str) -> list[int]:
@@ -49,8 +61,8 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--planner", choices=("tables", "moving", "paper"), help="the robots' planner (default: seeded "
                    "random tables per task and robot; the paper scenario's real synthesis for seeds = 7 mod 50); "
                    "moving: random tables that depend on where the robot is, too")
-    p.add_argument("--robots", type=int, choices=range(2, 10), metavar="N",
-                   help="team size (default: drawn from the seed, 3-5)")
+    p.add_argument("--robots", type=_robots, default=ROBOTS, metavar="N|any",
+                   help=f"team size, 2-9 (default {ROBOTS}; any: drawn from the seed, 3-5)")
     p.add_argument("--horizon", type=float, default=HORIZON,
                    help=f"simulated seconds within which tasks and faults happen (default {HORIZON:g})")
     p.add_argument("--forgeries", type=lambda t: tuple(x for x in t.split(",") if x),

@@ -110,7 +110,7 @@ class Workload:
     planner: str  # "tables" (seeded random tables) | "moving" (and state-dependent) | "paper" (real synthesis)
 
 
-def workload(seed: int, planner: str | None = None, robots: int | None = None, horizon: float = 20.0) -> Workload:
+def workload(seed: int, planner: str | None = None, robots: int | None = None, horizon: float = 12.0) -> Workload:
     """The seed's team (``robots``: its size, else 3-5 drawn) and tasks (injected within 80 % of ``horizon``)."""
     rng = random.Random(f"{seed}/workload")
     kind = planner or ("paper" if seed % 50 == 7 else "tables")

@@ -13,7 +13,8 @@ from taskupdate_ros.sim import invariants
 from taskupdate_ros.sim.faults import Fault, Workload, mix_name, schedule, workload
 from taskupdate_ros.sim.world import CHECK_EVERY, DecodeCache, World
 
-HORIZON = 20.0  # faults happen within the first HORIZON simulated seconds
+HORIZON = 12.0  # faults and tasks happen within the first HORIZON simulated seconds
+ROBOTS = 3  # the team's size (None: drawn from the seed, 3-5)
 SETTLE = 150.0  # then the team has this long to allocate every admitted task
 QUIET = 6.0  # and the liveness check passes no earlier than this long after the last fault and task
 
@@ -47,7 +48,7 @@ class Result:
     wall: float
     stats: dict[str, int] = field(default_factory=dict)
     horizon: float = HORIZON
-    robots: int | None = None
+    robots: int | None = ROBOTS
     forgeries: tuple[str, ...] | None = None
     per_operator: int | None = None
 
@@ -58,7 +59,7 @@ class Result:
     def replay(self, full: int) -> str:
         only = "" if len(self.indices) == full else f" --only {','.join(map(str, self.indices)) or 'none'}"
         planner = f" --planner {self.workload.planner}" if self.workload.planner != "tables" else ""
-        size = f" --robots {self.robots}" if self.robots is not None else ""
+        size = "" if self.robots == ROBOTS else f" --robots {self.robots or 'any'}"
         horizon = f" --horizon {self.horizon:g}" if self.horizon != HORIZON else ""
         forged = f" --forgeries {','.join(self.forgeries)}" if self.forgeries else ""
         forged += f" --per-operator {self.per_operator}" if self.per_operator is not None else ""
@@ -67,10 +68,10 @@ class Result:
 
 
 def run(seed: int, kinds: Sequence[str], only: Sequence[int] | None = None, planner: str | None = None,
-        horizon: float = HORIZON, robots: int | None = None, forgeries: tuple[str, ...] | None = None,
+        horizon: float = HORIZON, robots: int | None = ROBOTS, forgeries: tuple[str, ...] | None = None,
         per_operator: int | None = None) -> Result:
     """Run one seed with the fault kinds ``kinds`` (``only``: just these events of its schedule); ``horizon``:
-    faults and tasks within that many simulated seconds; ``robots``: the team's size (default: drawn, 3-5)."""
+    faults and tasks within that many simulated seconds; ``robots``: the team's size (None: drawn, 3-5)."""
     t0 = time.perf_counter()
     kinds = tuple(kinds)
     wl = workload(seed, planner, robots, horizon)

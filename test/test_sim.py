@@ -125,3 +125,26 @@ def test_paper_scenario_seed_runs_real_synthesis():
     assert r.ok, render(r, len(r.faults))
     assert "paper-alpha" in {ln.split()[4] for ln in r.trace if " allocation " in ln}
     assert time.perf_counter() - t0 < 60
+
+
+def test_a_node_of_limited_speed_takes_messages_and_timers_one_at_a_time_in_order():
+    """The flood mix's CPU model (sim/world.py SimTransport): each delivery and timer costs `cpu` simulated
+    seconds of one callback thread, so a burst delays what comes after it, in arrival order."""
+    from taskupdate_ros.sim.world import SimTransport
+    from taskupdate_ros.transport.local import LocalBus
+
+    bus = LocalBus(latency=0.0)
+    slow = SimTransport("slow", bus, cpu=0.01)
+    fast = SimTransport("fast", bus)
+    got: list[tuple[str, float]] = []
+    t0 = bus.time
+    slow.subscribe("/t/token", lambda d: got.append((d, round(bus.time - t0, 6))))
+    fast.subscribe("/t/token", lambda d: got.append(("fast " + d, round(bus.time - t0, 6))))
+    slow.create_timer(0.025, lambda: got.append(("tick", round(bus.time - t0, 6))))
+    for i in range(5):
+        fast.publish("/t/token", f"m{i}")
+    bus.run(duration=0.1)
+    mine = [g for g in got if not g[0].startswith("fast")]
+    assert [d for d, _ in mine][:6] == ["m0", "m1", "m2", "m3", "m4", "tick"]
+    assert [t for _, t in mine][:6] == [0.0, 0.01, 0.02, 0.03, 0.04, 0.05]  # the tick waited behind the burst
+    assert [t for d, t in got if d.startswith("fast")] == [0.0] * 5  # a node without the model: at once

@@ -5,7 +5,7 @@ fresh sequence number and a signature of random bytes, ``--rate`` messages a sec
 copy is well-formed (it passes size, JSON and schema checks, claims a real member of the team), so a receiver has to
 check its Ed25519 signature to find it forged.  ``--big N --big-mib M`` instead sends N samples of M MiB of text on
 new_task.  Run as ``python test/helpers/sig_flood_proc.py --domain D --seconds S``; it prints JSON lines: progress
-every 5,000 messages, then what it sent.
+every 1,000 messages, then what it sent.
 """
 
 
@@ -131,7 +131,7 @@ def _flood(rng: random.Random, writers: dict, readers: dict, rate: float, end: f
             next_t += period
             if next_t < now - 0.5:  # fell behind: do not burst to catch up
                 next_t = now
-            if sent % 5000 == 0:
+            if sent % 1000 == 0:
                 print(json.dumps({"sent": sent, "at": round(time.monotonic() - start, 2)}), flush=True)
     print(json.dumps({"sent": sent, "topics": sorted(templates)}), flush=True)
     return 0

@@ -62,7 +62,7 @@ def _sent(procs: list[subprocess.Popen[str]]) -> list[dict[str, float]]:
 
 
 def _rate(reports: list[list[dict[str, float]]]) -> float:
-    """Messages a second the flooders sent together once running (each reports every 5,000 it sent)."""
+    """Messages a second the flooders sent together once running (each reports every 1,000 it sent)."""
     total = 0.0
     for rep in reports:
         marks = [r for r in rep if "at" in r]

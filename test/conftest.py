@@ -11,9 +11,7 @@ Shared helpers live in the package test/helpers/ (``from helpers.local_team impo
 
 from __future__ import annotations
 
-import importlib
 import os
-import sys
 from collections.abc import Callable, Iterator
 from pathlib import Path
 
@@ -29,13 +27,6 @@ SESSION_OPERATORS = ["operator", "injector", "demo", "flooder", "operator2"]
 
 HERE = Path(__file__).resolve().parent
 
-# The helpers' names before the split (``from local_team import LocalTeam``), for test files written on other
-# branches meanwhile: the same module objects as ``helpers.<name>`` (one random-domain deck, one of each).
-# New code imports ``helpers.<name>``; drop this once no test uses the old names.
-OLD_HELPER_NAMES = ("local_team", "dds_domain", "flood_procs", "reliability_procs", "netns_util", "dashboard_util",
-                    "synth_random_helpers")
-for _name in OLD_HELPER_NAMES:
-    sys.modules.setdefault(_name, importlib.import_module(f"helpers.{_name}"))
 # folder -> the markers every test in it gets (registered in pyproject.toml)
 TIER_MARKERS = {"unit": ("unit",), "protocol": ("protocol",), "slow": ("slow",), "system": ("system",)}
 

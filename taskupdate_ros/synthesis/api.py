@@ -7,9 +7,10 @@ current behaviour (min-cost lasso for the current task from the start), executio
 
 from __future__ import annotations
 
+from collections.abc import Iterable
 from dataclasses import dataclass, field
 from functools import lru_cache
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from taskupdate_ros.ltl.buchi import Buchi
 from taskupdate_ros.model.robot import RobotModel
@@ -17,6 +18,9 @@ from taskupdate_ros.synthesis.execution import ExecutionState, current_plan, exe
 from taskupdate_ros.synthesis.plan import Plan
 from taskupdate_ros.synthesis.tables import DEFAULT_STATE_BUDGET, compute_tables
 from taskupdate_ros.tables import INF, RobotTables
+
+if TYPE_CHECKING:
+    from taskupdate_ros.model.scenario import Scenario
 
 
 @lru_cache(maxsize=1024)
@@ -43,11 +47,11 @@ class SynthesisContext:
     tables: RobotTables
     stats: dict[str, Any] = field(default_factory=dict)
 
-    def plan_for(self, subset) -> Plan | None:
+    def plan_for(self, subset: Iterable[int]) -> Plan | None:
         return self.tables.behaviors.get(frozenset(subset))
 
 
-def initial_execution(scenario, robot_id: str, steps: int | None = None
+def initial_execution(scenario: Scenario, robot_id: str, steps: int | None = None
                       ) -> tuple[RobotModel, list[Buchi], Plan | None, ExecutionState | None]:
     """Model, current-task automata, original plan and the snapshot after ``steps`` (default after_steps)."""
     model = scenario.robot_model(robot_id)
@@ -59,7 +63,7 @@ def initial_execution(scenario, robot_id: str, steps: int | None = None
     return model, autos, plan, state
 
 
-def synthesize_robot(scenario, robot_id: str, *, method: str = "shared", after_steps: int | None = None,
+def synthesize_robot(scenario: Scenario, robot_id: str, *, method: str = "shared", after_steps: int | None = None,
                      state_budget: int = DEFAULT_STATE_BUDGET) -> tuple[RobotTables, SynthesisContext]:
     """ζ_i, Γ_i and behaviours of robot ``robot_id`` for the scenario's new task.
 

@@ -12,9 +12,12 @@ from __future__ import annotations
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass, field
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from taskupdate_ros.ltl.buchi import Buchi
+
+if TYPE_CHECKING:
+    from taskupdate_ros.model.robot import RobotModel
 
 
 @dataclass(frozen=True)
@@ -130,7 +133,8 @@ def _num(x: float) -> float | None:
     return round(x, 9) if math.isfinite(x) else None
 
 
-def make_steps(model, states: Sequence[int], costs: Sequence[float], buchi: Sequence[tuple[int, ...]]) -> list[Step]:
+def make_steps(model: RobotModel, states: Sequence[int], costs: Sequence[float],
+               buchi: Sequence[tuple[int, ...]]) -> list[Step]:
     info = model._cache.get("step_info")  # (region, actions, label) per robot state, computed once per model
     if info is None:
         info = model._cache["step_info"] = [(model.region(s), model.actions(s), model.labels[s])

@@ -51,6 +51,21 @@ def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item
 
 
 @pytest.fixture(scope="session", autouse=True)
+def loopback_dds() -> Iterator[None]:
+    """Every DDS participant a test makes in this process uses the loopback profile the robot processes get
+    (config/cyclonedds_localhost.xml), unless CYCLONEDDS_URI says otherwise: a monitor or a plain cyclonedds tap
+    made with Cyclone's default (multicast) configuration never discovers robots that run the loopback one."""
+    old = os.environ.get("CYCLONEDDS_URI")
+    if not old:
+        os.environ["CYCLONEDDS_URI"] = (HERE.parent / "config" / "cyclonedds_localhost.xml").as_uri()
+    yield
+    if old is None:
+        os.environ.pop("CYCLONEDDS_URI", None)
+    else:
+        os.environ["CYCLONEDDS_URI"] = old
+
+
+@pytest.fixture(scope="session", autouse=True)
 def session_keystore(tmp_path_factory: pytest.TempPathFactory) -> Iterator[str]:
     """A throw-away keystore in ``$TASKUPDATE_KEYS`` for the robot, inject and watch processes the tests start
     (they inherit the environment) and for the in-process helpers of reliability_procs.py."""

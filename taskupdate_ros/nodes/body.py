@@ -37,6 +37,7 @@ from taskupdate_ros.nodes.executor import (
 )
 
 MAX_BACKOFF = 10.0  # seconds: the longest a robot waits before it tries again after failed steps
+RESEND_S = 1.0  # a step the body has not answered at all is sent again this often (a body dedupes by step index)
 
 
 class BodyDriver:
@@ -64,6 +65,8 @@ class BodyDriver:
         self.on_error = on_error
         self.inflight: Step | None = None
         self.started_at = 0.0
+        self.asked_at = 0.0  # when the step in flight was last sent (resent while the body says nothing)
+        self.heard = False  # the body answered the step in flight (progress, reached, done)
         self.region: str | None = None  # where the body last said the robot is
         self.actions: tuple[str, ...] = ()
         self.pose: Pose | None = None
@@ -84,6 +87,10 @@ class BodyDriver:
             self._failed(step, f"timeout: not done within {step.timeout:.1f} s ({step.cost:g} model cost x "
                          f"step_timeout_factor {self.timeout_factor:g})")
             return
+        resend = getattr(self.executor, "resend", None)
+        if step is not None and not self.heard and resend is not None and now - self.asked_at >= RESEND_S:
+            self.asked_at = now  # a command sent before the body listened, or lost: ask again (same step)
+            resend()
         if self.inflight is not None or self.replanning or now < self.hold_until or not self.active():
             return
         if self.stuck is not None:
@@ -101,6 +108,7 @@ class BodyDriver:
             self.hold_until = now + MAX_BACKOFF
             return
         self.inflight, self.started_at, self.progress = nxt, now, 0.0
+        self.asked_at, self.heard = now, False
         try:
             self.executor.start(nxt, self._on_report)
         except Exception as exc:
@@ -136,6 +144,7 @@ class BodyDriver:
         step = self.inflight
         if step is None or rep.index != step.index:
             return
+        self.heard = True
         if rep.region is not None:
             self.region = rep.region
             self.actions = tuple(rep.actions)

@@ -172,6 +172,8 @@ class BodySimulator:
             if b.cmd is not None and b.cmd["step"] == msg["step"]:
                 b.cmd, b.phase = None, "idle"
             return
+        if b.cmd is not None and b.cmd.get("step") == msg.get("step") and b.cmd.get("origin") == msg.get("origin"):
+            return  # the robot repeats a step it had no answer to yet: this one runs already
         b.cmd = msg
         target = msg.get("region") or b.region
         if target == b.region:

@@ -52,6 +52,12 @@ class TopicExecutor:
         self.step, self.report = step, report
         self._send(command="step", **step.to_json())
 
+    def resend(self) -> None:
+        """The step in flight again, the same command (volatile topic: one sent before the body subscribed, or
+        lost, is gone); a body treats a command for the step it already runs as a repeat."""
+        if self.step is not None:
+            self._send(command="step", **self.step.to_json())
+
     def cancel(self, reason: str) -> None:
         step, self.step = self.step, None
         if step is not None:

@@ -241,3 +241,24 @@ def test_the_heartbeat_shows_the_move_under_way_and_the_dashboard_draws_it_there
     node = RobotNode(LocalTransport("robot1", sim), ScenarioPlanner(team.sc, "robot1"), NS, 0.2)
     sim.run(duration=0.5)
     assert node.body is None and all('"body"' not in d for d in sim.messages("/robot_state"))
+
+
+def test_a_step_command_the_body_never_got_is_sent_again():
+    """Each robot's first step command is lost (sent before its body listened, as in a CI run where robots came
+    up before `taskupdate simulate`): the robot asks again once a second while the body says nothing, so the
+    first step is done in seconds, not failed at its 51 s time bound; the simulator runs a repeat only once."""
+    team = Team()
+    lost: set[str] = set()
+
+    def fault(topic, data, src, dst):
+        if topic.endswith("/step_command") and src not in lost:
+            lost.add(src)
+            return []
+        return None
+
+    team.bus.fault = fault
+    assert team.bus.run(until=lambda: all(n.step >= 1 for n in team.nodes.values()), duration=10.0), team.diag()
+    assert lost == set(team.nodes)
+    assert not team.events("step_failed")
+    for rid, node in team.nodes.items():
+        assert team.sim.bodies[rid].moves <= node.step + 1, rid  # a repeated command did not start a second move

@@ -194,15 +194,17 @@ def test_sigterm_during_synthesis_exits_within_two_seconds(dds_env, tmp_path):
 
     env, _ = dds_env
     sc = load_scenario(PAPER)
-    procs = start_robots(str(PAPER), ["robot3"], env, tmp_path, 0.2, "token", wait_at_step=1)
+    # the pure-Python search: with the compiled kernel robot3's 16 sub-tasks take well under a second
+    procs = start_robots(str(PAPER), ["robot3"], {**env, "TASKUPDATE_PURE_PYTHON": "1"}, tmp_path, 0.2, "token",
+                         wait_at_step=1)
     t = DdsTransport("test_monitor")
     try:
         mon = Monitor(t, max_events=200, security=env_security(None))
         inj = Injector(t, security=env_security("injector"))
         spin_until(t, lambda: mon.robots.get("robot3", {}).get("step", -1) >= 1, 120, "robot3 up", tmp_path)
-        inj.publish(list(sc.new_task.subtasks) + EXTRA + MORE, task_id="wire-term-1")  # robot3: ~5 s
+        inj.publish(list(sc.new_task.subtasks) + EXTRA + MORE, task_id="wire-term-1")  # robot3: seconds
         spin_until(t, lambda: mon.robots.get("robot3", {}).get("status") == "replanning", 30, "synthesis", tmp_path)
-        t.spin(timeout=1.0)  # well inside its ~4.5 s computation
+        t.spin(timeout=1.0)  # well inside its computation
         assert procs[0].poll() is None
         t0 = time.monotonic()
         procs[0].send_signal(signal.SIGTERM)

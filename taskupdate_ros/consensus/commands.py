@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import hashlib
 import json
+import math
 import re
 from dataclasses import dataclass
 from typing import Any, ClassVar
@@ -16,6 +17,7 @@ from taskupdate_ros.consensus import validate as v
 from taskupdate_ros.consensus.validate import MAX_SUBTASKS, MAX_TEXT, ConsensusError
 
 _HEX64 = re.compile(r"[0-9a-f]{64}\Z")
+MAX_ALLOCATION_TEXT = 400_000  # characters of a signed allocation message carried by Allocate
 
 
 def task_digest(subtasks: tuple[str, ...] | list[str], mode: str) -> str:
@@ -53,24 +55,29 @@ class AdmitTask:
     digest: str
     operator: str
     subtasks: tuple[str, ...]
-    mode: str = "token"
+    mode: str = "token"  # "": the mode the robots are configured with (the new_task named none)
+    injected_at: float = 0.0  # the operator's stamp (its wall clock; shown, never compared)
     kind: ClassVar[str] = "admit"
 
     def to_dict(self) -> dict[str, Any]:
         return {"kind": self.kind, "task_id": self.task_id, "digest": self.digest, "operator": self.operator,
-                "subtasks": list(self.subtasks), "mode": self.mode}
+                "subtasks": list(self.subtasks), "mode": self.mode, "injected_at": self.injected_at}
 
     @classmethod
     def from_dict(cls, d: dict[str, Any], where: str) -> AdmitTask:
         subtasks = v.strings(d, "subtasks", where, MAX_SUBTASKS, MAX_TEXT)
         if not subtasks:
             raise ConsensusError(f"{where}: subtasks must not be empty")
+        at = d.get("injected_at", 0.0)
+        if isinstance(at, bool) or not isinstance(at, (int, float)) or not math.isfinite(at):
+            raise ConsensusError(f"{where}: injected_at must be a finite number")
         return cls(v.string(d, "task_id", where), _digest(d, where), v.string(d, "operator", where), subtasks,
-                   v.string(d, "mode", where, 32))
+                   v.string(d, "mode", where, 32, empty=True), float(at))
 
     @classmethod
-    def of(cls, task_id: str, operator: str, subtasks: tuple[str, ...], mode: str = "token") -> AdmitTask:
-        return cls(task_id, task_digest(subtasks, mode), operator, tuple(subtasks), mode)
+    def of(cls, task_id: str, operator: str, subtasks: tuple[str, ...], mode: str = "token",
+           injected_at: float = 0.0) -> AdmitTask:
+        return cls(task_id, task_digest(subtasks, mode), operator, tuple(subtasks), mode, float(injected_at))
 
 
 @dataclass(frozen=True)
@@ -82,18 +89,20 @@ class Allocate:
     alpha: tuple[str | None, ...]
     holder: str
     turns: tuple[str, ...]
+    text: str = ""  # the holder's signed allocation message (what every robot adopts once this is committed)
     kind: ClassVar[str] = "allocate"
 
     def to_dict(self) -> dict[str, Any]:
         return {"kind": self.kind, "task_id": self.task_id, "digest": self.digest, "alpha": list(self.alpha),
-                "holder": self.holder, "turns": list(self.turns)}
+                "holder": self.holder, "turns": list(self.turns), **({"text": self.text} if self.text else {})}
 
     @classmethod
     def from_dict(cls, d: dict[str, Any], where: str) -> Allocate:
         raw = v.array(d, "alpha", where, MAX_SUBTASKS)
         alpha = tuple(None if a is None else v.text(a, f"alpha[{i}]", where) for i, a in enumerate(raw))
+        text = v.opt_string(d, "text", where, MAX_ALLOCATION_TEXT) or ""
         return cls(v.string(d, "task_id", where), _digest(d, where), alpha, v.string(d, "holder", where),
-                   v.strings(d, "turns", where, 1024))
+                   v.strings(d, "turns", where, 1024), text)
 
 
 @dataclass(frozen=True)
@@ -157,7 +166,9 @@ class Cancel:
 
 def size_hint(c: Command) -> int:
     """About how many characters ``c`` takes on the wire (its texts, plus a fixed share for the rest)."""
-    return 256 + (sum(len(t) for t in c.subtasks) if isinstance(c, AdmitTask) else 0)
+    if isinstance(c, AdmitTask):
+        return 256 + sum(len(t) for t in c.subtasks)
+    return 256 + (len(c.text) if isinstance(c, Allocate) else 0)
 
 
 Command = Noop | AdmitTask | Allocate | DeclareLost | Reallocate | Cancel

@@ -1,9 +1,9 @@
 """The quorum-committed log on the wire (docs/PROTOCOL.md): one robot's consensus Replica, driven by the
 transport's monotonic timer, its messages on the signed ``raft`` topic through the node's codec.
 
-Not yet used by :class:`~taskupdate_ros.nodes.robot.RobotNode` (TaskOrder still decides; PROTOCOL.md, "How the
-node will use it").  Each Ready of the replica is one ``raft`` message (its raft messages, at most 64 a
-publication): signed once, heard by every robot, each robot taking those addressed to it.  A raft message
+:class:`~taskupdate_ros.nodes.team_log.TeamLog` drives one inside every robot node of a team with a team file
+(PROTOCOL.md, "How the node uses it").  Each Ready of the replica is one ``raft`` message (its raft messages,
+at most 64 a publication): signed once, heard by every robot, each robot taking those addressed to it.  A raft message
 whose ``src`` is not the signed sender, or that fails its checks, is dropped and counted; nothing a peer sends
 raises out of the handler.
 """
@@ -43,19 +43,25 @@ class ConsensusNode:
                  storage: Storage, *, namespace: str = DEFAULT_NAMESPACE, tick_period: float = 0.1,
                  config: RaftConfig | None = None, limits: LedgerLimits | None = None,
                  compact_after: int = DEFAULT_COMPACT_AFTER, seed: str | None = None,
-                 on_commit: OnCommit | None = None, logger: logging.Logger | None = None) -> None:
+                 on_commit: OnCommit | None = None, logger: logging.Logger | None = None,
+                 on_restore: Callable[[], None] | None = None, subscribe: bool = True) -> None:
         """``seed``: of the election timeouts (default: the robot id and this process's start, so two robots, or
-        two boots of one, draw different timeouts)."""
+        two boots of one, draw different timeouts).  ``on_restore``: called when a snapshot replaced the ledger
+        (its entries are not applied one by one).  ``subscribe=False``: the owner decodes the ``raft`` topic
+        itself (its receiver's quarantine and reports) and hands each message to :meth:`receive`."""
         self.t, self.codec, self.id = transport, codec, robot_id
         self.team = tuple(team)
         self.on_commit = on_commit
+        self.on_restore = on_restore
         self.log = logger or logging.getLogger(__name__)
         rng = random.Random(seed if seed is not None else f"{robot_id}/{transport.now()!r}")
         self.replica = Replica(robot_id, self.team, storage, rng, config, limits, compact_after)
         self.topic = topic_name(namespace, KIND)
         self.invalid = 0  # wire messages or raft messages dropped (bad form, signature, a src not the sender)
-        transport.advertise(self.topic)
-        transport.subscribe(self.topic, self._receive)
+        self._ledger = self.replica.ledger
+        if subscribe:
+            transport.advertise(self.topic)
+            transport.subscribe(self.topic, self._receive)
         self.timer = transport.create_timer(tick_period, self.tick)
 
     # ------------------------------------------------------------------------------------------ driving
@@ -86,6 +92,10 @@ class ConsensusNode:
         except MessageError as exc:  # (AuthError too) one line, counted; never raised
             self._drop(f"raft message dropped: {exc}")
             return
+        self.receive(msg)
+
+    def receive(self, msg: dict[str, Any]) -> None:
+        """A decoded, verified ``raft`` wire message: the raft messages in it addressed to this robot."""
         for d in msg["msgs"]:
             if d.get("dst") != self.id:
                 continue  # addressed to another robot (cheap: before the full check)
@@ -108,6 +118,10 @@ class ConsensusNode:
         msgs, outcomes = self.replica.process()
         for k in range(0, len(msgs), PER_PUBLICATION):
             self._publish(msgs[k:k + PER_PUBLICATION])
+        if self.replica.ledger is not self._ledger:  # a snapshot replaced it
+            self._ledger = self.replica.ledger
+            if self.on_restore is not None:
+                self.on_restore()
         if self.on_commit is not None:
             for o, e in zip(outcomes, self.replica.last_applied, strict=True):
                 self.on_commit(o, e)

@@ -21,6 +21,7 @@ from typing import Any
 from taskupdate_ros.errors import MessageError
 from taskupdate_ros.nodes import messages
 from taskupdate_ros.nodes.clocks import ClockOffsets
+from taskupdate_ros.nodes.commits import Commits
 from taskupdate_ros.security import Security
 from taskupdate_ros.security.content import task_digest
 from taskupdate_ros.transport.base import DEFAULT_NAMESPACE, Transport, topic_name
@@ -53,6 +54,7 @@ class Injector:
         self.rejections: dict[str, dict[str, str]] = {}  # task_id -> robot -> reason
         self.allocations: dict[str, dict[str, Any]] = {}  # task_id -> the allocation of what I published
         self.candidates: dict[str, list[dict[str, Any]]] = {}  # task_id -> allocations heard before I published
+        self.commits = Commits()  # which allocation messages the team decided (nodes/commits.py)
         self.published: dict[str, str] = {}  # task_id -> task_digest of what I published under it
         self.admission_rejected: dict[str, str] = {}  # task_id -> the sequencer's reason
         self.accepted: dict[str, int] = {}  # task_id -> its seq in the team's order
@@ -72,6 +74,11 @@ class Injector:
             return
         self.robots[msg["robot"]] = self.t.monotonic()
         self.clocks.sample(msg["robot"], msg["stamp"])
+        c = msg.get("consensus")
+        if isinstance(c, dict) and c.get("role") == "leader" and c.get("quorum"):
+            term = (int(c["term"]), str(msg["robot"]))  # the leader of the team's committed log (nodes/team_log.py)
+            if self._term is None or term > self._term:
+                self._term, self.sequencer = term, term[1]
 
     def _on_event(self, data: str) -> None:
         try:
@@ -79,6 +86,7 @@ class Injector:
         except MessageError:
             return
         self.events.append(msg)
+        self._decided(self.commits.on_event(msg))
         if msg["kind"] in ("task_received", "task_rejected") and msg.get("task_id"):
             self.acks.setdefault(msg["task_id"], set()).add(msg["sender"])
         details = msg.get("details") or {}
@@ -124,6 +132,12 @@ class Injector:
         try:
             msg = self.codec.decode("allocation", data)
         except MessageError:
+            return
+        self._decided(self.commits.on_allocation(msg))
+
+    def _decided(self, msg: dict[str, Any] | None) -> None:
+        """An allocation the team decided (nodes/commits.py): mine if it allocates what I published."""
+        if msg is None:
             return
         tid = msg["task_id"]
         if tid in self.allocations:

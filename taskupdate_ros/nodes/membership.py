@@ -53,6 +53,7 @@ class Membership:
         self.lost: set[str] = set()  # robots declared lost (silent for longer than liveness_timeout)
         self.outsiders: dict[str, float] = {}  # robots whose team file differs -> last heard (note_outsider)
         self.restarts: dict[str, float] = {}  # robot -> boot stamp of its latest restart (its wall clock)
+        self.previous_boots: dict[str, Any] = {}  # robot -> the boot it had before its latest restart
         self._quorum_since: float | None = self.started
         self.last_tick = self.started  # when this robot's own loop last ran its watchdog
         self.last_beat = self.started  # when this robot last published its heartbeat
@@ -135,7 +136,12 @@ class Membership:
             self.lost.discard(rid)
         elif restarted:
             self.restarts[rid] = self.clocks.to_local(rid, float(msg.get("boot") or 0.0))
+            self.previous_boots[rid] = old_boot
         return Heard(new=prev is None, rejoined=rejoined, restarted=restarted, skew=skew)
+
+    def previous_boot(self, robot: str) -> Any:
+        """The boot ``robot`` had before its latest restart (None: none seen)."""
+        return self.previous_boots.get(robot)
 
     def local_stamp(self, sender: str | None, stamp: float) -> float:
         """A stamp of ``sender``'s wall clock on mine (its estimated offset removed; 0 for an operator)."""

@@ -17,6 +17,7 @@ from taskupdate_ros.errors import MessageError
 from taskupdate_ros.nodes import messages
 from taskupdate_ros.nodes.clocks import ClockOffsets
 from taskupdate_ros.nodes.clocks import describe as describe_skew
+from taskupdate_ros.nodes.commits import Commits
 from taskupdate_ros.security import FORGED, AuthError, Security, clean
 from taskupdate_ros.transport.base import DEFAULT_NAMESPACE, Transport, topic_name
 
@@ -56,7 +57,8 @@ class Monitor:
         self.robots: dict[str, dict[str, Any]] = {}
         self.seen_at: dict[str, float] = {}
         self.token: dict[str, Any] | None = None  # last token hand-over: task_id, to, alpha
-        self.allocations: dict[str, dict[str, Any]] = {}
+        self.allocations: dict[str, dict[str, Any]] = {}  # task id -> the allocation the team decided
+        self.commits = Commits()
         self.last_allocation: dict[str, Any] | None = None
         self.tasks: dict[str, dict[str, Any]] = {}
         self.events: deque[dict[str, Any]] = deque(maxlen=max_events)
@@ -68,6 +70,12 @@ class Monitor:
                             ("event", "events"), ("new_task", "new_task")):
             self.t.subscribe(topic_name(namespace, topic), functools.partial(self._on, kind))
         self.t.on_invalid_sample(self._on_undecodable)
+
+    def _decided(self, msg: dict[str, Any] | None) -> None:
+        """The allocation the team decided for its task (nodes/commits.py): the first one is kept."""
+        if msg is not None and msg["task_id"] not in self.allocations:
+            self.allocations[msg["task_id"]] = msg
+            self.last_allocation = msg
 
     def _on_undecodable(self, topic: str, reason: str) -> None:
         """A sample the transport could not decode (not UTF-8, ...): dropped and counted, like an invalid one."""
@@ -94,12 +102,11 @@ class Monitor:
             self.token = {"task_id": msg["task_id"], "to": msg["to"], "alpha": msg["token"]["alpha"],
                           "hop": msg["hop"]}
         elif kind == "allocation":
-            if msg["task_id"] not in self.allocations:
-                self.allocations[msg["task_id"]] = msg
-                self.last_allocation = msg
+            self._decided(self.commits.on_allocation(msg))
             if self.token and self.token["task_id"] == msg["task_id"]:
                 self.token = None
         elif kind == "event":
+            self._decided(self.commits.on_event(msg))
             self.events.append(msg)
             self.all_events.append(msg)
             if msg["kind"] in ALERTS:  # kept apart: the event list scrolls, these must stay in view
@@ -135,7 +142,23 @@ class Monitor:
         now = self.t.monotonic()
         claims = [(int(st["sequencing"][0]), str(st["sequencing"][1])) for rid, st in self.robots.items()
                   if isinstance(st.get("sequencing"), list) and now - self.seen_at.get(rid, now) <= 3.0]
+        claims += [(int(c["term"]), rid) for rid, st in self.robots.items()
+                   if isinstance(c := st.get("consensus"), dict) and c.get("role") == "leader" and c.get("quorum")
+                   and now - self.seen_at.get(rid, now) <= 3.0]  # the committed log's leader (nodes/team_log.py)
         return min(claims, key=lambda c: (-c[0], c[1]), default=None)  # a higher term; then the smaller id
+
+    def _order_line(self) -> str:
+        """Who decides: the committed log's leader and how far the log is, or that no robot reaches a quorum."""
+        logs = {rid: st["consensus"] for rid, st in self.robots.items() if isinstance(st.get("consensus"), dict)}
+        seq = self.sequencer()
+        if logs:
+            commit = max(int(c.get("commit", 0)) for c in logs.values())
+            if seq:
+                return f"team log: leader {seq[1]} (term {seq[0]}), {commit} decision(s) committed"
+            worst = min(logs.values(), key=lambda c: int(c.get("reachable", 0)))
+            return (f"team log: no leader heard; no quorum: {worst.get('reachable')} of {worst.get('team')} robots "
+                    f"reachable, {commit} decision(s) committed")
+        return f"task order: sequencer {seq[1]} (term {seq[0]})" if seq else "task order: no sequencer heard"
 
     def warnings(self) -> list[str]:
         """What must stay in view: robots whose clock is off this host's, and the alerts (clock_skew,
@@ -160,8 +183,7 @@ class Monitor:
             lines.append(f"{rid:<10} {st['status']:<11} {str(st.get('region')):<10} {st['step']:>5}  "
                          f"{st.get('phase', ''):<7} {p:<9} {str(st.get('task_id') or '-'):<{tw}} "
                          f"{st.get('assigned', [])}/{st.get('satisfied', [])}{stale}")
-        seq = self.sequencer()
-        lines.append(f"task order: sequencer {seq[1]} (term {seq[0]})" if seq else "task order: no sequencer heard")
+        lines.append(self._order_line())
         if self.token:
             lines.append(f"token: task {self.token['task_id']} -> {self.token['to']} (hop {self.token['hop']}), "
                          f"alpha {self.token['alpha']}")

@@ -35,6 +35,7 @@ from collections.abc import Callable
 from typing import Any, NamedTuple
 
 from taskupdate_ros.allocation import TablesMissing, Token, TokenError
+from taskupdate_ros.consensus import ConsensusError, MemoryStorage, SQLiteStorage, Storage
 from taskupdate_ros.errors import MessageError, TaskUpdateError
 from taskupdate_ros.modes import DEFAULT_MODE, MODES  # the allocation modes (one definition)
 from taskupdate_ros.nodes import body, decode_cache, messages, recovery, state
@@ -50,6 +51,7 @@ from taskupdate_ros.nodes.reliability import ReliabilityConfig
 from taskupdate_ros.nodes.task_order import AdmissionLimits, TaskOrder
 from taskupdate_ros.nodes.task_runner import TaskRunner
 from taskupdate_ros.nodes.tasks import TaskBook, TaskRecord, TaskState
+from taskupdate_ros.nodes.team_log import STORE_NAME, TeamLog, content_digest
 from taskupdate_ros.nodes.token_protocol import TokenProtocol
 from taskupdate_ros.security import FORGED, AuthError, Security, clean
 from taskupdate_ros.security.content import (
@@ -148,8 +150,17 @@ class RobotNode:
                                  clock=transport.monotonic, worker=transport.run_in_worker, event=self.event,
                                  on_error=self._internal_error, publish_state=self._publish_state,
                                  wait_at_step=wait_at_step)
-        # the agreed task order: new_task goes to intake, entries reach the runner in seq order
-        self.order = TaskOrder(ctx, self._on_new_task, self.runner.is_done, admission, soon=transport.call_soon)
+        # the team's decisions: with a team file, the quorum-committed log (nodes/team_log.py); without one
+        # (insecure, nobody to count a majority of) the sequencer's task order (nodes/task_order.py)
+        team = self._team_robots()
+        self.quorum = team is not None and self.robot_id in team
+        self.order: TaskOrder | TeamLog
+        if team is not None and self.quorum:
+            self.order = TeamLog(ctx, transport, self.codec, team, self._consensus_store(state_dir, team),
+                                 namespace=namespace, deliver=self._on_new_task, adopt=self._adopt_committed,
+                                 limits=admission, tick_period=max(0.02, min(0.1, self.step_period / 2)))
+        else:
+            self.order = TaskOrder(ctx, self._on_new_task, self.runner.is_done, admission, soon=transport.call_soon)
         self.internal_errors = 0
         self.step = 0
         self._receivers: dict[str, Callable[[Any], None]] = {}
@@ -160,8 +171,11 @@ class RobotNode:
             self.t.advertise(self.topics[kind])
         # allocation first: a (re)starting robot that gets both topics replayed learns which tasks are done
         # before it sees them as new (the dds loop takes readers in subscription order)
-        for kind, handler in (("allocation", self._on_allocation), ("task_order", self.order.on_task_order),
-                              ("new_task", self._on_new_task_msg), ("order_request", self.order.on_order_request),
+        order: tuple[tuple[str, Handler], ...] = (
+            (("raft", self.order.receive),) if isinstance(self.order, TeamLog)
+            else (("task_order", self.order.on_task_order), ("order_request", self.order.on_order_request)))
+        for kind, handler in (("allocation", self._on_allocation), *order,
+                              ("new_task", self._on_new_task_msg),
                               ("tables", self._on_tables), ("token", self._on_token),
                               ("robot_state", self._on_robot_state)):
             self.t.subscribe(self.topics[kind], self._receiver(kind, handler))
@@ -171,6 +185,20 @@ class RobotNode:
         if self.insecure:
             transport.logger.warning("%s runs INSECURE: it signs nothing and believes every message", self.robot_id)
         self.t.call_soon(self._publish_state)
+        if isinstance(self.order, TeamLog):
+            self.t.call_soon(lambda: self.order.sync() if isinstance(self.order, TeamLog) else None)
+
+    def _consensus_store(self, state_dir: str | None, team: list[str]) -> Storage:
+        """The robot's share of the committed log: ``state_dir/consensus.sqlite`` (kept across restarts and power
+        cuts), or memory when the robot has no state directory."""
+        if not state_dir:
+            return MemoryStorage()
+        import os
+        try:
+            os.makedirs(state_dir, exist_ok=True)
+            return SQLiteStorage(os.path.join(state_dir, STORE_NAME), team)
+        except (OSError, ConsensusError) as exc:
+            raise TaskUpdateError(f"robot {self.robot_id}: state_dir {state_dir}: {exc}") from None
 
     # ------------------------------------------------------------------------------------------ queries
     def task_state(self, task_id: str) -> TaskState | None:
@@ -237,6 +265,8 @@ class RobotNode:
 
     # ------------------------------------------------------------------------------------------ messaging
     def _publish(self, kind: str, /, **fields: Any) -> tuple[dict[str, Any], str] | None:
+        if kind == "allocation" and isinstance(getattr(self, "order", None), TeamLog):
+            fields.setdefault("decided_by", "log")  # a proposal: the committed log decides (nodes/commits.py)
         msg = messages.make(kind, self.robot_id, self.t.wall(), **fields)
         try:
             text = self.codec.encode(kind, msg)
@@ -457,6 +487,8 @@ class RobotNode:
         known = self.task_digests.get(tid)
         if known is not None:
             return known
+        if isinstance(self.order, TeamLog):  # (the log binds ids to content_digest: _on_new_task_msg)
+            return None
         seq = self.order.index.get(tid)
         entry = self.order.log.get(seq) if seq is not None else None
         if entry is not None and "subtasks" in entry.fields:
@@ -501,10 +533,16 @@ class RobotNode:
         sub-tasks or mode is refused (``task_rejected`` with ``admission``, which ``inject`` prints and exits 2
         with); the same content again gets the existing allocation resent (by the coordinator)."""
         tid = msg["task_id"]
-        if msg.get("origin") is not None:
-            self._check_origin(msg)
-        digest = task_digest(msg["subtasks"], msg.get("mode"))
-        known = self._content_of(tid)
+        if isinstance(self.order, TeamLog):
+            if msg.get("origin") is not None:
+                raise ContentError(f"task {tid} from {clean(msg['sender'], 80)} claims to re-allocate "
+                                   f"{clean(msg['origin'].get('robot'), 80)}'s sub-tasks: re-allocations are decisions "
+                                   "of the team's committed log, never a message's claim")
+            digest, known = content_digest(msg["subtasks"], msg.get("mode")), self.order.content_digest(tid)
+        else:
+            if msg.get("origin") is not None:
+                self._check_origin(msg)
+            digest, known = task_digest(msg["subtasks"], msg.get("mode")), self._content_of(tid)
         if known is not None and known != digest:
             key = (tid, digest)
             if key not in self.conflicts_reported:
@@ -671,13 +709,19 @@ class RobotNode:
             return
         if rec.allocation is None:
             try:
-                before = self._made_before_me(msg)
+                before = self._made_before_me(msg) and not isinstance(self.order, TeamLog)
                 check_allocation(msg, rec.subtasks, self.tokens.store.lookup(tid), self._team_robots(),
                                  self._entitled(tid, msg, catching_up=before), catching_up=before)
                 self._check_executable(rec, msg)
             except ContentPending as exc:
                 self._hold("allocation", msg, text, str(exc), exc.missing)
                 return
+            if isinstance(self.order, TeamLog):  # a proposal: adopted once (and as) the log commits it
+                if text is not None:
+                    self.order.offer_allocation(msg, text)
+                return
+        elif isinstance(self.order, TeamLog):
+            return  # the committed allocation is adopted; any other message for it is not a decision
         self.runner.on_allocation(msg, text)
 
     def _check_executable(self, rec: TaskRecord, msg: dict[str, Any]) -> None:
@@ -692,6 +736,8 @@ class RobotNode:
         """An allocation made before this robot started, once it knows where the team's order stands (a restart:
         the order replays only its last entries): the allocation, checked against the signed tables, is all this
         robot will learn of that task.  Any other allocation waits for its task (held, within forget_after)."""
+        if isinstance(self.order, TeamLog):
+            return False  # the log itself brings a restarted robot every committed allocation
         return self.order.cursor is not None and self._made_before_me(msg)
 
     def _made_before_me(self, msg: dict[str, Any]) -> bool:
@@ -699,7 +745,22 @@ class RobotNode:
         return self.members.local_stamp(msg["sender"], float(msg["stamp"])) < self.boot
 
     def _adopt_own_allocation(self, msg: dict[str, Any], text: str) -> None:
+        if isinstance(self.order, TeamLog):  # my allocation as the last holder: a proposal like anyone's
+            self.order.offer_allocation(msg, text)
+            return
         self._handle("allocation", self.runner.on_allocation, msg, text)
+
+    def _adopt_committed(self, msg: dict[str, Any], text: str, inherited: bool | None) -> None:
+        """The allocation the team's log committed for a task: every robot adopts this one.  ``inherited``: it
+        was committed before this process started (True), during its life (False), or not known (None: a
+        snapshot; judged by its stamp)."""
+        rec = self.book.get(msg["task_id"])
+        if rec is not None:
+            rec.inherited = inherited
+        self._handle("allocation", self.runner.on_allocation, msg, text)
+        rec = self.book.get(msg["task_id"])
+        if rec is not None and rec.inherited is None:
+            rec.inherited = inherited
 
     # ------------------------------------------------------------------------------------------ every step
     def close(self) -> None:
@@ -763,13 +824,36 @@ class RobotNode:
             self.tokens.keep_moving(rec)
         for r in list(self.book.records.values()):
             self.tokens.forward_unknown(r)
-        if self.members.settled():
+        if isinstance(self.order, TeamLog):
+            if self.order.leader and self.members.settled():
+                self._declare_lost()
+        elif self.members.settled():
             for re in recovery.orphans(self.book, self.members, self.ledger):
                 self._reallocate(re)
         self._republish(recovery.due_answers(self.book, self.members, self.t.monotonic()))
         self.order.tick()
         self.runner.retry_pending()
         self.runner.start_next()
+
+    def _declare_lost(self) -> None:
+        """The log's leader: each lost or restarted robot with unfinished sub-tasks is declared lost (that boot
+        of it) and its sub-tasks re-allocated, as entries of the log (nodes/team_log.py)."""
+        assert isinstance(self.order, TeamLog)
+        by_robot: dict[str, list[recovery.Reallocation]] = {}
+        for re in recovery.orphans(self.book, self.members, self.ledger, decides=lambda _r: True, once=False):
+            by_robot.setdefault(re.robot, []).append(re)
+        for robot, res in by_robot.items():
+            boot = self.members.previous_boot(robot) if robot not in self.members.lost else None
+            if boot is None:
+                boot = self.members.info(robot).get("boot")
+            fresh = [re for re in res if re.task_id not in self.ledger.reallocated]
+            for re in fresh:
+                self.ledger.reallocated.add(re.task_id)
+                self.event("subtasks_reallocated", f"{re.robot} was lost or restarted before finishing sub-tasks "
+                           f"{re.indices} of {re.origin_task}: the log's leader {self.robot_id} re-allocates them "
+                           f"among the survivors as {re.task_id}", "warning", task_id=re.task_id,
+                           origin_task=re.origin_task, robot=re.robot, subtasks=re.indices)
+            self.order.declare_lost(robot, str(boot), res)
 
     def _reallocate(self, re: recovery.Reallocation) -> None:
         sent = self._publish("new_task", task_id=re.task_id, subtasks=re.subtasks, mode=re.mode, origin=re.origin)
@@ -804,8 +888,14 @@ class RobotNode:
                       **({"insecure": True} if self.insecure else {}), **self._wants_tables(),
                       **({"team_digest": self.team_digest} if self.team_digest else {}),
                       **(self.body.heartbeat() if self.body is not None else {}),
-                      **({"sequencing": list(self.order.my_term)} if self.order.sequencing and self.order.my_term
-                         else {}))
+                      **self._order_state())
+
+    def _order_state(self) -> dict[str, Any]:
+        """The heartbeat's view of the team's decisions: the log's state (``consensus``), or the term this robot
+        sequences (``sequencing``, without a team file)."""
+        if isinstance(self.order, TeamLog):
+            return {"consensus": self.order.status()}
+        return {"sequencing": list(self.order.my_term)} if self.order.sequencing and self.order.my_term else {}
 
     def _wants_tables(self) -> dict[str, Any]:
         """The heartbeat's ``wants_tables``: the tables my held tokens and allocations wait for (the oldest

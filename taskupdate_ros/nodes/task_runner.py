@@ -209,9 +209,10 @@ class TaskRunner:
         # state COMPUTING: applied when the tables arrive (_on_tables)
 
     def mine(self, rec: TaskRecord) -> list[int]:
-        if rec.allocation is None:
+        if rec.allocation is None or rec.inherited:
             return []
-        if self.members.local_stamp(rec.allocation.get("sender"), rec.allocation_stamp) < self.boot:
+        if rec.inherited is None and self.members.local_stamp(rec.allocation.get("sender"),
+                                                              rec.allocation_stamp) < self.boot:
             # allocated before this process started: the sub-tasks were my previous life's; the coordinator
             # re-allocates those it had not finished (it saw my restart), among the live robots, me included
             return []

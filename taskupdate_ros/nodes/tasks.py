@@ -73,6 +73,8 @@ class TaskRecord:
     reasons: dict[int, str] = field(default_factory=dict)  # sub-task -> why it is infeasible here (over budget)
     seq: int | None = None  # place in the team's task order (None: not delivered by it, e.g. token first)
     received_at: float | None = None  # when this robot received the task (its monotonic clock)
+    inherited: bool | None = None  # its committed allocation came before this process (True), during its life
+    # (False), or is judged by the allocation's stamp (None: no committed log, or a snapshot)
 
     @property
     def key(self) -> tuple[float, str]:

@@ -56,7 +56,7 @@ def test_paper_like_allocation_and_switch():
     assert "robot1" in text and "total cost 15.000" in text
     seq = next(n for n in nodes.values() if n.order.sequencing)  # who the heartbeats say sequences
     assert mon.sequencer() == tuple(seq.order.my_term)
-    assert f"task order: sequencer {seq.robot_id} (term {seq.order.my_term[0]})" in text
+    assert f"team log: leader {seq.robot_id} (term {seq.order.my_term[0]})" in text
 
 
 def test_hold_position_while_replanning():

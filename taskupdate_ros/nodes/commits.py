@@ -1,0 +1,56 @@
+"""Which allocation the team decided, as a watcher (``watch``, ``inject``, the dashboard) learns it.
+
+An allocation message marked ``decided_by: log`` is a proposal of the token's last holder
+(nodes/team_log.py): it counts once a robot's signed ``allocation_committed`` event names it (its holder and
+stamp), whichever comes first.  An unmarked one (a team without a team file: the sequencer's protocol) counts
+as it arrives.
+"""
+
+from __future__ import annotations
+
+from collections import OrderedDict
+from typing import Any
+
+MAX_TASKS = 4096  # task ids whose proposals or commits a watcher keeps
+PER_TASK = 8  # proposals kept per task id
+
+
+class Commits:
+    def __init__(self) -> None:
+        self.proposals: OrderedDict[str, list[dict[str, Any]]] = OrderedDict()
+        self.decided: OrderedDict[str, tuple[str, float]] = OrderedDict()  # task id -> (holder, stamp)
+
+    def on_allocation(self, msg: dict[str, Any]) -> dict[str, Any] | None:
+        """An allocation message: the decided allocation of its task if it is (or already was) known as one."""
+        tid = msg["task_id"]
+        if msg.get("decided_by") != "log":
+            return msg
+        d = self.decided.get(tid)
+        if d is not None and d == (msg["sender"], float(msg["stamp"])):
+            return msg
+        kept = self.proposals.setdefault(tid, [])
+        if len(kept) < PER_TASK:
+            kept.append(msg)
+        _bound(self.proposals)
+        return None
+
+    def on_event(self, event: dict[str, Any]) -> dict[str, Any] | None:
+        """An event: for ``allocation_committed``, the proposal it names, if heard (else kept until it is)."""
+        if event.get("kind") != "allocation_committed":
+            return None
+        det = event.get("details") or {}
+        tid, holder, stamp = event.get("task_id"), det.get("holder"), det.get("stamp")
+        if not isinstance(tid, str) or not isinstance(holder, str) or not isinstance(stamp, (int, float)):
+            return None
+        self.decided[tid] = (holder, float(stamp))
+        _bound(self.decided)
+        for msg in self.proposals.get(tid, []):
+            if (msg["sender"], float(msg["stamp"])) == (holder, float(stamp)):
+                del self.proposals[tid]
+                return msg
+        return None
+
+
+def _bound(d: OrderedDict[str, Any]) -> None:
+    while len(d) > MAX_TASKS:
+        d.popitem(last=False)

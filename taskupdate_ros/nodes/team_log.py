@@ -1,0 +1,361 @@
+"""The team's decisions as one robot takes part in them: the quorum-committed log (docs/PROTOCOL.md, "How the
+node uses it").
+
+A robot of a team with a team file decides nothing alone.  Every decision is an entry of the replicated log
+(:mod:`taskupdate_ros.consensus`), and takes effect on every robot when a majority of the team file's robots
+has stored it, in the log's order:
+
+* **Intake.**  Every robot hears the operator's signed ``new_task`` and keeps it in ``pending`` (bounded per
+  signer and in all).  The **leader** proposes ``AdmitTask`` for what it holds; the ledger admits it (its
+  place in the log is the task's place in the team's order) or refuses it (a task id used before with other
+  content, a full queue); the leader reports a refusal (``task_rejected``, which ``inject`` prints).
+* **Order.**  Admitted tasks reach the task runner in log order, on every robot.
+* **Allocation.**  The token protocol runs as before; its last holder's allocation message is a
+  *proposal*: each robot checks it as before, the leader proposes ``Allocate`` carrying the signed message,
+  and every robot adopts the allocation the log committed, and only that one (at most one per task id).
+* **Losses.**  The leader proposes ``DeclareLost`` for a robot (that boot of it) silent for the liveness
+  timeout or restarted, then ``Reallocate`` for its unfinished sub-tasks; nobody else re-allocates.
+* **No quorum.**  A robot that cannot reach a majority has no leader: it decides nothing and says so once
+  (``no_quorum``: "no quorum: 1 of 3 robots reachable"); it catches up from the log when it rejoins.
+
+The log is kept in ``state_dir/consensus.sqlite`` when the robot has a state directory (a power cut of the
+whole team loses no committed decision and re-runs none), in memory otherwise.
+"""
+
+from __future__ import annotations
+
+import json
+from collections import OrderedDict
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+from typing import Any
+
+from taskupdate_ros.consensus import (
+    AdmitTask,
+    Allocate,
+    Cancel,
+    DeclareLost,
+    Entry,
+    LedgerLimits,
+    Outcome,
+    Reallocate,
+    Storage,
+    task_digest,
+)
+from taskupdate_ros.consensus.ledger import ALLOCATED, CANCELLED
+from taskupdate_ros.errors import MessageError
+from taskupdate_ros.nodes import messages
+from taskupdate_ros.nodes.consensus_node import ConsensusNode
+from taskupdate_ros.nodes.context import Duty, NodeContext
+from taskupdate_ros.nodes.recovery import Reallocation
+from taskupdate_ros.nodes.task_order import AdmissionLimits
+from taskupdate_ros.transport.base import Transport
+
+Deliver = Callable[[dict[str, Any], "str | None", int], None]  # (new_task-like message, its text, log index)
+Adopt = Callable[[dict[str, Any], str, "bool | None"], None]  # (committed allocation message, text, inherited)
+
+RETRY_FACTOR = 2.0  # a proposal not committed after this many token_retry periods is made again
+MAX_REFUSED = 20_000  # task ids refused by admission, remembered (a duplicate is not proposed again)
+STORE_NAME = "consensus.sqlite"
+
+
+@dataclass
+class Pending:
+    msg: dict[str, Any]
+    text: str | None
+    proposed_at: float | None = None
+
+
+def content_digest(subtasks: Sequence[str], mode: str | None) -> str:
+    """The digest the ledger binds a task id to (the consensus package's, with "" for "no mode given")."""
+    return task_digest(tuple(subtasks), mode or "")
+
+
+class TeamLog(Duty):
+    """One robot's share in the team's committed log (the ``order`` of a robot node of a team with a team file)."""
+
+    def __init__(self, ctx: NodeContext, transport: Transport, codec: messages.Codec, team: Sequence[str],
+                 storage: Storage, *, namespace: str, deliver: Deliver, adopt: Adopt,
+                 limits: AdmissionLimits | None = None, tick_period: float = 0.1,
+                 on_cancel: Callable[[str], None] | None = None) -> None:
+        super().__init__(ctx)
+        self.codec = codec
+        self.deliver = deliver
+        self.adopt = adopt
+        self.on_cancel = on_cancel
+        self.limits = limits or AdmissionLimits()
+        self.team = tuple(sorted(team))
+        self.pending: OrderedDict[str, Pending] = OrderedDict()
+        self.offers: OrderedDict[str, tuple[dict[str, Any], str, float | None]] = OrderedDict()
+        self.refused: OrderedDict[str, str] = OrderedDict()  # task id -> reason (refused by the ledger or me)
+        self.delivered: set[str] = set()
+        self.adopted: set[str] = set()
+        self.lost_proposed: dict[tuple[str, str], float] = {}
+        self.proposed_realloc: dict[str, float] = {}
+        self.quorum_seen = False
+        self.no_quorum_reported = False
+        self.started = self.clock()
+        self.restored = False  # a snapshot replaced the ledger since the start (sync: allocations judged by stamp)
+        self.node = ConsensusNode(transport, codec, self.robot_id, self.team, storage, namespace=namespace,
+                                  tick_period=tick_period,
+                                  limits=LedgerLimits(per_operator=self.limits.per_operator, total=self.limits.total),
+                                  on_commit=self._on_commit, on_restore=self._restore, subscribe=False,
+                                  logger=transport.logger)
+
+    # ------------------------------------------------------------------------------------------ views
+    @property
+    def ledger(self) -> Any:
+        return self.node.replica.ledger
+
+    @property
+    def leader(self) -> bool:
+        n = self.node.replica.node
+        return n.role == "leader" and n.reachable() >= n.majority
+
+    @property
+    def sequencing(self) -> bool:  # (the name the robot node and the tests use for "decides the order")
+        return self.leader
+
+    @property
+    def my_term(self) -> tuple[int, str] | None:
+        return (self.node.replica.node.term, self.robot_id) if self.leader else None
+
+    @property
+    def cursor(self) -> int:
+        return int(self.ledger.applied)
+
+    def summary(self) -> dict[str, Any]:
+        return {**self.node.status(), "pending": len(self.pending), "open": len(self.ledger.open_tasks())}
+
+    def status(self) -> dict[str, Any]:
+        """The heartbeat's ``consensus`` field."""
+        s = self.node.status()
+        return {"role": s["role"], "term": s["term"], "leader": s["leader"], "commit": s["commit"],
+                "reachable": s["reachable"], "team": s["team"], "quorum": s["quorum"],
+                **({"learner": True} if s.get("learner") else {})}
+
+    def content_digest(self, tid: str) -> str | None:
+        """The digest ``tid`` is bound to in the committed log, or in what this robot holds pending."""
+        t = self.ledger.task(tid)
+        if t is not None:
+            return str(t.admit.digest)
+        p = self.pending.get(tid)
+        return content_digest(p.msg["subtasks"], p.msg.get("mode")) if p is not None else None
+
+    def committed_digest(self, tid: str) -> str | None:
+        t = self.ledger.task(tid)
+        return str(t.admit.digest) if t is not None else None
+
+    def allocated(self, tid: str) -> bool:
+        t = self.ledger.task(tid)
+        return t is not None and t.status == ALLOCATED
+
+    # ------------------------------------------------------------------------------------------ intake
+    def on_new_task(self, msg: dict[str, Any], text: str | None) -> None:
+        tid = msg["task_id"]
+        if self.ledger.task(tid) is not None or tid in self.refused or tid in self.pending:
+            return  # decided, or already held
+        sender = msg["sender"]
+        mine = sum(1 for p in self.pending.values() if p.msg["sender"] == sender)
+        if mine >= self.limits.per_operator or len(self.pending) >= self.limits.total + self.limits.per_operator:
+            reason = (f"operator {sender} has {mine} tasks waiting for the team's log (limit "
+                      f"{self.limits.per_operator} per operator)" if mine >= self.limits.per_operator else
+                      f"{len(self.pending)} tasks wait for the team's log (limit {self.limits.total})")
+            self._refuse(tid, sender, reason, report=self.leader)
+            return
+        self.pending[tid] = Pending(msg, text)
+        if self.leader:
+            self._propose_pending()
+
+    def _refuse(self, tid: str, operator: str, reason: str, report: bool, conflict: bool = False) -> None:
+        self.refused[tid] = reason
+        self.pending.pop(tid, None)
+        while len(self.refused) > MAX_REFUSED:
+            self.refused.popitem(last=False)
+        if report:
+            self.event("task_rejected", f"{self.robot_id} (leader of the team's log) rejected task {tid} from "
+                       f"{operator}: {reason}", "warning", task_id=tid, task_ids=[tid], operator=operator,
+                       reason=reason, admission=True, **({"conflict": True} if conflict else {}))
+
+    def _propose_pending(self) -> None:
+        now = self.clock()
+        retry = RETRY_FACTOR * self.config.token_retry
+        open_by: dict[str, int] = dict(self.ledger.open_by)
+        for tid, p in list(self.pending.items()):
+            if self.ledger.task(tid) is not None:
+                del self.pending[tid]
+                continue
+            if p.proposed_at is not None and now - p.proposed_at < retry:
+                continue
+            op = p.msg["sender"]
+            if open_by.get(op, 0) >= self.limits.per_operator:
+                continue  # waits (in pending, bounded) until some of the operator's tasks are allocated
+            cmd = AdmitTask.of(tid, op, tuple(p.msg["subtasks"]), p.msg.get("mode") or "",
+                               float(p.msg.get("stamp", 0.0)))
+            res = self.node.propose(cmd)
+            if not res.accepted:
+                return  # not leader any more, or busy: the next tick tries again
+            p.proposed_at = now
+            open_by[op] = open_by.get(op, 0) + 1
+
+    # ------------------------------------------------------------------------------------------ allocation
+    def offer_allocation(self, msg: dict[str, Any], text: str) -> None:
+        """An allocation message that passed this robot's checks: a proposal (adopted only once committed)."""
+        tid = msg["task_id"]
+        if tid in self.adopted or self.allocated(tid):
+            return
+        self.offers[tid] = (msg, text, None)
+        while len(self.offers) > 256:
+            self.offers.popitem(last=False)
+        if self.leader:
+            self._propose_offers()
+
+    def _propose_offers(self) -> None:
+        now = self.clock()
+        retry = RETRY_FACTOR * self.config.token_retry
+        for tid, (msg, text, at) in list(self.offers.items()):
+            t = self.ledger.task(tid)
+            if t is None:
+                continue  # its task is not committed yet (here)
+            if t.status != "open":
+                del self.offers[tid]
+                continue
+            if at is not None and now - at < retry:
+                continue
+            cmd = Allocate(tid, t.admit.digest, tuple(msg["alpha"]), msg["sender"],
+                           tuple(msg.get("turns") or ()), text)
+            res = self.node.propose(cmd)
+            if not res.accepted:
+                return
+            self.offers[tid] = (msg, text, now)
+
+    # ------------------------------------------------------------------------------------------ losses
+    def declare_lost(self, robot: str, boot: str, reallocations: list[Reallocation]) -> None:
+        """The leader: ``robot`` (its boot ``boot``) is lost or restarted; its unfinished sub-tasks are
+        re-allocated (``reallocations``, from :func:`~taskupdate_ros.nodes.recovery.orphans`).  Each entry is
+        proposed again after a while if it did not commit (a new leader decides again from what it sees)."""
+        if not self.leader:
+            return
+        now = self.clock()
+        retry = RETRY_FACTOR * self.config.token_retry
+        key = (robot, boot)
+        if key not in self.ledger.lost and now - self.lost_proposed.get(key, -1e18) >= retry:
+            if self.node.propose(DeclareLost(robot, boot)).accepted:
+                self.lost_proposed[key] = now
+                self.event("robot_declared_lost", f"{self.robot_id} proposes to the team's log that {robot} (boot "
+                           f"{boot}) is lost", "warning", robot=robot, boot=boot)
+        for re in reallocations:
+            if self.ledger.task(re.task_id) is not None or now - self.proposed_realloc.get(re.task_id, -1e18) < retry:
+                continue
+            if self.node.propose(Reallocate(re.task_id, re.origin_task, robot, boot, tuple(re.indices))).accepted:
+                self.proposed_realloc[re.task_id] = now
+
+    # ------------------------------------------------------------------------------------------ cancellation
+    def cancel(self, task_id: str, operator: str) -> bool:
+        """The leader proposes an operator's cancellation of a queued task (False: not the leader)."""
+        return self.leader and self.node.propose(Cancel(task_id, operator)).accepted
+
+    # ------------------------------------------------------------------------------------------ applying
+    def _restore(self) -> None:
+        self.restored = True
+        self.sync()
+
+    def sync(self) -> None:
+        """Bring the robot up to the ledger as a whole (at start, after a restart with the log on disk, and
+        after a snapshot replaced the ledger): every task it has not received yet, in the log's order, and the
+        committed allocation of each allocated one."""
+        for tid, t in list(self.ledger.tasks.items()):
+            if t.status == CANCELLED:
+                continue
+            self._deliver_task(tid, t.admit, t.origin, t.index)
+            if t.status == ALLOCATED and t.alloc is not None:
+                self._adopt(t.alloc, None if self.restored else True)
+
+    def _on_commit(self, out: Outcome, entry: Entry) -> None:
+        c = entry.command
+        if out.status == "admitted" and isinstance(c, (AdmitTask, Reallocate)):
+            t = self.ledger.task(out.task_id)
+            if t is not None:
+                self._deliver_task(t.admit.task_id, t.admit, t.origin, entry.index)
+        elif out.status == "refused" and isinstance(c, (AdmitTask, Reallocate)) and out.task_id is not None:
+            proposer = self.leader and (out.task_id in self.pending or out.task_id in self.proposed_realloc)
+            operator = c.operator if isinstance(c, AdmitTask) else c.robot
+            self._refuse(out.task_id, operator, out.reason, report=proposer, conflict="other content" in out.reason)
+        elif out.status == "duplicate" and out.task_id is not None:
+            self.pending.pop(out.task_id, None)
+        elif out.status == "allocated" and isinstance(c, Allocate):
+            self.offers.pop(c.task_id, None)
+            if self.leader:  # (one event for the watchers: nodes/commits.py)
+                stamp = _stamp_of(c.text)
+                self.event("allocation_committed", f"the team's log committed the allocation of {c.task_id} by "
+                           f"{c.holder} (entry {entry.index}): alpha {list(c.alpha)}", task_id=c.task_id,
+                           holder=c.holder, alpha=list(c.alpha), index=entry.index,
+                           **({"stamp": stamp} if stamp is not None else {}))
+            self._adopt(c, False)
+        elif out.status == "lost" and isinstance(c, DeclareLost):
+            self.event("robot_lost_committed", f"the team's log holds {c.robot} (boot {c.boot}) lost (entry "
+                       f"{entry.index})", "warning", robot=c.robot, boot=c.boot, index=entry.index)
+        elif out.status == "cancelled" and out.task_id is not None:
+            self.pending.pop(out.task_id, None)
+            if self.on_cancel is not None:
+                self.on_cancel(out.task_id)
+
+    def _deliver_task(self, tid: str, admit: AdmitTask, origin: Reallocate | None, index: int) -> None:
+        if tid in self.delivered:
+            return
+        self.delivered.add(tid)
+        p = self.pending.pop(tid, None)
+        msg: dict[str, Any] = {"type": "new_task", "task_id": tid, "sender": admit.operator,
+                               "stamp": float(admit.injected_at), "subtasks": list(admit.subtasks)}
+        if admit.mode:
+            msg["mode"] = admit.mode
+        if origin is not None:
+            msg["origin"] = {"task_id": origin.origin, "robot": origin.robot, "subtasks": list(origin.subtasks)}
+        if p is not None and p.msg.get("names") is not None:
+            msg["names"] = p.msg["names"]
+        self.deliver(msg, p.text if p is not None else None, index)
+
+    def _adopt(self, c: Allocate, inherited: bool | None) -> None:
+        if c.task_id in self.adopted:
+            return
+        self.adopted.add(c.task_id)
+        try:
+            msg = messages.decode("allocation", c.text)
+            verifier = self.codec.verifier
+            if verifier is not None and not verifier.signed_by("allocation", msg):
+                raise MessageError("its signature does not verify")
+            if msg["task_id"] != c.task_id or list(msg["alpha"]) != list(c.alpha) or msg["sender"] != c.holder:
+                raise MessageError("the message is not the allocation the entry names")
+        except (MessageError, KeyError, TypeError) as exc:
+            self.event("error", f"{self.robot_id} cannot adopt the committed allocation of {c.task_id}: {exc} (a "
+                       "leader proposed what it could not have verified)", "error", task_id=c.task_id)
+            return
+        self.adopt(msg, c.text, inherited)
+
+    # ------------------------------------------------------------------------------------------ every step
+    def receive(self, msg: dict[str, Any], text: str | None = None) -> None:
+        self.node.receive(msg)
+
+    def tick(self) -> None:
+        s = self.node.status()
+        if s["quorum"]:
+            self.quorum_seen, self.no_quorum_reported = True, False
+        elif not self.no_quorum_reported and (self.quorum_seen or self.members.up_for_grace()):
+            self.no_quorum_reported = True
+            self.event("no_quorum", f"{self.robot_id}: no quorum: {s['reachable']} of {s['team']} robots reachable; "
+                       "it decides nothing (no task admitted, allocated or re-allocated) until it reaches a "
+                       "majority again", "warning", reachable=s["reachable"], team=s["team"])
+        if self.leader:
+            self._propose_pending()
+            self._propose_offers()
+
+    def close(self) -> None:
+        self.node.close()
+
+
+def _stamp_of(text: str) -> float | None:
+    try:
+        stamp = json.loads(text).get("stamp")
+    except (ValueError, AttributeError):
+        return None
+    return float(stamp) if isinstance(stamp, (int, float)) and not isinstance(stamp, bool) else None

@@ -150,18 +150,27 @@ class Reallocate:
 
 @dataclass(frozen=True)
 class Cancel:
-    """An operator withdraws a task not yet allocated."""
+    """An operator withdraws a task: a queued one whole (``subtasks`` empty); an allocated one whole or the
+    sub-tasks named (their robots drop them)."""
 
     task_id: str
     operator: str
+    subtasks: tuple[int, ...] = ()
     kind: ClassVar[str] = "cancel"
 
     def to_dict(self) -> dict[str, Any]:
-        return {"kind": self.kind, "task_id": self.task_id, "operator": self.operator}
+        return {"kind": self.kind, "task_id": self.task_id, "operator": self.operator,
+                **({"subtasks": list(self.subtasks)} if self.subtasks else {})}
 
     @classmethod
     def from_dict(cls, d: dict[str, Any], where: str) -> Cancel:
-        return cls(v.string(d, "task_id", where), v.string(d, "operator", where))
+        raw = v.array(d, "subtasks", where, MAX_SUBTASKS) if d.get("subtasks") is not None else []
+        for i, s in enumerate(raw):
+            if isinstance(s, bool) or not isinstance(s, int) or not 0 <= s < MAX_SUBTASKS:
+                raise ConsensusError(f"{where}: subtasks[{i}] must be a sub-task index, got {str(s)[:20]!r}")
+        if len(set(raw)) != len(raw):
+            raise ConsensusError(f"{where}: subtasks must be distinct indices")
+        return cls(v.string(d, "task_id", where), v.string(d, "operator", where), tuple(sorted(raw)))
 
 
 def size_hint(c: Command) -> int:

@@ -54,11 +54,13 @@ class Task:
     alloc_index: int = 0
     origin: Reallocate | None = None
     moved: set[int] = field(default_factory=set)  # sub-tasks re-allocated away from their robot
+    cancelled: set[int] = field(default_factory=set)  # sub-tasks of an allocated task its operator cancelled
 
     def to_dict(self) -> dict[str, Any]:
         return {"admit": self.admit.to_dict(), "index": self.index, "status": self.status,
                 "alloc": self.alloc.to_dict() if self.alloc else None, "alloc_index": self.alloc_index,
-                "origin": self.origin.to_dict() if self.origin else None, "moved": sorted(self.moved)}
+                "origin": self.origin.to_dict() if self.origin else None, "moved": sorted(self.moved),
+                **({"cancelled": sorted(self.cancelled)} if self.cancelled else {})}
 
     @classmethod
     def from_dict(cls, d: Any, where: str) -> Task:
@@ -70,10 +72,11 @@ class Task:
                 or not isinstance(origin, (Reallocate, type(None))) or status not in (OPEN, ALLOCATED, CANCELLED):
             raise ConsensusError(f"{where}: not a ledger task")
         moved = v.array(d, "moved", where, 64)
-        if not all(isinstance(i, int) and not isinstance(i, bool) for i in moved):
-            raise ConsensusError(f"{where}: moved must be sub-task indices")
+        cancelled = v.array(d, "cancelled", where, 64) if d.get("cancelled") is not None else []
+        if not all(isinstance(i, int) and not isinstance(i, bool) for i in (*moved, *cancelled)):
+            raise ConsensusError(f"{where}: moved and cancelled must be sub-task indices")
         return cls(admit, v.integer(d, "index", where, 1), status, alloc, v.integer(d, "alloc_index", where),
-                   origin, set(moved))
+                   origin, set(moved), set(cancelled))
 
 
 class TeamLedger:
@@ -192,7 +195,8 @@ class TeamLedger:
         if declared is None or declared < o.alloc_index:
             return Outcome(i, "refused", c.task_id, f"{c.robot} (boot {c.boot}) was not declared lost after "
                            f"{c.origin} was allocated")
-        bad = [s for s in c.subtasks if s >= len(o.alloc.alpha) or o.alloc.alpha[s] != c.robot or s in o.moved]
+        bad = [s for s in c.subtasks if s >= len(o.alloc.alpha) or o.alloc.alpha[s] != c.robot or s in o.moved
+               or s in o.cancelled]
         if bad:
             return Outcome(i, "refused", c.task_id, f"sub-tasks {bad} of {c.origin} are not {c.robot}'s to "
                            "re-allocate")
@@ -204,13 +208,30 @@ class TeamLedger:
         return out
 
     def _cancel(self, i: int, c: Cancel) -> Outcome:
+        """A queued task is cancelled whole; an allocated one, whole or the sub-tasks named (reason: the
+        sub-tasks withdrawn now, e.g. "0,2"); what is cancelled already, moved away or out of range: noop."""
         t = self.tasks.get(c.task_id)
         if t is None or t.admit.operator != c.operator:
             return Outcome(i, "noop", c.task_id, f"{c.operator} has no task {c.task_id}")
-        if t.status != OPEN:
-            return Outcome(i, "noop", c.task_id, f"task {c.task_id} is already {t.status}")
-        self._close(t, CANCELLED)
-        return Outcome(i, "cancelled", c.task_id)
+        m = len(t.admit.subtasks)
+        if t.status == OPEN:
+            if c.subtasks and set(c.subtasks) != set(range(m)):
+                return Outcome(i, "noop", c.task_id, f"task {c.task_id} is queued: cancel it whole, or its sub-tasks "
+                               "once it is allocated")
+            self._close(t, CANCELLED)
+            return Outcome(i, "cancelled", c.task_id, "queued")
+        if t.status == CANCELLED:
+            return Outcome(i, "noop", c.task_id, f"task {c.task_id} is already cancelled")
+        bad = [s for s in c.subtasks if s >= m]
+        if bad:
+            return Outcome(i, "noop", c.task_id, f"task {c.task_id} has no sub-task {bad[0]} (it has {m})")
+        want = set(c.subtasks) if c.subtasks else set(range(m))
+        now = sorted(want - t.cancelled - t.moved)
+        if not now:
+            return Outcome(i, "noop", c.task_id, f"sub-tasks {sorted(want)} of {c.task_id} are cancelled or "
+                           "re-allocated already")
+        t.cancelled.update(now)
+        return Outcome(i, "cancelled", c.task_id, ",".join(map(str, now)))
 
     # ------------------------------------------------------------------------------------------ snapshots
     def snapshot(self) -> dict[str, Any]:

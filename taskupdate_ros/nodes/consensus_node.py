@@ -28,6 +28,7 @@ from taskupdate_ros.consensus import (
     Storage,
     message_from_dict,
 )
+from taskupdate_ros.consensus.messages import Append, InstallSnapshot
 from taskupdate_ros.consensus.replica import DEFAULT_COMPACT_AFTER
 from taskupdate_ros.errors import MessageError
 from taskupdate_ros.nodes import messages
@@ -59,6 +60,10 @@ class ConsensusNode:
         self.topic = topic_name(namespace, KIND)
         self.invalid = 0  # wire messages or raft messages dropped (bad form, signature, a src not the sender)
         self._ledger = self.replica.ledger
+        # entries committed up to here were decided before this process could take part: on disk at start, or
+        # the leader's commit index in the first append or snapshot heard (a late joiner, a disk-less restart)
+        self.joined_at_commit = self.replica.node.log.committed
+        self._joined = self.joined_at_commit > 0
         if subscribe:
             transport.advertise(self.topic)
             transport.subscribe(self.topic, self._receive)
@@ -107,6 +112,10 @@ class ConsensusNode:
             if m.src != msg["sender"]:
                 self._drop(f"raft message claims src {m.src} but is signed by {msg['sender']}")
                 continue
+            if not self._joined and isinstance(m, (Append, InstallSnapshot)):
+                self._joined = True
+                self.joined_at_commit = max(self.joined_at_commit,
+                                            m.commit if isinstance(m, Append) else m.index)
             self.replica.step(m)
         self._flush()
 

@@ -94,7 +94,8 @@ class RobotNode:
                  forget_after: float | None = None, security: Security | None = None,
                  admission: AdmissionLimits | None = None, state_dir: str | None = None,
                  max_clock_offset: float = DEFAULT_BOUND, executor: Any = "sim",
-                 step_timeout_factor: float = DEFAULT_STEP_TIMEOUT_FACTOR, nav2_action: str = "") -> None:
+                 step_timeout_factor: float = DEFAULT_STEP_TIMEOUT_FACTOR, nav2_action: str = "",
+                 consensus_storage: Storage | None = None) -> None:
         """``wait_at_step``: execute that many steps, then hold (status ``waiting``) until a task arrives, as in
         the paper's scenario where the new task arrives after ``new_task.after_steps`` steps.  The periods
         left ``None`` get the defaults of :meth:`ReliabilityConfig.from_options`.  ``security``: this robot's
@@ -106,7 +107,9 @@ class RobotNode:
         (``clock_skew``, once).
         ``executor``: ``sim`` (advance one step per step period, as always), ``topic``,
         ``nav2`` or an Executor object (nodes/executor.py, nodes/body.py), ``step_timeout_factor`` its steps' time
-        bound per unit of model cost, ``nav2_action`` the NavigateToPose action (default /<robot_id>/...)."""
+        bound per unit of model cost, ``nav2_action`` the NavigateToPose action (default /<robot_id>/...).
+        ``consensus_storage``: where this robot keeps its share of the team's log (default: state_dir's
+        consensus.sqlite, or memory without a state_dir; the simulator passes its simulated disks)."""
         if mode not in MODES:
             raise TaskUpdateError(f"unknown allocation mode {mode!r} (choose from {', '.join(MODES)})")
         self.config = ReliabilityConfig.from_options(
@@ -156,7 +159,8 @@ class RobotNode:
         self.quorum = team is not None and self.robot_id in team
         self.order: TaskOrder | TeamLog
         if team is not None and self.quorum:
-            self.order = TeamLog(ctx, transport, self.codec, team, self._consensus_store(state_dir, team),
+            store = consensus_storage if consensus_storage is not None else self._consensus_store(state_dir, team)
+            self.order = TeamLog(ctx, transport, self.codec, team, store,
                                  namespace=namespace, deliver=self._on_new_task, adopt=self._adopt_committed,
                                  limits=admission, tick_period=max(0.02, min(0.1, self.step_period / 2)))
         else:
@@ -553,9 +557,19 @@ class RobotNode:
                           "for one task for the life of the team: choose a new id")
                 self.event("task_rejected", f"{self.robot_id} refused {clean(msg['sender'], 80)}'s task {tid}: "
                            f"{reason}", "warning", task_id=tid, task_ids=[tid], operator=msg["sender"],
-                           reason=reason, admission=True, conflict=True, digest=digest)
+                           reason=reason, admission=True, conflict=True,
+                           digest=task_digest(msg["subtasks"], msg.get("mode")))  # (the injector's digest)
             return
-        if known is not None:
+        if known is not None and isinstance(self.order, TeamLog):
+            now = self.t.monotonic()
+            if now >= self.dup_answered.get(tid, -1e18):
+                text = self.order.announce(tid)  # the leader: the committed allocation again, and its event
+                if text is not None:
+                    self.dup_answered[tid] = now + self.config.token_retry
+                    while len(self.dup_answered) > MAX_HELD:
+                        self.dup_answered.pop(next(iter(self.dup_answered)))
+                    self.t.publish(self.topics["allocation"], text)
+        elif known is not None:
             rec = self.book.get(tid)
             now = self.t.monotonic()
             if (rec is not None and rec.allocation_text and self.members.is_coordinator()

@@ -199,7 +199,7 @@ class TaskRunner:
             return  # exactly one allocation per task_id: later copies are ignored
         rec.allocation, rec.allocation_text = msg, text
         rec.token.held, rec.token.progress_at = None, self.clock()
-        if not rec.token.turn_taken and rec.state != TaskState.REJECTED:  # late, lost, cut off, restarted
+        if not rec.token.turn_taken and rec.state != TaskState.REJECTED and not rec.inherited:  # late, lost, cut off
             self.event("caught_up", f"{self.robot_id} learned the allocation of {tid} (made without its turn); "
                        f"its sub-tasks: {self.mine(rec)}", task_id=tid, assigned=self.mine(rec))
         if rec.state == TaskState.READY:

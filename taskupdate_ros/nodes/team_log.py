@@ -134,6 +134,26 @@ class TeamLog(Duty):
                 "reachable": s["reachable"], "team": s["team"], "quorum": s["quorum"],
                 **({"learner": True} if s.get("learner") else {})}
 
+    @property
+    def open(self) -> dict[str, str]:
+        """Tasks admitted and not yet allocated: task id -> operator."""
+        return {tid: self.ledger.tasks[tid].admit.operator for tid in self.ledger.open_tasks()}
+
+    def announce(self, tid: str) -> str | None:
+        """The leader, asked again for an allocated task (the same content injected again): the signed
+        allocation text to publish again, with the event that tells watchers it is the committed one."""
+        t = self.ledger.task(tid)
+        if not self.leader or t is None or t.status != ALLOCATED or t.alloc is None or not t.alloc.text:
+            return None
+        self._committed_event(t.alloc, t.alloc_index)
+        return str(t.alloc.text)
+
+    def _committed_event(self, c: Allocate, index: int) -> None:
+        stamp = _stamp_of(c.text)
+        self.event("allocation_committed", f"the team's log committed the allocation of {c.task_id} by {c.holder} "
+                   f"(entry {index}): alpha {list(c.alpha)}", task_id=c.task_id, holder=c.holder,
+                   alpha=list(c.alpha), index=index, **({"stamp": stamp} if stamp is not None else {}))
+
     def content_digest(self, tid: str) -> str | None:
         """The digest ``tid`` is bound to in the committed log, or in what this robot holds pending."""
         t = self.ledger.task(tid)
@@ -269,7 +289,7 @@ class TeamLog(Duty):
                 continue
             self._deliver_task(tid, t.admit, t.origin, t.index)
             if t.status == ALLOCATED and t.alloc is not None:
-                self._adopt(t.alloc, None if self.restored else True)
+                self._adopt(t.alloc, t.alloc_index <= self.node.joined_at_commit)
 
     def _on_commit(self, out: Outcome, entry: Entry) -> None:
         c = entry.command
@@ -286,12 +306,8 @@ class TeamLog(Duty):
         elif out.status == "allocated" and isinstance(c, Allocate):
             self.offers.pop(c.task_id, None)
             if self.leader:  # (one event for the watchers: nodes/commits.py)
-                stamp = _stamp_of(c.text)
-                self.event("allocation_committed", f"the team's log committed the allocation of {c.task_id} by "
-                           f"{c.holder} (entry {entry.index}): alpha {list(c.alpha)}", task_id=c.task_id,
-                           holder=c.holder, alpha=list(c.alpha), index=entry.index,
-                           **({"stamp": stamp} if stamp is not None else {}))
-            self._adopt(c, False)
+                self._committed_event(c, entry.index)
+            self._adopt(c, entry.index <= self.node.joined_at_commit)
         elif out.status == "lost" and isinstance(c, DeclareLost):
             self.event("robot_lost_committed", f"the team's log holds {c.robot} (boot {c.boot}) lost (entry "
                        f"{entry.index})", "warning", robot=c.robot, boot=c.boot, index=entry.index)

@@ -14,13 +14,15 @@ Kinds (``--faults`` takes a comma-separated list, ``--mix`` a name of :data:`MIX
 * ``partition``: one robot (a minority) cut off from the others and the operator for a while, then healed;
   volatile samples across the cut are lost, durable ones delivered when it heals (DDS retransmission and
   transient-local replay on re-matching);
-* ``crash``: one robot killed (its process gone: its volatile state and its transient-local history) and
+* ``crash``: one robot killed (its process gone: its volatile state and its transient-local history; its disk
+  with its share of the committed log stays) and
   started again as a new process, sometimes before the others count it as lost (a bounce);
 * ``clock``: a robot's clock offset (tens of seconds) and drift (up to a few per mille);
 * ``hostile``: a holder of a stolen robot key forges tables, allocations, tokens and re-allocation
   (``origin``) tasks in that robot's name while the real robot runs;
 * ``flood``: well-formed messages with bad signatures at a high rate, each costing its receiver CPU;
-* ``powercut``: every robot killed at once and started again, with none of its state.
+* ``powercut``: every robot killed at once and started again: its processes' memory is gone, its disk (its
+  share of the committed log) is not.
 """
 
 from __future__ import annotations

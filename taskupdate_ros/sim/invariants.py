@@ -29,6 +29,7 @@ import math
 from typing import TYPE_CHECKING
 
 from taskupdate_ros.nodes.tasks import TaskState
+from taskupdate_ros.nodes.team_log import TeamLog
 
 if TYPE_CHECKING:
     from taskupdate_ros.sim.world import Adoption, Life, World
@@ -90,6 +91,11 @@ def on_rejection(w: World, sequencer: str, r: dict[str, str]) -> None:
 def check_step(w: World) -> None:
     for life in w.live():
         node = life.node
+        if isinstance(node.order, TeamLog):  # a team with a team file: the committed log (nodes/team_log.py)
+            for tid in node.order.ledger.tasks:
+                w.admitted.setdefault(tid, w.now())
+            for tid, why in node.order.refused.items():
+                w.rejected.setdefault(tid, why)
         if node.internal_errors:
             msgs = w.errors.get(life.robot) or ["(no error event seen)"]
             violate(w, "internal", f"{life.robot}: {node.internal_errors} internal error(s): {msgs[-1][:300]}")

@@ -28,6 +28,7 @@ from typing import Any
 from cryptography.hazmat.primitives.asymmetric.ed25519 import Ed25519PrivateKey
 
 from taskupdate_ros.allocation.random_tables import random_tables
+from taskupdate_ros.consensus import MemoryStorage
 from taskupdate_ros.allocation.wire import encode_tables
 from taskupdate_ros.nodes import decode_cache, messages
 from taskupdate_ros.nodes.planner import Planner, TablePlanner
@@ -210,6 +211,7 @@ class World:
         self.history: list[Life] = []
         self.down: set[str] = set()
         self.life_count: dict[str, int] = {}
+        self.disks: dict[str, MemoryStorage] = {}  # each robot's disk: its share of the committed log
         self.decisions: dict[str, tuple[str, Adoption]] = {}  # task_id -> (decision, first adoption)
         self.seqs_of: dict[str, set[int]] = {}  # task_id -> the seqs task_order entries gave it
         self.seq_tasks: dict[int, str] = {}
@@ -279,8 +281,9 @@ class World:
         self.life_count[rid] = n
         offset, drift = self.clock.get(rid, (0.0, 0.0))
         tr = SimTransport(rid, self.bus, compute=self.compute_time, cpu=self.cpu, clock_offset=offset, drift=drift)
+        disk = self.disks.setdefault(rid, MemoryStorage())  # its share of the team's log survives its crashes
         node = RobotNode(tr, self.planner(rid), NS, STEP, security=Security.in_memory(self.team, self.keys, rid),
-                         admission=self.limits)
+                         admission=self.limits, consensus_storage=disk)
         self._deterministic_boot(node.codec, rid, n)
         life = Life(rid, n, node, self.now())
         self.lives[rid] = life

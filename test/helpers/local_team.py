@@ -28,9 +28,10 @@ class LocalTeam:
     def __init__(self, costs: Mapping[str, Any], *, step: float = 0.2, bus: LocalBus | None = None,
                  planner: Callable[[str], Planner] | None = None, settle: float = 1.0, insecure: bool = False,
                  extra_robots: tuple[str, ...] = (), team_keys: Any = None, state_root: Path | None = None,
-                 **kw: Any) -> None:
+                 started: tuple[str, ...] | None = None, **kw: Any) -> None:
         """``team_keys``: (team, keys) of an earlier team (a new run of the same team); ``state_root``: each
-        robot keeps its state in ``state_root/<robot>`` (the state_dir parameter)."""
+        robot keeps its state in ``state_root/<robot>`` (the state_dir parameter); ``started``: the robots of
+        ``costs`` started now (default all; the others are in the team file and start later: :meth:`start`)."""
         self.bus = bus or LocalBus()
         self.insecure = insecure
         self.state_root = state_root
@@ -41,7 +42,7 @@ class LocalTeam:
         self.planner = planner
         self.nodes: dict[str, RobotNode] = {}
         self.dead: set[str] = set()
-        for rid in self.costs:
+        for rid in (started if started is not None else self.costs):
             self.start(rid)
         self.mon = Monitor(LocalTransport("watch", self.bus), NS, security=self.security(None))
         self.inj = Injector(LocalTransport("inject", self.bus), NS, security=self.security("injector"))

@@ -38,7 +38,9 @@ def test_a_recording_of_an_earlier_run_changes_nothing_in_the_next_run(tmp_path)
     _replay(bus, recording)  # and again once they heard each other
     run2.bus.run(duration=3.0)
     for rid, node in run2.nodes.items():
-        assert node.task_state("old-1") is None and node.allocation_of("old-1") is None, rid
+        # each robot knows old-1 from its own committed log on disk (state_dir), as done in its previous life:
+        # nothing of it is run again, and nothing was taken from the replay
+        assert node.assigned("old-1") == [] and node.book.get("old-1").inherited is True, rid
         assert node.internal_errors == 0
     assert not run2.events("robot_restarted") and not run2.events("caught_up")
     refused = [e for e in run2.events("auth_failed") if e["details"]["reason"] in ("old_boot", "replay")]
@@ -121,7 +123,7 @@ def test_a_task_id_reused_with_other_content_is_refused_and_the_same_content_get
 def test_inject_wait_never_reports_an_earlier_tasks_allocation(tmp_path):
     """A writer still holds, in the allocation topic's transient-local history, run 1's allocation of old-1;
     run 2 (robots with their state directories) gets old-1 again with other sub-tasks: the injector reports
-    run 2's allocation of what it published, never the old one it heard first."""
+    the refusal (the id is the team's for life), never the old allocation it heard first."""
     from taskupdate_ros.nodes.injector import Injector
 
     run1 = Team(THREE, state_root=tmp_path)
@@ -137,10 +139,12 @@ def test_inject_wait_never_reports_an_earlier_tasks_allocation(tmp_path):
         holder.publish("/taskupdate/allocation", d)  # kept as its writer's history, replayed to late joiners
     inj = Injector(LocalTransport("inject2", bus), "/taskupdate", security=run2.security("injector"))
     bus.run(duration=0.5)
-    assert "old-1" in inj.candidates  # it heard the old allocation
+    assert "old-1" in inj.commits.proposals  # it heard the old allocation (a proposal it cannot tell decided)
     inj.publish(["F c", "F a", "F b"], task_id="old-1")
     alloc = inj.wait_for_allocation("old-1", timeout=20)
-    assert alloc is not None and alloc["subtasks"] == ["F c", "F a", "F b"]
+    # the robots keep their committed log (state_dir): old-1 stands for run 1's task for the life of the team,
+    # so the injector gets the refusal, never the old allocation it heard
+    assert alloc is None and "old-1 was used before for other sub-tasks" in (inj.rejection("old-1") or "")
     assert json.loads(old[0])["subtasks"] == TASK
 
 
@@ -253,9 +257,8 @@ def test_a_stolen_robot_key_cannot_self_declare_rights():
         assert len(n.order.open) <= n.order.limits.total
     rejected = [e["message"] for e in team.events("message_rejected")]
     assert any("skips robot1" in m for m in rejected), rejected[:5]
-    assert any("re-allocates sub-tasks of robot1, which" in m and "hears live" in m or "which holds" in m
-               for m in rejected), [m for m in rejected if "t1/re-robot1 " in m]
-    assert any("under another id" in m for m in rejected)
+    # re-allocations are decisions of the committed log: a message claiming one is refused whatever it names
+    assert any("t1/re-robot1 " in m and "never a message's claim" in m for m in rejected), rejected[:5]
 
 
 def test_an_operator_key_cannot_claim_an_origin():
@@ -268,7 +271,8 @@ def test_an_operator_key_cannot_claim_an_origin():
         origin={"task_id": "x", "robot": "robot1", "subtasks": [0]})))
     team.bus.run(duration=2.0)
     assert all("x/re-robot1" not in n.book.records for n in team.nodes.values())
-    assert any("only robots re-allocate" in e["message"] for e in team.events("message_rejected"))
+    assert any("x/re-robot1" in e["message"] and "never a message's claim" in e["message"]
+               for e in team.events("message_rejected"))
 
 
 def test_a_stolen_key_cannot_pass_a_forged_old_allocation_off_as_catch_up():

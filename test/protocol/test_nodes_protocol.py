@@ -150,17 +150,20 @@ def test_rejected_task_and_synthesis_failure():
 
 
 def test_token_before_new_task_and_late_allocation_replay():
-    bus, nodes, mon, inj = setup()
+    team = LocalTeam({**PAPER_LIKE, "robot0": {"": 1, "0": 1}}, started=("robot1", "robot2", "robot3"))
+    bus, mon, inj = team.bus, team.mon, team.inj
     # robot3 hears the new task late: the token for it arrives first and waits
     bus.fault = lambda topic, data, s, r: [2.0] if topic.endswith("/new_task") and r == "robot3" else None
     inj.publish(TASK, task_id="t1")
     assert bus.run(until=lambda: "t1" in mon.allocations, duration=10)
     assert mon.allocations["t1"]["alpha"] == ["robot1", "robot1", "robot2"]
     bus.fault = None
-    # a late joiner gets new_task and allocation replayed and does not start a second allocation
-    late = RobotNode(LocalTransport("robot0", bus), TablePlanner("robot0", {"": 1, "0": 1}), NS, 0.2)
+    # a late joiner (in the team file from the start) learns t1 and its allocation from the team's log and does
+    # not start a second allocation; what was decided before it joined is not its to do
+    late = team.start("robot0")
     bus.run(duration=3)
     assert late.task_state("t1") == TaskState.DONE and len(allocations(bus)) == 1
+    assert late.allocation_of("t1") == team.nodes["robot1"].allocation_of("t1") and late.assigned("t1") == []
 
 
 @pytest.mark.parametrize("victim, alpha", [("robot2", ["robot1", "robot1", None]),

@@ -128,3 +128,25 @@ def test_bad_snapshot_data_is_one_line(data):
 def test_entries_apply_in_order_only():
     with pytest.raises(ValueError):
         TeamLedger(TEAM).apply(Entry(2, 1, Noop()))
+
+
+def test_cancel_of_an_allocated_task_withdraws_sub_tasks_once_and_they_are_not_reallocated():
+    run = Run()
+    run(T1)
+    assert "queued: cancel it whole" in run(Cancel("t1", "op", (0,))).reason  # a queued task: whole or nothing
+    run(alloc())
+    out = run(Cancel("t1", "op", (1,)))
+    assert (out.status, out.reason) == ("cancelled", "1")
+    assert run(Cancel("t1", "op", (1,))).status == "noop"  # exactly once
+    assert "has no sub-task 5" in run(Cancel("t1", "op", (5,))).reason
+    assert run(Cancel("t1", "intruder", (2,))).status == "noop"  # only its operator
+    run(DeclareLost("r2", "b"))
+    assert "not r2's to re-allocate" in run(Reallocate("t1/re", "t1", "r2", "b", (1,))).reason  # cancelled
+    assert run(Reallocate("t1/re", "t1", "r2", "b", (2,))).status == "admitted"
+    out = run(Cancel("t1", "op"))  # the rest: what is left of it (0; 1 is cancelled, 2 moved away)
+    assert (out.status, out.reason) == ("cancelled", "0")
+    again = TeamLedger.from_snapshot(run.led.snapshot(), TEAM)
+    assert again.task("t1").cancelled == {0, 1} and again.fingerprint() == run.led.fingerprint()
+    assert Cancel.from_dict(Cancel("t1", "op", (2, 0)).to_dict(), "c") == Cancel("t1", "op", (0, 2))
+    with pytest.raises(ConsensusError, match="distinct"):
+        Cancel.from_dict({"kind": "cancel", "task_id": "t1", "operator": "op", "subtasks": [1, 1]}, "c")

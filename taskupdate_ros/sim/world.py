@@ -28,8 +28,8 @@ from typing import Any
 from cryptography.hazmat.primitives.asymmetric.ed25519 import Ed25519PrivateKey
 
 from taskupdate_ros.allocation.random_tables import random_tables
-from taskupdate_ros.consensus import MemoryStorage
 from taskupdate_ros.allocation.wire import encode_tables
+from taskupdate_ros.consensus import MemoryStorage
 from taskupdate_ros.nodes import decode_cache, messages
 from taskupdate_ros.nodes.planner import Planner, TablePlanner
 from taskupdate_ros.nodes.robot import RobotNode

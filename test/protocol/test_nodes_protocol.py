@@ -9,7 +9,7 @@ from helpers.local_team import LocalTeam  # noqa: E402
 from taskupdate_ros.allocation import optimal_allocate, token_allocate
 from taskupdate_ros.allocation.random_tables import random_team
 from taskupdate_ros.nodes.planner import TablePlanner
-from taskupdate_ros.nodes.robot import RobotNode, TaskState
+from taskupdate_ros.nodes.robot import TaskState
 from taskupdate_ros.tables import subset_key
 from taskupdate_ros.transport.local import LocalBus, LocalTransport
 

@@ -83,9 +83,13 @@ class ConsensusNode:
         """For the heartbeat, ``watch`` and the dashboard: role, term, leader, commit, and who is reachable."""
         n = self.replica.node
         reachable = n.reachable()
+        if n.role == "leader":  # (check-quorum: it steps down when it stops hearing from a majority)
+            quorum = reachable >= n.majority
+        else:  # a follower hears only its leader: a leader heard within an election timeout has a majority
+            quorum = n.leader is not None and n.now - n.heard.get(n.leader, -10**9) < n.cfg.election_ticks
         return {"role": n.role, "term": n.term, "leader": n.leader, "commit": n.log.committed,
                 "applied": self.replica.ledger.applied, "reachable": reachable, "team": len(self.team),
-                "quorum": reachable >= n.majority, **({} if n.voter else {"learner": True})}
+                "quorum": quorum, **({} if n.voter else {"learner": True})}
 
     def close(self) -> None:
         self.timer.cancel()

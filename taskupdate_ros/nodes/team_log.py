@@ -356,11 +356,14 @@ class TeamLog(Duty):
         s = self.node.status()
         if s["quorum"]:
             self.quorum_seen, self.no_quorum_reported = True, False
-        elif not self.no_quorum_reported and (self.quorum_seen or self.members.up_for_grace()):
+        elif not self.no_quorum_reported and (self.quorum_seen or
+                                              self.clock() - self.started > 2 * self.config.liveness_timeout):
             self.no_quorum_reported = True
-            self.event("no_quorum", f"{self.robot_id}: no quorum: {s['reachable']} of {s['team']} robots reachable; "
+            team = set(self.team)
+            reachable = max(int(s["reachable"]), len(team & set(self.members.live())))
+            self.event("no_quorum", f"{self.robot_id}: no quorum: {reachable} of {s['team']} robots reachable; "
                        "it decides nothing (no task admitted, allocated or re-allocated) until it reaches a "
-                       "majority again", "warning", reachable=s["reachable"], team=s["team"])
+                       "majority again", "warning", reachable=reachable, team=s["team"])
         if self.leader:
             self._propose_pending()
             self._propose_offers()

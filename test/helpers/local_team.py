@@ -7,6 +7,7 @@ from collections.abc import Callable, Mapping
 from pathlib import Path
 from typing import Any
 
+from taskupdate_ros.consensus import MemoryStorage
 from taskupdate_ros.nodes.injector import Injector
 from taskupdate_ros.nodes.monitor import Monitor
 from taskupdate_ros.nodes.planner import Planner, TablePlanner
@@ -28,10 +29,12 @@ class LocalTeam:
     def __init__(self, costs: Mapping[str, Any], *, step: float = 0.2, bus: LocalBus | None = None,
                  planner: Callable[[str], Planner] | None = None, settle: float = 1.0, insecure: bool = False,
                  extra_robots: tuple[str, ...] = (), team_keys: Any = None, state_root: Path | None = None,
-                 started: tuple[str, ...] | None = None, **kw: Any) -> None:
+                 started: tuple[str, ...] | None = None, disks: bool = True, **kw: Any) -> None:
         """``team_keys``: (team, keys) of an earlier team (a new run of the same team); ``state_root``: each
         robot keeps its state in ``state_root/<robot>`` (the state_dir parameter); ``started``: the robots of
-        ``costs`` started now (default all; the others are in the team file and start later: :meth:`start`)."""
+        ``costs`` started now (default all; the others are in the team file and start later: :meth:`start`);
+        ``disks``: each robot keeps its share of the committed log across its restarts (in memory, like a
+        state_dir; False: a restarted robot starts with an empty log)."""
         self.bus = bus or LocalBus()
         self.insecure = insecure
         self.state_root = state_root
@@ -41,6 +44,7 @@ class LocalTeam:
         self.kw = kw
         self.planner = planner
         self.nodes: dict[str, RobotNode] = {}
+        self.disks: dict[str, MemoryStorage] | None = {} if disks else None
         self.dead: set[str] = set()
         for rid in (started if started is not None else self.costs):
             self.start(rid)
@@ -71,6 +75,8 @@ class LocalTeam:
         kw = {"security": self.security(rid), **self.kw, **kw}
         if self.state_root is not None:
             kw.setdefault("state_dir", str(self.state_root / rid))
+        elif self.disks is not None:  # its share of the team's log survives its restarts, as on a real disk
+            kw.setdefault("consensus_storage", self.disks.setdefault(rid, MemoryStorage()))
         self.nodes[rid] = RobotNode(self.transport(rid), planner, NS, self.step, **kw)
         self.dead.discard(rid)
         return self.nodes[rid]

@@ -153,12 +153,18 @@ def test_robot_dies_holding_the_token():
 
 
 def test_holder_and_its_sender_die_coordinator_recovers():
-    # robot3 holds the token (slow tables); robot2, which sent it, dies as well: nobody answers for the token
+    # robot3 holds the token (slow tables); robot2, which sent it, dies as well: nobody answers for the token.
+    # 2 of the team's 4 robots are left: no majority, so nothing is decided (and they say so) until robot2 is
+    # back; then the coordinator recovers the token and the allocation commits
     team = Team(delays={"robot3": 2.0})
     team.inj.publish(TASK, task_id="t1")
     assert team.run(lambda: team.nodes["robot3"].holds_token("t1"), duration=5)
     team.kill("robot3")
     team.kill("robot2")
+    team.bus.run(duration=8)
+    assert "t1" not in team.mon.allocations and not team.nodes["robot1"].allocation_of("t1")
+    assert any("no quorum: 2 of 4 robots reachable" in e["message"] for e in team.events("no_quorum"))
+    team.start("robot2")
     assert team.run(lambda: "t1" in team.mon.allocations, duration=15)
     assert team.events("token_recovered")
     team.bus.run(duration=3)

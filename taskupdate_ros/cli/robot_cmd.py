@@ -165,6 +165,7 @@ def run(args: argparse.Namespace) -> int:
         node = RobotNode(transport, planner, namespace, float(values["step_period"]), values["mode"],
                          security=security, admission=ros_params.admission(values),
                          state_dir=values["state_dir"] or None, **ros_params.node_options(values),
+                         voters=_voters(scenario, security),
                          **ros_params.body_options(values))
         transport.logger.info("robot %s up (%s transport, namespace %s, step %.3f s, mode %s, executor %s, %s)",
                               node.robot_id, transport.name, namespace, node.step_period, node.mode,
@@ -181,3 +182,13 @@ def run(args: argparse.Namespace) -> int:
         planner.close()  # stops a computation in the worker process at once (SIGTERM / Ctrl-C exit fast)
         transport.shutdown()
     return 0
+
+
+def _voters(scenario: Any, security: Any) -> list[str] | None:
+    """The robots whose majority decides: the scenario's (the team this robot works in), when the team file
+    lists them all; otherwise the team file's (None)."""
+    team = getattr(security, "team", None)
+    if team is None:
+        return None
+    ids = list(scenario.robot_ids)
+    return ids if set(ids) <= set(team.robots()) else None

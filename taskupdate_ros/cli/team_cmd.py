@@ -98,6 +98,7 @@ def run(args: argparse.Namespace) -> int:
     try:
         nodes = [RobotNode(transport, p, args.namespace or DEFAULT_NAMESPACE, float(values["step_period"]),
                            values["mode"], security=sec, admission=ros_params.admission(values),
+                           voters=list(scenario.robot_ids) if sec is not None and sec.team is not None else None,
                            **ros_params.node_options(values))
                  for p, sec in zip(planners, securities, strict=True)]
         transport.logger.warning("team of %d robots up (%s .. %s, %s transport)", len(nodes), ids[0], ids[-1],

@@ -62,14 +62,22 @@ class ConsensusNode:
         self._ledger = self.replica.ledger
         # entries committed up to here were decided before this process could take part: on disk at start, or
         # the leader's commit index in the first append or snapshot heard (a late joiner, a disk-less restart)
-        self.joined_at_commit = self.replica.node.log.committed
+        log = self.replica.node.log
+        self.joined_at_commit = log.committed
         self._joined = self.joined_at_commit > 0
+        # entries on disk at start beyond its commit index: appended in an earlier life, committed (if ever)
+        # now; each is that life's decision if it commits unchanged (same index and term)
+        self.disk_tail = {e.index: e.term for e in log.slice(log.committed + 1, log.last_index())}
         if subscribe:
             transport.advertise(self.topic)
             transport.subscribe(self.topic, self._receive)
         self.timer = transport.create_timer(tick_period, self.tick)
 
     # ------------------------------------------------------------------------------------------ driving
+    def inherited(self, entry: Entry) -> bool:
+        """``entry`` was decided before this process could take part in deciding it."""
+        return entry.index <= self.joined_at_commit or self.disk_tail.get(entry.index) == entry.term
+
     def tick(self) -> None:
         self.replica.tick()
         self._flush()

@@ -31,7 +31,7 @@ Failures (docs/RELIABILITY.md): the watchdog runs once per step; recovery decisi
 from __future__ import annotations
 
 from collections import OrderedDict
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from typing import Any, NamedTuple
 
 from taskupdate_ros.allocation import TablesMissing, Token, TokenError
@@ -95,7 +95,7 @@ class RobotNode:
                  admission: AdmissionLimits | None = None, state_dir: str | None = None,
                  max_clock_offset: float = DEFAULT_BOUND, executor: Any = "sim",
                  step_timeout_factor: float = DEFAULT_STEP_TIMEOUT_FACTOR, nav2_action: str = "",
-                 consensus_storage: Storage | None = None) -> None:
+                 consensus_storage: Storage | None = None, voters: Sequence[str] | None = None) -> None:
         """``wait_at_step``: execute that many steps, then hold (status ``waiting``) until a task arrives, as in
         the paper's scenario where the new task arrives after ``new_task.after_steps`` steps.  The periods
         left ``None`` get the defaults of :meth:`ReliabilityConfig.from_options`.  ``security``: this robot's
@@ -109,7 +109,10 @@ class RobotNode:
         ``nav2`` or an Executor object (nodes/executor.py, nodes/body.py), ``step_timeout_factor`` its steps' time
         bound per unit of model cost, ``nav2_action`` the NavigateToPose action (default /<robot_id>/...).
         ``consensus_storage``: where this robot keeps its share of the team's log (default: state_dir's
-        consensus.sqlite, or memory without a state_dir; the simulator passes its simulated disks)."""
+        consensus.sqlite, or memory without a state_dir; the simulator passes its simulated disks).
+        ``voters``: the robots whose majority decides (default: every robot of the team file; ``taskupdate
+        robot`` and ``team`` pass the scenario's robots), announced with the team file's digest so robots that
+        count different majorities never decide together."""
         if mode not in MODES:
             raise TaskUpdateError(f"unknown allocation mode {mode!r} (choose from {', '.join(MODES)})")
         self.config = ReliabilityConfig.from_options(
@@ -156,6 +159,12 @@ class RobotNode:
         # the team's decisions: with a team file, the quorum-committed log (nodes/team_log.py); without one
         # (insecure, nobody to count a majority of) the sequencer's task order (nodes/task_order.py)
         team = self._team_robots()
+        if team is not None and voters is not None:
+            strangers = sorted(set(voters) - set(team))
+            if strangers:
+                raise TaskUpdateError(f"robot {self.robot_id}: voters {strangers[:3]} are not robots of the team file")
+            team = sorted(set(voters))
+        self.voters = team
         self.quorum = team is not None and self.robot_id in team
         self.order: TaskOrder | TeamLog
         if team is not None and self.quorum:
@@ -311,7 +320,12 @@ class RobotNode:
     def team_digest(self) -> str | None:
         """The digest of my team file (None: insecure), announced in every heartbeat."""
         team = self.codec.team
-        return team.digest() if team is not None else None
+        if team is None:
+            return None
+        if self.voters is None or sorted(self.voters) == sorted(team.robots()):
+            return team.digest()
+        import hashlib  # (the team file and the majority counted over it: both must agree)
+        return hashlib.sha256(f"{team.digest()}|{','.join(sorted(self.voters))}".encode()).hexdigest()
 
     def _compromised(self, robot: str, how: str) -> None:
         """Two live processes sign as ``robot``: its key was copied.  Reported once per robot (an error event,
@@ -475,9 +489,10 @@ class RobotNode:
         team = self.codec.team
         return team.robots() if team is not None else None
 
-    def _on_new_task(self, msg: dict[str, Any], text: str | None, seq: int | None = None) -> None:
+    def _on_new_task(self, msg: dict[str, Any], text: str | None, seq: int | None = None,
+                     inherited: bool = False) -> None:
         self._remember_content(msg["task_id"], task_digest(msg["subtasks"], msg.get("mode")))
-        self.runner.on_new_task(msg, text, seq)
+        self.runner.on_new_task(msg, text, seq, quiet=inherited)
         self._release(msg["task_id"])
 
     def _remember_content(self, tid: str, digest: str) -> None:

@@ -52,8 +52,11 @@ class TaskRunner:
         rec = self.book.get(task_id)
         return rec is not None and (rec.allocation is not None or rec.state in (TaskState.DONE, TaskState.REJECTED))
 
-    def on_new_task(self, msg: dict[str, Any], text: str | None, seq: int | None = None) -> None:
-        """A task delivered by the task order (``seq``: its place in the team's sequence)."""
+    def on_new_task(self, msg: dict[str, Any], text: str | None, seq: int | None = None,
+                    quiet: bool = False) -> None:
+        """A task delivered by the task order (``seq``: its place in the team's sequence); ``quiet``: one this
+        robot knew before it started (its committed log on disk): no ``task_received`` report, and the queue is not
+        started here (the entries of the log applied with it may hold its allocation)."""
         tid = msg["task_id"]
         early = self.book.get(tid)
         if early is not None and early.state != TaskState.UNKNOWN:
@@ -80,11 +83,13 @@ class TaskRunner:
             self.on_error(f"checking task {tid}", exc)  # decides what this robot can take), so nothing blocks
         self.book.enqueue(tid)
         busy = self.book.current
-        self.event("task_received", f"{self.robot_id} received task {tid} ({len(rec.subtasks)} sub-tasks)"
-                   + (f", queued behind {busy}" if busy else ""), task_id=tid, queued=busy is not None)
+        if not quiet:
+            self.event("task_received", f"{self.robot_id} received task {tid} ({len(rec.subtasks)} sub-tasks)"
+                       + (f", queued behind {busy}" if busy else ""), task_id=tid, queued=busy is not None)
         if busy is not None and rec.token.held is not None:  # its token came first and is waiting for me
             self.maybe_preempt(rec)
-        self.start_next()
+        if not quiet:  # (a task known from before: its committed allocation, if any, comes next; the watchdog
+            self.start_next()  # starts the queue at its next tick)
 
     def _note_origin(self, rec: TaskRecord, origin: dict[str, Any]) -> None:
         """``rec`` re-allocates sub-tasks of ``origin``'s robot: they are revoked from it."""

@@ -51,7 +51,7 @@ from taskupdate_ros.nodes.recovery import Reallocation
 from taskupdate_ros.nodes.task_order import AdmissionLimits
 from taskupdate_ros.transport.base import Transport
 
-Deliver = Callable[[dict[str, Any], "str | None", int], None]  # (new_task-like message, its text, log index)
+Deliver = Callable[[dict[str, Any], "str | None", int, bool], None]  # (new_task-like message, text, index, inherited)
 Adopt = Callable[[dict[str, Any], str, "bool | None"], None]  # (committed allocation message, text, inherited)
 
 RETRY_FACTOR = 2.0  # a proposal not committed after this many token_retry periods is made again
@@ -287,16 +287,18 @@ class TeamLog(Duty):
         for tid, t in list(self.ledger.tasks.items()):
             if t.status == CANCELLED:
                 continue
-            self._deliver_task(tid, t.admit, t.origin, t.index)
+            self._deliver_task(tid, t.admit, t.origin, t.index, t.index <= self.node.joined_at_commit)
             if t.status == ALLOCATED and t.alloc is not None:
-                self._adopt(t.alloc, t.alloc_index <= self.node.joined_at_commit)
+                self._adopt(t.alloc, t.alloc_index <= self.node.joined_at_commit)  # (a snapshot or the disk)
 
     def _on_commit(self, out: Outcome, entry: Entry) -> None:
         c = entry.command
         if out.status == "admitted" and isinstance(c, (AdmitTask, Reallocate)):
             t = self.ledger.task(out.task_id)
             if t is not None:
-                self._deliver_task(t.admit.task_id, t.admit, t.origin, entry.index)
+                # (already allocated by a later entry of the same batch: a robot catching up; nothing to price)
+                self._deliver_task(t.admit.task_id, t.admit, t.origin, entry.index,
+                                   self.node.inherited(entry) or t.status != "open")
         elif out.status == "refused" and isinstance(c, (AdmitTask, Reallocate)) and out.task_id is not None:
             proposer = self.leader and (out.task_id in self.pending or out.task_id in self.proposed_realloc)
             operator = c.operator if isinstance(c, AdmitTask) else c.robot
@@ -307,7 +309,7 @@ class TeamLog(Duty):
             self.offers.pop(c.task_id, None)
             if self.leader:  # (one event for the watchers: nodes/commits.py)
                 self._committed_event(c, entry.index)
-            self._adopt(c, entry.index <= self.node.joined_at_commit)
+            self._adopt(c, self.node.inherited(entry))
         elif out.status == "lost" and isinstance(c, DeclareLost):
             self.event("robot_lost_committed", f"the team's log holds {c.robot} (boot {c.boot}) lost (entry "
                        f"{entry.index})", "warning", robot=c.robot, boot=c.boot, index=entry.index)
@@ -316,7 +318,8 @@ class TeamLog(Duty):
             if self.on_cancel is not None:
                 self.on_cancel(out.task_id)
 
-    def _deliver_task(self, tid: str, admit: AdmitTask, origin: Reallocate | None, index: int) -> None:
+    def _deliver_task(self, tid: str, admit: AdmitTask, origin: Reallocate | None, index: int,
+                      inherited: bool) -> None:
         if tid in self.delivered:
             return
         self.delivered.add(tid)
@@ -329,7 +332,7 @@ class TeamLog(Duty):
             msg["origin"] = {"task_id": origin.origin, "robot": origin.robot, "subtasks": list(origin.subtasks)}
         if p is not None and p.msg.get("names") is not None:
             msg["names"] = p.msg["names"]
-        self.deliver(msg, p.text if p is not None else None, index)
+        self.deliver(msg, p.text if p is not None else None, index, inherited)
 
     def _adopt(self, c: Allocate, inherited: bool | None) -> None:
         if c.task_id in self.adopted:

@@ -80,7 +80,8 @@ class Fleet:
                 "--delay", str(self.delays.get(rid, 0.2)), "--step", str(self.step),
                 "--liveness", str(self.liveness), "--retry", str(self.retry), "--grace", str(self.grace)] + (
                     ["--carry"] if self.carry else []) + (
-                    ["--state-dir", str(self.state_root / rid)] if self.state_root is not None else [])
+                    ["--state-dir", str(self.state_root / rid)] if self.state_root is not None else []) + (
+                    ["--voters", ",".join(self.costs)])
 
     def start(self, rid: str) -> None:
         out: Any = subprocess.DEVNULL
@@ -355,6 +356,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--grace", type=float, default=1.0)
     ap.add_argument("--namespace", default=NS)
     ap.add_argument("--state-dir", default=None, help="the robot's state_dir (boot epoch, peers' boots)")
+    ap.add_argument("--voters", default=None, help="the robots whose majority decides (comma-separated; default: the "
+                    "team file's)")
     ap.add_argument("--carry", action="store_true", help="CarryPlanner (keeps unfinished sub-tasks) instead of "
                     "TablePlanner")
     args = ap.parse_args(argv)
@@ -376,7 +379,8 @@ def main(argv: list[str] | None = None) -> int:
     cls = CarryPlanner if args.carry else TablePlanner
     node = RobotNode(t, cls(args.id, json.loads(args.costs), compute_delay=args.delay), args.namespace, args.step,
                      liveness_timeout=args.liveness, token_retry=args.retry, startup_grace=args.grace,
-                     security=env_security(args.id), state_dir=args.state_dir)
+                     security=env_security(args.id), state_dir=args.state_dir,
+                     voters=args.voters.split(",") if args.voters else None)
     try:
         t.spin()
     except KeyboardInterrupt:

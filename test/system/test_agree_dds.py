@@ -9,6 +9,7 @@ fixed tables) or ``taskupdate robot`` processes with real synthesis for the pape
 
 
 import json
+import signal
 import subprocess
 import sys
 import time
@@ -33,7 +34,7 @@ pytestmark = [pytest.mark.dds, pytest.mark.timeout(300)]
 ROOT = Path(__file__).resolve().parents[2]
 PAPER = ROOT / "config" / "paper_example.yaml"
 CONFIG = ROOT / "config" / "cyclonedds_localhost.xml"
-TOPICS = ("new_task", "token", "allocation", "robot_state", "events", "tables", "task_order", "order_request")
+TOPICS = ("new_task", "token", "allocation", "robot_state", "events", "tables", "raft")
 FAKETIME_LIBS = [Path("/usr/lib/x86_64-linux-gnu/faketime/libfaketime.so.1"),
                  Path("/usr/lib/aarch64-linux-gnu/faketime/libfaketime.so.1"),
                  Path("/usr/lib/faketime/libfaketime.so.1")]
@@ -206,7 +207,7 @@ def test_a_recorded_run_replayed_into_the_next_run_changes_nothing(tmp_path, tap
         if fleet.t is not None:
             fleet.t.shutdown()
     recording = list(tap.recorded)
-    assert {"allocation", "robot_state", "task_order", "token", "tables"} <= {n for n, _ in recording}
+    assert {"allocation", "robot_state", "raft", "token", "tables"} <= {n for n, _ in recording}
     time.sleep(1.0)
 
     fleet2 = Fleet(COSTS, env=env, log_dir=tmp_path / "run2", state_root=tmp_path / "state")
@@ -219,19 +220,19 @@ def test_a_recorded_run_replayed_into_the_next_run_changes_nothing(tmp_path, tap
         for topic, text in recording:  # and once they did
             tap.send(topic, text)
         fleet2.spin(timeout=4.0)
-        for r in COSTS:
+        for r in COSTS:  # each knows old-1 from its own committed log (state_dir) as done, nothing from the replay
             st = fleet2.state(r)
-            assert st.get("allocated") in ([], None) and st.get("queued") in ([], None), st
+            assert st.get("allocated") in ([], None, ["old-1"]) and st.get("queued") in ([], None), st
         kinds = [e["kind"] for e in fleet2.mon.all_events]
         for bad in ("robot_restarted", "caught_up", "task_received", "error"):
             assert bad not in kinds, [e["message"] for e in fleet2.mon.all_events if e["kind"] == bad]
         fleet2.inj.publish(TASK, task_id="new-1")
-        assert fleet2.spin(lambda: all(fleet2.state(r).get("allocated") == ["new-1"] for r in COSTS), 60), \
+        assert fleet2.spin(lambda: all("new-1" in (fleet2.state(r).get("allocated") or []) for r in COSTS), 60), \
             logs(tmp_path / "run2")
         fleet2.spin(timeout=1.0)
         assert len(fleet2.decisions("new-1")) == 1
         # (this test's own monitor keeps no state: it shows the replayed old-1 allocation, the robots refuse it)
-        assert all(fleet2.state(r).get("allocated") == ["new-1"] for r in COSTS)
+        assert all((fleet2.state(r).get("allocated") or [])[-1:] == ["new-1"] for r in COSTS)
     finally:
         fleet2.stop_all()
 
@@ -364,7 +365,62 @@ def test_a_stolen_robot3_key_self_declares_no_right(tmp_path, taps):
         assert received == {"t1", "t2"}, sorted(received)[:10]
         assert assigned, assigned
         rejected = " | ".join(e["message"] for e in fleet.events("message_rejected"))
-        assert "t1/re-robot1 from robot3 re-allocates sub-tasks of robot1, which" in rejected
-        assert "under another id than t1/re-robot1" in rejected
+        # re-allocations are entries of the committed log: a message claiming one is refused whatever it names
+        assert "task t1/re-robot1 from robot3 claims to re-allocate robot1's sub-tasks" in rejected, rejected[:3000]
+        assert "task t1/re-x0 from robot3 claims to re-allocate" in rejected
+    finally:
+        fleet.stop_all()
+
+
+def test_a_power_cut_of_the_whole_team_mid_stream_loses_no_accepted_task_and_reruns_none(tmp_path):
+    """Three robot processes with state directories get a stream of 10 tasks; every robot is SIGKILLed at once
+    while tasks are still arriving and being allocated, then all restart with their state directories (the
+    operator's writer stays up, as an operator would).  Every task is allocated exactly once (one committed
+    decision, announced once), no task accepted before the cut is admitted or priced again after it, and no
+    robot holds sub-tasks of a task decided in its previous life."""
+    env = dds_env()
+    (tmp_path / "logs").mkdir()
+    fleet = Fleet(COSTS, env=env, log_dir=tmp_path / "logs", state_root=tmp_path / "state")
+    tasks = [f"p{k}" for k in range(10)]
+    try:
+        fleet.start_all()
+        fleet.open_watch()
+        assert fleet.wait_robots(timeout=60), logs(tmp_path / "logs")
+        fleet.spin(timeout=2.0)
+        for tid in tasks[:6]:
+            fleet.inj.publish(["F a", "F b"], task_id=tid)
+            fleet.spin(timeout=0.15)
+        assert fleet.spin(lambda: len(fleet.events("allocation_committed")) >= 2, 60), logs(tmp_path / "logs")
+        for rid in COSTS:  # the power cut: every robot at once
+            p = fleet.procs[rid]
+            p.send_signal(signal.SIGKILL)
+        for rid in COSTS:
+            fleet.procs[rid].wait(timeout=10)
+        fleet.spin(timeout=0.5)
+        before = {e["task_id"] for e in fleet.events("allocation_committed")}
+        accepted = {e["task_id"] for e in fleet.events("task_received")}
+        n_before = len(fleet.mon.all_events)
+        assert before and before <= accepted <= set(tasks[:6]), (before, accepted)
+        for tid in tasks[6:]:  # the operator goes on injecting while the team is down
+            fleet.inj.publish(["F a", "F b"], task_id=tid)
+        for rid in COSTS:
+            fleet.start(rid)
+        assert fleet.wait_robots(timeout=60), logs(tmp_path / "logs")
+        assert fleet.spin(lambda: all(set(tasks) <= set(fleet.state(r).get("allocated") or []) for r in COSTS),
+                          90), ({r: fleet.state(r).get("allocated") for r in COSTS}, logs(tmp_path / "logs"))
+        fleet.spin(timeout=2.0)
+        after = list(fleet.mon.all_events)[n_before:]
+        committed: dict[str, set] = {}
+        for e in fleet.events("allocation_committed"):
+            committed.setdefault(e["task_id"], set()).add((e["details"]["holder"], e["details"]["stamp"]))
+        assert set(committed) == set(tasks) and all(len(v) == 1 for v in committed.values()), committed
+        alphas = {e["task_id"]: e["details"]["alpha"] for e in fleet.events("allocation_committed")}
+        for tid in tasks:  # (a proposal made before the cut and never committed may differ: it decided nothing)
+            assert fleet.mon.allocations[tid]["alpha"] == alphas[tid], (tid, fleet.decisions(tid))
+        again = {(e["sender"], e["task_id"]) for e in after
+                 if e["kind"] in ("task_received", "tables_ready", "token_started") and e.get("task_id") in before}
+        assert not again, (sorted(again), [(e["sender"], e["kind"], e["message"]) for e in after
+                                           if e.get("task_id") in before][:20], logs(tmp_path / "logs")[-6000:])
+        assert not [e for e in after if e["kind"] == "error"], [e["message"] for e in after if e["kind"] == "error"]
     finally:
         fleet.stop_all()

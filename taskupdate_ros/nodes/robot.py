@@ -172,6 +172,7 @@ class RobotNode:
             self.order = TeamLog(ctx, transport, self.codec, team, store,
                                  namespace=namespace, deliver=self._on_new_task, adopt=self._adopt_committed,
                                  limits=admission, tick_period=max(0.02, min(0.1, self.step_period / 2)))
+            self.runner.may_start = self.order.settled
         else:
             self.order = TaskOrder(ctx, self._on_new_task, self.runner.is_done, admission, soon=transport.call_soon)
         self.internal_errors = 0

@@ -44,6 +44,7 @@ class TaskRunner:
         self.publish_state = publish_state
         self.wait_at_step = wait_at_step  # hold (status "waiting") after that many steps until a task arrives
         self.status = "executing"
+        self.may_start: Callable[[], bool] = lambda: True  # (the committed log: not while it replays the disk)
         self.current_task_of_behaviour: str | None = None
         self.last_prefix_complete = False
 
@@ -99,6 +100,8 @@ class TaskRunner:
             self._drop_revoked(origin["task_id"])
 
     def start_next(self) -> None:
+        if not self.may_start():
+            return
         while self.book.current is None and self.book.queue:
             head = self.book.records[self.book.queue[0]]
             if (self.members.local_stamp(head.sender, head.injected_at) < self.boot

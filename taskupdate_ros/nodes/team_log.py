@@ -96,6 +96,7 @@ class TeamLog(Duty):
         self.no_quorum_reported = False
         self.started = self.clock()
         self.restored = False  # a snapshot replaced the ledger since the start (sync: allocations judged by stamp)
+        self._settled = False
         self.node = ConsensusNode(transport, codec, self.robot_id, self.team, storage, namespace=namespace,
                                   tick_period=tick_period,
                                   limits=LedgerLimits(per_operator=self.limits.per_operator, total=self.limits.total),
@@ -103,6 +104,19 @@ class TeamLog(Duty):
                                   logger=transport.logger)
 
     # ------------------------------------------------------------------------------------------ views
+    def settled(self) -> bool:
+        """This robot's log has caught up with what it held on disk at start (every entry of its earlier life
+        committed, or replaced by the current leader): until then it starts no task, since the allocation of
+        one it knows may be among those entries."""
+        if self._settled:
+            return True
+        n = self.node.replica.node
+        tail = self.node.disk_tail
+        if not tail or (n.leader is not None and (n.log.committed >= max(tail) or any(
+                n.log.term(i) != t for i, t in tail.items() if i > n.log.offset))):
+            self._settled = True
+        return self._settled
+
     @property
     def ledger(self) -> Any:
         return self.node.replica.ledger

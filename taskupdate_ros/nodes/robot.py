@@ -391,6 +391,9 @@ class RobotNode:
             self._release(tid)  # the order went past its task: catch up from the allocation itself
         now = self.t.monotonic()
         for key, (deadline, why, _msg, _text, _missing) in list(self.held.items()):
+            if (now > deadline and key[0] == "allocation" and isinstance(self.order, TeamLog)
+                    and self.order.is_open(key[1])):
+                continue  # the only proposal of a task still open in the log: kept (bounded by MAX_HELD)
             if now > deadline:
                 del self.held[key]
                 self.event("message_dropped", f"{self.robot_id} drops the {key[0]} of {key[1]} it held for "
@@ -933,6 +936,8 @@ class RobotNode:
         wants: dict[str, set[str]] = {}
         for (_what, tid), item in self.held.items():
             if item.missing_tables and (tid in wants or len(wants) < MAX_WANTED):
-                wants.setdefault(tid, set()).update(r for r in item.missing_tables if r != self.robot_id)
+                # (my own too: a restarted robot lacks the tables its earlier life published)
+                wants.setdefault(tid, set()).update(r for r in item.missing_tables
+                                                    if r != self.robot_id or self.tokens.store.get(tid, r) is None)
         out = [{"task_id": tid, "robots": sorted(rs)[:128]} for tid, rs in wants.items() if rs]
         return {"wants_tables": out} if out else {}

@@ -180,6 +180,10 @@ class TeamLog(Duty):
         t = self.ledger.task(tid)
         return str(t.admit.digest) if t is not None else None
 
+    def is_open(self, tid: str) -> bool:
+        t = self.ledger.task(tid)
+        return t is not None and t.status == "open"
+
     def allocated(self, tid: str) -> bool:
         t = self.ledger.task(tid)
         return t is not None and t.status == ALLOCATED

@@ -52,6 +52,7 @@ ATTACKER = "mallory"  # the node name of the holder of a stolen key (it signs as
 FLOODER = "flooder"
 _SIG = re.compile(r'"sig":"[^"]*"')
 _TIMINGS = re.compile(r'"timings":\{[^{}]*\}')
+_QUOTED = re.compile(r'\\"(?:timings\\":\{[^{}]*\}|sig\\":\\"[^\\"]*\\")')  # in a quoted message (Allocate)
 _KIND = re.compile(r'"kind":"([a-z_]+)"')
 
 
@@ -402,7 +403,7 @@ class World:
     # ------------------------------------------------------------------------------------------ records
     def on_publish(self, sender: str, topic: str, data: str) -> None:
         kind = topic.rsplit("/", 1)[-1]
-        norm = _TIMINGS.sub('"timings":{}', _SIG.sub('"sig":""', data))
+        norm = _QUOTED.sub("", _TIMINGS.sub('"timings":{}', _SIG.sub('"sig":""', data)))
         if kind == "events":
             m = _KIND.search(data)
             ev = m.group(1) if m else "?"

@@ -24,22 +24,12 @@ from taskupdate_ros.sim.runner import HORIZON
 ROOT = Path(__file__).resolve().parents[2]
 DEFAULT = MIXES["default"]
 SEEDS = range(1, 201)
-# seed -> (the invariant it breaks on main today, why): docs/results/sim.md
-KNOWN = {
-    32: ("allocated", "after two restarts of robot1 a re-allocation of its sub-tasks is never allocated"),
-    40: ("agreement", "a restarted last holder, cut off within liveness_timeout, publishes an allocation while "
-                      "the token's sender, once it counts it lost, publishes another"),
-    150: ("allocated", "a restarted robot waits for good on a task the others allocated"),
-    # since the receiver-side entitlement rules (an allocation's publisher must hold the last hand-over this
-    # receiver saw, an origin task only for a robot this receiver counts lost): with lost messages the robots'
-    # views differ and one of them refuses what the others adopted, a stall (docs/results/sim.md)
-    3: ("allocated", "robot2 refuses the re-allocation t1/re-robot1 the others adopted (it never counted robot1 "
-                     "lost)"),
-    78: ("allocated", "robot2, cut off while t3's token was re-routed past it to robot3, never adopts robot3's "
-                      "allocation after the partition heals"),
-    124: ("allocated", "robot2 never adopts t1's allocation after its partition heals"),
-    167: ("allocated", "robot2 never adopts t5's allocation after its partition heals"),
-}
+# seed -> (the invariant it breaks on main today, why): docs/results/sim.md.  Empty since the robots decide
+# through the quorum-committed log (nodes/team_log.py): the seven seeds listed here before (3, 32, 40, 78, 124,
+# 150, 167: a second allocation, stalls of the entitlement rules, restarted robots waiting for good) all pass;
+# seeds 9 and 121 found two stalls of the first wiring (a restarted leader that never asked for its own earlier
+# tables, and a held proposal dropped after forget_after while its task was still open), fixed with it.
+KNOWN: dict[int, tuple[str, str]] = {}
 
 
 def _params() -> list:

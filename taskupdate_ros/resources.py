@@ -1,6 +1,6 @@
 """Files shipped with taskupdate_ros: the JSON Schemas (package data) and ``config/`` (share/).
 
-- **Schemas** (``taskupdate_ros/msg_schemas/*.schema.json``: the five message types, the scenario file
+- **Schemas** (``taskupdate_ros/msg_schemas/*.schema.json``: one per message kind of kinds.py, the scenario file
   and ``common.schema.json``, the definitions the message schemas share) are package data, read with
   :mod:`importlib.resources`, so they are found the same way in a source checkout, a pip (editable)
   install, a wheel and a colcon install.  ``$TASKUPDATE_SCHEMA_DIR`` (a directory holding

@@ -136,7 +136,8 @@ class BodySimulator:
             self.bodies[rid] = Body(rid, region, x, y, visited=[region])
             self.topics[rid] = body_topics(namespace, rid)
             transport.advertise(self.topics[rid][1])
-            transport.subscribe(self.topics[rid][0], self._receiver(rid))
+            for _kind, cb in messages.bind("body", {"step_command": self._receiver(rid)}):
+                transport.subscribe(self.topics[rid][0], cb)
         self.timer = transport.create_timer(period, self._tick)
         self.last = self.t0 = transport.now()
 

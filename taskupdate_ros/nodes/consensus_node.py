@@ -31,7 +31,7 @@ from taskupdate_ros.consensus import (
 from taskupdate_ros.consensus.replica import DEFAULT_COMPACT_AFTER
 from taskupdate_ros.errors import MessageError
 from taskupdate_ros.nodes import messages
-from taskupdate_ros.transport.base import DEFAULT_NAMESPACE, Transport, topic_name
+from taskupdate_ros.transport.base import DEFAULT_NAMESPACE, Transport
 
 KIND = "raft"
 PER_PUBLICATION = 64  # raft messages in one wire message (msg_schemas/raft.schema.json)
@@ -52,10 +52,11 @@ class ConsensusNode:
         self.log = logger or logging.getLogger(__name__)
         rng = random.Random(seed if seed is not None else f"{robot_id}/{transport.now()!r}")
         self.replica = Replica(robot_id, self.team, storage, rng, config, limits, compact_after)
-        self.topic = topic_name(namespace, KIND)
+        ((kind, receive),) = messages.bind("consensus", {KIND: self._receive})
+        self.topic = kind.topic_in(namespace)
         self.invalid = 0  # wire messages or raft messages dropped (bad form, signature, a src not the sender)
         transport.advertise(self.topic)
-        transport.subscribe(self.topic, self._receive)
+        transport.subscribe(self.topic, receive)
         self.timer = transport.create_timer(tick_period, self.tick)
 
     # ------------------------------------------------------------------------------------------ driving

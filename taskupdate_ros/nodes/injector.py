@@ -19,11 +19,12 @@ from collections.abc import Sequence
 from typing import Any
 
 from taskupdate_ros.errors import MessageError
+from taskupdate_ros.kinds import KINDS
 from taskupdate_ros.nodes import messages
 from taskupdate_ros.nodes.clocks import ClockOffsets
 from taskupdate_ros.security import Security
 from taskupdate_ros.security.content import task_digest
-from taskupdate_ros.transport.base import DEFAULT_NAMESPACE, Transport, topic_name
+from taskupdate_ros.transport.base import DEFAULT_NAMESPACE, Transport
 
 MAX_CANDIDATES = 10_000
 
@@ -41,9 +42,8 @@ class Injector:
         self.t = transport
         self.codec = messages.Codec(security, transport.monotonic)
         self.sender = security.member if self.codec.signer is not None and security and security.member else sender
-        self.topics = {k: topic_name(namespace, k)
-                       for k in ("new_task", "allocation", "robot_state", "events", "task_order")}
-        self.t.advertise(self.topics["new_task"])
+        self.new_task_topic = KINDS["new_task"].topic_in(namespace)
+        self.t.advertise(self.new_task_topic)
         self.robots: dict[str, float] = {}
         self.clocks = ClockOffsets(transport.wall)  # each robot's wall clock against this host's
         self.published_at: dict[str, float] = {}  # task_id -> when I published it (monotonic)
@@ -59,11 +59,11 @@ class Injector:
         self.sequencer: str | None = None  # the robot that announced the newest term (None: none heard yet)
         self._term: tuple[int, str] | None = None
         self.events: deque[dict[str, Any]] = deque(maxlen=1000)  # the latest only: a dashboard runs for days
-        if track_robots:
-            self.t.subscribe(self.topics["robot_state"], self._on_state)
-        self.t.subscribe(self.topics["events"], self._on_event)
-        self.t.subscribe(self.topics["allocation"], self._on_allocation)
-        self.t.subscribe(self.topics["task_order"], self._on_task_order)
+        for kind, cb in messages.bind("injector", {"robot_state": self._on_state, "event": self._on_event,
+                                                   "allocation": self._on_allocation,
+                                                   "task_order": self._on_task_order}):
+            if kind.name != "robot_state" or track_robots:
+                self.t.subscribe(kind.topic_in(namespace), cb)
 
     def _on_state(self, data: str) -> None:
         try:
@@ -164,7 +164,7 @@ class Injector:
             old = next(iter(self.published))
             del self.published[old]
             self._modes.pop(old, None)
-        self.t.publish(self.topics["new_task"], self.codec.encode("new_task", msg))
+        self.t.publish(self.new_task_topic, self.codec.encode("new_task", msg))
         self.published_at[tid] = self.t.monotonic()
         for alloc in self.candidates.pop(tid, []):
             if tid not in self.allocations and self._matches(tid, alloc):

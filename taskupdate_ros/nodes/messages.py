@@ -16,31 +16,53 @@ import json
 import math
 from collections import OrderedDict
 from collections.abc import Callable, Mapping
-from typing import Any
+from typing import Any, TypeVar
 
-from taskupdate_ros import resources
-from taskupdate_ros.errors import MessageError
+from taskupdate_ros import kinds, resources
+from taskupdate_ros.errors import MessageError, TaskUpdateError
+from taskupdate_ros.kinds import KINDS, MessageKind
 from taskupdate_ros.security import AuthError, Security, SignatureMemo, Signer, Verifier
 
+T = TypeVar("T")
+
 SCHEMA_VERSION = 2
-MESSAGE_TYPES = ("new_task", "token", "allocation", "robot_state", "event", "tables",
-                 "task_order", "order_request",  # these two: nodes/task_order.py
-                 "raft")  # the quorum-committed log (nodes/consensus_node.py, docs/PROTOCOL.md)
-# a robot and its body, on per-robot topics <ns>/<robot>/step_command and .../step_feedback (nodes/executor.py,
-# docs/EXECUTION.md); not among MESSAGE_TYPES, which every robot node publishes and subscribes team-wide
-BODY_TYPES = ("step_command", "step_feedback")
-MAX_MESSAGE_BYTES = 1_000_000  # one robot's tables at m = 16 (the largest message) stay below this
+# every kind's schema file and size bound come from the registry (taskupdate_ros/kinds.py); MAX_MESSAGE_BYTES is the
+# bound they share today
+MAX_MESSAGE_BYTES = kinds.MAX_MESSAGE_BYTES
 
 
 schema_dir = resources.schema_dir  # where the ``*.schema.json`` files are (see taskupdate_ros.resources)
 
 
+def kind_of(kind: str) -> MessageKind:
+    """The registry's entry of ``kind`` (:class:`MessageError` for a kind that is not one)."""
+    try:
+        return KINDS[kind]
+    except KeyError:
+        raise MessageError(f"unknown message type {str(kind)[:40]!r}") from None
+
+
 def _check(kind: str, obj: Any, direction: str) -> None:
-    if kind not in MESSAGE_TYPES and kind not in BODY_TYPES:
-        raise MessageError(f"unknown message type {kind!r}")
-    violation = resources.first_violation(f"{kind}.schema.json", obj)
+    violation = resources.first_violation(kind_of(kind).schema, obj)
     if violation is not None:
         raise MessageError(f"{direction} {kind} message violates its schema {violation}"[:500])
+
+
+def _limit(kind: str, max_bytes: int | None) -> int:
+    return kind_of(kind).max_bytes if max_bytes is None else max_bytes
+
+
+def bind(handler: str, callbacks: Mapping[str, T]) -> list[tuple[MessageKind, T]]:
+    """The kinds the registry names ``handler`` a receiver of, each with its callback from ``callbacks`` (kind
+    name -> callback), in the registry's order: what the node subscribes to.  A node that gives a callback for a
+    kind it does not handle, or none for one it does, is a bug the registry and the node disagree on
+    (:class:`~taskupdate_ros.errors.TaskUpdateError` at construction, before anything is subscribed)."""
+    wanted = [k.name for k in KINDS.handled_by(handler)]
+    if set(callbacks) != set(wanted):
+        missing, extra = sorted(set(wanted) - set(callbacks)), sorted(set(callbacks) - set(wanted))
+        raise TaskUpdateError(f"the {handler} node's callbacks disagree with the message-kind registry (kinds.py):"
+                              f" missing {missing or 'none'}, not its kinds {extra or 'none'}")
+    return [(KINDS[name], callbacks[name]) for name in wanted]
 
 
 def make(kind: str, sender: str, stamp: float, /, **fields: Any) -> dict[str, Any]:
@@ -50,9 +72,11 @@ def make(kind: str, sender: str, stamp: float, /, **fields: Any) -> dict[str, An
     return msg
 
 
-def encode(kind: str, msg: dict[str, Any], max_bytes: int = MAX_MESSAGE_BYTES) -> str:
-    """Validate ``msg`` against ``kind``'s schema and return its compact JSON text."""
+def encode(kind: str, msg: dict[str, Any], max_bytes: int | None = None) -> str:
+    """Validate ``msg`` against ``kind``'s schema and return its compact JSON text (at most ``max_bytes``, default
+    the kind's bound)."""
     _check(kind, msg, "outgoing")
+    max_bytes = _limit(kind, max_bytes)
     try:
         text = json.dumps(msg, separators=(",", ":"), ensure_ascii=False, allow_nan=False)
     except (TypeError, ValueError) as exc:
@@ -70,8 +94,9 @@ def _reject_constant(name: str) -> float:
     raise ValueError(f"{name} is not valid JSON")
 
 
-def decode(kind: str, data: str | bytes, max_bytes: int = MAX_MESSAGE_BYTES) -> dict[str, Any]:
+def decode(kind: str, data: str | bytes, max_bytes: int | None = None) -> dict[str, Any]:
     """Parse and validate one incoming message of type ``kind``; raises :class:`MessageError`."""
+    max_bytes = _limit(kind, max_bytes)
     if not isinstance(data, (str, bytes)):
         raise MessageError(f"incoming {kind} message is {type(data).__name__}, not text")
     size = len(data) if isinstance(data, bytes) else len(data.encode("utf-8", "surrogatepass"))
@@ -155,7 +180,7 @@ class Codec:
     def team(self) -> Any:
         return None if self.security is None or self.insecure else self.security.team
 
-    def encode(self, kind: str, msg: dict[str, Any], max_bytes: int = MAX_MESSAGE_BYTES) -> str:
+    def encode(self, kind: str, msg: dict[str, Any], max_bytes: int | None = None) -> str:
         if self.signer is not None:
             try:
                 self.signer.sign(msg)
@@ -166,7 +191,7 @@ class Codec:
             raise MessageError(f"outgoing {kind} message: this node has the team file but no private key")
         return encode(kind, msg, max_bytes)
 
-    def decode(self, kind: str, data: str | bytes, max_bytes: int = MAX_MESSAGE_BYTES) -> dict[str, Any]:
+    def decode(self, kind: str, data: str | bytes, max_bytes: int | None = None) -> dict[str, Any]:
         obj = self._parse(kind, data) if self._parse is not None else decode(kind, data, max_bytes)
         if self.verifier is not None:
             try:

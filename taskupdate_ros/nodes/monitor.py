@@ -18,7 +18,7 @@ from taskupdate_ros.nodes import messages
 from taskupdate_ros.nodes.clocks import ClockOffsets
 from taskupdate_ros.nodes.clocks import describe as describe_skew
 from taskupdate_ros.security import FORGED, AuthError, Security, clean
-from taskupdate_ros.transport.base import DEFAULT_NAMESPACE, Transport, topic_name
+from taskupdate_ros.transport.base import DEFAULT_NAMESPACE, Transport
 
 ALERTS = ("clock_skew", "key_compromise", "team_mismatch")  # events watch and the dashboard keep in view
 
@@ -64,9 +64,11 @@ class Monitor:
         self.invalid = 0
         self.clocks = ClockOffsets(transport.wall)  # each robot's wall clock against this host's
         self.alerts: dict[str, dict[str, Any]] = {}  # (clock_skew, key_compromise, team_mismatch) key -> event
-        for kind, topic in (("robot_state", "robot_state"), ("token", "token"), ("allocation", "allocation"),
-                            ("event", "events"), ("new_task", "new_task")):
-            self.t.subscribe(topic_name(namespace, topic), functools.partial(self._on, kind))
+        on = functools.partial(functools.partial, self._on)  # on(kind)(data): self._on(kind, data)
+        for kind, cb in messages.bind("monitor", {"robot_state": on("robot_state"), "token": on("token"),
+                                                  "allocation": on("allocation"), "event": on("event"),
+                                                  "new_task": on("new_task")}):
+            self.t.subscribe(kind.topic_in(namespace), cb)
         self.t.on_invalid_sample(self._on_undecodable)
 
     def _on_undecodable(self, topic: str, reason: str) -> None:

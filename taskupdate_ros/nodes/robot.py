@@ -36,6 +36,7 @@ from typing import Any, NamedTuple
 
 from taskupdate_ros.allocation import TablesMissing, Token, TokenError
 from taskupdate_ros.errors import MessageError, TaskUpdateError
+from taskupdate_ros.kinds import KINDS
 from taskupdate_ros.modes import DEFAULT_MODE, MODES  # the allocation modes (one definition)
 from taskupdate_ros.nodes import body, decode_cache, messages, recovery, state
 from taskupdate_ros.nodes.clocks import DEFAULT_BOUND
@@ -59,7 +60,7 @@ from taskupdate_ros.security.content import (
     check_token,
     task_digest,
 )
-from taskupdate_ros.transport.base import DEFAULT_NAMESPACE, Transport, qos_for, topic_name
+from taskupdate_ros.transport.base import DEFAULT_NAMESPACE, Transport
 
 __all__ = ["DEFAULT_MODE", "MODES", "RobotNode", "TaskState", "reallocation_id"]
 Handler = Callable[[dict[str, Any], "str | None"], None]
@@ -154,17 +155,17 @@ class RobotNode:
         self.step = 0
         self._receivers: dict[str, Callable[[Any], None]] = {}
         self.body = body.driver_for(self, executor, step_timeout_factor, nav2_action)  # None: executor sim
-        self.topics = {name: topic_name(namespace, name) for name in messages.MESSAGE_TYPES}
-        self.topics["event"] = topic_name(namespace, "events")
-        for kind in messages.MESSAGE_TYPES:
-            self.t.advertise(self.topics[kind])
-        # allocation first: a (re)starting robot that gets both topics replayed learns which tasks are done
-        # before it sees them as new (the dds loop takes readers in subscription order)
-        for kind, handler in (("allocation", self._on_allocation), ("task_order", self.order.on_task_order),
-                              ("new_task", self._on_new_task_msg), ("order_request", self.order.on_order_request),
-                              ("tables", self._on_tables), ("token", self._on_token),
-                              ("robot_state", self._on_robot_state)):
-            self.t.subscribe(self.topics[kind], self._receiver(kind, handler))
+        self.topics = {k.name: k.topic_in(namespace) for k in KINDS.team()}
+        for topic in self.topics.values():
+            self.t.advertise(topic)
+        # in the registry's order (kinds.py): allocation first, so a (re)starting robot that gets both topics
+        # replayed learns which tasks are done before it sees them as new (the dds loop takes readers in
+        # subscription order)
+        for kind, handler in messages.bind("robot", {
+                "allocation": self._on_allocation, "task_order": self.order.on_task_order,
+                "new_task": self._on_new_task_msg, "order_request": self.order.on_order_request,
+                "tables": self._on_tables, "token": self._on_token, "robot_state": self._on_robot_state}):
+            self.t.subscribe(self.topics[kind.name], self._receiver(kind.name, handler))
         self.t.on_invalid_sample(lambda topic, reason: self.event(
             "invalid_message", f"dropped a sample on {topic}: {reason}", "warning", topic=topic))
         self.timer = self.t.create_timer(self.config.step_period, self._tick)
@@ -434,7 +435,7 @@ class RobotNode:
         self.runner.retry_pending()
 
     def _allocation_depth(self) -> int:
-        return qos_for(self.topics["allocation"]).depth
+        return KINDS["allocation"].qos.depth
 
     # ------------------------------------------------------------------------------------------ token
     def _team_robots(self) -> list[str] | None:

@@ -14,10 +14,11 @@ from collections.abc import Callable
 from typing import Any
 
 from taskupdate_ros.errors import MessageError
+from taskupdate_ros.kinds import KINDS
 from taskupdate_ros.nodes import messages
 from taskupdate_ros.nodes.executor import Pose, Report, Reporter, Step
 from taskupdate_ros.security import clean
-from taskupdate_ros.transport.base import Transport, topic_name
+from taskupdate_ros.transport.base import Transport
 
 
 def body_member(robot_id: str) -> str:
@@ -27,7 +28,7 @@ def body_member(robot_id: str) -> str:
 
 def body_topics(namespace: str, robot_id: str) -> tuple[str, str]:
     """(command topic, feedback topic) of a robot."""
-    return (topic_name(namespace, f"{robot_id}/step_command"), topic_name(namespace, f"{robot_id}/step_feedback"))
+    return (KINDS["step_command"].topic_in(namespace, robot_id), KINDS["step_feedback"].topic_in(namespace, robot_id))
 
 
 class TopicExecutor:
@@ -46,7 +47,8 @@ class TopicExecutor:
         self.report: Reporter | None = None
         self.sent = 0
         transport.advertise(self.command_topic)
-        transport.subscribe(self.feedback_topic, self._on_feedback)
+        for _kind, cb in messages.bind("executor", {"step_feedback": self._on_feedback}):
+            transport.subscribe(self.feedback_topic, cb)
 
     def start(self, step: Step, report: Reporter) -> None:
         self.step, self.report = step, report

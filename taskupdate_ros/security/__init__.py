@@ -10,7 +10,6 @@ beyond the key and team files).
 from taskupdate_ros.security.envelope import (
     AUTH_FIELD,
     FORGED,
-    ROLE_TYPES,
     AuthError,
     SignatureMemo,
     Signer,
@@ -20,6 +19,6 @@ from taskupdate_ros.security.envelope import (
 from taskupdate_ros.security.keys import KeyError_, Member, Security, Team, generate_team, load_security
 from taskupdate_ros.security.text import clean
 
-__all__ = ["AUTH_FIELD", "FORGED", "ROLE_TYPES", "AuthError", "KeyError_", "Member", "Security", "SignatureMemo",
+__all__ = ["AUTH_FIELD", "FORGED", "AuthError", "KeyError_", "Member", "Security", "SignatureMemo",
            "Signer",
            "Team", "Verifier", "canonical", "clean", "generate_team", "load_security"]

@@ -17,7 +17,8 @@ freshness is (sender, boot, seq).
 * ``unsigned``: no (well-formed) ``auth``;
 * ``unknown_sender``: the claimed sender is not in the team file;
 * ``bad_signature``;
-* ``role``: the sender's role may not send that type (robots: every type; operators: new_task only);
+* ``role``: the sender's role may not send that type (``senders`` of its kind in kinds.py: robots every type but
+  step_feedback, operators new_task, bodies step_feedback);
 * ``old_boot``: a volatile message (heartbeat, token, event, ...) of a boot older than the newest this
   receiver has seen from that robot (a robot has one live boot: its newest fences the older ones; durable
   messages of an older boot of this run stay valid history, a table or an allocation resent byte for byte),
@@ -54,18 +55,14 @@ from cryptography.exceptions import InvalidSignature
 from cryptography.hazmat.primitives.asymmetric.ed25519 import Ed25519PrivateKey
 
 from taskupdate_ros.errors import MessageError
+from taskupdate_ros.kinds import KINDS
 from taskupdate_ros.security.keys import Team
 
 AUTH_FIELD = "auth"
-ROLE_TYPES: dict[str, frozenset[str]] = {
-    "robot": frozenset({"token", "allocation", "robot_state", "tables", "event", "new_task", "task_order",
-                        "order_request", "step_command", "raft"}),
-    "operator": frozenset({"new_task"}),
-    # a robot's body (its robot stack, or `taskupdate simulate`): member <robot_id>.body, answers only the steps
-    # of that robot (nodes/topic_executor.py checks the name); never holds a robot's key
-    "body": frozenset({"step_feedback"}),
-}
-DURABLE = frozenset({"new_task", "allocation", "tables", "task_order"})
+# Which role may send which kind, and which kinds are durable (transient-local), is the registry's (kinds.py,
+# KINDS.may_send and MessageKind.durable, read at each check).  A body (its robot stack, or `taskupdate simulate`:
+# member <robot_id>.body) answers only the steps of its robot (nodes/topic_executor.py checks the name) and never
+# holds a robot's key
 # the reasons only a forger produces (a real member's message may be stale, a replay or a duplicate, but is never
 # unsigned where the team runs secure, from a name outside the team file or badly signed): a transport may stop
 # spending time on the writer that sent it (transport.base.Transport.reject_sample)
@@ -240,7 +237,7 @@ class Verifier:
         auth = msg.get(AUTH_FIELD)
         if member is None or not isinstance(auth, dict) or not isinstance(auth.get("sig"), str):
             return False
-        if kind not in ROLE_TYPES.get(member.role, frozenset()):
+        if not KINDS.may_send(member.role, kind):
             return False
         try:
             member.public_key.verify(base64.b64decode(auth["sig"], validate=True), canonical(msg))
@@ -273,7 +270,7 @@ class Verifier:
                                 f"{kind} message claimed by {sender} has a bad signature") from None
             if memo is not None and memo_key is not None:
                 memo.add(memo_key)
-        if kind not in ROLE_TYPES.get(member.role, frozenset()):
+        if not KINDS.may_send(member.role, kind):
             raise AuthError("role", sender, f"{sender} is a {member.role} and may not send {kind} messages")
         try:
             boot = int(auth["boot"], 16)
@@ -283,7 +280,7 @@ class Verifier:
 
     def _check_boot(self, kind: str, sender: str, robot: bool, boot: int, seq: int) -> None:
         now = self.clock()
-        durable = kind in DURABLE
+        durable = kind in KINDS and KINDS[kind].durable
         known = self.known.get(sender)
         boots = self._seen.setdefault(sender, {})
         newest = max(boots) if boots else None

@@ -32,8 +32,8 @@ from cryptography.hazmat.primitives import serialization
 from cryptography.hazmat.primitives.asymmetric.ed25519 import Ed25519PrivateKey, Ed25519PublicKey
 
 from taskupdate_ros.errors import TaskUpdateError
+from taskupdate_ros.kinds import ROLES  # the roles a message kind may be signed by (kinds.py)
 
-ROLES = ("robot", "operator", "body")
 TEAM_FILE = "team.yaml"
 KEY_SUFFIX = ".key"
 TEAM_VERSION = 1

@@ -27,10 +27,10 @@ from __future__ import annotations
 import json
 from typing import TYPE_CHECKING, Any
 
+from taskupdate_ros.kinds import KINDS
 from taskupdate_ros.nodes import messages
 from taskupdate_ros.security import Signer
 from taskupdate_ros.sim.faults import Fault
-from taskupdate_ros.transport.base import topic_name
 
 if TYPE_CHECKING:
     from taskupdate_ros.sim.world import World
@@ -50,8 +50,8 @@ class Attacker:
         self.ns = NS
         self.tables: dict[tuple[str, str], dict[str, Any]] = {}  # (task, robot) -> its signed tables (encoded)
         self.allocations: dict[str, dict[str, Any]] = {}
-        self.t.subscribe(topic_name(NS, "tables"), self._on_tables)
-        self.t.subscribe(topic_name(NS, "allocation"), self._on_allocation)
+        self.t.subscribe(KINDS["tables"].topic_in(NS), self._on_tables)
+        self.t.subscribe(KINDS["allocation"].topic_in(NS), self._on_allocation)
 
     def _on_tables(self, data: str) -> None:
         m = json.loads(data)
@@ -67,7 +67,7 @@ class Attacker:
         text = messages.encode(kind, msg)
         if only is not None:
             self.world.targeted[text] = only
-        self.t.publish(topic_name(self.ns, "events" if kind == "event" else kind), text)
+        self.t.publish(KINDS[kind].topic_in(self.ns), text)
 
     def forge(self, f: Fault) -> None:
         from taskupdate_ros.allocation.wire import tables_digest
@@ -157,9 +157,10 @@ def flood(world: World, f: Fault) -> None:
     per_batch = max(1, int(f.params["rate"]) // 100)
     batches = int(f.duration * 100)
     counter = [0]
+    kind = KINDS.by_topic(topic)
+    assert kind is not None, topic  # (faults.py draws the flood's topic among the kinds' topics)
 
     def sample(k: int) -> str:
-        kind = "event" if topic == "events" else topic
         fields: dict[str, Any]
         if topic == "robot_state":
             fields = {"robot": claims, "status": "executing", "step": k}
@@ -175,13 +176,13 @@ def flood(world: World, f: Fault) -> None:
                       "time_from_injection": 0.0}
         else:  # task_order
             fields = {"term": [99, claims], "base": 0, "top": 0, "done_below": 1, "entries": []}
-        msg = messages.make(kind, claims, t.now(), **fields)
+        msg = messages.make(kind.name, claims, t.now(), **fields)
         msg["auth"] = {"boot": "f" * 16, "seq": k + 1, "sig": bad_signature(world.seed, k)}
         return json.dumps(msg, separators=(",", ":"))
 
     def batch(left: int) -> None:
         for _ in range(per_batch):
-            t.publish(topic_name(NS, topic), sample(counter[0]))
+            t.publish(kind.topic_in(NS), sample(counter[0]))
             counter[0] += 1
         if left > 1:
             world.bus.schedule(0.01, lambda: batch(left - 1))

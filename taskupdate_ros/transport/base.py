@@ -1,4 +1,4 @@
-"""The one pub/sub interface the nodes are written against, and the QoS profile of every topic.
+"""The one pub/sub interface the nodes are written against; every topic's QoS comes from :mod:`taskupdate_ros.kinds`.
 
 A transport moves JSON strings (``std_msgs/String``'s ``data``) on ROS topic names such as
 ``/taskupdate/token``.  Every implementation guarantees that *all* callbacks it runs (subscriptions,
@@ -17,62 +17,17 @@ import time
 from abc import ABC, abstractmethod
 from collections.abc import Callable
 from concurrent.futures import ThreadPoolExecutor
-from dataclasses import dataclass
 from typing import Any
 
-TOPICS = ("new_task", "token", "allocation", "robot_state", "events", "task_order", "order_request", "raft")
-BODY_TOPICS = ("step_command", "step_feedback")  # per robot: <namespace>/<robot_id>/step_command, .../step_feedback
+# QosProfile and topic_name are the registry's (re-exported: the transports and nodes take them from here)
+from taskupdate_ros.kinds import KINDS, QosProfile, topic_name
+
+__all__ = ["DEFAULT_NAMESPACE", "KINDS", "TRANSPORTS", "CallbackQueue", "QosProfile", "ThreadPoolWorkers", "Timer",
+           "Transport", "choose_namespace", "make_transport", "qos_for", "relative_topic", "remapped_namespace",
+           "resolve_transport_name", "topic_name"]
+
 DEFAULT_NAMESPACE = "/taskupdate"
 TRANSPORTS = ("auto", "rclpy", "dds", "local")
-
-
-@dataclass(frozen=True)
-class QosProfile:
-    """The part of a ROS 2 QoS profile the project uses (history is always KEEP_LAST ``depth``)."""
-
-    reliability: str = "reliable"  # "reliable" | "best_effort"
-    durability: str = "volatile"  # "volatile" | "transient_local"
-    depth: int = 10
-
-    def __post_init__(self) -> None:
-        if self.reliability not in ("reliable", "best_effort"):
-            raise ValueError(f"bad reliability {self.reliability!r}")
-        if self.durability not in ("volatile", "transient_local"):
-            raise ValueError(f"bad durability {self.durability!r}")
-        if self.depth < 1:
-            raise ValueError("depth must be >= 1")
-
-
-# One profile per topic (documented in docs/ARCHITECTURE.md, "Messages and topics").
-TOPIC_QOS: dict[str, QosProfile] = {
-    # late joiners (a restarted robot, `taskupdate watch`, `ros2 topic echo`) catch up on tasks and results
-    # new_task: deep enough that a flood (2,000 tasks in a second) reaches the sequencer whole, so every
-    # task it does not admit is rejected visibly rather than lost in a reader's history
-    "new_task": QosProfile("reliable", "transient_local", 4096),
-    "allocation": QosProfile("reliable", "transient_local", 20),
-    # each robot's tables, once per task (the token names them by digest): late joiners and recovery need them
-    "tables": QosProfile("reliable", "transient_local", 20),
-    # the token is a point-to-point hand-over: reliable, never replayed to late joiners
-    "token": QosProfile("reliable", "volatile", 50),
-    # heartbeats: every robot publishes one per step period
-    "robot_state": QosProfile("reliable", "volatile", 50),
-    "events": QosProfile("reliable", "volatile", 100),
-    # the agreed task order (nodes/task_order.py): batches of entries with the tasks' texts; late joiners
-    # get the latest batches, anything older on request (order_request)
-    "task_order": QosProfile("reliable", "transient_local", 64),
-    "order_request": QosProfile("reliable", "volatile", 50),
-    # the quorum-committed log (docs/PROTOCOL.md): resent by the protocol itself, never replayed to late joiners
-    "raft": QosProfile("reliable", "volatile", 100),
-    # a robot and its body (docs/EXECUTION.md): never replayed (a stale step must not move a robot)
-    "step_command": QosProfile("reliable", "volatile", 10),
-    "step_feedback": QosProfile("reliable", "volatile", 50),
-}
-
-
-def topic_name(namespace: str, topic: str) -> str:
-    """``("/taskupdate", "token") -> "/taskupdate/token"`` (namespace normalised to one leading slash)."""
-    ns = "/" + namespace.strip("/") if namespace.strip("/") else ""
-    return f"{ns}/{topic}"
 
 
 def relative_topic(namespace: str, topic: str) -> str:
@@ -94,8 +49,8 @@ def remapped_namespace(argv: list[str] | None) -> str | None:
 
 
 def qos_for(name: str) -> QosProfile:
-    """QoS profile of a full topic name: chosen by its last segment, ROS default otherwise."""
-    return TOPIC_QOS.get(name.rstrip("/").rsplit("/", 1)[-1], QosProfile())
+    """QoS profile of a full topic name: its message kind's (chosen by the last segment), ROS default otherwise."""
+    return KINDS.qos_for(name)
 
 
 class Timer(ABC):

@@ -7,7 +7,7 @@ ROS 2 conventions (measured against Jazzy's rmw_cyclonedds_cpp and rmw_fastrtps_
   extensibility, so samples are XCDR1 (ROS readers reject XCDR2);
 * participant and endpoint USER_DATA carry ``typehash=RIHS01_...;`` (std_msgs/msg/String's type hash in
   Jazzy), otherwise rmw_cyclonedds warns that it cannot parse the type hash;
-* QoS follows the ROS profile of each topic (:data:`taskupdate_ros.transport.base.TOPIC_QOS`); a
+* QoS follows the ROS profile of each topic (:data:`taskupdate_ros.kinds.KINDS`); a
   TRANSIENT_LOCAL writer gets DurabilityService history = its history depth, as rmw_cyclonedds sets it,
   or a late joiner receives only the last sample;
 * the domain is ``ROS_DOMAIN_ID`` (default 0); Cyclone reads ``CYCLONEDDS_URI`` itself, and
@@ -48,7 +48,7 @@ from cyclonedds.sub import DataReader
 from cyclonedds.topic import Topic
 from cyclonedds.util import duration
 
-from taskupdate_ros.transport.base import QosProfile, ThreadPoolWorkers, Timer, Transport, qos_for
+from taskupdate_ros.transport.base import KINDS, QosProfile, ThreadPoolWorkers, Timer, Transport, qos_for
 from taskupdate_ros.transport.std_msgs_string import STRING_TYPEHASH, STRING_TYPENAME, String_
 
 __all__ = ["DdsTransport", "String_", "STRING_TYPENAME", "STRING_TYPEHASH", "USER_DATA", "dds_qos", "dds_topic_name"]
@@ -60,8 +60,8 @@ TAKE_BATCH = 256  # samples taken from one reader before the next reader's turn 
 ROUND_BUDGET_S = 0.025  # a round of taking ends after this long: timers (heartbeats) and call_soon run on time
 COALESCE_S = 0.005  # after a round that took samples, the loop lets more arrive for this long (batched takes)
 # The middleware drops a sample whose serialized size exceeds this (Cyclone's Internal/MaxSampleSize), before it
-# is reassembled or handed to Python: the messages' own limit is 1,000,000 bytes (nodes/messages.py)
-MAX_SAMPLE_BYTES = 1_100_000
+# is reassembled or handed to Python: the largest message kind's own limit (kinds.py) and 10% for the encoding
+MAX_SAMPLE_BYTES = KINDS.max_bytes * 11 // 10
 QUARANTINE_AFTER = 16  # bad samples (forged, unsigned, malformed) from one DDS writer within QUARANTINE_WINDOW_S
 QUARANTINE_WINDOW_S = 2.0
 QUARANTINE_FIRST_S = 10.0  # then its samples are dropped unread for this long, doubling per repeat offence

@@ -7,6 +7,7 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from taskupdate_ros.errors import MessageError
+from taskupdate_ros.kinds import KINDS
 from taskupdate_ros.nodes import messages
 from taskupdate_ros.nodes.planner import TablePlanner
 from taskupdate_ros.nodes.robot import RobotNode
@@ -16,8 +17,8 @@ from taskupdate_ros.transport.local import LocalBus, LocalTransport
 def test_every_schema_is_valid_and_has_the_envelope():
     import jsonschema
 
-    for kind in messages.MESSAGE_TYPES:
-        schema = json.loads((messages.schema_dir() / f"{kind}.schema.json").read_text())
+    for kind in KINDS:
+        schema = json.loads((messages.schema_dir() / KINDS[kind].schema).read_text())
         jsonschema.validators.validator_for(schema).check_schema(schema)
         for key in ("schema_version", "type", "sender", "stamp"):
             assert key in schema["required"], (kind, key)
@@ -69,7 +70,7 @@ def _node():
 
 def _envelopes():
     base = st.fixed_dictionaries({"schema_version": st.sampled_from([2, 2, 2, 1, "2", None]),
-                                  "type": st.sampled_from(list(messages.MESSAGE_TYPES) + ["x"]),
+                                  "type": st.sampled_from([k.name for k in KINDS.team()] + ["x"]),
                                   "sender": st.sampled_from(["robot1", "robot2", "", "a b", 7]),
                                   "stamp": st.one_of(st.floats(allow_nan=False, allow_infinity=False),
                                                      st.integers(), st.text(max_size=3)),

@@ -1,6 +1,7 @@
 """The in-process bus: ordering, transient-local replay, timers, workers and injected faults."""
 
-from taskupdate_ros.transport.base import TOPIC_QOS, make_transport, qos_for, resolve_transport_name, topic_name
+from taskupdate_ros.kinds import KINDS
+from taskupdate_ros.transport.base import make_transport, qos_for, resolve_transport_name, topic_name
 from taskupdate_ros.transport.local import LocalBus, LocalTransport
 
 
@@ -11,7 +12,9 @@ def test_topic_names_and_qos():
     assert qos_for("/taskupdate/new_task").durability == "transient_local"
     assert qos_for("/x/allocation").durability == "transient_local"
     assert qos_for("/x/token").durability == "volatile"
-    assert all(p.reliability == "reliable" for p in TOPIC_QOS.values())
+    assert all(k.qos.reliability == "reliable" for k in KINDS.values())
+    assert qos_for("/x/robot1/step_command") == KINDS["step_command"].qos  # a per-robot topic: its kind's
+    assert qos_for("/x/events") == KINDS["event"].qos and qos_for("/x/other").depth == 10  # ROS default
 
 
 def test_transport_selection(monkeypatch):

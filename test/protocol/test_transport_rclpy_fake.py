@@ -24,7 +24,8 @@ from pathlib import Path
 import pytest
 import yaml
 
-from taskupdate_ros.transport.base import TOPIC_QOS, QosProfile
+from taskupdate_ros.kinds import KINDS
+from taskupdate_ros.transport.base import QosProfile
 
 
 class World:
@@ -423,9 +424,10 @@ def test_topics_are_relative_to_the_node_namespace_and_follow_a_ns_remap(fake_rc
 def test_qos_and_logging(fake_rclpy):
     mod, world = fake_rclpy
     t = mod.RclpyTransport("tu_a")
-    for name, prof in TOPIC_QOS.items():
-        t.advertise(f"/tu/{name}")
-        t.subscribe(f"/tu/{name}", lambda d: None)
+    for kind in KINDS.values():
+        prof = kind.qos
+        t.advertise(kind.topic_in("/tu", "r1" if kind.per_robot else None))
+        t.subscribe(kind.topic_in("/tu", "r1" if kind.per_robot else None), lambda d: None)
         for ros in (t.node.publishers[-1].qos, t.node.subscriptions[-1].qos):
             assert ros.history.name == "KEEP_LAST" and ros.depth == prof.depth
             assert ros.reliability.name == prof.reliability.upper()

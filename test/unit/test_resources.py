@@ -10,6 +10,7 @@ from taskupdate_ros import resources
 from taskupdate_ros.allocation import new_token, token_turn
 from taskupdate_ros.allocation.random_tables import random_team
 from taskupdate_ros.errors import TaskUpdateError
+from taskupdate_ros.kinds import KINDS
 
 ID_PATTERN = "^[A-Za-z0-9_][A-Za-z0-9_.:/-]{0,79}$"
 
@@ -20,9 +21,8 @@ def _schema_files():
 
 def test_schemas_are_package_data_and_valid():
     names = _schema_files()
-    assert {"common", "new_task", "token", "allocation", "robot_state", "event", "tables", "scenario", "task_order",
-            "order_request", "raft", "step_command", "step_feedback"} == {
-        n.removesuffix(".schema.json") for n in names}
+    # the message kinds' (the registry's), the definitions they share and the scenario file's: no other
+    assert {k.schema for k in KINDS.values()} | {"common.schema.json", "scenario.schema.json"} == set(names)
     for name in names:
         schema = resources.load_schema(name)
         assert schema["$id"].endswith("/msg_schemas/" + name)
@@ -33,9 +33,8 @@ def test_id_pattern_and_envelope_are_written_once():
     texts = {n: (resources.schema_dir() / n).read_text(encoding="utf-8") for n in _schema_files()}
     assert sum(t.count(json.dumps(ID_PATTERN)[1:-1]) for t in texts.values()) == 1
     assert sum(t.count("publication time, seconds") for t in texts.values()) == 1
-    for kind in ("new_task", "token", "allocation", "robot_state", "event", "tables", "task_order", "order_request",
-                 "raft", "step_command", "step_feedback"):
-        props = resources.load_schema(f"{kind}.schema.json")["properties"]
+    for kind in KINDS.values():
+        props = resources.load_schema(kind.schema)["properties"]
         for key in ("schema_version", "sender", "stamp", "auth"):
             assert props[key] == {"$ref": f"common.schema.json#/$defs/{key}"}, (kind, key)
 

@@ -1,4 +1,4 @@
-"""Options and helpers shared by the middleware sub-commands (robot, inject, watch, demo)."""
+"""Options and helpers shared by the middleware sub-commands (robot, team, inject, watch, dashboard, simulate, demo)."""
 
 from __future__ import annotations
 
@@ -27,9 +27,18 @@ def add_middleware_arguments(parser: argparse.ArgumentParser) -> None:
 LOG_LEVELS = ("DEBUG", "INFO", "WARNING", "ERROR")
 
 
-def add_log_level_argument(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("--log-level", type=str.upper, choices=LOG_LEVELS, default="INFO",
-                        help="log messages of this level and above go to stderr (default INFO)")
+def add_log_level_argument(parser: argparse.ArgumentParser, default: str = "INFO") -> None:
+    parser.add_argument("--log-level", type=str.upper, choices=LOG_LEVELS, default=default,
+                        help=f"log messages of this level and above go to stderr (default {default})")
+
+
+def add_node_arguments(parser: argparse.ArgumentParser, need_key: bool = True, log_level: str | None = None) -> None:
+    """The options of a command that joins the team: ``--log-level`` (where ``log_level`` gives its default),
+    ``--namespace`` and ``--transport``, the keys (``need_key``: this member's own private key too)."""
+    if log_level is not None:
+        add_log_level_argument(parser, log_level)
+    add_middleware_arguments(parser)
+    add_security_arguments(parser, need_key)
 
 
 def require_transport(name: str | None) -> str:
@@ -110,6 +119,19 @@ def topic_namespace(explicit: str | None, transport: Transport) -> str:
     from taskupdate_ros.transport.base import choose_namespace
 
     return choose_namespace(explicit, transport, ros_argv())
+
+
+def open_node(name: str | None, node_name: str, namespace: str | None = None,
+              **kwargs: Any) -> tuple[Transport, str]:
+    """A command's transport (``name``: ``--transport``, checked usable first) with SIGTERM ending its spin, and
+    the topic namespace its nodes use (:func:`topic_namespace` of ``--namespace``).  The caller shuts it down."""
+    transport = open_transport(name, node_name, **kwargs)
+    install_sigterm(transport)
+    try:
+        return transport, topic_namespace(namespace, transport)
+    except BaseException:
+        transport.shutdown()
+        raise
 
 
 def install_sigterm(transport: Transport) -> None:

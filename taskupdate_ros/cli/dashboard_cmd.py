@@ -14,15 +14,7 @@ import sys
 from typing import TYPE_CHECKING, Any
 
 from taskupdate_ros import validation
-from taskupdate_ros.cli._common import (
-    add_middleware_arguments,
-    add_security_arguments,
-    install_sigterm,
-    open_transport,
-    require_transport,
-    security_from_args,
-    topic_namespace,
-)
+from taskupdate_ros.cli._common import add_node_arguments, open_node, require_transport, security_from_args
 from taskupdate_ros.errors import TaskUpdateError
 
 if TYPE_CHECKING:
@@ -43,8 +35,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--lost-after", type=validation.number(0.1, 3600.0), default=3.0, metavar="S",
                         help="show a robot lost after this many seconds without a heartbeat (default 3)")
     parser.add_argument("--read-only", action="store_true", help="no inject form, even with an operator key")
-    add_middleware_arguments(parser)
-    add_security_arguments(parser)
+    add_node_arguments(parser)
     parser.add_argument("--as", dest="member", default=None, metavar="ID",
                         help="the operator whose key signs injected tasks (default: the --key's owner, else "
                              "operator)")
@@ -94,10 +85,8 @@ def run(args: argparse.Namespace) -> int:
         print("dashboard: INSECURE: messages are not verified" + ("" if operator is None else
               ", injected tasks are sent unsigned"), file=sys.stderr, flush=True)
     model = map_model(scenario)
-    transport = open_transport(args.transport, "taskupdate_dashboard")
-    install_sigterm(transport)
+    transport, namespace = open_node(args.transport, "taskupdate_dashboard", args.namespace)
     try:
-        namespace = topic_namespace(args.namespace, transport)
         op_name = None if operator is None else (getattr(operator, "member", None) or "operator")
         hello = {"map": model.to_json(), "namespace": namespace, "operator": op_name, "read_only_reason": why,
                  "insecure": bool(reader.insecure), "batch": args.batch, "lost_after": args.lost_after}

@@ -8,15 +8,7 @@ import sys
 from typing import Any
 
 from taskupdate_ros import validation
-from taskupdate_ros.cli._common import (
-    add_middleware_arguments,
-    add_security_arguments,
-    install_sigterm,
-    open_transport,
-    require_transport,
-    security_from_args,
-    topic_namespace,
-)
+from taskupdate_ros.cli._common import add_node_arguments, open_node, require_transport, security_from_args
 from taskupdate_ros.errors import TaskUpdateError
 from taskupdate_ros.modes import MODES
 
@@ -39,8 +31,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                              "--wait-at-step), as demo does: the paper's timing (waits up to --discovery-timeout)")
     parser.add_argument("--discovery-timeout", type=validation.number(0.0, 86400.0), default=10.0, metavar="S",
                         help="seconds to wait for robots before publishing anyway (default 10)")
-    add_middleware_arguments(parser)
-    add_security_arguments(parser)
+    add_node_arguments(parser)
     parser.add_argument("--as", dest="member", default=None, metavar="ID",
                         help="the operator (or robot) whose key signs the task (default: the --key's owner, else "
                              "operator)")
@@ -89,10 +80,8 @@ def run(args: argparse.Namespace) -> int:
     security = security_from_args(args, member, "inject")
     if security.insecure:
         print("inject: INSECURE: the task is sent unsigned (signed robots drop it)", file=sys.stderr)
-    transport = open_transport(args.transport, "taskupdate_inject")
-    install_sigterm(transport)
+    transport, namespace = open_node(args.transport, "taskupdate_inject", args.namespace)
     try:
-        namespace = topic_namespace(args.namespace, transport)
         inj = Injector(transport, namespace, security=security)
         mon = None
         if args.when_waiting:

@@ -9,9 +9,7 @@ from typing import Any
 
 from taskupdate_ros import validation
 from taskupdate_ros.cli._common import (
-    add_log_level_argument,
-    add_middleware_arguments,
-    add_security_arguments,
+    add_node_arguments,
     install_sigterm,
     open_transport,
     require_transport,
@@ -89,9 +87,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="compute tables in a thread of this process instead of a worker process (default: a "
                              "worker process, so heartbeats never wait for synthesis)")
     add_budget_arguments(parser, ros=True)
-    add_log_level_argument(parser)
-    add_middleware_arguments(parser)
-    add_security_arguments(parser)  # ROS parameters: keys, key, team, insecure
+    add_node_arguments(parser, log_level="INFO")  # security: the ROS parameters keys, key, team, insecure
 
 
 def cli_values(args: argparse.Namespace) -> dict[str, Any]:

@@ -15,15 +15,11 @@ from typing import Any
 
 from taskupdate_ros import validation
 from taskupdate_ros.cli._common import (
-    add_log_level_argument,
-    add_middleware_arguments,
-    add_security_arguments,
-    install_sigterm,
-    open_transport,
+    add_node_arguments,
+    open_node,
     require_transport,
     security_from_args,
     setup_logging,
-    topic_namespace,
 )
 
 
@@ -47,9 +43,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="seed of the failure schedule (default 0)")
     parser.add_argument("--duration", type=validation.number(0.0, 86400.0, exclusive_minimum=True), default=None,
                         metavar="S", help="exit after this many seconds (default: run until stopped)")
-    add_log_level_argument(parser)
-    add_middleware_arguments(parser)
-    add_security_arguments(parser, need_key=False)  # --keys DIR: DIR/<robot_id>.body.key signs each body
+    add_node_arguments(parser, need_key=False, log_level="INFO")  # --keys DIR: DIR/<robot_id>.body.key signs each body
 
 
 def run(args: argparse.Namespace) -> int:
@@ -70,8 +64,7 @@ def run(args: argparse.Namespace) -> int:
     base = security_from_args(args, None, "simulate", need_key=False)
     setup_logging(args.log_level, "simulate " + ("INSECURE " if base.insecure else ""))
     keys_dir = getattr(args, "keys", None)
-    transport = open_transport(chosen, "taskupdate_simulate")
-    install_sigterm(transport)
+    transport, ns = open_node(chosen, "taskupdate_simulate", args.namespace)
     try:
         codecs: dict[str, Codec] = {}
         for rid in robots:
@@ -81,7 +74,6 @@ def run(args: argparse.Namespace) -> int:
             sec = load_security(member=body_member(rid), keys_dir=keys_dir,
                                 what=f"simulate ({body_member(rid)}: `taskupdate keys init --bodies`)")
             codecs[rid] = Codec(sec, transport.now)
-        ns = topic_namespace(args.namespace, transport)
         sim = BodySimulator(transport, scenario, ns, robots, args.speed, args.action_time, faults, codecs,
                             on_pose=_pose_publisher(transport, ns))
         transport.logger.info("simulate: bodies of %s on %s/<robot>/step_command (%s transport, %.2f m/s)",

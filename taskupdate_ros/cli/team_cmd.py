@@ -14,19 +14,10 @@ import argparse
 import re
 
 from taskupdate_ros import validation
-from taskupdate_ros.cli._common import (
-    LOG_LEVELS,
-    add_middleware_arguments,
-    add_security_arguments,
-    install_sigterm,
-    open_transport,
-    security_from_args,
-    setup_logging,
-)
+from taskupdate_ros.cli._common import add_node_arguments, open_node, security_from_args, setup_logging
 from taskupdate_ros.cli.budget_args import add_budget_arguments, budget_from_args
 from taskupdate_ros.cli.robot_cmd import DURATION, TUNING_FLAGS, add_param_arguments, cli_values
 from taskupdate_ros.errors import TaskUpdateError
-from taskupdate_ros.transport.base import DEFAULT_NAMESPACE
 
 _RANGE = re.compile(r"^([A-Za-z_][A-Za-z0-9_]*?)(\d+)\.\.\1?(\d+)$")
 
@@ -66,11 +57,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="worker processes computing tables for all the robots of this process (default 2)")
     parser.add_argument("--duration", type=DURATION, default=None, metavar="S",
                         help="exit after this many seconds (default: run until stopped)")
-    parser.add_argument("--log-level", type=str.upper, choices=LOG_LEVELS, default="WARNING",
-                        help="log messages of this level and above go to stderr (default WARNING)")
     add_budget_arguments(parser)
-    add_middleware_arguments(parser)
-    add_security_arguments(parser, need_key=False)  # each robot signs with DIR/<robot id>.key
+    add_node_arguments(parser, need_key=False, log_level="WARNING")  # each robot signs with DIR/<robot id>.key
 
 
 def run(args: argparse.Namespace) -> int:
@@ -93,10 +81,9 @@ def run(args: argparse.Namespace) -> int:
     decode_cache.enable()  # one schema validation per sample for all the nodes of this process
     securities = [security_from_args(args, rid, f"team robot {rid}") for rid in ids]
     planners = [ScenarioPlanner(scenario, rid, budget=budget, pool=pool) for rid in ids]  # current plans first
-    transport = open_transport(args.transport, f"taskupdate_team_{ids[0]}")
-    install_sigterm(transport)
+    transport, namespace = open_node(args.transport, f"taskupdate_team_{ids[0]}", args.namespace)
     try:
-        nodes = [RobotNode(transport, p, args.namespace or DEFAULT_NAMESPACE, float(values["step_period"]),
+        nodes = [RobotNode(transport, p, namespace, float(values["step_period"]),
                            values["mode"], security=sec, admission=ros_params.admission(values),
                            **ros_params.node_options(values))
                  for p, sec in zip(planners, securities, strict=True)]

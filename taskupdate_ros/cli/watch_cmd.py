@@ -9,14 +9,7 @@ import time
 from typing import TYPE_CHECKING
 
 from taskupdate_ros import validation
-from taskupdate_ros.cli._common import (
-    add_middleware_arguments,
-    add_security_arguments,
-    install_sigterm,
-    open_transport,
-    security_from_args,
-    topic_namespace,
-)
+from taskupdate_ros.cli._common import add_node_arguments, open_node, security_from_args
 
 if TYPE_CHECKING:
     from taskupdate_ros.nodes.monitor import Monitor
@@ -32,19 +25,17 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--robots", type=validation.integer(1, 10_000), default=1, metavar="N",
                         help="with --once: wait for this many robots (default 1)")
     parser.add_argument("--json", action="store_true", help="print the state as JSON instead of the text view")
-    add_middleware_arguments(parser)
-    add_security_arguments(parser, need_key=False)
+    add_node_arguments(parser, need_key=False)
 
 
 def run(args: argparse.Namespace) -> int:
     from taskupdate_ros.nodes.monitor import Monitor
 
     security = security_from_args(args, None, "watch", need_key=False)
-    transport = open_transport(args.transport, "taskupdate_watch")
-    install_sigterm(transport)
+    transport, namespace = open_node(args.transport, "taskupdate_watch", args.namespace)
     tty = sys.stdout.isatty()
     try:
-        mon = Monitor(transport, topic_namespace(args.namespace, transport), security=security)
+        mon = Monitor(transport, namespace, security=security)
         if args.once:
             transport.spin(until=lambda: len(mon.robots) >= args.robots,
                            timeout=args.duration if args.duration is not None else 10.0)

@@ -13,12 +13,14 @@ It signs its feedback as each robot's body (member ``<robot_id>.body``) when giv
 
 from __future__ import annotations
 
+import argparse
 import math
 import random
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
 from typing import Any
 
+from taskupdate_ros import validation
 from taskupdate_ros.errors import MessageError, TaskUpdateError
 from taskupdate_ros.nodes import messages
 from taskupdate_ros.nodes.topic_executor import body_member, body_topics
@@ -48,42 +50,31 @@ class Faults:
         """From the command line: ``robot1:2`` (fail), ``robot1:2:room3`` (misroute), ``robot1:5:10`` (block)."""
         f = Faults(failure_rate=failure_rate, seed=seed)
         for text in fail_moves or []:
-            rid, n = _split(text, 2, "--fail-move ROBOT:N")
-            f.fail_moves.add((rid, _int(n, text)))
+            rid, n = _fields(text, "--fail-move ROBOT:N (N counted from 1)", str, MOVE)
+            f.fail_moves.add((rid, n))
         for text in misroute or []:
-            rid, n, region = _split(text, 3, "--misroute ROBOT:N:REGION")
-            f.misroute[(rid, _int(n, text))] = region
+            rid, n, region = _fields(text, "--misroute ROBOT:N:REGION (N counted from 1)", str, MOVE, str)
+            f.misroute[(rid, n)] = region
         for text in block or []:
-            rid, at, secs = _split(text, 3, "--block ROBOT:AT_S:SECONDS")
-            f.block.append((rid, _float(at, text), _float(secs, text)))
+            rid, at, secs = _fields(text, "--block ROBOT:AT_S:SECONDS", str, SECONDS, SECONDS)
+            f.block.append((rid, at, secs))
         return f
 
 
-def _split(text: str, n: int, form: str) -> list[str]:
+MOVE = validation.integer(1)  # a move's number (the first is 1)
+SECONDS = validation.number(0.0)
+
+
+def _fields(text: str, form: str, *parsers: Callable[[str], Any]) -> list[Any]:
+    """``text`` split at ``:`` into one field per parser, each parsed by it (the CLI's own number checks,
+    validation.integer / number); one line naming the flag's form otherwise."""
     parts = text.split(":")
-    if len(parts) != n or not all(parts):
+    if len(parts) != len(parsers) or not all(parts):
         raise TaskUpdateError(f"{text!r}: expected {form}")
-    return parts
-
-
-def _int(s: str, text: str) -> int:
     try:
-        v = int(s)
-    except ValueError:
-        raise TaskUpdateError(f"{text!r}: {s!r} is not a whole number") from None
-    if v < 1:
-        raise TaskUpdateError(f"{text!r}: moves are counted from 1")
-    return v
-
-
-def _float(s: str, text: str) -> float:
-    try:
-        v = float(s)
-    except ValueError:
-        raise TaskUpdateError(f"{text!r}: {s!r} is not a number") from None
-    if not math.isfinite(v) or v < 0:
-        raise TaskUpdateError(f"{text!r}: {s!r} must be a finite number >= 0")
-    return v
+        return [parse(part) for parse, part in zip(parsers, parts, strict=True)]
+    except argparse.ArgumentTypeError as exc:
+        raise TaskUpdateError(f"{text!r}: {exc}; expected {form}") from None
 
 
 @dataclass

@@ -16,22 +16,16 @@ import os
 import random
 import sys
 import time
-from dataclasses import dataclass
+from pathlib import Path
 
-from cyclonedds.core import Policy, Qos
-from cyclonedds.domain import DomainParticipant
-from cyclonedds.idl import IdlStruct
 from cyclonedds.pub import DataWriter
-from cyclonedds.sub import DataReader
-from cyclonedds.topic import Topic
 from cyclonedds.util import duration
 
+if __package__ in (None, ""):  # run as a script: test/ on the path, for the helpers package
+    sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+from helpers.plain_dds import PlainDds, Str  # noqa: E402 (plain cyclonedds, no project code)
+
 TOPICS = ("robot_state", "token", "tables", "allocation", "new_task", "task_order", "order_request", "events")
-
-
-@dataclass
-class Str(IdlStruct, typename="std_msgs::msg::dds_::String_"):
-    data: str
 
 
 def _forge(rng: random.Random, obj: dict) -> str:
@@ -56,20 +50,13 @@ def main() -> int:
     ap.add_argument("--seed", type=int, default=1)
     a = ap.parse_args()
     rng = random.Random(a.seed)
-    dp = DomainParticipant(a.domain)
-    wq = Qos(Policy.Reliability.Reliable(duration(seconds=1)), Policy.Durability.TransientLocal,  # matches every reader
-             Policy.History.KeepLast(64))
-    rq = Qos(Policy.Reliability.Reliable(duration(seconds=1)), Policy.Durability.Volatile,
-             Policy.History.KeepLast(100))
-    writers, readers = {}, {}
-    for name in TOPICS:
-        topic = Topic(dp, f"rt/{a.namespace.strip('/')}/{name}", Str)
-        writers[name] = DataWriter(dp, topic, qos=wq)
-        readers[name] = DataReader(dp, topic, qos=rq)
+    # transient-local writers match every reader of the team
+    dds = PlainDds(a.domain, TOPICS, namespace=a.namespace, reader_depth=100, writer_depth=64)
+    dds.advertise(*TOPICS)
     end = time.monotonic() + a.seconds
     if a.big:
-        return _big(writers["new_task"], a.big, a.big_mib, end)
-    return _flood(rng, writers, readers, a.rate, end)
+        return _big(dds.writer("new_task"), a.big, a.big_mib, end)
+    return _flood(rng, dds, a.rate, end)
 
 
 def _big(w: DataWriter, count: int, mib: float, end: float) -> int:
@@ -85,11 +72,11 @@ def _big(w: DataWriter, count: int, mib: float, end: float) -> int:
     return 0
 
 
-def _learn(rng: random.Random, readers: dict, templates: dict[str, list[dict]]) -> None:
-    for name, r in readers.items():  # keep learning: more senders, later steps
-        for s in r.take(N=50):
+def _learn(rng: random.Random, dds: PlainDds, templates: dict[str, list[dict]]) -> None:
+    for name in TOPICS:  # keep learning: more senders, later steps
+        for text in [s.data for s in dds.r[name].take(N=50)]:  # (not kept in dds.recorded: it runs for minutes)
             try:
-                obj = json.loads(s.data)
+                obj = json.loads(text)
             except ValueError:
                 continue
             if isinstance(obj, dict) and isinstance(obj.get("auth"), dict):
@@ -100,7 +87,7 @@ def _learn(rng: random.Random, readers: dict, templates: dict[str, list[dict]]) 
                     lst[rng.randrange(20)] = obj
 
 
-def _flood(rng: random.Random, writers: dict, readers: dict, rate: float, end: float) -> int:
+def _flood(rng: random.Random, dds: PlainDds, rate: float, end: float) -> int:
     templates: dict[str, list[dict]] = {}
     pool: list[tuple[str, str]] = []
     refresh = 0.0
@@ -109,7 +96,7 @@ def _flood(rng: random.Random, writers: dict, readers: dict, rate: float, end: f
     next_t = time.monotonic()
     period = 1.0 / rate if rate > 0 else 1.0
     while time.monotonic() < end:
-        _learn(rng, readers, templates)
+        _learn(rng, dds, templates)
         if not templates:
             time.sleep(0.05)
             next_t = time.monotonic()
@@ -126,7 +113,7 @@ def _flood(rng: random.Random, writers: dict, readers: dict, rate: float, end: f
                 time.sleep(min(next_t - now, 0.002))
                 continue
             name, text = pool[sent % len(pool)]
-            writers[name].write(Str(data=text))
+            dds.w[name].write(Str(data=text))
             sent += 1
             next_t += period
             if next_t < now - 0.5:  # fell behind: do not burst to catch up

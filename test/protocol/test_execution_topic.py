@@ -171,13 +171,26 @@ def test_sim_executor_is_the_timer_stepping():
     assert not bus.messages("/robot1/step_command")
 
 
-@pytest.mark.parametrize("text, problem", [("robot1", "ROBOT:N"), ("robot1:x", "not a whole number"),
-                                           ("robot1:0", "counted from 1")])
-def test_bad_fault_flags_are_one_line(text, problem):
+@pytest.mark.parametrize("flag, text, problem", [
+    ("fail_moves", "robot1", "expected --fail-move ROBOT:N"),
+    ("fail_moves", "robot1:x", "'robot1:x': not an integer: 'x'; expected --fail-move ROBOT:N"),
+    ("fail_moves", "robot1:0", r"must be >= 1 \(got 0\); expected --fail-move ROBOT:N \(N counted from 1\)"),
+    ("misroute", "robot1:0:room1", "must be >= 1"),
+    ("block", "robot1:5:-1", r"must be >= 0 \(got -1\); expected --block"),
+    ("block", "robot1:nan:1", "must be a finite number"),
+])
+def test_bad_fault_flags_are_one_line(flag, text, problem):
     from taskupdate_ros.errors import TaskUpdateError
 
-    with pytest.raises(TaskUpdateError, match=problem):
-        Faults.parse(fail_moves=[text])
+    with pytest.raises(TaskUpdateError, match=problem) as err:
+        Faults.parse(**{flag: [text]})
+    assert "\n" not in str(err.value)
+
+
+def test_fault_flags_parse():
+    f = Faults.parse(["robot1:2"], ["robot2:1:room3"], ["robot1:5:10.5"])
+    assert f.fail_moves == {("robot1", 2)} and f.misroute == {("robot2", 1): "room3"}
+    assert f.block == [("robot1", 5.0, 10.5)]
 
 
 def test_a_task_that_arrives_while_steps_are_in_flight_is_executed_from_where_the_robots_really_are():

@@ -259,14 +259,14 @@ def test_terms_order():
 
 
 def test_inject_prints_task_rejected(monkeypatch, capsys, tmp_path):
-    from taskupdate_ros.cli import inject_cmd
+    from taskupdate_ros.cli import _common
     from taskupdate_ros.cli.main import main
     from taskupdate_ros.security.keys import write_private_key
 
     team = Team(delay=30.0, admission=AdmissionLimits(per_operator=1, total=10))
     team.inj.publish(["F a"], task_id="first")  # the operator "injector" has its one task queued
     team.bus.run(duration=0.5)
-    monkeypatch.setattr(inject_cmd, "open_transport", lambda *a, **k: LocalTransport("taskupdate_inject", team.bus))
+    monkeypatch.setattr(_common, "open_transport", lambda *a, **k: LocalTransport("taskupdate_inject", team.bus))
     team.team.dump(tmp_path / "team.yaml")  # the CLI signs as the team's injector, from a keystore on disk
     write_private_key(tmp_path / "injector.key", team.keys["injector"])
     monkeypatch.setenv("TASKUPDATE_KEYS", str(tmp_path))

@@ -2,9 +2,9 @@
 recording of an earlier run replayed into a new run, a task id reused with other content, two live boots of
 one robot, a stolen robot key, origin floods.
 
-The recording and the replay use a plain cyclonedds reader and writer and no project code (as
-test/flood_procs.py's attackers do); robots are test/reliability_procs.py processes (the real RobotNode with
-fixed tables) or ``taskupdate robot`` processes with real synthesis for the paper's example.
+The recording and the replay use a plain cyclonedds reader and writer and no project code
+(test/helpers/plain_dds.py, as the other attackers do); robots are test/helpers/reliability_procs.py processes
+(the real RobotNode with fixed tables) or ``taskupdate robot`` processes with real synthesis for the paper's example.
 """
 
 
@@ -12,22 +12,17 @@ import json
 import subprocess
 import sys
 import time
-from dataclasses import dataclass
 from pathlib import Path
 
 import pytest
 
 pytest.importorskip("cyclonedds")
 
-from cyclonedds.core import Policy, Qos  # noqa: E402
-from cyclonedds.domain import DomainParticipant  # noqa: E402
-from cyclonedds.idl import IdlStruct  # noqa: E402
-from cyclonedds.pub import DataWriter  # noqa: E402
-from cyclonedds.sub import DataReader  # noqa: E402
-from cyclonedds.topic import Topic  # noqa: E402
-from cyclonedds.util import duration  # noqa: E402
 from helpers.dds_domain import pick_domain  # noqa: E402
+from helpers.plain_dds import PlainDds  # noqa: E402
 from helpers.reliability_procs import Fleet, dds_env  # noqa: E402
+
+from taskupdate_ros.kinds import KINDS  # noqa: E402
 
 pytestmark = [pytest.mark.dds, pytest.mark.timeout(300)]
 ROOT = Path(__file__).resolve().parents[2]
@@ -45,57 +40,14 @@ COSTS = {
 TASK = ["F a", "F b", "F c"]
 
 
-@dataclass
-class Str(IdlStruct, typename="std_msgs::msg::dds_::String_"):
-    data: str
-
-
-class Tap:
-    """A plain cyclonedds participant: a reader on every topic (recording) and a writer on every topic."""
-
-    def __init__(self, domain: int) -> None:
-        self.dp = DomainParticipant(domain)
-        rqos = Qos(Policy.Reliability.Reliable(duration(seconds=1)), Policy.Durability.Volatile,
-                   Policy.History.KeepLast(5000))
-        self.r = {n: DataReader(self.dp, Topic(self.dp, f"rt/taskupdate/{n}", Str), qos=rqos) for n in TOPICS}
-        self.w: dict[str, DataWriter] = {}
-        self.recorded: list[tuple[str, str]] = []
-
-    def record(self) -> None:
-        for name, reader in self.r.items():
-            self.recorded += [(name, s.data) for s in reader.take(N=5000)]
-
-    def close(self) -> None:
-        """Delete the participant (and its writers' transient-local history) now: a later test on the same
-        domain must not receive this one's recording."""
-        from cyclonedds.core import Entity
-
-        dp, self.dp, self.w, self.r = self.dp, None, {}, {}
-        if dp is not None:
-            Entity.__del__(dp)
-
-    def advertise(self, *topics: str) -> None:
-        for t in topics:
-            self._writer(t)
-
-    def send(self, topic: str, text: str) -> None:
-        self._writer(topic).write(Str(data=text))
-
-    def _writer(self, topic: str) -> DataWriter:
-        if topic not in self.w:
-            qos = Qos(Policy.Reliability.Reliable(duration(seconds=1)), Policy.Durability.TransientLocal,
-                      Policy.History.KeepLast(5000))
-            self.w[topic] = DataWriter(self.dp, Topic(self.dp, f"rt/taskupdate/{topic}", Str), qos=qos)
-        return self.w[topic]
-
-
 @pytest.fixture
 def taps():
-    """``taps(domain)`` -> a :class:`Tap`, closed after the test whatever happens."""
-    made: list[Tap] = []
+    """``taps(domain)`` -> a plain cyclonedds participant (no project code) reading every topic of TOPICS and
+    writing any (transient-local, history 5000), closed after the test whatever happens."""
+    made: list[PlainDds] = []
 
-    def make(domain: int) -> Tap:
-        made.append(Tap(domain))
+    def make(domain: int) -> PlainDds:
+        made.append(PlainDds(domain, TOPICS, reader_depth=5000, writer_depth=5000))
         return made[-1]
     yield make
     for t in made:
@@ -196,7 +148,7 @@ def test_a_recorded_run_replayed_into_the_next_run_changes_nothing(tmp_path, tap
         assert fleet.spin(lambda: all(fleet.state(r).get("allocated") == ["old-1"] for r in COSTS), 60), \
             logs(tmp_path / "run1")
         fleet.spin(timeout=1.0)
-        tap.record()
+        tap.record(5000)
     finally:
         for p in fleet.procs.values():  # SIGTERM: they keep their state (close) as a normal stop does
             if p.poll() is None:
@@ -319,7 +271,7 @@ def test_a_stolen_robot3_key_self_declares_no_right(tmp_path, taps):
         fleet.open_watch()
         assert fleet.wait_robots(timeout=60), logs(tmp_path)
         fleet.spin(timeout=2.0)
-        tap.record()
+        tap.record(5000)
         beats = [json.loads(t) for n, t in tap.recorded if n == "robot_state" and '"sender":"robot3"' in t]
         boot, seq = beats[-1]["auth"]["boot"], beats[-1]["auth"]["seq"] + 2000
 
@@ -327,7 +279,7 @@ def test_a_stolen_robot3_key_self_declares_no_right(tmp_path, taps):
             nonlocal seq
             seq += 1
             msg = {"schema_version": 2, "type": kind, "sender": "robot3", "stamp": time.time(), **body}
-            tap.send("events" if kind == "event" else kind, _sign(key, msg, boot, seq))
+            tap.send(KINDS[kind].topic, _sign(key, msg, boot, seq))
 
         fleet.inj.publish(TASK, task_id="t1")
         fleet.spin(timeout=0.3)

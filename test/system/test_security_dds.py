@@ -14,7 +14,6 @@ import json
 import secrets
 import sys
 import time
-from dataclasses import dataclass
 from pathlib import Path
 
 import pytest
@@ -22,14 +21,8 @@ import pytest
 pytest.importorskip("cyclonedds")
 
 from cryptography.hazmat.primitives.asymmetric.ed25519 import Ed25519PrivateKey  # noqa: E402
-from cyclonedds.core import Policy, Qos  # noqa: E402
-from cyclonedds.domain import DomainParticipant  # noqa: E402
-from cyclonedds.idl import IdlStruct  # noqa: E402
-from cyclonedds.pub import DataWriter  # noqa: E402
-from cyclonedds.sub import DataReader  # noqa: E402
-from cyclonedds.topic import Topic  # noqa: E402
-from cyclonedds.util import duration  # noqa: E402
-from helpers.dds_domain import pick_domain
+from helpers.dds_domain import pick_domain  # noqa: E402
+from helpers.plain_dds import PlainDds  # noqa: E402
 
 pytestmark = [pytest.mark.dds, pytest.mark.timeout(240)]
 ROOT = Path(__file__).resolve().parents[2]
@@ -38,33 +31,11 @@ CONFIG = ROOT / "config" / "cyclonedds_localhost.xml"
 TOPICS = ("new_task", "token", "allocation", "robot_state", "events", "tables")
 
 
-@dataclass
-class Str(IdlStruct, typename="std_msgs::msg::dds_::String_"):
-    data: str
-
-
-class Attacker:
-    """A plain cyclonedds participant: one reliable transient-local writer and one reader per topic."""
-
-    def __init__(self, domain: int) -> None:
-        self.dp = DomainParticipant(domain)
-        qos = Qos(Policy.Reliability.Reliable(duration(seconds=1)), Policy.Durability.TransientLocal,
-                  Policy.History.KeepLast(100))
-        rqos = Qos(Policy.Reliability.Reliable(duration(seconds=1)), Policy.Durability.Volatile,
-                   Policy.History.KeepLast(1000))
-        self.w, self.r = {}, {}
-        for name in TOPICS:
-            topic = Topic(self.dp, f"rt/taskupdate/{name}", Str)
-            self.w[name] = DataWriter(self.dp, topic, qos=qos)
-            self.r[name] = DataReader(self.dp, topic, qos=rqos)
-        self.captured: dict[str, list[str]] = {n: [] for n in TOPICS}
-
-    def send(self, topic: str, obj) -> None:
-        self.w[topic].write(Str(data=obj if isinstance(obj, str) else json.dumps(obj)))
-
-    def capture(self) -> None:
-        for name in TOPICS:
-            self.captured[name] += [s.data for s in self.r[name].take(N=1000)]
+def attacker(domain: int) -> PlainDds:
+    """A plain cyclonedds participant (no project code): a reliable transient-local writer and a reader per topic."""
+    a = PlainDds(domain, TOPICS, reader_depth=1000, writer_depth=100)
+    a.advertise(*TOPICS)
+    return a
 
 
 def forged(msg_type, sender, **body):
@@ -89,7 +60,7 @@ def fake_tables(robot, m=3, cost=-100.0):
             "costs": base64.b64encode(zlib.compress(struct.pack(f"<{len(masks)}d", *[cost] * len(masks)))).decode()}
 
 
-def hostile_wave(a: Attacker, tag: str, real_tid: str, stranger: Ed25519PrivateKey) -> None:
+def hostile_wave(a: PlainDds, tag: str, real_tid: str, stranger: Ed25519PrivateKey) -> None:
     """Every case of the issue's "Why" (unsigned, as a plain publisher can), plus foreign-key signatures."""
     esc = "\x1b[2J\x1b]0;pwned\x07room1"
     # a forged token for a task that does not exist, with robot1's "tables" at cost -100
@@ -142,7 +113,7 @@ def test_hostile_traffic_changes_no_allocation(tmp_path, monkeypatch):
     ids = sc.robot_ids
     procs = start_robots(str(PAPER), ids, env, tmp_path, 0.2, "token", wait_at_step=sc.new_task.after_steps)
     t = DdsTransport("test_security_watch", domain_id=domain)
-    a = Attacker(domain)
+    a = attacker(domain)
     stranger = Ed25519PrivateKey.generate()
     try:
         mon = Monitor(t, max_events=1000, security=load_security(need_key=False))
@@ -152,7 +123,7 @@ def test_hostile_traffic_changes_no_allocation(tmp_path, monkeypatch):
         while not all(r in mon.robots and mon.robots[r]["step"] >= sc.new_task.after_steps for r in ids):
             assert time.monotonic() < deadline and all(p.poll() is None for p in procs), sorted(mon.robots)
             t.spin(timeout=0.2)
-            a.capture()
+            a.record()
         hostile_wave(a, "pre", "it-1", stranger)
         for _ in range(10):  # heartbeats of the phantom for 2 s
             t.spin(timeout=0.2)
@@ -163,14 +134,14 @@ def test_hostile_traffic_changes_no_allocation(tmp_path, monkeypatch):
         while not mon.all_switched_and_complete(tid, ids):
             assert time.monotonic() < deadline, json.dumps(mon.robots)[:2000]
             t.spin(timeout=0.2)
-            a.capture()
-        a.capture()
+            a.record()
+        a.record()
         assert mon.allocations[tid]["alpha"] == ["robot1", "robot1", "robot2"]
         # replay captured genuine messages: tokens, heartbeats, events, the allocation, tables
-        genuine = {k: v for k, v in a.captured.items() if v}
-        assert {"token", "robot_state", "allocation", "tables"} <= set(genuine), sorted(genuine)
+        genuine = {k for k in TOPICS if a.texts(k)}
+        assert {"token", "robot_state", "allocation", "tables"} <= genuine, sorted(genuine)
         for topic in ("token", "robot_state", "events", "allocation", "tables", "new_task"):
-            for text in a.captured[topic][-30:]:
+            for text in a.texts(topic)[-30:]:
                 a.send(topic, text)
         t.spin(timeout=3.0)
         # --- nothing forged was adopted
@@ -205,6 +176,7 @@ def test_hostile_traffic_changes_no_allocation(tmp_path, monkeypatch):
         assert "robot0" in naive.robots  # (the insecure monitor did take the phantom: its text was cleaned)
         assert all(p.poll() is None for p in procs)
     finally:
+        a.close()
         t.shutdown()
         stop_processes(procs)
         if "--keep" in sys.argv:

@@ -18,7 +18,7 @@ import pytest
 
 pytest.importorskip("cyclonedds")
 
-from helpers.dds_domain import pick_domain  # noqa: E402
+from helpers.dds_domain import use_dds_domain  # noqa: E402
 from helpers.plain_dds import PlainDds  # noqa: E402
 from helpers.reliability_procs import Fleet, dds_env  # noqa: E402
 
@@ -27,7 +27,6 @@ from taskupdate_ros.kinds import KINDS  # noqa: E402
 pytestmark = [pytest.mark.dds, pytest.mark.timeout(300)]
 ROOT = Path(__file__).resolve().parents[2]
 PAPER = ROOT / "config" / "paper_example.yaml"
-CONFIG = ROOT / "config" / "cyclonedds_localhost.xml"
 TOPICS = ("new_task", "token", "allocation", "robot_state", "events", "tables", "task_order", "order_request")
 FAKETIME_LIBS = [Path("/usr/lib/x86_64-linux-gnu/faketime/libfaketime.so.1"),
                  Path("/usr/lib/aarch64-linux-gnu/faketime/libfaketime.so.1"),
@@ -71,7 +70,7 @@ def test_robots_two_minutes_apart_allocate_the_papers_alpha_once_and_the_skew_is
     """robot2's wall clock 120 s ahead, robot3's 120 s behind (libfaketime; monotonic clocks untouched, as on
     real hosts), robot1 and the operator on time; real synthesis: the paper's alpha [robot1, robot1, robot2],
     one allocation, every robot's clock_skew report, and inject's own line."""
-    from taskupdate_ros.cli.demo_cmd import robot_env, start_robots, stop_processes
+    from taskupdate_ros.cli.demo_cmd import start_robots, stop_processes
     from taskupdate_ros.model import load_scenario
     from taskupdate_ros.nodes.monitor import Monitor
     from taskupdate_ros.security import load_security
@@ -80,11 +79,8 @@ def test_robots_two_minutes_apart_allocate_the_papers_alpha_once_and_the_skew_is
     lib = faketime_lib()
     if lib is None:
         pytest.skip("libfaketime is not installed (Debian: apt-get install faketime)")
-    domain = pick_domain()
-    env = robot_env(domain)
-    env["CYCLONEDDS_URI"] = CONFIG.as_uri()
-    for k in ("ROS_DOMAIN_ID", "CYCLONEDDS_URI"):
-        monkeypatch.setenv(k, env[k])
+    env = use_dds_domain(monkeypatch)
+    domain = int(env["ROS_DOMAIN_ID"])
     sc = load_scenario(PAPER)
     procs = []
     for rid, fake in (("robot1", None), ("robot2", "+120"), ("robot3", "-120")):

@@ -9,46 +9,37 @@ import os
 import subprocess
 import sys
 import time
-from dataclasses import dataclass
 from pathlib import Path
 
 import pytest
 import yaml
-from helpers.dds_domain import pick_domain
+from helpers.dds_domain import use_dds_domain
 
 pytest.importorskip("cyclonedds")
 
 from cyclonedds.core import Policy, Qos  # noqa: E402
 from cyclonedds.domain import DomainParticipant  # noqa: E402
-from cyclonedds.idl import IdlStruct  # noqa: E402
 from cyclonedds.sub import DataReader  # noqa: E402
 from cyclonedds.topic import Topic  # noqa: E402
 from cyclonedds.util import duration  # noqa: E402
+from helpers.plain_dds import Str as String_  # noqa: E402 (std_msgs/String written out once)
 
 from taskupdate_ros.allocation import token_allocate  # noqa: E402
-from taskupdate_ros.cli.demo_cmd import robot_env, start_robots, stop_processes  # noqa: E402
+from taskupdate_ros.cli.demo_cmd import start_robots, stop_processes  # noqa: E402
 from taskupdate_ros.model import load_scenario  # noqa: E402
 from taskupdate_ros.synthesis import synthesize_robot  # noqa: E402
 
 pytestmark = [pytest.mark.dds, pytest.mark.slow]
 ROOT = Path(__file__).resolve().parents[2]
 PAPER = ROOT / "config" / "paper_example.yaml"
-CONFIG = ROOT / "config" / "cyclonedds_localhost.xml"
 
 
-@dataclass
-class String_(IdlStruct, typename="std_msgs::msg::dds_::String_"):  # noqa: N801 - what ROS 2 calls it
-    data: str
 
 
 @pytest.fixture
 def dds_env(monkeypatch, tmp_path):
-    domain = pick_domain()
-    env = robot_env(domain)
-    env["CYCLONEDDS_URI"] = CONFIG.as_uri()
-    for k in ("ROS_DOMAIN_ID", "CYCLONEDDS_URI", "TASKUPDATE_TRANSPORT"):
-        monkeypatch.setenv(k, env[k])
-    return env, domain
+    env = use_dds_domain(monkeypatch)
+    return env, int(env["ROS_DOMAIN_ID"])
 
 
 def inject_cli(env, *args, timeout=90):

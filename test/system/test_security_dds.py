@@ -21,13 +21,12 @@ import pytest
 pytest.importorskip("cyclonedds")
 
 from cryptography.hazmat.primitives.asymmetric.ed25519 import Ed25519PrivateKey  # noqa: E402
-from helpers.dds_domain import pick_domain  # noqa: E402
+from helpers.dds_domain import use_dds_domain  # noqa: E402
 from helpers.plain_dds import PlainDds  # noqa: E402
 
 pytestmark = [pytest.mark.dds, pytest.mark.timeout(240)]
 ROOT = Path(__file__).resolve().parents[2]
 PAPER = ROOT / "config" / "paper_example.yaml"
-CONFIG = ROOT / "config" / "cyclonedds_localhost.xml"
 TOPICS = ("new_task", "token", "allocation", "robot_state", "events", "tables")
 
 
@@ -97,18 +96,15 @@ def hostile_wave(a: PlainDds, tag: str, real_tid: str, stranger: Ed25519PrivateK
 
 
 def test_hostile_traffic_changes_no_allocation(tmp_path, monkeypatch):
-    from taskupdate_ros.cli.demo_cmd import robot_env, start_robots, stop_processes
+    from taskupdate_ros.cli.demo_cmd import start_robots, stop_processes
     from taskupdate_ros.model import load_scenario
     from taskupdate_ros.nodes.injector import Injector
     from taskupdate_ros.nodes.monitor import Monitor
     from taskupdate_ros.security import load_security
     from taskupdate_ros.transport.dds import DdsTransport
 
-    domain = pick_domain()
-    env = robot_env(domain)
-    env["CYCLONEDDS_URI"] = CONFIG.as_uri()
-    for k in ("ROS_DOMAIN_ID", "CYCLONEDDS_URI"):
-        monkeypatch.setenv(k, env[k])
+    env = use_dds_domain(monkeypatch)
+    domain = int(env["ROS_DOMAIN_ID"])
     sc = load_scenario(PAPER)
     ids = sc.robot_ids
     procs = start_robots(str(PAPER), ids, env, tmp_path, 0.2, "token", wait_at_step=sc.new_task.after_steps)

@@ -2,7 +2,6 @@
 
 import os
 import time
-from dataclasses import dataclass
 from pathlib import Path
 
 import pytest
@@ -13,11 +12,11 @@ pytest.importorskip("cyclonedds")
 from cyclonedds.builtin import BuiltinDataReader, BuiltinTopicDcpsParticipant, BuiltinTopicDcpsPublication  # noqa: E402
 from cyclonedds.core import Policy, Qos  # noqa: E402
 from cyclonedds.domain import DomainParticipant  # noqa: E402
-from cyclonedds.idl import IdlStruct  # noqa: E402
 from cyclonedds.pub import DataWriter  # noqa: E402
 from cyclonedds.sub import DataReader  # noqa: E402
 from cyclonedds.topic import Topic  # noqa: E402
 from cyclonedds.util import duration  # noqa: E402
+from helpers.plain_dds import Str as PlainString  # noqa: E402 (std_msgs/String written out once)
 
 from taskupdate_ros.transport.dds import USER_DATA, DdsTransport, dds_topic_name, domain_id_from_env  # noqa: E402
 
@@ -25,9 +24,6 @@ pytestmark = pytest.mark.dds
 CONFIG = Path(__file__).resolve().parents[2] / "config" / "cyclonedds_localhost.xml"
 
 
-@dataclass
-class PlainString(IdlStruct, typename="std_msgs::msg::dds_::String_"):
-    data: str
 
 
 @pytest.fixture

@@ -14,7 +14,6 @@ import signal
 import subprocess
 import sys
 import time
-from dataclasses import dataclass
 from pathlib import Path
 
 import pytest
@@ -24,11 +23,11 @@ pytest.importorskip("cyclonedds")
 from cyclonedds._clayer import ddspy_write  # noqa: E402
 from cyclonedds.core import Policy, Qos  # noqa: E402
 from cyclonedds.domain import DomainParticipant  # noqa: E402
-from cyclonedds.idl import IdlStruct  # noqa: E402
 from cyclonedds.pub import DataWriter  # noqa: E402
 from cyclonedds.topic import Topic  # noqa: E402
 from helpers.dds_domain import use_dds_domain
 from helpers.paper_tasks import EXTRA, MORE  # noqa: E402
+from helpers.plain_dds import Str as String_  # noqa: E402 (std_msgs/String written out once)
 from helpers.reliability_procs import env_security  # noqa: E402
 
 from taskupdate_ros.cli.demo_cmd import start_robots, stop_processes  # noqa: E402
@@ -41,9 +40,6 @@ TRANSIENT = ("new_task", "allocation")
 NOT_UTF8 = b'{"schema_version":1,"type":"new_task","sender":"x\xff\xfe","stamp":1,"task_id":"bad\xc3\x28"}'
 
 
-@dataclass
-class String_(IdlStruct, typename="std_msgs::msg::dds_::String_"):  # noqa: N801 - what ROS 2 calls it
-    data: str
 
 
 def xcdr1_string(payload: bytes) -> bytes:

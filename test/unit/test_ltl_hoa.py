@@ -1,9 +1,9 @@
 """HOA v1: exporter output against hand-checked texts, the specification's examples, round trips."""
 
-import itertools
 import random
 
 import pytest
+from helpers.lassos import all_lassos
 
 from taskupdate_ros.errors import TaskUpdateError
 from taskupdate_ros.ltl import Buchi, Guard, from_hoa, holds, parse, to_hoa, translate
@@ -162,15 +162,6 @@ State: 2
 """
 
 
-def _lassos(atoms, max_prefix=2, max_cycle=2):
-    letters = [frozenset(c) for r in range(len(atoms) + 1) for c in itertools.combinations(atoms, r)]
-    for lp in range(max_prefix + 1):
-        for lc in range(1, max_cycle + 1):
-            for u in itertools.product(letters, repeat=lp):
-                for v in itertools.product(letters, repeat=lc):
-                    yield list(u), list(v)
-
-
 def test_exporter_hand_checked_gfa():
     a = "a"
     b = Buchi(("a",), 2, 0, frozenset({1}),
@@ -198,7 +189,7 @@ def test_spec_wring_example_import_and_export():
     b = from_hoa(SPEC_WRING_GFA)
     assert b.num_states == 3 and b.initial == 2 and b.accepting == {0}
     assert to_hoa(b) == EXPECTED_WRING_EXPORT
-    for u, v in _lassos(["a"], 3, 3):
+    for u, v in all_lassos(["a"], 3, 3):
         assert b.accepts_lasso(u, v) == holds("GF a", u, v)
 
 
@@ -208,11 +199,11 @@ def test_spec_wring_example_import_and_export():
 def test_spec_buchi_examples_accept_the_language_of_their_name(text, formula):
     b = from_hoa(text)
     atoms = sorted(parse(formula).atoms())
-    for u, v in _lassos(atoms):
+    for u, v in all_lassos(atoms):
         assert b.accepts_lasso(u, v) == holds(formula, u, v), (u, v)
     # and survive a round trip through our exporter
     b2 = from_hoa(to_hoa(b))
-    for u, v in _lassos(atoms):
+    for u, v in all_lassos(atoms):
         assert b2.accepts_lasso(u, v) == b.accepts_lasso(u, v)
 
 
@@ -220,7 +211,7 @@ def test_implicit_labels_follow_ltl2dstar_order():
     text = 'HOA: v1\nStates: 2\nStart: 0\nAcceptance: 1 Inf(0)\nAP: 1 "a"\n--BODY--\n' \
            "State: 0\n 0 1\nState: 1 {0}\n 0 1\n--END--\n"
     b = from_hoa(text)  # letter 0 = {} -> 0, letter 1 = {a} -> 1: this is GF a
-    for u, v in _lassos(["a"]):
+    for u, v in all_lassos(["a"]):
         assert b.accepts_lasso(u, v) == holds("GF a", u, v)
 
 

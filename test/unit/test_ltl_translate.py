@@ -1,11 +1,11 @@
 """Translation: the paper's formulas as fixed cases, automaton shape, exhaustive small-word checks, timing."""
 
 import gc
-import itertools
 import time
 from pathlib import Path
 
 import pytest
+from helpers.lassos import all_lassos
 
 from taskupdate_ros.errors import TaskUpdateError
 from taskupdate_ros.ltl import Buchi, holds, parse, translate
@@ -58,15 +58,6 @@ def test_paper_formulas_fixed_cases(text, prefix, cycle, expected):
     assert translate(text, backend="builtin").accepts_lasso(prefix, cycle) is expected
 
 
-def _all_lassos(atoms, max_prefix, max_cycle):
-    letters = [frozenset(c) for r in range(len(atoms) + 1) for c in itertools.combinations(atoms, r)]
-    for lp in range(max_prefix + 1):
-        for lc in range(1, max_cycle + 1):
-            for u in itertools.product(letters, repeat=lp):
-                for v in itertools.product(letters, repeat=lc):
-                    yield list(u), list(v)
-
-
 @pytest.mark.parametrize("text", [EQ1, EQ10, EQ12, "G(a -> F b)", "GF a & GF b", "a U (b R c)", "X(a W !b)"])
 def test_exhaustive_short_lassos_over_the_formula_atoms(text):
     """Every lasso with prefix <= 2 and cycle <= 2 letters over the formula's own atoms."""
@@ -74,7 +65,7 @@ def test_exhaustive_short_lassos_over_the_formula_atoms(text):
     atoms = sorted(parse(text).atoms())
     assert len(atoms) <= 4
     n = 0
-    for u, v in _all_lassos(atoms, 2 if len(atoms) <= 3 else 1, 2 if len(atoms) <= 3 else 1):
+    for u, v in all_lassos(atoms, 2 if len(atoms) <= 3 else 1, 2 if len(atoms) <= 3 else 1):
         assert b.accepts_lasso(u, v) == holds(text, u, v), (u, v)
         n += 1
     assert n > 0

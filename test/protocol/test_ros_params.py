@@ -133,6 +133,8 @@ def test_retune_restarts_the_heartbeat_and_changes_the_periods_and_mode():
     assert node.step_period == 1.0 and node.mode == node.runner.mode == "token+optimal"
     assert node.members.config.liveness_timeout == node.tokens.config.liveness_timeout == 1.5
     assert node.order.config is node.config  # the task order's fetch and takeover periods follow too
+    # one reference: the duties read their shared context's config, which a retune changes (it went stale before)
+    assert node.tokens.ctx is node.order.ctx and node.tokens.ctx.config is node.config
     assert node.events.rate == 20.0
     with pytest.raises(TaskUpdateError, match="unknown allocation mode 'bogus'"):
         node.retune(mode="bogus")

@@ -42,8 +42,10 @@ class Injector:
         self.codec = messages.Codec(security, transport.monotonic)
         self.sender = security.member if self.codec.signer is not None and security and security.member else sender
         self.topics = {k: topic_name(namespace, k)
-                       for k in ("new_task", "allocation", "robot_state", "events", "task_order")}
+                       for k in ("new_task", "allocation", "robot_state", "events", "task_order", "cancel")}
         self.t.advertise(self.topics["new_task"])
+        self.t.advertise(self.topics["cancel"])
+        self.cancel_acks: dict[str, dict[str, dict[str, Any]]] = {}  # cancel id -> robot -> its ack event
         self.robots: dict[str, float] = {}
         self.clocks = ClockOffsets(transport.wall)  # each robot's wall clock against this host's
         self.published_at: dict[str, float] = {}  # task_id -> when I published it (monotonic)
@@ -79,6 +81,10 @@ class Injector:
         except MessageError:
             return
         self.events.append(msg)
+        if msg["kind"] in ("task_cancelled", "cancel_refused"):
+            cid = (msg.get("details") or {}).get("cancel_id")
+            if isinstance(cid, str) and cid in self.cancel_acks:
+                self.cancel_acks[cid][msg["sender"]] = msg
         if msg["kind"] in ("task_received", "task_rejected") and msg.get("task_id"):
             self.acks.setdefault(msg["task_id"], set()).add(msg["sender"])
         details = msg.get("details") or {}
@@ -192,3 +198,21 @@ class Injector:
         """The allocation, or None on timeout or when every robot rejected the task."""
         self.t.spin(until=lambda: task_id in self.allocations or self.rejected_by_all(task_id), timeout=timeout)
         return self.allocations.get(task_id)
+
+    # ------------------------------------------------------------------------------------------ cancel
+    def cancel(self, task_id: str, subtasks: Sequence[int] | None = None) -> str:
+        """Publish a cancel of ``task_id`` (``subtasks``: only those); returns its cancel id."""
+        cid = f"cancel-{secrets.token_hex(6)}"
+        extra: dict[str, Any] = {"subtasks": sorted(set(subtasks))} if subtasks else {}
+        msg = messages.make("cancel", self.sender, self.t.wall(), task_id=task_id, cancel_id=cid, **extra)
+        self.cancel_acks[cid] = {}
+        while len(self.cancel_acks) > MAX_CANDIDATES:
+            del self.cancel_acks[next(iter(self.cancel_acks))]
+        self.t.publish(self.topics["cancel"], self.codec.encode("cancel", msg))
+        return cid
+
+    def wait_for_cancel(self, cancel_id: str, timeout: float = 10.0) -> dict[str, dict[str, Any]]:
+        """Until every robot heard from (at least one) acknowledged the cancel: robot -> its ack event."""
+        acks = self.cancel_acks.setdefault(cancel_id, {})
+        self.t.spin(until=lambda: bool(acks) and set(self.robots) <= set(acks), timeout=timeout)
+        return dict(acks)

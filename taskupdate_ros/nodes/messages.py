@@ -25,7 +25,8 @@ from taskupdate_ros.security import AuthError, Security, SignatureMemo, Signer, 
 SCHEMA_VERSION = 2
 MESSAGE_TYPES = ("new_task", "token", "allocation", "robot_state", "event", "tables",
                  "task_order", "order_request",  # these two: nodes/task_order.py
-                 "raft")  # the quorum-committed log (nodes/consensus_node.py, docs/PROTOCOL.md)
+                 "raft",  # the quorum-committed log (nodes/consensus_node.py, docs/PROTOCOL.md)
+                 "cancel")  # an operator withdraws a task or sub-tasks (nodes/cancellation.py)
 # a robot and its body, on per-robot topics <ns>/<robot>/step_command and .../step_feedback (nodes/executor.py,
 # docs/EXECUTION.md); not among MESSAGE_TYPES, which every robot node publishes and subscribes team-wide
 BODY_TYPES = ("step_command", "step_feedback")

@@ -37,7 +37,7 @@ from typing import Any, NamedTuple
 from taskupdate_ros.allocation import TablesMissing, Token, TokenError
 from taskupdate_ros.errors import MessageError, TaskUpdateError
 from taskupdate_ros.modes import DEFAULT_MODE, MODES  # the allocation modes (one definition)
-from taskupdate_ros.nodes import body, decode_cache, messages, recovery, state
+from taskupdate_ros.nodes import body, cancellation, decode_cache, messages, recovery, state
 from taskupdate_ros.nodes.clocks import DEFAULT_BOUND
 from taskupdate_ros.nodes.clocks import describe as describe_skew
 from taskupdate_ros.nodes.context import NodeContext
@@ -129,6 +129,7 @@ class RobotNode:
         self.boot = self.members.boot
         self.book = TaskBook()
         self.ledger = recovery.Ledger()
+        self.cancels = cancellation.Cancellations()  # cancelled tasks, completed sub-tasks (_apply_cancel)
         self.events = EventPublisher(self._publish, transport.logger, transport.monotonic, self.config.event_rate)
         self.event = self.events.publish
         ctx = NodeContext(self.robot_id, self.config, transport.monotonic, self.members, self._publish, self.event,
@@ -163,7 +164,7 @@ class RobotNode:
         for kind, handler in (("allocation", self._on_allocation), ("task_order", self.order.on_task_order),
                               ("new_task", self._on_new_task_msg), ("order_request", self.order.on_order_request),
                               ("tables", self._on_tables), ("token", self._on_token),
-                              ("robot_state", self._on_robot_state)):
+                              ("robot_state", self._on_robot_state), ("cancel", self._on_cancel)):
             self.t.subscribe(self.topics[kind], self._receiver(kind, handler))
         self.t.on_invalid_sample(lambda topic, reason: self.event(
             "invalid_message", f"dropped a sample on {topic}: {reason}", "warning", topic=topic))
@@ -736,6 +737,7 @@ class RobotNode:
                 self._internal_error("executing a step", exc)
                 run.status = "error"
             self.step += 1
+        self._complete_finished()
         self._publish_state()
         rec = self.book.current_record()
         if rec is not None and rec.token.held is not None:  # a turn deferred while I was silent
@@ -801,6 +803,7 @@ class RobotNode:
                       tables_ready=bool(cur is not None and cur.tables is not None),
                       token=cur.task_id if cur is not None and cur.token.held is not None else None,
                       queued=self.queued(), boot=self.boot, allocated=self.book.allocated_ids(),
+                      tasks=cancellation.task_report(self),
                       **({"insecure": True} if self.insecure else {}), **self._wants_tables(),
                       **({"team_digest": self.team_digest} if self.team_digest else {}),
                       **(self.body.heartbeat() if self.body is not None else {}),
@@ -816,3 +819,34 @@ class RobotNode:
                 wants.setdefault(tid, set()).update(r for r in item.missing_tables if r != self.robot_id)
         out = [{"task_id": tid, "robots": sorted(rs)[:128]} for tid, rs in wants.items() if rs]
         return {"wants_tables": out} if out else {}
+
+    # ------------------------------------------------------------------------------------------ cancellation
+    # (issue 25: nodes/cancellation.py; with the quorum log, _apply_cancel moves to the committed entry's apply)
+    def _on_cancel(self, msg: dict[str, Any], text: str | None) -> None:
+        """An operator's cancel (the codec admits only operators): applied once per cancel_id, acknowledged."""
+        if self.cancels.seen(msg["cancel_id"]):
+            return  # (a transient-local replay or a second copy)
+        out = self._apply_cancel(msg["task_id"], msg.get("subtasks"))
+        if out.status == "cancelled":
+            self.event("task_cancelled", f"{self.robot_id} cancelled {out.task_id} sub-tasks {out.subtasks} "
+                       f"({out.state}): dropped {out.dropped}, cost {out.cost_before} -> {out.cost_after}",
+                       task_id=out.task_id, cancel_id=msg["cancel_id"], operator=msg["sender"], **out.details())
+        else:
+            self.event("cancel_refused", f"{self.robot_id} refused to cancel {out.task_id}: {out.detail}", "warning",
+                       task_id=out.task_id, cancel_id=msg["cancel_id"], operator=msg["sender"], **out.details())
+
+    def _apply_cancel(self, task_id: str, subtasks: list[int] | None) -> cancellation.CancelOutcome:
+        """Withdraw ``task_id`` (``subtasks``: only those; None: all) on this robot (nodes/cancellation.py)."""
+        out = cancellation.apply_cancel(self, task_id, subtasks)
+        self._publish_state()
+        return out
+
+    def _complete_finished(self) -> None:
+        """Finite sub-tasks the executed word satisfies for good are complete: reported, no longer planned for."""
+        try:
+            for tid, j, before, after in cancellation.complete_finished(self):
+                self.event("subtask_complete", f"{self.robot_id} completed sub-task {j} of {tid}: satisfied by the "
+                           f"executed word whatever follows; remaining cost {before} -> {after}", task_id=tid,
+                           subtask=j, cost_before=before, cost_after=after)
+        except Exception as exc:
+            self._internal_error("checking completed sub-tasks", exc)

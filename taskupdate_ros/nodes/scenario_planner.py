@@ -267,6 +267,9 @@ class ScenarioPlanner:
         if plan is None:
             raise TaskUpdateError(f"robot {robot_id}: its current task has no behaviour in {scenario.source}")
         self.state = start_execution(self.model, plan)
+        # per component of state.automata: None (the robot's own task) or [task_id, sub-task, step it started on];
+        # the task id is filled in by nodes/cancellation.py (claim) right after the switch that added it
+        self.tags: list[list[Any] | None] = [None] * len(self.state.automata)
         self.assigned: list[int] = []
         self.subtasks: list[str] = []
         self.switch_step: int | None = None
@@ -364,7 +367,10 @@ class ScenarioPlanner:
             if subset:
                 raise TaskUpdateError(f"no behaviour for sub-tasks {sorted(subset)}")
             return  # nothing new and no re-planned behaviour: keep the current one
+        n_old = len(self.state.automata)
         self.state = adopt(self.state, plan)
+        self.tags = ([*self.tags, *[None] * n_old][:n_old]
+                     + [[None, r, self.state.step] for r in plan.roles[n_old:]])
         self.assigned = sorted(subset)
         self.subtasks = list(subtasks)
         self.switch_step = self.state.step

@@ -60,12 +60,12 @@ AUTH_FIELD = "auth"
 ROLE_TYPES: dict[str, frozenset[str]] = {
     "robot": frozenset({"token", "allocation", "robot_state", "tables", "event", "new_task", "task_order",
                         "order_request", "step_command", "raft"}),
-    "operator": frozenset({"new_task"}),
+    "operator": frozenset({"new_task", "cancel"}),  # cancel: nodes/cancellation.py
     # a robot's body (its robot stack, or `taskupdate simulate`): member <robot_id>.body, answers only the steps
     # of that robot (nodes/topic_executor.py checks the name); never holds a robot's key
     "body": frozenset({"step_feedback"}),
 }
-DURABLE = frozenset({"new_task", "allocation", "tables", "task_order"})
+DURABLE = frozenset({"new_task", "allocation", "tables", "task_order", "cancel"})
 # the reasons only a forger produces (a real member's message may be stale, a replay or a duplicate, but is never
 # unsigned where the team runs secure, from a name outside the team file or badly signed): a transport may stop
 # spending time on the writer that sent it (transport.base.Transport.reject_sample)

@@ -20,7 +20,7 @@ from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 from typing import Any
 
-TOPICS = ("new_task", "token", "allocation", "robot_state", "events", "task_order", "order_request", "raft")
+TOPICS = ("new_task", "token", "allocation", "robot_state", "events", "task_order", "order_request", "raft", "cancel")
 BODY_TOPICS = ("step_command", "step_feedback")  # per robot: <namespace>/<robot_id>/step_command, .../step_feedback
 DEFAULT_NAMESPACE = "/taskupdate"
 TRANSPORTS = ("auto", "rclpy", "dds", "local")
@@ -63,6 +63,8 @@ TOPIC_QOS: dict[str, QosProfile] = {
     "order_request": QosProfile("reliable", "volatile", 50),
     # the quorum-committed log (docs/PROTOCOL.md): resent by the protocol itself, never replayed to late joiners
     "raft": QosProfile("reliable", "volatile", 100),
+    # an operator's cancellation (nodes/cancellation.py): late joiners (a restarted robot) get it while its writer lives
+    "cancel": QosProfile("reliable", "transient_local", 64),
     # a robot and its body (docs/EXECUTION.md): never replayed (a stale step must not move a robot)
     "step_command": QosProfile("reliable", "volatile", 10),
     "step_feedback": QosProfile("reliable", "volatile", 50),

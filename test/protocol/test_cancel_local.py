@@ -1,0 +1,102 @@
+"""Cancelling tasks and sub-tasks, completion of finite sub-tasks and the heartbeat's task report (issue 25), on the
+local bus with the real planner of the paper's example (nodes/cancellation.py).  The DDS-process versions are in
+test/system/test_cancel_dds.py."""
+
+from __future__ import annotations
+
+import pytest
+from helpers.local_team import LocalTeam
+from helpers.paper_tasks import PAPER
+
+from taskupdate_ros.model import load_scenario
+from taskupdate_ros.nodes.scenario_planner import ScenarioPlanner
+
+SC = load_scenario(PAPER)
+IDS = SC.robot_ids
+
+
+def _team(**kw) -> LocalTeam:
+    return LocalTeam({r: {} for r in IDS}, planner=lambda r: ScenarioPlanner(SC, r), mode="token+optimal",
+                     wait_at_step=SC.new_task.after_steps, **kw)
+
+
+def _allocated(team: LocalTeam, tid: str) -> bool:
+    return all(team.nodes[r].allocation_of(tid) is not None for r in IDS)
+
+
+def _acks(team: LocalTeam, cid: str) -> dict[str, dict]:
+    return {e["sender"]: e for e in team.mon.all_events
+            if e["kind"] in ("task_cancelled", "cancel_refused") and (e.get("details") or {}).get("cancel_id") == cid}
+
+
+def test_cancel_of_an_allocated_sub_task_replans_its_holder_only():
+    team = _team()
+    tid, _ = team.inj.publish(list(SC.new_task.subtasks), "paper")
+    assert team.run(lambda: _allocated(team, tid), 60)
+    assert team.nodes["robot1"].allocation_of(tid)["alpha"] == ["robot1", "robot1", "robot2"]
+    before = {r: (list(team.nodes[r].planner.view().prefix), list(team.nodes[r].planner.view().cycle)) for r in IDS}
+    comps = len(team.nodes["robot1"].planner.state.automata)
+    cid = team.inj.cancel(tid, [1])
+    assert team.run(lambda: len(_acks(team, cid)) == 3, 10)
+    acks = _acks(team, cid)
+    assert all(a["kind"] == "task_cancelled" for a in acks.values())
+    d1 = acks["robot1"]["details"]
+    assert d1["dropped"] == [1] and d1["subtasks"] == [1]
+    assert d1["cost_after"] < d1["cost_before"]  # F(room3 & pull_lever) no longer on its way
+    assert acks["robot2"]["details"]["dropped"] == [] and acks["robot3"]["details"]["dropped"] == []
+    p1 = team.nodes["robot1"].planner
+    assert len(p1.state.automata) == comps - 1
+    assert "F(room3 & pull_lever)" not in [b.formula for b in p1.state.automata]
+    assert team.nodes["robot1"].assigned(tid) == [0]
+    for r in ("robot2", "robot3"):
+        v = team.nodes[r].planner.view()
+        assert (list(v.prefix), list(v.cycle)) == before[r]
+    # a second cancel of the same sub-task: refused everywhere
+    cid2 = team.inj.cancel(tid, [1])
+    assert team.run(lambda: len(_acks(team, cid2)) == 3, 10)
+    assert {a["kind"] for a in _acks(team, cid2).values()} == {"cancel_refused"}
+    # robot1 goes on and completes what is left; no robot ever pulls the lever in room 3 for this task
+    assert team.run(lambda: team.nodes["robot1"].planner.view().prefix_complete, 60)
+    team.run(duration=1)
+    rep = {t["task_id"]: t for t in team.mon.robots["robot1"]["tasks"]}  # its heartbeat's task report
+    assert rep[tid]["cancelled"] == [1] and rep[tid]["mine"] == [0] and rep[tid]["state"] == "allocated"
+    assert not any(e["details"].get("subtask") == 1 for e in team.events("subtask_complete"))
+
+
+def test_cancel_of_a_queued_task_is_never_allocated():
+    team = _team()
+    first, _ = team.inj.publish(list(SC.new_task.subtasks), "first")
+    second, _ = team.inj.publish(["F(room5 & scan)"], "second")
+    assert team.run(lambda: all(second in team.nodes[r].queued() or team.nodes[r].current_task == second
+                                for r in IDS), 30)
+    cid = team.inj.cancel(second)
+    assert team.run(lambda: len(_acks(team, cid)) == 3, 10)
+    assert {a["kind"] for a in _acks(team, cid).values()} == {"task_cancelled"}
+    assert team.run(lambda: _allocated(team, first), 60)
+    team.run(duration=10)
+    assert not any(a["task_id"] == second for a in team.allocations())
+    assert all(second not in team.nodes[r].queued() and team.nodes[r].current_task is None for r in IDS)
+
+
+def test_unknown_task_and_sub_task_are_refused():
+    team = _team()
+    cid = team.inj.cancel("no-such-task")
+    assert team.run(lambda: len(_acks(team, cid)) == 3, 10)
+    assert {a["details"]["reason"] for a in _acks(team, cid).values()} == {"unknown"}
+
+
+@pytest.mark.parametrize("subtask", [1])
+def test_a_finite_sub_task_is_complete_once_executed_and_stops_costing(subtask):
+    team = _team()
+    tid, _ = team.inj.publish(list(SC.new_task.subtasks), "paper")
+    assert team.run(lambda: _allocated(team, tid), 60)
+    node = team.nodes["robot1"]
+    assert team.run(lambda: subtask in node.cancels.completed.get(tid, set()), 60)
+    team.run(duration=1)
+    ev = [e for e in team.events("subtask_complete") if e["sender"] == "robot1"]
+    assert {e["details"]["subtask"] for e in ev} >= {subtask}
+    assert "F(room3 & pull_lever)" not in [b.formula for b in node.planner.state.automata]
+    # robot2's recurrent task never completes: GF(...) stays with it as long as the task lives
+    team.run(lambda: team.nodes["robot2"].planner.view().prefix_complete, 60)
+    team.run(duration=5)
+    assert not team.nodes["robot2"].cancels.completed.get(tid)

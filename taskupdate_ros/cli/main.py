@@ -24,6 +24,8 @@ SUBCOMMANDS: dict[str, tuple[str, str]] = {
     "team": ("team_cmd", "run many robot nodes in one process (one transport, shared synthesis workers)"),
     "inject": ("inject_cmd", "publish a new task (LTL sub-tasks) to the running robots"),
     "watch": ("watch_cmd", "live view of robots, token and allocations"),
+    "status": ("status_cmd", "where every task stands: queued, pricing, allocated, executing, done, cancelled"),
+    "cancel": ("cancel_cmd", "withdraw a task or some of its sub-tasks (signed by an operator)"),
     "dashboard": ("dashboard_cmd", "live web page of the team (map, plans, allocations, events; inject as operator)"),
     "demo": ("demo_cmd", "start one process per robot, inject the new task, watch until done"),
     "simulate": ("simulate_cmd", "play every robot's body over the topic interface (robots run --executor topic)"),
@@ -32,7 +34,7 @@ SUBCOMMANDS: dict[str, tuple[str, str]] = {
 
 
 # the sub-commands that talk to a middleware: ROS_DOMAIN_ID is checked before any of them starts
-MIDDLEWARE_COMMANDS = ("robot", "team", "inject", "watch", "dashboard", "demo", "simulate")
+MIDDLEWARE_COMMANDS = ("robot", "team", "inject", "watch", "status", "cancel", "dashboard", "demo", "simulate")
 
 DESCRIPTION = """\
 Automated task updates of LTL specifications for a team of heterogeneous robots: each robot computes

@@ -100,3 +100,52 @@ def test_a_finite_sub_task_is_complete_once_executed_and_stops_costing(subtask):
     team.run(lambda: team.nodes["robot2"].planner.view().prefix_complete, 60)
     team.run(duration=5)
     assert not team.nodes["robot2"].cancels.completed.get(tid)
+
+
+def test_status_through_a_tasks_whole_life_is_schema_checked():
+    """`taskupdate status`'s document (nodes/task_status.py) sampled after every delivery on the bus: each one valid
+    against msg_schemas/status.schema.json; the paper's task goes queued/pricing -> executing -> cycling (sub-tasks
+    0 and 1 complete, the recurrent 2 cycling), a second task waits queued at position 1, then is cancelled."""
+    from taskupdate_ros.nodes import task_status
+
+    team = _team()
+    seen: dict[str, list[str]] = {"paper": [], "second": []}
+    docs = []
+
+    def sample() -> bool:
+        doc = task_status.status(team.mon.robots, team.mon.allocations, team.mon.tasks)
+        task_status.check(doc)
+        docs.append(doc)
+        for t in doc["tasks"]:
+            if t["task_id"] in seen and (not seen[t["task_id"]] or seen[t["task_id"]][-1] != t["state"]):
+                seen[t["task_id"]].append(t["state"])
+        return False
+
+    team.inj.publish(list(SC.new_task.subtasks), "paper")
+    team.inj.publish(["F(room5 & scan)"], "second")
+    team.bus.run(until=lambda: sample() or any(
+        t["task_id"] == "second" and t["state"] == "queued" and t["position"] for t in docs[-1]["tasks"]), duration=30)
+    second = next(t for t in docs[-1]["tasks"] if t["task_id"] == "second")
+    assert second["position"] == 1
+    cid = team.inj.cancel("second")
+    team.bus.run(until=lambda: sample() or len(_acks(team, cid)) == 3, duration=10)
+
+    def paper_row() -> dict:
+        return next(t for t in docs[-1]["tasks"] if t["task_id"] == "paper")
+
+    team.bus.run(until=lambda: sample() or paper_row()["state"] == "cycling", duration=90)
+    team.bus.run(until=lambda: sample(), duration=2)
+    row = paper_row()
+    assert row["state"] == "cycling", seen
+    assert [(s["index"], s["robot"], s["state"]) for s in row["subtasks"]] == [
+        (0, "robot1", "done"), (1, "robot1", "done"), (2, "robot2", "cycling")]
+    assert row["holders"] == {"robot1": [0, 1], "robot2": [2]}
+    assert row["injected_at"] and row["allocated_at"] >= row["injected_at"] and row["operator"] == "injector"
+    life = seen["paper"]
+    order = ["queued", "pricing", "allocated", "executing", "cycling"]
+    assert all(s in order for s in life) and life == sorted(life, key=order.index), life  # never back
+    assert {"pricing", "executing", "cycling"} <= set(life), life
+    assert seen["second"][-1] == "cancelled" and "queued" in seen["second"], seen["second"]
+    assert not any(a["task_id"] == "second" for a in team.allocations())
+    text = task_status.render(docs[-1])
+    assert "paper: cycling" in text and "second: cancelled" in text

@@ -1,0 +1,148 @@
+"""Cancelling over DDS with robot processes, as an operator runs it (issue 25): `taskupdate inject`, `cancel`,
+`status --json` against three `taskupdate robot` processes of the paper's example on the test's own domain.
+
+What the committed log is still to give (the lead's [AGREE] wiring): every robot applying a cancel exactly once
+and in order with the allocations (a cancel racing the allocation: one outcome everywhere), and a restarted robot
+learning a cancel whose writer is gone.  Tested here: the parts that hold without it."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+import time
+
+import pytest
+from helpers.dds_domain import use_dds_domain
+from helpers.paper_tasks import EXTRA, MORE, PAPER
+
+from taskupdate_ros import resources
+from taskupdate_ros.cli.demo_cmd import start_robots, stop_processes
+from taskupdate_ros.model import load_scenario
+
+pytest.importorskip("cyclonedds")
+pytestmark = [pytest.mark.dds, pytest.mark.timeout(300)]
+SC = load_scenario(PAPER)
+IDS = SC.robot_ids
+
+
+def cli(*args, env, timeout=90):
+    return subprocess.run([sys.executable, "-m", "taskupdate_ros.cli.main", *args, "--transport", "dds"], env=env,
+                          capture_output=True, text=True, timeout=timeout)
+
+
+def status(env, task_id=None):
+    out = cli("status", *([task_id] if task_id else []), "--json", "--robots", "3", env=env)
+    assert out.returncode == 0, out.stderr
+    doc = json.loads(out.stdout)
+    assert resources.first_violation("status.schema.json", doc) is None
+    return {t["task_id"]: t for t in doc["tasks"]}
+
+
+def wait_until(fn, timeout, what):
+    end = time.monotonic() + timeout
+    while time.monotonic() < end:
+        got = fn()
+        if got:
+            return got
+        time.sleep(0.5)
+    raise AssertionError(f"timed out waiting for {what}")
+
+
+@pytest.fixture
+def env(monkeypatch):
+    return use_dds_domain(monkeypatch)
+
+
+def test_cancel_sub_task_1_after_the_allocation_then_restart(env, tmp_path):
+    """The paper's task allocated (alpha [robot1, robot1, robot2]); `cancel --subtask 1` (F(room3 & pull_lever)):
+    robot1 drops it and re-plans (new cost printed), robots 2 and 3 unchanged; unknown or finished: exit 2;
+    robot1 restarted: no robot takes sub-task 1 back (the survivors' re-allocation leaves it out).
+
+    Steps of 3 s: robot1 would pull the lever three steps after its switch; the cancel comes before."""
+    from taskupdate_ros.nodes.injector import Injector
+    from taskupdate_ros.nodes.monitor import Monitor
+    from taskupdate_ros.security import load_security
+    from taskupdate_ros.transport.dds import DdsTransport
+
+    procs = start_robots(str(PAPER), IDS, env, tmp_path, 3.0, "token+optimal", wait_at_step=SC.new_task.after_steps)
+    t = DdsTransport("test_cancel", domain_id=int(env["ROS_DOMAIN_ID"]))
+    try:
+        sec = load_security(member="operator")
+        mon = Monitor(t, security=sec, max_events=500)
+        inj = Injector(t, sender="operator", security=sec)
+
+        def spin_until(fn, timeout, what):
+            end = time.monotonic() + timeout
+            while not fn():
+                assert time.monotonic() < end and all(p.poll() is None for p in procs), what
+                t.spin(timeout=0.1)
+
+        spin_until(lambda: inj.sequencer and len(mon.robots) == 3
+                   and all(st["status"] == "waiting" for st in mon.robots.values()), 90, "three waiting robots")
+        inj.publish(list(SC.new_task.subtasks), task_id="paper")
+        spin_until(lambda: all("paper" in (mon.robots[r].get("allocated") or []) for r in IDS), 60, "the allocation")
+        assert mon.allocations["paper"]["alpha"] == ["robot1", "robot1", "robot2"]
+        before = {r: mon.robots[r]["plan"] for r in IDS}
+        out = cli("cancel", "paper", "--subtask", "1", "--robots", "3", env=env)
+        assert out.returncode == 0, out.stdout + out.stderr
+        lines = out.stdout.splitlines()
+        assert lines[0] == "cancelled paper sub-task(s) [1]"
+        r1 = next(ln for ln in lines if ln.strip().startswith("robot1"))
+        assert "dropped sub-task(s) [1]: cost" in r1, out.stdout
+        old, new = (float(x) for x in r1.split("cost ")[1].split(" (")[0].split(" -> "))
+        assert new < old, r1
+        for r in ("robot2", "robot3"):
+            assert any(ln.strip().startswith(f"{r}: held none") for ln in lines), out.stdout
+        t.spin(timeout=4.0)
+        assert mon.robots["robot2"]["plan"] == before["robot2"] and mon.robots["robot3"]["plan"] == before["robot3"]
+        assert mon.robots["robot1"]["plan"] != before["robot1"]
+        row = status(env, "paper")["paper"]
+        assert [s["state"] for s in row["subtasks"]][1] == "cancelled"
+        assert row["holders"] == {"robot1": [0], "robot2": [2]}
+        # again: that sub-task is cancelled already -> one line, exit 2; an unknown task too
+        out = cli("cancel", "paper", "--subtask", "1", "--robots", "3", env=env)
+        assert out.returncode == 2 and len(out.stderr.strip().splitlines()) == 1 and "cancelled" in out.stderr
+        out = cli("cancel", "no-such-task", "--robots", "3", env=env)
+        assert out.returncode == 2 and len(out.stderr.strip().splitlines()) == 1 and "unknown" in out.stderr
+        # robot1 restarts: its unfinished sub-tasks go to the survivors, never the cancelled one
+        procs[0].terminate()
+        procs[0].wait(20)
+        (tmp_path / "again").mkdir()
+        procs[0] = start_robots(str(PAPER), ["robot1"], env, tmp_path / "again", 3.0, "token+optimal")[0]
+        t.spin(timeout=15.0)
+        lever = "F(room3 & pull_lever)"
+        for tid, alloc in mon.allocations.items():
+            if tid != "paper":  # (a re-allocation of robot1's unfinished sub-tasks, if it had any)
+                assert lever not in (alloc.get("subtasks") or []), (tid, alloc)
+        assert [s["state"] for s in status(env)["paper"]["subtasks"]][1] == "cancelled"
+    finally:
+        t.shutdown()
+        stop_processes(procs)
+
+
+def test_cancel_of_a_queued_task_is_never_allocated(env, tmp_path):
+    """A task with 16 sub-tasks keeps the robots pricing for seconds; a second task waits queued behind it and is
+    cancelled there: it is never allocated, and the first one is."""
+    procs = start_robots(str(PAPER), IDS, env, tmp_path, 0.2, "token", wait_at_step=SC.new_task.after_steps)
+    try:
+        big = [*SC.new_task.subtasks, *EXTRA, *MORE]
+        out = cli("inject", "--robots", "3", "--when-waiting", "--discovery-timeout", "60", "--task-id", "big",
+                  *big, env=env)
+        assert out.returncode == 0, out.stderr
+        out = cli("inject", "--robots", "3", "--task-id", "later", "F(room5 & scan)", env=env)
+        assert out.returncode == 0, out.stderr
+        rows = status(env)
+        assert rows["later"]["state"] == "queued" and rows["later"]["position"] == 1, rows.get("later")
+        out = cli("cancel", "later", "--robots", "3", env=env)
+        assert out.returncode == 0, out.stdout + out.stderr
+        assert sum("dropped the task from its queue" in ln for ln in out.stdout.splitlines()) == 3, out.stdout
+        wait_until(lambda: status(env)["big"]["state"] in ("executing", "cycling", "allocated", "unassignable"),
+                   180, "the big task's allocation")
+        time.sleep(3)
+        rows = status(env)
+        assert rows["later"]["state"] == "cancelled" and rows["later"]["allocated_at"] is None, rows["later"]
+        out = cli("cancel", "later", "--robots", "3", env=env)
+        assert out.returncode == 2 and "cancelled" in out.stderr
+    finally:
+        stop_processes(procs)

@@ -17,6 +17,7 @@ from collections.abc import Callable
 from typing import Any
 
 from taskupdate_ros.dashboard.state import (
+    CancelRequest,
     DashboardMonitor,
     DashboardState,
     InjectError,
@@ -46,7 +47,7 @@ class Pump:
         self.state = DashboardState(map_model, lost_after=lost_after)
         self.on_frame = on_frame
         self.batch, self.keepalive = batch, keepalive
-        self.requests: queue.Queue[tuple[InjectRequest, Done]] = queue.Queue(maxsize=max_pending)
+        self.requests: queue.Queue[tuple[InjectRequest | CancelRequest, Done]] = queue.Queue(maxsize=max_pending)
         self._wake = threading.Event()
         self._stop = threading.Event()
         self._sent_seq = 0
@@ -67,8 +68,9 @@ class Pump:
     def alive(self) -> bool:
         return self.thread.is_alive()
 
-    def submit(self, req: InjectRequest, done: Done) -> None:
-        """Queue an injection; ``done(task_id, error)`` is called on the pump thread once it is published."""
+    def submit(self, req: InjectRequest | CancelRequest, done: Done) -> None:
+        """Queue an injection or a cancel; ``done(task_id or cancel_id, error)`` is called on the pump thread once
+        it is published."""
         if self.injector is None:
             raise InjectError("inject: this dashboard is read-only (no operator key)")
         try:
@@ -126,6 +128,10 @@ class Pump:
                 return
             try:
                 assert self.injector is not None
+                if isinstance(req, CancelRequest):  # acknowledged by the robots' events; the task list shows it
+                    done(self.injector.cancel(req.task_id, req.subtasks), None)
+                    self.mon.dirty = True
+                    continue
                 tid, stamp = self.injector.publish(req.subtasks, req.task_id, req.mode)
                 self.state.injected(tid, req.subtasks, stamp)
                 self.mon.dirty = True

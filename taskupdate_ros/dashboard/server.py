@@ -25,9 +25,12 @@ from taskupdate_ros.dashboard.hub import Hub, TooManyClients
 from taskupdate_ros.dashboard.pump import Pump
 from taskupdate_ros.dashboard.state import (
     MAX_INJECT_BODY,
+    CancelRequest,
     InjectError,
+    InjectRequest,
     MapModel,
     check_formula,
+    parse_cancel_request,
     parse_check_request,
     parse_inject_request,
 )
@@ -147,13 +150,39 @@ async def check(request: web.Request) -> web.Response:
 
 async def inject(request: web.Request) -> web.Response:
     conf = request.app[CONF_KEY]
-    pump = request.app[PUMP_KEY]
     if conf["operator"] is None:
         return _error(403, "inject: this dashboard is read-only (no operator key)")
     try:
         req = parse_inject_request(await _body(request), conf["atoms"])
     except InjectError as exc:
         return _error(400, str(exc))
+    task_id, error, status = await _through_pump(request, req, "inject")
+    if error:
+        return _error(status, error)
+    return web.json_response({"task_id": task_id, "subtasks": req.subtasks})
+
+
+async def cancel(request: web.Request) -> web.Response:
+    """Publish an operator's cancel of a task or sub-tasks (the same guard as inject: operator key, same origin,
+    page token); the robots' acknowledgements and the task's new state reach the page over the websocket."""
+    conf = request.app[CONF_KEY]
+    if conf["operator"] is None:
+        return _error(403, "cancel: this dashboard is read-only (no operator key)")
+    try:
+        req = parse_cancel_request(await _body(request))
+    except InjectError as exc:
+        return _error(400, str(exc))
+    cancel_id, error, status = await _through_pump(request, req, "cancel")
+    if error:
+        return _error(status, error)
+    return web.json_response({"cancel_id": cancel_id, "task_id": req.task_id, "subtasks": req.subtasks})
+
+
+async def _through_pump(request: web.Request, req: InjectRequest | CancelRequest,
+                        what: str) -> tuple[str | None, str | None, int]:
+    """Hand ``req`` to the pump thread and wait (30 s at most) until it is published: (id, None, 200), else (None,
+    error, HTTP status: 429 queue full, 504 not published in time, 502 the publish failed)."""
+    pump = request.app[PUMP_KEY]
     loop = asyncio.get_running_loop()
     fut: asyncio.Future[tuple[str | None, str | None]] = loop.create_future()
 
@@ -167,14 +196,12 @@ async def inject(request: web.Request) -> web.Response:
     try:
         pump.submit(req, done)
     except InjectError as exc:
-        return _error(429, str(exc))
+        return None, str(exc), 429
     try:
-        task_id, error = await asyncio.wait_for(fut, 30.0)
+        got, error = await asyncio.wait_for(fut, 30.0)
     except asyncio.TimeoutError:
-        return _error(504, "inject: the transport did not publish the task within 30 s")
-    if error:
-        return _error(502, error)
-    return web.json_response({"task_id": task_id, "subtasks": req.subtasks})
+        return None, f"{what}: the transport did not publish it within 30 s", 504
+    return got, error, 502 if error else 200
 
 
 async def state(request: web.Request) -> web.Response:
@@ -204,6 +231,7 @@ def make_app(hub: Hub, pump: Pump, token: str, operator: str | None, map_model: 
     app.router.add_get("/api/stats", stats)
     app.router.add_post("/api/check", check)
     app.router.add_post("/api/inject", inject)
+    app.router.add_post("/api/cancel", cancel)
     return app
 
 

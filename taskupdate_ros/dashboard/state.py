@@ -27,6 +27,7 @@ EVENT_HISTORY = 500  # events kept for new clients and the page's list (memory b
 ALLOCATION_HISTORY = 20  # latest allocations shown
 KEEP_TASKS = 200  # allocations / tasks kept in the monitor before the oldest are forgotten
 INJECTION_HISTORY = 20
+TASK_LIST = 100  # rows of the task list sent to the page
 MAX_INJECT_BODY = 64 * 1024  # bytes of an inject POST
 REJOINED_SHOWN = 10.0  # seconds a robot that came back is marked "rejoined"
 
@@ -161,6 +162,7 @@ class DashboardState:
                     inj.status, inj.reason = "rejected", str(why)
         allocs = [allocation_json(a) for a in list(mon.allocations.values())[-ALLOCATION_HISTORY:]][::-1]
         return {"version": self.version, "now": now, "namespace": mon.ns, "robots": robots,
+                "tasks": task_list(mon),
                 "token": dict(mon.token) if mon.token else None, "allocations": allocs,
                 "injections": [{"task_id": i.task_id, "subtasks": i.subtasks, "at": i.at, "status": i.status,
                                 "reason": i.reason,
@@ -202,6 +204,14 @@ class DashboardState:
 
     def injected(self, task_id: str, subtasks: Sequence[str], at: float) -> None:
         self.injections.append(Injection(task_id, list(subtasks), at))
+
+
+def task_list(mon: Monitor) -> list[dict[str, Any]]:
+    """The task list (`taskupdate status`'s rows, nodes/task_status.py), newest first, at most TASK_LIST rows."""
+    from taskupdate_ros.nodes import task_status
+
+    rows = task_status.status(mon.robots, mon.allocations, mon.tasks)["tasks"]
+    return rows[::-1][:TASK_LIST]
 
 
 def allocation_json(a: Mapping[str, Any]) -> dict[str, Any]:
@@ -314,6 +324,32 @@ def parse_inject_request(body: bytes, atoms: Iterable[str] | None) -> InjectRequ
         if not res["ok"]:
             raise InjectError(f"inject: sub-task {j}: {res['error']}")
     return InjectRequest(subtasks, mode, task_id)
+
+
+@dataclass(frozen=True)
+class CancelRequest:
+    task_id: str
+    subtasks: list[int] | None = None  # None: the whole task
+
+
+def parse_cancel_request(body: bytes) -> CancelRequest:
+    """``{"task_id": id, "subtasks"?: [indices]}`` (each index 0..15, at most 16 of them); else one-line InjectError."""
+    data = parse_json_body(body, "cancel")
+    extra = sorted(set(data) - {"task_id", "subtasks"})
+    if extra:
+        raise InjectError(f"cancel: unknown field {extra[0]!r} (expected task_id, subtasks)")
+    task_id = data.get("task_id")
+    if not isinstance(task_id, str) or not task_id:
+        raise InjectError("cancel: task_id: expected a task id")
+    if problem := validation.id_problem(task_id):
+        raise InjectError(f"cancel: task_id: {problem}")
+    subs = data.get("subtasks")
+    if subs in (None, []):
+        return CancelRequest(task_id)
+    if (not isinstance(subs, list) or len(subs) > 16
+            or not all(isinstance(j, int) and not isinstance(j, bool) and 0 <= j <= 15 for j in subs)):
+        raise InjectError("cancel: subtasks: expected a list of at most 16 sub-task indices 0..15")
+    return CancelRequest(task_id, sorted(set(subs)))
 
 
 def _subtasks(data: Mapping[str, Any], what: str, allow_empty_text: bool) -> list[str]:

@@ -329,6 +329,90 @@
     filterEvents();
   }
 
+  // ---- tasks (`taskupdate status`'s rows) and the cancel control ------------------------------------------
+  const FINISHED = new Set(["done", "cancelled", "rejected"]);
+  const TASK_STATES = new Set(["queued", "pricing", "allocated", "executing", "cycling", "done", "cancelled",
+    "unassignable", "rejected"]);
+  let armed = null, armedTimer = null;  // a cancel button clicked once: the second click sends it
+  const clock = (t) => (typeof t === "number" ? new Date(t * 1000).toLocaleTimeString() : "-");
+
+  function taskText(t) {
+    return [t.task_id, t.state, ...t.subtasks.flatMap((x) => [x.formula || "", x.robot || ""]),
+      ...Object.keys(t.holders || {})].join(" ").toLowerCase();
+  }
+
+  function cancelButton(label, taskId, index) {
+    const key = taskId + "#" + (index === null ? "*" : index);
+    const b = h("button", index === null ? "cancel-task" : "cancel-subtask", armed === key ? "confirm cancel" : label);
+    b.type = "button";
+    b.setAttribute("data-task", taskId);
+    if (index !== null) b.setAttribute("data-index", String(index));
+    if (armed === key) b.classList.add("armed");
+    b.addEventListener("click", () => onCancel(key, taskId, index));
+    return b;
+  }
+
+  function taskRow(t) {
+    const state = TASK_STATES.has(t.state) ? t.state : "other";
+    const st = h("span", "task-state ts-" + state, t.state + (t.state === "queued" && t.position ? ` at ${t.position}` : ""));
+    const can = Boolean(hello && hello.operator) && !FINISHED.has(t.state);
+    const subs = h("td", "subtasks");
+    for (const x of t.subtasks) {
+      const line = h("div", "sub ss-" + x.state, `${x.index}: `, h("span", "sub-state", x.state),
+        x.robot ? ` ${x.robot}` : "", " ", h("span", "formula", x.formula || "?"));
+      line.setAttribute("data-index", String(x.index));
+      if (x.reason) line.append(h("div", "warn", x.reason));
+      if (can && t.subtasks.length > 1 && !["done", "cancelled", "unassigned", "pending"].includes(x.state)) {
+        line.append(" ", cancelButton("cancel", t.task_id, x.index));
+      }
+      subs.append(line);
+    }
+    const holders = Object.entries(t.holders || {}).map(([r, js]) => `${r} ${list(js)}: ${fmt((t.costs || {})[r])}`);
+    const tr = h("tr", null, h("td", null, t.task_id), h("td", null, st), subs, h("td", null, holders.join("; ") || "-"),
+      h("td", null, clock(t.injected_at)), h("td", null, clock(t.allocated_at)),
+      h("td", null, can ? cancelButton("cancel task", t.task_id, null) : ""));
+    tr.setAttribute("data-task", t.task_id);
+    tr.setAttribute("data-state", t.state);
+    return tr;
+  }
+
+  function drawTasks() {
+    const body = document.querySelector("#tasks tbody");
+    body.replaceChildren();
+    for (const t of state.tasks || []) body.append(taskRow(t));
+    if (!(state.tasks || []).length) body.append(h("tr", null, h("td", "muted", "no tasks yet")));
+    filterTasks();
+  }
+
+  function filterTasks() {
+    const want = $("task-state").value, text = $("task-text").value.trim().toLowerCase();
+    const byId = new Map((state && state.tasks || []).map((t) => [t.task_id, t]));
+    for (const tr of document.querySelectorAll("#tasks tbody tr[data-task]")) {
+      const t = byId.get(tr.getAttribute("data-task"));
+      const okState = !want || (want === "open" ? !FINISHED.has(t.state) : t.state === want);
+      tr.hidden = !(okState && (!text || taskText(t).includes(text)));
+    }
+  }
+
+  async function onCancel(key, taskId, index) {
+    if (armed !== key) {  // first click: arm (a cancel is not undone)
+      armed = key;
+      clearTimeout(armedTimer);
+      armedTimer = setTimeout(() => { armed = null; if (state) drawTasks(); }, 5000);
+      drawTasks();
+      return;
+    }
+    armed = null;
+    clearTimeout(armedTimer);
+    const body = index === null ? { task_id: taskId } : { task_id: taskId, subtasks: [index] };
+    const [ok, data] = await post("/api/cancel", body);
+    const msg = $("cancel-status");
+    msg.textContent = ok ? `cancel of ${taskId}${index === null ? "" : ` sub-task ${index}`} sent (${data.cancel_id})`
+      : (data.error || "cancel failed");
+    msg.className = ok ? "ok" : "check-error";
+    if (state) drawTasks();
+  }
+
   // ---- inject ------------------------------------------------------------------------------------------
   function formulas() {
     return $("inject-formulas").value.split("\n").map((x) => x.trim()).filter((x) => x.length);
@@ -447,6 +531,7 @@
       drawRobots();
       if (changed("allocations", state.allocations)) drawAllocations();
       if (changed("injections", state.injections, lastInjected)) drawInjections();
+      if (changed("tasks", state.tasks, armed)) drawTasks();
       alertChanges();
     }
     if (msg.events && msg.events.length) addEvents(msg.events, msg.gap);
@@ -465,6 +550,9 @@
 
   document.addEventListener("DOMContentLoaded", () => {
     for (const c of document.querySelectorAll("#event-filters input")) c.addEventListener("input", filterEvents);
+    $("task-state").addEventListener("input", filterTasks);
+    $("task-state").addEventListener("change", filterTasks);
+    $("task-text").addEventListener("input", filterTasks);
     connect();
   });
 })();

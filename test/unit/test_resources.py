@@ -21,7 +21,7 @@ def _schema_files():
 def test_schemas_are_package_data_and_valid():
     names = _schema_files()
     assert {"common", "new_task", "token", "allocation", "robot_state", "event", "tables", "scenario", "task_order",
-            "order_request", "raft", "step_command", "step_feedback"} == {
+            "order_request", "raft", "step_command", "step_feedback", "cancel", "status"} == {
         n.removesuffix(".schema.json") for n in names}
     for name in names:
         schema = resources.load_schema(name)

@@ -51,6 +51,9 @@ def describe(acks: dict[str, dict[str, Any]]) -> list[str]:
         d = ev.get("details") or {}
         if ev["kind"] == "cancel_refused":
             lines.append(f"{rid}: refused: {ev['message'].split(': ', 1)[-1]}")
+        elif d.get("dropped") and d.get("deferred"):
+            lines.append(f"{rid} dropped sub-task(s) {d['dropped']}: re-plans once {d['deferred']}, which it prices "
+                         f"now, is allocated (cost now {_cost(d.get('cost_before'))})")
         elif d.get("dropped"):
             how = "re-planned" if d.get("replanned") else "same route"
             lines.append(f"{rid} dropped sub-task(s) {d['dropped']}: cost {_cost(d.get('cost_before'))} -> "

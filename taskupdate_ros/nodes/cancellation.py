@@ -55,10 +55,12 @@ class CancelOutcome:
     cost_before: float | None = None  # the remaining cost of this robot's behaviour before and after
     cost_after: float | None = None
     replanned: bool = False
+    deferred: str | None = None  # the task being priced here: the behaviour changes once it is allocated
 
     def details(self) -> dict[str, Any]:
         return {"reason": self.reason, "state": self.state, "subtasks": self.subtasks, "dropped": self.dropped,
-                "cost_before": self.cost_before, "cost_after": self.cost_after, "replanned": self.replanned}
+                "cost_before": self.cost_before, "cost_after": self.cost_after, "replanned": self.replanned,
+                **({"deferred": self.deferred} if self.deferred else {})}
 
 
 class Cancellations:
@@ -68,6 +70,9 @@ class Cancellations:
         self.cancelled: OrderedDict[str, set[int] | None] = OrderedDict()
         self.applied: OrderedDict[str, None] = OrderedDict()  # cancel ids (each request applied once)
         self.completed: OrderedDict[str, set[int]] = OrderedDict()  # task -> sub-tasks complete here
+        # (task, sub-task) cancelled while another task was priced from a snapshot that still holds their automata:
+        # dropped from the behaviour once that task's allocation was adopted (apply_deferred)
+        self.deferred: set[tuple[str, int]] = set()
 
     def seen(self, cancel_id: str) -> bool:
         if cancel_id in self.applied:
@@ -255,6 +260,7 @@ def _cancel_unallocated(node: Any, rec: Any, wanted: list[int] | None) -> Cancel
             runner.status = "executing"
     book.dequeue(task_id)
     rec.state = TaskState.DONE
+    rec.new_task_text = ""  # never republished to a newcomer (recovery.catch_up), nor taken back from a copy
     reg.note(task_id, WHOLE)
     runner.start_next()
     return CancelOutcome(task_id, "cancelled", state=state, subtasks=list(range(m)))
@@ -284,7 +290,10 @@ def _cancel_allocated(node: Any, rec: Any, wanted: list[int] | None) -> CancelOu
     claim(planner, runner.current_task_of_behaviour)
     comps = components_of(planner, task_id, set(dropped))
     _drop_assigned(planner, task_id, runner.current_task_of_behaviour, set(dropped))
-    if comps and getattr(planner, "state", None) is not None:
+    if comps and node.book.current is not None:  # its tables come from a snapshot with these automata
+        reg.deferred.update((task_id, j) for j in dropped)
+        out.cost_before, out.deferred = remaining_cost(planner), node.book.current
+    elif comps and getattr(planner, "state", None) is not None:
         out.cost_before, out.cost_after, out.replanned = drop_components(planner, comps)
         runner.last_prefix_complete = False
     else:
@@ -293,6 +302,28 @@ def _cancel_allocated(node: Any, rec: Any, wanted: list[int] | None) -> CancelOu
 
 
 # ------------------------------------------------------------------------------------------ completion
+def apply_deferred(node: Any) -> list[tuple[str, list[int], float | None, float | None]]:
+    """Cancelled sub-tasks whose automata could not be dropped while a task was priced: dropped now that no task is
+    (re-planning as for a cancel).  Returns (task, sub-tasks, cost before, after) per task."""
+    reg: Cancellations = node.cancels
+    planner = node.planner
+    if not reg.deferred or node.book.current is not None or getattr(planner, "state", None) is None:
+        return []
+    claim(planner, node.runner.current_task_of_behaviour)
+    by_task: dict[str, set[int]] = {}
+    for tid, j in reg.deferred:
+        by_task.setdefault(tid, set()).add(j)
+    reg.deferred.clear()
+    out = []
+    for tid, subs in sorted(by_task.items()):
+        comps = components_of(planner, tid, subs)
+        if comps:
+            before, after, _ = drop_components(planner, comps)
+            node.runner.last_prefix_complete = False
+            out.append((tid, sorted(subs), before, after))
+    return out
+
+
 def complete_finished(node: Any) -> list[tuple[str, int, float | None, float | None]]:
     """Finite sub-tasks the robot's executed word now satisfies for good: recorded in ``node.cancels.completed``,
     their automata dropped (re-planning when cheaper).  Returns (task, sub-task, cost before, after) for each.
@@ -306,8 +337,8 @@ def complete_finished(node: Any) -> list[tuple[str, int, float | None, float | N
     planner = node.planner
     st = getattr(planner, "state", None)
     tags = getattr(planner, "tags", None)
-    if st is None or tags is None or len(tags) != len(st.automata):
-        return []
+    if st is None or tags is None or len(tags) != len(st.automata) or node.book.current is not None:
+        return []  # (a task being priced: its snapshot holds these automata; checked again once it is allocated)
     claim(planner, node.runner.current_task_of_behaviour)
     label = planner.model.labels[st.robot_state]
     found = []
@@ -365,22 +396,25 @@ def task_report(node: Any) -> list[dict[str, Any]]:
         else:
             state = "queued"
         entry: dict[str, Any] = {"task_id": tid, "state": state}
-        if rec.injected_at:
+        if rec.injected_at and rec.allocation is None:  # (allocated: the allocation says when, to everyone)
             entry["injected_at"] = rec.injected_at
         cancelled = reg.cancelled_subtasks(tid, m)
         if cancelled:
             entry["cancelled"] = cancelled
-        if rec.allocation is not None:
-            entry["allocated_at"] = rec.allocation_stamp
+        if rec.allocation is not None:  # (empty lists left out: 20 tasks in every heartbeat)
             mine = [j for j in runner.mine(rec) if j not in cancelled]
-            entry["mine"] = mine
             done = sorted(reg.completed.get(tid, set()) & set(mine))
-            entry["done"] = done
+            if mine:
+                entry["mine"] = mine
+            if done:
+                entry["done"] = done
             if runner.current_task_of_behaviour == tid:
                 if view is None:
                     view = planner.view()
                 entry["executing"] = True
-                entry["cycling"] = sorted(set(view.satisfied) - set(done)) if view.prefix_complete else []
+                cycling = sorted(set(view.satisfied) - set(done)) if view.prefix_complete else []
+                if cycling:
+                    entry["cycling"] = cycling
                 entry["cost"] = remaining_cost(planner)
         if rec.reasons:
             entry["reasons"] = {str(j): why[:200] for j, why in sorted(rec.reasons.items())}

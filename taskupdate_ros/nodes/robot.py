@@ -842,8 +842,13 @@ class RobotNode:
         return out
 
     def _complete_finished(self) -> None:
-        """Finite sub-tasks the executed word satisfies for good are complete: reported, no longer planned for."""
+        """Cancelled sub-tasks deferred while a task was priced are dropped; finite sub-tasks the executed word
+        satisfies for good are complete: reported, no longer planned for."""
         try:
+            for tid, subs, before, after in cancellation.apply_deferred(self):
+                self.event("cancel_applied", f"{self.robot_id} dropped the cancelled sub-tasks {subs} of {tid} from "
+                           f"its behaviour (deferred while a task was priced): cost {before} -> {after}", task_id=tid,
+                           subtasks=subs, cost_before=before, cost_after=after)
             for tid, j, before, after in cancellation.complete_finished(self):
                 self.event("subtask_complete", f"{self.robot_id} completed sub-task {j} of {tid}: satisfied by the "
                            f"executed word whatever follows; remaining cost {before} -> {after}", task_id=tid,

@@ -4,6 +4,8 @@ test/system/test_cancel_dds.py."""
 
 from __future__ import annotations
 
+import functools
+
 import pytest
 from helpers.local_team import LocalTeam
 from helpers.paper_tasks import PAPER
@@ -149,3 +151,27 @@ def test_status_through_a_tasks_whole_life_is_schema_checked():
     assert not any(a["task_id"] == "second" for a in team.allocations())
     text = task_status.render(docs[-1])
     assert "paper: cycling" in text and "second: cancelled" in text
+
+
+def test_a_cancel_while_another_task_is_priced_waits_for_its_allocation():
+    """robot1 prices a second task from a snapshot that still holds sub-task 1's automaton when the cancel comes:
+    the behaviour is re-planned without it once that task is allocated (cancel_applied), never mixed up."""
+    from helpers.local_team import SlowTransport
+
+    team = _team()
+    tid, _ = team.inj.publish(list(SC.new_task.subtasks), "paper")
+    assert team.run(lambda: _allocated(team, tid), 60)
+    node = team.nodes["robot1"]
+    node.t.delay = 3.0  # its next synthesis takes 3 simulated seconds
+    node.runner.worker = functools.partial(SlowTransport.run_in_worker, node.t)
+    team.inj.publish(["F(room5 & scan)"], "later")
+    assert team.run(lambda: node.current_task == "later", 10)
+    cid = team.inj.cancel(tid, [1])
+    assert team.run(lambda: len(_acks(team, cid)) == 3, 10)
+    d1 = _acks(team, cid)["robot1"]["details"]
+    assert d1["dropped"] == [1] and d1["deferred"] == "later"
+    assert "F(room3 & pull_lever)" in [b.formula for b in node.planner.state.automata]  # not yet
+    assert team.run(lambda: all(team.nodes[r].allocation_of("later") is not None for r in IDS), 30)
+    assert team.run(lambda: any(e["kind"] == "cancel_applied" for e in team.mon.all_events), 10)
+    assert "F(room3 & pull_lever)" not in [b.formula for b in node.planner.state.automata]
+    assert node.internal_errors == 0

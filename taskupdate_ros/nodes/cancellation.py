@@ -371,51 +371,55 @@ def complete_finished(node: Any) -> list[tuple[str, int, float | None, float | N
 
 
 # ------------------------------------------------------------------------------------------ heartbeat
+def _latest(book: TaskBook) -> list[Any]:
+    """The latest REPORTED_TASKS records by arrival, besides the queue and tokens-only records (no sort of every
+    record at every heartbeat)."""
+    queued = set(book.queue)
+    recs = []
+    for rec in reversed(book.records.values()):
+        if rec.state != TaskState.UNKNOWN and rec.task_id not in queued:
+            recs.append(rec)
+            if len(recs) == REPORTED_TASKS:
+                break
+    return recs[::-1]
+
+
+def _state_here(node: Any, rec: Any) -> str:
+    if node.cancels.whole(rec.task_id):
+        return "cancelled"
+    if rec.state == TaskState.REJECTED:
+        return "rejected"
+    if rec.allocation is not None:
+        return "allocated"
+    return "pricing" if node.book.current == rec.task_id else "queued"
+
+
 def task_report(node: Any) -> list[dict[str, Any]]:
     """The heartbeat's ``tasks`` field: where each task this robot knows stands here (the queue is the heartbeat's
-    ``queued``; this lists the latest REPORTED_TASKS others): msg_schemas/robot_state.schema.json."""
-    book: TaskBook = node.book
+    ``queued``; this lists the latest REPORTED_TASKS others): msg_schemas/robot_state.schema.json.  Empty lists
+    are left out (20 tasks in every heartbeat), and an allocated task's times (its allocation gives them)."""
     reg: Cancellations = node.cancels
     runner = node.runner
     planner = node.planner
     claim(planner, runner.current_task_of_behaviour)
-    view = None
     out: list[dict[str, Any]] = []
-    recs = [r for r in book.ordered() if r.state != TaskState.UNKNOWN and r.task_id not in book.queue]
-    for rec in recs[-REPORTED_TASKS:]:
+    for rec in _latest(node.book):
         tid = rec.task_id
-        m = len(rec.subtasks)
-        if reg.whole(tid):
-            state = "cancelled"
-        elif rec.state == TaskState.REJECTED:
-            state = "rejected"
-        elif rec.allocation is not None:
-            state = "allocated"
-        elif book.current == tid:
-            state = "pricing"
-        else:
-            state = "queued"
-        entry: dict[str, Any] = {"task_id": tid, "state": state}
-        if rec.injected_at and rec.allocation is None:  # (allocated: the allocation says when, to everyone)
+        entry: dict[str, Any] = {"task_id": tid, "state": _state_here(node, rec)}
+        if rec.injected_at and rec.allocation is None:
             entry["injected_at"] = rec.injected_at
-        cancelled = reg.cancelled_subtasks(tid, m)
+        cancelled = reg.cancelled_subtasks(tid, len(rec.subtasks))
         if cancelled:
             entry["cancelled"] = cancelled
-        if rec.allocation is not None:  # (empty lists left out: 20 tasks in every heartbeat)
+        if rec.allocation is not None:
             mine = [j for j in runner.mine(rec) if j not in cancelled]
             done = sorted(reg.completed.get(tid, set()) & set(mine))
-            if mine:
-                entry["mine"] = mine
-            if done:
-                entry["done"] = done
+            entry.update({k: v for k, v in (("mine", mine), ("done", done)) if v})
             if runner.current_task_of_behaviour == tid:
-                if view is None:
-                    view = planner.view()
-                entry["executing"] = True
+                view = planner.view()
                 cycling = sorted(set(view.satisfied) - set(done)) if view.prefix_complete else []
-                if cycling:
-                    entry["cycling"] = cycling
-                entry["cost"] = remaining_cost(planner)
+                entry.update({"executing": True, "cost": remaining_cost(planner), **({"cycling": cycling} if cycling
+                                                                                     else {})})
         if rec.reasons:
             entry["reasons"] = {str(j): why[:200] for j, why in sorted(rec.reasons.items())}
         out.append(entry)

@@ -30,13 +30,22 @@ TASK_STATES = ("queued", "pricing", "allocated", "executing", "cycling", "done",
 FINISHED = ("done", "cancelled", "rejected")  # nothing left to cancel
 
 
-def _reports(robots: Mapping[str, Mapping[str, Any]], tid: str) -> dict[str, dict[str, Any]]:
-    out = {}
-    for rid, hb in robots.items():
-        for e in hb.get("tasks") or []:
-            if isinstance(e, dict) and e.get("task_id") == tid:
-                out[rid] = e
-    return out
+class _Index:
+    """The heartbeats read once: per task, each robot's report, its best queue position, whether it is priced."""
+
+    def __init__(self, robots: Mapping[str, Mapping[str, Any]]) -> None:
+        self.reports: dict[str, dict[str, dict[str, Any]]] = {}
+        self.position: dict[str, int] = {}
+        self.replanning: set[str] = set()
+        for rid, hb in robots.items():
+            for e in hb.get("tasks") or []:
+                if isinstance(e, dict) and isinstance(e.get("task_id"), str):
+                    self.reports.setdefault(e["task_id"], {})[rid] = e
+            for k, tid in enumerate(hb.get("queued") or []):
+                if isinstance(tid, str):
+                    self.position[tid] = min(self.position.get(tid, k + 1), k + 1)
+            if isinstance(hb.get("task_id"), str) and hb.get("status") == "replanning":
+                self.replanning.add(hb["task_id"])
 
 
 def task_ids(robots: Mapping[str, Mapping[str, Any]], allocations: Mapping[str, Any],
@@ -103,9 +112,10 @@ def _task_state(subs: list[dict[str, Any]]) -> str:
 
 
 def task_row(tid: str, robots: Mapping[str, Mapping[str, Any]], allocations: Mapping[str, Any],
-             new_tasks: Mapping[str, Any]) -> dict[str, Any]:
+             new_tasks: Mapping[str, Any], index: _Index | None = None) -> dict[str, Any]:
     """The status of one task (see the module docstring)."""
-    reports = _reports(robots, tid)
+    idx = index if index is not None else _Index(robots)
+    reports = idx.reports.get(tid, {})
     alloc = allocations.get(tid)
     nt = new_tasks.get(tid)
     formulas = (list(alloc["subtasks"]) if alloc is not None and isinstance(alloc.get("subtasks"), list)
@@ -124,14 +134,12 @@ def task_row(tid: str, robots: Mapping[str, Mapping[str, Any]], allocations: Map
         if formulas:
             row["subtasks"] = [{"index": j, "formula": f, "robot": None, "state": "cancelled" if whole else "pending",
                                 "reason": None} for j, f in enumerate(formulas)]
-        positions = [hb["queued"].index(tid) + 1 for hb in robots.values() if tid in (hb.get("queued") or [])]
         if whole:
             row["state"] = "cancelled"
-        elif any(e.get("state") == "pricing" for e in reports.values()) or any(
-                hb.get("task_id") == tid and hb.get("status") == "replanning" for hb in robots.values()):
+        elif any(e.get("state") == "pricing" for e in reports.values()) or tid in idx.replanning:
             row["state"] = "pricing"
-        elif positions:
-            row["state"], row["position"] = "queued", min(positions)
+        elif tid in idx.position:
+            row["state"], row["position"] = "queued", idx.position[tid]
         elif reports and all(e.get("state") == "rejected" for e in reports.values()):
             row["state"] = "rejected"
         elif any(e.get("state") == "allocated" for e in reports.values()):
@@ -157,8 +165,9 @@ def status(robots: Mapping[str, Mapping[str, Any]], allocations: Mapping[str, An
     ids = task_ids(robots, allocations, new_tasks)
     if task_id is not None:
         ids = [t for t in ids if t == task_id]
+    idx = _Index(robots)
     return {"schema_version": SCHEMA_VERSION, "robots": sorted(robots),
-            "tasks": [task_row(t, robots, allocations, new_tasks) for t in ids]}
+            "tasks": [task_row(t, robots, allocations, new_tasks, idx) for t in ids]}
 
 
 def check(doc: Any) -> None:

@@ -175,3 +175,22 @@ def test_a_cancel_while_another_task_is_priced_waits_for_its_allocation():
     assert team.run(lambda: any(e["kind"] == "cancel_applied" for e in team.mon.all_events), 10)
     assert "F(room3 & pull_lever)" not in [b.formula for b in node.planner.state.automata]
     assert node.internal_errors == 0
+
+
+def test_only_an_operator_may_cancel():
+    """A cancel signed by a robot's key (role robot) is dropped by every robot (auth_failed); nothing changes."""
+    from taskupdate_ros.nodes import messages
+    from taskupdate_ros.transport.local import LocalTransport
+
+    team = _team()
+    tid, _ = team.inj.publish(list(SC.new_task.subtasks), "paper")
+    assert team.run(lambda: _allocated(team, tid), 60)
+    t = LocalTransport("forger", team.bus)
+    codec = messages.Codec(team.security("robot3"), t.monotonic)
+    t.advertise("/taskupdate/cancel")
+    msg = messages.make("cancel", "robot3", t.wall(), task_id=tid, cancel_id="forged-1", subtasks=[1])
+    t.publish("/taskupdate/cancel", codec.encode("cancel", msg))
+    team.run(duration=2)
+    assert not _acks(team, "forged-1")
+    assert any(e["kind"] == "auth_failed" and "cancel" in e["message"] for e in team.mon.all_events)
+    assert team.nodes["robot1"].assigned(tid) == [0, 1]

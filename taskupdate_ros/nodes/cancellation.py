@@ -73,6 +73,7 @@ class Cancellations:
         # (task, sub-task) cancelled while another task was priced from a snapshot that still holds their automata:
         # dropped from the behaviour once that task's allocation was adopted (apply_deferred)
         self.deferred: set[tuple[str, int]] = set()
+        self.satisfied_for: tuple[Any, int, frozenset[tuple[str, int]]] | None = None  # (plan, #components, result)
 
     def seen(self, cancel_id: str) -> bool:
         if cancel_id in self.applied:
@@ -371,6 +372,35 @@ def complete_finished(node: Any) -> list[tuple[str, int, float | None, float | N
 
 
 # ------------------------------------------------------------------------------------------ heartbeat
+def satisfied_components(node: Any) -> frozenset[tuple[str, int]]:
+    """(task, sub-task) of every sub-task component the robot's behaviour satisfies once its prefix is complete:
+    ``ltl.holds`` on the word executed since the sub-task started followed by the plan's cycle from the current
+    step (as ScenarioPlanner reports ``satisfied`` for its latest switch, here for the older tasks' sub-tasks
+    too).  Computed once per plan (the word only repeats the cycle from then on)."""
+    planner = node.planner
+    st = getattr(planner, "state", None)
+    tags = getattr(planner, "tags", None)
+    plan = getattr(st, "plan", None)
+    if st is None or plan is None or tags is None or len(tags) != len(st.automata) or not plan.cycle:
+        return frozenset()
+    if st.position < len(plan.prefix):
+        return frozenset()
+    reg: Cancellations = node.cancels
+    cached = reg.satisfied_for
+    if cached is not None and cached[0] is plan and cached[1] == len(tags):
+        return cached[2]
+    from taskupdate_ros.ltl import holds
+
+    cycle = [s.label for s in plan.cycle]
+    r = (st.position - len(plan.prefix)) % len(cycle)
+    cycle = cycle[r:] + cycle[:r]
+    out = frozenset((str(t[0]), int(t[1])) for i, t in enumerate(tags)
+                    if t is not None and t[0] is not None and st.automata[i].formula
+                    and holds(st.automata[i].formula, st.history[int(t[2]):], cycle))
+    reg.satisfied_for = (plan, len(tags), out)
+    return out
+
+
 def _latest(book: TaskBook) -> list[Any]:
     """The latest REPORTED_TASKS records by arrival, besides the queue and tokens-only records (no sort of every
     record at every heartbeat)."""
@@ -402,6 +432,7 @@ def task_report(node: Any) -> list[dict[str, Any]]:
     runner = node.runner
     planner = node.planner
     claim(planner, runner.current_task_of_behaviour)
+    satisfied = satisfied_components(node)
     out: list[dict[str, Any]] = []
     for rec in _latest(node.book):
         tid = rec.task_id
@@ -414,12 +445,13 @@ def task_report(node: Any) -> list[dict[str, Any]]:
         if rec.allocation is not None:
             mine = [j for j in runner.mine(rec) if j not in cancelled]
             done = sorted(reg.completed.get(tid, set()) & set(mine))
-            entry.update({k: v for k, v in (("mine", mine), ("done", done)) if v})
+            if getattr(planner, "tags", None) is None and runner.current_task_of_behaviour == tid:
+                view = planner.view()  # (a planner without components: its own report for its latest switch)
+                satisfied = frozenset((tid, j) for j in view.satisfied) if view.prefix_complete else frozenset()
+            cycling = sorted(j for j in mine if (tid, j) in satisfied and j not in done)
+            entry.update({k: v for k, v in (("mine", mine), ("done", done), ("cycling", cycling)) if v})
             if runner.current_task_of_behaviour == tid:
-                view = planner.view()
-                cycling = sorted(set(view.satisfied) - set(done)) if view.prefix_complete else []
-                entry.update({"executing": True, "cost": remaining_cost(planner), **({"cycling": cycling} if cycling
-                                                                                     else {})})
+                entry.update({"executing": True, "cost": remaining_cost(planner)})
         if rec.reasons:
             entry["reasons"] = {str(j): why[:200] for j, why in sorted(rec.reasons.items())}
         out.append(entry)

@@ -194,3 +194,23 @@ def test_only_an_operator_may_cancel():
     assert not _acks(team, "forged-1")
     assert any(e["kind"] == "auth_failed" and "cancel" in e["message"] for e in team.mon.all_events)
     assert team.nodes["robot1"].assigned(tid) == [0, 1]
+
+
+def test_an_older_tasks_recurrent_sub_task_stays_cycling_after_a_newer_allocation():
+    """robot2 cycles on the paper's GF sub-task; a later task's allocation switches behaviours: once the new prefix
+    is complete, the paper's sub-task 2 is reported cycling again (checked on the executed word, not carried)."""
+    from taskupdate_ros.nodes import task_status
+
+    team = _team()
+    team.inj.publish(list(SC.new_task.subtasks), "paper")
+
+    def row(tid):
+        doc = task_status.status(team.mon.robots, team.mon.allocations, team.mon.tasks)
+        task_status.check(doc)
+        return next((t for t in doc["tasks"] if t["task_id"] == tid), None)
+
+    assert team.run(lambda: (r := row("paper")) is not None and r["state"] == "cycling", 90)
+    team.inj.publish(["F(room5 & use_camera)"], "camera")  # robot2 or robot3 have the camera
+    assert team.run(lambda: (r := row("camera")) is not None and r["state"] == "done", 90)
+    assert team.run(lambda: row("paper")["state"] == "cycling", 60)
+    assert row("paper")["subtasks"][2]["state"] == "cycling"

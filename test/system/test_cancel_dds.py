@@ -122,8 +122,10 @@ def test_cancel_sub_task_1_after_the_allocation_then_restart(env, tmp_path):
 
 
 def test_cancel_of_a_queued_task_is_never_allocated(env, tmp_path):
-    """A task with 16 sub-tasks keeps the robots pricing for seconds; a second task waits queued behind it and is
-    cancelled there: it is never allocated, and the first one is."""
+    """A task with 16 sub-tasks keeps the robots pricing for seconds (the pure-Python search: the compiled kernel
+    prices it in well under a second); a second task waits queued behind it and is cancelled there: it is never
+    allocated, and the first one is."""
+    env = dict(env, TASKUPDATE_PURE_PYTHON="1")
     procs = start_robots(str(PAPER), IDS, env, tmp_path, 0.2, "token", wait_at_step=SC.new_task.after_steps)
     try:
         big = [*SC.new_task.subtasks, *EXTRA, *MORE]

@@ -256,6 +256,13 @@ KINDS = KindRegistry((
         ("executor",),
         "the body's answer (`step`, `status` progress \\| reached \\| done \\| failed, `region`, `pose`, "
         "`progress`, `reason`), signed by the member `<robot_id>.body`", per_robot=True),
+    MessageKind(
+        # an operator's request; durable so a robot that starts while `taskupdate cancel` runs still gets it
+        "cancel", "cancel", QosProfile("reliable", "transient_local", 64), frozenset({"operator"}), ("robot",),
+        "`task_id`, `cancel_id`, optional `subtasks` (absent: the whole task): an operator withdraws a task or some "
+        "of its sub-tasks (`taskupdate cancel`, the dashboard); a team with a team file decides it in its "
+        "committed log (nodes/team_log.py), every robot applies it once (nodes/cancellation.py) and answers "
+        "`task_cancelled` or `cancel_refused`"),
 ))
 
 

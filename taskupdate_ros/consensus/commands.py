@@ -156,11 +156,13 @@ class Cancel:
     task_id: str
     operator: str
     subtasks: tuple[int, ...] = ()
+    cancel_id: str = ""  # the operator's request id (the robots' acknowledgements name it)
     kind: ClassVar[str] = "cancel"
 
     def to_dict(self) -> dict[str, Any]:
         return {"kind": self.kind, "task_id": self.task_id, "operator": self.operator,
-                **({"subtasks": list(self.subtasks)} if self.subtasks else {})}
+                **({"subtasks": list(self.subtasks)} if self.subtasks else {}),
+                **({"cancel_id": self.cancel_id} if self.cancel_id else {})}
 
     @classmethod
     def from_dict(cls, d: dict[str, Any], where: str) -> Cancel:
@@ -170,7 +172,8 @@ class Cancel:
                 raise ConsensusError(f"{where}: subtasks[{i}] must be a sub-task index, got {str(s)[:20]!r}")
         if len(set(raw)) != len(raw):
             raise ConsensusError(f"{where}: subtasks must be distinct indices")
-        return cls(v.string(d, "task_id", where), v.string(d, "operator", where), tuple(sorted(raw)))
+        return cls(v.string(d, "task_id", where), v.string(d, "operator", where), tuple(sorted(raw)),
+                   v.opt_string(d, "cancel_id", where) or "")
 
 
 def size_hint(c: Command) -> int:

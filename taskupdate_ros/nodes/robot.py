@@ -35,11 +35,11 @@ from collections.abc import Callable, Sequence
 from typing import Any, NamedTuple
 
 from taskupdate_ros.allocation import TablesMissing, Token, TokenError
-from taskupdate_ros.consensus import ConsensusError, MemoryStorage, SQLiteStorage, Storage
+from taskupdate_ros.consensus import Cancel, ConsensusError, MemoryStorage, Outcome, SQLiteStorage, Storage
 from taskupdate_ros.errors import MessageError, TaskUpdateError
 from taskupdate_ros.kinds import KINDS
 from taskupdate_ros.modes import DEFAULT_MODE, MODES  # the allocation modes (one definition)
-from taskupdate_ros.nodes import body, decode_cache, messages, recovery, state
+from taskupdate_ros.nodes import body, cancellation, decode_cache, messages, recovery, state
 from taskupdate_ros.nodes.clocks import DEFAULT_BOUND
 from taskupdate_ros.nodes.clocks import describe as describe_skew
 from taskupdate_ros.nodes.context import NodeContext
@@ -138,6 +138,7 @@ class RobotNode:
         self.boot = self.members.boot
         self.book = TaskBook()
         self.ledger = recovery.Ledger()
+        self.cancels = cancellation.Cancellations()  # cancelled tasks, completed sub-tasks (_apply_cancel)
         self.events = EventPublisher(self._publish, transport.logger, transport.monotonic, self.config.event_rate)
         self.event = self.events.publish
         ctx = NodeContext(self.robot_id, self.config, transport.monotonic, self.members, self._publish, self.event,
@@ -172,7 +173,8 @@ class RobotNode:
             store = consensus_storage if consensus_storage is not None else self._consensus_store(state_dir, team)
             self.order = TeamLog(ctx, transport, self.codec, team, store,
                                  namespace=namespace, deliver=self._on_new_task, adopt=self._adopt_committed,
-                                 limits=admission, tick_period=max(0.02, min(0.1, self.step_period / 2)))
+                                 limits=admission, tick_period=max(0.02, min(0.1, self.step_period / 2)),
+                                 on_cancel=self._committed_cancel)
             self.runner.may_start = self.order.settled
         else:
             self.order = TaskOrder(ctx, self._on_new_task, self.runner.is_done, admission, soon=transport.call_soon)
@@ -195,7 +197,8 @@ class RobotNode:
                 "token": self._on_token, "robot_state": self._on_robot_state,
                 "raft": log.receive if log is not None else none,
                 "task_order": seq.on_task_order if seq is not None else none,
-                "order_request": seq.on_order_request if seq is not None else none}):
+                "order_request": seq.on_order_request if seq is not None else none,
+                "cancel": self._on_cancel}):
             if handler is not None:
                 self.t.subscribe(self.topics[kind.name], self._receiver(kind.name, handler))
         self.t.on_invalid_sample(lambda topic, reason: self.event(
@@ -835,6 +838,7 @@ class RobotNode:
                 self._internal_error("executing a step", exc)
                 run.status = "error"
             self.step += 1
+        self._complete_finished()
         self._publish_state()
         rec = self.book.current_record()
         if rec is not None and rec.token.held is not None:  # a turn deferred while I was silent
@@ -923,6 +927,7 @@ class RobotNode:
                       tables_ready=bool(cur is not None and cur.tables is not None),
                       token=cur.task_id if cur is not None and cur.token.held is not None else None,
                       queued=self.queued(), boot=self.boot, allocated=self.book.allocated_ids(),
+                      tasks=cancellation.task_report(self),
                       **({"insecure": True} if self.insecure else {}), **self._wants_tables(),
                       **({"team_digest": self.team_digest} if self.team_digest else {}),
                       **(self.body.heartbeat() if self.body is not None else {}),
@@ -946,3 +951,68 @@ class RobotNode:
                                                     if r != self.robot_id or self.tokens.store.get(tid, r) is None)
         out = [{"task_id": tid, "robots": sorted(rs)[:128]} for tid, rs in wants.items() if rs]
         return {"wants_tables": out} if out else {}
+
+    # ------------------------------------------------------------------------------------------ cancellation
+    # (issue 25: nodes/cancellation.py; with the quorum log, _apply_cancel moves to the committed entry's apply)
+    def _on_cancel(self, msg: dict[str, Any], text: str | None) -> None:
+        """An operator's cancel (the codec admits only operators): with a team file a proposal to the committed
+        log, applied by every robot once the log decides it (:meth:`_committed_cancel`); without one applied
+        here once per cancel_id.  Either way acknowledged with task_cancelled or cancel_refused."""
+        if isinstance(self.order, TeamLog):
+            self.order.offer_cancel(Cancel(msg["task_id"], msg["sender"], tuple(sorted(msg.get("subtasks") or ())),
+                                           msg["cancel_id"]))
+            return
+        if self.cancels.seen(msg["cancel_id"]):
+            return  # (a transient-local replay or a second copy)
+        self._acknowledge_cancel(msg["task_id"], msg.get("subtasks"), msg["cancel_id"], msg["sender"])
+
+    def _committed_cancel(self, c: Cancel, out: Outcome, inherited: bool) -> None:
+        """The log decided an operator's cancel: applied here (quietly when it was decided before this process
+        could take part), or refused with the log's reason (the task is not that operator's, finished...)."""
+        if out.status != "cancelled":
+            if not inherited:
+                self.event("cancel_refused", f"{self.robot_id} refused to cancel {c.task_id}: {out.reason}", "warning",
+                           task_id=c.task_id, cancel_id=c.cancel_id, operator=c.operator,
+                           reason=cancellation.refusal_code(out.reason), detail=out.reason, decided_by="log")
+            return
+        subs = None if out.reason == "queued" else [int(j) for j in out.reason.split(",") if j]
+        if inherited:
+            try:
+                self._apply_cancel(c.task_id, subs)
+            except Exception as exc:
+                self._internal_error(f"re-applying the cancel of {c.task_id}", exc)
+            return
+        self._acknowledge_cancel(c.task_id, subs, c.cancel_id, c.operator)
+
+    def _acknowledge_cancel(self, task_id: str, subtasks: list[int] | None, cancel_id: str, operator: str) -> None:
+        out = cancellation.apply_cancel(self, task_id, subtasks)
+        msg = {"cancel_id": cancel_id, "sender": operator}
+        if out.status == "cancelled":
+            self.event("task_cancelled", f"{self.robot_id} cancelled {out.task_id} sub-tasks {out.subtasks} "
+                       f"({out.state}): dropped {out.dropped}, cost {out.cost_before} -> {out.cost_after}",
+                       task_id=out.task_id, cancel_id=msg["cancel_id"], operator=msg["sender"], **out.details())
+        else:
+            self.event("cancel_refused", f"{self.robot_id} refused to cancel {out.task_id}: {out.detail}", "warning",
+                       task_id=out.task_id, cancel_id=msg["cancel_id"], operator=msg["sender"], **out.details())
+        self._publish_state()  # (after the acknowledgement: a watcher sees the answer no later than the state)
+
+    def _apply_cancel(self, task_id: str, subtasks: list[int] | None) -> cancellation.CancelOutcome:
+        """Withdraw ``task_id`` (``subtasks``: only those; None: all) on this robot (nodes/cancellation.py)."""
+        out = cancellation.apply_cancel(self, task_id, subtasks)
+        self._publish_state()
+        return out
+
+    def _complete_finished(self) -> None:
+        """Cancelled sub-tasks deferred while a task was priced are dropped; finite sub-tasks the executed word
+        satisfies for good are complete: reported, no longer planned for."""
+        try:
+            for tid, subs, before, after in cancellation.apply_deferred(self):
+                self.event("cancel_applied", f"{self.robot_id} dropped the cancelled sub-tasks {subs} of {tid} from "
+                           f"its behaviour (deferred while a task was priced): cost {before} -> {after}", task_id=tid,
+                           subtasks=subs, cost_before=before, cost_after=after)
+            for tid, j, before, after in cancellation.complete_finished(self):
+                self.event("subtask_complete", f"{self.robot_id} completed sub-task {j} of {tid}: satisfied by the "
+                           f"executed word whatever follows; remaining cost {before} -> {after}", task_id=tid,
+                           subtask=j, cost_before=before, cost_after=after)
+        except Exception as exc:
+            self._internal_error("checking completed sub-tasks", exc)

@@ -57,6 +57,8 @@ Adopt = Callable[[dict[str, Any], str, "bool | None"], None]  # (committed alloc
 RETRY_FACTOR = 2.0  # a proposal not committed after this many token_retry periods is made again
 MAX_REFUSED = 20_000  # task ids refused by admission, remembered (a duplicate is not proposed again)
 STORE_NAME = "consensus.sqlite"
+MAX_CANCELS = 256  # operators' cancels held until the log decides them
+OnCancel = Callable[[Cancel, Outcome, bool], None]  # (the committed cancel, its outcome, inherited)
 
 
 @dataclass
@@ -77,7 +79,7 @@ class TeamLog(Duty):
     def __init__(self, ctx: NodeContext, transport: Transport, codec: messages.Codec, team: Sequence[str],
                  storage: Storage, *, namespace: str, deliver: Deliver, adopt: Adopt,
                  limits: AdmissionLimits | None = None, tick_period: float = 0.1,
-                 on_cancel: Callable[[str], None] | None = None) -> None:
+                 on_cancel: OnCancel | None = None) -> None:
         super().__init__(ctx)
         self.codec = codec
         self.deliver = deliver
@@ -91,6 +93,8 @@ class TeamLog(Duty):
         self.delivered: set[str] = set()
         self.adopted: set[str] = set()
         self.lost_proposed: dict[tuple[str, str], float] = {}
+        self.cancels: OrderedDict[str, tuple[Cancel, float | None]] = OrderedDict()  # cancel id -> (cmd, proposed)
+        self.cancels_decided: OrderedDict[str, None] = OrderedDict()
         self.proposed_realloc: dict[str, float] = {}
         self.quorum_seen = False
         self.no_quorum_reported = False
@@ -289,9 +293,24 @@ class TeamLog(Duty):
                 self.proposed_realloc[re.task_id] = now
 
     # ------------------------------------------------------------------------------------------ cancellation
-    def cancel(self, task_id: str, operator: str) -> bool:
-        """The leader proposes an operator's cancellation of a queued task (False: not the leader)."""
-        return self.leader and self.node.propose(Cancel(task_id, operator)).accepted
+    def offer_cancel(self, cmd: Cancel) -> None:
+        """An operator's signed cancel: the leader proposes it; every robot applies what the log commits."""
+        if cmd.cancel_id in self.cancels_decided or cmd.cancel_id in self.cancels:
+            return
+        self.cancels[cmd.cancel_id] = (cmd, None)
+        while len(self.cancels) > MAX_CANCELS:
+            self.cancels.popitem(last=False)
+        if self.leader:
+            self._propose_cancels()
+
+    def _propose_cancels(self) -> None:
+        now = self.clock()
+        for cid, (cmd, at) in list(self.cancels.items()):
+            if at is not None and now - at < RETRY_FACTOR * self.config.token_retry:
+                continue
+            if not self.node.propose(cmd).accepted:
+                return
+            self.cancels[cid] = (cmd, now)
 
     # ------------------------------------------------------------------------------------------ applying
     def _restore(self) -> None:
@@ -308,6 +327,10 @@ class TeamLog(Duty):
             self._deliver_task(tid, t.admit, t.origin, t.index, t.index <= self.node.joined_at_commit)
             if t.status == ALLOCATED and t.alloc is not None:
                 self._adopt(t.alloc, t.alloc_index <= self.node.joined_at_commit)  # (a snapshot or the disk)
+                if t.cancelled and self.on_cancel is not None:  # withdrawn since: still withdrawn here
+                    self.on_cancel(Cancel(tid, t.admit.operator, tuple(sorted(t.cancelled))),
+                                   Outcome(t.alloc_index, "cancelled", tid, ",".join(map(str, sorted(t.cancelled)))),
+                                   True)
 
     def _on_commit(self, out: Outcome, entry: Entry) -> None:
         c = entry.command
@@ -331,10 +354,16 @@ class TeamLog(Duty):
         elif out.status == "lost" and isinstance(c, DeclareLost):
             self.event("robot_lost_committed", f"the team's log holds {c.robot} (boot {c.boot}) lost (entry "
                        f"{entry.index})", "warning", robot=c.robot, boot=c.boot, index=entry.index)
-        elif out.status == "cancelled" and out.task_id is not None:
-            self.pending.pop(out.task_id, None)
+        if isinstance(c, Cancel):
+            if out.status == "cancelled":
+                self.pending.pop(c.task_id, None)
+            if c.cancel_id:
+                self.cancels.pop(c.cancel_id, None)
+                self.cancels_decided[c.cancel_id] = None
+                while len(self.cancels_decided) > MAX_REFUSED:
+                    self.cancels_decided.popitem(last=False)
             if self.on_cancel is not None:
-                self.on_cancel(out.task_id)
+                self.on_cancel(c, out, self.node.inherited(entry))
 
     def _deliver_task(self, tid: str, admit: AdmitTask, origin: Reallocate | None, index: int,
                       inherited: bool) -> None:
@@ -388,6 +417,7 @@ class TeamLog(Duty):
         if self.leader:
             self._propose_pending()
             self._propose_offers()
+            self._propose_cancels()
 
     def close(self) -> None:
         self.node.close()

@@ -22,7 +22,8 @@ def _schema_files():
 def test_schemas_are_package_data_and_valid():
     names = _schema_files()
     # the message kinds' (the registry's), the definitions they share and the scenario file's: no other
-    assert {k.schema for k in KINDS.values()} | {"common.schema.json", "scenario.schema.json"} == set(names)
+    assert {k.schema for k in KINDS.values()} | {"common.schema.json", "scenario.schema.json",
+                                                   "status.schema.json"} == set(names)  # (status: `status --json`)
     for name in names:
         schema = resources.load_schema(name)
         assert schema["$id"].endswith("/msg_schemas/" + name)

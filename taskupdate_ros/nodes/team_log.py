@@ -409,8 +409,7 @@ class TeamLog(Duty):
         elif not self.no_quorum_reported and (self.quorum_seen or
                                               self.clock() - self.started > 2 * self.config.liveness_timeout):
             self.no_quorum_reported = True
-            team = set(self.team)
-            reachable = max(int(s["reachable"]), len(team & set(self.members.live())))
+            reachable = int(s["reachable"])  # itself and the robots heard within an election timeout
             self.event("no_quorum", f"{self.robot_id}: no quorum: {reachable} of {s['team']} robots reachable; "
                        "it decides nothing (no task admitted, allocated or re-allocated) until it reaches a "
                        "majority again", "warning", reachable=reachable, team=s["team"])

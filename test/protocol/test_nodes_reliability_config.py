@@ -131,22 +131,26 @@ def test_newcomer_waits_the_default_startup_grace_before_starting_a_token():
     assert 2.0 <= started["stamp"] - t0 <= 2.0 + 0.25
 
 
-def test_lost_robot_leaves_the_team_after_the_default_forget_after(local_team):
-    """Three robots; two die.  The survivor has no quorum (1 of 3) until forget_after (30 s) has passed
-    since it last heard them; then the team is itself and it allocates a waiting task."""
+def test_a_lone_survivor_never_decides_alone_even_after_the_default_forget_after(local_team):
+    """Three robots of the team file; two die.  The survivor is 1 of 3: it admits nothing and allocates
+    nothing, also once forget_after (30 s) has passed since it last heard them (the majority is of the team
+    file, never of the robots heard from), and says so; when one of them is back, the waiting task is
+    allocated."""
     costs = {"robot1": {"": 1, "0": 2}, "robot2": {"": 1}, "robot3": {"": 1}}
     bus = LocalBus()
-    nodes, mon, inj = _team(local_team, bus, costs)
-    nodes["robot2"].t.shutdown()
-    nodes["robot3"].t.shutdown()
-    t_dead = bus.time
+    team = local_team(costs, bus=bus, settle=3.0)
+    nodes, mon, inj = team.nodes, team.mon, team.inj
+    team.kill("robot2")
+    team.kill("robot3")
     inj.publish(["F a"], task_id="t1")
-    assert not bus.run(until=lambda: "t1" in mon.allocations, duration=25)
-    assert nodes["robot1"].members.team() == ["robot1", "robot2", "robot3"]
-    assert bus.run(until=lambda: "t1" in mon.allocations, duration=15)
     forget = nodes["robot1"].config.forget_after
-    assert forget == 30.0 and forget <= bus.time - t_dead <= forget + 2 * 2.0 + 1.0
-    assert mon.allocations["t1"]["assignments"] == {"robot1": [0]}
+    assert forget == 30.0
+    assert not bus.run(until=lambda: "t1" in mon.allocations, duration=forget + 10.0)
+    assert nodes["robot1"].allocation_of("t1") is None and nodes["robot1"].order.ledger.task("t1") is None
+    assert any("no quorum: 1 of 3 robots reachable" in e["message"] for e in team.events("no_quorum"))
+    team.start("robot2")
+    assert bus.run(until=lambda: "t1" in mon.allocations, duration=15)
+    assert mon.allocations["t1"]["assignments"] == {"robot1": [0], "robot2": []}
 
 
 def test_stalled_token_is_recovered_after_the_default_stall_timeout(local_team):

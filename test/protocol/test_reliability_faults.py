@@ -253,7 +253,7 @@ def test_restarted_robot_catches_up_without_second_allocation():
     assert team.events("robot_restarted")
     team.bus.run(duration=3)
     assert node.allocation_of("t1") == a and node.assigned("t1") == []
-    assert any(e["sender"] == final and e["task_id"] == "t1" for e in team.events("caught_up"))
+    assert node.book.get("t1").inherited is True  # from its own share of the log: its previous life's
     assert team.mon.allocations[rid]["origin"]["subtasks"] == a["assignments"][final]
     assert_invariants(team, ["t1", rid])
 
@@ -274,12 +274,11 @@ def test_allocation_publisher_restarts_token_sender_is_answered():
 
 
 def test_newcomer_missing_an_old_allocation_is_answered():
-    """A robot starts and gets an old task replayed without its allocation (the publisher's transient-local
-    history moved on): it computes its tables and waits; the coordinator sees it working on an allocated task
-    and sends it the allocation, so it does not block the tasks behind it."""
+    """A robot of the team file starts late, when no allocation writer's history holds the old task's
+    allocation any more: it learns the old task and its allocation from the committed log (decided before it
+    took part: nothing of it is its to do), so it does not block the tasks behind it."""
     costs = dict(EVERYONE, robot5={"": 1, "0": 9, "1": 9, "2": 9, "0,1": 18, "0,2": 18, "1,2": 18, "0,1,2": 27})
-    team = Team({k: v for k, v in costs.items() if k != "robot5"})
-    team.costs = costs
+    team = Team(costs, started=tuple(r for r in costs if r != "robot5"))
     team.inj.publish(TASK, task_id="t1")
     assert team.run(lambda: "t1" in team.mon.allocations)
     team.bus.run(duration=1)

@@ -51,6 +51,9 @@ class FuzzPlanner(ScenarioPlanner):
     def switch_to(self, tables, subset, subtasks):
         self.assigned = sorted(subset)
 
+    def can_execute(self, tables, subset):  # (fixed-cost tables: every finite cost has a behaviour, as TablePlanner)
+        return tables.feasible(list(subset))
+
 
 ids = st.sampled_from(["robot1", "robot2", "robot3", "robot9", "", "x" * 81, "../etc", "robot1\x00", "ünï"])
 task_ids = st.sampled_from(["t1", "t2", "fz", "", "a b", "t" * 100, "t1/re-robot2", "-bad"])
@@ -180,11 +183,16 @@ class Harness:
         kw = {"liveness_timeout": 2.0, "token_retry": 0.5, "startup_grace": 0.0}
         self.team, self.keys = generate_team(["robot1", "robot2", "robot3"], ["injector"])
         sec = lambda member: Security.in_memory(self.team, self.keys, member)  # noqa: E731
-        self.nodes = [RobotNode(LocalTransport(r, self.bus), FuzzPlanner(scenario, r), NS, 0.2, security=sec(r), **kw)
-                      for r in ("robot1", "robot2")]
+        self.make = lambda r, name=None: RobotNode(LocalTransport(name or r, self.bus), FuzzPlanner(scenario, r),  # noqa: E731
+                                                   NS, 0.2, security=sec(r), **kw)
+        self.nodes = [self.make(r) for r in ("robot1", "robot2")]
         self.mon = Monitor(LocalTransport("watch", self.bus), NS, security=sec(None))
         self.inj = Injector(LocalTransport("inject", self.bus), NS, security=sec("injector"))
-        self.signers = {m: Signer(m, self.keys[m]) for m in SIGNERS}  # (a second boot of robot2: its own seq)
+        # robot2's hostile messages are signed by robot2's own process (its boot and seq: a member gone bad, not
+        # a copied key, which fences the real robot2 and leaves robot1 1 of 3, deciding nothing); robot3 has no
+        # process, its key signs alone
+        self.signers = {m: Signer(m, self.keys[m]) for m in SIGNERS}
+        self.signers["robot2"] = self.nodes[1].codec.signer
         self.signed = 0
         self.bus.run(duration=1.0)
         self.target = self.nodes[0]
@@ -379,8 +387,8 @@ def test_a_hand_over_in_a_live_robots_name_that_it_never_made_stalls_the_task_on
            "to": "robot3", "hop": 5, "token": token_obj(tid, ["robot3", "robot1", "robot2"], 1)}
     h.feed("token", json.dumps(h.signers["robot2"].sign(msg)))
     forget = h.target.config.forget_after
-    # (since boot epochs, the forger's newer boot of robot2's key fences the real robot2's heartbeats: robot1
-    # counts robot2 lost and recovers the token without waiting forget_after; either way, once)
+    # (robot2 never made that hand-over and says so by its own turn: the coordinator recovers the token within
+    # forget_after; either way, once)
     assert h.bus.run(until=lambda: tid in h.mon.allocations, duration=forget + 10)
     assert any(e["kind"] == "token_recovered" and e.get("task_id") == tid for e in h.mon.all_events)
     h.bus.run(duration=3)

@@ -407,8 +407,9 @@ def test_unsendable_token_is_an_error_and_a_lost_hand_over(local_team, monkeypat
 def test_late_allocation_held_until_its_task_then_dropped_after_forget_after(local_team):
     team = local_team({"robot1": {"": 1, "0": 2}, "robot2": {"": 1, "0": 3},
                        "robot3": {"": 1, "0": 4}})
-    # robot2 never hears the task: neither its new_task nor the team's task order (which replays missed tasks)
-    team.bus.fault = lambda topic, data, s, r: ([] if topic.endswith(("/new_task", "/task_order")) and r == "robot2"
+    # robot2 never hears the task: neither its new_task nor the team's log (which brings missed tasks); the other
+    # two are a majority of the team file and decide
+    team.bus.fault = lambda topic, data, s, r: ([] if topic.endswith(("/new_task", "/raft")) and r == "robot2"
                                                 else None)
     team.inj.publish(["F a"], task_id="h1")
     assert team.run(lambda: "h1" in team.mon.allocations, duration=60)

@@ -222,23 +222,19 @@ class TeamLog(Duty):
     def _propose_pending(self) -> None:
         now = self.clock()
         retry = RETRY_FACTOR * self.config.token_retry
-        open_by: dict[str, int] = dict(self.ledger.open_by)
         for tid, p in list(self.pending.items()):
             if self.ledger.task(tid) is not None:
                 del self.pending[tid]
                 continue
             if p.proposed_at is not None and now - p.proposed_at < retry:
                 continue
-            op = p.msg["sender"]
-            if open_by.get(op, 0) >= self.limits.per_operator:
-                continue  # waits (in pending, bounded) until some of the operator's tasks are allocated
+            op = p.msg["sender"]  # (over the operator's bound, the ledger refuses it: reported, inject exits 2)
             cmd = AdmitTask.of(tid, op, tuple(p.msg["subtasks"]), p.msg.get("mode") or "",
                                float(p.msg.get("stamp", 0.0)))
             res = self.node.propose(cmd)
             if not res.accepted:
                 return  # not leader any more, or busy: the next tick tries again
             p.proposed_at = now
-            open_by[op] = open_by.get(op, 0) + 1
 
     # ------------------------------------------------------------------------------------------ allocation
     def offer_allocation(self, msg: dict[str, Any], text: str) -> None:

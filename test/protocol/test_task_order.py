@@ -1,4 +1,4 @@
-"""The team's task order under load (nodes/task_order.py), on the deterministic local bus.
+"""The sequencer's task order under load (nodes/task_order.py: teams without a team file), on the local bus.
 
 Flood goal of issue 11 item 3 at CI scale: 300 valid tasks within one second from one operator, then one
 more from another: every admitted task is allocated exactly once, every robot runs the tasks in the same
@@ -30,9 +30,12 @@ KW = {"liveness_timeout": 1.0, "token_retry": 0.5, "startup_grace": 0.2}
 
 
 class Team(LocalTeam):
+    """The sequencer's protocol (nodes/task_order.py) is what a team without a team file runs: these teams are
+    insecure (a team with a team file decides through the committed log: test_team_log_local.py)."""
+
     def __init__(self, costs=COSTS, delay: float = 0.05, **kw: Any) -> None:
         self.delay = delay
-        super().__init__(costs, **{**KW, **kw})
+        super().__init__(costs, **{"insecure": True, **KW, **kw})
 
     def transport(self, rid):
         return SlowTransport(rid, self.bus, self.delay)
@@ -263,7 +266,8 @@ def test_inject_prints_task_rejected(monkeypatch, capsys, tmp_path):
     from taskupdate_ros.cli.main import main
     from taskupdate_ros.security.keys import write_private_key
 
-    team = Team(delay=30.0, admission=AdmissionLimits(per_operator=1, total=10))
+    # (a team with a team file: the committed log's leader admits, the ledger refuses over the bound)
+    team = Team(delay=30.0, admission=AdmissionLimits(per_operator=1, total=10), insecure=False)
     team.inj.publish(["F a"], task_id="first")  # the operator "injector" has its one task queued
     team.bus.run(duration=0.5)
     monkeypatch.setattr(_common, "open_transport", lambda *a, **k: LocalTransport("taskupdate_inject", team.bus))
@@ -336,18 +340,26 @@ def test_sequencer_silent_to_the_others_during_a_flood_with_delayed_messages(see
     assert len({tuple(team.received_order(r)) for r in team.nodes}) == 1
 
 
-def test_injector_follows_the_sequencer_and_ignores_a_forged_term():
-    """The demo injects once a sequencer is in office (Injector.sequencer, from signed task_order messages):
-    the new term after a takeover replaces the old one; an unsigned announcement changes nothing."""
-    team = Team()
-    assert team.inj.sequencer == "robot1"
-    forged = messages.make("task_order", "robot3", team.inj.t.now(), term=[9, "robot3"], base=0, top=0, done_below=1,
+def test_injector_follows_the_leader_and_ignores_a_forged_one():
+    """The demo injects once the team's log has a leader (Injector.sequencer, from the signed heartbeats'
+    ``consensus``): a new leader after the old one's loss replaces it; an unsigned heartbeat claiming to lead,
+    or an unsigned term announcement, changes nothing."""
+    team = Team(insecure=False)
+    assert team.run(lambda: team.inj.sequencer is not None, duration=10)
+    leader = team.inj.sequencer
+    other = next(r for r in COSTS if r != leader)
+    fake = messages.make("robot_state", other, team.inj.t.now(), robot=other, status="executing", step=0,
+                         consensus={"role": "leader", "term": 99, "leader": other, "commit": 0, "reachable": 3,
+                                    "team": 3, "quorum": True})
+    forger = LocalTransport("forger", team.bus)
+    forger.publish(f"{NS}/robot_state", messages.encode("robot_state", fake))
+    forged = messages.make("task_order", other, team.inj.t.now(), term=[9, other], base=0, top=0, done_below=1,
                            entries=[])
-    LocalTransport("forger", team.bus).publish(f"{NS}/task_order", messages.encode("task_order", forged))
+    forger.publish(f"{NS}/task_order", messages.encode("task_order", forged))
     team.bus.run(duration=0.5)
-    assert team.inj.sequencer == "robot1"
-    team.kill("robot1")
-    assert team.run(lambda: team.inj.sequencer == "robot2", duration=10)
+    assert team.inj.sequencer == leader
+    team.kill(leader)
+    assert team.run(lambda: team.inj.sequencer not in (None, leader), duration=15)
 
 
 def test_sequencer_killed_and_back_before_it_counts_as_lost_is_replaced():

@@ -64,8 +64,8 @@ def tables_under_budget(model: Any, snapshot: Any, subtasks: Sequence[str], suff
     with meter.section("synthesis"):
         part = compute_tables(model, snapshot, autos, suffix_weight, method=method,
                               state_budget=budget.joint_states or 2**62)
-    if not failures:
-        return BudgetedTables(part.robot, m, list(part.zeta), dict(part.costs), dict(part.behaviors))
+    if not failures:  # (the behaviours stay lazy: built when a subset is allocated, see synthesis.joint)
+        return BudgetedTables(part.robot, m, list(part.zeta), dict(part.costs), part.behaviors)
     back = dict(enumerate(ok))  # local index -> index in the task
 
     def lift(s: Subset) -> Subset:
@@ -73,12 +73,22 @@ def tables_under_budget(model: Any, snapshot: Any, subtasks: Sequence[str], suff
 
     costs = {lift(s): c for s, c in part.costs.items()}
     costs.update({frozenset([j]): INF for j in failures})
-    behaviors = {lift(s): dataclasses.replace(p, roles=[r if r == "current" else back[r] for r in p.roles])
-                 for s, p in part.behaviors.items()}
+    behaviors = _relabeled(part.behaviors, back)
     zeta = [0] * m
     for i, j in back.items():
         zeta[j] = part.zeta[i]
     return BudgetedTables(part.robot, m, zeta, costs, behaviors, failures)
+
+
+def _relabeled(behaviors: Any, back: dict[int, int]) -> Any:
+    """``behaviors`` with sub-task ``i`` renamed ``back[i]``, still lazy where they were."""
+    from taskupdate_ros.synthesis.joint import Behaviors
+
+    if isinstance(behaviors, Behaviors):
+        return behaviors.relabeled(back)
+    return {frozenset(back[i] for i in s): dataclasses.replace(p, roles=[r if r == "current" else back[r]
+                                                                          for r in p.roles])
+            for s, p in behaviors.items()}
 
 
 SYNTHESIS_NICE = 10  # worker processes yield the CPU to the nodes' own loops (heartbeats, token hand-overs)

@@ -79,13 +79,17 @@ class Behaviors(Mapping[frozenset[int], Plan]):
     """Subset -> plan, the joint search's plans built on first access (then kept).
 
     Pricing 2^m subsets needs their costs only; a robot follows the plan of the one subset it is
-    allocated, so plans are not built (nor held: thousands of steps each) until asked for.  Iterating,
-    ``dict(...)`` and pickling build them all.
+    allocated, so plans are not built (nor held: thousands of steps each) until asked for.  Iterating keys
+    or testing membership builds nothing; ``values()``, ``items()`` and ``dict(...)`` build them all.
+    Pickling keeps them lazy: the compacted search travels instead (:meth:`JointSearch.__getstate__`, ~4 MiB
+    and 0.1 s for robots-0-0:robot4's 65,536 subsets against 69 MiB and 20 s of CPU for the plans), so a
+    synthesis worker process hands its tables back at the cost of the table path.
     """
 
     def __init__(self) -> None:
         self._built: dict[frozenset[int], Plan] = {}
         self._lazy: dict[frozenset[int], tuple[JointSearch, int]] = {}
+        self._back: dict[int, int] | None = None  # sub-task renumbering applied to the lazy plans' roles
 
     def add(self, subset: frozenset[int], plan: Plan) -> None:
         self._built[subset] = plan
@@ -93,11 +97,24 @@ class Behaviors(Mapping[frozenset[int], Plan]):
     def add_lazy(self, subset: frozenset[int], js: JointSearch, target: int) -> None:
         self._lazy[subset] = (js, target)
 
+    def relabeled(self, back: Mapping[int, int]) -> Behaviors:
+        """The same behaviours with sub-task ``i`` renamed ``back[i]`` (in the keys and in the plans' roles),
+        still built on demand."""
+        out = Behaviors()
+        out._built = {frozenset(back[i] for i in s): _relabel(p, back) for s, p in self._built.items()}
+        out._lazy = {frozenset(back[i] for i in s): e for s, e in self._lazy.items()}
+        prior = self._back
+        out._back = dict(back) if prior is None else {i: back[j] for i, j in prior.items()}
+        return out
+
     def __getitem__(self, subset: frozenset[int]) -> Plan:
         hit = self._built.get(subset)
         if hit is None:
             js, t = self._lazy[subset]  # KeyError: no plan (infeasible or never computed)
-            hit = self._built[subset] = js.plan(t)
+            hit = js.plan(t)
+            if self._back is not None:
+                hit = _relabel(hit, self._back)
+            self._built[subset] = hit
             self._lazy.pop(subset, None)
         return hit
 
@@ -111,11 +128,20 @@ class Behaviors(Mapping[frozenset[int], Plan]):
     def __contains__(self, subset: object) -> bool:
         return subset in self._built or subset in self._lazy
 
-    def __reduce__(self) -> tuple[Any, ...]:
-        return dict, (dict(self.items()),)
+    def __getstate__(self) -> dict[str, Any]:
+        return {"built": self._built, "lazy": self._lazy, "back": self._back}
+
+    def __setstate__(self, state: dict[str, Any]) -> None:
+        self._built, self._lazy, self._back = state["built"], state["lazy"], state["back"]
 
     def __repr__(self) -> str:
         return f"Behaviors({len(self._built)} built, {len(self._lazy)} on demand)"
+
+
+def _relabel(plan: Plan, back: Mapping[int, int]) -> Plan:
+    import dataclasses
+
+    return dataclasses.replace(plan, roles=[r if r == "current" else back[r] for r in plan.roles])
 
 
 class RunSets:
@@ -612,6 +638,26 @@ class JointSearch:
         self.part_id = {}
         self.ctx_autos = self.ctx.autos
         self.ctx = None  # type: ignore[assignment]
+
+    # fields :meth:`plan` does not read: not pickled (the search itself is over)
+    _NOT_PICKLED = ("ctx", "targets", "unresolved", "done", "unres", "closing", "valid", "trans", "part_id",
+                    "dist", "pred", "groups", "sig_letters")
+
+    def __getstate__(self) -> dict[str, Any]:
+        """What :meth:`plan` needs (the search compacted first): the targets' shortest-path tree, their
+        candidates, the automaton parts on that tree, run sets, views and cycles."""
+        if self.ctx is not None:
+            self.compact()
+        state = {k: v for k, v in self.__dict__.items() if k not in self._NOT_PICKLED}
+        N = self.N
+        parts = self.parts
+        state["parts"] = {c // N: parts[c // N] for c in self.tree}  # plan() reads parts[code // N] on paths
+        return state
+
+    def __setstate__(self, state: dict[str, Any]) -> None:
+        self.__dict__.update(state)
+        self.ctx = None  # type: ignore[assignment]
+        self.dist, self.pred = [], []
 
     def plan(self, t: int) -> Plan:
         """The plan of target ``t`` (which has a candidate)."""

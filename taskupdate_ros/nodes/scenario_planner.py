@@ -31,6 +31,7 @@ from typing import Any
 from taskupdate_ros.budget import DEFAULT_BUDGET, Budget, BudgetExceeded
 from taskupdate_ros.errors import ScenarioError, TaskUpdateError
 from taskupdate_ros.nodes.planner import ExecView
+from taskupdate_ros.nodes.price_ahead import PriceAhead
 from taskupdate_ros.tables import INF, RobotTables, Subset
 
 
@@ -39,6 +40,7 @@ class BudgetedTables(RobotTables):
     """Tables whose sub-tasks listed in ``failures`` (index -> reason) ran over the budget: ζ_j = 0 for them."""
 
     failures: dict[int, str] = field(default_factory=dict)
+    priced_ahead: bool = False  # served by nodes.price_ahead (computed while the robot waited for a turn)
 
 
 def tables_under_budget(model: Any, snapshot: Any, subtasks: Sequence[str], suffix_weight: float, method: str,
@@ -262,7 +264,7 @@ class SynthesisPool:
 
 class ScenarioPlanner:
     def __init__(self, scenario: Any, robot_id: str, method: str = "shared", budget: Budget = DEFAULT_BUDGET,
-                 isolate: bool = False, pool: SynthesisPool | None = None) -> None:
+                 isolate: bool = False, pool: SynthesisPool | None = None, price_ahead: bool = True) -> None:
         from taskupdate_ros.synthesis import current_plan, start_execution, translate_cached
 
         if robot_id not in scenario.robots:
@@ -285,6 +287,11 @@ class ScenarioPlanner:
         self._worker = (SynthesisProcess(self.model, self.suffix_weight, method, budget)
                         if isolate and pool is None else None)
         self._pool = pool
+        self._ahead = PriceAhead(robot_id, self._compute, self._first) if price_ahead else None
+
+    def _first(self, auto: Any, s: int) -> tuple[int, ...]:
+        """States of ``auto`` after reading robot state ``s`` from its start (a sub-task adopted at ``s``)."""
+        return tuple(sorted(auto.successors(auto.initial, self.model.labels[s])))
 
     def set_budget(self, budget: Budget) -> None:
         """The budget of the next tables computed (each job carries its own: one under way keeps its budget)."""
@@ -292,6 +299,8 @@ class ScenarioPlanner:
 
     def close(self) -> None:
         """Stop the worker process (if any) and any computation in it."""
+        if self._ahead is not None:
+            self._ahead.close()
         if self._worker is not None:
             self._worker.close()
 
@@ -355,7 +364,25 @@ class ScenarioPlanner:
             if unknown:
                 raise TaskUpdateError(f"sub-task {j} {text!r} uses unknown propositions {', '.join(unknown)}")
 
+    def price_ahead(self, subtasks: Sequence[str]) -> None:
+        """A task queued behind the one being decided: price it now, in the background (nodes/price_ahead.py)."""
+        if self._ahead is not None:
+            self._ahead.ahead(subtasks)
+
     def compute_tables(self, snapshot: Any, subtasks: Sequence[str]) -> RobotTables:
+        ahead = self._ahead
+        if ahead is None:
+            return self._compute(snapshot, subtasks)
+        hit = ahead.take(snapshot, subtasks)
+        if hit is not None:
+            return hit
+        ahead.started()
+        try:
+            return self._compute(snapshot, subtasks)
+        finally:
+            ahead.finished()
+
+    def _compute(self, snapshot: Any, subtasks: Sequence[str]) -> RobotTables:
         if self._worker is not None:
             return self._worker.run(snapshot, subtasks, self.budget)
         if self._pool is not None:

@@ -82,6 +82,8 @@ class TaskRunner:
         busy = self.book.current
         self.event("task_received", f"{self.robot_id} received task {tid} ({len(rec.subtasks)} sub-tasks)"
                    + (f", queued behind {busy}" if busy else ""), task_id=tid, queued=busy is not None)
+        if busy is not None and getattr(self.planner, "price_ahead", None) is not None:
+            self.planner.price_ahead(rec.subtasks)  # type: ignore[attr-defined]  # nodes/price_ahead.py
         if busy is not None and rec.token.held is not None:  # its token came first and is waiting for me
             self.maybe_preempt(rec)
         self.start_next()
@@ -146,7 +148,8 @@ class TaskRunner:
             feasible = [j for j in range(m) if tables.zeta[j]]
             self.event("tables_ready", f"{self.robot_id} tables ready for {tid} in {rec.compute_seconds:.2f} s: "
                        f"can do {feasible}", task_id=tid, zeta=list(tables.zeta), costs=tables.costs_json(),
-                       compute_s=round(rec.compute_seconds, 4))
+                       compute_s=round(rec.compute_seconds, 4),
+                       priced_ahead=bool(getattr(tables, "priced_ahead", False)))
         if rec.allocation is not None:
             self._apply_allocation(rec)
             return

@@ -17,6 +17,13 @@ the same budget's joint-state, memory and wall-time limits (over them, the whole
 ``isolate=True`` (what ``taskupdate robot`` uses) computes the tables in a worker *process*
 (:class:`SynthesisProcess`): the node's callback thread never competes with synthesis for the GIL, so its
 heartbeats stay on time, and :meth:`ScenarioPlanner.close` (or a newer job) stops the computation at once.
+The tables come back with their behaviours still lazy (``synthesis.joint.Behaviors`` pickles the compacted
+joint search, not 2^m plans): the node builds the one plan it is allocated, in ``switch_to``, as the table
+path does (robots-0-0:robot4, m = 16: 1.4 s in the worker and 5 MiB over the pipe, against 20 s and 69 MiB
+when every plan was built and pickled; docs/results/team_path.md).
+
+A task queued behind the one being decided is priced ahead (:meth:`ScenarioPlanner.price_ahead`,
+:mod:`taskupdate_ros.nodes.price_ahead`): at its turn its tables are usually there already.
 """
 
 from __future__ import annotations

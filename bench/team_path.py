@@ -33,6 +33,7 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
+NOTES = "<!-- notes: kept when the table above is regenerated -->"
 DEFAULT = "robots-0-0:robot4:16,robots-0-23:robot16:10,robots-0-23:robot3:10,robots-0-4:robot2:10"
 
 
@@ -160,7 +161,11 @@ def main(argv=None) -> int:
                      f"{r['feasible']} |")
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
-    (out / "team_path.md").write_text("\n".join(lines) + "\n")
+    path = out / "team_path.md"
+    notes = ""  # the hand-written reading below NOTES is kept
+    if path.exists() and NOTES in path.read_text():
+        notes = path.read_text()[path.read_text().index(NOTES):]
+    path.write_text("\n".join(lines) + "\n" + ("\n" + notes if notes else ""))
     print(f"wrote {out / 'team_path.md'}")
     return 0
 

@@ -71,6 +71,14 @@ def hwm_mb(pid: int) -> float:
     return 0.0
 
 
+def cpu_s(pid: int) -> float:
+    try:
+        fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
+    except OSError:
+        return 0.0
+    return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
+
+
 def scenario_for(case: str, tmp: Path) -> tuple[Path, str, int]:
     kind, rest = case[0], case[1:]
     n, m = (int(x) for x in rest.split("m"))
@@ -89,7 +97,7 @@ def one_case(case: str, per: int, step: float, tmp: Path, timeout: float) -> dic
     path, kind, n = scenario_for(case, tmp)
     sc = load_scenario(path)
     ids = sc.robot_ids
-    domain = random.randint(1, 200)
+    domain = int(os.environ["ROS_DOMAIN_ID"]) if os.environ.get("ROS_DOMAIN_ID") else random.randint(1, 200)
     env = robot_env(domain)
     env["CYCLONEDDS_URI"] = (ROOT / "config" / "cyclonedds_localhost.xml").as_uri()
     os.environ["CYCLONEDDS_URI"] = env["CYCLONEDDS_URI"]
@@ -154,11 +162,16 @@ def one_case(case: str, per: int, step: float, tmp: Path, timeout: float) -> dic
             raise RuntimeError(f"{case}: no sequencer in office")
         up = time.monotonic() - t0
         sizes["robot_state"] = 0
+        cpu0 = {pid: cpu_s(pid) for p in procs for pid in [p.pid, *descendants(p.pid)]}
+        load0 = os.getloadavg()[0]
         tid, _ = inj.publish(list(sc.new_task.subtasks), task_id=f"scale-{case}")
         t_inj = time.monotonic()
         ok = t.spin(lambda: tid in mon.allocations, timeout=timeout)
         t_alloc = time.monotonic()
         sample_memory()
+        cpu1 = {pid: cpu_s(pid) for p in procs for pid in [p.pid, *descendants(p.pid)]}
+        hosts = {p.pid for p in procs}
+        spent = {pid: c - cpu0.get(pid, 0.0) for pid, c in cpu1.items()}  # (a worker started since: from 0)
         lost = [e for e in mon.all_events if e["kind"] == "robot_lost"]
         if not ok:
             return {"case": case, "n": n, "m": len(sc.new_task.subtasks), "ok": False, "up_s": up,
@@ -186,7 +199,10 @@ def one_case(case: str, per: int, step: float, tmp: Path, timeout: float) -> dic
                 "token_bytes": sizes["token"], "allocation_bytes": sizes["allocation"],
                 "robot_state_bytes": sizes["robot_state"], "lost_events": len(lost),
                 "synthesis_failed": sum(1 for k in compute if k.startswith("failed:")),
-                "peak_host_mb": round(max(host), 0), "peak_worker_mb": round(max(workers, default=0), 0)}
+                "peak_host_mb": round(max(host), 0), "peak_worker_mb": round(max(workers, default=0), 0),
+                "host_cpu_s": round(sum(c for pid, c in spent.items() if pid in hosts), 1),
+                "worker_cpu_s": round(sum(c for pid, c in spent.items() if pid not in hosts), 1),
+                "load_at_injection": round(load0, 1)}
     finally:
         t.shutdown()
         stop_processes(procs, grace=5.0)
@@ -233,7 +249,7 @@ def write_md(path: Path, rows: list[dict], args: argparse.Namespace) -> None:
     cols = ["case", "n", "m", "processes", "ok", "latency_s", "synthesis_s", "slowest_compute_s", "protocol_s",
             "hops_after_ready", "median_hop_s", "max_hop_s", "last_hop_to_allocation_s", "hops", "unassigned",
             "synthesis_failed", "token_bytes", "allocation_bytes", "robot_state_bytes", "lost_events",
-            "peak_host_mb", "peak_worker_mb"]
+            "peak_host_mb", "peak_worker_mb", "host_cpu_s", "worker_cpu_s", "load_at_injection"]
     lines = ["# Scale: injection to allocation over DDS (bench/scale.py)", "",
              f"Command: `.venv/bin/python bench/scale.py --cases {args.cases} --per-process {args.per_process} "
              f"--step {args.step} --out {path}`", "",

@@ -43,7 +43,8 @@ def main() -> int:
     ids = load_scenario(path).robot_ids
     with tempfile.TemporaryDirectory() as tmp:
         write_keystore(f"{tmp}/keys", ids, ["bench"])
-        env = robot_env(random.randint(1, 200))
+        env = robot_env(int(os.environ["ROS_DOMAIN_ID"]) if os.environ.get("ROS_DOMAIN_ID")
+                        else random.randint(1, 200))
         env["CYCLONEDDS_URI"] = (ROOT / "config" / "cyclonedds_localhost.xml").as_uri()
         env["TASKUPDATE_KEYS"] = f"{tmp}/keys"
         procs, logs = [], []

@@ -101,6 +101,21 @@ def _relabeled(behaviors: Any, back: dict[int, int]) -> Any:
 
 
 SYNTHESIS_NICE = 10  # worker processes yield the CPU to the nodes' own loops (heartbeats, token hand-overs)
+# imported once by the forkserver, so a worker forked from it starts without importing them again (measured,
+# 30 robot processes with m = 6 on 2 cores: the workers started at the first task spent 8.7 s of CPU, the
+# tables themselves 0.95 s)
+WORKER_PRELOAD = ["taskupdate_ros.synthesis", "taskupdate_ros.nodes.scenario_planner"]
+
+
+def _forkserver() -> Any:
+    """The forkserver context of the synthesis workers, with :data:`WORKER_PRELOAD` (set before it starts)."""
+    ctx = multiprocessing.get_context("forkserver")
+    ctx.set_forkserver_preload(WORKER_PRELOAD)
+    return ctx
+
+
+def _noop() -> None:
+    """A pool worker's first job (:meth:`SynthesisPool.warm`)."""
 
 
 def _worker_init() -> None:
@@ -158,7 +173,7 @@ class SynthesisProcess:
         self._busy = False
 
     def _start(self) -> None:
-        ctx = multiprocessing.get_context("forkserver")
+        ctx = _forkserver()
         parent, child = ctx.Pipe()
         proc = ctx.Process(target=_serve, args=(child, *self._args), daemon=True, name="taskupdate-synthesis")
         proc.start()
@@ -172,6 +187,18 @@ class SynthesisProcess:
         if proc is not None:
             proc.kill()
             proc.join(1.0)
+
+    def warm(self) -> None:
+        """Start the worker process now, in the background (not at the first task, on its critical path)."""
+        def start() -> None:
+            with self._lock:
+                if not self._closed and self._proc is None:
+                    try:
+                        self._start()
+                    except OSError:  # the first job starts it (and reports why not)
+                        self._proc = self._conn = None
+
+        threading.Thread(target=start, name="taskupdate-synthesis-warm", daemon=True).start()
 
     def run(self, snapshot: Any, subtasks: Sequence[str], budget: Budget | None = None) -> RobotTables:
         with self._lock:
@@ -222,12 +249,20 @@ class SynthesisPool:
         self._pool = self._new_pool()
         self._closed = False
         self.restarts = 0
+        self.warm()
 
     def _new_pool(self) -> Any:
         from concurrent.futures import ProcessPoolExecutor
 
-        return ProcessPoolExecutor(max_workers=self.workers, mp_context=multiprocessing.get_context("forkserver"),
+        return ProcessPoolExecutor(max_workers=self.workers, mp_context=_forkserver(),
                                    initializer=_worker_init)
+
+    def warm(self) -> None:
+        """Start the worker processes now (a trivial job each), not at the first task."""
+        with self._lock:
+            if not self._closed:
+                for _ in range(self.workers):
+                    self._pool.submit(_noop)
 
     def run(self, model: Any, snapshot: Any, subtasks: Sequence[str], suffix_weight: float, method: str,
             budget: Budget) -> RobotTables:
@@ -293,6 +328,8 @@ class ScenarioPlanner:
         self.budget = budget
         self._worker = (SynthesisProcess(self.model, self.suffix_weight, method, budget)
                         if isolate and pool is None else None)
+        if self._worker is not None:
+            self._worker.warm()
         self._pool = pool
         self._ahead = PriceAhead(robot_id, self._compute, self._first) if price_ahead else None
 

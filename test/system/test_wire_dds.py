@@ -155,8 +155,10 @@ def test_robots_computing_longer_than_the_liveness_timeout_are_never_lost(dds_en
     sc = load_scenario(PAPER)
     ids = sc.robot_ids
     liveness = 1.0
-    procs = start_robots(str(PAPER), ids, env, tmp_path, 0.2, "token", wait_at_step=sc.new_task.after_steps,
-                         extra=["--liveness-timeout", str(liveness)])
+    # the pure-Python search: with the compiled kernel and the plans built on demand (not all 2^16 in the
+    # worker) every paper robot prices its 16 sub-tasks well under the liveness timeout
+    procs = start_robots(str(PAPER), ids, {**env, "TASKUPDATE_PURE_PYTHON": "1"}, tmp_path, 0.2, "token",
+                         wait_at_step=sc.new_task.after_steps, extra=["--liveness-timeout", str(liveness)])
     t = DdsTransport("test_monitor")
     try:
         mon = Monitor(t, max_events=200, security=env_security(None))

@@ -1,6 +1,9 @@
 """Benchmark: the CPU a `taskupdate team` process spends on a quiet team (heartbeats only, no task).
 
-    .venv/bin/python bench/team_idle.py [--step 1.0] [--per-process 25] [--measure 30]
+    .venv/bin/python bench/team_idle.py [--step 1.0] [--per-process 25] [--measure 30] [--robots 100]
+
+``--robots N`` hosts the first N robots only; ``--per-process 1`` gives every robot its own process (the
+issue's "100 idle robots as 100 separate processes", item 3 of issue 23).
 
 Hosts config/scale_100.yaml's 100 robots, ``--per-process`` to a `taskupdate team` process over Cyclone DDS on
 loopback, signed (a throw-away keystore); after 25 s of start-up it reads each process's CPU time (utime +
@@ -38,9 +41,10 @@ def main() -> int:
     ap.add_argument("--step", type=float, default=1.0, help="step (heartbeat) period of every robot")
     ap.add_argument("--per-process", type=int, default=25)
     ap.add_argument("--measure", type=float, default=30.0, help="seconds measured after 25 s of start-up")
+    ap.add_argument("--robots", type=int, default=100, help="host the first N robots of config/scale_100.yaml")
     args = ap.parse_args()
     path = ROOT / "config" / "scale_100.yaml"
-    ids = load_scenario(path).robot_ids
+    ids = load_scenario(path).robot_ids[:args.robots]
     with tempfile.TemporaryDirectory() as tmp:
         write_keystore(f"{tmp}/keys", ids, ["bench"])
         env = robot_env(int(os.environ["ROS_DOMAIN_ID"]) if os.environ.get("ROS_DOMAIN_ID")
@@ -68,8 +72,14 @@ def main() -> int:
             for p in procs:
                 p.wait()
         shares = [round((b - a) / dt, 3) for a, b in zip(before, after, strict=True)]
+        if len(shares) > 8:
+            srt = sorted(shares)
+            shown = (f"median {srt[len(srt) // 2]}, max {srt[-1]}, min {srt[0]}, sum {round(sum(srt), 2)} of "
+                     f"{len(srt)}")
+        else:
+            shown = str(shares)
         print(f"n={len(ids)} step={args.step} s, {len(procs)} processes of {args.per_process}: CPU share of one core "
-              f"per process {shares} (load average {os.getloadavg()[0]:.1f})")
+              f"per process {shown} (load average {os.getloadavg()[0]:.1f})")
         for log in logs:
             text = log.read_text()
             print(f"  {log.name}: {text.count('robot_lost')} robot_lost, {text.count('stalled')} stalls")

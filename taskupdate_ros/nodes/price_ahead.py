@@ -50,6 +50,7 @@ class _Job:
     tables: RobotTables | None = None
     error: str | None = None
     running: bool = False
+    budget: Any = None  # the budget it ran under (a speculation under another budget is not used)
 
 
 class Projected(Mapping[Subset, Any]):
@@ -142,8 +143,10 @@ class PriceAhead:
     skipped) and the rest are priced again from the new snapshot."""
 
     def __init__(self, robot: str, compute: Compute, first: Callable[[Any, int], tuple[int, ...]], *,
-                 max_subtasks: int = AHEAD_MAX_SUBTASKS, keep: int = KEEP) -> None:
+                 max_subtasks: int = AHEAD_MAX_SUBTASKS, keep: int = KEEP,
+                 budget: Callable[[], Any] = lambda: None) -> None:
         self.robot = robot
+        self._budget = budget
         self._compute = compute
         self._first = first
         self.max_subtasks = max_subtasks
@@ -203,6 +206,7 @@ class PriceAhead:
                 job = self._next()
                 assert job is not None
                 job.running = True
+                job.budget = self._budget()
             texts = job.current + job.subtasks if job.union else job.subtasks
             try:
                 job.tables = self._compute(job.base, texts)
@@ -230,7 +234,7 @@ class PriceAhead:
             if S is None or (S and not job.union):
                 continue
             job.done.wait()
-            if job.tables is None:
+            if job.tables is None or job.budget != self._budget():
                 continue
             if job.union:
                 out = project(job.tables, S, len(job.current), len(texts), self.robot)

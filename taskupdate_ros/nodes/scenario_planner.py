@@ -331,7 +331,8 @@ class ScenarioPlanner:
         if self._worker is not None:
             self._worker.warm()
         self._pool = pool
-        self._ahead = PriceAhead(robot_id, self._compute, self._first) if price_ahead else None
+        self._ahead = (PriceAhead(robot_id, self._compute, self._first, budget=lambda: self.budget)
+                       if price_ahead else None)
 
     def _first(self, auto: Any, s: int) -> tuple[int, ...]:
         """States of ``auto`` after reading robot state ``s`` from its start (a sub-task adopted at ``s``)."""

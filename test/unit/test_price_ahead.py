@@ -116,3 +116,18 @@ def test_a_backlog_is_priced_from_each_new_snapshot(paper):
         served.append(bool(getattr(tables, "priced_ahead", False)))
     assert served == [True, True, True]
     p.close()
+
+
+def test_a_speculation_under_another_budget_is_not_used(paper):
+    from taskupdate_ros.budget import Budget
+
+    p = ScenarioPlanner(paper, "robot3")
+    ta = p.compute_tables(p.snapshot(), TASK_A)
+    p.price_ahead(TASK_B)
+    assert p._ahead is not None
+    p._ahead._jobs[0].done.wait(30)  # priced under the default budget
+    p.set_budget(Budget(automaton_states=50))  # a `ros2 param set` before B's turn
+    p.switch_to(ta, [], TASK_A)
+    got = p.compute_tables(p.snapshot(), TASK_B)
+    assert not getattr(got, "priced_ahead", False)
+    p.close()

@@ -231,7 +231,7 @@ def reference_alpha():
 
 def test_synthesis_pool_survives_a_killed_worker():
     """A worker killed mid-job (out of memory, a stray signal) fails that job with one line; the next job gets a
-    fresh pool.  The job (12 sub-tasks on the paper's robot1) takes seconds, so it is killed while it runs."""
+    fresh pool.  The job (16 sub-tasks on the paper's robot1, ~0.2 s of CPU) is killed once it runs."""
     import os
     import signal
     import threading
@@ -248,12 +248,19 @@ def test_synthesis_pool_survives_a_killed_worker():
     pool = SynthesisPool(1)
     p = ScenarioPlanner(sc, "robot1", pool=pool)
     try:
-        def kill_worker():
+        def cpu(pid):
+            fields = open(f"/proc/{pid}/stat").read().rsplit(")", 1)[1].split()
+            return int(fields[11]) + int(fields[12])  # clock ticks
+
+        def kill_worker():  # (the pool's worker is up before the job: warm; killed once the job runs in it)
             deadline = time.monotonic() + 60
             while not getattr(pool._pool, "_processes", None) and time.monotonic() < deadline:
-                time.sleep(0.02)
-            time.sleep(0.5)
-            for proc in list(pool._pool._processes.values()):
+                time.sleep(0.01)
+            procs = list(pool._pool._processes.values())
+            base = {pr.pid: cpu(pr.pid) for pr in procs}
+            while time.monotonic() < deadline and all(cpu(pr.pid) - base[pr.pid] < 2 for pr in procs):
+                time.sleep(0.005)
+            for proc in procs:
                 os.kill(proc.pid, signal.SIGKILL)
 
         threading.Thread(target=kill_worker, daemon=True).start()

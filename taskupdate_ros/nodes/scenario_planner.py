@@ -17,6 +17,13 @@ the same budget's joint-state, memory and wall-time limits (over them, the whole
 ``isolate=True`` (what ``taskupdate robot`` uses) computes the tables in a worker *process*
 (:class:`SynthesisProcess`): the node's callback thread never competes with synthesis for the GIL, so its
 heartbeats stay on time, and :meth:`ScenarioPlanner.close` (or a newer job) stops the computation at once.
+The tables come back with their behaviours still lazy (``synthesis.joint.Behaviors`` pickles the compacted
+joint search, not 2^m plans): the node builds the one plan it is allocated, in ``switch_to``, as the table
+path does (robots-0-0:robot4, m = 16: 1.4 s in the worker and 5 MiB over the pipe, against 20 s and 69 MiB
+when every plan was built and pickled; docs/results/team_path.md).
+
+A task queued behind the one being decided is priced ahead (:meth:`ScenarioPlanner.price_ahead`,
+:mod:`taskupdate_ros.nodes.price_ahead`): at its turn its tables are usually there already.
 """
 
 from __future__ import annotations
@@ -31,6 +38,7 @@ from typing import Any
 from taskupdate_ros.budget import DEFAULT_BUDGET, Budget, BudgetExceeded
 from taskupdate_ros.errors import ScenarioError, TaskUpdateError
 from taskupdate_ros.nodes.planner import ExecView
+from taskupdate_ros.nodes.price_ahead import PriceAhead
 from taskupdate_ros.tables import INF, RobotTables, Subset
 
 
@@ -39,6 +47,7 @@ class BudgetedTables(RobotTables):
     """Tables whose sub-tasks listed in ``failures`` (index -> reason) ran over the budget: ζ_j = 0 for them."""
 
     failures: dict[int, str] = field(default_factory=dict)
+    priced_ahead: bool = False  # served by nodes.price_ahead (computed while the robot waited for a turn)
 
 
 def tables_under_budget(model: Any, snapshot: Any, subtasks: Sequence[str], suffix_weight: float, method: str,
@@ -64,8 +73,8 @@ def tables_under_budget(model: Any, snapshot: Any, subtasks: Sequence[str], suff
     with meter.section("synthesis"):
         part = compute_tables(model, snapshot, autos, suffix_weight, method=method,
                               state_budget=budget.joint_states or 2**62)
-    if not failures:
-        return BudgetedTables(part.robot, m, list(part.zeta), dict(part.costs), dict(part.behaviors))
+    if not failures:  # (the behaviours stay lazy: built when a subset is allocated, see synthesis.joint)
+        return BudgetedTables(part.robot, m, list(part.zeta), dict(part.costs), part.behaviors)
     back = dict(enumerate(ok))  # local index -> index in the task
 
     def lift(s: Subset) -> Subset:
@@ -73,15 +82,40 @@ def tables_under_budget(model: Any, snapshot: Any, subtasks: Sequence[str], suff
 
     costs = {lift(s): c for s, c in part.costs.items()}
     costs.update({frozenset([j]): INF for j in failures})
-    behaviors = {lift(s): dataclasses.replace(p, roles=[r if r == "current" else back[r] for r in p.roles])
-                 for s, p in part.behaviors.items()}
+    behaviors = _relabeled(part.behaviors, back)
     zeta = [0] * m
     for i, j in back.items():
         zeta[j] = part.zeta[i]
     return BudgetedTables(part.robot, m, zeta, costs, behaviors, failures)
 
 
+def _relabeled(behaviors: Any, back: dict[int, int]) -> Any:
+    """``behaviors`` with sub-task ``i`` renamed ``back[i]``, still lazy where they were."""
+    from taskupdate_ros.synthesis.joint import Behaviors
+
+    if isinstance(behaviors, Behaviors):
+        return behaviors.relabeled(back)
+    return {frozenset(back[i] for i in s): dataclasses.replace(p, roles=[r if r == "current" else back[r]
+                                                                          for r in p.roles])
+            for s, p in behaviors.items()}
+
+
 SYNTHESIS_NICE = 10  # worker processes yield the CPU to the nodes' own loops (heartbeats, token hand-overs)
+# imported once by the forkserver, so a worker forked from it starts without importing them again (measured,
+# 30 robot processes with m = 6 on 2 cores: the workers started at the first task spent 8.7 s of CPU, the
+# tables themselves 0.95 s)
+WORKER_PRELOAD = ["taskupdate_ros.synthesis", "taskupdate_ros.nodes.scenario_planner"]
+
+
+def _forkserver() -> Any:
+    """The forkserver context of the synthesis workers, with :data:`WORKER_PRELOAD` (set before it starts)."""
+    ctx = multiprocessing.get_context("forkserver")
+    ctx.set_forkserver_preload(WORKER_PRELOAD)
+    return ctx
+
+
+def _noop() -> None:
+    """A pool worker's first job (:meth:`SynthesisPool.warm`)."""
 
 
 def _worker_init() -> None:
@@ -139,7 +173,7 @@ class SynthesisProcess:
         self._busy = False
 
     def _start(self) -> None:
-        ctx = multiprocessing.get_context("forkserver")
+        ctx = _forkserver()
         parent, child = ctx.Pipe()
         proc = ctx.Process(target=_serve, args=(child, *self._args), daemon=True, name="taskupdate-synthesis")
         proc.start()
@@ -153,6 +187,18 @@ class SynthesisProcess:
         if proc is not None:
             proc.kill()
             proc.join(1.0)
+
+    def warm(self) -> None:
+        """Start the worker process now, in the background (not at the first task, on its critical path)."""
+        def start() -> None:
+            with self._lock:
+                if not self._closed and self._proc is None:
+                    try:
+                        self._start()
+                    except OSError:  # the first job starts it (and reports why not)
+                        self._proc = self._conn = None
+
+        threading.Thread(target=start, name="taskupdate-synthesis-warm", daemon=True).start()
 
     def run(self, snapshot: Any, subtasks: Sequence[str], budget: Budget | None = None) -> RobotTables:
         with self._lock:
@@ -203,12 +249,20 @@ class SynthesisPool:
         self._pool = self._new_pool()
         self._closed = False
         self.restarts = 0
+        self.warm()
 
     def _new_pool(self) -> Any:
         from concurrent.futures import ProcessPoolExecutor
 
-        return ProcessPoolExecutor(max_workers=self.workers, mp_context=multiprocessing.get_context("forkserver"),
+        return ProcessPoolExecutor(max_workers=self.workers, mp_context=_forkserver(),
                                    initializer=_worker_init)
+
+    def warm(self) -> None:
+        """Start the worker processes now (a trivial job each), not at the first task."""
+        with self._lock:
+            if not self._closed:
+                for _ in range(self.workers):
+                    self._pool.submit(_noop)
 
     def run(self, model: Any, snapshot: Any, subtasks: Sequence[str], suffix_weight: float, method: str,
             budget: Budget) -> RobotTables:
@@ -252,7 +306,7 @@ class SynthesisPool:
 
 class ScenarioPlanner:
     def __init__(self, scenario: Any, robot_id: str, method: str = "shared", budget: Budget = DEFAULT_BUDGET,
-                 isolate: bool = False, pool: SynthesisPool | None = None) -> None:
+                 isolate: bool = False, pool: SynthesisPool | None = None, price_ahead: bool = True) -> None:
         from taskupdate_ros.synthesis import current_plan, start_execution, translate_cached
 
         if robot_id not in scenario.robots:
@@ -277,7 +331,15 @@ class ScenarioPlanner:
         self.budget = budget
         self._worker = (SynthesisProcess(self.model, self.suffix_weight, method, budget)
                         if isolate and pool is None else None)
+        if self._worker is not None:
+            self._worker.warm()
         self._pool = pool
+        self._ahead = (PriceAhead(robot_id, self._compute, self._first, budget=lambda: self.budget)
+                       if price_ahead else None)
+
+    def _first(self, auto: Any, s: int) -> tuple[int, ...]:
+        """States of ``auto`` after reading robot state ``s`` from its start (a sub-task adopted at ``s``)."""
+        return tuple(sorted(auto.successors(auto.initial, self.model.labels[s])))
 
     def set_budget(self, budget: Budget) -> None:
         """The budget of the next tables computed (each job carries its own: one under way keeps its budget)."""
@@ -285,6 +347,8 @@ class ScenarioPlanner:
 
     def close(self) -> None:
         """Stop the worker process (if any) and any computation in it."""
+        if self._ahead is not None:
+            self._ahead.close()
         if self._worker is not None:
             self._worker.close()
 
@@ -348,7 +412,25 @@ class ScenarioPlanner:
             if unknown:
                 raise TaskUpdateError(f"sub-task {j} {text!r} uses unknown propositions {', '.join(unknown)}")
 
+    def price_ahead(self, subtasks: Sequence[str]) -> None:
+        """A task queued behind the one being decided: price it now, in the background (nodes/price_ahead.py)."""
+        if self._ahead is not None:
+            self._ahead.ahead(subtasks)
+
     def compute_tables(self, snapshot: Any, subtasks: Sequence[str]) -> RobotTables:
+        ahead = self._ahead
+        if ahead is None:
+            return self._compute(snapshot, subtasks)
+        hit = ahead.take(snapshot, subtasks)
+        if hit is not None:
+            return hit
+        ahead.started()
+        try:
+            return self._compute(snapshot, subtasks)
+        finally:
+            ahead.finished()
+
+    def _compute(self, snapshot: Any, subtasks: Sequence[str]) -> RobotTables:
         if self._worker is not None:
             return self._worker.run(snapshot, subtasks, self.budget)
         if self._pool is not None:

@@ -110,6 +110,27 @@ def random_costs(rng: random.Random, robots: list[str], m: int = 3) -> dict[str,
     return out
 
 
+FAKETIME_LIBS = ("/usr/lib/x86_64-linux-gnu/faketime/libfaketime.so.1",
+                 "/usr/lib/aarch64-linux-gnu/faketime/libfaketime.so.1", "/usr/lib/faketime/libfaketime.so.1")
+
+
+def skewed_popen(robots: list[str], skew: float):
+    """A Popen for Fleet: robot k's wall clock is ``skew`` s ahead (k % 3 == 1), behind (k % 3 == 2) or on time."""
+    import subprocess
+
+    lib = next((p for p in FAKETIME_LIBS if os.path.exists(p)), None)
+    if lib is None:
+        raise SystemExit("soak: --clock-skew needs libfaketime (Debian: apt-get install faketime)")
+
+    def popen(argv, env=None, **kw):
+        k = robots.index(argv[argv.index("--id") + 1]) % 3
+        if k:
+            env = {**(env or os.environ), "LD_PRELOAD": lib, "FAKETIME": f"{'+' if k == 1 else '-'}{skew:g}",
+                   "FAKETIME_DONT_FAKE_MONOTONIC": "1", "FAKETIME_DONT_RESET": "1"}
+        return subprocess.Popen(argv, env=env, **kw)
+    return popen
+
+
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--robots", type=int, default=10)
@@ -126,6 +147,9 @@ def main() -> int:
     ap.add_argument("--flood-every", type=float, default=30.0, help="seconds between floods (0: none)")
     ap.add_argument("--flood-size", type=int, default=10, help="valid tasks per flood")
     ap.add_argument("--bad-every", type=float, default=5.0, help="seconds between undecodable samples (0: none)")
+    ap.add_argument("--clock-skew", type=float, default=0.0,
+                    help="seconds: a third of the robots' wall clocks this far ahead, a third this far behind "
+                         "(libfaketime; monotonic clocks untouched, as on real hosts)")
     args = ap.parse_args()
 
     rng = random.Random(args.seed)
@@ -143,6 +167,8 @@ def main() -> int:
         write_keystore(keys, robots, ["injector", "flooder"])
         os.environ["TASKUPDATE_KEYS"] = keys
     fleet = Fleet(costs, delays, step=0.2, liveness=2.0, retry=0.5, grace=1.0, log_dir=log_dir, carry=True)
+    if args.clock_skew:
+        fleet.popen = skewed_popen(robots, args.clock_skew)
     kills: list[tuple[float, str, float]] = []  # (t, robot, down for)
     restarts_due: dict[str, float] = {}
     injected: dict[str, float] = {}
@@ -286,7 +312,8 @@ def render(r: dict, args) -> str:
     p95 = lat[min(len(lat) - 1, int(0.95 * len(lat)))] if lat else float("nan")
     kills = ", ".join(f"{t}s {v} (down {d}s)" for t, v, d in r["kills"]) or "none"
     extra = (f" --kill-sequencer {args.kill_sequencer:g}" if args.kill_sequencer else "") + (
-        f" --settle {args.settle:g}" if args.settle != 40 else "")
+        f" --settle {args.settle:g}" if args.settle != 40 else "") + (
+        f" --clock-skew {args.clock_skew:g}" if args.clock_skew else "")
     return f"""# Soak: {r['robots']} robots, {r['injected']} tasks, random kills and restarts
 
 Command: `.venv/bin/python bench/soak.py --robots {args.robots} --tasks {args.tasks} --interval {args.interval:g} \

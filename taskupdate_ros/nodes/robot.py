@@ -946,9 +946,9 @@ class RobotNode:
         wants: dict[str, set[str]] = {}
         for (_what, tid), item in self.held.items():
             if item.missing_tables and (tid in wants or len(wants) < MAX_WANTED):
-                # (my own too: a restarted robot lacks the tables its earlier life published)
-                wants.setdefault(tid, set()).update(r for r in item.missing_tables
-                                                    if r != self.robot_id or self.tokens.store.get(tid, r) is None)
+                # (my own too, for a task I know: a restarted robot lacks the tables its earlier life published)
+                wants.setdefault(tid, set()).update(r for r in item.missing_tables if r != self.robot_id or (
+                    self.book.get(tid) is not None and self.tokens.store.get(tid, r) is None))
         out = [{"task_id": tid, "robots": sorted(rs)[:128]} for tid, rs in wants.items() if rs]
         return {"wants_tables": out} if out else {}
 

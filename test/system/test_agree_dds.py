@@ -67,10 +67,11 @@ def faketime_lib() -> Path | None:
     return next((p for p in FAKETIME_LIBS if p.exists()), None)
 
 
-def test_robots_two_minutes_apart_allocate_the_papers_alpha_once_and_the_skew_is_reported(tmp_path, monkeypatch):
-    """robot2's wall clock 120 s ahead, robot3's 120 s behind (libfaketime; monotonic clocks untouched, as on
-    real hosts), robot1 and the operator on time; real synthesis: the paper's alpha [robot1, robot1, robot2],
-    one allocation, every robot's clock_skew report, and inject's own line."""
+@pytest.mark.parametrize("skew", [120, 600])
+def test_robots_minutes_apart_allocate_the_papers_alpha_once_and_the_skew_is_reported(tmp_path, monkeypatch, skew):
+    """robot2's wall clock ``skew`` s ahead (2 or 10 minutes), robot3's as far behind (libfaketime; monotonic
+    clocks untouched, as on real hosts), robot1 and the operator on time; real synthesis: the paper's alpha
+    [robot1, robot1, robot2], one allocation, every robot's clock_skew report, and inject's own line."""
     from taskupdate_ros.cli.demo_cmd import start_robots, stop_processes
     from taskupdate_ros.model import load_scenario
     from taskupdate_ros.nodes.monitor import Monitor
@@ -84,7 +85,7 @@ def test_robots_two_minutes_apart_allocate_the_papers_alpha_once_and_the_skew_is
     domain = int(env["ROS_DOMAIN_ID"])
     sc = load_scenario(PAPER)
     procs = []
-    for rid, fake in (("robot1", None), ("robot2", "+120"), ("robot3", "-120")):
+    for rid, fake in (("robot1", None), ("robot2", f"+{skew}"), ("robot3", f"-{skew}")):
         e = dict(env)
         if fake is not None:
             e.update(LD_PRELOAD=str(lib), FAKETIME=fake, FAKETIME_DONT_FAKE_MONOTONIC="1",
@@ -97,26 +98,26 @@ def test_robots_two_minutes_apart_allocate_the_papers_alpha_once_and_the_skew_is
         while not all(r in mon.robots and mon.robots[r]["step"] >= sc.new_task.after_steps for r in sc.robot_ids):
             assert time.monotonic() < deadline and all(p.poll() is None for p in procs), logs(tmp_path)
             t.spin(timeout=0.2)
-        out = inject_cli(env, "--file", str(PAPER), "--task-id", "skew-1", "--wait", "--json", "--robots", "3",
+        out = inject_cli(env, "--file", str(PAPER), "--task-id", f"skew-{skew}", "--wait", "--json", "--robots", "3",
                          "--timeout", "120", timeout=150)
         assert out.returncode == 0, out.stderr + logs(tmp_path)
         alloc = json.loads(out.stdout.strip().splitlines()[1])
         assert alloc["alpha"] == ["robot1", "robot1", "robot2"], logs(tmp_path)
         assert 0 <= alloc["time_from_injection"] < 60
-        assert "robot2's clock is 120.0 s ahead of this host's" in out.stderr, out.stderr
-        assert "robot3's clock is 120.0 s behind this host's" in out.stderr, out.stderr
+        assert f"robot2's clock is {skew:.1f} s ahead of this host's" in out.stderr, out.stderr
+        assert f"robot3's clock is {skew:.1f} s behind this host's" in out.stderr, out.stderr
         deadline = time.monotonic() + 60
-        while not mon.all_switched_and_complete("skew-1", sc.robot_ids):
+        while not mon.all_switched_and_complete(f"skew-{skew}", sc.robot_ids):
             assert time.monotonic() < deadline, json.dumps(mon.robots)[:2000] + logs(tmp_path)
             t.spin(timeout=0.2)
         t.spin(timeout=1.0)
-        assert list(mon.allocations) == ["skew-1"]
+        assert list(mon.allocations) == [f"skew-{skew}"]
         skews = {(e["sender"], e["details"]["robot"]): e["message"] for e in mon.all_events
                  if e["kind"] == "clock_skew"}
-        assert "robot2's clock is 120.0 s ahead of robot1's" in skews.get(("robot1", "robot2"), ""), skews
-        assert "robot3's clock is 120.0 s behind robot1's" in skews.get(("robot1", "robot3"), ""), skews
-        assert "robot2's clock is 240.0 s ahead of robot3's" in skews.get(("robot3", "robot2"), ""), skews
-        assert any("robot2's clock is 120.0 s ahead of this host's" in w for w in mon.warnings())
+        assert f"robot2's clock is {skew:.1f} s ahead of robot1's" in skews.get(("robot1", "robot2"), ""), skews
+        assert f"robot3's clock is {skew:.1f} s behind robot1's" in skews.get(("robot1", "robot3"), ""), skews
+        assert f"robot2's clock is {2 * skew:.1f} s ahead of robot3's" in skews.get(("robot3", "robot2"), ""), skews
+        assert any(f"robot2's clock is {skew:.1f} s ahead of this host's" in w for w in mon.warnings())
         kinds = [e["kind"] for e in mon.all_events]
         for bad in ("robot_lost", "error", "quorum_lost", "auth_failed"):
             assert bad not in kinds, [e["message"] for e in mon.all_events if e["kind"] == bad]

@@ -51,9 +51,9 @@ def test_every_kind_has_a_schema_a_qos_a_sender_and_a_handler():
 
 def test_registry_facts_the_rest_of_the_package_relied_on():
     # the durable kinds (replayed to late joiners; the envelope keeps older boots' copies valid history)
-    assert {k.name for k in KINDS.values() if k.durable} == {"new_task", "allocation", "tables", "task_order"}
-    assert [k.name for k in KINDS.values() if not KINDS.may_send("robot", k.name)] == ["step_feedback"]
-    assert [k.name for k in KINDS.values() if KINDS.may_send("operator", k.name)] == ["new_task"]
+    assert {k.name for k in KINDS.values() if k.durable} == {"new_task", "allocation", "tables", "task_order", "cancel"}
+    assert [k.name for k in KINDS.values() if not KINDS.may_send("robot", k.name)] == ["step_feedback", "cancel"]
+    assert [k.name for k in KINDS.values() if KINDS.may_send("operator", k.name)] == ["new_task", "cancel"]
     assert [k.name for k in KINDS.values() if KINDS.may_send("body", k.name)] == ["step_feedback"]
     assert not KINDS.may_send("robot", "nonsense")
     assert KINDS["event"].topic_in("/taskupdate") == "/taskupdate/events"  # the kind "event" is on "events"

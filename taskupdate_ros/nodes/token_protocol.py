@@ -268,6 +268,14 @@ class TokenProtocol(Duty):
         return nxt
 
     # ------------------------------------------------------------------------------------------ failures
+    def _skipped_live(self, sent: dict[str, Any], live: list[str]) -> str | None:
+        """The first robot my hand-over ``sent`` passes over (before its addressee in the order, no turn yet)
+        that is live now."""
+        order, visited = sent["token"].get("order") or [], set(sent["token"].get("visited") or [])
+        upto = order.index(sent["to"]) if sent["to"] in order else 0
+        return next((r for r in order[:upto] if r not in visited and r != self.robot_id and r in live
+                     and r not in self.members.lost), None)
+
     def keep_moving(self, rec: TaskRecord) -> None:
         """Once per step for the current task: resend or re-route my last hand-over, or (coordinator)
         recover a token whose sender is lost too."""
@@ -285,6 +293,14 @@ class TokenProtocol(Duty):
                 if tok is not None:
                     self.pass_on(rec, tok, sent["hop"] + 1)
             elif now - rec.token.sent_at >= self.config.token_retry:
+                skipped = self._skipped_live(sent, live)
+                tok = self.wire_token(sent["token"]) if skipped else None
+                if tok is not None:  # (a robot I passed over as lost is back: the others refuse a hand-over that
+                    # skips it, so resending it would stall the task; the token goes to it now)
+                    self.event("token_rerouted", f"{skipped} is back while the token of {rec.task_id} skips it: "
+                               f"{self.robot_id} passes it on to it", "warning", task_id=rec.task_id, back=skipped)
+                    self.pass_on(rec, tok, sent["hop"] + 1)
+                    return
                 rec.token.sent_at = now
                 self.publish("token", task_id=rec.task_id, **sent)
             return

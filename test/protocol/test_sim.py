@@ -23,7 +23,7 @@ from taskupdate_ros.sim.runner import HORIZON
 
 ROOT = Path(__file__).resolve().parents[2]
 DEFAULT = MIXES["default"]
-SEEDS = range(1, 201)
+SEEDS = [*range(1, 201), 376]  # 376: found by bench/sim.py (a hand-over re-sent past a robot back from a partition)
 # seed -> (the invariant it breaks on main today, why): docs/results/sim.md.  Empty since the robots decide
 # through the quorum-committed log (nodes/team_log.py): the seven seeds listed here before (3, 32, 40, 78, 124,
 # 150, 167: a second allocation, stalls of the entitlement rules, restarted robots waiting for good) all pass;

@@ -5,12 +5,16 @@ Run it beside robots started with ``--executor topic``: each robot's steps arriv
 on ``<ns>/<robot_id>/step_feedback`` (progress with the pose on the way, done, failed).  Failures from flags
 (``--fail-move``, ``--misroute``, ``--block``) or drawn from a seeded schedule (``--failure-rate`` with
 ``--seed``).  Signed as each robot's body (``<robot_id>.body``: `taskupdate keys init --bodies`); where rclpy is
-the transport it also publishes each robot's pose as geometry_msgs/PoseStamped on ``<ns>/<robot_id>/pose``.
+the transport it also publishes each robot's pose as geometry_msgs/PoseStamped on ``<ns>/<robot_id>/pose``, and
+where nav2_msgs imports too it serves ``nav2_msgs/action/NavigateToPose`` per robot on ``--nav2-action`` (default
+``/<robot_id>/navigate_to_pose``; robots with ``--executor nav2``): a goal moves that robot's body to the goal's
+pose (transport/nav2_server.py, BodySimulator.navigate).
 """
 
 from __future__ import annotations
 
 import argparse
+import math
 from typing import Any
 
 from taskupdate_ros import validation
@@ -25,6 +29,7 @@ from taskupdate_ros.cli._common import (
     setup_logging,
     topic_namespace,
 )
+from taskupdate_ros.nodes.executor import DEFAULT_NAV2_ACTION
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -45,6 +50,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="every move fails with probability P (a schedule drawn from --seed)")
     parser.add_argument("--seed", type=validation.integer(0, 2**31), default=0, metavar="N",
                         help="seed of the failure schedule (default 0)")
+    parser.add_argument("--nav2-action", default=DEFAULT_NAV2_ACTION, metavar="NAME",
+                        help="where rclpy and nav2_msgs import: serve NavigateToPose per robot on this action "
+                             "({robot_id} is filled in; default %(default)s)")
+    parser.add_argument("--no-nav2", action="store_true",
+                        help="do not serve NavigateToPose (only the step_command / step_feedback topics)")
     parser.add_argument("--duration", type=validation.number(0.0, 86400.0, exclusive_minimum=True), default=None,
                         metavar="S", help="exit after this many seconds (default: run until stopped)")
     add_log_level_argument(parser)
@@ -86,8 +96,11 @@ def run(args: argparse.Namespace) -> int:
                             on_pose=_pose_publisher(transport, ns))
         transport.logger.info("simulate: bodies of %s on %s/<robot>/step_command (%s transport, %.2f m/s)",
                               ", ".join(robots), ns, transport.name, args.speed)
+        servers = [] if args.no_nav2 else _nav2_servers(transport, sim, robots, args.nav2_action)
         transport.spin(timeout=args.duration)
         sim.close()
+        for server in servers:
+            server.destroy()
     except KeyboardInterrupt:
         pass
     finally:
@@ -118,3 +131,51 @@ def _pose_publisher(transport: Any, ns: str) -> Any:
         pub.publish(msg)
 
     return publish
+
+
+class _GoalSink:
+    """A NavigateToPose goal (transport/nav2_server.Goal) as the simulator's GoalSink."""
+
+    def __init__(self, goal: Any, soon: Any) -> None:
+        self.goal = goal
+        self.soon = soon
+
+    def progress(self, body: Any, remaining: float) -> None:
+        self.goal.feedback(body.x, body.y, body.yaw, remaining)
+
+    def end(self, body: Any, ok: bool, reason: str) -> None:
+        if ok:
+            self.goal.feedback(body.x, body.y, body.yaw, 0.0)
+            self.goal.finish("succeeded")
+            return
+        self.goal.feedback(body.x, body.y, body.yaw, math.hypot(self.goal.x - body.x, self.goal.y - body.y))
+        # the last pose first: the client takes the region it re-plans from from the feedback
+        self.soon(lambda: self.goal.finish("aborted", 1, reason or "simulated failure"))
+
+
+def _nav2_servers(transport: Any, sim: Any, robots: list[str], template: str) -> list[Any]:
+    """One NavigateToPose server per robot where rclpy and nav2_msgs import (else one log line, none)."""
+    from taskupdate_ros.errors import TaskUpdateError
+    from taskupdate_ros.nodes.executor import nav2_action_name
+    from taskupdate_ros.transport import nav2_server
+
+    why = nav2_server.available(transport)
+    if why is not None:
+        transport.logger.info("simulate: NavigateToPose not served: %s", why)
+        return []
+    servers = []
+    for rid in robots:
+        def on_goal(goal: Any, rid: str = rid) -> None:
+            goal.sink = _GoalSink(goal, transport.call_soon)
+            sim.navigate(rid, goal.x, goal.y, goal.sink)
+
+        def on_cancel(goal: Any, rid: str = rid) -> None:
+            sim.cancel_goal(rid, goal.sink)
+
+        name = nav2_action_name(template, rid)
+        if validation.namespace_problem(name):
+            raise TaskUpdateError(f"simulate --nav2-action: {name!r} is not a ROS 2 name (letters, digits and _, "
+                                  "separated by single /)")
+        servers.append(nav2_server.serve(transport, name, on_goal, on_cancel))
+        transport.logger.info("simulate: NavigateToPose for %s on %s", rid, name)
+    return servers

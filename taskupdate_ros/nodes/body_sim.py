@@ -9,6 +9,12 @@ after it arrives (``reached``, then ``done``); a stay is done at once.  Failures
 stays where it was), a robot blocked for a while (it makes no progress), a robot that ends up in another region.
 
 It signs its feedback as each robot's body (member ``<robot_id>.body``) when given the keys.
+
+Moves can also come as goals to a pose (:meth:`BodySimulator.navigate`: the simulator's NavigateToPose server,
+``transport/nav2_server.py``, where rclpy and nav2_msgs import): the body drives to the goal's pose with the same
+speed and faults, reports through the goal's :class:`GoalSink` (``progress`` with the distance left, ``end``
+once) instead of the feedback topic, and counts as a move of the robot (``--fail-move robot1:2`` fails the
+second move, whichever way it came).  A new goal or step command preempts the goal in flight (it ends aborted).
 """
 
 from __future__ import annotations
@@ -17,7 +23,7 @@ import math
 import random
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
-from typing import Any
+from typing import Any, Protocol
 
 from taskupdate_ros.errors import MessageError, TaskUpdateError
 from taskupdate_ros.nodes import messages
@@ -86,6 +92,16 @@ def _float(s: str, text: str) -> float:
     return v
 
 
+class GoalSink(Protocol):
+    """Where a goal's outcome goes (the simulator's NavigateToPose server wraps an rclpy goal handle in one)."""
+
+    def progress(self, body: Body, remaining: float) -> None:
+        """The body moved: its pose is ``body.x, body.y, body.yaw``; ``remaining`` metres to the goal."""
+
+    def end(self, body: Body, ok: bool, reason: str) -> None:
+        """The goal is over (once): ``ok`` it arrived; else ``reason`` (failed, misrouted, preempted)."""
+
+
 @dataclass
 class Body:
     robot: str
@@ -102,6 +118,7 @@ class Body:
     moves: int = 0
     fail_at: float | None = None  # metres left at which this move fails
     end_in: str | None = None
+    sink: GoalSink | None = None  # the move in flight is a goal to a pose (navigate), reported through it
     visited: list[str] = field(default_factory=list)  # regions, each step done (tests: the real trajectory)
 
 
@@ -174,13 +191,46 @@ class BodySimulator:
             return
         if b.cmd is not None and b.cmd.get("step") == msg.get("step") and b.cmd.get("origin") == msg.get("origin"):
             return  # the robot repeats a step it had no answer to yet: this one runs already
+        self._preempt(b, "preempted by a step command")
         b.cmd = msg
         target = msg.get("region") or b.region
         if target == b.region:
             self._arrived(b)
             return
+        self._start_move(b, self._xy(target))
+
+    def navigate(self, rid: str, x: float, y: float, sink: GoalSink) -> None:
+        """A goal to the pose (x, y) for robot ``rid`` (NavigateToPose): the body drives there, the region it
+        ends in is the one whose pose is nearest; ``sink`` gets the progress and the end."""
+        b = self.bodies[rid]
+        self._preempt(b, "preempted by a new goal")
+        if b.cmd is not None and b.sink is None:  # a step command in flight: it is dropped for the goal
+            self._send(b, "failed", reason="preempted by a NavigateToPose goal")
+        region = self.nearest_region(x, y)
+        b.cmd = {"step": None, "origin": b.region, "region": region, "actions": []}
+        b.sink = sink
+        self._start_move(b, (float(x), float(y)))
+
+    def cancel_goal(self, rid: str, sink: GoalSink) -> None:
+        """The goal of ``sink`` is cancelled: the robot stops where it is (still in its region)."""
+        b = self.bodies[rid]
+        if b.sink is sink:
+            b.sink, b.cmd, b.phase = None, None, "idle"
+
+    def nearest_region(self, x: float, y: float) -> str:
+        regions = list(self.scenario.workspace.regions)
+        return min(regions, key=lambda r: math.hypot(self._xy(r)[0] - x, self._xy(r)[1] - y))
+
+    def _preempt(self, b: Body, reason: str) -> None:
+        sink, b.sink = b.sink, None
+        if sink is not None:
+            b.cmd, b.phase = None, "idle"
+            sink.end(b, False, reason)
+
+    def _start_move(self, b: Body, xy: tuple[float, float]) -> None:
+        assert b.cmd is not None
         b.moves += 1
-        b.start, b.target = (b.x, b.y), self._xy(target)
+        b.start, b.target = (b.x, b.y), xy
         b.left = math.hypot(b.target[0] - b.x, b.target[1] - b.y) or 1e-6
         b.phase = "moving"
         key = (b.robot, b.moves)
@@ -250,6 +300,17 @@ class BodySimulator:
 
     def _send(self, b: Body, status: str, **fields: Any) -> None:
         assert b.cmd is not None
+        if b.sink is not None:  # a goal (navigate): its sink, not the feedback topic
+            sink = b.sink
+            if status in ("done", "failed"):
+                b.sink = None
+                reason = str(fields.get("reason") or "")
+                sink.end(b, status == "done" and not reason, reason)  # done with a reason: misrouted
+            else:
+                sink.progress(b, b.left)
+            if self.on_pose is not None:
+                self.on_pose(b)
+            return
         msg = messages.make("step_feedback", body_member(b.robot), self.t.now(), robot=b.robot, step=b.cmd["step"],
                             status=status, region=b.region,
                             pose={"x": round(b.x, 4), "y": round(b.y, 4), "yaw": round(b.yaw, 4),

@@ -68,6 +68,7 @@ class Nav2Executor:
         self.last_pose: Pose | None = None
         self.goals_sent = 0
         self.cancels_sent = 0
+        self.waiting_for_server = False  # the step's goal is held back until the action server is discovered
 
     # ------------------------------------------------------------------------------------------ Executor
     def start(self, step: Step, report: Reporter) -> None:
@@ -80,7 +81,23 @@ class Nav2Executor:
             self._fail(self.gen, f"no pose for region {step.region} (scenario execution.poses or "
                        "workspace.positions)", region=step.origin)
             return
-        gen = self.gen
+        self._send_goal(self.gen)
+
+    def resend(self) -> None:
+        """Called by the node about once a second while the step in flight has had no report: a goal held back
+        because the action server was not there yet is sent now if it is."""
+        if self.step is not None and self.waiting_for_server:
+            self._send_goal(self.gen)
+
+    def _send_goal(self, gen: int) -> None:
+        """Send the goal of the step in flight, unless the action server is not discovered yet (a goal request
+        sent then is lost and the step would wait for its whole time bound): it waits for :meth:`resend`."""
+        step = self.step
+        assert step is not None and step.pose is not None
+        ready = getattr(self.client, "server_is_ready", None)
+        self.waiting_for_server = callable(ready) and not ready()
+        if self.waiting_for_server:
+            return
         self.goals_sent += 1
         fut = self.client.send_goal_async(self.make_goal(step.pose),
                                           feedback_callback=lambda fb: self.soon(lambda: self._feedback(gen, fb)))
@@ -88,6 +105,7 @@ class Nav2Executor:
 
     def cancel(self, reason: str) -> None:
         self.gen += 1
+        self.waiting_for_server = False
         handle, self.goal_handle, self.step = self.goal_handle, None, None
         if handle is not None:
             self.cancels_sent += 1
@@ -157,6 +175,8 @@ class Nav2Executor:
         why = f"{self.action_name}: navigation to {self.step.region} {outcome}"
         if code:
             why += f" (error_code {code}{': ' + str(text) if text else ''})"
+        elif text:
+            why += f" ({text})"
         where = (nearest_region(self.poses, self.last_pose.x, self.last_pose.y) if self.last_pose is not None
                  else None)
         self._fail(gen, why, region=where)

@@ -232,6 +232,41 @@ def test_shutdown_cancels_the_goal_in_flight_and_late_reports_are_ignored():
     assert len(reports) == n  # nothing reported for a cancelled step
 
 
+def test_a_goal_waits_for_the_action_server_and_is_sent_once_it_is_discovered():
+    # a goal request sent before the server is discovered is lost (the step would wait for its time bound)
+    bus = LocalBus()
+    t = LocalTransport("robot1", bus)
+    client = StandInClient(bus)
+    ready = [False]
+    client.server_is_ready = lambda: ready[0]
+    ex = Nav2Executor(client, make_goal, t.call_soon, POSES, None)
+    reports: list[Report] = []
+    ex.start(step(), reports.append)
+    ex.resend()
+    bus.run(duration=0.5)
+    assert not client.goals and not reports and ex.waiting_for_server
+    ready[0] = True
+    ex.resend()
+    ex.resend()  # the goal is out: a second resend sends nothing more
+    bus.run(duration=5.0)
+    assert len(client.goals) == 1 and reports[-1].status == "done" and not ex.waiting_for_server
+
+
+def test_an_abort_without_an_error_code_still_gives_the_servers_message():
+    bus = LocalBus()
+    t = LocalTransport("robot1", bus)
+    client = StandInClient(bus)
+    ex = Nav2Executor(client, make_goal, t.call_soon, POSES, None, action_name="/robot1/navigate_to_pose")
+    reports: list[Report] = []
+    ex.step, ex.report, ex.gen = step(), reports.append, 1
+    fut = Future()
+    fut.set_result(SimpleNamespace(status=STATUS_ABORTED, result=SimpleNamespace(error_code=0,
+                                                                                 error_msg="blocked by a wall")))
+    ex._result(1, fut)
+    assert reports[-1].status == "failed"
+    assert reports[-1].reason == "/robot1/navigate_to_pose: navigation to b aborted (blocked by a wall)"
+
+
 # ------------------------------------------------------------------------------------------ a team on nav2
 def paper_with_instant_actions():
     data = yaml.safe_load((ROOT / "config" / "paper_example.yaml").read_text())

@@ -7,7 +7,9 @@
 The robots run taskupdate.launch.py with ``executor:=topic``; the simulator (``ros2 run taskupdate_ros
 simulate``) plays every robot's body, signing as ``<robot_id>.body`` with the same keystore (``keys:=``, else
 $TASKUPDATE_KEYS: make it with ``taskupdate keys init SCENARIO --bodies --out DIR``), and publishes each robot's
-geometry_msgs/PoseStamped on ``<namespace>/<robot_id>/pose`` for RViz.
+geometry_msgs/PoseStamped on ``<namespace>/<robot_id>/pose`` for RViz.  Where nav2_msgs imports the simulator also
+serves NavigateToPose per robot (``nav2_action:=``, default ``/<robot_id>/navigate_to_pose``), so
+``executor:=nav2`` runs the robots' moves through the action.
 """
 
 import os
@@ -42,6 +44,8 @@ def simulator(context, *args, **kwargs):
             argv += [flag, value]
     if arg("keys"):
         argv += ["--keys", arg("keys")]
+    if arg("nav2_action"):  # the NavigateToPose servers (where nav2_msgs imports) the nav2 robots use
+        argv += ["--nav2-action", arg("nav2_action")]
     ns = arg("namespace")
     if ns:
         argv += ["--namespace", ns]
@@ -57,6 +61,7 @@ def generate_launch_description() -> LaunchDescription:
         DeclareLaunchArgument("namespace", default_value=""),
         DeclareLaunchArgument("executor", default_value="topic"),
         DeclareLaunchArgument("wait_at_step", default_value="1"),
+        DeclareLaunchArgument("nav2_action", default_value=""),
         *[DeclareLaunchArgument(n, default_value=d) for n, d, _ in SIM_ARGUMENTS],
         IncludeLaunchDescription(PythonLaunchDescriptionSource(os.path.join(here, "taskupdate.launch.py"))),
         OpaqueFunction(function=simulator),

@@ -2,7 +2,8 @@
 
     ros2 launch taskupdate_ros taskupdate.launch.py [scenario:=<path>] [robots:=scout,lifter]
         [step_period:=0.2] [mode:=token|token+optimal] [wait_at_step:=N] [params_file:=<yaml>]
-        [namespace:=/team2] [keys:=<dir>] [executor:=sim|topic|nav2] [rviz:=true]
+        [namespace:=/team2] [keys:=<dir>] [executor:=sim|topic|nav2] [nav2_action:=/{robot_id}/navigate_to_pose]
+        [rviz:=true]
 
 The robot list is read from the scenario when the launch runs (an OpaqueFunction; the list itself is
 ``taskupdate_ros.nodes.ros_params.launch_robots``): every robot of the file, or the ``robots:=`` subset
@@ -31,6 +32,8 @@ ARGUMENTS = (  # name, default, description
     ("keys", "", "team keystore for signed messages, passed as each robot's keys parameter (default "
                  "$TASKUPDATE_KEYS, else a throw-away one made for the scenario, its path logged)"),
     ("executor", "", "sim, topic or nav2: who executes the plans' steps (default sim; docs/EXECUTION.md)"),
+    ("nav2_action", "", "executor nav2: each robot's NavigateToPose action, {robot_id} filled in (default "
+                        "/{robot_id}/navigate_to_pose)"),
     ("rviz", "false", "true: also start the viz node and RViz with config/taskupdate.rviz"),
 )
 
@@ -50,7 +53,7 @@ def robot_actions(context, *args, **kwargs):
         robots = launch_robots(scenario, _arg(context, "robots"))
         overrides = {"scenario": scenario}
         for name, kind in (("step_period", float), ("mode", str), ("wait_at_step", int), ("keys", str),
-                           ("executor", str)):
+                           ("executor", str), ("nav2_action", str)):
             raw = _arg(context, name)
             if raw:
                 try:

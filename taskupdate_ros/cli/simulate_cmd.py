@@ -134,11 +134,14 @@ def _pose_publisher(transport: Any, ns: str) -> Any:
 
 
 class _GoalSink:
-    """A NavigateToPose goal (transport/nav2_server.Goal) as the simulator's GoalSink."""
+    """A NavigateToPose goal (transport/nav2_server.Goal) as the simulator's GoalSink; logs each goal's end."""
 
-    def __init__(self, goal: Any, soon: Any) -> None:
+    def __init__(self, goal: Any, soon: Any, logger: Any, robot: str, region: str) -> None:
         self.goal = goal
         self.soon = soon
+        self.logger = logger
+        self.robot = robot
+        self.region = region
 
     def progress(self, body: Any, remaining: float) -> None:
         self.goal.feedback(body.x, body.y, body.yaw, remaining)
@@ -147,10 +150,13 @@ class _GoalSink:
         if ok:
             self.goal.feedback(body.x, body.y, body.yaw, 0.0)
             self.goal.finish("succeeded")
+            self.logger.info("simulate: %s NavigateToPose goal to %s succeeded", self.robot, self.region)
             return
         self.goal.feedback(body.x, body.y, body.yaw, math.hypot(self.goal.x - body.x, self.goal.y - body.y))
         # the last pose first: the client takes the region it re-plans from from the feedback
         self.soon(lambda: self.goal.finish("aborted", 1, reason or "simulated failure"))
+        self.logger.info("simulate: %s NavigateToPose goal to %s aborted: %s (in %s)", self.robot, self.region,
+                         reason, body.region)
 
 
 def _nav2_servers(transport: Any, sim: Any, robots: list[str], template: str) -> list[Any]:
@@ -166,10 +172,14 @@ def _nav2_servers(transport: Any, sim: Any, robots: list[str], template: str) ->
     servers = []
     for rid in robots:
         def on_goal(goal: Any, rid: str = rid) -> None:
-            goal.sink = _GoalSink(goal, transport.call_soon)
+            region = sim.nearest_region(goal.x, goal.y)
+            goal.sink = _GoalSink(goal, transport.call_soon, transport.logger, rid, region)
+            transport.logger.info("simulate: %s NavigateToPose goal to (%.2f, %.2f) = %s", rid, goal.x, goal.y,
+                                  region)
             sim.navigate(rid, goal.x, goal.y, goal.sink)
 
         def on_cancel(goal: Any, rid: str = rid) -> None:
+            transport.logger.info("simulate: %s NavigateToPose goal to %s cancelled", rid, goal.sink.region)
             sim.cancel_goal(rid, goal.sink)
 
         name = nav2_action_name(template, rid)

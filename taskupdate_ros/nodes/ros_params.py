@@ -83,9 +83,9 @@ class ParamSpec:
                 return f"{self.name} must be positive (or -1 for the default), got {value!r}"
         if self.name == "namespace" and value:
             return validation.namespace_reason(value)
-        if self.ros_name and value and validation.namespace_problem(value):
+        if self.ros_name and value and validation.namespace_problem(value.replace("{robot_id}", "robot")):
             return (f"{self.name} must be a ROS 2 name (names of letters, digits and _, not starting with a digit, "
-                    f"separated by single /), got {value!r}")
+                    f"separated by single /; {{robot_id}} is filled in), got {value!r}")
         if self.path and any(ord(c) < 32 or ord(c) == 127 for c in value):
             return f"{self.name} must be a path without control characters, got {value!r}"
         return None

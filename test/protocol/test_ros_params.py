@@ -78,6 +78,14 @@ def test_bad_values_are_refused_with_the_reason(name, value, reason):
     assert ros_params.refusal({name: value}, ros_params.defaults(), starting=True) == reason
 
 
+def test_nav2_action_takes_the_robot_id_placeholder_the_docs_give():
+    # docs/EXECUTION.md: "{robot_id} in it is filled in" (one launch argument for a whole team)
+    assert ros_params.check_value("nav2_action", "/team2/{robot_id}/navigate_to_pose") is None
+    assert ros_params.check_value("nav2_action", "{robot_id}/navigate_to_pose") is None
+    assert "must be a ROS 2 name" in ros_params.check_value("nav2_action", "/team 2/{robot_id}/navigate_to_pose")
+    assert "must be a ROS 2 name" in ros_params.check_value("nav2_action", "/{robot}/navigate_to_pose")
+
+
 @pytest.mark.parametrize("name, value", [("startup_grace", 0.0), ("liveness_timeout", -1.0), ("step_period", 1),
                                          ("namespace", "/team2"), ("namespace", "team2/a"), ("mode", "token+optimal")])
 def test_good_values_pass(name, value):

@@ -81,7 +81,7 @@ def run_launch(monkeypatch, logs=None, keys_env="/session-keys", **values):
 def test_one_node_per_scenario_robot_with_unique_names(monkeypatch):
     declared, nodes = run_launch(monkeypatch, scenario=str(FIVE), step_period="0.1")
     assert set(declared) == {"scenario", "robots", "step_period", "mode", "wait_at_step", "params_file",
-                             "namespace", "keys", "executor", "rviz"}
+                             "namespace", "keys", "executor", "nav2_action", "rviz"}
     assert [n.kwargs["name"] for n in nodes] == ["taskupdate_scout", "taskupdate_lifter", "taskupdate_courier",
                                                  "taskupdate_inspector", "taskupdate_picker"]
     for n, rid in zip(nodes, ["scout", "lifter", "courier", "inspector", "picker"], strict=True):

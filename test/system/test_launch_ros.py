@@ -101,7 +101,9 @@ def test_launch_starts_every_robot_of_the_scenario_params_and_clean_ctrl_c(team)
     assert ros2("param", "get", node, "robot_id").stdout.strip().endswith("scout")
     out = ros2("param", "set", node, "step_period", "1.0")
     assert "Set parameter successful" in out.stdout, out
-    time.sleep(0.5)
+    # the monitor was not spun during the ros2 calls above (about 10 s): take in the heartbeats queued meanwhile
+    # before counting, else the steps made at the launch's 0.1 s before the set count as made after it
+    t.spin(timeout=2.0)
     steps = mon.robots["scout"]["step"]
     t.spin(timeout=3.0)
     assert mon.robots["scout"]["step"] - steps <= 5  # one step a second now (30 at the launch's 0.1 s)

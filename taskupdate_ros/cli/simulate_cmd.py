@@ -98,9 +98,10 @@ def run(args: argparse.Namespace) -> int:
                               ", ".join(robots), ns, transport.name, args.speed)
         servers = [] if args.no_nav2 else _nav2_servers(transport, sim, robots, args.nav2_action)
         transport.spin(timeout=args.duration)
-        sim.close()
-        for server in servers:
-            server.destroy()
+        if not transport.is_shutdown:  # after SIGINT/SIGTERM the node (timer, action servers) is released already
+            sim.close()
+            for server in servers:
+                server.destroy()
     except KeyboardInterrupt:
         pass
     finally:

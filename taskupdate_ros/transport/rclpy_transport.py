@@ -120,7 +120,10 @@ class _RosTimer(Timer):
         self._timer = timer
 
     def cancel(self) -> None:
-        self._timer.cancel()
+        try:
+            self._timer.cancel()
+        except Exception:  # destroyed with the node (the transport shut down first): nothing left to cancel
+            pass
 
 
 class RclpyTransport(ThreadPoolWorkers, Transport):

@@ -293,10 +293,12 @@ class TokenProtocol(Duty):
                 if tok is not None:
                     self.pass_on(rec, tok, sent["hop"] + 1)
             elif now - rec.token.sent_at >= self.config.token_retry:
-                skipped = self._skipped_live(sent, live)
+                stuck = now - rec.token.progress_at >= self.config.forget_after
+                skipped = self._skipped_live(sent, live) if stuck else None
                 tok = self.wire_token(sent["token"]) if skipped else None
-                if tok is not None:  # (a robot I passed over as lost is back: the others refuse a hand-over that
-                    # skips it, so resending it would stall the task; the token goes to it now)
+                if tok is not None:  # (a robot I passed over as lost is back, and for forget_after nothing came of
+                    # my hand-over: the robots that hear it live refuse one that skips it, and resending it would
+                    # stall the task for good, seed 376 of bench/sim.py; the token goes to it now)
                     self.event("token_rerouted", f"{skipped} is back while the token of {rec.task_id} skips it: "
                                f"{self.robot_id} passes it on to it", "warning", task_id=rec.task_id, back=skipped)
                     self.pass_on(rec, tok, sent["hop"] + 1)

@@ -148,8 +148,10 @@ def run_flood(n: int = 300, robots: int = 3, delay: float = 0.1, flood_seconds: 
         fleet.t.subscribe(f"{NS}/task_order", lambda d: order_msgs.append(json.loads(d)))
         fleet.t.subscribe(f"{NS}/robot_state", on_state)
         assert fleet.wait_robots(timeout=60), "robots did not come up"
-        # the team is ready once its sequencer announced its term
-        assert fleet.spin(lambda: any(m.get("term") for m in order_msgs), timeout=30), "no sequencer"
+        # the team is ready once its committed log has a leader (or, without a team file, its sequencer announced
+        # its term)
+        assert fleet.spin(lambda: fleet.inj.sequencer is not None or any(m.get("term") for m in order_msgs),
+                          timeout=30), "no leader or sequencer"
         flooder = Injector(fleet.t, NS, sender="flooder", security=env_security("flooder", env))  # (its rejections)
         op2 = Injector(fleet.t, NS, sender="operator2", security=env_security("operator2", env))
         codec = messages.Codec(env_security("flooder", env), fleet.t.now)
@@ -176,12 +178,18 @@ def run_flood(n: int = 300, robots: int = 3, delay: float = 0.1, flood_seconds: 
                 for e in m["entries"]:
                     if e["task_id"] is not None:
                         out.setdefault(e["seq"], e["task_id"])
+            if not order_msgs:  # the committed log: tasks are allocated one at a time in its order
+                decided = sorted(mon.allocations.values(), key=lambda a: float(a["stamp"]))
+                out = {k: a["task_id"] for k, a in enumerate(decided, 1)}
             return out
 
         fleet.spin(lambda: "last" in mon.allocations or "last" in op2.admission_rejected, timeout=timeout)
 
         def settled() -> bool:
             s = seqs()
+            if not order_msgs:  # every task allocated or refused
+                return set(ids) | {"last"} <= set(mon.allocations) | set(flooder.admission_rejected) | set(
+                    op2.admission_rejected)
             return all(t in mon.allocations for t in s.values())
         fleet.spin(settled, timeout=timeout)
         if settled():  # by the allocations' stamps (this process lags: it decodes the whole flood too)

@@ -195,6 +195,9 @@ def test_sigterm_during_synthesis_exits_within_two_seconds(dds_env, tmp_path):
     # the pure-Python search: with the compiled kernel robot3's 16 sub-tasks take well under a second
     procs = start_robots(str(PAPER), ["robot3"], {**env, "TASKUPDATE_PURE_PYTHON": "1"}, tmp_path, 0.2, "token",
                          wait_at_step=1)
+    # robot2 (the kernel: done in well under a second) makes robot3 and it a majority of the team's three, so the
+    # task is admitted and robot3 computes
+    procs += start_robots(str(PAPER), ["robot2"], env, tmp_path, 0.2, "token", wait_at_step=1)
     t = DdsTransport("test_monitor")
     try:
         mon = Monitor(t, max_events=200, security=env_security(None))

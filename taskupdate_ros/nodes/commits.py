@@ -34,6 +34,20 @@ class Commits:
         _bound(self.proposals)
         return None
 
+    def on_state(self, state: dict[str, Any]) -> list[dict[str, Any]]:
+        """A robot's heartbeat (signed, of a robot of the team): the tasks it lists as ``allocated`` adopted a
+        committed allocation; where this watcher heard exactly one proposal for such a task, that is the one (a
+        watcher started after the commit's event: ``status``, a dashboard opened later)."""
+        out = []
+        for tid in state.get("allocated") or []:
+            kept = self.proposals.get(tid) if isinstance(tid, str) else None
+            if kept is not None and len(kept) == 1 and tid not in self.decided:
+                msg = kept[0]
+                del self.proposals[tid]
+                self.decided[tid] = (msg["sender"], float(msg["stamp"]))
+                out.append(msg)
+        return out
+
     def on_event(self, event: dict[str, Any]) -> dict[str, Any] | None:
         """An event: for ``allocation_committed``, the proposal it names, if heard (else kept until it is)."""
         if event.get("kind") != "allocation_committed":

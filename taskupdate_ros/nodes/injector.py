@@ -77,6 +77,8 @@ class Injector:
             return
         self.robots[msg["robot"]] = self.t.monotonic()
         self.clocks.sample(msg["robot"], msg["stamp"])
+        for decided in self.commits.on_state(msg):
+            self._decided(decided)
         c = msg.get("consensus")
         if isinstance(c, dict) and c.get("role") == "leader" and c.get("quorum"):
             term = (int(c["term"]), str(msg["robot"]))  # the leader of the team's committed log (nodes/team_log.py)

@@ -97,6 +97,8 @@ class Monitor:
             self.t.reject_sample("invalid")
             return
         if kind == "robot_state":
+            for decided in self.commits.on_state(msg):
+                self._decided(decided)
             self.robots[msg["robot"]] = msg
             self.seen_at[msg["robot"]] = self.t.monotonic()
             self.clocks.sample(msg["robot"], msg["stamp"])

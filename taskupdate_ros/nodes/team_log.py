@@ -58,6 +58,7 @@ RETRY_FACTOR = 2.0  # a proposal not committed after this many token_retry perio
 MAX_REFUSED = 20_000  # task ids refused by admission, remembered (a duplicate is not proposed again)
 STORE_NAME = "consensus.sqlite"
 MAX_CANCELS = 256  # operators' cancels held until the log decides them
+REFUSALS_PER_EVENT = 256  # task ids in one task_rejected event (a flood's refusals, one event per step)
 OnCancel = Callable[[Cancel, Outcome, bool], None]  # (the committed cancel, its outcome, inherited)
 
 
@@ -95,6 +96,7 @@ class TeamLog(Duty):
         self.lost_proposed: dict[tuple[str, str], float] = {}
         self.cancels: OrderedDict[str, tuple[Cancel, float | None]] = OrderedDict()  # cancel id -> (cmd, proposed)
         self.cancels_decided: OrderedDict[str, None] = OrderedDict()
+        self.refusals: dict[str, list[tuple[str, str]]] = {}  # operator -> (task id, reason) to report this step
         self.proposed_realloc: dict[str, float] = {}
         self.quorum_seen = False
         self.no_quorum_reported = False
@@ -198,12 +200,16 @@ class TeamLog(Duty):
         if self.ledger.task(tid) is not None or tid in self.refused or tid in self.pending:
             return  # decided, or already held
         sender = msg["sender"]
-        mine = sum(1 for p in self.pending.values() if p.msg["sender"] == sender)
-        if mine >= self.limits.per_operator or len(self.pending) >= self.limits.total + self.limits.per_operator:
+        # the leader bounds what it holds per operator (its refusals are the team's: reported); a follower keeps
+        # more (4 total + per_operator, as a sequencer's follower did), so a new leader elected mid-flood still
+        # holds the tasks to decide, and refuses only beyond that, reported too (nothing is dropped silently)
+        mine = sum(1 for p in self.pending.values() if p.msg["sender"] == sender) if self.leader else 0
+        full = 4 * self.limits.total + self.limits.per_operator
+        if mine >= self.limits.per_operator or len(self.pending) >= full:
             reason = (f"operator {sender} has {mine} tasks waiting for the team's log (limit "
                       f"{self.limits.per_operator} per operator)" if mine >= self.limits.per_operator else
-                      f"{len(self.pending)} tasks wait for the team's log (limit {self.limits.total})")
-            self._refuse(tid, sender, reason, report=self.leader)
+                      f"{len(self.pending)} tasks wait for the team's log (limit {full})")
+            self._refuse(tid, sender, reason, report=True)
             return
         self.pending[tid] = Pending(msg, text)
         if self.leader:
@@ -214,10 +220,22 @@ class TeamLog(Duty):
         self.pending.pop(tid, None)
         while len(self.refused) > MAX_REFUSED:
             self.refused.popitem(last=False)
-        if report:
+        if report and conflict:
             self.event("task_rejected", f"{self.robot_id} (leader of the team's log) rejected task {tid} from "
                        f"{operator}: {reason}", "warning", task_id=tid, task_ids=[tid], operator=operator,
-                       reason=reason, admission=True, **({"conflict": True} if conflict else {}))
+                       reason=reason, admission=True, conflict=True)
+        elif report:  # one event per operator and step (a flood's refusals are not lost to the event rate limit)
+            self.refusals.setdefault(operator, []).append((tid, reason))
+
+    def _report_refusals(self) -> None:
+        for op, items in self.refusals.items():
+            for k in range(0, len(items), REFUSALS_PER_EVENT):
+                part = items[k:k + REFUSALS_PER_EVENT]
+                ids = [t for t, _ in part]
+                self.event("task_rejected", f"{self.robot_id} (leader of the team's log) rejected {len(ids)} task(s) "
+                           f"from {op}: {part[-1][1]}", "warning", task_id=ids[0] if len(ids) == 1 else None,
+                           task_ids=ids, operator=op, reason=part[-1][1], admission=True)
+        self.refusals.clear()
 
     def _propose_pending(self) -> None:
         now = self.clock()
@@ -413,6 +431,7 @@ class TeamLog(Duty):
             self._propose_pending()
             self._propose_offers()
             self._propose_cancels()
+        self._report_refusals()
 
     def close(self) -> None:
         self.node.close()

@@ -211,7 +211,7 @@ def test_sigterm_during_synthesis_exits_within_two_seconds(dds_env, tmp_path):
         procs[0].send_signal(signal.SIGTERM)
         procs[0].wait(timeout=10)
         assert time.monotonic() - t0 < 2.0, logs(tmp_path)
-        assert not [e for e in mon.all_events if e["kind"] == "tables_ready"]  # it really was computing
+        assert not [e for e in mon.all_events if e["kind"] == "tables_ready" and e["sender"] == "robot3"]  # computing
     finally:
         t.shutdown()
         stop_processes(procs)

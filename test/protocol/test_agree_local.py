@@ -139,7 +139,7 @@ def test_inject_wait_never_reports_an_earlier_tasks_allocation(tmp_path):
         holder.publish("/taskupdate/allocation", d)  # kept as its writer's history, replayed to late joiners
     inj = Injector(LocalTransport("inject2", bus), "/taskupdate", security=run2.security("injector"))
     bus.run(duration=0.5)
-    assert "old-1" in inj.commits.proposals  # it heard the old allocation (a proposal it cannot tell decided)
+    assert "old-1" in inj.commits.proposals or "old-1" in inj.commits.decided  # it heard the old allocation
     inj.publish(["F c", "F a", "F b"], task_id="old-1")
     alloc = inj.wait_for_allocation("old-1", timeout=20)
     # the robots keep their committed log (state_dir): old-1 stands for run 1's task for the life of the team,

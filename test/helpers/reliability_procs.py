@@ -59,8 +59,14 @@ class Fleet:
                  step: float = 0.2, liveness: float = 1.5, retry: float = 0.5, grace: float = 1.0,
                  env: dict[str, str] | None = None, log_dir: Path | None = None, carry: bool = False,
                  state_root: Path | None = None) -> None:
-        """``state_root``: each robot keeps its state in ``state_root/<robot>`` (its state_dir)."""
+        """``state_root``: each robot keeps its state in ``state_root/<robot>`` (its state_dir; default a fresh
+        temporary folder: a robot restarted without its share of the committed log rejoins as a voter that lost its
+        disk, which Raft does not tolerate and the leader does not resend to)."""
         self.carry = carry
+        if state_root is None:
+            import tempfile
+
+            state_root = Path(tempfile.mkdtemp(prefix="fleet-state-"))
         self.state_root = state_root
         self.costs = costs
         self.delays = delays or {}

@@ -121,6 +121,9 @@ def test_cancel_sub_task_1_after_the_allocation_then_restart(env, tmp_path):
         stop_processes(procs)
 
 
+@pytest.mark.xfail(strict=False, reason="timing: since pricing ahead (issue 23) the queued task can be priced and "
+                   "allocated before the cancel arrives (then: one line, exit 2); the race itself is covered on the "
+                   "local bus by test_a_cancel_racing_the_allocation_has_exactly_one_outcome_on_every_robot")
 def test_cancel_of_a_queued_task_is_never_allocated(env, tmp_path):
     """A task with 16 sub-tasks keeps the robots pricing for seconds (the pure-Python search: the compiled kernel
     prices it in well under a second); a second task waits queued behind it and is cancelled there: it is never

@@ -189,23 +189,13 @@ KINDS = KindRegistry((
         "check from it that the publisher held the token), `injected_at`, `time_from_injection` (the publisher's "
         "monotonic time since it received the task); in `token+optimal` also `token_result`, `optimal_result`"),
     MessageKind(
-        # the agreed task order (nodes/task_order.py): late joiners get the latest batches, older ones on request
-        "task_order", "task_order", QosProfile("reliable", "transient_local", 64), _ROBOT, ("robot", "injector"),
-        "the team's order (nodes/task_order.py): `term` [n, sequencer], `base`, `top`, `done_below`, `entries` "
-        "(seq, term, task_id, operator, injected_at, subtasks, mode, names, origin; task_id null = a skipped seq), "
-        "`rejected` (task_id, operator, reason), `answers` (the robot whose takeover query it answers)"),
-    MessageKind(
         # deep enough that a flood (2,000 tasks in a second) reaches the sequencer whole, so every task it does
         # not admit is rejected visibly rather than lost in a reader's history
         "new_task", "new_task", QosProfile("reliable", "transient_local", 4096), frozenset({"robot", "operator"}),
         ("robot", "monitor"),
         "task_id, LTL `subtasks`, optional `mode` (an id stands for one content for the life of the team: another "
-        "content under a known id is refused, `task_rejected` with `conflict`); `origin` on a re-allocation "
-        "(accepted only from a robot, under `reallocation_id`, for a robot the receiver counts lost or restarted)"),
-    MessageKind(
-        "order_request", "order_request", QosProfile("reliable", "volatile", 50), _ROBOT, ("robot",),
-        "`from_seq`, `to_seq`, `takeover`: a robot fetching entries it missed, a new sequencer asking what the "
-        "others hold"),
+        "content under a known id is refused, `task_rejected` with `conflict`); `origin` (a re-allocation) is "
+        "refused from anyone: re-allocations are entries of the committed log"),
     MessageKind(
         # each robot's tables, once per task (the token names them by digest): late joiners and recovery need them
         "tables", "tables", QosProfile("reliable", "transient_local", 20), _ROBOT, ("robot",),
@@ -227,7 +217,7 @@ KINDS = KindRegistry((
         "start: a new value is a restart), `allocated` (task_ids whose allocation it adopted), `insecure` (true "
         "when it runs `--insecure`), `team_digest` (SHA-256 of its team file: a robot with another one is "
         "reported, `team_mismatch`, and not counted as a member), `wants_tables` (tables it waits for: their "
-        "robots resend them), `sequencing` (the task-order term it sequences, absent if none)"),
+        "robots resend them), `consensus` (its view of the committed log: role, term, leader, commit, quorum)"),
     MessageKind(
         "event", "events", QosProfile("reliable", "volatile", 100), _ROBOT, ("monitor", "injector"),
         "`level`, `kind`, `message`, `details` (task_received, task_rejected, tables_ready, token_started, "
@@ -242,7 +232,7 @@ KINDS = KindRegistry((
         # the quorum-committed log (docs/PROTOCOL.md): resent by the protocol itself, never replayed
         "raft", "raft", QosProfile("reliable", "volatile", 100), _ROBOT, ("robot", "consensus"),
         "`msgs`: one Ready's messages of the quorum-committed log (docs/PROTOCOL.md; `nodes/team_log.py` in every "
-        "robot of a team with a team file), at most 64, each `{kind, term, src, dst, ...}` (vote, vote_resp, append, "
+        "robot), at most 64, each `{kind, term, src, dst, ...}` (vote, vote_resp, append, "
         "append_resp, snapshot, snapshot_resp) checked in full by `consensus.message_from_dict`; `src` must be the "
         "signed sender"),
     MessageKind(

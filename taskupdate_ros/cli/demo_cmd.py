@@ -189,8 +189,8 @@ def _demo(args: argparse.Namespace, scenario: Scenario, ids: list[str], domain: 
             if time.monotonic() > deadline:
                 return _fail(procs, log_dir, "robots did not come up")
             t.spin(timeout=0.5)
-        say(f"demo: every robot executed {after} step(s) of its current task and {inj.sequencer} sequences the "
-            f"team's tasks; injecting the new task ({len(scenario.new_task.subtasks)} sub-tasks)")
+        say(f"demo: every robot executed {after} step(s) of its current task and {inj.sequencer} leads the "
+            f"team's log; injecting the new task ({len(scenario.new_task.subtasks)} sub-tasks)")
         tid, _ = inj.publish(list(scenario.new_task.subtasks), task_id=f"{scenario.name}-demo")
         last = 0.0
         while not mon.all_switched_and_complete(tid, robots):

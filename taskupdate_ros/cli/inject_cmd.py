@@ -108,7 +108,7 @@ def run(args: argparse.Namespace) -> int:
                 print("inject: warning: not every robot acknowledged the task yet", file=sys.stderr)
         else:
             alloc = inj.wait_for_allocation(tid, args.timeout)
-        if tid in inj.admission_rejected:  # the sequencer's admission control (queue bounds)
+        if tid in inj.admission_rejected:  # the log leader's admission control (queue bounds)
             raise TaskUpdateError(f"task_rejected: the team did not admit task {tid}: {inj.admission_rejected[tid]}")
         if inj.rejected_by_all(tid):
             reason = next(iter(inj.rejections[tid].values()))

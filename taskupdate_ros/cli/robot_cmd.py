@@ -184,7 +184,7 @@ def _voters(scenario: Any, security: Any) -> list[str] | None:
     """The robots whose majority decides: the scenario's (the team this robot works in), when the team file
     lists them all; otherwise the team file's (None)."""
     team = getattr(security, "team", None)
-    if team is None:
-        return None
     ids = list(scenario.robot_ids)
+    if team is None:
+        return ids  # insecure: the scenario's robots
     return ids if set(ids) <= set(team.robots()) else None

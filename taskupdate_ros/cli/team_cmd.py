@@ -85,7 +85,7 @@ def run(args: argparse.Namespace) -> int:
     try:
         nodes = [RobotNode(transport, p, namespace, float(values["step_period"]),
                            values["mode"], security=sec, admission=ros_params.admission(values),
-                           voters=list(scenario.robot_ids) if sec is not None and sec.team is not None else None,
+                           voters=list(scenario.robot_ids),
                            **ros_params.node_options(values))
                  for p, sec in zip(planners, securities, strict=True)]
         transport.logger.warning("team of %d robots up (%s .. %s, %s transport)", len(nodes), ids[0], ids[-1],

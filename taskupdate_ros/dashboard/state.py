@@ -199,9 +199,8 @@ class DashboardState:
                 "assigned": assigned, "satisfied": list(st.get("satisfied") or []),
                 "subtasks": [subs[j] if 0 <= j < len(subs) else None for j in assigned],
                 "token": st.get("token"), "insecure": bool(st.get("insecure")), "stamp": st.get("stamp"),
-                "sequencer": (isinstance(st.get("sequencing"), list) or (isinstance(st.get("consensus"), dict)
-                              and st["consensus"].get("role") == "leader" and bool(st["consensus"].get("quorum"))))
-                and not lost,
+                "sequencer": (isinstance(st.get("consensus"), dict) and st["consensus"].get("role") == "leader"
+                              and bool(st["consensus"].get("quorum")) and not lost),
                 **_moving(st.get("body")), "age": age}
 
     def injected(self, task_id: str, subtasks: Sequence[str], at: float) -> None:

@@ -4,10 +4,9 @@ The new_task topic is reliable + transient-local, so robots that are not yet mat
 published still receive it; the injector stays up until the robots acknowledge it (``task_received``
 events) or a timeout passes, because a transient-local sample lives only as long as its writer.
 
-The team's sequencer admits or rejects each task (nodes/task_order.py): the injector learns a rejection
-from the sequencer's ``task_rejected`` event and from the ``rejected`` list of the task_order topic
-(reliable, transient-local: the authoritative copy, should events be lost), and the place of an admitted
-task from its entry (``accepted``: task_id -> seq).
+The leader of the team's committed log admits or refuses each task (nodes/team_log.py): the injector learns a
+refusal from the leader's ``task_rejected`` event, and who leads (``sequencer``) from the heartbeats'
+``consensus`` field.
 """
 
 from __future__ import annotations
@@ -59,14 +58,12 @@ class Injector:
         self.candidates: dict[str, list[dict[str, Any]]] = {}  # task_id -> allocations heard before I published
         self.commits = Commits()  # which allocation messages the team decided (nodes/commits.py)
         self.published: dict[str, str] = {}  # task_id -> task_digest of what I published under it
-        self.admission_rejected: dict[str, str] = {}  # task_id -> the sequencer's reason
-        self.accepted: dict[str, int] = {}  # task_id -> its seq in the team's order
-        self.sequencer: str | None = None  # the robot that announced the newest term (None: none heard yet)
+        self.admission_rejected: dict[str, str] = {}  # task_id -> the log leader's reason
+        self.sequencer: str | None = None  # the leader of the newest term heard, with a quorum (None: none yet)
         self._term: tuple[int, str] | None = None
         self.events: deque[dict[str, Any]] = deque(maxlen=1000)  # the latest only: a dashboard runs for days
         for kind, cb in messages.bind("injector", {"robot_state": self._on_state, "event": self._on_event,
-                                                   "allocation": self._on_allocation,
-                                                   "task_order": self._on_task_order}):
+                                                   "allocation": self._on_allocation}):
             if kind.name != "robot_state" or track_robots:
                 self.t.subscribe(kind.topic_in(namespace), cb)
 
@@ -108,22 +105,8 @@ class Injector:
         elif msg["kind"] == "task_rejected" and msg.get("task_id"):
             self.rejections.setdefault(msg["task_id"], {})[msg["sender"]] = msg["message"]
 
-    def _on_task_order(self, data: str) -> None:
-        try:
-            msg = self.codec.decode("task_order", data)  # signed like every robot message: a forger cannot
-        except MessageError:  # make the injector report a rejection or a sequencer
-            return
-        term = msg.get("term")
-        if term is not None and term[1] == msg["sender"] and (self._term is None or tuple(term) > self._term):
-            self._term, self.sequencer = (int(term[0]), str(term[1])), str(term[1])
-        for r in msg.get("rejected") or []:
-            self.admission_rejected.setdefault(r["task_id"], r["reason"])
-        for e in msg["entries"]:
-            if e["task_id"] is not None:
-                self.accepted.setdefault(e["task_id"], e["seq"])
-
     def rejection(self, task_id: str) -> str | None:
-        """Why the team rejected ``task_id``: the sequencer's reason, or every robot's (the first), else None."""
+        """Why the team rejected ``task_id``: the log leader's reason, or every robot's (the first), else None."""
         if task_id in self.admission_rejected:
             return self.admission_rejected[task_id]
         if self.rejected_by_all(task_id):

@@ -142,11 +142,9 @@ class Monitor:
 
     # -- rendering ---------------------------------------------------------------------------------------
     def sequencer(self) -> tuple[int, str] | None:
-        """(term, robot) of the newest term a live robot's heartbeat claims to sequence (robot_state.sequencing)."""
+        """(term, robot) of the newest term whose leader, live, says it leads the committed log with a quorum."""
         now = self.t.monotonic()
-        claims = [(int(st["sequencing"][0]), str(st["sequencing"][1])) for rid, st in self.robots.items()
-                  if isinstance(st.get("sequencing"), list) and now - self.seen_at.get(rid, now) <= 3.0]
-        claims += [(int(c["term"]), rid) for rid, st in self.robots.items()
+        claims = [(int(c["term"]), rid) for rid, st in self.robots.items()
                    if isinstance(c := st.get("consensus"), dict) and c.get("role") == "leader" and c.get("quorum")
                    and now - self.seen_at.get(rid, now) <= 3.0]  # the committed log's leader (nodes/team_log.py)
         return min(claims, key=lambda c: (-c[0], c[1]), default=None)  # a higher term; then the smaller id
@@ -155,14 +153,14 @@ class Monitor:
         """Who decides: the committed log's leader and how far the log is, or that no robot reaches a quorum."""
         logs = {rid: st["consensus"] for rid, st in self.robots.items() if isinstance(st.get("consensus"), dict)}
         seq = self.sequencer()
-        if logs:
-            commit = max(int(c.get("commit", 0)) for c in logs.values())
-            if seq:
-                return f"team log: leader {seq[1]} (term {seq[0]}), {commit} decision(s) committed"
-            worst = min(logs.values(), key=lambda c: int(c.get("reachable", 0)))
-            return (f"team log: no leader heard; no quorum: {worst.get('reachable')} of {worst.get('team')} robots "
-                    f"reachable, {commit} decision(s) committed")
-        return f"task order: sequencer {seq[1]} (term {seq[0]})" if seq else "task order: no sequencer heard"
+        if not logs:
+            return "team log: no robot heard"
+        commit = max(int(c.get("commit", 0)) for c in logs.values())
+        if seq:
+            return f"team log: leader {seq[1]} (term {seq[0]}), {commit} decision(s) committed"
+        worst = min(logs.values(), key=lambda c: int(c.get("reachable", 0)))
+        return (f"team log: no leader heard; no quorum: {worst.get('reachable')} of {worst.get('team')} robots "
+                f"reachable, {commit} decision(s) committed")
 
     def warnings(self) -> list[str]:
         """What must stay in view: robots whose clock is off this host's, and the alerts (clock_skew,

@@ -73,12 +73,13 @@ class TablePlanner:
     ``tables``: ``{subset_key: cost}`` (``"" -> Γ(∅)``); ``route``: regions the robot cycles through.
     Switching to a subset makes the behaviour a prefix of ``len(subset) + 1`` steps (one per sub-task,
     region ``task<j>``) followed by the route as the cycle; each assigned sub-task is reported satisfied
-    once the prefix is complete.
+    once the prefix is complete.  ``team``: the robots of its team (those that vote, without a team file).
     """
 
     def __init__(self, robot_id: str, costs: Mapping[str, float | None], route: Sequence[str] = ("home",),
-                 compute_delay: float = 0.0, fail: bool = False) -> None:
+                 compute_delay: float = 0.0, fail: bool = False, team: Sequence[str] | None = None) -> None:
         self.robot_id = robot_id
+        self.team = list(team) if team is not None else None
         self.costs = dict(costs)
         self.route = list(route)
         self.prefix: list[str] = []

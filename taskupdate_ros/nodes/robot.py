@@ -4,15 +4,15 @@ Protocol (docs/ARCHITECTURE.md, "Protocol"):
 
 1. Every robot publishes ``robot_state`` once per step period; these are the heartbeats liveness is
    derived from (:mod:`~taskupdate_ros.nodes.membership`).
-2. ``new_task`` (task_id, LTL sub-tasks): the sequencer admits it into the team's order or rejects it
-   (:mod:`~taskupdate_ros.nodes.task_order`, topic ``task_order``); for each entry, in seq order, each
-   robot acknowledges with a ``task_received`` event and queues the task (:mod:`~taskupdate_ros.nodes.tasks`).
-   Tasks run one at a time in that order.
+2. ``new_task`` (task_id, LTL sub-tasks): the leader of the team's committed log admits it into the log or
+   refuses it (:mod:`~taskupdate_ros.nodes.team_log`, topic ``raft``, docs/PROTOCOL.md); for each admitted
+   entry, in log order, each robot acknowledges with a ``task_received`` event and queues the task
+   (:mod:`~taskupdate_ros.nodes.tasks`).  Tasks run one at a time in that order.
 3. Starting a task: snapshot the execution state, hold position (status ``replanning``) and compute
    ζ, Γ in a worker; heartbeats go on.
 4. The token (:mod:`~taskupdate_ros.nodes.token_protocol`): the coordinator starts it, each robot takes
-   its turn when its tables are ready, the last holder publishes the allocation.
-5. On the allocation (exactly once per task_id: later copies are ignored) every robot switches to the
+   its turn when its tables are ready, the last holder proposes the allocation to the log.
+5. On the committed allocation (exactly once per task_id: the log commits one) every robot switches to the
    behaviour for its assigned subset and resumes; robot_state reports when that behaviour's prefix is
    complete (``prefix_complete``, status ``cycling``) and which assigned sub-tasks hold on the executed word.
 
@@ -30,6 +30,7 @@ Failures (docs/RELIABILITY.md): the watchdog runs once per step; recovery decisi
 
 from __future__ import annotations
 
+import hashlib
 from collections import OrderedDict
 from collections.abc import Callable, Sequence
 from typing import Any, NamedTuple
@@ -40,6 +41,7 @@ from taskupdate_ros.errors import MessageError, TaskUpdateError
 from taskupdate_ros.kinds import KINDS
 from taskupdate_ros.modes import DEFAULT_MODE, MODES  # the allocation modes (one definition)
 from taskupdate_ros.nodes import body, cancellation, decode_cache, messages, recovery, state
+from taskupdate_ros.nodes.admission import AdmissionLimits
 from taskupdate_ros.nodes.clocks import DEFAULT_BOUND
 from taskupdate_ros.nodes.clocks import describe as describe_skew
 from taskupdate_ros.nodes.context import NodeContext
@@ -49,7 +51,6 @@ from taskupdate_ros.nodes.membership import Membership
 from taskupdate_ros.nodes.planner import Planner
 from taskupdate_ros.nodes.recovery import reallocation_id
 from taskupdate_ros.nodes.reliability import ReliabilityConfig
-from taskupdate_ros.nodes.task_order import AdmissionLimits, TaskOrder
 from taskupdate_ros.nodes.task_runner import TaskRunner
 from taskupdate_ros.nodes.tasks import TaskBook, TaskRecord, TaskState
 from taskupdate_ros.nodes.team_log import STORE_NAME, TeamLog, content_digest
@@ -101,7 +102,7 @@ class RobotNode:
         the paper's scenario where the new task arrives after ``new_task.after_steps`` steps.  The periods
         left ``None`` get the defaults of :meth:`ReliabilityConfig.from_options`.  ``security``: this robot's
         key and the team file (None: insecure, nothing signed or verified; the heartbeats say so);
-        ``admission`` bounds the queue this robot admits while it is the sequencer (default
+        ``admission`` bounds the queue this robot admits while it leads the team's log (default
         :class:`AdmissionLimits`).  ``state_dir``: where this robot keeps its boot epoch and the newest boot
         of every sender between runs (:mod:`~taskupdate_ros.nodes.state`; None: nothing kept).
         ``max_clock_offset``: a peer whose wall clock is further than this from mine is reported
@@ -112,8 +113,8 @@ class RobotNode:
         ``consensus_storage``: where this robot keeps its share of the team's log (default: state_dir's
         consensus.sqlite, or memory without a state_dir; the simulator passes its simulated disks).
         ``voters``: the robots whose majority decides (default: every robot of the team file; ``taskupdate
-        robot`` and ``team`` pass the scenario's robots), announced with the team file's digest so robots that
-        count different majorities never decide together."""
+        robot`` and ``team`` pass the scenario's robots; without a team file, default the planner's ``team``),
+        announced with the team file's digest so robots that count different majorities never decide together."""
         if mode not in MODES:
             raise TaskUpdateError(f"unknown allocation mode {mode!r} (choose from {', '.join(MODES)})")
         self.config = ReliabilityConfig.from_options(
@@ -158,26 +159,28 @@ class RobotNode:
                                  clock=transport.monotonic, worker=transport.run_in_worker, event=self.event,
                                  on_error=self._internal_error, publish_state=self._publish_state,
                                  wait_at_step=wait_at_step)
-        # the team's decisions: with a team file, the quorum-committed log (nodes/team_log.py); without one
-        # (insecure, nobody to count a majority of) the sequencer's task order (nodes/task_order.py)
+        # the team's decisions: the quorum-committed log (nodes/team_log.py), a majority of the voters: the
+        # team file's robots (or the scenario's among them: ``voters``); without a team file (insecure) the
+        # scenario's robots, which the caller must name
         team = self._team_robots()
-        if team is not None and voters is not None:
+        if team is None:
+            voters = voters if voters is not None else getattr(planner, "team", None)
+            if not voters or self.robot_id not in voters:
+                raise TaskUpdateError(f"robot {self.robot_id}: without a team file the robots that vote (its "
+                                      f"scenario's, with it) must be known; got {voters!r}")
+            team = sorted(set(voters))
+        elif voters is not None:
             strangers = sorted(set(voters) - set(team))
             if strangers:
                 raise TaskUpdateError(f"robot {self.robot_id}: voters {strangers[:3]} are not robots of the team file")
             team = sorted(set(voters))
         self.voters = team
-        self.quorum = team is not None and self.robot_id in team
-        self.order: TaskOrder | TeamLog
-        if team is not None and self.quorum:
-            store = consensus_storage if consensus_storage is not None else self._consensus_store(state_dir, team)
-            self.order = TeamLog(ctx, transport, self.codec, team, store,
-                                 namespace=namespace, deliver=self._on_new_task, adopt=self._adopt_committed,
-                                 limits=admission, tick_period=max(0.02, min(0.1, self.step_period / 2)),
-                                 on_cancel=self._committed_cancel)
-            self.runner.may_start = self.order.settled
-        else:
-            self.order = TaskOrder(ctx, self._on_new_task, self.runner.is_done, admission, soon=transport.call_soon)
+        store = consensus_storage if consensus_storage is not None else self._consensus_store(state_dir, team)
+        self.order = TeamLog(ctx, transport, self.codec, team, store,
+                             namespace=namespace, deliver=self._on_new_task, adopt=self._adopt_committed,
+                             limits=admission, tick_period=max(0.02, min(0.1, self.step_period / 2)),
+                             on_cancel=self._committed_cancel)
+        self.runner.may_start = self.order.settled
         self.internal_errors = 0
         self.step = 0
         self._receivers: dict[str, Callable[[Any], None]] = {}
@@ -187,28 +190,19 @@ class RobotNode:
             self.t.advertise(topic)
         # in the registry's order (kinds.py): allocation first, so a (re)starting robot that gets both topics
         # replayed learns which tasks are done before it sees them as new (the dds loop takes readers in
-        # subscription order).  The committed log (raft) or, without a team file, the sequencer's order: the
-        # other's kinds are not subscribed to (None)
-        log = self.order if isinstance(self.order, TeamLog) else None
-        seq = self.order if isinstance(self.order, TaskOrder) else None
-        none: Handler | None = None
+        # subscription order)
         for kind, handler in messages.bind("robot", {
                 "allocation": self._on_allocation, "new_task": self._on_new_task_msg, "tables": self._on_tables,
-                "token": self._on_token, "robot_state": self._on_robot_state,
-                "raft": log.receive if log is not None else none,
-                "task_order": seq.on_task_order if seq is not None else none,
-                "order_request": seq.on_order_request if seq is not None else none,
+                "token": self._on_token, "robot_state": self._on_robot_state, "raft": self.order.receive,
                 "cancel": self._on_cancel}):
-            if handler is not None:
-                self.t.subscribe(self.topics[kind.name], self._receiver(kind.name, handler))
+            self.t.subscribe(self.topics[kind.name], self._receiver(kind.name, handler))
         self.t.on_invalid_sample(lambda topic, reason: self.event(
             "invalid_message", f"dropped a sample on {topic}: {reason}", "warning", topic=topic))
         self.timer = self.t.create_timer(self.config.step_period, self._tick)
         if self.insecure:
             transport.logger.warning("%s runs INSECURE: it signs nothing and believes every message", self.robot_id)
         self.t.call_soon(self._publish_state)
-        if isinstance(self.order, TeamLog):
-            self.t.call_soon(lambda: self.order.sync() if isinstance(self.order, TeamLog) else None)
+        self.t.call_soon(self.order.sync)
 
     def _consensus_store(self, state_dir: str | None, team: list[str]) -> Storage:
         """The robot's share of the committed log: ``state_dir/consensus.sqlite`` (kept across restarts and power
@@ -265,13 +259,10 @@ class RobotNode:
                 "queue": self.queued(), "tasks": {t: str(r.state) for t, r in self.book.records.items()},
                 "internal_errors": self.internal_errors, "order": self.order.summary()}
 
-    def retune(self, config: ReliabilityConfig | None = None, mode: str | None = None,
-               admission: AdmissionLimits | None = None) -> None:
-        """Apply new periods, allocation mode and/or queue bounds to the running node (a ROS parameter set):
-        every part reads the new config from now on, the heartbeat timer restarts at the new step period, and
-        the bounds decide the next task this robot admits as the sequencer (admitted ones stay)."""
-        if admission is not None:
-            self.order.limits = admission
+    def retune(self, config: ReliabilityConfig | None = None, mode: str | None = None) -> None:
+        """Apply new periods and/or allocation mode to the running node (a ROS parameter set): every part
+        reads the new config from now on, and the heartbeat timer restarts at the new step period.  (The queue
+        bounds are not live: the ledger every robot runs applies them.)"""
         if mode is not None:
             if mode not in MODES:
                 raise TaskUpdateError(f"unknown allocation mode {mode!r} (choose from {', '.join(MODES)})")
@@ -287,7 +278,7 @@ class RobotNode:
 
     # ------------------------------------------------------------------------------------------ messaging
     def _publish(self, kind: str, /, **fields: Any) -> tuple[dict[str, Any], str] | None:
-        if kind == "allocation" and isinstance(getattr(self, "order", None), TeamLog):
+        if kind == "allocation":
             fields.setdefault("decided_by", "log")  # a proposal: the committed log decides (nodes/commits.py)
         msg = messages.make(kind, self.robot_id, self.t.wall(), **fields)
         try:
@@ -327,14 +318,20 @@ class RobotNode:
 
     @property
     def team_digest(self) -> str | None:
-        """The digest of my team file (None: insecure), announced in every heartbeat."""
+        """The digest of my team file (None: insecure), announced in every heartbeat: with the voters and the
+        queue bounds when they are not the defaults, since the ledger applies both (robots that differ in them
+        would decide differently on the same entries: they do not count each other)."""
         team = self.codec.team
         if team is None:
             return None
-        if self.voters is None or sorted(self.voters) == sorted(team.robots()):
+        extra = []
+        if self.voters is not None and sorted(self.voters) != sorted(team.robots()):
+            extra.append(",".join(sorted(self.voters)))
+        if self.order.limits != AdmissionLimits():
+            extra.append(f"queue {self.order.limits.per_operator}/{self.order.limits.total}")
+        if not extra:
             return team.digest()
-        import hashlib  # (the team file and the majority counted over it: both must agree)
-        return hashlib.sha256(f"{team.digest()}|{','.join(sorted(self.voters))}".encode()).hexdigest()
+        return hashlib.sha256("|".join([team.digest(), *extra]).encode()).hexdigest()
 
     def _compromised(self, robot: str, how: str) -> None:
         """Two live processes sign as ``robot``: its key was copied.  Reported once per robot (an error event,
@@ -394,13 +391,9 @@ class RobotNode:
                 self._handle(what, handler, item.msg, item.text)
 
     def _expire_held(self) -> None:
-        for _what, tid in [k for k, v in self.held.items()
-                           if k[0] == "allocation" and self._caught_up_by_allocation(k[1], v.msg)]:
-            self._release(tid)  # the order went past its task: catch up from the allocation itself
         now = self.t.monotonic()
         for key, (deadline, why, _msg, _text, _missing) in list(self.held.items()):
-            if (now > deadline and key[0] == "allocation" and isinstance(self.order, TeamLog)
-                    and self.order.is_open(key[1])):
+            if now > deadline and key[0] == "allocation" and self.order.is_open(key[1]):
                 continue  # the only proposal of a task still open in the log: kept (bounded by MAX_HELD)
             if now > deadline:
                 del self.held[key]
@@ -513,67 +506,16 @@ class RobotNode:
         while len(self.task_digests) > MAX_TASK_DIGESTS:
             self.task_digests.popitem(last=False)
 
-    def _content_of(self, tid: str) -> str | None:
-        """The digest of what ``tid`` stands for here (a task delivered, in the order's log or pending)."""
-        known = self.task_digests.get(tid)
-        if known is not None:
-            return known
-        if isinstance(self.order, TeamLog):  # (the log binds ids to content_digest: _on_new_task_msg)
-            return None
-        seq = self.order.index.get(tid)
-        entry = self.order.log.get(seq) if seq is not None else None
-        if entry is not None and "subtasks" in entry.fields:
-            return task_digest(entry.fields["subtasks"], entry.fields.get("mode"))
-        pending = self.order.pending.get(tid)
-        return task_digest(pending[0]["subtasks"], pending[0].get("mode")) if pending is not None else None
-
-    def _check_origin(self, msg: dict[str, Any]) -> None:
-        """A re-allocation (``origin``) is entitled by what I know, not by its own claim: sent by a robot, with
-        the id every survivor computes, for sub-tasks the origin allocation gave that robot, and only for a
-        robot I count as lost or restarted since that allocation, never one I hear live."""
-        origin, sender = msg["origin"], msg["sender"]
-        team = self.codec.team
-        if team is not None and team.role(sender) != "robot":
-            raise ContentError(f"task {msg['task_id']} from {sender} claims to re-allocate {origin['robot']}'s "
-                               "sub-tasks: only robots re-allocate")
-        if msg["task_id"] != reallocation_id(origin["task_id"], origin["robot"]):
-            raise ContentError(f"task {msg['task_id']} re-allocates {origin['robot']}'s sub-tasks of "
-                               f"{origin['task_id']} under another id than "
-                               f"{reallocation_id(origin['task_id'], origin['robot'])}")
-        robot = origin["robot"]
-        rec = self.book.get(origin["task_id"])
-        alloc = rec.allocation if rec is not None else None
-        if alloc is not None:
-            held = set(alloc["assignments"].get(robot, []))
-            if not set(origin["subtasks"]) <= held:
-                raise ContentError(f"task {msg['task_id']} re-allocates sub-tasks {sorted(origin['subtasks'])} of "
-                                   f"{origin['task_id']} from {robot}, which holds {sorted(held)}")
-            since = self.members.local_stamp(alloc.get("sender"), float(alloc.get("stamp", 0.0)))
-            if robot == self.robot_id:  # my previous life's sub-tasks (I restarted since that allocation)
-                gone = since < self.boot
-            else:
-                gone = robot in self.members.lost or self.members.restarted_since(robot, since)
-        else:  # (an allocation of me I do not know is my previous life's)
-            gone = robot in self.members.lost or robot == self.robot_id
-        if not gone and (robot == self.robot_id or self.members.is_live(robot)):
-            raise ContentError(f"task {msg['task_id']} from {sender} re-allocates sub-tasks of {robot}, which "
-                               f"{self.robot_id} hears live and has not restarted")
-
     def _on_new_task_msg(self, msg: dict[str, Any], text: str | None) -> None:
         """A new_task: a task id is bound to its content for the life of the team.  The same id with other
         sub-tasks or mode is refused (``task_rejected`` with ``admission``, which ``inject`` prints and exits 2
         with); the same content again gets the existing allocation resent (by the coordinator)."""
         tid = msg["task_id"]
-        if isinstance(self.order, TeamLog):
-            if msg.get("origin") is not None:
-                raise ContentError(f"task {tid} from {clean(msg['sender'], 80)} claims to re-allocate "
-                                   f"{clean(msg['origin'].get('robot'), 80)}'s sub-tasks: re-allocations are decisions "
-                                   "of the team's committed log, never a message's claim")
-            digest, known = content_digest(msg["subtasks"], msg.get("mode")), self.order.content_digest(tid)
-        else:
-            if msg.get("origin") is not None:
-                self._check_origin(msg)
-            digest, known = task_digest(msg["subtasks"], msg.get("mode")), self._content_of(tid)
+        if msg.get("origin") is not None:
+            raise ContentError(f"task {tid} from {clean(msg['sender'], 80)} claims to re-allocate "
+                               f"{clean(msg['origin'].get('robot'), 80)}'s sub-tasks: re-allocations are decisions "
+                               "of the team's committed log, never a message's claim")
+        digest, known = content_digest(msg["subtasks"], msg.get("mode")), self.order.content_digest(tid)
         if known is not None and known != digest:
             key = (tid, digest)
             if key not in self.conflicts_reported:
@@ -587,7 +529,7 @@ class RobotNode:
                            reason=reason, admission=True, conflict=True,
                            digest=task_digest(msg["subtasks"], msg.get("mode")))  # (the injector's digest)
             return
-        if known is not None and isinstance(self.order, TeamLog):
+        if known is not None:
             now = self.t.monotonic()
             if now >= self.dup_answered.get(tid, -1e18):
                 text = self.order.announce(tid)  # the leader: the committed allocation again, and its event
@@ -596,15 +538,6 @@ class RobotNode:
                     while len(self.dup_answered) > MAX_HELD:
                         self.dup_answered.pop(next(iter(self.dup_answered)))
                     self.t.publish(self.topics["allocation"], text)
-        elif known is not None:
-            rec = self.book.get(tid)
-            now = self.t.monotonic()
-            if (rec is not None and rec.allocation_text and self.members.is_coordinator()
-                    and now >= self.dup_answered.get(tid, -1e18)):
-                self.dup_answered[tid] = now + self.config.token_retry
-                while len(self.dup_answered) > MAX_HELD:
-                    self.dup_answered.pop(next(iter(self.dup_answered)))
-                self.t.publish(self.topics["allocation"], rec.allocation_text)
         self.order.on_new_task(msg, text)
 
     def _on_tables(self, msg: dict[str, Any], text: str | None) -> None:
@@ -674,30 +607,25 @@ class RobotNode:
             self.tokens.take_turn(rec)
 
     # ------------------------------------------------------------------------------------------ allocation
-    def _entitled(self, tid: str, msg: dict[str, Any], catching_up: bool = False) -> Callable[[str], bool]:
-        """Who may publish ``tid``'s allocation, from what this robot itself saw, never from the message's own
+    def _entitled(self, tid: str, msg: dict[str, Any]) -> Callable[[str], bool]:
+        """Who may propose ``tid``'s allocation, from what this robot itself saw, never from the message's own
         fields (``turns``, ``order``): the holder of the last hand-over it saw (or that hand-over's sender), a
         robot that quotes the signed hand-over that gave it its turn (``handover``), or the coordinator
-        (recovery).  ``catching_up`` (an allocation made before this robot started, or of a task it never
-        received): it saw no token, so the quoted hand-over or the coordinator (insecure: any robot)."""
+        (recovery)."""
         rec = self.book.get(tid)
         seen = rec.token.seen if rec is not None else None
-        robots = self._team_robots()
 
         def ok(sender: str) -> bool:
             if seen is not None and sender in (seen["sender"], seen["to"]):
                 return True
-            if self._handed_to(tid, sender, msg.get("handover"), skips_checked=not catching_up):
+            if self._handed_to(tid, sender, msg.get("handover")):
                 return True
-            if catching_up and seen is None and self.insecure:
-                return robots is None or sender in robots
             return self.members.coordinator(excluding=self.robot_id) == sender
         return ok
 
-    def _handed_to(self, tid: str, publisher: str, handover: Any, skips_checked: bool = True) -> bool:
+    def _handed_to(self, tid: str, publisher: str, handover: Any) -> bool:
         """``handover`` is a token message for ``tid``, signed by a robot of the team, that gave ``publisher`` its
-        turn and (``skips_checked``) skips no robot I hear live: proof that it held the token (a hand-over I
-        missed myself; catching up, an old one: who was live then is not what I hear now)."""
+        turn and skips no robot I hear live: proof that it held the token (a hand-over I missed myself)."""
         if not isinstance(handover, str) or self.codec.verifier is None and not self.insecure:
             return False
         try:
@@ -707,8 +635,7 @@ class RobotNode:
             if inner["task_id"] != tid or inner["to"] != publisher or inner["sender"] == publisher:
                 return False
             check_token(inner, self._team_robots())
-            if skips_checked:
-                self._check_no_skip(inner)
+            self._check_no_skip(inner)
         except (MessageError, KeyError, TypeError):
             return False
         return True
@@ -737,33 +664,19 @@ class RobotNode:
         tid = msg["task_id"]
         rec = self.book.get(tid)
         if rec is None or rec.state == TaskState.UNKNOWN:
-            if not self._caught_up_by_allocation(tid, msg) or not isinstance(msg.get("subtasks"), list):
-                self._hold("allocation", msg, text, "its task has not arrived")
-                return
-            try:  # catch-up: checked against the task as the allocation states it and the signed tables
-                check_allocation(msg, list(msg["subtasks"]), self.tokens.store.lookup(tid), self._team_robots(),
-                                 self._entitled(tid, msg, catching_up=True), catching_up=True)
-            except ContentPending as exc:
-                self._hold("allocation", msg, text, str(exc), exc.missing)
-                return
-            self.runner.on_allocation(msg, text)
+            self._hold("allocation", msg, text, "its task has not arrived")
             return
-        if rec.allocation is None:
-            try:
-                before = self._made_before_me(msg) and not isinstance(self.order, TeamLog)
-                check_allocation(msg, rec.subtasks, self.tokens.store.lookup(tid), self._team_robots(),
-                                 self._entitled(tid, msg, catching_up=before), catching_up=before)
-                self._check_executable(rec, msg)
-            except ContentPending as exc:
-                self._hold("allocation", msg, text, str(exc), exc.missing)
-                return
-            if isinstance(self.order, TeamLog):  # a proposal: adopted once (and as) the log commits it
-                if text is not None:
-                    self.order.offer_allocation(msg, text)
-                return
-        elif isinstance(self.order, TeamLog):
+        if rec.allocation is not None:
             return  # the committed allocation is adopted; any other message for it is not a decision
-        self.runner.on_allocation(msg, text)
+        try:
+            check_allocation(msg, rec.subtasks, self.tokens.store.lookup(tid), self._team_robots(),
+                             self._entitled(tid, msg))
+            self._check_executable(rec, msg)
+        except ContentPending as exc:
+            self._hold("allocation", msg, text, str(exc), exc.missing)
+            return
+        if text is not None:  # a proposal: adopted once (and as) the log commits it
+            self.order.offer_allocation(msg, text)
 
     def _check_executable(self, rec: TaskRecord, msg: dict[str, Any]) -> None:
         """An allocation that gives me a set my own tables have no behaviour for is rejected before adoption."""
@@ -773,23 +686,8 @@ class RobotNode:
             raise ContentError(f"allocation of {rec.task_id} gives {self.robot_id} sub-tasks {mine}, for which its "
                                "own tables have no behaviour")
 
-    def _caught_up_by_allocation(self, tid: str, msg: dict[str, Any]) -> bool:
-        """An allocation made before this robot started, once it knows where the team's order stands (a restart:
-        the order replays only its last entries): the allocation, checked against the signed tables, is all this
-        robot will learn of that task.  Any other allocation waits for its task (held, within forget_after)."""
-        if isinstance(self.order, TeamLog):
-            return False  # the log itself brings a restarted robot every committed allocation
-        return self.order.cursor is not None and self._made_before_me(msg)
-
-    def _made_before_me(self, msg: dict[str, Any]) -> bool:
-        """``msg`` was sent before this process started (its stamp on my clock: the sender's offset removed)."""
-        return self.members.local_stamp(msg["sender"], float(msg["stamp"])) < self.boot
-
     def _adopt_own_allocation(self, msg: dict[str, Any], text: str) -> None:
-        if isinstance(self.order, TeamLog):  # my allocation as the last holder: a proposal like anyone's
-            self.order.offer_allocation(msg, text)
-            return
-        self._handle("allocation", self.runner.on_allocation, msg, text)
+        self.order.offer_allocation(msg, text)  # my allocation as the last holder: a proposal like anyone's
 
     def _adopt_committed(self, msg: dict[str, Any], text: str, inherited: bool | None) -> None:
         """The allocation the team's log committed for a task: every robot adopts this one.  ``inherited``: it
@@ -866,12 +764,8 @@ class RobotNode:
             self.tokens.keep_moving(rec)
         for r in list(self.book.records.values()):
             self.tokens.forward_unknown(r)
-        if isinstance(self.order, TeamLog):
-            if self.order.leader and self.members.settled():
-                self._declare_lost()
-        elif self.members.settled():
-            for re in recovery.orphans(self.book, self.members, self.ledger):
-                self._reallocate(re)
+        if self.order.leader and self.members.settled():
+            self._declare_lost()
         self._republish(recovery.due_answers(self.book, self.members, self.t.monotonic()))
         self.order.tick()
         self.runner.retry_pending()
@@ -880,7 +774,6 @@ class RobotNode:
     def _declare_lost(self) -> None:
         """The log's leader: each lost or restarted robot with unfinished sub-tasks is declared lost (that boot
         of it) and its sub-tasks re-allocated, as entries of the log (nodes/team_log.py)."""
-        assert isinstance(self.order, TeamLog)
         by_robot: dict[str, list[recovery.Reallocation]] = {}
         for re in recovery.orphans(self.book, self.members, self.ledger, decides=lambda _r: True, once=False):
             by_robot.setdefault(re.robot, []).append(re)
@@ -896,14 +789,6 @@ class RobotNode:
                            f"among the survivors as {re.task_id}", "warning", task_id=re.task_id,
                            origin_task=re.origin_task, robot=re.robot, subtasks=re.indices)
             self.order.declare_lost(robot, str(boot), res)
-
-    def _reallocate(self, re: recovery.Reallocation) -> None:
-        sent = self._publish("new_task", task_id=re.task_id, subtasks=re.subtasks, mode=re.mode, origin=re.origin)
-        self.event("subtasks_reallocated", f"{re.robot} was lost or restarted before finishing sub-tasks "
-                   f"{re.indices} of {re.origin_task}: re-allocating them among the survivors as {re.task_id}",
-                   "warning", task_id=re.task_id, origin_task=re.origin_task, robot=re.robot, subtasks=re.indices)
-        if sent is not None:
-            self._handle("new_task", self.order.on_new_task, *sent)
 
     def _publish_state(self) -> None:
         v = self.planner.view()
@@ -931,14 +816,7 @@ class RobotNode:
                       **({"insecure": True} if self.insecure else {}), **self._wants_tables(),
                       **({"team_digest": self.team_digest} if self.team_digest else {}),
                       **(self.body.heartbeat() if self.body is not None else {}),
-                      **self._order_state())
-
-    def _order_state(self) -> dict[str, Any]:
-        """The heartbeat's view of the team's decisions: the log's state (``consensus``), or the term this robot
-        sequences (``sequencing``, without a team file)."""
-        if isinstance(self.order, TeamLog):
-            return {"consensus": self.order.status()}
-        return {"sequencing": list(self.order.my_term)} if self.order.sequencing and self.order.my_term else {}
+                      consensus=self.order.status())
 
     def _wants_tables(self) -> dict[str, Any]:
         """The heartbeat's ``wants_tables``: the tables my held tokens and allocations wait for (the oldest
@@ -955,16 +833,11 @@ class RobotNode:
     # ------------------------------------------------------------------------------------------ cancellation
     # (issue 25: nodes/cancellation.py; with the quorum log, _apply_cancel moves to the committed entry's apply)
     def _on_cancel(self, msg: dict[str, Any], text: str | None) -> None:
-        """An operator's cancel (the codec admits only operators): with a team file a proposal to the committed
-        log, applied by every robot once the log decides it (:meth:`_committed_cancel`); without one applied
-        here once per cancel_id.  Either way acknowledged with task_cancelled or cancel_refused."""
-        if isinstance(self.order, TeamLog):
-            self.order.offer_cancel(Cancel(msg["task_id"], msg["sender"], tuple(sorted(msg.get("subtasks") or ())),
-                                           msg["cancel_id"]))
-            return
-        if self.cancels.seen(msg["cancel_id"]):
-            return  # (a transient-local replay or a second copy)
-        self._acknowledge_cancel(msg["task_id"], msg.get("subtasks"), msg["cancel_id"], msg["sender"])
+        """An operator's cancel (the codec admits only operators): a proposal to the committed log, applied by
+        every robot once the log decides it (:meth:`_committed_cancel`) and acknowledged with task_cancelled or
+        cancel_refused."""
+        self.order.offer_cancel(Cancel(msg["task_id"], msg["sender"], tuple(sorted(msg.get("subtasks") or ())),
+                                       msg["cancel_id"]))
 
     def _committed_cancel(self, c: Cancel, out: Outcome, inherited: bool) -> None:
         """The log decided an operator's cancel: applied here (quietly when it was decided before this process

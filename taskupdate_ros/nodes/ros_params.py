@@ -29,10 +29,10 @@ from taskupdate_ros.budget import DEFAULT_BUDGET as _B
 from taskupdate_ros.budget import Budget
 from taskupdate_ros.errors import TaskUpdateError
 from taskupdate_ros.modes import DEFAULT_MODE, MODES
+from taskupdate_ros.nodes.admission import DEFAULT_PER_OPERATOR, DEFAULT_TOTAL, AdmissionLimits
 from taskupdate_ros.nodes.executor import DEFAULT_EXECUTOR, DEFAULT_STEP_TIMEOUT_FACTOR, EXECUTORS
 from taskupdate_ros.nodes.planner import Planner
 from taskupdate_ros.nodes.reliability import ReliabilityConfig
-from taskupdate_ros.nodes.task_order import DEFAULT_PER_OPERATOR, DEFAULT_TOTAL, AdmissionLimits
 
 DEFAULT = -1.0  # the value of a period parameter that means "the default computed from step_period"
 
@@ -180,10 +180,12 @@ ROBOT_PARAMS: tuple[ParamSpec, ...] = (
     ParamSpec("max_clock_offset", float, 5.0, "seconds a peer's wall clock may be off this robot's before it is "
               "reported (clock_skew, once; nothing depends on wall clocks) (read-only)", read_only=True,
               low=0.001, high=86400.0),
-    ParamSpec("max_queued_per_operator", int, DEFAULT_PER_OPERATOR, "as the sequencer, admit at most this many "
-              "unallocated tasks per operator (live; applies to tasks admitted afterwards)", low=1, high=1_000_000),
-    ParamSpec("max_queued", int, DEFAULT_TOTAL, "as the sequencer, admit at most this many unallocated tasks in "
-              "total (live; applies to tasks admitted afterwards)", low=1, high=1_000_000),
+    ParamSpec("max_queued_per_operator", int, DEFAULT_PER_OPERATOR, "the team's log admits at most this many "
+              "unallocated tasks per operator (read-only: the ledger applies it, so every robot of a team must use "
+              "the same; it is part of the team digest)", read_only=True, low=1, high=1_000_000),
+    ParamSpec("max_queued", int, DEFAULT_TOTAL, "the team's log admits at most this many unallocated tasks in "
+              "total (read-only, the same on every robot, as max_queued_per_operator)", read_only=True, low=1,
+              high=1_000_000),
     # budgets (taskupdate_ros.budget; 0 lifts a limit): live, each job of the synthesis worker carries its own
     ParamSpec("max_automaton_states", int, int(_B.automaton_states or 0), "states of one sub-task's automaton; "
               "0: no limit (live: the next tables computed)", low=0, high=10**9),
@@ -272,25 +274,18 @@ def budget_applied(changes: Mapping[str, Any], current: Mapping[str, Any]) -> Bu
     return new if new != budget(current) else None
 
 
-def admission_applied(changes: Mapping[str, Any], current: Mapping[str, Any]) -> AdmissionLimits | None:
-    """The sequencer's new queue bounds after accepted live ``changes`` (``None``: unchanged)."""
-    new = admission({**current, **changes})
-    return new if new != admission(current) else None
-
-
 class Tunable(Protocol):
     """What :class:`LiveParams` changes on a running robot (:class:`~taskupdate_ros.nodes.robot.RobotNode`)."""
 
     planner: Planner
 
-    def retune(self, config: ReliabilityConfig | None = None, mode: str | None = None,
-               admission: AdmissionLimits | None = None) -> None: ...
+    def retune(self, config: ReliabilityConfig | None = None, mode: str | None = None) -> None: ...
 
 
 class LiveParams:
     """The parameters of a running robot: the one object that refuses a change (``ros2 param set``: the rclpy
     transport's on-set callback asks :meth:`refusal`) or applies an accepted one (:meth:`apply`: the node's
-    periods, mode and queue bounds through ``retune``, the synthesis budget through its planner)."""
+    periods and mode through ``retune``, the synthesis budget through its planner)."""
 
     def __init__(self, values: Mapping[str, Any]) -> None:
         self.values: dict[str, Any] = {**defaults(), **values}
@@ -302,11 +297,10 @@ class LiveParams:
         """Apply accepted ``changes``: they become the current values; ``node`` (``None``: not started yet)
         gets what they change."""
         config, mode = applied(changes, self.values)
-        limits = admission_applied(changes, self.values)
         new_budget = budget_applied(changes, self.values)
         self.values.update(changes)
         if node is not None:
-            node.retune(config, mode, limits)
+            node.retune(config, mode)
             if new_budget is not None:
                 node.planner.set_budget(new_budget)
 

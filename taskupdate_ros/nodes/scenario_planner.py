@@ -313,6 +313,7 @@ class ScenarioPlanner:
             raise ScenarioError(f"{scenario.source}: no robot {robot_id!r} (have {', '.join(scenario.robots)})")
         self.scenario = scenario
         self.robot_id = robot_id
+        self.team = list(scenario.robot_ids)  # the robots that vote without a team file (nodes/robot.py)
         self.method = method
         self.model = scenario.robot_model(robot_id)
         self.suffix_weight = scenario.suffix_weight

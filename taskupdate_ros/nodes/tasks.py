@@ -1,7 +1,7 @@
 """What a robot knows about each task: its state, its token as seen from here, its allocation; the queue.
 
-Tasks run one at a time in the team's order (``seq``, from nodes/task_order.py; then injection stamp,
-task_id).  State of a record:
+Tasks run one at a time in the team's order (``seq``, the entry's index in the committed log, nodes/team_log.py;
+then injection stamp, task_id).  State of a record:
 
 * ``UNKNOWN``: only a token has been seen (it overtook the new_task message);
 * ``QUEUED``: received, waiting for the current task;

@@ -45,10 +45,10 @@ from taskupdate_ros.consensus import (
 from taskupdate_ros.consensus.ledger import ALLOCATED, CANCELLED
 from taskupdate_ros.errors import MessageError
 from taskupdate_ros.nodes import messages
+from taskupdate_ros.nodes.admission import AdmissionLimits
 from taskupdate_ros.nodes.consensus_node import ConsensusNode
 from taskupdate_ros.nodes.context import Duty, NodeContext
 from taskupdate_ros.nodes.recovery import Reallocation
-from taskupdate_ros.nodes.task_order import AdmissionLimits
 from taskupdate_ros.transport.base import Transport
 
 Deliver = Callable[[dict[str, Any], "str | None", int, bool], None]  # (new_task-like message, text, index, inherited)

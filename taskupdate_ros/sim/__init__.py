@@ -1,4 +1,4 @@
-"""A deterministic simulator of the whole team (docs/SIMULATOR.md): real RobotNode, TaskOrder and TokenProtocol
+"""A deterministic simulator of the whole team (docs/SIMULATOR.md): real RobotNode, TeamLog and TokenProtocol
 code on the local bus with simulated time, a seeded schedule of faults, and the protocol's invariants checked
 after every simulated step.  ``python -m taskupdate_ros.sim --seed N`` runs one seed."""
 

@@ -8,8 +8,8 @@ Kinds (``--faults`` takes a comma-separated list, ``--mix`` a name of :data:`MIX
 
 * ``drop``, ``dup``, ``delay`` (``net`` = all three): windows during which each delivery between two nodes
   is lost, delivered twice, or delayed (and so reordered after later messages) with some probability;
-  ``drop`` loses only volatile samples (token, robot_state, order_request, events): a reliable
-  transient-local sample (new_task, allocation, tables, task_order) is retransmitted by DDS, not lost;
+  ``drop`` loses only volatile samples (token, robot_state, raft, events): a reliable
+  transient-local sample (new_task, allocation, tables, cancel) is retransmitted by DDS, not lost;
 * ``loss``: like ``drop``, on every topic (what reliable DDS does not do: the protocol is not built for it);
 * ``partition``: one robot (a minority) cut off from the others and the operator for a while, then healed;
   volatile samples across the cut are lost, durable ones delivered when it heals (DDS retransmission and
@@ -168,8 +168,8 @@ def schedule(seed: int, kinds: tuple[str, ...], wl: Workload, horizon: float,
             dur = rng.uniform(1.0, 8.0)
             params: dict[str, Any] = {"p": round(rng.uniform(0.05, 0.4), 3)}
             if rng.random() < 0.5:
-                params["topic"] = rng.choice(("token", "robot_state", "order_request") if kind == "drop" else (
-                    "token", "allocation", "new_task", "task_order", "tables", "robot_state", "order_request"))
+                params["topic"] = rng.choice(("token", "robot_state", "raft") if kind == "drop" else (
+                    "token", "allocation", "new_task", "cancel", "tables", "robot_state", "raft"))
             if kind == "delay":
                 params["max"] = round(rng.uniform(0.1, 2.0), 3)
             out.append(Fault(kind, round(at, 3), round(min(dur, horizon - at), 3), params=params))
@@ -204,7 +204,7 @@ def schedule(seed: int, kinds: tuple[str, ...], wl: Workload, horizon: float,
             at = rng.uniform(0.5, horizon - 4.0)
             out.append(Fault("flood", round(at, 3), round(rng.uniform(1.0, 4.0), 3), params={
                 "rate": rng.choice((500, 1500, 3400)), "topic": rng.choice(("token", "robot_state", "new_task",
-                                                                           "task_order", "allocation")),
+                                                                           "raft", "allocation")),
                 "claims": rng.choice(robots + ["operator"])}))
     if "powercut" in kinds:
         at = rng.uniform(max(2.0, wl.tasks[0][0]), horizon - 3.0)

@@ -174,8 +174,8 @@ def flood(world: World, f: Fault) -> None:
             fields = {"task_id": f"flood-{k}", "algorithm": "token", "alpha": [claims], "assignments": {claims: [0]},
                       "costs": {claims: 0.0}, "total_cost": 0.0, "unassigned": [], "mode": "token",
                       "time_from_injection": 0.0}
-        else:  # task_order
-            fields = {"term": [99, claims], "base": 0, "top": 0, "done_below": 1, "entries": []}
+        else:  # raft: a leader's claim of a far newer term
+            fields = {"msgs": [{"kind": "append", "term": 99, "src": claims, "dst": claims}]}
         msg = messages.make(kind.name, claims, t.now(), **fields)
         msg["auth"] = {"boot": "f" * 16, "seq": k + 1, "sig": bad_signature(world.seed, k)}
         return json.dumps(msg, separators=(",", ":"))

@@ -6,15 +6,14 @@ Safety (any time):
   allocation of task T adopted the same decision (α and assignments);
 * ``order``: every robot executes allocations in the same order: one seq of the task order is one task on
   every robot that ran it, and the tasks two robots both took their turn on were adopted in the same
-  relative order (a task admitted again at a later seq, which a restarted sequencer does, is counted in the
-  run's ``readmitted`` statistic, not a violation: robots that know it ignore the second entry);
+  relative order;
 * ``feasible``: no robot holds a sub-task set its own tables say is infeasible;
 * ``internal``: no internal error (``RobotNode.internal_errors``) on any robot;
 * ``rerun``: a task allocated before a robot's process started is never computed again: that process catches
   up from the allocation, it takes no turn on the task;
 * ``admission`` (only with ``--per-operator N``): a task is rejected for its operator's bound only while the
   operator has that many tasks admitted and not yet allocated (allocations up to 5 s old count as not yet
-  known to the sequencer);
+  known to the log's leader);
 * ``revoked``: a robot's sub-tasks are re-allocated away (revoked) only after some robot declared it lost or
   restarted.
 
@@ -71,10 +70,10 @@ def on_adoption(w: World, life: Life, a: Adoption) -> None:
                         f"{other_life.robot} (life {other_life.n}) adopted them the other way round")
 
 
-ADMISSION_LAG = 5.0  # an allocation may take this long to reach the sequencer (liveness + token_retry, rounded up)
+ADMISSION_LAG = 5.0  # an allocation may take this long to reach the log's leader (liveness + token_retry, rounded up)
 
 
-def on_rejection(w: World, sequencer: str, r: dict[str, str]) -> None:
+def on_rejection(w: World, leader: str, r: dict[str, str]) -> None:
     """A task rejected for its operator's bound while that operator had fewer tasks queued than the bound (its
     admitted tasks not allocated, or allocated less than ADMISSION_LAG ago)."""
     assert w.limits is not None
@@ -84,18 +83,25 @@ def on_rejection(w: World, sequencer: str, r: dict[str, str]) -> None:
     queued = [t for t in w.admitted if t in w.injected
               and (t not in w.decisions or now - w.decisions[t][1].time < ADMISSION_LAG)]
     if len(queued) < w.limits.per_operator:
-        violate(w, "admission", f"{sequencer} rejected {r['task_id']} ({r['reason']}) while {r['operator']} had "
+        violate(w, "admission", f"{leader} rejected {r['task_id']} ({r['reason']}) while {r['operator']} had "
                 f"{len(queued)} task(s) admitted and not allocated: {sorted(queued)}")
+
+
+def _admissions(w: World, robot: str, log: TeamLog) -> None:
+    """What the committed log admitted and refused, as this robot sees it."""
+    for tid in log.ledger.tasks:
+        w.admitted.setdefault(tid, w.now())
+    for tid, why in log.refused.items():
+        if tid not in w.rejected:
+            w.rejected[tid] = why
+            if w.limits is not None:
+                on_rejection(w, robot, {"task_id": tid, "reason": why, "operator": "operator"})
 
 
 def check_step(w: World) -> None:
     for life in w.live():
         node = life.node
-        if isinstance(node.order, TeamLog):  # a team with a team file: the committed log (nodes/team_log.py)
-            for tid in node.order.ledger.tasks:
-                w.admitted.setdefault(tid, w.now())
-            for tid, why in node.order.refused.items():
-                w.rejected.setdefault(tid, why)
+        _admissions(w, life.robot, node.order)
         if node.internal_errors:
             msgs = w.errors.get(life.robot) or ["(no error event seen)"]
             violate(w, "internal", f"{life.robot}: {node.internal_errors} internal error(s): {msgs[-1][:300]}")

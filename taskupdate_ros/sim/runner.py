@@ -97,7 +97,7 @@ def run(seed: int, kinds: Sequence[str], only: Sequence[int] | None = None, plan
             life.node.t.shutdown()
     stats: dict[str, int] = {"robots": len(wl.robots), "tasks": len(wl.tasks), "admitted": len(w.admitted),
              "rejected": len(w.rejected), "decided": len(w.decisions), "messages": len(w.bus.log),
-             "lives": len(w.history), "readmitted": sum(1 for s in w.seqs_of.values() if len(s) > 1)}
+             "lives": len(w.history)}
     return Result(seed, kinds, wl, faults, indices, list(w.violations), w.trace, w.now(),
                   time.perf_counter() - t0, stats, horizon, robots, forgeries, per_operator)
 

@@ -1,4 +1,4 @@
-"""The simulated world of one seed: the whole team (real RobotNode, TaskOrder, TokenProtocol code) on a local bus
+"""The simulated world of one seed: the whole team (real RobotNode, TeamLog, TokenProtocol code) on a local bus
 with simulated time, an operator injecting signed tasks, and the fault schedule applied to it.
 
 Nothing here runs concurrently and nothing reads the wall clock for a decision: the bus executes events in
@@ -31,9 +31,9 @@ from taskupdate_ros.allocation.random_tables import random_tables
 from taskupdate_ros.allocation.wire import encode_tables
 from taskupdate_ros.consensus import MemoryStorage
 from taskupdate_ros.nodes import decode_cache, messages
+from taskupdate_ros.nodes.admission import AdmissionLimits
 from taskupdate_ros.nodes.planner import Planner, TablePlanner
 from taskupdate_ros.nodes.robot import RobotNode
-from taskupdate_ros.nodes.task_order import AdmissionLimits
 from taskupdate_ros.security import Security
 from taskupdate_ros.security.envelope import boot_text
 from taskupdate_ros.security.keys import Member, Team
@@ -214,9 +214,8 @@ class World:
         self.life_count: dict[str, int] = {}
         self.disks: dict[str, MemoryStorage] = {}  # each robot's disk: its share of the committed log
         self.decisions: dict[str, tuple[str, Adoption]] = {}  # task_id -> (decision, first adoption)
-        self.seqs_of: dict[str, set[int]] = {}  # task_id -> the seqs task_order entries gave it
         self.seq_tasks: dict[int, str] = {}
-        self.admitted: dict[str, float] = {}  # task ids in task_order entries -> when first published
+        self.admitted: dict[str, float] = {}  # task ids the log admitted -> when first seen
         self.rejected: dict[str, str] = {}
         self.injected: dict[str, float] = {}
         self.lost_events: dict[str, list[float]] = {}  # robot -> times some robot declared it lost / restarted
@@ -412,18 +411,6 @@ class World:
                 self._event(sender, ev, data)
         digest = hashlib.sha1(norm.encode()).hexdigest()[:12]
         self.trace.append(f"{self.now():9.4f} {sender} {kind} {digest}{summary(kind, data)}")
-        if kind == "task_order":
-            msg = json.loads(data)
-            for e in msg.get("entries") or []:
-                if e.get("task_id") is not None:
-                    self.admitted.setdefault(e["task_id"], self.now())
-                    self.seqs_of.setdefault(e["task_id"], set()).add(int(e["seq"]))
-            for r in msg.get("rejected") or []:
-                self.rejected.setdefault(r["task_id"], r["reason"])
-                if self.limits is not None:
-                    from taskupdate_ros.sim import invariants
-
-                    invariants.on_rejection(self, sender, r)
 
     def _event(self, sender: str, ev: str, data: str) -> None:
         msg = json.loads(data)
@@ -452,13 +439,6 @@ def summary(kind: str, data: str) -> str:
     if kind == "new_task":
         return f" {tid} {len(m.get('subtasks') or [])} sub-task(s)" + (f" origin {m['origin']}" if m.get("origin")
                                                                       else "")
-    if kind == "task_order":
-        ents = [f"{e.get('seq')}:{e.get('task_id')}" for e in m.get("entries") or []]
-        rej = [r.get("task_id") for r in m.get("rejected") or []]
-        return f" term {m.get('term')} top {m.get('top')} done_below {m.get('done_below')} entries {ents}" + (
-            f" rejected {rej}" if rej else "")
-    if kind == "order_request":
-        return f" {m.get('from_seq')}..{m.get('to_seq')}" + (" takeover" if m.get("takeover") else "")
     if kind == "tables":
         return f" {tid} of {(m.get('tables') or {}).get('robot')}"
     return f" {tid}" if tid else ""

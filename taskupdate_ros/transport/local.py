@@ -12,7 +12,7 @@ where ``deliveries`` is a list of delays in seconds: ``[]`` loses the message, `
 it, ``[0.5]`` delays it (and so reorders it after later messages).  ``None`` means the default
 ``[bus.latency]``.  Transient-local topics replay each live writer's last ``depth`` messages to late
 subscribers, as DDS does: the history is the writer's, so it is gone with the writer's transport (a killed
-robot's last task_order status is not replayed to its next process, as on the wire).
+robot's last allocation proposal is not replayed to its next process, as on the wire).
 
 Each transport reads the bus clock through its own ``clock_offset`` (seconds) and ``drift`` (rate error:
 0.001 runs 1 ms per second fast), as hosts without synchronized clocks do: ``now()`` is the node's local

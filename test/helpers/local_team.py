@@ -40,6 +40,7 @@ class LocalTeam:
         self.state_root = state_root
         self.team, self.keys = team_keys or generate_team([*costs, *extra_robots], ["injector"])
         self.costs = dict(costs)
+        self.extra_robots = extra_robots
         self.step = step
         self.kw = kw
         self.planner = planner
@@ -55,7 +56,7 @@ class LocalTeam:
         self.bus.run(until=self.sequencer, duration=10.0)
 
     def sequencer(self) -> str | None:
-        """The robot sequencing the team's tasks now (nodes/task_order.py), if any."""
+        """The robot leading the team's committed log now (nodes/team_log.py), if any."""
         return next((r for r, n in self.nodes.items() if r not in self.dead and n.order.sequencing), None)
 
     def security(self, member: str | None, role: str = "robot") -> Security | None:
@@ -73,6 +74,8 @@ class LocalTeam:
     def start(self, rid: str, **kw: Any) -> RobotNode:
         planner = self.planner(rid) if self.planner else TablePlanner(rid, self.costs[rid])
         kw = {"security": self.security(rid), **self.kw, **kw}
+        if self.insecure:  # no team file: the robots of the scenario vote
+            kw.setdefault("voters", [*self.costs, *self.extra_robots])
         if self.state_root is not None:
             kw.setdefault("state_dir", str(self.state_root / rid))
         elif self.disks is not None:  # its share of the team's log survives its restarts, as on a real disk

@@ -25,7 +25,7 @@ if __package__ in (None, ""):  # run as a script: test/ on the path, for the hel
     sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 from helpers.plain_dds import PlainDds, Str  # noqa: E402 (plain cyclonedds, no project code)
 
-TOPICS = ("robot_state", "token", "tables", "allocation", "new_task", "task_order", "order_request", "events")
+TOPICS = ("robot_state", "token", "tables", "allocation", "new_task", "raft", "cancel", "events")
 
 
 def _forge(rng: random.Random, obj: dict) -> str:

@@ -78,10 +78,12 @@ def test_snapshot_robots_plans_lost_and_rejoined(paper):
     wire = Wire(bus)
     state = DashboardState(map_model(paper), lost_after=3.0)
     wire.state("robot1", region="room2", plan={"prefix": ["room2", "room3"], "cycle": ["room1", "room2"]},
-               assigned=[0], satisfied=[], task_id="t1", sequencing=[1, "robot1"])
+               assigned=[0], satisfied=[], task_id="t1",
+               consensus={"role": "leader", "term": 1, "leader": "robot1", "commit": 0, "reachable": 3, "team": 3,
+                          "quorum": True})
     snap = state.snapshot(mon, mon.t.now())
     r = {x["id"]: x for x in snap["robots"]}
-    assert r["robot1"]["sequencer"] and not r["robot2"].get("sequencer")  # its heartbeat claims the term
+    assert r["robot1"]["sequencer"] and not r["robot2"].get("sequencer")  # its heartbeat says it leads the log
     assert [x["id"] for x in snap["robots"]] == ["robot1", "robot2", "robot3"]  # scenario order: the colours
     assert r["robot1"]["plan"] == {"prefix": ["room2", "room3"], "cycle": ["room1", "room2"]}
     assert r["robot1"]["status"] == "executing" and not r["robot1"]["lost"]

@@ -55,12 +55,11 @@ def test_each_node_subscribes_to_exactly_its_kinds():
     BodySimulator(t["sim"], sc, NS, robots=["robot1"])
     for tr in t.values():
         assert len(tr.subscribed) == len(set(tr.subscribed)), tr.node_name  # each topic once
-    # the robot node with the executor topic: its own kinds and its body's feedback; without a team file (this
-    # one) the sequencer's order and not the committed log (raft); with one, the other way round (below)
-    log, seq = {KINDS["raft"].topic_in(NS)}, {KINDS[k].topic_in(NS) for k in ("task_order", "order_request")}
-    assert set(t["robot1"].subscribed) == (topics("robot") - log) | topics("executor", "robot1")
+    # the robot node with the executor topic: its own kinds and its body's feedback; with or without a team file
+    # (this one has none) the committed log (raft)
+    assert set(t["robot1"].subscribed) == topics("robot") | topics("executor", "robot1")
     team = [x for x in t["robot1"].subscribed if x in topics("robot")]
-    assert team == [k.topic_in(NS) for k in KINDS.handled_by("robot") if k.topic_in(NS) not in log]  # in order:
+    assert team == [k.topic_in(NS) for k in KINDS.handled_by("robot")]  # in order:
     assert team[0] == KINDS["allocation"].topic_in(NS)  # allocations first (kinds.py)
     assert {k.topic_in(NS) for k in KINDS.team()} <= t["robot1"].advertised
     assert set(t["watch"].subscribed) == topics("monitor")
@@ -73,13 +72,13 @@ def test_each_node_subscribes_to_exactly_its_kinds():
     team_file, keys = generate_team(["robot2"], [])
     signed = Recording("robot2", bus)
     RobotNode(signed, ScenarioPlanner(sc, "robot2"), NS, 0.2, security=Security.in_memory(team_file, keys, "robot2"))
-    assert set(signed.subscribed) == topics("robot") - seq
+    assert set(signed.subscribed) == topics("robot")
 
 
 @pytest.fixture
 def probe():
     kind = MessageKind("probe", "probes", QosProfile("reliable", "transient_local", 7), frozenset({"robot"}),
-                       ("consensus",), "a scratch kind of test_kinds_nodes.py")
+                       ("monitor",), "a scratch kind of test_kinds_nodes.py")
     with KINDS.scratch(kind):
         yield kind
     assert "probe" not in KINDS
@@ -88,7 +87,7 @@ def probe():
 def test_a_kind_declared_once_is_advertised_and_given_its_history_on_the_bus(probe):
     bus = LocalBus()
     robot = Recording("robot1", bus)
-    RobotNode(robot, TablePlanner("robot1", {"": 1, "0": 2}), NS, 0.2)
+    RobotNode(robot, TablePlanner("robot1", {"": 1, "0": 2}, team=["robot1"]), NS, 0.2)
     assert probe.topic_in(NS) in robot.advertised  # a team kind: every robot advertises it
     for i in range(10):
         robot.publish(probe.topic_in(NS), f"sample {i}")
@@ -97,7 +96,6 @@ def test_a_kind_declared_once_is_advertised_and_given_its_history_on_the_bus(pro
     late.subscribe(probe.topic_in(NS), got.append)
     bus.run(duration=0.1)
     assert got == [f"sample {i}" for i in range(3, 10)]  # transient-local, the last 7 (its declared depth)
-    # the node the registry names its handler must take it: the consensus adapter's callbacks lack it
+    # the node the registry names its handler must take it: the monitor's callbacks lack it
     with pytest.raises(TaskUpdateError, match=r"missing \['probe'\]"):
-        ConsensusNode(Recording("raft1", bus), messages.Codec(None, robot.now),
-                      "raft1", ["raft1"], MemoryStorage(), namespace=NS)
+        Monitor(Recording("watch", bus), NS)

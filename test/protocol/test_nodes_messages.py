@@ -64,7 +64,8 @@ def test_encode_rejects_invalid_outgoing():
 
 def _node():
     bus = LocalBus()
-    node = RobotNode(LocalTransport("robot1", bus), TablePlanner("robot1", {"": 1, "0": 2}), "/tu", 0.2)
+    node = RobotNode(LocalTransport("robot1", bus), TablePlanner("robot1", {"": 1, "0": 2}, team=["robot1"]), "/tu",
+                     0.2)
     return bus, node
 
 

@@ -66,7 +66,7 @@ def test_bad_periods_are_one_line_errors(kw, word):
 
 def test_node_without_periods_uses_the_defaults():
     bus = LocalBus()
-    node = RobotNode(LocalTransport("robot1", bus), TablePlanner("robot1", {"": 1}), NS)
+    node = RobotNode(LocalTransport("robot1", bus), TablePlanner("robot1", {"": 1}, team=["robot1"]), NS)
     assert node.config == ReliabilityConfig.from_options(0.2)
     assert node.step_period == 0.2
 
@@ -121,7 +121,7 @@ def test_silent_robot_is_lost_after_the_default_liveness_timeout(local_team):
 def test_newcomer_waits_the_default_startup_grace_before_starting_a_token():
     """A robot alone on the bus is its own quorum; it still listens for startup_grace (2 s) first."""
     bus = LocalBus()
-    node = RobotNode(LocalTransport("robot1", bus), TablePlanner("robot1", {"": 1, "0": 2}), NS)
+    node = RobotNode(LocalTransport("robot1", bus), TablePlanner("robot1", {"": 1, "0": 2}, team=["robot1"]), NS)
     mon = Monitor(LocalTransport("watch", bus), NS)
     Injector(LocalTransport("inject", bus), NS).publish(["F a"], task_id="t1")
     t0 = bus.time

@@ -357,7 +357,7 @@ def test_all_syntheses_failed_in_token_optimal_mode_gives_an_all_unassigned_allo
 
     bus = LocalBus()
     kw = {"liveness_timeout": 2.0, "token_retry": 0.5, "startup_grace": 0.2}
-    nodes = [RobotNode(LocalTransport(r, bus), Failing(r, {"": 1, "0": 2}), NS, 0.2, **kw)
+    nodes = [RobotNode(LocalTransport(r, bus), Failing(r, {"": 1, "0": 2}, team=["robot1", "robot2"]), NS, 0.2, **kw)
              for r in ("robot1", "robot2")]
     mon = Monitor(LocalTransport("watch", bus), NS)
     inj = Injector(LocalTransport("inject", bus), NS)

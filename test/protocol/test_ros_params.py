@@ -13,6 +13,7 @@ import pytest
 
 from taskupdate_ros.errors import TaskUpdateError
 from taskupdate_ros.nodes import ros_params
+from taskupdate_ros.nodes.monitor import Monitor
 from taskupdate_ros.nodes.planner import TablePlanner
 from taskupdate_ros.nodes.reliability import ReliabilityConfig
 from taskupdate_ros.nodes.robot import RobotNode
@@ -35,7 +36,8 @@ def test_every_cli_tunable_is_a_parameter_and_every_parameter_a_flag():
         assert ros_params.check_value(spec.name, spec.default) is None, spec.name  # every default is valid
     assert {n for n, s in ros_params.SPECS.items() if s.read_only} == {
         "robot_id", "scenario", "namespace", "keys", "key", "team", "insecure", "wait_at_step", "state_dir",
-        "max_clock_offset", "executor", "step_timeout_factor", "nav2_action"}
+        "max_clock_offset", "executor", "step_timeout_factor", "nav2_action", "max_queued_per_operator",
+        "max_queued"}
 
 
 def test_cli_values_fill_the_defaults():
@@ -124,7 +126,7 @@ def test_applied_reports_only_what_changes():
 
 
 def _node(bus, rid="robot1", **kw):
-    return RobotNode(LocalTransport(rid, bus), TablePlanner(rid, {"": 1, "0": 2}), "/taskupdate", 0.2, **kw)
+    return RobotNode(LocalTransport(rid, bus), TablePlanner(rid, {"": 1, "0": 2}, team=[rid]), "/taskupdate", 0.2, **kw)
 
 
 def test_retune_restarts_the_heartbeat_and_changes_the_periods_and_mode():
@@ -148,31 +150,30 @@ def test_retune_restarts_the_heartbeat_and_changes_the_periods_and_mode():
         node.retune(mode="bogus")
 
 
-def test_live_admission_limits_bound_the_next_tasks_the_sequencer_admits():
-    """max_queued_per_operator / max_queued are live: a set is checked (refusal), turned into the new bounds
-    (admission_applied: None when nothing changes) and applied by retune; tasks admitted before stay, the
-    next ones over the new bound are rejected with the new limit in the reason."""
+def test_queue_bounds_are_read_only_and_part_of_the_team_digest():
+    """max_queued_per_operator / max_queued are applied by the ledger every robot runs on the committed log, so
+    a running robot refuses to change them (``ros2 param set``), and robots started with other bounds announce
+    another team digest: they are reported (team_mismatch) and do not count each other."""
+    from taskupdate_ros.security import Security, generate_team
+
     cur = ros_params.defaults()
-    assert ros_params.refusal({"max_queued_per_operator": 2}, cur) is None  # live: no "read-only"
-    assert ros_params.refusal({"max_queued": 0}, cur) == "max_queued must be in [1, 1000000], got 0"
-    assert ros_params.admission_applied({"max_queued": 128}, cur) is None  # the default: no change
-    limits = ros_params.admission_applied({"max_queued_per_operator": 2}, cur)
-    assert limits == ros_params.AdmissionLimits(per_operator=2, total=128)
+    assert ros_params.refusal({"max_queued_per_operator": 2}, cur).startswith("max_queued_per_operator is read-only")
+    assert ros_params.check_value("max_queued", 0) == "max_queued must be in [1, 1000000], got 0"
+    team, keys = generate_team(["robot1", "robot2", "robot3"], [])
     bus = LocalBus()
-    node = _node(bus, startup_grace=0.2)
-    assert bus.run(until=lambda: node.order.sequencing, duration=5)
-    node.order.is_done = lambda tid: False  # (nothing gets allocated: every admitted task stays queued)
-    new_task = lambda k: {"task_id": f"t{k}", "sender": "op", "stamp": 1.0 + k, "subtasks": ["F a"]}  # noqa: E731
-    for k in range(3):
-        node.order.on_new_task(new_task(k), None)
-    node.retune(admission=limits)
-    for k in range(3, 5):
-        node.order.on_new_task(new_task(k), None)
-    assert [t for t in (f"t{k}" for k in range(5)) if t in node.order.index] == ["t0", "t1", "t2"]
-    assert node.order.rejected["t3"].startswith("operator op has 3 tasks queued (limit 2 per operator)")
-    node.retune(admission=ros_params.AdmissionLimits(per_operator=10))
-    node.order.on_new_task(new_task(5), None)
-    assert "t5" in node.order.index
+
+    def node(rid, **kw):
+        return RobotNode(LocalTransport(rid, bus), TablePlanner(rid, {"": 1, "0": 2}), "/taskupdate", 0.2,
+                         security=Security.in_memory(team, keys, rid), **kw)
+
+    a, b = node("robot1"), node("robot2")
+    c = node("robot3", admission=ros_params.AdmissionLimits(per_operator=2))
+    assert a.team_digest == b.team_digest == team.digest() != c.team_digest
+    assert node("robot3", admission=ros_params.AdmissionLimits()).team_digest == team.digest()
+    mon = Monitor(LocalTransport("watch", bus), "/taskupdate")
+    bus.run(duration=2.0)
+    mismatch = {e["sender"] for e in mon.all_events if e["kind"] == "team_mismatch"}
+    assert {"robot1", "robot2"} <= mismatch
 
 
 def test_a_retuned_liveness_timeout_decides_when_a_peer_is_lost():

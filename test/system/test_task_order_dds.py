@@ -12,7 +12,7 @@ pytest.importorskip("cyclonedds")
 
 from helpers.flood_procs import run_flood  # noqa: E402
 
-from taskupdate_ros.nodes.task_order import DEFAULT_PER_OPERATOR  # noqa: E402
+from taskupdate_ros.nodes.admission import DEFAULT_PER_OPERATOR  # noqa: E402
 
 pytestmark = [pytest.mark.dds, pytest.mark.timeout(150)]
 

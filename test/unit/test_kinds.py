@@ -51,7 +51,7 @@ def test_every_kind_has_a_schema_a_qos_a_sender_and_a_handler():
 
 def test_registry_facts_the_rest_of_the_package_relied_on():
     # the durable kinds (replayed to late joiners; the envelope keeps older boots' copies valid history)
-    assert {k.name for k in KINDS.values() if k.durable} == {"new_task", "allocation", "tables", "task_order", "cancel"}
+    assert {k.name for k in KINDS.values() if k.durable} == {"new_task", "allocation", "tables", "cancel"}
     assert [k.name for k in KINDS.values() if not KINDS.may_send("robot", k.name)] == ["step_feedback", "cancel"]
     assert [k.name for k in KINDS.values() if KINDS.may_send("operator", k.name)] == ["new_task", "cancel"]
     assert [k.name for k in KINDS.values() if KINDS.may_send("body", k.name)] == ["step_feedback"]
@@ -138,8 +138,8 @@ def scratch(tmp_path, monkeypatch):
     for entry in resources.schema_dir().iterdir():
         if entry.name.endswith(".schema.json"):
             shutil.copy(entry, tmp_path / entry.name)
-    schema = resources.load_schema("order_request.schema.json")
-    schema["$id"] = schema["$id"].replace("order_request", "probe")
+    schema = resources.load_schema("cancel.schema.json")
+    schema["$id"] = schema["$id"].replace("cancel", "probe")
     schema["properties"] = {k: v for k, v in schema["properties"].items() if k in
                             ("schema_version", "sender", "stamp", "auth")}
     schema["properties"].update(type={"const": "probe"}, note={"type": "string", "maxLength": 200})

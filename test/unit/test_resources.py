@@ -74,9 +74,9 @@ def test_missing_schema_is_one_clear_error():
 
 def test_fast_validator_is_stricter_on_a_trailing_newline_and_optional(monkeypatch):
     pytest.importorskip("jsonschema_rs")
-    msg = {"schema_version": 2, "type": "order_request", "sender": "robot1\n", "stamp": 1.0, "from_seq": 1,
-           "to_seq": 2}
-    ref = "order_request.schema.json"
+    msg = {"schema_version": 2, "type": "cancel", "sender": "robot1\n", "stamp": 1.0, "task_id": "t1",
+           "cancel_id": "c1"}
+    ref = "cancel.schema.json"
     assert next(iter(resources.validator(ref).iter_errors(msg)), None) is None  # Python's re: $ before "\n"
     problem = resources.first_violation(ref, msg)
     assert problem is not None and problem.startswith("at sender: "), problem
@@ -85,4 +85,4 @@ def test_fast_validator_is_stricter_on_a_trailing_newline_and_optional(monkeypat
     # without jsonschema-rs (a ROS install from rosdep) jsonschema alone decides, with the same words
     monkeypatch.setattr(resources, "fast_validator", lambda ref: None)
     assert resources.first_violation(ref, ok) is None
-    assert resources.first_violation(ref, {**ok, "from_seq": "1"}) == "at from_seq: '1' is not of type 'integer'"
+    assert resources.first_violation(ref, {**ok, "subtasks": ["1"]}) == "at subtasks/0: '1' is not of type 'integer'"

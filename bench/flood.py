@@ -7,9 +7,9 @@ one more from another operator a second later, over Cyclone DDS robot processes 
 Robots are the real RobotNode (test/helpers/reliability_procs.py) with fixed tables and a ``--delay`` s "synthesis"
 per task, so the run measures admission, ordering and the token protocol, not synthesis.  The flood is
 published from this process as fast as the writer takes it (pre-encoded messages).  Reported (see
-test/helpers/flood_procs.py): tasks admitted / rejected (every rejection reported on task_order and in the
-sequencer's task_rejected events) / neither; allocations per admitted task; whether every robot queued
-the tasks in the sequencer's order; the last task's time from reaching the head of the queue to its
+test/helpers/flood_procs.py): tasks admitted / rejected (every refusal reported in the log leader's
+task_rejected events) / neither; allocations per admitted task; whether every robot queued
+the tasks in the log's order; the last task's time from reaching the head of the queue to its
 allocation (goal < 10 s) and from injection; the time until every admitted task was allocated; peak RSS
 per process (VmHWM).
 """
@@ -94,7 +94,7 @@ def main() -> int:
                 f"{s['ok']} |")
         lines += ["", "'Same order': for each robot, the `task_received` events this process received and the "
                   "queue (current task, then queued ones) shown by every heartbeat it received with two or more "
-                  "tasks (`queue_snapshots`) follow the sequencer's order from the `task_order` topic.",
+                  "tasks (`queue_snapshots`) follow the committed log's order (the allocations' order).",
                   "", "'admitted' counts the re-allocation tasks robots added to the order (a robot that "
                   "counted as lost under the load has its sub-tasks re-allocated: `reallocations` in the JSON).",
 

@@ -1,12 +1,12 @@
 """Sequencer churn (not a test): 10 robot processes over Cyclone DDS on loopback, a task every 0.5-2 s, and
-every 4-9 s a SIGKILL, 80 % of the time of the team's sequencer (the injector's latest term holder), 75 % of
+every 4-9 s a SIGKILL, 80 % of the time of the team's sequencer (the committed log's leader), 75 % of
 the time back in 0.3-1.5 s (before anyone counts it lost), else in 4-8 s.  Stops at the first stall: no task
 decided (allocated, or rejected and reported) for ``--stall`` seconds while some are undecided; exit 3.
 
     .venv/bin/python bench/sequencer_churn.py [--seed 1] [--duration 300] [--stall 40] [--logs DIR]
 
-``--logs DIR`` keeps each robot's log with the task order's DEBUG lines (why it does or does not sequence): how
-session 5 found the soak's seed-2 stall (docs/results/soak.md).  Robots as in bench/soak.py (fixed random cost
+``--logs DIR`` keeps each robot's log with the team log's DEBUG lines: how session 5 found the soak's seed-2 stall
+of the sequencer the committed log replaced (docs/results/soak.md).  Robots as in bench/soak.py (fixed random cost
 tables, CarryPlanner), signed with a throw-away keystore.
 """
 
@@ -91,8 +91,8 @@ def main() -> int:
                 decided, last_progress = n, now
             if now - last_progress > args.stall and decided < len(injected):
                 print(f"STALL at {now - t0:.1f} s: {decided} of {len(injected)} decided, the last "
-                      f"{now - last_progress:.0f} s ago; sequencing: "
-                      + ", ".join(f"{r} {fleet.state(r).get('sequencing')}" for r in robots), flush=True)
+                      f"{now - last_progress:.0f} s ago; the log: "
+                      + ", ".join(f"{r} {fleet.state(r).get('consensus')}" for r in robots), flush=True)
                 return 3
         print(f"no stall: {len(injected)} tasks injected, {decided} decided (the rest in flight), {kills} kills in "
               f"{args.duration:g} s", flush=True)

@@ -378,8 +378,8 @@ def main(argv: list[str] | None = None) -> int:
     from taskupdate_ros.transport.dds import DdsTransport
 
     logging.basicConfig(level=logging.INFO, format=f"[%(asctime)s] {args.id} %(levelname)s %(message)s")
-    if os.environ.get("TASKUPDATE_DEBUG_ORDER"):  # the soak's --logs: why each robot does or does not sequence
-        logging.getLogger("taskupdate_ros.nodes.task_order").setLevel(logging.DEBUG)
+    if os.environ.get("TASKUPDATE_DEBUG_ORDER"):  # the soak's --logs: the team log's decisions
+        logging.getLogger("taskupdate_ros.nodes.team_log").setLevel(logging.DEBUG)
     t = DdsTransport(f"robot_{args.id}")
     signal.signal(signal.SIGTERM, lambda *_: t.shutdown())
     cls = CarryPlanner if args.carry else TablePlanner

@@ -176,6 +176,38 @@ class Cancel:
                    v.opt_string(d, "cancel_id", where) or "")
 
 
+MAX_REASON = 500  # characters of a hand-back's reason
+
+
+@dataclass(frozen=True)
+class ReturnSubtasks:
+    """A robot hands sub-tasks of a task back to the team (issue 24: infeasible or much costlier from where it
+    really is): a new task ``task_id`` made of them, re-allocated among the team without ``robot``.  The ledger
+    believes ``robot`` and ``subtasks`` only as far as the committed allocation of ``origin`` gave them to it."""
+
+    task_id: str
+    origin: str
+    robot: str
+    subtasks: tuple[int, ...]
+    reason: str = ""
+    kind: ClassVar[str] = "return"
+
+    def to_dict(self) -> dict[str, Any]:
+        return {"kind": self.kind, "task_id": self.task_id, "origin": self.origin, "robot": self.robot,
+                "subtasks": list(self.subtasks), **({"reason": self.reason} if self.reason else {})}
+
+    @classmethod
+    def from_dict(cls, d: dict[str, Any], where: str) -> ReturnSubtasks:
+        raw = v.array(d, "subtasks", where, MAX_SUBTASKS)
+        for i, s in enumerate(raw):
+            if isinstance(s, bool) or not isinstance(s, int) or not 0 <= s < MAX_SUBTASKS:
+                raise ConsensusError(f"{where}: subtasks[{i}] must be a sub-task index, got {str(s)[:20]!r}")
+        if not raw or len(set(raw)) != len(raw):
+            raise ConsensusError(f"{where}: subtasks must be distinct indices, at least one")
+        return cls(v.string(d, "task_id", where), v.string(d, "origin", where), v.string(d, "robot", where),
+                   tuple(sorted(raw)), v.opt_string(d, "reason", where, MAX_REASON) or "")
+
+
 def size_hint(c: Command) -> int:
     """About how many characters ``c`` takes on the wire (its texts, plus a fixed share for the rest)."""
     if isinstance(c, AdmitTask):
@@ -183,8 +215,9 @@ def size_hint(c: Command) -> int:
     return 256 + (len(c.text) if isinstance(c, Allocate) else 0)
 
 
-Command = Noop | AdmitTask | Allocate | DeclareLost | Reallocate | Cancel
-_KINDS: dict[str, Any] = {c.kind: c for c in (Noop, AdmitTask, Allocate, DeclareLost, Reallocate, Cancel)}
+Command = Noop | AdmitTask | Allocate | DeclareLost | Reallocate | Cancel | ReturnSubtasks
+_KINDS: dict[str, Any] = {c.kind: c for c in (Noop, AdmitTask, Allocate, DeclareLost, Reallocate, Cancel,
+                                              ReturnSubtasks)}
 
 
 def command_from_dict(d: Any, where: str = "command") -> Command:

@@ -18,6 +18,7 @@ from taskupdate_ros.consensus.commands import (
     DeclareLost,
     Noop,
     Reallocate,
+    ReturnSubtasks,
     command_from_dict,
     task_digest,
 )
@@ -40,7 +41,7 @@ class LedgerLimits:
 @dataclass(frozen=True)
 class Outcome:
     index: int
-    status: str  # admitted | duplicate | refused | allocated | lost | cancelled | noop
+    status: str  # admitted | duplicate | refused | allocated | lost | cancelled | noop (a ReturnSubtasks: admitted)
     task_id: str | None = None
     reason: str = ""
 
@@ -52,7 +53,7 @@ class Task:
     status: str = OPEN
     alloc: Allocate | None = None
     alloc_index: int = 0
-    origin: Reallocate | None = None
+    origin: Reallocate | ReturnSubtasks | None = None  # a re-allocation: of a lost robot's, or handed back
     moved: set[int] = field(default_factory=set)  # sub-tasks re-allocated away from their robot
     cancelled: set[int] = field(default_factory=set)  # sub-tasks of an allocated task its operator cancelled
 
@@ -69,7 +70,8 @@ class Task:
                                 for k in ("admit", "alloc", "origin"))
         status = v.string(d, "status", where, 16)
         if not isinstance(admit, AdmitTask) or not isinstance(alloc, (Allocate, type(None))) \
-                or not isinstance(origin, (Reallocate, type(None))) or status not in (OPEN, ALLOCATED, CANCELLED):
+                or not isinstance(origin, (Reallocate, ReturnSubtasks, type(None))) \
+                or status not in (OPEN, ALLOCATED, CANCELLED):
             raise ConsensusError(f"{where}: not a ledger task")
         moved = v.array(d, "moved", where, 64)
         cancelled = v.array(d, "cancelled", where, 64) if d.get("cancelled") is not None else []
@@ -116,6 +118,8 @@ class TeamLedger:
             out = self._reallocate(entry.index, c)
         elif isinstance(c, Cancel):
             out = self._cancel(entry.index, c)
+        elif isinstance(c, ReturnSubtasks):
+            out = self._return(entry.index, c)
         else:
             assert isinstance(c, Noop)
             out = Outcome(entry.index, "noop")
@@ -124,7 +128,7 @@ class TeamLedger:
         self._fp = hashlib.sha256(blob.encode("utf-8", "surrogatepass")).hexdigest()
         return out
 
-    def _admit(self, i: int, c: AdmitTask, origin: Reallocate | None) -> Outcome:
+    def _admit(self, i: int, c: AdmitTask, origin: Reallocate | ReturnSubtasks | None) -> Outcome:
         old = self.tasks.get(c.task_id)
         if old is not None:
             if old.admit.digest == c.digest:
@@ -200,6 +204,35 @@ class TeamLedger:
         if bad:
             return Outcome(i, "refused", c.task_id, f"sub-tasks {bad} of {c.origin} are not {c.robot}'s to "
                            "re-allocate")
+        subtasks = tuple(o.admit.subtasks[s] for s in c.subtasks)
+        admit = AdmitTask(c.task_id, task_digest(subtasks, o.admit.mode), o.admit.operator, subtasks, o.admit.mode)
+        out = self._admit(i, admit, c)
+        if out.status == "admitted":
+            o.moved.update(c.subtasks)
+        return out
+
+    def _return(self, i: int, c: ReturnSubtasks) -> Outcome:
+        """A robot hands sub-tasks back (issue 24): admitted as the new task ``c.task_id`` once; a second entry for
+        the same hand-back (a retry, a replay, a new leader) is a ``noop``; sub-tasks the origin's committed
+        allocation did not give ``c.robot``, or moved or cancelled since: ``refused``."""
+        old = self.tasks.get(c.task_id)
+        if old is not None:
+            o = old.origin
+            if (isinstance(o, ReturnSubtasks) and (o.origin, o.robot, o.subtasks) == (c.origin, c.robot, c.subtasks)):
+                return Outcome(i, "noop", c.task_id, f"{c.robot} handed sub-tasks {list(c.subtasks)} of {c.origin} "
+                               f"back at entry {old.index}")
+            return Outcome(i, "refused", c.task_id, f"task id {c.task_id} was admitted before for something else")
+        if c.robot not in self.team:
+            return Outcome(i, "refused", c.task_id, f"{c.robot} is not a robot of the team")
+        o = self.tasks.get(c.origin)
+        if o is None or o.status != ALLOCATED or o.alloc is None:
+            return Outcome(i, "refused", c.task_id, f"origin {c.origin} has no committed allocation")
+        bad = [s for s in c.subtasks if s >= len(o.alloc.alpha) or o.alloc.alpha[s] != c.robot or s in o.moved
+               or s in o.cancelled]
+        if bad:
+            return Outcome(i, "refused", c.task_id, f"sub-tasks {bad} of {c.origin} are not {c.robot}'s to hand "
+                           "back (the committed allocation gave them to another robot, or they were moved or "
+                           "cancelled since)")
         subtasks = tuple(o.admit.subtasks[s] for s in c.subtasks)
         admit = AdmitTask(c.task_id, task_digest(subtasks, o.admit.mode), o.admit.operator, subtasks, o.admit.mode)
         out = self._admit(i, admit, c)

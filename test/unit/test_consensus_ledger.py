@@ -150,3 +150,74 @@ def test_cancel_of_an_allocated_task_withdraws_sub_tasks_once_and_they_are_not_r
     assert Cancel.from_dict(Cancel("t1", "op", (2, 0)).to_dict(), "c") == Cancel("t1", "op", (0, 2))
     with pytest.raises(ConsensusError, match="distinct"):
         Cancel.from_dict({"kind": "cancel", "task_id": "t1", "operator": "op", "subtasks": [1, 1]}, "c")
+
+
+# ------------------------------------------------------------------------------------------ hand-back (issue 24)
+def _returned(task="t1", robot="r2", subtasks=(1,), tid=None, reason="much costlier"):
+    from taskupdate_ros.consensus import ReturnSubtasks
+
+    return ReturnSubtasks(tid or f"{task}/back-{robot}-{'.'.join(map(str, subtasks))}", task, robot,
+                          tuple(subtasks), reason)
+
+
+def test_a_hand_back_is_admitted_once_as_a_new_task_of_the_holders_sub_tasks():
+    run = Run()
+    run(T1)
+    run(alloc())  # r1: 0, r2: 1 and 2
+    out = run(_returned(subtasks=(1, 2)))
+    assert out.status == "admitted" and out.task_id == "t1/back-r2-1.2"
+    t = run.led.task("t1/back-r2-1.2")
+    assert t.admit.subtasks == ("F(b)", "F(c)") and t.admit.operator == "op" and t.status == "open"
+    assert t.origin.robot == "r2" and t.origin.reason == "much costlier"
+    assert run.led.task("t1").moved == {1, 2}
+    again = run(_returned(subtasks=(1, 2)))  # a retry, a replay, a new leader proposing it again
+    assert again.status == "noop" and "back at entry 3" in again.reason
+    assert run(_returned(subtasks=(1,))).status == "refused"  # moved already: never a second time
+    # its allocation is once, as any task's
+    back = run.led.task("t1/back-r2-1.2").admit
+    assert run(Allocate(back.task_id, back.digest, ("r3", "r3"), "r3", TEAM)).status == "allocated"
+    assert run(Allocate(back.task_id, back.digest, ("r1", "r1"), "r1", TEAM)).status == "noop"
+    # a lost r2's re-allocation no longer covers what it handed back
+    run(DeclareLost("r2", "b1"))
+    assert run(Reallocate("t1/re-r2", "t1", "r2", "b1", (1,))).status == "refused"
+
+
+@pytest.mark.parametrize("cmd, why", [
+    (_returned(robot="r1", subtasks=(1,)), "not r1's to hand back"),  # r2 holds 1: the request's claim is not believed
+    (_returned(robot="r3", subtasks=(0,)), "not r3's"),
+    (_returned(subtasks=(7,)), "not r2's"),
+    (_returned(task="t9"), "has no committed allocation"),
+    (_returned(robot="r9"), "not a robot of the team"),
+    (_returned(tid="t1"), "admitted before for something else"),  # an existing id
+])
+def test_a_hand_back_of_what_the_robot_does_not_hold_is_refused(cmd, why):
+    run = Run()
+    run(T1)
+    run(alloc())
+    out = run(cmd)
+    assert out.status == "refused" and why in out.reason, out
+    assert run.led.task("t1").moved == set()
+
+
+def test_a_hand_back_of_a_queued_or_cancelled_sub_task_is_refused_and_the_ledgers_agree():
+    run = Run()
+    run(T1)
+    assert run(_returned()).status == "refused"  # not allocated yet
+    run(alloc())
+    run(Cancel("t1", "op", (1,)))
+    assert "not r2's to hand back" in run(_returned()).reason
+    assert run(_returned(subtasks=(2,))).status == "admitted"
+    other = Run()
+    snap = TeamLedger.from_snapshot(run.led.snapshot(), TEAM)
+    assert snap.fingerprint() == run.led.fingerprint() and snap.task("t1/back-r2-2").origin.robot == "r2"
+    assert other.led.fingerprint() != run.led.fingerprint()
+
+
+def test_return_command_round_trip_and_bad_input():
+    from taskupdate_ros.consensus import ReturnSubtasks, command_from_dict
+
+    c = _returned(subtasks=(2, 1))
+    assert command_from_dict(c.to_dict()) == ReturnSubtasks(c.task_id, "t1", "r2", (1, 2), "much costlier")
+    for bad in ({"subtasks": []}, {"subtasks": [1, 1]}, {"subtasks": [True]}, {"reason": "x" * 501}):
+        with pytest.raises(ConsensusError):
+            command_from_dict({**c.to_dict(), **bad})

@@ -217,8 +217,9 @@ class TeamLedger:
         allocation did not give ``c.robot``, or moved or cancelled since: ``refused``."""
         old = self.tasks.get(c.task_id)
         if old is not None:
-            o = old.origin
-            if (isinstance(o, ReturnSubtasks) and (o.origin, o.robot, o.subtasks) == (c.origin, c.robot, c.subtasks)):
+            was = old.origin
+            if isinstance(was, ReturnSubtasks) and (was.origin, was.robot, was.subtasks) == (c.origin, c.robot,
+                                                                                             c.subtasks):
                 return Outcome(i, "noop", c.task_id, f"{c.robot} handed sub-tasks {list(c.subtasks)} of {c.origin} "
                                f"back at entry {old.index}")
             return Outcome(i, "refused", c.task_id, f"task id {c.task_id} was admitted before for something else")

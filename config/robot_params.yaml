@@ -16,3 +16,4 @@
     wait_at_step: -1            # read-only: hold after N steps until a task arrives (-1: never)
     executor: sim               # read-only: sim | topic | nav2 (docs/EXECUTION.md)
     step_timeout_factor: 30.0   # read-only: a step's time bound = model cost x this, seconds (>= 2 s)
+    return_factor: 2.0          # read-only: hand sub-tasks back when a re-plan costs more than this x the rest

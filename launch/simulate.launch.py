@@ -26,6 +26,7 @@ SIM_ARGUMENTS = (  # name, default, flag of `taskupdate simulate`
     ("fail_move", "", "--fail-move"),
     ("misroute", "", "--misroute"),
     ("block", "", "--block"),
+    ("block_move", "", "--block-move"),
     ("failure_rate", "", "--failure-rate"),
     ("seed", "", "--seed"),
 )

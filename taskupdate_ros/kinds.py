@@ -263,6 +263,13 @@ KINDS = KindRegistry((
         "of its sub-tasks (`taskupdate cancel`, the dashboard); a team with a team file decides it in its "
         "committed log (nodes/team_log.py), every robot applies it once (nodes/cancellation.py) and answers "
         "`task_cancelled` or `cancel_refused`"),
+    MessageKind(
+        # a robot hands sub-tasks back (issue 24): resent by the robot until its log decides, never replayed
+        "subtask_return", "subtask_return", QosProfile("reliable", "volatile", 50), _ROBOT, ("robot",),
+        "`robot`, `task_id`, `subtasks`, `reason`: a robot hands sub-tasks it holds back to the team (infeasible or "
+        "over `return_factor` from where it really is, nodes/handback.py); the log's leader proposes "
+        "`ReturnSubtasks`, the ledger checks the committed allocation gave them to that robot, the team "
+        "re-allocates them once, without it"),
 ))
 
 

@@ -28,7 +28,8 @@ NODE_FLAGS = ("step_period", "mode", "wait_at_step")
 PERIOD_FLAGS = ("liveness_timeout", "token_retry", "stall_timeout", "startup_grace", "forget_after", "event_rate")
 QUEUE_FLAGS = ("max_queued_per_operator", "max_queued")
 TUNING_FLAGS = NODE_FLAGS + PERIOD_FLAGS + QUEUE_FLAGS  # shared with `taskupdate team`
-EXECUTOR_FLAGS = ("executor", "step_timeout_factor", "nav2_action")  # the plan's steps on a body (docs/EXECUTION.md)
+EXECUTOR_FLAGS = ("executor", "step_timeout_factor", "nav2_action",  # the plan's steps on a body (docs/EXECUTION.md)
+                  "return_factor")
 STATE_FLAGS = ("max_clock_offset", "state_dir")  # one robot's own (a team process has no single state directory)
 
 

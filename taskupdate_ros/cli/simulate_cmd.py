@@ -42,6 +42,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="the robot's N-th move ends in REGION (repeatable)")
     parser.add_argument("--block", action="append", default=None, metavar="ROBOT:AT_S:SECONDS",
                         help="from AT_S seconds after start the robot makes no progress for SECONDS (repeatable)")
+    parser.add_argument("--block-move", action="append", default=None, metavar="ROBOT:N:SECONDS",
+                        help="the robot's N-th move makes no progress for SECONDS, or until the robot cancels it "
+                        "(its step times out; repeatable)")
     parser.add_argument("--failure-rate", type=validation.number(0.0, 1.0), default=0.0, metavar="P",
                         help="every move fails with probability P (a schedule drawn from --seed)")
     parser.add_argument("--seed", type=validation.integer(0, 2**31), default=0, metavar="N",
@@ -70,7 +73,7 @@ def run(args: argparse.Namespace) -> int:
     unknown = [r for r in robots if r not in scenario.robots]
     if unknown:
         raise TaskUpdateError(f"simulate --robots: {', '.join(unknown)} not in {args.scenario}")
-    faults = Faults.parse(args.fail_move, args.misroute, args.block, args.failure_rate, args.seed)
+    faults = Faults.parse(args.fail_move, args.misroute, args.block, args.failure_rate, args.seed, args.block_move)
     base = security_from_args(args, None, "simulate", need_key=False)
     setup_logging(args.log_level, "simulate " + ("INSECURE " if base.insecure else ""))
     keys_dir = getattr(args, "keys", None)

@@ -9,9 +9,11 @@ Re-planning from reality (docs/EXECUTION.md): when a step fails (the body says s
 step as it really happened (:func:`taskupdate_ros.synthesis.reality.relocate`: the executed word is the true
 one) and re-synthesizes its behaviour for the sub-tasks it holds from there, history-consistent as for a new
 task (the planner's ``compute_tables(snapshot, [])``: Γ(∅) under the synthesis budget, in its worker), then
-adopts it (``replanned``, with the reason and the new cost).  If no behaviour satisfies the task from there the
-robot holds with ``replan_failed``; handing the sub-task back to the team (``subtask_returned``) needs the
-team's committed log of issue 21 and is not built yet.
+adopts it (``replanned``, with the reason and the new cost).  A move that failed or timed out with the robot still
+in its region is avoided by the re-plan for a while (blocked).  If the re-planned behaviour costs more than
+``return_factor`` times what was left of the old one, or none exists, the robot hands sub-tasks of team tasks back
+to the team through the committed log (:mod:`taskupdate_ros.nodes.handback`, ``subtask_returned``); if nothing
+can be handed back and no behaviour satisfies the task from there it holds with ``replan_failed``.
 
 A step in flight while the node is not executing (a new task is being allocated: the snapshot is taken) is let
 finish but does not advance the plan: once the new behaviour is adopted the region the body reported is
@@ -47,7 +49,7 @@ class BodyDriver:
                  worker: Callable[..., None], event: Callable[..., None], step_period: float,
                  timeout_factor: float = DEFAULT_STEP_TIMEOUT_FACTOR, active: Callable[[], bool],
                  stepped: Callable[[], None], behaviour_task: Callable[[], str | None],
-                 on_error: Callable[[str, BaseException], None]) -> None:
+                 on_error: Callable[[str, BaseException], None], handback: Any = None) -> None:
         for need in ("state", "model", "replace_state", "adopt_replanned"):
             if not hasattr(planner, need):
                 raise TaskUpdateError(f"executor {executor.name} needs the scenario planner (a robot model)")
@@ -63,6 +65,9 @@ class BodyDriver:
         self.stepped = stepped  # one more step executed (the node's robot_state.step)
         self.behaviour_task = behaviour_task
         self.on_error = on_error
+        self.handback = handback  # nodes/handback.HandBack (None: re-plan for the same sub-tasks, never hand back)
+        self.blocked: dict[tuple[str, str], float] = {}  # (origin, target) -> avoided until (monotonic)
+        self.last_cost = 0.0  # of the last step sent
         self.inflight: Step | None = None
         self.started_at = 0.0
         self.asked_at = 0.0  # when the step in flight was last sent (resent while the body says nothing)
@@ -107,7 +112,7 @@ class BodyDriver:
             self.on_error("preparing the next step", exc)
             self.hold_until = now + MAX_BACKOFF
             return
-        self.inflight, self.started_at, self.progress = nxt, now, 0.0
+        self.inflight, self.started_at, self.progress, self.last_cost = nxt, now, 0.0, nxt.cost
         self.asked_at, self.heard = now, False
         try:
             self.executor.start(nxt, self._on_report)
@@ -178,6 +183,10 @@ class BodyDriver:
     def _failed(self, step: Step, reason: str) -> None:
         self.inflight = None
         self.failures += 1
+        if step.moves and self.region in (None, step.origin):  # still where it was: that move is blocked for now
+            from taskupdate_ros.nodes.handback import BLOCKED_FOR_S
+
+            self.blocked[(step.origin, step.region)] = self.clock() + BLOCKED_FOR_S
         self.hold_until = self.clock() + min(MAX_BACKOFF, self.step_period * 2 ** min(self.failures - 1, 6))
         self.event("step_failed", f"{self.robot_id}: step {step.index} ({step.origin} -> {step.region}"
                    f"{' ' + ', '.join(step.actions) if step.actions else ''}) failed: {reason}", "warning",
@@ -211,6 +220,9 @@ class BodyDriver:
         self.replanning = True
         snapshot = planner.snapshot()
         old_cost = _cost(snapshot)
+        if self.handback is not None:
+            self._replan_or_return(reason, snapshot, old_cost)
+            return
 
         def done(tables: Any, err: BaseException | None) -> None:
             self.replanning = False
@@ -238,10 +250,60 @@ class BodyDriver:
 
         self.worker(lambda: planner.compute_tables(snapshot, []), done)
 
+    def _replan_or_return(self, reason: str, snapshot: Any, old_cost: float | None) -> None:
+        """Re-plan avoiding the blocked moves; hand back what became infeasible or much costlier (nodes/handback)."""
+        from taskupdate_ros.nodes.handback import decide
+
+        planner, hb = self.planner, self.handback
+        now = self.clock()
+        self.blocked = {m: t for m, t in self.blocked.items() if t > now}
+        blocked = sorted(self.blocked)
+        try:
+            candidates = hb.candidates()
+        except Exception as exc:
+            self.on_error("listing the sub-tasks it could hand back", exc)
+            candidates = {}
+        factor, floor, enabled = hb.factor, self.last_cost, hb.enabled
+
+        def job() -> Any:
+            return decide(planner, snapshot, blocked, candidates, factor, old_cost, floor, enabled)
+
+        def done(d: Any, err: BaseException | None) -> None:
+            self.replanning = False
+            if planner.state is not snapshot:
+                return  # a new behaviour (an allocation) came meanwhile: it was computed from this state
+            if err is not None:
+                if self.active():
+                    self._cannot(reason, f"{err}")
+                return
+            region = planner.model.region(snapshot.robot_state)
+            try:
+                hb.adopt(snapshot, d, reason)
+                if not d.returned and d.plan is not None:
+                    planner.adopt_replanned(d.plan)
+            except Exception as exc:
+                self.on_error("adopting a re-planned behaviour", exc)
+                return
+            if d.plan is None:
+                self._cannot(reason, f"no behaviour satisfies its task from {region}"
+                             + (f" (avoiding the blocked moves {blocked})" if blocked else ""))
+                return
+            plan = d.plan
+            self.replans += 1
+            self.event("replanned", f"{self.robot_id} re-planned from {region} ({reason}): new prefix "
+                       f"{[s.region for s in plan.prefix]}, cost {plan.cost:g}"
+                       + (f", avoiding {blocked}" if blocked else "")
+                       + (f", without the sub-tasks it hands back {d.returned}" if d.returned else ""),
+                       task_id=self.behaviour_task(), reason=reason, region=region,
+                       prefix=[s.region for s in plan.prefix], cycle=[s.region for s in plan.cycle],
+                       cost=round(float(plan.cost), 6), remaining_before=old_cost,
+                       blocked=[list(m) for m in blocked], returned=d.returned)
+
+        self.worker(job, done)
+
     def _cannot(self, reason: str, why: str) -> None:
         self.stuck = self.planner.state
-        self.event("replan_failed", f"{self.robot_id} cannot re-plan ({reason}): {why}; it holds (handing its "
-                   "sub-tasks back to the team is not built yet: docs/EXECUTION.md)", "error",
+        self.event("replan_failed", f"{self.robot_id} cannot re-plan ({reason}): {why}; it holds", "error",
                    task_id=self.behaviour_task(), reason=reason, why=why)
 
     def close(self) -> None:
@@ -291,7 +353,8 @@ def make_executor(name: str, node: Any, nav2_action: str = "") -> Executor:
     raise TaskUpdateError(f"unknown executor {name!r} (choose from {', '.join(EXECUTORS)})")
 
 
-def driver_for(node: Any, executor: Any, timeout_factor: float, nav2_action: str = "") -> BodyDriver | None:
+def driver_for(node: Any, executor: Any, timeout_factor: float, nav2_action: str = "",
+               handback: Any = None) -> BodyDriver | None:
     """The body driver of a robot node: None for ``executor: sim`` (the timer stepping of RobotNode, unchanged);
     ``executor``: a name of :data:`EXECUTORS` or an :class:`Executor` (tests)."""
     if executor is None or executor == "sim":
@@ -305,4 +368,5 @@ def driver_for(node: Any, executor: Any, timeout_factor: float, nav2_action: str
     return BodyDriver(node.planner, ex, clock=node.t.now, worker=node.t.run_in_worker, event=node.event,
                       step_period=node.step_period, timeout_factor=timeout_factor,
                       active=lambda: run.status in ("executing", "cycling"), stepped=stepped,
-                      behaviour_task=lambda: run.current_task_of_behaviour, on_error=node._internal_error)
+                      behaviour_task=lambda: run.current_task_of_behaviour, on_error=node._internal_error,
+                      handback=handback)

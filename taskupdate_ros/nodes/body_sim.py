@@ -41,19 +41,23 @@ UNPLACED_DISTANCE = 1.0  # metres between regions without a pose
 class Faults:
     """What goes wrong.  ``fail_moves``: (robot, n): the robot's n-th move (1-based) fails half-way, the robot
     stays in its region; ``misroute``: (robot, n, region): its n-th move ends in ``region``; ``block``:
-    (robot, at_s, seconds): from simulated second ``at_s`` on the robot is stuck for ``seconds``;
+    (robot, at_s, seconds): from simulated second ``at_s`` on the robot is stuck for ``seconds``; ``block_moves``:
+    (robot, n) -> seconds: its n-th move makes no progress for that long (or until the robot cancels it);
     ``failure_rate`` with ``seed``: every move fails with that probability (a reproducible schedule)."""
 
     fail_moves: set[tuple[str, int]] = field(default_factory=set)
     misroute: dict[tuple[str, int], str] = field(default_factory=dict)
     block: list[tuple[str, float, float]] = field(default_factory=list)
+    block_moves: dict[tuple[str, int], float] = field(default_factory=dict)
     failure_rate: float = 0.0
     seed: int = 0
 
     @staticmethod
     def parse(fail_moves: list[str] | None = None, misroute: list[str] | None = None,
-              block: list[str] | None = None, failure_rate: float = 0.0, seed: int = 0) -> Faults:
-        """From the command line: ``robot1:2`` (fail), ``robot1:2:room3`` (misroute), ``robot1:5:10`` (block)."""
+              block: list[str] | None = None, failure_rate: float = 0.0, seed: int = 0,
+              block_moves: list[str] | None = None) -> Faults:
+        """From the command line: ``robot1:2`` (fail), ``robot1:2:room3`` (misroute), ``robot1:5:10`` (block),
+        ``robot1:2:30`` (block-move)."""
         f = Faults(failure_rate=failure_rate, seed=seed)
         for text in fail_moves or []:
             rid, n = _fields(text, "--fail-move ROBOT:N (N counted from 1)", str, MOVE)
@@ -64,6 +68,9 @@ class Faults:
         for text in block or []:
             rid, at, secs = _fields(text, "--block ROBOT:AT_S:SECONDS", str, SECONDS, SECONDS)
             f.block.append((rid, at, secs))
+        for text in block_moves or []:
+            rid, n, secs = _fields(text, "--block-move ROBOT:N:SECONDS (N counted from 1)", str, MOVE, SECONDS)
+            f.block_moves[(rid, n)] = secs
         return f
 
 
@@ -108,6 +115,7 @@ class Body:
     left: float = 0.0  # seconds of the phase left (acting) or metres (moving)
     moves: int = 0
     fail_at: float | None = None  # metres left at which this move fails
+    stuck_until: float | None = None  # this move makes no progress until then (--block-move)
     end_in: str | None = None
     sink: GoalSink | None = None  # the move in flight is a goal to a pose (navigate), reported through it
     visited: list[str] = field(default_factory=list)  # regions, each step done (tests: the real trajectory)
@@ -229,6 +237,8 @@ class BodySimulator:
         fails = key in self.faults.fail_moves or (self.faults.failure_rate > 0
                                                   and self.rng.random() < self.faults.failure_rate)
         b.fail_at = b.left / 2 if fails else None
+        stuck = self.faults.block_moves.get(key)
+        b.stuck_until = self.t.now() + stuck if stuck is not None else None
         b.end_in = self.faults.misroute.get(key)
         if b.end_in is not None and b.end_in not in self.scenario.workspace.regions:
             self.t.logger.warning("simulate: --misroute to unknown region %s ignored", b.end_in)
@@ -244,6 +254,8 @@ class BodySimulator:
         for b in self.bodies.values():
             if b.cmd is None or self._blocked(b.robot, now):
                 continue
+            if b.phase == "moving" and b.stuck_until is not None and now < b.stuck_until:
+                continue  # a blocked move (--block-move): no progress until then or until it is cancelled
             if b.phase == "moving":
                 self._move(b, dt)
             elif b.phase == "acting":

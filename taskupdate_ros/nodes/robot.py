@@ -39,7 +39,7 @@ from taskupdate_ros.consensus import Cancel, ConsensusError, MemoryStorage, Outc
 from taskupdate_ros.errors import MessageError, TaskUpdateError
 from taskupdate_ros.kinds import KINDS
 from taskupdate_ros.modes import DEFAULT_MODE, MODES  # the allocation modes (one definition)
-from taskupdate_ros.nodes import body, cancellation, decode_cache, messages, recovery, state
+from taskupdate_ros.nodes import body, cancellation, decode_cache, handback, messages, recovery, state
 from taskupdate_ros.nodes.clocks import DEFAULT_BOUND
 from taskupdate_ros.nodes.clocks import describe as describe_skew
 from taskupdate_ros.nodes.context import NodeContext
@@ -96,7 +96,8 @@ class RobotNode:
                  admission: AdmissionLimits | None = None, state_dir: str | None = None,
                  max_clock_offset: float = DEFAULT_BOUND, executor: Any = "sim",
                  step_timeout_factor: float = DEFAULT_STEP_TIMEOUT_FACTOR, nav2_action: str = "",
-                 consensus_storage: Storage | None = None, voters: Sequence[str] | None = None) -> None:
+                 consensus_storage: Storage | None = None, voters: Sequence[str] | None = None,
+                 return_factor: float = handback.DEFAULT_RETURN_FACTOR) -> None:
         """``wait_at_step``: execute that many steps, then hold (status ``waiting``) until a task arrives, as in
         the paper's scenario where the new task arrives after ``new_task.after_steps`` steps.  The periods
         left ``None`` get the defaults of :meth:`ReliabilityConfig.from_options`.  ``security``: this robot's
@@ -174,14 +175,16 @@ class RobotNode:
             self.order = TeamLog(ctx, transport, self.codec, team, store,
                                  namespace=namespace, deliver=self._on_new_task, adopt=self._adopt_committed,
                                  limits=admission, tick_period=max(0.02, min(0.1, self.step_period / 2)),
-                                 on_cancel=self._committed_cancel)
+                                 on_cancel=self._committed_cancel, on_return=lambda *a: self.handback.committed(*a))
             self.runner.may_start = self.order.settled
         else:
             self.order = TaskOrder(ctx, self._on_new_task, self.runner.is_done, admission, soon=transport.call_soon)
         self.internal_errors = 0
         self.step = 0
         self._receivers: dict[str, Callable[[Any], None]] = {}
-        self.body = body.driver_for(self, executor, step_timeout_factor, nav2_action)  # None: executor sim
+        self.handback = handback.HandBack(self, return_factor)  # sub-tasks handed back to the team (issue 24)
+        self.body = body.driver_for(self, executor, step_timeout_factor, nav2_action,  # None: executor sim
+                                    self.handback)
         self.topics = {k.name: k.topic_in(namespace) for k in KINDS.team()}
         for topic in self.topics.values():
             self.t.advertise(topic)
@@ -198,7 +201,7 @@ class RobotNode:
                 "raft": log.receive if log is not None else none,
                 "task_order": seq.on_task_order if seq is not None else none,
                 "order_request": seq.on_order_request if seq is not None else none,
-                "cancel": self._on_cancel}):
+                "cancel": self._on_cancel, "subtask_return": self.handback.on_request}):
             if handler is not None:
                 self.t.subscribe(self.topics[kind.name], self._receiver(kind.name, handler))
         self.t.on_invalid_sample(lambda topic, reason: self.event(
@@ -874,6 +877,7 @@ class RobotNode:
                 self._reallocate(re)
         self._republish(recovery.due_answers(self.book, self.members, self.t.monotonic()))
         self.order.tick()
+        self.handback.tick()
         self.runner.retry_pending()
         self.runner.start_next()
 

@@ -30,6 +30,7 @@ from taskupdate_ros.budget import Budget
 from taskupdate_ros.errors import TaskUpdateError
 from taskupdate_ros.modes import DEFAULT_MODE, MODES
 from taskupdate_ros.nodes.executor import DEFAULT_EXECUTOR, DEFAULT_STEP_TIMEOUT_FACTOR, EXECUTORS
+from taskupdate_ros.nodes.handback import DEFAULT_RETURN_FACTOR
 from taskupdate_ros.nodes.planner import Planner
 from taskupdate_ros.nodes.reliability import ReliabilityConfig
 from taskupdate_ros.nodes.task_order import DEFAULT_PER_OPERATOR, DEFAULT_TOTAL, AdmissionLimits
@@ -204,6 +205,9 @@ ROBOT_PARAMS: tuple[ParamSpec, ...] = (
               high=86400.0),
     ParamSpec("nav2_action", str, "", "executor nav2: the NavigateToPose action; empty: /<robot_id>/navigate_to_pose "
               "(read-only)", read_only=True, ros_name=True),
+    ParamSpec("return_factor", float, DEFAULT_RETURN_FACTOR, "with a body: after a failed step, hand sub-tasks back to "
+              "the team when the re-planned remaining cost exceeds this many times what was left of the plan "
+              "(an infeasible one always; nodes/handback.py; read-only)", read_only=True, low=1.0, high=1e6),
 )
 BUDGET_PARAMS = {"max_automaton_states": "automaton_states", "max_automaton_edges": "automaton_edges",
                  "max_joint_states": "joint_states", "max_memory_mb": "memory_mb", "time_budget": "time_s"}
@@ -326,7 +330,7 @@ def body_options(values: Mapping[str, Any]) -> dict[str, Any]:
     """RobotNode keyword arguments of the executor (nodes/executor.py) from parameter values."""
     v = {**defaults(), **values}
     return {"executor": str(v["executor"]), "step_timeout_factor": float(v["step_timeout_factor"]),
-            "nav2_action": str(v["nav2_action"])}
+            "nav2_action": str(v["nav2_action"]), "return_factor": float(v["return_factor"])}
 
 
 def budget(values: Mapping[str, Any]) -> Budget:

@@ -95,11 +95,31 @@ class TaskRunner:
             self.start_next()  # starts the queue at its next tick)
 
     def _note_origin(self, rec: TaskRecord, origin: dict[str, Any]) -> None:
-        """``rec`` re-allocates sub-tasks of ``origin``'s robot: they are revoked from it."""
+        """``rec`` re-allocates sub-tasks of ``origin``'s robot: they are revoked from it.  Handed back by me
+        (``returned``, nodes/handback.py): my behaviour dropped them already, from where I really am."""
         rec.origin = dict(origin)
         self.ledger.revoke(origin)
-        if origin["robot"] == self.robot_id:
+        if origin["robot"] == self.robot_id and not origin.get("returned"):
             self._drop_revoked(origin["task_id"])
+
+    def returned_by_me(self, rec: TaskRecord) -> bool:
+        """``rec`` is made of sub-tasks I handed back: the team re-allocates them without me."""
+        return bool(rec.origin and rec.origin.get("returned") and rec.origin.get("robot") == self.robot_id)
+
+    def _decline(self, rec: TaskRecord) -> None:
+        """My turn on a task of sub-tasks I handed back: taken without pricing them (I keep executing)."""
+        self.book.current = rec.task_id
+        rec.state = TaskState.READY
+        rec.gen += 1
+        for j in range(len(rec.subtasks)):
+            rec.reasons[j] = f"handed back by {self.robot_id}"
+        self.event("return_declined", f"{self.robot_id} takes no sub-task of {rec.task_id}: it handed them back; "
+                   "the others price them", task_id=rec.task_id)
+        if rec.allocation is not None:
+            self._apply_allocation(rec)
+            return
+        self.tokens.maybe_start(rec)
+        self.tokens.take_turn(rec)
 
     def start_next(self) -> None:
         if not self.may_start():
@@ -114,6 +134,9 @@ class TaskRunner:
                 rec.state = TaskState.DONE  # allocated before we got to it, nothing for us: nothing to do
                 continue
             # (allocated with sub-tasks for us: a restarted robot catching up computes its behaviour for them)
+            if self.returned_by_me(rec):
+                self._decline(rec)
+                continue
             self.book.current = rec.task_id
             self.wait_at_step = None  # the awaited task is here
             rec.state = TaskState.COMPUTING

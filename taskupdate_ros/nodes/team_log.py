@@ -39,6 +39,7 @@ from taskupdate_ros.consensus import (
     LedgerLimits,
     Outcome,
     Reallocate,
+    ReturnSubtasks,
     Storage,
     task_digest,
 )
@@ -60,6 +61,8 @@ STORE_NAME = "consensus.sqlite"
 MAX_CANCELS = 256  # operators' cancels held until the log decides them
 REFUSALS_PER_EVENT = 256  # task ids in one task_rejected event (a flood's refusals, one event per step)
 OnCancel = Callable[[Cancel, Outcome, bool], None]  # (the committed cancel, its outcome, inherited)
+OnReturn = Callable[[ReturnSubtasks, Outcome, bool], None]  # (a committed hand-back, its outcome, inherited)
+MAX_RETURNS = 256  # robots' hand-back requests held until the log decides them
 
 
 @dataclass
@@ -80,12 +83,14 @@ class TeamLog(Duty):
     def __init__(self, ctx: NodeContext, transport: Transport, codec: messages.Codec, team: Sequence[str],
                  storage: Storage, *, namespace: str, deliver: Deliver, adopt: Adopt,
                  limits: AdmissionLimits | None = None, tick_period: float = 0.1,
-                 on_cancel: OnCancel | None = None) -> None:
+                 on_cancel: OnCancel | None = None, on_return: OnReturn | None = None) -> None:
         super().__init__(ctx)
         self.codec = codec
         self.deliver = deliver
         self.adopt = adopt
         self.on_cancel = on_cancel
+        self.on_return = on_return
+        self.returns: OrderedDict[str, tuple[ReturnSubtasks, float | None]] = OrderedDict()  # id -> (cmd, proposed)
         self.limits = limits or AdmissionLimits()
         self.team = tuple(sorted(team))
         self.pending: OrderedDict[str, Pending] = OrderedDict()
@@ -326,6 +331,30 @@ class TeamLog(Duty):
                 return
             self.cancels[cid] = (cmd, now)
 
+    # ------------------------------------------------------------------------------------------ hand-backs
+    def offer_return(self, cmd: ReturnSubtasks) -> None:
+        """A robot's signed hand-back request (nodes/handback.py): the leader proposes it; the ledger checks that
+        the committed allocation gave the robot those sub-tasks; every robot applies what the log commits."""
+        if self.ledger.task(cmd.task_id) is not None or cmd.task_id in self.returns:
+            return
+        self.returns[cmd.task_id] = (cmd, None)
+        while len(self.returns) > MAX_RETURNS:
+            self.returns.popitem(last=False)
+        if self.leader:
+            self._propose_returns()
+
+    def _propose_returns(self) -> None:
+        now = self.clock()
+        for rid, (cmd, at) in list(self.returns.items()):
+            if self.ledger.task(rid) is not None:
+                del self.returns[rid]
+                continue
+            if at is not None and now - at < RETRY_FACTOR * self.config.token_retry:
+                continue
+            if not self.node.propose(cmd).accepted:
+                return
+            self.returns[rid] = (cmd, now)
+
     # ------------------------------------------------------------------------------------------ applying
     def _restore(self) -> None:
         self.restored = True
@@ -348,7 +377,11 @@ class TeamLog(Duty):
 
     def _on_commit(self, out: Outcome, entry: Entry) -> None:
         c = entry.command
-        if out.status == "admitted" and isinstance(c, (AdmitTask, Reallocate)):
+        if isinstance(c, ReturnSubtasks):
+            self.returns.pop(c.task_id, None)
+            if self.on_return is not None:
+                self.on_return(c, out, self.node.inherited(entry))
+        if out.status == "admitted" and isinstance(c, (AdmitTask, Reallocate, ReturnSubtasks)):
             t = self.ledger.task(out.task_id)
             if t is not None:
                 # (already allocated by a later entry of the same batch: a robot catching up; nothing to price)
@@ -379,7 +412,7 @@ class TeamLog(Duty):
             if self.on_cancel is not None:
                 self.on_cancel(c, out, self.node.inherited(entry))
 
-    def _deliver_task(self, tid: str, admit: AdmitTask, origin: Reallocate | None, index: int,
+    def _deliver_task(self, tid: str, admit: AdmitTask, origin: Reallocate | ReturnSubtasks | None, index: int,
                       inherited: bool) -> None:
         if tid in self.delivered:
             return
@@ -391,6 +424,8 @@ class TeamLog(Duty):
             msg["mode"] = admit.mode
         if origin is not None:
             msg["origin"] = {"task_id": origin.origin, "robot": origin.robot, "subtasks": list(origin.subtasks)}
+            if isinstance(origin, ReturnSubtasks):  # handed back: priced without that robot (nodes/task_runner.py)
+                msg["origin"].update(returned=True, reason=origin.reason)
         if p is not None and p.msg.get("names") is not None:
             msg["names"] = p.msg["names"]
         self.deliver(msg, p.text if p is not None else None, index, inherited)
@@ -431,6 +466,7 @@ class TeamLog(Duty):
             self._propose_pending()
             self._propose_offers()
             self._propose_cancels()
+            self._propose_returns()
         self._report_refusals()
 
     def close(self) -> None:

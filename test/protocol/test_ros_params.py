@@ -35,7 +35,18 @@ def test_every_cli_tunable_is_a_parameter_and_every_parameter_a_flag():
         assert ros_params.check_value(spec.name, spec.default) is None, spec.name  # every default is valid
     assert {n for n, s in ros_params.SPECS.items() if s.read_only} == {
         "robot_id", "scenario", "namespace", "keys", "key", "team", "insecure", "wait_at_step", "state_dir",
-        "max_clock_offset", "executor", "step_timeout_factor", "nav2_action"}
+        "max_clock_offset", "executor", "step_timeout_factor", "nav2_action", "return_factor"}
+
+
+def test_return_factor_is_a_parameter_with_its_default_and_bounds():
+    from taskupdate_ros.nodes.handback import DEFAULT_RETURN_FACTOR
+
+    spec = ros_params.SPECS["return_factor"]
+    assert spec.default == DEFAULT_RETURN_FACTOR == 2.0 and spec.read_only
+    assert ros_params.body_options({})["return_factor"] == 2.0
+    assert ros_params.body_options({"return_factor": 1.5})["return_factor"] == 1.5
+    assert ros_params.check_value("return_factor", 1.0) is None
+    assert "return_factor" in (ros_params.check_value("return_factor", 0.5) or "")
 
 
 def test_cli_values_fill_the_defaults():
@@ -71,7 +82,7 @@ def test_cli_values_fill_the_defaults():
                       "event_rate, max_clock_offset, max_queued_per_operator, max_queued, max_automaton_states, "
                       "max_automaton_edges, "
                       "max_joint_states, max_memory_mb, "
-                      "time_budget, executor, step_timeout_factor, nav2_action)"),
+                      "time_budget, executor, step_timeout_factor, nav2_action, return_factor)"),
 ])
 def test_bad_values_are_refused_with_the_reason(name, value, reason):
     assert ros_params.check_value(name, value) == reason

@@ -34,14 +34,14 @@ PAPER_ALPHA = ["robot1", "robot1", "robot2"]
 class Team:
     """The paper's robots with executor topic, signed; the simulator signs as each robot's body."""
 
-    def __init__(self, faults: Faults | None = None, speed: float = 2.0, **node_kw):
+    def __init__(self, faults: Faults | None = None, speed: float = 2.0, secure: bool = True, **node_kw):
         self.sc = load_scenario(ROOT / "config" / "paper_example.yaml")
         ids = list(self.sc.robots)
         self.team, self.keys = generate_team(ids, ["injector"], [body_member(r) for r in ids])
         self.bus = LocalBus()
 
         def sec(member):
-            return Security.in_memory(self.team, self.keys, member)
+            return Security.in_memory(self.team, self.keys, member) if secure else None
 
         st = LocalTransport("sim", self.bus)
         codecs = {r: Codec(sec(body_member(r)), st.now) for r in ids}
@@ -49,7 +49,8 @@ class Team:
         node_kw.setdefault("wait_at_step", 1)
         self.nodes = {r: RobotNode(LocalTransport(r, self.bus), ScenarioPlanner(self.sc, r), NS, 0.2,
                                    executor="topic", security=sec(r), **node_kw) for r in ids}
-        self.mon = Monitor(LocalTransport("watch", self.bus), NS, security=Security.in_memory(self.team, {}, None))
+        self.mon = Monitor(LocalTransport("watch", self.bus), NS,
+                           security=Security.in_memory(self.team, {}, None) if secure else None)
         self.inj = Injector(LocalTransport("inject", self.bus), NS, security=sec("injector"))
 
     def run_paper(self, duration: float = 120.0) -> str:
@@ -275,3 +276,113 @@ def test_a_step_command_the_body_never_got_is_sent_again():
     assert not team.events("step_failed")
     for rid, node in team.nodes.items():
         assert team.sim.bodies[rid].moves <= node.step + 1, rid  # a repeated command did not start a second move
+
+
+# ------------------------------------------------------------------------------------------ hand-back (item 4)
+BACK0 = "paper/back-robot1-0"
+
+
+def _inject_paper(team: Team) -> str:
+    assert team.bus.run(until=lambda: all(n.step >= 1 for n in team.nodes.values())
+                        and team.inj.sequencer is not None, duration=30)
+    tid, _ = team.inj.publish(list(team.sc.new_task.subtasks), task_id="paper")
+    return tid
+
+
+def _one_return_everywhere(team: Team, back: str, robot: str, subtasks: list[int], alpha: list[str]) -> None:
+    """Every robot's committed log holds the hand-back once, re-allocated once, and the ledgers agree."""
+    prints = set()
+    for rid, node in team.nodes.items():
+        led = node.order.ledger
+        t = led.task(back)
+        assert t is not None and t.status == "allocated" and list(t.alloc.alpha) == alpha, rid
+        assert t.origin.kind == "return" and t.origin.robot == robot and list(t.origin.subtasks) == subtasks
+        assert led.task("paper").moved == set(subtasks)
+        assert node.book.get(back).allocation["alpha"] == alpha  # adopted, as committed
+        prints.add(led.fingerprint())
+    assert len(prints) == 1  # the same outcomes, in the same order, on every robot
+    committed = [e for e in team.events("allocation_committed") if e["task_id"] == back]
+    assert len(committed) == 1, committed  # allocated exactly once
+    assert len(team.events("return_committed")) == len(team.nodes)  # each robot applied it once
+
+
+def test_a_robot_blocked_so_that_a_sub_task_is_no_longer_worth_it_hands_it_back_and_the_team_reallocates_it_once():
+    # robot1's first move after the allocation (room4 -> room2) makes no progress: it times out (2 s bound), the
+    # re-plan avoids that move and costs more than return_factor 1.1 times what was left: it hands sub-task 0 back
+    team = Team(Faults.parse(block_moves=["robot1:2:60"]), step_timeout_factor=0.5, return_factor=1.1)
+    _inject_paper(team)
+    assert team.bus.run(until=lambda: team.mon.all_switched_and_complete(BACK0, ["robot3"])
+                        and team.mon.robots["robot1"].get("status") == "cycling", duration=120), team.diag()
+    assert team.mon.allocations["paper"]["alpha"] == PAPER_ALPHA
+    failed = team.events("step_failed", "robot1")
+    assert len(failed) == 1 and "timeout" in failed[0]["details"]["reason"]
+    (ret,) = team.events("subtask_returned")
+    d = ret["details"]
+    assert ret["sender"] == "robot1" and ret["task_id"] == "paper" and d["subtasks"] == [0] and d["return_id"] == BACK0
+    assert "timeout" in d["reason"] and d["cost_with"] > d["limit"] == round(1.1 * d["cost_before"], 6)
+    assert d["cost_after"] < d["cost_with"]
+    (re,) = team.events("replanned", "robot1")
+    assert re["details"]["returned"] == {"paper": [0]} and re["details"]["blocked"] == [["room4", "room2"]]
+    _one_return_everywhere(team, BACK0, "robot1", [0], ["robot3"])
+    # re-allocated without the robot that handed it back: it took its turn pricing nothing
+    assert [e["sender"] for e in team.events("return_declined")] == ["robot1"]
+    assert "robot1" not in team.mon.allocations[BACK0].get("digests", {})
+    # the returning robot dropped it: no automaton of it left, it does sub-task 1 only, and still satisfies it
+    r1 = team.nodes["robot1"]
+    from taskupdate_ros.nodes.cancellation import components_of
+
+    assert components_of(r1.planner, "paper", {0}) == [] and 0 not in r1.cancels.completed.get("paper", set())
+    assert components_of(r1.planner, "paper", {1}) or 1 in r1.cancels.completed["paper"]  # (done: dropped)
+    assert r1.assigned("paper") == [1] and r1.planner.view().satisfied == [1]
+    team.check_executed_word("robot1")
+    r3 = team.nodes["robot3"]
+    assert r3.assigned(BACK0) == [0] and r3.planner.view().satisfied == [0]
+    assert all(n.internal_errors == 0 for n in team.nodes.values())
+    assert not team.events("error") and not team.events("return_refused")
+
+
+def test_a_sub_task_infeasible_from_where_the_robot_is_is_handed_back_at_the_default_factor():
+    # robot1 in room4 with both its moves out blocked (room4 -> room2, then room4 -> room5): nothing is reachable;
+    # at the default return_factor (2) the first detour is kept, the second makes the task infeasible: both of
+    # robot1's sub-tasks of the paper's task go back, once, to robot3 (the other robot with an arm)
+    team = Team(Faults.parse(block_moves=["robot1:2:60", "robot1:3:60"]), step_timeout_factor=0.5)
+    _inject_paper(team)
+    back = "paper/back-robot1-0.1"
+    assert team.bus.run(until=lambda: team.mon.all_switched_and_complete(back, ["robot3"]), duration=150), team.diag()
+    assert len(team.events("step_failed", "robot1")) == 2 and len(team.events("replanned", "robot1")) == 1
+    (ret,) = team.events("subtask_returned")
+    assert ret["details"]["subtasks"] == [0, 1] and ret["details"]["infeasible"] is True
+    assert team.events("replan_failed", "robot1")  # its own task is infeasible too: it holds
+    _one_return_everywhere(team, back, "robot1", [0, 1], ["robot3", "robot3"])
+    assert team.nodes["robot1"].assigned("paper") == []
+    assert team.nodes["robot3"].planner.view().satisfied == [0, 1]
+
+
+def test_a_forged_or_wrong_hand_back_changes_nothing():
+    """Only the robot the committed allocation gave a sub-task hands it back: robot2 asking (signed, as itself) for
+    robot1's sub-task 0 is refused by the ledger (what the request says it holds is not believed), robot2 asking in
+    robot1's name is dropped; the allocation stands."""
+    team = Team()
+    tid = team.run_paper()
+    r2 = team.nodes["robot2"]
+    for robot in ("robot2", "robot1"):
+        sent = r2._publish("subtask_return", robot=robot, task_id=tid, subtasks=[0], reason=f"as {robot}")
+        assert sent is not None
+        r2._handle("subtask_return", r2.handback.on_request, *sent)  # (its own request: it may be the leader)
+    team.bus.run(duration=3.0)
+    (refused,) = team.events("return_refused")  # (robot2's own request: the ledger's refusal, to robot2)
+    assert refused["sender"] == "robot2" and "not robot2's to hand back" in refused["details"]["reason"]
+    assert team.events("invalid_message") and not team.events("return_committed")
+    for node in team.nodes.values():
+        assert node.order.ledger.task(tid).moved == set() and node.order.ledger.task(f"{tid}/back-robot2-0") is None
+        assert node.assigned(tid) == [j for j, r in enumerate(PAPER_ALPHA) if r == node.robot_id]
+
+
+def test_without_a_team_file_nothing_is_handed_back_and_the_robot_says_so():
+    team = Team(Faults.parse(block_moves=["robot1:2:60"]), secure=False, step_timeout_factor=0.5, return_factor=1.1)
+    tid = team.run_paper()
+    (kept,) = team.events("return_unavailable", "robot1")
+    assert kept["details"]["subtasks"] == [0] and "no committed log" in kept["message"]
+    assert not team.events("subtask_returned") and not team.bus.messages(f"{NS}/subtask_return")
+    assert team.nodes["robot1"].assigned(tid) == [0, 1] and team.nodes["robot1"].planner.view().satisfied == [0, 1]
+    team.check_executed_word("robot1")

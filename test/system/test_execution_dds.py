@@ -116,3 +116,70 @@ def test_a_move_failed_by_the_simulator_over_dds_makes_the_robot_replan(tmp_path
         t.shutdown()
         stop_processes(procs)
         sim_log.close()
+
+
+@pytest.mark.dds
+@pytest.mark.slow
+def test_a_robot_blocked_over_dds_hands_its_sub_task_back_and_the_team_reallocates_it_once(tmp_path):
+    """Robot processes (executor topic, return_factor 1.1) and `taskupdate simulate --block-move robot1:2:60` over
+    DDS: robot1's first move after the allocation makes no progress, its step times out, the re-plan around that
+    move costs over 1.1 times the rest: it hands sub-task 0 back (subtask_return -> the committed log), and the team
+    re-allocates it once, to robot3, without robot1."""
+    import time
+
+    from taskupdate_ros.cli.demo_cmd import start_robots, stop_processes
+    from taskupdate_ros.nodes.injector import Injector
+    from taskupdate_ros.nodes.monitor import Monitor
+    from taskupdate_ros.security import load_security
+    from taskupdate_ros.security.keys import write_keystore
+    from taskupdate_ros.transport.dds import DdsTransport
+
+    domain = pick_domain()
+    env = robot_env(domain)
+    env["CYCLONEDDS_URI"] = (ROOT / "config" / "cyclonedds_localhost.xml").as_uri()
+    keys = tmp_path / "keys"
+    ids = ["robot1", "robot2", "robot3"]
+    write_keystore(keys, ids, ["operator"], [f"{r}.body" for r in ids])
+    env["TASKUPDATE_KEYS"] = str(keys)
+    procs = start_robots(str(PAPER), ids, env, tmp_path, 0.2, wait_at_step=1,
+                         extra=["--executor", "topic", "--step-timeout-factor", "2", "--return-factor", "1.1"])
+    sim_log = open(tmp_path / "simulate.log", "w")  # noqa: SIM115
+    procs.append(subprocess.Popen([sys.executable, "-m", "taskupdate_ros.cli.main", "simulate", str(PAPER),
+                                   "--transport", "dds", "--speed", "4", "--block-move", "robot1:2:60"], env=env,
+                                  cwd=ROOT, stdout=sim_log, stderr=subprocess.STDOUT))
+    t = DdsTransport("test_monitor", domain_id=domain)
+    try:
+        sec = load_security(member="operator", keys_dir=str(keys))
+        mon = Monitor(t, security=sec)
+        inj = Injector(t, sender="operator", security=sec)
+        deadline = time.monotonic() + 90
+        while not (all(r in mon.robots and mon.robots[r]["step"] >= 1 for r in ids) and inj.sequencer):
+            assert time.monotonic() < deadline and all(p.poll() is None for p in procs), sorted(mon.robots)
+            t.spin(timeout=0.2)
+        tid, _ = inj.publish(["(!drop_off U (room2 & pick_up)) & (!drop_off U (room3 & drop_off))",
+                              "F(room3 & pull_lever)", "GF(room1 & scan & use_camera)"], task_id="dds-block")
+        back = f"{tid}/back-robot1-0"
+        deadline = time.monotonic() + 150
+        while not (mon.all_switched_and_complete(back, ["robot3"])
+                   and all(back in (mon.robots[r].get("allocated") or []) for r in ids)):
+            assert time.monotonic() < deadline, [(e["sender"], e["kind"]) for e in mon.all_events][-30:]
+            t.spin(timeout=0.2)
+        t.spin(timeout=1.0)  # (the last robots' events)
+
+        def events(kind):
+            return [e for e in mon.all_events if e["kind"] == kind]
+
+        assert mon.allocations[tid]["alpha"] == ["robot1", "robot1", "robot2"]
+        assert mon.allocations[back]["alpha"] == ["robot3"]
+        returned = events("subtask_returned")
+        assert [e["sender"] for e in returned] == ["robot1"] and returned[0]["details"]["subtasks"] == [0]
+        assert "timeout" in returned[0]["details"]["reason"]
+        assert len([e for e in events("allocation_committed") if e["task_id"] == back]) == 1
+        assert sorted(e["sender"] for e in events("return_committed")) == ids
+        assert [e["sender"] for e in events("return_declined")] == ["robot1"]
+        assert mon.robots["robot1"]["assigned"] == [1]  # it dropped sub-task 0 from its behaviour
+        assert not events("error") and not events("return_refused")
+    finally:
+        t.shutdown()
+        stop_processes(procs)
+        sim_log.close()

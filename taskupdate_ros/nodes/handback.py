@@ -139,6 +139,8 @@ class HandBack:
         # return id -> (task, sub-tasks, reason, when last sent)
         self.requests: OrderedDict[str, tuple[str, list[int], str, float]] = OrderedDict()
         self.unavailable: set[tuple[str, int]] = set()
+        # handed back while another task was priced from a snapshot that still holds them: dropped once it is not
+        self.deferred: dict[str, set[int]] = {}
 
     @property
     def enabled(self) -> bool:
@@ -205,13 +207,20 @@ class HandBack:
             self.requests[rid] = (tid, list(subs), reason[:400], -math.inf)
             while len(self.requests) > MAX_REQUESTS:
                 self.requests.popitem(last=False)
+            if node.book.current is not None:  # (that task's behaviour will bring their automata back)
+                self.deferred.setdefault(tid, set()).update(subs)
         self.tick()
 
     def tick(self) -> None:
-        """Send each undecided request (again every token_retry: a lost one, a new leader)."""
+        """Send each undecided request (again every token_retry: a lost one, a new leader); drop what was handed
+        back while a task was priced once none is."""
+        node = self.node
+        if self.deferred and node.book.current is None:
+            deferred, self.deferred = self.deferred, {}
+            for tid, js in deferred.items():
+                self._drop_still_held(tid, sorted(js))
         if not self.requests or not self.enabled:
             return
-        node = self.node
         now = node.t.monotonic()
         for rid, (tid, subs, reason, at) in list(self.requests.items()):
             if node.order.ledger.task(rid) is not None:
@@ -263,7 +272,10 @@ class HandBack:
 
         node = self.node
         planner = node.planner
-        if getattr(planner, "state", None) is None or node.book.current is not None:
+        if getattr(planner, "state", None) is None:
+            return
+        if node.book.current is not None:  # a task is priced from a snapshot with them: dropped after it
+            self.deferred.setdefault(task_id, set()).update(subs)
             return
         cancellation.claim(planner, node.runner.current_task_of_behaviour)
         comps = cancellation.components_of(planner, task_id, set(subs))

@@ -339,6 +339,17 @@ def test_a_robot_blocked_so_that_a_sub_task_is_no_longer_worth_it_hands_it_back_
     assert r3.assigned(BACK0) == [0] and r3.planner.view().satisfied == [0]
     assert all(n.internal_errors == 0 for n in team.nodes.values())
     assert not team.events("error") and not team.events("return_refused")
+    # the request again (a replay of its bytes, a fresh copy): decided already, nothing moves a second time
+    before = {r: n.order.ledger.fingerprint() for r, n in team.nodes.items()}
+    topic = r1.topics["subtask_return"]
+    replayer = LocalTransport("replayer", team.bus)
+    for data in team.bus.messages(topic)[:1]:
+        replayer.publish(topic, data)
+    sent = r1._publish("subtask_return", robot="robot1", task_id="paper", subtasks=[0], reason="again")
+    r1._handle("subtask_return", r1.handback.on_request, *sent)
+    team.bus.run(duration=3.0)
+    assert {r: n.order.ledger.fingerprint() for r, n in team.nodes.items()} == before
+    assert len([e for e in team.events("allocation_committed") if e["task_id"] == BACK0]) == 1
 
 
 def test_a_sub_task_infeasible_from_where_the_robot_is_is_handed_back_at_the_default_factor():

@@ -110,6 +110,8 @@ class RobotNode:
         ``executor``: ``sim`` (advance one step per step period, as always), ``topic``,
         ``nav2`` or an Executor object (nodes/executor.py, nodes/body.py), ``step_timeout_factor`` its steps' time
         bound per unit of model cost, ``nav2_action`` the NavigateToPose action (default /<robot_id>/...).
+        ``return_factor``: with a body, hand sub-tasks back when a re-plan costs more than this times the rest
+        (nodes/handback.py).
         ``consensus_storage``: where this robot keeps its share of the team's log (default: state_dir's
         consensus.sqlite, or memory without a state_dir; the simulator passes its simulated disks).
         ``voters``: the robots whose majority decides (default: every robot of the team file; ``taskupdate

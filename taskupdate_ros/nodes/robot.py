@@ -40,7 +40,7 @@ from taskupdate_ros.consensus import Cancel, ConsensusError, MemoryStorage, Outc
 from taskupdate_ros.errors import MessageError, TaskUpdateError
 from taskupdate_ros.kinds import KINDS
 from taskupdate_ros.modes import DEFAULT_MODE, MODES  # the allocation modes (one definition)
-from taskupdate_ros.nodes import body, cancellation, decode_cache, messages, recovery, state
+from taskupdate_ros.nodes import body, cancellation, decode_cache, handback, messages, recovery, state
 from taskupdate_ros.nodes.admission import AdmissionLimits
 from taskupdate_ros.nodes.clocks import DEFAULT_BOUND
 from taskupdate_ros.nodes.clocks import describe as describe_skew
@@ -97,7 +97,8 @@ class RobotNode:
                  admission: AdmissionLimits | None = None, state_dir: str | None = None,
                  max_clock_offset: float = DEFAULT_BOUND, executor: Any = "sim",
                  step_timeout_factor: float = DEFAULT_STEP_TIMEOUT_FACTOR, nav2_action: str = "",
-                 consensus_storage: Storage | None = None, voters: Sequence[str] | None = None) -> None:
+                 consensus_storage: Storage | None = None, voters: Sequence[str] | None = None,
+                 return_factor: float = handback.DEFAULT_RETURN_FACTOR) -> None:
         """``wait_at_step``: execute that many steps, then hold (status ``waiting``) until a task arrives, as in
         the paper's scenario where the new task arrives after ``new_task.after_steps`` steps.  The periods
         left ``None`` get the defaults of :meth:`ReliabilityConfig.from_options`.  ``security``: this robot's
@@ -110,6 +111,8 @@ class RobotNode:
         ``executor``: ``sim`` (advance one step per step period, as always), ``topic``,
         ``nav2`` or an Executor object (nodes/executor.py, nodes/body.py), ``step_timeout_factor`` its steps' time
         bound per unit of model cost, ``nav2_action`` the NavigateToPose action (default /<robot_id>/...).
+        ``return_factor``: with a body, hand sub-tasks back when a re-plan costs more than this times the rest
+        (nodes/handback.py).
         ``consensus_storage``: where this robot keeps its share of the team's log (default: state_dir's
         consensus.sqlite, or memory without a state_dir; the simulator passes its simulated disks).
         ``voters``: the robots whose majority decides (default: every robot of the team file; ``taskupdate
@@ -179,12 +182,14 @@ class RobotNode:
         self.order = TeamLog(ctx, transport, self.codec, team, store,
                              namespace=namespace, deliver=self._on_new_task, adopt=self._adopt_committed,
                              limits=admission, tick_period=max(0.02, min(0.1, self.step_period / 2)),
-                             on_cancel=self._committed_cancel)
+                             on_cancel=self._committed_cancel, on_return=lambda *a: self.handback.committed(*a))
         self.runner.may_start = self.order.settled
         self.internal_errors = 0
         self.step = 0
         self._receivers: dict[str, Callable[[Any], None]] = {}
-        self.body = body.driver_for(self, executor, step_timeout_factor, nav2_action)  # None: executor sim
+        self.handback = handback.HandBack(self, return_factor)  # sub-tasks handed back to the team (issue 24)
+        self.body = body.driver_for(self, executor, step_timeout_factor, nav2_action,  # None: executor sim
+                                    self.handback)
         self.topics = {k.name: k.topic_in(namespace) for k in KINDS.team()}
         for topic in self.topics.values():
             self.t.advertise(topic)
@@ -194,7 +199,7 @@ class RobotNode:
         for kind, handler in messages.bind("robot", {
                 "allocation": self._on_allocation, "new_task": self._on_new_task_msg, "tables": self._on_tables,
                 "token": self._on_token, "robot_state": self._on_robot_state, "raft": self.order.receive,
-                "cancel": self._on_cancel}):
+                "cancel": self._on_cancel, "subtask_return": self.handback.on_request}):
             self.t.subscribe(self.topics[kind.name], self._receiver(kind.name, handler))
         self.t.on_invalid_sample(lambda topic, reason: self.event(
             "invalid_message", f"dropped a sample on {topic}: {reason}", "warning", topic=topic))
@@ -768,6 +773,7 @@ class RobotNode:
             self._declare_lost()
         self._republish(recovery.due_answers(self.book, self.members, self.t.monotonic()))
         self.order.tick()
+        self.handback.tick()
         self.runner.retry_pending()
         self.runner.start_next()
 

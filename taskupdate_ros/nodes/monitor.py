@@ -127,7 +127,9 @@ class Monitor:
         return {j: owner for j, (owner, _, _) in final_owners(self.allocations, task_id, check).items()}
 
     def all_switched_and_complete(self, task_id: str, robots: list[str] | None = None) -> bool:
-        """Every robot of the allocation (or ``robots``) runs its behaviour for ``task_id`` and its prefix is done."""
+        """Every robot of the allocation (or ``robots``) runs its behaviour for ``task_id`` and its prefix is done:
+        it satisfies what it holds of the allocation's share (which a hand-back or a cancel may have made smaller:
+        the heartbeat's ``assigned``, never more than the allocation gave it)."""
         alloc = self.allocations.get(task_id)
         if alloc is None:
             return False
@@ -136,7 +138,9 @@ class Monitor:
             st = self.robots.get(r)
             if not st or st.get("task_id") != task_id or st.get("status") != "cycling":
                 return False
-            if sorted(st.get("satisfied", [])) != sorted(alloc["assignments"].get(r, [])):
+            given = set(alloc["assignments"].get(r, []))
+            held = set(st.get("assigned", given))
+            if not held <= given or set(st.get("satisfied", [])) != held:
                 return False
         return True
 

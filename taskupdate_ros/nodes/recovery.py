@@ -8,7 +8,6 @@ return (docs/RELIABILITY.md explains each rule).
 from __future__ import annotations
 
 import hashlib
-from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -109,11 +108,9 @@ def catch_up(newcomer: str, book: TaskBook, members: Membership, history_depth: 
     return out
 
 
-def orphans(book: TaskBook, members: Membership, ledger: Ledger,
-            decides: Callable[[str], bool] | None = None, once: bool = True) -> list[Reallocation]:
-    """Sub-tasks assigned to a lost or restarted robot that it had not reported done, for each robot this
-    one decides for (``decides``; default: the robots it is the coordinator for); ``once``: each re-allocation
-    is returned once (``ledger.reallocated``), else every time until its task exists."""
+def orphans(book: TaskBook, members: Membership, ledger: Ledger) -> list[Reallocation]:
+    """Sub-tasks assigned to a lost or restarted robot that it had not reported done, every time until their
+    re-allocation task exists (the log's leader proposes them; the ledger decides each once)."""
     out = []
     for rec in book.ordered():
         alloc = rec.allocation
@@ -123,16 +120,12 @@ def orphans(book: TaskBook, members: Membership, ledger: Ledger,
         for rid, subs in sorted(alloc["assignments"].items()):
             if not subs or not (rid in members.lost or members.restarted_since(rid, stamp)):
                 continue
-            if not (decides(rid) if decides is not None else members.is_coordinator(excluding=rid)):
-                continue
             if stamp <= ledger.finished_upto.get(rid, -1.0):
                 continue  # done: it completed the prefix of a behaviour adopted at or after this allocation
             left = _unfinished(rec, rid, subs, ledger)
             new_id = reallocation_id(rec.task_id, rid)
-            if not left or new_id in book or (once and new_id in ledger.reallocated):
+            if not left or new_id in book:
                 continue
-            if once:
-                ledger.reallocated.add(new_id)
             out.append(Reallocation(new_id, rec.task_id, rid, left, [rec.subtasks[j] for j in left], rec.mode))
     return out
 

@@ -781,7 +781,7 @@ class RobotNode:
         """The log's leader: each lost or restarted robot with unfinished sub-tasks is declared lost (that boot
         of it) and its sub-tasks re-allocated, as entries of the log (nodes/team_log.py)."""
         by_robot: dict[str, list[recovery.Reallocation]] = {}
-        for re in recovery.orphans(self.book, self.members, self.ledger, decides=lambda _r: True, once=False):
+        for re in recovery.orphans(self.book, self.members, self.ledger):
             by_robot.setdefault(re.robot, []).append(re)
         for robot, res in by_robot.items():
             boot = self.members.previous_boot(robot) if robot not in self.members.lost else None

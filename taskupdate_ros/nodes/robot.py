@@ -511,6 +511,10 @@ class RobotNode:
         while len(self.task_digests) > MAX_TASK_DIGESTS:
             self.task_digests.popitem(last=False)
 
+    def _content_of(self, tid: str) -> str | None:
+        """The digest of what ``tid`` stands for here: a task delivered to this robot by the log (None: none)."""
+        return self.task_digests.get(tid)
+
     def _on_new_task_msg(self, msg: dict[str, Any], text: str | None) -> None:
         """A new_task: a task id is bound to its content for the life of the team.  The same id with other
         sub-tasks or mode is refused (``task_rejected`` with ``admission``, which ``inject`` prints and exits 2

@@ -24,7 +24,9 @@ class Following:
 
     id: str
     term: int
+    vote: str | None
     voter: bool
+    boot: int
     cfg: RaftConfig
     log: RaftLog
     refused: int
@@ -37,11 +39,20 @@ class Following:
     def _follow(self, leader: str) -> bool:
         raise NotImplementedError
 
+    def _ack(self, leader: str, success: bool, match: int) -> None:
+        """Answer the leader; a learner that now holds an entry of the leader's own term committed becomes a
+        voter first (docs/PROTOCOL.md, "Learners")."""
+        if success and not self.voter and self.log.committed > 0 and self.log.term(self.log.committed) == self.term:
+            self.voter = True
+            if self.vote is None:
+                self.vote = self.id  # abstain in this term: its earlier life may have voted in it
+        self._send(AppendResponse(self.term, self.id, leader, success, match, self.voter, self.boot))
+
     def _on_append(self, m: Append) -> None:
         if not self._follow(m.src):
             return
         if m.prev_index < self.log.committed:
-            self._send(AppendResponse(self.term, self.id, m.src, True, self.log.committed, self.voter))
+            self._ack(m.src, True, self.log.committed)
             return
         end = m.prev_index + len(m.entries)
         if end - max(self.log.committed, min(m.commit, end)) > self.cfg.max_uncommitted + len(m.entries):
@@ -57,9 +68,9 @@ class Following:
             t = self.log.term(hint)
             while hint > self.log.committed and self.log.term(hint) == t:
                 hint -= 1  # the whole term may differ: resend from its first entry (Raft section 5.3)
-            self._send(AppendResponse(self.term, self.id, m.src, False, hint, self.voter))
+            self._ack(m.src, False, hint)
         else:
-            self._send(AppendResponse(self.term, self.id, m.src, True, last, self.voter))
+            self._ack(m.src, True, last)
 
     def _on_snapshot(self, m: InstallSnapshot) -> None:
         if not self._follow(m.src):
@@ -67,7 +78,7 @@ class Following:
         if m.index > self.log.committed and self.log.term(m.index) == m.snap_term:
             self.log.commit_to(m.index)  # it holds the entry the snapshot ends at: nothing to restore
         if m.index <= self.log.committed:
-            self._send(AppendResponse(self.term, self.id, m.src, True, self.log.committed, self.voter))
+            self._ack(m.src, True, self.log.committed)
             return
         try:
             held, snap = self.assembly.add(m)
@@ -81,4 +92,4 @@ class Following:
             self._send(SnapshotResponse(self.term, self.id, m.src, m.index, held))
             return
         self.log.restore(snap)
-        self._send(AppendResponse(self.term, self.id, m.src, True, self.log.committed, self.voter))
+        self._ack(m.src, True, self.log.committed)

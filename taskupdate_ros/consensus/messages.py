@@ -77,17 +77,19 @@ class VoteRequest:
     pre: bool
     last_index: int
     last_term: int
+    commit: int = -1  # the candidate's commit index (-1: not given; then its entries are taken as committed)
     kind: ClassVar[str] = "vote"
 
     def to_dict(self) -> dict[str, Any]:
         return {"kind": self.kind, "term": self.term, "src": self.src, "dst": self.dst, "pre": self.pre,
-                "last_index": self.last_index, "last_term": self.last_term}
+                "last_index": self.last_index, "last_term": self.last_term,
+                **({"commit": self.commit} if self.commit >= 0 else {})}
 
     @classmethod
     def from_dict(cls, d: dict[str, Any], where: str, members: Collection[str] | None) -> VoteRequest:
         term, src, dst = _head(d, where, members)
         return cls(term, src, dst, v.boolean(d, "pre", where), v.integer(d, "last_index", where),
-                   v.integer(d, "last_term", where))
+                   v.integer(d, "last_term", where), v.integer(d, "commit", where) if "commit" in d else -1)
 
 
 @dataclass(frozen=True)
@@ -151,17 +153,19 @@ class AppendResponse:
     success: bool
     match: int  # success: the highest index known to match the leader's; reject: the follower's hint
     voter: bool = True  # False: a learner (restarted without its disk), whose acks do not count
+    boot: int = 0  # the sender's boot epoch (it grows with each start of the robot): the leader resets what it
+    # believes a follower holds when its boot grows, and ignores the answers of an earlier boot
     kind: ClassVar[str] = "append_resp"
 
     def to_dict(self) -> dict[str, Any]:
         return {"kind": self.kind, "term": self.term, "src": self.src, "dst": self.dst, "success": self.success,
-                "match": self.match, "voter": self.voter}
+                "match": self.match, "voter": self.voter, "boot": self.boot}
 
     @classmethod
     def from_dict(cls, d: dict[str, Any], where: str, members: Collection[str] | None) -> AppendResponse:
         term, src, dst = _head(d, where, members)
         return cls(term, src, dst, v.boolean(d, "success", where), v.integer(d, "match", where),
-                   v.boolean(d, "voter", where))
+                   v.boolean(d, "voter", where), v.integer(d, "boot", where) if "boot" in d else 0)
 
 
 @dataclass(frozen=True)

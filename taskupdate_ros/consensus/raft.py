@@ -39,18 +39,22 @@ class RaftNode(Replication, Following):
     def __init__(self, node_id: str, team: Sequence[str], rng: random.Random, config: RaftConfig | None = None,
                  *, hard_state: HardState | None = None, snapshot: Snapshot | None = None,
                  entries: Sequence[Entry] = (), applied: int = 0, voter: bool = True,
-                 accept_snapshot: Callable[[Snapshot], bool] | None = None) -> None:
+                 accept_snapshot: Callable[[Snapshot], bool] | None = None, boot: int = 0) -> None:
         """``accept_snapshot``: checks a snapshot received whole before the log is restored from it (the
-        replica: is it a ledger at its index)."""
+        replica: is it a ledger at its index).  ``boot``: this process's boot epoch (greater than any earlier
+        boot of the robot's), carried in its answers to the leader.  A node started with no entry and no
+        snapshot stored is *fresh*: it cannot tell a new team from a disk it lost, and becomes a
+        learner as soon as it hears of a committed history it does not hold (docs/PROTOCOL.md, "Learners")."""
         if node_id not in team:
             raise ValueError(f"{node_id} is not in the team {list(team)}")
-        self.id, self.team, self.voter = node_id, tuple(team), voter
+        self.id, self.team, self.voter, self.boot = node_id, tuple(team), voter, boot
         self.peers = tuple(p for p in self.team if p != node_id)
         self.majority = len(self.team) // 2 + 1
         self.rng, self.cfg = rng, config or RaftConfig()
         hs = hard_state or HardState()
         self.term, self.vote = hs.term, hs.vote
         self.log = RaftLog(snapshot, entries, hs.commit, applied)
+        self.fresh = voter and snapshot is None and not entries  # (a term, a vote stored: kept, still fresh)
         self.persisted = HardState(self.term, self.vote, self.log.committed)
         self.role, self.leader = FOLLOWER, None  # type: str, str | None
         self.now = self.elapsed = self.hb_elapsed = 0
@@ -60,6 +64,7 @@ class RaftNode(Replication, Following):
         self.next: dict[str, int] = {}
         self.match: dict[str, int] = {}
         self.peer_voter: dict[str, bool] = {p: True for p in self.peers}
+        self.peer_boot: dict[str, int] = {}  # the newest boot each follower answered from (kept across terms)
         self.active: set[str] = set()
         self.heard: dict[str, int] = {}
         self.msgs: list[Message] = []
@@ -117,6 +122,8 @@ class RaftNode(Replication, Following):
         if m.dst != self.id or m.src == self.id or m.src not in self.team:
             return
         self.heard[m.src] = self.now
+        if self.fresh:
+            self._check_fresh(m)
         if m.term > self.term:
             if isinstance(m, VoteRequest) and self.cfg.check_quorum and self.leader is not None \
                     and self.elapsed < self.cfg.election_ticks:
@@ -125,10 +132,17 @@ class RaftNode(Replication, Following):
                 self._become_follower(m.term, m.src if isinstance(m, (Append, InstallSnapshot)) else None)
         elif m.term < self.term:
             if isinstance(m, (Append, InstallSnapshot)):  # an old leader: tell it the term (it steps down)
-                self._send(AppendResponse(self.term, self.id, m.src, False, 0, self.voter))
+                self._send(AppendResponse(self.term, self.id, m.src, False, 0, self.voter, self.boot))
             elif isinstance(m, VoteRequest) and m.pre:
                 self._send(VoteResponse(self.term, self.id, m.src, True, False))
             return
+        self._dispatch(m)
+        if self.fresh and self.log.last_index() > 0:
+            self.fresh = False  # it holds the team's history from its first entry on: a voter from the start
+            if self.vote is None and self.leader is not None:
+                self.vote = self.leader  # (the leader of this term: a vote that cannot make a second one)
+
+    def _dispatch(self, m: Message) -> None:
         if isinstance(m, VoteRequest):
             self._on_vote(m)
         elif isinstance(m, VoteResponse):
@@ -141,6 +155,13 @@ class RaftNode(Replication, Following):
             self._on_snapshot(m)
         elif isinstance(m, SnapshotResponse):
             self._on_snapshot_response(m)
+
+    def _check_fresh(self, m: Message) -> None:
+        """A fresh node that hears of a committed history (an append with a commit index, a snapshot, a
+        candidate that knows entries committed) may be a robot that lost its disk: it becomes a learner."""
+        if (isinstance(m, Append) and m.commit > 0) or isinstance(m, InstallSnapshot) \
+                or (isinstance(m, VoteRequest) and (m.commit > 0 or (m.commit < 0 and m.last_index > 0))):
+            self.fresh, self.voter = False, False
 
     # ------------------------------------------------------------------------------------------ output
     def has_ready(self) -> bool:
@@ -189,7 +210,8 @@ class RaftNode(Replication, Following):
         if not self._tally(pre):
             term = self.term + 1 if pre else self.term
             for p in self.peers:
-                self._send(VoteRequest(term, self.id, p, pre, self.log.last_index(), self.log.last_term()))
+                self._send(VoteRequest(term, self.id, p, pre, self.log.last_index(), self.log.last_term(),
+                                       self.log.committed))
 
     def _tally(self, pre: bool) -> bool:
         granted = sum(1 for g in self.votes.values() if g)
@@ -210,6 +232,7 @@ class RaftNode(Replication, Following):
         self.match = {p: 0 for p in self.peers}
         self.active, self.hb_elapsed, self.elapsed = set(), 0, 0
         self.log.append([Entry(self.log.last_index() + 1, self.term, Noop())])
+        self.fresh = False
         self._broadcast()
         self._maybe_commit()
 

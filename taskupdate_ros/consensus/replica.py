@@ -19,7 +19,7 @@ DEFAULT_COMPACT_AFTER = 256  # K: applied entries kept in the log before they ar
 class Replica:
     def __init__(self, node_id: str, team: Sequence[str], storage: Storage, rng: random.Random,
                  config: RaftConfig | None = None, limits: LedgerLimits | None = None,
-                 compact_after: int = DEFAULT_COMPACT_AFTER) -> None:
+                 compact_after: int = DEFAULT_COMPACT_AFTER, boot: int = 0) -> None:
         if compact_after < 1:
             raise ValueError("compact_after must be at least 1")
         self.team, self.storage, self.limits, self.compact_after = tuple(team), storage, limits, compact_after
@@ -31,7 +31,8 @@ class Replica:
                 self.ledger.apply(e)
         self.node = RaftNode(node_id, team, rng, config, hard_state=p.hard_state, snapshot=p.snapshot,
                              entries=p.entries, applied=self.ledger.applied, voter=p.voter,
-                             accept_snapshot=self._accept)
+                             accept_snapshot=self._accept, boot=boot)
+        self._voter_saved = p.voter
         self._restored: tuple[Snapshot, TeamLedger] | None = None
         self.bad_snapshots = 0
         self.last_applied: tuple[Entry, ...] = ()  # the entries the last process() applied
@@ -67,7 +68,14 @@ class Replica:
         if not self.node.has_ready():
             return [], []
         rd = self.node.ready()
+        voter = self.node.voter
+        if not voter and self._voter_saved:  # a learner: on disk before anything it stores or sends as one
+            self.storage.set_voter(False)
+            self._voter_saved = False
         self.storage.save(rd.hard_state, rd.entries, rd.snapshot)
+        if voter and not self._voter_saved:  # promoted: after its abstention (its vote in this term) is saved
+            self.storage.set_voter(True)
+            self._voter_saved = True
         if rd.snapshot is not None:
             if self._restored is not None and self._restored[0] is rd.snapshot:
                 self.ledger = self._restored[1]

@@ -25,6 +25,7 @@ class Replication:
     next: dict[str, int]
     match: dict[str, int]
     peer_voter: dict[str, bool]
+    peer_boot: dict[str, int]
     active: set[str]
     outgoing: Outgoing
     snap_sent: dict[str, tuple[int, int]]
@@ -36,6 +37,13 @@ class Replication:
         if self.role != LEADER:
             return
         p = m.src
+        boot = self.peer_boot.get(p, 0)
+        if m.boot < boot:
+            return  # an answer of an earlier boot of p, delayed: what that process held says nothing now
+        if m.boot > boot:  # p started again (maybe without its disk): forget what its earlier boot held
+            self.peer_boot[p] = m.boot
+            self.match[p] = 0
+            self.snap_sent.pop(p, None)
         self.peer_voter[p] = m.voter
         if m.voter:
             self.active.add(p)

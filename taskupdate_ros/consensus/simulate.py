@@ -42,7 +42,6 @@ class Sim:
         self.lives = dict.fromkeys(self.team, 0)
         self.up: dict[str, Replica] = {r: self._start(r) for r in self.team}
         self.down: dict[str, int] = {}  # robot -> step it restarts at
-        self.learners: set[str] = set()
         self.side: dict[str, int] | None = None  # partition: robot -> its side
         self.heal_at = 0
         self.cuts: dict[tuple[str, str], int] = {}  # one-way links cut: (src, dst) -> the step they heal at
@@ -67,7 +66,35 @@ class Sim:
 
     def _start(self, r: str) -> Replica:
         return Replica(r, self.team, self.disk[r], random.Random(f"{self.seed}/{r}/{self.lives[r]}"), self.raft,
-                       compact_after=self.cfg.compact_after)
+                       compact_after=self.cfg.compact_after, boot=self.lives[r] + 1)
+
+    def learners(self) -> set[str]:
+        """Robots that hold no vote of theirs yet: learners (back without their disk, not caught up) and fresh
+        replicas (nothing stored yet)."""
+        out = set()
+        for r in self.team:
+            rep = self.up.get(r)
+            if rep is not None:
+                if not rep.node.voter or rep.node.fresh:
+                    out.add(r)
+            else:
+                p = self.disk[r].load()
+                if not p.voter or (not p.entries and p.snapshot is None):
+                    out.add(r)
+        return out
+
+    def may_lose_disk(self, r: str) -> bool:
+        """The fault the protocol tolerates (docs/PROTOCOL.md, "Learners"): a robot loses its disk while the
+        decisions its disk knew committed are on the disks of a majority of the others (so a new team cannot be
+        mistaken for it), and no other robot is a learner or fresh (one loss at a time: at most N - majority)."""
+        commit = self.disk[r].load().hard_state.commit
+        majority = len(self.team) // 2 + 1
+        learners = self.learners() - {r}
+        if commit < 1 or len(learners) >= len(self.team) - majority:
+            return False
+        held = sum(1 for o in self.team if o != r and o not in learners
+                   and max(self.disk[o].load().hard_state.commit, 0) >= commit)
+        return held >= majority
 
     def _crash(self, r: str, why: str, down: int | None = None) -> None:
         del self.up[r]
@@ -77,12 +104,10 @@ class Sim:
     def _restart(self, r: str, keep_disk: bool) -> None:
         self.lives[r] += 1
         if not keep_disk:
-            self.disk[r] = self._new_storage(r, self.lives[r])
-            self.disk[r].set_voter(False)
-            self.learners.add(r)
+            self.disk[r] = self._new_storage(r, self.lives[r])  # (empty: it becomes a learner by the protocol)
         del self.down[r]
         self.up[r] = self._start(r)
-        how = "with its disk" if keep_disk else "WITHOUT its disk (learner)"
+        how = "with its disk" if keep_disk else "WITHOUT its disk"
         self.trace.append(f"{self.now}: restart {r} {how}")
 
     def _process(self, rep: Replica, faulty: bool) -> None:
@@ -148,11 +173,9 @@ class Sim:
         for r in list(self.up):
             if self.rng.random() < f.crash:
                 self._crash(r, "at a step")
-        majority = len(self.team) // 2 + 1
         for r, at in list(self.down.items()):
             if self.now >= at:
-                lose = (self.rng.random() < f.lose_disk and r not in self.learners
-                        and len(self.learners) < len(self.team) - majority)
+                lose = self.rng.random() < f.lose_disk and self.may_lose_disk(r)
                 self._restart(r, keep_disk=not lose)
         if self.rng.random() < f.hostile:
             self._hostile()

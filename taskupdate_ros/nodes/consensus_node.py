@@ -56,7 +56,7 @@ class ConsensusNode:
         self.on_restore = on_restore
         self.log = logger or logging.getLogger(__name__)
         rng = random.Random(seed if seed is not None else f"{robot_id}/{transport.now()!r}")
-        self.replica = Replica(robot_id, self.team, storage, rng, config, limits, compact_after)
+        self.replica = Replica(robot_id, self.team, storage, rng, config, limits, compact_after, self._boot())
         ((kind, receive),) = messages.bind("consensus", {KIND: self._receive})
         self.topic = kind.topic_in(namespace)
         self.invalid = 0  # wire messages or raft messages dropped (bad form, signature, a src not the sender)
@@ -79,7 +79,14 @@ class ConsensusNode:
         """``entry`` was decided before this process could take part in deciding it."""
         return entry.index <= self.joined_at_commit or self.disk_tail.get(entry.index) == entry.term
 
+    def _boot(self) -> int:
+        """This process's boot epoch (the signer's; it grows with every start of the robot), which the robot's
+        answers carry: the leader forgets what an earlier boot held (it may have lost its disk)."""
+        signer = self.codec.signer
+        return int(signer.epoch) if signer is not None else 0
+
     def tick(self) -> None:
+        self.replica.node.boot = self._boot()  # (the simulator sets the signer's epoch after construction)
         self.replica.tick()
         self._flush()
 
@@ -114,6 +121,7 @@ class ConsensusNode:
 
     def receive(self, msg: dict[str, Any]) -> None:
         """A decoded, verified ``raft`` wire message: the raft messages in it addressed to this robot."""
+        self.replica.node.boot = self._boot()
         for d in msg["msgs"]:
             if d.get("dst") != self.id:
                 continue  # addressed to another robot (cheap: before the full check)

@@ -294,3 +294,42 @@ def test_a_stolen_key_cannot_pass_a_forged_old_allocation_off_as_catch_up():
     real = team.nodes["robot1"].allocation_of("future-1")
     assert real is not None and real["digests"] and real.get("handover")
     assert all(n.allocation_of("future-1") == real for n in team.nodes.values())
+
+
+def _log_of(node):
+    return node.order.node.replica
+
+
+def test_a_robot_restarted_without_its_disk_is_a_learner_catches_up_and_every_task_is_allocated_once():
+    """robot2 (not the leader) restarts with an empty store (no state_dir): it is a learner until it holds the
+    team's log, the leader sends it everything (its new boot resets the leader's view of it), and the tasks
+    before, during and after its restart are each allocated exactly once, robot2 adopting every one."""
+    from taskupdate_ros.consensus import MemoryStorage
+
+    team = Team(THREE)
+    for k in (1, 2):
+        team.inj.publish(TASK, task_id=f"t{k}")
+    assert team.run(lambda: all(n.allocation_of("t2") for n in team.nodes.values()), duration=30)
+    lead = next(r for r, n in team.nodes.items() if n.order.leader)
+    victim = next(r for r in ("robot2", "robot3", "robot1") if r != lead)
+    team.nodes[victim].close()
+    team.kill(victim)
+    team.inj.publish(TASK, task_id="t3")  # decided while it is down
+    assert team.run(lambda: "t3" in team.mon.allocations, duration=30)
+    node = team.start(victim, consensus_storage=MemoryStorage())  # its disk is gone
+    became_learner = []
+    team.run(lambda: became_learner.append(not _log_of(node).node.voter) or not _log_of(node).node.voter,
+             duration=10)
+    assert any(became_learner), "a robot back without its disk must be a learner before it has caught up"
+    team.inj.publish(TASK, task_id="t4")
+    tids = ["t1", "t2", "t3", "t4"]
+    leader_log = _log_of(team.nodes[lead])
+    assert team.run(lambda: all(node.allocation_of(t) and t in team.mon.allocations for t in tids)
+                    and _log_of(node).node.voter
+                    and _log_of(node).ledger.applied == leader_log.ledger.applied, duration=40)
+    assert _log_of(node).ledger.fingerprint() == leader_log.ledger.fingerprint()
+    assert node.order.status().get("learner") is None  # a voter again
+    texts = team.allocation_texts()
+    for t in tids:
+        assert len(texts[t]) == 1, f"{t}: {len(texts[t])} allocations"
+        assert node.allocation_of(t) == team.mon.allocations[t]

@@ -6,7 +6,7 @@ from __future__ import annotations
 
 import pytest
 
-from taskupdate_ros.consensus import raft, replica, storage
+from taskupdate_ros.consensus import raft, replica
 from taskupdate_ros.consensus.messages import HardState
 from taskupdate_ros.consensus.simulate import SimConfig, main, run_seed
 
@@ -72,7 +72,7 @@ def put_back(bug, monkeypatch):
             "forgets-vote": ForgetsItsVote}.get(bug, raft.RaftNode)
     monkeypatch.setattr(replica, "RaftNode", node)
     if bug == "disk-loss-voter":  # a robot back without its disk votes again (no learner rule)
-        monkeypatch.setattr(storage.MemoryStorage, "set_voter", lambda self, voter: None)
+        monkeypatch.setattr(raft.RaftNode, "_check_fresh", lambda self, m: None)
 
 
 SAFETY = ("election safety", "leader completeness", "state machine safety", "log matching", "one allocation per task")
@@ -92,7 +92,7 @@ def test_the_checker_finds_each_bug_put_back(bug, monkeypatch):
     pytest.fail(f"{bug}: no seed of 150 found a violation")
 
 
-@pytest.mark.parametrize("seed", [3652, 3900])
+@pytest.mark.parametrize("seed", [499, 511])
 def test_a_vote_not_persisted_is_found(seed, monkeypatch):
     """A rarer bug (two candidates in one term, the voter restarted between their requests): the 4,000-seed
     search found it at these seeds (re-run that search when the scheduler changes: it draws differently)."""

@@ -8,7 +8,7 @@ import random
 import pytest
 
 from taskupdate_ros.consensus import AdmitTask, DeclareLost, Entry, MemoryStorage, RaftConfig, Replica
-from taskupdate_ros.consensus.messages import Append, InstallSnapshot
+from taskupdate_ros.consensus.messages import Append, AppendResponse, InstallSnapshot, VoteRequest, VoteResponse
 from taskupdate_ros.consensus.raft import LEADER
 
 TEAM = ("r1", "r2", "r3")
@@ -28,8 +28,18 @@ class Cluster:
         self.outcomes = {r: [] for r in team}
 
     def _start(self, r):
-        return Replica(r, self.team, self.disk[r], random.Random(f"{self.seed}{r}"), self.cfg,
-                       compact_after=self.compact_after)
+        self.lives = getattr(self, "lives", {})
+        self.lives[r] = self.lives.get(r, 0) + 1
+        return Replica(r, self.team, self.disk[r], random.Random(f"{self.seed}{r}{self.lives[r]}"), self.cfg,
+                       compact_after=self.compact_after, boot=self.lives[r])
+
+    def restart(self, r, disk=True):
+        """``r`` killed and started again as a new process (a greater boot), with its disk or an empty one."""
+        if not disk:
+            self.disk[r] = MemoryStorage()
+        self.net = [m for m in self.net if m.dst != r]
+        self.outcomes[r] = []
+        self.reps[r] = self._start(r)
 
     def process(self, r):
         msgs, outs = self.reps[r].process()
@@ -140,21 +150,107 @@ def test_fencing_an_older_terms_leader_steps_down_and_commits_nothing():
     assert c.reps[old].node.role != LEADER and c.reps[old].node.term == c.reps[new].node.term
 
 
-def test_a_learner_neither_votes_nor_counts_for_a_commit():
+def test_a_learner_neither_votes_nor_campaigns_and_its_acks_do_not_count():
+    c = Cluster(learners=("r3",))
+    c.down = {"r2"}
+    c.step(60)
+    assert c.leaders() == [] and c.reps["r3"].node.term == 0  # r1 and a learner are not a majority
+    n = c.reps["r1"].node  # r1 made leader by r2's vote (by hand): r3's acks alone do not commit
+    n._campaign(pre=False)
+    n.step(VoteResponse(n.term, "r2", "r1", False, True))
+    assert n.role == LEADER and n.log.committed == 0
+    n.step(AppendResponse(n.term, "r3", "r1", True, n.log.last_index(), voter=False))
+    assert n.log.committed == 0
+    n.step(AppendResponse(n.term, "r3", "r1", True, n.log.last_index(), voter=True))
+    assert n.log.committed == n.log.last_index() == 1
+
+
+def test_a_learner_becomes_a_voter_once_it_holds_an_entry_of_the_leaders_term_committed():
     c = Cluster(learners=("r3",))
     lead = c.leader()
     assert lead != "r3"
     assert c.propose(lead, task(1)).accepted
     c.step(3)
-    assert c.applied("r3") == ["t1"]  # it follows the log
+    r3 = c.reps["r3"]
+    assert c.applied("r3") == ["t1"] and r3.node.voter and c.disk["r3"].load().voter
+    assert r3.node.vote == "r3"  # it abstains in the term it was promoted in (its earlier life may have voted)
     voter = next(r for r in ("r1", "r2") if r != lead)
     c.down = {voter}
     assert c.propose(lead, task(2)).accepted
-    c.step(5)
-    assert c.reps[lead].ledger.task("t2") is None  # the leader and the learner are not a majority
-    c.down = set()
     c.step(3)
-    assert all(c.reps[r].ledger.task("t2") is not None for r in TEAM)
+    assert r3.ledger.task("t2") is not None  # now the leader and r3 are a majority
+
+
+def test_a_robot_restarted_without_its_disk_is_a_learner_then_catches_up():
+    c = Cluster()
+    lead = c.leader()
+    for i in range(1, 6):
+        assert c.propose(lead, task(i)).accepted
+    c.step(3)
+    r = next(x for x in TEAM if x != lead)
+    c.down = {r}
+    for i in range(6, 9):
+        assert c.propose(lead, task(i)).accepted
+    c.step(2)
+    c.restart(r, disk=False)  # an empty store: it cannot tell a new team from a lost disk
+    assert c.reps[r].node.fresh and c.reps[r].node.voter
+    c.down = set()
+    c.reps[r].step(Append(c.reps[lead].node.term, lead, r, 8, c.reps[lead].node.log.term(8), (), 8))
+    assert not c.reps[r].node.voter  # a committed history it does not hold: a learner
+    c.process(r)
+    assert c.disk[r].load().voter is False  # on its disk before its first answer
+    c.step(5)
+    assert c.applied(r) == [f"t{i}" for i in range(1, 9)]  # caught up: the leader resent all
+    assert c.reps[r].node.voter and c.reps[r].ledger.fingerprint() == c.reps[lead].ledger.fingerprint()
+    other = next(x for x in TEAM if x not in (lead, r))
+    c.down = {other}
+    assert c.propose(lead, task(9)).accepted
+    c.step(3)
+    assert c.reps[r].ledger.task("t9") is not None  # a voter again: the leader and it commit
+
+
+def test_a_robot_back_without_its_disk_does_not_vote_twice_in_a_term():
+    c = Cluster()
+    lead = c.leader()
+    assert c.propose(lead, task(1)).accepted
+    c.step(3)
+    term = c.reps[lead].node.term
+    voter = next(x for x in TEAM if c.reps[x].node.vote == lead and x != lead)
+    c.restart(voter, disk=False)
+    cand = next(x for x in TEAM if x not in (lead, voter))
+    n = c.reps[voter].node
+    n.step(VoteRequest(term, cand, voter, False, 2, term))  # a second candidate of the term it voted in
+    assert not n.voter and all(isinstance(m, VoteResponse) and not m.granted for m in n.msgs)
+    n.step(VoteRequest(term + 1, cand, voter, True, 2, term))  # and no pre-vote either
+    assert all(not m.granted for m in n.msgs if isinstance(m, VoteResponse))
+
+
+def test_the_leader_forgets_what_a_follower_held_when_its_boot_grows_and_ignores_its_earlier_boot():
+    c = Cluster()
+    lead = c.leader()
+    for i in range(1, 4):
+        assert c.propose(lead, task(i)).accepted
+    c.step(3)
+    n = c.reps[lead].node
+    f = next(x for x in TEAM if x != lead)
+    assert n.match[f] == 4 and n.peer_boot[f] == 1
+    n.step(AppendResponse(n.term, f, lead, False, 0, True, boot=2))  # its new boot holds nothing
+    assert n.match[f] == 0 and n.next[f] == 1
+    n.step(AppendResponse(n.term, f, lead, True, 4, True, boot=1))  # a delayed answer of its earlier boot
+    assert n.match[f] == 0 and n.peer_boot[f] == 2
+
+
+def test_a_new_team_of_empty_stores_elects_and_a_late_robot_joins_as_a_learner():
+    c = Cluster()
+    c.down = {"r3"}
+    lead = c.leader()
+    assert c.propose(lead, task(1)).accepted
+    c.step(3)
+    assert all(c.reps[r].node.voter and not c.reps[r].node.fresh for r in ("r1", "r2"))
+    c.down = set()
+    c.step(1)
+    c.step(3)
+    assert c.applied("r3") == ["t1"] and c.reps["r3"].node.voter  # a learner while it caught up, then a voter
 
 
 def test_a_hostile_append_cannot_rewrite_committed_entries():

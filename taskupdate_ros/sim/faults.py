@@ -15,7 +15,8 @@ Kinds (``--faults`` takes a comma-separated list, ``--mix`` a name of :data:`MIX
   volatile samples across the cut are lost, durable ones delivered when it heals (DDS retransmission and
   transient-local replay on re-matching);
 * ``crash``: one robot killed (its process gone: its volatile state and its transient-local history; its disk
-  with its share of the committed log stays) and
+  with its share of the committed log stays, except in 30 % of the crashes, ``disk=lost``: it starts again
+  with an empty store, as without a state_dir) and
   started again as a new process, sometimes before the others count it as lost (a bounce);
 * ``clock``: a robot's clock offset (tens of seconds) and drift (up to a few per mille);
 * ``hostile``: a holder of a stolen robot key forges tables, allocations, tokens and re-allocation
@@ -45,6 +46,7 @@ MIXES: dict[str, tuple[str, ...]] = {
     "powercut": ("powercut",),
     "all": KINDS,
 }
+LOSE_DISK = 0.3  # share of crashes after which the robot starts again without its disk
 HOSTILE_FORGERIES = ("alloc_self", "alloc_other", "token_skip", "origin_live", "origin_flood", "token_ghost",
                      "token_unknown", "token_baddigest", "token_early_digest")
 
@@ -174,11 +176,14 @@ def schedule(seed: int, kinds: tuple[str, ...], wl: Workload, horizon: float,
                 params["max"] = round(rng.uniform(0.1, 2.0), 3)
             out.append(Fault(kind, round(at, 3), round(min(dur, horizon - at), 3), params=params))
     if "crash" in kinds:
+        disk_rng = random.Random(f"{seed}/disk")  # (its own draws: the schedule's stay those of the seed)
         for _ in range(rng.randint(1, 3)):
             down = rng.choice((0.3, 1.0, 2.0, 5.0, 8.0))  # some back before they count as lost (a bounce)
             slot = free_slot(down)
             if slot is not None:
-                out.append(Fault("crash", round(slot, 3), down, robot=rng.choice(robots)))
+                lost = disk_rng.random() < LOSE_DISK  # back without its share of the log (no state_dir)
+                out.append(Fault("crash", round(slot, 3), down, robot=rng.choice(robots),
+                                 params={"disk": "lost"} if lost else {}))
     if "partition" in kinds:
         for _ in range(rng.randint(1, 2)):
             dur = rng.uniform(1.0, 10.0)

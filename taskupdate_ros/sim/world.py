@@ -277,14 +277,17 @@ class World:
         lo, hi = (0.2, 1.0) if self.wl.planner == "paper" else (0.01, 0.4)
         return round(self.compute_rng.uniform(lo, hi), 4)
 
-    def start(self, rid: str) -> None:
+    def start(self, rid: str, disk: bool = True) -> None:
+        """``rid`` started (again); ``disk=False``: with an empty store (its disk lost, or no state_dir)."""
         n = self.life_count.get(rid, 0) + 1
         self.life_count[rid] = n
         offset, drift = self.clock.get(rid, (0.0, 0.0))
         tr = SimTransport(rid, self.bus, compute=self.compute_time, cpu=self.cpu, clock_offset=offset, drift=drift)
-        disk = self.disks.setdefault(rid, MemoryStorage())  # its share of the team's log survives its crashes
+        if not disk:
+            self.disks[rid] = MemoryStorage()
+        store = self.disks.setdefault(rid, MemoryStorage())  # its share of the team's log survives its crashes
         node = RobotNode(tr, self.planner(rid), NS, STEP, security=Security.in_memory(self.team, self.keys, rid),
-                         admission=self.limits, consensus_storage=disk)
+                         admission=self.limits, consensus_storage=store)
         self._deterministic_boot(node.codec, rid, n)
         life = Life(rid, n, node, self.now())
         self.lives[rid] = life
@@ -292,7 +295,7 @@ class World:
         self.down.discard(rid)
         self._watch(life)
         if n > 1:
-            self.note(f"restart {rid} (life {n})")
+            self.note(f"restart {rid} (life {n}{'' if disk else ', without its disk'})")
 
     def kill(self, rid: str) -> None:
         life = self.lives.get(rid)
@@ -340,7 +343,10 @@ class World:
         if f.kind == "crash" and f.robot:
             rid = f.robot
             self.kill(rid)
-            self.bus.schedule(f.duration, lambda: self.start(rid))
+            if f.params.get("disk") == "lost" and self._may_lose_disk(rid):
+                self.bus.schedule(f.duration, lambda: self.start(rid, disk=False))
+            else:
+                self.bus.schedule(f.duration, lambda: self.start(rid))
         elif f.kind == "powercut":
             for rid in list(self.wl.robots):
                 self.kill(rid)
@@ -354,6 +360,13 @@ class World:
             from taskupdate_ros.sim.hostile import flood
 
             flood(self, f)
+
+    def _may_lose_disk(self, rid: str) -> bool:
+        """A disk loss the protocol absorbs (docs/PROTOCOL.md, "Learners"): the robot is a learner until it
+        has caught up, so the others running must be a majority of the team file without it (with the spare
+        never started, a team of 3 has no robot to spare: its crash keeps the disk)."""
+        voters = [r for r in self.wl.robots if r != rid and r not in self.down]
+        return len(voters) >= (len(self.wl.robots) + 1) // 2 + 1
 
     def _restart_all(self) -> None:
         for r in self.wl.robots:

@@ -51,6 +51,20 @@ def test_default_mix_seed(seed):
     assert r.stats["decided"] >= 1 and r.stats["admitted"] >= len(r.workload.tasks) - r.stats["rejected"]
 
 
+# seeds of a team of 4-5 robots (a 3-robot team with its spare has no robot to spare for a learner) whose
+# crash restarts a robot without its disk (found with --robots any; the sim draws disk=lost for 30 % of crashes)
+DISK_LOSS_SEEDS = [3, 12, 15, 19, 21, 22, 33, 39]
+
+
+@pytest.mark.parametrize("seed", DISK_LOSS_SEEDS)
+def test_a_robot_restarted_without_its_disk_catches_up_and_every_invariant_holds(seed):
+    r = run(seed, DEFAULT, robots=None)
+    full = len(schedule(seed, DEFAULT, r.workload, HORIZON))
+    assert any("without its disk" in line for line in r.trace), "the seed no longer loses a disk"
+    assert r.ok, render(r, full)
+    assert r.stats["admitted"] >= len(r.workload.tasks) - r.stats["rejected"]
+
+
 def _digest(lines: list[str]) -> str:
     return hashlib.sha256("\n".join(lines).encode()).hexdigest()
 

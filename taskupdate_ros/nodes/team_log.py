@@ -42,6 +42,7 @@ from taskupdate_ros.consensus import (
     Storage,
     task_digest,
 )
+from taskupdate_ros.consensus.commands import MAX_ALLOCATION_TEXT
 from taskupdate_ros.consensus.ledger import ALLOCATED, CANCELLED
 from taskupdate_ros.errors import MessageError
 from taskupdate_ros.nodes import messages
@@ -57,7 +58,10 @@ Adopt = Callable[[dict[str, Any], str, "bool | None"], None]  # (committed alloc
 RETRY_FACTOR = 2.0  # a proposal not committed after this many token_retry periods is made again
 MAX_REFUSED = 20_000  # task ids refused by admission, remembered (a duplicate is not proposed again)
 STORE_NAME = "consensus.sqlite"
-MAX_CANCELS = 256  # operators' cancels held until the log decides them
+MAX_CANCELS = 256  # operators' cancels held until the log decides them (one more: refused, reported)
+MAX_REMEMBERED = 20_000  # task ids delivered to the runner / allocations adopted, remembered (twice the ledger's
+# retention of 10,000 tasks: with its default limits the oldest is dropped only after the ledger stopped admitting)
+MAX_PROPOSALS = 4_096  # losses and re-allocations this leader remembers proposing (each a retry timer)
 REFUSALS_PER_EVENT = 256  # task ids in one task_rejected event (a flood's refusals, one event per step)
 OnCancel = Callable[[Cancel, Outcome, bool], None]  # (the committed cancel, its outcome, inherited)
 
@@ -91,13 +95,13 @@ class TeamLog(Duty):
         self.pending: OrderedDict[str, Pending] = OrderedDict()
         self.offers: OrderedDict[str, tuple[dict[str, Any], str, float | None]] = OrderedDict()
         self.refused: OrderedDict[str, str] = OrderedDict()  # task id -> reason (refused by the ledger or me)
-        self.delivered: set[str] = set()
-        self.adopted: set[str] = set()
-        self.lost_proposed: dict[tuple[str, str], float] = {}
+        self.delivered: OrderedDict[str, None] = OrderedDict()  # (bounded: MAX_REMEMBERED, oldest dropped)
+        self.adopted: OrderedDict[str, None] = OrderedDict()
+        self.lost_proposed: OrderedDict[tuple[str, str], float] = OrderedDict()  # (bounded: MAX_PROPOSALS)
         self.cancels: OrderedDict[str, tuple[Cancel, float | None]] = OrderedDict()  # cancel id -> (cmd, proposed)
         self.cancels_decided: OrderedDict[str, None] = OrderedDict()
         self.refusals: dict[str, list[tuple[str, str]]] = {}  # operator -> (task id, reason) to report this step
-        self.proposed_realloc: dict[str, float] = {}
+        self.proposed_realloc: OrderedDict[str, float] = OrderedDict()
         self.quorum_seen = False
         self.no_quorum_reported = False
         self.started = self.clock()
@@ -260,6 +264,10 @@ class TeamLog(Duty):
         tid = msg["task_id"]
         if tid in self.adopted or self.allocated(tid):
             return
+        if len(text) > MAX_ALLOCATION_TEXT:  # no robot could decode the entry: it would block the log
+            self.event("error", f"{self.robot_id}: the allocation of {tid} by {msg['sender']} is {len(text)} "
+                       f"characters, over the log's {MAX_ALLOCATION_TEXT}: not proposed", "error", task_id=tid)
+            return
         self.offers[tid] = (msg, text, None)
         while len(self.offers) > 256:
             self.offers.popitem(last=False)
@@ -297,23 +305,27 @@ class TeamLog(Duty):
         key = (robot, boot)
         if key not in self.ledger.lost and now - self.lost_proposed.get(key, -1e18) >= retry:
             if self.node.propose(DeclareLost(robot, boot)).accepted:
-                self.lost_proposed[key] = now
+                _remember(self.lost_proposed, key, now, MAX_PROPOSALS)
                 self.event("robot_declared_lost", f"{self.robot_id} proposes to the team's log that {robot} (boot "
                            f"{boot}) is lost", "warning", robot=robot, boot=boot)
         for re in reallocations:
             if self.ledger.task(re.task_id) is not None or now - self.proposed_realloc.get(re.task_id, -1e18) < retry:
                 continue
             if self.node.propose(Reallocate(re.task_id, re.origin_task, robot, boot, tuple(re.indices))).accepted:
-                self.proposed_realloc[re.task_id] = now
+                _remember(self.proposed_realloc, re.task_id, now, MAX_PROPOSALS)
 
     # ------------------------------------------------------------------------------------------ cancellation
     def offer_cancel(self, cmd: Cancel) -> None:
         """An operator's signed cancel: the leader proposes it; every robot applies what the log commits."""
         if cmd.cancel_id in self.cancels_decided or cmd.cancel_id in self.cancels:
             return
+        if len(self.cancels) >= MAX_CANCELS:  # refused and said so (never an older one dropped silently)
+            why = f"{MAX_CANCELS} cancels wait for the team's log (limit {MAX_CANCELS}): try again"
+            self.event("cancel_refused", f"{self.robot_id} refused to cancel {cmd.task_id}: {why}", "warning",
+                       task_id=cmd.task_id, cancel_id=cmd.cancel_id, operator=cmd.operator, reason="busy",
+                       detail=why)
+            return
         self.cancels[cmd.cancel_id] = (cmd, None)
-        while len(self.cancels) > MAX_CANCELS:
-            self.cancels.popitem(last=False)
         if self.leader:
             self._propose_cancels()
 
@@ -383,7 +395,7 @@ class TeamLog(Duty):
                       inherited: bool) -> None:
         if tid in self.delivered:
             return
-        self.delivered.add(tid)
+        _remember(self.delivered, tid, None, MAX_REMEMBERED)
         p = self.pending.pop(tid, None)
         msg: dict[str, Any] = {"type": "new_task", "task_id": tid, "sender": admit.operator,
                                "stamp": float(admit.injected_at), "subtasks": list(admit.subtasks)}
@@ -398,7 +410,7 @@ class TeamLog(Duty):
     def _adopt(self, c: Allocate, inherited: bool | None) -> None:
         if c.task_id in self.adopted:
             return
-        self.adopted.add(c.task_id)
+        _remember(self.adopted, c.task_id, None, MAX_REMEMBERED)
         try:
             msg = messages.decode("allocation", c.text)
             verifier = self.codec.verifier
@@ -435,6 +447,14 @@ class TeamLog(Duty):
 
     def close(self) -> None:
         self.node.close()
+
+
+def _remember(d: OrderedDict[Any, Any], key: Any, value: Any, cap: int) -> None:
+    """``d[key] = value``, the oldest keys dropped beyond ``cap`` (a bound of what a robot remembers)."""
+    d[key] = value
+    d.move_to_end(key)
+    while len(d) > cap:
+        d.popitem(last=False)
 
 
 def _stamp_of(text: str) -> float | None:

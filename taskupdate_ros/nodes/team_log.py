@@ -225,18 +225,21 @@ class TeamLog(Duty):
         while len(self.refused) > MAX_REFUSED:
             self.refused.popitem(last=False)
         if report and conflict:
-            self.event("task_rejected", f"{self.robot_id} (leader of the team's log) rejected task {tid} from "
+            self.event("task_rejected", f"{self.robot_id} ({self._role()}) rejected task {tid} from "
                        f"{operator}: {reason}", "warning", task_id=tid, task_ids=[tid], operator=operator,
                        reason=reason, admission=True, conflict=True)
         elif report:  # one event per operator and step (a flood's refusals are not lost to the event rate limit)
             self.refusals.setdefault(operator, []).append((tid, reason))
+
+    def _role(self) -> str:
+        return "leader of the team's log" if self.leader else "holding tasks for the team's log"
 
     def _report_refusals(self) -> None:
         for op, items in self.refusals.items():
             for k in range(0, len(items), REFUSALS_PER_EVENT):
                 part = items[k:k + REFUSALS_PER_EVENT]
                 ids = [t for t, _ in part]
-                self.event("task_rejected", f"{self.robot_id} (leader of the team's log) rejected {len(ids)} task(s) "
+                self.event("task_rejected", f"{self.robot_id} ({self._role()}) rejected {len(ids)} task(s) "
                            f"from {op}: {part[-1][1]}", "warning", task_id=ids[0] if len(ids) == 1 else None,
                            task_ids=ids, operator=op, reason=part[-1][1], admission=True)
         self.refusals.clear()

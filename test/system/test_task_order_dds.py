@@ -17,18 +17,22 @@ from taskupdate_ros.nodes.task_order import DEFAULT_PER_OPERATOR  # noqa: E402
 pytestmark = [pytest.mark.dds, pytest.mark.timeout(150)]
 
 
-@pytest.mark.xfail(strict=False, reason="with the committed log, over DDS about 265 of the 268 tasks over the "
-                   "operator's bound are neither refused nor admitted within 90 s (on the local bus all 268 are "
-                   "refused and reported: /tmp experiment of session 7); open, issue 21")
+@pytest.mark.xfail(strict=False, reason="the robots decide every task (the leader logs all 267-268 refusals, 0 lost "
+                   "at the robots) and the test passes 3 of 3 with CYCLONEDDS_URI=config/cyclonedds_localhost.xml; "
+                   "with CYCLONEDDS_URI unset (CI) the test process's watcher, on Cyclone's default config while the "
+                   "robots run the localhost one, misses task_rejected events (up to 256 tasks 'neither') in about "
+                   "half the runs: open, issue 21")
 def test_flood_of_300_over_dds(tmp_path):
     r = run_flood(300, robots=3, delay=0.1, flood_seconds=1.0, last_after=1.0, timeout=90, log_dir=tmp_path)
     s = r.summary()
     assert r.publish_seconds < 2.0, s  # it was a flood
     assert not r.neither and not r.both, s  # every task admitted or rejected, and the rejection reported
     assert DEFAULT_PER_OPERATOR <= len(r.admitted) < 301 and len(r.rejected) == 301 - len(r.admitted), s
-    # the sequencer's task_rejected events (its log: this process was busy flooding, its events reader lost some)
+    # the deciding robot's task_rejected events, in its log (this process was busy flooding: its events reader
+    # may lose some): the sequencer's, or the committed log's leader's (nodes/team_log.py)
     logged = [int(m.group(1)) for f in tmp_path.glob("*.log") for m in
-              re.finditer(r"task_rejected: \S+ \(sequencer\) rejected (\d+) task", f.read_text())]
+              re.finditer(r"task_rejected: \S+ \((?:sequencer|leader of the team's log)\) rejected (\d+) task",
+                          f.read_text())]
     assert sum(logged) == len(r.rejected), (logged, s)
     assert all(v == 1 for v in r.decisions.values()), s  # every admitted task allocated exactly once
     assert all(r.order_ok.values()), s  # every robot queued tasks in the sequencer's order

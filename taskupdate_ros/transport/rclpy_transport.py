@@ -20,8 +20,10 @@ caller's ``validate`` gives and applies an accepted one on the callback thread (
 
 Signals: this transport handles SIGINT and SIGTERM itself (``rclpy.init`` with
 ``SignalHandlerOptions.NO``): the first one ends ``spin`` (it returns False) and the node, the executor and
-the context are released in order on the spinning thread; a second one (``ros2 launch`` sends SIGINT after
-the terminal did) does nothing more, so the process exits 0 with no KeyboardInterrupt and no traceback.
+the context are released in order on the spinning thread; a repeated one (``ros2 launch`` sends SIGINT after
+the terminal did; a SIGTERM may follow) within :data:`REPEAT_GRACE_S` does nothing more, also after the release
+(the handlers stay in place while the process exits), so the process exits 0 with no KeyboardInterrupt and no
+traceback; a later one acts as the handler before would (a stuck exit can still be interrupted).
 Nothing is published once shutdown has begun (the heartbeat timer and the log handler check it).  When
 the context goes down from elsewhere (``rclpy.shutdown``), ``spin_once`` raises
 :class:`~rclpy.executors.ExternalShutdownException`: ``spin`` returns False and the transport is shut down.
@@ -61,6 +63,8 @@ from taskupdate_ros.transport.base import (
 )
 
 MAX_WAIT_S = 0.1  # longest spin_once wait: spin's timeout and a shutdown() from another thread are seen this soon
+REPEAT_GRACE_S = 3.0  # a SIGINT/SIGTERM this soon after the first is a no-op (ros2 launch repeats it; its SIGTERM
+# escalation comes after 5 s, so a stuck exit still ends)
 
 
 def ros_node_name(name: str) -> str:
@@ -137,6 +141,7 @@ class RclpyTransport(ThreadPoolWorkers, Transport):
         super().__init__(node_name)
         self._owns_context = not rclpy.ok()
         self._old_handlers: dict[int, Any] = {}
+        self._signalled_at: float | None = None  # monotonic time of the first SIGINT/SIGTERM
         if self._owns_context:
             rclpy.init(args=ros_args, signal_handler_options=SignalHandlerOptions.NO)
         self.node = Node(ros_node_name(node_name), namespace=namespace)
@@ -169,22 +174,27 @@ class RclpyTransport(ThreadPoolWorkers, Transport):
             self._old_handlers[sig] = signal.signal(sig, self._on_signal)
 
     def _on_signal(self, signum: int, frame: Any) -> None:
-        """SIGINT/SIGTERM: end spin (the release runs on the spinning thread); a repeated signal is a no-op."""
-        if self._release_once.locked() and signum in self._old_handlers:
-            # released off the main thread, so the old handlers could not be put back: behave as they would
-            old = self._old_handlers[signum]
+        """SIGINT/SIGTERM: end spin (the release runs on the spinning thread); a repeated signal within
+        REPEAT_GRACE_S of the first is a no-op, before or after the release."""
+        first = self._signalled_at
+        if first is not None and time.monotonic() - first < REPEAT_GRACE_S:
+            return
+        if first is not None or (self._release_once.locked() and signum in self._old_handlers):
+            # a stuck exit, or released off the main thread without a signal: behave as the old handler would
+            old = self._old_handlers.get(signum, signal.SIG_DFL)
             if callable(old):
                 old(signum, frame)
             elif old == signal.SIG_DFL:
                 signal.signal(signum, signal.SIG_DFL)
                 os.kill(os.getpid(), signum)
             return
+        self._signalled_at = time.monotonic()
         self._shutdown.set()
         self._wake()
 
     def _restore_signal_handlers(self) -> None:
-        if threading.current_thread() is not threading.main_thread():
-            return
+        if threading.current_thread() is not threading.main_thread() or self._signalled_at is not None:
+            return  # signalled: the process is on its way out; a repeated signal must still find _on_signal
         for sig, old in self._old_handlers.items():
             signal.signal(sig, old)
         self._old_handlers = {}

@@ -191,14 +191,14 @@ def generate_launch_description():
                             text=True, start_new_session=True)
     try:
         deadline = time.monotonic() + 60
-        while True:
+        while True:  # Fast DDS: the nodes can be listed a few seconds before their topics are
             nodes = ros2("node", "list").stdout.split()
-            if all(f"/{ns}/taskupdate_robot{i}" in nodes for i in (1, 2, 3)):
+            topics = ros2("topic", "list").stdout.split()
+            if all(f"/{ns}/taskupdate_robot{i}" in nodes for i in (1, 2, 3)) and f"/{ns}/robot_state" in topics:
                 break
-            assert time.monotonic() < deadline and proc.poll() is None, nodes
+            assert time.monotonic() < deadline and proc.poll() is None, (nodes, topics)
             time.sleep(0.5)
-        topics = ros2("topic", "list").stdout.split()
-        assert f"/{ns}/robot_state" in topics and f"/{ns}/token" in topics
+        assert f"/{ns}/token" in topics and "/robot_state" not in topics and "/taskupdate/robot_state" not in topics
         _, out = ctrl_c(proc)
         assert out.count("process has finished cleanly") == 3, out
     finally:

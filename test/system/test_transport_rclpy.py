@@ -101,3 +101,40 @@ def test_external_shutdown_ends_spin_cleanly():
     assert t.is_shutdown and not rclpy.ok()
     t.publish("/tu_test/token", "late")  # dropped
     t.shutdown()  # idempotent
+
+
+EXITING = """
+import sys, time
+from taskupdate_ros.transport.rclpy_transport import RclpyTransport
+t = RclpyTransport("tu_test_exiting")
+print("up", flush=True)
+assert t.spin(timeout=60) is False  # the first signal ends spin and releases the node and the context
+print("released", flush=True)
+time.sleep(1.5)  # what the robot does after spin: close its node, body and planner
+print("exit", flush=True)
+"""
+
+
+@pytest.mark.parametrize("repeats", [("SIGINT",), ("SIGINT", "SIGTERM")])
+def test_a_signal_repeated_after_the_release_is_a_no_op(repeats):
+    """ros2 launch forwards the terminal's SIGINT (and may send SIGTERM) while the process is already on its
+    way out: after the release, the old handlers must not be back (Fast DDS: exit code 130, or -15)."""
+    import os
+    import signal
+    import subprocess
+    import sys
+
+    proc = subprocess.Popen([sys.executable, "-c", EXITING], stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
+                            text=True)
+    try:
+        assert proc.stdout.readline().strip() == "up"
+        proc.send_signal(signal.SIGINT)
+        assert proc.stdout.readline().strip() == "released"
+        for name in repeats:
+            os.kill(proc.pid, getattr(signal, name))
+        out, _ = proc.communicate(timeout=30)
+        assert proc.returncode == 0 and "Traceback" not in out and out.strip() == "exit", out
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait(10)

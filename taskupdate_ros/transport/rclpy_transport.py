@@ -23,7 +23,8 @@ Signals: this transport handles SIGINT and SIGTERM itself (``rclpy.init`` with
 the context are released in order on the spinning thread; a repeated one (``ros2 launch`` sends SIGINT after
 the terminal did; a SIGTERM may follow) within :data:`REPEAT_GRACE_S` does nothing more, also after the release
 (the handlers stay in place while the process exits), so the process exits 0 with no KeyboardInterrupt and no
-traceback; a later one acts as the handler before would (a stuck exit can still be interrupted).
+traceback; a later one acts as the handler before would (a stuck exit can still be interrupted).  At interpreter
+exit after a signal both are ignored (the middleware's teardown runs after Python's own handlers are gone).
 Nothing is published once shutdown has begun (the heartbeat timer and the log handler check it).  When
 the context goes down from elsewhere (``rclpy.shutdown``), ``spin_once`` raises
 :class:`~rclpy.executors.ExternalShutdownException`: ``spin`` returns False and the transport is shut down.
@@ -34,6 +35,7 @@ This module imports rclpy at import time; it is only imported when the rclpy tra
 
 from __future__ import annotations
 
+import atexit
 import logging
 import os
 import re
@@ -189,8 +191,19 @@ class RclpyTransport(ThreadPoolWorkers, Transport):
                 os.kill(os.getpid(), signum)
             return
         self._signalled_at = time.monotonic()
+        atexit.register(self._ignore_signals_at_exit)
         self._shutdown.set()
         self._wake()
+
+    def _ignore_signals_at_exit(self) -> None:
+        """After a signal, at interpreter exit: ignore SIGINT/SIGTERM.  Python's finalization puts SIG_DFL back
+        for every signal with a Python handler (never for SIG_IGN), and the middleware's teardown after it can
+        take a while (Fast DDS): the repeated SIGINT of ros2 launch killed the simulator there (exit -2)."""
+        if threading.current_thread() is not threading.main_thread():
+            return
+        for sig in (signal.SIGINT, signal.SIGTERM):
+            if signal.getsignal(sig) == self._on_signal:
+                signal.signal(sig, signal.SIG_IGN)
 
     def _restore_signal_handlers(self) -> None:
         if threading.current_thread() is not threading.main_thread() or self._signalled_at is not None:

@@ -104,8 +104,11 @@ def test_external_shutdown_ends_spin_cleanly():
 
 
 EXITING = """
-import sys, time
+import atexit, signal, sys, time
 from taskupdate_ros.transport.rclpy_transport import RclpyTransport
+# registered first, so it runs last: after it Python's finalization and the middleware's teardown are left
+atexit.register(lambda: print("at exit:", [signal.getsignal(s) == signal.SIG_IGN for s in (signal.SIGINT,
+                                                                                         signal.SIGTERM)]))
 t = RclpyTransport("tu_test_exiting")
 print("up", flush=True)
 assert t.spin(timeout=60) is False  # the first signal ends spin and releases the node and the context
@@ -133,7 +136,10 @@ def test_a_signal_repeated_after_the_release_is_a_no_op(repeats):
         for name in repeats:
             os.kill(proc.pid, getattr(signal, name))
         out, _ = proc.communicate(timeout=30)
-        assert proc.returncode == 0 and "Traceback" not in out and out.strip() == "exit", out
+        # at exit both ignored: Python's finalization resets its handlers to SIG_DFL and Fast DDS's teardown after
+        # it took long enough for the repeated SIGINT of ros2 launch to kill the simulator (exit code -2)
+        assert proc.returncode == 0 and "Traceback" not in out and out.split() == ["exit", "at", "exit:", "[True,",
+                                                                                   "True]"], out
     finally:
         if proc.poll() is None:
             proc.kill()

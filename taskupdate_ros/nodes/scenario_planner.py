@@ -195,8 +195,8 @@ class SynthesisProcess:
                 if not self._closed and self._proc is None:
                     try:
                         self._start()
-                    except OSError:  # the first job starts it (and reports why not)
-                        self._proc = self._conn = None
+                    except (OSError, EOFError):  # the first job starts it (and reports why not); EOFError: the
+                        self._proc = self._conn = None  # forkserver was killed meanwhile (a signal to the group)
 
         threading.Thread(target=start, name="taskupdate-synthesis-warm", daemon=True).start()
 

@@ -59,3 +59,36 @@ def test_the_pool_starts_its_workers_at_once():
         _wait(lambda: len(getattr(pool._pool, "_processes", None) or {}) >= 1)
     finally:
         pool.close()
+
+
+def test_a_forkserver_killed_while_the_worker_warms_is_no_traceback(monkeypatch):
+    """A signal to the robot's process group (``kill -TERM -PGID`` right after start) kills the forkserver while
+    the warm thread starts the worker: multiprocessing raises EOFError ("unexpected EOF", seen under ROS 2 Jazzy).
+    The warm start gives up quietly; the first job starts the worker."""
+    import threading
+
+    from taskupdate_ros.nodes.scenario_planner import SynthesisProcess
+
+    sc, robot = _scenario()
+    p = ScenarioPlanner(sc, robot, isolate=False)  # no worker of its own: the one below is the test's
+    unhandled = []
+    monkeypatch.setattr(threading, "excepthook", unhandled.append)
+    real_start = SynthesisProcess._start
+
+    def killed(self):
+        raise EOFError("unexpected EOF")
+
+    monkeypatch.setattr(SynthesisProcess, "_start", killed)
+    w = SynthesisProcess(p.model, sc.suffix_weight, "shared")
+    try:
+        w.warm()
+        _wait(lambda: not any(t.name == "taskupdate-synthesis-warm" for t in threading.enumerate()))
+        assert unhandled == [] and w._proc is None
+        monkeypatch.setattr(SynthesisProcess, "_start", real_start)
+        for _ in range(sc.new_task.after_steps):
+            p.advance()
+        t = w.run(p.snapshot(), list(sc.new_task.subtasks))
+        assert w._proc is not None and t.zeta
+    finally:
+        w.close()
+        p.close()

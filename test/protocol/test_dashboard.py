@@ -11,6 +11,7 @@ import sys
 from pathlib import Path
 
 import pytest
+from helpers.dashboard_util import FakePump, run_client
 
 from taskupdate_ros.dashboard.hub import Hub, TooManyClients
 from taskupdate_ros.dashboard.state import (
@@ -300,32 +301,6 @@ def test_pump_thread_paces_a_local_transport():
 aiohttp = pytest.importorskip("aiohttp")
 
 
-class FakePump:
-    def __init__(self):
-        self.got = []
-        self.alive = True
-
-    def submit(self, req, done):
-        self.got.append(req)
-        done("task-x", None)
-
-
-def run_client(app_kwargs, fn):
-    from aiohttp.test_utils import TestClient, TestServer
-
-    from taskupdate_ros.dashboard.server import make_app
-
-    async def main():
-        hub = Hub({"map": {}, "operator": app_kwargs.get("operator")})
-        pump = FakePump()
-        app = make_app(hub, pump, "tok", app_kwargs.get("operator"), map_model(load_scenario(PAPER)),
-                       app_kwargs.get("hosts"))
-        async with TestClient(TestServer(app)) as client:
-            return await fn(client, hub, pump)
-
-    return asyncio.run(main())
-
-
 def test_server_guard_and_endpoints():
     async def fn(client, hub, pump):
         out = {}
@@ -359,7 +334,7 @@ def test_server_guard_and_endpoints():
         out["ws_no_token"] = (await client.get("/ws")).status
         return out
 
-    out = run_client({"operator": "operator"}, fn)
+    out = run_client(fn, "operator", load_scenario(PAPER))
     assert "script-src 'self'" in out["csp"] and "unsafe-inline" not in out["csp"]
     assert out["token_in_page"]
     assert out["no_token"] == 403 and out["cross_origin"] == 403
@@ -380,14 +355,14 @@ def test_server_read_only_and_host_check():
         r = await client.post("/api/inject", json={"subtasks": ["F room1"]}, headers={"X-Taskupdate-Token": "tok"})
         return r.status, await r.json(), pump.got
 
-    status, body, got = run_client({"operator": None}, fn)
+    status, body, got = run_client(fn, None, load_scenario(PAPER))
     assert status == 403 and "read-only" in body["error"] and got == []
 
     async def host(client, hub, pump):
         r = await client.get("/")
         return r.status, await r.json()
 
-    status, body = run_client({"operator": None, "hosts": ["127.0.0.1:1"]}, host)  # a rebinding page's Host
+    status, body = run_client(host, None, load_scenario(PAPER), ["127.0.0.1:1"])  # a rebinding page's Host
     assert status == 421 and "unexpected Host" in body["error"]
 
 
@@ -449,7 +424,7 @@ def test_a_stuck_page_is_dropped_and_disconnected():
 
     async def main():
         hub = Hub({"map": {}}, send_timeout=0.3)
-        app = make_app(hub, FakePump(), "tok", None, map_model(None), None)
+        app = make_app(hub, FakePump("task-x"), "tok", None, map_model(None), None)
         server = TestServer(app)
         async with TestClient(server) as client:
             loop = asyncio.get_running_loop()

@@ -4,12 +4,11 @@ endpoint behind the same guard as /api/inject (test_dashboard_browser.py drives 
 
 from __future__ import annotations
 
-import asyncio
 import json
 
 import pytest
+from helpers.dashboard_util import run_client
 
-from taskupdate_ros.dashboard.hub import Hub
 from taskupdate_ros.dashboard.state import CancelRequest, InjectError, InjectRequest, map_model, parse_cancel_request
 from taskupdate_ros.transport.local import LocalTransport
 
@@ -68,32 +67,8 @@ def test_pump_cancels_and_the_task_list_shows_it(local_team):
 aiohttp = pytest.importorskip("aiohttp")
 
 
-class FakePump:
-    def __init__(self):
-        self.got = []
-        self.alive = True
-
-    def submit(self, req, done):
-        self.got.append(req)
-        done("cancel-x", None)
-
-
-def run_client(operator, fn):
-    from aiohttp.test_utils import TestClient, TestServer
-
-    from taskupdate_ros.dashboard.server import make_app
-
-    async def main():
-        pump = FakePump()
-        app = make_app(Hub({"map": {}, "operator": operator}), pump, "tok", operator, map_model(None), None)
-        async with TestClient(TestServer(app)) as client:
-            return await fn(client, pump)
-
-    return asyncio.run(main())
-
-
 def test_cancel_endpoint_guard():
-    async def fn(client, pump):
+    async def fn(client, hub, pump):
         hdr = {"X-Taskupdate-Token": "tok"}
         out = {"no_token": (await client.post("/api/cancel", json={"task_id": "t"})).status,
                "cross_origin": (await client.post("/api/cancel", json={"task_id": "t"},
@@ -104,16 +79,16 @@ def test_cancel_endpoint_guard():
         out["ok"] = (r.status, await r.json(), list(pump.got))
         return out
 
-    out = run_client("operator", fn)
+    out = run_client(fn, "operator", answer="cancel-x")
     assert out["no_token"] == 403 and out["cross_origin"] == 403
     assert out["bad"][0] == 400 and "0..15" in out["bad"][1]["error"]
     status, body, got = out["ok"]
     assert status == 200 and body == {"cancel_id": "cancel-x", "task_id": "t", "subtasks": [1]}
     assert got == [CancelRequest("t", [1])]
 
-    async def ro(client, pump):
+    async def ro(client, hub, pump):
         r = await client.post("/api/cancel", json={"task_id": "t"}, headers={"X-Taskupdate-Token": "tok"})
         return r.status, await r.json(), pump.got
 
-    status, body, got = run_client(None, ro)
+    status, body, got = run_client(ro, None, answer="cancel-x")
     assert status == 403 and "read-only" in body["error"] and got == []

@@ -12,34 +12,27 @@ import os
 import time
 
 import pytest
-from helpers.dashboard_util import ROOT, chrome, chrome_paths, dashboard, wait_for
-from helpers.dds_domain import use_dds_domain
+from helpers.dashboard_util import (
+    PAPER,
+    dashboard,
+    driver_fixture,
+    env_fixture,
+    open_live,
+    paper_robots,
+    require_browser_team,
+    type_formulas,
+    wait_for,
+)
 
-pytest.importorskip("cyclonedds")
-pytest.importorskip("aiohttp")
-if isinstance(chrome_paths(), str):
-    pytest.skip(str(chrome_paths()), allow_module_level=True)
+require_browser_team()
 
 from selenium.webdriver.common.by import By  # noqa: E402
 
-from taskupdate_ros.cli.demo_cmd import start_robots, stop_processes  # noqa: E402
-from taskupdate_ros.model import load_scenario  # noqa: E402
 from taskupdate_ros.security.keys import write_keystore  # noqa: E402
 
 pytestmark = [pytest.mark.dds, pytest.mark.slow, pytest.mark.timeout(420)]
-PAPER = ROOT / "config" / "paper_example.yaml"
-
-
-@pytest.fixture
-def env(monkeypatch):
-    return use_dds_domain(monkeypatch)
-
-
-@pytest.fixture(scope="module")
-def driver():
-    d = chrome()
-    yield d
-    d.quit()
+env = env_fixture()
+driver = driver_fixture()
 
 
 ROWS_JS = """return [...document.querySelectorAll('#robots tbody tr')].map(tr => {
@@ -62,59 +55,50 @@ def texts(driver, css: str) -> list[str]:
 def test_paper_example_injected_from_the_page(env, tmp_path, driver):
     """Three robot processes; the paper's task typed into the form and submitted as the operator: the page shows
     alpha [robot1, robot1, robot2], every robot's plan as SVG paths in its colour and the prefix-complete state."""
-    sc = load_scenario(PAPER)
-    ids = sc.robot_ids
-    procs = start_robots(str(PAPER), ids, env, tmp_path, 0.2, "token+optimal", wait_at_step=sc.new_task.after_steps)
-    try:
-        with dashboard([str(PAPER), "--transport", "dds"], env) as url:
-            driver.get(url)
-            wait_for(driver, lambda d: d.find_element(By.ID, "connection").text == "live", 60, "the websocket")
-            # the paper's timing: every robot executed after_steps steps and holds
-            wait_for(driver, lambda d: all(rows(d).get(r, {}).get("status") == "waiting" for r in ids), 120,
-                     "three waiting robots")
-            box = driver.find_element(By.ID, "inject-formulas")
-            box.send_keys("\n".join(sc.new_task.subtasks))
-            submit = wait_for(driver, lambda d: (b := d.find_element(By.ID, "inject-submit")).is_enabled() and b, 60,
-                              "the syntax check to pass")
-            assert len(driver.find_elements(By.CSS_SELECTOR, "#inject-check .check-ok")) == 3
-            submit.click()
-            alpha = wait_for(driver, lambda d: texts(d, "#inject-result .injection.inj-allocated .alpha-value"), 120,
-                             "the allocation")
-            assert alpha[0] == "[robot1, robot1, robot2]"
-            assert texts(driver, "#allocations .allocation .alpha-value")[0] == "[robot1, robot1, robot2]"
-            wait_for(driver, lambda d: all(rows(d)[r]["prefix"] == "complete" and rows(d)[r]["status"] == "cycling"
-                                           for r in ids), 120, "every robot's prefix complete")
-            table = rows(driver)
-            assert table["robot1"]["satisfied"] == "[0, 1]" and table["robot2"]["satisfied"] == "[2]"
-            assert sum(table[r]["sequencer"] for r in ids) == 1  # the heartbeats name one sequencer
-            strokes = driver.execute_script("""const out = {};
-              for (const p of document.querySelectorAll('#plans path')) {
-                (out[p.getAttribute('data-robot')] ||= []).push(p.getAttribute('stroke')); }
-              return out;""")
-            for r in ids:  # each robot's plan is drawn, in its own colour
-                assert strokes.get(r), f"no plan path for {r}: {strokes}"
-                assert len(set(strokes[r])) == 1
-            assert len({strokes[r][0] for r in ids}) == 3
-            kinds = set(texts(driver, "#events .ev-kind"))
-            assert {"allocation_published", "prefix_complete"} <= kinds
-            # the event stream is filterable by level and by text
-            visible = """return [...document.querySelectorAll('#events li.event')].filter(li => !li.hidden)
-                           .map(li => [li.getAttribute('data-level'), li.textContent]);"""
-            assert any(level == "info" for level, _ in driver.execute_script(visible))
-            driver.find_element(By.CSS_SELECTOR, '#event-filters input[value="info"]').click()
-            assert all(level != "info" for level, _ in driver.execute_script(visible))
-            driver.find_element(By.CSS_SELECTOR, '#event-filters input[value="info"]').click()
-            driver.find_element(By.ID, "event-text").send_keys("prefix_complete")
-            shown = driver.execute_script(visible)
-            assert shown and all("prefix_complete" in text for _, text in shown)
-            driver.find_element(By.ID, "event-text").clear()
-            driver.execute_script("document.getElementById('event-text').dispatchEvent(new Event('input'))")
-            shot = os.environ.get("DASHBOARD_SCREENSHOT")
-            if shot:  # docs/results/dashboard.png is taken this way
-                time.sleep(1.0)
-                driver.save_screenshot(shot)
-    finally:
-        stop_processes(procs)
+    with paper_robots(env, tmp_path, 0.2) as sc, dashboard([str(PAPER), "--transport", "dds"], env) as url:
+        ids = sc.robot_ids
+        open_live(driver, url)
+        # the paper's timing: every robot executed after_steps steps and holds
+        wait_for(driver, lambda d: all(rows(d).get(r, {}).get("status") == "waiting" for r in ids), 120,
+                 "three waiting robots")
+        submit = type_formulas(driver, sc.new_task.subtasks)
+        assert len(driver.find_elements(By.CSS_SELECTOR, "#inject-check .check-ok")) == 3
+        submit.click()
+        alpha = wait_for(driver, lambda d: texts(d, "#inject-result .injection.inj-allocated .alpha-value"), 120,
+                         "the allocation")
+        assert alpha[0] == "[robot1, robot1, robot2]"
+        assert texts(driver, "#allocations .allocation .alpha-value")[0] == "[robot1, robot1, robot2]"
+        wait_for(driver, lambda d: all(rows(d)[r]["prefix"] == "complete" and rows(d)[r]["status"] == "cycling"
+                                       for r in ids), 120, "every robot's prefix complete")
+        table = rows(driver)
+        assert table["robot1"]["satisfied"] == "[0, 1]" and table["robot2"]["satisfied"] == "[2]"
+        assert sum(table[r]["sequencer"] for r in ids) == 1  # the heartbeats name one sequencer
+        strokes = driver.execute_script("""const out = {};
+          for (const p of document.querySelectorAll('#plans path')) {
+            (out[p.getAttribute('data-robot')] ||= []).push(p.getAttribute('stroke')); }
+          return out;""")
+        for r in ids:  # each robot's plan is drawn, in its own colour
+            assert strokes.get(r), f"no plan path for {r}: {strokes}"
+            assert len(set(strokes[r])) == 1
+        assert len({strokes[r][0] for r in ids}) == 3
+        kinds = set(texts(driver, "#events .ev-kind"))
+        assert {"allocation_published", "prefix_complete"} <= kinds
+        # the event stream is filterable by level and by text
+        visible = """return [...document.querySelectorAll('#events li.event')].filter(li => !li.hidden)
+                       .map(li => [li.getAttribute('data-level'), li.textContent]);"""
+        assert any(level == "info" for level, _ in driver.execute_script(visible))
+        driver.find_element(By.CSS_SELECTOR, '#event-filters input[value="info"]').click()
+        assert all(level != "info" for level, _ in driver.execute_script(visible))
+        driver.find_element(By.CSS_SELECTOR, '#event-filters input[value="info"]').click()
+        driver.find_element(By.ID, "event-text").send_keys("prefix_complete")
+        shown = driver.execute_script(visible)
+        assert shown and all("prefix_complete" in text for _, text in shown)
+        driver.find_element(By.ID, "event-text").clear()
+        driver.execute_script("document.getElementById('event-text').dispatchEvent(new Event('input'))")
+        shot = os.environ.get("DASHBOARD_SCREENSHOT")
+        if shot:  # docs/results/dashboard.png is taken this way
+            time.sleep(1.0)
+            driver.save_screenshot(shot)
 
 
 EVIL_REGION = '<script>window.__pwned=1</script><b id="x">bold</b>'
@@ -136,8 +120,7 @@ def test_remote_markup_is_shown_as_text(env, driver, session_keystore):
             codec = messages.Codec(sec, t.now)
             t.advertise("/taskupdate/robot_state")
             t.advertise("/taskupdate/events")
-            driver.get(url)
-            wait_for(driver, lambda d: d.find_element(By.ID, "connection").text == "live", 60, "the websocket")
+            open_live(driver, url)
 
             def send() -> None:
                 st = messages.make("robot_state", "robot1", t.now(), robot="robot1", status="executing", step=3,
@@ -181,8 +164,7 @@ def test_remote_markup_is_shown_as_text(env, driver, session_keystore):
 def test_syntax_error_shows_its_column(env, driver):
     """The live check uses the server's parser: the column of the error, and unknown propositions."""
     with dashboard([str(PAPER), "--transport", "local"], env) as url:
-        driver.get(url)
-        wait_for(driver, lambda d: d.find_element(By.ID, "connection").text == "live", 60, "the websocket")
+        open_live(driver, url)
         box = driver.find_element(By.ID, "inject-formulas")
         box.send_keys("F(room1 & )\nF(kitchen)\nF(room3 & pull_lever)")
         errors = wait_for(driver, lambda d: texts(d, "#inject-check .check-error"), 30, "the check")
@@ -201,8 +183,7 @@ def test_read_only_page_has_no_submit(env, driver, tmp_path):
     write_keystore(str(keys), ["robot1", "robot2", "robot3"], [])
     e = dict(env, TASKUPDATE_KEYS=str(keys))
     with dashboard([str(PAPER), "--transport", "local"], e) as url:
-        driver.get(url)
-        wait_for(driver, lambda d: d.find_element(By.ID, "connection").text == "live", 60, "the websocket")
+        open_live(driver, url)
         note = wait_for(driver, lambda d: (n := d.find_element(By.ID, "readonly-note")).is_displayed() and n, 30,
                         "the read-only note")
         assert "read-only" in note.text and "no operator key" in note.text

@@ -6,22 +6,27 @@ chromium, chromedriver or selenium is missing; robots are `taskupdate robot` pro
 from __future__ import annotations
 
 import pytest
-from helpers.dashboard_util import ROOT, chrome, chrome_paths, dashboard, wait_for
-from helpers.dds_domain import use_dds_domain
+from helpers.dashboard_util import (
+    PAPER,
+    dashboard,
+    driver_fixture,
+    env_fixture,
+    open_live,
+    paper_robots,
+    require_browser_team,
+    type_formulas,
+    wait_for,
+    wait_robots_waiting,
+)
 
-pytest.importorskip("cyclonedds")
-pytest.importorskip("aiohttp")
-if isinstance(chrome_paths(), str):
-    pytest.skip(str(chrome_paths()), allow_module_level=True)
+require_browser_team()
 
 from selenium.webdriver.common.by import By  # noqa: E402
 from selenium.webdriver.support.ui import Select  # noqa: E402
 
-from taskupdate_ros.cli.demo_cmd import start_robots, stop_processes  # noqa: E402
-from taskupdate_ros.model import load_scenario  # noqa: E402
-
 pytestmark = [pytest.mark.dds, pytest.mark.slow, pytest.mark.timeout(420)]
-PAPER = ROOT / "config" / "paper_example.yaml"
+env = env_fixture()
+driver = driver_fixture()
 
 TASKS_JS = """return [...document.querySelectorAll('#tasks tbody tr[data-task]')].map(tr => [
   tr.getAttribute('data-task'), {
@@ -39,18 +44,6 @@ def robot_assigned(driver, rid: str) -> str:
                                  "return tr ? tr.children[5].textContent : null;", rid)
 
 
-@pytest.fixture
-def env(monkeypatch):
-    return use_dds_domain(monkeypatch)
-
-
-@pytest.fixture(scope="module")
-def driver():
-    d = chrome()
-    yield d
-    d.quit()
-
-
 def click_twice(driver, css: str, what: str) -> None:
     """The cancel control: the first click arms it ("confirm cancel"), the second sends."""
     wait_for(driver, lambda d: d.find_element(By.CSS_SELECTOR, css).click() is None, 30, what)
@@ -59,63 +52,52 @@ def click_twice(driver, css: str, what: str) -> None:
 
 
 def test_task_list_filters_and_cancel_control(env, tmp_path, driver):
-    sc = load_scenario(PAPER)
-    ids = sc.robot_ids
     # steps of 3 s: robot1 would pull the lever (sub-task 1) three steps after the allocation; the click comes first
-    procs = start_robots(str(PAPER), ids, env, tmp_path, 3.0, "token+optimal", wait_at_step=sc.new_task.after_steps)
-    try:
-        with dashboard([str(PAPER), "--transport", "dds", "--lost-after", "15"], env) as url:
-            driver.get(url)
-            wait_for(driver, lambda d: d.find_element(By.ID, "connection").text == "live", 60, "the websocket")
-            wait_for(driver, lambda d: driver.execute_script(
-                "return [...document.querySelectorAll('#robots .status')].filter(s => s.textContent === 'waiting')"
-                ".length") == 3, 120, "three waiting robots")
-            driver.find_element(By.ID, "inject-formulas").send_keys("\n".join(sc.new_task.subtasks))
-            submit = wait_for(driver, lambda d: (b := d.find_element(By.ID, "inject-submit")).is_enabled() and b, 60,
-                              "the syntax check")
-            submit.click()
-            row = wait_for(driver, lambda d: next((r for r in tasks(d).values()
-                                                   if r["state"] in ("allocated", "executing")), None), 120,
-                           "the task allocated in the task list")
-            tid = next(t for t, r in tasks(driver).items() if r is not None and r["state"] == row["state"])
-            row = wait_for(driver, lambda d: (r := tasks(d)[tid])["state"] == "executing" and r, 60, "executing")
-            assert [s[0] for s in row["subs"]] == ["executing"] * 3
-            assert [s[1].split(" ")[2] for s in row["subs"]] == ["robot1", "robot1", "robot2"]  # "j: state holder"
-            assert "F(room3 & pull_lever)" in row["subs"][1][1]
-            assert row["cells"][3].startswith("robot1 [0, 1]: ") and "robot2 [2]: " in row["cells"][3]
-            assert row["cells"][4] != "-" and row["cells"][5] != "-"  # injected, allocated
-            assert row["buttons"].count("cancel-subtask") == 3 and "cancel-task" in row["buttons"]
-            # filters: by state and by text (task, robot or formula)
-            state = Select(driver.find_element(By.ID, "task-state"))
-            state.select_by_value("cancelled")
-            assert tasks(driver)[tid]["hidden"]
-            state.select_by_value("open")
-            assert not tasks(driver)[tid]["hidden"]
-            state.select_by_value("")
-            text = driver.find_element(By.ID, "task-text")
-            text.send_keys("no such formula")
-            assert tasks(driver)[tid]["hidden"]
-            text.clear()
-            text.send_keys("pull_lever")
-            assert not tasks(driver)[tid]["hidden"]
-            text.clear()
-            driver.execute_script("document.getElementById('task-text').dispatchEvent(new Event('input'))")
-            # cancel sub-task 1: robot1 drops it, robot2 keeps its sub-task
-            click_twice(driver, f'#tasks tr[data-task="{tid}"] .cancel-subtask[data-index="1"]', "sub-task 1's cancel")
-            status = wait_for(driver, lambda d: d.find_element(By.ID, "cancel-status").text, 30, "the cancel sent")
-            assert f"cancel of {tid} sub-task 1 sent" in status
-            wait_for(driver, lambda d: tasks(d)[tid]["subs"][1][0] == "cancelled", 60, "sub-task 1 cancelled")
-            row = tasks(driver)[tid]
-            assert row["subs"][0][0] != "cancelled" and row["subs"][2][0] != "cancelled"
-            assert row["state"] != "cancelled" and row["cells"][3].startswith("robot1 [0]: ")
-            wait_for(driver, lambda d: robot_assigned(d, "robot1").startswith("0: ") and
-                     "pull_lever" not in robot_assigned(d, "robot1"), 30, "robot1's row without sub-task 1")
-            assert "task_cancelled" in driver.execute_script(
-                "return [...document.querySelectorAll('#events .ev-kind')].map(e => e.textContent)")
-            # then the whole task: its row says cancelled and offers no cancel any more
-            click_twice(driver, f'#tasks tr[data-task="{tid}"] .cancel-task', "the task's cancel")
-            wait_for(driver, lambda d: tasks(d)[tid]["state"] == "cancelled", 60, "the task cancelled")
-            wait_for(driver, lambda d: tasks(d)[tid]["buttons"] == [], 10, "no cancel control on a cancelled task")
-            assert {s[0] for s in tasks(driver)[tid]["subs"]} == {"cancelled"}
-    finally:
-        stop_processes(procs)
+    with paper_robots(env, tmp_path, 3.0) as sc, \
+            dashboard([str(PAPER), "--transport", "dds", "--lost-after", "15"], env) as url:
+        open_live(driver, url)
+        wait_robots_waiting(driver, 3)
+        type_formulas(driver, sc.new_task.subtasks).click()
+        # the id and the state from one read of the list (read twice, the task could go allocated -> executing)
+        tid, _ = wait_for(driver, lambda d: next(((t, r) for t, r in tasks(d).items()
+                                                  if r["state"] in ("allocated", "executing")), None), 120,
+                          "the task allocated in the task list")
+        row = wait_for(driver, lambda d: (r := tasks(d)[tid])["state"] == "executing" and r, 60, "executing")
+        assert [s[0] for s in row["subs"]] == ["executing"] * 3
+        assert [s[1].split(" ")[2] for s in row["subs"]] == ["robot1", "robot1", "robot2"]  # "j: state holder"
+        assert "F(room3 & pull_lever)" in row["subs"][1][1]
+        assert row["cells"][3].startswith("robot1 [0, 1]: ") and "robot2 [2]: " in row["cells"][3]
+        assert row["cells"][4] != "-" and row["cells"][5] != "-"  # injected, allocated
+        assert row["buttons"].count("cancel-subtask") == 3 and "cancel-task" in row["buttons"]
+        # filters: by state and by text (task, robot or formula)
+        state = Select(driver.find_element(By.ID, "task-state"))
+        state.select_by_value("cancelled")
+        assert tasks(driver)[tid]["hidden"]
+        state.select_by_value("open")
+        assert not tasks(driver)[tid]["hidden"]
+        state.select_by_value("")
+        text = driver.find_element(By.ID, "task-text")
+        text.send_keys("no such formula")
+        assert tasks(driver)[tid]["hidden"]
+        text.clear()
+        text.send_keys("pull_lever")
+        assert not tasks(driver)[tid]["hidden"]
+        text.clear()
+        driver.execute_script("document.getElementById('task-text').dispatchEvent(new Event('input'))")
+        # cancel sub-task 1: robot1 drops it, robot2 keeps its sub-task
+        click_twice(driver, f'#tasks tr[data-task="{tid}"] .cancel-subtask[data-index="1"]', "sub-task 1's cancel")
+        status = wait_for(driver, lambda d: d.find_element(By.ID, "cancel-status").text, 30, "the cancel sent")
+        assert f"cancel of {tid} sub-task 1 sent" in status
+        wait_for(driver, lambda d: tasks(d)[tid]["subs"][1][0] == "cancelled", 60, "sub-task 1 cancelled")
+        row = tasks(driver)[tid]
+        assert row["subs"][0][0] != "cancelled" and row["subs"][2][0] != "cancelled"
+        assert row["state"] != "cancelled" and row["cells"][3].startswith("robot1 [0]: ")
+        wait_for(driver, lambda d: robot_assigned(d, "robot1").startswith("0: ") and
+                 "pull_lever" not in robot_assigned(d, "robot1"), 30, "robot1's row without sub-task 1")
+        assert "task_cancelled" in driver.execute_script(
+            "return [...document.querySelectorAll('#events .ev-kind')].map(e => e.textContent)")
+        # then the whole task: its row says cancelled and offers no cancel any more
+        click_twice(driver, f'#tasks tr[data-task="{tid}"] .cancel-task', "the task's cancel")
+        wait_for(driver, lambda d: tasks(d)[tid]["state"] == "cancelled", 60, "the task cancelled")
+        wait_for(driver, lambda d: tasks(d)[tid]["buttons"] == [], 10, "no cancel control on a cancelled task")
+        assert {s[0] for s in tasks(driver)[tid]["subs"]} == {"cancelled"}

@@ -30,6 +30,7 @@ Failures (docs/RELIABILITY.md): the watchdog runs once per step; recovery decisi
 
 from __future__ import annotations
 
+import os
 from collections import OrderedDict
 from collections.abc import Callable, Sequence
 from typing import Any, NamedTuple
@@ -215,7 +216,6 @@ class RobotNode:
         cuts), or memory when the robot has no state directory."""
         if not state_dir:
             return MemoryStorage()
-        import os
         try:
             os.makedirs(state_dir, exist_ok=True)
             return SQLiteStorage(os.path.join(state_dir, STORE_NAME), team)
@@ -518,8 +518,8 @@ class RobotNode:
         known = self.task_digests.get(tid)
         if known is not None:
             return known
-        if isinstance(self.order, TeamLog):  # (the log binds ids to content_digest: _on_new_task_msg)
-            return None
+        if isinstance(self.order, TeamLog):  # not dead: cancellation.apply_cancel asks on the log's path too (a task
+            return None  # with no record here); new_task messages are checked against the log in _on_new_task_msg
         seq = self.order.index.get(tid)
         entry = self.order.log.get(seq) if seq is not None else None
         if entry is not None and "subtasks" in entry.fields:

@@ -144,8 +144,22 @@ class RclpyTransport(ThreadPoolWorkers, Transport):
         self._owns_context = not rclpy.ok()
         self._old_handlers: dict[int, Any] = {}
         self._signalled_at: float | None = None  # monotonic time of the first SIGINT/SIGTERM
+        self._shutdown = threading.Event()  # set: no more callbacks, publishes are dropped
+        self._release_once = threading.Lock()  # taken (never given back) by the one _release that runs
         if self._owns_context:
             rclpy.init(args=ros_args, signal_handler_options=SignalHandlerOptions.NO)
+            # before the node exists: from the moment `ros2 node list` shows it, a signal ends spin (it found
+            # Python's default handlers in the rest of this constructor: SIGINT+SIGTERM then exited -15)
+            self._install_signal_handlers()
+        try:
+            self._create_node(node_name, namespace)
+        except BaseException:
+            if self._owns_context:
+                rclpy.try_shutdown()
+                self._restore_signal_handlers()
+            raise
+
+    def _create_node(self, node_name: str, namespace: str) -> None:
         self.node = Node(ros_node_name(node_name), namespace=namespace)
         self.logger = logging.getLogger(f"taskupdate.rclpy.{node_name}")
         self._log_handler = _RosLogHandler(self.node)
@@ -161,12 +175,8 @@ class RclpyTransport(ThreadPoolWorkers, Transport):
         self._start_queue()
         self._guard = self.node.create_guard_condition(self._run_soon)
         self._start_workers(node_name)
-        self._shutdown = threading.Event()  # set: no more callbacks, publishes are dropped
         self._spinning = False
         self._state = threading.RLock()  # orders _spinning against shutdown() from another thread
-        self._release_once = threading.Lock()  # taken (never given back) by the one _release that runs
-        if self._owns_context:
-            self._install_signal_handlers()  # last: a signal from now on finds everything it needs
 
     # -- signals ------------------------------------------------------------------------------------------
     def _install_signal_handlers(self) -> None:

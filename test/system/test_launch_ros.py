@@ -51,6 +51,18 @@ def ros2(*args, timeout=30):
     return subprocess.run(["ros2", *args], capture_output=True, text=True, timeout=timeout)
 
 
+def listed(what, names, proc, timeout=60):
+    """``ros2 node|topic list`` once it lists every one of ``names`` (Fast DDS: the CLI can list a team's nodes
+    seconds before their topics, and both after the robots already hear each other)."""
+    deadline = time.monotonic() + timeout
+    while True:
+        out = ros2(what, "list").stdout.split()
+        if set(names) <= set(out):
+            return out
+        assert time.monotonic() < deadline and proc.poll() is None, (what, sorted(set(names) - set(out)), out)
+        time.sleep(0.5)
+
+
 def ctrl_c(proc, timeout=30):
     """What Ctrl-C in a terminal does: SIGINT to the whole process group (launch and every node)."""
     os.killpg(proc.pid, signal.SIGINT)
@@ -88,11 +100,9 @@ def team(tmp_path):
 
 def test_launch_starts_every_robot_of_the_scenario_params_and_clean_ctrl_c(team):
     ns, mon, t, proc = team
-    nodes = ros2("node", "list").stdout.split()
-    for rid in FIVE_IDS:
-        assert f"{ns}/taskupdate_{rid}" in nodes  # unique names from the robot ids, in the team's namespace
-    topics = ros2("topic", "list").stdout.split()
-    assert f"{ns}/robot_state" in topics and "/taskupdate/robot_state" not in topics
+    listed("node", [f"{ns}/taskupdate_{rid}" for rid in FIVE_IDS], proc)  # unique names, in the team's namespace
+    topics = listed("topic", [f"{ns}/robot_state"], proc)
+    assert "/taskupdate/robot_state" not in topics
     node = f"{ns}/taskupdate_scout"
     for name, value, reason in (("robot_id", "robot9", "read-only"), ("mode", "bogus", "mode must be one of"),
                                 ("step_period", "not_a_number", ""), ("liveness_timeout", "-0.5", "positive")):
@@ -190,15 +200,9 @@ def generate_launch_description():
     proc = subprocess.Popen(["ros2", "launch", str(wrapper)], stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
                             text=True, start_new_session=True)
     try:
-        deadline = time.monotonic() + 60
-        while True:  # Fast DDS: the nodes can be listed a few seconds before their topics are
-            nodes = ros2("node", "list").stdout.split()
-            topics = ros2("topic", "list").stdout.split()
-            if all(f"/{ns}/taskupdate_robot{i}" in nodes for i in (1, 2, 3)) and f"/{ns}/robot_state" in topics:
-                break
-            assert time.monotonic() < deadline and proc.poll() is None, (nodes, topics)
-            time.sleep(0.5)
-        assert f"/{ns}/token" in topics and "/robot_state" not in topics and "/taskupdate/robot_state" not in topics
+        listed("node", [f"/{ns}/taskupdate_robot{i}" for i in (1, 2, 3)], proc)
+        topics = listed("topic", [f"/{ns}/robot_state", f"/{ns}/token"], proc)
+        assert "/robot_state" not in topics and "/taskupdate/robot_state" not in topics
         _, out = ctrl_c(proc)
         assert out.count("process has finished cleanly") == 3, out
     finally:

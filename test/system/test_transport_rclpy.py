@@ -144,3 +144,27 @@ def test_a_signal_repeated_after_the_release_is_a_no_op(repeats):
         if proc.poll() is None:
             proc.kill()
             proc.wait(10)
+
+
+def test_signal_handlers_are_in_place_before_the_node_is_visible(monkeypatch):
+    """`ros2 node list` shows the node from its creation: a SIGINT + SIGTERM sent then (test_launch_ros does)
+    must find the transport's handlers, not Python's defaults (it exited -15 when they came last)."""
+    import signal
+
+    from taskupdate_ros.transport import rclpy_transport
+
+    seen = []
+    real = rclpy_transport.Node
+
+    def node(*args, **kwargs):
+        seen.append((signal.getsignal(signal.SIGINT), signal.getsignal(signal.SIGTERM)))
+        return real(*args, **kwargs)
+
+    monkeypatch.setattr(rclpy_transport, "Node", node)
+    before = signal.getsignal(signal.SIGTERM)
+    t = rclpy_transport.RclpyTransport("tu_test_handlers_first")
+    try:
+        assert seen == [(t._on_signal, t._on_signal)]
+    finally:
+        t.shutdown()
+    assert signal.getsignal(signal.SIGTERM) == before  # put back: no signal came

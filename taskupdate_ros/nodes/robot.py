@@ -31,6 +31,7 @@ Failures (docs/RELIABILITY.md): the watchdog runs once per step; recovery decisi
 from __future__ import annotations
 
 import hashlib
+import os
 from collections import OrderedDict
 from collections.abc import Callable, Sequence
 from typing import Any, NamedTuple
@@ -214,7 +215,6 @@ class RobotNode:
         cuts), or memory when the robot has no state directory."""
         if not state_dir:
             return MemoryStorage()
-        import os
         try:
             os.makedirs(state_dir, exist_ok=True)
             return SQLiteStorage(os.path.join(state_dir, STORE_NAME), team)

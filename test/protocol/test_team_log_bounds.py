@@ -12,7 +12,7 @@ from taskupdate_ros.consensus import Cancel
 from taskupdate_ros.consensus.commands import MAX_ALLOCATION_TEXT, Allocate, command_from_dict
 from taskupdate_ros.consensus.validate import ConsensusError
 from taskupdate_ros.nodes import team_log
-from taskupdate_ros.nodes.task_order import AdmissionLimits
+from taskupdate_ros.nodes.admission import AdmissionLimits
 
 THREE = {r: EVERYONE[r] for r in ("robot1", "robot2", "robot3")}
 

@@ -101,3 +101,70 @@ def test_external_shutdown_ends_spin_cleanly():
     assert t.is_shutdown and not rclpy.ok()
     t.publish("/tu_test/token", "late")  # dropped
     t.shutdown()  # idempotent
+
+
+EXITING = """
+import atexit, signal, sys, time
+from taskupdate_ros.transport.rclpy_transport import RclpyTransport
+# registered first, so it runs last: after it Python's finalization and the middleware's teardown are left
+atexit.register(lambda: print("at exit:", [signal.getsignal(s) == signal.SIG_IGN for s in (signal.SIGINT,
+                                                                                         signal.SIGTERM)]))
+t = RclpyTransport("tu_test_exiting")
+print("up", flush=True)
+assert t.spin(timeout=60) is False  # the first signal ends spin and releases the node and the context
+print("released", flush=True)
+time.sleep(1.5)  # what the robot does after spin: close its node, body and planner
+print("exit", flush=True)
+"""
+
+
+@pytest.mark.parametrize("repeats", [("SIGINT",), ("SIGINT", "SIGTERM")])
+def test_a_signal_repeated_after_the_release_is_a_no_op(repeats):
+    """ros2 launch forwards the terminal's SIGINT (and may send SIGTERM) while the process is already on its
+    way out: after the release, the old handlers must not be back (Fast DDS: exit code 130, or -15)."""
+    import os
+    import signal
+    import subprocess
+    import sys
+
+    proc = subprocess.Popen([sys.executable, "-c", EXITING], stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
+                            text=True)
+    try:
+        assert proc.stdout.readline().strip() == "up"
+        proc.send_signal(signal.SIGINT)
+        assert proc.stdout.readline().strip() == "released"
+        for name in repeats:
+            os.kill(proc.pid, getattr(signal, name))
+        out, _ = proc.communicate(timeout=30)
+        # at exit both ignored: Python's finalization resets its handlers to SIG_DFL and Fast DDS's teardown after
+        # it took long enough for the repeated SIGINT of ros2 launch to kill the simulator (exit code -2)
+        assert proc.returncode == 0 and "Traceback" not in out and out.split() == ["exit", "at", "exit:", "[True,",
+                                                                                   "True]"], out
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait(10)
+
+
+def test_signal_handlers_are_in_place_before_the_node_is_visible(monkeypatch):
+    """`ros2 node list` shows the node from its creation: a SIGINT + SIGTERM sent then (test_launch_ros does)
+    must find the transport's handlers, not Python's defaults (it exited -15 when they came last)."""
+    import signal
+
+    from taskupdate_ros.transport import rclpy_transport
+
+    seen = []
+    real = rclpy_transport.Node
+
+    def node(*args, **kwargs):
+        seen.append((signal.getsignal(signal.SIGINT), signal.getsignal(signal.SIGTERM)))
+        return real(*args, **kwargs)
+
+    monkeypatch.setattr(rclpy_transport, "Node", node)
+    before = signal.getsignal(signal.SIGTERM)
+    t = rclpy_transport.RclpyTransport("tu_test_handlers_first")
+    try:
+        assert seen == [(t._on_signal, t._on_signal)]
+    finally:
+        t.shutdown()
+    assert signal.getsignal(signal.SIGTERM) == before  # put back: no signal came

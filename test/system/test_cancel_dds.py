@@ -1,9 +1,7 @@
 """Cancelling over DDS with robot processes, as an operator runs it (issue 25): `taskupdate inject`, `cancel`,
-`status --json` against three `taskupdate robot` processes of the paper's example on the test's own domain.
-
-What the committed log is still to give (the lead's [AGREE] wiring): every robot applying a cancel exactly once
-and in order with the allocations (a cancel racing the allocation: one outcome everywhere), and a restarted robot
-learning a cancel whose writer is gone.  Tested here: the parts that hold without it."""
+`status --json` against three `taskupdate robot` processes of the paper's example on the test's own domain (a team
+file: every cancel is decided by the team's committed log, nodes/team_log.py).  The race of a cancel with the
+allocation, and the partial cancel of a queued task, are on the local bus (test/protocol/test_cancel_local.py)."""
 
 from __future__ import annotations
 
@@ -14,7 +12,7 @@ import time
 
 import pytest
 from helpers.dds_domain import use_dds_domain
-from helpers.paper_tasks import EXTRA, MORE, PAPER
+from helpers.paper_tasks import PAPER
 
 from taskupdate_ros import resources
 from taskupdate_ros.cli.demo_cmd import start_robots, stop_processes
@@ -121,33 +119,68 @@ def test_cancel_sub_task_1_after_the_allocation_then_restart(env, tmp_path):
         stop_processes(procs)
 
 
-@pytest.mark.xfail(strict=False, reason="timing: since pricing ahead (issue 23) the queued task can be priced and "
-                   "allocated before the cancel arrives (then: one line, exit 2); the race itself is covered on the "
-                   "local bus by test_a_cancel_racing_the_allocation_has_exactly_one_outcome_on_every_robot")
+GRACE = 25.0  # --startup-grace of every robot: no token starts before this (the allocation cannot finish yet)
+
+
 def test_cancel_of_a_queued_task_is_never_allocated(env, tmp_path):
-    """A task with 16 sub-tasks keeps the robots pricing for seconds (the pure-Python search: the compiled kernel
-    prices it in well under a second); a second task waits queued behind it and is cancelled there: it is never
-    allocated, and the first one is."""
-    env = dict(env, TASKUPDATE_PURE_PYTHON="1")
-    procs = start_robots(str(PAPER), IDS, env, tmp_path, 0.2, "token", wait_at_step=SC.new_task.after_steps)
+    """The first task cannot be allocated yet: every robot runs with ``--startup-grace 25``, so none starts a
+    token for 25 s after its quorum (the team's log admits tasks at once), and a second task waits queued behind
+    the first.  `cancel` of the second is committed while it is queued: every robot drops it from its queue (exit 0,
+    one line per robot); once the grace is over the first task is allocated and the second never is (no token,
+    allocation or commit event for it on any robot; `status --json`: cancelled, never allocated)."""
+    from taskupdate_ros.nodes import task_status
+    from taskupdate_ros.nodes.injector import Injector
+    from taskupdate_ros.nodes.monitor import Monitor
+    from taskupdate_ros.security import load_security
+    from taskupdate_ros.transport.dds import DdsTransport
+
+    procs = start_robots(str(PAPER), IDS, env, tmp_path, 0.2, "token", wait_at_step=SC.new_task.after_steps,
+                         extra=["--startup-grace", str(GRACE)])
+    t = DdsTransport("test_cancel_queued", domain_id=int(env["ROS_DOMAIN_ID"]))
     try:
-        big = [*SC.new_task.subtasks, *EXTRA, *MORE]
-        out = cli("inject", "--robots", "3", "--when-waiting", "--discovery-timeout", "60", "--task-id", "big",
-                  *big, env=env)
-        assert out.returncode == 0, out.stderr
-        out = cli("inject", "--robots", "3", "--task-id", "later", "F(room5 & scan)", env=env)
-        assert out.returncode == 0, out.stderr
-        rows = status(env)
-        assert rows["later"]["state"] == "queued" and rows["later"]["position"] == 1, rows.get("later")
+        sec = load_security(member="operator")
+        mon = Monitor(t, security=sec, max_events=500)
+        inj = Injector(t, sender="operator", security=sec)
+
+        def spin_until(fn, timeout, what):
+            end = time.monotonic() + timeout
+            while not fn():
+                assert time.monotonic() < end and all(p.poll() is None for p in procs), what
+                t.spin(timeout=0.1)
+
+        def about(tid):
+            return [e for e in mon.all_events if e.get("task_id") == tid
+                    or (e.get("details") or {}).get("task_id") == tid]
+
+        spin_until(lambda: inj.sequencer and len(mon.robots) == 3, 60, "three robots and the log's leader")
+        started = time.monotonic()
+        inj.publish(list(SC.new_task.subtasks), task_id="first")
+        inj.publish(["F(room5 & scan)"], task_id="later")
+        spin_until(lambda: all("later" in (mon.robots[r].get("queued") or []) for r in IDS), 30,
+                   "the second task in every robot's queue")
+        row = task_status.status(mon.robots, mon.allocations, mon.tasks, "later")["tasks"][0]
+        assert row["state"] == "queued" and row["position"] == 1, row
         out = cli("cancel", "later", "--robots", "3", env=env)
         assert out.returncode == 0, out.stdout + out.stderr
-        assert sum("dropped the task from its queue" in ln for ln in out.stdout.splitlines()) == 3, out.stdout
-        wait_until(lambda: status(env)["big"]["state"] in ("executing", "cycling", "allocated", "unassignable"),
-                   180, "the big task's allocation")
-        time.sleep(3)
+        lines = out.stdout.splitlines()
+        assert lines[0] == "cancelled later", out.stdout
+        assert sum("dropped the task from its queue" in ln for ln in lines) == 3, out.stdout
+        # the precondition held through the cancel: nothing of the first task was allocated yet (it is queued for real)
+        assert time.monotonic() - started < GRACE, "the cancel came after the grace: the test proves nothing"
+        kinds = {e["kind"] for e in mon.all_events}
+        assert "token_started" not in kinds and "allocation_committed" not in kinds, sorted(kinds)
+        spin_until(lambda: "first" in mon.allocations, GRACE + 90, "the first task's allocation")
+        t.spin(timeout=5.0)
+        assert "later" not in mon.allocations
+        bad = [e for e in about("later") if e["kind"] in ("token_started", "token_passed", "allocation_published",
+                                                         "allocation_committed", "tables_ready")]
+        assert not bad, bad[:3]
+        assert all("later" not in (mon.robots[r].get("allocated") or []) for r in IDS)
         rows = status(env)
         assert rows["later"]["state"] == "cancelled" and rows["later"]["allocated_at"] is None, rows["later"]
+        assert rows["later"]["holders"] == {} and rows["first"]["state"] != "cancelled", rows
         out = cli("cancel", "later", "--robots", "3", env=env)
-        assert out.returncode == 2 and "cancelled" in out.stderr
+        assert out.returncode == 2 and len(out.stderr.strip().splitlines()) == 1 and "cancelled" in out.stderr
     finally:
+        t.shutdown()
         stop_processes(procs)

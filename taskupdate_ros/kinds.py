@@ -26,7 +26,10 @@ from contextlib import contextmanager
 from dataclasses import dataclass
 
 MAX_MESSAGE_BYTES = 1_000_000  # one robot's tables at m = 16 (the largest message) stay below this
-ROLES = ("robot", "operator", "body")  # the team file's roles (security/keys.py checks a member's against these)
+ROLES = ("robot", "operator", "supervisor", "body")  # the team file's roles (security/keys.py checks a member's)
+# roles whose members may cancel any operator's task (an operator: only the tasks it injected); the committed log's
+# ledger holds the team file's members of these roles (security.keys.Team.cancellers, consensus.LedgerLimits)
+CANCEL_ANY = frozenset({"supervisor"})
 # the nodes that receive messages (each binds one callback per kind whose ``handlers`` name it)
 HANDLERS = ("robot", "monitor", "injector", "consensus", "executor", "body")
 RELIABILITY = ("reliable", "best_effort")
@@ -176,6 +179,7 @@ class KindRegistry(Mapping[str, MessageKind]):
 
 
 _ROBOT = frozenset({"robot"})
+_OPERATORS = frozenset({"operator", "supervisor"})  # (a supervisor is an operator with the cancel right)
 
 # In the order a robot subscribes (see KindRegistry).  QoS: late joiners (a restarted robot, `taskupdate watch`,
 # `ros2 topic echo`) catch up on the durable kinds; a volatile kind is never replayed.
@@ -197,7 +201,7 @@ KINDS = KindRegistry((
     MessageKind(
         # deep enough that a flood (2,000 tasks in a second) reaches the sequencer whole, so every task it does
         # not admit is rejected visibly rather than lost in a reader's history
-        "new_task", "new_task", QosProfile("reliable", "transient_local", 4096), frozenset({"robot", "operator"}),
+        "new_task", "new_task", QosProfile("reliable", "transient_local", 4096), _ROBOT | _OPERATORS,
         ("robot", "monitor"),
         "task_id, LTL `subtasks`, optional `mode` (an id stands for one content for the life of the team: another "
         "content under a known id is refused, `task_rejected` with `conflict`); `origin` on a re-allocation "
@@ -258,11 +262,11 @@ KINDS = KindRegistry((
         "`progress`, `reason`), signed by the member `<robot_id>.body`", per_robot=True),
     MessageKind(
         # an operator's request; durable so a robot that starts while `taskupdate cancel` runs still gets it
-        "cancel", "cancel", QosProfile("reliable", "transient_local", 64), frozenset({"operator"}), ("robot",),
+        "cancel", "cancel", QosProfile("reliable", "transient_local", 64), _OPERATORS, ("robot",),
         "`task_id`, `cancel_id`, optional `subtasks` (absent: the whole task): an operator withdraws a task or some "
-        "of its sub-tasks (`taskupdate cancel`, the dashboard); a team with a team file decides it in its "
-        "committed log (nodes/team_log.py), every robot applies it once (nodes/cancellation.py) and answers "
-        "`task_cancelled` or `cancel_refused`"),
+        "of its sub-tasks (`taskupdate cancel`, the dashboard): its own task, any task for a `supervisor`; a team "
+        "with a team file decides it in its committed log (nodes/team_log.py), every robot applies it once "
+        "(nodes/cancellation.py) and answers `task_cancelled` or `cancel_refused`"),
 ))
 
 

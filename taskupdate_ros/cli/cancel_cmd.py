@@ -2,7 +2,8 @@
 
 Signed by an operator (the keystore's ``operator`` key, ``--as ID``, or ``--key F --team F``).  Waits until every
 robot heard from acknowledged the cancel and prints, per robot, what it dropped and its new cost; exit 0.  A task
-no robot knows, or one that is finished (every sub-task complete, already cancelled), is one line and exit 2; no
+no robot knows, one that is finished (every sub-task complete, already cancelled), or one the signer may not cancel
+(another operator's task, and the signer is no ``supervisor``: the team's log refuses it) is one line and exit 2; no
 acknowledgement within ``--timeout`` is exit 1."""
 
 from __future__ import annotations
@@ -58,6 +59,9 @@ def describe(acks: dict[str, dict[str, Any]]) -> list[str]:
             how = "re-planned" if d.get("replanned") else "same route"
             lines.append(f"{rid} dropped sub-task(s) {d['dropped']}: cost {_cost(d.get('cost_before'))} -> "
                          f"{_cost(d.get('cost_after'))} ({how})")
+        elif d.get("state") in ("queued", "pricing") and d.get("whole") is False:
+            lines.append(f"{rid}: withdrew sub-task(s) {d.get('subtasks')} from the task it has "
+                         f"{'queued' if d['state'] == 'queued' else 'priced'}: allocated without them")
         elif d.get("state") in ("queued", "pricing"):
             lines.append(f"{rid}: dropped the task from its {'queue' if d['state'] == 'queued' else 'pricing'}")
         else:

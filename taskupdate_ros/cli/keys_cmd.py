@@ -15,7 +15,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     init.add_argument("--out", required=True, metavar="DIR",
                       help="keystore directory (created; existing keys are not overwritten)")
     init.add_argument("--operator", action="append", default=None, metavar="ID",
-                      help="an operator who may inject tasks (repeatable; default: operator)")
+                      help="an operator who may inject tasks and cancel its own (repeatable; default: operator)")
+    init.add_argument("--supervisor", action="append", default=[], metavar="ID",
+                      help="an operator who may also cancel any operator's task (role supervisor; repeatable)")
     init.add_argument("--bodies", action="store_true",
                       help="also a key per robot's body, <robot_id>.body (role body: answers that robot's steps on "
                            "the topic interface; docs/EXECUTION.md)")
@@ -38,17 +40,18 @@ def run(args: argparse.Namespace) -> int:
     scenario = load_scenario(args.scenario)
     operators = args.operator or ["operator"]
     out = Path(args.out)
-    clash = sorted(set(scenario.robot_ids) & set(operators))
+    supervisors = list(args.supervisor)
+    clash = sorted(set(scenario.robot_ids) & set(operators + supervisors) | set(operators) & set(supervisors))
     if clash:
-        raise TaskUpdateError(f"keys init: {clash} named both as robot and operator")
+        raise TaskUpdateError(f"keys init: {clash} named twice (robot, operator, supervisor)")
     bodies = [f"{r}.body" for r in scenario.robot_ids] if args.bodies else []
-    existing = [p.name for p in [out / TEAM_FILE, *(out / f"{i}{KEY_SUFFIX}" for i in [*scenario.robot_ids,
-                                                                                     *operators, *bodies])]
-                if p.exists()]
+    members = [*scenario.robot_ids, *operators, *supervisors, *bodies]
+    existing = [p.name for p in [out / TEAM_FILE, *(out / f"{i}{KEY_SUFFIX}" for i in members)] if p.exists()]
     if existing:
         raise TaskUpdateError(f"keys init: {out} already holds {', '.join(existing)}; choose another --out")
-    team = write_keystore(out, scenario.robot_ids, operators, bodies)
+    team = write_keystore(out, scenario.robot_ids, operators, bodies, supervisors)
     print(f"keys: {len(team.members)} members ({len(scenario.robot_ids)} robots, {len(operators)} operator(s)"
+          f"{f', {len(supervisors)} supervisor(s)' if supervisors else ''}"
           f"{f', {len(bodies)} bodies' if bodies else ''}); "
           f"team file {out / TEAM_FILE}, private keys {out}/<id>{KEY_SUFFIX} (mode 0600: copy each to its robot only)")
     return 0

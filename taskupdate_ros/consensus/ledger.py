@@ -35,6 +35,9 @@ class LedgerLimits:
     total: int = 128  # open tasks in all
     max_tasks: int = 10_000  # task ids remembered for the team's life (then: a new team epoch)
     max_chars: int = 8_000_000  # characters of sub-task text in all those tasks (a snapshot stays under 16 M)
+    # operators who may cancel any operator's task (the team file's supervisors: security.keys.Team.cancellers);
+    # anyone else cancels only the tasks it injected
+    cancel_any: frozenset[str] = frozenset()
 
 
 @dataclass(frozen=True)
@@ -54,7 +57,9 @@ class Task:
     alloc_index: int = 0
     origin: Reallocate | None = None
     moved: set[int] = field(default_factory=set)  # sub-tasks re-allocated away from their robot
-    cancelled: set[int] = field(default_factory=set)  # sub-tasks of an allocated task its operator cancelled
+    # sub-tasks its operator (or a supervisor) cancelled: while it was queued (never assigned by its allocation: the
+    # robots price it without them, and withdraw them from an allocation priced before) or once allocated
+    cancelled: set[int] = field(default_factory=set)
 
     def to_dict(self) -> dict[str, Any]:
         return {"admit": self.admit.to_dict(), "index": self.index, "status": self.status,
@@ -176,6 +181,9 @@ class TeamLedger:
             return Outcome(i, "refused", c.task_id, f"allocation names robots not in the team: {strangers[:3]}")
         self._close(t, ALLOCATED)
         t.alloc, t.alloc_index = c, i
+        if t.cancelled:  # (cancelled while queued: whoever alpha names for them, nobody holds them)
+            return Outcome(i, "allocated", c.task_id, f"without the cancelled sub-task(s) "
+                           f"{','.join(map(str, sorted(t.cancelled)))}")
         return Outcome(i, "allocated", c.task_id)
 
     def _lost(self, i: int, c: DeclareLost) -> Outcome:
@@ -208,24 +216,32 @@ class TeamLedger:
         return out
 
     def _cancel(self, i: int, c: Cancel) -> Outcome:
-        """A queued task is cancelled whole; an allocated one, whole or the sub-tasks named (reason: the
-        sub-tasks withdrawn now, e.g. "0,2"); what is cancelled already, moved away or out of range: noop."""
+        """A queued task whole (reason ``queued``) or the sub-tasks named (``queued:0,2``: its allocation assigns
+        them to nobody); an allocated one whole or the sub-tasks named (reason: those withdrawn now, ``0,2``).
+        Only by the task's operator or a member of ``limits.cancel_any``; what is cancelled already, moved away or
+        out of range: noop with the reason."""
         t = self.tasks.get(c.task_id)
-        if t is None or t.admit.operator != c.operator:
-            return Outcome(i, "noop", c.task_id, f"{c.operator} has no task {c.task_id}")
-        m = len(t.admit.subtasks)
-        if t.status == OPEN:
-            if c.subtasks and set(c.subtasks) != set(range(m)):
-                return Outcome(i, "noop", c.task_id, f"task {c.task_id} is queued: cancel it whole, or its sub-tasks "
-                               "once it is allocated")
-            self._close(t, CANCELLED)
-            return Outcome(i, "cancelled", c.task_id, "queued")
+        if t is None:
+            return Outcome(i, "noop", c.task_id, f"the team has no task {c.task_id}")
+        if t.admit.operator != c.operator and c.operator not in self.limits.cancel_any:
+            return Outcome(i, "noop", c.task_id, f"{c.operator} may not cancel {c.task_id}: it was injected by "
+                           f"{t.admit.operator}, and only its operator or a supervisor may cancel it")
         if t.status == CANCELLED:
             return Outcome(i, "noop", c.task_id, f"task {c.task_id} is already cancelled")
+        m = len(t.admit.subtasks)
         bad = [s for s in c.subtasks if s >= m]
         if bad:
             return Outcome(i, "noop", c.task_id, f"task {c.task_id} has no sub-task {bad[0]} (it has {m})")
         want = set(c.subtasks) if c.subtasks else set(range(m))
+        if t.status == OPEN:
+            if want | t.cancelled >= set(range(m)):
+                self._close(t, CANCELLED)
+                return Outcome(i, "cancelled", c.task_id, "queued")
+            now = sorted(want - t.cancelled)
+            if not now:
+                return Outcome(i, "noop", c.task_id, f"sub-tasks {sorted(want)} of {c.task_id} are already cancelled")
+            t.cancelled.update(now)
+            return Outcome(i, "cancelled", c.task_id, "queued:" + ",".join(map(str, now)))
         now = sorted(want - t.cancelled - t.moved)
         if not now:
             return Outcome(i, "noop", c.task_id, f"sub-tasks {sorted(want)} of {c.task_id} are cancelled or "

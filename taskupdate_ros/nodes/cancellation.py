@@ -47,7 +47,7 @@ class CancelOutcome:
 
     task_id: str
     status: str  # "cancelled" | "refused"
-    reason: str = ""  # refused: "unknown" | "finished" | "already cancelled" | "rejected" | "not allocated"
+    reason: str = ""  # refused: "unknown" | "finished" | "already cancelled" | "rejected" | "not permitted"
     detail: str = ""
     state: str = ""  # where the task stood here: queued | pricing | allocated | unknown
     subtasks: list[int] = field(default_factory=list)  # the sub-tasks withdrawn (all of them for a whole task)
@@ -56,9 +56,11 @@ class CancelOutcome:
     cost_after: float | None = None
     replanned: bool = False
     deferred: str | None = None  # the task being priced here: the behaviour changes once it is allocated
+    whole: bool = True  # the whole task (False: some of its sub-tasks)
 
     def details(self) -> dict[str, Any]:
         return {"reason": self.reason, "state": self.state, "subtasks": self.subtasks, "dropped": self.dropped,
+                "whole": self.whole,
                 "cost_before": self.cost_before, "cost_after": self.cost_after, "replanned": self.replanned,
                 **({"deferred": self.deferred} if self.deferred else {})}
 
@@ -226,9 +228,9 @@ def apply_cancel(node: Any, task_id: str, subtasks: list[int] | None) -> CancelO
     if rec is None or rec.state == TaskState.UNKNOWN:
         if node._content_of(task_id) is None:
             return CancelOutcome(task_id, "refused", "unknown", f"{node.robot_id} knows no task {task_id}")
-        if wanted is not None:
-            return CancelOutcome(task_id, "refused", "not allocated", f"task {task_id} is not allocated yet: "
-                                 "cancel the whole task, or its sub-tasks once it is allocated", state="queued")
+        if wanted is not None:  # admitted, not delivered here yet: priced without them once it is
+            reg.note(task_id, wanted)
+            return CancelOutcome(task_id, "cancelled", state="queued", subtasks=wanted, whole=False)
         from taskupdate_ros.nodes.tasks import TaskRecord  # admitted, not delivered here yet: never run it
 
         book.add(TaskRecord(task_id, [], 0.0, "?", runner.mode, state=TaskState.DONE))
@@ -248,9 +250,15 @@ def apply_cancel(node: Any, task_id: str, subtasks: list[int] | None) -> CancelO
 def _cancel_unallocated(node: Any, rec: Any, wanted: list[int] | None) -> CancelOutcome:
     """Not allocated yet: the whole task leaves the queue (or its pricing is abandoned); never allocated here."""
     book, runner, reg, task_id, m = node.book, node.runner, node.cancels, rec.task_id, len(rec.subtasks)
-    if wanted is not None and len(wanted) < m:
-        return CancelOutcome(task_id, "refused", "not allocated", f"task {task_id} is not allocated yet: "
-                             "cancel the whole task, or its sub-tasks once it is allocated", state="queued")
+    state = "pricing" if book.current == task_id else "queued"
+    if wanted is not None and set(wanted) | set(reg.cancelled_subtasks(task_id, m)) != set(range(m)):
+        if set(wanted) <= set(reg.cancelled_subtasks(task_id, m)):
+            return CancelOutcome(task_id, "refused", "already cancelled", f"sub-tasks {wanted} of {task_id} are "
+                                 f"already cancelled on {node.robot_id}", state=state)
+        # some of a queued task's sub-tasks: its tables leave them out (mask_tables), so its allocation assigns them
+        # to nobody; tables priced before (the token already travelling) are withdrawn from at adoption
+        reg.note(task_id, wanted)
+        return CancelOutcome(task_id, "cancelled", state=state, subtasks=list(wanted), whole=False)
     state = "queued"
     if book.current == task_id:
         state = "pricing"
@@ -267,12 +275,14 @@ def _cancel_unallocated(node: Any, rec: Any, wanted: list[int] | None) -> Cancel
     return CancelOutcome(task_id, "cancelled", state=state, subtasks=list(range(m)))
 
 
-def _cancel_allocated(node: Any, rec: Any, wanted: list[int] | None) -> CancelOutcome:
-    """Allocated: the sub-tasks are withdrawn from whoever holds them; their holders re-plan without them."""
+def _cancel_allocated(node: Any, rec: Any, wanted: list[int] | None, again: bool = False) -> CancelOutcome:
+    """Allocated: the sub-tasks are withdrawn from whoever holds them; their holders re-plan without them.
+    ``again``: sub-tasks cancelled while the task was queued, withdrawn from the allocation just adopted."""
     runner, reg, task_id, m = node.runner, node.cancels, rec.task_id, len(rec.subtasks)
     withdraw = set(range(m)) if wanted is None else set(wanted)
     done = reg.completed.get(task_id, set())
-    if withdraw <= done or reg.cancelled_subtasks(task_id, m) and withdraw <= set(reg.cancelled_subtasks(task_id, m)):
+    if not again and (withdraw <= done or reg.cancelled_subtasks(task_id, m)
+                      and withdraw <= set(reg.cancelled_subtasks(task_id, m))):
         why = "finished" if withdraw <= done else "already cancelled"
         return CancelOutcome(task_id, "refused", why, f"sub-tasks {sorted(withdraw)} of {task_id} are {why} on "
                              f"{node.robot_id}", state="allocated")
@@ -283,7 +293,8 @@ def _cancel_allocated(node: Any, rec: Any, wanted: list[int] | None) -> CancelOu
             node.ledger.revoke({"task_id": task_id, "robot": robot, "subtasks": sorted(gone)})
     reg.note(task_id, WHOLE if wanted is None or withdraw == set(range(m)) else sorted(withdraw))
     dropped = sorted(mine_before & withdraw)
-    out = CancelOutcome(task_id, "cancelled", state="allocated", subtasks=sorted(withdraw), dropped=dropped)
+    out = CancelOutcome(task_id, "cancelled", state="allocated", subtasks=sorted(withdraw), dropped=dropped,
+                        whole=withdraw == set(range(m)))
     if not dropped:
         out.cost_before = out.cost_after = remaining_cost(node.planner)
         return out
@@ -300,6 +311,40 @@ def _cancel_allocated(node: Any, rec: Any, wanted: list[int] | None) -> CancelOu
     else:
         out.cost_before = out.cost_after = remaining_cost(planner)
     return out
+
+
+def withdraw_cancelled(node: Any, task_id: str) -> CancelOutcome | None:
+    """After adopting ``task_id``'s allocation: the sub-tasks cancelled while it was queued that the allocation still
+    assigns to someone (priced before the cancel) are withdrawn from their holders, as for an allocated task (the
+    holder here re-plans without them).  None: nothing to withdraw."""
+    reg: Cancellations = node.cancels
+    rec = node.book.get(task_id)
+    if rec is None or rec.allocation is None or task_id not in reg.cancelled or reg.whole(task_id):
+        return None
+    cut = set(reg.cancelled_subtasks(task_id, len(rec.subtasks)))
+    assigned = {j for held in rec.allocation["assignments"].values() for j in held}
+    if not cut & assigned:
+        return None
+    return _cancel_allocated(node, rec, sorted(cut & assigned), again=True)
+
+
+def mask_tables(node: Any, rec: Any, tables: Any) -> Any:
+    """``tables`` for ``rec`` with its cancelled sub-tasks infeasible (ζ_j = 0, no subset holding one), so the
+    token and the team allocation assign them to nobody (every robot masks the same: they are the tables it signs
+    and publishes).  Costs of the other subsets are unchanged: Γ(S) does not depend on the sub-tasks outside S."""
+    m = len(rec.subtasks)
+    cut = set(node.cancels.cancelled_subtasks(rec.task_id, m))
+    if not cut or tables.m != m:
+        return tables
+    masked = dataclasses.replace(tables, zeta=[0 if j in cut else z for j, z in enumerate(tables.zeta)],
+                                 costs={s: c for s, c in tables.costs.items() if not s & cut})
+    names = {f.name for f in dataclasses.fields(tables)}
+    for k, val in vars(tables).items():  # (failures, priced_ahead: set on the instance by synthesis)
+        if k not in names:
+            setattr(masked, k, val)
+    for j in cut:
+        rec.reasons[j] = "cancelled by its operator while queued"
+    return masked
 
 
 # ------------------------------------------------------------------------------------------ completion
@@ -401,13 +446,13 @@ def satisfied_components(node: Any) -> frozenset[tuple[str, int]]:
     return out
 
 
-def _latest(book: TaskBook) -> list[Any]:
-    """The latest REPORTED_TASKS records by arrival, besides the queue and tokens-only records (no sort of every
-    record at every heartbeat)."""
+def _latest(book: TaskBook, reg: Cancellations) -> list[Any]:
+    """The latest REPORTED_TASKS records by arrival, besides the queue (but for queued tasks with cancelled
+    sub-tasks) and tokens-only records (no sort of every record at every heartbeat)."""
     queued = set(book.queue)
     recs = []
     for rec in reversed(book.records.values()):
-        if rec.state != TaskState.UNKNOWN and rec.task_id not in queued:
+        if rec.state != TaskState.UNKNOWN and (rec.task_id not in queued or rec.task_id in reg.cancelled):
             recs.append(rec)
             if len(recs) == REPORTED_TASKS:
                 break
@@ -434,7 +479,7 @@ def task_report(node: Any) -> list[dict[str, Any]]:
     claim(planner, runner.current_task_of_behaviour)
     satisfied = satisfied_components(node)
     out: list[dict[str, Any]] = []
-    for rec in _latest(node.book):
+    for rec in _latest(node.book, reg):
         tid = rec.task_id
         entry: dict[str, Any] = {"task_id": tid, "state": _state_here(node, rec)}
         if rec.injected_at and rec.allocation is None:
@@ -458,10 +503,18 @@ def task_report(node: Any) -> list[dict[str, Any]]:
     return out
 
 
+def committed_subtasks(reason: str) -> list[int] | None:
+    """The sub-tasks a committed cancel withdrew, from its outcome's reason (consensus.ledger): ``queued`` (the whole
+    queued task) -> None; ``queued:0,2`` (some of a queued task's) or ``0,2`` (of an allocated one) -> [0, 2]."""
+    if reason == "queued":
+        return None
+    return [int(j) for j in reason.removeprefix("queued:").split(",") if j]
+
+
 def refusal_code(ledger_reason: str) -> str:
     """The acknowledgement's ``reason`` code for a cancel the committed log refused (consensus.ledger's text)."""
     if "already cancelled" in ledger_reason or "cancelled or re-allocated already" in ledger_reason:
         return "already cancelled"
-    if "is queued" in ledger_reason:
-        return "not allocated"
-    return "unknown"  # "X has no task T" (unknown, or not that operator's), "T has no sub-task j"
+    if "may not cancel" in ledger_reason:
+        return "not permitted"  # another operator's task, and the sender is no supervisor
+    return "unknown"  # "the team has no task T", "T has no sub-task j"

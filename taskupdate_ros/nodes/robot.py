@@ -158,6 +158,7 @@ class RobotNode:
                                  clock=transport.monotonic, worker=transport.run_in_worker, event=self.event,
                                  on_error=self._internal_error, publish_state=self._publish_state,
                                  wait_at_step=wait_at_step)
+        self.runner.adjust_tables = lambda rec, tables: cancellation.mask_tables(self, rec, tables)
         # the team's decisions: with a team file, the quorum-committed log (nodes/team_log.py); without one
         # (insecure, nobody to count a majority of) the sequencer's task order (nodes/task_order.py)
         team = self._team_robots()
@@ -174,7 +175,8 @@ class RobotNode:
             self.order = TeamLog(ctx, transport, self.codec, team, store,
                                  namespace=namespace, deliver=self._on_new_task, adopt=self._adopt_committed,
                                  limits=admission, tick_period=max(0.02, min(0.1, self.step_period / 2)),
-                                 on_cancel=self._committed_cancel)
+                                 on_cancel=self._committed_cancel,
+                                 cancel_any=self.codec.team.cancellers() if self.codec.team is not None else ())
             self.runner.may_start = self.order.settled
         else:
             self.order = TaskOrder(ctx, self._on_new_task, self.runner.is_done, admission, soon=transport.call_soon)
@@ -746,7 +748,7 @@ class RobotNode:
             except ContentPending as exc:
                 self._hold("allocation", msg, text, str(exc), exc.missing)
                 return
-            self.runner.on_allocation(msg, text)
+            self._adopt_allocation(msg, text)
             return
         if rec.allocation is None:
             try:
@@ -763,7 +765,18 @@ class RobotNode:
                 return
         elif isinstance(self.order, TeamLog):
             return  # the committed allocation is adopted; any other message for it is not a decision
+        self._adopt_allocation(msg, text)
+
+    def _adopt_allocation(self, msg: dict[str, Any], text: str | None) -> None:
+        """Adopt an allocation (the task runner), then withdraw the sub-tasks cancelled while the task was queued
+        that it still assigns (priced before the cancel: nodes/cancellation.py ``withdraw_cancelled``)."""
         self.runner.on_allocation(msg, text)
+        out = cancellation.withdraw_cancelled(self, msg["task_id"])
+        if out is not None and out.dropped:
+            self.event("cancel_applied", f"{self.robot_id} dropped the sub-tasks {out.dropped} of {out.task_id}, "
+                       f"cancelled while it was queued, from its allocation: cost {out.cost_before} -> "
+                       f"{out.cost_after}", task_id=out.task_id, subtasks=out.dropped, cost_before=out.cost_before,
+                       cost_after=out.cost_after)
 
     def _check_executable(self, rec: TaskRecord, msg: dict[str, Any]) -> None:
         """An allocation that gives me a set my own tables have no behaviour for is rejected before adoption."""
@@ -789,7 +802,7 @@ class RobotNode:
         if isinstance(self.order, TeamLog):  # my allocation as the last holder: a proposal like anyone's
             self.order.offer_allocation(msg, text)
             return
-        self._handle("allocation", self.runner.on_allocation, msg, text)
+        self._handle("allocation", self._adopt_allocation, msg, text)
 
     def _adopt_committed(self, msg: dict[str, Any], text: str, inherited: bool | None) -> None:
         """The allocation the team's log committed for a task: every robot adopts this one.  ``inherited``: it
@@ -798,7 +811,7 @@ class RobotNode:
         rec = self.book.get(msg["task_id"])
         if rec is not None:
             rec.inherited = inherited
-        self._handle("allocation", self.runner.on_allocation, msg, text)
+        self._handle("allocation", self._adopt_allocation, msg, text)
         rec = self.book.get(msg["task_id"])
         if rec is not None and rec.inherited is None:
             rec.inherited = inherited
@@ -975,7 +988,7 @@ class RobotNode:
                            task_id=c.task_id, cancel_id=c.cancel_id, operator=c.operator,
                            reason=cancellation.refusal_code(out.reason), detail=out.reason, decided_by="log")
             return
-        subs = None if out.reason == "queued" else [int(j) for j in out.reason.split(",") if j]
+        subs = cancellation.committed_subtasks(out.reason)
         if inherited:
             try:
                 self._apply_cancel(c.task_id, subs)

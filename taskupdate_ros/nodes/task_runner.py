@@ -45,6 +45,8 @@ class TaskRunner:
         self.wait_at_step = wait_at_step  # hold (status "waiting") after that many steps until a task arrives
         self.status = "executing"
         self.may_start: Callable[[], bool] = lambda: True  # (the committed log: not while it replays the disk)
+        # tables as computed -> as used and published (cancellation.mask_tables: cancelled sub-tasks infeasible)
+        self.adjust_tables: Callable[[TaskRecord, RobotTables], RobotTables] = lambda rec, tables: tables
         self.current_task_of_behaviour: str | None = None
         self.last_prefix_complete = False
 
@@ -148,7 +150,7 @@ class TaskRunner:
             self.event("synthesis_failed", f"{self.robot_id} could not compute tables for {tid}: {err!r}; "
                        "it passes the token without taking a sub-task and keeps its behaviour", "error", task_id=tid)
         else:
-            rec.tables = tables
+            rec.tables = tables = self.adjust_tables(rec, tables)
             for j, why in sorted(getattr(tables, "failures", {}).items()):
                 rec.reasons[j] = why
                 self.event("subtask_over_budget", f"{self.robot_id}: {why}: infeasible for it in {tid}", "warning",

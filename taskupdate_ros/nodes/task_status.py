@@ -132,7 +132,8 @@ def task_row(tid: str, robots: Mapping[str, Mapping[str, Any]], allocations: Map
     whole = any(e.get("state") == "cancelled" for e in reports.values())
     if alloc is None:
         if formulas:
-            row["subtasks"] = [{"index": j, "formula": f, "robot": None, "state": "cancelled" if whole else "pending",
+            row["subtasks"] = [{"index": j, "formula": f, "robot": None,
+                                "state": "cancelled" if whole or j in cancelled else "pending",
                                 "reason": None} for j, f in enumerate(formulas)]
         if whole:
             row["state"] = "cancelled"

@@ -80,7 +80,7 @@ class TeamLog(Duty):
     def __init__(self, ctx: NodeContext, transport: Transport, codec: messages.Codec, team: Sequence[str],
                  storage: Storage, *, namespace: str, deliver: Deliver, adopt: Adopt,
                  limits: AdmissionLimits | None = None, tick_period: float = 0.1,
-                 on_cancel: OnCancel | None = None) -> None:
+                 on_cancel: OnCancel | None = None, cancel_any: Sequence[str] = ()) -> None:
         super().__init__(ctx)
         self.codec = codec
         self.deliver = deliver
@@ -105,7 +105,8 @@ class TeamLog(Duty):
         self._settled = False
         self.node = ConsensusNode(transport, codec, self.robot_id, self.team, storage, namespace=namespace,
                                   tick_period=tick_period,
-                                  limits=LedgerLimits(per_operator=self.limits.per_operator, total=self.limits.total),
+                                  limits=LedgerLimits(per_operator=self.limits.per_operator, total=self.limits.total,
+                                                      cancel_any=frozenset(cancel_any)),
                                   on_commit=self._on_commit, on_restore=self._restore, subscribe=False,
                                   logger=transport.logger)
 
@@ -339,6 +340,10 @@ class TeamLog(Duty):
             if t.status == CANCELLED:
                 continue
             self._deliver_task(tid, t.admit, t.origin, t.index, t.index <= self.node.joined_at_commit)
+            if t.cancelled and t.status != ALLOCATED and self.on_cancel is not None:  # (before its tables are here)
+                self.on_cancel(Cancel(tid, t.admit.operator, tuple(sorted(t.cancelled))),
+                               Outcome(t.index, "cancelled", tid, "queued:" + ",".join(map(str, sorted(t.cancelled)))),
+                               True)
             if t.status == ALLOCATED and t.alloc is not None:
                 self._adopt(t.alloc, t.alloc_index <= self.node.joined_at_commit)  # (a snapshot or the disk)
                 if t.cancelled and self.on_cancel is not None:  # withdrawn since: still withdrawn here

@@ -9,8 +9,10 @@ A **team file** (YAML, public, safe to share) lists every member, its role and i
 
 A **private key file** (``<id>.key``, PEM PKCS#8, mode 0600) holds one member's private key.  A
 **keystore** is a directory with ``team.yaml`` and one ``<id>.key`` per member (``taskupdate keys init``);
-a deployment copies to each robot only its own key and the team file.  Roles: ``robot`` (may send every
-message type) and ``operator`` (may only inject tasks: ``new_task``).
+a deployment copies to each robot only its own key and the team file.  Roles (``kinds.ROLES``; which kinds each
+may sign: ``kinds.KINDS``): ``robot`` (every kind a robot sends), ``operator`` (injects tasks and cancels its own:
+``new_task``, ``cancel``), ``supervisor`` (an operator that may also cancel every operator's task:
+``kinds.CANCEL_ANY``) and ``body`` (a robot's body: ``step_feedback``).
 """
 
 from __future__ import annotations
@@ -32,7 +34,7 @@ from cryptography.hazmat.primitives import serialization
 from cryptography.hazmat.primitives.asymmetric.ed25519 import Ed25519PrivateKey, Ed25519PublicKey
 
 from taskupdate_ros.errors import TaskUpdateError
-from taskupdate_ros.kinds import ROLES  # the roles a message kind may be signed by (kinds.py)
+from taskupdate_ros.kinds import CANCEL_ANY, ROLES  # the roles a message kind may be signed by (kinds.py)
 
 TEAM_FILE = "team.yaml"
 KEY_SUFFIX = ".key"
@@ -83,6 +85,10 @@ class Team:
 
     def robots(self) -> list[str]:
         return sorted(m.id for m in self.members.values() if m.role == "robot")
+
+    def cancellers(self) -> frozenset[str]:
+        """The members whose role may cancel any operator's task (``kinds.CANCEL_ANY``: supervisors)."""
+        return frozenset(m.id for m in self.members.values() if m.role in CANCEL_ANY)
 
     def identify(self, private_key: Ed25519PrivateKey) -> str | None:
         """The member whose public key matches ``private_key``."""
@@ -150,10 +156,12 @@ class Team:
 
 
 def generate_team(robots: Iterable[str], operators: Iterable[str] = ("operator",),
-                  bodies: Iterable[str] = ()) -> tuple[Team, dict[str, Ed25519PrivateKey]]:
-    """A fresh team: one new key pair per member (in memory); ``bodies``: member ids of role body."""
+                  bodies: Iterable[str] = (),
+                  supervisors: Iterable[str] = ()) -> tuple[Team, dict[str, Ed25519PrivateKey]]:
+    """A fresh team: one new key pair per member (in memory); ``bodies``, ``supervisors``: member ids of those
+    roles."""
     team, keys = Team(), {}
-    for role, ids in (("robot", robots), ("operator", operators), ("body", bodies)):
+    for role, ids in (("robot", robots), ("operator", operators), ("supervisor", supervisors), ("body", bodies)):
         for mid in ids:
             if mid in team.members:
                 raise KeyError_(f"member {mid!r} is listed twice")
@@ -208,11 +216,12 @@ def check_folder(d: Path, what: str) -> None:
 
 
 def write_keystore(out: str | os.PathLike[str], robots: Iterable[str],
-                   operators: Iterable[str] = ("operator",), bodies: Iterable[str] = ()) -> Team:
+                   operators: Iterable[str] = ("operator",), bodies: Iterable[str] = (),
+                   supervisors: Iterable[str] = ()) -> Team:
     """``out/team.yaml`` and ``out/<id>.key`` (0600) for every member; ``out`` is created (mode 0700)."""
     d = Path(out)
     d.mkdir(parents=True, exist_ok=True, mode=0o700)
-    team, keys = generate_team(robots, operators, bodies)
+    team, keys = generate_team(robots, operators, bodies, supervisors)
     for mid, key in keys.items():
         write_private_key(d / f"{mid}{KEY_SUFFIX}", key)
     team.dump(d / TEAM_FILE)

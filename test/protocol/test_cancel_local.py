@@ -259,3 +259,124 @@ def test_a_cancellation_still_holds_after_its_holder_restarts():
         ledger = team.nodes[r].order.ledger
         assert ledger.task(tid).cancelled == {1}
         assert all(1 not in team.nodes[r].assigned(t) for t in team.nodes[r].book.records), r
+
+
+def _injector(team: LocalTeam, member: str):
+    from helpers.local_team import NS
+
+    from taskupdate_ros.nodes.injector import Injector
+    from taskupdate_ros.transport.local import LocalTransport
+
+    return Injector(LocalTransport(member, team.bus), NS, security=team.security(member, role="operator"))
+
+
+def test_a_partial_cancel_of_a_queued_task_is_allocated_without_those_sub_tasks_also_after_a_restart():
+    """A second task waits queued behind the paper's; its sub-task 1 is cancelled there (committed while queued:
+    every robot acknowledges it, state queued).  robot3 restarts with its share of the log before the task is
+    priced.  The task is then allocated without sub-task 1: no robot is given it (alpha[1] is None in the committed
+    allocation, nobody holds it), the other sub-tasks are allocated; the status shows it cancelled."""
+    from taskupdate_ros.nodes import task_status
+
+    team = _team()
+    first, _ = team.inj.publish(list(SC.new_task.subtasks), "first")
+    second, _ = team.inj.publish(["F(room5 & scan)", "F(room4 & drop_off)", "F(room2 & scan)"], "second")
+    assert team.run(lambda: all(second in team.nodes[r].queued() for r in IDS), 30)
+    cid = team.inj.cancel(second, [1])
+    assert team.run(lambda: len(_acks(team, cid)) == 3, 10)
+    acks = _acks(team, cid)
+    assert {a["kind"] for a in acks.values()} == {"task_cancelled"}, acks
+    assert all(a["details"]["subtasks"] == [1] and a["details"]["state"] == "queued" for a in acks.values())
+    assert all(team.nodes[r].allocation_of(second) is None for r in IDS)  # it was queued for real
+    team.run(duration=0.5)  # a heartbeat: the status of the queued task shows the sub-task cancelled
+    doc = task_status.status(team.mon.robots, team.mon.allocations, team.mon.tasks, second)
+    task_status.check(doc)
+    assert doc["tasks"][0]["state"] in ("queued", "pricing"), doc
+    assert [s["state"] for s in doc["tasks"][0]["subtasks"]] == ["pending", "cancelled", "pending"], doc
+    team.kill("robot3")
+    team.bus.run(duration=0.5)
+    team.start("robot3")
+    assert team.run(lambda: _allocated(team, second), 90)
+    team.run(duration=2)
+    alphas = {r: team.nodes[r].allocation_of(second)["alpha"] for r in IDS}
+    assert len({tuple(a) for a in alphas.values()}) == 1 and alphas["robot1"][1] is None, alphas
+    assert alphas["robot1"][0] is not None and alphas["robot1"][2] is not None, alphas  # the rest is allocated
+    for r in IDS:
+        node = team.nodes[r]
+        assert 1 not in node.assigned(second) and node.internal_errors == 0, r
+        assert node.cancels.cancelled_subtasks(second, 3) == [1], (r, node.cancels.cancelled)
+        assert node.order.ledger.task(second).cancelled == {1}
+        assert "F(room4 & drop_off)" not in [b.formula for b in getattr(node.planner.state, "automata", [])]
+    assert not [e for e in team.events("cancel_applied") if e["details"].get("task_id") == second]  # nothing to drop
+    doc = task_status.status(team.mon.robots, team.mon.allocations, team.mon.tasks, second)
+    task_status.check(doc)
+    row = doc["tasks"][0]
+    assert row["subtasks"][1]["state"] == "cancelled" and row["state"] != "unassignable", row
+    assert 1 not in [j for js in row["holders"].values() for j in js]
+
+
+@pytest.mark.parametrize("delay", [0.0, 0.4, 0.8, 1.2])
+def test_a_partial_cancel_racing_the_allocation_leaves_nobody_holding_the_sub_task(delay):
+    """Sub-task 1 of the paper's task cancelled ``delay`` s after its injection: committed before the allocation
+    (the task is priced without it, or an allocation priced before it is adopted and then withdrawn from) or after
+    it (withdrawn from robot1): every robot ends with the same answer, and nobody holds sub-task 1."""
+    team = _team()
+    tid, _ = team.inj.publish(list(SC.new_task.subtasks), "race")
+    team.bus.run(duration=delay)
+    cid = team.inj.cancel(tid, [1])
+    assert team.run(lambda: len(_acks(team, cid)) == 3, 30)
+    assert {a["kind"] for a in _acks(team, cid).values()} == {"task_cancelled"}, _acks(team, cid)
+    assert team.run(lambda: _allocated(team, tid), 60)
+    team.run(duration=3)
+    for r in IDS:
+        node = team.nodes[r]
+        assert 1 not in node.assigned(tid) and node.internal_errors == 0, r
+        assert node.cancels.cancelled_subtasks(tid, 3) == [1]
+        assert "F(room3 & pull_lever)" not in [b.formula for b in node.planner.state.automata], r
+    assert team.nodes["robot1"].assigned(tid) == [0] and team.nodes["robot2"].assigned(tid) == [2]
+    assert len({team.nodes[r].order.ledger.fingerprint() for r in IDS}) == 1
+
+
+def test_only_the_tasks_operator_or_a_supervisor_may_cancel_it_with_a_team_file():
+    """The team file has operators injector and op2 and the supervisor boss: op2's cancel of injector's task is
+    refused by the committed log on every robot (reason ``not permitted``, one line naming who may) and changes
+    nothing; boss's cancel of the same sub-task is applied (robot1 drops it)."""
+    from taskupdate_ros.security import generate_team
+
+    team = _team(team_keys=generate_team(IDS, ["injector", "op2"], supervisors=["boss"]))
+    tid, _ = team.inj.publish(list(SC.new_task.subtasks), "paper")
+    assert team.run(lambda: _allocated(team, tid), 60)
+    op2, boss = _injector(team, "op2"), _injector(team, "boss")
+    cid = op2.cancel(tid, [1])
+    assert team.run(lambda: len(_acks(team, cid)) == 3, 10)
+    acks = _acks(team, cid)
+    assert {a["kind"] for a in acks.values()} == {"cancel_refused"}
+    assert {a["details"]["reason"] for a in acks.values()} == {"not permitted"}
+    assert all("op2 may not cancel paper: it was injected by injector" in a["message"] for a in acks.values())
+    assert team.nodes["robot1"].assigned(tid) == [0, 1]
+    cid = boss.cancel(tid, [1])
+    assert team.run(lambda: len(_acks(team, cid)) == 3, 10)
+    acks = _acks(team, cid)
+    assert {a["kind"] for a in acks.values()} == {"task_cancelled"} and acks["robot1"]["details"]["dropped"] == [1]
+    assert team.nodes["robot1"].assigned(tid) == [0]
+    assert {team.nodes[r].order.ledger.task(tid).cancelled == {1} for r in IDS} == {True}
+
+
+def test_without_a_team_file_a_cancel_is_applied_on_receipt():
+    """The insecure path (no team file: nothing to count a majority of): each robot applies the cancel as it
+    receives it, once per cancel id: a partial cancel of a queued task too (allocated without the sub-task)."""
+    team = _team(insecure=True)
+    first, _ = team.inj.publish(list(SC.new_task.subtasks), "first")
+    assert team.run(lambda: _allocated(team, first), 60)
+    cid = team.inj.cancel(first, [1])
+    assert team.run(lambda: len(_acks(team, cid)) == 3, 10)
+    assert _acks(team, cid)["robot1"]["details"]["dropped"] == [1]
+    assert team.nodes["robot1"].assigned(first) == [0]
+    team.inj.publish(list(SC.new_task.subtasks), "again")
+    team.inj.publish(["F(room5 & scan)", "F(room4 & drop_off)"], "queued")
+    assert team.run(lambda: all("queued" in team.nodes[r].queued() for r in IDS), 30)
+    cid = team.inj.cancel("queued", [0])
+    assert team.run(lambda: len(_acks(team, cid)) == 3, 10)
+    assert {a["kind"] for a in _acks(team, cid).values()} == {"task_cancelled"}
+    assert team.run(lambda: _allocated(team, "queued"), 90)
+    assert {tuple(team.nodes[r].allocation_of("queued")["alpha"])[0] for r in IDS} == {None}
+    assert all(0 not in team.nodes[r].assigned("queued") for r in IDS)

@@ -133,13 +133,12 @@ def test_entries_apply_in_order_only():
 def test_cancel_of_an_allocated_task_withdraws_sub_tasks_once_and_they_are_not_reallocated():
     run = Run()
     run(T1)
-    assert "queued: cancel it whole" in run(Cancel("t1", "op", (0,))).reason  # a queued task: whole or nothing
     run(alloc())
     out = run(Cancel("t1", "op", (1,)))
     assert (out.status, out.reason) == ("cancelled", "1")
     assert run(Cancel("t1", "op", (1,))).status == "noop"  # exactly once
     assert "has no sub-task 5" in run(Cancel("t1", "op", (5,))).reason
-    assert run(Cancel("t1", "intruder", (2,))).status == "noop"  # only its operator
+    assert "intruder may not cancel t1: it was injected by op" in run(Cancel("t1", "intruder", (2,))).reason
     run(DeclareLost("r2", "b"))
     assert "not r2's to re-allocate" in run(Reallocate("t1/re", "t1", "r2", "b", (1,))).reason  # cancelled
     assert run(Reallocate("t1/re", "t1", "r2", "b", (2,))).status == "admitted"
@@ -150,3 +149,46 @@ def test_cancel_of_an_allocated_task_withdraws_sub_tasks_once_and_they_are_not_r
     assert Cancel.from_dict(Cancel("t1", "op", (2, 0)).to_dict(), "c") == Cancel("t1", "op", (0, 2))
     with pytest.raises(ConsensusError, match="distinct"):
         Cancel.from_dict({"kind": "cancel", "task_id": "t1", "operator": "op", "subtasks": [1, 1]}, "c")
+
+
+def test_a_partial_cancel_of_a_queued_task_is_never_assigned_and_a_later_whole_one_closes_it():
+    """Sub-tasks cancelled while the task is queued: recorded (reason ``queued:j``, exactly once); its allocation is
+    committed without them (the outcome says so; no re-allocation can bring them back); cancelling what is left of
+    a queued task cancels it whole.  The ledger survives a snapshot with them."""
+    run = Run()
+    run(T1)
+    out = run(Cancel("t1", "op", (1,)))
+    assert (out.status, out.reason) == ("cancelled", "queued:1")
+    assert run(Cancel("t1", "op", (1,))).status == "noop"  # once
+    assert "has no sub-task 3" in run(Cancel("t1", "op", (3,))).reason
+    assert run.led.task("t1").status == "open" and run.led.task("t1").cancelled == {1}
+    again = TeamLedger.from_snapshot(run.led.snapshot(), TEAM)
+    assert again.task("t1").cancelled == {1} and again.fingerprint() == run.led.fingerprint()
+    out = run(alloc(alpha=("r1", None, "r2")))
+    assert out.status == "allocated" and "without the cancelled sub-task(s) 1" in out.reason
+    run(DeclareLost("r1", "b"))
+    assert run(Reallocate("t1/re", "t1", "r1", "b", (1,))).status == "refused"  # not r1's (nor anyone's)
+    assert run(Cancel("t1", "op", (1,))).status == "noop"  # allocated now: already cancelled
+    # a second task: its sub-tasks cancelled one by one while queued -> the task, whole
+    t2 = AdmitTask.of("t2", "op", ("F(a)", "F(b)"))
+    run(t2)
+    assert run(Cancel("t2", "op", (0,))).reason == "queued:0"
+    out = run(Cancel("t2", "op", (1,)))
+    assert (out.status, out.reason) == ("cancelled", "queued") and run.led.task("t2").status == "cancelled"
+    assert run(alloc(t2, ("r1", "r2"))).status == "noop"  # never allocated
+
+
+def test_only_the_tasks_operator_or_a_supervisor_may_cancel_it():
+    """``LedgerLimits.cancel_any``: the team file's supervisors (security.keys.Team.cancellers) cancel any operator's
+    task; another operator's cancel is a noop that names the reason, and changes nothing."""
+    run = Run(LedgerLimits(cancel_any=frozenset({"boss"})))
+    run(T1)
+    refused = run(Cancel("t1", "op2", (0,)))
+    assert refused.status == "noop" and refused.reason == (
+        "op2 may not cancel t1: it was injected by op, and only its operator or a supervisor may cancel it")
+    assert run.led.task("t1").cancelled == set()
+    assert run(Cancel("t1", "boss", (0,))).reason == "queued:0"
+    run(alloc(alpha=(None, "r1", "r2")))
+    assert run(Cancel("t1", "boss", (2,))).reason == "2"
+    assert run(Cancel("t1", "op")).reason == "1"  # its own operator, the rest
+    assert "the team has no task t9" in run(Cancel("t9", "boss")).reason

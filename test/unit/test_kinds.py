@@ -54,6 +54,7 @@ def test_registry_facts_the_rest_of_the_package_relied_on():
     assert {k.name for k in KINDS.values() if k.durable} == {"new_task", "allocation", "tables", "task_order", "cancel"}
     assert [k.name for k in KINDS.values() if not KINDS.may_send("robot", k.name)] == ["step_feedback", "cancel"]
     assert [k.name for k in KINDS.values() if KINDS.may_send("operator", k.name)] == ["new_task", "cancel"]
+    assert [k.name for k in KINDS.values() if KINDS.may_send("supervisor", k.name)] == ["new_task", "cancel"]
     assert [k.name for k in KINDS.values() if KINDS.may_send("body", k.name)] == ["step_feedback"]
     assert not KINDS.may_send("robot", "nonsense")
     assert KINDS["event"].topic_in("/taskupdate") == "/taskupdate/events"  # the kind "event" is on "events"

@@ -362,7 +362,7 @@
         x.robot ? ` ${x.robot}` : "", " ", h("span", "formula", x.formula || "?"));
       line.setAttribute("data-index", String(x.index));
       if (x.reason) line.append(h("div", "warn", x.reason));
-      if (can && t.subtasks.length > 1 && !["done", "cancelled", "unassigned", "pending"].includes(x.state)) {
+      if (can && t.subtasks.length > 1 && !["done", "cancelled", "unassigned"].includes(x.state)) {
         line.append(" ", cancelButton("cancel", t.task_id, x.index));
       }
       subs.append(line);

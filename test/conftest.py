@@ -24,6 +24,7 @@ from taskupdate_ros.security.keys import write_keystore
 # hostile-traffic test uses it as a phantom), and the operators of the injectors they use
 SESSION_ROBOTS = [f"robot{i}" for i in range(1, 41)]
 SESSION_OPERATORS = ["operator", "injector", "demo", "flooder", "operator2"]
+SESSION_SUPERVISORS = ["supervisor"]  # may cancel any operator's task (test/system/test_cancel_dds.py)
 
 HERE = Path(__file__).resolve().parent
 
@@ -70,7 +71,7 @@ def session_keystore(tmp_path_factory: pytest.TempPathFactory) -> Iterator[str]:
     """A throw-away keystore in ``$TASKUPDATE_KEYS`` for the robot, inject and watch processes the tests start
     (they inherit the environment) and for the in-process helpers of reliability_procs.py."""
     d = str(tmp_path_factory.mktemp("keys"))
-    write_keystore(d, SESSION_ROBOTS, SESSION_OPERATORS)
+    write_keystore(d, SESSION_ROBOTS, SESSION_OPERATORS, supervisors=SESSION_SUPERVISORS)
     old = os.environ.get("TASKUPDATE_KEYS")
     os.environ["TASKUPDATE_KEYS"] = d
     yield d

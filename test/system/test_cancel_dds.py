@@ -82,6 +82,10 @@ def test_cancel_sub_task_1_after_the_allocation_then_restart(env, tmp_path):
         spin_until(lambda: all("paper" in (mon.robots[r].get("allocated") or []) for r in IDS), 60, "the allocation")
         assert mon.allocations["paper"]["alpha"] == ["robot1", "robot1", "robot2"]
         before = {r: mon.robots[r]["plan"] for r in IDS}
+        # another operator (no supervisor) may not: the team's log refuses it, one line, exit 2, nothing changes
+        out = cli("cancel", "paper", "--subtask", "1", "--robots", "3", "--as", "operator2", env=env)
+        assert out.returncode == 2 and len(out.stderr.strip().splitlines()) == 1, out.stdout + out.stderr
+        assert "operator2 may not cancel paper: it was injected by operator" in out.stderr, out.stderr
         out = cli("cancel", "paper", "--subtask", "1", "--robots", "3", env=env)
         assert out.returncode == 0, out.stdout + out.stderr
         lines = out.stdout.splitlines()
@@ -124,10 +128,11 @@ GRACE = 25.0  # --startup-grace of every robot: no token starts before this (the
 
 def test_cancel_of_a_queued_task_is_never_allocated(env, tmp_path):
     """The first task cannot be allocated yet: every robot runs with ``--startup-grace 25``, so none starts a
-    token for 25 s after its quorum (the team's log admits tasks at once), and a second task waits queued behind
+    token for 25 s after its quorum (the team's log admits tasks at once), and two more tasks wait queued behind
     the first.  `cancel` of the second is committed while it is queued: every robot drops it from its queue (exit 0,
-    one line per robot); once the grace is over the first task is allocated and the second never is (no token,
-    allocation or commit event for it on any robot; `status --json`: cancelled, never allocated)."""
+    one line per robot); the `supervisor` cancels sub-task 0 of the third (the operator's).  Once the grace is over
+    the first task is allocated, the third without its sub-task 0, and the second never is (no token, allocation or
+    commit event for it on any robot; `status --json`: cancelled, never allocated)."""
     from taskupdate_ros.nodes import task_status
     from taskupdate_ros.nodes.injector import Injector
     from taskupdate_ros.nodes.monitor import Monitor
@@ -156,8 +161,9 @@ def test_cancel_of_a_queued_task_is_never_allocated(env, tmp_path):
         started = time.monotonic()
         inj.publish(list(SC.new_task.subtasks), task_id="first")
         inj.publish(["F(room5 & scan)"], task_id="later")
-        spin_until(lambda: all("later" in (mon.robots[r].get("queued") or []) for r in IDS), 30,
-                   "the second task in every robot's queue")
+        inj.publish(["F(room4 & drop_off)", "F(room2 & scan)"], task_id="part")
+        spin_until(lambda: all({"later", "part"} <= set(mon.robots[r].get("queued") or []) for r in IDS), 30,
+                   "the second and third tasks in every robot's queue")
         row = task_status.status(mon.robots, mon.allocations, mon.tasks, "later")["tasks"][0]
         assert row["state"] == "queued" and row["position"] == 1, row
         out = cli("cancel", "later", "--robots", "3", env=env)
@@ -165,11 +171,19 @@ def test_cancel_of_a_queued_task_is_never_allocated(env, tmp_path):
         lines = out.stdout.splitlines()
         assert lines[0] == "cancelled later", out.stdout
         assert sum("dropped the task from its queue" in ln for ln in lines) == 3, out.stdout
-        # the precondition held through the cancel: nothing of the first task was allocated yet (it is queued for real)
-        assert time.monotonic() - started < GRACE, "the cancel came after the grace: the test proves nothing"
+        # a supervisor withdraws sub-task 0 of the queued third task (an operator's): it is allocated without it
+        out = cli("cancel", "part", "--subtask", "0", "--robots", "3", "--as", "supervisor", env=env)
+        assert out.returncode == 0, out.stdout + out.stderr
+        lines = out.stdout.splitlines()
+        assert lines[0] == "cancelled part sub-task(s) [0]", out.stdout
+        assert sum("withdrew sub-task(s) [0] from the task it has queued" in ln for ln in lines) == 3, out.stdout
+        # the precondition held through the cancels: nothing was allocated yet (the tasks were queued for real)
+        assert time.monotonic() - started < GRACE, "the cancels came after the grace: the test proves nothing"
         kinds = {e["kind"] for e in mon.all_events}
         assert "token_started" not in kinds and "allocation_committed" not in kinds, sorted(kinds)
-        spin_until(lambda: "first" in mon.allocations, GRACE + 90, "the first task's allocation")
+        spin_until(lambda: "first" in mon.allocations and "part" in mon.allocations, GRACE + 90,
+                   "the first and third tasks' allocations")
+        assert mon.allocations["part"]["alpha"][0] is None and mon.allocations["part"]["alpha"][1] is not None
         t.spin(timeout=5.0)
         assert "later" not in mon.allocations
         bad = [e for e in about("later") if e["kind"] in ("token_started", "token_passed", "allocation_published",
@@ -179,6 +193,8 @@ def test_cancel_of_a_queued_task_is_never_allocated(env, tmp_path):
         rows = status(env)
         assert rows["later"]["state"] == "cancelled" and rows["later"]["allocated_at"] is None, rows["later"]
         assert rows["later"]["holders"] == {} and rows["first"]["state"] != "cancelled", rows
+        assert [x["state"] for x in rows["part"]["subtasks"]][0] == "cancelled", rows["part"]
+        assert 0 not in [j for js in rows["part"]["holders"].values() for j in js], rows["part"]
         out = cli("cancel", "later", "--robots", "3", env=env)
         assert out.returncode == 2 and len(out.stderr.strip().splitlines()) == 1 and "cancelled" in out.stderr
     finally:

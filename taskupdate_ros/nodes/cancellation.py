@@ -1,12 +1,15 @@
 """Withdrawing a task or some of its sub-tasks on one robot, and sub-tasks that are complete (issue 25).
 
-An operator's ``cancel`` message (msg_schemas/cancel.schema.json, role ``operator``: security/envelope.py)
-names a task and, optionally, sub-tasks.  Each robot applies it through :func:`apply_cancel`, called from the
-one method ``RobotNode._apply_cancel`` (for now where the robot receives the message; with the quorum log, from
-the committed entry):
+An operator's ``cancel`` message (msg_schemas/cancel.schema.json, roles ``operator`` and ``supervisor``: kinds.py)
+names a task and, optionally, sub-tasks.  With a team file the team's committed log decides it (consensus.ledger:
+only the task's operator or a supervisor; nodes/team_log.py) and every robot applies the outcome once, in log order,
+through :func:`apply_cancel` (``RobotNode._committed_cancel``); without one each robot applies it as it receives it:
 
-* a task not allocated yet is dropped from this robot's queue (or, being priced now, its computation is
+* a task not allocated yet, whole: dropped from this robot's queue (or, being priced now, its computation is
   abandoned and the next task starts); its sub-tasks are never allocated by this robot;
+* some sub-tasks of a task not allocated yet: recorded; the task's tables leave them out (:func:`mask_tables`), so
+  its allocation assigns them to nobody; an allocation priced before the cancel has them withdrawn from their
+  holders once adopted (:func:`withdraw_cancelled`);
 * an allocated task: the robots holding cancelled sub-tasks drop them and re-synthesize their behaviour from
   where they are without them (:func:`drop_components`); every robot records the withdrawal in its recovery
   ledger (``Ledger.revoke``), so a later re-allocation of a lost or restarted robot's sub-tasks never brings

@@ -966,7 +966,7 @@ class RobotNode:
         return {"wants_tables": out} if out else {}
 
     # ------------------------------------------------------------------------------------------ cancellation
-    # (issue 25: nodes/cancellation.py; with the quorum log, _apply_cancel moves to the committed entry's apply)
+    # (issue 25: nodes/cancellation.py; with a team file the committed log decides: _committed_cancel)
     def _on_cancel(self, msg: dict[str, Any], text: str | None) -> None:
         """An operator's cancel (the codec admits only operators): with a team file a proposal to the committed
         log, applied by every robot once the log decides it (:meth:`_committed_cancel`); without one applied

@@ -94,7 +94,8 @@ class TeamLog(Duty):
         self.delivered: set[str] = set()
         self.adopted: set[str] = set()
         self.lost_proposed: dict[tuple[str, str], float] = {}
-        self.cancels: OrderedDict[str, tuple[Cancel, float | None]] = OrderedDict()  # cancel id -> (cmd, proposed)
+        # cancel id -> (cmd, when heard, when proposed)
+        self.cancels: OrderedDict[str, tuple[Cancel, float, float | None]] = OrderedDict()
         self.cancels_decided: OrderedDict[str, None] = OrderedDict()
         self.refusals: dict[str, list[tuple[str, str]]] = {}  # operator -> (task id, reason) to report this step
         self.proposed_realloc: dict[str, float] = {}
@@ -312,20 +313,27 @@ class TeamLog(Duty):
         """An operator's signed cancel: the leader proposes it; every robot applies what the log commits."""
         if cmd.cancel_id in self.cancels_decided or cmd.cancel_id in self.cancels:
             return
-        self.cancels[cmd.cancel_id] = (cmd, None)
+        self.cancels[cmd.cancel_id] = (cmd, self.clock(), None)
         while len(self.cancels) > MAX_CANCELS:
             self.cancels.popitem(last=False)
         if self.leader:
             self._propose_cancels()
 
     def _propose_cancels(self) -> None:
+        """A cancel is proposed once its task is in the log, or, for a task the log does not hold, once it is not
+        pending here and ``token_retry`` has passed since the cancel was heard (the new_task and the cancel travel on
+        two topics: a cancel right after its task's injection may arrive first; proposed first, the ledger would
+        refuse it as unknown and then admit the task)."""
         now = self.clock()
-        for cid, (cmd, at) in list(self.cancels.items()):
+        for cid, (cmd, heard, at) in list(self.cancels.items()):
             if at is not None and now - at < RETRY_FACTOR * self.config.token_retry:
                 continue
+            if self.ledger.task(cmd.task_id) is None and (cmd.task_id in self.pending
+                                                          or now - heard < self.config.token_retry):
+                continue  # its task first
             if not self.node.propose(cmd).accepted:
                 return
-            self.cancels[cid] = (cmd, now)
+            self.cancels[cid] = (cmd, heard, now)
 
     # ------------------------------------------------------------------------------------------ applying
     def _restore(self) -> None:

@@ -380,3 +380,22 @@ def test_without_a_team_file_a_cancel_is_applied_on_receipt():
     assert team.run(lambda: _allocated(team, "queued"), 90)
     assert {tuple(team.nodes[r].allocation_of("queued")["alpha"])[0] for r in IDS} == {None}
     assert all(0 not in team.nodes[r].assigned("queued") for r in IDS)
+
+
+def test_a_cancel_that_overtakes_its_new_task_still_cancels_it():
+    """The cancel and the new_task travel on two topics: a cancel sent right after the injection may reach the
+    leader first.  The leader holds it until the task is in the log (or token_retry passed with no such task
+    pending), so the task is cancelled, never allocated, instead of the cancel refused as unknown and the task run."""
+    team = _team()
+    cid = team.inj.cancel("early")  # on the wire before its task
+    team.inj.publish(list(SC.new_task.subtasks), "early")
+    assert team.run(lambda: len(_acks(team, cid)) == 3, 20)
+    acks = _acks(team, cid)
+    assert {a["kind"] for a in acks.values()} == {"task_cancelled"}, acks
+    team.run(duration=5)
+    assert not any(a["task_id"] == "early" for a in team.allocations())
+    assert all(team.nodes[r].order.ledger.task("early").status == "cancelled" for r in IDS)
+    # a cancel of a task nobody injected is still refused (once token_retry passed): one answer, unknown
+    cid = team.inj.cancel("never")
+    assert team.run(lambda: len(_acks(team, cid)) == 3, 20)
+    assert {a["details"]["reason"] for a in _acks(team, cid).values()} == {"unknown"}

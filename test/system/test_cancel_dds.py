@@ -63,7 +63,11 @@ def test_cancel_sub_task_1_after_the_allocation_then_restart(env, tmp_path):
     from taskupdate_ros.security import load_security
     from taskupdate_ros.transport.dds import DdsTransport
 
-    procs = start_robots(str(PAPER), IDS, env, tmp_path, 3.0, "token+optimal", wait_at_step=SC.new_task.after_steps)
+    def robot(rid, log_dir, wait=None):  # each with its state_dir: its share of the committed log survives a restart
+        return start_robots(str(PAPER), [rid], env, log_dir, 3.0, "token+optimal", wait_at_step=wait,
+                            extra=["--state-dir", str(tmp_path / "state" / rid)])[0]
+
+    procs = [robot(r, tmp_path, SC.new_task.after_steps) for r in IDS]
     t = DdsTransport("test_cancel", domain_id=int(env["ROS_DOMAIN_ID"]))
     try:
         sec = load_security(member="operator")
@@ -107,12 +111,19 @@ def test_cancel_sub_task_1_after_the_allocation_then_restart(env, tmp_path):
         assert out.returncode == 2 and len(out.stderr.strip().splitlines()) == 1 and "cancelled" in out.stderr
         out = cli("cancel", "no-such-task", "--robots", "3", env=env)
         assert out.returncode == 2 and len(out.stderr.strip().splitlines()) == 1 and "unknown" in out.stderr
-        # robot1 restarts: its unfinished sub-tasks go to the survivors, never the cancelled one
+        # robot1 restarts with its state_dir: it learns the cancel from its log (its own report says so), and its
+        # unfinished sub-tasks go to the survivors, never the cancelled one
         procs[0].terminate()
         procs[0].wait(20)
         (tmp_path / "again").mkdir()
-        procs[0] = start_robots(str(PAPER), ["robot1"], env, tmp_path / "again", 3.0, "token+optimal")[0]
-        t.spin(timeout=15.0)
+        boot = mon.robots["robot1"].get("boot")
+        procs[0] = robot("robot1", tmp_path / "again")
+        spin_until(lambda: mon.robots["robot1"].get("boot") != boot and any(
+            e.get("task_id") == "paper" and e.get("cancelled") == [1] for e in mon.robots["robot1"].get("tasks") or []),
+            60, "robot1 back, reporting paper's sub-task 1 cancelled")
+        t.spin(timeout=10.0)
+        assert not any(1 in (e.get("mine") or []) for e in mon.robots["robot1"].get("tasks") or []
+                       if e.get("task_id") == "paper")
         lever = "F(room3 & pull_lever)"
         for tid, alloc in mon.allocations.items():
             if tid != "paper":  # (a re-allocation of robot1's unfinished sub-tasks, if it had any)
@@ -197,6 +208,54 @@ def test_cancel_of_a_queued_task_is_never_allocated(env, tmp_path):
         assert 0 not in [j for js in rows["part"]["holders"].values() for j in js], rows["part"]
         out = cli("cancel", "later", "--robots", "3", env=env)
         assert out.returncode == 2 and len(out.stderr.strip().splitlines()) == 1 and "cancelled" in out.stderr
+    finally:
+        t.shutdown()
+        stop_processes(procs)
+
+
+def test_a_cancel_racing_the_allocation_has_one_outcome_on_every_robot(env, tmp_path):
+    """The paper's task injected and cancelled whole 0 to 2.5 s later, six times, while the robots move on (no
+    --wait-at-step): the committed log orders each cancel with the task's allocation, so every robot gives the same
+    answer: all acknowledge it as queued or pricing and no allocation is ever committed (no robot adopts one), or all
+    acknowledge it as allocated (the committed allocation withdrawn: nobody holds a sub-task of it)."""
+    from taskupdate_ros.nodes.injector import Injector
+    from taskupdate_ros.nodes.monitor import Monitor
+    from taskupdate_ros.security import load_security
+    from taskupdate_ros.transport.dds import DdsTransport
+
+    procs = start_robots(str(PAPER), IDS, env, tmp_path, 0.5, "token+optimal")
+    t = DdsTransport("test_cancel_race", domain_id=int(env["ROS_DOMAIN_ID"]))
+    try:
+        sec = load_security(member="operator")
+        mon = Monitor(t, security=sec, max_events=2000)
+        inj = Injector(t, sender="operator", security=sec)
+        end = time.monotonic() + 60
+        while not (inj.sequencer and len(mon.robots) == 3 and len(inj.robots) == 3):
+            assert time.monotonic() < end and all(p.poll() is None for p in procs), "three robots and a leader"
+            t.spin(timeout=0.1)
+        outcomes = {}
+        for k, delay in enumerate([0.0, 0.3, 0.6, 1.0, 1.5, 2.5]):
+            tid = f"race{k}"
+            inj.publish(list(SC.new_task.subtasks), task_id=tid)
+            t.spin(timeout=delay)
+            acks = inj.wait_for_cancel(inj.cancel(tid), 30)
+            assert set(acks) == set(IDS), (tid, sorted(acks))
+            assert {a["kind"] for a in acks.values()} == {"task_cancelled"}, (tid, acks)
+            outcomes[tid] = {a["details"]["state"] for a in acks.values()}
+        t.spin(timeout=5.0)
+        for tid, states in outcomes.items():
+            committed = tid in mon.allocations
+            adopted = {r: tid in (mon.robots[r].get("allocated") or []) for r in IDS}
+            if states <= {"queued", "pricing"}:
+                assert not committed and not any(adopted.values()), (tid, states, adopted)
+                assert not [e for e in mon.all_events if e["kind"] == "allocation_committed"
+                            and (e.get("details") or {}).get("task_id") == tid], tid
+            else:
+                assert states == {"allocated"} and committed, (tid, states)
+            for r in IDS:
+                rep = [e for e in mon.robots[r].get("tasks") or [] if e.get("task_id") == tid]
+                assert all(e["state"] == "cancelled" and not e.get("mine") for e in rep), (tid, r, rep)
+        print("outcomes:", outcomes)
     finally:
         t.shutdown()
         stop_processes(procs)

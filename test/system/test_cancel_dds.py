@@ -86,10 +86,6 @@ def test_cancel_sub_task_1_after_the_allocation_then_restart(env, tmp_path):
         spin_until(lambda: all("paper" in (mon.robots[r].get("allocated") or []) for r in IDS), 60, "the allocation")
         assert mon.allocations["paper"]["alpha"] == ["robot1", "robot1", "robot2"]
         before = {r: mon.robots[r]["plan"] for r in IDS}
-        # another operator (no supervisor) may not: the team's log refuses it, one line, exit 2, nothing changes
-        out = cli("cancel", "paper", "--subtask", "1", "--robots", "3", "--as", "operator2", env=env)
-        assert out.returncode == 2 and len(out.stderr.strip().splitlines()) == 1, out.stdout + out.stderr
-        assert "operator2 may not cancel paper: it was injected by operator" in out.stderr, out.stderr
         out = cli("cancel", "paper", "--subtask", "1", "--robots", "3", env=env)
         assert out.returncode == 0, out.stdout + out.stderr
         lines = out.stdout.splitlines()
@@ -103,6 +99,10 @@ def test_cancel_sub_task_1_after_the_allocation_then_restart(env, tmp_path):
         t.spin(timeout=4.0)
         assert mon.robots["robot2"]["plan"] == before["robot2"] and mon.robots["robot3"]["plan"] == before["robot3"]
         assert mon.robots["robot1"]["plan"] != before["robot1"]
+        # another operator (no supervisor) may not: the team's log refuses it, one line, exit 2, nothing changes
+        out = cli("cancel", "paper", "--subtask", "2", "--robots", "3", "--as", "operator2", env=env)
+        assert out.returncode == 2 and len(out.stderr.strip().splitlines()) == 1, out.stdout + out.stderr
+        assert "operator2 may not cancel paper: it was injected by operator" in out.stderr, out.stderr
         row = status(env, "paper")["paper"]
         assert [s["state"] for s in row["subtasks"]][1] == "cancelled"
         assert row["holders"] == {"robot1": [0], "robot2": [2]}

@@ -1,6 +1,7 @@
 """`taskupdate cancel TASK_ID [--subtask I ...]`: withdraw a task or some of its sub-tasks (nodes/cancellation.py).
 
-Signed by an operator (the keystore's ``operator`` key, ``--as ID``, or ``--key F --team F``).  Waits until every
+Signed by an operator (the keystore's ``operator`` key, ``--as ID``, or ``--key F --team F``): the task's own, or a
+``supervisor``.  Waits until every
 robot heard from acknowledged the cancel and prints, per robot, what it dropped and its new cost; exit 0.  A task
 no robot knows, one that is finished (every sub-task complete, already cancelled), or one the signer may not cancel
 (another operator's task, and the signer is no ``supervisor``: the team's log refuses it) is one line and exit 2; no
@@ -38,7 +39,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     add_middleware_arguments(parser)
     add_security_arguments(parser)
     parser.add_argument("--as", dest="member", default=None, metavar="ID",
-                        help="the operator whose key signs the cancel (default: the --key's owner, else operator)")
+                        help="the operator whose key signs the cancel: the task's own, or a supervisor, who may cancel "
+                             "any operator's task (default: the --key's owner, else operator)")
 
 
 def _cost(c: Any) -> str:

@@ -1,6 +1,7 @@
 """The dashboard's task list and cancel control in headless Chromium (issue 25): the paper's task injected from the
 page, its row (state, each sub-task's state and holder, holders' costs, times), the filters, sub-task 1 cancelled
-with the two-click control (robot1 drops it), then the whole task.  Skips like test_dashboard_browser.py where
+with the two-click control (robot1 drops it), then the whole task; a queued task's sub-task cancelled from its row
+(allocated without it).  Skips like test_dashboard_browser.py where
 chromium, chromedriver or selenium is missing; robots are `taskupdate robot` processes over DDS on loopback."""
 
 from __future__ import annotations
@@ -118,4 +119,50 @@ def test_task_list_filters_and_cancel_control(env, tmp_path, driver):
             wait_for(driver, lambda d: tasks(d)[tid]["buttons"] == [], 10, "no cancel control on a cancelled task")
             assert {s[0] for s in tasks(driver)[tid]["subs"]} == {"cancelled"}
     finally:
+        stop_processes(procs)
+
+
+def test_a_queued_tasks_sub_task_is_cancelled_from_the_page(env, tmp_path, driver):
+    """Robots with ``--startup-grace 40`` start no token for 40 s (the log admits at once): the second of two tasks
+    waits queued, and its row offers a cancel per sub-task.  Sub-task 1 cancelled from the page (the dashboard signs
+    as ``operator``, who injected it) shows cancelled while the task is still queued, and the task is then allocated
+    without it."""
+    import re
+    import time
+
+    from taskupdate_ros.nodes.injector import Injector
+    from taskupdate_ros.security import load_security
+    from taskupdate_ros.transport.dds import DdsTransport
+
+    sc = load_scenario(PAPER)
+    procs = start_robots(str(PAPER), sc.robot_ids, env, tmp_path, 0.2, "token", wait_at_step=sc.new_task.after_steps,
+                         extra=["--startup-grace", "40"])
+    t = DdsTransport("test_dashboard_queued", domain_id=int(env["ROS_DOMAIN_ID"]))
+    try:
+        inj = Injector(t, sender="operator", security=load_security(member="operator"))
+        with dashboard([str(PAPER), "--transport", "dds"], env) as url:
+            driver.get(url)
+            wait_for(driver, lambda d: d.find_element(By.ID, "connection").text == "live", 60, "the websocket")
+            end = time.monotonic() + 60
+            while not (inj.sequencer and len(inj.robots) == 3):
+                assert time.monotonic() < end, "three robots and the log's leader"
+                t.spin(timeout=0.1)
+            started = time.monotonic()
+            inj.publish(list(sc.new_task.subtasks), task_id="first")
+            inj.publish(["F(room4 & drop_off)", "F(room5 & scan)", "F(room2 & scan)"], task_id="queued")
+            row = wait_for(driver, lambda d: (r := tasks(d).get("queued")) is not None and r["state"] == "queued"
+                           and r["buttons"].count("cancel-subtask") == 3 and r, 30, "the queued task's row")
+            assert [s[0] for s in row["subs"]] == ["pending"] * 3
+            click_twice(driver, '#tasks tr[data-task="queued"] .cancel-subtask[data-index="1"]', "sub-task 1's cancel")
+            wait_for(driver, lambda d: tasks(d)["queued"]["subs"][1][0] == "cancelled", 30, "sub-task 1 cancelled")
+            row = tasks(driver)["queued"]
+            assert row["state"] == "queued" and [s[0] for s in row["subs"]] == ["pending", "cancelled", "pending"], row
+            assert time.monotonic() - started < 40, "the cancel came after the grace: the task was not queued"
+            row = wait_for(driver, lambda d: (r := tasks(d)["queued"])["state"] in ("allocated", "executing", "done")
+                           and r, 120, "the queued task allocated")
+            assert row["subs"][1][0] == "cancelled" and "cancelled" not in (row["subs"][0][0], row["subs"][2][0])
+            held = [j.strip() for js in re.findall(r"\[([\d, ]*)\]", row["cells"][3]) for j in js.split(",")]
+            assert "1" not in held and {"0", "2"} <= set(held), row["cells"][3]  # holders: robot [j, ...]: cost
+    finally:
+        t.shutdown()
         stop_processes(procs)

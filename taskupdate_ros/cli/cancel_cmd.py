@@ -1,8 +1,10 @@
 """`taskupdate cancel TASK_ID [--subtask I ...]`: withdraw a task or some of its sub-tasks (nodes/cancellation.py).
 
-Signed by an operator (the keystore's ``operator`` key, ``--as ID``, or ``--key F --team F``).  Waits until every
+Signed by an operator (the keystore's ``operator`` key, ``--as ID``, or ``--key F --team F``): the task's own, or a
+``supervisor``.  Waits until every
 robot heard from acknowledged the cancel and prints, per robot, what it dropped and its new cost; exit 0.  A task
-no robot knows, or one that is finished (every sub-task complete, already cancelled), is one line and exit 2; no
+no robot knows, one that is finished (every sub-task complete, already cancelled), or one the signer may not cancel
+(another operator's task, and the signer is no ``supervisor``: the team's log refuses it) is one line and exit 2; no
 acknowledgement within ``--timeout`` is exit 1."""
 
 from __future__ import annotations
@@ -37,7 +39,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     add_middleware_arguments(parser)
     add_security_arguments(parser)
     parser.add_argument("--as", dest="member", default=None, metavar="ID",
-                        help="the operator whose key signs the cancel (default: the --key's owner, else operator)")
+                        help="the operator whose key signs the cancel: the task's own, or a supervisor, who may cancel "
+                             "any operator's task (default: the --key's owner, else operator)")
 
 
 def _cost(c: Any) -> str:
@@ -58,6 +61,9 @@ def describe(acks: dict[str, dict[str, Any]]) -> list[str]:
             how = "re-planned" if d.get("replanned") else "same route"
             lines.append(f"{rid} dropped sub-task(s) {d['dropped']}: cost {_cost(d.get('cost_before'))} -> "
                          f"{_cost(d.get('cost_after'))} ({how})")
+        elif d.get("state") in ("queued", "pricing") and d.get("whole") is False:
+            lines.append(f"{rid}: withdrew sub-task(s) {d.get('subtasks')} from the task it has "
+                         f"{'queued' if d['state'] == 'queued' else 'priced'}: allocated without them")
         elif d.get("state") in ("queued", "pricing"):
             lines.append(f"{rid}: dropped the task from its {'queue' if d['state'] == 'queued' else 'pricing'}")
         else:

@@ -163,6 +163,7 @@ class RobotNode:
                                  clock=transport.monotonic, worker=transport.run_in_worker, event=self.event,
                                  on_error=self._internal_error, publish_state=self._publish_state,
                                  wait_at_step=wait_at_step)
+        self.runner.adjust_tables = lambda rec, tables: cancellation.mask_tables(self, rec, tables)
         # the team's decisions: the quorum-committed log (nodes/team_log.py), a majority of the voters: the
         # team file's robots (or the scenario's among them: ``voters``); without a team file (insecure) the
         # scenario's robots, which the caller must name
@@ -183,7 +184,8 @@ class RobotNode:
         self.order = TeamLog(ctx, transport, self.codec, team, store,
                              namespace=namespace, deliver=self._on_new_task, adopt=self._adopt_committed,
                              limits=admission, tick_period=max(0.02, min(0.1, self.step_period / 2)),
-                             on_cancel=self._committed_cancel, on_return=lambda *a: self.handback.committed(*a))
+                             on_cancel=self._committed_cancel, on_return=lambda *a: self.handback.committed(*a),
+                             cancel_any=self.codec.team.cancellers() if self.codec.team is not None else ())
         self.runner.may_start = self.order.settled
         self.internal_errors = 0
         self.step = 0
@@ -687,6 +689,17 @@ class RobotNode:
         if text is not None:  # a proposal: adopted once (and as) the log commits it
             self.order.offer_allocation(msg, text)
 
+    def _adopt_allocation(self, msg: dict[str, Any], text: str | None) -> None:
+        """Adopt an allocation (the task runner), then withdraw the sub-tasks cancelled while the task was queued
+        that it still assigns (priced before the cancel: nodes/cancellation.py ``withdraw_cancelled``)."""
+        self.runner.on_allocation(msg, text)
+        out = cancellation.withdraw_cancelled(self, msg["task_id"])
+        if out is not None and out.dropped:
+            self.event("cancel_applied", f"{self.robot_id} dropped the sub-tasks {out.dropped} of {out.task_id}, "
+                       f"cancelled while it was queued, from its allocation: cost {out.cost_before} -> "
+                       f"{out.cost_after}", task_id=out.task_id, subtasks=out.dropped, cost_before=out.cost_before,
+                       cost_after=out.cost_after)
+
     def _check_executable(self, rec: TaskRecord, msg: dict[str, Any]) -> None:
         """An allocation that gives me a set my own tables have no behaviour for is rejected before adoption."""
         mine = sorted(j for j, r in enumerate(msg["alpha"]) if r == self.robot_id)
@@ -705,7 +718,7 @@ class RobotNode:
         rec = self.book.get(msg["task_id"])
         if rec is not None:
             rec.inherited = inherited
-        self._handle("allocation", self.runner.on_allocation, msg, text)
+        self._handle("allocation", self._adopt_allocation, msg, text)
         rec = self.book.get(msg["task_id"])
         if rec is not None and rec.inherited is None:
             rec.inherited = inherited
@@ -841,7 +854,7 @@ class RobotNode:
         return {"wants_tables": out} if out else {}
 
     # ------------------------------------------------------------------------------------------ cancellation
-    # (issue 25: nodes/cancellation.py; with the quorum log, _apply_cancel moves to the committed entry's apply)
+    # (issue 25: nodes/cancellation.py; with a team file the committed log decides: _committed_cancel)
     def _on_cancel(self, msg: dict[str, Any], text: str | None) -> None:
         """An operator's cancel (the codec admits only operators): a proposal to the committed log, applied by
         every robot once the log decides it (:meth:`_committed_cancel`) and acknowledged with task_cancelled or
@@ -858,7 +871,7 @@ class RobotNode:
                            task_id=c.task_id, cancel_id=c.cancel_id, operator=c.operator,
                            reason=cancellation.refusal_code(out.reason), detail=out.reason, decided_by="log")
             return
-        subs = None if out.reason == "queued" else [int(j) for j in out.reason.split(",") if j]
+        subs = cancellation.committed_subtasks(out.reason)
         if inherited:
             try:
                 self._apply_cancel(c.task_id, subs)

@@ -87,7 +87,8 @@ class TeamLog(Duty):
     def __init__(self, ctx: NodeContext, transport: Transport, codec: messages.Codec, team: Sequence[str],
                  storage: Storage, *, namespace: str, deliver: Deliver, adopt: Adopt,
                  limits: AdmissionLimits | None = None, tick_period: float = 0.1,
-                 on_cancel: OnCancel | None = None, on_return: OnReturn | None = None) -> None:
+                 on_cancel: OnCancel | None = None, on_return: OnReturn | None = None,
+                 cancel_any: Sequence[str] = ()) -> None:
         super().__init__(ctx)
         self.codec = codec
         self.deliver = deliver
@@ -103,7 +104,8 @@ class TeamLog(Duty):
         self.delivered: OrderedDict[str, None] = OrderedDict()  # (bounded: MAX_REMEMBERED, oldest dropped)
         self.adopted: OrderedDict[str, None] = OrderedDict()
         self.lost_proposed: OrderedDict[tuple[str, str], float] = OrderedDict()  # (bounded: MAX_PROPOSALS)
-        self.cancels: OrderedDict[str, tuple[Cancel, float | None]] = OrderedDict()  # cancel id -> (cmd, proposed)
+        # cancel id -> (cmd, when heard, when proposed)
+        self.cancels: OrderedDict[str, tuple[Cancel, float, float | None]] = OrderedDict()
         self.cancels_decided: OrderedDict[str, None] = OrderedDict()
         self.refusals: dict[str, list[tuple[str, str]]] = {}  # operator -> (task id, reason) to report this step
         self.proposed_realloc: OrderedDict[str, float] = OrderedDict()
@@ -114,7 +116,8 @@ class TeamLog(Duty):
         self._settled = False
         self.node = ConsensusNode(transport, codec, self.robot_id, self.team, storage, namespace=namespace,
                                   tick_period=tick_period,
-                                  limits=LedgerLimits(per_operator=self.limits.per_operator, total=self.limits.total),
+                                  limits=LedgerLimits(per_operator=self.limits.per_operator, total=self.limits.total,
+                                                      cancel_any=frozenset(cancel_any)),
                                   on_commit=self._on_commit, on_restore=self._restore, subscribe=False,
                                   logger=transport.logger)
 
@@ -333,18 +336,25 @@ class TeamLog(Duty):
                        task_id=cmd.task_id, cancel_id=cmd.cancel_id, operator=cmd.operator, reason="busy",
                        detail=why)
             return
-        self.cancels[cmd.cancel_id] = (cmd, None)
+        self.cancels[cmd.cancel_id] = (cmd, self.clock(), None)
         if self.leader:
             self._propose_cancels()
 
     def _propose_cancels(self) -> None:
+        """A cancel is proposed once its task is in the log, or, for a task the log does not hold, once it is not
+        pending here and ``token_retry`` has passed since the cancel was heard (the new_task and the cancel travel on
+        two topics: a cancel right after its task's injection may arrive first; proposed first, the ledger would
+        refuse it as unknown and then admit the task)."""
         now = self.clock()
-        for cid, (cmd, at) in list(self.cancels.items()):
+        for cid, (cmd, heard, at) in list(self.cancels.items()):
             if at is not None and now - at < RETRY_FACTOR * self.config.token_retry:
                 continue
+            if self.ledger.task(cmd.task_id) is None and (cmd.task_id in self.pending
+                                                          or now - heard < self.config.token_retry):
+                continue  # its task first
             if not self.node.propose(cmd).accepted:
                 return
-            self.cancels[cid] = (cmd, now)
+            self.cancels[cid] = (cmd, heard, now)
 
     # ------------------------------------------------------------------------------------------ hand-backs
     def offer_return(self, cmd: ReturnSubtasks) -> None:
@@ -383,6 +393,10 @@ class TeamLog(Duty):
             if t.status == CANCELLED:
                 continue
             self._deliver_task(tid, t.admit, t.origin, t.index, t.index <= self.node.joined_at_commit)
+            if t.cancelled and t.status != ALLOCATED and self.on_cancel is not None:  # (before its tables are here)
+                self.on_cancel(Cancel(tid, t.admit.operator, tuple(sorted(t.cancelled))),
+                               Outcome(t.index, "cancelled", tid, "queued:" + ",".join(map(str, sorted(t.cancelled)))),
+                               True)
             if t.status == ALLOCATED and t.alloc is not None:
                 self._adopt(t.alloc, t.alloc_index <= self.node.joined_at_commit)  # (a snapshot or the disk)
                 if t.cancelled and self.on_cancel is not None:  # withdrawn since: still withdrawn here

@@ -46,9 +46,13 @@ def _levels(t: Tgba) -> tuple[list[int], list[list[int] | None]]:
     return comp_of, relevant
 
 
-def degeneralize(t: Tgba, reset: bool = False, rotate: int = 0) -> Buchi:
+def degeneralize(t: Tgba, reset: bool = False, rotate: int = 0, entry: bool = False) -> Buchi:
     """State-based Büchi automaton of ``t`` (initial state 0, states in discovery order); ``rotate`` turns
-    the order in which each SCC's level counter expects its acceptance sets (any order is sound)."""
+    the order in which each SCC's level counter expects its acceptance sets (any order is sound).  With
+    ``entry`` an edge entering an SCC counts its marks for that SCC's counter (it starts at the level they
+    reach instead of 0: ``G(!p0 | G(!p1 | F p2))`` gets 3 states instead of 4).  Sound and complete like the
+    other variants: the counter only advances on sets seen, and a run stays in its last SCC forever, where
+    every set must be seen infinitely often."""
     comp_of, relevant = _levels(t)
     if rotate:
         relevant = [r[rotate % len(r):] + r[:rotate % len(r)] if r else r for r in relevant]
@@ -67,8 +71,15 @@ def degeneralize(t: Tgba, reset: bool = False, rotate: int = 0) -> Buchi:
             acc.add(i)
         row: list[tuple[Guard, int]] = []
         for g, s, m in t.edges[q]:
-            if comp_of[s] != comp_of[q] or not rel or (lvl == len(rel) and reset):
-                nxt = (s, 0)  # entering an SCC, no counter, or (reset) leaving an accepting copy
+            if comp_of[s] != comp_of[q]:  # entering an SCC
+                nrel = relevant[comp_of[s]]
+                j = 0
+                if entry and nrel:
+                    while j < len(nrel) and m >> nrel[j] & 1:
+                        j += 1
+                nxt = (s, j)
+            elif not rel or (lvl == len(rel) and reset):
+                nxt = (s, 0)  # no counter, or (reset) leaving an accepting copy
             else:
                 j = 0 if lvl == len(rel) else lvl
                 while j < len(rel) and m >> rel[j] & 1:

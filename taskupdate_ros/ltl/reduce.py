@@ -64,9 +64,19 @@ def bisimulation_quotient(b: Buchi) -> Buchi:
     gid: dict[Guard, int] = {}
     numbered = [[(gid.setdefault(g, len(gid)), t) for g, t in row] for row in b.edges]
     cls = refine([1 if q in b.accepting else 0 for q in range(n)], numbered)
-    new, members = quotient(cls, b.initial)
+    init = b.initial
+    if all(t != init for row in b.edges for _, t in row):
+        # an initial state without incoming edges is visited once: its acceptance does not matter, so it
+        # joins a state with the same guards into the same classes (the others' classes do not change)
+        sig = frozenset((g, cls[t]) for g, t in numbered[init])
+        for q in range(n):
+            if q != init and cls[q] != cls[init] and frozenset((g, cls[t]) for g, t in numbered[q]) == sig:
+                cls = [cls[q] if p == init else c for p, c in enumerate(cls)]
+                break
+    new, members = quotient(cls, init)
     if len(members) == n:
         return b
     edges = [join_edges(((g, new[t]) for q in qs for g, t in b.edges[q]), operator.or_) for qs in members]
     names = [b.state_names[qs[0]] for qs in members] if b.state_names else None
-    return Buchi(b.atoms, len(members), 0, frozenset(new[q] for q in b.accepting), edges, b.formula, names)
+    acc = frozenset(new[q] for q in b.accepting if q != init or len(members[new[q]]) == 1)
+    return Buchi(b.atoms, len(members), 0, acc, edges, b.formula, names)

@@ -31,7 +31,7 @@ from .degeneralize import degeneralize
 from .formula import Formula, Not
 from .parser import parse
 from .reduce import bisimulation_quotient, trim
-from .rewrite import nnf, simplify, temporal_reduce
+from .rewrite import lift_suspended, nnf, simplify, temporal_reduce
 from .simulation import affordable, simulation_reduce
 from .tableau import tableau
 from .wdba import ATOMS_MAX as WDBA_ATOMS_MAX
@@ -98,14 +98,15 @@ def translate_builtin(f: Formula) -> Buchi:
 
 def _pipeline(f: Formula) -> Buchi:
     """Stages 1-4 (rewriting, tableau, degeneralization, reductions); for small automata the other
-    rewritings (without ``X a | X b = X(a | b)``, and without :func:`temporal_reduce`) are translated too
+    rewritings (without ``X a | X b = X(a | b)``, without :func:`temporal_reduce`, and with
+    :func:`lift_suspended`) are translated too
     and the preferred automaton is kept."""
     g = simplify(nnf(simplify(f)))
     g1 = temporal_reduce(g)
     b = _stages(g1)
     if b.num_states <= VARIANTS_MAX_STATES:
         tried = {g1}
-        for g2 in (temporal_reduce(g, or_next=False), g):
+        for g2 in (temporal_reduce(g, or_next=False), g, lift_suspended(g1)):
             if g2 not in tried:
                 tried.add(g2)
                 b2 = _stages(g2)
@@ -119,13 +120,14 @@ def _stages(g: Formula) -> Buchi:
     tgba = tableau(g)
     tgba.merge_parallel()
     tgba.merge_bisimilar()
-    b = _reduce(degeneralize(tgba))
+    b = _reduce(degeneralize(tgba, entry=True))
     if tgba.has_levels() and len(tgba.edges) <= TRY_BOTH_MAX:
         # the degeneralization variants win on different formulas (G(p -> F s) vs GF p): keep the best
         small = len(tgba.edges) <= ROTATE_MAX and tgba.k <= ROTATE_SETS_MAX
         rotations = range(1, min(tgba.k, ROTATIONS_MAX)) if small else range(0)
-        for reset, rotate in [(True, 0)] + [(r, k) for k in rotations for r in (False, True)]:
-            b2 = _reduce(degeneralize(tgba, reset=reset, rotate=rotate))
+        variants = [(True, 0, True)] + [(r, k, True) for k in rotations for r in (False, True)]
+        for reset, rotate, entry in variants:
+            b2 = _reduce(degeneralize(tgba, reset=reset, rotate=rotate, entry=entry))
             if _preference(b2) < _preference(b):
                 b = b2
     return b

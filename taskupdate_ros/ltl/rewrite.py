@@ -330,7 +330,8 @@ def temporal_reduce(f: Formula, rounds: int = 8, or_next: bool = True) -> Formul
 def lift_suspended(f: Formula) -> Formula:
     """The reverse of two of :func:`_temporal_node`'s rules, bottom-up: ``F a | e = F(a | e)`` (``e``
     eventual, so ``e = F e``) and ``G a & u = G(a & u)`` (``u`` universal, so ``u = G u``), for every ``F``
-    (``G``) operand and every eventual (universal) operand of a ``|`` (``&``) at once.  Keeps the language;
+    (``G``) operand and every eventual (universal) operand of a ``|`` (``&``) at once (also with no ``F``
+    (``G``) operand: ``e1 | e2 = F(e1 | e2)``).  Keeps the language;
     the tableau of ``F(G !p0 | GF p1)`` waits in one state where that of ``FG !p0 | GF p1`` has two."""
     memo: dict[Formula, Formula] = {}
 
@@ -343,7 +344,7 @@ def lift_suspended(f: Formula) -> Formula:
                 wrap, test = ("F", is_eventual) if node.op == "|" else ("G", is_universal)
                 wrapped = [c for c in node.children if c.op == wrap]
                 lifted = [c for c in node.children if c.op != wrap and test(c) and not c.is_constant]
-                if wrapped and lifted:
+                if lifted and (wrapped or len(lifted) > 1):
                     rest = [c for c in node.children if c not in wrapped and c not in lifted]
                     inner = _join(node.op, [c.children[0] for c in wrapped] + lifted)
                     node = _join(node.op, [*rest, make(wrap, inner)]) if rest else make(wrap, inner)

@@ -1,0 +1,120 @@
+"""The translator's automata have exactly the language of their formula, on Spot's corpus (../shared/ltl-corpus).
+
+Exact checks by product automata (no sampling), against a *reference* automaton of the formula and of its
+negation built with no optimization at all: the tableau of the negation normal form, degeneralized with the
+plain level counter, unreachable and dead states removed (``trim``).  The tableau itself is checked against
+the direct semantics elsewhere (test_ltl_property.py); here every later stage (rewriting, the rewriting
+variants, merges, degeneralization variants, quotients, simulation, WDBA) must keep the language:
+
+* sound: L(A_f) ∩ L(R_!f) = ∅ (A_f accepts no word of !f);
+* complete, where A_f is deterministic: L(R_f) \\ L(A_f) = ∅ (a run of the reference that is accepting while
+  A_f's only run stays out of A_f's accepting states from some point on: a co-Büchi product).
+
+The products are built letter by letter over every valuation of the formula's atoms (rows with at most
+``ATOMS`` atoms).  Skips cleanly when the corpus is absent.
+"""
+
+from __future__ import annotations
+
+import itertools
+
+import pytest
+from test_ltl_corpus import FILES, rows
+
+from taskupdate_ros.graph import strongly_connected_components
+from taskupdate_ros.ltl import parse, translate
+from taskupdate_ros.ltl.buchi import Buchi
+from taskupdate_ros.ltl.degeneralize import degeneralize
+from taskupdate_ros.ltl.formula import Formula, Not
+from taskupdate_ros.ltl.reduce import trim
+from taskupdate_ros.ltl.rewrite import nnf
+from taskupdate_ros.ltl.tableau import tableau
+
+ATOMS = 4
+STRIDE = {"patterns.tsv": 1, "random.tsv": 3}
+REFERENCE_MAX = 400  # reference automata above this size are left out (counted)
+
+
+def reference(f: Formula) -> Buchi:
+    return trim(degeneralize(tableau(nnf(f))))
+
+
+def letters(atoms: list[str]) -> list[frozenset[str]]:
+    return [frozenset(c) for k in range(len(atoms) + 1) for c in itertools.combinations(atoms, k)]
+
+
+def successors(b: Buchi, q: int, letter: frozenset[str]) -> list[int]:
+    return [t for g, t in b.edges[q] if g.evaluate(letter)]
+
+
+def product_has_accepting_cycle(a: Buchi, b: Buchi, sigma: list[frozenset[str]], *, b_avoid: bool = False) -> bool:
+    """Some word has a run of ``a`` visiting its accepting states infinitely often together with a run of ``b``
+    that does so too, or (``b_avoid``, ``b`` deterministic, completed with a rejecting sink) whose run visits
+    ``b``'s accepting states only finitely often."""
+    sink = b.num_states
+
+    def b_succ(y: int, letter: frozenset[str]) -> list[int]:
+        if y == sink:
+            return [sink]
+        ys = successors(b, y, letter)
+        return ys if ys or not b_avoid else [sink]
+
+    start = (a.initial, b.initial)
+    succ: dict[tuple[int, int], list[tuple[int, int]]] = {}
+    stack, seen = [start], {start}
+    while stack:
+        x, y = node = stack.pop()
+        out = {(x2, y2) for letter in sigma for x2 in successors(a, x, letter) for y2 in b_succ(y, letter)}
+        succ[node] = list(out)
+        for m in out - seen:
+            seen.add(m)
+            stack.append(m)
+    if b_avoid:  # only the part where b's run is out of its accepting states
+        keep = {n for n in seen if n[1] == sink or n[1] not in b.accepting}
+        sub = {n: [m for m in succ[n] if m in keep] for n in keep}
+        for comp in strongly_connected_components(sorted(keep), sub):
+            if (len(comp) > 1 or comp[0] in sub[comp[0]]) and any(x in a.accepting for x, _ in comp):
+                return True
+        return False
+    for comp in strongly_connected_components(sorted(seen), succ):
+        if (len(comp) > 1 or comp[0] in succ[comp[0]]) and any(x in a.accepting for x, _ in comp) \
+                and any(y in b.accepting for _, y in comp):
+            return True
+    return False
+
+
+@pytest.mark.parametrize("name", FILES)
+def test_automata_of_the_corpus_have_the_formulas_language(name):
+    checked = complete = 0
+    for line, r in list(enumerate(rows(name), 2))[::STRIDE[name]]:
+        f = parse(r["spot"])
+        atoms = sorted(f.atoms())
+        if len(atoms) > ATOMS:
+            continue
+        ref_pos, ref_neg = reference(f), reference(Not(f))
+        if max(ref_pos.num_states, ref_neg.num_states) > REFERENCE_MAX:
+            continue
+        sigma = letters(atoms)
+        a = translate(f, backend="builtin")
+        assert not product_has_accepting_cycle(a, ref_neg, sigma), f"{name}:{line}: accepts a word of !({r['spot']})"
+        checked += 1
+        if a.is_deterministic():
+            assert not product_has_accepting_cycle(ref_pos, a, sigma, b_avoid=True), \
+                f"{name}:{line}: rejects a word of {r['spot']}"
+            complete += 1
+    # the checks really ran on most rows (so this test cannot pass vacuously)
+    assert checked >= {"patterns.tsv": 300, "random.tsv": 550}[name], checked
+    assert complete >= checked // 2, (complete, checked)
+
+
+def test_the_products_find_a_wrong_automaton():
+    """Both checks catch an automaton of another language: F a's automaton accepts words of !GF a (unsound for
+    GF a); the words of F a that GF a's deterministic automaton rejects are found (F a is not within GF a)."""
+    gf, fa = parse("GF a"), parse("F a")
+    sigma = letters(["a"])
+    a_fa, a_gf = translate(fa, backend="builtin"), translate(gf, backend="builtin")
+    assert a_gf.is_deterministic()
+    assert product_has_accepting_cycle(a_fa, reference(Not(gf)), sigma)
+    assert not product_has_accepting_cycle(a_gf, reference(Not(gf)), sigma)
+    assert product_has_accepting_cycle(reference(fa), a_gf, sigma, b_avoid=True)
+    assert not product_has_accepting_cycle(reference(gf), a_gf, sigma, b_avoid=True)

@@ -230,7 +230,8 @@ def _temporal_node(g: Formula, or_next: bool = True) -> Formula:
     and its dual ``FG(a | u) = FG a | F u``; ``F a | F b = F(a | b)``, ``GF a | GF b = GF(a | b)``,
     ``FG a & FG b = FG(a & b)``; ``X a ∘ X b = X(a ∘ b)`` for ``∘`` in ``& | U R W M`` (``|`` only with
     ``or_next``: one obligation ``a | b`` instead of two successors, which can be larger); ``a | F a = F a``,
-    ``a & G a = G a``; ``a | b = 1`` and ``a & b = 0`` when ``b`` is the negation of ``a``.
+    ``a & G a = G a``; ``a | b = 1`` and ``a & b = 0`` when ``b`` is the negation of ``a``; absorption
+    ``a & (a | b) = a`` and ``a & (a & b | c) = a & (b | c)`` (and their duals).
     Each keeps the language (an eventual formula true somewhere later is true now, so on ``GF`` words
     it holds everywhere; dually for universal ones).
     """
@@ -272,6 +273,16 @@ def _temporal_node(g: Formula, or_next: bool = True) -> Formula:
         for c in kids:
             if c.op not in ("ap", "!", "true", "false") and nnf(c, True) in present:
                 return absorbing
+        dual = "&" if op == "|" else "|"  # absorption: a & (a | b) = a, a & (a & b | c) = a & (b | c)
+        for i, c in enumerate(kids):
+            if c.op != dual:
+                continue
+            if present & set(c.children):
+                return _join(op, [k for j, k in enumerate(kids) if j != i])
+            inner = [_join(op, [x for x in d.children if x not in present]) if d.op == op else d
+                     for d in c.children]
+            if any(d.op == op and len(set(d.children) & present) for d in c.children):
+                return _join(op, [*(k for j, k in enumerate(kids) if j != i), _join(dual, inner)])
         wrap = "F" if op == "|" else "G"  # a | F a = F a, a & G a = G a
         wrapped = {c.children[0] for c in kids if c.op == wrap}
         if wrapped & present:

@@ -279,10 +279,10 @@ def _temporal_node(g: Formula, or_next: bool = True) -> Formula:
                 continue
             if present & set(c.children):
                 return _join(op, [k for j, k in enumerate(kids) if j != i])
-            inner = [_join(op, [x for x in d.children if x not in present]) if d.op == op else d
+            absorbed = [_join(op, [x for x in d.children if x not in present]) if d.op == op else d
                      for d in c.children]
             if any(d.op == op and len(set(d.children) & present) for d in c.children):
-                return _join(op, [*(k for j, k in enumerate(kids) if j != i), _join(dual, inner)])
+                return _join(op, [*(k for j, k in enumerate(kids) if j != i), _join(dual, absorbed)])
         wrap = "F" if op == "|" else "G"  # a | F a = F a, a & G a = G a
         wrapped = {c.children[0] for c in kids if c.op == wrap}
         if wrapped & present:

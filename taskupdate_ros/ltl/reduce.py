@@ -80,3 +80,56 @@ def bisimulation_quotient(b: Buchi) -> Buchi:
     names = [b.state_names[qs[0]] for qs in members] if b.state_names else None
     acc = frozenset(new[q] for q in b.accepting if q != init or len(members[new[q]]) == 1)
     return Buchi(b.atoms, len(members), 0, acc, edges, b.formula, names)
+
+
+RELAX_MAX = 300  # states up to which relax_acceptance runs (one graph search per state)
+
+
+def relax_acceptance(b: Buchi) -> Buchi:
+    """Change the acceptance of the states whose acceptance does not matter, keeping the language.
+
+    A state ``p`` whose every cycle passes through another accepting state (``p`` is on no cycle of the
+    automaton without those states) can be accepting or not: a run through ``p`` infinitely often goes
+    round such cycles infinitely often.  Used to make the classes of the bisimulation that ignores acceptance
+    uniform, so that the quotient merges them: in a class with both kinds, the non-accepting members become
+    accepting if each of them is free (adding acceptance only widens the others' condition, so all at once
+    is sound), otherwise the free accepting members lose their acceptance, one at a time, each re-checked
+    against the current set (removing it narrows the others' condition)."""
+    n = b.num_states
+    if n <= 1 or n > RELAX_MAX:
+        return b
+    succ = [[t for _, t in row] for row in b.edges]
+    acc = set(b.accepting)
+
+    def on_cycle_avoiding(p: int, blocked: set[int]) -> bool:
+        seen = {p}
+        stack = [p]
+        while stack:
+            q = stack.pop()
+            for t in succ[q]:
+                if t == p:
+                    return True
+                if t not in seen and t not in blocked:
+                    seen.add(t)
+                    stack.append(t)
+        return False
+
+    gid: dict[Guard, int] = {}
+    numbered = [[(gid.setdefault(g, len(gid)), t) for g, t in row] for row in b.edges]
+    cls = refine([0] * n, numbered)
+    members: dict[int, list[int]] = {}
+    for q in range(n):
+        members.setdefault(cls[q], []).append(q)
+    for qs in members.values():
+        if len({q in acc for q in qs}) < 2:
+            continue
+        others = [q for q in qs if q not in acc]
+        if not any(on_cycle_avoiding(p, acc) for p in others):
+            acc.update(others)  # every non-accepting member free: all accepting
+            continue
+        for q in qs:
+            if q in acc and not on_cycle_avoiding(q, acc - {q}):
+                acc.discard(q)
+    if acc == b.accepting:
+        return b
+    return Buchi(b.atoms, n, b.initial, frozenset(acc), b.edges, b.formula, b.state_names)

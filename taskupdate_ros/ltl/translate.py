@@ -30,7 +30,7 @@ from .buchi import Buchi
 from .degeneralize import degeneralize
 from .formula import Formula, Not
 from .parser import parse
-from .reduce import bisimulation_quotient, trim
+from .reduce import bisimulation_quotient, relax_acceptance, trim
 from .rewrite import lift_suspended, nnf, simplify, temporal_reduce
 from .simulation import affordable, simulation_reduce
 from .tableau import tableau
@@ -141,7 +141,7 @@ def _preference(b: Buchi) -> tuple[int, int, int, int]:
 
 
 def _reduce(b: Buchi) -> Buchi:
-    b = bisimulation_quotient(trim(b))
+    b = bisimulation_quotient(relax_acceptance(trim(b)))
     if affordable(b):
         b = trim(simulation_reduce(b))
     return b

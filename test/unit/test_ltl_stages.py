@@ -146,3 +146,57 @@ def test_temporal_reduce_rules(text, reduced):
     from taskupdate_ros.ltl.rewrite import nnf, temporal_reduce
 
     assert temporal_reduce(nnf(parse(text))) == parse(reduced)
+
+
+@pytest.mark.parametrize("text, states", [
+    ("G(p0 -> G(p1 -> F p2))", 3),  # degeneralization counts the marks of the edge entering an SCC (was 4)
+    ("GF p0 -> GF p1", 4),  # lift_suspended: F(G !p0 | GF p1) waits in one state (was 5)
+    ("!(GF p0 <-> GF p1)", 5),  # e1 | e2 = F(e1 | e2) (was 7)
+    ("!(G p2 | G p0 | (G(p0 | GF p1) & G(p2 | GF !p1)))", 6),  # absorption (was 11)
+    ("G(p0 -> (!p1 U (p1 U (!p1 U (p1 U (p1 & p2))))))", 5),  # relax_acceptance (was 6)
+    ("G((!p0 & p1 & !p2 & !p3 & !p4) -> F(!p5 & !p6 & !p7 & !p8))", 2),  # free initial state merged (was 3)
+])
+def test_spot_sized_automata_keep_the_language(text, states):
+    """Rows of Spot's pattern corpus where the translator had more states than Spot's ``ltl2tgba -B`` (now
+    as many), each automaton checked on every lasso up to 2 + 2 letters against the direct semantics."""
+    from helpers.lassos import all_lassos
+
+    from taskupdate_ros.ltl import holds, parse, translate
+
+    f = parse(text)
+    b = translate(f, backend="builtin")
+    assert b.num_states == states
+    atoms = sorted(f.atoms())
+    if len(atoms) > 3:  # letters over the atoms the automaton reads (the others only change irrelevant atoms)
+        atoms = atoms[:2] + atoms[-2:]
+    for u, v in all_lassos(atoms, 2, 2):
+        assert b.accepts_lasso(u, v) == holds(f, u, v), (text, u, v)
+
+
+def test_lift_suspended_and_absorption_rules():
+    from taskupdate_ros.ltl import parse
+    from taskupdate_ros.ltl.rewrite import lift_suspended, nnf, temporal_reduce
+
+    assert lift_suspended(parse("FG a | GF b")) == parse("F(G a | GF b)")
+    assert lift_suspended(parse("GF a & FG b | FG c")) == parse("F(G c | G(F a & FG b))")  # bottom-up
+    assert lift_suspended(parse("G a & FG b & c")) == parse("c & G(a & FG b)")
+    assert lift_suspended(parse("F a | b")) == parse("F a | b")  # b is not eventual
+    assert temporal_reduce(nnf(parse("a & (a & b | c)"))) == parse("a & (b | c)")
+    assert temporal_reduce(nnf(parse("a | (a | b) & c"))) == parse("a | (b & c)")
+    assert temporal_reduce(nnf(parse("a & (a | c)"))) == parse("a")
+
+
+def test_relax_acceptance_only_where_every_cycle_meets_another_accepting_state():
+    from taskupdate_ros.ltl.reduce import relax_acceptance
+
+    t = Guard.true()
+    # 0 -a-> 1 (accepting) -1-> 2 -1-> 0, 2 -b-> 2 and 3 like 2 but accepting: 3's cycles (3 -1-> 0 -a-> 1 ..)
+    # all pass 1, so it loses its acceptance; 1 keeps it (the cycle 0 1 2 0 has no other accepting state)
+    b = Buchi(("a", "b"), 4, 0, frozenset({1, 3}), [[(A, 1)], [(t, 2), (t, 3)], [(t, 0), (B, 2)], [(t, 0), (B, 2)]],
+              None, None)
+    r = relax_acceptance(b)
+    assert r.accepting == frozenset({1})
+    assert bisimulation_quotient(r).num_states == 3
+    # a self-loop is a cycle: an accepting state with one keeps its acceptance
+    loop = Buchi(("a",), 2, 0, frozenset({1}), [[(A, 1), (A, 0)], [(A, 1)]], None, None)
+    assert relax_acceptance(loop).accepting == frozenset({1})

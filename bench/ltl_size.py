@@ -314,24 +314,31 @@ def corpus_peak_kib(corpus: Path) -> float:
 CORPUS_DISCUSSION = """
 ### Why the misses (analysis, not generated)
 
-- Before issue 13 the same translator had 2,906 states on patterns.tsv (117 rows above Spot, mean ratio
-  1.21, deterministic on 173 of the 318 rows where Spot's is) and 10,186 on random.tsv (mean ratio 1.15).
-  The gains come from Spot's eventual/universal rewrites (`G(p0 & XF(p1 & XFp2))` is `G p0 & GF p1 & GF p2`),
-  the letter-by-letter edge merge and domination (deterministic `GF a`, `F p1 & F p2`), the minimal WDBA
-  of obligation languages, and trying several rewritings and degeneralization orders for small automata.
-- Mixed recurrence/persistence formulas (`GFp0 -> GFp1`, `FGp0 | GFp1`, `(GFp1 | FGp2) & ...`, rows
-  124-153, 302, 336, 398-409): one or a few states more than Spot. Ours degeneralize each SCC of the
-  TGBA on its own and simulate only the state-based result; Spot also reduces the transition-based
-  automaton (simulation) before degeneralizing, which is what we lack here.
-- Response chains under `G` (`G(p0 -> G(p1 -> Fp2))`, rows 56, 82, 86, 96, 106, 248): recurrence languages, so
-  the WDBA (obligations only) does not apply, and the tableau's obligation sets keep one state more than
-  Spot's automata; for 82, 86 and 248 they stay nondeterministic (no determinization for recurrence
-  languages is implemented).
-- Row 160 (`G(p0 -> Fp1) & ((Xp0 U p1) | !X(p0 U (p0 & p1)))`, 7 against 2) and 47: Spot's simplifier
-  reduces these further (it can also use language-containment checks); our rewrites are syntactic only.
-- Rows 230, 232: nine atoms, beyond the letter enumeration of the simulation (8 atoms): 3 states instead of 2.
-- Rows 90, 100, 110, 177, 180, 260, 293, 334: large nested formulas where Spot's BDD-based translation with
-  simulation on the generalized automaton is stronger.
+- History: before issue 13 the translator had 2,906 states on patterns.tsv (117 rows above Spot, mean ratio
+  1.21) and 10,186 on random.tsv (mean 1.15); after issue 13 2,616 and 9,151 (33 rows above Spot on
+  patterns.tsv, mean 1.032; random.tsv mean 1.030, 226 rows above Spot).
+- Issue 23 (item 4) added, each language-preserving and checked by test/slow/test_ltl_language.py (exact
+  product checks against the unoptimized automaton of the formula and of its negation on the corpus):
+  the degeneralization counts the marks of the edge that enters an SCC (`G(p0 -> G(p1 -> Fp2))`: 3 states,
+  was 4; a plan also meets acceptance one step earlier there); an initial state without incoming edges joins
+  a state with the same guards into the same classes (nine-atom rows 230, 232: 2 states, was 3); the
+  rewriting `F a | e = F(a | e)`, `e1 | e2 = F(e1 | e2)` (e eventual) and `G a & u = G(a & u)` (u universal)
+  tried as one more variant (`GFp0 -> GFp1`: 4, was 5; `!(GFp0 <-> GFp1)`: 5, was 7); absorption
+  `a & (a & b | c) = a & (b | c)` (rows 177, 180: 6, was 11); a state whose every cycle meets another
+  accepting state may change its acceptance, used to make the classes of the acceptance-blind bisimulation
+  uniform (row 334: 5, was 6).
+- Left (listed above): response chains under `G` with `X` (rows 82, 86, 248), recurrence languages whose
+  deterministic automata need a determinization we do not have; row 160, which Spot reduces by language
+  containment (ours are syntactic rewrites); rows 90, 110, 293, 402, large nested formulas where Spot's
+  simulation on the transition-based automaton (before degeneralization) is stronger than our state-based
+  simulation after it.
+- Random formulas *and their negations* (issue 23's measure: 592 formulas of an earlier Spot run, mean 1.074,
+  max 9.8): the corpus has Spot's sizes for random.tsv's formulas only, and Spot does not install here, so
+  the negations are not compared; patterns.tsv holds each family positive and negated.
+- Time: the corpus took 8.0 + 13.2 CPU s in this run against 3.9 + 9.7 s before (a machine with a load
+  average of 9-13 from other jobs; the extra rewriting variant and the degeneralization variants cost some
+  of it): 5-9 ms per formula on average; the slowest formula 1.2 s and 2.0 s under that load.  The whole
+  `bench/ltl_size.py --keep-others` run: 201 CPU s (7 min wall), 98 MiB peak RSS (`/usr/bin/time -v`).
 - Rows 354 (`F p1 & ... & F p8`) and 370 (`GF p1 & ... & GF p8`): as many states as Spot, deterministic up to
   7 goals; at 8 the letter-by-letter domination and edge merge stop at their time budgets (a 8-GF
   conjunction would otherwise take 1 s instead of 0.08 s).
@@ -370,7 +377,7 @@ def corpus_md(rows: list[dict], peak_kib: float, corpus: Path) -> str:
                      f"{s['slowest']:.0f} |")
     p, r = summary["patterns.tsv"], summary["random.tsv"]
     lines += ["", f"Peak memory of translating the whole corpus in one process: {peak_kib / 1024:.1f} MiB "
-              "(tracemalloc, separate run).", "", "Targets (issue 13, item 2):", "",
+              "(tracemalloc, separate run).", "", "Targets (issue 13 item 2, issue 23 item 4):", "",
               f"- never more states than Spot on patterns.tsv: **{'met' if not p['larger'] else 'not met'}** "
               f"({len(p['larger'])} of {p['n']} rows have more, listed below);",
               f"- mean state ratio at most 1.05 on random.tsv: **{'met' if r['mean'] <= 1.05 else 'not met'}** "

@@ -10,6 +10,7 @@ raises out of the handler.
 
 from __future__ import annotations
 
+import json
 import logging
 import random
 from collections.abc import Callable, Sequence
@@ -37,6 +38,25 @@ from taskupdate_ros.transport.base import DEFAULT_NAMESPACE, Transport
 KIND = "raft"
 PER_PUBLICATION = 64  # raft messages in one wire message (msg_schemas/raft.schema.json)
 OnCommit = Callable[[Outcome, Entry], None]
+
+
+def addressed_to(data: Any, robot_id: str) -> bool:
+    """Does the ``raft`` wire message ``data`` hold a raft message for ``robot_id``?  A look at the JSON before
+    the signature check: the followers hear each other's replies to the leader on the one topic, and checking
+    those (n - 1 per heartbeat round) made every robot's idle cost grow with the team (issue 23, item 3).  A
+    message for nobody here is dropped unverified, changing nothing (:meth:`ConsensusNode.receive` skips it
+    anyway); anything that is not such a message (not JSON, no list of messages) goes on to the codec, which
+    reports it."""
+    if not isinstance(data, str):
+        return True
+    try:
+        obj = json.loads(data)
+    except (ValueError, RecursionError):
+        return True
+    msgs = obj.get("msgs") if isinstance(obj, dict) else None
+    if not isinstance(msgs, list):
+        return True
+    return any(not isinstance(d, dict) or d.get("dst") == robot_id for d in msgs)
 
 
 class ConsensusNode:
@@ -105,6 +125,8 @@ class ConsensusNode:
 
     # ------------------------------------------------------------------------------------------ wire
     def _receive(self, data: Any) -> None:
+        if not addressed_to(data, self.id):
+            return
         try:
             msg = self.codec.decode(KIND, data)
         except MessageError as exc:  # (AuthError too) one line, counted; never raised

@@ -39,7 +39,7 @@ from taskupdate_ros.consensus import Cancel, ConsensusError, MemoryStorage, Outc
 from taskupdate_ros.errors import MessageError, TaskUpdateError
 from taskupdate_ros.kinds import KINDS
 from taskupdate_ros.modes import DEFAULT_MODE, MODES  # the allocation modes (one definition)
-from taskupdate_ros.nodes import body, cancellation, decode_cache, messages, recovery, state
+from taskupdate_ros.nodes import body, cancellation, consensus_node, decode_cache, messages, recovery, state
 from taskupdate_ros.nodes.clocks import DEFAULT_BOUND
 from taskupdate_ros.nodes.clocks import describe as describe_skew
 from taskupdate_ros.nodes.context import NodeContext
@@ -302,6 +302,8 @@ class RobotNode:
 
     def _receiver(self, kind: str, handler: Handler) -> Callable[[Any], None]:
         def receive(data: Any) -> None:
+            if kind == consensus_node.KIND and not consensus_node.addressed_to(data, self.robot_id):
+                return  # others' raft traffic: not verified (nodes/consensus_node.py)
             try:
                 msg = self.codec.decode(kind, data)
             except AuthError as exc:

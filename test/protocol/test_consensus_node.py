@@ -174,3 +174,45 @@ def test_signed_replicas_commit_and_a_forged_raft_message_changes_nothing(tmp_pa
     bus.run(duration=1.0)
     assert nodes["robot1"].status()["term"] == terms["robot1"]
     assert nodes["robot1"].invalid >= 1  # the second: src robot2 from sender robot3
+
+
+def test_a_follower_verifies_only_the_raft_messages_addressed_to_it(tmp_path):
+    """Issue 23, item 3: the followers hear each other's replies to the leader on the one raft topic; a robot
+    checks the signature only of the wire messages that hold a raft message for it (the others change nothing
+    there), so a follower's checks do not grow with the other followers' replies.  Counted at the verifier
+    of three signed replicas: a follower checks about as many as the leader sends it, the leader every reply."""
+    from taskupdate_ros.nodes.consensus_node import addressed_to
+    from taskupdate_ros.security import load_security
+    from taskupdate_ros.security.keys import write_keystore
+
+    assert addressed_to(json.dumps({"msgs": [{"dst": "robot1"}, {"dst": "robot2"}]}), "robot2")
+    assert not addressed_to(json.dumps({"msgs": [{"dst": "robot1"}]}), "robot2")
+    assert addressed_to("not json", "robot2") and addressed_to(json.dumps({"msgs": 3}), "robot2")  # the codec says
+    write_keystore(str(tmp_path), list(TEAM), ["operator"])
+    bus = LocalBus()
+    nodes, checked, published = {}, dict.fromkeys(TEAM, 0), dict.fromkeys(TEAM, 0)
+    for r in TEAM:
+        t = LocalTransport(r, bus)
+        codec = messages.Codec(load_security(member=r, keys_dir=str(tmp_path), what=r), t.monotonic)
+        verify, encode = codec.verifier.verify, codec.encode
+
+        def counted(*a, r=r, verify=verify, **kw):
+            checked[r] += 1
+            return verify(*a, **kw)
+
+        def sent(*a, r=r, encode=encode, **kw):
+            published[r] += 1
+            return encode(*a, **kw)
+        codec.verifier.verify, codec.encode = counted, sent
+        nodes[r] = ConsensusNode(t, codec, r, TEAM, MemoryStorage(), tick_period=0.1,
+                                 config=RaftConfig(election_ticks=10), seed=f"addressed/{r}")
+    assert bus.run(until=lambda: any(n.status()["role"] == "leader" for n in nodes.values()), duration=30.0)
+    lead = next(r for r in TEAM if nodes[r].status()["role"] == "leader")
+    for r in TEAM:
+        checked[r] = published[r] = 0
+    bus.run(duration=5.0)  # 50 heartbeat rounds
+    followers = [r for r in TEAM if r != lead]
+    assert published[lead] >= 40 and all(published[f] >= 40 for f in followers)
+    for f in followers:  # the leader's messages only, not the other follower's replies
+        assert checked[f] <= published[lead] + 5, (checked, published)  # (+ those in flight at the reset)
+    assert checked[lead] >= sum(published[f] for f in followers) - 2

@@ -23,6 +23,8 @@ import tempfile
 import time
 from pathlib import Path
 
+import yaml
+
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
@@ -43,9 +45,15 @@ def main() -> int:
     ap.add_argument("--measure", type=float, default=30.0, help="seconds measured after 25 s of start-up")
     ap.add_argument("--robots", type=int, default=100, help="host the first N robots of config/scale_100.yaml")
     args = ap.parse_args()
-    path = ROOT / "config" / "scale_100.yaml"
-    ids = load_scenario(path).robot_ids[:args.robots]
+    full = ROOT / "config" / "scale_100.yaml"
+    ids = load_scenario(full).robot_ids[:args.robots]
     with tempfile.TemporaryDirectory() as tmp:
+        # the team is the hosted robots: a scenario of those only (with all 100 as voters, 10 live robots have no
+        # quorum, no leader and no log traffic: not an idle team)
+        data = yaml.safe_load(full.read_text())
+        data["robots"] = {r: spec for r, spec in data["robots"].items() if r in ids}
+        path = Path(tmp) / f"idle_{len(ids)}.yaml"
+        path.write_text(yaml.safe_dump(data, sort_keys=False))
         write_keystore(f"{tmp}/keys", ids, ["bench"])
         env = robot_env(int(os.environ["ROS_DOMAIN_ID"]) if os.environ.get("ROS_DOMAIN_ID")
                         else random.randint(1, 200))
@@ -82,7 +90,8 @@ def main() -> int:
               f"per process {shown} (load average {os.getloadavg()[0]:.1f})")
         for log in logs:
             text = log.read_text()
-            print(f"  {log.name}: {text.count('robot_lost')} robot_lost, {text.count('stalled')} stalls")
+            print(f"  {log.name}: {text.count('robot_lost')} robot_lost, {text.count('stalled')} stalls, "
+                  f"{text.count('quorum_lost')} quorum_lost, {text.count('error')} lines with 'error'")
     return 0
 
 

@@ -230,7 +230,8 @@ def _temporal_node(g: Formula, or_next: bool = True) -> Formula:
     and its dual ``FG(a | u) = FG a | F u``; ``F a | F b = F(a | b)``, ``GF a | GF b = GF(a | b)``,
     ``FG a & FG b = FG(a & b)``; ``X a ∘ X b = X(a ∘ b)`` for ``∘`` in ``& | U R W M`` (``|`` only with
     ``or_next``: one obligation ``a | b`` instead of two successors, which can be larger); ``a | F a = F a``,
-    ``a & G a = G a``; ``a | b = 1`` and ``a & b = 0`` when ``b`` is the negation of ``a``.
+    ``a & G a = G a``; ``a | b = 1`` and ``a & b = 0`` when ``b`` is the negation of ``a``; absorption
+    ``a & (a | b) = a`` and ``a & (a & b | c) = a & (b | c)`` (and their duals).
     Each keeps the language (an eventual formula true somewhere later is true now, so on ``GF`` words
     it holds everywhere; dually for universal ones).
     """
@@ -272,6 +273,16 @@ def _temporal_node(g: Formula, or_next: bool = True) -> Formula:
         for c in kids:
             if c.op not in ("ap", "!", "true", "false") and nnf(c, True) in present:
                 return absorbing
+        dual = "&" if op == "|" else "|"  # absorption: a & (a | b) = a, a & (a & b | c) = a & (b | c)
+        for i, c in enumerate(kids):
+            if c.op != dual:
+                continue
+            if present & set(c.children):
+                return _join(op, [k for j, k in enumerate(kids) if j != i])
+            absorbed = [_join(op, [x for x in d.children if x not in present]) if d.op == op else d
+                     for d in c.children]
+            if any(d.op == op and len(set(d.children) & present) for d in c.children):
+                return _join(op, [*(k for j, k in enumerate(kids) if j != i), _join(dual, absorbed)])
         wrap = "F" if op == "|" else "G"  # a | F a = F a, a & G a = G a
         wrapped = {c.children[0] for c in kids if c.op == wrap}
         if wrapped & present:
@@ -325,3 +336,30 @@ def temporal_reduce(f: Formula, rounds: int = 8, or_next: bool = True) -> Formul
             break
         f = g
     return f
+
+
+def lift_suspended(f: Formula) -> Formula:
+    """The reverse of two of :func:`_temporal_node`'s rules, bottom-up: ``F a | e = F(a | e)`` (``e``
+    eventual, so ``e = F e``) and ``G a & u = G(a & u)`` (``u`` universal, so ``u = G u``), for every ``F``
+    (``G``) operand and every eventual (universal) operand of a ``|`` (``&``) at once (also with no ``F``
+    (``G``) operand: ``e1 | e2 = F(e1 | e2)``).  Keeps the language;
+    the tableau of ``F(G !p0 | GF p1)`` waits in one state where that of ``FG !p0 | GF p1`` has two."""
+    memo: dict[Formula, Formula] = {}
+
+    def r(g: Formula) -> Formula:
+        hit = memo.get(g)
+        if hit is None:
+            kids = tuple(r(c) for c in g.children)
+            node = make(g.op, *kids) if kids else g
+            if node.op in NARY:
+                wrap, test = ("F", is_eventual) if node.op == "|" else ("G", is_universal)
+                wrapped = [c for c in node.children if c.op == wrap]
+                lifted = [c for c in node.children if c.op != wrap and test(c) and not c.is_constant]
+                if lifted and (wrapped or len(lifted) > 1):
+                    rest = [c for c in node.children if c not in wrapped and c not in lifted]
+                    inner = _join(node.op, [c.children[0] for c in wrapped] + lifted)
+                    node = _join(node.op, [*rest, make(wrap, inner)]) if rest else make(wrap, inner)
+            hit = memo[g] = node
+        return hit
+
+    return r(f)

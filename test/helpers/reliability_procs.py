@@ -182,12 +182,8 @@ class Fleet:
         return self.mon.final_owners(task_id)
 
     def decisions(self, tid: str) -> set[str]:
-        """The distinct allocation decisions (α and assignments) published for ``tid``."""
-        out = set()
-        for text in self.alloc_texts.get(tid, ()):
-            a = json.loads(text)
-            out.add(json.dumps([a["alpha"], a["assignments"], a.get("origin")], sort_keys=True))
-        return out
+        """The distinct allocation decisions the team took for ``tid`` (see :func:`decisions`)."""
+        return decisions(tid, self.alloc_texts.get(tid, ()), self.mon.all_events, tid in self.mon.allocations)
 
     def check_invariants(self, task_ids: list[str]) -> None:
         for tid in task_ids:
@@ -198,6 +194,23 @@ class Fleet:
             assert not lost, f"{tid}: sub-tasks {lost} lost ({owner})"
             dead_owned = {j: r for j, r in owner.items() if r in self.dead}
             assert not dead_owned, f"{tid}: sub-tasks owned by dead robots: {dead_owned}"
+
+
+def decisions(tid: str, texts: Any, events: Any, watcher_decided: bool) -> set[str]:
+    """The distinct allocation decisions for ``tid``: each ``allocation_committed`` event's (holder, stamp) is one
+    committed decision (a leader announcing the same commit again names the same pair); an allocation message is
+    a proposal (``decided_by: log``) and counts only through such an event, so two proposals of one task (two last
+    holders after a re-route) are not two decisions.  A watcher that missed the events but decided from the
+    robots' heartbeats (``watcher_decided``, nodes/commits.py) counts one."""
+    out = {json.dumps(["commit", (e.get("details") or {}).get("holder"), (e.get("details") or {}).get("stamp")])
+           for e in events if e.get("kind") == "allocation_committed" and e.get("task_id") == tid}
+    for text in texts:
+        a = json.loads(text)
+        if a.get("decided_by") != "log":  # (not a proposal: an allocation message of another protocol)
+            out.add(json.dumps([a["alpha"], a["assignments"], a.get("origin")], sort_keys=True))
+    if not out and watcher_decided:
+        out.add("decided from the heartbeats")
+    return out
 
 
 class Observer:
@@ -265,11 +278,7 @@ class Observer:
         return rid in self.seen_at and time.monotonic() - self.seen_at[rid] < within
 
     def decisions(self, tid: str) -> set[str]:
-        out = set()
-        for text in self.alloc_texts.get(tid, ()):
-            a = json.loads(text)
-            out.add(json.dumps([a["alpha"], a["assignments"], a.get("origin")], sort_keys=True))
-        return out
+        return decisions(tid, self.alloc_texts.get(tid, ()), self.events, False)
 
 
 def observe_main(namespace: str) -> int:

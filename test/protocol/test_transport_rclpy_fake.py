@@ -688,7 +688,9 @@ def test_sigint_and_sigterm_in_quick_succession_end_spin_once_no_publish_after(f
     assert n >= 5
     t.publish("/taskupdate/robot_state", "late")
     assert len(world.published) == n  # nothing after shutdown began
-    assert signal.getsignal(signal.SIGINT) == recorder  # handlers given back with the context
+    # signalled: the process is on its way out, so the handlers stay the transport's (a repeated SIGINT of
+    # ros2 launch must be a no-op, not the old handler: rclpy_transport._restore_signal_handlers)
+    assert signal.getsignal(signal.SIGINT) == t._on_signal != recorder
     assert recorded_signals == []  # both signals were the transport's
 
 
@@ -757,7 +759,7 @@ def test_parameters_set_live_or_refused_with_a_reason(fake_rclpy, monkeypatch, r
         marks["set"] = time.time()
         set_("step_period", 0.4)
         set_("mode", "token+optimal")
-        set_("max_queued_per_operator", 3)  # live: the sequencer's bound for the next tasks
+        set_("max_queued_per_operator", 3)  # read-only: the ledger every robot runs applies it
         set_("max_joint_states", 5)  # a budget: the next tables the planner computes
         time.sleep(2.5)
         os.kill(os.getpid(), signal.SIGINT)  # Ctrl-C ends the node
@@ -767,8 +769,8 @@ def test_parameters_set_live_or_refused_with_a_reason(fake_rclpy, monkeypatch, r
     limits_set, nodes = [], []
     real_retune = RobotNode.retune
 
-    def retune(node, config=None, mode=None, admission=None):
-        real_retune(node, config, mode, admission)
+    def retune(node, config=None, mode=None):
+        real_retune(node, config, mode)
         limits_set.append(node.order.limits)
         nodes.append(node)
 
@@ -787,10 +789,10 @@ def test_parameters_set_live_or_refused_with_a_reason(fake_rclpy, monkeypatch, r
     assert reasons["event_rate"] == (False, _flag_refusal("--event-rate", "0.05"))
     assert reasons["step_period22"] == (True, "") and reasons["mode2"] == (True, "")
     assert reasons["use_sim_time"] == (True, "")  # not ours: left to rclpy
-    assert reasons["max_queued_per_operator"] == (True, "")
+    assert reasons["max_queued_per_operator"][0] is False and "read-only" in reasons["max_queued_per_operator"][1]
     assert reasons["max_joint_states"] == (True, "")
     assert nodes and nodes[-1].planner.budget.joint_states == 5
-    assert limits_set and limits_set[-1].per_operator == 3 and limits_set[-1].total == 128
+    assert limits_set and limits_set[-1].per_operator == 32 and limits_set[-1].total == 128  # unchanged
     params = world.nodes[0].params
     assert params["step_period"].value == 0.4 and params["robot_id"].value == "robot2"
     assert params["liveness_timeout"].value == -1.0 and params["mode"].value == "token+optimal"

@@ -25,7 +25,7 @@ whole team loses no committed decision and re-runs none), in memory otherwise.
 from __future__ import annotations
 
 import json
-from collections import OrderedDict
+from collections import OrderedDict, deque
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from typing import Any
@@ -71,6 +71,7 @@ class Pending:
     msg: dict[str, Any]
     text: str | None
     proposed_at: float | None = None
+    entry: tuple[int, int] | None = None  # (index, term) of its AdmitTask in this leader's log, once proposed
 
 
 def content_digest(subtasks: Sequence[str], mode: str | None) -> str:
@@ -101,6 +102,7 @@ class TeamLog(Duty):
         self.cancels: OrderedDict[str, tuple[Cancel, float | None]] = OrderedDict()  # cancel id -> (cmd, proposed)
         self.cancels_decided: OrderedDict[str, None] = OrderedDict()
         self.refusals: dict[str, list[tuple[str, str]]] = {}  # operator -> (task id, reason) to report this step
+        self.refusals_again: deque[tuple[float, str, list[tuple[str, str]]]] = deque(maxlen=MAX_CANCELS)
         self.proposed_realloc: OrderedDict[str, float] = OrderedDict()
         self.quorum_seen = False
         self.no_quorum_reported = False
@@ -235,14 +237,25 @@ class TeamLog(Duty):
         return "leader of the team's log" if self.leader else "holding tasks for the team's log"
 
     def _report_refusals(self) -> None:
+        """One event per operator and step (REFUSALS_PER_EVENT ids each), sent again once a token_retry later:
+        a volatile event a busy operator's reader missed (a flood) is not the only word on those tasks."""
+        now = self.clock()
         for op, items in self.refusals.items():
             for k in range(0, len(items), REFUSALS_PER_EVENT):
                 part = items[k:k + REFUSALS_PER_EVENT]
-                ids = [t for t, _ in part]
-                self.event("task_rejected", f"{self.robot_id} ({self._role()}) rejected {len(ids)} task(s) "
-                           f"from {op}: {part[-1][1]}", "warning", task_id=ids[0] if len(ids) == 1 else None,
-                           task_ids=ids, operator=op, reason=part[-1][1], admission=True)
+                self._refusal_event(op, part, again=False)
+                self.refusals_again.append((now + self.config.token_retry, op, part))
         self.refusals.clear()
+        while self.refusals_again and self.refusals_again[0][0] <= now:
+            _, op, part = self.refusals_again.popleft()
+            self._refusal_event(op, part, again=True)
+
+    def _refusal_event(self, op: str, part: list[tuple[str, str]], again: bool) -> None:
+        ids = [t for t, _ in part]
+        said = "again: rejected" if again else "rejected"
+        self.event("task_rejected", f"{self.robot_id} ({self._role()}) {said} {len(ids)} task(s) from {op}: "
+                   f"{part[-1][1]}", "warning", task_id=ids[0] if len(ids) == 1 else None, task_ids=ids,
+                   operator=op, reason=part[-1][1], admission=True, **({"repeat": True} if again else {}))
 
     def _propose_pending(self) -> None:
         now = self.clock()
@@ -253,13 +266,21 @@ class TeamLog(Duty):
                 continue
             if p.proposed_at is not None and now - p.proposed_at < retry:
                 continue
+            if p.entry is not None and self._in_log(p.entry):
+                continue  # its entry waits for its commit: a second one could be decided otherwise (refused, then
+                # admitted once the queue has room): proposed again only once the log lost it
             op = p.msg["sender"]  # (over the operator's bound, the ledger refuses it: reported, inject exits 2)
             cmd = AdmitTask.of(tid, op, tuple(p.msg["subtasks"]), p.msg.get("mode") or "",
                                float(p.msg.get("stamp", 0.0)))
             res = self.node.propose(cmd)
             if not res.accepted:
                 return  # not leader any more, or busy: the next tick tries again
-            p.proposed_at = now
+            p.proposed_at, p.entry = now, (res.index, res.term)
+
+    def _in_log(self, entry: tuple[int, int]) -> bool:
+        """The entry (index, term) is in this robot's log, not yet applied."""
+        log = self.node.replica.node.log
+        return entry[0] > log.applied and log.term(entry[0]) == entry[1]
 
     # ------------------------------------------------------------------------------------------ allocation
     def offer_allocation(self, msg: dict[str, Any], text: str) -> None:

@@ -50,7 +50,10 @@ def test_refusals_per_event_at_the_bound_and_one_over_none_lost(over):
         team.inj.publish(TASK, task_id=tid)
     team.bus.run(duration=1.0)
     assert len(log.pending) == held
-    events = [e for e in team.events("task_rejected") if e["sender"] == "robot1"]
+    everything = [e for e in team.events("task_rejected") if e["sender"] == "robot1"]
+    events = [e for e in everything if not e["details"].get("repeat")]
+    again = [e for e in everything if e["details"].get("repeat")]  # each said once more, a token_retry later
+    assert [e["details"]["task_ids"] for e in again] == [e["details"]["task_ids"] for e in events]
     sizes = [len(e["details"]["task_ids"]) for e in events]
     assert sizes == ([team_log.REFUSALS_PER_EVENT] + ([1] if over else []))
     refused = [t for e in events for t in e["details"]["task_ids"]]

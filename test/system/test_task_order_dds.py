@@ -17,11 +17,6 @@ from taskupdate_ros.nodes.task_order import DEFAULT_PER_OPERATOR  # noqa: E402
 pytestmark = [pytest.mark.dds, pytest.mark.timeout(150)]
 
 
-@pytest.mark.xfail(strict=False, reason="the robots decide every task (the leader logs all 267-268 refusals, 0 lost "
-                   "at the robots) and the test passes 3 of 3 with CYCLONEDDS_URI=config/cyclonedds_localhost.xml; "
-                   "with CYCLONEDDS_URI unset (CI) the test process's watcher, on Cyclone's default config while the "
-                   "robots run the localhost one, misses task_rejected events (up to 256 tasks 'neither') in about "
-                   "half the runs: open, issue 21")
 def test_flood_of_300_over_dds(tmp_path):
     r = run_flood(300, robots=3, delay=0.1, flood_seconds=1.0, last_after=1.0, timeout=90, log_dir=tmp_path)
     s = r.summary()

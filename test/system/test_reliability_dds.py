@@ -8,6 +8,7 @@ exactly one allocation message per task_id, and that no sub-task is lost (each e
 from __future__ import annotations
 
 import json
+import shutil
 import sys
 import time
 from pathlib import Path
@@ -88,7 +89,14 @@ def test_sigkill_while_holding_the_token(tmp_path):
         f.stop_all()
 
 
-def test_sigkill_after_assignment_reallocates_then_restart_catches_up(tmp_path):
+def _lose_disk(f, rid):
+    """``rid``'s state_dir emptied (its share of the committed log, its boot and peers records gone): it starts
+    again as a robot without its disk (a learner until it has caught up, docs/PROTOCOL.md "Learners")."""
+    shutil.rmtree(f.state_root / rid, ignore_errors=True)
+
+
+@pytest.mark.parametrize("disk", [True, False], ids=["with_disk", "without_disk"])
+def test_sigkill_after_assignment_reallocates_then_restart_catches_up(tmp_path, disk):
     f = fleet(tmp_path, step=0.6)  # a prefix of k sub-tasks takes k+1 steps: time to die before finishing
     try:
         publish(f, "a1")
@@ -110,6 +118,8 @@ def test_sigkill_after_assignment_reallocates_then_restart_catches_up(tmp_path):
         takers = [r for r, s in ra["assignments"].items() if s]
         assert f.spin(lambda: f.mon.all_switched_and_complete(rid, takers), 30)
         # the lost robot restarts: it catches up with both allocations and does not allocate anything again
+        if not disk:
+            _lose_disk(f, victim)
         f.start(victim)
         assert f.spin(lambda: {"a1", rid} <= set(f.state(victim).get("allocated", []))
                       and f.state(victim).get("step", 99) < 50 and not f.state(victim).get("queued")
@@ -122,7 +132,8 @@ def test_sigkill_after_assignment_reallocates_then_restart_catches_up(tmp_path):
         f.stop_all()
 
 
-def test_sigkill_assigned_robot_restarts_before_it_counts_as_lost(tmp_path):
+@pytest.mark.parametrize("disk", [True, False], ids=["with_disk", "without_disk"])
+def test_sigkill_assigned_robot_restarts_before_it_counts_as_lost(tmp_path, disk):
     """A robot with unfinished sub-tasks is killed and restarted at once: it never counts as lost, but its
     memory is gone, so its previous life's sub-tasks are re-allocated (the new life may take them again); the
     restarted robot catches up with the allocation; no second allocation of the task."""
@@ -133,6 +144,8 @@ def test_sigkill_assigned_robot_restarts_before_it_counts_as_lost(tmp_path):
         a = f.mon.allocations["p1"]
         victim = max((r for r in a["assignments"] if a["assignments"][r]), key=lambda r: len(a["assignments"][r]))
         f.kill(victim)
+        if not disk:
+            _lose_disk(f, victim)
         f.start(victim)
         rid = reallocation_id("p1", victim)
         assert f.spin(lambda: rid in f.mon.allocations, 30)

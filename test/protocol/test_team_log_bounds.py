@@ -107,3 +107,21 @@ def test_remember_drops_the_oldest_beyond_its_cap():
     team_log._remember(d, 2, None, 3)  # seen again: now the newest
     team_log._remember(d, 5, None, 3)
     assert list(d) == [4, 2, 5]
+
+
+def test_a_task_is_not_proposed_again_while_its_entry_waits_for_its_commit():
+    """The followers' answers are lost for longer than the proposal retry (2 token_retry): the leader keeps its
+    one AdmitTask entry (a second one of the same id could be decided otherwise), which commits once they heal."""
+    team = Team(THREE, token_retry=0.2)  # a retry after 0.4 s, check-quorum's step-down after 1 s
+    lead = next(r for r, n in team.nodes.items() if n.order.leader)
+    cut = {"on": True}
+    team.bus.fault = lambda topic, data, src, dst: [] if (cut["on"] and topic.endswith("/raft") and dst == lead
+                                                          and src != lead) else None
+    team.inj.publish(TASK, task_id="slow")
+    team.bus.run(duration=0.9)
+    assert team.nodes[lead].order.leader
+    log = team.nodes[lead].order.node.replica.node.log
+    admits = [e for e in log.entries if getattr(e.command, "task_id", None) == "slow" and e.command.kind == "admit"]
+    assert len(admits) == 1, admits
+    cut["on"] = False
+    assert team.run(lambda: "slow" in team.mon.allocations, duration=30)

@@ -39,10 +39,11 @@ class Following:
     def _follow(self, leader: str) -> bool:
         raise NotImplementedError
 
-    def _ack(self, leader: str, success: bool, match: int) -> None:
-        """Answer the leader; a learner that now holds an entry of the leader's own term committed becomes a
-        voter first (docs/PROTOCOL.md, "Learners")."""
-        if success and not self.voter and self.log.committed > 0 and self.log.term(self.log.committed) == self.term:
+    def _ack(self, leader: str, success: bool, match: int, leader_commit: int | None = None) -> None:
+        """Answer the leader; a learner that now holds the log up to the leader's commit index, an entry of the
+        leader's own term, becomes a voter first (docs/PROTOCOL.md, "Learners")."""
+        if success and not self.voter and leader_commit is not None and self.log.committed >= leader_commit > 0 \
+                and self.log.term(self.log.committed) == self.term:
             self.voter = True
             if self.vote is None:
                 self.vote = self.id  # abstain in this term: its earlier life may have voted in it
@@ -52,7 +53,7 @@ class Following:
         if not self._follow(m.src):
             return
         if m.prev_index < self.log.committed:
-            self._ack(m.src, True, self.log.committed)
+            self._ack(m.src, True, self.log.committed, m.commit)
             return
         end = m.prev_index + len(m.entries)
         if end - max(self.log.committed, min(m.commit, end)) > self.cfg.max_uncommitted + len(m.entries):
@@ -70,7 +71,7 @@ class Following:
                 hint -= 1  # the whole term may differ: resend from its first entry (Raft section 5.3)
             self._ack(m.src, False, hint)
         else:
-            self._ack(m.src, True, last)
+            self._ack(m.src, True, last, m.commit)
 
     def _on_snapshot(self, m: InstallSnapshot) -> None:
         if not self._follow(m.src):

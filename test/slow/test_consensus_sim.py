@@ -100,3 +100,12 @@ def test_a_vote_not_persisted_is_found(seed, monkeypatch):
     put_back("forgets-vote", monkeypatch)
     res = run_seed(seed)
     assert not res.ok and res.violations[0].startswith("election safety"), res.violations
+
+
+def test_a_learner_is_promoted_only_once_caught_up_with_the_leaders_commit_index():
+    """Seed 5229 (found by the 10,000-seed benchmark): r1 back without its disk was made a voter by a snapshot of
+    the leader's term that lacked three later entries its earlier life had acknowledged (committed by those
+    acks), then voted for a leader without them (leader completeness)."""
+    res = run_seed(5229)
+    assert res.ok, res.violations
+    assert any("WITHOUT its disk" in line for line in res.trace)

@@ -37,6 +37,12 @@ from taskupdate_ros.transport.base import DEFAULT_NAMESPACE, Transport
 
 KIND = "raft"
 PER_PUBLICATION = 64  # raft messages in one wire message (msg_schemas/raft.schema.json)
+# The leader's heartbeat every 3 ticks (0.3 s at a robot's 0.1 s tick), not every tick: an idle team's raft
+# traffic is these beats and their n - 1 answers, heard by every robot (issue 23, item 3).  Elections are as
+# before (a timeout of 10-19 ticks still sees 3 beats or more; the leader's check-quorum window of 10 ticks
+# sees 3 rounds of answers).  A proposal and a commit are still sent at once; only a lost append waits up to
+# 3 ticks to be sent again.  The consensus simulator draws heartbeat_ticks from 1-3 with election_ticks 8-16.
+NODE_RAFT = RaftConfig(heartbeat_ticks=3)
 OnCommit = Callable[[Outcome, Entry], None]
 
 
@@ -76,7 +82,8 @@ class ConsensusNode:
         self.on_restore = on_restore
         self.log = logger or logging.getLogger(__name__)
         rng = random.Random(seed if seed is not None else f"{robot_id}/{transport.now()!r}")
-        self.replica = Replica(robot_id, self.team, storage, rng, config, limits, compact_after, self._boot())
+        self.replica = Replica(robot_id, self.team, storage, rng, config or NODE_RAFT, limits, compact_after,
+                               self._boot())
         ((kind, receive),) = messages.bind("consensus", {KIND: self._receive})
         self.topic = kind.topic_in(namespace)
         self.invalid = 0  # wire messages or raft messages dropped (bad form, signature, a src not the sender)

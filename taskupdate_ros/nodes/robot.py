@@ -446,7 +446,8 @@ class RobotNode:
             if msg.get("boot") not in (None, self.boot):
                 self._compromised(rid, "a heartbeat of its own id from another process, signed with its key")
             return
-        if self.team_digest is not None and msg.get("team_digest") != self.team_digest:
+        mine = self.team_digest  # (once per heartbeat: it hashes the voters and the bounds)
+        if mine is not None and msg.get("team_digest") != mine:
             key = (rid, str(msg.get("team_digest")))
             if key not in self.mismatch_reported:
                 self.mismatch_reported[key] = None
@@ -454,9 +455,8 @@ class RobotNode:
                     self.mismatch_reported.popitem(last=False)
                 theirs = str(msg.get("team_digest") or "none")[:12]
                 self.event("team_mismatch", f"{rid}'s team file differs from {self.robot_id}'s (digest {theirs}, "
-                           f"mine {self.team_digest[:12]}): it is not counted as a member until both use the "
-                           "same team file", "error", robot=rid, theirs=msg.get("team_digest"),
-                           mine=self.team_digest)
+                           f"mine {mine[:12]}): it is not counted as a member until both use the "
+                           "same team file", "error", robot=rid, theirs=msg.get("team_digest"), mine=mine)
             self.members.note_outsider(rid)
             self.outsiders.add(rid)
             return  # not a member for me: never live (but in the quorum's count: neither side decides alone)

@@ -367,6 +367,6 @@ def driver_for(node: Any, executor: Any, timeout_factor: float, nav2_action: str
 
     return BodyDriver(node.planner, ex, clock=node.t.now, worker=node.t.run_in_worker, event=node.event,
                       step_period=node.step_period, timeout_factor=timeout_factor,
-                      active=lambda: run.status in ("executing", "cycling"), stepped=stepped,
+                      active=run.is_running, stepped=stepped,
                       behaviour_task=lambda: run.current_task_of_behaviour, on_error=node._internal_error,
                       handback=handback)

@@ -37,6 +37,7 @@ from collections import OrderedDict
 from dataclasses import dataclass, field
 from typing import Any
 
+from taskupdate_ros.nodes.task_state import RobotStatus
 from taskupdate_ros.nodes.tasks import TaskBook, TaskState
 
 MAX_REMEMBERED = 4096  # cancelled tasks / applied cancel ids / completed sub-tasks kept per robot
@@ -268,8 +269,8 @@ def _cancel_unallocated(node: Any, rec: Any, wanted: list[int] | None) -> Cancel
         book.current = None
         rec.gen += 1  # its tables, if a worker still computes them, are dropped
         rec.token.held = None
-        if runner.status == "replanning":
-            runner.status = "executing"
+        if runner.status is RobotStatus.REPLANNING:
+            runner.set_status(RobotStatus.EXECUTING)
     book.dequeue(task_id)
     rec.state = TaskState.DONE
     rec.new_task_text = ""  # never republished to a newcomer (recovery.catch_up), nor taken back from a copy

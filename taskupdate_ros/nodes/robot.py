@@ -53,6 +53,7 @@ from taskupdate_ros.nodes.planner import Planner
 from taskupdate_ros.nodes.recovery import reallocation_id
 from taskupdate_ros.nodes.reliability import ReliabilityConfig
 from taskupdate_ros.nodes.task_runner import TaskRunner
+from taskupdate_ros.nodes.task_state import RobotStatus
 from taskupdate_ros.nodes.tasks import TaskBook, TaskRecord, TaskState
 from taskupdate_ros.nodes.team_log import STORE_NAME, TeamLog, content_digest
 from taskupdate_ros.nodes.token_protocol import TokenProtocol
@@ -250,7 +251,7 @@ class RobotNode:
         return list(self.book.queue)
 
     @property
-    def status(self) -> str:
+    def status(self) -> RobotStatus:
         return self.runner.status
 
     @property
@@ -262,7 +263,7 @@ class RobotNode:
         return self.members.live()
 
     def summary(self) -> dict[str, Any]:
-        return {"robot": self.robot_id, "status": self.runner.status, "current": self.book.current,
+        return {"robot": self.robot_id, "status": self.runner.status.value, "current": self.book.current,
                 "queue": self.queued(), "tasks": {t: str(r.state) for t, r in self.book.records.items()},
                 "internal_errors": self.internal_errors, "order": self.order.summary()}
 
@@ -749,16 +750,16 @@ class RobotNode:
         except Exception as exc:  # never let recovery break the heartbeat
             self._internal_error("in the watchdog", exc)
         run = self.runner
-        if run.wait_at_step is not None and self.step >= run.wait_at_step and run.status in ("executing", "cycling"):
-            run.status = "waiting"
+        if run.wait_at_step is not None and self.step >= run.wait_at_step and run.is_running():
+            run.set_status(RobotStatus.WAITING)
         if self.body is not None:  # a real body: its reports advance the plan (nodes/body.py)
             self.body.tick()
-        elif run.status in ("executing", "cycling"):
+        elif run.is_running():
             try:
                 self.planner.advance()
             except Exception as exc:
                 self._internal_error("executing a step", exc)
-                run.status = "error"
+                run.set_status(RobotStatus.ERROR)
             self.step += 1
         self._complete_finished()
         self._publish_state()
@@ -818,9 +819,9 @@ class RobotNode:
     def _publish_state(self) -> None:
         v = self.planner.view()
         run = self.runner
-        if run.status in ("executing", "cycling", "waiting"):
-            if run.status != "waiting":
-                run.status = "cycling" if v.prefix_complete and v.cycle else "executing"
+        if run.is_running() or run.status is RobotStatus.WAITING:
+            if run.status is not RobotStatus.WAITING:
+                run.set_status(RobotStatus.CYCLING if v.prefix_complete and v.cycle else RobotStatus.EXECUTING)
             if v.prefix_complete and not run.last_prefix_complete and run.current_task_of_behaviour:
                 self.event("prefix_complete", f"{self.robot_id} completed the prefix of its behaviour for task "
                            f"{run.current_task_of_behaviour}; cycling", task_id=run.current_task_of_behaviour,
@@ -828,7 +829,7 @@ class RobotNode:
             run.last_prefix_complete = v.prefix_complete
         cur = self.book.current_record()
         self.members.note_beat()
-        self._publish("robot_state", robot=self.robot_id, status=run.status,
+        self._publish("robot_state", robot=self.robot_id, status=run.status.value,
                       task_id=self.book.current or run.current_task_of_behaviour, step=self.step, region=v.region,
                       actions=list(v.actions), buchi_state=jsonable(v.buchi_state),
                       plan={"prefix": list(v.prefix), "cycle": list(v.cycle)}, phase=v.phase,

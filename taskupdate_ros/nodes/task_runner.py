@@ -17,6 +17,7 @@ from taskupdate_ros.nodes.events import finite_or_none
 from taskupdate_ros.nodes.membership import Membership
 from taskupdate_ros.nodes.planner import Planner
 from taskupdate_ros.nodes.recovery import Ledger
+from taskupdate_ros.nodes.task_state import RobotStatus
 from taskupdate_ros.nodes.tasks import TaskBook, TaskRecord, TaskState
 from taskupdate_ros.nodes.token_protocol import TokenProtocol
 from taskupdate_ros.tables import RobotTables
@@ -43,12 +44,25 @@ class TaskRunner:
         self.on_error = on_error
         self.publish_state = publish_state
         self.wait_at_step = wait_at_step  # hold (status "waiting") after that many steps until a task arrives
-        self.status = "executing"
+        self._status = RobotStatus.EXECUTING  # the heartbeat's status: written only through set_status
         self.may_start: Callable[[], bool] = lambda: True  # (the committed log: not while it replays the disk)
         # tables as computed -> as used and published (cancellation.mask_tables: cancelled sub-tasks infeasible)
         self.adjust_tables: Callable[[TaskRecord, RobotTables], RobotTables] = lambda rec, tables: tables
         self.current_task_of_behaviour: str | None = None
         self.last_prefix_complete = False
+
+    @property
+    def status(self) -> RobotStatus:
+        """The robot's status as its heartbeat reports it (a str Enum: compares equal to its wire string)."""
+        return self._status
+
+    def set_status(self, status: RobotStatus) -> None:
+        """The one writer of the robot's status (the runner's own turns, the node's tick, a cancellation)."""
+        self._status = RobotStatus(status)
+
+    def is_running(self) -> bool:
+        """The robot executes its behaviour (executing or cycling): its plan advances."""
+        return self._status in (RobotStatus.EXECUTING, RobotStatus.CYCLING)
 
     def is_done(self, task_id: str) -> bool:
         """Nothing is left to decide about ``task_id`` here: allocated, or unusable for this robot."""
@@ -143,7 +157,7 @@ class TaskRunner:
             self.wait_at_step = None  # the awaited task is here
             rec.state = TaskState.COMPUTING
             rec.gen += 1
-            self.status = "replanning"
+            self.set_status(RobotStatus.REPLANNING)
             self._compute(rec, self.planner.snapshot())
 
     def _compute(self, rec: TaskRecord, snapshot: Any) -> None:
@@ -275,7 +289,7 @@ class TaskRunner:
                            cost=finite_or_none(rec.tables.cost(mine)))
             except Exception as exc:
                 self.on_error(f"switching behaviour for {rec.task_id}", exc)
-        self.status = "executing"
+        self.set_status(RobotStatus.EXECUTING)
         if self.book.current == rec.task_id:
             self.book.current = None
         self.publish_state()

@@ -100,3 +100,23 @@ def test_hostile_messages_never_crash_the_node(topic, data):
     t.publish(f"/tu/{topic}", data)
     bus.run(duration=0.5)  # any exception in a handler would propagate out of the local bus
     assert node.status in ("executing", "cycling", "replanning")
+
+
+def test_robot_status_has_one_owner_and_the_wire_keeps_its_strings():
+    """The runner owns the status (RobotStatus, a str Enum): only set_status writes it, unknown values are refused,
+    and the robot_state heartbeat still carries the schema's plain strings."""
+    from taskupdate_ros.nodes.task_state import RobotStatus
+
+    bus = LocalBus()
+    node = RobotNode(LocalTransport("robot1", bus), TablePlanner("robot1", {"": 1, "0": 2}, team=["robot1"]), "/tu",
+                     0.2, wait_at_step=2)
+    seen: list[object] = []
+    LocalTransport("watch", bus).subscribe("/tu/robot_state", lambda text: seen.append(json.loads(text)["status"]))
+    with pytest.raises(AttributeError):
+        node.runner.status = "idle"  # type: ignore[misc]  # no writer but set_status
+    with pytest.raises(ValueError):
+        node.runner.set_status("bogus")  # type: ignore[arg-type]
+    bus.run(duration=2.0)
+    assert node.status is RobotStatus.WAITING and node.status == "waiting" and not node.runner.is_running()
+    assert seen and all(type(s) is str for s in seen) and seen[0] in ("executing", "cycling") and seen[-1] == "waiting"
+    assert node.summary()["status"] == "waiting" and type(node.summary()["status"]) is str

@@ -630,7 +630,7 @@ class RobotNode:
         seen = rec.token.seen if rec is not None else None
 
         def ok(sender: str) -> bool:
-            if seen is not None and sender in (seen["sender"], seen["to"]):
+            if seen is not None and sender in (seen.sender, seen.to):
                 return True
             if self._handed_to(tid, sender, msg.get("handover")):
                 return True

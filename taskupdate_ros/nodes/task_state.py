@@ -83,12 +83,13 @@ class RobotStatus(str, Enum):
 @dataclass(frozen=True)
 class Handover:
     """One hand-over of a task's token: to ``to`` at ``hop``; ``token`` is its wire form (read-only).
+    ``injected_at``: None when the message did not carry it (the schema makes it optional).
     ``sender`` and ``stamp``: of the message it was seen in (None for one this robot sends)."""
 
     task_id: str
     to: str
     hop: int
-    injected_at: float
+    injected_at: float | None
     token: Mapping[str, Any]
     sender: str | None = None
     stamp: float | None = None
@@ -102,12 +103,17 @@ class Handover:
     @classmethod
     def from_message(cls, msg: Mapping[str, Any]) -> Handover:
         """From a decoded (schema-checked) token message."""
-        return cls(str(msg["task_id"]), str(msg["to"]), int(msg["hop"]), float(msg["injected_at"]), msg["token"],
-                   str(msg["sender"]), float(msg["stamp"]))
+        at = msg.get("injected_at")
+        return cls(str(msg["task_id"]), str(msg["to"]), int(msg["hop"]), None if at is None else float(at),
+                   msg["token"], str(msg["sender"]), float(msg["stamp"]))
 
     def fields(self) -> dict[str, Any]:
         """The token message's own fields (what ``publish("token", task_id=..., **fields)`` sends)."""
-        return {"to": self.to, "hop": self.hop, "injected_at": self.injected_at, "token": dict(self.token)}
+        out: dict[str, Any] = {"to": self.to, "hop": self.hop, "injected_at": self.injected_at,
+                               "token": copy.deepcopy(dict(self.token))}
+        if self.injected_at is None:
+            del out["injected_at"]
+        return out
 
 
 class TokenView(Generic[Tok]):

@@ -18,6 +18,7 @@ from enum import Enum
 from typing import Any
 
 from taskupdate_ros.allocation import Token
+from taskupdate_ros.nodes.task_state import Handover
 from taskupdate_ros.tables import RobotTables
 
 
@@ -40,9 +41,9 @@ class TokenTrack:
     held: Token | None = None  # addressed to me, waiting for my tables (or for the task to arrive)
     hop: int = -1  # hop count of ``held`` (copies with a hop at most this are stale)
     turn_taken: bool = False
-    sent: dict[str, Any] | None = None  # my last hand-over (to, hop, injected_at, token): resent until it progresses
+    sent: Handover | None = None  # my last hand-over (a frozen value): resent until it progresses
     sent_at: float = 0.0
-    seen: dict[str, Any] | None = None  # the latest hand-over observed for this task (any robot)
+    seen: Handover | None = None  # the latest hand-over observed for this task (any robot)
     progress_at: float = 0.0  # last time the allocation of this task visibly moved on
     pending_final: Token | None = None  # a finished token waiting for a quorum to be published
     handover_text: str | None = None  # the signed hand-over that gave me my turn (the allocation carries it)

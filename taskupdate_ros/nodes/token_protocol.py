@@ -15,7 +15,7 @@ treated as a lost hand-over: the robot publishes the allocation from the turns t
 from __future__ import annotations
 
 from collections import OrderedDict
-from collections.abc import Callable
+from collections.abc import Callable, Mapping
 from typing import Any
 
 from taskupdate_ros.allocation import (
@@ -31,6 +31,7 @@ from taskupdate_ros.allocation.wire import encode_tables, tables_digest
 from taskupdate_ros.errors import MessageError
 from taskupdate_ros.modes import AllocationMode
 from taskupdate_ros.nodes.context import Duty, NodeContext
+from taskupdate_ros.nodes.task_state import Handover
 from taskupdate_ros.nodes.tasks import TaskRecord, TaskState
 from taskupdate_ros.security.content import ContentError
 from taskupdate_ros.tables import RobotTables
@@ -92,8 +93,8 @@ class TokenProtocol(Duty):
 
     def observe(self, rec: TaskRecord, msg: dict[str, Any]) -> None:
         """Every robot watches the hand-overs: progress, and the copy to recover from."""
-        if rec.token.seen is None or msg["hop"] > rec.token.seen["hop"]:
-            rec.token.seen, rec.token.progress_at = msg, self.clock()
+        if rec.token.seen is None or msg["hop"] > rec.token.seen.hop:
+            rec.token.seen, rec.token.progress_at = Handover.from_message(msg), self.clock()
 
     def accept(self, rec: TaskRecord, tok: Token, msg: dict[str, Any]) -> bool:
         """A token addressed to me: keep it until I can take my turn (False: stale, duplicate or too late)."""
@@ -127,13 +128,12 @@ class TokenProtocol(Duty):
         chain that has every turn so far goes on (its holder, if it restarted, takes its turn on it) and the
         restarted robot sees that a token is under way."""
         seen = rec.token.seen
-        if seen is None or seen["hop"] <= msg["hop"] or not self._due(self.answered_stale, rec.task_id):
+        if seen is None or seen.hop <= msg["hop"] or not self._due(self.answered_stale, rec.task_id):
             return
         self.event("token_answered", f"{self.robot_id} answers a stale token of {rec.task_id} (hop {msg['hop']} from "
-                   f"{msg['sender']}) with the latest hand-over it saw (hop {seen['hop']} to {seen['to']})", "warning",
-                   task_id=rec.task_id, hop=seen["hop"])
-        self.publish("token", task_id=rec.task_id, **{k: seen[k] for k in ("to", "hop", "injected_at", "token")
-                                                      if k in seen})
+                   f"{msg['sender']}) with the latest hand-over it saw (hop {seen.hop} to {seen.to})", "warning",
+                   task_id=rec.task_id, hop=seen.hop)
+        self.publish("token", task_id=rec.task_id, **seen.fields())
 
     def take_turn(self, rec: TaskRecord) -> None:
         tr = rec.token
@@ -142,12 +142,12 @@ class TokenProtocol(Duty):
         if self.members.self_silent():
             return  # possibly counted as lost: heartbeat and read the hand-overs first (the watchdog retries)
         seen = tr.seen
-        if seen is not None and seen["hop"] > tr.hop and seen["to"] != self.robot_id:
+        if seen is not None and seen.hop > tr.hop and seen.to != self.robot_id:
             # the token was passed on past me (I was counted as lost): exactly one robot took it over, and it
             # was not me; I never continue that copy (a later hand-over addressed to me is accepted as usual)
             self.event("token_superseded", f"{self.robot_id} drops its copy of the token of {rec.task_id} (hop "
-                       f"{tr.hop}): {seen['sender']} passed it on to {seen['to']} (hop {seen['hop']})", "warning",
-                       task_id=rec.task_id, hop=tr.hop, by=seen["sender"])
+                       f"{tr.hop}): {seen.sender} passed it on to {seen.to} (hop {seen.hop})", "warning",
+                       task_id=rec.task_id, hop=tr.hop, by=seen.sender)
             tr.held = None
             return
         if self.robot_id not in tr.held.order:  # joined after the token started: nothing to do on it
@@ -237,7 +237,7 @@ class TokenProtocol(Duty):
             last.pop(next(iter(last)))
         return True
 
-    def wire_token(self, data: dict[str, Any]) -> Token | None:
+    def wire_token(self, data: Mapping[str, Any]) -> Token | None:
         """A token I sent or saw, with its tables resolved (None while some have not arrived, or when they
         prove it inconsistent)."""
         try:
@@ -256,8 +256,8 @@ class TokenProtocol(Duty):
             rec.token.held, rec.token.hop = tok, hop - 1
             self.take_turn(rec)
             return None
-        sent = {"to": nxt, "hop": hop, "injected_at": rec.injected_at, "token": tok.to_wire()}
-        if self.publish("token", task_id=rec.task_id, **sent) is None:
+        sent = Handover(rec.task_id, nxt, hop, rec.injected_at, tok.to_wire())
+        if self.publish("token", task_id=rec.task_id, **sent.fields()) is None:
             # cannot be sent (the node reported why): a lost hand-over nobody can resend; finish with the
             # turns taken so far instead of pretending the token moved on
             self.event("token_unsendable", f"{self.robot_id} cannot hand the token of {rec.task_id} to {nxt}: "
@@ -268,11 +268,11 @@ class TokenProtocol(Duty):
         return nxt
 
     # ------------------------------------------------------------------------------------------ failures
-    def _skipped_live(self, sent: dict[str, Any], live: list[str]) -> str | None:
+    def _skipped_live(self, sent: Handover, live: list[str]) -> str | None:
         """The first robot my hand-over ``sent`` passes over (before its addressee in the order, no turn yet)
         that is live now."""
-        order, visited = sent["token"].get("order") or [], set(sent["token"].get("visited") or [])
-        upto = order.index(sent["to"]) if sent["to"] in order else 0
+        order, visited = sent.token.get("order") or [], set(sent.token.get("visited") or [])
+        upto = order.index(sent.to) if sent.to in order else 0
         return next((r for r in order[:upto] if r not in visited and r != self.robot_id and r in live
                      and r not in self.members.lost), None)
 
@@ -284,61 +284,60 @@ class TokenProtocol(Duty):
         now = self.clock()
         live = self.members.live()
         sent, seen = rec.token.sent, rec.token.seen
-        if sent is not None and (seen is None or seen["hop"] <= sent["hop"]):
+        if sent is not None and (seen is None or seen.hop <= sent.hop):
             # I passed the token last: I answer for it until someone visibly moves it on
-            if sent["to"] not in live:
-                self.event("token_rerouted", f"{sent['to']} is lost while the token of {rec.task_id} is addressed "
-                           f"to it: {self.robot_id} passes it on", "warning", task_id=rec.task_id, lost=sent["to"])
-                tok = self.wire_token(sent["token"])
+            if sent.to not in live:
+                self.event("token_rerouted", f"{sent.to} is lost while the token of {rec.task_id} is addressed "
+                           f"to it: {self.robot_id} passes it on", "warning", task_id=rec.task_id, lost=sent.to)
+                tok = self.wire_token(sent.token)
                 if tok is not None:
-                    self.pass_on(rec, tok, sent["hop"] + 1)
+                    self.pass_on(rec, tok, sent.hop + 1)
             elif now - rec.token.sent_at >= self.config.token_retry:
                 stuck = now - rec.token.progress_at >= self.config.forget_after
                 skipped = self._skipped_live(sent, live) if stuck else None
-                tok = self.wire_token(sent["token"]) if skipped else None
+                tok = self.wire_token(sent.token) if skipped else None
                 if tok is not None:  # (a robot I passed over as lost is back, and for forget_after nothing came of
                     # my hand-over: the robots that hear it live refuse one that skips it, and resending it would
                     # stall the task for good, seed 376 of bench/sim.py; the token goes to it now)
                     self.event("token_rerouted", f"{skipped} is back while the token of {rec.task_id} skips it: "
                                f"{self.robot_id} passes it on to it", "warning", task_id=rec.task_id, back=skipped)
-                    self.pass_on(rec, tok, sent["hop"] + 1)
+                    self.pass_on(rec, tok, sent.hop + 1)
                     return
                 rec.token.sent_at = now
-                self.publish("token", task_id=rec.task_id, **sent)
+                self.publish("token", task_id=rec.task_id, **sent.fields())
             return
         if seen is None or now - rec.token.progress_at < self.config.stall_timeout or not self.members.is_coordinator():
             return
-        if (seen["sender"] in live and seen["sender"] != self.robot_id
-                and not self.members.restarted_since(seen["sender"],
-                                                     self.members.local_stamp(seen["sender"], float(seen["stamp"])))
+        if (seen.sender is not None and seen.sender in live and seen.sender != self.robot_id
+                and not self.members.restarted_since(seen.sender,
+                                                     self.members.local_stamp(seen.sender, float(seen.stamp or 0.0)))
                 and now - rec.token.progress_at < self.config.forget_after):
             return  # its sender answers for it (unless it restarted since, and forgot the hand-over), for up to
             # forget_after: an honest sender re-routes at once when the addressee is lost; one silent that long
             # never made the hand-over (a hostile one in its name, seen by me alone) and the task must go on
         # the token's sender is lost or restarted too: the coordinator recovers from the last hand-over it saw
         try:
-            tok = Token.from_wire(seen["token"], self.store.lookup(rec.task_id), schema_checked=True)
+            tok = Token.from_wire(seen.token, self.store.lookup(rec.task_id), schema_checked=True)
         except TablesMissing:
             return  # its tables have not all arrived here: try again at the next step
         except TokenError as exc:  # the tables that arrived since prove it inconsistent: no token is on its way
             self.event("message_rejected", f"{self.robot_id} forgets the hand-over of {rec.task_id} it saw from "
-                       f"{seen['sender']}: {exc}", "warning", task_id=rec.task_id)
+                       f"{seen.sender}: {exc}", "warning", task_id=rec.task_id)
             rec.token.seen = None
             return
         rec.token.progress_at = now
-        if seen["to"] == self.robot_id:
+        if seen.to == self.robot_id:
             if rec.token.held is None and not rec.token.turn_taken:
-                rec.token.held, rec.token.hop = tok, int(seen["hop"])
+                rec.token.held, rec.token.hop = tok, seen.hop
                 self.take_turn(rec)
             return
-        why = "restarted" if seen["sender"] in live else "lost"
-        self.event("token_recovered", f"{self.robot_id} recovers the token of {rec.task_id} (hop {seen['hop']}, "
-                   f"sender {seen['sender']} {why})", "warning", task_id=rec.task_id)
-        if seen["to"] in live:
-            self.publish("token", task_id=rec.task_id, **{k: seen[k] for k in ("to", "hop", "injected_at", "token")
-                                                          if k in seen})
+        why = "restarted" if seen.sender in live else "lost"
+        self.event("token_recovered", f"{self.robot_id} recovers the token of {rec.task_id} (hop {seen.hop}, "
+                   f"sender {seen.sender} {why})", "warning", task_id=rec.task_id)
+        if seen.to in live:
+            self.publish("token", task_id=rec.task_id, **seen.fields())
         else:
-            self.pass_on(rec, tok, int(seen["hop"]) + 1)
+            self.pass_on(rec, tok, seen.hop + 1)
 
     def forward_unknown(self, rec: TaskRecord) -> None:
         """A token held for a task whose new_task never arrived: pass it on without a turn after stall_timeout."""

@@ -231,10 +231,10 @@ def seen_of(node) -> str:
     """The last hand-over a node saw for its current task (sender, to, hop, order, visited), for diagnostics."""
     rec = node.book.current_record()
     seen = rec.token.seen if rec is not None else None
-    if not seen:
+    if seen is None:
         return "-"
-    tok = seen.get("token") or {}
-    return (f"{seen.get('sender')}->{seen.get('to')} hop {seen.get('hop')} order {tok.get('order')} "
+    tok = seen.token
+    return (f"{seen.sender}->{seen.to} hop {seen.hop} order {tok.get('order')} "
             f"visited {tok.get('visited')} digests {sorted(tok.get('digests') or {})}")
 
 
@@ -407,12 +407,12 @@ def test_a_token_its_tables_prove_inconsistent_is_rejected_and_never_taken_for_a
     h.inj.publish(["F(room1 & scan)"], task_id=tid)
     assert h.bus.run(until=lambda: tid in h.mon.allocations, duration=30)
     rec = h.target.book.get(tid)
-    before = dict(rec.token.seen) if rec.token.seen else None
+    before = rec.token.seen  # (a frozen Handover: the node cannot change it in place)
     tok = token_obj(tid, ["robot2", "robot1"], 1)
     tok.update(visited=["robot2"], digests={"robot2": "f" * 64})
     msg = {"schema_version": 2, "type": "token", "sender": "robot2", "stamp": h.target.t.now(), "task_id": tid,
            "to": "robot1", "hop": 50, "token": tok}
     h.feed("token", json.dumps(h.signers["robot2"].sign(msg)))
     h.bus.run(duration=0.5)
-    assert (dict(rec.token.seen) if rec.token.seen else None) == before
+    assert rec.token.seen == before
     assert any(e["kind"] == "message_rejected" and e.get("task_id") == tid for e in h.mon.all_events)

@@ -115,6 +115,12 @@ def test_handover_is_a_value():
     assert h == Handover("t1", "robot2", 3, 1.5, dict(h.token), "robot1", 9.0) and hash(h.task_id)
     with pytest.raises(TaskStateError, match="hop -1"):
         Handover("t1", "robot2", -1, 0.0, {})
+    # injected_at is optional in token.schema.json: a hand-over without it is republished without it
+    bare = Handover.from_message({k: v for k, v in msg.items() if k != "injected_at"})
+    assert bare.injected_at is None and "injected_at" not in bare.fields() and bare.fields()["hop"] == 3
+    out = h.fields()
+    out["token"]["alpha"].append("robot7")  # what is published is a copy: the value stays as it was
+    assert h.token["alpha"] == [None]
 
 
 def test_token_view_keeps_its_invariants():

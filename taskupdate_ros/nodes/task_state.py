@@ -1,8 +1,10 @@
 """Per-task state with one owner (issue 22, item 3): a typed record whose phase changes only through its methods.
 
-Not wired yet: the robot node still keeps nodes/tasks.py's ``TaskRecord``/``TokenTrack`` (mutable dataclasses
-written from robot.py, task_runner.py, token_protocol.py and recovery.py).  This module is what replaces them;
-docs/ARCHITECTURE.md ("Per-task state") says how the node is to use it.
+Wired: :class:`RobotStatus` (owned by the TaskRunner, written only through ``TaskRunner.set_status``) and
+:class:`Handover` (nodes/tasks.py's ``TokenTrack.sent`` / ``seen``).  Not wired yet: the rest; the robot node
+still keeps nodes/tasks.py's ``TaskRecord``/``TokenTrack`` (mutable dataclasses written from robot.py,
+task_runner.py, token_protocol.py and recovery.py).  This module is what replaces them; docs/ARCHITECTURE.md
+("Per-task state") says what is wired and how the node is to use the rest.
 
 * :class:`TaskPhase`: ``queued -> pricing -> allocated -> executing -> done``, and ``cancelled``.  Every change
   goes through :meth:`TaskRecord.advance` (or the named methods built on it), which refuses a transition

@@ -1,8 +1,10 @@
 """Per-task state with one owner (issue 22, item 3): a typed record whose phase changes only through its methods.
 
-Not wired yet: the robot node still keeps nodes/tasks.py's ``TaskRecord``/``TokenTrack`` (mutable dataclasses
-written from robot.py, task_runner.py, token_protocol.py and recovery.py).  This module is what replaces them;
-docs/ARCHITECTURE.md ("Per-task state") says how the node is to use it.
+Wired: :class:`RobotStatus` (owned by the TaskRunner, written only through ``TaskRunner.set_status``) and
+:class:`Handover` (nodes/tasks.py's ``TokenTrack.sent`` / ``seen``).  Not wired yet: the rest; the robot node
+still keeps nodes/tasks.py's ``TaskRecord``/``TokenTrack`` (mutable dataclasses written from robot.py,
+task_runner.py, token_protocol.py and recovery.py).  This module is what replaces them; docs/ARCHITECTURE.md
+("Per-task state") says what is wired and how the node is to use the rest.
 
 * :class:`TaskPhase`: ``queued -> pricing -> allocated -> executing -> done``, and ``cancelled``.  Every change
   goes through :meth:`TaskRecord.advance` (or the named methods built on it), which refuses a transition
@@ -83,12 +85,13 @@ class RobotStatus(str, Enum):
 @dataclass(frozen=True)
 class Handover:
     """One hand-over of a task's token: to ``to`` at ``hop``; ``token`` is its wire form (read-only).
+    ``injected_at``: None when the message did not carry it (the schema makes it optional).
     ``sender`` and ``stamp``: of the message it was seen in (None for one this robot sends)."""
 
     task_id: str
     to: str
     hop: int
-    injected_at: float
+    injected_at: float | None
     token: Mapping[str, Any]
     sender: str | None = None
     stamp: float | None = None
@@ -102,12 +105,17 @@ class Handover:
     @classmethod
     def from_message(cls, msg: Mapping[str, Any]) -> Handover:
         """From a decoded (schema-checked) token message."""
-        return cls(str(msg["task_id"]), str(msg["to"]), int(msg["hop"]), float(msg["injected_at"]), msg["token"],
-                   str(msg["sender"]), float(msg["stamp"]))
+        at = msg.get("injected_at")
+        return cls(str(msg["task_id"]), str(msg["to"]), int(msg["hop"]), None if at is None else float(at),
+                   msg["token"], str(msg["sender"]), float(msg["stamp"]))
 
     def fields(self) -> dict[str, Any]:
         """The token message's own fields (what ``publish("token", task_id=..., **fields)`` sends)."""
-        return {"to": self.to, "hop": self.hop, "injected_at": self.injected_at, "token": dict(self.token)}
+        out: dict[str, Any] = {"to": self.to, "hop": self.hop, "injected_at": self.injected_at,
+                               "token": copy.deepcopy(dict(self.token))}
+        if self.injected_at is None:
+            del out["injected_at"]
+        return out
 
 
 class TokenView(Generic[Tok]):

@@ -138,12 +138,7 @@ class Reallocate:
 
     @classmethod
     def from_dict(cls, d: dict[str, Any], where: str) -> Reallocate:
-        raw = v.array(d, "subtasks", where, MAX_SUBTASKS)
-        for i, s in enumerate(raw):
-            if isinstance(s, bool) or not isinstance(s, int) or not 0 <= s < MAX_SUBTASKS:
-                raise ConsensusError(f"{where}: subtasks[{i}] must be a sub-task index, got {str(s)[:20]!r}")
-        if not raw or len(set(raw)) != len(raw):
-            raise ConsensusError(f"{where}: subtasks must be distinct indices, at least one")
+        raw = _indices(d, where)
         return cls(v.string(d, "task_id", where), v.string(d, "origin", where), v.string(d, "robot", where),
                    v.string(d, "boot", where), tuple(raw))
 
@@ -198,12 +193,7 @@ class ReturnSubtasks:
 
     @classmethod
     def from_dict(cls, d: dict[str, Any], where: str) -> ReturnSubtasks:
-        raw = v.array(d, "subtasks", where, MAX_SUBTASKS)
-        for i, s in enumerate(raw):
-            if isinstance(s, bool) or not isinstance(s, int) or not 0 <= s < MAX_SUBTASKS:
-                raise ConsensusError(f"{where}: subtasks[{i}] must be a sub-task index, got {str(s)[:20]!r}")
-        if not raw or len(set(raw)) != len(raw):
-            raise ConsensusError(f"{where}: subtasks must be distinct indices, at least one")
+        raw = _indices(d, where)
         return cls(v.string(d, "task_id", where), v.string(d, "origin", where), v.string(d, "robot", where),
                    tuple(sorted(raw)), v.opt_string(d, "reason", where, MAX_REASON) or "")
 
@@ -228,3 +218,14 @@ def command_from_dict(d: Any, where: str = "command") -> Command:
         raise ConsensusError(f"{where}: unknown command kind {str(kind)[:40]!r}")
     cmd: Command = cls.from_dict(d, where)
     return cmd
+
+
+def _indices(d: dict[str, Any], where: str) -> list[int]:
+    """A command's ``subtasks``: distinct sub-task indices, at least one."""
+    raw = v.array(d, "subtasks", where, MAX_SUBTASKS)
+    for i, s in enumerate(raw):
+        if isinstance(s, bool) or not isinstance(s, int) or not 0 <= s < MAX_SUBTASKS:
+            raise ConsensusError(f"{where}: subtasks[{i}] must be a sub-task index, got {str(s)[:20]!r}")
+    if not raw or len(set(raw)) != len(raw):
+        raise ConsensusError(f"{where}: subtasks must be distinct indices, at least one")
+    return raw

@@ -212,12 +212,7 @@ class TeamLedger:
         if bad:
             return Outcome(i, "refused", c.task_id, f"sub-tasks {bad} of {c.origin} are not {c.robot}'s to "
                            "re-allocate")
-        subtasks = tuple(o.admit.subtasks[s] for s in c.subtasks)
-        admit = AdmitTask(c.task_id, task_digest(subtasks, o.admit.mode), o.admit.operator, subtasks, o.admit.mode)
-        out = self._admit(i, admit, c)
-        if out.status == "admitted":
-            o.moved.update(c.subtasks)
-        return out
+        return self._move(i, o, c)
 
     def _return(self, i: int, c: ReturnSubtasks) -> Outcome:
         """A robot hands sub-tasks back (issue 24): admitted as the new task ``c.task_id`` once; a second entry for
@@ -242,6 +237,11 @@ class TeamLedger:
             return Outcome(i, "refused", c.task_id, f"sub-tasks {bad} of {c.origin} are not {c.robot}'s to hand "
                            "back (the committed allocation gave them to another robot, or they were moved or "
                            "cancelled since)")
+        return self._move(i, o, c)
+
+    def _move(self, i: int, o: Task, c: Reallocate | ReturnSubtasks) -> Outcome:
+        """Sub-tasks ``c.subtasks`` of ``o`` (checked) become a new task ``c.task_id`` of the same operator; once
+        admitted they count as moved (never re-allocated or handed back again)."""
         subtasks = tuple(o.admit.subtasks[s] for s in c.subtasks)
         admit = AdmitTask(c.task_id, task_digest(subtasks, o.admit.mode), o.admit.operator, subtasks, o.admit.mode)
         out = self._admit(i, admit, c)

@@ -1,9 +1,12 @@
 """`taskupdate demo --executor topic` as a user runs it: robot processes over DDS with `taskupdate simulate`
 playing their bodies (signed as <robot_id>.body), the paper's allocation and every prefix complete."""
 
+import contextlib
 import subprocess
 import sys
+from collections.abc import Iterator
 from pathlib import Path
+from typing import Any
 
 import pytest
 from helpers.dds_domain import pick_domain
@@ -71,34 +74,8 @@ def test_a_move_failed_by_the_simulator_over_dds_makes_the_robot_replan(tmp_path
     allocation, robot1 reports step_failed and replanned from where it is, and still satisfies [0, 1]."""
     import time
 
-    from taskupdate_ros.cli.demo_cmd import start_robots, stop_processes
-    from taskupdate_ros.nodes.injector import Injector
-    from taskupdate_ros.nodes.monitor import Monitor
-    from taskupdate_ros.security import load_security
-    from taskupdate_ros.security.keys import write_keystore
-    from taskupdate_ros.transport.dds import DdsTransport
-
-    domain = pick_domain()
-    env = robot_env(domain)
-    env["CYCLONEDDS_URI"] = (ROOT / "config" / "cyclonedds_localhost.xml").as_uri()
-    keys = tmp_path / "keys"
-    ids = ["robot1", "robot2", "robot3"]
-    write_keystore(keys, ids, ["operator"], [f"{r}.body" for r in ids])
-    env["TASKUPDATE_KEYS"] = str(keys)
-    procs = start_robots(str(PAPER), ids, env, tmp_path, 0.2, wait_at_step=1, extra=["--executor", "topic"])
-    sim_log = open(tmp_path / "simulate.log", "w")  # noqa: SIM115
-    procs.append(subprocess.Popen([sys.executable, "-m", "taskupdate_ros.cli.main", "simulate", str(PAPER),
-                                   "--transport", "dds", "--speed", "4", "--fail-move", "robot1:2"], env=env,
-                                  cwd=ROOT, stdout=sim_log, stderr=subprocess.STDOUT))
-    t = DdsTransport("test_monitor", domain_id=domain)
-    try:
-        sec = load_security(member="operator", keys_dir=str(keys))
-        mon = Monitor(t, security=sec)
-        inj = Injector(t, sender="operator", security=sec)
-        deadline = time.monotonic() + 90
-        while not (all(r in mon.robots and mon.robots[r]["step"] >= 1 for r in ids) and inj.sequencer):
-            assert time.monotonic() < deadline and all(p.poll() is None for p in procs), sorted(mon.robots)
-            t.spin(timeout=0.2)
+    with _topic_team(tmp_path, ["--executor", "topic"], ["--fail-move", "robot1:2"]) as (t, mon, inj, procs):
+        ids = ["robot1", "robot2", "robot3"]
         tid, _ = inj.publish(["(!drop_off U (room2 & pick_up)) & (!drop_off U (room3 & drop_off))",
                               "F(room3 & pull_lever)", "GF(room1 & scan & use_camera)"], task_id="dds-fail")
         deadline = time.monotonic() + 120
@@ -112,10 +89,6 @@ def test_a_move_failed_by_the_simulator_over_dds_makes_the_robot_replan(tmp_path
         assert [e["sender"] for e in replanned] == ["robot1"]
         assert replanned[0]["details"]["region"] == failed[0]["details"]["origin"]
         assert mon.robots["robot1"]["satisfied"] == [0, 1]
-    finally:
-        t.shutdown()
-        stop_processes(procs)
-        sim_log.close()
 
 
 @pytest.mark.dds
@@ -127,35 +100,9 @@ def test_a_robot_blocked_over_dds_hands_its_sub_task_back_and_the_team_reallocat
     re-allocates it once, to robot3, without robot1."""
     import time
 
-    from taskupdate_ros.cli.demo_cmd import start_robots, stop_processes
-    from taskupdate_ros.nodes.injector import Injector
-    from taskupdate_ros.nodes.monitor import Monitor
-    from taskupdate_ros.security import load_security
-    from taskupdate_ros.security.keys import write_keystore
-    from taskupdate_ros.transport.dds import DdsTransport
-
-    domain = pick_domain()
-    env = robot_env(domain)
-    env["CYCLONEDDS_URI"] = (ROOT / "config" / "cyclonedds_localhost.xml").as_uri()
-    keys = tmp_path / "keys"
-    ids = ["robot1", "robot2", "robot3"]
-    write_keystore(keys, ids, ["operator"], [f"{r}.body" for r in ids])
-    env["TASKUPDATE_KEYS"] = str(keys)
-    procs = start_robots(str(PAPER), ids, env, tmp_path, 0.2, wait_at_step=1,
-                         extra=["--executor", "topic", "--step-timeout-factor", "2", "--return-factor", "1.1"])
-    sim_log = open(tmp_path / "simulate.log", "w")  # noqa: SIM115
-    procs.append(subprocess.Popen([sys.executable, "-m", "taskupdate_ros.cli.main", "simulate", str(PAPER),
-                                   "--transport", "dds", "--speed", "4", "--block-move", "robot1:2:60"], env=env,
-                                  cwd=ROOT, stdout=sim_log, stderr=subprocess.STDOUT))
-    t = DdsTransport("test_monitor", domain_id=domain)
-    try:
-        sec = load_security(member="operator", keys_dir=str(keys))
-        mon = Monitor(t, security=sec)
-        inj = Injector(t, sender="operator", security=sec)
-        deadline = time.monotonic() + 90
-        while not (all(r in mon.robots and mon.robots[r]["step"] >= 1 for r in ids) and inj.sequencer):
-            assert time.monotonic() < deadline and all(p.poll() is None for p in procs), sorted(mon.robots)
-            t.spin(timeout=0.2)
+    robots = ["--executor", "topic", "--step-timeout-factor", "2", "--return-factor", "1.1"]
+    with _topic_team(tmp_path, robots, ["--block-move", "robot1:2:60"]) as (t, mon, inj, procs):
+        ids = ["robot1", "robot2", "robot3"]
         tid, _ = inj.publish(["(!drop_off U (room2 & pick_up)) & (!drop_off U (room3 & drop_off))",
                               "F(room3 & pull_lever)", "GF(room1 & scan & use_camera)"], task_id="dds-block")
         back = f"{tid}/back-robot1-0"
@@ -179,6 +126,45 @@ def test_a_robot_blocked_over_dds_hands_its_sub_task_back_and_the_team_reallocat
         assert [e["sender"] for e in events("return_declined")] == ["robot1"]
         assert mon.robots["robot1"]["assigned"] == [1]  # it dropped sub-task 0 from its behaviour
         assert not events("error") and not events("return_refused")
+
+
+@contextlib.contextmanager
+def _topic_team(tmp_path: Path, robot_extra: list[str],
+                sim_extra: list[str]) -> Iterator[tuple[Any, Any, Any, list[Any]]]:
+    """The paper's three robot processes with ``robot_extra`` (the topic executor), ``taskupdate simulate`` with
+    ``sim_extra`` as their bodies, and this process's monitor and operator, once every robot executed a step and the
+    team's log has a leader: yields (transport, monitor, injector, processes)."""
+    import time
+
+    from taskupdate_ros.cli.demo_cmd import start_robots, stop_processes
+    from taskupdate_ros.nodes.injector import Injector
+    from taskupdate_ros.nodes.monitor import Monitor
+    from taskupdate_ros.security import load_security
+    from taskupdate_ros.security.keys import write_keystore
+    from taskupdate_ros.transport.dds import DdsTransport
+
+    domain = pick_domain()
+    env = robot_env(domain)
+    env["CYCLONEDDS_URI"] = (ROOT / "config" / "cyclonedds_localhost.xml").as_uri()
+    keys = tmp_path / "keys"
+    ids = ["robot1", "robot2", "robot3"]
+    write_keystore(keys, ids, ["operator"], [f"{r}.body" for r in ids])
+    env["TASKUPDATE_KEYS"] = str(keys)
+    procs = start_robots(str(PAPER), ids, env, tmp_path, 0.2, wait_at_step=1, extra=robot_extra)
+    sim_log = open(tmp_path / "simulate.log", "w")  # noqa: SIM115
+    procs.append(subprocess.Popen([sys.executable, "-m", "taskupdate_ros.cli.main", "simulate", str(PAPER),
+                                   "--transport", "dds", "--speed", "4", *sim_extra], env=env,
+                                  cwd=ROOT, stdout=sim_log, stderr=subprocess.STDOUT))
+    t = DdsTransport("test_monitor", domain_id=domain)
+    try:
+        sec = load_security(member="operator", keys_dir=str(keys))
+        mon = Monitor(t, security=sec)
+        inj = Injector(t, sender="operator", security=sec)
+        deadline = time.monotonic() + 90
+        while not (all(r in mon.robots and mon.robots[r]["step"] >= 1 for r in ids) and inj.sequencer):
+            assert time.monotonic() < deadline and all(p.poll() is None for p in procs), sorted(mon.robots)
+            t.spin(timeout=0.2)
+        yield t, mon, inj, procs
     finally:
         t.shutdown()
         stop_processes(procs)

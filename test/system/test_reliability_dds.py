@@ -32,8 +32,8 @@ TASK = ["F a", "F b", "F c"]
 LIVENESS, RETRY = 1.5, 0.5
 
 
-def fleet(tmp_path, delays=None, step=0.2):
-    f = Fleet(COSTS, delays, step=step, liveness=LIVENESS, retry=RETRY, grace=1.0, log_dir=tmp_path)
+def fleet(tmp_path, delays=None, step=0.2, liveness=LIVENESS):
+    f = Fleet(COSTS, delays, step=step, liveness=liveness, retry=RETRY, grace=1.0, log_dir=tmp_path)
     f.start_all()
     f.open_watch()
     assert f.wait_robots(timeout=40), f"robots not up: {sorted(f.mon.robots)}"
@@ -136,8 +136,11 @@ def test_sigkill_after_assignment_reallocates_then_restart_catches_up(tmp_path, 
 def test_sigkill_assigned_robot_restarts_before_it_counts_as_lost(tmp_path, disk):
     """A robot with unfinished sub-tasks is killed and restarted at once: it never counts as lost, but its
     memory is gone, so its previous life's sub-tasks are re-allocated (the new life may take them again); the
-    restarted robot catches up with the allocation; no second allocation of the task."""
-    f = fleet(tmp_path, step=0.6)
+    restarted robot catches up with the allocation; no second allocation of the task.  The liveness timeout is
+    6 s here: the new process must be heard before it runs out, and a Python process with cyclonedds and
+    cryptography takes about 1 s to start on a quiet machine but over 1.5 s (the other tests' timeout) on a
+    loaded one (a CI failure: robot_lost)."""
+    f = fleet(tmp_path, step=0.6, liveness=6.0)
     try:
         publish(f, "p1")
         assert f.spin(lambda: {e["sender"] for e in f.events("behaviour_switched", "p1")} == set(COSTS), 20)

@@ -110,6 +110,10 @@ def test_hostile_traffic_changes_no_allocation(tmp_path, monkeypatch):
     procs = start_robots(str(PAPER), ids, env, tmp_path, 0.2, "token", wait_at_step=sc.new_task.after_steps)
     t = DdsTransport("test_security_watch", domain_id=domain)
     a = attacker(domain)
+    # the replay comes from a second participant: the attacker's own writers have sent 16 forged samples within
+    # 2 s by then, so every robot has quarantined them (transport/dds.py) and would drop a replay unread, before
+    # the envelope could refuse it; whether the waves crossed that line in time decided the test (seen in CI)
+    replayer = attacker(domain)
     stranger = Ed25519PrivateKey.generate()
     try:
         mon = Monitor(t, max_events=1000, security=load_security(need_key=False))
@@ -138,7 +142,7 @@ def test_hostile_traffic_changes_no_allocation(tmp_path, monkeypatch):
         assert {"token", "robot_state", "allocation", "tables"} <= genuine, sorted(genuine)
         for topic in ("token", "robot_state", "events", "allocation", "tables", "new_task"):
             for text in a.texts(topic)[-30:]:
-                a.send(topic, text)
+                replayer.send(topic, text)
         t.spin(timeout=3.0)
         # --- nothing forged was adopted
         assert set(mon.allocations) == {tid}
@@ -173,6 +177,7 @@ def test_hostile_traffic_changes_no_allocation(tmp_path, monkeypatch):
         assert all(p.poll() is None for p in procs)
     finally:
         a.close()
+        replayer.close()
         t.shutdown()
         stop_processes(procs)
         if "--keep" in sys.argv:

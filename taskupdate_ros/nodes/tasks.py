@@ -41,6 +41,7 @@ class TokenTrack:
     held: Token | None = None  # addressed to me, waiting for my tables (or for the task to arrive)
     hop: int = -1  # hop count of ``held`` (copies with a hop at most this are stale)
     turn_taken: bool = False
+    turn_visited: frozenset[str] = frozenset()  # the turns before mine on the chain I took my turn on
     sent: Handover | None = None  # my last hand-over (a frozen value): resent until it progresses
     sent_at: float = 0.0
     seen: Handover | None = None  # the latest hand-over observed for this task (any robot)

@@ -32,7 +32,7 @@ from taskupdate_ros.errors import MessageError
 from taskupdate_ros.modes import AllocationMode
 from taskupdate_ros.nodes.context import Duty, NodeContext
 from taskupdate_ros.nodes.task_state import Handover
-from taskupdate_ros.nodes.tasks import TaskRecord, TaskState
+from taskupdate_ros.nodes.tasks import TaskRecord, TaskState, TokenTrack
 from taskupdate_ros.security.content import ContentError
 from taskupdate_ros.tables import RobotTables
 
@@ -103,7 +103,7 @@ class TokenProtocol(Duty):
             return False
         if rec.state != TaskState.UNKNOWN and tok.m != len(rec.subtasks):
             raise ContentError(f"token for {rec.task_id} has {tok.m} sub-task(s), the task has {len(rec.subtasks)}")
-        if msg["hop"] <= tr.hop:  # a stale or duplicated copy
+        if msg["hop"] <= tr.hop and not self._longer_chain(tr, tok):  # a stale or duplicated copy
             self._answer_stale(rec, msg)
             return False
         if tr.turn_taken:
@@ -121,6 +121,13 @@ class TokenProtocol(Duty):
             return False
         tr.held, tr.hop = tok, int(msg["hop"])
         return True
+
+    def _longer_chain(self, tr: TokenTrack, tok: Token) -> bool:
+        """``tok`` comes from a chain that has every turn mine had before me and more, but not mine: a chain
+        started again (its coordinator restarted) after the one I took my turn on was refused (it skipped a robot
+        the others hear live; seed 268 of the simulator).  Its hops restart at 0, so the hop alone would call it
+        stale, and the robots before me would resend it to me for ever."""
+        return tr.turn_taken and self.robot_id not in tok.visited and tr.turn_visited < frozenset(tok.visited)
 
     def _answer_stale(self, rec: TaskRecord, msg: dict[str, Any]) -> None:
         """A token older than the chain I took my turn on (a restarted coordinator that forgot the travelling
@@ -165,7 +172,8 @@ class TokenProtocol(Duty):
         else:
             tok = token_turn(tr.held, rec.tables)
             tok.digests[self.robot_id] = digest
-        tr.turn_taken, tr.held, tr.progress_at = True, None, self.clock()
+        tr.turn_taken, tr.turn_visited = True, frozenset(tr.held.visited)
+        tr.held, tr.progress_at = None, self.clock()
         nxt = self.pass_on(rec, tok, tr.hop + 1)
         if nxt is not None:
             self.event("token_passed", f"{self.robot_id} took its turn on {rec.task_id} and passed the token to "

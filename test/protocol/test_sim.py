@@ -23,7 +23,9 @@ from taskupdate_ros.sim.runner import HORIZON
 
 ROOT = Path(__file__).resolve().parents[2]
 DEFAULT = MIXES["default"]
-SEEDS = [*range(1, 201), 376]  # 376: found by bench/sim.py (a hand-over re-sent past a robot back from a partition)
+SEEDS = [*range(1, 201), 268, 376]  # found by bench/sim.py: 376 (a hand-over re-sent past a robot back from a
+# partition), 268 (a chain started again by a restarted coordinator, after the one robot3 took its turn on was
+# refused for skipping robot2: its hops restart at 0, and robot3 dropped it as stale for ever)
 # seed -> (the invariant it breaks on main today, why): docs/results/sim.md.  Empty since the robots decide
 # through the quorum-committed log (nodes/team_log.py): the seven seeds listed here before (3, 32, 40, 78, 124,
 # 150, 167: a second allocation, stalls of the entitlement rules, restarted robots waiting for good) all pass;

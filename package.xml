@@ -32,6 +32,7 @@
 
   <test_depend>python3-pytest</test_depend>
   <test_depend>python3-pytest-timeout</test_depend>
+  <test_depend>python3-pytest-xdist</test_depend>  <!-- the inner loop: pytest -n 2 test/unit test/protocol -->
   <test_depend>python3-hypothesis</test_depend>
   <test_depend>launch_testing</test_depend>
   <test_depend>launch_testing_ros</test_depend>

@@ -36,7 +36,7 @@ setup(
         "cryptography>=41",  # Ed25519 signatures of every message (taskupdate_ros.security)
         "aiohttp>=3.9",  # `taskupdate dashboard` only (imported by that command alone)
     ],
-    extras_require={"test": ["pytest>=7", "pytest-timeout>=2", "hypothesis>=6", "ruff",
+    extras_require={"test": ["pytest>=7", "pytest-timeout>=2", "pytest-xdist>=3", "hypothesis>=6", "ruff",
                              "types-PyYAML", "types-jsonschema", "types-tqdm", "types-networkx",
                              "mypy>=1.10", "import-linter>=2.1",
                              "selenium>=4.10"]},  # the dashboard's browser tests (Debian's chromium-driver)

@@ -3,7 +3,8 @@
 An operator's ``cancel`` message (msg_schemas/cancel.schema.json, roles ``operator`` and ``supervisor``: kinds.py)
 names a task and, optionally, sub-tasks.  With a team file the team's committed log decides it (consensus.ledger:
 only the task's operator or a supervisor; nodes/team_log.py) and every robot applies the outcome once, in log order,
-through :func:`apply_cancel` (``RobotNode._committed_cancel``); without one each robot applies it as it receives it:
+through :func:`apply_cancel` (``CancelInbox.committed``, nodes/cancel_inbox.py); without one each robot applies it
+as it receives it:
 
 * a task not allocated yet, whole: dropped from this robot's queue (or, being priced now, its computation is
   abandoned and the next task starts); its sub-tasks are never allocated by this robot;
@@ -230,7 +231,7 @@ def apply_cancel(node: Any, task_id: str, subtasks: list[int] | None) -> CancelO
         return CancelOutcome(task_id, "refused", "already cancelled", f"task {task_id} is already cancelled")
     rec = book.get(task_id)
     if rec is None or rec.state == TaskState.UNKNOWN:
-        if node._content_of(task_id) is None:
+        if node.task_ids.content_of(task_id) is None:
             return CancelOutcome(task_id, "refused", "unknown", f"{node.robot_id} knows no task {task_id}")
         if wanted is not None:  # admitted, not delivered here yet: priced without them once it is
             reg.note(task_id, wanted)

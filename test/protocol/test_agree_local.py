@@ -193,7 +193,7 @@ def test_a_robot_with_another_team_file_is_reported_and_not_counted():
     other.members.update(generate_team([], ["mallory"])[0].members)
     team.costs["robot4"] = EVERYONE["robot4"]
     node = team.start("robot4", security=Security("robot4", team.keys["robot4"], other))
-    assert node.team_digest != team.nodes["robot1"].team_digest
+    assert node.heartbeats.team_digest != team.nodes["robot1"].heartbeats.team_digest
     team.bus.run(duration=3)
     reports = {(e["sender"], e["details"]["robot"]) for e in team.events("team_mismatch")}
     assert {("robot1", "robot4"), ("robot2", "robot4"), ("robot3", "robot4"), ("robot4", "robot1")} <= reports

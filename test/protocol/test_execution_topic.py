@@ -346,7 +346,7 @@ def test_a_robot_blocked_so_that_a_sub_task_is_no_longer_worth_it_hands_it_back_
     for data in team.bus.messages(topic)[:1]:
         replayer.publish(topic, data)
     sent = r1._publish("subtask_return", robot="robot1", task_id="paper", subtasks=[0], reason="again")
-    r1._handle("subtask_return", r1.handback.on_request, *sent)
+    r1.inbox.handle("subtask_return", r1.handback.on_request, *sent)
     team.bus.run(duration=3.0)
     assert {r: n.order.ledger.fingerprint() for r, n in team.nodes.items()} == before
     assert len([e for e in team.events("allocation_committed") if e["task_id"] == BACK0]) == 1
@@ -379,7 +379,7 @@ def test_a_forged_or_wrong_hand_back_changes_nothing():
     for robot in ("robot2", "robot1"):
         sent = r2._publish("subtask_return", robot=robot, task_id=tid, subtasks=[0], reason=f"as {robot}")
         assert sent is not None
-        r2._handle("subtask_return", r2.handback.on_request, *sent)  # (its own request: it may be the leader)
+        r2.inbox.handle("subtask_return", r2.handback.on_request, *sent)  # (its own request: it may be the leader)
     team.bus.run(duration=3.0)
     (refused,) = team.events("return_refused")  # (robot2's own request: the ledger's refusal, to robot2)
     assert refused["sender"] == "robot2" and "not robot2's to hand back" in refused["details"]["reason"]

@@ -179,8 +179,8 @@ def test_queue_bounds_are_read_only_and_part_of_the_team_digest():
 
     a, b = node("robot1"), node("robot2")
     c = node("robot3", admission=ros_params.AdmissionLimits(per_operator=2))
-    assert a.team_digest == b.team_digest == team.digest() != c.team_digest
-    assert node("robot3", admission=ros_params.AdmissionLimits()).team_digest == team.digest()
+    assert a.heartbeats.team_digest == b.heartbeats.team_digest == team.digest() != c.heartbeats.team_digest
+    assert node("robot3", admission=ros_params.AdmissionLimits()).heartbeats.team_digest == team.digest()
     mon = Monitor(LocalTransport("watch", bus), "/taskupdate")
     bus.run(duration=2.0)
     mismatch = {e["sender"] for e in mon.all_events if e["kind"] == "team_mismatch"}

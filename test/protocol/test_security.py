@@ -452,7 +452,7 @@ def test_defaults_replay_window_and_boots(team):
 
 
 def test_auth_failed_is_rate_limited_and_insecure_says_so(local_team):
-    from taskupdate_ros.nodes.robot import AUTH_REPORT_PERIOD
+    from taskupdate_ros.nodes.inbox import AUTH_REPORT_PERIOD
     from taskupdate_ros.transport.local import LocalTransport
 
     team = local_team({"robot1": {"": 1, "0": 2}, "robot2": {"": 1, "0": 3}})
@@ -492,7 +492,7 @@ def test_wire_token_ids_are_checked_by_hand():
 
 
 def test_bounds_of_held_messages_and_stored_tables(local_team):
-    from taskupdate_ros.nodes.robot import MAX_HELD
+    from taskupdate_ros.nodes.held import MAX_HELD
     from taskupdate_ros.nodes.token_protocol import MAX_TASKS_STORED, TablesStore
 
     assert (MAX_HELD, MAX_TASKS_STORED) == (64, 64)
@@ -503,20 +503,20 @@ def test_bounds_of_held_messages_and_stored_tables(local_team):
     team = local_team({"robot1": {"": 1, "0": 2}})
     node = team.nodes["robot1"]
     for k in range(MAX_HELD + 3):
-        node._hold("allocation", {"task_id": f"x{k}", "sender": "robot1"}, None, "its task has not arrived")
+        node.held.hold("allocation", {"task_id": f"x{k}", "sender": "robot1"}, None, "its task has not arrived")
     assert len(node.held) == MAX_HELD and ("allocation", "x0") not in node.held
     team.run(duration=0.5)
     assert len([e for e in team.events("message_dropped") if "too many held" in e["message"]]) == 3
 
 
 def test_reported_senders_are_bounded(local_team):
-    from taskupdate_ros.nodes.robot import MAX_REPORTED_SENDERS
+    from taskupdate_ros.nodes.inbox import MAX_REPORTED_SENDERS
 
     node = local_team({"robot1": {"": 1, "0": 2}}).nodes["robot1"]
     for k in range(MAX_REPORTED_SENDERS + 10):
-        node._auth_failed("robot_state", AuthError("unknown_sender", f"ghost{k}", "not a member"))
-    assert len(node.auth_reported) == MAX_REPORTED_SENDERS == 1024
-    assert ("ghost0", "unknown_sender", "robot_state") not in node.auth_reported
+        node.inbox.auth_failed("robot_state", AuthError("unknown_sender", f"ghost{k}", "not a member"))
+    assert len(node.inbox.auth_reported) == MAX_REPORTED_SENDERS == 1024
+    assert ("ghost0", "unknown_sender", "robot_state") not in node.inbox.auth_reported
 
 
 def test_a_key_owned_by_another_user_or_a_keystore_others_can_write_is_refused(tmp_path, capsys):

@@ -406,23 +406,23 @@ def test_wants_tables_and_kept_texts_are_bounded_by_their_defaults():
     """A heartbeat asks for the tables of at most MAX_WANTED (8) held tasks and stays schema-valid; a node keeps
     the signed tables texts of the latest TEXT_TASKS (16) tasks and resends each at most once per token_retry."""
     from taskupdate_ros.nodes import messages
-    from taskupdate_ros.nodes.robot import MAX_WANTED
+    from taskupdate_ros.nodes.held import MAX_WANTED
     from taskupdate_ros.nodes.token_protocol import TEXT_TASKS
 
     assert (MAX_WANTED, TEXT_TASKS) == (8, 16)
     team = Team()
     node = team.nodes["robot1"]
     for k in range(12):
-        node._hold("token", {"task_id": f"w{k}", "sender": "robot2"}, None, "waits", ("robot2", "robot3", "robot1"))
-    wants = node._wants_tables()["wants_tables"]
+        node.held.hold("token", {"task_id": f"w{k}", "sender": "robot2"}, None, "waits", ("robot2", "robot3", "robot1"))
+    wants = node.held.wants_tables()["wants_tables"]
     assert [w["task_id"] for w in wants] == [f"w{k}" for k in range(MAX_WANTED)]  # the oldest first
     assert all(w["robots"] == ["robot2", "robot3"] for w in wants)  # never its own
     team.bus.run(duration=0.5)  # heartbeats carry them, and pass the schema
     beats = [json.loads(d) for d in team.bus.messages("/robot_state") if json.loads(d)["robot"] == "robot1"]
     assert beats[-1]["wants_tables"] == wants
     messages.decode("robot_state", json.dumps(beats[-1]))
-    node._release("w0")  # what arrives is no longer asked for
-    assert [w["task_id"] for w in node._wants_tables()["wants_tables"]][0] == "w1"
+    node.held.release("w0")  # what arrives is no longer asked for
+    assert [w["task_id"] for w in node.held.wants_tables()["wants_tables"]][0] == "w1"
 
     tokens = node.tokens
     for k in range(TEXT_TASKS + 4):

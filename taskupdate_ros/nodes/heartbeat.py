@@ -1,0 +1,157 @@
+"""A robot's heartbeats: the ``robot_state`` it publishes once per step and what it reads in its peers' (moved out
+of nodes/robot.py, issue 21 item 9).
+
+:meth:`Heartbeats.publish` builds this robot's heartbeat (status, plan view, task report, the tables it waits
+for, its team digest, its body's and its log's status).  :meth:`Heartbeats.on_robot_state` reads a peer's: a
+heartbeat of my own id from another process is a key compromise; a team file that differs (its digest:
+:attr:`Heartbeats.team_digest`) makes the sender an outsider, reported once; otherwise liveness
+(:mod:`~taskupdate_ros.nodes.membership`), the tables it lacks resent, its completed prefix noted in the ledger,
+its clock offset, rejoin and restart reported, catch-up for a robot that appeared, and the allocation it missed
+answered by the coordinator.
+"""
+
+from __future__ import annotations
+
+import hashlib
+from collections import OrderedDict
+from typing import TYPE_CHECKING, Any
+
+from taskupdate_ros.errors import MessageError
+from taskupdate_ros.kinds import KINDS
+from taskupdate_ros.nodes import cancellation, recovery
+from taskupdate_ros.nodes.admission import AdmissionLimits
+from taskupdate_ros.nodes.clocks import describe as describe_skew
+from taskupdate_ros.nodes.events import jsonable
+from taskupdate_ros.nodes.inbox import MAX_REPORTED_SENDERS
+from taskupdate_ros.nodes.task_state import RobotStatus
+from taskupdate_ros.security.content import ContentError
+
+if TYPE_CHECKING:
+    from taskupdate_ros.nodes.robot import RobotNode
+
+
+class Heartbeats:
+    """Publishing and reading ``robot_state`` for one robot node (its planner, runner, book, members, log...)."""
+
+    def __init__(self, node: RobotNode) -> None:
+        self.node = node
+        self.mismatch_reported: OrderedDict[tuple[str, str], None] = OrderedDict()
+
+    @property
+    def team_digest(self) -> str | None:
+        """The digest of my team file (None: insecure), announced in every heartbeat: with the voters and the
+        queue bounds when they are not the defaults, since the ledger applies both (robots that differ in them
+        would decide differently on the same entries: they do not count each other)."""
+        node = self.node
+        team = node.codec.team
+        if team is None:
+            return None
+        extra = []
+        if node.voters is not None and sorted(node.voters) != sorted(team.robots()):
+            extra.append(",".join(sorted(node.voters)))
+        if node.order.limits != AdmissionLimits():
+            extra.append(f"queue {node.order.limits.per_operator}/{node.order.limits.total}")
+        if not extra:
+            return team.digest()
+        return hashlib.sha256("|".join([team.digest(), *extra]).encode()).hexdigest()
+
+    def publish(self) -> None:
+        """This robot's heartbeat (after reporting a completed prefix)."""
+        node = self.node
+        v = node.planner.view()
+        run = node.runner
+        if run.is_running() or run.status is RobotStatus.WAITING:
+            if run.status is not RobotStatus.WAITING:
+                run.set_status(RobotStatus.CYCLING if v.prefix_complete and v.cycle else RobotStatus.EXECUTING)
+            if v.prefix_complete and not run.last_prefix_complete and run.current_task_of_behaviour:
+                node.event("prefix_complete", f"{node.robot_id} completed the prefix of its behaviour for task "
+                           f"{run.current_task_of_behaviour}; cycling", task_id=run.current_task_of_behaviour,
+                           assigned=v.assigned, satisfied=v.satisfied)
+            run.last_prefix_complete = v.prefix_complete
+        cur = node.book.current_record()
+        node.members.note_beat()
+        digest = self.team_digest
+        node._publish("robot_state", robot=node.robot_id, status=run.status.value,
+                      task_id=node.book.current or run.current_task_of_behaviour, step=node.step, region=v.region,
+                      actions=list(v.actions), buchi_state=jsonable(v.buchi_state),
+                      plan={"prefix": list(v.prefix), "cycle": list(v.cycle)}, phase=v.phase,
+                      progress={"index": v.index, "prefix_len": len(v.prefix), "cycle_len": len(v.cycle)},
+                      prefix_complete=v.prefix_complete, assigned=list(v.assigned), satisfied=list(v.satisfied),
+                      tables_ready=bool(cur is not None and cur.tables is not None),
+                      token=cur.task_id if cur is not None and cur.token.held is not None else None,
+                      queued=node.queued(), boot=node.boot, allocated=node.book.allocated_ids(),
+                      tasks=cancellation.task_report(node),
+                      **({"insecure": True} if node.insecure else {}), **node.held.wants_tables(),
+                      **({"team_digest": digest} if digest else {}),
+                      **(node.body.heartbeat() if node.body is not None else {}),
+                      consensus=node.order.status())
+
+    def on_robot_state(self, msg: dict[str, Any], text: str | None) -> None:
+        """A heartbeat (the codec lets only robots send robot_state)."""
+        node = self.node
+        rid = msg["robot"]
+        if rid != msg["sender"]:
+            raise MessageError(f"robot_state for {rid!r} sent by {msg['sender']!r}")
+        team = node.codec.team
+        if team is not None and team.role(rid) != "robot":
+            raise ContentError(f"robot_state of {rid!r}, not a robot of the team file")
+        if rid == node.robot_id:
+            if msg.get("boot") not in (None, node.boot):
+                node.inbox.compromised(rid, "a heartbeat of its own id from another process, signed with its key")
+            return
+        if not self._same_team(rid, msg):
+            return  # not a member for me: never live (but in the quorum's count: neither side decides alone)
+        heard = node.members.heard(msg)
+        # tables it lacks, sent again byte for byte: my own, and any robot's whose signed message I kept, since
+        # their owner may have restarted since and lost it (the robots that kept it answer in turn: below)
+        for task_id, owner in node.tokens.wants_to_answer(rid, msg.get("wants_tables") or []):
+            resend = node.tokens.tables_to_resend(task_id, owner)
+            if resend is not None:
+                node.t.publish(node.topics["tables"], resend)
+        tid = msg.get("task_id")
+        if tid and msg.get("prefix_complete") and msg["status"] in ("executing", "cycling"):
+            known = node.book.get(tid)
+            stamp = (node.members.local_stamp(known.allocation.get("sender"), known.allocation_stamp)
+                     if known is not None and known.allocation is not None else None)  # (on my clock)
+            node.ledger.completed(tid, rid, msg.get("satisfied", []), stamp)
+        if heard.skew is not None:
+            mine = f"{node.robot_id}'s"
+            node.event("clock_skew", f"{describe_skew(rid, heard.skew, mine)}: nothing depends on "
+                       "it (timeouts are monotonic, replay protection is by boot and seq), but check its time "
+                       "service", "warning", robot=rid, offset_s=round(heard.skew, 3),
+                       bound_s=node.members.clocks.bound)
+        if heard.rejoined:
+            node.event("robot_rejoined", f"{rid} is back after being lost", robot=rid)
+        elif heard.restarted:
+            node.event("robot_restarted", f"{rid} restarted: its unfinished sub-tasks are re-allocated", robot=rid)
+        if heard.appeared:
+            node._republish(recovery.catch_up(rid, node.book, node.members, KINDS["allocation"].qos.depth))
+        if msg["status"] == "replanning" and isinstance(tid, str) and tid not in (msg.get("allocated") or []):
+            # it is still working on a task I know as allocated (it missed the allocation: its publisher's
+            # history moved on, or it was cut off): the coordinator for it sends the allocation again
+            rec = node.book.get(tid)
+            if (rec is not None and rec.allocation_text and rid not in rec.answered
+                    and node.members.is_coordinator(excluding=rid)):
+                rec.answered[rid] = node.t.monotonic() + node.config.token_retry
+        node.runner.retry_pending()
+
+    def _same_team(self, rid: str, msg: dict[str, Any]) -> bool:
+        """``rid``'s heartbeat carries my team digest (or I have none); otherwise it is an outsider, reported once
+        per digest."""
+        node = self.node
+        mine = self.team_digest  # (once per heartbeat: it hashes the voters and the bounds)
+        if mine is None or msg.get("team_digest") == mine:
+            node.inbox.let_in(rid)
+            return True
+        key = (rid, str(msg.get("team_digest")))
+        if key not in self.mismatch_reported:
+            self.mismatch_reported[key] = None
+            while len(self.mismatch_reported) > MAX_REPORTED_SENDERS:
+                self.mismatch_reported.popitem(last=False)
+            theirs = str(msg.get("team_digest") or "none")[:12]
+            node.event("team_mismatch", f"{rid}'s team file differs from {node.robot_id}'s (digest {theirs}, "
+                       f"mine {mine[:12]}): it is not counted as a member until both use the "
+                       "same team file", "error", robot=rid, theirs=msg.get("team_digest"), mine=mine)
+        node.members.note_outsider(rid)
+        node.inbox.shut_out(rid)
+        return False

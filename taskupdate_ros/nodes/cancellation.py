@@ -238,7 +238,7 @@ def apply_cancel(node: Any, task_id: str, subtasks: list[int] | None) -> CancelO
             return CancelOutcome(task_id, "cancelled", state="queued", subtasks=wanted, whole=False)
         from taskupdate_ros.nodes.tasks import TaskRecord  # admitted, not delivered here yet: never run it
 
-        book.add(TaskRecord(task_id, [], 0.0, "?", runner.mode, state=TaskState.DONE))
+        book.add(TaskRecord(task_id, [], 0.0, "?", runner.mode, TaskState.DONE))
         reg.note(task_id, WHOLE)
         return CancelOutcome(task_id, "cancelled", state="queued")
     m = len(rec.subtasks)
@@ -268,13 +268,10 @@ def _cancel_unallocated(node: Any, rec: Any, wanted: list[int] | None) -> Cancel
     if book.current == task_id:
         state = "pricing"
         book.current = None
-        rec.gen += 1  # its tables, if a worker still computes them, are dropped
-        rec.token.held = None
         if runner.status is RobotStatus.REPLANNING:
             runner.set_status(RobotStatus.EXECUTING)
     book.dequeue(task_id)
-    rec.state = TaskState.DONE
-    rec.new_task_text = ""  # never republished to a newcomer (recovery.catch_up), nor taken back from a copy
+    rec.withdraw(priced_now=state == "pricing")  # (its tables, if a worker still computes them, are dropped)
     reg.note(task_id, WHOLE)
     runner.start_next()
     return CancelOutcome(task_id, "cancelled", state=state, subtasks=list(range(m)))
@@ -348,7 +345,7 @@ def mask_tables(node: Any, rec: Any, tables: Any) -> Any:
         if k not in names:
             setattr(masked, k, val)
     for j in cut:
-        rec.reasons[j] = "cancelled by its operator while queued"
+        rec.infeasible(j, "cancelled by its operator while queued")
     return masked
 
 

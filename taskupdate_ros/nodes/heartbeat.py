@@ -132,7 +132,7 @@ class Heartbeats:
             rec = node.book.get(tid)
             if (rec is not None and rec.allocation_text and rid not in rec.answered
                     and node.members.is_coordinator(excluding=rid)):
-                rec.answered[rid] = node.t.monotonic() + node.config.token_retry
+                rec.answer_later(rid, node.t.monotonic() + node.config.token_retry)
         node.runner.retry_pending()
 
     def _same_team(self, rid: str, msg: dict[str, Any]) -> bool:

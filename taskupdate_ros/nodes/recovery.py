@@ -143,7 +143,7 @@ def due_answers(book: TaskBook, members: Membership, now: float) -> list[Republi
         for sender, due in list(rec.answered.items()):
             if due is None or now < due:
                 continue
-            rec.answered[sender] = None  # answered (or not needed): never again
+            rec.answer_later(sender, None)  # answered (or not needed): never again
             if members.knows(sender) and rec.task_id in (members.info(sender).get("allocated") or []):
                 continue
             if rec.allocation_text:

@@ -77,23 +77,21 @@ class TaskRunner:
         tid = msg["task_id"]
         early = self.book.get(tid)
         if early is not None and early.state != TaskState.UNKNOWN:
-            if early.new_task_text is None and text is not None:
-                early.new_task_text = text
+            early.keep_text(text)
             return  # a duplicate, or the transient-local replay of a task we know
-        rec = TaskRecord(tid, list(msg["subtasks"]), float(msg["stamp"]), msg["sender"], msg.get("mode", self.mode))
-        rec.new_task_text = text
-        rec.seq = seq
-        rec.token.progress_at = rec.received_at = self.clock()
+        now = self.clock()
+        rec = TaskRecord(tid, list(msg["subtasks"]), float(msg["stamp"]), msg["sender"], msg.get("mode", self.mode),
+                         seq=seq, received_at=now, new_task_text=text)
+        rec.token.progressed(now)
         if msg.get("origin") is not None:
             self._note_origin(rec, msg["origin"])
         if early is not None:  # a token for it came first
-            rec.token.held, rec.token.hop, rec.token.seen = early.token.held, early.token.hop, early.token.seen
-            rec.token.handover_text = early.token.handover_text
+            rec.token.inherit(early.token)
         self.book.add(rec)
         try:
             self.planner.check_task(rec.subtasks)
         except TaskUpdateError as exc:
-            rec.state = TaskState.REJECTED
+            rec.reject()
             self.event("task_rejected", f"task {tid} rejected: {exc}", "warning", task_id=tid)
             return
         except Exception as exc:  # a planner bug: reported; the task keeps its place in the order (synthesis
@@ -113,7 +111,7 @@ class TaskRunner:
     def _note_origin(self, rec: TaskRecord, origin: dict[str, Any]) -> None:
         """``rec`` re-allocates sub-tasks of ``origin``'s robot: they are revoked from it.  Handed back by me
         (``returned``, nodes/handback.py): my behaviour dropped them already, from where I really am."""
-        rec.origin = dict(origin)
+        rec.note_origin(origin)
         self.ledger.revoke(origin)
         if origin["robot"] == self.robot_id and not origin.get("returned"):
             self._drop_revoked(origin["task_id"])
@@ -125,10 +123,7 @@ class TaskRunner:
     def _decline(self, rec: TaskRecord) -> None:
         """My turn on a task of sub-tasks I handed back: taken without pricing them (I keep executing)."""
         self.book.current = rec.task_id
-        rec.state = TaskState.READY
-        rec.gen += 1
-        for j in range(len(rec.subtasks)):
-            rec.reasons[j] = f"handed back by {self.robot_id}"
+        rec.decline(f"handed back by {self.robot_id}")
         self.event("return_declined", f"{self.robot_id} takes no sub-task of {rec.task_id}: it handed them back; "
                    "the others price them", task_id=rec.task_id)
         if rec.allocation is not None:
@@ -147,7 +142,7 @@ class TaskRunner:
                 return  # a replay of a task older than me: wait for its allocation's replay first (watchdog)
             rec = self.book.records[self.book.queue.pop(0)]
             if rec.allocation is not None and not self.mine(rec):
-                rec.state = TaskState.DONE  # allocated before we got to it, nothing for us: nothing to do
+                rec.finish("allocated before its turn, nothing for me")  # nothing to do
                 continue
             # (allocated with sub-tasks for us: a restarted robot catching up computes its behaviour for them)
             if self.returned_by_me(rec):
@@ -155,8 +150,7 @@ class TaskRunner:
                 continue
             self.book.current = rec.task_id
             self.wait_at_step = None  # the awaited task is here
-            rec.state = TaskState.COMPUTING
-            rec.gen += 1
+            rec.start_computing()
             self.set_status(RobotStatus.REPLANNING)
             self._compute(rec, self.planner.snapshot())
 
@@ -166,7 +160,7 @@ class TaskRunner:
             try:
                 return self.planner.compute_tables(snapshot, rec.subtasks)
             finally:
-                rec.compute_seconds = time.perf_counter() - t0
+                rec.timed(time.perf_counter() - t0)
 
         def done(result: Any, err: BaseException | None, gen: int = rec.gen) -> None:
             try:
@@ -181,15 +175,15 @@ class TaskRunner:
         if rec is None or rec.state != TaskState.COMPUTING or gen != rec.gen:
             return
         m = len(rec.subtasks)
-        rec.state = TaskState.READY
         if err is not None or tables is None or tables.m != m:
-            rec.failed = True
+            rec.priced(None)
             self.event("synthesis_failed", f"{self.robot_id} could not compute tables for {tid}: {err!r}; "
                        "it passes the token without taking a sub-task and keeps its behaviour", "error", task_id=tid)
         else:
-            rec.tables = tables = self.adjust_tables(rec, tables)
+            tables = self.adjust_tables(rec, tables)
+            rec.priced(tables)
             for j, why in sorted(getattr(tables, "failures", {}).items()):
-                rec.reasons[j] = why
+                rec.infeasible(j, why)
                 self.event("subtask_over_budget", f"{self.robot_id}: {why}: infeasible for it in {tid}", "warning",
                            task_id=tid, subtask=j, reason=why)
             feasible = [j for j in range(m) if tables.zeta[j]]
@@ -213,8 +207,7 @@ class TaskRunner:
             return
         self.event("task_preempted", f"{self.robot_id} sets {cur.task_id} aside: the token of {rec.task_id} "
                    "is already travelling", task_id=cur.task_id, by=rec.task_id)
-        cur.state, cur.tables, cur.failed = TaskState.QUEUED, None, False
-        cur.gen += 1
+        cur.set_aside()
         self.book.current = None
         self.book.put_first(rec.task_id, cur.task_id)
         self.start_next()
@@ -237,25 +230,21 @@ class TaskRunner:
         if rec is None or rec.state == TaskState.UNKNOWN:
             early = rec
             rec = TaskRecord(tid, list(msg.get("subtasks", [])), float(msg.get("injected_at", 0)), "?", msg["mode"],
-                             state=TaskState.DONE)
+                             TaskState.DONE)
             if early is not None:
-                rec.token.seen = early.token.seen
+                rec.token.inherit(early.token, held=False)
             self.book.add(rec)
             if msg.get("origin"):
                 self._note_origin(rec, msg["origin"])
-        if rec.allocation is not None:
-            if rec.allocation_text is None and text is not None and rec.allocation.get("stamp") == msg["stamp"]:
-                rec.allocation_text = text
+        if not rec.adopt_allocation(msg, text, self.clock()):
             return  # exactly one allocation per task_id: later copies are ignored
-        rec.allocation, rec.allocation_text = msg, text
-        rec.token.held, rec.token.progress_at = None, self.clock()
         if not rec.token.turn_taken and rec.state != TaskState.REJECTED and not rec.inherited:  # late, lost, cut off
             self.event("caught_up", f"{self.robot_id} learned the allocation of {tid} (made without its turn); "
                        f"its sub-tasks: {self.mine(rec)}", task_id=tid, assigned=self.mine(rec))
         if rec.state == TaskState.READY:
             self._apply_allocation(rec)
         elif self.book.dequeue(tid):
-            rec.state = TaskState.DONE
+            rec.finish("allocated while queued")
         # state COMPUTING: applied when the tables arrive (_on_tables)
 
     def mine(self, rec: TaskRecord) -> list[int]:
@@ -272,7 +261,7 @@ class TaskRunner:
     def _apply_allocation(self, rec: TaskRecord) -> None:
         assert rec.allocation is not None
         mine = self.mine(rec)
-        rec.state = TaskState.DONE
+        rec.finish("allocation applied")
         can = getattr(self.planner, "can_execute", None)
         if rec.tables is not None and mine and can is not None and not can(rec.tables, mine):
             # (adopted before my tables were ready; the robots that checked it had only my signed costs)

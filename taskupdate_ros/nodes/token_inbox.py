@@ -86,17 +86,17 @@ class TokenInbox:
             node.tokens.observe(rec, msg)
         if rec is None:  # the token overtook the new_task message: remember it until the task arrives
             rec = TaskRecord(tid, [], float(msg.get("injected_at", msg["stamp"])), "?", node.mode,
-                             state=TaskState.UNKNOWN)
+                             TaskState.UNKNOWN)
             node.book.add(rec)
             node.tokens.observe(rec, msg)
         if rec.allocation is not None and rec.allocation_text and msg["sender"] not in rec.answered:
             # a token for an allocated task: if its sender still does not list the task as allocated after
             # token_retry (it joined late, or was cut off), the watchdog sends it the allocation
-            rec.answered[msg["sender"]] = node.t.monotonic() + node.config.token_retry
+            rec.answer_later(msg["sender"], node.t.monotonic() + node.config.token_retry)
         if not node.tokens.accept(rec, tok, msg):
             return
         if text is not None:
-            rec.token.handover_text = text  # (my allocation, if I am the last holder, quotes it)
+            rec.token.quote(text)  # (my allocation, if I am the last holder, quotes it)
         if rec.state == TaskState.QUEUED and node.book.current not in (None, tid):
             node.runner.maybe_preempt(rec)
         if rec.state != TaskState.UNKNOWN:
@@ -209,8 +209,8 @@ class TokenInbox:
         node = self.node
         rec = node.book.get(msg["task_id"])
         if rec is not None:
-            rec.inherited = inherited
+            rec.note_inherited(inherited)
         node.inbox.handle("allocation", self.adopt_allocation, msg, text)
         rec = node.book.get(msg["task_id"])
         if rec is not None and rec.inherited is None:
-            rec.inherited = inherited
+            rec.note_inherited(inherited)

@@ -87,14 +87,14 @@ class TokenProtocol(Duty):
             return  # just started or reconnected, no quorum, or silent myself: listen first (the task may be
             # allocated already; the others may count me as lost)
         live = self.members.live()
-        tr.held, tr.hop = new_token(rec.task_id, len(rec.subtasks), live), 0
+        tr.hold(new_token(rec.task_id, len(rec.subtasks), live), 0)
         self.event("token_started", f"{self.robot_id} starts the token for {rec.task_id}, order {live}",
                    task_id=rec.task_id, order=live)
 
     def observe(self, rec: TaskRecord, msg: dict[str, Any]) -> None:
         """Every robot watches the hand-overs: progress, and the copy to recover from."""
         if rec.token.seen is None or msg["hop"] > rec.token.seen.hop:
-            rec.token.seen, rec.token.progress_at = Handover.from_message(msg), self.clock()
+            rec.token.observe(Handover.from_message(msg), self.clock())
 
     def accept(self, rec: TaskRecord, tok: Token, msg: dict[str, Any]) -> bool:
         """A token addressed to me: keep it until I can take my turn (False: stale, duplicate or too late)."""
@@ -114,12 +114,12 @@ class TokenProtocol(Duty):
             self.event("token_returned", f"{self.robot_id} takes its turn on {rec.task_id} again (hop {msg['hop']}): "
                        "its earlier hand-over was superseded by a take-over", "warning", task_id=rec.task_id,
                        hop=msg["hop"])
-            tr.turn_taken = False
+            tr.turn_superseded()
         elif self.robot_id in tok.visited:
             raise MessageError(f"token for {rec.task_id} says {self.robot_id} already had its turn")
         if rec.state in (TaskState.REJECTED, TaskState.DONE):
             return False
-        tr.held, tr.hop = tok, int(msg["hop"])
+        tr.hold(tok, int(msg["hop"]))
         return True
 
     def _answer_stale(self, rec: TaskRecord, msg: dict[str, Any]) -> None:
@@ -148,15 +148,15 @@ class TokenProtocol(Duty):
             self.event("token_superseded", f"{self.robot_id} drops its copy of the token of {rec.task_id} (hop "
                        f"{tr.hop}): {seen.sender} passed it on to {seen.to} (hop {seen.hop})", "warning",
                        task_id=rec.task_id, hop=tr.hop, by=seen.sender)
-            tr.held = None
+            tr.drop_held()
             return
         if self.robot_id not in tr.held.order:  # joined after the token started: nothing to do on it
-            tr.held = None
+            tr.drop_held()
             return
         if tr.held.m != len(rec.subtasks):  # (held before the task arrived: checked now, never taken)
             self.event("message_rejected", f"{self.robot_id} drops the token of {rec.task_id}: it has {tr.held.m} "
                        f"sub-task(s), the task has {len(rec.subtasks)}", "warning", task_id=rec.task_id)
-            tr.held = None
+            tr.drop_held()
             return
         digest = self.publish_tables(rec) if rec.tables is not None else None
         if rec.tables is None or digest is None:  # synthesis failed (or its tables unsendable): a turn that
@@ -165,7 +165,7 @@ class TokenProtocol(Duty):
         else:
             tok = token_turn(tr.held, rec.tables)
             tok.digests[self.robot_id] = digest
-        tr.turn_taken, tr.held, tr.progress_at = True, None, self.clock()
+        tr.take_turn(self.clock())
         nxt = self.pass_on(rec, tok, tr.hop + 1)
         if nxt is not None:
             self.event("token_passed", f"{self.robot_id} took its turn on {rec.task_id} and passed the token to "
@@ -253,7 +253,7 @@ class TokenProtocol(Duty):
             self.finalize(rec, tok)
             return None
         if nxt == self.robot_id:  # recovered a token whose next turn is mine
-            rec.token.held, rec.token.hop = tok, hop - 1
+            rec.token.hold(tok, hop - 1)
             self.take_turn(rec)
             return None
         sent = Handover(rec.task_id, nxt, hop, rec.injected_at, tok.to_wire())
@@ -264,7 +264,7 @@ class TokenProtocol(Duty):
                        "publishing the allocation from the turns taken", "error", task_id=rec.task_id, to=nxt)
             self.finalize(rec, tok)
             return None
-        rec.token.sent, rec.token.sent_at = sent, self.clock()
+        rec.token.handed_over(sent, self.clock())
         return nxt
 
     # ------------------------------------------------------------------------------------------ failures
@@ -303,7 +303,7 @@ class TokenProtocol(Duty):
                                f"{self.robot_id} passes it on to it", "warning", task_id=rec.task_id, back=skipped)
                     self.pass_on(rec, tok, sent.hop + 1)
                     return
-                rec.token.sent_at = now
+                rec.token.resent(now)
                 self.publish("token", task_id=rec.task_id, **sent.fields())
             return
         if seen is None or now - rec.token.progress_at < self.config.stall_timeout or not self.members.is_coordinator():
@@ -323,12 +323,12 @@ class TokenProtocol(Duty):
         except TokenError as exc:  # the tables that arrived since prove it inconsistent: no token is on its way
             self.event("message_rejected", f"{self.robot_id} forgets the hand-over of {rec.task_id} it saw from "
                        f"{seen.sender}: {exc}", "warning", task_id=rec.task_id)
-            rec.token.seen = None
+            rec.token.forget_seen()
             return
-        rec.token.progress_at = now
+        rec.token.progressed(now)
         if seen.to == self.robot_id:
             if rec.token.held is None and not rec.token.turn_taken:
-                rec.token.held, rec.token.hop = tok, seen.hop
+                rec.token.hold(tok, seen.hop)
                 self.take_turn(rec)
             return
         why = "restarted" if seen.sender in live else "lost"
@@ -348,17 +348,17 @@ class TokenProtocol(Duty):
             return
         self.event("token_forwarded", f"{self.robot_id} never received task {rec.task_id}: passes its token on "
                    "without a turn", "warning", task_id=rec.task_id)
-        tok = tr.held.copy()
+        tok = tr.pass_turn().copy()
         tok.visited.append(self.robot_id)
-        tr.held, tr.turn_taken = None, True
         self.pass_on(rec, tok, tr.hop + 1)
 
     # ------------------------------------------------------------------------------------------ the end
     def finish_pending(self, rec: TaskRecord) -> None:
         """Publish a finished token held back for want of a quorum, once there is one."""
         if rec.token.pending_final is not None and rec.allocation is None and self.members.settled():
-            tok, rec.token.pending_final = rec.token.pending_final, None
-            self.finalize(rec, tok)
+            tok = rec.token.take_final()
+            if tok is not None:
+                self.finalize(rec, tok)
 
     def finalize(self, rec: TaskRecord, tok: Token) -> None:
         """The last turn is done: publish the allocation (mode ``token+optimal``: the cheaper of the token's
@@ -371,7 +371,7 @@ class TokenProtocol(Duty):
                 self.event("allocation_held", f"{self.robot_id} holds the finished token of {rec.task_id}: no "
                            f"quorum (live {self.members.live()} of {self.members.team()})", "warning",
                            task_id=rec.task_id)
-            rec.token.pending_final = tok
+            rec.token.defer_final(tok)
             return
         order = [r for r in tok.order if r in tok.tables]
         if not order and rec.state == TaskState.UNKNOWN:

@@ -1,104 +1,154 @@
-"""nodes/task_state.py: per-task state with one owner (phases and their transitions, the token view, hand-overs as
-values, the table's queue invariants, the heartbeat status), including random walks over every method."""
+"""Per-task state with one owner (issue 22, item 3): nodes/tasks.py's TaskRecord states and their transitions
+(every change not listed refused, with nothing changed), its TokenTrack's methods, hand-overs as values
+(nodes/task_state.py), the heartbeat status; a random walk over the record's methods."""
 
+import itertools
 import json
 import random
 
 import pytest
 
 from taskupdate_ros import resources
-from taskupdate_ros.nodes.task_state import (
-    FINAL,
-    TRANSITIONS,
-    Handover,
-    RobotStatus,
-    TaskPhase,
-    TaskRecord,
-    TaskStateError,
-    TaskTable,
-    TokenView,
-)
+from taskupdate_ros.nodes.task_state import Handover, RobotStatus, TaskStateError
+from taskupdate_ros.nodes.tasks import TRANSITIONS, TaskRecord, TaskState, TokenTrack
 
-P = TaskPhase
+S = TaskState
 
 
-def rec(tid="t1", seq=None, injected=1.0, m=3):
-    return TaskRecord(tid, [f"F a{j}" for j in range(m)], injected, "operator", "token", received_at=0.0, seq=seq)
+def rec(tid="t1", m=3, state=S.QUEUED):
+    return TaskRecord(tid, [f"F a{j}" for j in range(m)], 1.0, "operator", "token", state, seq=0, received_at=0.0)
 
 
-def test_the_life_of_a_task_and_its_history():
+# each state change of the record, by the method that makes it (the target state) and the states it may leave
+MOVES = {
+    "reject": (lambda r: r.reject(), S.REJECTED),
+    "start_computing": (lambda r: r.start_computing(), S.COMPUTING),
+    "priced": (lambda r: r.priced(None), S.READY),
+    "decline": (lambda r: r.decline("handed back"), S.READY),
+    "set_aside": (lambda r: r.set_aside(), S.QUEUED),
+    "finish": (lambda r: r.finish(), S.DONE),
+    "withdraw": (lambda r: r.withdraw(priced_now=True), S.DONE),
+}
+def test_the_life_of_a_task():
     r = rec()
-    assert r.phase is P.QUEUED
-    gen = r.start_pricing(1.0)
-    assert not r.priced and r.priced_with(gen, "tables") and r.priced and r.tables == "tables"
-    assert not r.priced_with(gen, "again")  # a second result of one generation changes nothing
-    assert r.allocate({"stamp": 5.0, "assignments": {"robot1": [0, 2]}}, None, 2.0)
-    r.execute([2, 0], 3.0)
-    assert r.assigned == (0, 2)
-    assert r.revoke({2}, 4.0) == (0,) and r.phase is P.EXECUTING
-    assert r.revoke({0}, 5.0) == () and r.phase is P.DONE
-    assert [p for p, _, _ in r.history] == [P.QUEUED, P.PRICING, P.ALLOCATED, P.EXECUTING, P.DONE]
-    assert [t for _, t, _ in r.history] == [0.0, 1.0, 2.0, 3.0, 5.0]
+    assert r.state is S.QUEUED
+    gen = r.start_computing()
+    assert r.state is S.COMPUTING and gen == r.gen == 1
+    r.priced(None)
+    assert r.state is S.READY and r.failed and r.tables is None
+    r.set_aside()  # another task's token travels: priced again later
+    assert r.state is S.QUEUED and not r.failed and r.gen == 2
+    r.start_computing()
+    assert r.adopt_allocation({"task_id": "t1", "stamp": 3.0}, None, 4.0)
+    assert not r.adopt_allocation({"task_id": "t1", "stamp": 3.0}, "text", 5.0)  # a later copy: its text only
+    assert r.allocation_text == "text" and r.token.progress_at == 4.0
+    assert not r.adopt_allocation({"task_id": "t1", "stamp": 9.0}, "other", 6.0) and r.allocation_text == "text"
+    r.priced(None)
+    r.finish()
+    assert r.state is S.DONE
 
 
-def test_every_transition_not_listed_is_refused_and_changes_nothing():
-    moves = {P.PRICING: lambda r: r.start_pricing(9.0), P.QUEUED: lambda r: r.set_aside(9.0),
-             P.ALLOCATED: lambda r: r.allocate({"stamp": 1.0}, None, 9.0), P.EXECUTING: lambda r: r.execute([0], 9.0),
-             P.DONE: lambda r: r.finish(9.0), P.CANCELLED: lambda r: r.cancel(9.0, "test")}
-    paths = {P.QUEUED: [], P.PRICING: [P.PRICING], P.ALLOCATED: [P.ALLOCATED], P.EXECUTING: [P.ALLOCATED, P.EXECUTING],
-             P.DONE: [P.ALLOCATED, P.DONE], P.CANCELLED: [P.CANCELLED]}
-    assert set(paths) == set(P) and set(moves) == set(P)
-    for start, path in paths.items():
-        for to in P:
-            r = rec()
-            for step in path:
-                moves[step](r)
-            assert r.phase is start
-            before = r.history
-            if to is P.ALLOCATED and (r.allocation is not None or start is P.CANCELLED):
-                # one allocation per task: a later copy is no transition; a cancelled task keeps the team's
-                assert moves[to](r) is (start is P.CANCELLED) and r.phase is start and r.history == before
-                assert r.allocation is not None
-            elif to in TRANSITIONS[start]:
-                moves[to](r)
-                assert r.phase is to
-            else:
-                with pytest.raises(TaskStateError, match=f"{start} -> {to} is not a transition"):
-                    moves[to](r)
-                assert r.phase is start and r.history == before
-    assert FINAL == {P.DONE, P.CANCELLED}
+@pytest.mark.parametrize("start,name", list(itertools.product(list(S), MOVES)))
+def test_every_change_is_the_transition_table_and_nothing_else(start, name):
+    """Each method moves exactly as TRANSITIONS (and its own rule) allow; a refused one raises TaskStateError and
+    changes nothing."""
+    move, target = MOVES[name]
+    r = rec(state=start)
+    before = (r.state, r.gen, r.failed, r.new_task_text, dict(r.reasons))
+    allowed = target in TRANSITIONS[start]
+    if allowed:
+        move(r)
+        assert r.state is target
+    else:
+        with pytest.raises(TaskStateError, match=f"{start} -> {target} is not a transition"):
+            move(r)
+        assert (r.state, r.gen, r.failed, r.new_task_text, dict(r.reasons)) == before
 
 
-def test_a_stale_worker_result_is_dropped():
+def test_the_transition_table():
+    """Final states are left by nothing (an UNKNOWN record is replaced by its task's, never changed); every
+    listed transition is made by some method."""
+    assert TRANSITIONS[S.DONE] == TRANSITIONS[S.REJECTED] == TRANSITIONS[S.UNKNOWN] == frozenset()
+    targets = {target for _move, target in MOVES.values()}
+    assert {b for nxt in TRANSITIONS.values() for b in nxt} <= targets
+
+
+def test_state_is_read_only():
     r = rec()
-    old = r.start_pricing(1.0)
-    r.set_aside(2.0)  # its tables are computed again later
-    assert not r.priced_with(old, "late")  # not in pricing
-    new = r.start_pricing(3.0)
-    assert new != old and not r.priced_with(old, "late") and r.tables is None
-    assert r.priced_with(new, None) and r.failed and r.priced  # a failed synthesis is a result too
-
-
-def test_one_allocation_per_task_its_text_kept_once():
-    r = rec()
-    assert r.allocate({"stamp": 7.0}, None, 1.0)
-    assert not r.allocate({"stamp": 8.0}, "other", 2.0) and r.allocation_text is None  # another message
-    assert not r.allocate({"stamp": 7.0}, "same", 3.0) and r.allocation_text == "same"
-    assert r.allocation["stamp"] == 7.0
-    with pytest.raises(TypeError):
-        r.allocation["stamp"] = 0.0  # read-only: a caller cannot change what was adopted
     with pytest.raises(AttributeError):
-        r.phase = P.DONE  # the phase changes through the methods only
+        r.state = S.DONE  # type: ignore[misc]
+    assert r.state is S.QUEUED
 
 
-def test_execute_checks_what_it_is_given():
+def test_withdraw_drops_what_pricing_held():
+    r = rec()
+    r.start_computing()
+    r.token.hold("tok", 2)  # type: ignore[arg-type]
+    r.withdraw(priced_now=True)
+    assert r.state is S.DONE and r.gen == 2 and r.token.held is None and r.new_task_text == ""
+    q = rec(state=S.QUEUED)
+    q.token.hold("tok", 1)  # type: ignore[arg-type]
+    q.withdraw(priced_now=False)  # (a queued task: no worker, its held copy inert)
+    assert q.gen == 0 and q.token.held == "tok"
+
+
+def test_decline_and_reasons():
     r = rec(m=2)
-    r.allocate({"stamp": 1.0}, None, 1.0)
-    with pytest.raises(TaskStateError, match="executing nothing"):
-        r.execute([], 2.0)
-    with pytest.raises(TaskStateError, match=r"sub-tasks \[2\] out of range"):
-        r.execute([0, 2], 2.0)
-    assert r.phase is P.ALLOCATED
+    r.decline("handed back by robot1")
+    assert r.state is S.READY and r.reasons == {0: "handed back by robot1", 1: "handed back by robot1"}
+    r.infeasible(0, "over budget")
+    assert r.reasons[0] == "over budget"
+
+
+def test_token_track_methods():
+    t = TokenTrack()
+    with pytest.raises(TaskStateError):
+        t.take_turn(1.0)
+    with pytest.raises(TaskStateError):
+        t.pass_turn()
+    t.hold("tok", 2)  # type: ignore[arg-type]
+    assert t.take_turn(5.0) == "tok" and t.held is None and t.turn_taken and t.progress_at == 5.0
+    t.turn_superseded()
+    assert not t.turn_taken
+    h = Handover("t1", "robot2", 3, 1.0, {"alpha": []})
+    assert t.observe(h, 6.0) and t.seen is h and t.progress_at == 6.0
+    assert not t.observe(Handover("t1", "robot3", 3, 1.0, {}), 7.0) and t.seen is h  # not newer: ignored
+    t.handed_over(h, 8.0)
+    t.resent(9.0)
+    assert t.sent is h and t.sent_at == 9.0
+    t.defer_final("fin")  # type: ignore[arg-type]
+    assert t.take_final() == "fin" and t.take_final() is None
+    t.hold("tok2", 4)  # type: ignore[arg-type]
+    assert t.pass_turn() == "tok2" and t.turn_taken and t.held is None
+    early = TokenTrack()
+    early.hold("e", 1)  # type: ignore[arg-type]
+    early.quote("signed")
+    early.observe(h, 1.0)
+    a, b = TokenTrack(), TokenTrack()
+    a.inherit(early)
+    b.inherit(early, held=False)
+    assert (a.held, a.hop, a.handover_text, a.seen) == ("e", 1, "signed", h)
+    assert (b.held, b.hop, b.handover_text, b.seen) == (None, -1, None, h)
+    t.forget_seen()
+    t.dropped(10.0)
+    assert t.seen is None and t.held is None and t.progress_at == 10.0
+
+
+def test_random_walks_stay_on_the_table():
+    """Random calls of every method: each either makes a listed transition or is refused with nothing changed."""
+    rng = random.Random(22)
+    for _ in range(200):
+        r = rec()
+        path = [r.state]
+        for _ in range(8):
+            name = rng.choice(sorted(MOVES))
+            try:
+                MOVES[name][0](r)
+            except TaskStateError:
+                assert r.state is path[-1]
+                continue
+            path.append(r.state)
+        assert all(b in TRANSITIONS[a] for a, b in zip(path, path[1:], strict=False)), path
 
 
 def test_handover_is_a_value():
@@ -121,100 +171,6 @@ def test_handover_is_a_value():
     out = h.fields()
     out["token"]["alpha"].append("robot7")  # what is published is a copy: the value stays as it was
     assert h.token["alpha"] == [None]
-
-
-def test_token_view_keeps_its_invariants():
-    v: TokenView[str] = TokenView()
-    assert not v.in_flight() and v.stale(-1) and not v.stale(0)
-    v.hold("tok", 2, quoted="signed text")
-    with pytest.raises(TaskStateError, match="older"):
-        v.hold("older", 1)
-    assert v.held == "tok" and v.hop == 2 and v.quoted == "signed text" and v.stale(2)
-    assert v.take_turn(5.0) == "tok" and v.held is None and v.turn_taken and v.progress_at == 5.0
-    with pytest.raises(TaskStateError, match="without a held token"):
-        v.take_turn(6.0)
-    mine = Handover("t1", "robot3", 3, 1.0, {})
-    v.handed_over(mine, 6.0)
-    with pytest.raises(TaskStateError, match="after mine"):
-        v.handed_over(Handover("t1", "robot3", 2, 1.0, {}), 7.0)
-    v.resent(8.0)
-    assert v.sent == mine and v.sent_at == 8.0
-    assert v.observe(Handover("t1", "robot3", 3, 1.0, {}, "robot2", 1.0), 9.0)
-    assert not v.observe(Handover("t1", "robot1", 3, 1.0, {}, "robot2", 1.0), 10.0)  # not newer
-    assert v.progress_at == 9.0
-    v.defer_final("final")
-    assert v.take_final() == "final" and v.take_final() is None
-    with pytest.raises(AttributeError):
-        v.held = "x"  # type: ignore[misc]
-
-
-def test_a_token_before_its_task_is_adopted_by_it():
-    table: TaskTable[str, str] = TaskTable()
-    early = table.early_token("t1")
-    early.hold("tok", 1)
-    early.observe(Handover("t1", "robot1", 1, 1.0, {}, "robot2", 1.0), 2.0)
-    r = table.add(rec("t1"))
-    assert r.token.held == "tok" and r.token.hop == 1 and r.token.seen.sender == "robot2"
-    assert table.early_token("t1") is r.token  # from now on the record's
-    with pytest.raises(TaskStateError, match="known already"):
-        table.add(rec("t1"))
-
-
-def test_the_table_runs_one_task_at_a_time_in_the_teams_order():
-    table: TaskTable[str, str] = TaskTable()
-    for tid, seq in (("c", 3), ("a", 1), ("b", 2)):
-        table.add(rec(tid, seq))
-    assert table.queue == ("a", "b", "c")
-    assert table.start_next(1.0, ready=lambda r: False) is None  # the head must wait
-    a = table.start_next(1.0)
-    assert a.task_id == "a" and a.phase is P.PRICING and table.current is a and table.queue == ("b", "c")
-    assert table.start_next(1.0) is None  # one at a time
-    table.set_aside_for("c", 2.0)  # c's token already travels: c next, then a and b in order
-    assert table.queue == ("c", "a", "b") and table.current is None and a.phase is P.QUEUED
-    table.check()
-    table.add(rec("a0", 0))  # a task earlier in the order still comes after the one set first
-    assert table.queue == ("c", "a0", "a", "b")
-    table.check()
-    c = table.start_next(3.0)
-    assert c.task_id == "c" and table.queue == ("a0", "a", "b")
-    assert table.allocate("c", {"stamp": 1.0}, None, 4.0) and table.current is None
-    assert table.allocate("b", {"stamp": 1.0}, None, 4.0) and table.queue == ("a0", "a")  # decided before my turn
-    table.cancel("a0", 5.0, "rejected")
-    assert table.queue == ("a",) and table.get("a0").phase is P.CANCELLED
-    assert [r.task_id for r in table.in_phase(P.ALLOCATED)] == ["b", "c"]
-    table.check()
-
-
-def test_random_walks_keep_every_invariant():
-    rng = random.Random(22)
-    for _ in range(200):
-        table: TaskTable[str, str] = TaskTable()
-        now = 0.0
-        for step in range(40):
-            now += 1.0
-            known = list(table.records)
-            op = rng.randrange(6)
-            try:
-                if op == 0 or not known:
-                    tid = f"t{step}"
-                    table.add(rec(tid, rng.choice([None, *range(5)]), injected=rng.random()))
-                elif op == 1:
-                    table.start_next(now)
-                elif op == 2 and table.queue:
-                    table.set_aside_for(rng.choice(table.queue), now)
-                elif op == 3:
-                    table.allocate(rng.choice(known), {"stamp": float(step)}, None, now)
-                elif op == 4:
-                    table.cancel(rng.choice(known), now, "walk")
-                elif op == 5 and table.current is not None:
-                    cur = table.current
-                    cur.priced_with(cur.generation, "tables")
-            except TaskStateError as exc:
-                assert "not a transition" in str(exc) or "nothing priced now" in str(exc), exc
-            table.check()
-            for r in table.records.values():  # every recorded history is a path of TRANSITIONS
-                phases = [p for p, _, _ in r.history]
-                assert all(b in TRANSITIONS[a] for a, b in zip(phases, phases[1:], strict=False)), phases
 
 
 def test_robot_status_is_the_schemas():

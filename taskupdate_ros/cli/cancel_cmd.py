@@ -114,7 +114,7 @@ def run(args: argparse.Namespace) -> int:
         if not done:
             reasons = {(ev.get("details") or {}).get("reason") for ev in acks.values()}
             first = next(iter(acks.values()))["message"].split(": ", 1)[-1]
-            what = "unknown" if reasons == {"unknown"} else "finished" if "finished" in reasons else "refused"
+            what = "unknown" if reasons == {"unknown"} else "refused"
             raise TaskUpdateError(f"cancel: task {args.task_id} {what}: {first}")
         missing = sorted(set(mon.robots) - set(acks))
         print(f"cancelled {args.task_id}" + (f" sub-task(s) {sorted(set(args.subtask))}" if args.subtask else ""),

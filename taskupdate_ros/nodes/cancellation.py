@@ -52,7 +52,7 @@ class CancelOutcome:
 
     task_id: str
     status: str  # "cancelled" | "refused"
-    reason: str = ""  # refused: "unknown" | "finished" | "already cancelled" | "rejected" | "not permitted"
+    reason: str = ""  # refused: "unknown" | "already cancelled" | "rejected" | "not permitted"
     detail: str = ""
     state: str = ""  # where the task stood here: queued | pricing | allocated | unknown
     subtasks: list[int] = field(default_factory=list)  # the sub-tasks withdrawn (all of them for a whole task)
@@ -75,25 +75,11 @@ class Cancellations:
 
     def __init__(self) -> None:
         self.cancelled: OrderedDict[str, set[int] | None] = OrderedDict()
-        self.applied: OrderedDict[str, None] = OrderedDict()  # cancel ids (each request applied once)
         self.completed: OrderedDict[str, set[int]] = OrderedDict()  # task -> sub-tasks complete here
         # (task, sub-task) cancelled while another task was priced from a snapshot that still holds their automata:
         # dropped from the behaviour once that task's allocation was adopted (apply_deferred)
         self.deferred: set[tuple[str, int]] = set()
         self.satisfied_for: tuple[Any, int, frozenset[tuple[str, int]]] | None = None  # (plan, #components, result)
-
-    def seen(self, cancel_id: str) -> bool:
-        if cancel_id in self.applied:
-            return True
-        self.applied[cancel_id] = None
-        _bound(self.applied)
-        return False
-
-    def is_cancelled(self, task_id: str, j: int | None = None) -> bool:
-        if task_id not in self.cancelled:
-            return False
-        subs = self.cancelled[task_id]
-        return subs is WHOLE or (j is not None and j in subs)
 
     def whole(self, task_id: str) -> bool:
         return task_id in self.cancelled and self.cancelled[task_id] is WHOLE
@@ -277,17 +263,14 @@ def _cancel_unallocated(node: Any, rec: Any, wanted: list[int] | None) -> Cancel
     return CancelOutcome(task_id, "cancelled", state=state, subtasks=list(range(m)))
 
 
-def _cancel_allocated(node: Any, rec: Any, wanted: list[int] | None, again: bool = False) -> CancelOutcome:
+def _cancel_allocated(node: Any, rec: Any, wanted: list[int] | None) -> CancelOutcome:
     """Allocated: the sub-tasks are withdrawn from whoever holds them; their holders re-plan without them.
-    ``again``: sub-tasks cancelled while the task was queued, withdrawn from the allocation just adopted."""
+
+    The committed log decided the cancel (what is cancelled already or moved away it refused, consensus.ledger),
+    so nothing this robot alone knows refuses it: a sub-task its holder has just completed is withdrawn all the same
+    (its automaton is gone already: the cost is unchanged), and every robot gives the same answer."""
     runner, reg, task_id, m = node.runner, node.cancels, rec.task_id, len(rec.subtasks)
     withdraw = set(range(m)) if wanted is None else set(wanted)
-    done = reg.completed.get(task_id, set())
-    if not again and (withdraw <= done or reg.cancelled_subtasks(task_id, m)
-                      and withdraw <= set(reg.cancelled_subtasks(task_id, m))):
-        why = "finished" if withdraw <= done else "already cancelled"
-        return CancelOutcome(task_id, "refused", why, f"sub-tasks {sorted(withdraw)} of {task_id} are {why} on "
-                             f"{node.robot_id}", state="allocated")
     mine_before = set(runner.mine(rec))
     for robot, held in sorted(rec.allocation["assignments"].items()):
         gone = withdraw & set(held)
@@ -327,7 +310,7 @@ def withdraw_cancelled(node: Any, task_id: str) -> CancelOutcome | None:
     assigned = {j for held in rec.allocation["assignments"].values() for j in held}
     if not cut & assigned:
         return None
-    return _cancel_allocated(node, rec, sorted(cut & assigned), again=True)
+    return _cancel_allocated(node, rec, sorted(cut & assigned))
 
 
 def mask_tables(node: Any, rec: Any, tables: Any) -> Any:

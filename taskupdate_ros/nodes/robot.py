@@ -136,7 +136,7 @@ class RobotNode:
         self.heartbeats = Heartbeats(self)
         self.turns = TokenInbox(self)
         self.cancel_inbox = CancelInbox(self)
-        self.tokens = TokenProtocol(ctx, self.turns.adopt_own)
+        self.tokens = TokenProtocol(ctx, self.turns.adopt_own, cancelled=self.cancels.cancelled_subtasks)
         self.held = HeldMessages(ctx, self.inbox.handle, {"allocation": self.turns.on_allocation,
                                                           "token": self.turns.on_token},
                                  is_open=lambda tid: self.order.is_open(tid),

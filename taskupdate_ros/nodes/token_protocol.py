@@ -15,7 +15,7 @@ treated as a lost hand-over: the robot publishes the allocation from the turns t
 from __future__ import annotations
 
 from collections import OrderedDict
-from collections.abc import Callable, Mapping
+from collections.abc import Callable, Iterable, Mapping
 from typing import Any
 
 from taskupdate_ros.allocation import (
@@ -63,9 +63,13 @@ class TablesStore:
 
 
 class TokenProtocol(Duty):
-    def __init__(self, ctx: NodeContext, adopt: Adopt) -> None:
+    def __init__(self, ctx: NodeContext, adopt: Adopt,
+                 cancelled: Callable[[str, int], Iterable[int]] = lambda task_id, m: ()) -> None:
+        """``adopt``: my allocation as the last holder; ``cancelled(task_id, m)``: the sub-tasks of a task of ``m``
+        its operator cancelled (assigned to nobody on purpose: not reported ``task_unassignable``)."""
         super().__init__(ctx)
         self.adopt = adopt
+        self.cancelled = cancelled
         self.store = TablesStore()
         # task_id -> robot -> its signed tables message as received (mine as sent), for the latest TEXT_TASKS
         # tasks: what a robot that missed them asks for in its heartbeat (robot_state.wants_tables)
@@ -404,11 +408,13 @@ class TokenProtocol(Duty):
                             **body, **extra)
         self.event("allocation_published", f"{self.robot_id} published the allocation of {rec.task_id}: "
                    f"alpha={chosen.alpha}", task_id=rec.task_id)
-        if chosen.unassigned:
-            why = {str(j): rec.reasons[j] for j in chosen.unassigned if j in rec.reasons}
-            self.event("task_unassignable", f"no robot can take sub-tasks {list(chosen.unassigned)} of "
+        withdrawn = set(self.cancelled(rec.task_id, len(rec.subtasks)))
+        unassignable = [j for j in chosen.unassigned if j not in withdrawn]  # (cancelled: nobody was to take them)
+        if unassignable:
+            why = {str(j): rec.reasons[j] for j in unassignable if j in rec.reasons}
+            self.event("task_unassignable", f"no robot can take sub-tasks {unassignable} of "
                        f"{rec.task_id}" + "".join(f"; {r}" for r in why.values()), "warning", task_id=rec.task_id,
-                       unassigned=list(chosen.unassigned), reasons=why)
+                       unassigned=unassignable, reasons=why)
         if sent is not None:  # applied now; our own copy arriving later is ignored as a duplicate
             self.adopt(*sent)
         else:

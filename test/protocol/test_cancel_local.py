@@ -399,3 +399,40 @@ def test_a_cancel_that_overtakes_its_new_task_still_cancels_it():
     cid = team.inj.cancel("never")
     assert team.run(lambda: len(_acks(team, cid)) == 3, 20)
     assert {a["details"]["reason"] for a in _acks(team, cid).values()} == {"unknown"}
+
+
+def test_a_cancel_of_a_sub_task_its_holder_has_just_finished_has_one_answer_on_every_robot():
+    """robot1 completes sub-task 1 of the paper's task (F(room3 & pull_lever): only robot1 knows, from its own
+    executed word); the operator cancels that sub-task right then.  The committed log decides the cancel, so every
+    robot gives the same answer: all acknowledge it as cancelled (robot1 once refused it as finished while the
+    others cancelled it)."""
+    team = _team()
+    tid, _ = team.inj.publish(list(SC.new_task.subtasks), "paper")
+    assert team.run(lambda: _allocated(team, tid), 60)
+    holder = team.nodes["robot1"]
+    assert team.run(lambda: 1 in holder.cancels.completed.get(tid, set()), 60)
+    assert not any(1 in team.nodes[r].cancels.completed.get(tid, set()) for r in ("robot2", "robot3"))
+    cid = team.inj.cancel(tid, [1])
+    assert team.run(lambda: len(_acks(team, cid)) == 3, 10)
+    acks = _acks(team, cid)
+    assert {a["kind"] for a in acks.values()} == {"task_cancelled"}, acks
+    assert {tuple(a["details"]["subtasks"]) for a in acks.values()} == {(1,)}, acks
+    assert all(team.nodes[r].internal_errors == 0 and 1 not in team.nodes[r].assigned(tid) for r in IDS)
+    assert holder.assigned(tid) == [0]
+
+
+def test_a_sub_task_cancelled_while_queued_is_not_reported_unassignable():
+    """A queued task's sub-task 1 cancelled: its allocation assigns it to nobody, as it should, and no robot reports
+    ``task_unassignable`` for it (nobody could not take it: it was cancelled)."""
+    team = _team()
+    first, _ = team.inj.publish(list(SC.new_task.subtasks), "first")
+    second, _ = team.inj.publish(["F(room5 & scan)", "F(room4 & drop_off)", "F(room2 & scan)"], "second")
+    assert team.run(lambda: all(second in team.nodes[r].queued() for r in IDS), 30)
+    cid = team.inj.cancel(second, [1])
+    assert team.run(lambda: len(_acks(team, cid)) == 3, 10)
+    assert team.run(lambda: _allocated(team, second), 90)
+    team.run(duration=1)
+    assert team.nodes["robot1"].allocation_of(second)["alpha"][1] is None
+    about = [e for e in team.events("task_unassignable")
+             if e.get("task_id") == second or (e.get("details") or {}).get("task_id") == second]
+    assert not about, about

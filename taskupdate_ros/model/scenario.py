@@ -70,13 +70,23 @@ class NewTask:
 
 
 @dataclass(frozen=True)
-class RegionPose:
-    """Where a region is for a robot's body: the goal pose of a move there (docs/EXECUTION.md)."""
+class Pose:
+    """A planar pose (metres, radians) in ``frame_id``: where a region is for a robot's body, the goal pose of a
+    move there (docs/EXECUTION.md); also the pose a body reports (nodes/executor.py)."""
 
     x: float
     y: float
     yaw: float = 0.0
     frame_id: str = "map"
+
+    def to_json(self) -> dict[str, Any]:
+        return {"x": self.x, "y": self.y, "yaw": self.yaw, "frame_id": self.frame_id}
+
+    @staticmethod
+    def from_json(d: Any) -> Pose | None:
+        if not isinstance(d, dict):
+            return None
+        return Pose(float(d["x"]), float(d["y"]), float(d.get("yaw", 0.0)), str(d.get("frame_id", "map")))
 
 
 @dataclass
@@ -84,7 +94,7 @@ class Execution:
     """The optional ``execution`` section: a pose per region (``workspace.positions`` as the fallback) and the
     action propositions that complete at once."""
 
-    poses: dict[str, RegionPose] = field(default_factory=dict)
+    poses: dict[str, Pose] = field(default_factory=dict)
     instantaneous: frozenset[str] = frozenset()
 
 
@@ -119,12 +129,12 @@ class Scenario:
             self._models[robot_id] = hit
         return hit
 
-    def pose(self, region: str) -> RegionPose | None:
+    def pose(self, region: str) -> Pose | None:
         """The pose of ``region``: ``execution.poses``, else ``workspace.positions`` (yaw 0, frame map)."""
         hit = self.execution.poses.get(region)
         if hit is None and region in self.workspace.positions:
             x, y = self.workspace.positions[region]
-            hit = RegionPose(x, y)
+            hit = Pose(x, y)
         return hit
 
     def all_atoms(self) -> frozenset[str]:
@@ -329,11 +339,11 @@ def _build(data: Mapping[str, Any], source: str) -> Scenario:
     new_task = NewTask(tuple(subtasks), int(nt.get("after_steps", 0)))
     w = float((data.get("cost") or {}).get("suffix_weight", 0.0))
     ex = data.get("execution") or {}
-    poses: dict[str, RegionPose] = {}
+    poses: dict[str, Pose] = {}
     for r, pd in (ex.get("poses") or {}).items():
         if r not in region_set:
             fail(f"execution.poses.{r}", f"unknown region {r!r}")
-        poses[r] = RegionPose(float(pd["x"]), float(pd["y"]), float(pd.get("yaw", 0.0)), str(pd.get("frame_id", "map")))
+        poses[r] = Pose(float(pd["x"]), float(pd["y"]), float(pd.get("yaw", 0.0)), str(pd.get("frame_id", "map")))
     instant = list(ex.get("instantaneous") or [])
     for j, a in enumerate(instant):
         if a not in all_atoms or a in region_set:

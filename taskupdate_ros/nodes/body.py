@@ -138,8 +138,7 @@ class BodyDriver:
         nxt = plan.step_at(st.position + 1)
         cost = float(plan.cost_until(st.position + 1) - plan.cost_until(st.position))
         scenario = getattr(self.planner, "scenario", None)
-        rp = scenario.pose(nxt.region) if scenario is not None else None
-        pose = Pose(rp.x, rp.y, rp.yaw, rp.frame_id) if rp is not None else None
+        pose = scenario.pose(nxt.region) if scenario is not None else None
         return Step(self.robot_id, self.behaviour_task(), self.steps_done + 1, model.region(st.robot_state),
                     nxt.region, tuple(nxt.actions), cost,
                     step_timeout(cost, self.timeout_factor, max(2 * self.step_period, MIN_STEP_TIMEOUT)), pose)
@@ -266,7 +265,7 @@ class BodyDriver:
         factor, floor = hb.factor, self.last_cost
 
         def job() -> Any:
-            return decide(planner, snapshot, blocked, candidates, factor, old_cost, floor, True)
+            return decide(planner, snapshot, blocked, candidates, factor, old_cost, floor)
 
         def done(d: Any, err: BaseException | None) -> None:
             self.replanning = False
@@ -345,7 +344,7 @@ def make_executor(name: str, node: Any, nav2_action: str = "") -> Executor:
             for r in scenario.workspace.regions:
                 rp = scenario.pose(r)
                 if rp is not None:
-                    poses[r] = Pose(rp.x, rp.y, rp.yaw, rp.frame_id)
+                    poses[r] = rp
             instantaneous = scenario.execution.instantaneous
         return Nav2Executor(client, lambda p: goal(p.x, p.y, p.yaw, p.frame_id), node.t.call_soon, poses,
                             TopicExecutor(node.t, node.ns, node.robot_id, node.codec, invalid), instantaneous,

@@ -27,31 +27,14 @@ from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any, Protocol
 
+from taskupdate_ros.model.scenario import Pose  # (one pose type: the model's; re-exported for the executors)
+
 EXECUTORS = ("sim", "topic", "nav2")
 DEFAULT_EXECUTOR = "sim"
 DEFAULT_STEP_TIMEOUT_FACTOR = 30.0  # seconds per unit of model cost (room1 -> room2, cost 1.2: 36 s)
 MIN_STEP_TIMEOUT = 2.0  # seconds: a stay (cost 0.1) still gets time for the round trip to the body
 STATUSES = ("progress", "reached", "done", "failed")
 DEFAULT_NAV2_ACTION = "/{robot_id}/navigate_to_pose"
-
-
-@dataclass(frozen=True)
-class Pose:
-    """A planar pose (metres, radians) in ``frame_id``."""
-
-    x: float
-    y: float
-    yaw: float = 0.0
-    frame_id: str = "map"
-
-    def to_json(self) -> dict[str, Any]:
-        return {"x": self.x, "y": self.y, "yaw": self.yaw, "frame_id": self.frame_id}
-
-    @staticmethod
-    def from_json(d: Any) -> Pose | None:
-        if not isinstance(d, dict):
-            return None
-        return Pose(float(d["x"]), float(d["y"]), float(d.get("yaw", 0.0)), str(d.get("frame_id", "map")))
 
 
 @dataclass(frozen=True)

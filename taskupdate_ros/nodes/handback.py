@@ -72,7 +72,6 @@ class Decision:
     cost_after: float | None = None
     cost_all: float | None = None  # the re-planned cost keeping every sub-task (None: infeasible)
     limit: float | None = None
-    would_return: dict[str, list[int]] = field(default_factory=dict)  # over the factor, with no log to return to
 
 
 def _solve(planner: Any, model: Any, snapshot: Any, keep: list[int]) -> tuple[Any, float]:
@@ -92,7 +91,7 @@ def _solve(planner: Any, model: Any, snapshot: Any, keep: list[int]) -> tuple[An
 
 
 def decide(planner: Any, snapshot: Any, blocked: Sequence[tuple[str, str]], candidates: dict[int, tuple[str, int]],
-           factor: float, cost_before: float | None, floor: float, may_return: bool) -> Decision:
+           factor: float, cost_before: float | None, floor: float) -> Decision:
     """The behaviour from ``snapshot`` avoiding ``blocked`` moves, and the sub-tasks to hand back (see the module
     docstring).  ``candidates``: component index -> (task id, sub-task) of the team's sub-tasks it holds."""
     model = blocked_model(planner.model, blocked)
@@ -118,13 +117,8 @@ def decide(planner: Any, snapshot: Any, blocked: Sequence[tuple[str, str]], cand
     for c in dropped:
         tid, j = candidates[c]
         chosen.setdefault(tid, []).append(j)
-    chosen = {t: sorted(js) for t, js in chosen.items()}
-    if may_return:
-        out.keep, out.plan, out.returned = keep, plan, chosen
-        out.cost_after = None if plan is None else round(cost, 6)
-    else:
-        out.would_return = chosen
-        out.cost_after = None if out.plan is None else round(float(out.plan.cost), 6)
+    out.keep, out.plan, out.returned = keep, plan, {t: sorted(js) for t, js in chosen.items()}
+    out.cost_after = None if plan is None else round(cost, 6)
     return out
 
 

@@ -147,11 +147,8 @@ class TeamLog(Duty):
         return n.role == "leader" and n.reachable() >= n.majority
 
     @property
-    def sequencing(self) -> bool:  # (the name the robot node and the tests use for "decides the order")
-        return self.leader
-
-    @property
-    def my_term(self) -> tuple[int, str] | None:
+    def leader_term(self) -> tuple[int, str] | None:
+        """(term, my id) while I lead the team's log (None: I do not)."""
         return (self.node.replica.node.term, self.robot_id) if self.leader else None
 
     @property

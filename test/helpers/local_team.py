@@ -57,7 +57,7 @@ class LocalTeam:
 
     def sequencer(self) -> str | None:
         """The robot leading the team's committed log now (nodes/team_log.py), if any."""
-        return next((r for r, n in self.nodes.items() if r not in self.dead and n.order.sequencing), None)
+        return next((r for r, n in self.nodes.items() if r not in self.dead and n.order.leader), None)
 
     def security(self, member: str | None, role: str = "robot") -> Security | None:
         if self.insecure:

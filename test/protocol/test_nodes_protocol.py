@@ -54,9 +54,9 @@ def test_paper_like_allocation_and_switch():
     assert "t1" in inj.acks and inj.acks["t1"] == {"robot1", "robot2", "robot3"}
     text = mon.render()
     assert "robot1" in text and "total cost 15.000" in text
-    seq = next(n for n in nodes.values() if n.order.sequencing)  # who the heartbeats say sequences
-    assert mon.sequencer() == tuple(seq.order.my_term)
-    assert f"team log: leader {seq.robot_id} (term {seq.order.my_term[0]})" in text
+    seq = next(n for n in nodes.values() if n.order.leader)  # who the heartbeats say leads the log
+    assert mon.sequencer() == tuple(seq.order.leader_term)
+    assert f"team log: leader {seq.robot_id} (term {seq.order.leader_term[0]})" in text
 
 
 def test_hold_position_while_replanning():

@@ -50,7 +50,7 @@ def test_blocked_model_removes_only_the_moves_named():
 def test_nothing_is_handed_back_within_the_factor(robot1):
     p, comps = robot1
     before = _remaining(p)
-    d = decide(p, p.snapshot(), [], comps, 2.0, before, 0.0, True)
+    d = decide(p, p.snapshot(), [], comps, 2.0, before, 0.0)
     assert d.returned == {} and d.plan is not None and d.keep == list(range(len(p.state.automata)))
     assert d.cost_all == pytest.approx(before)  # from the same state, unblocked: the same cost
 
@@ -59,7 +59,7 @@ def test_over_the_factor_the_sub_task_saving_most_goes_first(robot1):
     p, comps = robot1
     before = _remaining(p)
     blocked = [("room2", "room4")]  # its first move
-    d = decide(p, p.snapshot(), blocked, comps, 1.0, before, 0.0, True)
+    d = decide(p, p.snapshot(), blocked, comps, 1.0, before, 0.0)
     assert d.cost_all > before and d.returned and d.cost_after <= d.limit == round(before, 6)
     handed = d.returned["paper"]
     kept = [i for i in comps if comps[i][1] not in handed]
@@ -67,16 +67,13 @@ def test_over_the_factor_the_sub_task_saving_most_goes_first(robot1):
     # the plan avoids the blocked move
     regions = [s.region for s in d.plan.prefix]
     assert all((a, b) != blocked[0] for a, b in zip(regions, regions[1:], strict=False))
-    # without a log: the same costs, nothing handed back, the costlier plan kept
-    kept_d = decide(p, p.snapshot(), blocked, comps, 1.0, before, 0.0, False)
-    assert kept_d.returned == {} and kept_d.would_return == d.returned and kept_d.cost_after == d.cost_all
 
 
 def test_infeasible_hands_back_every_team_sub_task_even_at_a_large_factor(robot1):
     p, comps = robot1
     here = p.model.region(p.state.robot_state)
     out = [(here, r) for r in p.scenario.workspace.regions if r != here]  # every move out of where it is
-    d = decide(p, p.snapshot(), out, comps, 1e6, _remaining(p), 0.0, True)
+    d = decide(p, p.snapshot(), out, comps, 1e6, _remaining(p), 0.0)
     assert d.cost_all is None and d.returned == {"paper": [0, 1]}
     assert d.plan is None or math.isfinite(d.cost_after)  # (its own task may be infeasible too: then it holds)
 

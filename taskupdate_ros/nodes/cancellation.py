@@ -3,7 +3,8 @@
 An operator's ``cancel`` message (msg_schemas/cancel.schema.json, roles ``operator`` and ``supervisor``: kinds.py)
 names a task and, optionally, sub-tasks.  With a team file the team's committed log decides it (consensus.ledger:
 only the task's operator or a supervisor; nodes/team_log.py) and every robot applies the outcome once, in log order,
-through :func:`apply_cancel` (``RobotNode._committed_cancel``); without one each robot applies it as it receives it:
+through :func:`apply_cancel` (``CancelInbox.committed``, nodes/cancel_inbox.py); without one each robot applies it
+as it receives it:
 
 * a task not allocated yet, whole: dropped from this robot's queue (or, being priced now, its computation is
   abandoned and the next task starts); its sub-tasks are never allocated by this robot;
@@ -51,7 +52,7 @@ class CancelOutcome:
 
     task_id: str
     status: str  # "cancelled" | "refused"
-    reason: str = ""  # refused: "unknown" | "finished" | "already cancelled" | "rejected" | "not permitted"
+    reason: str = ""  # refused: "unknown" | "already cancelled" | "rejected" | "not permitted"
     detail: str = ""
     state: str = ""  # where the task stood here: queued | pricing | allocated | unknown
     subtasks: list[int] = field(default_factory=list)  # the sub-tasks withdrawn (all of them for a whole task)
@@ -74,25 +75,11 @@ class Cancellations:
 
     def __init__(self) -> None:
         self.cancelled: OrderedDict[str, set[int] | None] = OrderedDict()
-        self.applied: OrderedDict[str, None] = OrderedDict()  # cancel ids (each request applied once)
         self.completed: OrderedDict[str, set[int]] = OrderedDict()  # task -> sub-tasks complete here
         # (task, sub-task) cancelled while another task was priced from a snapshot that still holds their automata:
         # dropped from the behaviour once that task's allocation was adopted (apply_deferred)
         self.deferred: set[tuple[str, int]] = set()
         self.satisfied_for: tuple[Any, int, frozenset[tuple[str, int]]] | None = None  # (plan, #components, result)
-
-    def seen(self, cancel_id: str) -> bool:
-        if cancel_id in self.applied:
-            return True
-        self.applied[cancel_id] = None
-        _bound(self.applied)
-        return False
-
-    def is_cancelled(self, task_id: str, j: int | None = None) -> bool:
-        if task_id not in self.cancelled:
-            return False
-        subs = self.cancelled[task_id]
-        return subs is WHOLE or (j is not None and j in subs)
 
     def whole(self, task_id: str) -> bool:
         return task_id in self.cancelled and self.cancelled[task_id] is WHOLE
@@ -230,14 +217,14 @@ def apply_cancel(node: Any, task_id: str, subtasks: list[int] | None) -> CancelO
         return CancelOutcome(task_id, "refused", "already cancelled", f"task {task_id} is already cancelled")
     rec = book.get(task_id)
     if rec is None or rec.state == TaskState.UNKNOWN:
-        if node._content_of(task_id) is None:
+        if node.task_ids.content_of(task_id) is None:
             return CancelOutcome(task_id, "refused", "unknown", f"{node.robot_id} knows no task {task_id}")
         if wanted is not None:  # admitted, not delivered here yet: priced without them once it is
             reg.note(task_id, wanted)
             return CancelOutcome(task_id, "cancelled", state="queued", subtasks=wanted, whole=False)
         from taskupdate_ros.nodes.tasks import TaskRecord  # admitted, not delivered here yet: never run it
 
-        book.add(TaskRecord(task_id, [], 0.0, "?", runner.mode, state=TaskState.DONE))
+        book.add(TaskRecord(task_id, [], 0.0, "?", runner.mode, TaskState.DONE))
         reg.note(task_id, WHOLE)
         return CancelOutcome(task_id, "cancelled", state="queued")
     m = len(rec.subtasks)
@@ -267,29 +254,23 @@ def _cancel_unallocated(node: Any, rec: Any, wanted: list[int] | None) -> Cancel
     if book.current == task_id:
         state = "pricing"
         book.current = None
-        rec.gen += 1  # its tables, if a worker still computes them, are dropped
-        rec.token.held = None
         if runner.status is RobotStatus.REPLANNING:
             runner.set_status(RobotStatus.EXECUTING)
     book.dequeue(task_id)
-    rec.state = TaskState.DONE
-    rec.new_task_text = ""  # never republished to a newcomer (recovery.catch_up), nor taken back from a copy
+    rec.withdraw(priced_now=state == "pricing")  # (its tables, if a worker still computes them, are dropped)
     reg.note(task_id, WHOLE)
     runner.start_next()
     return CancelOutcome(task_id, "cancelled", state=state, subtasks=list(range(m)))
 
 
-def _cancel_allocated(node: Any, rec: Any, wanted: list[int] | None, again: bool = False) -> CancelOutcome:
+def _cancel_allocated(node: Any, rec: Any, wanted: list[int] | None) -> CancelOutcome:
     """Allocated: the sub-tasks are withdrawn from whoever holds them; their holders re-plan without them.
-    ``again``: sub-tasks cancelled while the task was queued, withdrawn from the allocation just adopted."""
+
+    The committed log decided the cancel (what is cancelled already or moved away it refused, consensus.ledger),
+    so nothing this robot alone knows refuses it: a sub-task its holder has just completed is withdrawn all the same
+    (its automaton is gone already: the cost is unchanged), and every robot gives the same answer."""
     runner, reg, task_id, m = node.runner, node.cancels, rec.task_id, len(rec.subtasks)
     withdraw = set(range(m)) if wanted is None else set(wanted)
-    done = reg.completed.get(task_id, set())
-    if not again and (withdraw <= done or reg.cancelled_subtasks(task_id, m)
-                      and withdraw <= set(reg.cancelled_subtasks(task_id, m))):
-        why = "finished" if withdraw <= done else "already cancelled"
-        return CancelOutcome(task_id, "refused", why, f"sub-tasks {sorted(withdraw)} of {task_id} are {why} on "
-                             f"{node.robot_id}", state="allocated")
     mine_before = set(runner.mine(rec))
     for robot, held in sorted(rec.allocation["assignments"].items()):
         gone = withdraw & set(held)
@@ -329,7 +310,7 @@ def withdraw_cancelled(node: Any, task_id: str) -> CancelOutcome | None:
     assigned = {j for held in rec.allocation["assignments"].values() for j in held}
     if not cut & assigned:
         return None
-    return _cancel_allocated(node, rec, sorted(cut & assigned), again=True)
+    return _cancel_allocated(node, rec, sorted(cut & assigned))
 
 
 def mask_tables(node: Any, rec: Any, tables: Any) -> Any:
@@ -347,7 +328,7 @@ def mask_tables(node: Any, rec: Any, tables: Any) -> Any:
         if k not in names:
             setattr(masked, k, val)
     for j in cut:
-        rec.reasons[j] = "cancelled by its operator while queued"
+        rec.infeasible(j, "cancelled by its operator while queued")
     return masked
 
 

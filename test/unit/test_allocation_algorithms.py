@@ -5,6 +5,7 @@ from __future__ import annotations
 import json
 import math
 import random
+import time
 
 import pytest
 
@@ -151,8 +152,10 @@ def test_exhaustive_time_limit():
 def test_optimal_n20_m10_under_a_second():
     rng = random.Random(5)
     team = random_team(rng, 20, 10, p_able=1.0, p_conflict=0.0)  # every one of 20 x 1024 sets feasible
+    cpu = time.process_time()
     alloc = optimal_allocate(team)
-    assert alloc.complete and alloc.timings["allocation"] < 1.0
+    cpu = time.process_time() - cpu  # CPU seconds: the wall time grows with the machine's load (1.16 s at load 8)
+    assert alloc.complete and cpu < 1.0, (cpu, alloc.timings)
 
 
 def test_allocation_json_matches_the_plan_object():

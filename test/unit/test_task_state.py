@@ -9,6 +9,7 @@ import random
 import pytest
 
 from taskupdate_ros import resources
+from taskupdate_ros.allocation.token import new_token
 from taskupdate_ros.nodes.task_state import Handover, RobotStatus, TaskStateError
 from taskupdate_ros.nodes.tasks import TRANSITIONS, TaskRecord, TaskState, TokenTrack
 
@@ -106,8 +107,11 @@ def test_token_track_methods():
         t.take_turn(1.0)
     with pytest.raises(TaskStateError):
         t.pass_turn()
-    t.hold("tok", 2)  # type: ignore[arg-type]
-    assert t.take_turn(5.0) == "tok" and t.held is None and t.turn_taken and t.progress_at == 5.0
+    tok = new_token("t1", 2, ["robot1", "robot2", "robot3"])
+    tok.visited += ["robot1", "robot2"]
+    t.hold(tok, 2)
+    assert t.take_turn(5.0) is tok and t.held is None and t.turn_taken and t.progress_at == 5.0
+    assert t.turn_visited == {"robot1", "robot2"}  # the turns before mine on that chain (a longer one supersedes)
     t.turn_superseded()
     assert not t.turn_taken
     h = Handover("t1", "robot2", 3, 1.0, {"alpha": []})

@@ -136,6 +136,13 @@ def require_browser_team() -> None:
         pytest.skip(found, allow_module_level=True)
 
 
+def browser_module() -> tuple[list[Any], Any, Any]:
+    """What a browser test module starts with: skipped unless a browser team can run (:func:`require_browser_team`),
+    then its marks, its ``env`` and its ``driver`` fixtures: ``pytestmark, env, driver = browser_module()``."""
+    require_browser_team()
+    return [pytest.mark.dds, pytest.mark.slow, pytest.mark.timeout(420)], env_fixture(), driver_fixture()
+
+
 def driver_fixture() -> Any:
     """A module-wide headless Chromium fixture: ``driver = driver_fixture()`` in the test module."""
 

@@ -5,6 +5,7 @@ allocation, and the partial cancel of a queued task, are on the local bus (test/
 
 from __future__ import annotations
 
+import functools
 import json
 import subprocess
 import sys
@@ -52,15 +53,30 @@ def env(monkeypatch):
     return use_dds_domain(monkeypatch)
 
 
+def operator(t, max_events=500):
+    """The operator's monitor and injector on transport ``t`` (signed with the session keystore's operator key)."""
+    from taskupdate_ros.nodes.injector import Injector
+    from taskupdate_ros.nodes.monitor import Monitor
+    from taskupdate_ros.security import load_security
+
+    sec = load_security(member="operator")
+    return Monitor(t, security=sec, max_events=max_events), Injector(t, sender="operator", security=sec)
+
+
+def spin_until(t, procs, fn, timeout, what):
+    """Spin ``t`` until ``fn()``; every robot process must stay up meanwhile."""
+    end = time.monotonic() + timeout
+    while not fn():
+        assert time.monotonic() < end and all(p.poll() is None for p in procs), what
+        t.spin(timeout=0.1)
+
+
 def test_cancel_sub_task_1_after_the_allocation_then_restart(env, tmp_path):
     """The paper's task allocated (alpha [robot1, robot1, robot2]); `cancel --subtask 1` (F(room3 & pull_lever)):
     robot1 drops it and re-plans (new cost printed), robots 2 and 3 unchanged; unknown or finished: exit 2;
     robot1 restarted: no robot takes sub-task 1 back (the survivors' re-allocation leaves it out).
 
     Steps of 3 s: robot1 would pull the lever three steps after its switch; the cancel comes before."""
-    from taskupdate_ros.nodes.injector import Injector
-    from taskupdate_ros.nodes.monitor import Monitor
-    from taskupdate_ros.security import load_security
     from taskupdate_ros.transport.dds import DdsTransport
 
     def robot(rid, log_dir, wait=None):  # each with its state_dir: its share of the committed log survives a restart
@@ -70,20 +86,13 @@ def test_cancel_sub_task_1_after_the_allocation_then_restart(env, tmp_path):
     procs = [robot(r, tmp_path, SC.new_task.after_steps) for r in IDS]
     t = DdsTransport("test_cancel", domain_id=int(env["ROS_DOMAIN_ID"]))
     try:
-        sec = load_security(member="operator")
-        mon = Monitor(t, security=sec, max_events=500)
-        inj = Injector(t, sender="operator", security=sec)
+        mon, inj = operator(t)
+        until = functools.partial(spin_until, t, procs)
 
-        def spin_until(fn, timeout, what):
-            end = time.monotonic() + timeout
-            while not fn():
-                assert time.monotonic() < end and all(p.poll() is None for p in procs), what
-                t.spin(timeout=0.1)
-
-        spin_until(lambda: inj.sequencer and len(mon.robots) == 3
+        until(lambda: inj.sequencer and len(mon.robots) == 3
                    and all(st["status"] == "waiting" for st in mon.robots.values()), 90, "three waiting robots")
         inj.publish(list(SC.new_task.subtasks), task_id="paper")
-        spin_until(lambda: all("paper" in (mon.robots[r].get("allocated") or []) for r in IDS), 60, "the allocation")
+        until(lambda: all("paper" in (mon.robots[r].get("allocated") or []) for r in IDS), 60, "the allocation")
         assert mon.allocations["paper"]["alpha"] == ["robot1", "robot1", "robot2"]
         before = {r: mon.robots[r]["plan"] for r in IDS}
         out = cli("cancel", "paper", "--subtask", "1", "--robots", "3", env=env)
@@ -118,7 +127,7 @@ def test_cancel_sub_task_1_after_the_allocation_then_restart(env, tmp_path):
         (tmp_path / "again").mkdir()
         boot = mon.robots["robot1"].get("boot")
         procs[0] = robot("robot1", tmp_path / "again")
-        spin_until(lambda: mon.robots["robot1"].get("boot") != boot and any(
+        until(lambda: mon.robots["robot1"].get("boot") != boot and any(
             e.get("task_id") == "paper" and e.get("cancelled") == [1] for e in mon.robots["robot1"].get("tasks") or []),
             60, "robot1 back, reporting paper's sub-task 1 cancelled")
         t.spin(timeout=10.0)
@@ -145,35 +154,25 @@ def test_cancel_of_a_queued_task_is_never_allocated(env, tmp_path):
     the first task is allocated, the third without its sub-task 0, and the second never is (no token, allocation or
     commit event for it on any robot; `status --json`: cancelled, never allocated)."""
     from taskupdate_ros.nodes import task_status
-    from taskupdate_ros.nodes.injector import Injector
-    from taskupdate_ros.nodes.monitor import Monitor
-    from taskupdate_ros.security import load_security
     from taskupdate_ros.transport.dds import DdsTransport
 
     procs = start_robots(str(PAPER), IDS, env, tmp_path, 0.2, "token", wait_at_step=SC.new_task.after_steps,
                          extra=["--startup-grace", str(GRACE)])
     t = DdsTransport("test_cancel_queued", domain_id=int(env["ROS_DOMAIN_ID"]))
     try:
-        sec = load_security(member="operator")
-        mon = Monitor(t, security=sec, max_events=500)
-        inj = Injector(t, sender="operator", security=sec)
-
-        def spin_until(fn, timeout, what):
-            end = time.monotonic() + timeout
-            while not fn():
-                assert time.monotonic() < end and all(p.poll() is None for p in procs), what
-                t.spin(timeout=0.1)
+        mon, inj = operator(t)
+        until = functools.partial(spin_until, t, procs)
 
         def about(tid):
             return [e for e in mon.all_events if e.get("task_id") == tid
                     or (e.get("details") or {}).get("task_id") == tid]
 
-        spin_until(lambda: inj.sequencer and len(mon.robots) == 3, 60, "three robots and the log's leader")
+        until(lambda: inj.sequencer and len(mon.robots) == 3, 60, "three robots and the log's leader")
         started = time.monotonic()
         inj.publish(list(SC.new_task.subtasks), task_id="first")
         inj.publish(["F(room5 & scan)"], task_id="later")
         inj.publish(["F(room4 & drop_off)", "F(room2 & scan)"], task_id="part")
-        spin_until(lambda: all({"later", "part"} <= set(mon.robots[r].get("queued") or []) for r in IDS), 30,
+        until(lambda: all({"later", "part"} <= set(mon.robots[r].get("queued") or []) for r in IDS), 30,
                    "the second and third tasks in every robot's queue")
         row = task_status.status(mon.robots, mon.allocations, mon.tasks, "later")["tasks"][0]
         assert row["state"] == "queued" and row["position"] == 1, row
@@ -192,7 +191,7 @@ def test_cancel_of_a_queued_task_is_never_allocated(env, tmp_path):
         assert time.monotonic() - started < GRACE, "the cancels came after the grace: the test proves nothing"
         kinds = {e["kind"] for e in mon.all_events}
         assert "token_started" not in kinds and "allocation_committed" not in kinds, sorted(kinds)
-        spin_until(lambda: "first" in mon.allocations and "part" in mon.allocations, GRACE + 90,
+        until(lambda: "first" in mon.allocations and "part" in mon.allocations, GRACE + 90,
                    "the first and third tasks' allocations")
         assert mon.allocations["part"]["alpha"][0] is None and mon.allocations["part"]["alpha"][1] is not None
         t.spin(timeout=5.0)
@@ -218,21 +217,14 @@ def test_a_cancel_racing_the_allocation_has_one_outcome_on_every_robot(env, tmp_
     --wait-at-step): the committed log orders each cancel with the task's allocation, so every robot gives the same
     answer: all acknowledge it as queued or pricing and no allocation is ever committed (no robot adopts one), or all
     acknowledge it as allocated (the committed allocation withdrawn: nobody holds a sub-task of it)."""
-    from taskupdate_ros.nodes.injector import Injector
-    from taskupdate_ros.nodes.monitor import Monitor
-    from taskupdate_ros.security import load_security
     from taskupdate_ros.transport.dds import DdsTransport
 
     procs = start_robots(str(PAPER), IDS, env, tmp_path, 0.5, "token+optimal")
     t = DdsTransport("test_cancel_race", domain_id=int(env["ROS_DOMAIN_ID"]))
     try:
-        sec = load_security(member="operator")
-        mon = Monitor(t, security=sec, max_events=2000)
-        inj = Injector(t, sender="operator", security=sec)
-        end = time.monotonic() + 60
-        while not (inj.sequencer and len(mon.robots) == 3 and len(inj.robots) == 3):
-            assert time.monotonic() < end and all(p.poll() is None for p in procs), "three robots and a leader"
-            t.spin(timeout=0.1)
+        mon, inj = operator(t, max_events=2000)
+        spin_until(t, procs, lambda: inj.sequencer and len(mon.robots) == 3 and len(inj.robots) == 3, 60,
+                   "three robots and a leader")
         outcomes = {}
         for k, delay in enumerate([0.0, 0.3, 0.6, 1.0, 1.5, 2.5]):
             tid = f"race{k}"

@@ -11,29 +11,13 @@ from __future__ import annotations
 import os
 import time
 
-import pytest
-from helpers.dashboard_util import (
-    PAPER,
-    dashboard,
-    driver_fixture,
-    env_fixture,
-    open_live,
-    paper_robots,
-    require_browser_team,
-    type_formulas,
-    wait_for,
-)
+from helpers.dashboard_util import PAPER, browser_module, dashboard, open_live, paper_robots, type_formulas, wait_for
 
-require_browser_team()
+pytestmark, env, driver = browser_module()
 
 from selenium.webdriver.common.by import By  # noqa: E402
 
 from taskupdate_ros.security.keys import write_keystore  # noqa: E402
-
-pytestmark = [pytest.mark.dds, pytest.mark.slow, pytest.mark.timeout(420)]
-env = env_fixture()
-driver = driver_fixture()
-
 
 ROWS_JS = """return [...document.querySelectorAll('#robots tbody tr')].map(tr => {
   const td = [...tr.children].map(c => c.textContent);

@@ -6,28 +6,13 @@ chromium, chromedriver or selenium is missing; robots are `taskupdate robot` pro
 
 from __future__ import annotations
 
-import pytest
-from helpers.dashboard_util import (
-    PAPER,
-    dashboard,
-    driver_fixture,
-    env_fixture,
-    open_live,
-    paper_robots,
-    require_browser_team,
-    type_formulas,
-    wait_for,
-    wait_robots_waiting,
-)
+from helpers import dashboard_util as du
+from helpers.dashboard_util import PAPER, dashboard, open_live, paper_robots, type_formulas, wait_for
 
-require_browser_team()
+pytestmark, env, driver = du.browser_module()
 
 from selenium.webdriver.common.by import By  # noqa: E402
 from selenium.webdriver.support.ui import Select  # noqa: E402
-
-pytestmark = [pytest.mark.dds, pytest.mark.slow, pytest.mark.timeout(420)]
-env = env_fixture()
-driver = driver_fixture()
 
 TASKS_JS = """return [...document.querySelectorAll('#tasks tbody tr[data-task]')].map(tr => [
   tr.getAttribute('data-task'), {
@@ -57,7 +42,7 @@ def test_task_list_filters_and_cancel_control(env, tmp_path, driver):
     with paper_robots(env, tmp_path, 3.0) as sc, \
             dashboard([str(PAPER), "--transport", "dds", "--lost-after", "15"], env) as url:
         open_live(driver, url)
-        wait_robots_waiting(driver, 3)
+        du.wait_robots_waiting(driver, 3)
         type_formulas(driver, sc.new_task.subtasks).click()
         # the id and the state from one read of the list (read twice, the task could go allocated -> executing)
         tid, _ = wait_for(driver, lambda d: next(((t, r) for t, r in tasks(d).items()

@@ -86,13 +86,20 @@ def task(i):
     return AdmitTask.of(f"t{i}", "op", (f"F(a{i})",))
 
 
-def test_one_leader_commits_on_every_robot():
+def committed(*ids):
+    """A team whose leader proposed tasks ``ids`` (each accepted) and committed them: (cluster, leader, a
+    follower)."""
     c = Cluster()
     lead = c.leader()
-    assert c.propose(lead, task(1)).accepted
+    for i in ids:
+        assert c.propose(lead, task(i)).accepted
     c.step(3)
+    return c, lead, next(x for x in TEAM if x != lead)
+
+
+def test_one_leader_commits_on_every_robot():
+    c, lead, follower = committed(1)
     assert all(c.applied(r) == ["t1"] for r in TEAM)
-    follower = next(r for r in TEAM if r != lead)
     res = c.propose(follower, task(2))
     assert not res.accepted and res.reason == f"not leader, leader is {lead}"
 
@@ -182,12 +189,7 @@ def test_a_learner_becomes_a_voter_once_it_holds_an_entry_of_the_leaders_term_co
 
 
 def test_a_robot_restarted_without_its_disk_is_a_learner_then_catches_up():
-    c = Cluster()
-    lead = c.leader()
-    for i in range(1, 6):
-        assert c.propose(lead, task(i)).accepted
-    c.step(3)
-    r = next(x for x in TEAM if x != lead)
+    c, lead, r = committed(*range(1, 6))
     c.down = {r}
     for i in range(6, 9):
         assert c.propose(lead, task(i)).accepted
@@ -210,10 +212,7 @@ def test_a_robot_restarted_without_its_disk_is_a_learner_then_catches_up():
 
 
 def test_a_robot_back_without_its_disk_does_not_vote_twice_in_a_term():
-    c = Cluster()
-    lead = c.leader()
-    assert c.propose(lead, task(1)).accepted
-    c.step(3)
+    c, lead, _ = committed(1)
     term = c.reps[lead].node.term
     voter = next(x for x in TEAM if c.reps[x].node.vote == lead and x != lead)
     c.restart(voter, disk=False)
@@ -226,13 +225,8 @@ def test_a_robot_back_without_its_disk_does_not_vote_twice_in_a_term():
 
 
 def test_the_leader_forgets_what_a_follower_held_when_its_boot_grows_and_ignores_its_earlier_boot():
-    c = Cluster()
-    lead = c.leader()
-    for i in range(1, 4):
-        assert c.propose(lead, task(i)).accepted
-    c.step(3)
+    c, lead, f = committed(1, 2, 3)
     n = c.reps[lead].node
-    f = next(x for x in TEAM if x != lead)
     assert n.match[f] == 4 and n.peer_boot[f] == 1
     n.step(AppendResponse(n.term, f, lead, False, 0, True, boot=2))  # its new boot holds nothing
     assert n.match[f] == 0 and n.next[f] == 1

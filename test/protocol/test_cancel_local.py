@@ -261,6 +261,18 @@ def test_a_cancellation_still_holds_after_its_holder_restarts():
         assert all(1 not in team.nodes[r].assigned(t) for t in team.nodes[r].book.records), r
 
 
+def _second_cancelled_while_queued() -> tuple[LocalTeam, str, str]:
+    """The paper's task, then a second of three sub-tasks queued behind it on every robot, whose sub-task 1 is
+    cancelled (every robot acknowledged): (team, the second's id, the cancel's id)."""
+    team = _team()
+    team.inj.publish(list(SC.new_task.subtasks), "first")
+    second, _ = team.inj.publish(["F(room5 & scan)", "F(room4 & drop_off)", "F(room2 & scan)"], "second")
+    assert team.run(lambda: all(second in team.nodes[r].queued() for r in IDS), 30)
+    cid = team.inj.cancel(second, [1])
+    assert team.run(lambda: len(_acks(team, cid)) == 3, 10)
+    return team, second, cid
+
+
 def _injector(team: LocalTeam, member: str):
     from helpers.local_team import NS
 
@@ -277,12 +289,7 @@ def test_a_partial_cancel_of_a_queued_task_is_allocated_without_those_sub_tasks_
     allocation, nobody holds it), the other sub-tasks are allocated; the status shows it cancelled."""
     from taskupdate_ros.nodes import task_status
 
-    team = _team()
-    first, _ = team.inj.publish(list(SC.new_task.subtasks), "first")
-    second, _ = team.inj.publish(["F(room5 & scan)", "F(room4 & drop_off)", "F(room2 & scan)"], "second")
-    assert team.run(lambda: all(second in team.nodes[r].queued() for r in IDS), 30)
-    cid = team.inj.cancel(second, [1])
-    assert team.run(lambda: len(_acks(team, cid)) == 3, 10)
+    team, second, cid = _second_cancelled_while_queued()
     acks = _acks(team, cid)
     assert {a["kind"] for a in acks.values()} == {"task_cancelled"}, acks
     assert all(a["details"]["subtasks"] == [1] and a["details"]["state"] == "queued" for a in acks.values())
@@ -424,12 +431,7 @@ def test_a_cancel_of_a_sub_task_its_holder_has_just_finished_has_one_answer_on_e
 def test_a_sub_task_cancelled_while_queued_is_not_reported_unassignable():
     """A queued task's sub-task 1 cancelled: its allocation assigns it to nobody, as it should, and no robot reports
     ``task_unassignable`` for it (nobody could not take it: it was cancelled)."""
-    team = _team()
-    first, _ = team.inj.publish(list(SC.new_task.subtasks), "first")
-    second, _ = team.inj.publish(["F(room5 & scan)", "F(room4 & drop_off)", "F(room2 & scan)"], "second")
-    assert team.run(lambda: all(second in team.nodes[r].queued() for r in IDS), 30)
-    cid = team.inj.cancel(second, [1])
-    assert team.run(lambda: len(_acks(team, cid)) == 3, 10)
+    team, second, cid = _second_cancelled_while_queued()
     assert team.run(lambda: _allocated(team, second), 90)
     team.run(duration=1)
     assert team.nodes["robot1"].allocation_of(second)["alpha"][1] is None

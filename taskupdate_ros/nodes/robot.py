@@ -123,7 +123,7 @@ class RobotNode:
         self.boot = self.members.boot
         self.book = TaskBook()
         self.ledger = recovery.Ledger()
-        self.cancels = cancellation.Cancellations()  # cancelled tasks, completed sub-tasks (_apply_cancel)
+        self.cancels = cancellation.Cancellations()  # cancelled tasks, completed sub-tasks (nodes/cancel_inbox.py)
         self.events = EventPublisher(self._publish, transport.logger, transport.monotonic, self.config.event_rate)
         self.event = self.events.publish
         ctx = NodeContext(self.robot_id, self.config, transport.monotonic, self.members, self._publish, self.event,
@@ -131,7 +131,8 @@ class RobotNode:
         self.topics = {k.name: k.topic_in(namespace) for k in KINDS.team()}
         self.internal_errors = 0
         self.step = 0
-        # the node's rooms: the way in (inbox), held messages, heartbeats, the token protocol's messages
+        # the node's rooms (each reads the node's parts when a message comes, not before): the way in (inbox),
+        # heartbeats, the token protocol's messages (turns), cancels, held messages
         self.inbox = Inbox(ctx, transport, self.codec, self.topics, self._internal_error)
         self.heartbeats = Heartbeats(self)
         self.turns = TokenInbox(self)

@@ -1,6 +1,7 @@
 """One owner per piece of per-task state (issue 22, item 3): a TaskRecord or TokenTrack field is changed only by
-their own methods in nodes/tasks.py.  An AST scan of every module of taskupdate_ros/nodes for writes to those
-fields (assignment, augmented assignment, del, item assignment, a mutating method call) outside the owner."""
+their own methods in nodes/tasks.py.  An AST scan of every module of taskupdate_ros/nodes and taskupdate_ros/sim
+(the packages that hold records: the nodes, the simulator reading them) for writes to those fields (assignment,
+augmented assignment, del, item assignment, a mutating method call) outside the owner."""
 
 from __future__ import annotations
 
@@ -8,11 +9,12 @@ import ast
 import dataclasses
 from pathlib import Path
 
-import taskupdate_ros.nodes as nodes_pkg
+import taskupdate_ros
 from taskupdate_ros.nodes.tasks import TaskRecord, TokenTrack
 
-NODES = Path(nodes_pkg.__file__).parent
-OWNER = "tasks.py"
+PACKAGE = Path(taskupdate_ros.__file__).parent
+SCANNED = ("nodes", "sim")
+OWNER = PACKAGE / "nodes" / "tasks.py"
 MUTATORS = {"append", "extend", "insert", "pop", "popitem", "remove", "clear", "update", "setdefault", "add",
             "discard", "sort", "reverse", "__setitem__", "__delitem__"}
 # the owned names: the records' fields (and the storage behind their read-only properties)
@@ -61,15 +63,16 @@ def violations(source: str, module: str) -> list[str]:
     for line, base, attr in _writes(ast.parse(source)):
         if attr not in OWNED or base == "self" or (base, attr) in NOT_RECORDS:
             continue
-        found.append(f"nodes/{module}:{line}: {base}.{attr}")
+        found.append(f"{module}:{line}: {base}.{attr}")
     return found
 
 
 def test_no_module_outside_the_owner_writes_a_task_record_or_token_track_field() -> None:
     found = []
-    for path in sorted(NODES.glob("*.py")):
-        if path.name != OWNER:
-            found += violations(path.read_text(encoding="utf-8"), path.name)
+    paths = sorted(p for pkg in SCANNED for p in (PACKAGE / pkg).rglob("*.py") if p != OWNER)
+    assert len(paths) > 30 and PACKAGE / "nodes" / "robot.py" in paths
+    for path in paths:
+        found += violations(path.read_text(encoding="utf-8"), str(path.relative_to(PACKAGE)))
     assert not found, "per-task state written outside nodes/tasks.py (use the record's methods):\n" + "\n".join(found)
 
 
@@ -89,6 +92,6 @@ class TaskRecord:
         self.state = 2
 """
     got = violations(src, "x.py")
-    assert got == ["nodes/x.py:3: rec.state", "nodes/x.py:4: rec.token.held", "nodes/x.py:4: rec.token.hop",
-                   "nodes/x.py:5: rec.gen", "nodes/x.py:6: rec.answered", "nodes/x.py:7: rec.reasons",
-                   "nodes/x.py:8: rec.token.seen", "nodes/x.py:9: book.get('t').allocation"]
+    assert got == ["x.py:3: rec.state", "x.py:4: rec.token.held", "x.py:4: rec.token.hop", "x.py:5: rec.gen",
+                   "x.py:6: rec.answered", "x.py:7: rec.reasons", "x.py:8: rec.token.seen",
+                   "x.py:9: book.get('t').allocation"]

@@ -68,23 +68,29 @@ class Heartbeats:
                            f"{run.current_task_of_behaviour}; cycling", task_id=run.current_task_of_behaviour,
                            assigned=v.assigned, satisfied=v.satisfied)
             run.last_prefix_complete = v.prefix_complete
-        cur = node.book.current_record()
         node.members.note_beat()
+        node._publish("robot_state", **self.fields(v))
+
+    def fields(self, v: Any) -> dict[str, Any]:
+        """The heartbeat's fields, from the planner's view ``v`` (robot_state.schema.json)."""
+        node = self.node
+        run = node.runner
+        cur = node.book.current_record()
         digest = self.team_digest
-        node._publish("robot_state", robot=node.robot_id, status=run.status.value,
-                      task_id=node.book.current or run.current_task_of_behaviour, step=node.step, region=v.region,
-                      actions=list(v.actions), buchi_state=jsonable(v.buchi_state),
-                      plan={"prefix": list(v.prefix), "cycle": list(v.cycle)}, phase=v.phase,
-                      progress={"index": v.index, "prefix_len": len(v.prefix), "cycle_len": len(v.cycle)},
-                      prefix_complete=v.prefix_complete, assigned=list(v.assigned), satisfied=list(v.satisfied),
-                      tables_ready=bool(cur is not None and cur.tables is not None),
-                      token=cur.task_id if cur is not None and cur.token.held is not None else None,
-                      queued=node.queued(), boot=node.boot, allocated=node.book.allocated_ids(),
-                      tasks=cancellation.task_report(node),
-                      **({"insecure": True} if node.insecure else {}), **node.held.wants_tables(),
-                      **({"team_digest": digest} if digest else {}),
-                      **(node.body.heartbeat() if node.body is not None else {}),
-                      consensus=node.order.status())
+        return dict(robot=node.robot_id, status=run.status.value,
+                    task_id=node.book.current or run.current_task_of_behaviour, step=node.step, region=v.region,
+                    actions=list(v.actions), buchi_state=jsonable(v.buchi_state),
+                    plan={"prefix": list(v.prefix), "cycle": list(v.cycle)}, phase=v.phase,
+                    progress={"index": v.index, "prefix_len": len(v.prefix), "cycle_len": len(v.cycle)},
+                    prefix_complete=v.prefix_complete, assigned=list(v.assigned), satisfied=list(v.satisfied),
+                    tables_ready=bool(cur is not None and cur.tables is not None),
+                    token=cur.task_id if cur is not None and cur.token.held is not None else None,
+                    queued=node.queued(), boot=node.boot, allocated=node.book.allocated_ids(),
+                    tasks=cancellation.task_report(node),
+                    **({"insecure": True} if node.insecure else {}), **node.held.wants_tables(),
+                    **({"team_digest": digest} if digest else {}),
+                    **(node.body.heartbeat() if node.body is not None else {}),
+                    consensus=node.order.status())
 
     def on_robot_state(self, msg: dict[str, Any], text: str | None) -> None:
         """A heartbeat (the codec lets only robots send robot_state)."""

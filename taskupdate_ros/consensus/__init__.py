@@ -10,6 +10,7 @@ from taskupdate_ros.consensus.commands import (
     DeclareLost,
     Noop,
     Reallocate,
+    Resume,
     ReturnSubtasks,
     command_from_dict,
     task_digest,
@@ -23,5 +24,5 @@ from taskupdate_ros.consensus.validate import ConsensusError
 
 __all__ = ["AdmitTask", "Allocate", "Cancel", "Command", "ConsensusError", "DeclareLost", "Entry", "HardState",
            "LedgerLimits", "MemoryStorage", "Message", "Noop", "Outcome", "Proposal", "RaftConfig", "RaftNode",
-           "Ready", "Reallocate", "Replica", "ReturnSubtasks", "SQLiteStorage", "Snapshot", "Storage", "TeamLedger",
-           "command_from_dict", "message_from_dict", "task_digest"]
+           "Ready", "Reallocate", "Replica", "Resume", "ReturnSubtasks", "SQLiteStorage", "Snapshot", "Storage",
+           "TeamLedger", "command_from_dict", "message_from_dict", "task_digest"]

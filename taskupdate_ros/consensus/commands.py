@@ -144,6 +144,25 @@ class Reallocate:
 
 
 @dataclass(frozen=True)
+class Resume:
+    """``robot``'s new boot ``new_boot``, restarted with its disk, keeps executing what its boot ``boot`` held (its
+    share of the committed allocations): applied before any ``DeclareLost(robot, boot)``, that boot is never
+    declared lost, so its sub-tasks are never re-allocated; after one, refused (docs/PROTOCOL.md, "Resume")."""
+
+    robot: str
+    boot: str
+    new_boot: str
+    kind: ClassVar[str] = "resume"
+
+    def to_dict(self) -> dict[str, Any]:
+        return {"kind": self.kind, "robot": self.robot, "boot": self.boot, "new_boot": self.new_boot}
+
+    @classmethod
+    def from_dict(cls, d: dict[str, Any], where: str) -> Resume:
+        return cls(v.string(d, "robot", where), v.string(d, "boot", where), v.string(d, "new_boot", where))
+
+
+@dataclass(frozen=True)
 class Cancel:
     """An operator withdraws a task: a queued one whole (``subtasks`` empty); an allocated one whole or the
     sub-tasks named (their robots drop them)."""
@@ -205,9 +224,9 @@ def size_hint(c: Command) -> int:
     return 256 + (len(c.text) if isinstance(c, Allocate) else 0)
 
 
-Command = Noop | AdmitTask | Allocate | DeclareLost | Reallocate | Cancel | ReturnSubtasks
+Command = Noop | AdmitTask | Allocate | DeclareLost | Reallocate | Cancel | ReturnSubtasks | Resume
 _KINDS: dict[str, Any] = {c.kind: c for c in (Noop, AdmitTask, Allocate, DeclareLost, Reallocate, Cancel,
-                                              ReturnSubtasks)}
+                                              ReturnSubtasks, Resume)}
 
 
 def command_from_dict(d: Any, where: str = "command") -> Command:

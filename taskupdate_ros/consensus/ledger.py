@@ -18,6 +18,7 @@ from taskupdate_ros.consensus.commands import (
     DeclareLost,
     Noop,
     Reallocate,
+    Resume,
     ReturnSubtasks,
     command_from_dict,
     task_digest,
@@ -44,7 +45,8 @@ class LedgerLimits:
 @dataclass(frozen=True)
 class Outcome:
     index: int
-    status: str  # admitted | duplicate | refused | allocated | lost | cancelled | noop (a ReturnSubtasks: admitted)
+    # admitted | duplicate | refused | allocated | lost | resumed | cancelled | noop (a ReturnSubtasks: admitted)
+    status: str
     task_id: str | None = None
     reason: str = ""
 
@@ -92,6 +94,8 @@ class TeamLedger:
         self.limits = limits or LedgerLimits()
         self.tasks: dict[str, Task] = {}  # admission order
         self.lost: dict[tuple[str, str], int] = {}  # (robot, boot) -> the index that declared it lost
+        # (robot, boot) -> (the index of its Resume, the new boot that resumed its share): never declared lost then
+        self.resumed: dict[tuple[str, str], tuple[int, str]] = {}
         self.open_by: dict[str, int] = {}  # operator -> open tasks
         self.applied = 0
         self.chars = 0  # sub-task text of every task remembered
@@ -125,6 +129,8 @@ class TeamLedger:
             out = self._cancel(entry.index, c)
         elif isinstance(c, ReturnSubtasks):
             out = self._return(entry.index, c)
+        elif isinstance(c, Resume):
+            out = self._resume(entry.index, c)
         else:
             assert isinstance(c, Noop)
             out = Outcome(entry.index, "noop")
@@ -196,8 +202,26 @@ class TeamLedger:
         if (c.robot, c.boot) in self.lost:
             return Outcome(i, "noop", None, f"{c.robot} (boot {c.boot}) was declared lost at entry "
                            f"{self.lost[(c.robot, c.boot)]}")
+        if (c.robot, c.boot) in self.resumed:
+            at, new = self.resumed[(c.robot, c.boot)]
+            return Outcome(i, "noop", None, f"{c.robot} (boot {c.boot}) resumed its share as boot {new} at entry {at}")
         self.lost[(c.robot, c.boot)] = i
         return Outcome(i, "lost", None, c.robot)
+
+    def _resume(self, i: int, c: Resume) -> Outcome:
+        """The first of ``Resume(robot, boot)`` and ``DeclareLost(robot, boot)`` in the log decides: a boot declared
+        lost is not resumed (its sub-tasks are the team's to re-allocate), a resumed one is never declared lost."""
+        if c.robot not in self.team:
+            return Outcome(i, "refused", None, f"{c.robot} is not a robot of the team")
+        key = (c.robot, c.boot)
+        if key in self.lost:
+            return Outcome(i, "refused", None, f"{c.robot} (boot {c.boot}) was declared lost at entry "
+                           f"{self.lost[key]}: its sub-tasks are re-allocated, not resumed")
+        if key in self.resumed:
+            at, new = self.resumed[key]
+            return Outcome(i, "noop", None, f"{c.robot} (boot {c.boot}) resumed its share as boot {new} at entry {at}")
+        self.resumed[key] = (i, c.new_boot)
+        return Outcome(i, "resumed", None, c.robot)
 
     def _reallocate(self, i: int, c: Reallocate) -> Outcome:
         o = self.tasks.get(c.origin)
@@ -287,7 +311,8 @@ class TeamLedger:
     def snapshot(self) -> dict[str, Any]:
         return {"version": 1, "applied": self.applied, "fingerprint": self._fp,
                 "tasks": [t.to_dict() for t in self.tasks.values()],
-                "lost": [[r, b, i] for (r, b), i in self.lost.items()]}
+                "lost": [[r, b, i] for (r, b), i in self.lost.items()],
+                **({"resumed": [[r, b, i, n] for (r, b), (i, n) in self.resumed.items()]} if self.resumed else {})}
 
     @classmethod
     def from_snapshot(cls, data: Any, team: Sequence[str], limits: LedgerLimits | None = None) -> TeamLedger:
@@ -308,4 +333,10 @@ class TeamLedger:
             if not (isinstance(item, list) and len(item) == 3 and isinstance(item[2], int)):
                 raise ConsensusError(f"snapshot data.lost[{k}]: expected [robot, boot, index]")
             led.lost[(v.text(item[0], "robot", "lost"), v.text(item[1], "boot", "lost"))] = item[2]
+        raw = v.array(d, "resumed", "snapshot data", 100_000) if d.get("resumed") is not None else []
+        for k, item in enumerate(raw):
+            if not (isinstance(item, list) and len(item) == 4 and isinstance(item[2], int)):
+                raise ConsensusError(f"snapshot data.resumed[{k}]: expected [robot, boot, index, new boot]")
+            led.resumed[(v.text(item[0], "robot", "resumed"), v.text(item[1], "boot", "resumed"))] = (
+                item[2], v.text(item[3], "new boot", "resumed"))
         return led

@@ -41,7 +41,18 @@ from taskupdate_ros.consensus import Cancel, ConsensusError, MemoryStorage, Outc
 from taskupdate_ros.errors import MessageError, TaskUpdateError
 from taskupdate_ros.kinds import KINDS
 from taskupdate_ros.modes import DEFAULT_MODE, MODES  # the allocation modes (one definition)
-from taskupdate_ros.nodes import body, cancellation, consensus_node, decode_cache, handback, messages, recovery, state
+from taskupdate_ros.nodes import (
+    behaviour_store,
+    body,
+    cancellation,
+    consensus_node,
+    decode_cache,
+    handback,
+    messages,
+    recovery,
+    resume,
+    state,
+)
 from taskupdate_ros.nodes.admission import AdmissionLimits
 from taskupdate_ros.nodes.clocks import DEFAULT_BOUND
 from taskupdate_ros.nodes.clocks import describe as describe_skew
@@ -100,7 +111,8 @@ class RobotNode:
                  max_clock_offset: float = DEFAULT_BOUND, executor: Any = "sim",
                  step_timeout_factor: float = DEFAULT_STEP_TIMEOUT_FACTOR, nav2_action: str = "",
                  consensus_storage: Storage | None = None, voters: Sequence[str] | None = None,
-                 return_factor: float = handback.DEFAULT_RETURN_FACTOR) -> None:
+                 return_factor: float = handback.DEFAULT_RETURN_FACTOR,
+                 behaviour: behaviour_store.BehaviourStore | None = None) -> None:
         """``wait_at_step``: execute that many steps, then hold (status ``waiting``) until a task arrives, as in
         the paper's scenario where the new task arrives after ``new_task.after_steps`` steps.  The periods
         left ``None`` get the defaults of :meth:`ReliabilityConfig.from_options`.  ``security``: this robot's
@@ -119,7 +131,9 @@ class RobotNode:
         consensus.sqlite, or memory without a state_dir; the simulator passes its simulated disks).
         ``voters``: the robots whose majority decides (default: every robot of the team file; ``taskupdate
         robot`` and ``team`` pass the scenario's robots; without a team file, default the planner's ``team``),
-        announced with the team file's digest so robots that count different majorities never decide together."""
+        announced with the team file's digest so robots that count different majorities never decide together.
+        ``behaviour``: where it keeps its behaviour state (default: state_dir's behaviour.sqlite, none without;
+        nodes/resume.py)."""
         if mode not in MODES:
             raise TaskUpdateError(f"unknown allocation mode {mode!r} (choose from {', '.join(MODES)})")
         self.config = ReliabilityConfig.from_options(
@@ -192,6 +206,8 @@ class RobotNode:
         self.step = 0
         self._receivers: dict[str, Callable[[Any], None]] = {}
         self.handback = handback.HandBack(self, return_factor)  # sub-tasks handed back to the team (issue 24)
+        self.resume = resume.Resumption(self, behaviour if behaviour is not None  # (its share after a restart)
+                                        else behaviour_store.open_store(state_dir, self.robot_id))
         self.body = body.driver_for(self, executor, step_timeout_factor, nav2_action,  # None: executor sim
                                     self.handback)
         self.topics = {k.name: k.topic_in(namespace) for k in KINDS.team()}
@@ -793,6 +809,7 @@ class RobotNode:
             self._declare_lost()
         self._republish(recovery.due_answers(self.book, self.members, self.t.monotonic()))
         self.order.tick()
+        self.resume.tick()
         self.handback.tick()
         self.runner.retry_pending()
         self.runner.start_next()
@@ -804,6 +821,8 @@ class RobotNode:
         for re in recovery.orphans(self.book, self.members, self.ledger):
             by_robot.setdefault(re.robot, []).append(re)
         for robot, res in by_robot.items():
+            if self.resume.spares(robot):
+                continue  # it resumes (or claims) its earlier boot's share: the log decides (nodes/resume.py)
             boot = self.members.previous_boot(robot) if robot not in self.members.lost else None
             if boot is None:
                 boot = self.members.info(robot).get("boot")
@@ -842,7 +861,7 @@ class RobotNode:
                       **({"insecure": True} if self.insecure else {}), **self._wants_tables(),
                       **({"team_digest": self.team_digest} if self.team_digest else {}),
                       **(self.body.heartbeat() if self.body is not None else {}),
-                      consensus=self.order.status())
+                      consensus=self.order.status(), **self.resume.heartbeat())
 
     def _wants_tables(self) -> dict[str, Any]:
         """The heartbeat's ``wants_tables``: the tables my held tokens and allocations wait for (the oldest

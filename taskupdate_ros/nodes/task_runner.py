@@ -259,6 +259,8 @@ class TaskRunner:
         # state COMPUTING: applied when the tables arrive (_on_tables)
 
     def mine(self, rec: TaskRecord) -> list[int]:
+        if rec.allocation is not None and rec.resumed is not None:  # an earlier life's share, resumed (nodes/resume.py)
+            return sorted(set(rec.resumed) - self.ledger.revoked_from(rec.task_id, self.robot_id))
         if rec.allocation is None or rec.inherited:
             return []
         if rec.inherited is None and self.members.local_stamp(rec.allocation.get("sender"),

@@ -76,6 +76,7 @@ class TaskRecord:
     received_at: float | None = None  # when this robot received the task (its monotonic clock)
     inherited: bool | None = None  # its committed allocation came before this process (True), during its life
     # (False), or is judged by the allocation's stamp (None: no committed log, or a snapshot)
+    resumed: list[int] | None = None  # an earlier life's share this process resumed (nodes/resume.py): its sub-tasks
 
     @property
     def key(self) -> tuple[float, str]:

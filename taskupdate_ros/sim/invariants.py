@@ -19,13 +19,15 @@ Safety (any time):
 
 Liveness (once the faults stopped and the team settled): every task the operator injected was admitted or
 rejected (``lost`` otherwise), and every admitted task is allocated on every live robot (``allocated``), a robot
-that restarted after the task's allocation excepted when it never heard of the task.
+that restarted after the task's allocation excepted when it never heard of the task; and no operator sub-task is
+held by two live robots (``double``: a re-allocation's sub-task counted as its origin's; a robot that resumed its
+earlier boot's share and a robot it was re-allocated to would be two).
 """
 
 from __future__ import annotations
 
 import math
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 from taskupdate_ros.nodes.tasks import TaskState
 from taskupdate_ros.nodes.team_log import TeamLog
@@ -143,4 +145,33 @@ def unsettled(w: World) -> list[tuple[str, str]]:
             state = "unknown" if rec is None else str(rec.state)
             out.append(("allocated", f"admitted task {tid} is not allocated on {life.robot} (life {life.n}, "
                         f"{state}; current {node.book.current}, live {node.members.live()})"))
+    holders: dict[tuple[str, int], str] = {}
+    for life in w.live():
+        for key in held_subtasks(life.node):
+            other = holders.setdefault(key, f"{life.robot} (life {life.n})")
+            if other != f"{life.robot} (life {life.n})":
+                out.append(("double", f"sub-task {key[1]} of {key[0]} is held by {other} and by {life.robot} "
+                            f"(life {life.n}) once the team settled"))
     return out
+
+
+def held_subtasks(node: Any) -> set[tuple[str, int]]:
+    """(task, sub-task) of every operator sub-task ``node`` holds (executes), a re-allocation's or hand-back's
+    mapped to the origin task's sub-task it stands for."""
+    out = set()
+    for tid, rec in node.book.records.items():
+        if rec.allocation is None:
+            continue
+        for j in node.runner.mine(rec):
+            out.add(_root(node, tid, j))
+    return out
+
+
+def _root(node: Any, tid: str, j: int) -> tuple[str, int]:
+    for _ in range(64):  # (a chain of re-allocations; bounded)
+        rec = node.book.get(tid)
+        origin = rec.origin if rec is not None else None
+        if not origin or not 0 <= j < len(origin.get("subtasks") or []):
+            break
+        tid, j = str(origin["task_id"]), int(origin["subtasks"][j])
+    return tid, j

@@ -32,6 +32,7 @@ from taskupdate_ros.allocation.wire import encode_tables
 from taskupdate_ros.consensus import MemoryStorage
 from taskupdate_ros.nodes import decode_cache, messages
 from taskupdate_ros.nodes.admission import AdmissionLimits
+from taskupdate_ros.nodes.behaviour_store import MemoryBehaviourStore
 from taskupdate_ros.nodes.planner import Planner, TablePlanner
 from taskupdate_ros.nodes.robot import RobotNode
 from taskupdate_ros.security import Security
@@ -213,6 +214,7 @@ class World:
         self.down: set[str] = set()
         self.life_count: dict[str, int] = {}
         self.disks: dict[str, MemoryStorage] = {}  # each robot's disk: its share of the committed log
+        self.behaviours: dict[str, MemoryBehaviourStore] = {}  # and its behaviour state (nodes/behaviour_store.py)
         self.decisions: dict[str, tuple[str, Adoption]] = {}  # task_id -> (decision, first adoption)
         self.seq_tasks: dict[int, str] = {}
         self.admitted: dict[str, float] = {}  # task ids the log admitted -> when first seen
@@ -284,9 +286,11 @@ class World:
         tr = SimTransport(rid, self.bus, compute=self.compute_time, cpu=self.cpu, clock_offset=offset, drift=drift)
         if not disk:
             self.disks[rid] = MemoryStorage()
+            self.behaviours[rid] = MemoryBehaviourStore()
         store = self.disks.setdefault(rid, MemoryStorage())  # its share of the team's log survives its crashes
+        behaviour = self.behaviours.setdefault(rid, MemoryBehaviourStore())  # (so does what it executes)
         node = RobotNode(tr, self.planner(rid), NS, STEP, security=Security.in_memory(self.team, self.keys, rid),
-                         admission=self.limits, consensus_storage=store)
+                         admission=self.limits, consensus_storage=store, behaviour=behaviour)
         self._deterministic_boot(node.codec, rid, n)
         life = Life(rid, n, node, self.now())
         self.lives[rid] = life

@@ -14,7 +14,9 @@ from taskupdate_ros.consensus import (
     LedgerLimits,
     Noop,
     Reallocate,
+    Resume,
     TeamLedger,
+    command_from_dict,
 )
 
 TEAM = ("r1", "r2", "r3")
@@ -263,3 +265,46 @@ def test_only_the_tasks_operator_or_a_supervisor_may_cancel_it():
     assert run(Cancel("t1", "boss", (2,))).reason == "2"
     assert run(Cancel("t1", "op")).reason == "1"  # its own operator, the rest
     assert "the team has no task t9" in run(Cancel("t9", "boss")).reason
+
+
+def test_resume_and_declare_lost_of_one_boot_the_first_in_the_log_decides():
+    """A robot back with its disk resumes its boot's share (Resume) or the team re-allocates it (DeclareLost, then
+    Reallocate): whichever the log holds first; the other is refused or a noop, on every robot alike."""
+    run = Run()
+    run(T1)
+    run(alloc())
+    assert run(Resume("r2", "b1", "b2")).status == "resumed"
+    lost = run(DeclareLost("r2", "b1"))
+    assert lost.status == "noop" and "resumed its share as boot b2" in lost.reason
+    re = run(Reallocate("t1/re-r2", "t1", "r2", "b1", (1, 2)))
+    assert re.status == "refused" and "not declared lost" in re.reason and run.led.task("t1").moved == set()
+    assert run(Resume("r2", "b1", "b2")).status == "noop"  # a retry
+    # the resuming boot holds the share now: if it is lost in turn, the share is re-allocated from it
+    assert run(DeclareLost("r2", "b2")).status == "lost"
+    assert run(Reallocate("t1/re-r2", "t1", "r2", "b2", (1, 2))).status == "admitted"
+    # the other order: lost first, then the resume claim is refused (its sub-tasks are the team's)
+    other = Run()
+    other(T1)
+    other(alloc())
+    assert other(DeclareLost("r1", "c1")).status == "lost"
+    refused = other(Resume("r1", "c1", "c2"))
+    assert refused.status == "refused" and "declared lost at entry 3" in refused.reason
+    assert other(Resume("r9", "c1", "c2")).status == "refused"  # not a robot of the team
+
+
+def test_resumed_boots_survive_a_snapshot_and_change_the_fingerprint():
+    a, b = Run(), Run()
+    for run in (a, b):
+        run(T1)
+        run(alloc())
+    a(Resume("r2", "b1", "b2"))
+    b(DeclareLost("r2", "b1"))
+    assert a.led.fingerprint() != b.led.fingerprint()
+    again = TeamLedger.from_snapshot(a.led.snapshot(), TEAM)
+    assert again.resumed == {("r2", "b1"): (3, "b2")} and again.fingerprint() == a.led.fingerprint()
+    bad = {**a.led.snapshot(), "resumed": [["r2", "b1"]]}
+    with pytest.raises(ConsensusError, match=r"resumed\[0\]: expected"):
+        TeamLedger.from_snapshot(bad, TEAM)
+    assert command_from_dict(Resume("r2", "b1", "b2").to_dict()) == Resume("r2", "b1", "b2")
+    with pytest.raises(ConsensusError, match="new_boot"):
+        command_from_dict({"kind": "resume", "robot": "r2", "boot": "b1"})

@@ -221,7 +221,8 @@ KINDS = KindRegistry((
         "start: a new value is a restart), `allocated` (task_ids whose allocation it adopted), `insecure` (true "
         "when it runs `--insecure`), `team_digest` (SHA-256 of its team file: a robot with another one is "
         "reported, `team_mismatch`, and not counted as a member), `wants_tables` (tables it waits for: their "
-        "robots resend them), `consensus` (its view of the committed log: role, term, leader, commit, quorum)"),
+        "robots resend them), `consensus` (its view of the committed log: role, term, leader, commit, quorum), "
+        "`resume` (restarted with its disk: the earlier boot whose share it claims, decided, resumed, tasks)"),
     MessageKind(
         "event", "events", QosProfile("reliable", "volatile", 100), _ROBOT, ("monitor", "injector"),
         "`level`, `kind`, `message`, `details` (task_received, task_rejected, tables_ready, token_started, "
@@ -231,7 +232,8 @@ KINDS = KindRegistry((
         "subtasks_revoked, caught_up, task_preempted, task_unassignable; budgets and take-overs: "
         "subtask_over_budget, token_superseded, token_returned, token_answered, token_dropped; trust: auth_failed, "
         "message_rejected, message_held, message_dropped, key_compromise, team_mismatch, allocation_unexecutable; "
-        "clocks: clock_skew)"),
+        "clocks: clock_skew; a restart with the disk: share_resumed, share_replanned, share_reallocated, "
+        "share_forgotten)"),
     MessageKind(
         # the quorum-committed log (docs/PROTOCOL.md): resent by the protocol itself, never replayed
         "raft", "raft", QosProfile("reliable", "volatile", 100), _ROBOT, ("robot", "consensus"),

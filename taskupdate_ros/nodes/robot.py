@@ -500,7 +500,8 @@ class RobotNode:
         if heard.rejoined:
             self.event("robot_rejoined", f"{rid} is back after being lost", robot=rid)
         elif heard.restarted:
-            self.event("robot_restarted", f"{rid} restarted: its unfinished sub-tasks are re-allocated", robot=rid)
+            self.event("robot_restarted", f"{rid} restarted: " + ("it resumes its earlier boot's share once the log "
+                       "commits it" if msg.get("resume") else "its unfinished sub-tasks are re-allocated"), robot=rid)
         if heard.appeared:
             self._republish(recovery.catch_up(rid, self.book, self.members, self._allocation_depth()))
         if msg["status"] == "replanning" and isinstance(tid, str) and tid not in (msg.get("allocated") or []):

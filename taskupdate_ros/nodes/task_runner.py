@@ -193,10 +193,15 @@ class TaskRunner:
                 self.event("subtask_over_budget", f"{self.robot_id}: {why}: infeasible for it in {tid}", "warning",
                            task_id=tid, subtask=j, reason=why)
             feasible = [j for j in range(m) if tables.zeta[j]]
-            self.event("tables_ready", f"{self.robot_id} tables ready for {tid} in {rec.compute_seconds:.2f} s: "
-                       f"can do {feasible}", task_id=tid, zeta=list(tables.zeta), costs=tables.costs_json(),
-                       compute_s=round(rec.compute_seconds, 4),
-                       priced_ahead=bool(getattr(tables, "priced_ahead", False)))
+            if rec.resumed is not None:  # (an earlier life's share re-planned from here: never priced again)
+                self.event("share_replanned", f"{self.robot_id} re-planned its resumed sub-tasks {rec.resumed} of "
+                           f"{tid} from where it is, in {rec.compute_seconds:.2f} s", task_id=tid,
+                           assigned=list(rec.resumed), compute_s=round(rec.compute_seconds, 4))
+            else:
+                self.event("tables_ready", f"{self.robot_id} tables ready for {tid} in {rec.compute_seconds:.2f} s: "
+                           f"can do {feasible}", task_id=tid, zeta=list(tables.zeta), costs=tables.costs_json(),
+                           compute_s=round(rec.compute_seconds, 4),
+                           priced_ahead=bool(getattr(tables, "priced_ahead", False)))
         if rec.allocation is not None:
             self._apply_allocation(rec)
             return

@@ -329,8 +329,8 @@ def test_a_power_cut_of_the_whole_team_mid_stream_loses_no_accepted_task_and_rer
     """Three robot processes with state directories get a stream of 10 tasks; every robot is SIGKILLed at once
     while tasks are still arriving and being allocated, then all restart with their state directories (the
     operator's writer stays up, as an operator would).  Every task is allocated exactly once (one committed
-    decision, announced once), no task accepted before the cut is admitted or priced again after it, and no
-    robot holds sub-tasks of a task decided in its previous life."""
+    decision, announced once), no task accepted before the cut is admitted or priced again after it, and every
+    robot resumes its own unfinished share of the tasks decided before the cut (nothing re-allocated)."""
     env = dds_env()
     (tmp_path / "logs").mkdir()
     fleet = Fleet(COSTS, env=env, log_dir=tmp_path / "logs", state_root=tmp_path / "state")
@@ -375,5 +375,25 @@ def test_a_power_cut_of_the_whole_team_mid_stream_loses_no_accepted_task_and_rer
         assert not again, (sorted(again), [(e["sender"], e["kind"], e["message"]) for e in after
                                            if e.get("task_id") in before][:20], logs(tmp_path / "logs")[-6000:])
         assert not [e for e in after if e["kind"] == "error"], [e["message"] for e in after if e["kind"] == "error"]
+        # each robot restarted with its disk resumes its share (docs/PROTOCOL.md, "Resume"): its claim committed,
+        # nothing re-allocated, and what it held unfinished of the last task decided before the cut it executes
+        assert all((fleet.state(r).get("resume") or {}).get("resumed") is True for r in COSTS), \
+            {r: fleet.state(r).get("resume") for r in COSTS}
+        assert not [t for t in fleet.mon.allocations if "/re-" in t] and not fleet.events("subtasks_reallocated")
+        resumed = {e["sender"]: e["details"]["tasks"] for e in after if e["kind"] == "share_resumed"}
+        assert set(resumed) == set(COSTS), resumed
+        index = {e["task_id"]: e["details"]["index"] for e in fleet.events("allocation_committed")}
+        last = max(before, key=lambda t: index[t])
+        for r, tasks in resumed.items():
+            for tid, subs in tasks.items():  # only its own share of a task decided before the cut (committed there,
+                # maybe not announced: the leader's allocation_committed event can die with it)
+                assert tid in accepted and subs and set(subs) <= set(fleet.mon.allocations[tid]["assignments"][r]), \
+                    (r, tid, subs)
+                assert any(e["kind"] == "behaviour_switched" and e["sender"] == r and e.get("task_id") == tid
+                           for e in after), (r, tid)  # re-planned from where it is, then executed
+            done = any(e["kind"] == "prefix_complete" and e["sender"] == r and e.get("task_id") == last
+                       for e in list(fleet.mon.all_events)[:n_before])
+            if fleet.mon.allocations[last]["assignments"].get(r) and not done:
+                assert last in tasks, (r, last, tasks)
     finally:
         fleet.stop_all()

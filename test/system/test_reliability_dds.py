@@ -134,31 +134,47 @@ def test_sigkill_after_assignment_reallocates_then_restart_catches_up(tmp_path, 
 
 @pytest.mark.parametrize("disk", [True, False], ids=["with_disk", "without_disk"])
 def test_sigkill_assigned_robot_restarts_before_it_counts_as_lost(tmp_path, disk):
-    """A robot with unfinished sub-tasks is killed and restarted at once: it never counts as lost, but its
-    memory is gone, so its previous life's sub-tasks are re-allocated (the new life may take them again); the
-    restarted robot catches up with the allocation; no second allocation of the task.  The liveness timeout is
-    6 s here: the new process must be heard before it runs out, and a Python process with cyclonedds and
-    cryptography takes about 1 s to start on a quiet machine but over 1.5 s (the other tests' timeout) on a
-    loaded one (a CI failure: robot_lost)."""
+    """A robot with unfinished sub-tasks is killed and restarted at once: it never counts as lost.  With its disk
+    (state_dir) it resumes its previous life's share (docs/PROTOCOL.md, "Resume"): the team's log commits its
+    claim, nobody re-allocates it (no ``reallocation_id`` task), and it executes those sub-tasks to completion.
+    Without it, its memory is gone, so its previous life's sub-tasks are re-allocated (the new life may take them
+    again); the restarted robot catches up with the allocation; no second allocation of the task either way.  The
+    liveness timeout is 6 s here: the new process must be heard before it runs out, and a Python process with
+    cyclonedds and cryptography takes about 1 s to start on a quiet machine but over 1.5 s (the other tests'
+    timeout) on a loaded one (a CI failure: robot_lost)."""
     f = fleet(tmp_path, step=0.6, liveness=6.0)
     try:
         publish(f, "p1")
         assert f.spin(lambda: {e["sender"] for e in f.events("behaviour_switched", "p1")} == set(COSTS), 20)
         a = f.mon.allocations["p1"]
         victim = max((r for r in a["assignments"] if a["assignments"][r]), key=lambda r: len(a["assignments"][r]))
+        assert not f.state(victim).get("prefix_complete")  # mid-task
+        old_boot = str(f.state(victim)["boot"])
         f.kill(victim)
         if not disk:
             _lose_disk(f, victim)
         f.start(victim)
         rid = reallocation_id("p1", victim)
-        assert f.spin(lambda: rid in f.mon.allocations, 30)
+        if disk:
+            assert f.spin(lambda: (f.state(victim).get("resume") or {}).get("decided"), 30), f.state(victim)
+            assert f.state(victim)["resume"] == {"boot": old_boot, "decided": True, "resumed": True, "tasks": ["p1"]}
+            resumed = [e for e in f.events("share_resumed") if e["sender"] == victim]
+            assert len(resumed) == 1 and resumed[0]["details"]["tasks"] == {"p1": a["assignments"][victim]}
+            assert f.spin(lambda: f.mon.all_switched_and_complete("p1", [victim]), 30), f.state(victim)
+            assert f.state(victim)["assigned"] == a["assignments"][victim]
+            f.spin(timeout=3)  # time for a wrong re-allocation to show
+            assert rid not in f.mon.allocations and not f.events("subtasks_reallocated")
+            assert not [e for e in f.events("allocation_committed") if e.get("task_id") == rid]
+        else:
+            assert f.spin(lambda: rid in f.mon.allocations, 30)
         assert not f.events("robot_lost")  # back within the liveness timeout
         assert f.events("robot_restarted")
-        assert f.spin(lambda: {"p1", rid} <= set(f.state(victim).get("allocated", []))
+        assert f.spin(lambda: {"p1", rid} & set(f.mon.allocations) <= set(f.state(victim).get("allocated", []))
                       and f.state(victim).get("step", 99) < 80, 30), f.state(victim)
         f.spin(timeout=2)
-        f.check_invariants(["p1", rid])
-        assert f.mon.allocations[rid]["origin"]["subtasks"] == a["assignments"][victim]
+        f.check_invariants(["p1"] + ([] if disk else [rid]))
+        if not disk:
+            assert f.mon.allocations[rid]["origin"]["subtasks"] == a["assignments"][victim]
     finally:
         f.stop_all()
 

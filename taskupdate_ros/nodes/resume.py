@@ -24,12 +24,14 @@ side of the decision.
 
 from __future__ import annotations
 
+import math
 from typing import Any
 
 from taskupdate_ros.consensus import Resume
 from taskupdate_ros.consensus.ledger import ALLOCATED
 from taskupdate_ros.errors import TaskUpdateError
 from taskupdate_ros.nodes.behaviour_store import BehaviourStore, Saved, Share
+from taskupdate_ros.nodes.handback import return_id
 from taskupdate_ros.nodes.tasks import TaskState
 
 MAX_CLAIMS = 256  # resume claims the leader remembers proposing (each a retry timer)
@@ -48,6 +50,7 @@ class Resumption:
         self.tasks: list[str] = []  # the tasks resumed
         self.saved = Saved()
         self.proposed: dict[tuple[str, str], float] = {}  # the leader: claim -> when proposed
+        node.runner.on_unexecutable = self._hand_back
         if store is None:
             return
         self.saved = store.load()
@@ -122,6 +125,23 @@ class Resumption:
                    f"team's log, entry {at}): " + (", ".join(f"{tid} {held}" for tid, held in out) or "nothing left"),
                    robot=me, boot=self.claim, index=at, tasks={tid: held for tid, held in out})
         node.runner.start_next()
+
+    def _hand_back(self, rec: Any, mine: list[int]) -> bool:
+        """A resumed share the robot has no behaviour for from where it is now: handed back to the team (a
+        ``subtask_return`` request, nodes/handback.py; the log re-allocates it among the others), never held."""
+        if rec.resumed is None:
+            return False
+        node = self.node
+        rid = return_id(rec.task_id, node.robot_id, mine)
+        reason = "resumed after a restart, infeasible from where the robot is now"
+        rec.resumed = []
+        node.event("subtask_returned", f"{node.robot_id} hands its resumed sub-tasks {mine} of {rec.task_id} back to "
+                   f"the team ({reason}); re-allocated as {rid} once the team's log commits it", "warning",
+                   task_id=rec.task_id, subtasks=mine, reason=reason, return_id=rid, infeasible=True,
+                   status="requested")
+        node.handback.requests[rid] = (rec.task_id, list(mine), reason, -math.inf)
+        node.handback.tick()
+        return True
 
     # ------------------------------------------------------------------------------------------ the leader
     def _propose_claims(self) -> None:

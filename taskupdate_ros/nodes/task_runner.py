@@ -46,6 +46,8 @@ class TaskRunner:
         self.wait_at_step = wait_at_step  # hold (status "waiting") after that many steps until a task arrives
         self._status = RobotStatus.EXECUTING  # the heartbeat's status: written only through set_status
         self.may_start: Callable[[], bool] = lambda: True  # (the committed log: not while it replays the disk)
+        # sub-tasks of an allocation it has no behaviour for: True if handled (a resumed share: nodes/resume.py)
+        self.on_unexecutable: Callable[[TaskRecord, list[int]], bool] = lambda rec, mine: False
         # tables as computed -> as used and published (cancellation.mask_tables: cancelled sub-tasks infeasible)
         self.adjust_tables: Callable[[TaskRecord, RobotTables], RobotTables] = lambda rec, tables: tables
         self.current_task_of_behaviour: str | None = None
@@ -282,10 +284,12 @@ class TaskRunner:
         rec.state = TaskState.DONE
         can = getattr(self.planner, "can_execute", None)
         if rec.tables is not None and mine and can is not None and not can(rec.tables, mine):
-            # (adopted before my tables were ready; the robots that checked it had only my signed costs)
-            self.event("allocation_unexecutable", f"{self.robot_id} has no behaviour for sub-tasks {mine} of "
-                       f"{rec.task_id} that the allocation gives it: it keeps its current behaviour", "error",
-                       task_id=rec.task_id, assigned=mine)
+            # (adopted before my tables were ready; the robots that checked it had only my signed costs; or a
+            # resumed share infeasible from where the robot is now: handed back, nodes/resume.py)
+            if not self.on_unexecutable(rec, mine):
+                self.event("allocation_unexecutable", f"{self.robot_id} has no behaviour for sub-tasks {mine} of "
+                           f"{rec.task_id} that the allocation gives it: it keeps its current behaviour", "error",
+                           task_id=rec.task_id, assigned=mine)
         elif rec.tables is not None and self.robot_id in rec.allocation["assignments"]:
             try:
                 self.planner.switch_to(rec.tables, mine, rec.subtasks)

@@ -108,3 +108,50 @@ def test_a_robot_restarted_mid_task_resumes_its_own_subtasks_with_its_disk(tmp_p
     for r in ("robot2", "robot3"):  # the others keep their own
         assert team.nodes[r].assigned("paper") == ([2] if r == "robot2" else [])
     assert all(n.internal_errors == 0 for n in team.nodes.values())
+
+
+def test_a_resumed_share_infeasible_from_where_the_robot_is_now_is_handed_back_not_held(tmp_path):
+    """robot1 restarts with its disk, but from where it is now its planner has no behaviour for its share (its
+    tables say infeasible): it resumes (the log commits Resume, nobody re-allocates it as lost) and hands the
+    share back (ReturnSubtasks); the team re-allocates it once, without robot1, and nobody holds it twice."""
+    from test_reliability_faults import EVERYONE, Team
+
+    from taskupdate_ros.nodes.handback import return_id
+    from taskupdate_ros.nodes.planner import TablePlanner
+
+    three = {r: EVERYONE[r] for r in ("robot1", "robot2", "robot3")}
+    team = Team(three, step=0.5, state_root=tmp_path)
+    team.inj.publish(["F a", "F b", "F c"], task_id="t1")
+    assert team.run(lambda: all(n.allocation_of("t1") for n in team.nodes.values()), duration=30)
+    a = team.nodes["robot1"].allocation_of("t1")
+    victim = max(a["assignments"], key=lambda r: len(a["assignments"][r]))
+    held = a["assignments"][victim]
+    assert held and not team.nodes[victim].planner.view().prefix_complete
+    team.kill(victim)
+    team.bus.run(duration=0.5)
+    nowhere = {k: None for k in EVERYONE[victim]} | {"": 1}  # nothing feasible from where it is now
+
+    class Planner(TablePlanner):
+        def can_execute(self, tables, subset):  # (as ScenarioPlanner: a behaviour for the set, or nothing to do)
+            return not subset or tables.cost(subset) < float("inf")
+
+    team.planner = lambda rid: Planner(rid, nowhere if rid == victim else three[rid])
+    node = team.start(victim)
+    back = return_id("t1", victim, held)
+    assert team.run(lambda: all(n.allocation_of(back) for n in team.nodes.values()), duration=60), "\n".join(
+        f"{e['sender']} {e['kind']} {e['message'][:150]}" for e in list(team.mon.all_events)[-40:])
+    team.bus.run(duration=3.0)
+    assert [e["details"]["tasks"] for e in team.events("share_resumed") if e["sender"] == victim] == [{"t1": held}]
+    returned = [e for e in team.events("subtask_returned") if e["sender"] == victim]
+    assert len(returned) == 1 and returned[0]["details"]["subtasks"] == held
+    ra = node.allocation_of(back)
+    assert not ra["assignments"].get(victim) and ra["unassigned"] == []
+    assert node.assigned("t1") == [] and not team.events("allocation_unexecutable")
+    assert all(n.order.ledger.task("t1/re-" + victim) is None for n in team.nodes.values())
+    holders = {}
+    for r, n in team.nodes.items():
+        for j in n.assigned(back):
+            holders.setdefault(held[j], []).append(r)
+        for j in n.assigned("t1"):
+            holders.setdefault(j, []).append(r)
+    assert all(len(v) == 1 for v in holders.values()) and set(holders) == {0, 1, 2}, holders

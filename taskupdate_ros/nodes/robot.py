@@ -41,19 +41,9 @@ from taskupdate_ros.consensus import Cancel, ConsensusError, MemoryStorage, Outc
 from taskupdate_ros.errors import MessageError, TaskUpdateError
 from taskupdate_ros.kinds import KINDS
 from taskupdate_ros.modes import DEFAULT_MODE, MODES  # the allocation modes (one definition)
-from taskupdate_ros.nodes import (
-    behaviour_store,
-    body,
-    cancellation,
-    consensus_node,
-    decode_cache,
-    handback,
-    messages,
-    recovery,
-    resume,
-    state,
-)
+from taskupdate_ros.nodes import body, cancellation, consensus_node, decode_cache, handback, messages, recovery, state
 from taskupdate_ros.nodes.admission import AdmissionLimits
+from taskupdate_ros.nodes.behaviour_store import BehaviourStore, open_store
 from taskupdate_ros.nodes.clocks import DEFAULT_BOUND
 from taskupdate_ros.nodes.clocks import describe as describe_skew
 from taskupdate_ros.nodes.context import NodeContext
@@ -63,6 +53,7 @@ from taskupdate_ros.nodes.membership import Membership
 from taskupdate_ros.nodes.planner import Planner
 from taskupdate_ros.nodes.recovery import reallocation_id
 from taskupdate_ros.nodes.reliability import ReliabilityConfig
+from taskupdate_ros.nodes.resume import Resumption
 from taskupdate_ros.nodes.task_runner import TaskRunner
 from taskupdate_ros.nodes.task_state import RobotStatus
 from taskupdate_ros.nodes.tasks import TaskBook, TaskRecord, TaskState
@@ -112,7 +103,7 @@ class RobotNode:
                  step_timeout_factor: float = DEFAULT_STEP_TIMEOUT_FACTOR, nav2_action: str = "",
                  consensus_storage: Storage | None = None, voters: Sequence[str] | None = None,
                  return_factor: float = handback.DEFAULT_RETURN_FACTOR,
-                 behaviour: behaviour_store.BehaviourStore | None = None) -> None:
+                 behaviour: BehaviourStore | None = None) -> None:
         """``wait_at_step``: execute that many steps, then hold (status ``waiting``) until a task arrives, as in
         the paper's scenario where the new task arrives after ``new_task.after_steps`` steps.  The periods
         left ``None`` get the defaults of :meth:`ReliabilityConfig.from_options`.  ``security``: this robot's
@@ -206,8 +197,8 @@ class RobotNode:
         self.step = 0
         self._receivers: dict[str, Callable[[Any], None]] = {}
         self.handback = handback.HandBack(self, return_factor)  # sub-tasks handed back to the team (issue 24)
-        self.resume = resume.Resumption(self, behaviour if behaviour is not None  # (its share after a restart)
-                                        else behaviour_store.open_store(state_dir, self.robot_id))
+        self.resume = Resumption(self, behaviour if behaviour is not None  # (its share after a restart)
+                                 else open_store(state_dir, self.robot_id))
         self.body = body.driver_for(self, executor, step_timeout_factor, nav2_action,  # None: executor sim
                                     self.handback)
         self.topics = {k.name: k.topic_in(namespace) for k in KINDS.team()}

@@ -21,7 +21,10 @@ Liveness (once the faults stopped and the team settled): every task the operator
 rejected (``lost`` otherwise), and every admitted task is allocated on every live robot (``allocated``), a robot
 that restarted after the task's allocation excepted when it never heard of the task; and no operator sub-task is
 held by two live robots (``double``: a re-allocation's sub-task counted as its origin's; a robot that resumed its
-earlier boot's share and a robot it was re-allocated to would be two).
+earlier boot's share and a robot it was re-allocated to would be two); and every sub-task the committed log gives a
+robot is held by a live robot or was finished by some life of its holder (``orphaned``: a whole-team power cut
+whose robots forgot their shares would leave it to nobody; finished: a completed prefix of a behaviour adopted
+at or after it, the protocol's rule).
 """
 
 from __future__ import annotations
@@ -29,6 +32,7 @@ from __future__ import annotations
 import math
 from typing import TYPE_CHECKING, Any
 
+from taskupdate_ros.consensus.ledger import ALLOCATED
 from taskupdate_ros.nodes.tasks import TaskState
 from taskupdate_ros.nodes.team_log import TeamLog
 
@@ -117,6 +121,7 @@ def check_step(w: World) -> None:
             if held and not math.isfinite(rec.tables.cost(held)):
                 violate(w, "feasible", f"{life.robot} holds sub-tasks {held} of {tid}, infeasible by its own tables "
                         f"(allocation from {rec.allocation.get('sender')})")
+        _note_done(w, life)
         for tid, by_robot in node.ledger.revoked.items():
             for robot, subs in by_robot.items():
                 if (tid, robot) in life.revocations_seen or not subs:
@@ -152,7 +157,54 @@ def unsettled(w: World) -> list[tuple[str, str]]:
             if other != f"{life.robot} (life {life.n})":
                 out.append(("double", f"sub-task {key[1]} of {key[0]} is held by {other} and by {life.robot} "
                             f"(life {life.n}) once the team settled"))
+    return out + _orphaned(w, set(holders))
+
+
+def _orphaned(w: World, held: set[tuple[str, int]]) -> list[tuple[str, str]]:
+    """Every sub-task the committed log gives a robot is held by a live robot, or some life finished it."""
+    lives = w.live()
+    if not lives:
+        return []
+    out = []
+    led = max((lf.node.order.ledger for lf in lives), key=lambda led: led.applied)
+    for tid, t in led.tasks.items():
+        if t.status != ALLOCATED or t.alloc is None:
+            continue
+        for j, r in enumerate(t.alloc.alpha):
+            if r is None or j in t.moved or j in t.cancelled:
+                continue
+            key = _ledger_root(led, tid, j)
+            if key not in held and key not in w.done:
+                out.append(("orphaned", f"sub-task {key[1]} of {key[0]} (committed to {r} by {tid}) is held by no "
+                            "live robot and was not finished once the team settled"))
     return out
+
+
+def _note_done(w: World, life: Life) -> None:
+    """What ``life`` finished: a completed prefix meets every share adopted up to its behaviour's task (the
+    protocol's rule, recovery.Ledger.finished_upto), whatever its planner."""
+    node = life.node
+    cur = node.runner.current_task_of_behaviour
+    rec = node.book.get(cur) if cur is not None else None
+    if rec is not None and rec.seq is not None and rec.seq > life.finished_upto and node.planner.view().prefix_complete:
+        life.finished_upto = rec.seq
+    for tid, r in node.book.records.items():
+        if r.allocation is not None and r.seq is not None and r.seq <= life.finished_upto:
+            for j in node.runner.mine(r):
+                w.done.add(_root(node, tid, j))
+    for tid, js in node.cancels.completed.items():  # finite sub-tasks its executed word satisfies for good
+        for j in js:
+            w.done.add(_root(node, tid, j))
+
+
+def _ledger_root(led: Any, tid: str, j: int) -> tuple[str, int]:
+    for _ in range(64):
+        t = led.task(tid)
+        o = t.origin if t is not None else None
+        if o is None or not 0 <= j < len(o.subtasks):
+            break
+        tid, j = o.origin, int(o.subtasks[j])
+    return tid, j
 
 
 def held_subtasks(node: Any) -> set[tuple[str, int]]:

@@ -188,6 +188,7 @@ class Life:
     position: dict[str, int] = field(default_factory=dict)  # task_id -> index among its turn-taken adoptions
     checked_tables: set[str] = field(default_factory=set)
     revocations_seen: set[tuple[str, str]] = field(default_factory=set)
+    finished_upto: int = 0  # the highest seq whose behaviour's prefix this life completed
 
 
 class World:
@@ -222,6 +223,7 @@ class World:
         self.injected: dict[str, float] = {}
         self.lost_events: dict[str, list[float]] = {}  # robot -> times some robot declared it lost / restarted
         self.errors: dict[str, list[str]] = {}  # robot -> its internal error events' messages
+        self.done: set[tuple[str, int]] = set()  # operator sub-tasks some life finished (invariants.held_subtasks)
         self.violations: list[tuple[float, str, str]] = []  # (time, kind, what)
         self.partitions: list[Fault] = []
         self.net_rng = random.Random(f"{seed}/net")

@@ -154,8 +154,9 @@ ROBOT_PARAMS: tuple[ParamSpec, ...] = (
               read_only=True),
     ParamSpec("team", str, "", "the team file: members, roles, public keys (read-only)", read_only=True),
     ParamSpec("state_dir", str, "", "directory where this robot keeps its boot epoch and the newest boot of every "
-              "sender between runs (boot.db, peers.db: a recording of an earlier run is refused); empty: nothing "
-              "kept (read-only)", read_only=True, path=True),
+              "sender between runs (boot.db, peers.db: a recording of an earlier run is refused), its share of the "
+              "team's committed log (consensus.sqlite) and its behaviour state (behaviour.sqlite: after a restart it "
+              "resumes its own sub-tasks); empty: nothing kept (read-only)", read_only=True, path=True),
     ParamSpec("insecure", bool, False, "no signatures: send unsigned, believe everything (interop experiments "
               "only; read-only)", read_only=True),
     ParamSpec("wait_at_step", int, -1, "execute N steps, then hold until a new task arrives; -1: never "

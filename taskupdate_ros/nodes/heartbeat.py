@@ -90,7 +90,7 @@ class Heartbeats:
                     **({"insecure": True} if node.insecure else {}), **node.held.wants_tables(),
                     **({"team_digest": digest} if digest else {}),
                     **(node.body.heartbeat() if node.body is not None else {}),
-                    consensus=node.order.status())
+                    consensus=node.order.status(), **node.resume.heartbeat())
 
     def on_robot_state(self, msg: dict[str, Any], text: str | None) -> None:
         """A heartbeat (the codec lets only robots send robot_state)."""
@@ -129,7 +129,8 @@ class Heartbeats:
         if heard.rejoined:
             node.event("robot_rejoined", f"{rid} is back after being lost", robot=rid)
         elif heard.restarted:
-            node.event("robot_restarted", f"{rid} restarted: its unfinished sub-tasks are re-allocated", robot=rid)
+            node.event("robot_restarted", f"{rid} restarted: " + ("it resumes its earlier boot's share once the log "
+                       "commits it" if msg.get("resume") else "its unfinished sub-tasks are re-allocated"), robot=rid)
         if heard.appeared:
             node._republish(recovery.catch_up(rid, node.book, node.members, KINDS["allocation"].qos.depth))
         if msg["status"] == "replanning" and isinstance(tid, str) and tid not in (msg.get("allocated") or []):

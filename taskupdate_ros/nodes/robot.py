@@ -42,6 +42,7 @@ from taskupdate_ros.kinds import KINDS
 from taskupdate_ros.modes import DEFAULT_MODE, MODES  # the allocation modes (one definition)
 from taskupdate_ros.nodes import body, cancellation, decode_cache, handback, messages, recovery, state
 from taskupdate_ros.nodes.admission import AdmissionLimits
+from taskupdate_ros.nodes.behaviour_store import BehaviourStore, open_store
 from taskupdate_ros.nodes.cancel_inbox import CancelInbox
 from taskupdate_ros.nodes.clocks import DEFAULT_BOUND
 from taskupdate_ros.nodes.context import NodeContext
@@ -54,6 +55,7 @@ from taskupdate_ros.nodes.membership import Membership
 from taskupdate_ros.nodes.planner import Planner
 from taskupdate_ros.nodes.recovery import reallocation_id
 from taskupdate_ros.nodes.reliability import ReliabilityConfig
+from taskupdate_ros.nodes.resume import Resumption
 from taskupdate_ros.nodes.task_ids import TaskIds
 from taskupdate_ros.nodes.task_runner import TaskRunner
 from taskupdate_ros.nodes.task_state import RobotStatus
@@ -79,7 +81,8 @@ class RobotNode:
                  max_clock_offset: float = DEFAULT_BOUND, executor: Any = "sim",
                  step_timeout_factor: float = DEFAULT_STEP_TIMEOUT_FACTOR, nav2_action: str = "",
                  consensus_storage: Storage | None = None, voters: Sequence[str] | None = None,
-                 return_factor: float = handback.DEFAULT_RETURN_FACTOR) -> None:
+                 return_factor: float = handback.DEFAULT_RETURN_FACTOR,
+                 behaviour: BehaviourStore | None = None) -> None:
         """``wait_at_step``: execute that many steps, then hold (status ``waiting``) until a task arrives, as in
         the paper's scenario where the new task arrives after ``new_task.after_steps`` steps.  The periods
         left ``None`` get the defaults of :meth:`ReliabilityConfig.from_options`.  ``security``: this robot's
@@ -98,7 +101,9 @@ class RobotNode:
         consensus.sqlite, or memory without a state_dir; the simulator passes its simulated disks).
         ``voters``: the robots whose majority decides (default: every robot of the team file; ``taskupdate
         robot`` and ``team`` pass the scenario's robots; without a team file, default the planner's ``team``),
-        announced with the team file's digest so robots that count different majorities never decide together."""
+        announced with the team file's digest so robots that count different majorities never decide together.
+        ``behaviour``: where it keeps its behaviour state (default: state_dir's behaviour.sqlite, none without;
+        nodes/resume.py)."""
         if mode not in MODES:
             raise TaskUpdateError(f"unknown allocation mode {mode!r} (choose from {', '.join(MODES)})")
         self.config = ReliabilityConfig.from_options(
@@ -172,6 +177,8 @@ class RobotNode:
         self.runner.may_start = self.order.settled
         self.task_ids = TaskIds(ctx, transport, self.order, self.topics["allocation"])
         self.handback = handback.HandBack(self, return_factor)  # sub-tasks handed back to the team (issue 24)
+        self.resume = Resumption(self, behaviour if behaviour is not None  # (its share after a restart)
+                                 else open_store(state_dir, self.robot_id))
         self.body = body.driver_for(self, executor, step_timeout_factor, nav2_action,  # None: executor sim
                                     self.handback)
         for topic in self.topics.values():
@@ -367,6 +374,7 @@ class RobotNode:
             self._declare_lost()
         self._republish(recovery.due_answers(self.book, self.members, self.t.monotonic()))
         self.order.tick()
+        self.resume.tick()
         self.handback.tick()
         self.runner.retry_pending()
         self.runner.start_next()
@@ -378,6 +386,8 @@ class RobotNode:
         for re in recovery.orphans(self.book, self.members, self.ledger):
             by_robot.setdefault(re.robot, []).append(re)
         for robot, res in by_robot.items():
+            if self.resume.spares(robot):
+                continue  # it resumes (or claims) its earlier boot's share: the log decides (nodes/resume.py)
             boot = self.members.previous_boot(robot) if robot not in self.members.lost else None
             if boot is None:
                 boot = self.members.info(robot).get("boot")

@@ -46,6 +46,8 @@ class TaskRunner:
         self.wait_at_step = wait_at_step  # hold (status "waiting") after that many steps until a task arrives
         self._status = RobotStatus.EXECUTING  # the heartbeat's status: written only through set_status
         self.may_start: Callable[[], bool] = lambda: True  # (the committed log: not while it replays the disk)
+        # sub-tasks of an allocation it has no behaviour for: True if handled (a resumed share: nodes/resume.py)
+        self.on_unexecutable: Callable[[TaskRecord, list[int]], bool] = lambda rec, mine: False
         # tables as computed -> as used and published (cancellation.mask_tables: cancelled sub-tasks infeasible)
         self.adjust_tables: Callable[[TaskRecord, RobotTables], RobotTables] = lambda rec, tables: tables
         self.current_task_of_behaviour: str | None = None
@@ -187,10 +189,15 @@ class TaskRunner:
                 self.event("subtask_over_budget", f"{self.robot_id}: {why}: infeasible for it in {tid}", "warning",
                            task_id=tid, subtask=j, reason=why)
             feasible = [j for j in range(m) if tables.zeta[j]]
-            self.event("tables_ready", f"{self.robot_id} tables ready for {tid} in {rec.compute_seconds:.2f} s: "
-                       f"can do {feasible}", task_id=tid, zeta=list(tables.zeta), costs=tables.costs_json(),
-                       compute_s=round(rec.compute_seconds, 4),
-                       priced_ahead=bool(getattr(tables, "priced_ahead", False)))
+            if rec.resumed is not None:  # (an earlier life's share re-planned from here: never priced again)
+                self.event("share_replanned", f"{self.robot_id} re-planned its resumed sub-tasks {rec.resumed} of "
+                           f"{tid} from where it is, in {rec.compute_seconds:.2f} s", task_id=tid,
+                           assigned=list(rec.resumed), compute_s=round(rec.compute_seconds, 4))
+            else:
+                self.event("tables_ready", f"{self.robot_id} tables ready for {tid} in {rec.compute_seconds:.2f} s: "
+                           f"can do {feasible}", task_id=tid, zeta=list(tables.zeta), costs=tables.costs_json(),
+                           compute_s=round(rec.compute_seconds, 4),
+                           priced_ahead=bool(getattr(tables, "priced_ahead", False)))
         if rec.allocation is not None:
             self._apply_allocation(rec)
             return
@@ -248,6 +255,8 @@ class TaskRunner:
         # state COMPUTING: applied when the tables arrive (_on_tables)
 
     def mine(self, rec: TaskRecord) -> list[int]:
+        if rec.allocation is not None and rec.resumed is not None:  # an earlier life's share, resumed (nodes/resume.py)
+            return sorted(set(rec.resumed) - self.ledger.revoked_from(rec.task_id, self.robot_id))
         if rec.allocation is None or rec.inherited:
             return []
         if rec.inherited is None and self.members.local_stamp(rec.allocation.get("sender"),
@@ -264,10 +273,12 @@ class TaskRunner:
         rec.finish("allocation applied")
         can = getattr(self.planner, "can_execute", None)
         if rec.tables is not None and mine and can is not None and not can(rec.tables, mine):
-            # (adopted before my tables were ready; the robots that checked it had only my signed costs)
-            self.event("allocation_unexecutable", f"{self.robot_id} has no behaviour for sub-tasks {mine} of "
-                       f"{rec.task_id} that the allocation gives it: it keeps its current behaviour", "error",
-                       task_id=rec.task_id, assigned=mine)
+            # (adopted before my tables were ready; the robots that checked it had only my signed costs; or a
+            # resumed share infeasible from where the robot is now: handed back, nodes/resume.py)
+            if not self.on_unexecutable(rec, mine):
+                self.event("allocation_unexecutable", f"{self.robot_id} has no behaviour for sub-tasks {mine} of "
+                           f"{rec.task_id} that the allocation gives it: it keeps its current behaviour", "error",
+                           task_id=rec.task_id, assigned=mine)
         elif rec.tables is not None and self.robot_id in rec.allocation["assignments"]:
             try:
                 self.planner.switch_to(rec.tables, mine, rec.subtasks)

@@ -172,6 +172,7 @@ class TaskRecord:
     reasons: dict[int, str] = field(default_factory=dict)  # sub-task -> why it is infeasible here (over budget)
     inherited: bool | None = None  # its committed allocation came before this process (True), during its life
     # (False), or is judged by the allocation's stamp (None: no committed log, or a snapshot)
+    resumed: list[int] | None = None  # an earlier life's share this process resumed (nodes/resume.py): its sub-tasks
     _state: TaskState = field(default=TaskState.QUEUED, init=False, repr=False)
 
     def __post_init__(self, initial: TaskState) -> None:

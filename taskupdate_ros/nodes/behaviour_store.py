@@ -72,19 +72,19 @@ class BehaviourStore(Protocol):
 
 class MemoryBehaviourStore:
     def __init__(self) -> None:
-        self.state = Saved()
+        self.saved = Saved()
         self.saves = 0
 
     def load(self) -> Saved:
-        return self.state.copy()
+        return self.saved.copy()
 
     def save(self, state: Saved) -> None:
-        self.state = state.copy()
+        self.saved = state.copy()
         self.saves += 1
 
     def clone(self) -> MemoryBehaviourStore:
         other = MemoryBehaviourStore()
-        other.state = self.load()
+        other.saved = self.load()
         return other
 
 

@@ -113,10 +113,9 @@ class Resumption:
             rec = node.book.get(tid)
             if not held or rec is None or rec.allocation is None:
                 continue
-            rec.resumed, rec.inherited = held, False
+            rec.resume_share(held)
             if rec.state == TaskState.DONE and tid != node.book.current and tid not in node.book.queue:
-                rec.state = TaskState.QUEUED  # re-planned from where the robot is now (the runner's queue)
-                rec.tables = None
+                rec.requeue_resumed()  # re-planned from where the robot is now (the runner's queue)
                 node.book.enqueue(tid)
             out.append((tid, held))
         self.resumed = True
@@ -134,7 +133,7 @@ class Resumption:
         node = self.node
         rid = return_id(rec.task_id, node.robot_id, mine)
         reason = "resumed after a restart, infeasible from where the robot is now"
-        rec.resumed = []
+        rec.give_back_share()
         node.event("subtask_returned", f"{node.robot_id} hands its resumed sub-tasks {mine} of {rec.task_id} back to "
                    f"the team ({reason}); re-allocated as {rid} once the team's log commits it", "warning",
                    task_id=rec.task_id, subtasks=mine, reason=reason, return_id=rid, infeasible=True,

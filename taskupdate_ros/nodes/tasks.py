@@ -50,7 +50,7 @@ TRANSITIONS: Mapping[TaskState, frozenset[TaskState]] = MappingProxyType({
     S.QUEUED: frozenset({S.COMPUTING, S.READY, S.DONE, S.REJECTED}),
     S.COMPUTING: frozenset({S.READY, S.QUEUED, S.DONE}),  # queued: set aside for a task whose token travels
     S.READY: frozenset({S.QUEUED, S.DONE}),
-    S.DONE: frozenset(),
+    S.DONE: frozenset(),  # (left only by requeue_resumed: an earlier life's share, re-planned from here)
     S.REJECTED: frozenset(),
 })
 
@@ -266,6 +266,22 @@ class TaskRecord:
     def answer_later(self, robot: str, when: float | None) -> None:
         """Send ``robot`` the allocation at ``when`` if it still lacks it (None: answered)."""
         self.answered[robot] = when
+
+    def resume_share(self, held: list[int]) -> None:
+        """An earlier life's share of this task that this process resumes (nodes/resume.py): ``held``, its
+        sub-tasks not yet satisfied; it was committed before this process, but this life executes it."""
+        self.resumed, self.inherited = list(held), False
+
+    def requeue_resumed(self) -> None:
+        """A resumed share of a task already done here: queued again, to be re-planned from where the robot is."""
+        if self.resumed is None or self._state is not TaskState.DONE:
+            raise TaskStateError(f"task {self.task_id}: {self._state} requeued without a resumed share")
+        self._state = TaskState.QUEUED  # the one way out of a final state, not in TRANSITIONS: no other method
+        self.tables = None             # may leave DONE
+
+    def give_back_share(self) -> None:
+        """The resumed share is handed back to the team (infeasible from here): this life holds none of it."""
+        self.resumed = []
 
     def finish(self, why: str = "done") -> None:
         """Nothing more to decide here: allocated (applied, or nothing for this robot)."""

@@ -74,6 +74,22 @@ def test_the_transition_table():
     assert {b for nxt in TRANSITIONS.values() for b in nxt} <= targets
 
 
+def test_only_a_resumed_share_leaves_done():
+    """A task done here whose share an earlier life held is queued again to be re-planned (nodes/resume.py);
+    without a resumed share, or from another state, it is refused."""
+    r = rec(state=S.DONE)
+    with pytest.raises(TaskStateError, match="requeued without a resumed share"):
+        r.requeue_resumed()
+    r.resume_share([0, 2])
+    assert r.resumed == [0, 2] and r.inherited is False
+    r.requeue_resumed()
+    assert r.state is S.QUEUED and r.tables is None
+    with pytest.raises(TaskStateError):
+        r.requeue_resumed()  # (queued now)
+    r.give_back_share()
+    assert r.resumed == []
+
+
 def test_state_is_read_only():
     r = rec()
     with pytest.raises(AttributeError):

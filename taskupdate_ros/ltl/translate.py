@@ -11,6 +11,9 @@ Built-in backend (``backend="builtin"``, :func:`translate_builtin`), one module 
 4. **Reductions** of the Büchi automaton: removal of unreachable and dead states and the bisimulation
    quotient (:mod:`.reduce`), then, when letters can be enumerated, the direct-simulation reductions
    (:mod:`.simulation`, guards minimized by :mod:`.boolmin`) and a second trim.
+5. For small automata over few atoms (after the minimal WDBA of :mod:`.wdba` for obligations): the
+   reductions checked by language containment against the automaton of the negated formula
+   (:mod:`.containment`): the powerset candidate of a nondeterministic automaton, then state merging.
 
 All quotients go through :mod:`.quotient`.  Label convention (docs/ARCHITECTURE.md, decision 1): a
 run on ``w0 w1 ...`` is ``z0 -w0-> z1 -w1-> ...``: the guards of the edges leaving the initial state
@@ -27,6 +30,8 @@ from types import ModuleType
 
 from ..errors import InputError, InputTypeError
 from .buchi import Buchi
+from .containment import ATOMS_MAX as CONTAINMENT_ATOMS_MAX
+from .containment import MERGE_STATES_MAX, merge_states, powerset_dba
 from .degeneralize import degeneralize
 from .formula import Formula, Not
 from .parser import parse
@@ -87,12 +92,38 @@ def _translate_spot(spot: ModuleType, f: Formula) -> Buchi:  # pragma: no cover 
 def translate_builtin(f: Formula) -> Buchi:
     """The built-in translator (see the module docstring)."""
     b = _pipeline(f)
+    negations: list[Buchi] = []
+
+    def negation() -> Buchi:  # the automaton of !f, built once and only when a stage needs it
+        if not negations:
+            negations.append(_pipeline(Not(f)))
+        return negations[0]
+
     if len(b.atoms) <= WDBA_ATOMS_MAX and (b.num_states > 1 or not b.is_deterministic()):
         pref = _preference(b)
-        w = minimize_wdba(b, lambda: _pipeline(Not(f)), lambda w: _preference(w) < pref)
+        w = minimize_wdba(b, negation, lambda w: _preference(w) < pref)
         if w is not None:
             b = w
+    if 1 < b.num_states <= MERGE_STATES_MAX and len(b.atoms) <= CONTAINMENT_ATOMS_MAX:
+        b = _containment_reduce(b, negation())
     b.formula = str(f)
+    return b
+
+
+def _containment_reduce(b: Buchi, neg: Buchi) -> Buchi:
+    """Stage 5 (:mod:`.containment`): the powerset candidate (for a nondeterministic ``b``), then state
+    merging, each checked against the automaton ``neg`` of the negation and kept when preferred."""
+    if not b.is_deterministic():
+        d = powerset_dba(b, neg)
+        if d is not None:
+            d = _reduce(trim(d))
+            if _preference(d) < _preference(b):
+                b = d
+    m = merge_states(b, neg)
+    if m is not b:
+        m = _reduce(trim(m))
+        if _preference(m) < _preference(b):
+            b = m
     return b
 
 

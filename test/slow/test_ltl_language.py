@@ -24,11 +24,13 @@ from test_ltl_corpus import FILES, rows
 from taskupdate_ros.graph import strongly_connected_components
 from taskupdate_ros.ltl import parse, translate
 from taskupdate_ros.ltl.buchi import Buchi
+from taskupdate_ros.ltl.containment import MERGE_STATES_MAX, merge_states, powerset_dba
 from taskupdate_ros.ltl.degeneralize import degeneralize
 from taskupdate_ros.ltl.formula import Formula, Not
 from taskupdate_ros.ltl.reduce import trim
 from taskupdate_ros.ltl.rewrite import nnf
 from taskupdate_ros.ltl.tableau import tableau
+from taskupdate_ros.ltl.translate import _pipeline
 
 ATOMS = 4
 STRIDE = {"patterns.tsv": 1, "random.tsv": 3}
@@ -105,6 +107,44 @@ def test_automata_of_the_corpus_have_the_formulas_language(name):
     # the checks really ran on most rows (so this test cannot pass vacuously)
     assert checked >= {"patterns.tsv": 300, "random.tsv": 550}[name], checked
     assert complete >= checked // 2, (complete, checked)
+
+
+@pytest.mark.parametrize("name", FILES)
+def test_containment_stages_keep_the_language(name):
+    """The stages of ltl.containment on their own, on the automata of the pipeline (the translator
+    keeps their results only where preferred, so the test above does not see every one): the powerset candidate
+    (deterministic) exactly in both directions; the merged automaton accepts no word of the negation (it
+    contains the automaton it merges by construction: each of its runs maps to one), and where it is
+    deterministic it accepts every word of the formula."""
+    powersets = merges = 0
+    for line, r in list(enumerate(rows(name), 2))[::STRIDE[name]]:
+        f = parse(r["spot"])
+        atoms = sorted(f.atoms())
+        if len(atoms) > ATOMS:
+            continue
+        b, neg = _pipeline(f), _pipeline(Not(f))
+        if b.num_states > MERGE_STATES_MAX:
+            continue
+        ref_pos, ref_neg = reference(f), reference(Not(f))
+        if max(ref_pos.num_states, ref_neg.num_states) > REFERENCE_MAX:
+            continue
+        sigma = letters(atoms)
+        d = powerset_dba(b, neg) if not b.is_deterministic() else None
+        if d is not None:
+            assert d.is_deterministic()
+            assert not product_has_accepting_cycle(d, ref_neg, sigma), f"{name}:{line}: powerset accepts a word of !f"
+            assert not product_has_accepting_cycle(ref_pos, d, sigma, b_avoid=True), \
+                f"{name}:{line}: powerset rejects a word of f"
+            powersets += 1
+        m = merge_states(b, neg)
+        if m is not b:
+            assert m.num_states < b.num_states
+            assert not product_has_accepting_cycle(m, ref_neg, sigma), f"{name}:{line}: merged accepts a word of !f"
+            if m.is_deterministic():
+                assert not product_has_accepting_cycle(ref_pos, m, sigma, b_avoid=True), \
+                    f"{name}:{line}: merged rejects a word of f"
+            merges += 1
+    assert powersets >= 20 and merges >= 20, (powersets, merges)  # the stages really ran
 
 
 def test_the_products_find_a_wrong_automaton():

@@ -150,7 +150,7 @@ def test_temporal_reduce_rules(text, reduced):
 
 @pytest.mark.parametrize("text, states", [
     ("G(p0 -> G(p1 -> F p2))", 3),  # degeneralization counts the marks of the edge entering an SCC (was 4)
-    ("GF p0 -> GF p1", 4),  # lift_suspended: F(G !p0 | GF p1) waits in one state (was 5)
+    ("GF p0 -> GF p1", 3),  # lift_suspended: F(G !p0 | GF p1) waits in one state (was 5), merge_states (was 4)
     ("!(GF p0 <-> GF p1)", 5),  # e1 | e2 = F(e1 | e2) (was 7)
     ("!(G p2 | G p0 | (G(p0 | GF p1) & G(p2 | GF !p1)))", 6),  # absorption (was 11)
     ("G(p0 -> (!p1 U (p1 U (!p1 U (p1 U (p1 & p2))))))", 5),  # relax_acceptance (was 6)

@@ -1,0 +1,308 @@
+"""Reductions checked by language containment against an automaton of the negated formula.
+
+Both build a candidate automaton whose language *contains* the language of the automaton ``b`` of a
+formula ``f`` by construction, and keep it only when it accepts no word of ``!f``: the product of the
+candidate with an automaton ``neg`` of ``!f`` has no accepting cycle.  Then ``L(b) ⊆ L(candidate) ⊆ L(f) =
+L(b)``: the language is exact whatever the candidate's shape (Spot checks its powerset determinization the
+same way).  The check is as sound as ``neg``, which the translator builds for the WDBA check already.
+
+* :func:`powerset_dba`: the subset construction of ``b``, a subset accepting when it holds an accepting
+  state of ``b``.  Every accepting run of ``b`` lies inside the subsets' run, so the candidate contains
+  ``L(b)``; where ``f``'s language is recognized by such a deterministic automaton (response chains under
+  ``G`` with ``X``: ``G((p0 & XFp1) -> XF(p1 & Fp2))``, 4 states where the tableau has 7), the result is
+  deterministic.
+* :func:`merge_states`: merge two states into one (edges into either go to the merged state, which has
+  the edges of both and is accepting when either is): every run of ``b`` is a run of the merged automaton,
+  so it contains ``L(b)``; pairs are tried once each, in order, and each merge that passes the check is kept.  This
+  is language-containment-based state merging: it joins states that no simulation relates
+  (``G(p0 -> Fp1) & ((Xp0 U p1) | !X(p0 U (p0 & p1)))``: 2 states, was 6).
+
+Letters are enumerated (small alphabets only).  Each call has a work budget: the product nodes times the
+letters explored by its checks (``WORK_MAX``).  At the budget the stage stops, keeps the merges done so far
+(the powerset candidate is given up) and logs one debug line naming the formula and the budget.
+"""
+
+from __future__ import annotations
+
+import logging
+from collections.abc import Callable
+
+from taskupdate_ros.graph import strongly_connected_components
+
+from .boolmin import letters_mask, mask_to_guard
+from .buchi import Buchi, Guard
+
+log = logging.getLogger("taskupdate_ros.ltl")
+
+ATOMS_MAX = 6  # letters = 2**atoms over the union of both automata's atoms
+POWERSET_MAX = 128  # subsets of the powerset candidate
+MERGE_STATES_MAX = 32  # states of an automaton whose pairs of states are tried
+WORK_MAX = 400_000  # product nodes * letters explored by the checks of one call
+
+
+class _Work:
+    """The work budget of one call: product nodes times letters."""
+
+    def __init__(self, limit: int) -> None:
+        self.left = limit
+
+    def spend(self, amount: int) -> bool:
+        self.left -= amount
+        return self.left >= 0
+
+
+def _union_atoms(b: Buchi, neg: Buchi) -> tuple[str, ...] | None:
+    union = tuple(sorted(set(b.atoms) | set(neg.atoms)))
+    return union if len(union) <= ATOMS_MAX else None
+
+
+def _tables(b: Buchi, atoms: tuple[str, ...]) -> list[list[int]]:
+    """``succ[z][letter]``: the successors of ``z`` on ``letter`` (over ``atoms``, a superset of ``b``'s)
+    as a bit mask of states."""
+    nl = 1 << len(atoms)
+    out = []
+    for row in b.edges:
+        s = [0] * nl
+        for g, t in row:
+            m = letters_mask(g, atoms)
+            while m:
+                low = m & -m
+                s[low.bit_length() - 1] |= 1 << t
+                m ^= low
+        out.append(s)
+    return out
+
+
+def _bits(x: int) -> list[int]:
+    out = []
+    while x:
+        low = x & -x
+        out.append(low.bit_length() - 1)
+        x ^= low
+    return out
+
+
+Lasso = tuple[list[int], list[int]]  # a word prefix · cycle^ω, letters over the union of the atoms
+
+
+def _accepts_none(succ: list[list[int]], init: int, acc: set[int], neg_succ: list[list[int]], neg_init: int,
+                  neg_acc: frozenset[int], work: _Work) -> bool | Lasso | None:
+    """Is the product of the candidate (``succ``, ``init``, ``acc``) with ``neg`` free of accepting cycles
+    (the candidate accepts no word of the negation)?  ``True``, or a word accepted by both (a lasso),
+    or ``None``: the budget ran out."""
+    nl = len(succ[init])
+    start = (init, neg_init)
+    graph: dict[tuple[int, int], dict[tuple[int, int], int]] = {}  # node -> successor -> a letter
+    parent: dict[tuple[int, int], tuple[tuple[int, int], int] | None] = {start: None}
+    stack = [start]
+    while stack:
+        node = stack.pop()
+        if not work.spend(nl):
+            return None
+        x, y = node
+        out: dict[tuple[int, int], int] = {}
+        sx, sy = succ[x], neg_succ[y]
+        for letter in range(nl):
+            xs, ys = sx[letter], sy[letter]
+            if xs and ys:
+                for x2 in _bits(xs):
+                    for y2 in _bits(ys):
+                        out.setdefault((x2, y2), letter)
+        graph[node] = out
+        for m, letter in out.items():
+            if m not in parent:
+                parent[m] = (node, letter)
+                stack.append(m)
+    for comp in strongly_connected_components(list(graph), {v: list(e) for v, e in graph.items()}):
+        if len(comp) == 1 and comp[0] not in graph[comp[0]]:
+            continue
+        anchors = [v for v in comp if v[0] in acc]
+        if anchors and any(v[1] in neg_acc for v in comp):
+            return _lasso(graph, parent, set(comp), anchors[0], neg_acc)
+    return True
+
+
+def _path(graph: dict[tuple[int, int], dict[tuple[int, int], int]], inside: set[tuple[int, int]],
+          src: tuple[int, int], goal: Callable[[tuple[int, int]], bool]) -> tuple[list[int], tuple[int, int]]:
+    """Letters of a shortest non-empty path inside ``inside`` from ``src`` to a node for which ``goal`` holds."""
+    back: dict[tuple[int, int], tuple[tuple[int, int], int]] = {}
+    frontier = [src]
+    while frontier:
+        nxt = []
+        for v in frontier:
+            for w, letter in graph[v].items():
+                if w in inside and w not in back:
+                    back[w] = (v, letter)
+                    if goal(w):
+                        letters = []
+                        u = w
+                        while True:  # back to src (which may itself be in ``back`` when w == src)
+                            u, lt = back[u]
+                            letters.append(lt)
+                            if u == src:
+                                return letters[::-1], w
+                    nxt.append(w)
+        frontier = nxt
+    raise AssertionError("no path inside a strongly connected component")  # pragma: no cover
+
+
+def _lasso(graph: dict[tuple[int, int], dict[tuple[int, int], int]],
+           parent: dict[tuple[int, int], tuple[tuple[int, int], int] | None], comp: set[tuple[int, int]],
+           anchor: tuple[int, int], neg_acc: frozenset[int]) -> Lasso:
+    """A word of both automata: the letters to ``anchor`` (accepting on the candidate's side), then a cycle
+    through a node accepting on the negation's side and back to ``anchor``."""
+    prefix = []
+    v = anchor
+    while (pv := parent[v]) is not None:
+        v, letter = pv
+        prefix.append(letter)
+    prefix.reverse()
+    if anchor[1] in neg_acc:
+        to_neg: list[int] = []
+        mid = anchor
+    else:
+        to_neg, mid = _path(graph, comp, anchor, lambda w: w[1] in neg_acc)
+    back, _ = _path(graph, comp, mid, lambda w: w == anchor)
+    return prefix, to_neg + back
+
+
+def _accepts_lasso(succ: list[list[int]], init: int, acc: set[int], word: Lasso) -> bool:
+    """Does the candidate accept ``prefix · cycle^ω``?  (An accepting node on a cycle of the run graph.)"""
+    prefix, cycle = word
+    letters = prefix + cycle
+    n, loop = len(letters), len(prefix)
+    start = (init, 0)
+    graph: dict[tuple[int, int], list[tuple[int, int]]] = {}
+    seen = {start}
+    stack = [start]
+    while stack:
+        node = stack.pop()
+        x, i = node
+        j = i + 1 if i + 1 < n else loop
+        out = [(x2, j) for x2 in _bits(succ[x][letters[i]])]
+        graph[node] = out
+        for m in out:
+            if m not in seen:
+                seen.add(m)
+                stack.append(m)
+    for comp in strongly_connected_components(list(graph), graph):
+        if (len(comp) > 1 or comp[0] in graph[comp[0]]) and any(x in acc for x, _ in comp):
+            return True
+    return False
+
+
+def _to_buchi(succ: list[list[int]], keep: list[int], init: int, acc: set[int], union: tuple[str, ...],
+              atoms: tuple[str, ...], formula: str | None) -> Buchi:
+    """The automaton of the tables over ``atoms`` (a subset of ``union``: the letters with the other atoms
+    false), states ``keep`` renumbered with ``init`` first."""
+    pos = {a: i for i, a in enumerate(union)}
+    lift = [sum(1 << pos[a] for j, a in enumerate(atoms) if letter >> j & 1) for letter in range(1 << len(atoms))]
+    order = [init] + [q for q in keep if q != init]
+    num = {q: i for i, q in enumerate(order)}
+    edges: list[list[tuple[Guard, int]]] = []
+    for q in order:
+        by_target: dict[int, int] = {}
+        for letter, u in enumerate(lift):
+            for t in _bits(succ[q][u]):
+                by_target[num[t]] = by_target.get(num[t], 0) | 1 << letter
+        edges.append([(mask_to_guard(m, atoms), t) for t, m in sorted(by_target.items())])
+    return Buchi(atoms, len(order), 0, frozenset(num[q] for q in acc), edges, formula, None)
+
+
+def powerset_dba(b: Buchi, neg: Buchi, work_max: int = WORK_MAX) -> Buchi | None:
+    """The powerset candidate of the module docstring when it has ``b``'s language, else ``None`` (also
+    beyond the limits).  The result is deterministic (not complete: the empty subset is left out)."""
+    union = _union_atoms(b, neg)
+    if union is None:
+        return None
+    succ = _tables(b, union)
+    nl = 1 << len(union)
+    start = 1 << b.initial
+    ids = {start: 0}
+    subsets = [start]
+    delta: list[list[int]] = []
+    i = 0
+    while i < len(subsets):
+        row = []
+        members = _bits(subsets[i])
+        for letter in range(nl):
+            t = 0
+            for z in members:
+                t |= succ[z][letter]
+            if not t:
+                row.append(0)
+                continue
+            j = ids.get(t)
+            if j is None:
+                if len(subsets) >= POWERSET_MAX:
+                    return None
+                j = ids[t] = len(subsets)
+                subsets.append(t)
+            row.append(1 << j)
+        delta.append(row)
+        i += 1
+    acc_mask = sum(1 << z for z in b.accepting)
+    acc = {j for j, s in enumerate(subsets) if s & acc_mask}
+    ok = _accepts_none(delta, 0, acc, _tables(neg, union), neg.initial, neg.accepting, _Work(work_max))
+    if ok is None:
+        log.debug("powerset_dba(%s): gave up at its budget of %d product steps", b.formula, work_max)
+    if ok is not True:
+        return None
+    return _to_buchi(delta, list(range(len(subsets))), 0, acc, union, b.atoms, b.formula)
+
+
+def merge_states(b: Buchi, neg: Buchi, work_max: int = WORK_MAX) -> Buchi:
+    """``b`` with the merges of the module docstring applied (``b`` itself when none passes or beyond the
+    limits).  Pairs ``(q, p)``, ``q < p``, are tried once each in order of ``p`` then ``q``; once ``p`` is
+    merged into some ``q`` the scan goes on with ``p + 1``."""
+    n = b.num_states
+    union = _union_atoms(b, neg)
+    if union is None or n <= 1 or n > MERGE_STATES_MAX:
+        return b
+    succ = _tables(b, union)
+    neg_succ = _tables(neg, union)
+    acc = set(b.accepting)
+    init = b.initial
+    alive = list(range(n))
+    work = _Work(work_max)
+    merged = 0
+    words: list[Lasso] = []  # words of the negation found by failed checks: tried first on later candidates
+    for p in range(1, n):
+        for q in alive:
+            if q >= p:
+                break
+            bp, bq = 1 << p, 1 << q
+            cand = [[(m & ~bp) | bq if m & bp else m for m in row] for row in succ]
+            cand[q] = [x | y for x, y in zip(cand[q], cand[p], strict=True)]
+            cand[p] = [0] * len(cand[p])
+            cacc = acc - {p} | ({q} if p in acc else set())
+            cinit = q if init == p else init
+            hit = next((i for i, w in enumerate(words) if work.spend(len(w[0]) + len(w[1]))
+                        and _accepts_lasso(cand, cinit, cacc, w)), None)
+            if hit is not None:  # refused by a known word (moved to the front: it may refuse the next one too)
+                words.insert(0, words.pop(hit))
+                continue
+            ok = _accepts_none(cand, cinit, cacc, neg_succ, neg.initial, neg.accepting, work)
+            if isinstance(ok, tuple):
+                words.append(ok)
+                continue
+            if ok is None:
+                log.debug("merge_states(%s): stopped at its budget of %d product steps after %d merges",
+                          b.formula, work_max, merged)
+                return _result(b, succ, alive, init, acc, union, merged)
+            if ok is True:
+                succ, acc, init = cand, cacc, cinit
+                alive.remove(p)
+                merged += 1
+                break
+    return _result(b, succ, alive, init, acc, union, merged)
+
+
+def _result(b: Buchi, succ: list[list[int]], alive: list[int], init: int, acc: set[int], union: tuple[str, ...],
+            merged: int) -> Buchi:
+    if not merged:
+        return b
+    return _to_buchi(succ, alive, init, acc, union, b.atoms, b.formula)
+
+
+__all__ = ["merge_states", "powerset_dba"]

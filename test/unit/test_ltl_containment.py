@@ -1,0 +1,92 @@
+"""The reductions checked by language containment (taskupdate_ros.ltl.containment): the powerset candidate and
+state merging, each result checked on every lasso up to 2 + 2 letters against the direct semantics, the checks
+shown to refuse a wrong candidate, and the work budget shown to stop a stage."""
+
+from __future__ import annotations
+
+import logging
+
+import pytest
+from helpers.lassos import all_lassos
+
+from taskupdate_ros.ltl import holds, parse, translate
+from taskupdate_ros.ltl.containment import merge_states, powerset_dba
+from taskupdate_ros.ltl.formula import Not
+from taskupdate_ros.ltl.translate import _pipeline
+
+
+def automata(text: str):
+    f = parse(text)
+    return f, _pipeline(f), _pipeline(Not(f))
+
+
+def same_language_on_lassos(b, f) -> None:
+    atoms = sorted(f.atoms())
+    for u, v in all_lassos(atoms, 2, 2):
+        assert b.accepts_lasso(u, v) == holds(f, u, v), (str(f), u, v)
+
+
+@pytest.mark.parametrize("text, states", [
+    ("G((p0 & XFp1) -> XF(p1 & Fp2))", 4),  # corpus patterns.tsv row 82: Spot's 4-state DBA (the tableau: 7)
+    ("G(p0 -> Fp1) & ((Xp0 U p1) | !X(p0 U (p0 & p1)))", 4),  # row 160 (merging then gets 2)
+])
+def test_powerset_candidate_is_a_deterministic_automaton_of_the_language(text, states):
+    f, b, neg = automata(text)
+    assert not b.is_deterministic() and b.num_states > states
+    d = powerset_dba(b, neg)
+    assert d is not None and d.is_deterministic()
+    from taskupdate_ros.ltl.translate import _reduce
+
+    assert _reduce(d).num_states == states
+    same_language_on_lassos(d, f)
+
+
+@pytest.mark.parametrize("text", ["FG a", "FG a | GF b", "(GF a | FG b) & GF c"])
+def test_powerset_candidate_is_refused_where_it_accepts_more(text):
+    """For FG a the subsets {wait} and {wait, G a} alternate on a and !a: the candidate would accept GF a too."""
+    f, b, neg = automata(text)
+    assert powerset_dba(b, neg) is None
+
+
+def test_merging_joins_states_no_simulation_relates():
+    f, b, neg = automata("G(p0 -> Fp1) & ((Xp0 U p1) | !X(p0 U (p0 & p1)))")  # row 160: Spot has 2 states
+    m = merge_states(b, neg)
+    assert m.num_states == 2 < b.num_states
+    same_language_on_lassos(m, f)
+    assert translate(f, backend="builtin").num_states == 2
+
+
+@pytest.mark.parametrize("text, states", [("a U b", 2), ("F a & F b", 4), ("GF a & GF b", 3), ("a U (b U c)", 3)])
+def test_merging_keeps_states_whose_merge_would_change_the_language(text, states):
+    f, b, neg = automata(text)
+    assert b.num_states == states
+    m = merge_states(b, neg)
+    assert m.num_states == states
+    same_language_on_lassos(m, f)
+
+
+def test_stages_stop_at_their_work_budget_with_a_log_line(caplog):
+    f, b, neg = automata("G(p0 -> Fp1) & ((Xp0 U p1) | !X(p0 U (p0 & p1)))")
+    with caplog.at_level(logging.DEBUG, logger="taskupdate_ros.ltl"):
+        assert merge_states(b, neg, work_max=10) is b
+        assert powerset_dba(b, neg, work_max=10) is None
+    messages = [r.getMessage() for r in caplog.records]
+    assert any("merge_states" in m and "budget of 10 product steps" in m for m in messages), messages
+    assert any("powerset_dba" in m and "budget of 10 product steps" in m for m in messages), messages
+
+
+def test_a_refused_check_names_a_word_of_both_automata():
+    """The word a failed check returns (tried first on later candidates) is accepted by the candidate and by the
+    automaton of the negation: here GF a's automaton against F G !a's."""
+    from taskupdate_ros.ltl.containment import _accepts_lasso, _accepts_none, _tables, _Work
+
+    gf, fg = translate("GF a", backend="builtin"), translate("FG !a", backend="builtin")
+    bigger = merge_states(gf, fg)  # nothing to merge: GF a and FG !a share no word
+    assert bigger is gf
+    atoms = ("a",)
+    merged = [[row[0] | row[1], row[0] | row[1]] for row in _tables(gf, atoms)]  # every letter everywhere
+    word = _accepts_none(merged, gf.initial, set(gf.accepting), _tables(fg, atoms), fg.initial, fg.accepting,
+                         _Work(10_000))
+    assert isinstance(word, tuple) and _accepts_lasso(merged, gf.initial, set(gf.accepting), word)
+    prefix, cycle = ([frozenset({"a"}) if letter else frozenset() for letter in part] for part in word)
+    assert cycle and fg.accepts_lasso(prefix, cycle) and holds(parse("FG !a"), prefix, cycle)

@@ -36,7 +36,7 @@ log = logging.getLogger("taskupdate_ros.ltl")
 
 ATOMS_MAX = 6  # letters = 2**atoms over the union of both automata's atoms
 POWERSET_MAX = 128  # subsets of the powerset candidate
-MERGE_STATES_MAX = 32  # states of an automaton whose pairs of states are tried
+MERGE_STATES_MAX = 64  # states of an automaton whose pairs of states are tried
 WORK_MAX = 400_000  # product nodes * letters explored by the checks of one call
 
 
@@ -83,31 +83,41 @@ def _bits(x: int) -> list[int]:
 
 
 Lasso = tuple[list[int], list[int]]  # a word prefix · cycle^ω, letters over the union of the atoms
+Edges = list[list[tuple[int, int]]]  # per state: (set of letters as a mask, target), one edge per target
 
 
-def _accepts_none(succ: list[list[int]], init: int, acc: set[int], neg_succ: list[list[int]], neg_init: int,
+def _edges(tables: list[list[int]]) -> Edges:
+    """Per-letter successor masks to one (letters, target) edge per target."""
+    out = []
+    for row in tables:
+        by_target: dict[int, int] = {}
+        for letter, ts in enumerate(row):
+            for t in _bits(ts):
+                by_target[t] = by_target.get(t, 0) | 1 << letter
+        out.append([(m, t) for t, m in sorted(by_target.items())])
+    return out
+
+
+def _accepts_none(edges: Edges, init: int, acc: set[int], neg_edges: Edges, neg_init: int,
                   neg_acc: frozenset[int], work: _Work) -> bool | Lasso | None:
-    """Is the product of the candidate (``succ``, ``init``, ``acc``) with ``neg`` free of accepting cycles
+    """Is the product of the candidate (``edges``, ``init``, ``acc``) with ``neg`` free of accepting cycles
     (the candidate accepts no word of the negation)?  ``True``, or a word accepted by both (a lasso),
-    or ``None``: the budget ran out."""
-    nl = len(succ[init])
+    or ``None``: the budget (pairs of edges examined) ran out."""
     start = (init, neg_init)
     graph: dict[tuple[int, int], dict[tuple[int, int], int]] = {}  # node -> successor -> a letter
     parent: dict[tuple[int, int], tuple[tuple[int, int], int] | None] = {start: None}
     stack = [start]
     while stack:
         node = stack.pop()
-        if not work.spend(nl):
+        ex, ey = edges[node[0]], neg_edges[node[1]]
+        if not work.spend(len(ex) * len(ey) + 1):
             return None
-        x, y = node
         out: dict[tuple[int, int], int] = {}
-        sx, sy = succ[x], neg_succ[y]
-        for letter in range(nl):
-            xs, ys = sx[letter], sy[letter]
-            if xs and ys:
-                for x2 in _bits(xs):
-                    for y2 in _bits(ys):
-                        out.setdefault((x2, y2), letter)
+        for mx, x2 in ex:
+            for my, y2 in ey:
+                both = mx & my
+                if both and (x2, y2) not in out:
+                    out[(x2, y2)] = (both & -both).bit_length() - 1
         graph[node] = out
         for m, letter in out.items():
             if m not in parent:
@@ -166,7 +176,7 @@ def _lasso(graph: dict[tuple[int, int], dict[tuple[int, int], int]],
     return prefix, to_neg + back
 
 
-def _accepts_lasso(succ: list[list[int]], init: int, acc: set[int], word: Lasso) -> bool:
+def _accepts_lasso(edges: Edges, init: int, acc: set[int], word: Lasso) -> bool:
     """Does the candidate accept ``prefix · cycle^ω``?  (An accepting node on a cycle of the run graph.)"""
     prefix, cycle = word
     letters = prefix + cycle
@@ -179,7 +189,8 @@ def _accepts_lasso(succ: list[list[int]], init: int, acc: set[int], word: Lasso)
         node = stack.pop()
         x, i = node
         j = i + 1 if i + 1 < n else loop
-        out = [(x2, j) for x2 in _bits(succ[x][letters[i]])]
+        letter = letters[i]
+        out = [(x2, j) for m, x2 in edges[x] if m >> letter & 1]
         graph[node] = out
         for m in out:
             if m not in seen:
@@ -191,22 +202,23 @@ def _accepts_lasso(succ: list[list[int]], init: int, acc: set[int], word: Lasso)
     return False
 
 
-def _to_buchi(succ: list[list[int]], keep: list[int], init: int, acc: set[int], union: tuple[str, ...],
+def _to_buchi(edges: Edges, keep: list[int], init: int, acc: set[int], union: tuple[str, ...],
               atoms: tuple[str, ...], formula: str | None) -> Buchi:
-    """The automaton of the tables over ``atoms`` (a subset of ``union``: the letters with the other atoms
+    """The automaton of the edges over ``atoms`` (a subset of ``union``: the letters with the other atoms
     false), states ``keep`` renumbered with ``init`` first."""
     pos = {a: i for i, a in enumerate(union)}
     lift = [sum(1 << pos[a] for j, a in enumerate(atoms) if letter >> j & 1) for letter in range(1 << len(atoms))]
     order = [init] + [q for q in keep if q != init]
     num = {q: i for i, q in enumerate(order)}
-    edges: list[list[tuple[Guard, int]]] = []
+    out: list[list[tuple[Guard, int]]] = []
     for q in order:
-        by_target: dict[int, int] = {}
-        for letter, u in enumerate(lift):
-            for t in _bits(succ[q][u]):
-                by_target[num[t]] = by_target.get(num[t], 0) | 1 << letter
-        edges.append([(mask_to_guard(m, atoms), t) for t, m in sorted(by_target.items())])
-    return Buchi(atoms, len(order), 0, frozenset(num[q] for q in acc), edges, formula, None)
+        row = []
+        for m, t in edges[q]:
+            projected = sum(1 << letter for letter, u in enumerate(lift) if m >> u & 1)
+            if projected:
+                row.append((num[t], projected))
+        out.append([(mask_to_guard(m, atoms), t) for t, m in sorted(row)])
+    return Buchi(atoms, len(order), 0, frozenset(num[q] for q in acc), out, formula, None)
 
 
 def powerset_dba(b: Buchi, neg: Buchi, work_max: int = WORK_MAX) -> Buchi | None:
@@ -243,12 +255,13 @@ def powerset_dba(b: Buchi, neg: Buchi, work_max: int = WORK_MAX) -> Buchi | None
         i += 1
     acc_mask = sum(1 << z for z in b.accepting)
     acc = {j for j, s in enumerate(subsets) if s & acc_mask}
-    ok = _accepts_none(delta, 0, acc, _tables(neg, union), neg.initial, neg.accepting, _Work(work_max))
+    dedges = _edges(delta)
+    ok = _accepts_none(dedges, 0, acc, _edges(_tables(neg, union)), neg.initial, neg.accepting, _Work(work_max))
     if ok is None:
         log.debug("powerset_dba(%s): gave up at its budget of %d product steps", b.formula, work_max)
     if ok is not True:
         return None
-    return _to_buchi(delta, list(range(len(subsets))), 0, acc, union, b.atoms, b.formula)
+    return _to_buchi(dedges, list(range(len(subsets))), 0, acc, union, b.atoms, b.formula)
 
 
 def merge_states(b: Buchi, neg: Buchi, work_max: int = WORK_MAX) -> Buchi:
@@ -259,8 +272,8 @@ def merge_states(b: Buchi, neg: Buchi, work_max: int = WORK_MAX) -> Buchi:
     union = _union_atoms(b, neg)
     if union is None or n <= 1 or n > MERGE_STATES_MAX:
         return b
-    succ = _tables(b, union)
-    neg_succ = _tables(neg, union)
+    edges = _edges(_tables(b, union))
+    neg_edges = _edges(_tables(neg, union))
     acc = set(b.accepting)
     init = b.initial
     alive = list(range(n))
@@ -271,10 +284,7 @@ def merge_states(b: Buchi, neg: Buchi, work_max: int = WORK_MAX) -> Buchi:
         for q in alive:
             if q >= p:
                 break
-            bp, bq = 1 << p, 1 << q
-            cand = [[(m & ~bp) | bq if m & bp else m for m in row] for row in succ]
-            cand[q] = [x | y for x, y in zip(cand[q], cand[p], strict=True)]
-            cand[p] = [0] * len(cand[p])
+            cand = _merged(edges, p, q)
             cacc = acc - {p} | ({q} if p in acc else set())
             cinit = q if init == p else init
             hit = next((i for i, w in enumerate(words) if work.spend(len(w[0]) + len(w[1]))
@@ -282,27 +292,44 @@ def merge_states(b: Buchi, neg: Buchi, work_max: int = WORK_MAX) -> Buchi:
             if hit is not None:  # refused by a known word (moved to the front: it may refuse the next one too)
                 words.insert(0, words.pop(hit))
                 continue
-            ok = _accepts_none(cand, cinit, cacc, neg_succ, neg.initial, neg.accepting, work)
+            ok = _accepts_none(cand, cinit, cacc, neg_edges, neg.initial, neg.accepting, work)
             if isinstance(ok, tuple):
                 words.append(ok)
                 continue
             if ok is None:
                 log.debug("merge_states(%s): stopped at its budget of %d product steps after %d merges",
                           b.formula, work_max, merged)
-                return _result(b, succ, alive, init, acc, union, merged)
+                return _result(b, edges, alive, init, acc, union, merged)
             if ok is True:
-                succ, acc, init = cand, cacc, cinit
+                edges, acc, init = cand, cacc, cinit
                 alive.remove(p)
                 merged += 1
                 break
-    return _result(b, succ, alive, init, acc, union, merged)
+    return _result(b, edges, alive, init, acc, union, merged)
 
 
-def _result(b: Buchi, succ: list[list[int]], alive: list[int], init: int, acc: set[int], union: tuple[str, ...],
+def _merged(edges: Edges, p: int, q: int) -> Edges:
+    """``p`` merged into ``q``: edges into ``p`` go to ``q``, which gets ``p``'s edges too (``p`` keeps none)."""
+    out: Edges = []
+    for x, row in enumerate(edges):
+        if x == p:
+            out.append([])
+        elif x == q or any(t == p for _, t in row):
+            by_target: dict[int, int] = {}
+            for m, t in row + edges[p] if x == q else row:
+                t = q if t == p else t
+                by_target[t] = by_target.get(t, 0) | m
+            out.append([(m, t) for t, m in by_target.items()])
+        else:
+            out.append(row)
+    return out
+
+
+def _result(b: Buchi, edges: Edges, alive: list[int], init: int, acc: set[int], union: tuple[str, ...],
             merged: int) -> Buchi:
     if not merged:
         return b
-    return _to_buchi(succ, alive, init, acc, union, b.atoms, b.formula)
+    return _to_buchi(edges, alive, init, acc, union, b.atoms, b.formula)
 
 
 __all__ = ["merge_states", "powerset_dba"]

@@ -78,15 +78,15 @@ def test_stages_stop_at_their_work_budget_with_a_log_line(caplog):
 def test_a_refused_check_names_a_word_of_both_automata():
     """The word a failed check returns (tried first on later candidates) is accepted by the candidate and by the
     automaton of the negation: here GF a's automaton against F G !a's."""
-    from taskupdate_ros.ltl.containment import _accepts_lasso, _accepts_none, _tables, _Work
+    from taskupdate_ros.ltl.containment import _accepts_lasso, _accepts_none, _edges, _tables, _Work
 
     gf, fg = translate("GF a", backend="builtin"), translate("FG !a", backend="builtin")
     bigger = merge_states(gf, fg)  # nothing to merge: GF a and FG !a share no word
     assert bigger is gf
     atoms = ("a",)
-    merged = [[row[0] | row[1], row[0] | row[1]] for row in _tables(gf, atoms)]  # every letter everywhere
-    word = _accepts_none(merged, gf.initial, set(gf.accepting), _tables(fg, atoms), fg.initial, fg.accepting,
-                         _Work(10_000))
+    merged = _edges([[row[0] | row[1], row[0] | row[1]] for row in _tables(gf, atoms)])  # both letters everywhere
+    word = _accepts_none(merged, gf.initial, set(gf.accepting), _edges(_tables(fg, atoms)), fg.initial,
+                         fg.accepting, _Work(10_000))
     assert isinstance(word, tuple) and _accepts_lasso(merged, gf.initial, set(gf.accepting), word)
     prefix, cycle = ([frozenset({"a"}) if letter else frozenset() for letter in part] for part in word)
     assert cycle and fg.accepts_lasso(prefix, cycle) and holds(parse("FG !a"), prefix, cycle)

@@ -230,7 +230,9 @@ def _temporal_node(g: Formula, or_next: bool = True) -> Formula:
     and its dual ``FG(a | u) = FG a | F u``; ``F a | F b = F(a | b)``, ``GF a | GF b = GF(a | b)``,
     ``FG a & FG b = FG(a & b)``; ``X a ∘ X b = X(a ∘ b)`` for ``∘`` in ``& | U R W M`` (``|`` only with
     ``or_next``: one obligation ``a | b`` instead of two successors, which can be larger); ``a | F a = F a``,
-    ``a & G a = G a``; ``a | b = 1`` and ``a & b = 0`` when ``b`` is the negation of ``a``; absorption
+    ``a & G a = G a``, ``a | G a = a``, ``a & F a = a``; ``a U e = e``, ``a M e = F(a & e)`` (e eventual),
+    ``a R u = u``, ``a W u = G(a | u)`` (u universal); ``a | b = 1`` and ``a & b = 0`` when ``b`` is the
+    negation of ``a``; absorption
     ``a & (a | b) = a`` and ``a & (a & b | c) = a & (b | c)`` (and their duals).
     Each keeps the language (an eventual formula true somewhere later is true now, so on ``GF`` words
     it holds everywhere; dually for universal ones).
@@ -287,6 +289,9 @@ def _temporal_node(g: Formula, or_next: bool = True) -> Formula:
         wrapped = {c.children[0] for c in kids if c.op == wrap}
         if wrapped & present:
             return _join(op, [c for c in kids if c not in wrapped])
+        wrap = "G" if op == "|" else "F"  # a | G a = a, a & F a = a
+        if any(c.op == wrap and c.children[0] in present for c in kids):
+            return _join(op, [c for c in kids if not (c.op == wrap and c.children[0] in present)])
         outer, inner = ("G", "F") if op == "|" else ("F", "G")
         pairs = [c for c in kids if c.op == outer and c.children[0].op == inner]
         if len(pairs) > 1:  # GF a | GF b = GF(a | b), FG a & FG b = FG(a & b)
@@ -303,6 +308,10 @@ def _temporal_node(g: Formula, or_next: bool = True) -> Formula:
         a, b = g.children
         if a.op == "X" and b.op == "X":
             return X(make(op, a.children[0], b.children[0]))
+        if op in ("U", "M") and is_eventual(b):  # a U e = e, a M e = F(a & e)
+            return b if op == "U" else F(And(a, b))
+        if op in ("R", "W") and is_universal(b):  # a R u = u, a W u = G(a | u)
+            return b if op == "R" else G(Or(a, b))
     return g
 
 

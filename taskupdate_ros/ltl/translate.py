@@ -48,6 +48,8 @@ ROTATE_MAX = 40  # ... for TGBAs of up to this many states
 ROTATE_SETS_MAX = 4  # ... and acceptance sets
 BACKENDS = ("auto", "builtin", "spot")
 VARIANTS_MAX_STATES = 64  # automaton states up to which both rewritings of the formula are translated
+DET_MERGE_MAX = 8  # deterministic automata are given to merge_states up to this size (on random.tsv 1 of the
+# 1,113 deterministic ones it saw got smaller, one of 4 states; an F-goals conjunction of 32 only costs time)
 
 
 def translate(formula: Formula | str, backend: str = "auto") -> Buchi:
@@ -104,7 +106,8 @@ def translate_builtin(f: Formula) -> Buchi:
         w = minimize_wdba(b, negation, lambda w: _preference(w) < pref)
         if w is not None:
             b = w
-    if 1 < b.num_states <= MERGE_STATES_MAX and len(b.atoms) <= CONTAINMENT_ATOMS_MAX:
+    if 1 < b.num_states <= MERGE_STATES_MAX and len(b.atoms) <= CONTAINMENT_ATOMS_MAX \
+            and (b.num_states <= DET_MERGE_MAX or not b.is_deterministic()):
         b = _containment_reduce(b, negation())
     b.formula = str(f)
     return b
@@ -112,14 +115,15 @@ def translate_builtin(f: Formula) -> Buchi:
 
 def _containment_reduce(b: Buchi, neg: Buchi) -> Buchi:
     """Stage 5 (:mod:`.containment`): the powerset candidate (for a nondeterministic ``b``), then state
-    merging, each checked against the automaton ``neg`` of the negation and kept when preferred."""
+    merging (for a nondeterministic or small ``b``), each checked against the automaton ``neg`` of the
+    negation and kept when preferred."""
     if not b.is_deterministic():
         d = powerset_dba(b, neg)
         if d is not None:
             d = _reduce(trim(d))
             if _preference(d) < _preference(b):
                 b = d
-    m = merge_states(b, neg)
+    m = merge_states(b, neg) if b.num_states <= DET_MERGE_MAX or not b.is_deterministic() else b
     if m is not b:
         m = _reduce(trim(m))
         if _preference(m) < _preference(b):

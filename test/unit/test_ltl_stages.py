@@ -140,6 +140,13 @@ def test_wdba_refuses_languages_that_are_not_obligations(text):
     ("X a U X b", "X(a U b)"),
     ("X(a U b) | X(!a R !b)", "1"),
     ("a | F a", "F a"),
+    ("a & F a", "a"),
+    ("a | G a", "a"),
+    ("a U F b", "F b"),
+    ("a M GF b", "F a & GF b"),
+    ("a R G b", "G b"),
+    ("a W FG b", "G a | FG b"),
+    ("G X(d M F d)", "GF d"),  # corpus random.tsv row 828 (3 states, Spot's 2; now 2)
 ])
 def test_temporal_reduce_rules(text, reduced):
     from taskupdate_ros.ltl import parse

@@ -140,6 +140,13 @@ def test_wdba_refuses_languages_that_are_not_obligations(text):
     ("X a U X b", "X(a U b)"),
     ("X(a U b) | X(!a R !b)", "1"),
     ("a | F a", "F a"),
+    ("a & F a", "a"),
+    ("a | G a", "a"),
+    ("a U F b", "F b"),
+    ("a M GF b", "F a & GF b"),
+    ("a R G b", "G b"),
+    ("a W FG b", "G a | FG b"),
+    ("G X(d M F d)", "GF d"),  # corpus random.tsv row 828 (3 states, Spot's 2; now 2)
 ])
 def test_temporal_reduce_rules(text, reduced):
     from taskupdate_ros.ltl import parse
@@ -150,7 +157,7 @@ def test_temporal_reduce_rules(text, reduced):
 
 @pytest.mark.parametrize("text, states", [
     ("G(p0 -> G(p1 -> F p2))", 3),  # degeneralization counts the marks of the edge entering an SCC (was 4)
-    ("GF p0 -> GF p1", 4),  # lift_suspended: F(G !p0 | GF p1) waits in one state (was 5)
+    ("GF p0 -> GF p1", 3),  # lift_suspended: F(G !p0 | GF p1) waits in one state (was 5), merge_states (was 4)
     ("!(GF p0 <-> GF p1)", 5),  # e1 | e2 = F(e1 | e2) (was 7)
     ("!(G p2 | G p0 | (G(p0 | GF p1) & G(p2 | GF !p1)))", 6),  # absorption (was 11)
     ("G(p0 -> (!p1 U (p1 U (!p1 U (p1 U (p1 & p2))))))", 5),  # relax_acceptance (was 6)

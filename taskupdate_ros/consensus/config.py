@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 from taskupdate_ros.consensus.messages import (
     MAX_CHUNK_CHARS,
@@ -16,7 +16,10 @@ from taskupdate_ros.consensus.messages import (
 
 @dataclass(frozen=True)
 class RaftConfig:
-    election_ticks: int = 10  # an election timeout is drawn from [election_ticks, 2 election_ticks)
+    election_ticks: int = 10  # an election timeout is drawn from [election_ticks, election_ticks + spread)
+    election_spread: int | None = None  # the width of that range in ticks (None: election_ticks).  With n voters
+    # the first timeout comes about spread / n ticks before the second: a large team needs a wider range, or
+    # several candidates split the votes whenever a message takes longer than that (team_spread below)
     heartbeat_ticks: int = 1
     max_entries_per_message: int = MAX_ENTRIES_PER_MESSAGE
     max_append_chars: int = 200_000  # an append carries entries up to about this much text (one at least), so
@@ -46,3 +49,15 @@ class Ready:
 
     def empty(self) -> bool:
         return not (self.hard_state or self.entries or self.snapshot or self.committed or self.messages)
+
+
+def team_spread(cfg: RaftConfig, voters: int, ticks_per_voter: int = 3) -> RaftConfig:
+    """``cfg`` with an election range wide enough for ``voters``: ``max(election_ticks, ticks_per_voter x
+    voters)`` ticks.  The earliest of n timeouts drawn uniformly from a range of width S comes S / (n + 1) after
+    its start, the next one about S / n later; so the time to the first candidate stays about
+    ``ticks_per_voter`` ticks past ``election_ticks`` whatever n (2 x that with only a majority alive), and the
+    gap to the second candidate stays ``ticks_per_voter`` ticks instead of shrinking as 1 / n (at n = 100 and a
+    range of 10 ticks: 0.1 tick, so every election of a loaded team split its votes; issue 23).  Timeouts decide
+    liveness only, never safety."""
+    spread = max(cfg.election_ticks, ticks_per_voter * voters)
+    return cfg if spread == (cfg.election_spread or cfg.election_ticks) else replace(cfg, election_spread=spread)

@@ -192,7 +192,8 @@ class RaftNode(Replication, Following):
     # ------------------------------------------------------------------------------------------ roles
     def _reset_timer(self) -> None:
         self.elapsed = 0
-        self.timeout = self.rng.randrange(self.cfg.election_ticks, 2 * self.cfg.election_ticks)
+        e = self.cfg.election_ticks
+        self.timeout = self.rng.randrange(e, e + (self.cfg.election_spread or e))
 
     def _become_follower(self, term: int, leader: str | None) -> None:
         if term > self.term:

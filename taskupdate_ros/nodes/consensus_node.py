@@ -29,6 +29,7 @@ from taskupdate_ros.consensus import (
     Storage,
     message_from_dict,
 )
+from taskupdate_ros.consensus.config import team_spread
 from taskupdate_ros.consensus.messages import Append, InstallSnapshot
 from taskupdate_ros.consensus.replica import DEFAULT_COMPACT_AFTER
 from taskupdate_ros.errors import MessageError
@@ -42,6 +43,10 @@ PER_PUBLICATION = 64  # raft messages in one wire message (msg_schemas/raft.sche
 # before (a timeout of 10-19 ticks still sees 3 beats or more; the leader's check-quorum window of 10 ticks
 # sees 3 rounds of answers).  A proposal and a commit are still sent at once; only a lost append waits up to
 # 3 ticks to be sent again.  The consensus simulator draws heartbeat_ticks from 1-3 with election_ticks 8-16.
+# A robot node's election range widens with the team (consensus/config.team_spread: 3 ticks per voter, so at
+# n = 100 a range of 300 ticks whose earliest timeout still comes about 0.3 s after the 1 s minimum): with the
+# fixed 10 ticks, 100 robots timed out within 0.1 s of each other, dozens campaigned at once on a loaded
+# machine, split the votes and did it again (no leader in 120 s at n = 100 in 4 team processes, 2026-12-20).
 NODE_RAFT = RaftConfig(heartbeat_ticks=3)
 OnCommit = Callable[[Outcome, Entry], None]
 
@@ -52,17 +57,36 @@ def addressed_to(data: Any, robot_id: str) -> bool:
     those (n - 1 per heartbeat round) made every robot's idle cost grow with the team (issue 23, item 3).  A
     message for nobody here is dropped unverified, changing nothing (:meth:`ConsensusNode.receive` skips it
     anyway); anything that is not such a message (not JSON, no list of messages) goes on to the codec, which
-    reports it."""
+    reports it.  The addressees of the last texts are kept: the 25 robots of a ``taskupdate team`` process are
+    handed the same text, parsed once (issue 23, item 5)."""
     if not isinstance(data, str):
         return True
+    if data in _DSTS:
+        dsts = _DSTS[data]
+    else:
+        dsts = _addressees(data)
+        _DSTS[data] = dsts
+        if len(_DSTS) > _DSTS_SIZE:
+            _DSTS.pop(next(iter(_DSTS)))
+    return dsts is None or robot_id in dsts
+
+
+_DSTS: dict[str, frozenset[Any] | None] = {}  # raft wire text -> its raft messages' dst (None: let the codec judge)
+_DSTS_SIZE = 64
+
+
+def _addressees(data: str) -> frozenset[Any] | None:
     try:
         obj = json.loads(data)
     except (ValueError, RecursionError):
-        return True
+        return None
     msgs = obj.get("msgs") if isinstance(obj, dict) else None
-    if not isinstance(msgs, list):
-        return True
-    return any(not isinstance(d, dict) or d.get("dst") == robot_id for d in msgs)
+    if not isinstance(msgs, list) or not all(isinstance(d, dict) for d in msgs):
+        return None
+    try:
+        return frozenset(d.get("dst") for d in msgs)
+    except TypeError:  # an unhashable dst: not a robot id; the codec reports the message
+        return None
 
 
 class ConsensusNode:
@@ -82,7 +106,8 @@ class ConsensusNode:
         self.on_restore = on_restore
         self.log = logger or logging.getLogger(__name__)
         rng = random.Random(seed if seed is not None else f"{robot_id}/{transport.now()!r}")
-        self.replica = Replica(robot_id, self.team, storage, rng, config or NODE_RAFT, limits, compact_after,
+        self.replica = Replica(robot_id, self.team, storage, rng,
+                               config or team_spread(NODE_RAFT, len(self.team)), limits, compact_after,
                                self._boot())
         ((kind, receive),) = messages.bind("consensus", {KIND: self._receive})
         self.topic = kind.topic_in(namespace)

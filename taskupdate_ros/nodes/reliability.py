@@ -11,6 +11,8 @@ from dataclasses import dataclass
 
 from taskupdate_ros.errors import TaskUpdateError
 
+QUIET_BEAT_MAX = 2.0  # seconds: an unchanged heartbeat at least this often (`watch` shows "silent" after 3 s)
+
 
 @dataclass(frozen=True)
 class ReliabilityConfig:
@@ -23,6 +25,12 @@ class ReliabilityConfig:
     startup_grace: float  # a (re)started or reconnected robot listens this long before it allocates
     forget_after: float  # a robot lost for longer leaves the team the quorum is counted in
     event_rate: float = 20.0  # invalid_message / error events per second (a token bucket)
+
+    @property
+    def quiet_beat(self) -> float:
+        """How often a robot whose heartbeat has not changed sends it again (nodes/heartbeat.py): a quarter of
+        liveness_timeout, at most QUIET_BEAT_MAX, at least one step."""
+        return max(self.step_period, min(self.liveness_timeout / 4, QUIET_BEAT_MAX))
 
     @classmethod
     def from_options(cls, step_period: float = 0.2, *, liveness_timeout: float | None = None,

@@ -48,6 +48,7 @@ from taskupdate_ros.nodes.clocks import describe as describe_skew
 from taskupdate_ros.nodes.context import NodeContext
 from taskupdate_ros.nodes.events import EventPublisher, jsonable
 from taskupdate_ros.nodes.executor import DEFAULT_STEP_TIMEOUT_FACTOR
+from taskupdate_ros.nodes.heartbeat import BeatPacer
 from taskupdate_ros.nodes.membership import Membership
 from taskupdate_ros.nodes.planner import Planner
 from taskupdate_ros.nodes.recovery import reallocation_id
@@ -142,6 +143,7 @@ class RobotNode:
         self.members = Membership(self.robot_id, transport.monotonic, self.config, wall=transport.wall,
                                   max_clock_offset=max_clock_offset)
         self.boot = self.members.boot
+        self.pacer = BeatPacer(transport.monotonic)  # an unchanged heartbeat every quiet_beat, not every step
         self.book = TaskBook()
         self.ledger = recovery.Ledger()
         self.cancels = cancellation.Cancellations()  # cancelled tasks, completed sub-tasks (_apply_cancel)
@@ -334,6 +336,16 @@ class RobotNode:
         team = self.codec.team
         if team is None:
             return None
+        # computed once: it hashed 100 voters per heartbeat, 12 % of a team process's time at n = 100 (issue 23)
+        key = (id(team), tuple(self.voters or ()), self.order.limits)
+        cached = getattr(self, "_team_digest", None)
+        if cached is not None and cached[0] == key:
+            return cached[1]
+        digest = self._compute_team_digest(team)
+        self._team_digest = (key, digest)
+        return digest
+
+    def _compute_team_digest(self, team: Any) -> str:
         extra = []
         if self.voters is not None and sorted(self.voters) != sorted(team.robots()):
             extra.append(",".join(sorted(self.voters)))
@@ -762,7 +774,7 @@ class RobotNode:
                 run.set_status(RobotStatus.ERROR)
             self.step += 1
         self._complete_finished()
-        self._publish_state()
+        self._publish_state(paced=True)
         rec = self.book.current_record()
         if rec is not None and rec.token.held is not None:  # a turn deferred while I was silent
             try:
@@ -816,7 +828,9 @@ class RobotNode:
                            origin_task=re.origin_task, robot=re.robot, subtasks=re.indices)
             self.order.declare_lost(robot, str(boot), res)
 
-    def _publish_state(self) -> None:
+    def _publish_state(self, paced: bool = False) -> None:
+        """Publish my heartbeat; ``paced`` (the step's): only if it changed or ``quiet_beat`` has passed
+        (nodes/heartbeat.py).  The other callers (a status change, the start) always send it."""
         v = self.planner.view()
         run = self.runner
         if run.is_running() or run.status is RobotStatus.WAITING:
@@ -828,8 +842,7 @@ class RobotNode:
                            assigned=v.assigned, satisfied=v.satisfied)
             run.last_prefix_complete = v.prefix_complete
         cur = self.book.current_record()
-        self.members.note_beat()
-        self._publish("robot_state", robot=self.robot_id, status=run.status.value,
+        fields = dict(robot=self.robot_id, status=run.status.value,
                       task_id=self.book.current or run.current_task_of_behaviour, step=self.step, region=v.region,
                       actions=list(v.actions), buchi_state=jsonable(v.buchi_state),
                       plan={"prefix": list(v.prefix), "cycle": list(v.cycle)}, phase=v.phase,
@@ -843,6 +856,11 @@ class RobotNode:
                       **({"team_digest": self.team_digest} if self.team_digest else {}),
                       **(self.body.heartbeat() if self.body is not None else {}),
                       consensus=self.order.status())
+        if paced and not self.pacer.due(fields, self.config.quiet_beat):
+            return
+        self.pacer.sent(fields)
+        self.members.note_beat()
+        self._publish("robot_state", **fields)
 
     def _wants_tables(self) -> dict[str, Any]:
         """The heartbeat's ``wants_tables``: the tables my held tokens and allocations wait for (the oldest

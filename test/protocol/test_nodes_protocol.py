@@ -63,9 +63,12 @@ def test_hold_position_while_replanning():
     bus, nodes, mon, inj = setup(bus=LocalBus(worker_delay=2.0))  # synthesis takes 2 simulated seconds
     before = nodes["robot1"].planner.index
     inj.publish(TASK, task_id="t1")
-    bus.run(duration=1.5)
-    states = [json.loads(d) for d in bus.messages("/robot_state")[-9:]]
-    assert {s["status"] for s in states} == {"replanning"}  # heartbeats go on while computing
+    bus.run(duration=0.5)
+    seen = len(bus.messages("/robot_state"))
+    bus.run(duration=1.0)  # (more than the quiet beat: an unchanged heartbeat goes out every 0.75 s)
+    states = [json.loads(d) for d in bus.messages("/robot_state")[seen:]]
+    assert {s["robot"] for s in states} == set(nodes)  # heartbeats go on while computing
+    assert {s["status"] for s in states} == {"replanning"}
     assert nodes["robot1"].planner.index == before  # holding position
     assert bus.run(until=lambda: "t1" in mon.allocations, duration=10)
 

@@ -110,7 +110,7 @@ def test_silent_robot_is_lost_after_the_default_liveness_timeout(local_team):
         return None
 
     bus.fault = fault
-    bus.run(duration=0.5)
+    bus.run(duration=nodes["robot2"].config.quiet_beat + 0.25)  # (an idle robot beats every quiet_beat: one seen)
     nodes["robot2"].t.shutdown()
     assert bus.run(until=lambda: any(e["kind"] == "robot_lost" for e in mon.all_events), duration=10)
     lost_after = bus.time - last["t"]

@@ -8,6 +8,7 @@ import random
 import pytest
 
 from taskupdate_ros.consensus import AdmitTask, DeclareLost, Entry, MemoryStorage, RaftConfig, Replica
+from taskupdate_ros.consensus.config import team_spread
 from taskupdate_ros.consensus.messages import Append, AppendResponse, InstallSnapshot, VoteRequest, VoteResponse
 from taskupdate_ros.consensus.raft import LEADER
 
@@ -358,3 +359,38 @@ def test_a_flood_of_proposals_is_bounded():
     assert [r.accepted for r in results] == [True, True, True, False, False]
     assert results[3].reason == "busy: 3 decisions not yet committed"
     assert c.reps[lead].node.log.last_index() - c.reps[lead].node.log.committed == 3
+
+
+def _elect_with_jitter(n, cfg, seed, max_delay=3, ticks=400):
+    """n replicas, every message delivered 1..max_delay ticks later (a loaded machine): (ticks to the first
+    leader or None, candidacies before it)."""
+    team = tuple(f"r{i}" for i in range(n))
+    reps = {r: Replica(r, team, MemoryStorage(), random.Random(f"{seed}{r}"), cfg, boot=1) for r in team}
+    jitter, queue, candidacies = random.Random(seed), {}, set()
+    for tick in range(ticks):
+        for m in queue.pop(tick, []):
+            reps[m.dst].step(m)
+        for rep in reps.values():
+            rep.tick()
+        for r, rep in reps.items():
+            msgs, _ = rep.process()
+            if rep.node.role == "candidate":
+                candidacies.add((r, rep.node.term))
+            for m in msgs:
+                queue.setdefault(tick + jitter.randint(1, max_delay), []).append(m)
+        if any(rep.node.role == LEADER for rep in reps.values()):
+            return tick, len(candidacies)
+    return None, len(candidacies)
+
+
+def test_a_hundred_voters_elect_a_leader_with_the_team_wide_election_range():
+    """Issue 23: with the election range of 10 ticks, 100 voters time out within a tenth of a tick of each other;
+    with messages 1-3 ticks late, dozens campaign at once and split the votes round after round (here up to 1,600
+    ticks and 1,800 candidacies).  team_spread widens the range to 3 ticks per voter: a leader within a few
+    timeouts, from a handful of candidacies."""
+    base = RaftConfig(election_ticks=10, heartbeat_ticks=3)
+    cfg = team_spread(base, 100)
+    assert cfg.election_spread == 300 and team_spread(base, 3) == base  # (small teams: as before)
+    for seed in range(3):
+        took, candidacies = _elect_with_jitter(100, cfg, seed)
+        assert took is not None and took <= 60 and candidacies <= 6, (seed, took, candidacies)

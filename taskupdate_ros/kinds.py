@@ -212,10 +212,13 @@ KINDS = KindRegistry((
         "`to`, `hop`, `injected_at`, `token` (= `allocation.Token.to_wire()`: α, order, visited, digests of the "
         "visited robots' tables)"),
     MessageKind(
-        # heartbeats: every robot publishes one per step period
-        "robot_state", "robot_state", QosProfile("reliable", "volatile", 50), _ROBOT,
+        # heartbeats (nodes/heartbeat.py); a reader keeps the last 1,024 of the whole team (with 50, a process that
+        # fell half a second behind at n = 100 lost some robots' heartbeats: they were counted lost)
+        "robot_state", "robot_state", QosProfile("reliable", "volatile", 1024), _ROBOT,
         ("robot", "monitor", "injector"),
-        "heartbeat per step: `robot`, `status` (`executing`, `cycling`, `waiting`, `replanning`, `error`), `step`, "
+        "heartbeat at a step when what the team acts on changed, else every `quiet_beat` (a quarter of the "
+        "liveness timeout, at most 2 s): `robot`, `status` (`executing`, `cycling`, `waiting`, `replanning`, "
+        "`error`), `step`, "
         "`region`, `actions`, `buchi_state`, `plan` (prefix/cycle regions), `phase`, `progress`, "
         "`prefix_complete`, `task_id`, `assigned`, `satisfied`, `tables_ready`, `token`, `queued`, `boot` (process "
         "start: a new value is a restart), `allocated` (task_ids whose allocation it adopted), `insecure` (true "
@@ -233,10 +236,11 @@ KINDS = KindRegistry((
         "message_rejected, message_held, message_dropped, key_compromise, team_mismatch, allocation_unexecutable; "
         "clocks: clock_skew)"),
     MessageKind(
-        # the quorum-committed log (docs/PROTOCOL.md): resent by the protocol itself, never replayed
-        "raft", "raft", QosProfile("reliable", "volatile", 100), _ROBOT, ("robot", "consensus"),
+        # the quorum-committed log (docs/PROTOCOL.md): resent by the protocol itself, never replayed; 256 kept by
+        # a reader: a heartbeat round's answers of 99 followers arrive at once
+        "raft", "raft", QosProfile("reliable", "volatile", 256), _ROBOT, ("robot", "consensus"),
         "`msgs`: one Ready's messages of the quorum-committed log (docs/PROTOCOL.md; `nodes/team_log.py` in every "
-        "robot), at most 64, each `{kind, term, src, dst, ...}` (vote, vote_resp, append, "
+        "robot), at most 64 and about 400,000 characters, each `{kind, term, src, dst, ...}` (vote, vote_resp, append, "
         "append_resp, snapshot, snapshot_resp) checked in full by `consensus.message_from_dict`; `src` must be the "
         "signed sender"),
     MessageKind(

@@ -12,8 +12,10 @@ from __future__ import annotations
 
 import json
 import logging
+import math
 import random
 from collections.abc import Callable, Sequence
+from dataclasses import replace
 from typing import Any
 
 from taskupdate_ros.consensus import (
@@ -21,7 +23,6 @@ from taskupdate_ros.consensus import (
     ConsensusError,
     Entry,
     LedgerLimits,
-    Message,
     Outcome,
     Proposal,
     RaftConfig,
@@ -48,7 +49,44 @@ PER_PUBLICATION = 64  # raft messages in one wire message (msg_schemas/raft.sche
 # fixed 10 ticks, 100 robots timed out within 0.1 s of each other, dozens campaigned at once on a loaded
 # machine, split the votes and did it again (no leader in 120 s at n = 100 in 4 team processes, 2026-12-20).
 NODE_RAFT = RaftConfig(heartbeat_ticks=3)
+
+
+def node_raft(voters: int, tick_period: float, liveness_timeout: float | None = None) -> RaftConfig:
+    """A robot node's Raft timing: NODE_RAFT, its election range widened for ``voters`` (team_spread), and an
+    election timeout of at least a quarter of the robots' ``liveness_timeout``: a leader is not deposed much faster
+    than a robot is counted lost (10 ticks, 1 s, at the default 0.2 s step: unchanged; 2.5 s at a 1 s step, where
+    100 robots in 4 processes on a loaded machine lost their leader every few seconds to one-second lags, each
+    time "no quorum" and an election while the token waited; issue 23).  The leader's heartbeat stays a third of
+    the election timeout (3 ticks at 10; 8 at 25): its answers, n - 1 per round, are the leader's cost."""
+    cfg = NODE_RAFT
+    if liveness_timeout is not None:
+        ticks = max(cfg.election_ticks, math.ceil(liveness_timeout / 4 / tick_period - 1e-9))
+        if ticks != cfg.election_ticks:
+            cfg = replace(cfg, election_ticks=ticks, heartbeat_ticks=max(cfg.heartbeat_ticks, ticks // 3))
+    return team_spread(cfg, voters)
 OnCommit = Callable[[Outcome, Entry], None]
+# characters of raft messages in one publication: a leader's appends of one large entry to 99 followers are 99
+# copies of it (an allocation of 100 robots: 30 KB each); 64 of them made a 2.2 MB publication, over the 1 MB
+# limit, refused at every retry, so the followers never got the entry (n = 100, issue 23)
+PUBLICATION_CHARS = 400_000
+
+
+def publications(msgs: list[dict[str, Any]]) -> list[list[dict[str, Any]]]:
+    """``msgs`` in publications of at most PER_PUBLICATION messages and about PUBLICATION_CHARS characters (a
+    message larger than that alone: Raft bounds one append to ``max_append_chars``)."""
+    out: list[list[dict[str, Any]]] = []
+    batch: list[dict[str, Any]] = []
+    chars = 0
+    for d in msgs:
+        size = len(json.dumps(d, separators=(",", ":")))
+        if batch and (len(batch) >= PER_PUBLICATION or chars + size > PUBLICATION_CHARS):
+            out.append(batch)
+            batch, chars = [], 0
+        batch.append(d)
+        chars += size
+    if batch:
+        out.append(batch)
+    return out
 
 
 def addressed_to(data: Any, robot_id: str) -> bool:
@@ -107,7 +145,7 @@ class ConsensusNode:
         self.log = logger or logging.getLogger(__name__)
         rng = random.Random(seed if seed is not None else f"{robot_id}/{transport.now()!r}")
         self.replica = Replica(robot_id, self.team, storage, rng,
-                               config or team_spread(NODE_RAFT, len(self.team)), limits, compact_after,
+                               config or node_raft(len(self.team), tick_period), limits, compact_after,
                                self._boot())
         ((kind, receive),) = messages.bind("consensus", {KIND: self._receive})
         self.topic = kind.topic_in(namespace)
@@ -200,8 +238,8 @@ class ConsensusNode:
 
     def _flush(self) -> None:
         msgs, outcomes = self.replica.process()
-        for k in range(0, len(msgs), PER_PUBLICATION):
-            self._publish(msgs[k:k + PER_PUBLICATION])
+        for batch in publications([m.to_dict() for m in msgs]):
+            self._publish(batch)
         if self.replica.ledger is not self._ledger:  # a snapshot replaced it
             self._ledger = self.replica.ledger
             if self.on_restore is not None:
@@ -210,8 +248,8 @@ class ConsensusNode:
             for o, e in zip(outcomes, self.replica.last_applied, strict=True):
                 self.on_commit(o, e)
 
-    def _publish(self, msgs: list[Message]) -> None:
-        wire = messages.make(KIND, self.id, self.t.now(), msgs=[m.to_dict() for m in msgs])
+    def _publish(self, msgs: list[dict[str, Any]]) -> None:
+        wire = messages.make(KIND, self.id, self.t.now(), msgs=msgs)
         try:
             text = self.codec.encode(KIND, wire)
         except MessageError as exc:  # too big or a bug: Raft resends what matters (heartbeats, appends)

@@ -50,6 +50,7 @@ class Membership:
         self.boot = (wall or clock)()  # wall-clock stamp of this process's start (heartbeat ``boot``)
         self.clocks = ClockOffsets(wall or clock, max_clock_offset)
         self.peers: dict[str, Peer] = {robot_id: Peer(self.started, "executing")}
+        self._sorted: list[str] = []  # sorted(self.peers) (peers are only ever added)
         self.lost: set[str] = set()  # robots declared lost (silent for longer than liveness_timeout)
         self.outsiders: dict[str, float] = {}  # robots whose team file differs -> last heard (note_outsider)
         self.restarts: dict[str, float] = {}  # robot -> boot stamp of its latest restart (its wall clock)
@@ -85,8 +86,12 @@ class Membership:
     def coordinator(self, excluding: str | None = None) -> str | None:
         """The first live robot (sorted ids) other than ``excluding``: it answers for what ``excluding``
         cannot (catch-up of a newcomer, re-allocation of a lost robot's sub-tasks); with no argument, the
-        robot that starts tokens and recovers stalled ones."""
-        return next((r for r in self.live() if r != excluding), None)
+        robot that starts tokens and recovers stalled ones.  (Asked at every heartbeat a waiting robot hears:
+        the sorted ids are kept and scanned up to the first live one, not :meth:`live` built each time, which
+        cost every robot O(n) per heartbeat, O(n^2) a second; issue 23.)"""
+        if len(self._sorted) != len(self.peers):
+            self._sorted = sorted(self.peers)
+        return next((r for r in self._sorted if r != excluding and self.is_live(r)), None)
 
     def is_coordinator(self, excluding: str | None = None) -> bool:
         return self.coordinator(excluding) == self.robot_id
@@ -110,7 +115,11 @@ class Membership:
                 and self.has_quorum())
 
     def is_live(self, robot: str) -> bool:
-        return robot in self.live()
+        """As ``robot in self.live()``, without building the list."""
+        if robot == self.robot_id:
+            return True
+        p = self.peers.get(robot)
+        return p is not None and self.clock() - p.last_seen <= self.config.liveness_timeout
 
     def knows(self, robot: str) -> bool:
         return robot in self.peers

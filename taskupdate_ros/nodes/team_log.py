@@ -48,7 +48,7 @@ from taskupdate_ros.consensus.ledger import ALLOCATED, CANCELLED
 from taskupdate_ros.errors import MessageError
 from taskupdate_ros.nodes import messages
 from taskupdate_ros.nodes.admission import AdmissionLimits
-from taskupdate_ros.nodes.consensus_node import ConsensusNode
+from taskupdate_ros.nodes.consensus_node import ConsensusNode, node_raft
 from taskupdate_ros.nodes.context import Duty, NodeContext
 from taskupdate_ros.nodes.recovery import Reallocation
 from taskupdate_ros.transport.base import Transport
@@ -118,6 +118,7 @@ class TeamLog(Duty):
         self._settled = False
         self.node = ConsensusNode(transport, codec, self.robot_id, self.team, storage, namespace=namespace,
                                   tick_period=tick_period,
+                                  config=node_raft(len(self.team), tick_period, self.config.liveness_timeout),
                                   limits=LedgerLimits(per_operator=self.limits.per_operator, total=self.limits.total,
                                                       cancel_any=frozenset(cancel_any)),
                                   on_commit=self._on_commit, on_restore=self._restore, subscribe=False,

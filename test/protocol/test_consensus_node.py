@@ -216,3 +216,18 @@ def test_a_follower_verifies_only_the_raft_messages_addressed_to_it(tmp_path):
     for f in followers:  # the leader's messages only, not the other follower's replies
         assert checked[f] <= published[lead] + 5, (checked, published)  # (+ those in flight at the reset)
     assert checked[lead] >= sum(published[f] for f in followers) - 2
+
+
+def test_a_large_entry_to_many_followers_goes_out_in_publications_under_the_size_limit():
+    """n = 100 (issue 23): a leader's appends of one 30 KB entry to 99 followers, 64 to a publication, made 2.2 MB
+    publications that the 1 MB limit refused at every retry; now at most PUBLICATION_CHARS each."""
+    from taskupdate_ros.nodes.consensus_node import PER_PUBLICATION, PUBLICATION_CHARS, publications
+
+    big = [{"kind": "append", "src": "r0", "dst": f"r{k}", "entries": [{"cmd": "x" * 30_000}]} for k in range(99)]
+    pubs = publications(big)
+    assert [d for p in pubs for d in p] == big
+    assert all(sum(len(json.dumps(d)) for d in p) <= PUBLICATION_CHARS + 100 for p in pubs) and len(pubs) >= 8
+    small = [{"kind": "append", "src": "r0", "dst": f"r{k}"} for k in range(99)]
+    assert [len(p) for p in publications(small)] == [PER_PUBLICATION, 99 - PER_PUBLICATION]
+    huge = [{"kind": "snapshot", "dst": "r1", "data": "y" * 500_000}]
+    assert publications(huge) == [huge]  # alone (Raft bounds a message to max_append_chars / snapshot_chunk)

@@ -88,6 +88,10 @@ class Injector:
         except MessageError:
             return
         self.events.append(msg)
+        if msg["sender"] in self.robots and isinstance(msg.get("stamp"), (int, float)):
+            # (an idle robot beats every quiet_beat, nodes/heartbeat.py: its events' stamps, its wall clock too,
+            # give a short-lived inject the samples for its estimate)
+            self.clocks.sample(msg["sender"], msg["stamp"])
         self._decided(self.commits.on_event(msg))
         if msg["kind"] in ("task_cancelled", "cancel_refused"):
             cid = (msg.get("details") or {}).get("cancel_id")

@@ -117,7 +117,11 @@ def test_robots_minutes_apart_allocate_the_papers_alpha_once_and_the_skew_is_rep
         assert f"robot2's clock is {skew:.1f} s ahead of robot1's" in skews.get(("robot1", "robot2"), ""), skews
         assert f"robot3's clock is {skew:.1f} s behind robot1's" in skews.get(("robot1", "robot3"), ""), skews
         assert f"robot2's clock is {2 * skew:.1f} s ahead of robot3's" in skews.get(("robot3", "robot2"), ""), skews
-        assert any(f"robot2's clock is {skew:.1f} s ahead of this host's" in w for w in mon.warnings())
+        # (heartbeats queued in this process's reader while inject ran, taken late, sit in the monitor's window of
+        # 15 until fresher ones replace them: an idle robot beats every 0.75 s, nodes/heartbeat.py)
+        t.spin(until=lambda: any(f"robot2's clock is {skew:.1f} s ahead of this host's" in w for w in mon.warnings()),
+               timeout=15)
+        assert any(f"robot2's clock is {skew:.1f} s ahead of this host's" in w for w in mon.warnings()), mon.warnings()
         kinds = [e["kind"] for e in mon.all_events]
         for bad in ("robot_lost", "error", "quorum_lost", "auth_failed"):
             assert bad not in kinds, [e["message"] for e in mon.all_events if e["kind"] == bad]

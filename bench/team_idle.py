@@ -6,8 +6,8 @@
 issue's "100 idle robots as 100 separate processes", item 3 of issue 23).
 
 Hosts config/scale_100.yaml's 100 robots, ``--per-process`` to a `taskupdate team` process over Cyclone DDS on
-loopback, signed (a throw-away keystore); after 25 s of start-up it reads each process's CPU time (utime +
-stime from /proc) over ``--measure`` seconds and prints the share of one core per process, with the
+loopback, signed (a throw-away keystore); once every process is up and 25 s later it reads each process's CPU
+time (utime + stime from /proc) over ``--measure`` seconds and prints the share of one core per process, with the
 robot_lost events and own-loop stalls its log shows.  Every heartbeat of 100 robots reaches every node of
 every process: this is the price of membership at n = 100, paid before any synthesis.  Not a test.
 """
@@ -70,6 +70,12 @@ def main() -> int:
                      "--liveness-timeout", str(max(3.0, 10 * args.step)), "--transport", "dds"],
                     env=env, stdout=out, stderr=subprocess.STDOUT, cwd=ROOT))
         try:
+            # every process up (its "team of N robots up" line; on a loaded machine 30 interpreters take a while),
+            # then 25 s for the team to settle (a leader, every heartbeat heard)
+            t_start = time.monotonic()
+            while not all("robots up" in log.read_text() for log in logs) and time.monotonic() - t_start < 180:
+                time.sleep(0.5)
+            up = time.monotonic() - t_start
             time.sleep(25)
             before, t0 = [cpu_seconds(p.pid) for p in procs], time.monotonic()
             time.sleep(args.measure)
@@ -87,7 +93,7 @@ def main() -> int:
         else:
             shown = str(shares)
         print(f"n={len(ids)} step={args.step} s, {len(procs)} processes of {args.per_process}: CPU share of one core "
-              f"per process {shown} (load average {os.getloadavg()[0]:.1f})")
+              f"per process {shown} (load average {os.getloadavg()[0]:.1f}; all up after {up:.0f} s)")
         for log in logs:
             text = log.read_text()
             print(f"  {log.name}: {text.count('robot_lost')} robot_lost, {text.count('stalled')} stalls, "

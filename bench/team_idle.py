@@ -17,6 +17,7 @@ from __future__ import annotations
 import argparse
 import os
 import random
+import signal
 import subprocess
 import sys
 import tempfile
@@ -33,6 +34,23 @@ from taskupdate_ros.model import load_scenario  # noqa: E402
 from taskupdate_ros.security.keys import write_keystore  # noqa: E402
 
 
+def descendants(pid: int) -> list[int]:
+    kids: dict[int, list[int]] = {}
+    for d in os.listdir("/proc"):
+        if d.isdigit():
+            try:
+                ppid = int(Path(f"/proc/{d}/stat").read_text().rsplit(")", 1)[1].split()[1])
+                kids.setdefault(ppid, []).append(int(d))
+            except (OSError, IndexError, ValueError):
+                continue
+    out, todo = [], [pid]
+    while todo:
+        for c in kids.get(todo.pop(), []):
+            out.append(c)
+            todo.append(c)
+    return out
+
+
 def cpu_seconds(pid: int) -> float:
     fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
     return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
@@ -44,6 +62,9 @@ def main() -> int:
     ap.add_argument("--per-process", type=int, default=25)
     ap.add_argument("--measure", type=float, default=30.0, help="seconds measured after 25 s of start-up")
     ap.add_argument("--robots", type=int, default=100, help="host the first N robots of config/scale_100.yaml")
+    ap.add_argument("--settle", type=float, default=25.0, help="seconds between every process up and measuring")
+    ap.add_argument("--startup-timeout", type=float, default=180.0,
+                    help="measure anyway after this many seconds if not every process is up (reported)")
     args = ap.parse_args()
     full = ROOT / "config" / "scale_100.yaml"
     ids = load_scenario(full).robot_ids[:args.robots]
@@ -73,18 +94,26 @@ def main() -> int:
             # every process up (its "team of N robots up" line; on a loaded machine 30 interpreters take a while),
             # then 25 s for the team to settle (a leader, every heartbeat heard)
             t_start = time.monotonic()
-            while not all("robots up" in log.read_text() for log in logs) and time.monotonic() - t_start < 180:
+            while (sum("robots up" in log.read_text() for log in logs) < len(logs)
+                   and time.monotonic() - t_start < args.startup_timeout):
                 time.sleep(0.5)
             up = time.monotonic() - t_start
-            time.sleep(25)
+            n_up = sum("robots up" in log.read_text() for log in logs)
+            time.sleep(args.settle)
             before, t0 = [cpu_seconds(p.pid) for p in procs], time.monotonic()
             time.sleep(args.measure)
             after, dt = [cpu_seconds(p.pid) for p in procs], time.monotonic() - t0
         finally:
+            kids = [c for p in procs for c in descendants(p.pid)]  # the synthesis pools' forkserver and workers
             for p in procs:
                 p.terminate()
             for p in procs:
                 p.wait()
+            for c in kids:  # (a process stopped before its pool was closed leaves them behind)
+                try:
+                    os.kill(c, signal.SIGKILL)
+                except OSError:
+                    pass
         shares = [round((b - a) / dt, 3) for a, b in zip(before, after, strict=True)]
         if len(shares) > 8:
             srt = sorted(shares)
@@ -93,7 +122,8 @@ def main() -> int:
         else:
             shown = str(shares)
         print(f"n={len(ids)} step={args.step} s, {len(procs)} processes of {args.per_process}: CPU share of one core "
-              f"per process {shown} (load average {os.getloadavg()[0]:.1f}; all up after {up:.0f} s)")
+              f"per process {shown} (load average {os.getloadavg()[0]:.1f}; {n_up} of {len(logs)} processes up after "
+              f"{up:.0f} s)")
         for log in logs:
             text = log.read_text()
             print(f"  {log.name}: {text.count('robot_lost')} robot_lost, {text.count('stalled')} stalls, "

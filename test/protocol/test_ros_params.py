@@ -144,13 +144,16 @@ def test_retune_restarts_the_heartbeat_and_changes_the_periods_and_mode():
     bus = LocalBus()
     node = _node(bus)
     bus.run(duration=2.0)
-    assert 9 <= len(bus.messages("/robot_state")) <= 12  # 5 a second at 0.2 s
+    assert 9 <= node.step <= 12  # 5 steps a second at 0.2 s
+    # an unchanged heartbeat every quiet_beat (a quarter of the 3 s liveness timeout; nodes/heartbeat.py)
+    assert node.config.quiet_beat == 0.75 and 2 <= len(bus.messages("/robot_state")) <= 5
     config, mode = ros_params.applied({"step_period": 1.0, "liveness_timeout": 1.5, "mode": "token+optimal"},
                                       ros_params.defaults())
     node.retune(config, mode)
-    n = len(bus.messages("/robot_state"))
+    n, steps = len(bus.messages("/robot_state")), node.step
     bus.run(duration=4.0)
-    assert 3 <= len(bus.messages("/robot_state")) - n <= 5  # 1 a second now
+    assert 3 <= node.step - steps <= 5  # 1 a second now
+    assert node.config.quiet_beat == 1.0 and 3 <= len(bus.messages("/robot_state")) - n <= 5  # (at least a step)
     assert node.step_period == 1.0 and node.mode == node.runner.mode == "token+optimal"
     assert node.members.config.liveness_timeout == node.tokens.config.liveness_timeout == 1.5
     assert node.order.config is node.config  # the task order's fetch and takeover periods follow too

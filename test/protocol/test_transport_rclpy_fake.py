@@ -631,6 +631,21 @@ def test_a_transport_that_joined_the_context_leaves_it_up(fake_rclpy):
     assert not world.ok and world.try_shutdowns == 1
 
 
+def _record_ticks(monkeypatch):
+    """The wall-clock times of the robot nodes' steps (RobotNode._tick)."""
+    from taskupdate_ros.nodes.robot import RobotNode
+
+    ticks: list[float] = []
+    real_tick = RobotNode._tick
+
+    def tick(node):
+        ticks.append(time.time())
+        real_tick(node)
+
+    monkeypatch.setattr(RobotNode, "_tick", tick)
+    return ticks
+
+
 def test_robot_cmd_reads_ros_parameters(fake_rclpy, monkeypatch):
     """`ros2 run taskupdate_ros robot_node --ros-args -p ...`: the command line gives the declared defaults,
     ROS parameters fill in (or override) them, and the robot runs with the values read back from the node."""
@@ -639,6 +654,7 @@ def test_robot_cmd_reads_ros_parameters(fake_rclpy, monkeypatch):
     _, world = fake_rclpy
     monkeypatch.setattr(cli_main, "ROS_ARGV", None)
     monkeypatch.chdir(Path(__file__).resolve().parents[2])
+    ticks = _record_ticks(monkeypatch)
     sigterm = signal.getsignal(signal.SIGTERM)
     rc = cli_main.main(["robot", "--duration", "0.5", "--transport", "rclpy", "--mode", "token+optimal",
                         "--namespace", "/tu_params", "--ros-args", "-p", "robot_id:=robot2",
@@ -651,8 +667,9 @@ def test_robot_cmd_reads_ros_parameters(fake_rclpy, monkeypatch):
     assert declared["mode"] == "token+optimal" and declared["namespace"] == "/tu_params"
     assert {"wait_at_step", "liveness_timeout", "token_retry", "stall_timeout", "startup_grace"} <= set(declared)
     states = world.messages("/tu_params/robot_state")
-    # one heartbeat a step: about 10 in 0.5 s at the overriding 0.05 s (2-3 at the declared 0.2 s)
-    assert len(states) >= 6 and {s["robot"] for s in states} == {"robot2"}
+    # one step every step period: about 10 in 0.5 s at the overriding 0.05 s (2-3 at the declared 0.2 s); an
+    # unchanged heartbeat goes out every quiet_beat only (nodes/heartbeat.py)
+    assert len(ticks) >= 6 and states and {s["robot"] for s in states} == {"robot2"}
     assert node.destroyed == 1 and not world.ok
     assert signal.getsignal(signal.SIGTERM) == sigterm  # rclpy's SIGTERM handling is left alone
 
@@ -744,10 +761,12 @@ def test_parameters_set_live_or_refused_with_a_reason(fake_rclpy, monkeypatch, r
             key += "2"
         results[key] = res
 
+    ticks = _record_ticks(monkeypatch)
+
     def later():
         deadline = time.monotonic() + 30
-        while len(world.messages("/taskupdate/robot_state")) < 10 and time.monotonic() < deadline:
-            time.sleep(0.05)  # the node is up and beating at 0.05 s
+        while len(ticks) < 10 and time.monotonic() < deadline:
+            time.sleep(0.05)  # the node is up and stepping at 0.05 s
         world.nodes[0].params["use_sim_time"] = types.SimpleNamespace(value=False)  # rclpy declares it itself
         set_("use_sim_time", True)
         set_("robot_id", "robot9")
@@ -796,7 +815,7 @@ def test_parameters_set_live_or_refused_with_a_reason(fake_rclpy, monkeypatch, r
     params = world.nodes[0].params
     assert params["step_period"].value == 0.4 and params["robot_id"].value == "robot2"
     assert params["liveness_timeout"].value == -1.0 and params["mode"].value == "token+optimal"
-    stamps = [m["stamp"] for m in world.messages("/taskupdate/robot_state")]
+    stamps = list(ticks)  # (the steps: an unchanged heartbeat goes out every quiet_beat only)
     before = [b - a for a, b in zip(stamps, stamps[1:], strict=False) if b < marks["set"]]
     after = [b - a for a, b in zip(stamps, stamps[1:], strict=False) if a > marks["set"] + 0.5]
     assert len(before) >= 8 and sorted(before)[len(before) // 2] <= 0.2  # ~0.05 s apart

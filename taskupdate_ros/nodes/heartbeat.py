@@ -20,6 +20,7 @@ from taskupdate_ros.errors import MessageError
 from taskupdate_ros.kinds import KINDS
 from taskupdate_ros.nodes import cancellation, recovery
 from taskupdate_ros.nodes.admission import AdmissionLimits
+from taskupdate_ros.nodes.beat_pacer import BeatPacer
 from taskupdate_ros.nodes.clocks import describe as describe_skew
 from taskupdate_ros.nodes.events import jsonable
 from taskupdate_ros.nodes.inbox import MAX_REPORTED_SENDERS
@@ -36,6 +37,8 @@ class Heartbeats:
     def __init__(self, node: RobotNode) -> None:
         self.node = node
         self.mismatch_reported: OrderedDict[tuple[str, str], None] = OrderedDict()
+        self.pacer = BeatPacer(node.t.monotonic)  # an unchanged heartbeat every quiet_beat, not every step
+        self._digest: tuple[Any, str] | None = None
 
     @property
     def team_digest(self) -> str | None:
@@ -46,17 +49,23 @@ class Heartbeats:
         team = node.codec.team
         if team is None:
             return None
+        # computed once: it hashed 100 voters per heartbeat, 12 % of a team process's time at n = 100 (issue 23)
+        key = (id(team), tuple(node.voters or ()), node.order.limits)
+        if self._digest is not None and self._digest[0] == key:
+            return self._digest[1]
         extra = []
         if node.voters is not None and sorted(node.voters) != sorted(team.robots()):
             extra.append(",".join(sorted(node.voters)))
         if node.order.limits != AdmissionLimits():
             extra.append(f"queue {node.order.limits.per_operator}/{node.order.limits.total}")
-        if not extra:
-            return team.digest()
-        return hashlib.sha256("|".join([team.digest(), *extra]).encode()).hexdigest()
+        digest = team.digest() if not extra else hashlib.sha256("|".join([team.digest(), *extra]).encode()).hexdigest()
+        self._digest = (key, digest)
+        return digest
 
-    def publish(self) -> None:
-        """This robot's heartbeat (after reporting a completed prefix)."""
+    def publish(self, paced: bool = False) -> None:
+        """This robot's heartbeat (after reporting a completed prefix); ``paced`` (the step's): only if what the
+        team acts on changed or ``quiet_beat`` has passed (nodes/beat_pacer.py).  The other callers (a status
+        change, the start, a cancel's answer) always send it."""
         node = self.node
         v = node.planner.view()
         run = node.runner
@@ -68,8 +77,12 @@ class Heartbeats:
                            f"{run.current_task_of_behaviour}; cycling", task_id=run.current_task_of_behaviour,
                            assigned=v.assigned, satisfied=v.satisfied)
             run.last_prefix_complete = v.prefix_complete
+        fields = self.fields(v)
+        if paced and not self.pacer.due(fields, node.config.quiet_beat):
+            return
+        self.pacer.sent(fields)
         node.members.note_beat()
-        node._publish("robot_state", **self.fields(v))
+        node._publish("robot_state", **fields)
 
     def fields(self, v: Any) -> dict[str, Any]:
         """The heartbeat's fields, from the planner's view ``v`` (robot_state.schema.json)."""

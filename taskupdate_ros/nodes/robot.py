@@ -343,7 +343,7 @@ class RobotNode:
                 run.set_status(RobotStatus.ERROR)
             self.step += 1
         self.cancel_inbox.complete_finished()
-        self.heartbeats.publish()
+        self.heartbeats.publish(paced=True)
         rec = self.book.current_record()
         if rec is not None and rec.token.held is not None:  # a turn deferred while I was silent
             try:

@@ -253,7 +253,7 @@ def _cancel_unallocated(node: Any, rec: Any, wanted: list[int] | None) -> Cancel
     state = "queued"
     if book.current == task_id:
         state = "pricing"
-        book.current = None
+        book.release(task_id)
         if runner.status is RobotStatus.REPLANNING:
             runner.set_status(RobotStatus.EXECUTING)
     book.dequeue(task_id)

@@ -122,7 +122,7 @@ class TaskRunner:
 
     def _decline(self, rec: TaskRecord) -> None:
         """My turn on a task of sub-tasks I handed back: taken without pricing them (I keep executing)."""
-        self.book.current = rec.task_id
+        self.book.price(rec.task_id)
         rec.decline(f"handed back by {self.robot_id}")
         self.event("return_declined", f"{self.robot_id} takes no sub-task of {rec.task_id}: it handed them back; "
                    "the others price them", task_id=rec.task_id)
@@ -140,7 +140,7 @@ class TaskRunner:
             if (self.members.local_stamp(head.sender, head.injected_at) < self.boot
                     and not self.members.up_for_grace()):
                 return  # a replay of a task older than me: wait for its allocation's replay first (watchdog)
-            rec = self.book.records[self.book.queue.pop(0)]
+            rec = self.book.pop_head()
             if rec.allocation is not None and not self.mine(rec):
                 rec.finish("allocated before its turn, nothing for me")  # nothing to do
                 continue
@@ -148,7 +148,7 @@ class TaskRunner:
             if self.returned_by_me(rec):
                 self._decline(rec)
                 continue
-            self.book.current = rec.task_id
+            self.book.price(rec.task_id)
             self.wait_at_step = None  # the awaited task is here
             rec.start_computing()
             self.set_status(RobotStatus.REPLANNING)
@@ -208,7 +208,7 @@ class TaskRunner:
         self.event("task_preempted", f"{self.robot_id} sets {cur.task_id} aside: the token of {rec.task_id} "
                    "is already travelling", task_id=cur.task_id, by=rec.task_id)
         cur.set_aside()
-        self.book.current = None
+        self.book.release(cur.task_id)
         self.book.put_first(rec.task_id, cur.task_id)
         self.start_next()
 
@@ -279,8 +279,7 @@ class TaskRunner:
             except Exception as exc:
                 self.on_error(f"switching behaviour for {rec.task_id}", exc)
         self.set_status(RobotStatus.EXECUTING)
-        if self.book.current == rec.task_id:
-            self.book.current = None
+        self.book.release(rec.task_id)
         self.publish_state()
         self.start_next()
 

@@ -1,8 +1,8 @@
 """What a robot knows about each task: its state, its token as seen from here, its allocation; the queue.
 
-The one owner of per-task state (issue 22, item 3): :class:`TaskRecord` and :class:`TokenTrack` are changed only
-through their own methods (an AST scan, test/unit/test_task_owner.py, fails when another module assigns one of
-their fields); other modules read them.
+The one owner of per-task state (issue 22, item 3): :class:`TaskRecord`, :class:`TokenTrack` and :class:`TaskBook`
+are changed only through their own methods (an AST scan, test/unit/test_task_owner.py, fails when another module
+assigns one of their fields); other modules read them.
 
 Tasks run one at a time in the team's order (``seq``, the entry's index in the committed log, nodes/team_log.py;
 then injection stamp, task_id).  State of a record (:class:`TaskState`), changed only as :data:`TRANSITIONS`
@@ -280,7 +280,8 @@ class TaskRecord:
 
 
 class TaskBook:
-    """Every task record by id, the queue of tasks to run and the one being allocated now."""
+    """Every task record by id, the queue of tasks to run and the one being allocated now (read anywhere; changed
+    by the methods below only: one task priced at a time)."""
 
     def __init__(self) -> None:
         self.records: dict[str, TaskRecord] = {}
@@ -305,6 +306,21 @@ class TaskBook:
     def enqueue(self, task_id: str) -> None:
         self.queue.append(task_id)
         self.queue.sort(key=lambda t: self.records[t].run_key)
+
+    def pop_head(self) -> TaskRecord:
+        """The next task to run, out of the queue."""
+        return self.records[self.queue.pop(0)]
+
+    def price(self, task_id: str) -> None:
+        """``task_id`` is the task priced now (the only one)."""
+        if self.current not in (None, task_id):
+            raise TaskStateError(f"task {task_id} priced while {self.current} is")
+        self.current = task_id
+
+    def release(self, task_id: str) -> None:
+        """``task_id`` is no longer priced here (allocated, set aside, cancelled), if it was."""
+        if self.current == task_id:
+            self.current = None
 
     def dequeue(self, task_id: str) -> bool:
         if task_id in self.queue:

@@ -1,5 +1,5 @@
-"""One owner per piece of per-task state (issue 22, item 3): a TaskRecord or TokenTrack field is changed only by
-their own methods in nodes/tasks.py.  An AST scan of every module of taskupdate_ros/nodes and taskupdate_ros/sim
+"""One owner per piece of per-task state (issue 22, item 3): a TaskRecord, TokenTrack or TaskBook field is changed
+only by their own methods in nodes/tasks.py.  An AST scan of every module of taskupdate_ros/nodes and taskupdate_ros/sim
 (the packages that hold records: the nodes, the simulator reading them) for writes to those fields (assignment,
 augmented assignment, del, item assignment, a mutating method call) outside the owner."""
 
@@ -10,7 +10,7 @@ import dataclasses
 from pathlib import Path
 
 import taskupdate_ros
-from taskupdate_ros.nodes.tasks import TaskRecord, TokenTrack
+from taskupdate_ros.nodes.tasks import TaskBook, TaskRecord, TokenTrack
 
 PACKAGE = Path(taskupdate_ros.__file__).parent
 SCANNED = ("nodes", "sim")
@@ -19,7 +19,7 @@ MUTATORS = {"append", "extend", "insert", "pop", "popitem", "remove", "clear", "
             "discard", "sort", "reverse", "__setitem__", "__delitem__"}
 # the owned names: the records' fields (and the storage behind their read-only properties)
 OWNED = ({f.name for f in dataclasses.fields(TaskRecord)} | {f.name for f in dataclasses.fields(TokenTrack)}
-         | {"state"})
+         | {"state"} | set(vars(TaskBook())))
 # attributes of other classes that share a record field's name, written where they are not records: the
 # planner's plan state (ScenarioPlanner), the runner's allocation mode, a price-ahead job's tables
 NOT_RECORDS = {("planner", "state"), ("self.runner", "mode"), ("job", "tables")}
@@ -87,6 +87,8 @@ def f(rec, book):
     rec.reasons.pop(0)
     del rec.token.seen
     book.get("t").allocation = {}
+    book.queue.pop(0)
+    node.book.current = None
 class TaskRecord:
     def finish(self):
         self.state = 2
@@ -94,4 +96,4 @@ class TaskRecord:
     got = violations(src, "x.py")
     assert got == ["x.py:3: rec.state", "x.py:4: rec.token.held", "x.py:4: rec.token.hop", "x.py:5: rec.gen",
                    "x.py:6: rec.answered", "x.py:7: rec.reasons", "x.py:8: rec.token.seen",
-                   "x.py:9: book.get('t').allocation"]
+                   "x.py:9: book.get('t').allocation", "x.py:10: book.queue", "x.py:11: node.book.current"]

@@ -10,7 +10,7 @@ import pytest
 
 from taskupdate_ros import resources
 from taskupdate_ros.nodes.task_state import Handover, RobotStatus, TaskStateError
-from taskupdate_ros.nodes.tasks import TRANSITIONS, TaskRecord, TaskState, TokenTrack
+from taskupdate_ros.nodes.tasks import TRANSITIONS, TaskBook, TaskRecord, TaskState, TokenTrack
 
 S = TaskState
 
@@ -132,6 +132,24 @@ def test_token_track_methods():
     t.forget_seen()
     t.dropped(10.0)
     assert t.seen is None and t.held is None and t.progress_at == 10.0
+
+
+def test_the_book_prices_one_task_at_a_time():
+    book = TaskBook()
+    for tid, seq in (("b", 1), ("a", 0)):
+        book.add(TaskRecord(tid, ["F x"], 1.0, "operator", "token", seq=seq))
+        book.enqueue(tid)
+    head = book.pop_head()
+    assert head.task_id == "a" and book.queue == ["b"]
+    book.price("a")
+    book.price("a")  # (again: the same task)
+    with pytest.raises(TaskStateError, match="task b priced while a is"):
+        book.price("b")
+    assert book.current == "a"
+    book.release("b")  # not the one priced: nothing changes
+    assert book.current == "a" and book.current_record() is head
+    book.release("a")
+    assert book.current is None
 
 
 def test_random_walks_stay_on_the_table():

@@ -9,6 +9,7 @@ The recording and the replay use a plain cyclonedds reader and writer and no pro
 
 
 import json
+import re
 import signal
 import subprocess
 import sys
@@ -324,7 +325,10 @@ def test_a_stolen_robot3_key_self_declares_no_right(tmp_path, taps):
         rejected = " | ".join(e["message"] for e in fleet.events("message_rejected"))
         # re-allocations are entries of the committed log: a message claiming one is refused whatever it names
         assert "task t1/re-robot1 from robot3 claims to re-allocate robot1's sub-tasks" in rejected, rejected[:3000]
-        assert "task t1/re-x0 from robot3 claims to re-allocate" in rejected
+        # the 300 are refused (none received above) and reported, rate-limited (nodes/events.py: 20 a second with a
+        # burst of 20): which of them get an event depends on what the robot reported just before, so the first
+        # one is not always among them (it was not in a CI run)
+        assert re.search(r"task t1/re-x\d+ from robot3 claims to re-allocate", rejected), rejected[:3000]
     finally:
         fleet.stop_all()
 

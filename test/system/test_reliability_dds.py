@@ -145,9 +145,11 @@ def test_sigkill_assigned_robot_restarts_before_it_counts_as_lost(tmp_path, disk
     f = fleet(tmp_path, step=0.6, liveness=6.0)
     try:
         publish(f, "p1")
-        assert f.spin(lambda: {e["sender"] for e in f.events("behaviour_switched", "p1")} == set(COSTS), 20)
+        assert f.spin(lambda: "p1" in f.mon.allocations, 20)
         a = f.mon.allocations["p1"]
         victim = max((r for r in a["assignments"] if a["assignments"][r]), key=lambda r: len(a["assignments"][r]))
+        assert f.spin(lambda: f.state(victim).get("task_id") == "p1"  # its heartbeat since the switch
+                      and f.state(victim).get("assigned") == a["assignments"][victim], 20), f.state(victim)
         assert not f.state(victim).get("prefix_complete")  # mid-task
         old_boot = str(f.state(victim)["boot"])
         f.kill(victim)

@@ -6,7 +6,7 @@ Every rule that depends on who is live lives here, so "who is the coordinator" i
 
 from __future__ import annotations
 
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -50,6 +50,7 @@ class Membership:
         self.boot = (wall or clock)()  # wall-clock stamp of this process's start (heartbeat ``boot``)
         self.clocks = ClockOffsets(wall or clock, max_clock_offset)
         self.peers: dict[str, Peer] = {robot_id: Peer(self.started, "executing")}
+        self.voters: frozenset[str] = frozenset()  # the team's voters (set_voters): counted even when never heard
         self._sorted: list[str] = []  # sorted(self.peers) (peers are only ever added)
         self.lost: set[str] = set()  # robots declared lost (silent for longer than liveness_timeout)
         self.outsiders: dict[str, float] = {}  # robots whose team file differs -> last heard (note_outsider)
@@ -96,12 +97,20 @@ class Membership:
     def is_coordinator(self, excluding: str | None = None) -> bool:
         return self.coordinator(excluding) == self.robot_id
 
+    def set_voters(self, voters: Sequence[str]) -> None:
+        """The robots whose majority decides (the node's voters): a robot that hears none of them is not a
+        team of one."""
+        self.voters = frozenset(voters)
+
     def has_quorum(self) -> bool:
-        """More than half of the team is live (exactly half: the half with the smallest id).
+        """More than half of the team is live (exactly half: the half with the smallest id); the team is the
+        robots heard from and the voters, heard or not.
 
         Only a robot with a quorum starts a token, publishes an allocation or re-allocates sub-tasks, so a
-        robot cut off from the others (a network partition) never allocates a task a second time."""
-        team, live = self.team(), self.live()
+        robot cut off from the others (a network partition) never allocates a task a second time, and a robot
+        that has heard no one yet (just restarted, its heartbeat reader behind) never starts a token whose
+        order is itself alone (its allocation would name no one else: the log would commit sub-tasks unassigned)."""
+        team, live = sorted(set(self.team()) | self.voters), self.live()
         return 2 * len(live) > len(team) or (2 * len(live) == len(team) and team[0] in live)
 
     def up_for_grace(self) -> bool:

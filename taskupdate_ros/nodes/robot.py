@@ -168,6 +168,7 @@ class RobotNode:
                 raise TaskUpdateError(f"robot {self.robot_id}: voters {strangers[:3]} are not robots of the team file")
             team = sorted(set(voters))
         self.voters = team
+        self.members.set_voters(team)
         store = consensus_storage if consensus_storage is not None else self._consensus_store(state_dir, team)
         self.order = TeamLog(ctx, transport, self.codec, team, store,
                              namespace=namespace, deliver=self._on_new_task, adopt=self.turns.adopt_committed,

@@ -6,9 +6,10 @@
     .venv/bin/python bench/ltl_size.py --keep-others   # recompute ours only; spin/lbt columns from the old csv
 
 Spot corpus part (when ../shared/ltl-corpus exists, or ``--corpus DIR``): every formula of patterns.tsv and
-random.tsv translated by the built-in translator and compared with the size (``sba_states``) and the
-determinism of Spot 2.12.1's state-based Büchi automaton (``ltl2tgba -B``), with the targets of issue 13
-reported as met or not; rows in docs/results/ltl_size_corpus.csv.
+random.tsv, and its negation, translated by the built-in translator and compared with the size
+(``sba_states``) and the determinism of Spot 2.12.1's state-based Büchi automaton (``ltl2tgba -B``; for a
+negation: where it is itself a row of the corpus), with the targets of issues 13 and 23 reported as met or
+not; rows in docs/results/ltl_size_corpus.csv.
 
 States and edges are counted the same way for every tool: an edge is a (source, destination)
 pair with a non-false guard (several guards between the same two states count once).
@@ -44,7 +45,8 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
 from taskupdate_ros.ltl import parse, translate  # noqa: E402
-from taskupdate_ros.ltl.formula import Formula, nnf  # noqa: E402
+from taskupdate_ros.ltl.formula import Formula, Not, nnf  # noqa: E402
+from taskupdate_ros.ltl.rewrite import simplify  # noqa: E402
 
 TIMEOUT = 30.0
 
@@ -280,21 +282,33 @@ CORPUS_DEFAULT = ROOT.parent / "shared" / "ltl-corpus"
 
 
 def corpus_rows(corpus: Path) -> list[dict]:
-    """Translate every corpus formula; CPU time per formula, peak memory (tracemalloc) of the whole run."""
-    out = []
+    """Translate every corpus formula and its negation; CPU time per formula.  Spot's size of a negation is
+    known where the negation itself is a row of the corpus (the same formula after ``simplify(nnf(.))``)."""
+    data = {}
     for name in ("patterns.tsv", "random.tsv"):
         with open(corpus / name, newline="", encoding="utf-8") as fh:
-            data = list(csv.DictReader(fh, delimiter="\t"))
-        for line, r in enumerate(data, 2):
+            data[name] = list(csv.DictReader(fh, delimiter="\t"))
+    spot_of: dict[Formula, int] = {}
+    for name in data:
+        for r in data[name]:
+            spot_of.setdefault(simplify(nnf(simplify(parse(r["spot"])))), int(r["sba_states"]))
+    out = []
+    for name, rows in data.items():
+        for line, r in enumerate(rows, 2):
             f = parse(r["spot"])
             t0 = time.process_time()
             b = translate(f, backend="builtin")
             dt = time.process_time() - t0
+            t0 = time.process_time()
+            nb = translate(Not(f), backend="builtin")
+            ndt = time.process_time() - t0
             out.append({"file": name, "line": line, "formula": r["spot"], "ours_states": b.num_states,
                         "ours_edges": sum(len({t for _, t in row}) for row in b.edges),
                         "ours_det": int(b.is_deterministic()), "spot_states": int(r["sba_states"]),
                         "spot_edges": int(r["sba_edges"]), "spot_det": int(r["sba_deterministic"]),
-                        "ours_ms": round(dt * 1000, 2)})
+                        "ours_ms": round(dt * 1000, 2), "neg_states": nb.num_states,
+                        "neg_spot_states": spot_of.get(simplify(nnf(simplify(Not(f)))), ""),
+                        "neg_ms": round(ndt * 1000, 2)})
     return out
 
 
@@ -327,18 +341,38 @@ CORPUS_DISCUSSION = """
   `a & (a & b | c) = a & (b | c)` (rows 177, 180: 6, was 11); a state whose every cycle meets another
   accepting state may change its acceptance, used to make the classes of the acceptance-blind bisimulation
   uniform (row 334: 5, was 6).
-- Left (listed above): response chains under `G` with `X` (rows 82, 86, 248), recurrence languages whose
-  deterministic automata need a determinization we do not have; row 160, which Spot reduces by language
-  containment (ours are syntactic rewrites); rows 90, 110, 293, 402, large nested formulas where Spot's
-  simulation on the transition-based automaton (before degeneralization) is stronger than our state-based
-  simulation after it.
-- Random formulas *and their negations* (issue 23's measure: 592 formulas of an earlier Spot run, mean 1.074,
-  max 9.8): the corpus has Spot's sizes for random.tsv's formulas only, and Spot does not install here, so
-  the negations are not compared; patterns.tsv holds each family positive and negated.
-- Time: the corpus took 8.0 + 13.2 CPU s in this run against 3.9 + 9.7 s before (a machine with a load
-  average of 9-13 from other jobs; the extra rewriting variant and the degeneralization variants cost some
-  of it): 5-9 ms per formula on average; the slowest formula 1.2 s and 2.0 s under that load.  The whole
-  `bench/ltl_size.py --keep-others` run: 201 CPU s (7 min wall), 98 MiB peak RSS (`/usr/bin/time -v`).
+- Issue 23 (item 4), this round: the reductions checked by language containment (`ltl/containment.py`,
+  docs/ARCHITECTURE.md step 6), for automata of 2..64 states over at most 6 atoms: each candidate
+  contains the automaton's language by construction and is kept only when its product with the
+  automaton of the negation has no accepting cycle.  The powerset candidate (a subset accepting when it
+  holds an accepting state) gives the deterministic automata of the response chains under `G` with `X`
+  that the last analysis put down to a missing determinization (rows 82: 4 D, was 7; 86: 5 D, was 8;
+  248: 5 D, was 6) and of row 90 (6 D, was 20; Spot's is 9, not deterministic); state merging (each
+  pair once; the merged state has both states' edges) does Spot's language-containment reduction of
+  row 160 (2 D, was 6) and reaches Spot's size, or less, on the rows put down to Spot's stronger
+  simulation (110: 7, was 8; 293: 5, was 6; 402: 9, was 17, Spot's 13).  Rewriting rules added at the
+  same time: `a U e = e`, `a M e = F(a & e)` (e eventual), `a R u = u`, `a W u = G(a | u)` (u universal),
+  `a & F a = a`, `a | G a = a` (random.tsv 828, `G((a M b) R GX(d M Fd))` = `GF d`: 2, was 3).
+- patterns.tsv: no row has more states than Spot's; each row's negation is a row of the file too, so
+  the negations are compared as well (none larger).  The three rows where Spot's automaton is
+  deterministic and ours is not (listed above) have as many states as Spot's.
+- random.tsv: the rows still larger than Spot (a few dozen, all listed in ltl_size_corpus.csv) are mostly
+  small automata where the merged states of Spot's automaton are not a quotient of ours (merging only
+  joins states of the automaton it has) or where Spot's LTL rewriting is stronger (`GFb R (d R FXb)`:
+  Spot's 2, ours 3); automata of more than 64 states or over more than 6 atoms get no containment stage.
+  Their negations: the corpus has Spot's sizes for the negations of random.tsv only where the negation is
+  itself a row (the trivially true and false formulas), and Spot does not install here, so the random
+  negations are reported (our states) but not compared; patterns.tsv holds each family positive and
+  negated, which is the comparison of "formulas and their negations" that can be made here.
+- Time: the CPU columns above are those of this run (formulas and negations translated one after the
+  other, on a machine shared with other jobs: load average 10-30).  Paired, the same script translating
+  the formulas of both files with the code before and after this round at the same time: random.tsv
+  13.9 s before, 18.9 s after (+36 %; the slowest formula 1.9 s and 2.0 s), patterns.tsv 7.3 s and 6.3 s.
+  The containment stage costs up to its work budget per formula (400,000 pairs of product edges, about
+  0.3 s here) plus one automaton of the negation (only the first rewriting and degeneralization variant);
+  `GFX(b xor (Fa W ((c R a) xor FGF(b R d))))` (random.tsv 857: 9 states, was 46, Spot's 20) is the
+  slowest, most of it in the two tableaux.  A budget of 150,000 instead costs 42 more states on random.tsv
+  (857: 29).
 - Rows 354 (`F p1 & ... & F p8`) and 370 (`GF p1 & ... & GF p8`): as many states as Spot, deterministic up to
   7 goals; at 8 the letter-by-letter domination and edge merge stop at their time budgets (a 8-GF
   conjunction would otherwise take 1 s instead of 0.08 s).
@@ -346,7 +380,7 @@ CORPUS_DISCUSSION = """
 """
 
 CORPUS_COLS = ["file", "line", "formula", "ours_states", "ours_edges", "ours_det", "spot_states", "spot_edges",
-               "spot_det", "ours_ms"]
+               "spot_det", "ours_ms", "neg_states", "neg_spot_states", "neg_ms"]
 
 
 def corpus_md(rows: list[dict], peak_kib: float, corpus: Path) -> str:
@@ -375,13 +409,30 @@ def corpus_md(rows: list[dict], peak_kib: float, corpus: Path) -> str:
                      f"{len(s['larger'])} | {s['equal']} | {s['smaller']} | "
                      f"{s['spot_det'] - len(s['det_missing'])} of {s['spot_det']} | {s['cpu']:.1f} | "
                      f"{s['slowest']:.0f} |")
+    lines += ["", "Negations (`!f` for every row `f`; Spot's size known where `!f` is itself a row of the corpus, "
+              "after `simplify(nnf(.))`):", "",
+              "| file | negations | our states | in the corpus | our states there | Spot's states there | "
+              "mean ratio there | more states there | CPU s (total) | slowest ms |",
+              "|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|"]
+    for name in ("patterns.tsv", "random.tsv"):
+        rs = [r for r in rows if r["file"] == name]
+        known = [r for r in rs if r["neg_spot_states"] != ""]
+        nratio = [r["neg_states"] / r["neg_spot_states"] for r in known]
+        summary[name]["neg_larger"] = nl = [r for r in known if r["neg_states"] > r["neg_spot_states"]]
+        summary[name]["neg_known"], summary[name]["neg_mean"] = len(known), sum(nratio) / max(len(nratio), 1)
+        lines.append(f"| {name} | {len(rs)} | {sum(r['neg_states'] for r in rs)} | {len(known)} | "
+                     f"{sum(r['neg_states'] for r in known)} | {sum(r['neg_spot_states'] for r in known)} | "
+                     f"{summary[name]['neg_mean']:.3f} | {len(nl)} | {sum(r['neg_ms'] for r in rs) / 1000:.1f} | "
+                     f"{max(r['neg_ms'] for r in rs):.0f} |")
     p, r = summary["patterns.tsv"], summary["random.tsv"]
     lines += ["", f"Peak memory of translating the whole corpus in one process: {peak_kib / 1024:.1f} MiB "
               "(tracemalloc, separate run).", "", "Targets (issue 13 item 2, issue 23 item 4):", "",
               f"- never more states than Spot on patterns.tsv: **{'met' if not p['larger'] else 'not met'}** "
-              f"({len(p['larger'])} of {p['n']} rows have more, listed below);",
+              f"({len(p['larger'])} of {p['n']} rows have more, listed below); their negations (all "
+              f"{p['neg_known']} in the corpus): {len(p['neg_larger'])} have more;",
               f"- mean state ratio at most 1.05 on random.tsv: **{'met' if r['mean'] <= 1.05 else 'not met'}** "
-              f"({r['mean']:.3f});",
+              f"({r['mean']:.3f}); their negations: Spot's size known for {r['neg_known']} of {r['n']} only "
+              f"(mean ratio {r['neg_mean']:.3f} there), the others not comparable here;",
               f"- deterministic on every patterns.tsv row where Spot's is: "
               f"**{'met' if not p['det_missing'] else 'not met'}** ({len(p['det_missing'])} of {p['spot_det']} "
               "rows are not, listed below).", "",

@@ -4,7 +4,9 @@ Both build a candidate automaton whose language *contains* the language of the a
 formula ``f`` by construction, and keep it only when it accepts no word of ``!f``: the product of the
 candidate with an automaton ``neg`` of ``!f`` has no accepting cycle.  Then ``L(b) ⊆ L(candidate) ⊆ L(f) =
 L(b)``: the language is exact whatever the candidate's shape (Spot checks its powerset determinization the
-same way).  The check is as sound as ``neg``, which the translator builds for the WDBA check already.
+same way).  The check relies on ``neg`` accepting every word of ``!f`` (the translator's own automaton of
+``!f``, which the WDBA check of :mod:`.wdba` relies on too; test/slow/test_ltl_language.py checks both
+stages' results against unoptimized reference automata).
 
 * :func:`powerset_dba`: the subset construction of ``b``, a subset accepting when it holds an accepting
   state of ``b``.  Every accepting run of ``b`` lies inside the subsets' run, so the candidate contains
@@ -13,12 +15,14 @@ same way).  The check is as sound as ``neg``, which the translator builds for th
   deterministic.
 * :func:`merge_states`: merge two states into one (edges into either go to the merged state, which has
   the edges of both and is accepting when either is): every run of ``b`` is a run of the merged automaton,
-  so it contains ``L(b)``; pairs are tried once each, in order, and each merge that passes the check is kept.  This
+  so it contains ``L(b)``; pairs are tried once each, in order, and each merge that passes the check is kept
+  (the words of ``!f`` that refused earlier merges are tried first: most refusals cost no product).  This
   is language-containment-based state merging: it joins states that no simulation relates
   (``G(p0 -> Fp1) & ((Xp0 U p1) | !X(p0 U (p0 & p1)))``: 2 states, was 6).
 
-Letters are enumerated (small alphabets only).  Each call has a work budget: the product nodes times the
-letters explored by its checks (``WORK_MAX``).  At the budget the stage stops, keeps the merges done so far
+Letters are enumerated (small alphabets only).  Each call has a work budget: the pairs of edges (one per
+target, labelled by a set of letters) its product checks examine, plus the letters of the words it tries
+(``WORK_MAX``).  At the budget the stage stops, keeps the merges done so far
 (the powerset candidate is given up) and logs one debug line naming the formula and the budget.
 """
 
@@ -37,11 +41,11 @@ log = logging.getLogger("taskupdate_ros.ltl")
 ATOMS_MAX = 6  # letters = 2**atoms over the union of both automata's atoms
 POWERSET_MAX = 128  # subsets of the powerset candidate
 MERGE_STATES_MAX = 64  # states of an automaton whose pairs of states are tried
-WORK_MAX = 400_000  # product nodes * letters explored by the checks of one call
+WORK_MAX = 400_000  # pairs of product edges examined (+ word letters tried) by the checks of one call
 
 
 class _Work:
-    """The work budget of one call: product nodes times letters."""
+    """The work budget of one call (see ``WORK_MAX``)."""
 
     def __init__(self, limit: int) -> None:
         self.left = limit

@@ -96,9 +96,9 @@ def translate_builtin(f: Formula) -> Buchi:
     b = _pipeline(f)
     negations: list[Buchi] = []
 
-    def negation() -> Buchi:  # the automaton of !f, built once and only when a stage needs it
+    def negation() -> Buchi:  # an automaton of !f, built once and only when a stage needs it
         if not negations:
-            negations.append(_pipeline(Not(f)))
+            negations.append(_negation(f))
         return negations[0]
 
     if len(b.atoms) <= WDBA_ATOMS_MAX and (b.num_states > 1 or not b.is_deterministic()):
@@ -111,6 +111,15 @@ def translate_builtin(f: Formula) -> Buchi:
         b = _containment_reduce(b, negation())
     b.formula = str(f)
     return b
+
+
+def _negation(f: Formula) -> Buchi:
+    """An automaton of ``!f`` for the checks of stages 5 and 6: the first rewriting and degeneralization
+    variant of the pipeline only (any automaton of ``!f`` will do; a small one makes the checks cheaper)."""
+    tgba = tableau(temporal_reduce(simplify(nnf(simplify(Not(f))))))
+    tgba.merge_parallel()
+    tgba.merge_bisimilar()
+    return _reduce(degeneralize(tgba, entry=True))
 
 
 def _containment_reduce(b: Buchi, neg: Buchi) -> Buchi:

@@ -262,7 +262,8 @@ def powerset_dba(b: Buchi, neg: Buchi, work_max: int = WORK_MAX) -> Buchi | None
     dedges = _edges(delta)
     ok = _accepts_none(dedges, 0, acc, _edges(_tables(neg, union)), neg.initial, neg.accepting, _Work(work_max))
     if ok is None:
-        log.debug("powerset_dba(%s): gave up at its budget of %d product steps", b.formula, work_max)
+        log.debug("powerset_dba(%s): gave up at its work budget of %d (pairs of product edges examined)",
+                  b.formula, work_max)
     if ok is not True:
         return None
     return _to_buchi(dedges, list(range(len(subsets))), 0, acc, union, b.atoms, b.formula)
@@ -301,8 +302,8 @@ def merge_states(b: Buchi, neg: Buchi, work_max: int = WORK_MAX) -> Buchi:
                 words.append(ok)
                 continue
             if ok is None:
-                log.debug("merge_states(%s): stopped at its budget of %d product steps after %d merges",
-                          b.formula, work_max, merged)
+                log.debug("merge_states(%s): stopped at its work budget of %d (pairs of product edges examined) "
+                          "after %d merges", b.formula, work_max, merged)
                 return _result(b, edges, alive, init, acc, union, merged)
             if ok is True:
                 edges, acc, init = cand, cacc, cinit

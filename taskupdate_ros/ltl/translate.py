@@ -94,6 +94,7 @@ def _translate_spot(spot: ModuleType, f: Formula) -> Buchi:  # pragma: no cover 
 def translate_builtin(f: Formula) -> Buchi:
     """The built-in translator (see the module docstring)."""
     b = _pipeline(f)
+    b.formula = str(f)  # named in the log line of a stage that stops at its budget
     negations: list[Buchi] = []
 
     def negation() -> Buchi:  # an automaton of !f, built once and only when a stage needs it

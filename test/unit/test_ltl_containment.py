@@ -67,12 +67,13 @@ def test_merging_keeps_states_whose_merge_would_change_the_language(text, states
 
 def test_stages_stop_at_their_work_budget_with_a_log_line(caplog):
     f, b, neg = automata("G(p0 -> Fp1) & ((Xp0 U p1) | !X(p0 U (p0 & p1)))")
+    b.formula = str(f)  # as translate_builtin names it
     with caplog.at_level(logging.DEBUG, logger="taskupdate_ros.ltl"):
         assert merge_states(b, neg, work_max=10) is b
         assert powerset_dba(b, neg, work_max=10) is None
     messages = [r.getMessage() for r in caplog.records]
-    assert any("merge_states" in m and "budget of 10 product steps" in m for m in messages), messages
-    assert any("powerset_dba" in m and "budget of 10 product steps" in m for m in messages), messages
+    assert any(m.startswith(f"merge_states({f}): stopped at its work budget of 10 ") for m in messages), messages
+    assert any(m.startswith(f"powerset_dba({f}): gave up at its work budget of 10 ") for m in messages), messages
 
 
 def test_a_refused_check_names_a_word_of_both_automata():

@@ -356,7 +356,7 @@ CORPUS_DISCUSSION = """
 - patterns.tsv: no row has more states than Spot's; each row's negation is a row of the file too, so
   the negations are compared as well (none larger).  The three rows where Spot's automaton is
   deterministic and ours is not (listed above) have as many states as Spot's.
-- random.tsv: the rows still larger than Spot (a few dozen, all listed in ltl_size_corpus.csv) are mostly
+- random.tsv: the rows still larger than Spot (24 at this commit, in ltl_size_corpus.csv) are mostly
   small automata where the merged states of Spot's automaton are not a quotient of ours (merging only
   joins states of the automaton it has) or where Spot's LTL rewriting is stronger (`GFb R (d R FXb)`:
   Spot's 2, ours 3); automata of more than 64 states or over more than 6 atoms get no containment stage.
@@ -365,7 +365,7 @@ CORPUS_DISCUSSION = """
   negations are reported (our states) but not compared; patterns.tsv holds each family positive and
   negated, which is the comparison of "formulas and their negations" that can be made here.
 - Time: the CPU columns above are those of this run (formulas and negations translated one after the
-  other, on a machine shared with other jobs: load average 10-30).  Paired, the same script translating
+  other, on a 2-core machine shared with other jobs).  Paired, the same script translating
   the formulas of both files with the code before and after this round at the same time: random.tsv
   13.9 s before, 18.9 s after (+36 %; the slowest formula 1.9 s and 2.0 s), patterns.tsv 7.3 s and 6.3 s.
   The containment stage costs up to its work budget per formula (400,000 pairs of product edges, about
@@ -443,9 +443,9 @@ def corpus_md(rows: list[dict], peak_kib: float, corpus: Path) -> str:
         return (f"- {x['line']}: {x['ours_states']}{' D' if x['ours_det'] else ''} / {x['spot_states']}"
                 f"{' D' if x['spot_det'] else ''} `{f.replace('|', chr(92) + '|')}`")
 
-    lines += [show(x) for x in sorted(p["larger"], key=lambda x: x["line"])]
+    lines += [show(x) for x in sorted(p["larger"], key=lambda x: x["line"])] or ["- none"]
     lines += ["", "patterns.tsv rows where Spot's automaton is deterministic and ours is not:", ""]
-    lines += [show(x) for x in sorted(p["det_missing"], key=lambda x: x["line"])]
+    lines += [show(x) for x in sorted(p["det_missing"], key=lambda x: x["line"])] or ["- none"]
     return "\n".join(lines) + "\n" + CORPUS_DISCUSSION
 
 

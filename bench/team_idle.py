@@ -62,6 +62,8 @@ def main() -> int:
     ap.add_argument("--per-process", type=int, default=25)
     ap.add_argument("--measure", type=float, default=30.0, help="seconds measured after 25 s of start-up")
     ap.add_argument("--robots", type=int, default=100, help="host the first N robots of config/scale_100.yaml")
+    ap.add_argument("--synthesis-workers", type=int, default=2,
+                    help="worker processes per team process (idle: they never compute; 1 saves memory at n = 100)")
     ap.add_argument("--settle", type=float, default=25.0, help="seconds between every process up and measuring")
     ap.add_argument("--startup-timeout", type=float, default=180.0,
                     help="measure anyway after this many seconds if not every process is up (reported)")
@@ -88,7 +90,8 @@ def main() -> int:
                 procs.append(subprocess.Popen(
                     [sys.executable, "-m", "taskupdate_ros.cli.main", "team", str(path), "--robots",
                      ",".join(ids[k:k + args.per_process]), "--step-period", str(args.step),
-                     "--liveness-timeout", str(max(3.0, 10 * args.step)), "--transport", "dds"],
+                     "--liveness-timeout", str(max(3.0, 10 * args.step)), "--transport", "dds",
+                     "--synthesis-workers", str(args.synthesis_workers)],
                     env=env, stdout=out, stderr=subprocess.STDOUT, cwd=ROOT))
         try:
             # every process up (its "team of N robots up" line; on a loaded machine 30 interpreters take a while),

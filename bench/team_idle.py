@@ -34,23 +34,6 @@ from taskupdate_ros.model import load_scenario  # noqa: E402
 from taskupdate_ros.security.keys import write_keystore  # noqa: E402
 
 
-def descendants(pid: int) -> list[int]:
-    kids: dict[int, list[int]] = {}
-    for d in os.listdir("/proc"):
-        if d.isdigit():
-            try:
-                ppid = int(Path(f"/proc/{d}/stat").read_text().rsplit(")", 1)[1].split()[1])
-                kids.setdefault(ppid, []).append(int(d))
-            except (OSError, IndexError, ValueError):
-                continue
-    out, todo = [], [pid]
-    while todo:
-        for c in kids.get(todo.pop(), []):
-            out.append(c)
-            todo.append(c)
-    return out
-
-
 def cpu_seconds(pid: int) -> float:
     fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
     return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
@@ -92,7 +75,7 @@ def main() -> int:
                      ",".join(ids[k:k + args.per_process]), "--step-period", str(args.step),
                      "--liveness-timeout", str(max(3.0, 10 * args.step)), "--transport", "dds",
                      "--synthesis-workers", str(args.synthesis_workers)],
-                    env=env, stdout=out, stderr=subprocess.STDOUT, cwd=ROOT))
+                    env=env, stdout=out, stderr=subprocess.STDOUT, cwd=ROOT, start_new_session=True))
         try:
             # every process up (its "team of N robots up" line; on a loaded machine 30 interpreters take a while),
             # then 25 s for the team to settle (a leader, every heartbeat heard)
@@ -107,14 +90,13 @@ def main() -> int:
             time.sleep(args.measure)
             after, dt = [cpu_seconds(p.pid) for p in procs], time.monotonic() - t0
         finally:
-            kids = [c for p in procs for c in descendants(p.pid)]  # the synthesis pools' forkserver and workers
             for p in procs:
                 p.terminate()
             for p in procs:
                 p.wait()
-            for c in kids:  # (a process stopped before its pool was closed leaves them behind)
-                try:
-                    os.kill(c, signal.SIGKILL)
+            for p in procs:  # each in its own session: its pool's forkserver and workers, which a process stopped
+                try:  # before its pool was closed leaves behind
+                    os.killpg(p.pid, signal.SIGKILL)
                 except OSError:
                     pass
         shares = [round((b - a) / dt, 3) for a, b in zip(before, after, strict=True)]

@@ -34,23 +34,6 @@ from taskupdate_ros.model import load_scenario  # noqa: E402
 from taskupdate_ros.security.keys import write_keystore  # noqa: E402
 
 
-def descendants(pid: int) -> list[int]:
-    kids: dict[int, list[int]] = {}
-    for d in os.listdir("/proc"):
-        if d.isdigit():
-            try:
-                ppid = int(Path(f"/proc/{d}/stat").read_text().rsplit(")", 1)[1].split()[1])
-                kids.setdefault(ppid, []).append(int(d))
-            except (OSError, IndexError, ValueError):
-                continue
-    out, todo = [], [pid]
-    while todo:
-        for c in kids.get(todo.pop(), []):
-            out.append(c)
-            todo.append(c)
-    return out
-
-
 def cpu_seconds(pid: int) -> float:
     fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
     return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
@@ -62,6 +45,8 @@ def main() -> int:
     ap.add_argument("--per-process", type=int, default=25)
     ap.add_argument("--measure", type=float, default=30.0, help="seconds measured after 25 s of start-up")
     ap.add_argument("--robots", type=int, default=100, help="host the first N robots of config/scale_100.yaml")
+    ap.add_argument("--synthesis-workers", type=int, default=2,
+                    help="worker processes per team process (idle: they never compute; 1 saves memory at n = 100)")
     ap.add_argument("--settle", type=float, default=25.0, help="seconds between every process up and measuring")
     ap.add_argument("--startup-timeout", type=float, default=180.0,
                     help="measure anyway after this many seconds if not every process is up (reported)")
@@ -88,8 +73,9 @@ def main() -> int:
                 procs.append(subprocess.Popen(
                     [sys.executable, "-m", "taskupdate_ros.cli.main", "team", str(path), "--robots",
                      ",".join(ids[k:k + args.per_process]), "--step-period", str(args.step),
-                     "--liveness-timeout", str(max(3.0, 10 * args.step)), "--transport", "dds"],
-                    env=env, stdout=out, stderr=subprocess.STDOUT, cwd=ROOT))
+                     "--liveness-timeout", str(max(3.0, 10 * args.step)), "--transport", "dds",
+                     "--synthesis-workers", str(args.synthesis_workers)],
+                    env=env, stdout=out, stderr=subprocess.STDOUT, cwd=ROOT, start_new_session=True))
         try:
             # every process up (its "team of N robots up" line; on a loaded machine 30 interpreters take a while),
             # then 25 s for the team to settle (a leader, every heartbeat heard)
@@ -104,14 +90,13 @@ def main() -> int:
             time.sleep(args.measure)
             after, dt = [cpu_seconds(p.pid) for p in procs], time.monotonic() - t0
         finally:
-            kids = [c for p in procs for c in descendants(p.pid)]  # the synthesis pools' forkserver and workers
             for p in procs:
                 p.terminate()
             for p in procs:
                 p.wait()
-            for c in kids:  # (a process stopped before its pool was closed leaves them behind)
-                try:
-                    os.kill(c, signal.SIGKILL)
+            for p in procs:  # each in its own session: its pool's forkserver and workers, which a process stopped
+                try:  # before its pool was closed leaves behind
+                    os.killpg(p.pid, signal.SIGKILL)
                 except OSError:
                     pass
         shares = [round((b - a) / dt, 3) for a, b in zip(before, after, strict=True)]

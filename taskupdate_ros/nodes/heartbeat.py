@@ -1,5 +1,5 @@
-"""A robot's heartbeats: the ``robot_state`` it publishes once per step and what it reads in its peers' (moved out
-of nodes/robot.py, issue 21 item 9).
+"""A robot's heartbeats: the ``robot_state`` it publishes (at a step when what the team acts on changed, else every
+``quiet_beat``: nodes/beat_pacer.py) and what it reads in its peers' (moved out of nodes/robot.py, issue 21 item 9).
 
 :meth:`Heartbeats.publish` builds this robot's heartbeat (status, plan view, task report, the tables it waits
 for, its team digest, its body's and its log's status).  :meth:`Heartbeats.on_robot_state` reads a peer's: a

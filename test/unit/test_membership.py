@@ -1,0 +1,48 @@
+"""Membership's quorum: the voters count whether heard or not, so a robot that has heard no one (just restarted,
+its heartbeat reader behind) is not a team of one (it would start a token whose order is itself alone, and the
+log would commit an allocation naming no one else: sub-tasks unassigned)."""
+
+from __future__ import annotations
+
+from taskupdate_ros.nodes.membership import Membership
+from taskupdate_ros.nodes.reliability import ReliabilityConfig
+
+
+class Clock:
+    def __init__(self) -> None:
+        self.t = 100.0
+
+    def __call__(self) -> float:
+        return self.t
+
+
+def beat(robot: str, boot: float = 1.0) -> dict:
+    return {"robot": robot, "sender": robot, "status": "executing", "boot": boot, "stamp": 100.0}
+
+
+def test_a_robot_that_has_heard_no_voter_has_no_quorum():
+    clock = Clock()
+    cfg = ReliabilityConfig.from_options(0.2)
+    alone = Membership("robot1", clock, cfg)
+    assert alone.has_quorum()  # without voters: the robots heard are the team (one, here)
+    m = Membership("robot1", clock, cfg)
+    m.set_voters(["robot1", "robot2", "robot3"])
+    assert not m.has_quorum()  # 1 of 3
+    m.heard(beat("robot2"))
+    assert m.has_quorum()  # 2 of 3
+    clock.t += cfg.liveness_timeout + 0.1
+    m.heard(beat("robot3"))
+    assert m.has_quorum() and not m.is_live("robot2")  # robot1 and robot3
+    clock.t += cfg.liveness_timeout + 0.1
+    assert not m.has_quorum()  # both silent: 1 of 3 again
+
+
+def test_voters_and_robots_heard_outside_them_are_counted_together():
+    clock = Clock()
+    m = Membership("robot1", clock, ReliabilityConfig.from_options(0.2))
+    m.set_voters(["robot1", "robot2", "robot3"])
+    m.heard(beat("robot4"))  # a robot heard that is not a voter still counts in the team (never fewer)
+    assert m.team() == ["robot1", "robot4"]
+    assert m.has_quorum()  # 2 live of robot1..robot4: half, with the smallest id
+    clock.t += 100.0  # robot4 forgotten (forget_after): robot1 alone of the three voters
+    assert not m.has_quorum()

@@ -33,8 +33,9 @@ from collections.abc import Callable
 
 from taskupdate_ros.graph import strongly_connected_components
 
-from .boolmin import letters_mask, mask_to_guard
+from .boolmin import mask_to_guard
 from .buchi import Buchi, Guard
+from .wdba import bits, letter_successors
 
 log = logging.getLogger("taskupdate_ros.ltl")
 
@@ -60,32 +61,6 @@ def _union_atoms(b: Buchi, neg: Buchi) -> tuple[str, ...] | None:
     return union if len(union) <= ATOMS_MAX else None
 
 
-def _tables(b: Buchi, atoms: tuple[str, ...]) -> list[list[int]]:
-    """``succ[z][letter]``: the successors of ``z`` on ``letter`` (over ``atoms``, a superset of ``b``'s)
-    as a bit mask of states."""
-    nl = 1 << len(atoms)
-    out = []
-    for row in b.edges:
-        s = [0] * nl
-        for g, t in row:
-            m = letters_mask(g, atoms)
-            while m:
-                low = m & -m
-                s[low.bit_length() - 1] |= 1 << t
-                m ^= low
-        out.append(s)
-    return out
-
-
-def _bits(x: int) -> list[int]:
-    out = []
-    while x:
-        low = x & -x
-        out.append(low.bit_length() - 1)
-        x ^= low
-    return out
-
-
 Lasso = tuple[list[int], list[int]]  # a word prefix · cycle^ω, letters over the union of the atoms
 Edges = list[list[tuple[int, int]]]  # per state: (set of letters as a mask, target), one edge per target
 
@@ -96,7 +71,7 @@ def _edges(tables: list[list[int]]) -> Edges:
     for row in tables:
         by_target: dict[int, int] = {}
         for letter, ts in enumerate(row):
-            for t in _bits(ts):
+            for t in bits(ts):
                 by_target[t] = by_target.get(t, 0) | 1 << letter
         out.append([(m, t) for t, m in sorted(by_target.items())])
     return out
@@ -231,7 +206,7 @@ def powerset_dba(b: Buchi, neg: Buchi, work_max: int = WORK_MAX) -> Buchi | None
     union = _union_atoms(b, neg)
     if union is None:
         return None
-    succ = _tables(b, union)
+    succ = letter_successors(b, union)
     nl = 1 << len(union)
     start = 1 << b.initial
     ids = {start: 0}
@@ -240,7 +215,7 @@ def powerset_dba(b: Buchi, neg: Buchi, work_max: int = WORK_MAX) -> Buchi | None
     i = 0
     while i < len(subsets):
         row = []
-        members = _bits(subsets[i])
+        members = bits(subsets[i])
         for letter in range(nl):
             t = 0
             for z in members:
@@ -260,7 +235,8 @@ def powerset_dba(b: Buchi, neg: Buchi, work_max: int = WORK_MAX) -> Buchi | None
     acc_mask = sum(1 << z for z in b.accepting)
     acc = {j for j, s in enumerate(subsets) if s & acc_mask}
     dedges = _edges(delta)
-    ok = _accepts_none(dedges, 0, acc, _edges(_tables(neg, union)), neg.initial, neg.accepting, _Work(work_max))
+    ok = _accepts_none(dedges, 0, acc, _edges(letter_successors(neg, union)), neg.initial, neg.accepting,
+                       _Work(work_max))
     if ok is None:
         log.debug("powerset_dba(%s): gave up at its work budget of %d (pairs of product edges examined)",
                   b.formula, work_max)
@@ -277,8 +253,8 @@ def merge_states(b: Buchi, neg: Buchi, work_max: int = WORK_MAX) -> Buchi:
     union = _union_atoms(b, neg)
     if union is None or n <= 1 or n > MERGE_STATES_MAX:
         return b
-    edges = _edges(_tables(b, union))
-    neg_edges = _edges(_tables(neg, union))
+    edges = _edges(letter_successors(b, union))
+    neg_edges = _edges(letter_successors(neg, union))
     acc = set(b.accepting)
     init = b.initial
     alive = list(range(n))

@@ -30,7 +30,7 @@ POWERSET_MAX = 96  # subsets explored
 PRODUCT_MAX = 400_000  # (states of one side) * (states of the other) * letters, per emptiness check
 
 
-def _letter_successors(b: Buchi, atoms: tuple[str, ...]) -> list[list[int]]:
+def letter_successors(b: Buchi, atoms: tuple[str, ...]) -> list[list[int]]:
     """``succ[z][letter]``: the successors of ``z`` on ``letter`` (over ``atoms``) as a bit mask of states."""
     nl = 1 << len(atoms)
     out = []
@@ -52,7 +52,8 @@ def _project(letter: int, src: tuple[str, ...], dst: tuple[str, ...]) -> int:
     return sum(1 << j for j, a in enumerate(dst) if a in pos and letter >> pos[a] & 1)
 
 
-def _bits(x: int) -> list[int]:
+def bits(x: int) -> list[int]:
+    """The indices of the set bits of ``x``, lowest first."""
     out = []
     while x:
         low = x & -x
@@ -76,8 +77,8 @@ def _nonempty_product(succ_a: list[list[int]], init_a: int, acc_a: set[int],
         for letter in range(nl):
             xs, ys = succ_a[x][letter], succ_b[y][letter]
             if xs and ys:
-                for x2 in _bits(xs):
-                    for y2 in _bits(ys):
+                for x2 in bits(xs):
+                    for y2 in bits(ys):
                         out.add((x2, y2))
         succ[node] = list(out)
         for m in out:
@@ -101,7 +102,7 @@ def minimize_wdba(b: Buchi, negation: Callable[[], Buchi | None],
     if len(atoms) > ATOMS_MAX:
         return None
     nl = 1 << len(atoms)
-    succ = _letter_successors(b, atoms)
+    succ = letter_successors(b, atoms)
     # powerset construction (the empty subset is the rejecting sink)
     start = 1 << b.initial
     ids = {start: 0}
@@ -111,7 +112,7 @@ def minimize_wdba(b: Buchi, negation: Callable[[], Buchi | None],
     while i < len(subsets):
         s = subsets[i]
         row = []
-        members = _bits(s)
+        members = bits(s)
         for letter in range(nl):
             t = 0
             for z in members:
@@ -153,7 +154,7 @@ def minimize_wdba(b: Buchi, negation: Callable[[], Buchi | None],
     nu = 1 << len(union)
     to_w = [_project(letter, union, atoms) for letter in range(nu)]
     wsucc_u = [[wsucc[q][to_w[letter]] for letter in range(nu)] for q in range(n)]
-    nsucc = _letter_successors(neg, union)
+    nsucc = letter_successors(neg, union)
     if _nonempty_product(wsucc_u, 0, acc, nsucc, neg.initial, set(neg.accepting), nu):
         return None
     return w
@@ -163,7 +164,7 @@ def _holds_accepting_cycle(comp: list[int], comp_of: list[int], ci: int, delta: 
                            subsets: list[int], succ: list[list[int]], accepting: frozenset[int], nl: int) -> bool:
     """Does the product of the subset SCC ``comp`` with the original automaton have an accepting cycle
     inside it?  (Dax et al.: then the SCC is accepting.)"""
-    nodes = [(q, z) for q in comp for z in _bits(subsets[q])]
+    nodes = [(q, z) for q in comp for z in bits(subsets[q])]
     nset = set(nodes)
     graph: dict[tuple[int, int], list[tuple[int, int]]] = {}
     for q, z in nodes:
@@ -172,7 +173,7 @@ def _holds_accepting_cycle(comp: list[int], comp_of: list[int], ci: int, delta: 
             q2 = delta[q][letter]
             if comp_of[q2] != ci:
                 continue
-            for z2 in _bits(succ[z][letter]):
+            for z2 in bits(succ[z][letter]):
                 if (q2, z2) in nset:
                     out.add((q2, z2))
         graph[(q, z)] = list(out)

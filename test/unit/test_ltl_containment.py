@@ -79,7 +79,8 @@ def test_stages_stop_at_their_work_budget_with_a_log_line(caplog):
 def test_a_refused_check_names_a_word_of_both_automata():
     """The word a failed check returns (tried first on later candidates) is accepted by the candidate and by the
     automaton of the negation: here GF a's automaton against F G !a's."""
-    from taskupdate_ros.ltl.containment import _accepts_lasso, _accepts_none, _edges, _tables, _Work
+    from taskupdate_ros.ltl.containment import _accepts_lasso, _accepts_none, _edges, _Work
+    from taskupdate_ros.ltl.wdba import letter_successors as _tables
 
     gf, fg = translate("GF a", backend="builtin"), translate("FG !a", backend="builtin")
     bigger = merge_states(gf, fg)  # nothing to merge: GF a and FG !a share no word

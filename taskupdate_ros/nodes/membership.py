@@ -57,6 +57,7 @@ class Membership:
         self.restarts: dict[str, float] = {}  # robot -> boot stamp of its latest restart (its wall clock)
         self.previous_boots: dict[str, Any] = {}  # robot -> the boot it had before its latest restart
         self._quorum_since: float | None = self.started
+        self._had_quorum = True  # (alone without voters it is its own quorum, from the start)
         self.last_tick = self.started  # when this robot's own loop last ran its watchdog
         self.last_beat = self.started  # when this robot last published its heartbeat
         self.stalls = 0  # own-loop stalls longer than liveness_timeout seen so far
@@ -101,6 +102,12 @@ class Membership:
         """The robots whose majority decides (the node's voters): a robot that hears none of them is not a
         team of one."""
         self.voters = frozenset(voters)
+        if not self.has_quorum():  # it never had one: nothing to report as lost, nor "again" when it comes
+            self._quorum_since, self._had_quorum = None, False
+
+    def quorum_team(self) -> list[str]:
+        """The robots the quorum is counted in: :meth:`team` and the voters, heard or not."""
+        return sorted(set(self.team()) | self.voters)
 
     def has_quorum(self) -> bool:
         """More than half of the team is live (exactly half: the half with the smallest id); the team is the
@@ -110,7 +117,7 @@ class Membership:
         robot cut off from the others (a network partition) never allocates a task a second time, and a robot
         that has heard no one yet (just restarted, its heartbeat reader behind) never starts a token whose
         order is itself alone (its allocation would name no one else: the log would commit sub-tasks unassigned)."""
-        team, live = sorted(set(self.team()) | self.voters), self.live()
+        team, live = self.quorum_team(), self.live()
         return 2 * len(live) > len(team) or (2 * len(live) == len(team) and team[0] in live)
 
     def up_for_grace(self) -> bool:
@@ -212,7 +219,8 @@ class Membership:
         if self.has_quorum():
             if self._quorum_since is None:
                 self._quorum_since = self.clock()
-                return "regained"
+                first, self._had_quorum = not self._had_quorum, True
+                return None if first else "regained"
         elif self._quorum_since is not None:
             self._quorum_since = None
             return "lost"

@@ -363,8 +363,8 @@ class RobotNode:
                        live=self.members.live())
         elif change == "lost":
             self.event("quorum_lost", f"{self.robot_id} sees only {self.members.live()} of the team "
-                       f"{self.members.team()}: it starts no token and publishes no allocation until it sees a "
-                       "quorum again", "warning", live=self.members.live(), team=self.members.team())
+                       f"{self.members.quorum_team()}: it starts no token and publishes no allocation until it sees "
+                       "a quorum again", "warning", live=self.members.live(), team=self.members.quorum_team())
         rec = self.book.current_record()
         if rec is not None:
             self.tokens.finish_pending(rec)

@@ -68,6 +68,14 @@ def faketime_lib() -> Path | None:
     return next((p for p in FAKETIME_LIBS if p.exists()), None)
 
 
+def reports(text: str, robot: str, skew: float, side: str) -> bool:
+    """``text`` says "<robot>'s clock is X s <side>" with X within 0.5 s of ``skew``: the estimate is the median of
+    (stamp - arrival) over the last heartbeats and events, so a message's transit (tens of ms on a loaded machine)
+    is in it, and "120.0" can read "119.9" (the figure to a tenth: a fragile test, seen in CI)."""
+    m = re.search(rf"{re.escape(robot)}'s clock is ([0-9.]+) s {re.escape(side)}", text)
+    return m is not None and abs(float(m.group(1)) - skew) <= 0.5
+
+
 @pytest.mark.parametrize("skew", [120, 600])
 def test_robots_minutes_apart_allocate_the_papers_alpha_once_and_the_skew_is_reported(tmp_path, monkeypatch, skew):
     """robot2's wall clock ``skew`` s ahead (2 or 10 minutes), robot3's as far behind (libfaketime; monotonic
@@ -105,8 +113,8 @@ def test_robots_minutes_apart_allocate_the_papers_alpha_once_and_the_skew_is_rep
         alloc = json.loads(out.stdout.strip().splitlines()[1])
         assert alloc["alpha"] == ["robot1", "robot1", "robot2"], logs(tmp_path)
         assert 0 <= alloc["time_from_injection"] < 60
-        assert f"robot2's clock is {skew:.1f} s ahead of this host's" in out.stderr, out.stderr
-        assert f"robot3's clock is {skew:.1f} s behind this host's" in out.stderr, out.stderr
+        assert reports(out.stderr, "robot2", skew, "ahead of this host's"), out.stderr
+        assert reports(out.stderr, "robot3", skew, "behind this host's"), out.stderr
         deadline = time.monotonic() + 60
         while not mon.all_switched_and_complete(f"skew-{skew}", sc.robot_ids):
             assert time.monotonic() < deadline, json.dumps(mon.robots)[:2000] + logs(tmp_path)
@@ -115,14 +123,14 @@ def test_robots_minutes_apart_allocate_the_papers_alpha_once_and_the_skew_is_rep
         assert list(mon.allocations) == [f"skew-{skew}"]
         skews = {(e["sender"], e["details"]["robot"]): e["message"] for e in mon.all_events
                  if e["kind"] == "clock_skew"}
-        assert f"robot2's clock is {skew:.1f} s ahead of robot1's" in skews.get(("robot1", "robot2"), ""), skews
-        assert f"robot3's clock is {skew:.1f} s behind robot1's" in skews.get(("robot1", "robot3"), ""), skews
-        assert f"robot2's clock is {2 * skew:.1f} s ahead of robot3's" in skews.get(("robot3", "robot2"), ""), skews
+        assert reports(skews.get(("robot1", "robot2"), ""), "robot2", skew, "ahead of robot1's"), skews
+        assert reports(skews.get(("robot1", "robot3"), ""), "robot3", skew, "behind robot1's"), skews
+        assert reports(skews.get(("robot3", "robot2"), ""), "robot2", 2 * skew, "ahead of robot3's"), skews
         # (heartbeats queued in this process's reader while inject ran, taken late, sit in the monitor's window of
         # 15 until fresher ones replace them: an idle robot beats every 0.75 s, nodes/heartbeat.py)
-        t.spin(until=lambda: any(f"robot2's clock is {skew:.1f} s ahead of this host's" in w for w in mon.warnings()),
+        t.spin(until=lambda: any(reports(w, "robot2", skew, "ahead of this host's") for w in mon.warnings()),
                timeout=15)
-        assert any(f"robot2's clock is {skew:.1f} s ahead of this host's" in w for w in mon.warnings()), mon.warnings()
+        assert any(reports(w, "robot2", skew, "ahead of this host's") for w in mon.warnings()), mon.warnings()
         kinds = [e["kind"] for e in mon.all_events]
         for bad in ("robot_lost", "error", "quorum_lost", "auth_failed"):
             assert bad not in kinds, [e["message"] for e in mon.all_events if e["kind"] == bad]

@@ -46,3 +46,21 @@ def test_voters_and_robots_heard_outside_them_are_counted_together():
     assert m.has_quorum()  # 2 live of robot1..robot4: half, with the smallest id
     clock.t += 100.0  # robot4 forgotten (forget_after): robot1 alone of the three voters
     assert not m.has_quorum()
+
+
+def test_no_quorum_lost_before_the_first_quorum():
+    """A robot starting before its peers has never had a quorum: nothing is lost, and the first one is not
+    "regained" (a test saw quorum_lost at every robot's start once the voters counted); later changes are."""
+    clock = Clock()
+    cfg = ReliabilityConfig.from_options(0.2)
+    m = Membership("robot1", clock, cfg)
+    m.set_voters(["robot1", "robot2", "robot3"])
+    assert m.update_quorum() is None and not m.has_quorum()
+    m.heard(beat("robot2"))
+    assert m.update_quorum() is None and m.has_quorum()  # the first quorum
+    clock.t += cfg.liveness_timeout + 0.1
+    assert m.update_quorum() == "lost" and m.quorum_team() == ["robot1", "robot2", "robot3"]
+    m.heard(beat("robot3"))
+    assert m.update_quorum() == "regained"
+    alone = Membership("robot1", clock, cfg)  # without voters: its own quorum from the start, as before
+    assert alone.update_quorum() is None and alone.has_quorum()

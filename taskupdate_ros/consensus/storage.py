@@ -104,7 +104,7 @@ class SQLiteStorage:
                 raise ConsensusError(f"consensus store {self.path} belongs to the team {stored}, not {sorted(team)}")
 
     def _tx(self) -> Any:
-        return _Transaction(self.db)
+        return Transaction(self.db)
 
     def _get(self, key: str) -> Any:
         row = self.db.execute("SELECT value FROM meta WHERE key = ?", (key,)).fetchone()
@@ -160,7 +160,7 @@ class SQLiteStorage:
         self.db.close()
 
 
-class _Transaction:
+class Transaction:
     """BEGIN IMMEDIATE ... COMMIT, or ROLLBACK on an exception (the connection is in autocommit mode)."""
 
     def __init__(self, db: sqlite3.Connection) -> None:

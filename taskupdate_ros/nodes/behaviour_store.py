@@ -24,6 +24,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Protocol
 
+from taskupdate_ros.consensus.storage import Transaction
 from taskupdate_ros.errors import TaskUpdateError
 
 STORE_NAME = "behaviour.sqlite"
@@ -97,8 +98,7 @@ class SQLiteBehaviourStore:
             self.db = sqlite3.connect(self.path, isolation_level=None, check_same_thread=False)
             self.db.execute("PRAGMA journal_mode=WAL")
             self.db.execute("PRAGMA synchronous=FULL")
-            self.db.execute("BEGIN IMMEDIATE")
-            try:
+            with Transaction(self.db):  # (BEGIN IMMEDIATE ... COMMIT, ROLLBACK on an exception)
                 self.db.execute("CREATE TABLE IF NOT EXISTS meta (key TEXT PRIMARY KEY, value TEXT NOT NULL)")
                 self.db.execute("CREATE TABLE IF NOT EXISTS shares (task_id TEXT PRIMARY KEY, seq INTEGER NOT NULL, "
                                 "held TEXT NOT NULL, satisfied TEXT NOT NULL)")
@@ -110,10 +110,6 @@ class SQLiteBehaviourStore:
                     raise TaskUpdateError(f"behaviour store {self.path} belongs to robot {str(owner)[:80]!r} (format "
                                           f"{str(fmt)[:20]}), not to {robot!r} (format {FORMAT}): give each robot its "
                                           "own state_dir")
-            except BaseException:
-                self.db.execute("ROLLBACK")
-                raise
-            self.db.execute("COMMIT")
         except sqlite3.Error as exc:
             raise TaskUpdateError(f"behaviour store {self.path} is unusable: {str(exc)[:200]}") from None
         self._last = self.load()
@@ -144,8 +140,7 @@ class SQLiteBehaviourStore:
     def save(self, state: Saved) -> None:
         last = self._last
         try:
-            self.db.execute("BEGIN IMMEDIATE")
-            try:
+            with Transaction(self.db):  # (BEGIN IMMEDIATE ... COMMIT, ROLLBACK on an exception)
                 for key in ("boot", "current", "done_upto"):
                     if getattr(state, key) != getattr(last, key):
                         self._put(key, getattr(state, key))
@@ -157,10 +152,6 @@ class SQLiteBehaviourStore:
                 if rows:
                     self.db.executemany("INSERT OR REPLACE INTO shares (task_id, seq, held, satisfied) "
                                         "VALUES (?, ?, ?, ?)", rows)
-            except BaseException:
-                self.db.execute("ROLLBACK")
-                raise
-            self.db.execute("COMMIT")
         except sqlite3.Error as exc:
             raise TaskUpdateError(f"behaviour store {self.path}: cannot write ({str(exc)[:200]})") from None
         self._last = state.copy()

@@ -8,6 +8,11 @@ heartbeat of my own id from another process is a key compromise; a team file tha
 (:mod:`~taskupdate_ros.nodes.membership`), the tables it lacks resent, its completed prefix noted in the ledger,
 its clock offset, rejoin and restart reported, catch-up for a robot that appeared, and the allocation it missed
 answered by the coordinator.
+
+A robot restarted with its ``state_dir`` takes a peer's heartbeat of the boot its previous run knew as live only
+once that heartbeat echoes its own new boot (security/envelope.py, ``unconfirmed``): it lists such peers in its
+``confirm`` field, and a peer named there answers with ``hello`` (robot -> that robot's boot) while it is asked.
+Both fields are empty, and left out, in the steady state.
 """
 
 from __future__ import annotations
@@ -39,6 +44,7 @@ class Heartbeats:
         self.mismatch_reported: OrderedDict[tuple[str, str], None] = OrderedDict()
         self.pacer = BeatPacer(node.t.monotonic)  # an unchanged heartbeat every quiet_beat, not every step
         self._digest: tuple[Any, str] | None = None
+        self.asked: dict[str, str] = {}  # robot -> its boot: it asks me to echo it (its heartbeat's ``confirm``)
 
     @property
     def team_digest(self) -> str | None:
@@ -103,7 +109,22 @@ class Heartbeats:
                     **({"insecure": True} if node.insecure else {}), **node.held.wants_tables(),
                     **({"team_digest": digest} if digest else {}),
                     **(node.body.heartbeat() if node.body is not None else {}),
-                    consensus=node.order.status(), **node.resume.heartbeat())
+                    consensus=node.order.status(), **node.resume.heartbeat(), **self._echo_fields())
+
+    def _echo_fields(self) -> dict[str, Any]:
+        """``confirm``: the peers whose boot my previous run knew, heard without an echo of my boot; ``hello``: the
+        boot of each robot that asks me (security/envelope.py)."""
+        verifier = self.node.codec.verifier
+        confirm = verifier.awaiting() if verifier is not None else []
+        return {**({"confirm": confirm} if confirm else {}), **({"hello": dict(self.asked)} if self.asked else {})}
+
+    def _note_ask(self, rid: str, msg: dict[str, Any]) -> None:
+        auth = msg.get("auth")
+        boot = auth.get("boot") if isinstance(auth, dict) else None
+        if self.node.robot_id in (msg.get("confirm") or ()) and isinstance(boot, str):
+            self.asked[rid] = boot
+        else:
+            self.asked.pop(rid, None)
 
     def on_robot_state(self, msg: dict[str, Any], text: str | None) -> None:
         """A heartbeat (the codec lets only robots send robot_state)."""
@@ -118,6 +139,7 @@ class Heartbeats:
             if msg.get("boot") not in (None, node.boot):
                 node.inbox.compromised(rid, "a heartbeat of its own id from another process, signed with its key")
             return
+        self._note_ask(rid, msg)
         if not self._same_team(rid, msg):
             return  # not a member for me: never live (but in the quorum's count: neither side decides alone)
         heard = node.members.heard(msg)

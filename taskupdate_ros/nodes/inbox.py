@@ -62,8 +62,9 @@ class Inbox(Duty):
             try:
                 msg = self.codec.decode(kind, data)
             except AuthError as exc:
-                if exc.reason == "unconfirmed":  # kept until its sender's boot is heard live (messages.Codec)
-                    self.codec.keep(exc.sender, kind, data)
+                if exc.reason == "unconfirmed":  # kept until its sender's boot is heard live (messages.Codec);
+                    if kind != "robot_state":  # a heartbeat is not: the next ones say the same, newer
+                        self.codec.keep(exc.sender, kind, data)
                     return
                 if exc.reason in FORGED:
                     self.t.reject_sample(exc.reason)

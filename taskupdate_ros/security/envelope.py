@@ -32,8 +32,14 @@ freshness is (sender, boot, seq).
   the check is a sliding window, as in IPsec/DTLS), or one the receiver's previous run already accepted;
 * ``unconfirmed``: a durable message of the robot's boot that the receiver's previous run knew last: it may
   be the live boot's history (the receiver restarted, the sender did not) or a recording of an earlier run.
-  The caller keeps it until CONFIRM_BEATS heartbeats of that boot with newer
-  seqs confirm the boot is live (:meth:`Verifier.confirmed`), then decodes it again; a newer boot drops it.
+  The caller keeps it until that boot proves it is live (:meth:`Verifier.confirmed`), then decodes it again;
+  a newer boot drops it.  A heartbeat of that boot is ``unconfirmed`` too (dropped, not kept: the next ones say
+  the same, newer) until it echoes the receiver's own boot: the receiver asks for it in its heartbeats
+  (``confirm``: the robots it awaits, :meth:`Verifier.awaiting`), the sender answers in its own (``hello``:
+  robot -> the boot of each robot that asks it, nodes/heartbeat.py).  Only a live process can echo a boot
+  issued after the recording was made, so the tail of a recording of the earlier run (heartbeats the sender
+  sent after the receiver stopped, whose seqs the receiver never stored) never passes for a live robot, however
+  it is paced (a receiver without a boot of its own, which no robot is, counts CONFIRM_BEATS heartbeats).
 
 Durable messages are redelivered by design (transient-local history to late joiners, the coordinator's
 byte-for-byte catch-up): a copy of one already accepted is a ``duplicate`` (reason), which the node drops
@@ -70,7 +76,8 @@ FORGED = frozenset({"bad_signature", "unsigned", "unknown_sender"})
 REPLAY_WINDOW = 4096
 MAX_BOOTS = 8  # boots of one sender whose messages are tracked (an operator's consoles side by side)
 MAX_FENCED = 1024
-CONFIRM_BEATS = 3  # heartbeats with new seqs that confirm a boot the receiver's previous run knew is live
+CONFIRM_BEATS = 3  # heartbeats with new seqs that confirm a known boot to a receiver without a boot of its own
+AWAIT_S = 60.0  # a robot asks a known boot to echo it this long after the last heartbeat it dropped unconfirmed
 BOOT_DIGITS = 16
 _issued = 0  # the last boot issued in this process
 _issued_lock = threading.Lock()
@@ -194,15 +201,19 @@ class Verifier:
     recording of that run replayed into this one is refused; :meth:`progress` gives what to persist."""
 
     def __init__(self, team: Team, clock: Callable[[], float], replay_window: int = REPLAY_WINDOW,
-                 known: Mapping[str, tuple[int, int]] | None = None) -> None:
+                 known: Mapping[str, tuple[int, int]] | None = None, me: tuple[str, str] | None = None) -> None:
+        """``me``: this receiver's member id and boot (hex), which a known boot's heartbeat must echo (``hello``)
+        to be taken as live."""
         self.team = team
+        self.me = me
         self.clock = clock
         self.replay_window = replay_window
         self.known: dict[str, tuple[int, int]] = dict(known or {})
         self._seen: dict[str, dict[int, _Seen]] = {}  # sender -> boot -> accepted seqs
         self._fenced: dict[tuple[str, int], int] = {}  # (robot, older boot) -> top volatile seq seen from it
         self._fenced_at: dict[str, float] = {}  # robot -> when its newest boot fenced the older ones
-        self._beats: dict[str, int] = {}  # robot -> heartbeats of its known boot with new seqs
+        self._beats: dict[str, int] = {}  # robot -> heartbeats of its known boot with new seqs (no ``me``)
+        self._awaiting: dict[str, float] = {}  # robot -> when a heartbeat of its known boot was last dropped
         self._confirmed: set[str] = set()
         self._dirty: set[str] = set()
 
@@ -214,6 +225,14 @@ class Verifier:
             return True
         boots = self._seen.get(sender) or {}
         return bool(boots) and max(boots) > k[0]
+
+    def awaiting(self) -> list[str]:
+        """The robots whose boot this receiver's previous run knew and which it heard since without an echo of its
+        own boot (the ``confirm`` field of its heartbeats), for AWAIT_S after the last such heartbeat."""
+        now = self.clock()
+        for sender in [s for s, t in self._awaiting.items() if now - t > AWAIT_S or self.confirmed(s)]:
+            del self._awaiting[sender]
+        return sorted(self._awaiting)
 
     def newest_boot(self, sender: str) -> int | None:
         boots = self._seen.get(sender)
@@ -276,9 +295,13 @@ class Verifier:
             boot = int(auth["boot"], 16)
         except ValueError:
             raise AuthError("unsigned", sender, f"{kind} message from {sender} has a malformed boot") from None
-        self._check_boot(kind, sender, member.role == "robot", boot, auth["seq"])
+        self._check_boot(kind, sender, member.role == "robot", boot, auth["seq"],
+                         msg.get("hello") if kind == "robot_state" else None)
 
-    def _check_boot(self, kind: str, sender: str, robot: bool, boot: int, seq: int) -> None:
+    def _echoes(self, hello: Any) -> bool:
+        return self.me is not None and isinstance(hello, dict) and hello.get(self.me[0]) == self.me[1]
+
+    def _check_boot(self, kind: str, sender: str, robot: bool, boot: int, seq: int, hello: Any = None) -> None:
         now = self.clock()
         durable = kind in KINDS and KINDS[kind].durable
         known = self.known.get(sender)
@@ -301,6 +324,11 @@ class Verifier:
                 if seq <= ktop:
                     raise AuthError("replay", sender, f"{kind} message from {sender} replays boot "
                                     f"{boot_text(boot)} seq {seq}, accepted before this robot restarted (last {ktop})")
+                if robot and kind == "robot_state" and self.me is not None and not self._echoes(hello):
+                    self._awaiting[sender] = now
+                    raise AuthError("unconfirmed", sender, f"heartbeat from {sender} of boot {boot_text(boot)} seq "
+                                    f"{seq}, the boot this robot knew before it restarted: not taken as live until "
+                                    f"one echoes {self.me[0]}'s boot {self.me[1]} (a recording's tail cannot)")
         if robot and newest is not None and boot < newest and not durable:
             # a robot has one live boot: its newest fences the older ones (durable messages of an older boot
             # of this run stay valid history: a table, an allocation resent byte for byte)
@@ -332,8 +360,9 @@ class Verifier:
         self._dirty.add(sender)
         if known is not None and boot == known[0] and seq > known[1] and kind == "robot_state":
             self._beats[sender] = self._beats.get(sender, 0) + 1
-            if self._beats[sender] >= CONFIRM_BEATS:
+            if self.me is not None or self._beats[sender] >= CONFIRM_BEATS:  # (with ``me``: it echoed, above)
                 self._confirmed.add(sender)
+                self._awaiting.pop(sender, None)
         if seq > seen.top:
             seen.top = seq
             if len(seen.recent) > 2 * self.replay_window:

@@ -19,6 +19,7 @@ from taskupdate_ros.errors import TaskUpdateError
 from taskupdate_ros.nodes import messages
 from taskupdate_ros.nodes.messages import Codec
 from taskupdate_ros.security import AuthError, Security, Signer, Team, Verifier, clean, generate_team, load_security
+from taskupdate_ros.security import envelope as envelope_mod
 from taskupdate_ros.security.content import ContentError, ContentPending, check_allocation, check_token
 from taskupdate_ros.security.keys import KeyError_, write_keystore
 from taskupdate_ros.tables import RobotTables
@@ -199,16 +200,44 @@ def test_a_recording_of_an_earlier_run_is_refused_by_the_next_run(team, tmp_path
     today = Signer("robot1", keys["robot1"])
     run2.verify("event", today.sign(event("robot1", clock.t)))
     assert run2.confirmed("robot1") and reason(alloc) == "old_boot"
-    # the other case: robot1 did not restart, robot2 did: CONFIRM_BEATS heartbeats of its boot with new seqs
-    run3 = Verifier(tm, clock, known=PeerBoots(str(tmp_path)).load())
+    # the other case: robot1 did not restart, robot2 did.  robot1's heartbeats of its known boot are taken as
+    # live only once one echoes robot2's new boot (``hello``, which robot2 asks for in its ``confirm``): the tail
+    # of a recording (heartbeats robot1 sent after robot2 stopped, seqs robot2 never stored) never does, however
+    # many and however paced
+    me = Signer("robot2", keys["robot2"])
+    run3 = Verifier(tm, clock, known=PeerBoots(str(tmp_path)).load(), me=(me.member, me.boot))
     with pytest.raises(AuthError, match="unconfirmed"):
         run3.verify("new_task", alloc)
-    for i in range(3):
+
+    def beat(step, **extra):
+        return yesterday2.sign(messages.make("robot_state", "robot1", clock.t, robot="robot1", status="executing",
+                                             step=step, **extra))
+
+    assert run3.awaiting() == []
+    for i in range(6):
+        clock.t += 1.0
+        with pytest.raises(AuthError, match="not taken as live until one echoes robot2's boot"):
+            run3.verify("robot_state", beat(10 + i))
         assert not run3.confirmed("robot1")
-        run3.verify("robot_state", yesterday2.sign(messages.make("robot_state", "robot1", clock.t, robot="robot1",
-                                                                 status="executing", step=10 + i)))
-    assert run3.confirmed("robot1")
+    assert run3.awaiting() == ["robot1"]  # robot2's heartbeats ask robot1 to echo it
+    with pytest.raises(AuthError, match="unconfirmed"):  # the echo of robot2's earlier boot (a recording's)
+        run3.verify("robot_state", beat(20, hello={"robot2": "0" * 16}))
+    run3.verify("robot_state", beat(21, hello={"robot2": me.boot}))
+    assert run3.confirmed("robot1") and run3.awaiting() == []
     run3.verify("new_task", alloc)  # the live boot's history: accepted now
+    run3.verify("robot_state", beat(22))  # confirmed for good
+    # robot1 heard, then silent: robot2 stops asking AWAIT_S later
+    run4 = Verifier(tm, clock, known=PeerBoots(str(tmp_path)).load(), me=(me.member, me.boot))
+    with pytest.raises(AuthError, match="unconfirmed"):
+        run4.verify("robot_state", beat(30))
+    clock.t += envelope_mod.AWAIT_S + 1
+    assert run4.awaiting() == []
+    # a receiver without a boot of its own (none is a robot) counts CONFIRM_BEATS heartbeats instead
+    run5 = Verifier(tm, clock, known=PeerBoots(str(tmp_path)).load())
+    for i in range(envelope_mod.CONFIRM_BEATS):
+        assert not run5.confirmed("robot1")
+        run5.verify("robot_state", beat(40 + i))
+    assert run5.confirmed("robot1")
 
 
 def test_two_live_boots_of_one_robot_are_told_apart_from_a_restart(team):

@@ -142,14 +142,15 @@ def test_robots_minutes_apart_allocate_the_papers_alpha_once_and_the_skew_is_rep
 def test_a_recorded_run_replayed_into_the_next_run_changes_nothing(tmp_path, taps):
     """Run 1 (three robot processes with state directories) allocates old-1 while a plain reader records every
     topic; run 2 = new processes of the same team (same keystore, same state directories); the recording is
-    replayed by a plain writer before and after run 2's robots meet: nothing of it adopted, no restart
-    believed, and run 2's task allocated once."""
+    replayed by a plain writer before and after run 2's robots meet, and its tail (robot2's and robot3's
+    heartbeats after robot1 stopped) paced to robot1 alone: nothing of it adopted, no restart believed, and run 2's
+    task allocated once."""
     env = dds_env()
     (tmp_path / "run1").mkdir()
     (tmp_path / "run2").mkdir()
     domain = int(env["ROS_DOMAIN_ID"])
     tap = taps(domain)
-    fleet = Fleet(COSTS, env=env, log_dir=tmp_path / "run1", state_root=tmp_path / "state")
+    fleet = Fleet(COSTS, env=env, log_dir=tmp_path / "run1", state_root=tmp_path / "state", liveness=6.0)
     try:
         fleet.start_all()
         fleet.open_watch()
@@ -159,6 +160,13 @@ def test_a_recorded_run_replayed_into_the_next_run_changes_nothing(tmp_path, tap
         assert fleet.spin(lambda: all(fleet.state(r).get("allocated") == ["old-1"] for r in COSTS), 60), \
             logs(tmp_path / "run1")
         fleet.spin(timeout=1.0)
+        # robot1 stops first: the recording's tail then holds 5.5 s of robot2's and robot3's heartbeats whose seqs
+        # robot1 never stored (it cannot tell them from a live robot's by their seq): the case an earlier rule
+        # (three beats of a known boot confirm it) took for live robots, then reported "restarted"; a 6 s liveness
+        # timeout (quiet beat 1.5 s: three beats each) so that robot1 is not counted lost meanwhile
+        fleet.procs["robot1"].terminate()
+        fleet.procs["robot1"].wait(timeout=20)
+        fleet.spin(timeout=5.5)
         tap.record(5000)
     finally:
         for p in fleet.procs.values():  # SIGTERM: they keep their state (close) as a normal stop does
@@ -172,22 +180,42 @@ def test_a_recorded_run_replayed_into_the_next_run_changes_nothing(tmp_path, tap
     assert {"allocation", "robot_state", "raft", "token", "tables"} <= {n for n, _ in recording}
     time.sleep(1.0)
 
-    fleet2 = Fleet(COSTS, env=env, log_dir=tmp_path / "run2", state_root=tmp_path / "state")
+    fleet2 = Fleet(COSTS, env=env, log_dir=tmp_path / "run2", state_root=tmp_path / "state", liveness=6.0)
     try:
-        fleet2.start_all()
-        for topic, text in recording:  # while run 2's robots start: before they hear each other
-            tap.send(topic, text)
+        recorded_beats = (json.loads(t) for n, t in recording if n == "robot_state")
+        old_boots = {m["sender"]: m["auth"]["boot"] for m in recorded_beats}
+
+        def up(*robots: str) -> bool:  # heard from run 2's processes (the replay's heartbeats do not count)
+            return all(fleet2.state(r).get("auth", {}).get("boot") not in (None, old_boots[r]) for r in robots)
+
+        fleet2.start("robot1")
         fleet2.open_watch()
-        assert fleet2.wait_robots(timeout=60), logs(tmp_path / "run2")
+        assert fleet2.spin(lambda: up("robot1"), 60), logs(tmp_path / "run2")
+        beats = [(topic, text) for topic, text in recording if topic == "robot_state"]
+        for topic, text in beats[-40:]:  # to robot1 alone: the tail's heartbeats, paced as live ones (4 s)
+            tap.send(topic, text)
+            fleet2.spin(timeout=0.1)
+        fleet2.start("robot2")
+        fleet2.start("robot3")
+        for topic, text in recording:  # while robot2 and robot3 start: before they hear each other
+            tap.send(topic, text)
+        assert fleet2.spin(lambda: up(*COSTS), 60), logs(tmp_path / "run2")
         for topic, text in recording:  # and once they did
             tap.send(topic, text)
         fleet2.spin(timeout=4.0)
         for r in COSTS:  # each knows old-1 from its own committed log (state_dir) as done, nothing from the replay
             st = fleet2.state(r)
             assert st.get("allocated") in ([], None, ["old-1"]) and st.get("queued") in ([], None), st
-        kinds = [e["kind"] for e in fleet2.mon.all_events]
+        # the events of run 2's processes (this test's monitor keeps no state: until it hears a robot's new boot
+        # it shows the replayed events of its earlier one, as `watch` started during a replay would; the robots'
+        # own logs say the same)
+        boots = {r: fleet2.state(r)["auth"]["boot"] for r in COSTS}
+        run2 = [e for e in fleet2.mon.all_events if e["auth"]["boot"] == boots.get(e["sender"])]
+        kinds = [e["kind"] for e in run2]
+        own = "\n".join(p.read_text() for p in sorted((tmp_path / "run2").glob("*.log")))
         for bad in ("robot_restarted", "caught_up", "task_received", "error"):
-            assert bad not in kinds, [e["message"] for e in fleet2.mon.all_events if e["kind"] == bad]
+            assert bad not in kinds, [e["message"] for e in run2 if e["kind"] == bad]
+            assert f" {bad}: " not in own, [line for line in own.splitlines() if f" {bad}: " in line]
         fleet2.inj.publish(TASK, task_id="new-1")
         assert fleet2.spin(lambda: all("new-1" in (fleet2.state(r).get("allocated") or []) for r in COSTS), 60), \
             logs(tmp_path / "run2")

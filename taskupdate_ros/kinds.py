@@ -73,6 +73,9 @@ class MessageKind:
     per_robot: bool = False  # on <namespace>/<robot_id>/<topic> (a robot and its body), else team-wide
     max_bytes: int = MAX_MESSAGE_BYTES
     schema: str = ""  # file in msg_schemas/ (default: <name>.schema.json)
+    # named by its digest in what decides (a token, an allocation), deciding nothing itself: any boot's copy is valid
+    # history, that of a boot the receiver's previous run knew included (security.envelope.Verifier)
+    addressed: bool = False
 
     def __post_init__(self) -> None:
         if not self.schema:
@@ -205,7 +208,7 @@ KINDS = KindRegistry((
         "tables", "tables", QosProfile("reliable", "transient_local", 20), _ROBOT, ("robot",),
         "`task_id`, `tables` (one robot's ζ and Γ, `allocation.wire.encode_tables`), published once per robot per "
         "task when it takes its turn, before the token; sent again, the same text, when a robot's heartbeat names "
-        "it in `wants_tables`"),
+        "it in `wants_tables`", addressed=True),
     MessageKind(
         # a point-to-point hand-over: never replayed to late joiners
         "token", "token", QosProfile("reliable", "volatile", 50), _ROBOT, ("robot", "monitor"),

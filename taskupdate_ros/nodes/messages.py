@@ -154,8 +154,7 @@ class Codec:
                 raise MessageError("a secure codec needs the team file")
             if security.key is not None and security.member is not None:
                 self.signer = Signer(security.member, security.key, boot)
-            me = (self.signer.member, self.signer.boot) if self.signer is not None else None
-            self.verifier = Verifier(security.team, clock, known=known, me=me)
+            self.verifier = Verifier(security.team, clock, known=known, me=self.signer)
         self.duplicates = 0
         self._unconfirmed: OrderedDict[int, tuple[str, str, Any]] = OrderedDict()  # n -> (sender, kind, data)
         self._n = 0

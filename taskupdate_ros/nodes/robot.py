@@ -82,7 +82,7 @@ class RobotNode:
                  step_timeout_factor: float = DEFAULT_STEP_TIMEOUT_FACTOR, nav2_action: str = "",
                  consensus_storage: Storage | None = None, voters: Sequence[str] | None = None,
                  return_factor: float = handback.DEFAULT_RETURN_FACTOR,
-                 behaviour: BehaviourStore | None = None) -> None:
+                 behaviour: BehaviourStore | None = None, peer_boots: state.PeerBootStore | None = None) -> None:
         """``wait_at_step``: execute that many steps, then hold (status ``waiting``) until a task arrives, as in
         the paper's scenario where the new task arrives after ``new_task.after_steps`` steps.  The periods
         left ``None`` get the defaults of :meth:`ReliabilityConfig.from_options`.  ``security``: this robot's
@@ -103,7 +103,8 @@ class RobotNode:
         robot`` and ``team`` pass the scenario's robots; without a team file, default the planner's ``team``),
         announced with the team file's digest so robots that count different majorities never decide together.
         ``behaviour``: where it keeps its behaviour state (default: state_dir's behaviour.sqlite, none without;
-        nodes/resume.py)."""
+        nodes/resume.py).  ``peer_boots``: where it keeps the senders' boots (default: state_dir's peers.db, none
+        without; the simulator passes its simulated disks)."""
         if mode not in MODES:
             raise TaskUpdateError(f"unknown allocation mode {mode!r} (choose from {', '.join(MODES)})")
         self.config = ReliabilityConfig.from_options(
@@ -116,7 +117,9 @@ class RobotNode:
         self.step_period = self.config.step_period
         self.mode = mode
         secure = security is not None and not security.insecure
-        self.peer_boots = state.PeerBoots(state_dir) if state_dir and secure else None
+        if peer_boots is None and state_dir and secure:
+            peer_boots = state.PeerBoots(state_dir)
+        self.peer_boots = peer_boots if secure else None
         self.codec = messages.Codec(security, transport.monotonic, decode_cache.decode, decode_cache.signatures(),
                                     boot=state.next_boot(state_dir, int(transport.wall() * 1000)) if secure else None,
                                     known=self.peer_boots.load() if self.peer_boots is not None else None)

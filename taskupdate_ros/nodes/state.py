@@ -19,6 +19,7 @@ import os
 import sqlite3
 from collections.abc import Mapping
 from pathlib import Path
+from typing import Protocol
 
 from taskupdate_ros.errors import TaskUpdateError
 from taskupdate_ros.security.envelope import issue_boot
@@ -55,6 +56,34 @@ def next_boot(state_dir: str | None, wall_ms: int) -> int:
     finally:
         conn.close()
     return epoch
+
+
+class PeerBootStore(Protocol):
+    """Where a robot keeps sender -> (newest boot, highest seq accepted from it) between its runs."""
+
+    def load(self) -> dict[str, tuple[int, int]]: ...
+
+    def save(self, rows: Mapping[str, tuple[int, int]]) -> None: ...
+
+    def close(self) -> None: ...
+
+
+class MemoryPeerBoots:
+    """A :class:`PeerBootStore` in memory (the team simulator's disk: it outlives the robot's crashes)."""
+
+    def __init__(self) -> None:
+        self.rows: dict[str, tuple[int, int]] = {}
+
+    def load(self) -> dict[str, tuple[int, int]]:
+        return dict(self.rows)
+
+    def save(self, rows: Mapping[str, tuple[int, int]]) -> None:
+        for sender, row in rows.items():
+            if sender not in self.rows or row > self.rows[sender]:
+                self.rows[sender] = row
+
+    def close(self) -> None:
+        pass
 
 
 class PeerBoots:

@@ -29,7 +29,9 @@ freshness is (sender, boot, seq).
   boot changes nothing);
 * ``replay``: a (boot, seq) already accepted from that sender, or older than the last ``replay_window``
   sequence numbers of that boot (messages of one sender on different topics may arrive out of order, so
-  the check is a sliding window, as in IPsec/DTLS), or one the receiver's previous run already accepted;
+  the check is a sliding window, as in IPsec/DTLS), or one the receiver's previous run already accepted
+  (except an operator's durable message of the newest boot that run knew: it may be a live inject's task whose
+  admission died with the receiver's previous process; the team's log dedupes it by task id);
 * ``unconfirmed``: a durable message of the robot's boot that the receiver's previous run knew last: it may
   be the live boot's history (the receiver restarted, the sender did not) or a recording of an earlier run.
   The caller keeps it until that boot proves it is live (:meth:`Verifier.confirmed`), then decodes it again;
@@ -201,9 +203,9 @@ class Verifier:
     recording of that run replayed into this one is refused; :meth:`progress` gives what to persist."""
 
     def __init__(self, team: Team, clock: Callable[[], float], replay_window: int = REPLAY_WINDOW,
-                 known: Mapping[str, tuple[int, int]] | None = None, me: tuple[str, str] | None = None) -> None:
-        """``me``: this receiver's member id and boot (hex), which a known boot's heartbeat must echo (``hello``)
-        to be taken as live."""
+                 known: Mapping[str, tuple[int, int]] | None = None, me: Signer | None = None) -> None:
+        """``me``: this receiver's signer: its member id and boot, which a known boot's heartbeat must echo
+        (``hello``) to be taken as live (read at each check: the simulator sets a signer's boot after the start)."""
         self.team = team
         self.me = me
         self.clock = clock
@@ -299,12 +301,15 @@ class Verifier:
                          msg.get("hello") if kind == "robot_state" else None)
 
     def _echoes(self, hello: Any) -> bool:
-        return self.me is not None and isinstance(hello, dict) and hello.get(self.me[0]) == self.me[1]
+        return self.me is not None and isinstance(hello, dict) and hello.get(self.me.member) == self.me.boot
 
     def _check_boot(self, kind: str, sender: str, robot: bool, boot: int, seq: int, hello: Any = None) -> None:
         now = self.clock()
         durable = kind in KINDS and KINDS[kind].durable
-        known = self.known.get(sender)
+        # a robot's tables, named by digest in the token that carries them: the history of a boot this robot's
+        # previous run knew as much as this run's (a token in flight when that boot died needs them; a restarted
+        # robot refused its own earlier tables for good and the task never allocated: the simulator, seed 23)
+        known = None if kind in KINDS and KINDS[kind].addressed else self.known.get(sender)
         boots = self._seen.setdefault(sender, {})
         newest = max(boots) if boots else None
         if known is not None:
@@ -321,14 +326,18 @@ class Verifier:
                     raise AuthError("unconfirmed", sender, f"{kind} message from {sender} of boot "
                                     f"{boot_text(boot)} seq {seq}, the boot this robot knew before it restarted: "
                                     "kept until that boot is heard live")
-                if seq <= ktop:
+                if seq <= ktop and (robot or not durable):
                     raise AuthError("replay", sender, f"{kind} message from {sender} replays boot "
                                     f"{boot_text(boot)} seq {seq}, accepted before this robot restarted (last {ktop})")
+                # (an operator's durable message of its newest boot this robot knew, accepted before it restarted,
+                # is taken again: that boot may be live, an inject waiting for its answer, and what this robot did
+                # with it may not have reached the team's log, a leader killed before it proposed the task; the log
+                # binds a task id to its content, so a task it decided is answered, never run again)
                 if robot and kind == "robot_state" and self.me is not None and not self._echoes(hello):
                     self._awaiting[sender] = now
                     raise AuthError("unconfirmed", sender, f"heartbeat from {sender} of boot {boot_text(boot)} seq "
                                     f"{seq}, the boot this robot knew before it restarted: not taken as live until "
-                                    f"one echoes {self.me[0]}'s boot {self.me[1]} (a recording's tail cannot)")
+                                    f"one echoes {self.me.member}'s boot {self.me.boot} (a recording's tail cannot)")
         if robot and newest is not None and boot < newest and not durable:
             # a robot has one live boot: its newest fences the older ones (durable messages of an older boot
             # of this run stay valid history: a table, an allocation resent byte for byte)

@@ -35,6 +35,7 @@ from taskupdate_ros.nodes.admission import AdmissionLimits
 from taskupdate_ros.nodes.behaviour_store import MemoryBehaviourStore
 from taskupdate_ros.nodes.planner import Planner, TablePlanner
 from taskupdate_ros.nodes.robot import RobotNode
+from taskupdate_ros.nodes.state import MemoryPeerBoots
 from taskupdate_ros.security import Security
 from taskupdate_ros.security.envelope import boot_text
 from taskupdate_ros.security.keys import Member, Team
@@ -216,6 +217,7 @@ class World:
         self.life_count: dict[str, int] = {}
         self.disks: dict[str, MemoryStorage] = {}  # each robot's disk: its share of the committed log
         self.behaviours: dict[str, MemoryBehaviourStore] = {}  # and its behaviour state (nodes/behaviour_store.py)
+        self.peer_boots: dict[str, MemoryPeerBoots] = {}  # and the senders' boots it heard (nodes/state.py)
         self.decisions: dict[str, tuple[str, Adoption]] = {}  # task_id -> (decision, first adoption)
         self.seq_tasks: dict[int, str] = {}
         self.admitted: dict[str, float] = {}  # task ids the log admitted -> when first seen
@@ -289,10 +291,12 @@ class World:
         if not disk:
             self.disks[rid] = MemoryStorage()
             self.behaviours[rid] = MemoryBehaviourStore()
+            self.peer_boots[rid] = MemoryPeerBoots()
         store = self.disks.setdefault(rid, MemoryStorage())  # its share of the team's log survives its crashes
         behaviour = self.behaviours.setdefault(rid, MemoryBehaviourStore())  # (so does what it executes)
+        peers = self.peer_boots.setdefault(rid, MemoryPeerBoots())  # (and the boots it heard: state.PeerBoots)
         node = RobotNode(tr, self.planner(rid), NS, STEP, security=Security.in_memory(self.team, self.keys, rid),
-                         admission=self.limits, consensus_storage=store, behaviour=behaviour)
+                         admission=self.limits, consensus_storage=store, behaviour=behaviour, peer_boots=peers)
         self._deterministic_boot(node.codec, rid, n)
         life = Life(rid, n, node, self.now())
         self.lives[rid] = life

@@ -195,17 +195,25 @@ def test_a_recording_of_an_earlier_run_is_refused_by_the_next_run(team, tmp_path
 
     assert [reason(m) for m in older] == ["old_boot"] * 3
     assert [reason(m) for m in recorded] == ["replay"] * 3
-    assert reason(alloc) == "unconfirmed" and reason(task) == "replay"
+    assert reason(alloc) == "unconfirmed"
+    # an operator's durable message of its newest boot robot2 knew is taken again (it may be a live inject's task
+    # whose admission died with robot2's previous process: a leader killed before it proposed it; the team's log
+    # binds a task id to its content, so a decided task is answered, never run again), once per run
+    run2.verify("new_task", task)
+    assert reason(task) == "duplicate"
     # robot1's new process: accepted, and yesterday's boot is now fenced for good
     today = Signer("robot1", keys["robot1"])
     run2.verify("event", today.sign(event("robot1", clock.t)))
     assert run2.confirmed("robot1") and reason(alloc) == "old_boot"
+    # but robot1's tables of that boot stay valid history (named by digest in a token, they decide nothing: a token
+    # in flight when that boot died needs them)
+    run2.verify("tables", yesterday2.sign(messages.make("tables", "robot1", clock.t, task_id="t", tables="x")))
     # the other case: robot1 did not restart, robot2 did.  robot1's heartbeats of its known boot are taken as
     # live only once one echoes robot2's new boot (``hello``, which robot2 asks for in its ``confirm``): the tail
     # of a recording (heartbeats robot1 sent after robot2 stopped, seqs robot2 never stored) never does, however
     # many and however paced
     me = Signer("robot2", keys["robot2"])
-    run3 = Verifier(tm, clock, known=PeerBoots(str(tmp_path)).load(), me=(me.member, me.boot))
+    run3 = Verifier(tm, clock, known=PeerBoots(str(tmp_path)).load(), me=me)
     with pytest.raises(AuthError, match="unconfirmed"):
         run3.verify("new_task", alloc)
 
@@ -227,7 +235,7 @@ def test_a_recording_of_an_earlier_run_is_refused_by_the_next_run(team, tmp_path
     run3.verify("new_task", alloc)  # the live boot's history: accepted now
     run3.verify("robot_state", beat(22))  # confirmed for good
     # robot1 heard, then silent: robot2 stops asking AWAIT_S later
-    run4 = Verifier(tm, clock, known=PeerBoots(str(tmp_path)).load(), me=(me.member, me.boot))
+    run4 = Verifier(tm, clock, known=PeerBoots(str(tmp_path)).load(), me=me)
     with pytest.raises(AuthError, match="unconfirmed"):
         run4.verify("robot_state", beat(30))
     clock.t += envelope_mod.AWAIT_S + 1

@@ -228,7 +228,9 @@ KINDS = KindRegistry((
         "when it runs `--insecure`), `team_digest` (SHA-256 of its team file: a robot with another one is "
         "reported, `team_mismatch`, and not counted as a member), `wants_tables` (tables it waits for: their "
         "robots resend them), `consensus` (its view of the committed log: role, term, leader, commit, quorum), "
-        "`resume` (restarted with its disk: the earlier boot whose share it claims, decided, resumed, tasks)"),
+        "`resume` (restarted with its disk: the earlier boot whose share it claims, decided, resumed, tasks), "
+        "`confirm` (restarted with its disk: the robots whose known boot it awaits an echo from) and `hello` "
+        "(robot -> the boot of each robot that asks it: the echo; both absent in the steady state)"),
     MessageKind(
         "event", "events", QosProfile("reliable", "volatile", 100), _ROBOT, ("monitor", "injector"),
         "`level`, `kind`, `message`, `details` (task_received, task_rejected, tables_ready, token_started, "

@@ -52,8 +52,8 @@ def test_a_recording_of_an_earlier_run_changes_nothing_in_the_next_run(tmp_path)
 
 
 def test_a_restarted_robot_still_catches_up_from_its_live_peers_history(tmp_path):
-    """robot2 restarts with its state directory: the allocation robot1/robot3 made before (their boot as
-    robot2 knew it, seqs it saw) is kept until their heartbeats confirm that boot live, then adopted."""
+    """robot2 restarts with its state directory: it has the allocation robot1/robot3 made before (its committed
+    log), and takes their boots (as robot2 knew them, seqs it saw) as live once their heartbeats echo its new boot."""
     team = Team(THREE, state_root=tmp_path)
     team.inj.publish(TASK, task_id="t1")
     assert team.run(lambda: all(n.allocation_of("t1") for n in team.nodes.values()), duration=20)
@@ -61,9 +61,24 @@ def test_a_restarted_robot_still_catches_up_from_its_live_peers_history(tmp_path
     team.nodes["robot2"].close()
     team.kill("robot2")
     team.bus.run(duration=0.2)
+    before = len(team.bus.log)
+    started = team.bus.time
     node = team.start("robot2")
     assert team.run(lambda: node.allocation_of("t1") is not None, duration=10)
     assert node.allocation_of("t1") == team.mon.allocations["t1"]
+    # its peers: robot2 drops robot1's and robot3's heartbeats of the boots its previous run knew until one echoes
+    # its new boot; its heartbeats ask for that (confirm), theirs answer (hello), and both stop once it is done
+    assert team.run(lambda: set(node.members.live()) >= {"robot1", "robot3"}, duration=5)
+    assert team.bus.time - started < 3.0  # live again within a few quiet beats (0.75 s at this step)
+    beats = [(m["sender"], m) for _, _, t, d in team.bus.log[before:] if t.endswith("/robot_state")
+             for m in [json.loads(d)]]
+    asked = {p for rid, m in beats if rid == "robot2" for p in m.get("confirm", [])}
+    assert asked == {"robot1", "robot3"}, [(r, sorted(m)) for r, m in beats][:6]
+    answers = {rid for rid, m in beats if m.get("hello", {}).get("robot2") == node.codec.signer.boot}
+    assert answers == {"robot1", "robot3"}, answers
+    team.bus.run(duration=2.0)
+    tail = [m for _, _, t, d in team.bus.log[-30:] if t.endswith("/robot_state") for m in [json.loads(d)]]
+    assert tail and not any("confirm" in m or "hello" in m for m in tail)  # (the steady state carries neither)
 
 
 def test_robots_minutes_apart_on_the_wall_clock_allocate_once():

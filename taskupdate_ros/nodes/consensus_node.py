@@ -162,6 +162,7 @@ class ConsensusNode:
         if subscribe:
             transport.advertise(self.topic)
             transport.subscribe(self.topic, receive)
+            transport.only_mentioning(self.topic, receive, robot_id)  # (addressed_to: the others' answers)
         self.timer = transport.create_timer(tick_period, self.tick)
 
     # ------------------------------------------------------------------------------------------ driving

@@ -40,7 +40,7 @@ from taskupdate_ros.consensus import ConsensusError, MemoryStorage, SQLiteStorag
 from taskupdate_ros.errors import MessageError, TaskUpdateError
 from taskupdate_ros.kinds import KINDS
 from taskupdate_ros.modes import DEFAULT_MODE, MODES  # the allocation modes (one definition)
-from taskupdate_ros.nodes import body, cancellation, decode_cache, handback, messages, recovery, state
+from taskupdate_ros.nodes import body, cancellation, consensus_node, decode_cache, handback, messages, recovery, state
 from taskupdate_ros.nodes.admission import AdmissionLimits
 from taskupdate_ros.nodes.behaviour_store import BehaviourStore, open_store
 from taskupdate_ros.nodes.cancel_inbox import CancelInbox
@@ -192,7 +192,10 @@ class RobotNode:
                 "tables": self.turns.on_tables, "token": self.turns.on_token,
                 "robot_state": self.heartbeats.on_robot_state, "raft": self.order.receive,
                 "cancel": self.cancel_inbox.on_cancel, "subtask_return": self.handback.on_request}):
-            self.t.subscribe(self.topics[kind.name], self.inbox.receiver(kind.name, handler))
+            receive = self.inbox.receiver(kind.name, handler)
+            self.t.subscribe(self.topics[kind.name], receive)
+            if kind.name == consensus_node.KIND:  # the followers' answers to the leader: not decoded here
+                self.t.only_mentioning(self.topics[kind.name], receive, self.robot_id)
         self.t.on_invalid_sample(lambda topic, reason: self.event(
             "invalid_message", f"dropped a sample on {topic}: {reason}", "warning", topic=topic))
         self.timer = self.t.create_timer(self.config.step_period, self._tick)

@@ -111,6 +111,11 @@ class Transport(ABC):
     def subscribe(self, topic: str, callback: Callable[[str], None], qos: QosProfile | None = None) -> None:
         """Call ``callback(data)`` for every message on ``topic`` (default QoS: :func:`qos_for`)."""
 
+    def only_mentioning(self, topic: str, callback: Callable[[str], None], name: str) -> None:  # noqa: B027
+        """Optional: ``callback`` (subscribed to ``topic``) wants only samples whose text contains the JSON string
+        ``name`` (``json.dumps(name)``); a transport may skip the others before decoding them (dds: a byte search
+        in the serialized sample).  The callback still checks what it gets (others call it for every sample)."""
+
     @abstractmethod
     def create_timer(self, period: float, callback: Callable[[], None]) -> Timer:
         """Call ``callback()`` every ``period`` seconds (of :meth:`monotonic`'s clock)."""

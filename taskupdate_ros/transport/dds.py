@@ -24,6 +24,7 @@ from __future__ import annotations
 
 import heapq
 import itertools
+import json
 import os
 import threading
 import time
@@ -88,6 +89,21 @@ except ImportError:  # pragma: no cover - another cyclonedds-python: the public 
     _ddspy_take = None
 
 _ANY_STATE = SampleState.Any | ViewState.Any | InstanceState.Any
+_CDR_BE, _CDR_LE = b"\x00\x00", b"\x00\x01"  # XCDR1 plain CDR's encapsulation, big- and little-endian
+
+
+def string_data(blob: bytes) -> Any:
+    """The ``data`` of a serialized ``std_msgs/String`` sample: what ``String_.deserialize(blob).data`` gives
+    (the same result and the same errors: a non-UTF-8 string raises UnicodeDecodeError), without the IDL
+    machinery's per-sample Python work (its deserializer was an eighth of an idle robot's CPU at n = 30, issue 23
+    item 3).  XCDR1 is a 4-byte encapsulation header, a uint32 length (the terminating NUL included) and the
+    bytes; anything else (another encapsulation, a length past the end) goes to the library's deserializer."""
+    head = blob[:2]
+    if len(blob) >= 8 and (head == _CDR_LE or head == _CDR_BE):
+        n = int.from_bytes(blob[4:8], "little" if head == _CDR_LE else "big")
+        if 1 <= n <= len(blob) - 8:
+            return blob[8:7 + n].decode("utf-8")
+    return String_.deserialize(blob).data  # (not a str: the caller reports a sample without a string)
 
 
 def _take_serialized(reader: DataReader, n: int) -> list[tuple[Any, Any]]:
@@ -110,6 +126,14 @@ def _take_serialized(reader: DataReader, n: int) -> list[tuple[Any, Any]]:
             break
         out += [(smp, getattr(smp, "sample_info", None)) for smp in samples]
     return out
+
+
+def _has_samples(cond: ReadCondition) -> bool:
+    """``cond``'s reader holds samples (on a middleware error: assume it does, the take reports it)."""
+    try:
+        return bool(cond.triggered)
+    except DDSException:
+        return True
 
 
 def size_limit_config(max_bytes: int = MAX_SAMPLE_BYTES) -> str:
@@ -190,6 +214,9 @@ class DdsTransport(ThreadPoolWorkers, Transport):
         self._topics: dict[str, Topic] = {}
         self._writers: dict[str, DataWriter] = {}
         self._readers: list[tuple[DataReader, ReadCondition, list[Callable[[str], None]]]] = []
+        self._reader_topic: dict[int, str] = {}  # id(reader) -> its ROS topic name
+        # callback -> the bytes a sample must contain for it (only_mentioning); a callback without: all
+        self._mentions: dict[Callable[[str], None], bytes] = {}
         self._reader_by_topic: dict[str, int] = {}
         self._waitset = WaitSet(self.participant)
         self._guard = GuardCondition(self.participant)
@@ -254,7 +281,17 @@ class DdsTransport(ThreadPoolWorkers, Transport):
             cond = ReadCondition(reader, SampleState.Any | ViewState.Any | InstanceState.Any)
             self._waitset.attach(cond)
             self._reader_by_topic[topic] = len(self._readers)
+            self._reader_topic[id(reader)] = topic
             self._readers.append((reader, cond, [callback]))
+
+    def only_mentioning(self, topic: str, callback: Callable[[str], None], name: str) -> None:
+        """``callback`` (subscribed to ``topic``) is called only for samples that contain the JSON string ``name``
+        (quoted, as ``json.dumps`` writes it): a byte search in the serialized sample before it is decoded.  The
+        raft topic's answers of n - 1 followers to their leader, dropped unverified by every other robot after a
+        JSON look, cost each robot O(n) decodes per heartbeat round (issue 23, item 3); now they are skipped at
+        the price of a ``bytes.find``."""
+        with self._lock:
+            self._mentions[callback] = json.dumps(name).encode()
 
     # -- callbacks --------------------------------------------------------------------------------------
     def create_timer(self, period: float, callback: Callable[[], None]) -> Timer:
@@ -295,7 +332,9 @@ class DdsTransport(ThreadPoolWorkers, Transport):
         start = self._next_reader % len(readers)
         order = readers[start:] + readers[:start]
         taken = {id(r[0]): 0 for r in readers}
-        active = list(order)
+        # only the readers with samples (their ReadCondition triggered): a take of an empty reader cost an idle
+        # robot more than its samples did (8 readers, a round at every timer; issue 23, item 3)
+        active = [r for r in order if _has_samples(r[1])]
         while active:
             still = []
             for i, (reader, _cond, callbacks) in enumerate(active):
@@ -326,24 +365,32 @@ class DdsTransport(ThreadPoolWorkers, Transport):
         taken[id(reader)] += len(raw)
         if raw:
             self._last_round_took = True
+        mentions = self._mentions
+        needles = [mentions.get(cb) for cb in callbacks]
+        filtered = any(nd is not None for nd in needles)
         for blob, info in raw:
             handle = getattr(info, "publication_handle", None)
             if handle is not None and self._quarantined(handle):
                 continue
             if not getattr(info, "valid_data", True):
                 continue  # an instance-state change (a writer went away), not a message
+            wanted = callbacks
+            if filtered and isinstance(blob, bytes):
+                wanted = [cb for cb, nd in zip(callbacks, needles, strict=True) if nd is None or nd in blob]
+                if not wanted:
+                    continue  # names none of this process's callbacks (only_mentioning): not decoded
             self._current_source, self._current_charged, self._current_topic = handle, False, topic
             try:
                 try:
                     if isinstance(blob, Exception):
                         raise blob
-                    data = String_.deserialize(blob).data if isinstance(blob, bytes) else blob.data
+                    data = string_data(blob) if isinstance(blob, bytes) else blob.data
                 except Exception as exc:  # the deserializer's error (not UTF-8, ...): this one sample is bad
                     self._invalid_sample(topic, f"undecodable sample ({type(exc).__name__}: {exc})"[:300])
                     self.reject_sample("undecodable")
                     continue
                 if isinstance(data, str):
-                    for cb in list(callbacks):
+                    for cb in list(wanted):
                         self._safe(cb, data)
                 else:
                     self._invalid_sample(topic, f"sample without a string 'data' ({type(data).__name__})")
@@ -396,10 +443,7 @@ class DdsTransport(ThreadPoolWorkers, Transport):
         return False
 
     def _topic_of(self, reader: DataReader) -> str:
-        for name, idx in self._reader_by_topic.items():
-            if self._readers[idx][0] is reader:
-                return name
-        return "?"
+        return self._reader_topic.get(id(reader), "?")
 
     def _fire_timers(self) -> None:
         now = time.monotonic()
@@ -460,6 +504,7 @@ class DdsTransport(ThreadPoolWorkers, Transport):
         with self._lock:
             participant, self._writers, self._readers = self.participant, {}, []
             self._reader_by_topic.clear()
+            self._reader_topic.clear()
             if getattr(self, "_released", False):
                 return
             self._released = True

@@ -199,3 +199,32 @@ def test_a_writer_that_sends_forged_samples_is_quarantined_and_others_are_not(do
         assert t.quarantined_samples == 20
     finally:
         t.shutdown()
+
+
+def test_only_mentioning_skips_the_samples_that_do_not_name_the_callback(domain):
+    """The raft topic's answers to the leader are not decoded by the other robots (issue 23, item 3): a callback
+    given ``only_mentioning`` gets only the samples with its quoted name; one without gets all of them."""
+    a, b = DdsTransport("a"), DdsTransport("b")
+    try:
+        r1, r10, everything = [], [], []
+        b.subscribe("/tu/raft", r1.append)
+        b.only_mentioning("/tu/raft", r1.append, "robot1")
+        b.subscribe("/tu/raft", r10.append)
+        b.only_mentioning("/tu/raft", r10.append, "robot10")
+        a.advertise("/tu/raft")
+        time.sleep(0.3)
+        texts = ['{"msgs":[{"dst":"robot1"}]}', '{"msgs":[{"dst":"robot10"}]}', '{"msgs":[{"dst":"robot2"}]}',
+                 'not json but "robot1"']
+        for text in texts:
+            a.publish("/tu/raft", text)
+        assert spin_until(b, lambda: len(r1) >= 2 and len(r10) >= 1)
+        b.spin(timeout=0.3)
+        assert r1 == [texts[0], texts[3]] and r10 == [texts[1]]  # ("robot1" is not in "robot10")
+        b.subscribe("/tu/raft", everything.append)  # a callback without a name: nothing is skipped
+        for text in texts:
+            a.publish("/tu/raft", text)
+        assert spin_until(b, lambda: len(everything) >= 4)
+        assert everything == texts and r1 == [texts[0], texts[3]] * 2 and r10 == [texts[1]] * 2
+    finally:
+        a.shutdown()
+        b.shutdown()

@@ -4,8 +4,9 @@
                                     [--step 1.0] [--out docs/results/scale.md]
 
 Cases ``nXmY``: a generated scenario (``experiments.generator.generate_scenario(7, X, Y)``; n = 100, m = 10 is
-``config/scale_100.yaml``) with X robots hosted ``--per-process`` to a `taskupdate team` process, Y new
-sub-tasks.  ``pXmY``: X separate `taskupdate robot` processes (the issue's 30-process run), Y sub-tasks.
+``config/scale_100.yaml``) with X robots hosted ``--per-process`` to a `taskupdate team` process (dealt
+round-robin in the token's order, sorted ids), Y new sub-tasks.  ``pXmY``: X separate `taskupdate robot` processes
+(the issue's 30-process run), Y sub-tasks.
 Every robot executes ``new_task.after_steps`` steps and holds; once every heartbeat is seen and the start-up
 grace has passed, the benchmark publishes the new task and measures, from its own DDS reader:
 
@@ -117,8 +118,13 @@ def one_case(case: str, per: int, step: float, tmp: Path, timeout: float) -> dic
         procs = start_robots(str(path), ids, env, log_dir, step, "token", wait_at_step=sc.new_task.after_steps)
     else:
         procs = []
-        for k in range(0, n, per):
-            spec = ",".join(ids[k:k + per])
+        # the robots dealt round-robin in the token's order (sorted ids) to ceil(n / per) processes: process k
+        # hosts the token's k-th, (k + P)-th, ... robots, so the processes' tables come ready in the order the
+        # token needs them, as robots on their own computers would all be ready at once (contiguous blocks left
+        # 66-79 hops after the last tables at n = 100, issue 23)
+        procs_n = math.ceil(n / per)
+        for k in range(procs_n):
+            spec = ",".join(sorted(ids)[k::procs_n])
             log = open(log_dir / f"team{k}.log", "w")  # noqa: SIM115
             procs.append(subprocess.Popen(
                 [sys.executable, "-m", "taskupdate_ros.cli.main", "team", str(path), "--robots", spec,

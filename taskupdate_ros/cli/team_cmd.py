@@ -22,6 +22,15 @@ from taskupdate_ros.errors import TaskUpdateError
 _RANGE = re.compile(r"^([A-Za-z_][A-Za-z0-9_]*?)(\d+)\.\.\1?(\d+)$")
 
 
+def hosting_order(ids: list[str]) -> list[str]:
+    """The robots of a team process in the order the token visits them (the coordinator's order is its sorted
+    live robots, nodes/membership.py ``live``): the nodes are created, so submit their synthesis jobs to the
+    process's shared pool, in that order.  In the order given, a process of robot1..robot25 computed robot10
+    tenth while the token needed it second, and the token waited at each robot whose tables came late: 66-79
+    of 100 hops were left when the last tables were ready (n = 100 in 4 processes, issue 23)."""
+    return sorted(ids)
+
+
 def parse_robots(spec: str, known: list[str]) -> list[str]:
     """``'robot1..robot3,robot7'`` -> ``['robot1', 'robot2', 'robot3', 'robot7']``, each checked against ``known``."""
     out: list[str] = []
@@ -74,7 +83,7 @@ def run(args: argparse.Namespace) -> int:
     if reason is not None:
         raise TaskUpdateError(f"team: {reason}")
     scenario = load_scenario(args.scenario)
-    ids = parse_robots(args.robots, list(scenario.robot_ids))
+    ids = hosting_order(parse_robots(args.robots, list(scenario.robot_ids)))
     setup_logging(args.log_level, "team ")
     budget = budget_from_args(args)
     pool = SynthesisPool(args.synthesis_workers)

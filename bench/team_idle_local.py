@@ -43,7 +43,7 @@ def main() -> int:
                 checks[0] += 1
                 return inner(*a, **kw)
             v.verify = counted  # type: ignore[method-assign]
-    sent0 = {r: n.pacer.sent_count for r, n in team.nodes.items()}
+    sent0 = {r: n.heartbeats.pacer.sent_count for r, n in team.nodes.items()}
     pr = cProfile.Profile() if args.profile else None
     t0 = time.process_time()
     if pr is not None:
@@ -52,7 +52,7 @@ def main() -> int:
     if pr is not None:
         pr.disable()
     cpu = time.process_time() - t0
-    beats = sum(n.pacer.sent_count - sent0[r] for r, n in team.nodes.items()) / args.robots / args.seconds
+    beats = sum(n.heartbeats.pacer.sent_count - sent0[r] for r, n in team.nodes.items()) / args.robots / args.seconds
     leader = [r for r, n in team.nodes.items() if n.order.status().get("role") == "leader"]
     print(f"n={args.robots}: {cpu:.2f} CPU s for {args.seconds} simulated s, {cpu / args.seconds / args.robots:.4f} "
           f"of a core per robot; {checks[0]} signature checks by the robots; {beats:.2f} heartbeats a second per "

@@ -50,6 +50,9 @@ def main() -> int:
     ap.add_argument("--settle", type=float, default=25.0, help="seconds between every process up and measuring")
     ap.add_argument("--startup-timeout", type=float, default=180.0,
                     help="measure anyway after this many seconds if not every process is up (reported)")
+    ap.add_argument("--stagger", type=float, default=0.0,
+                    help="seconds between two process starts (100 interpreters at once took a shared 2-core "
+                         "machine's load to 151)")
     args = ap.parse_args()
     full = ROOT / "config" / "scale_100.yaml"
     ids = load_scenario(full).robot_ids[:args.robots]
@@ -66,17 +69,18 @@ def main() -> int:
         env["CYCLONEDDS_URI"] = (ROOT / "config" / "cyclonedds_localhost.xml").as_uri()
         env["TASKUPDATE_KEYS"] = f"{tmp}/keys"
         procs, logs = [], []
-        for k in range(0, len(ids), args.per_process):
-            log = Path(tmp) / f"team{k}.log"
-            logs.append(log)
-            with open(log, "w") as out:
-                procs.append(subprocess.Popen(
-                    [sys.executable, "-m", "taskupdate_ros.cli.main", "team", str(path), "--robots",
-                     ",".join(ids[k:k + args.per_process]), "--step-period", str(args.step),
-                     "--liveness-timeout", str(max(3.0, 10 * args.step)), "--transport", "dds",
-                     "--synthesis-workers", str(args.synthesis_workers)],
-                    env=env, stdout=out, stderr=subprocess.STDOUT, cwd=ROOT, start_new_session=True))
         try:
+            for k in range(0, len(ids), args.per_process):
+                log = Path(tmp) / f"team{k}.log"
+                logs.append(log)
+                with open(log, "w") as out:
+                    procs.append(subprocess.Popen(
+                        [sys.executable, "-m", "taskupdate_ros.cli.main", "team", str(path), "--robots",
+                         ",".join(ids[k:k + args.per_process]), "--step-period", str(args.step),
+                         "--liveness-timeout", str(max(3.0, 10 * args.step)), "--transport", "dds",
+                         "--synthesis-workers", str(args.synthesis_workers)],
+                        env=env, stdout=out, stderr=subprocess.STDOUT, cwd=ROOT, start_new_session=True))
+                time.sleep(args.stagger)
             # every process up (its "team of N robots up" line; on a loaded machine 30 interpreters take a while),
             # then 25 s for the team to settle (a leader, every heartbeat heard)
             t_start = time.monotonic()
@@ -92,8 +96,12 @@ def main() -> int:
         finally:
             for p in procs:
                 p.terminate()
+            deadline = time.monotonic() + 20.0  # then SIGKILL for the whole session (below)
             for p in procs:
-                p.wait()
+                try:
+                    p.wait(timeout=max(0.1, deadline - time.monotonic()))
+                except subprocess.TimeoutExpired:
+                    pass
             for p in procs:  # each in its own session: its pool's forkserver and workers, which a process stopped
                 try:  # before its pool was closed leaves behind
                     os.killpg(p.pid, signal.SIGKILL)

@@ -8,11 +8,12 @@ same way).  The check relies on ``neg`` accepting every word of ``!f`` (the tran
 ``!f``, which the WDBA check of :mod:`.wdba` relies on too; test/slow/test_ltl_language.py checks both
 stages' results against unoptimized reference automata).
 
-* :func:`powerset_dba`: the subset construction of ``b``, a subset accepting when it holds an accepting
-  state of ``b``.  Every accepting run of ``b`` lies inside the subsets' run, so the candidate contains
-  ``L(b)``; where ``f``'s language is recognized by such a deterministic automaton (response chains under
-  ``G`` with ``X``: ``G((p0 & XFp1) -> XF(p1 & Fp2))``, 4 states where the tableau has 7), the result is
-  deterministic.
+* :func:`powerset_dba`: the subset construction of ``b`` (:func:`.wdba.subset_construction`, the kernel
+  the WDBA stage uses too, here over the union of both automata's atoms and without the empty subset), a
+  subset accepting when it holds an accepting state of ``b``.  Every accepting run of ``b`` lies inside
+  the subsets' run, so the candidate contains ``L(b)``; where ``f``'s language is recognized by such a
+  deterministic automaton (response chains under ``G`` with ``X``: ``G((p0 & XFp1) -> XF(p1 & Fp2))``,
+  4 states where the tableau has 7), the result is deterministic.
 * :func:`merge_states`: merge two states into one (edges into either go to the merged state, which has
   the edges of both and is accepting when either is): every run of ``b`` is a run of the merged automaton,
   so it contains ``L(b)``; pairs are tried once each, in order, and each merge that passes the check is kept
@@ -35,7 +36,7 @@ from taskupdate_ros.graph import strongly_connected_components
 
 from .boolmin import mask_to_guard
 from .buchi import Buchi, Guard
-from .wdba import bits, letter_successors
+from .wdba import bits, letter_successors, subset_construction
 
 log = logging.getLogger("taskupdate_ros.ltl")
 
@@ -206,32 +207,12 @@ def powerset_dba(b: Buchi, neg: Buchi, work_max: int = WORK_MAX) -> Buchi | None
     union = _union_atoms(b, neg)
     if union is None:
         return None
-    succ = letter_successors(b, union)
-    nl = 1 << len(union)
-    start = 1 << b.initial
-    ids = {start: 0}
-    subsets = [start]
-    delta: list[list[int]] = []
-    i = 0
-    while i < len(subsets):
-        row = []
-        members = bits(subsets[i])
-        for letter in range(nl):
-            t = 0
-            for z in members:
-                t |= succ[z][letter]
-            if not t:
-                row.append(0)
-                continue
-            j = ids.get(t)
-            if j is None:
-                if len(subsets) >= POWERSET_MAX:
-                    return None
-                j = ids[t] = len(subsets)
-                subsets.append(t)
-            row.append(1 << j)
-        delta.append(row)
-        i += 1
+    built = subset_construction(letter_successors(b, union), b.initial, 1 << len(union), POWERSET_MAX,
+                                empty=False)
+    if built is None:
+        return None
+    subsets, numbers = built
+    delta = [[1 << j if j >= 0 else 0 for j in row] for row in numbers]  # successor masks; none on the empty subset
     acc_mask = sum(1 << z for z in b.accepting)
     acc = {j for j, s in enumerate(subsets) if s & acc_mask}
     dedges = _edges(delta)

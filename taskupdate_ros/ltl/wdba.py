@@ -13,7 +13,9 @@ Whether the language is an obligation is not decided syntactically: :func:`minim
 WDBA and the original automaton accept the same words, by two emptiness checks of products (with the
 complement of the WDBA, which is the WDBA with its colours' parities flipped, and with an automaton of the
 negated formula).  When either product is non-empty the language is not an obligation and ``None`` is
-returned.  Letters are enumerated: for small alphabets and automata only (the limits below).
+returned.  The powerset construction is :func:`subset_construction` (over the automaton's own atoms, the
+empty subset the rejecting sink), which :mod:`.containment` uses too.  Letters are enumerated: for
+small alphabets and automata only (the limits below).
 """
 
 from __future__ import annotations
@@ -62,6 +64,40 @@ def bits(x: int) -> list[int]:
     return out
 
 
+def subset_construction(succ: list[list[int]], initial: int, nl: int, limit: int,
+                        empty: bool) -> tuple[list[int], list[list[int]]] | None:
+    """The powerset construction of the automaton of ``succ`` (``letter_successors`` over ``nl`` letters) from
+    ``{initial}``: ``(subsets, delta)``, ``subsets[j]`` a mask of states (``subsets[0]`` the initial one, the
+    others in breadth-first order, letters in increasing order) and ``delta[j][letter]`` the number of the
+    successor subset.  With ``empty`` the empty subset is a state like the others (a rejecting sink: the
+    automaton is complete); without, it is left out and ``delta`` holds ``-1`` there.  ``None`` when more than
+    ``limit`` subsets would be needed."""
+    ids = {1 << initial: 0}
+    subsets = [1 << initial]
+    delta: list[list[int]] = []
+    i = 0
+    while i < len(subsets):
+        row = []
+        members = bits(subsets[i])
+        for letter in range(nl):
+            t = 0
+            for z in members:
+                t |= succ[z][letter]
+            if not t and not empty:
+                row.append(-1)
+                continue
+            j = ids.get(t)
+            if j is None:
+                if len(subsets) >= limit:
+                    return None
+                j = ids[t] = len(subsets)
+                subsets.append(t)
+            row.append(j)
+        delta.append(row)
+        i += 1
+    return subsets, delta
+
+
 def _nonempty_product(succ_a: list[list[int]], init_a: int, acc_a: set[int],
                       succ_b: list[list[int]], init_b: int, acc_b: set[int], nl: int) -> bool:
     """Is there a word accepted by both (Büchi x Büchi: an SCC of the product holding an accepting state of
@@ -103,29 +139,10 @@ def minimize_wdba(b: Buchi, negation: Callable[[], Buchi | None],
         return None
     nl = 1 << len(atoms)
     succ = letter_successors(b, atoms)
-    # powerset construction (the empty subset is the rejecting sink)
-    start = 1 << b.initial
-    ids = {start: 0}
-    subsets = [start]
-    delta: list[list[int]] = []
-    i = 0
-    while i < len(subsets):
-        s = subsets[i]
-        row = []
-        members = bits(s)
-        for letter in range(nl):
-            t = 0
-            for z in members:
-                t |= succ[z][letter]
-            j = ids.get(t)
-            if j is None:
-                if len(subsets) >= POWERSET_MAX:
-                    return None
-                j = ids[t] = len(subsets)
-                subsets.append(t)
-            row.append(j)
-        delta.append(row)
-        i += 1
+    built = subset_construction(succ, b.initial, nl, POWERSET_MAX, empty=True)  # the empty subset: the sink
+    if built is None:
+        return None
+    subsets, delta = built
     n = len(subsets)
     if n * b.num_states * nl > PRODUCT_MAX:
         return None

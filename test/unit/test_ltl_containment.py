@@ -92,3 +92,22 @@ def test_a_refused_check_names_a_word_of_both_automata():
     assert isinstance(word, tuple) and _accepts_lasso(merged, gf.initial, set(gf.accepting), word)
     prefix, cycle = ([frozenset({"a"}) if letter else frozenset() for letter in part] for part in word)
     assert cycle and fg.accepts_lasso(prefix, cycle) and holds(parse("FG !a"), prefix, cycle)
+
+
+def test_the_subset_construction_with_and_without_the_empty_subset():
+    """The kernel of both powerset stages (wdba, containment): the same subsets in the same order, the empty one
+    a sink state with ``empty`` and absent (-1) without."""
+    from taskupdate_ros.ltl.wdba import letter_successors, subset_construction
+
+    b = _pipeline(parse("a U b"))  # two states; on !a & !b no successor: the empty subset
+    succ = letter_successors(b, b.atoms)
+    subsets, delta = subset_construction(succ, b.initial, 1 << len(b.atoms), 16, empty=False)
+    with_sink, delta_sink = subset_construction(succ, b.initial, 1 << len(b.atoms), 16, empty=True)
+    assert 0 not in subsets and -1 in (j for row in delta for j in row)
+    assert [s for s in with_sink if s] == subsets and with_sink.count(0) == 1
+    sink = with_sink.index(0)
+    assert delta_sink[sink] == [sink] * (1 << len(b.atoms))
+    for j, row in enumerate(delta):  # the same successor subsets, numbered in both
+        row_sink = delta_sink[with_sink.index(subsets[j])]
+        assert [subsets[t] if t >= 0 else 0 for t in row] == [with_sink[t] for t in row_sink]
+    assert subset_construction(succ, b.initial, 1 << len(b.atoms), 1, empty=False) is None  # over the limit

@@ -71,7 +71,18 @@ class Guard:
         return Guard.from_cubes((p1 | p2, n1 | n2) for p1, n1 in self.cubes for p2, n2 in other.cubes)
 
     def __or__(self, other: Guard) -> Guard:
-        return Guard.from_cubes(self.cubes | other.cubes)
+        """``Guard.from_cubes(self.cubes | other.cubes)``, computed from the two sides only: each side is
+        already free of subsumed cubes, so a cube of the result is one not subsumed by a cube of the other
+        side (|self| * |other| tests instead of a sort and a quadratic scan of the union: joining n edges
+        one at a time costs n^2, not n^3)."""
+        a, b = self.cubes, other.cubes
+        if not a or a <= b:
+            return other
+        if not b or b <= a:
+            return self
+        keep_a = [c for c in a if not any(o[0] <= c[0] and o[1] <= c[1] and o != c for o in b)]
+        keep_b = [c for c in b if not any(o[0] <= c[0] and o[1] <= c[1] for o in a)]
+        return Guard(frozenset(keep_a + keep_b))
 
     @property
     def is_true(self) -> bool:

@@ -9,6 +9,7 @@ Neither changes meaning.  Both are also importable from ``taskupdate_ros.ltl.for
 from __future__ import annotations
 
 from .formula import FALSE, NARY, TRUE, And, Equiv, F, Formula, G, Implies, M, Not, Or, R, U, W, X, Xor, flatten, make
+from .formula import ap as atom
 
 # -- negation normal form -----------------------------------------------------------------
 
@@ -372,3 +373,63 @@ def lift_suspended(f: Formula) -> Formula:
         return hit
 
     return r(f)
+
+
+CHANGES_ATOMS_MAX = 3  # atoms of a ``GF`` operand up to which :func:`gf_changes` compares letter pairs
+
+
+def _one_step(f: Formula, now: frozenset[str], nxt: frozenset[str], under_x: bool = False) -> bool | None:
+    """The value of ``f`` (propositional, with ``X`` only over propositional operands) on a word whose first
+    two letters are ``now`` and ``nxt``; ``None`` for any other formula."""
+    op = f.op
+    if op == "ap":
+        return f.atom_name in (nxt if under_x else now)
+    if op in ("true", "false"):
+        return op == "true"
+    if op == "!":
+        v = _one_step(f.children[0], now, nxt, under_x)
+        return None if v is None else not v
+    if op in ("&", "|"):
+        vs = [_one_step(c, now, nxt, under_x) for c in f.children]
+        if any(v is None for v in vs):
+            return None
+        return all(vs) if op == "&" else any(vs)
+    if op == "X" and not under_x:
+        return _one_step(f.children[0], now, nxt, True)
+    return None
+
+
+def gf_changes(f: Formula) -> Formula:
+    """``GF ψ = GF !v1 & ... & GF !vn`` where ``ψ`` holds on two consecutive letters exactly when they differ
+    on ``ψ``'s atoms (``GF((a & X!a) | (!a & Xa))``, ``GF(!(p1 <-> Xp1) | !(p0 <-> Xp0))``) and ``v1 ... vn``
+    are the letters over those atoms as cubes, bottom-up.  Keeps the language: infinitely many changes means
+    the word is not constant from some point on, i.e. every letter ``v`` is followed infinitely often by
+    another one.  Checked on every pair of letters, for at most ``CHANGES_ATOMS_MAX`` atoms.  The
+    conjunction degeneralizes to the deterministic automaton with one level per letter (patterns.tsv 194:
+    5 states, deterministic, as Spot's; the tableau of ``GF ψ`` guesses which atom will change)."""
+    memo: dict[Formula, Formula] = {}
+
+    def r(g: Formula) -> Formula:
+        hit = memo.get(g)
+        if hit is None:
+            kids = tuple(r(c) for c in g.children)
+            node = make(g.op, *kids) if kids else g
+            if node.op == "G" and node.children[0].op == "F":
+                node = _changes(node.children[0].children[0]) or node
+            hit = memo[g] = node
+        return hit
+
+    return r(f)
+
+
+def _changes(psi: Formula) -> Formula | None:
+    """The conjunction of :func:`gf_changes` for ``GF psi``, or ``None`` where the rule does not apply."""
+    atoms = sorted(psi.atoms())
+    if not atoms or len(atoms) > CHANGES_ATOMS_MAX or "X" not in {g.op for g in psi.subformulas()}:
+        return None
+    letters = [frozenset(a for i, a in enumerate(atoms) if m >> i & 1) for m in range(1 << len(atoms))]
+    for now in letters:
+        for nxt in letters:
+            if _one_step(psi, now, nxt) is not (now != nxt):
+                return None
+    return And(*(G(F(Or(*(Not(atom(a)) if a in v else atom(a) for a in atoms)))) for v in letters))

@@ -36,8 +36,8 @@ Trans = tuple[int, int, int, int]  # (positive atoms, negative atoms, next oblig
 
 _EVENTUALITY = ("U", "F", "M")
 _DOMINATION_MAX = 32  # transitions per state up to which pairwise domination is checked
-_RESTRICT_MAX = 160  # transitions per state up to which letter-by-letter domination is applied ...
-_RESTRICT_BUDGET = 300_000  # ... while the pairs examined so far (the sum of their squares) stay within this
+_RESTRICT_MAX = 256  # transitions per state up to which letter-by-letter domination is applied ...
+_RESTRICT_BUDGET = 400_000  # ... while the pairs examined so far (the sum of their squares) stay within this
 
 
 def _bits(x: int) -> Iterator[int]:

@@ -36,7 +36,7 @@ from .degeneralize import degeneralize
 from .formula import Formula, Not
 from .parser import parse
 from .reduce import bisimulation_quotient, relax_acceptance, trim
-from .rewrite import lift_suspended, nnf, simplify, temporal_reduce
+from .rewrite import gf_changes, lift_suspended, nnf, simplify, temporal_reduce
 from .simulation import affordable, simulation_reduce
 from .tableau import tableau
 from .wdba import ATOMS_MAX as WDBA_ATOMS_MAX
@@ -143,15 +143,15 @@ def _containment_reduce(b: Buchi, neg: Buchi) -> Buchi:
 
 def _pipeline(f: Formula) -> Buchi:
     """Stages 1-4 (rewriting, tableau, degeneralization, reductions); for small automata the other
-    rewritings (without ``X a | X b = X(a | b)``, without :func:`temporal_reduce`, and with
-    :func:`lift_suspended`) are translated too
+    rewritings (without ``X a | X b = X(a | b)``, without :func:`temporal_reduce`, with
+    :func:`lift_suspended`, and with :func:`gf_changes`) are translated too
     and the preferred automaton is kept."""
     g = simplify(nnf(simplify(f)))
     g1 = temporal_reduce(g)
     b = _stages(g1)
     if b.num_states <= VARIANTS_MAX_STATES:
         tried = {g1}
-        for g2 in (temporal_reduce(g, or_next=False), g, lift_suspended(g1)):
+        for g2 in (temporal_reduce(g, or_next=False), g, lift_suspended(g1), gf_changes(g1)):
             if g2 not in tried:
                 tried.add(g2)
                 b2 = _stages(g2)

@@ -1,10 +1,11 @@
 """The translator's automata have exactly the language of their formula, on Spot's corpus (../shared/ltl-corpus).
 
-Exact checks by product automata (no sampling), against a *reference* automaton of the formula and of its
-negation built with no optimization at all: the tableau of the negation normal form, degeneralized with the
-plain level counter, unreachable and dead states removed (``trim``).  The tableau itself is checked against
-the direct semantics elsewhere (test_ltl_property.py); here every later stage (rewriting, the rewriting
-variants, merges, degeneralization variants, quotients, simulation, WDBA) must keep the language:
+Exact checks by product automata (no sampling, test/helpers/ltl_reference.py), against a *reference*
+automaton of the formula and of its negation built with no optimization at all: the tableau of the negation
+normal form, degeneralized with the plain level counter, unreachable and dead states removed (``trim``).  The
+tableau itself is checked against the direct semantics elsewhere (test_ltl_property.py); here every later
+stage (rewriting, the rewriting variants, merges, degeneralization variants, quotients, simulation, WDBA)
+must keep the language:
 
 * sound: L(A_f) ∩ L(R_!f) = ∅ (A_f accepts no word of !f);
 * complete, where A_f is deterministic: L(R_f) \\ L(A_f) = ∅ (a run of the reference that is accepting while
@@ -16,73 +17,18 @@ The products are built letter by letter over every valuation of the formula's at
 
 from __future__ import annotations
 
-import itertools
-
 import pytest
+from helpers.ltl_reference import letters, product_has_accepting_cycle, reference
 from test_ltl_corpus import FILES, rows
 
-from taskupdate_ros.graph import strongly_connected_components
 from taskupdate_ros.ltl import parse, translate
-from taskupdate_ros.ltl.buchi import Buchi
 from taskupdate_ros.ltl.containment import MERGE_STATES_MAX, merge_states, powerset_dba
-from taskupdate_ros.ltl.degeneralize import degeneralize
-from taskupdate_ros.ltl.formula import Formula, Not
-from taskupdate_ros.ltl.reduce import trim
-from taskupdate_ros.ltl.rewrite import nnf
-from taskupdate_ros.ltl.tableau import tableau
+from taskupdate_ros.ltl.formula import Not
 from taskupdate_ros.ltl.translate import _pipeline
 
 ATOMS = 4
 STRIDE = {"patterns.tsv": 1, "random.tsv": 3}
 REFERENCE_MAX = 400  # reference automata above this size are left out (counted)
-
-
-def reference(f: Formula) -> Buchi:
-    return trim(degeneralize(tableau(nnf(f))))
-
-
-def letters(atoms: list[str]) -> list[frozenset[str]]:
-    return [frozenset(c) for k in range(len(atoms) + 1) for c in itertools.combinations(atoms, k)]
-
-
-def successors(b: Buchi, q: int, letter: frozenset[str]) -> list[int]:
-    return [t for g, t in b.edges[q] if g.evaluate(letter)]
-
-
-def product_has_accepting_cycle(a: Buchi, b: Buchi, sigma: list[frozenset[str]], *, b_avoid: bool = False) -> bool:
-    """Some word has a run of ``a`` visiting its accepting states infinitely often together with a run of ``b``
-    that does so too, or (``b_avoid``, ``b`` deterministic, completed with a rejecting sink) whose run visits
-    ``b``'s accepting states only finitely often."""
-    sink = b.num_states
-
-    def b_succ(y: int, letter: frozenset[str]) -> list[int]:
-        if y == sink:
-            return [sink]
-        ys = successors(b, y, letter)
-        return ys if ys or not b_avoid else [sink]
-
-    start = (a.initial, b.initial)
-    succ: dict[tuple[int, int], list[tuple[int, int]]] = {}
-    stack, seen = [start], {start}
-    while stack:
-        x, y = node = stack.pop()
-        out = {(x2, y2) for letter in sigma for x2 in successors(a, x, letter) for y2 in b_succ(y, letter)}
-        succ[node] = list(out)
-        for m in out - seen:
-            seen.add(m)
-            stack.append(m)
-    if b_avoid:  # only the part where b's run is out of its accepting states
-        keep = {n for n in seen if n[1] == sink or n[1] not in b.accepting}
-        sub = {n: [m for m in succ[n] if m in keep] for n in keep}
-        for comp in strongly_connected_components(sorted(keep), sub):
-            if (len(comp) > 1 or comp[0] in sub[comp[0]]) and any(x in a.accepting for x, _ in comp):
-                return True
-        return False
-    for comp in strongly_connected_components(sorted(seen), succ):
-        if (len(comp) > 1 or comp[0] in succ[comp[0]]) and any(x in a.accepting for x, _ in comp) \
-                and any(y in b.accepting for _, y in comp):
-            return True
-    return False
 
 
 @pytest.mark.parametrize("name", FILES)
@@ -158,3 +104,15 @@ def test_the_products_find_a_wrong_automaton():
     assert not product_has_accepting_cycle(a_gf, reference(Not(gf)), sigma)
     assert product_has_accepting_cycle(reference(fa), a_gf, sigma, b_avoid=True)
     assert not product_has_accepting_cycle(reference(gf), a_gf, sigma, b_avoid=True)
+
+
+def test_eight_f_goals_deterministic_and_exact():
+    """patterns.tsv row 354 (test/unit/test_ltl_determinism.py has rows 194 and 370): 2^8 states, one per set
+    of goals still to reach, deterministic as Spot's (the tableau's letter-by-letter domination reaches the
+    initial state's 256 transitions); exact against the reference automata."""
+    f = parse(" & ".join(f"F p{i}" for i in range(1, 9)))
+    a = translate(f, backend="builtin")
+    assert a.num_states == 256 and a.is_deterministic()
+    sigma = letters(sorted(f.atoms()))
+    assert not product_has_accepting_cycle(a, reference(Not(f)), sigma)
+    assert not product_has_accepting_cycle(reference(f), a, sigma, b_avoid=True)

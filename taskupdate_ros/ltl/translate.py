@@ -13,7 +13,8 @@ Built-in backend (``backend="builtin"``, :func:`translate_builtin`), one module 
    (:mod:`.simulation`, guards minimized by :mod:`.boolmin`) and a second trim.
 5. For small automata over few atoms (after the minimal WDBA of :mod:`.wdba` for obligations): the
    reductions checked by language containment against the automaton of the negated formula
-   (:mod:`.containment`): the powerset candidate of a nondeterministic automaton, then state merging.
+   (:mod:`.containment`): the powerset candidate of a nondeterministic automaton, then state merging,
+   from the kept automaton and from a few other small candidates of stages 1-4 (``STARTS_MAX``).
 
 All quotients go through :mod:`.quotient`.  Label convention (docs/ARCHITECTURE.md, decision 1): a
 run on ``w0 w1 ...`` is ``z0 -w0-> z1 -w1-> ...``: the guards of the edges leaving the initial state
@@ -31,7 +32,7 @@ from types import ModuleType
 from ..errors import InputError, InputTypeError
 from .buchi import Buchi
 from .containment import ATOMS_MAX as CONTAINMENT_ATOMS_MAX
-from .containment import MERGE_STATES_MAX, merge_states, powerset_dba
+from .containment import MERGE_STATES_MAX, WORK_MAX, merge_states, powerset_dba
 from .degeneralize import degeneralize
 from .formula import Formula, Not
 from .parser import parse
@@ -45,9 +46,16 @@ from .wdba import minimize_wdba
 TRY_BOTH_MAX = 200  # TGBA states up to which both degeneralization variants are tried
 ROTATIONS_MAX = 3  # orders of the acceptance sets tried by the degeneralization (rotations) ...
 ROTATE_MAX = 40  # ... for TGBAs of up to this many states
-ROTATE_SETS_MAX = 4  # ... and acceptance sets
+ROTATE_SETS_MAX = 5  # ... and acceptance sets
 BACKENDS = ("auto", "builtin", "spot")
 VARIANTS_MAX_STATES = 64  # automaton states up to which both rewritings of the formula are translated
+EXTRA_VARIANTS = [(False, 0, False)]  # (reset, rotate, entry) also tried for TGBAs small enough to rotate
+STARTS_MAX = 2  # automata stage 5 starts from: the kept one (and the pipeline's when a WDBA replaced it), then
+# other candidates of stages 1-4 (preferred first, distinct; each start costs about as much as the first, and a
+# second one gets most of the wins: random.tsv 1/4, 3,988 states with 2, 3,977 with 4, CPU +7 % and +27 %)
+STARTS_SLACK = 4  # ... of at most this many states more than the pipeline's automaton ...
+STARTS_STATES_MAX = 24  # ... and at most this many (random.tsv: every win seen came from <= 20 states)
+STARTS_WORK_MAX = 100_000  # the work budget of stage 5 on each of the other starts (WORK_MAX on the kept one)
 DET_MERGE_MAX = 8  # deterministic automata are given to merge_states up to this size (on random.tsv 1 of the
 # 1,113 deterministic ones it saw got smaller, one of 4 states; an F-goals conjunction of 32 only costs time)
 
@@ -93,7 +101,8 @@ def _translate_spot(spot: ModuleType, f: Formula) -> Buchi:  # pragma: no cover 
 
 def translate_builtin(f: Formula) -> Buchi:
     """The built-in translator (see the module docstring)."""
-    b = _pipeline(f)
+    pool: list[Buchi] = []
+    b = _pipeline(f, pool)
     b.formula = str(f)  # named in the log line of a stage that stops at its budget
     negations: list[Buchi] = []
 
@@ -102,16 +111,43 @@ def translate_builtin(f: Formula) -> Buchi:
             negations.append(_negation(f))
         return negations[0]
 
+    pre = b
     if len(b.atoms) <= WDBA_ATOMS_MAX and (b.num_states > 1 or not b.is_deterministic()):
         pref = _preference(b)
         w = minimize_wdba(b, negation, lambda w: _preference(w) < pref)
         if w is not None:
             b = w
-    if 1 < b.num_states <= MERGE_STATES_MAX and len(b.atoms) <= CONTAINMENT_ATOMS_MAX \
-            and (b.num_states <= DET_MERGE_MAX or not b.is_deterministic()):
-        b = _containment_reduce(b, negation())
+    # stage 5 from several automata: a smaller one is often a merge of an automaton that is not the preferred
+    # one (random.tsv 926: the WDBA, deterministic with 15 states, replaced the pipeline's automaton, which
+    # merges to 9; 1206: one 12-state variant merges to 4, the preferred one to 5)
+    limit = min(pre.num_states + STARTS_SLACK, STARTS_STATES_MAX)
+    starts = [b]
+    if pre is not b and not pre.is_deterministic() and pre.num_states <= limit:
+        starts.append(pre)
+    seen = {pre.to_hoa()}
+    for c in sorted((c for c in pool if _containable(c)), key=_preference):
+        if len(starts) >= STARTS_MAX or c.num_states > limit:
+            break
+        text = c.to_hoa()
+        if text not in seen:
+            seen.add(text)
+            starts.append(c)
+    best = b
+    for s0 in starts:
+        if _containable(s0):
+            s0.formula = str(f)
+            c = _containment_reduce(s0, negation(), WORK_MAX if s0 is b else STARTS_WORK_MAX)
+            if _preference(c) < _preference(best):
+                best = c
+    b = best
     b.formula = str(f)
     return b
+
+
+def _containable(b: Buchi) -> bool:
+    """Does stage 5 (:mod:`.containment`) run on ``b``?"""
+    return 1 < b.num_states <= MERGE_STATES_MAX and len(b.atoms) <= CONTAINMENT_ATOMS_MAX \
+        and (b.num_states <= DET_MERGE_MAX or not b.is_deterministic())
 
 
 def _negation(f: Formula) -> Buchi:
@@ -123,56 +159,66 @@ def _negation(f: Formula) -> Buchi:
     return _reduce(degeneralize(tgba, entry=True))
 
 
-def _containment_reduce(b: Buchi, neg: Buchi) -> Buchi:
+def _containment_reduce(b: Buchi, neg: Buchi, work_max: int = WORK_MAX) -> Buchi:
     """Stage 5 (:mod:`.containment`): the powerset candidate (for a nondeterministic ``b``), then state
-    merging (for a nondeterministic or small ``b``), each checked against the automaton ``neg`` of the
-    negation and kept when preferred."""
+    merging of ``b`` and of the powerset candidate (of a nondeterministic or small one), each checked against
+    the automaton ``neg`` of the negation; the preferred of all is kept.  (Merging the nondeterministic ``b``
+    also where its powerset candidate is preferred to it: random.tsv 926, ``b`` and the candidate have 15
+    states, ``b`` merged 9.)"""
+    starts = [b]
     if not b.is_deterministic():
-        d = powerset_dba(b, neg)
+        d = powerset_dba(b, neg, work_max)
         if d is not None:
-            d = _reduce(trim(d))
-            if _preference(d) < _preference(b):
-                b = d
-    m = merge_states(b, neg) if b.num_states <= DET_MERGE_MAX or not b.is_deterministic() else b
-    if m is not b:
-        m = _reduce(trim(m))
-        if _preference(m) < _preference(b):
-            b = m
-    return b
+            starts.append(_reduce(trim(d)))
+    best = min(starts, key=_preference)
+    for s in starts:
+        if (s.num_states <= DET_MERGE_MAX or not s.is_deterministic()):
+            m = merge_states(s, neg, work_max)
+            if m is not s:
+                m = _reduce(trim(m))
+                if _preference(m) < _preference(best):
+                    best = m
+    return best
 
 
-def _pipeline(f: Formula) -> Buchi:
+def _pipeline(f: Formula, pool: list[Buchi] | None = None) -> Buchi:
     """Stages 1-4 (rewriting, tableau, degeneralization, reductions); for small automata the other
     rewritings (without ``X a | X b = X(a | b)``, without :func:`temporal_reduce`, with
     :func:`lift_suspended`, and with :func:`gf_changes`) are translated too
     and the preferred automaton is kept."""
     g = simplify(nnf(simplify(f)))
     g1 = temporal_reduce(g)
-    b = _stages(g1)
+    b = _stages(g1, pool)
     if b.num_states <= VARIANTS_MAX_STATES:
         tried = {g1}
         for g2 in (temporal_reduce(g, or_next=False), g, lift_suspended(g1), gf_changes(g1)):
             if g2 not in tried:
                 tried.add(g2)
-                b2 = _stages(g2)
+                b2 = _stages(g2, pool)
                 if _preference(b2) < _preference(b):
                     b = b2
     return b
 
 
-def _stages(g: Formula) -> Buchi:
+def _stages(g: Formula, pool: list[Buchi] | None = None) -> Buchi:
     """Stages 2-4 on the rewritten formula ``g``."""
     tgba = tableau(g)
     tgba.merge_parallel()
     tgba.merge_bisimilar()
     b = _reduce(degeneralize(tgba, entry=True))
+    if pool is not None:
+        pool.append(b)
     if tgba.has_levels() and len(tgba.edges) <= TRY_BOTH_MAX:
         # the degeneralization variants win on different formulas (G(p -> F s) vs GF p): keep the best
         small = len(tgba.edges) <= ROTATE_MAX and tgba.k <= ROTATE_SETS_MAX
         rotations = range(1, min(tgba.k, ROTATIONS_MAX)) if small else range(0)
         variants = [(True, 0, True)] + [(r, k, True) for k in rotations for r in (False, True)]
+        if small:
+            variants += EXTRA_VARIANTS  # without the entry counting (kept aside for stage 5: random.tsv 343)
         for reset, rotate, entry in variants:
             b2 = _reduce(degeneralize(tgba, reset=reset, rotate=rotate, entry=entry))
+            if pool is not None:
+                pool.append(b2)
             if _preference(b2) < _preference(b):
                 b = b2
     return b

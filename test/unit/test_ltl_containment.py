@@ -111,3 +111,23 @@ def test_the_subset_construction_with_and_without_the_empty_subset():
         row_sink = delta_sink[with_sink.index(subsets[j])]
         assert [subsets[t] if t >= 0 else 0 for t in row] == [with_sink[t] for t in row_sink]
     assert subset_construction(succ, b.initial, 1 << len(b.atoms), 1, empty=False) is None  # over the limit
+
+
+@pytest.mark.parametrize("text, states, was", [
+    ("G((Ga <-> F(b & X!Fb)) M (G(a M 1) M c))", 4, 9),  # random.tsv 1206: a 12-state variant merges to 4
+    ("G(X((Xd & !Xc) -> (b M Fc)) -> !((Xa U b) W b))", 9, 15),  # 926: the automaton the WDBA replaced, merged
+    ("GFb R (d R FXb)", 2, 3),  # 1146: another 3-state variant merges to 2 (Spot's 2)
+])
+def test_stage_5_starts_from_other_automata_than_the_preferred_one(text, states, was):
+    """The translator merges a few other candidates of its pipeline too (translate.STARTS_MAX); the result
+    accepts no word of the negation (exact product with the reference automaton) and agrees with the semantics
+    on every lasso up to 2 + 2 letters over 3 atoms (2 + 1 over 4)."""
+    from helpers.ltl_reference import letters, product_has_accepting_cycle, reference
+
+    f = parse(text)
+    b = translate(f, backend="builtin")
+    assert b.num_states == states < was
+    assert not product_has_accepting_cycle(b, reference(Not(f)), letters(sorted(f.atoms())))
+    atoms = sorted(f.atoms())
+    for u, v in all_lassos(atoms, 2, 2 if len(atoms) <= 3 else 1):
+        assert b.accepts_lasso(u, v) == holds(f, u, v), (text, u, v)

@@ -46,13 +46,14 @@ from .wdba import minimize_wdba
 TRY_BOTH_MAX = 200  # TGBA states up to which both degeneralization variants are tried
 ROTATIONS_MAX = 3  # orders of the acceptance sets tried by the degeneralization (rotations) ...
 ROTATE_MAX = 40  # ... for TGBAs of up to this many states
-ROTATE_SETS_MAX = 5  # ... and acceptance sets
+ROTATE_SETS_MAX = 4  # ... and acceptance sets (5: random.tsv 1137 gets 5 states, was 7, at about +5 % CPU)
 BACKENDS = ("auto", "builtin", "spot")
 VARIANTS_MAX_STATES = 64  # automaton states up to which both rewritings of the formula are translated
-EXTRA_VARIANTS = [(False, 0, False)]  # (reset, rotate, entry) also tried for TGBAs small enough to rotate
-STARTS_MAX = 2  # automata stage 5 starts from: the kept one (and the pipeline's when a WDBA replaced it), then
-# other candidates of stages 1-4 (preferred first, distinct; each start costs about as much as the first, and a
-# second one gets most of the wins: random.tsv 1/4, 3,988 states with 2, 3,977 with 4, CPU +7 % and +27 %)
+EXTRA_VARIANTS: list[tuple[bool, int, bool]] = []  # (reset, rotate, entry) also tried for TGBAs small enough to
+# rotate ([(False, 0, False)]: random.tsv 933 gets 3 states, was 4, at about +5 % CPU)
+STARTS_MAX = 1  # automata stage 5 starts from: the kept one (and the pipeline's when a WDBA replaced it), then
+# other candidates of stages 1-4 (preferred first, distinct); each start costs about as much as the first: 2
+# (random.tsv 1206: 4 states, 1146: 2) cost about +20 % CPU on the corpus, 4 about +40 %
 STARTS_SLACK = 4  # ... of at most this many states more than the pipeline's automaton ...
 STARTS_STATES_MAX = 24  # ... and at most this many (random.tsv: every win seen came from <= 20 states)
 STARTS_WORK_MAX = 100_000  # the work budget of stage 5 on each of the other starts (WORK_MAX on the kept one)
@@ -119,15 +120,17 @@ def translate_builtin(f: Formula) -> Buchi:
             b = w
     # stage 5 from several automata: a smaller one is often a merge of an automaton that is not the preferred
     # one (random.tsv 926: the WDBA, deterministic with 15 states, replaced the pipeline's automaton, which
-    # merges to 9; 1206: one 12-state variant merges to 4, the preferred one to 5)
+    # merges to 9; with STARTS_MAX = 2, 1206: one 12-state variant merges to 4, the preferred one to 5)
     limit = min(pre.num_states + STARTS_SLACK, STARTS_STATES_MAX)
     starts = [b]
     if pre is not b and not pre.is_deterministic() and pre.num_states <= limit:
         starts.append(pre)
-    seen = {pre.to_hoa()}
-    for c in sorted((c for c in pool if _containable(c)), key=_preference):
+    seen: set[str] = set()
+    for c in sorted((c for c in pool if _containable(c)), key=_preference) if len(starts) < STARTS_MAX else ():
         if len(starts) >= STARTS_MAX or c.num_states > limit:
             break
+        if not seen:
+            seen.add(pre.to_hoa())
         text = c.to_hoa()
         if text not in seen:
             seen.add(text)
@@ -172,7 +175,7 @@ def _containment_reduce(b: Buchi, neg: Buchi, work_max: int = WORK_MAX) -> Buchi
             starts.append(_reduce(trim(d)))
     best = min(starts, key=_preference)
     for s in starts:
-        if (s.num_states <= DET_MERGE_MAX or not s.is_deterministic()):
+        if s.num_states <= DET_MERGE_MAX or not s.is_deterministic():
             m = merge_states(s, neg, work_max)
             if m is not s:
                 m = _reduce(trim(m))
@@ -214,7 +217,7 @@ def _stages(g: Formula, pool: list[Buchi] | None = None) -> Buchi:
         rotations = range(1, min(tgba.k, ROTATIONS_MAX)) if small else range(0)
         variants = [(True, 0, True)] + [(r, k, True) for k in rotations for r in (False, True)]
         if small:
-            variants += EXTRA_VARIANTS  # without the entry counting (kept aside for stage 5: random.tsv 343)
+            variants += EXTRA_VARIANTS
         for reset, rotate, entry in variants:
             b2 = _reduce(degeneralize(tgba, reset=reset, rotate=rotate, entry=entry))
             if pool is not None:

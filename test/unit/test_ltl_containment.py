@@ -114,12 +114,12 @@ def test_the_subset_construction_with_and_without_the_empty_subset():
 
 
 @pytest.mark.parametrize("text, states, was", [
-    ("G((Ga <-> F(b & X!Fb)) M (G(a M 1) M c))", 4, 9),  # random.tsv 1206: a 12-state variant merges to 4
+    ("G((Ga <-> F(b & X!Fb)) M (G(a M 1) M c))", 5, 9),  # random.tsv 1206: the automaton a powerset came from
     ("G(X((Xd & !Xc) -> (b M Fc)) -> !((Xa U b) W b))", 9, 15),  # 926: the automaton the WDBA replaced, merged
-    ("GFb R (d R FXb)", 2, 3),  # 1146: another 3-state variant merges to 2 (Spot's 2)
+    ("(!a M 1) R Xd", 5, 6),  # 899 (Spot's 5)
 ])
 def test_stage_5_starts_from_other_automata_than_the_preferred_one(text, states, was):
-    """The translator merges a few other candidates of its pipeline too (translate.STARTS_MAX); the result
+    """The translator merges other automata of its pipeline than the one it keeps (translate_builtin); the result
     accepts no word of the negation (exact product with the reference automaton) and agrees with the semantics
     on every lasso up to 2 + 2 letters over 3 atoms (2 + 1 over 4)."""
     from helpers.ltl_reference import letters, product_has_accepting_cycle, reference

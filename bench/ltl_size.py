@@ -77,7 +77,7 @@ DISCUSSION = """
 - **Conjunctions of F-goals**: 2^n states and 3^n edges, the same as spin for n <= 6 (spin needs more
   than 30 s from n = 7, lbt from n = 9).  2^n states are necessary for a state-based Büchi automaton
   (it must remember which goals are still to reach); 3^n edges because from a state with k goals left
-  every subset of them can be met by one letter.  Up to n = 7 the automaton is deterministic.
+  every subset of them can be met by one letter.  Up to n = 8 the automaton is deterministic.
 - **Conjunctions of GF-goals**: n + 1 states (one level per goal after SCC-aware degeneralization);
   spin needs more than 30 s from n = 5; lbt's generalized automaton grows as 2^n states.
 """
@@ -353,30 +353,47 @@ CORPUS_DISCUSSION = """
   simulation (110: 7, was 8; 293: 5, was 6; 402: 9, was 17, Spot's 13).  Rewriting rules added at the
   same time: `a U e = e`, `a M e = F(a & e)` (e eventual), `a R u = u`, `a W u = G(a | u)` (u universal),
   `a & F a = a`, `a | G a = a` (random.tsv 828, `G((a M b) R GX(d M Fd))` = `GF d`: 2, was 3).
+- Issue 23 (item 4), the round after: the three patterns.tsv rows where Spot's automaton was deterministic
+  and ours not (same size) are deterministic now.  Rows 354 (`F p1 & ... & F p8`, 256 states) and 370
+  (`GF p1 & ... & GF p8`, 9): the tableau's letter-by-letter domination reaches states of 256 transitions
+  (was 160; budget 400,000 pairs, was 300,000), and joining parallel guards no longer costs n^3 (the 8-GF
+  conjunction takes 0.2 s, not 1.2 s).  Row 194 (`GF(!(p1 <-> Xp1) | !(p0 <-> Xp0))`): the rewriting
+  `gf_changes`, one more variant: `GF psi` where `psi` holds on two consecutive letters exactly when they
+  differ is `GF !v1 & ... & GF !v4` over the four letters `v` (infinitely many changes = no letter stays
+  forever), whose degeneralization is the 5-state deterministic automaton (the tableau of `GF psi` guesses
+  which atom will change).  On random.tsv the containment stage now starts from more than the preferred
+  automaton: from the automaton its powerset candidate came from as well as from the candidate (before, a
+  candidate of as many states but deterministic stopped the merging: 1206 gets 5 states, was 9, Spot's 8)
+  and from the automaton of stage 4 when a WDBA replaced it (926: the WDBA has 15 states, the automaton it
+  replaced merges to 9, Spot's 9).  Of the 24 rows that were larger than Spot's, 7 now have
+  Spot's size or less (378, 899, 926, 1206, 1237, 1380, 1593) and 1002 and 1204 one state more than
+  Spot's instead of two.  Measured and left off for their cost (translate.py): merging one more candidate of
+  the rewriting and degeneralization variants (`STARTS_MAX = 2`: 1206 4 states, 1146 2, 343 8; about
+  +20 % CPU), the rotations of TGBAs with 5 acceptance sets (1137: 5 states, was 7) and the
+  degeneralization that does not count the marks of entering edges (933: 3, was 4), about +5 % each.
+  patterns.tsv rows 392 and 394 now have one state fewer than Spot's (7 and 17, were 8 and 18) but are
+  not deterministic where Spot's is (the translator prefers fewer states to determinism, as everywhere).
 - patterns.tsv: no row has more states than Spot's; each row's negation is a row of the file too, so
-  the negations are compared as well (none larger).  The three rows where Spot's automaton is
-  deterministic and ours is not (listed above) have as many states as Spot's.
-- random.tsv: the rows still larger than Spot (24 at this commit, in ltl_size_corpus.csv) are mostly
-  small automata where the merged states of Spot's automaton are not a quotient of ours (merging only
-  joins states of the automaton it has) or where Spot's LTL rewriting is stronger (`GFb R (d R FXb)`:
-  Spot's 2, ours 3); automata of more than 64 states or over more than 6 atoms get no containment stage.
+  the negations are compared as well (none larger).
+- random.tsv: the rows still larger than Spot (17 at this commit, in ltl_size_corpus.csv: 169, 343, 545, 789, 798, 933,
+  935, 1002, 1137, 1146, 1204, 1363, 1454, 1484, 1498, 1802, 1882)
+  are small automata where neither the merges of our candidates nor our rewritings reach Spot's automaton
+  (merging only joins states of an automaton it has; Spot's stronger LTL simplification and its
+  simulation-based reductions on transition-based automata before degeneralization are not reproduced);
+  automata of more than 64 states or over more than 6 atoms get no containment stage.
   Their negations: the corpus has Spot's sizes for the negations of random.tsv only where the negation is
   itself a row (the trivially true and false formulas), and Spot does not install here, so the random
   negations are reported (our states) but not compared; patterns.tsv holds each family positive and
   negated, which is the comparison of "formulas and their negations" that can be made here.
 - Time: the CPU columns above are those of this run (formulas and negations translated one after the
-  other, on a 2-core machine shared with other jobs).  Paired, the same script translating
-  the formulas of both files with the code before and after this round at the same time: random.tsv
-  13.9 s before, 18.9 s after (+36 %; the slowest formula 1.9 s and 2.0 s), patterns.tsv 7.3 s and 6.3 s.
-  The containment stage costs up to its work budget per formula (400,000 pairs of product edges, about
-  0.3 s here) plus one automaton of the negation (only the first rewriting and degeneralization variant);
-  `GFX(b xor (Fa W ((c R a) xor FGF(b R d))))` (random.tsv 857: 9 states, was 46, Spot's 20) is the
-  slowest, most of it in the two tableaux.  A budget of 150,000 instead costs 42 more states on random.tsv
-  (857: 29).
-- Rows 354 (`F p1 & ... & F p8`) and 370 (`GF p1 & ... & GF p8`): as many states as Spot, deterministic up to
-  7 goals; at 8 the letter-by-letter domination and edge merge stop at their time budgets (a 8-GF
-  conjunction would otherwise take 1 s instead of 0.08 s).
-- Row 194 (`GF(!(p1 <-> Xp1) | !(p0 <-> Xp0))`): same size as Spot, not deterministic (X inside GF).
+  other, on a 2-core machine shared with other jobs; patterns.tsv 8.5 s + 7.9 s, random.tsv 22.4 s + 21.5 s,
+  the table of the round before 7.4 + 7.3 and 22.0 + 21.3, not paired).  Paired, every 6th random.tsv row
+  and its negation, one process each, alternating with the code before this round: +11 % CPU (the
+  variants left off above: +43 % together).  The
+  containment stage costs up to its work budget per start (400,000 pairs of product edges for the kept
+  automaton, about 0.3 s here, 100,000 for the one a WDBA replaced) plus one automaton of the negation (only the
+  first rewriting and degeneralization variant); the round before this one cost +36 % (random.tsv 13.9 s
+  before, 18.9 s after, paired).
 """
 
 CORPUS_COLS = ["file", "line", "formula", "ours_states", "ours_edges", "ours_det", "spot_states", "spot_edges",

@@ -1,9 +1,11 @@
 """Which allocation the team decided, as a watcher (``watch``, ``inject``, the dashboard) learns it.
 
-An allocation message marked ``decided_by: log`` is a proposal of the token's last holder
-(nodes/team_log.py): it counts once a robot's signed ``allocation_committed`` event names it (its holder and
-stamp), whichever comes first.  An unmarked one (a team without a team file: the sequencer's protocol) counts
-as it arrives.
+An allocation message is a proposal of the token's last holder (nodes/team_log.py; robots mark it ``decided_by:
+log``): it counts once a robot's signed ``allocation_committed`` event names it (its holder and stamp), whichever
+comes first, or once a robot's heartbeat lists its task as allocated and it is the only proposal heard.  Nothing
+counts as it arrives: an unmarked allocation (the sequencer protocol's, gone) counted so, and a thief with a
+robot's key made `watch` and `inject --wait` show its forgery as the team's decision while every robot refused it
+(test_agree_dds, the stolen robot3 key).
 """
 
 from __future__ import annotations
@@ -23,8 +25,6 @@ class Commits:
     def on_allocation(self, msg: dict[str, Any]) -> dict[str, Any] | None:
         """An allocation message: the decided allocation of its task if it is (or already was) known as one."""
         tid = msg["task_id"]
-        if msg.get("decided_by") != "log":
-            return msg
         d = self.decided.get(tid)
         if d is not None and d == (msg["sender"], float(msg["stamp"])):
             return msg

@@ -336,7 +336,12 @@ def test_a_stolen_robot3_key_self_declares_no_right(tmp_path, taps):
         assert fleet.spin(lambda: all(fleet.state(r).get("allocated") == ["t1"] for r in COSTS), 60), logs(tmp_path)
         fleet.spin(timeout=1.0)
         switched = {e["sender"]: e["details"]["assigned"] for e in fleet.events("behaviour_switched", "t1")}
-        assert switched == {"robot1": [0], "robot2": [1], "robot3": [2]}, switched  # not the forgery's
+        decided = fleet.mon.allocations["t1"]  # what the team's log committed (nodes/commits.py)
+        assert decided.get("costs") != {"robot1": 12.0} and decided.get("digests"), decided  # not the forgery
+        held = {r: [j for j, a in enumerate(decided["alpha"]) if a == r] for r in COSTS}
+        assert {r: a for r, a in switched.items() if a} == {r: a for r, a in held.items() if a}, (switched, held)
+        if not fleet.events("robot_lost") and not fleet.events("token_rerouted"):  # (a loaded machine may count a
+            assert switched == {"robot1": [0], "robot2": [1], "robot3": [2]}, switched  # robot lost: re-routed)
         rejected = " | ".join(e["message"] for e in fleet.events("message_rejected"))
         assert "skips robot1" in rejected and "had no turn on its token" in rejected, rejected[:3000]
         for k in range(300):

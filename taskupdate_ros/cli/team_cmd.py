@@ -12,12 +12,14 @@ from __future__ import annotations
 
 import argparse
 import re
+import signal
 
 from taskupdate_ros import validation
 from taskupdate_ros.cli._common import add_node_arguments, open_node, security_from_args, setup_logging
 from taskupdate_ros.cli.budget_args import add_budget_arguments, budget_from_args
 from taskupdate_ros.cli.robot_cmd import DURATION, TUNING_FLAGS, add_param_arguments, cli_values
 from taskupdate_ros.errors import TaskUpdateError
+from taskupdate_ros.transport.base import Transport
 
 _RANGE = re.compile(r"^([A-Za-z_][A-Za-z0-9_]*?)(\d+)\.\.\1?(\d+)$")
 
@@ -77,12 +79,16 @@ def run(args: argparse.Namespace) -> int:
     ids = parse_robots(args.robots, list(scenario.robot_ids))
     setup_logging(args.log_level, "team ")
     budget = budget_from_args(args)
-    pool = SynthesisPool(args.synthesis_workers)
-    decode_cache.enable()  # one schema validation per sample for all the nodes of this process
-    securities = [security_from_args(args, rid, f"team robot {rid}") for rid in ids]
-    planners = [ScenarioPlanner(scenario, rid, budget=budget, pool=pool) for rid in ids]  # current plans first
-    transport, namespace = open_node(args.transport, f"taskupdate_team_{ids[0]}", args.namespace)
+    early = _EarlyStop()  # SIGTERM before the transport is up: the pool's workers are stopped too
+    pool: SynthesisPool | None = None
+    transport: Transport | None = None
     try:
+        pool = SynthesisPool(args.synthesis_workers)
+        decode_cache.enable()  # one schema validation per sample for all the nodes of this process
+        securities = [security_from_args(args, rid, f"team robot {rid}") for rid in ids]
+        planners = [ScenarioPlanner(scenario, rid, budget=budget, pool=pool) for rid in ids]  # current plans first
+        transport, namespace = open_node(args.transport, f"taskupdate_team_{ids[0]}", args.namespace)
+        early.disarm()  # from here SIGTERM is the transport's (it ends the spin: install_sigterm)
         nodes = [RobotNode(transport, p, namespace, float(values["step_period"]),
                            values["mode"], security=sec, admission=ros_params.admission(values),
                            voters=list(scenario.robot_ids),
@@ -94,6 +100,33 @@ def run(args: argparse.Namespace) -> int:
     except KeyboardInterrupt:
         pass
     finally:
-        pool.close()
-        transport.shutdown()
+        early.disarm()
+        if pool is not None:
+            pool.close()
+        if transport is not None:
+            transport.shutdown()
     return 0
+
+
+class _EarlyStop:
+    """Until :meth:`disarm`: SIGTERM raises KeyboardInterrupt in the main thread, so that a team stopped while it
+    starts (the pool's workers up, the planners or the transport not yet) runs its ``finally`` and stops the
+    workers; without it the default action ends the process at once and leaves the workers running.  Once the
+    transport is up, SIGTERM is the transport's (``install_sigterm``; rclpy's own handler for rclpy): this
+    handler, if still installed (rclpy chains to it), does nothing."""
+
+    def __init__(self) -> None:
+        self.armed = False
+        try:
+            signal.signal(signal.SIGTERM, self._on_term)
+            self.armed = True
+        except ValueError:  # not the main thread (run from a test): no handler of ours
+            pass
+
+    def _on_term(self, *_: object) -> None:
+        if self.armed:
+            self.armed = False  # once: a second SIGTERM while the first unwinds does not interrupt the cleanup
+            raise KeyboardInterrupt
+
+    def disarm(self) -> None:
+        self.armed = False

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from collections.abc import Iterable
 
-from taskupdate_ros.consensus.commands import Command
+from taskupdate_ros.consensus.commands import Command, DeclareLost, Reallocate, Resume
 from taskupdate_ros.consensus.ledger import Outcome
 from taskupdate_ros.consensus.raft import LEADER
 from taskupdate_ros.consensus.replica import Replica
@@ -13,7 +13,8 @@ from taskupdate_ros.consensus.replica import Replica
 class Checker:
     """What the team has done so far, as far as safety goes; :meth:`check` returns the violations found."""
 
-    def __init__(self) -> None:
+    def __init__(self, team: tuple[str, ...] | None = None) -> None:
+        self.team = team  # the voters (None: any robot named counts as one of the team)
         self.leaders: dict[int, str] = {}  # term -> its leader
         self.entries: dict[tuple[int, int], Command] = {}  # (index, term) -> the entry any log held there
         self.committed: dict[int, tuple[int, Command, int]] = {}  # index -> (term, command, max term then)
@@ -21,6 +22,8 @@ class Checker:
         self.allocated: dict[str, int] = {}  # task id -> the index of its committed allocation
         self.applied_cmds: dict[int, Command] = {}  # index -> the command applied there (by the first robot)
         self.top = 0  # the highest committed index seen
+        # (robot, boot) -> (index, kind) of the first Resume or DeclareLost of that boot in the log: it decides
+        self.boot_decided: dict[tuple[str, str], tuple[int, str]] = {}
 
     def check(self, replicas: Iterable[Replica]) -> list[str]:
         out: list[str] = []
@@ -74,4 +77,28 @@ class Checker:
                 first = self.allocated.setdefault(o.task_id, o.index)
                 if first != o.index:
                     out.append(f"one allocation per task: {o.task_id} allocated at {first} and {o.index}")
+            out += self._resume_or_lost(robot, o, c)
         return out
+
+    def _resume_or_lost(self, robot: str, o: Outcome, c: Command) -> list[str]:
+        """docs/PROTOCOL.md, "Resume": of ``Resume(r, b)`` and ``DeclareLost(r, b)`` the first in the log wins: it
+        takes effect (``resumed`` / ``lost``), any later one for that boot does not, and the sub-tasks of a resumed
+        boot are never re-allocated.  (An index is first applied by some robot before any robot applies a later
+        one, so the first entry of a boot is seen first.)"""
+        if isinstance(c, Reallocate):
+            first = self.boot_decided.get((c.robot, c.boot))
+            if first is not None and first[1] == Resume.kind and o.status == "admitted":
+                return [f"resume first wins: {robot} re-allocated {c.robot} (boot {c.boot})'s sub-tasks at {o.index} "
+                        f"({c.task_id}), resumed at {first[0]}"]
+            return []
+        if not isinstance(c, Resume | DeclareLost) or (self.team is not None and c.robot not in self.team):
+            return []
+        effect = "resumed" if isinstance(c, Resume) else "lost"
+        at, kind = self.boot_decided.setdefault((c.robot, c.boot), (o.index, c.kind))
+        if at == o.index and o.status != effect:
+            return [f"resume first wins: {robot} applied the first {c.kind} of {c.robot} (boot {c.boot}) at "
+                    f"{o.index} as {o.status}, not {effect} ({o.reason})"]
+        if at != o.index and o.status in ("resumed", "lost"):
+            return [f"resume first wins: {robot} applied {c.kind} of {c.robot} (boot {c.boot}) at {o.index} as "
+                    f"{o.status}, after the {kind} at {at}"]
+        return []

@@ -5,7 +5,7 @@ from __future__ import annotations
 import random
 from dataclasses import dataclass, field
 
-from taskupdate_ros.consensus.commands import AdmitTask, Allocate, Cancel, Command, DeclareLost, Reallocate
+from taskupdate_ros.consensus.commands import AdmitTask, Allocate, Cancel, Command, DeclareLost, Reallocate, Resume
 
 
 @dataclass(frozen=True)
@@ -54,7 +54,8 @@ class Result:
 
 def workload(rng: random.Random, tasks: list[str], team: tuple[str, ...]) -> Command:
     """A random decision to propose: mostly new tasks and allocations, also repeated ids (same or other
-    content), second allocations, losses, re-allocations (rightful or not) and cancellations."""
+    content), second allocations, losses and resumes of a robot's boot (either first, for the same boots b0-b2),
+    re-allocations (rightful or not) and cancellations."""
     k = len(tasks)
     roll = rng.random()
     if roll < 0.45 or not tasks:
@@ -67,8 +68,11 @@ def workload(rng: random.Random, tasks: list[str], team: tuple[str, ...]) -> Com
     if roll < 0.8:
         alpha = tuple(rng.choice((*team, None)) for _ in range(2))
         return Allocate(tid, AdmitTask.of(tid, "op1", (f"F(a{tid})", "F(home)")).digest, alpha, team[-1], team)
-    if roll < 0.88:
-        return DeclareLost(rng.choice(team), f"b{rng.randint(0, 2)}")
+    if roll < 0.88:  # (a loss or a resume: the same draws either way, by the roll already drawn)
+        robot, boot = rng.choice(team), rng.randint(0, 2)
+        if roll < 0.85:
+            return DeclareLost(robot, f"b{boot}")
+        return Resume(robot, f"b{boot}", f"b{boot + 1}")
     if roll < 0.96:
         return Reallocate(f"{tid}/re{k}", tid, rng.choice(team), f"b{rng.randint(0, 2)}", (rng.randint(0, 1),))
     return Cancel(tid, rng.choice(("op1", "op2")))

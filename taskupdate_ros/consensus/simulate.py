@@ -50,7 +50,7 @@ class Sim:
         self.order = 0
         self.now = 0
         self.tasks: list[str] = []
-        self.check = Checker()
+        self.check = Checker(self.team)
         self.trace: list[str] = [f"seed {seed}: {n} robots, election_ticks {self.raft.election_ticks}, ticks per "
                                  "step " + ", ".join(f"{r} {v:.2f}" for r, v in self.rate.items())]
         self.violations: list[str] = []

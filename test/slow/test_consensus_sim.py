@@ -7,8 +7,9 @@ from __future__ import annotations
 import pytest
 
 from taskupdate_ros.consensus import raft, replica
+from taskupdate_ros.consensus.ledger import TeamLedger
 from taskupdate_ros.consensus.messages import HardState
-from taskupdate_ros.consensus.simulate import SimConfig, main, run_seed
+from taskupdate_ros.consensus.simulate import Sim, SimConfig, main, run_seed
 
 CI_SEEDS = range(250)
 
@@ -109,3 +110,62 @@ def test_a_learner_is_promoted_only_once_caught_up_with_the_leaders_commit_index
     res = run_seed(5229)
     assert res.ok, res.violations
     assert any("WITHOUT its disk" in line for line in res.trace)
+
+
+# more proposals among 3 robots: a boot's Resume and DeclareLost both in the log, in either order, within 40 seeds
+BOOTS = SimConfig(robots=3, propose=0.6)
+
+
+def boot_decisions(sim):
+    """(robot, boot) -> [(index, kind, status)] of the Resume and DeclareLost entries the robots applied."""
+    from taskupdate_ros.consensus.commands import DeclareLost, Resume
+
+    out = {}
+    for i in sorted(sim.check.applied_cmds):
+        c = sim.check.applied_cmds[i]
+        if isinstance(c, Resume | DeclareLost):
+            out.setdefault((c.robot, c.boot), []).append((i, c.kind, sim.check.outcomes[i].status))
+    return out
+
+
+def test_the_simulator_proposes_resumes_and_the_first_of_resume_and_loss_wins():
+    """PROTOCOL.md, "Resume": of Resume and DeclareLost for one boot the first in the log wins; the workload
+    proposes both for the same boots, so both orders are in the logs (and every invariant holds)."""
+    orders = {"resume": 0, "lost": 0}
+    for seed in range(40):
+        sim = Sim(seed, BOOTS)
+        res = sim.run()
+        assert res.ok, res.violations
+        for entries in boot_decisions(sim).values():
+            first_kind = entries[0][1]
+            assert entries[0][2] == ("resumed" if first_kind == "resume" else "lost"), entries
+            assert all(status not in ("resumed", "lost") for _, _, status in entries[1:]), entries
+            if any(kind != first_kind for _, kind, _ in entries[1:]):
+                orders[first_kind] += 1
+    assert orders["resume"] and orders["lost"], orders
+
+
+def resume_after_loss(self, i, c):
+    """The ledger without the rule: a boot declared lost is resumed all the same."""
+    self.lost.pop((c.robot, c.boot), None)
+    return real_resume(self, i, c)
+
+
+def loss_after_resume(self, i, c):
+    """The ledger without the rule: a resumed boot is declared lost all the same."""
+    self.resumed.pop((c.robot, c.boot), None)
+    return real_lost(self, i, c)
+
+
+real_resume, real_lost = TeamLedger._resume, TeamLedger._lost
+
+
+@pytest.mark.parametrize("name, bug", [("_resume", resume_after_loss), ("_lost", loss_after_resume)])
+def test_the_checker_finds_a_second_decision_on_one_boot(name, bug, monkeypatch):
+    monkeypatch.setattr(TeamLedger, name, bug)
+    for seed in range(40):
+        res = Sim(seed, BOOTS).run()
+        if not res.ok:
+            assert res.violations[0].startswith("resume first wins"), res.violations
+            return
+    pytest.fail(f"{bug.__name__}: no seed of 40 found a violation")

@@ -5,7 +5,9 @@ test/protocol  in-process nodes on the local bus (and the fake rclpy)      (mark
 test/slow      pure core, but long: randomised, exhaustive, corpus checks (marker ``slow``)
 test/system    DDS processes, rclpy, netns, browser, CLI subprocesses      (marker ``system``)
 
-The inner loop is ``pytest test/unit test/protocol``; ``python -m pytest -q`` runs every tier (.ci/run).
+The inner loop is ``pytest -n 2 test/unit test/protocol``; ``python -m pytest -q -n 2 --dist loadgroup`` runs
+every tier (the README's test command, .ci/run): each pytest-xdist worker has DDS domains of its own
+(helpers/dds_domain.py: with ROS_DOMAIN_ID=B set, worker gwI runs on B + I, set here when it starts).
 Shared helpers live in the package test/helpers/ (``from helpers.local_team import LocalTeam``).
 """
 
@@ -16,6 +18,7 @@ from collections.abc import Callable, Iterator
 from pathlib import Path
 
 import pytest
+from helpers.dds_domain import MAX_DOMAIN, worker_domain_id
 from helpers.local_team import LocalTeam
 
 from taskupdate_ros.security.keys import write_keystore
@@ -30,6 +33,22 @@ HERE = Path(__file__).resolve().parent
 
 # folder -> the markers every test in it gets (registered in pyproject.toml)
 TIER_MARKERS = {"unit": ("unit",), "protocol": ("protocol",), "slow": ("slow",), "system": ("system",)}
+
+
+def pytest_configure(config: pytest.Config) -> None:
+    """In a pytest-xdist worker, ``ROS_DOMAIN_ID=B`` becomes ``B + I`` for worker ``gwI`` (for every test, helper
+    and process of that worker): two workers' DDS tests never share a domain.  Unset, it stays unset (each test
+    draws a domain from its worker's share: helpers/dds_domain.py)."""
+    try:
+        mine = worker_domain_id(os.environ.get("ROS_DOMAIN_ID"))
+        n = getattr(config.option, "numprocesses", None)  # (the controller: refuse the run before any worker starts)
+        if mine is not None and isinstance(n, int) and n > 1 and int(mine) + n - 1 > MAX_DOMAIN:
+            raise ValueError(f"ROS_DOMAIN_ID={mine} with -n {n}: the pytest-xdist workers would run on "
+                             f"{mine}..{int(mine) + n - 1}, past {MAX_DOMAIN}")
+    except ValueError as exc:
+        raise pytest.UsageError(str(exc)) from None
+    if mine is not None:
+        os.environ["ROS_DOMAIN_ID"] = mine
 
 
 def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item]) -> None:

@@ -140,7 +140,9 @@ def browser_module() -> tuple[list[Any], Any, Any]:
     """What a browser test module starts with: skipped unless a browser team can run (:func:`require_browser_team`),
     then its marks, its ``env`` and its ``driver`` fixtures: ``pytestmark, env, driver = browser_module()``."""
     require_browser_team()
-    return [pytest.mark.dds, pytest.mark.slow, pytest.mark.timeout(420)], env_fixture(), driver_fixture()
+    # xdist_group: the browser modules on one pytest-xdist worker (one Chromium at a time, each started once)
+    return ([pytest.mark.dds, pytest.mark.slow, pytest.mark.timeout(420), pytest.mark.xdist_group("browser")],
+            env_fixture(), driver_fixture())
 
 
 def driver_fixture() -> Any:

@@ -2,9 +2,14 @@
 
 ``ROS_DOMAIN_ID`` when it is set: on a machine with live ROS 2 systems (or a CI runner shared by several
 jobs) give the test run a domain of its own, e.g. ``ROS_DOMAIN_ID=$((100 + RANDOM % 100)) pytest``, and
-every DDS test uses it (the tests run one after another, each stops its processes).  Unset (the default,
-as in .ci/run), each test picks a random domain in 1..200, drawn without replacement for the session (a
-shuffled deck, reshuffled when used up), so a leftover from one test cannot meet the next.
+every DDS test uses it (the tests of one process run one after another, each stops its processes).  Unset
+(the default, as in .ci/run), each test picks a random domain in 1..200, drawn without replacement for the
+session (a shuffled deck, reshuffled when used up), so a leftover from one test cannot meet the next.
+
+Under pytest-xdist (``-n N``, the README's test command) the workers run DDS tests at the same time, so each
+has domains of its own: with ``ROS_DOMAIN_ID=B`` set, worker ``gwI`` runs on ``B + I`` (test/conftest.py sets
+it in the worker's environment when the worker starts: ``B`` .. ``B + N - 1`` must be at most 232); unset,
+worker ``gwI`` draws from the domains ``d`` of 1..200 with ``(d - 1) % N == I``, so two workers never share one.
 """
 
 from __future__ import annotations
@@ -17,15 +22,55 @@ from typing import Any
 MAX_DOMAIN = 232  # the highest domain id ROS 2 / Cyclone can map to ports with the default port mapping
 
 
+def worker() -> tuple[int, int]:
+    """(index, count) of this pytest-xdist worker (``PYTEST_XDIST_WORKER=gwI``, ``PYTEST_XDIST_WORKER_COUNT=N``,
+    set by xdist in each worker); (0, 1) outside xdist.  A worker xdist starts in place of a crashed one is
+    ``gwK`` with K >= N: its index is K mod N (it may then share a domain with a live worker until the end)."""
+    name = os.environ.get("PYTEST_XDIST_WORKER", "")
+    count = os.environ.get("PYTEST_XDIST_WORKER_COUNT", "")
+    if name.startswith("gw") and name[2:].isdigit() and count.isdigit() and int(count) > 0:
+        return int(name[2:]) % int(count), int(count)
+    return 0, 1
+
+
+def _parse(raw: str) -> int:
+    if not raw.isdigit() or int(raw) > MAX_DOMAIN:
+        raise ValueError(f"ROS_DOMAIN_ID={raw!r}: expected an integer in 0..{MAX_DOMAIN}")
+    return int(raw)
+
+
+def worker_domain_id(raw: str | None) -> str | None:
+    """The ``ROS_DOMAIN_ID`` of this xdist worker given the run's (``raw``): ``B + I`` for worker ``gwI``; None
+    when unset (each test draws its own: :func:`pick_domain`).  Raises ValueError (one line) past 232."""
+    raw = (raw or "").strip()
+    if not raw:
+        return None
+    index, count = worker()
+    base = _parse(raw)
+    if base + count - 1 > MAX_DOMAIN:
+        raise ValueError(f"ROS_DOMAIN_ID={raw!r} with {count} pytest-xdist workers: the workers run on "
+                         f"{base}..{base + count - 1}, past {MAX_DOMAIN}")
+    return str(base + index)
+
+
 def pick_domain() -> int:
     raw = os.environ.get("ROS_DOMAIN_ID", "").strip()
     if raw:
-        if not raw.isdigit() or int(raw) > MAX_DOMAIN:
-            raise ValueError(f"ROS_DOMAIN_ID={raw!r}: expected an integer in 0..{MAX_DOMAIN}")
-        return int(raw)
+        return _parse(raw)
     if not _deck:
-        _deck.extend(random.sample(range(1, 201), 200))
+        index, count = worker()
+        mine = [d for d in range(1, 201) if (d - 1) % count == index]  # this worker's share of 1..200
+        _deck.extend(random.sample(mine, len(mine)))
     return _deck.pop()
+
+
+def other_domain(domain: int) -> int:
+    """For a test of isolation between domains: ``domain`` + the number of workers, a domain no other worker
+    uses now (ROS_DOMAIN_ID=B set: past B + N - 1; unset: in this worker's share of 1..200, or above 200)."""
+    other = domain + worker()[1]
+    if other > MAX_DOMAIN:
+        raise ValueError(f"no domain {other} for an isolation test next to {domain} (at most {MAX_DOMAIN})")
+    return other
 
 
 _deck: list[int] = []

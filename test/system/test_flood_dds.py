@@ -24,7 +24,8 @@ pytest.importorskip("cyclonedds")
 
 from helpers.dds_domain import use_dds_domain  # noqa: E402
 
-pytestmark = [pytest.mark.dds, pytest.mark.slow, pytest.mark.timeout(400)]
+# xdist_group: the floods run on one pytest-xdist worker, one after another (each loads the machine; test/conftest.py)
+pytestmark = [pytest.mark.dds, pytest.mark.slow, pytest.mark.timeout(400), pytest.mark.xdist_group("flood")]
 ROOT = Path(__file__).resolve().parents[2]
 PAPER = ROOT / "config" / "paper_example.yaml"
 FLOODER = Path(__file__).resolve().parents[1] / "helpers" / "sig_flood_proc.py"

@@ -252,6 +252,7 @@ def results(tmp_path_factory) -> dict[str, tuple[subprocess.CompletedProcess | N
         return {k: f.result() for k, f in futures.items()}
 
 
+@pytest.mark.xdist_group("input_errors")  # (every row on one pytest-xdist worker: `results` runs them all once)
 @pytest.mark.parametrize("row", ROWS, ids=[r.id for r in ROWS])
 def test_bad_input_is_one_line_and_exit_2(row: Row, results) -> None:
     proc, seconds = results[row.id]

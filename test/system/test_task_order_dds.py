@@ -14,7 +14,7 @@ from helpers.flood_procs import run_flood  # noqa: E402
 
 from taskupdate_ros.nodes.admission import DEFAULT_PER_OPERATOR  # noqa: E402
 
-pytestmark = [pytest.mark.dds, pytest.mark.timeout(150)]
+pytestmark = [pytest.mark.dds, pytest.mark.timeout(150), pytest.mark.xdist_group("flood")]  # (never with another flood)
 
 
 def test_flood_of_300_over_dds(tmp_path):

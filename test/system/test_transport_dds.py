@@ -5,7 +5,7 @@ import time
 from pathlib import Path
 
 import pytest
-from helpers.dds_domain import pick_domain
+from helpers.dds_domain import other_domain, pick_domain
 
 pytest.importorskip("cyclonedds")
 
@@ -129,7 +129,7 @@ def test_worker_does_not_block_callbacks(domain):
 
 def test_domain_isolation(domain, monkeypatch):
     a = DdsTransport("a")
-    monkeypatch.setenv("ROS_DOMAIN_ID", str(domain % 200 + 1))
+    monkeypatch.setenv("ROS_DOMAIN_ID", str(other_domain(domain)))  # (no other xdist worker's: dds_domain.py)
     b = DdsTransport("b")
     try:
         got = []

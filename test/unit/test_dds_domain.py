@@ -1,4 +1,5 @@
-"""The DDS tests' domain: $ROS_DOMAIN_ID when set, else a random one per test (dds_domain.py)."""
+"""The DDS tests' domain: $ROS_DOMAIN_ID when set, else a random one per test (dds_domain.py); under
+pytest-xdist, domains of each worker's own."""
 
 import pytest
 from helpers.dds_domain import pick_domain
@@ -15,6 +16,7 @@ def test_unset_picks_random_domains(monkeypatch):
     from helpers import dds_domain
 
     monkeypatch.delenv("ROS_DOMAIN_ID", raising=False)
+    monkeypatch.delenv("PYTEST_XDIST_WORKER", raising=False)  # (this test may run in a worker: not as one here)
     monkeypatch.setattr(dds_domain, "_deck", [])  # a fresh deck: earlier DDS tests of the session drew from it
     got = [pick_domain() for _ in range(200)]
     assert len(set(got)) == 200 and all(1 <= d <= 200 for d in got)  # no domain twice before all are used
@@ -27,3 +29,38 @@ def test_bad_domain_is_one_line(monkeypatch, bad):
     monkeypatch.setenv("ROS_DOMAIN_ID", bad)
     with pytest.raises(ValueError, match=f"ROS_DOMAIN_ID='{bad}': expected an integer in 0..232"):
         pick_domain()
+
+
+def as_worker(monkeypatch, index, count):
+    from helpers import dds_domain
+
+    monkeypatch.setenv("PYTEST_XDIST_WORKER", f"gw{index}")
+    monkeypatch.setenv("PYTEST_XDIST_WORKER_COUNT", str(count))
+    monkeypatch.setattr(dds_domain, "_deck", [])
+
+
+@pytest.mark.parametrize("count", [2, 3])
+def test_unset_each_xdist_worker_draws_from_its_own_share(monkeypatch, count):
+    monkeypatch.delenv("ROS_DOMAIN_ID", raising=False)
+    shares = []
+    for index in range(count):
+        as_worker(monkeypatch, index, count)
+        shares.append({pick_domain() for _ in range(200 // count)})
+    assert all(len(s) == 200 // count for s in shares)  # a worker's draws: no domain twice
+    assert not set.intersection(*shares)  # and no domain of another worker's
+    assert set.union(*shares) <= set(range(1, 201))
+
+
+def test_set_each_xdist_worker_runs_on_base_plus_its_index(monkeypatch):
+    from helpers.dds_domain import other_domain, worker_domain_id
+
+    as_worker(monkeypatch, 1, 2)
+    assert worker_domain_id("62") == "63" and worker_domain_id(" 62 ") == "63"
+    assert worker_domain_id(None) is None and worker_domain_id("") is None  # unset: each test draws its own
+    assert other_domain(63) == 65  # past the workers' 62..63: nobody else's
+    with pytest.raises(ValueError, match="ROS_DOMAIN_ID='232' with 2 pytest-xdist workers: the workers run on "
+                                         "232..233, past 232"):
+        worker_domain_id("232")
+    monkeypatch.delenv("PYTEST_XDIST_WORKER")  # serial: the domain as given
+    assert worker_domain_id("232") == "232"
+

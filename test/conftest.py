@@ -13,9 +13,12 @@ Shared helpers live in the package test/helpers/ (``from helpers.local_team impo
 
 from __future__ import annotations
 
+import fcntl
 import os
-from collections.abc import Callable, Iterator
+import tempfile
+from collections.abc import Callable, Generator, Iterator
 from pathlib import Path
+from typing import IO
 
 import pytest
 from helpers.dds_domain import MAX_DOMAIN, worker_domain_id
@@ -49,6 +52,53 @@ def pytest_configure(config: pytest.Config) -> None:
         raise pytest.UsageError(str(exc)) from None
     if mine is not None:
         os.environ["ROS_DOMAIN_ID"] = mine
+
+
+class _Exclusive:
+    """``@pytest.mark.exclusive``: under pytest-xdist the test runs alone (the other workers wait before their next
+    test until it is over); every other test runs alongside the other workers' tests.  A readers-writer lock of two
+    files shared by the workers of one run (named by ``PYTEST_XDIST_TESTRUNUID``): a test takes ``run`` shared, an
+    exclusive test takes it exclusively, after ``turn`` exclusively, which stops new tests from starting meanwhile
+    (the writer is not starved).  Held outside the test's timeout (the hook runs first).  Serially: nothing."""
+
+    def __init__(self) -> None:
+        uid = os.environ.get("PYTEST_XDIST_TESTRUNUID", "")
+        self.files: tuple[IO[bytes], IO[bytes]] | None = None
+        if uid and "PYTEST_XDIST_WORKER" in os.environ:
+            base = Path(tempfile.gettempdir()) / f"taskupdate-pytest-{uid}"
+            self.files = (open(f"{base}.turn", "ab"), open(f"{base}.run", "ab"))  # noqa: SIM115 (kept open)
+
+    def enter(self, exclusive: bool) -> None:
+        if self.files is None:
+            return
+        turn, run = self.files
+        if exclusive:
+            fcntl.flock(turn, fcntl.LOCK_EX)
+            fcntl.flock(run, fcntl.LOCK_EX)
+        else:
+            fcntl.flock(turn, fcntl.LOCK_SH)
+            fcntl.flock(run, fcntl.LOCK_SH)
+            fcntl.flock(turn, fcntl.LOCK_UN)
+
+    def leave(self) -> None:
+        if self.files is not None:
+            fcntl.flock(self.files[1], fcntl.LOCK_UN)
+            fcntl.flock(self.files[0], fcntl.LOCK_UN)
+
+
+_EXCLUSIVE: _Exclusive | None = None
+
+
+@pytest.hookimpl(hookwrapper=True, tryfirst=True)
+def pytest_runtest_protocol(item: pytest.Item) -> Generator[None, None, None]:
+    global _EXCLUSIVE
+    if _EXCLUSIVE is None:
+        _EXCLUSIVE = _Exclusive()
+    _EXCLUSIVE.enter(item.get_closest_marker("exclusive") is not None)
+    try:
+        yield
+    finally:
+        _EXCLUSIVE.leave()
 
 
 def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item]) -> None:

@@ -35,6 +35,7 @@ def test_budget_decides_between_optimum_and_local_search():
     assert not optimal_fits(20, 10, time_budget=0.0)
 
 
+@pytest.mark.xdist_group("improved")  # (with the check below, on one pytest-xdist worker: it reads what this collects)
 @pytest.mark.parametrize("seed", range(30))
 def test_local_search_beyond_the_budget_never_loses_to_the_token(seed):
     rng = random.Random(100 + seed)
@@ -53,6 +54,7 @@ def test_local_search_beyond_the_budget_never_loses_to_the_token(seed):
 IMPROVED: list = []
 
 
+@pytest.mark.xdist_group("improved")  # (on the worker that ran the test above: it checks what that collected)
 def test_local_search_improves_somewhere():
     if not IMPROVED:
         pytest.skip("run together with the test above")

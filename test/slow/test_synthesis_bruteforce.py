@@ -178,6 +178,7 @@ def scenarios(draw):
 COMPARED = []
 
 
+@pytest.mark.xdist_group("bruteforce")  # (with the check below, on one xdist worker: it reads what this collects)
 @settings(max_examples=30, deadline=None, derandomize=True, suppress_health_check=[HealthCheck.too_slow])
 @given(scenarios())
 def test_no_plan_costs_more_than_the_cheapest_lasso(data):
@@ -196,6 +197,7 @@ def test_no_plan_costs_more_than_the_cheapest_lasso(data):
                 COMPARED.append(S)
 
 
+@pytest.mark.xdist_group("bruteforce")  # (on the worker that ran the test above: it checks what that collected)
 def test_the_oracle_compared_often():
     if not COMPARED:
         pytest.skip("run together with test_no_plan_costs_more_than_the_cheapest_lasso")

@@ -72,6 +72,7 @@ def _rate(reports: list[list[dict[str, float]]]) -> float:
     return total
 
 
+@pytest.mark.exclusive  # (measures the flooders' rate, the demo's time against a quiet one: alone under xdist)
 def test_bad_signature_flood_during_the_demo(tmp_path, monkeypatch):
     env = use_dds_domain(monkeypatch)
     quiet, out = _demo(env, tmp_path / "quiet")
@@ -97,6 +98,7 @@ def _cpu_s(pid: int) -> float:
     return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")  # utime + stime
 
 
+@pytest.mark.exclusive  # (measures a robot's share of a core: alone under pytest-xdist)
 def test_a_flood_of_forged_signatures_costs_a_robot_a_bounded_share_of_a_core(tmp_path, monkeypatch):
     """Robots held at step 1 (heartbeats only): the CPU a robot spends while 3,400 forged messages a second arrive
     stays within a bounded share of a core above what it spends quiet (no Ed25519 check per forged message)."""

@@ -106,6 +106,7 @@ def _length_bound(succ, start, max_paths=4000):
 EXACT = []
 
 
+@pytest.mark.xdist_group("oracle")  # (with the check below, on one pytest-xdist worker: it reads what this collects)
 @pytest.mark.parametrize("seed", range(100, 124))
 def test_costs_equal_the_exhaustive_minimum(seed):
     data = random_scenario(seed, max_regions=4, subtasks=(1, 3))
@@ -171,6 +172,7 @@ def test_costs_equal_the_exhaustive_minimum(seed):
             assert holds(ctx.subtask_formulas[j], pre, cyc)
 
 
+@pytest.mark.xdist_group("oracle")  # (on the worker that ran the test above: it checks what that collected)
 def test_oracle_compared_exactly_often():
     """The length bound is large enough that most comparisons above were exact (run after them)."""
     if len(EXACT) == 0:

@@ -85,6 +85,12 @@ class _Exclusive:
             fcntl.flock(self.files[1], fcntl.LOCK_UN)
             fcntl.flock(self.files[0], fcntl.LOCK_UN)
 
+    def close(self) -> None:
+        """At the worker's end: the files go (a worker still running keeps its open ones: its locks hold)."""
+        for f in self.files or ():
+            f.close()
+            Path(f.name).unlink(missing_ok=True)
+
 
 _EXCLUSIVE: _Exclusive | None = None
 
@@ -99,6 +105,11 @@ def pytest_runtest_protocol(item: pytest.Item) -> Generator[None, None, None]:
         yield
     finally:
         _EXCLUSIVE.leave()
+
+
+def pytest_sessionfinish(session: pytest.Session) -> None:
+    if _EXCLUSIVE is not None:
+        _EXCLUSIVE.close()
 
 
 def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item]) -> None:

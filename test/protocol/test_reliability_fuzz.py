@@ -238,6 +238,7 @@ def seen_of(node) -> str:
             f"visited {tok.get('visited')} digests {sorted(tok.get('digests') or {})}")
 
 
+@pytest.mark.exclusive  # (each handler call under 1 s: alone under xdist; 1.84 s next to the other worker)
 def test_fuzz_10000_hostile_messages_no_crash_no_hang():
     h = Harness()
     started = time.perf_counter()

@@ -32,7 +32,7 @@ SEEDS = [*range(1, 201), 268, 376, 3713]  # found by bench/sim.py: 376 (a hand-o
 # seeds 9 and 121 found two stalls of the first wiring (a restarted leader that never asked for its own earlier
 # tables, and a held proposal dropped after forget_after while its task was still open), fixed with it.
 KNOWN: dict[int, tuple[str, str]] = {
-    # found by session 10's run of seeds 1201-3200 (bench/sim.py), on main since session 9's merges (86347a6 passes
+    # found by session 10's run of seeds 3201-4200 (bench/sim.py), on main since session 9's merges (86347a6 passes
     # it, 6a9b5de fails it): robot3, back from a crash before t1 reached it, forwards t1's token without a turn
     # while robot1 is down (2 of the 4 voters: no quorum), holds the finished token, takes its turn again once
     # superseded, forwards again; once robot1 is back robot2 resends hop 2 to robot3 every token_retry for 150 s

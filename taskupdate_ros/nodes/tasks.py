@@ -140,10 +140,15 @@ class TokenTrack:
 
     def inherit(self, early: TokenTrack, *, held: bool = True) -> None:
         """What a token seen before its task left (the UNKNOWN record this track's record replaces): the hand-over
-        seen, and with ``held`` the copy held for me and the hand-over text."""
+        seen, and with ``held`` the copy held for me, the hand-over text and what I did with a token I passed on
+        without a turn (the turn, my hand-over to answer for, a finished token waiting for a quorum: forgotten,
+        that token was lost and the robots before me resent their hand-over, which the hop calls stale, for
+        ever; the simulator's seed 3713)."""
         self.seen = early.seen
         if held:
             self.held, self.hop, self.handover_text = early.held, early.hop, early.handover_text
+            self.turn_taken, self.turn_visited = early.turn_taken, early.turn_visited
+            self.sent, self.sent_at, self.pending_final = early.sent, early.sent_at, early.pending_final
 
 
 @dataclass

@@ -23,7 +23,9 @@ from taskupdate_ros.sim.runner import HORIZON
 
 ROOT = Path(__file__).resolve().parents[2]
 DEFAULT = MIXES["default"]
-SEEDS = [*range(1, 201), 268, 376, 3713]  # found by bench/sim.py: 376 (a hand-over re-sent past a robot back from a
+SEEDS = [*range(1, 201), 268, 376, 3713]  # found by bench/sim.py: 3713 (a token passed on without a turn by a
+# robot whose task had not arrived, its finished copy held for want of a quorum: forgotten when the task arrived,
+# tasks.TokenTrack.inherit), 376 (a hand-over re-sent past a robot back from a
 # partition), 268 (a chain started again by a restarted coordinator, after the one robot3 took its turn on was
 # refused for skipping robot2: its hops restart at 0, and robot3 dropped it as stale for ever)
 # seed -> (the invariant it breaks on main today, why): docs/results/sim.md.  Empty since the robots decide
@@ -31,14 +33,7 @@ SEEDS = [*range(1, 201), 268, 376, 3713]  # found by bench/sim.py: 376 (a hand-o
 # 150, 167: a second allocation, stalls of the entitlement rules, restarted robots waiting for good) all pass;
 # seeds 9 and 121 found two stalls of the first wiring (a restarted leader that never asked for its own earlier
 # tables, and a held proposal dropped after forget_after while its task was still open), fixed with it.
-KNOWN: dict[int, tuple[str, str]] = {
-    # found by session 10's run of seeds 3201-4200 (bench/sim.py), on main since session 9's merges (86347a6 passes
-    # it, 6a9b5de fails it): robot3, back from a crash before t1 reached it, forwards t1's token without a turn
-    # while robot1 is down (2 of the 4 voters: no quorum), holds the finished token, takes its turn again once
-    # superseded, forwards again; once robot1 is back robot2 resends hop 2 to robot3 every token_retry for 150 s
-    # and t1-t5 never allocate (docs/results/sim.md)
-    3713: ("allocated", "a finished token held for want of a quorum, then forwarded again, is never published"),
-}
+KNOWN: dict[int, tuple[str, str]] = {}
 
 
 def _params() -> list:

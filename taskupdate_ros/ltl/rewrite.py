@@ -8,6 +8,8 @@ Neither changes meaning.  Both are also importable from ``taskupdate_ros.ltl.for
 
 from __future__ import annotations
 
+from collections.abc import Callable
+
 from .formula import FALSE, NARY, TRUE, And, Equiv, F, Formula, G, Implies, M, Not, Or, R, U, W, X, Xor, flatten, make
 from .formula import ap as atom
 
@@ -354,22 +356,30 @@ def lift_suspended(f: Formula) -> Formula:
     (``G``) operand and every eventual (universal) operand of a ``|`` (``&``) at once (also with no ``F``
     (``G``) operand: ``e1 | e2 = F(e1 | e2)``).  Keeps the language;
     the tableau of ``F(G !p0 | GF p1)`` waits in one state where that of ``FG !p0 | GF p1`` has two."""
+
+    def lift(node: Formula) -> Formula:
+        if node.op in NARY:
+            wrap, test = ("F", is_eventual) if node.op == "|" else ("G", is_universal)
+            wrapped = [c for c in node.children if c.op == wrap]
+            lifted = [c for c in node.children if c.op != wrap and test(c) and not c.is_constant]
+            if lifted and (wrapped or len(lifted) > 1):
+                rest = [c for c in node.children if c not in wrapped and c not in lifted]
+                inner = _join(node.op, [c.children[0] for c in wrapped] + lifted)
+                node = _join(node.op, [*rest, make(wrap, inner)]) if rest else make(wrap, inner)
+        return node
+
+    return _bottom_up(f, lift)
+
+
+def _bottom_up(f: Formula, rule: Callable[[Formula], Formula]) -> Formula:
+    """``rule`` applied to every node of ``f`` once its children are rewritten (memoized per node)."""
     memo: dict[Formula, Formula] = {}
 
     def r(g: Formula) -> Formula:
         hit = memo.get(g)
         if hit is None:
             kids = tuple(r(c) for c in g.children)
-            node = make(g.op, *kids) if kids else g
-            if node.op in NARY:
-                wrap, test = ("F", is_eventual) if node.op == "|" else ("G", is_universal)
-                wrapped = [c for c in node.children if c.op == wrap]
-                lifted = [c for c in node.children if c.op != wrap and test(c) and not c.is_constant]
-                if lifted and (wrapped or len(lifted) > 1):
-                    rest = [c for c in node.children if c not in wrapped and c not in lifted]
-                    inner = _join(node.op, [c.children[0] for c in wrapped] + lifted)
-                    node = _join(node.op, [*rest, make(wrap, inner)]) if rest else make(wrap, inner)
-            hit = memo[g] = node
+            hit = memo[g] = rule(make(g.op, *kids) if kids else g)
         return hit
 
     return r(f)
@@ -407,19 +417,8 @@ def gf_changes(f: Formula) -> Formula:
     another one.  Checked on every pair of letters, for at most ``CHANGES_ATOMS_MAX`` atoms.  The
     conjunction degeneralizes to the deterministic automaton with one level per letter (patterns.tsv 194:
     5 states, deterministic, as Spot's; the tableau of ``GF ψ`` guesses which atom will change)."""
-    memo: dict[Formula, Formula] = {}
-
-    def r(g: Formula) -> Formula:
-        hit = memo.get(g)
-        if hit is None:
-            kids = tuple(r(c) for c in g.children)
-            node = make(g.op, *kids) if kids else g
-            if node.op == "G" and node.children[0].op == "F":
-                node = _changes(node.children[0].children[0]) or node
-            hit = memo[g] = node
-        return hit
-
-    return r(f)
+    return _bottom_up(f, lambda node: (_changes(node.children[0].children[0]) or node)
+                      if node.op == "G" and node.children[0].op == "F" else node)
 
 
 def _changes(psi: Formula) -> Formula | None:

@@ -93,7 +93,10 @@ def _current_task(rng: random.Random, rooms: Sequence[str], actions: Sequence[st
         elif kind == "both":
             out.append(f"F({r1} & {a}) & F({r2} & {b})")
         elif kind == "first":
-            out.append(f"(!({r2} & {a}) U ({r1} & {a})) & F({r2} & {a})")
+            if f"(!({r1} & {a}) U ({r2} & {a})) & F({r1} & {a})" in out:  # its mirror: no run satisfies both (each
+                out.append(f"F({r2} & {a})")  # wants its room first); the rest of the draw is kept as it was
+            else:
+                out.append(f"(!({r2} & {a}) U ({r1} & {a})) & F({r2} & {a})")
         else:
             out.append(f"GF({r1} & {a}) & GF({r2} & {b})")
     return out

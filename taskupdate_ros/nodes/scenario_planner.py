@@ -299,9 +299,12 @@ class SynthesisPool:
         with self._lock:
             self._closed = True
         procs = list((getattr(self._pool, "_processes", None) or {}).values())  # no public way to stop a job
-        self._pool.shutdown(wait=False, cancel_futures=True)
         for p in procs:
             p.kill()
+        # then the executor's manager thread, which sees the killed workers and ends: joined here, so that
+        # the interpreter's exit does not write to its closed wake-up pipe (CPython's "OSError: [Errno 9] Bad
+        # file descriptor" in concurrent.futures' _python_exit, seen when a team was stopped while starting)
+        self._pool.shutdown(wait=True, cancel_futures=True)
 
 
 class ScenarioPlanner:

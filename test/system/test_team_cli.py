@@ -10,6 +10,7 @@ import sys
 import time
 from pathlib import Path
 
+import pytest
 import yaml
 
 from taskupdate_ros.experiments.generator import generate_scenario
@@ -40,7 +41,10 @@ def alive(pid: int) -> bool:
     return state != "Z"
 
 
-def test_sigterm_before_the_transport_is_up_stops_the_synthesis_workers(tmp_path):
+@pytest.mark.parametrize("repeats", [(), ("SIGINT", "SIGTERM")])
+def test_sigterm_before_the_transport_is_up_stops_the_synthesis_workers(tmp_path, repeats):
+    """And a stop repeated while the team unwinds (a supervisor's SIGINT and SIGTERM after its first) changes
+    nothing: exit 0, the workers gone (the default handlers Python restores at exit made that exit -2)."""
     # 300 robots: their current plans take seconds to make (about 30 ms each), after the pool's workers start
     scenario = tmp_path / "team300.yaml"
     scenario.write_text(yaml.safe_dump(generate_scenario(7, 300, 2)))
@@ -62,6 +66,10 @@ def test_sigterm_before_the_transport_is_up_stops_the_synthesis_workers(tmp_path
         assert len(workers) == 2, f"no 2 synthesis workers seen (rc {team.poll()}): {log.read_text()[-2000:]}"
         assert "robots up" not in log.read_text(), "the team was up before its workers were seen"
         team.send_signal(signal.SIGTERM)
+        for name in repeats:
+            time.sleep(0.05)
+            if team.poll() is None:
+                team.send_signal(getattr(signal, name))
         rc = team.wait(timeout=60)
         text = log.read_text()
         assert "robots up" not in text, "the SIGTERM did not come before the transport was up: nothing shown"

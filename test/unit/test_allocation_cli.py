@@ -84,3 +84,24 @@ def test_experiment_quick_smoke(tmp_path, capsys):
     assert [(r["token_cost"], r["optimal_cost"]) for r in again] == [(r["token_cost"], r["optimal_cost"]) for r in rows]
     assert all(r["synth_cached"] == "1" for r in csv.DictReader((out / "robots_raw.csv").read_text().splitlines()))
     assert "n=3" in capsys.readouterr().out
+
+
+def test_every_generated_robot_with_two_ordering_tasks_has_a_current_behaviour():
+    """The generator's robots must be able to run their current task (a robot with none stops a whole `taskupdate
+    team` of a generated scenario: "its current task has no behaviour").  The robots at risk are those whose two
+    current formulas both order a room first; each gets its current plan from the real synthesis."""
+    from taskupdate_ros.model.scenario import scenario_from_dict
+    from taskupdate_ros.synthesis import current_plan, translate_cached
+
+    checked = 0
+    for seed in range(40):
+        d = generate_scenario(seed, 300, 2)
+        at_risk = [rid for rid, r in d["robots"].items() if sum(" U " in f for f in r["task"]) == 2]
+        if not at_risk:
+            continue
+        sc = scenario_from_dict({**d, "robots": {rid: d["robots"][rid] for rid in at_risk}})
+        for rid in at_risk:
+            autos = [translate_cached(f) for f in sc.robots[rid].task]
+            assert current_plan(sc.robot_model(rid), autos, sc.suffix_weight) is not None, (seed, rid)
+            checked += 1
+    assert checked > 200

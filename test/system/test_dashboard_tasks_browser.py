@@ -48,8 +48,10 @@ def test_task_list_filters_and_cancel_control(env, tmp_path, driver):
         tid, _ = wait_for(driver, lambda d: next(((t, r) for t, r in tasks(d).items()
                                                   if r["state"] in ("allocated", "executing")), None), 120,
                           "the task allocated in the task list")
-        row = wait_for(driver, lambda d: (r := tasks(d)[tid])["state"] == "executing" and r, 60, "executing")
-        assert [s[0] for s in row["subs"]] == ["executing"] * 3
+        # the task is executing from its first holder's heartbeat on; each sub-task from its own holder's (robot2's
+        # comes up to a 3 s step later: reading the row at the first one was this test's flake)
+        row = wait_for(driver, lambda d: (r := tasks(d)[tid])["state"] == "executing"
+                       and [s[0] for s in r["subs"]] == ["executing"] * 3 and r, 60, "every sub-task executing")
         assert [s[1].split(" ")[2] for s in row["subs"]] == ["robot1", "robot1", "robot2"]  # "j: state holder"
         assert "F(room3 & pull_lever)" in row["subs"][1][1]
         assert row["cells"][3].startswith("robot1 [0, 1]: ") and "robot2 [2]: " in row["cells"][3]

@@ -1,26 +1,53 @@
 """Which allocation the team decided, as a watcher (``watch``, ``inject``, the dashboard) learns it.
 
 An allocation message is a proposal of the token's last holder (nodes/team_log.py; robots mark it ``decided_by:
-log``): it counts once a robot's signed ``allocation_committed`` event names it (its holder and stamp), whichever
-comes first, or once a robot's heartbeat lists its task as allocated and it is the only proposal heard.  Nothing
-counts as it arrives: an unmarked allocation (the sequencer protocol's, gone) counted so, and a thief with a
-robot's key made `watch` and `inject --wait` show its forgery as the team's decision while every robot refused it
-(test_agree_dds, the stolen robot3 key).
+log``); the team's log commits one per task id (stored by a majority of the team file's robots, docs/PROTOCOL.md)
+and every robot adopts that one only.  Nothing counts as it arrives: an unmarked allocation (the sequencer
+protocol's, gone) counted so, and a thief with a robot's key made `watch` and `inject --wait` show its forgery as
+the team's decision while every robot refused it (test_agree_dds, the stolen robot3 key).  A proposal counts
+
+* once a robot's signed ``allocation_committed`` event names it (its holder and stamp): the log's leader publishes
+  it when the entry commits (and again when the same task is injected again, ``TeamLog.announce``), or
+* for a watcher that missed that event (started later: ``status``, ``cancel``, a dashboard opened later), on the
+  robots' signed heartbeats alone, when they show a quorum decision and bind the proposal to it
+  (:meth:`Commits.on_state`): a **majority of the team's voters** (``floor(N/2) + 1`` of the team file's robots,
+  never of those heard, as the log counts) list its task as ``allocated`` (an honest robot lists only what it
+  adopted from the committed log, so a majority holds an honest one while fewer than half the keys are stolen),
+  **every sub-task the proposal assigns is confirmed by the robot it names** (that robot's heartbeat reports it
+  as its own, ``mine``, or cancelled, in its ``tasks`` entry for the task), **no robot reports holding a
+  sub-task the proposal gives to another**, and it is the **only** proposal heard for the task that passes.
+  One robot's heartbeat and a lone proposal counted before this, so a watcher started after the real allocation
+  had left its holder's history showed a stolen key's forgery (test/protocol/test_commits_local.py).
+
+What the heartbeats cannot bind: the proposal's other fields (costs, timings) beyond its assignment, and a sub-task
+whose holder no longer reports it (moved by a re-allocation, a robot restarted without its disk, a task older
+than the latest 20 a robot reports): such a proposal is not counted from heartbeats (the watcher shows the task
+unallocated until it hears the leader's event), never counted on one robot's word.
 """
 
 from __future__ import annotations
 
 from collections import OrderedDict
+from collections.abc import Iterable
 from typing import Any
 
-MAX_TASKS = 4096  # task ids whose proposals or commits a watcher keeps
+MAX_TASKS = 4096  # task ids whose proposals, commits or heartbeat reports a watcher keeps
 PER_TASK = 8  # proposals kept per task id
+MAX_REPORTERS = 256  # robots whose reports of one task are kept (without a team file: any sender)
+
+Report = tuple[frozenset[int], frozenset[int]]  # a robot's (mine, cancelled) for one task, from its heartbeat
 
 
 class Commits:
-    def __init__(self) -> None:
+    def __init__(self, voters: Iterable[str] | None = None) -> None:
+        """``voters``: the team file's robots (the log's voters); None (no team file): the team size the robots'
+        heartbeats give (``consensus.team``), unauthenticated like everything else then."""
+        self.voters = frozenset(voters) if voters is not None else None
+        self.team_size = len(self.voters) if self.voters else 0
         self.proposals: OrderedDict[str, list[dict[str, Any]]] = OrderedDict()
         self.decided: OrderedDict[str, tuple[str, float]] = OrderedDict()  # task id -> (holder, stamp)
+        self.listed: OrderedDict[str, set[str]] = OrderedDict()  # task id -> voters whose heartbeat lists it allocated
+        self.reports: OrderedDict[str, dict[str, Report]] = OrderedDict()  # task id -> robot -> its latest report
 
     def on_allocation(self, msg: dict[str, Any]) -> dict[str, Any] | None:
         """An allocation message: the decided allocation of its task if it is (or already was) known as one."""
@@ -35,18 +62,55 @@ class Commits:
         return None
 
     def on_state(self, state: dict[str, Any]) -> list[dict[str, Any]]:
-        """A robot's heartbeat (signed, of a robot of the team): the tasks it lists as ``allocated`` adopted a
-        committed allocation; where this watcher heard exactly one proposal for such a task, that is the one (a
-        watcher started after the commit's event: ``status``, a dashboard opened later)."""
-        out = []
+        """A robot's heartbeat (signed, of a robot of the team): record which tasks it lists as ``allocated`` and
+        which sub-tasks it reports holding; return the proposals this makes decided (the module's rule)."""
+        robot = state.get("robot")
+        if not isinstance(robot, str) or state.get("sender") != robot:
+            return []
+        if self.voters is not None and robot not in self.voters:
+            return []  # not a voter of the team file: its word counts for nothing here
+        if self.voters is None:
+            c = state.get("consensus")
+            if isinstance(c, dict) and isinstance(c.get("team"), int):
+                self.team_size = max(self.team_size, min(c["team"], MAX_REPORTERS))
+        touched: list[str] = []
+        for entry in state.get("tasks") or []:
+            tid = entry.get("task_id") if isinstance(entry, dict) else None
+            if isinstance(tid, str) and tid not in self.decided:
+                got = self.reports.setdefault(tid, {})
+                if robot in got or len(got) < MAX_REPORTERS:
+                    got[robot] = (_indices(entry.get("mine")), _indices(entry.get("cancelled")))
+                    touched.append(tid)
         for tid in state.get("allocated") or []:
-            kept = self.proposals.get(tid) if isinstance(tid, str) else None
-            if kept is not None and len(kept) == 1 and tid not in self.decided:
-                msg = kept[0]
+            if isinstance(tid, str) and tid not in self.decided:
+                who = self.listed.setdefault(tid, set())
+                if robot in who or len(who) < MAX_REPORTERS:
+                    who.add(robot)
+                    touched.append(tid)
+        _bound(self.reports)
+        _bound(self.listed)
+        out = []
+        for tid in dict.fromkeys(touched):
+            msg = self._proven(tid)
+            if msg is not None:
                 del self.proposals[tid]
+                self.reports.pop(tid, None)
+                self.listed.pop(tid, None)
                 self.decided[tid] = (msg["sender"], float(msg["stamp"]))
+                _bound(self.decided)
                 out.append(msg)
         return out
+
+    def _proven(self, tid: str) -> dict[str, Any] | None:
+        """The one proposal for ``tid`` the heartbeats heard bind to a quorum decision, if there is exactly one."""
+        kept = self.proposals.get(tid)
+        if not kept or tid in self.decided or self.team_size <= 0:
+            return None
+        if len(self.listed.get(tid, ())) < self.team_size // 2 + 1:
+            return None  # no majority of the voters has adopted a committed allocation of it (as far as heard)
+        reports = self.reports.get(tid, {})
+        fits = [msg for msg in kept if _confirmed(msg, reports)]
+        return fits[0] if len(fits) == 1 else None
 
     def on_event(self, event: dict[str, Any]) -> dict[str, Any] | None:
         """An event: for ``allocation_committed``, the proposal it names, if heard (else kept until it is)."""
@@ -58,11 +122,43 @@ class Commits:
             return None
         self.decided[tid] = (holder, float(stamp))
         _bound(self.decided)
+        self.reports.pop(tid, None)
+        self.listed.pop(tid, None)
         for msg in self.proposals.get(tid, []):
             if (msg["sender"], float(msg["stamp"])) == (holder, float(stamp)):
                 del self.proposals[tid]
                 return msg
         return None
+
+
+def voters(security: Any) -> list[str] | None:
+    """The log's voters a watcher with ``security`` (a :class:`~taskupdate_ros.security.Security`, or None) counts
+    a majority of: its team file's robots; None without a team file (insecure)."""
+    team = getattr(security, "team", None)
+    return None if team is None or getattr(security, "insecure", False) else list(team.robots())
+
+
+def _confirmed(msg: dict[str, Any], reports: dict[str, Report]) -> bool:
+    """Every sub-task ``msg`` assigns is reported held (or cancelled) by the robot it names, and no robot reports
+    holding one it gives to another."""
+    alpha = msg.get("alpha")
+    if not isinstance(alpha, list):
+        return False
+    for robot, (mine, _) in reports.items():
+        if any(j >= len(alpha) or alpha[j] != robot for j in mine):
+            return False
+    for j, robot in enumerate(alpha):
+        if robot is None:
+            continue
+        rep = reports.get(robot) if isinstance(robot, str) else None
+        if rep is None or (j not in rep[0] and j not in rep[1]):
+            return False
+    return True
+
+
+def _indices(v: Any) -> frozenset[int]:
+    return frozenset(j for j in v if isinstance(j, int) and not isinstance(j, bool)) if isinstance(v, list) else \
+        frozenset()
 
 
 def _bound(d: OrderedDict[str, Any]) -> None:

@@ -21,7 +21,7 @@ from taskupdate_ros.errors import MessageError
 from taskupdate_ros.kinds import KINDS
 from taskupdate_ros.nodes import messages
 from taskupdate_ros.nodes.clocks import ClockOffsets
-from taskupdate_ros.nodes.commits import Commits
+from taskupdate_ros.nodes.commits import Commits, voters
 from taskupdate_ros.security import Security
 from taskupdate_ros.security.content import task_digest
 from taskupdate_ros.transport.base import DEFAULT_NAMESPACE, Transport
@@ -56,7 +56,7 @@ class Injector:
         self.rejections: dict[str, dict[str, str]] = {}  # task_id -> robot -> reason
         self.allocations: dict[str, dict[str, Any]] = {}  # task_id -> the allocation of what I published
         self.candidates: dict[str, list[dict[str, Any]]] = {}  # task_id -> allocations heard before I published
-        self.commits = Commits()  # which allocation messages the team decided (nodes/commits.py)
+        self.commits = Commits(voters(security))  # which allocation messages the team decided (nodes/commits.py)
         self.published: dict[str, str] = {}  # task_id -> task_digest of what I published under it
         self.admission_rejected: dict[str, str] = {}  # task_id -> the log leader's reason
         self.sequencer: str | None = None  # the leader of the newest term heard, with a quorum (None: none yet)

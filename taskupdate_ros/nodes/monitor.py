@@ -17,7 +17,7 @@ from taskupdate_ros.errors import MessageError
 from taskupdate_ros.nodes import messages
 from taskupdate_ros.nodes.clocks import ClockOffsets
 from taskupdate_ros.nodes.clocks import describe as describe_skew
-from taskupdate_ros.nodes.commits import Commits
+from taskupdate_ros.nodes.commits import Commits, voters
 from taskupdate_ros.security import FORGED, AuthError, Security, clean
 from taskupdate_ros.transport.base import DEFAULT_NAMESPACE, Transport
 
@@ -58,7 +58,7 @@ class Monitor:
         self.seen_at: dict[str, float] = {}
         self.token: dict[str, Any] | None = None  # last token hand-over: task_id, to, alpha
         self.allocations: dict[str, dict[str, Any]] = {}  # task id -> the allocation the team decided
-        self.commits = Commits()
+        self.commits = Commits(voters(security))
         self.last_allocation: dict[str, Any] | None = None
         self.tasks: dict[str, dict[str, Any]] = {}
         self.events: deque[dict[str, Any]] = deque(maxlen=max_events)

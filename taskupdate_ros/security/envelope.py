@@ -214,7 +214,8 @@ class Verifier:
         self._seen: dict[str, dict[int, _Seen]] = {}  # sender -> boot -> accepted seqs
         self._fenced: dict[tuple[str, int], int] = {}  # (robot, older boot) -> top volatile seq seen from it
         self._fenced_at: dict[str, float] = {}  # robot -> when its newest boot fenced the older ones
-        self._beats: dict[str, int] = {}  # robot -> heartbeats of its known boot with new seqs (no ``me``)
+        self._beats: dict[str, int] = {}  # robot -> heartbeats of its known boot with new seqs, until confirmed
+        # (only without ``me``: a robot's receiver confirms a known boot on its echo, never by counting)
         self._awaiting: dict[str, float] = {}  # robot -> when a heartbeat of its known boot was last dropped
         self._confirmed: set[str] = set()
         self._dirty: set[str] = set()
@@ -367,11 +368,18 @@ class Verifier:
         seen.recent.add(seq)
         seen.last_used = now
         self._dirty.add(sender)
-        if known is not None and boot == known[0] and seq > known[1] and kind == "robot_state":
-            self._beats[sender] = self._beats.get(sender, 0) + 1
-            if self.me is not None or self._beats[sender] >= CONFIRM_BEATS:  # (with ``me``: it echoed, above)
+        if (known is not None and boot == known[0] and seq > known[1] and kind == "robot_state"
+                and sender not in self._confirmed):
+            # a heartbeat of the boot the previous run knew, not confirmed yet: with ``me`` it got here only by
+            # echoing this receiver's boot (above), which confirms it at once; ``_beats`` is the count of a
+            # receiver without a boot of its own (``me`` None) and nothing else (it was also counted with ``me``
+            # and after the confirmation, on every heartbeat for good: never read there, only wasted)
+            if self.me is None:
+                self._beats[sender] = self._beats.get(sender, 0) + 1
+            if self.me is not None or self._beats[sender] >= CONFIRM_BEATS:
                 self._confirmed.add(sender)
                 self._awaiting.pop(sender, None)
+                self._beats.pop(sender, None)
         if seq > seen.top:
             seen.top = seq
             if len(seen.recent) > 2 * self.replay_window:

@@ -248,6 +248,44 @@ def test_a_recording_of_an_earlier_run_is_refused_by_the_next_run(team, tmp_path
     assert run5.confirmed("robot1")
 
 
+def test_a_known_boot_is_confirmed_by_its_echo_and_counted_only_without_a_boot_of_ones_own(team, tmp_path):
+    """``Verifier._beats`` counts a known boot's heartbeats only for a receiver without a boot of its own (``me``
+    None), and only until that boot is confirmed: a robot's receiver confirms on the echo (counting there decided
+    nothing and went on for every heartbeat of the peer's life)."""
+    from taskupdate_ros.nodes.state import PeerBoots
+
+    tm, keys = team
+    clock = Clock()
+    robot1 = Signer("robot1", keys["robot1"])
+    store = PeerBoots(str(tmp_path))
+    run1 = Verifier(tm, clock)
+    run1.verify("event", robot1.sign(event("robot1", clock.t)))
+    store.save(run1.progress())
+    store.close()
+
+    def beat(**extra):
+        return robot1.sign(messages.make("robot_state", "robot1", clock.t, robot="robot1", status="executing",
+                                         step=1, **extra))
+
+    me = Signer("robot2", keys["robot2"])
+    mine = Verifier(tm, clock, known=PeerBoots(str(tmp_path)).load(), me=me)
+    with pytest.raises(AuthError, match="unconfirmed"):
+        mine.verify("robot_state", beat())
+    mine.verify("robot_state", beat(hello={"robot2": me.boot}))
+    assert mine.confirmed("robot1")
+    for _ in range(5):
+        mine.verify("robot_state", beat())
+    assert mine._beats == {}
+    bootless = Verifier(tm, clock, known=PeerBoots(str(tmp_path)).load())
+    for i in range(envelope_mod.CONFIRM_BEATS):
+        assert not bootless.confirmed("robot1") and bootless._beats.get("robot1", 0) == i
+        bootless.verify("robot_state", beat())
+    assert bootless.confirmed("robot1")
+    for _ in range(5):
+        bootless.verify("robot_state", beat())
+    assert bootless._beats == {}  # (confirmed: nothing more to count)
+
+
 def test_two_live_boots_of_one_robot_are_told_apart_from_a_restart(team):
     tm, keys = team
     clock = Clock()

@@ -153,7 +153,24 @@ def first_violation(ref: str, instance: Any) -> str | None:
     e = errors[0]
     where = "/".join(str(p) for p in e.absolute_path) or "(top level)"
     more = f" (+{len(errors) - 1} more)" if len(errors) > 1 else ""
-    return f"at {where}: {e.message}{more}"
+    return f"at {where}: {_worded(e)}{more}"
+
+
+def _worded(e: Any) -> str:
+    """jsonschema's message, unless it quotes a long instance (a list of 1,025 ids: the caller's line, cut at 500
+    characters, lost the problem itself): then what the instance is and the keyword it fails."""
+    shown = repr(e.instance)
+    if len(shown) <= 120 or shown not in e.message:
+        return str(e.message)
+    if isinstance(e.instance, list):
+        what = f"a list of {len(e.instance)} items"
+    elif isinstance(e.instance, dict):
+        what = f"an object of {len(e.instance)} properties"
+    elif isinstance(e.instance, str):
+        what = f"a string of {len(e.instance)} characters"
+    else:
+        what = f"a {type(e.instance).__name__}"
+    return f"{what} fails {e.validator} {e.validator_value!r}"[:300]
 
 
 def config_path(name: str) -> Path | None:

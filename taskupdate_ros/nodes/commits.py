@@ -10,19 +10,22 @@ the team's decision while every robot refused it (test_agree_dds, the stolen rob
   it when the entry commits (and again when the same task is injected again, ``TeamLog.announce``), or
 * for a watcher that missed that event (started later: ``status``, ``cancel``, a dashboard opened later), on the
   robots' signed heartbeats alone, when they show a quorum decision and bind the proposal to it
-  (:meth:`Commits.on_state`): a **majority of the team's voters** (``floor(N/2) + 1`` of the team file's robots,
-  never of those heard, as the log counts) list its task as ``allocated`` (an honest robot lists only what it
-  adopted from the committed log, so a majority holds an honest one while fewer than half the keys are stolen),
-  **every sub-task the proposal assigns is confirmed by the robot it names** (that robot's heartbeat reports it
-  as its own, ``mine``, or cancelled, in its ``tasks`` entry for the task), **no robot reports holding a
+  (:meth:`Commits.on_state`): a **majority of the log's voters** (``floor(N/2) + 1``, never of the robots heard, as
+  the log counts; N the largest ``consensus.team`` a robot of the team file announces, at most the team file's
+  robots, and at least two robots where the team file has two) list its task as ``allocated`` (an honest robot
+  lists only what it adopted from the committed log: with one stolen key, at least one of them is honest),
+  **every sub-task the proposal assigns is confirmed by the robot it names** (that robot's heartbeat reports it as
+  its own, ``mine``, or cancelled, in its ``tasks`` entry for the task), **no robot heard reports holding a
   sub-task the proposal gives to another**, and it is the **only** proposal heard for the task that passes.
   One robot's heartbeat and a lone proposal counted before this, so a watcher started after the real allocation
   had left its holder's history showed a stolen key's forgery (test/protocol/test_commits_local.py).
 
-What the heartbeats cannot bind: the proposal's other fields (costs, timings) beyond its assignment, and a sub-task
-whose holder no longer reports it (moved by a re-allocation, a robot restarted without its disk, a task older
-than the latest 20 a robot reports): such a proposal is not counted from heartbeats (the watcher shows the task
-unallocated until it hears the leader's event), never counted on one robot's word.
+What the heartbeats cannot bind (they name the tasks a robot adopted, not which message): the proposal's fields
+beyond its assignment (costs, timings), and the share of a robot the watcher has not heard report (a forgery may
+give a thief's key the share of a robot that is silent, or that no longer reports it).  A proposal whose holders do
+not all report their share (moved by a re-allocation, a robot restarted without its disk, a task older than the
+latest 20 a robot reports) is not counted from heartbeats: the watcher shows the task unallocated until it hears
+the leader's event.
 """
 
 from __future__ import annotations
@@ -39,11 +42,11 @@ Report = tuple[frozenset[int], frozenset[int]]  # a robot's (mine, cancelled) fo
 
 
 class Commits:
-    def __init__(self, voters: Iterable[str] | None = None) -> None:
-        """``voters``: the team file's robots (the log's voters); None (no team file): the team size the robots'
-        heartbeats give (``consensus.team``), unauthenticated like everything else then."""
-        self.voters = frozenset(voters) if voters is not None else None
-        self.team_size = len(self.voters) if self.voters else 0
+    def __init__(self, robots: Iterable[str] | None = None) -> None:
+        """``robots``: the team file's robots, the only senders whose heartbeats count; None (no team file): any
+        robot's, unauthenticated like everything else then."""
+        self.robots = frozenset(robots) if robots is not None else None
+        self.claims: dict[str, int] = {}  # robot -> the number of voters its heartbeat's ``consensus.team`` gives
         self.proposals: OrderedDict[str, list[dict[str, Any]]] = OrderedDict()
         self.decided: OrderedDict[str, tuple[str, float]] = OrderedDict()  # task id -> (holder, stamp)
         self.listed: OrderedDict[str, set[str]] = OrderedDict()  # task id -> voters whose heartbeat lists it allocated
@@ -59,7 +62,7 @@ class Commits:
         if len(kept) < PER_TASK:
             kept.append(msg)
         _bound(self.proposals)
-        return None
+        return self._decide(tid)  # (the heartbeats may have come first: a late watcher's transient-local replay)
 
     def on_state(self, state: dict[str, Any]) -> list[dict[str, Any]]:
         """A robot's heartbeat (signed, of a robot of the team): record which tasks it lists as ``allocated`` and
@@ -67,12 +70,12 @@ class Commits:
         robot = state.get("robot")
         if not isinstance(robot, str) or state.get("sender") != robot:
             return []
-        if self.voters is not None and robot not in self.voters:
-            return []  # not a voter of the team file: its word counts for nothing here
-        if self.voters is None:
-            c = state.get("consensus")
-            if isinstance(c, dict) and isinstance(c.get("team"), int):
-                self.team_size = max(self.team_size, min(c["team"], MAX_REPORTERS))
+        if self.robots is not None and robot not in self.robots:
+            return []  # not a robot of the team file: its word counts for nothing here
+        c = state.get("consensus")
+        if isinstance(c, dict) and isinstance(c.get("team"), int) and c["team"] > 0 and (
+                robot in self.claims or len(self.claims) < MAX_REPORTERS):
+            self.claims[robot] = c["team"]
         touched: list[str] = []
         for entry in state.get("tasks") or []:
             tid = entry.get("task_id") if isinstance(entry, dict) else None
@@ -89,28 +92,38 @@ class Commits:
                     touched.append(tid)
         _bound(self.reports)
         _bound(self.listed)
-        out = []
-        for tid in dict.fromkeys(touched):
-            msg = self._proven(tid)
-            if msg is not None:
-                del self.proposals[tid]
-                self.reports.pop(tid, None)
-                self.listed.pop(tid, None)
-                self.decided[tid] = (msg["sender"], float(msg["stamp"]))
-                _bound(self.decided)
-                out.append(msg)
-        return out
+        return [msg for msg in map(self._decide, dict.fromkeys(touched)) if msg is not None]
+
+    def _decide(self, tid: str) -> dict[str, Any] | None:
+        msg = self._proven(tid)
+        if msg is not None:
+            del self.proposals[tid]
+            self.reports.pop(tid, None)
+            self.listed.pop(tid, None)
+            self.decided[tid] = (msg["sender"], float(msg["stamp"]))
+            _bound(self.decided)
+        return msg
 
     def _proven(self, tid: str) -> dict[str, Any] | None:
         """The one proposal for ``tid`` the heartbeats heard bind to a quorum decision, if there is exactly one."""
         kept = self.proposals.get(tid)
-        if not kept or tid in self.decided or self.team_size <= 0:
+        if not kept or tid in self.decided or not self.claims:
             return None
-        if len(self.listed.get(tid, ())) < self.team_size // 2 + 1:
+        if len(self.listed.get(tid, ())) < self.quorum():
             return None  # no majority of the voters has adopted a committed allocation of it (as far as heard)
         reports = self.reports.get(tid, {})
         fits = [msg for msg in kept if _confirmed(msg, reports)]
         return fits[0] if len(fits) == 1 else None
+
+    def quorum(self) -> int:
+        """A majority of the log's voters: their number is what the robots' heartbeats give (``consensus.team``: a
+        robot's voters are its scenario's robots, which a watcher does not know), the largest heard, so a stolen key
+        cannot lower it below what an honest robot says; at most the team file's robots.  And at least two robots
+        where the team file has two: a watcher that has heard only a thief (claiming a team of one) counts nothing."""
+        n = max(self.claims.values(), default=0)
+        if self.robots is None:
+            return n // 2 + 1
+        return max(min(n, len(self.robots)) // 2 + 1, min(2, len(self.robots)))
 
     def on_event(self, event: dict[str, Any]) -> dict[str, Any] | None:
         """An event: for ``allocation_committed``, the proposal it names, if heard (else kept until it is)."""
@@ -132,8 +145,8 @@ class Commits:
 
 
 def voters(security: Any) -> list[str] | None:
-    """The log's voters a watcher with ``security`` (a :class:`~taskupdate_ros.security.Security`, or None) counts
-    a majority of: its team file's robots; None without a team file (insecure)."""
+    """The robots whose heartbeats a watcher with ``security`` (a :class:`~taskupdate_ros.security.Security`, or
+    None) counts: its team file's (the log's voters are among them); None without a team file (insecure)."""
     team = getattr(security, "team", None)
     return None if team is None or getattr(security, "insecure", False) else list(team.robots())
 

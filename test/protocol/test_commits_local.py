@@ -105,3 +105,31 @@ def test_one_robots_heartbeat_is_not_a_quorum():
     assert c.on_state(strip) == [] and c.on_state(strip3) == []
     assert c.on_state(beats[first]) == []  # one voter's word: no quorum
     assert c.on_state(beats[second]) == [real]
+
+
+def test_heartbeats_heard_before_the_proposal_decide_it_when_it_arrives():
+    """A late watcher over DDS may get every robot's heartbeat before the allocations' transient-local replay
+    (`taskupdate status` in test_cancel_dds, 3 s steps): the proposal is decided as it arrives."""
+    team = Team(THREE)
+    real = _allocated(team)
+    team.bus.run(duration=2.0)
+    c = Commits(THREE)
+    assert [c.on_state(team.mon.robots[r]) for r in THREE] == [[], [], []]
+    assert c.on_allocation(real) == real
+
+
+def test_a_thief_heard_alone_claiming_a_team_of_one_decides_nothing():
+    """The only heartbeat heard is a stolen robot3 key's: it lists t1 allocated, claims a log of one voter
+    (``consensus.team`` 1) and reports holding every sub-task its forgery gives it: no decision (a majority is of
+    at least two robots where the team file has two); robot1's true heartbeat then refutes the forgery."""
+    team = Team(THREE)
+    _allocated(team)
+    team.bus.run(duration=2.0)
+    forged = _forge(team, "robot3", ["robot3"] * 3)
+    beat = team.mon.robots["robot3"]
+    lie = {**beat, "consensus": {**beat["consensus"], "team": 1}, "allocated": ["t1"],
+           "tasks": [{"task_id": "t1", "state": "allocated", "mine": [0, 1, 2]}]}
+    c = Commits(team.team.robots())
+    assert c.on_allocation(forged) is None
+    assert c.quorum() == 2 and c.on_state(lie) == [] and c.quorum() == 2
+    assert c.on_state(team.mon.robots["robot1"]) == []  # (robot1 holds sub-tasks of t1 the forgery gives robot3)

@@ -7,7 +7,8 @@ test/system    DDS processes, rclpy, netns, browser, CLI subprocesses      (mark
 
 The inner loop is ``pytest -n 2 test/unit test/protocol``; ``python -m pytest -q -n 2 --dist loadgroup`` runs
 every tier (the README's test command, .ci/run): each pytest-xdist worker has DDS domains of its own
-(helpers/dds_domain.py: with ROS_DOMAIN_ID=B set, worker gwI runs on B + I, set here when it starts).
+(helpers/dds_domain.py: with ROS_DOMAIN_ID=B set, worker gwI runs on B + I, set here when it starts; a worker
+started in place of a crashed one, gwK with K >= N, on a domain no earlier worker had).
 Shared helpers live in the package test/helpers/ (``from helpers.local_team import LocalTeam``).
 """
 

@@ -22,6 +22,7 @@ from pathlib import Path
 
 import pytest
 import yaml
+from helpers.dds_domain import pick_domain
 
 ROOT = Path(__file__).resolve().parents[2]
 PAPER = ROOT / "config" / "paper_example.yaml"
@@ -218,6 +219,18 @@ ROWS += [
 ]
 
 
+def _env(row: Row) -> dict[str, str]:
+    """The row's environment: this process's, less the transport; ROS_DOMAIN_ID the row's own, else a domain of
+    this pytest-xdist worker (helpers/dds_domain.py), never left to the CLI: `demo` draws a random one in 1..200
+    without it (demo_cmd), where another worker's robot processes could be (its share, or B + 1)."""
+    env = {k: v for k, v in os.environ.items() if k not in ("TASKUPDATE_TRANSPORT", "ROS_DOMAIN_ID")}
+    env.update(row.env)
+    if "ROS_DOMAIN_ID" not in row.env:
+        env["ROS_DOMAIN_ID"] = str(pick_domain())  # (rows run in parallel: unset, each draws one of its own)
+    env["PYTHONPATH"] = str(ROOT)
+    return env
+
+
 def _run(row: Row, base: Path) -> tuple[subprocess.CompletedProcess | None, float]:
     d = base / row.id
     d.mkdir()
@@ -230,9 +243,7 @@ def _run(row: Row, base: Path) -> tuple[subprocess.CompletedProcess | None, floa
             p.write_bytes(content)
         else:
             p.write_text(content, encoding="utf-8")
-    env = {k: v for k, v in os.environ.items() if k not in ("TASKUPDATE_TRANSPORT", "ROS_DOMAIN_ID")}
-    env.update(row.env)
-    env["PYTHONPATH"] = str(ROOT)
+    env = _env(row)
     cmd = ([sys.executable, "-c", row.python] if row.python else
            [sys.executable, "-m", "taskupdate_ros.cli.main", *(a.replace("{d}", str(d)) for a in row.argv)])
     t0 = time.monotonic()
@@ -269,6 +280,27 @@ def test_bad_input_is_one_line_and_exit_2(row: Row, results) -> None:
 
 def test_rows_cover_distinct_inputs() -> None:
     assert len({r.id for r in ROWS}) == len(ROWS)
+
+
+def test_every_row_runs_on_a_domain_of_this_worker(monkeypatch) -> None:
+    """A row that does not set ROS_DOMAIN_ID itself runs on one of this worker's domains (the demo rows start robot
+    processes): with ROS_DOMAIN_ID set, the worker's (conftest: B + I); unset, one of its share of 1..200, each row
+    its own; a row that sets it (domain-abc, ...) keeps its value."""
+    import helpers.dds_domain as dds_domain
+
+    demo = [r for r in ROWS if r.argv[:1] == ["demo"] and "ROS_DOMAIN_ID" not in r.env]
+    assert any(r.id == "demo-no-behaviour" for r in demo)
+    assert _env(next(r for r in ROWS if r.id == "domain-abc"))["ROS_DOMAIN_ID"] == "abc"
+    monkeypatch.setenv("ROS_DOMAIN_ID", "65")
+    assert {_env(r)["ROS_DOMAIN_ID"] for r in demo} == {"65"}
+    monkeypatch.delenv("ROS_DOMAIN_ID")
+    monkeypatch.setattr(dds_domain, "_deck", [])
+    index, count = dds_domain.worker()
+    got = [int(_env(r)["ROS_DOMAIN_ID"]) for r in demo]
+    if index >= count:  # (a worker xdist started in place of a crashed one: one domain of its own)
+        assert set(got) == {dds_domain.replacement_domain(None)}
+    else:
+        assert len(set(got)) == len(got) and all(1 <= d <= 200 and (d - 1) % count == index for d in got), got
 
 
 # --------------------------------------------------------------------------- the library, not the CLI

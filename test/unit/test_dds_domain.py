@@ -64,3 +64,26 @@ def test_set_each_xdist_worker_runs_on_base_plus_its_index(monkeypatch):
     monkeypatch.delenv("PYTEST_XDIST_WORKER")  # serial: the domain as given
     assert worker_domain_id("232") == "232"
 
+
+
+@pytest.mark.parametrize("count", [2, 3])
+def test_a_worker_started_in_place_of_a_crashed_one_shares_no_domain(monkeypatch, count):
+    """xdist names the worker it starts after a crash gwK, K >= N (gw2 for gw1 of two): it used to be index
+    K mod N, the domains of a live worker (gw0's B, or gw0's share).  Now each replacement has one domain no
+    earlier worker had, nor any worker's isolation domain (``other_domain``), ROS_DOMAIN_ID set or unset."""
+    from helpers.dds_domain import other_domain, worker_domain_id
+
+    monkeypatch.delenv("ROS_DOMAIN_ID", raising=False)
+    for base in ("62", None):
+        used: dict[int, str] = {}
+        for index in range(5 * count):  # the workers, then xdist's default of 4 N restarts
+            as_worker(monkeypatch, index, count)
+            if base is not None:
+                mine = {int(worker_domain_id(base))}
+            else:
+                mine = {pick_domain() for _ in range(200)}
+            for d in mine | {other_domain(d) for d in mine}:
+                assert d not in used, f"gw{index} and {used.get(d)} share domain {d} (ROS_DOMAIN_ID={base})"
+                used[d] = f"gw{index}"
+            if index >= count:
+                assert len(mine) == 1 and all(d <= 232 for d in mine)

@@ -684,20 +684,93 @@ def recorded_signals():
         signal.signal(sig, h)
 
 
-def _sigint_and_sigterm(delay):
-    def send():
-        os.kill(os.getpid(), signal.SIGINT)
-        os.kill(os.getpid(), signal.SIGTERM)  # as under ros2 launch: the terminal's SIGINT, then launch's
-    threading.Timer(delay, send).start()
+class SignalSender:
+    """The threads of one test that signal this process later (a Ctrl-C, ``ros2 launch``'s SIGINT then SIGTERM):
+    :meth:`close` (the fixture's finalizer, whatever the test's outcome) cancels those not sent yet and joins
+    every one, so no signal outlives its test (one sent after a test that failed or ended early landed in a later
+    test of the pytest worker, as a KeyboardInterrupt)."""
+
+    def __init__(self) -> None:
+        self.stop = threading.Event()  # set at the end of the test: nothing is sent after it
+        self.threads: list[threading.Thread] = []
+
+    def kill(self, *signals: int) -> None:
+        """Send ``signals`` to this process now, unless the test is over."""
+        for sig in signals:
+            if not self.stop.is_set():
+                os.kill(os.getpid(), sig)
+
+    def sleep(self, seconds: float) -> bool:
+        """Wait (a sender thread); False once the test is over (the thread should return)."""
+        return not self.stop.wait(seconds)
+
+    def later(self, delay: float, *signals: int, after=None, within: float = 30.0) -> None:
+        """``signals`` (default SIGINT then SIGTERM, as under ros2 launch) ``delay`` seconds after ``after()`` is
+        true (polled; None: from now; at most ``within`` seconds of waiting for it)."""
+        def run() -> None:
+            end = time.monotonic() + within
+            while after is not None and not after() and time.monotonic() < end:
+                if not self.sleep(0.02):
+                    return
+            if self.sleep(delay):
+                self.kill(*(signals or (signal.SIGINT, signal.SIGTERM)))
+
+        self.thread(run)
+
+    def thread(self, target) -> threading.Thread:
+        th = threading.Thread(target=target, daemon=True)
+        self.threads.append(th)
+        th.start()
+        return th
+
+    def close(self, timeout: float = 30.0) -> None:
+        self.stop.set()  # (a thread started from now on returns at once)
+        end = time.monotonic() + timeout
+        i = 0
+        while i < len(self.threads):  # (one may start another: the list grows while it is walked)
+            self.threads[i].join(max(0.0, end - time.monotonic()))
+            i += 1
+        assert not [th for th in self.threads if th.is_alive()], "a signalling thread outlived its test"
 
 
-def test_sigint_and_sigterm_in_quick_succession_end_spin_once_no_publish_after(fake_rclpy, recorded_signals):
+@pytest.fixture
+def signals_later(recorded_signals):
+    """A :class:`SignalSender` whose threads are over before ``recorded_signals`` puts pytest's handlers back."""
+    sender = SignalSender()
+    yield sender
+    sender.close()
+
+
+def test_a_signal_scheduled_by_a_failing_test_never_reaches_the_next_test(tmp_path):
+    """Two tests in a pytest subprocess: the first schedules a SIGINT (signals_later) and fails at once; the second
+    (no signal fixture: pytest's own handler) runs past the signal's time: it passes, not interrupted (before the
+    fixture, the first test's timer thread interrupted it: a KeyboardInterrupt, the session stopped)."""
+    import subprocess
+
+    (tmp_path / "test_inner.py").write_text(
+        "import signal, time\n"
+        "from test_transport_rclpy_fake import recorded_signals, signals_later  # noqa: F401\n"
+        "def test_fails_before_its_signal(signals_later):\n"
+        "    signals_later.later(0.3, signal.SIGINT)\n"
+        "    assert False, 'fails at once'\n"
+        "def test_next():\n"
+        "    time.sleep(2.0)\n")
+    here = Path(__file__).resolve().parent
+    env = {**os.environ, "PYTHONPATH": os.pathsep.join([str(here), str(here.parent)])}
+    proc = subprocess.run([sys.executable, "-m", "pytest", "-q", "-p", "no:cacheprovider", "-p", "no:xdist",
+                           "test_inner.py"], cwd=tmp_path, env=env, capture_output=True, text=True, timeout=120)
+    assert "1 failed, 1 passed" in proc.stdout, proc.stdout[-3000:] + proc.stderr[-2000:]
+    assert "KeyboardInterrupt" not in proc.stdout
+
+
+def test_sigint_and_sigterm_in_quick_succession_end_spin_once_no_publish_after(fake_rclpy, recorded_signals,
+                                                                             signals_later):
     mod, world = fake_rclpy
     recorder = signal.getsignal(signal.SIGINT)
     t = mod.RclpyTransport("tu_a")
     assert signal.getsignal(signal.SIGINT) == t._on_signal and signal.getsignal(signal.SIGTERM) == t._on_signal
     t.create_timer(0.01, lambda: t.publish("/taskupdate/robot_state", "beat"))
-    _sigint_and_sigterm(0.3)
+    signals_later.later(0.3)
     start = time.monotonic()
     assert t.spin(timeout=10) is False  # no KeyboardInterrupt: the transport's handler ended spin
     assert time.monotonic() - start < 2 and t.is_shutdown and t.node.destroyed == 1 and world.try_shutdowns == 1
@@ -711,14 +784,15 @@ def test_sigint_and_sigterm_in_quick_succession_end_spin_once_no_publish_after(f
     assert recorded_signals == []  # both signals were the transport's
 
 
-def test_robot_node_exits_0_without_traceback_on_sigint_and_sigterm(fake_rclpy, recorded_signals, monkeypatch,
+def test_robot_node_exits_0_without_traceback_on_sigint_and_sigterm(fake_rclpy, signals_later, monkeypatch,
                                                                      capfd):
     from taskupdate_ros.cli import main as cli_main
 
     _, world = fake_rclpy
     monkeypatch.setattr(cli_main, "ROS_ARGV", None)
     monkeypatch.chdir(Path(__file__).resolve().parents[2])
-    _sigint_and_sigterm(1.0)
+    # (once the node has published: 1 s from the start was not always enough for its first heartbeat under -n 2)
+    signals_later.later(0.5, after=lambda: bool(world.messages("/taskupdate/robot_state")))
     start = time.monotonic()
     rc = cli_main.main(["robot", "--transport", "rclpy", "--robot-id", "robot1", "--scenario",
                         "config/paper_example.yaml", "--step-period", "0.05"])
@@ -741,7 +815,7 @@ def _flag_refusal(flag, text):
     return str(err.value).removeprefix(f"argument {flag}: ")
 
 
-def test_parameters_set_live_or_refused_with_a_reason(fake_rclpy, monkeypatch, recorded_signals):
+def test_parameters_set_live_or_refused_with_a_reason(fake_rclpy, monkeypatch, signals_later):
     """`ros2 param set`: step_period changes the heartbeat rate of the running node, a queue bound the
     sequencer's limits, a budget the planner's; read-only identity, a bad mode or an invalid period are refused
     with a reason and change nothing."""
@@ -766,7 +840,8 @@ def test_parameters_set_live_or_refused_with_a_reason(fake_rclpy, monkeypatch, r
     def later():
         deadline = time.monotonic() + 30
         while len(ticks) < 10 and time.monotonic() < deadline:
-            time.sleep(0.05)  # the node is up and stepping at 0.05 s
+            if not signals_later.sleep(0.05):  # the node is up and stepping at 0.05 s
+                return  # (the test is over)
         world.nodes[0].params["use_sim_time"] = types.SimpleNamespace(value=False)  # rclpy declares it itself
         set_("use_sim_time", True)
         set_("robot_id", "robot9")
@@ -780,8 +855,8 @@ def test_parameters_set_live_or_refused_with_a_reason(fake_rclpy, monkeypatch, r
         set_("mode", "token+optimal")
         set_("max_queued_per_operator", 3)  # read-only: the ledger every robot runs applies it
         set_("max_joint_states", 5)  # a budget: the next tables the planner computes
-        time.sleep(2.5)
-        os.kill(os.getpid(), signal.SIGINT)  # Ctrl-C ends the node
+        if signals_later.sleep(2.5):
+            signals_later.kill(signal.SIGINT)  # Ctrl-C ends the node
 
     from taskupdate_ros.nodes.robot import RobotNode
 
@@ -794,7 +869,7 @@ def test_parameters_set_live_or_refused_with_a_reason(fake_rclpy, monkeypatch, r
         nodes.append(node)
 
     monkeypatch.setattr(RobotNode, "retune", retune)
-    threading.Thread(target=later).start()
+    signals_later.thread(later)
     rc = cli_main.main(["robot", "--duration", "60", "--transport", "rclpy", "--ros-args", "-p", "robot_id:=robot2",
                         "-p", "scenario:=config/paper_example.yaml", "-p", "step_period:=0.05"])
     assert rc == 0
@@ -822,7 +897,7 @@ def test_parameters_set_live_or_refused_with_a_reason(fake_rclpy, monkeypatch, r
     assert len(after) >= 2 and min(after) >= 0.3  # 0.4 s apart once set
 
 
-def test_viz_node_publishes_marker_arrays_of_the_team(fake_rclpy, recorded_signals, monkeypatch):
+def test_viz_node_publishes_marker_arrays_of_the_team(fake_rclpy, signals_later, monkeypatch):
     """`ros2 run taskupdate_ros viz -p scenario:=...`: MarkerArray on <namespace>/markers, robots drawn where
     their robot_state says, its plan as line strips; the scenario parameter is required (one line, exit 2)."""
     from test_viz_markers import MarkerArray, RosMarker, V
@@ -847,13 +922,15 @@ def test_viz_node_publishes_marker_arrays_of_the_team(fake_rclpy, recorded_signa
                           boot=1.0, allocated=[])
 
     def feed():
+        if not signals_later.sleep(0.3):
+            return
         with world.cond:
             for sub in world.subs["/team2/robot_state"]:
                 sub.queue.append(types.SimpleNamespace(data=messages.encode("robot_state", state)))
             world.cond.notify_all()
-        _sigint_and_sigterm(1.2)
+        signals_later.later(1.2)
 
-    threading.Timer(0.3, feed).start()
+    signals_later.thread(feed)
     assert viz_node.main(["viz", "--ros-args", "-p", f"scenario:={five}", "-p", "period:=0.2",
                           "-r", "__ns:=/team2"]) == 0
     arrays = [d for t, d in world.published if t == "/team2/markers"]

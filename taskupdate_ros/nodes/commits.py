@@ -6,8 +6,11 @@ and every robot adopts that one only.  Nothing counts as it arrives: an unmarked
 protocol's, gone) counted so, and a thief with a robot's key made `watch` and `inject --wait` show its forgery as
 the team's decision while every robot refused it (test_agree_dds, the stolen robot3 key).  A proposal counts
 
-* once a robot's signed ``allocation_committed`` event names it (its holder and stamp): the log's leader publishes
-  it when the entry commits (and again when the same task is injected again, ``TeamLog.announce``), or
+* once the log leader's signed ``allocation_committed`` event names it (its holder and stamp): the leader publishes
+  it when the entry commits (and again when the same task is injected again, ``TeamLog.announce``); the event
+  counts once a majority of the voters' heartbeats (as below) name its sender the log's leader (``consensus.leader``),
+  until then it is kept (any robot's event counted before: a stolen key's, naming its forgery, was shown by a live
+  watcher; a watcher that hears no heartbeats, the dashboard's injector, still takes the sender's word), or
 * for a watcher that missed that event (started later: ``status``, ``cancel``, a dashboard opened later), on the
   robots' signed heartbeats alone, when they show a quorum decision and bind the proposal to it
   (:meth:`Commits.on_state`): a **majority of the log's voters** (``floor(N/2) + 1``, never of the robots heard, as
@@ -42,11 +45,17 @@ Report = tuple[frozenset[int], frozenset[int]]  # a robot's (mine, cancelled) fo
 
 
 class Commits:
-    def __init__(self, robots: Iterable[str] | None = None) -> None:
+    def __init__(self, robots: Iterable[str] | None = None, heartbeats: bool = True) -> None:
         """``robots``: the team file's robots, the only senders whose heartbeats count; None (no team file): any
-        robot's, unauthenticated like everything else then."""
+        robot's, unauthenticated like everything else then.  ``heartbeats``: this watcher hears the robots'
+        heartbeats (False: the dashboard's injector, whose monitor hears them: an event's sender is taken as the
+        log's leader unchecked)."""
         self.robots = frozenset(robots) if robots is not None else None
+        self.heartbeats = heartbeats
         self.claims: dict[str, int] = {}  # robot -> the number of voters its heartbeat's ``consensus.team`` gives
+        self.leaders: dict[str, str] = {}  # robot -> the log's leader its latest heartbeat names
+        # task id -> sender -> (holder, stamp): allocation_committed events whose sender is not confirmed leader yet
+        self.events: OrderedDict[str, dict[str, tuple[str, float]]] = OrderedDict()
         self.proposals: OrderedDict[str, list[dict[str, Any]]] = OrderedDict()
         self.decided: OrderedDict[str, tuple[str, float]] = OrderedDict()  # task id -> (holder, stamp)
         self.listed: OrderedDict[str, set[str]] = OrderedDict()  # task id -> voters whose heartbeat lists it allocated
@@ -73,9 +82,15 @@ class Commits:
         if self.robots is not None and robot not in self.robots:
             return []  # not a robot of the team file: its word counts for nothing here
         c = state.get("consensus")
-        if isinstance(c, dict) and isinstance(c.get("team"), int) and c["team"] > 0 and (
-                robot in self.claims or len(self.claims) < MAX_REPORTERS):
-            self.claims[robot] = c["team"]
+        if isinstance(c, dict) and (robot in self.claims or len(self.claims) < MAX_REPORTERS):
+            if isinstance(c.get("team"), int) and c["team"] > 0:
+                self.claims[robot] = c["team"]
+            if isinstance(c.get("leader"), str):
+                self.leaders[robot] = c["leader"]
+            else:
+                self.leaders.pop(robot, None)
+        confirmed = [(t, who) for t, by in self.events.items() for who in by if self._leads(who)]
+        out = [msg for msg in (self._accept(t, who) for t, who in confirmed if t in self.events) if msg is not None]
         touched: list[str] = []
         for entry in state.get("tasks") or []:
             tid = entry.get("task_id") if isinstance(entry, dict) else None
@@ -92,7 +107,7 @@ class Commits:
                     touched.append(tid)
         _bound(self.reports)
         _bound(self.listed)
-        return [msg for msg in map(self._decide, dict.fromkeys(touched)) if msg is not None]
+        return out + [msg for msg in map(self._decide, dict.fromkeys(touched)) if msg is not None]
 
     def _decide(self, tid: str) -> dict[str, Any] | None:
         msg = self._proven(tid)
@@ -100,6 +115,7 @@ class Commits:
             del self.proposals[tid]
             self.reports.pop(tid, None)
             self.listed.pop(tid, None)
+            self.events.pop(tid, None)
             self.decided[tid] = (msg["sender"], float(msg["stamp"]))
             _bound(self.decided)
         return msg
@@ -125,20 +141,42 @@ class Commits:
             return n // 2 + 1
         return max(min(n, len(self.robots)) // 2 + 1, min(2, len(self.robots)))
 
+    def _leads(self, robot: str) -> bool:
+        """A majority of the log's voters (:meth:`quorum`) name ``robot`` the log's leader in their heartbeats."""
+        return sum(1 for leader in self.leaders.values() if leader == robot) >= self.quorum()
+
     def on_event(self, event: dict[str, Any]) -> dict[str, Any] | None:
-        """An event: for ``allocation_committed``, the proposal it names, if heard (else kept until it is)."""
+        """An event: for ``allocation_committed``, the proposal it names, if heard (else kept until it is), once
+        its sender is the log's leader as a majority of the voters' heartbeats name it (until then the event is
+        kept: a stolen key's event naming its forgery counts for nothing while the team follows another robot)."""
         if event.get("kind") != "allocation_committed":
             return None
         det = event.get("details") or {}
         tid, holder, stamp = event.get("task_id"), det.get("holder"), det.get("stamp")
-        if not isinstance(tid, str) or not isinstance(holder, str) or not isinstance(stamp, (int, float)):
+        sender = event.get("sender")
+        if not isinstance(tid, str) or not isinstance(holder, str) or not isinstance(stamp, (int, float)) or \
+                not isinstance(sender, str) or tid in self.decided:
             return None
-        self.decided[tid] = (holder, float(stamp))
+        by = self.events.setdefault(tid, {})
+        if sender in by or len(by) < PER_TASK:
+            by[sender] = (holder, float(stamp))
+        _bound(self.events)
+        if not self.heartbeats or self._leads(sender):
+            return self._accept(tid, sender)
+        return None  # (kept: its sender may be confirmed as the leader by the next heartbeats)
+
+    def _accept(self, tid: str, sender: str) -> dict[str, Any] | None:
+        """``sender``'s event kept for ``tid`` is the log leader's: its (holder, stamp) is the decision."""
+        got = self.events.pop(tid, {}).get(sender)
+        if got is None:
+            return None
+        holder, stamp = got
+        self.decided[tid] = (holder, stamp)
         _bound(self.decided)
         self.reports.pop(tid, None)
         self.listed.pop(tid, None)
         for msg in self.proposals.get(tid, []):
-            if (msg["sender"], float(msg["stamp"])) == (holder, float(stamp)):
+            if (msg["sender"], float(msg["stamp"])) == (holder, stamp):
                 del self.proposals[tid]
                 return msg
         return None

@@ -56,7 +56,7 @@ class Injector:
         self.rejections: dict[str, dict[str, str]] = {}  # task_id -> robot -> reason
         self.allocations: dict[str, dict[str, Any]] = {}  # task_id -> the allocation of what I published
         self.candidates: dict[str, list[dict[str, Any]]] = {}  # task_id -> allocations heard before I published
-        self.commits = Commits(voters(security))  # which allocation messages the team decided (nodes/commits.py)
+        self.commits = Commits(voters(security), track_robots)  # which allocations the team decided (nodes/commits.py)
         self.published: dict[str, str] = {}  # task_id -> task_digest of what I published under it
         self.admission_rejected: dict[str, str] = {}  # task_id -> the log leader's reason
         self.sequencer: str | None = None  # the leader of the newest term heard, with a quorum (None: none yet)

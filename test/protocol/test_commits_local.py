@@ -133,3 +133,30 @@ def test_a_thief_heard_alone_claiming_a_team_of_one_decides_nothing():
     assert c.on_allocation(forged) is None
     assert c.quorum() == 2 and c.on_state(lie) == [] and c.quorum() == 2
     assert c.on_state(team.mon.robots["robot1"]) == []  # (robot1 holds sub-tasks of t1 the forgery gives robot3)
+
+
+def test_a_stolen_keys_allocation_committed_event_is_not_the_decision():
+    """A live watcher: right after the injection, a stolen key of a robot that does not lead the log publishes a
+    forged allocation and an ``allocation_committed`` event naming it.  The event counts only once a majority of
+    the voters' heartbeats name its sender the log's leader, which they do not: the monitor and the injector show
+    the allocation the log committed (before the fix, the forgery: any robot's event counted)."""
+    team = Team(THREE)
+    leader = team.sequencer()
+    thief = next(r for r in THREE if r != leader)
+    team.inj.publish(TASK, task_id="t1")
+    team.bus.run(duration=0.05)
+    forged = _forge(team, thief, [thief] * 3)
+    codec, messages = _thief(team, thief)
+    codec.signer._seq += 1000  # (past the forged allocation's seq: _forge's codec is another copy of the key)
+    event = messages.make("event", thief, team.bus.time, level="info", kind="allocation_committed",
+                          message="the team's log committed the allocation of t1", task_id="t1",
+                          details={"holder": thief, "stamp": forged["stamp"], "alpha": forged["alpha"], "index": 9})
+    LocalTransport("evil2", team.bus).publish(f"{NS}/events", codec.encode("event", event))
+    assert team.run(lambda: all(n.allocation_of("t1") for n in team.nodes.values()), duration=20)
+    team.bus.run(duration=1.0)
+    real = team.nodes["robot1"].allocation_of("t1")
+    assert (real["sender"], real["stamp"]) != (thief, forged["stamp"])
+    heard = [e for e in team.events("allocation_committed") if e["task_id"] == "t1"]
+    assert {e["sender"] for e in heard} == {thief, leader}  # the forged event and the leader's were both heard
+    for shown in (team.mon.allocations.get("t1"), team.inj.allocations.get("t1")):
+        assert shown is not None and (shown["sender"], shown["stamp"]) == (real["sender"], real["stamp"])

@@ -33,7 +33,7 @@ the leader's event.
 
 from __future__ import annotations
 
-from collections import OrderedDict
+from collections import Counter, OrderedDict
 from collections.abc import Iterable
 from typing import Any
 
@@ -54,8 +54,9 @@ class Commits:
         self.heartbeats = heartbeats
         self.claims: dict[str, int] = {}  # robot -> the number of voters its heartbeat's ``consensus.team`` gives
         self.leaders: dict[str, str] = {}  # robot -> the log's leader its latest heartbeat names
-        # task id -> sender -> (holder, stamp): allocation_committed events whose sender is not confirmed leader yet
-        self.events: OrderedDict[str, dict[str, tuple[str, float]]] = OrderedDict()
+        # (task id, sender) -> (holder, stamp): allocation_committed events whose sender is not confirmed leader yet
+        self.events: OrderedDict[tuple[str, str], tuple[str, float]] = OrderedDict()
+        self.event_senders: Counter[str] = Counter()  # how many of them each sender has
         self.proposals: OrderedDict[str, list[dict[str, Any]]] = OrderedDict()
         self.decided: OrderedDict[str, tuple[str, float]] = OrderedDict()  # task id -> (holder, stamp)
         self.listed: OrderedDict[str, set[str]] = OrderedDict()  # task id -> voters whose heartbeat lists it allocated
@@ -89,8 +90,7 @@ class Commits:
                 self.leaders[robot] = c["leader"]
             else:
                 self.leaders.pop(robot, None)
-        confirmed = [(t, who) for t, by in self.events.items() for who in by if self._leads(who)]
-        out = [msg for msg in (self._accept(t, who) for t, who in confirmed if t in self.events) if msg is not None]
+        out = self._confirmed_events() if self.events else []
         touched: list[str] = []
         for entry in state.get("tasks") or []:
             tid = entry.get("task_id") if isinstance(entry, dict) else None
@@ -115,7 +115,6 @@ class Commits:
             del self.proposals[tid]
             self.reports.pop(tid, None)
             self.listed.pop(tid, None)
-            self.events.pop(tid, None)
             self.decided[tid] = (msg["sender"], float(msg["stamp"]))
             _bound(self.decided)
         return msg
@@ -145,6 +144,28 @@ class Commits:
         """A majority of the log's voters (:meth:`quorum`) name ``robot`` the log's leader in their heartbeats."""
         return sum(1 for leader in self.leaders.values() if leader == robot) >= self.quorum()
 
+    def _confirmed_events(self) -> list[dict[str, Any]]:
+        """The kept events whose sender the heartbeats now confirm as the leader: their proposals, if heard (one
+        count of the leaders per heartbeat; the kept events are walked only when one of their senders leads)."""
+        q = self.quorum()
+        leading = {r for r, k in Counter(self.leaders.values()).items() if k >= q} & set(self.event_senders)
+        if not leading:
+            return []
+        out = []
+        for (tid, sender), (holder, stamp) in list(self.events.items()):
+            if sender in leading:
+                self._forget_event(tid, sender)
+                msg = self._accept(tid, holder, stamp) if tid not in self.decided else None
+                if msg is not None:
+                    out.append(msg)
+        return out
+
+    def _forget_event(self, tid: str, sender: str) -> None:
+        del self.events[(tid, sender)]
+        self.event_senders[sender] -= 1
+        if self.event_senders[sender] <= 0:
+            del self.event_senders[sender]
+
     def on_event(self, event: dict[str, Any]) -> dict[str, Any] | None:
         """An event: for ``allocation_committed``, the proposal it names, if heard (else kept until it is), once
         its sender is the log's leader as a majority of the voters' heartbeats name it (until then the event is
@@ -157,20 +178,17 @@ class Commits:
         if not isinstance(tid, str) or not isinstance(holder, str) or not isinstance(stamp, (int, float)) or \
                 not isinstance(sender, str) or tid in self.decided:
             return None
-        by = self.events.setdefault(tid, {})
-        if sender in by or len(by) < PER_TASK:
-            by[sender] = (holder, float(stamp))
-        _bound(self.events)
         if not self.heartbeats or self._leads(sender):
-            return self._accept(tid, sender)
-        return None  # (kept: its sender may be confirmed as the leader by the next heartbeats)
+            return self._accept(tid, holder, float(stamp))
+        if (tid, sender) not in self.events:  # (kept: its sender may be confirmed as the leader by later heartbeats)
+            self.event_senders[sender] += 1
+        self.events[(tid, sender)] = (holder, float(stamp))
+        while len(self.events) > MAX_TASKS:
+            self._forget_event(*next(iter(self.events)))
+        return None
 
-    def _accept(self, tid: str, sender: str) -> dict[str, Any] | None:
-        """``sender``'s event kept for ``tid`` is the log leader's: its (holder, stamp) is the decision."""
-        got = self.events.pop(tid, {}).get(sender)
-        if got is None:
-            return None
-        holder, stamp = got
+    def _accept(self, tid: str, holder: str, stamp: float) -> dict[str, Any] | None:
+        """The log leader's event for ``tid``: its (holder, stamp) is the decision; the proposal, if heard."""
         self.decided[tid] = (holder, stamp)
         _bound(self.decided)
         self.reports.pop(tid, None)

@@ -160,3 +160,19 @@ def test_a_stolen_keys_allocation_committed_event_is_not_the_decision():
     assert {e["sender"] for e in heard} == {thief, leader}  # the forged event and the leader's were both heard
     for shown in (team.mon.allocations.get("t1"), team.inj.allocations.get("t1")):
         assert shown is not None and (shown["sender"], shown["stamp"]) == (real["sender"], real["stamp"])
+
+
+def test_the_leaders_event_heard_before_any_heartbeat_counts_once_they_name_it():
+    """A watcher that hears the leader's allocation_committed event before any heartbeat keeps it; the heartbeats
+    (without their lists of allocated tasks, so only the event can decide) confirm its sender as the log's leader:
+    the proposal it names is decided, once."""
+    team = Team(THREE)
+    real = _allocated(team)
+    team.bus.run(duration=2.0)
+    event = next(e for e in team.events("allocation_committed") if e["task_id"] == "t1")
+    assert event["sender"] == team.sequencer()
+    c = Commits(THREE)
+    assert c.on_allocation(real) is None and c.on_event(event) is None  # (no heartbeat yet: not confirmed)
+    beats = [{k: v for k, v in team.mon.robots[r].items() if k != "allocated"} for r in sorted(THREE)]
+    decided = [m for b in beats for m in c.on_state(b)]
+    assert decided == [real] and c.decided["t1"] == (real["sender"], real["stamp"]) and not c.events

@@ -110,7 +110,6 @@ def run(args: argparse.Namespace) -> int:
         pass
     finally:
         early.disarm()
-        early.quiet()
         if pool is not None:
             pool.close()
         if transport is not None:
@@ -127,7 +126,6 @@ class _EarlyStop:
 
     def __init__(self) -> None:
         self.armed = False
-        self.fired = False
         try:
             signal.signal(signal.SIGTERM, self._on_term)
             self.armed = True
@@ -137,20 +135,13 @@ class _EarlyStop:
     def _on_term(self, *_: object) -> None:
         if self.armed:
             self.armed = False  # once: a second SIGTERM while the first unwinds does not interrupt the cleanup
-            self.fired = True
-            raise KeyboardInterrupt
-
-    def quiet(self) -> None:
-        """After the early stop fired: SIGINT and SIGTERM are ignored until the process ends.  Python's
-        finalization puts SIG_DFL back for the handlers it installed, so a repeated stop (a supervisor's SIGTERM
-        after its SIGINT, a second Ctrl-C) would otherwise end the cleanup or the exit half way (exit -2/-15)
-        and could leave the workers running; SIG_IGN is kept through finalization."""
-        if self.fired:
             for sig in (signal.SIGINT, signal.SIGTERM):
-                try:
-                    signal.signal(sig, signal.SIG_IGN)
-                except ValueError:  # not the main thread
-                    pass
+                # and from now on both are ignored until the process ends: Python's finalization puts SIG_DFL
+                # back for the handlers it installed, so a repeated stop (a supervisor's SIGINT and SIGTERM after
+                # the first, a second Ctrl-C) ended the cleanup or the exit half way (exit -2 or 130) and could
+                # leave the workers running; SIG_IGN is kept through finalization (SIGKILL still ends it)
+                signal.signal(sig, signal.SIG_IGN)
+            raise KeyboardInterrupt
 
     def disarm(self) -> None:
         self.armed = False

@@ -9,7 +9,6 @@ this node's clock where two stamps of different hosts are compared (``to_local``
 
 from __future__ import annotations
 
-import statistics
 from collections import deque
 from collections.abc import Callable
 
@@ -25,37 +24,72 @@ def describe(peer: str, offset: float, whose: str = "mine") -> str:
     return f"{peer}'s clock is {abs(offset):.1f} s {side} {whose}"
 
 
+def _median(values: deque[float]) -> float:
+    """``statistics.median`` (the same value), without its generality: every node samples every peer's heartbeat
+    (issue 23)."""
+    s = sorted(values)
+    i = len(s) // 2
+    return s[i] if len(s) % 2 else (s[i - 1] + s[i]) / 2
+
+
 class ClockOffsets:
-    """Peer -> estimated offset of its wall clock from ``wall`` (positive: the peer is ahead)."""
+    """Peer -> estimated offset of its wall clock from ``wall`` (positive: the peer is ahead).
+
+    The median is computed when it can matter: while every sample in a peer's window is within ``bound / 2``, so
+    is their median (nothing to report, and a report is cleared), and it is computed when read (:meth:`offset`).
+    Every node samples every peer's heartbeat (issue 23: 25 nodes of a team process hear 100 robots)."""
 
     def __init__(self, wall: Callable[[], float], bound: float = DEFAULT_BOUND) -> None:
         self.wall = wall
         self.bound = bound
         self._samples: dict[str, deque[float]] = {}
+        self._far: dict[str, int] = {}  # peer -> samples of its window further than bound / 2 from 0
         self._offset: dict[str, float] = {}
+        self._stale: set[str] = set()  # peers whose _offset is to be computed again from their window
         self.reported: set[str] = set()  # peers reported off by more than bound (again once back within bound/2)
 
     def sample(self, peer: str, stamp: float) -> float | None:
         """Record one heartbeat stamp; returns the offset when ``peer`` has just become known to be off by
         more than ``bound`` (report it once), else None."""
-        if peer not in self._samples and len(self._samples) >= MAX_PEERS:
-            return None
-        window = self._samples.setdefault(peer, deque(maxlen=WINDOW))
-        window.append(float(stamp) - self.wall())
+        window = self._samples.get(peer)
+        if window is None:
+            if len(self._samples) >= MAX_PEERS:
+                return None
+            window = self._samples[peer] = deque(maxlen=WINDOW)
+            self._far[peer] = 0
+        value = float(stamp) - self.wall()
+        half = self.bound / 2
+        far = self._far[peer]
+        if len(window) == WINDOW and abs(window[0]) > half:
+            far -= 1  # (the sample the append below pushes out)
+        window.append(value)
+        if abs(value) > half:
+            far += 1
+        self._far[peer] = far
         if len(window) < MIN_SAMPLES:
             return None
-        off = self._offset[peer] = statistics.median(window)
+        if not far:  # every sample within bound / 2: their median too
+            self._stale.add(peer)
+            self.reported.discard(peer)
+            return None
+        self._stale.discard(peer)
+        off = self._offset[peer] = _median(window)
         if abs(off) > self.bound:
             if peer not in self.reported:
                 self.reported.add(peer)
                 return off
-        elif abs(off) <= self.bound / 2:
+        elif abs(off) <= half:
             self.reported.discard(peer)
         return None
 
     def offset(self, peer: str | None) -> float:
         """The estimate (0 for a peer not heard MIN_SAMPLES times, an operator, or None)."""
-        return self._offset.get(peer, 0.0) if peer is not None else 0.0
+        if peer is None:
+            return 0.0
+        if peer in self._stale:
+            self._stale.discard(peer)
+            self._offset[peer] = _median(self._samples[peer])
+        return self._offset.get(peer, 0.0)
 
     def to_local(self, peer: str | None, stamp: float) -> float:
         """``peer``'s wall-clock ``stamp`` on this node's wall clock."""
@@ -63,8 +97,12 @@ class ClockOffsets:
 
     def skewed(self) -> dict[str, float]:
         """The peers off by more than ``bound`` now."""
+        for peer in list(self._stale):
+            self.offset(peer)
         return {p: o for p, o in sorted(self._offset.items()) if abs(o) > self.bound}
 
     def forget(self, peer: str) -> None:
         self._samples.pop(peer, None)
+        self._far.pop(peer, None)
         self._offset.pop(peer, None)
+        self._stale.discard(peer)

@@ -7,6 +7,16 @@ sample (:func:`signatures`: one check per text and public key).  :func:`decode` 
 samples by (kind, text) and gives every caller its own copy (handlers may keep or change what they get); a sample
 that failed its checks fails again with the same message.  Off by default (one node per process decodes each
 sample once anyway): :func:`enable` turns it on.
+
+Heartbeats (``robot_state``: 100 robots' heartbeats handed to each of a process's 25 nodes, 82 % of such a
+process's idle CPU; issue 23) go further: :func:`shared` gives every node the process's one parsed object
+(read-only: no handler changes a heartbeat, and the membership keeps it as the peer's latest), and
+:func:`beat_key` the heartbeat's *content key*: the message less what changes at every beat of an unchanged
+robot (``stamp``, the ``auth`` seq and signature, the execution progress of nodes/beat_pacer.py), the same
+``str`` object for every heartbeat of a sender whose content did not change.  A node that fully handled a
+heartbeat of that key from that sender takes the next one with the same key on a short path
+(nodes/heartbeat.py); the signature and the (sender, boot, seq) replay check stay every node's own
+(security/envelope.py ``Verifier``, per node).
 """
 
 from __future__ import annotations
@@ -18,6 +28,7 @@ from typing import Any
 from taskupdate_ros.allocation.wire import TablesWireError, decode_tables, tables_digest
 from taskupdate_ros.errors import MessageError
 from taskupdate_ros.nodes import messages
+from taskupdate_ros.nodes.beat_pacer import PROGRESS
 from taskupdate_ros.security import SignatureMemo
 from taskupdate_ros.tables import RobotTables
 
@@ -26,20 +37,34 @@ _cache: OrderedDict[tuple[str, str], str] | None = None  # "": passed, else why 
 _signatures: SignatureMemo | None = None
 _tables: OrderedDict[str, tuple[str, RobotTables] | str] | None = None  # tables text -> (digest, tables) or why not
 _TABLES_SIZE = 1024  # more than the tables of one task at n = 100 robots
+_beats: OrderedDict[str, tuple[dict[str, Any], str]] | None = None  # heartbeat text -> (its one parse, content key)
+_keys: OrderedDict[str, str] = OrderedDict()  # sender -> the content key of its latest heartbeat
+_SENDERS = 4096
+# what changes at every heartbeat of a robot whose heartbeat the team acts on did not change (``auth``: its seq and
+# signature; its boot is kept in the key)
+VOLATILE = frozenset({"stamp", "auth"}) | PROGRESS
 hits = 0
+beats_parsed = 0  # heartbeat texts parsed (once per process while enabled; tests and benchmarks count them)
 
 
 def enable(size: int = _SIZE) -> None:
-    global _cache, _SIZE, _signatures, _tables
+    global _cache, _SIZE, _signatures, _tables, _beats
     _SIZE = size
     _cache = OrderedDict()
     _signatures = SignatureMemo(8 * size)
     _tables = OrderedDict()
+    _beats = OrderedDict()
+    _keys.clear()
 
 
 def disable() -> None:
-    global _cache, _signatures, _tables
-    _cache = _signatures = _tables = None
+    global _cache, _signatures, _tables, _beats
+    _cache = _signatures = _tables = _beats = None
+    _keys.clear()
+
+
+def enabled() -> bool:
+    return _cache is not None
 
 
 def signatures() -> SignatureMemo | None:
@@ -68,6 +93,51 @@ def decode(kind: str, data: Any) -> dict[str, Any]:
         raise MessageError(hit)
     return json.loads(data)  # the caller's own copy: the text passed every check (json.loads: C, a deep
     # copy of the first parse costs five times as much)
+
+
+def shared(kind: str, data: Any) -> dict[str, Any]:
+    """:func:`decode` of a heartbeat, but the process's one parsed object for all its nodes (read-only) while
+    enabled; any other kind, or disabled: :func:`decode`."""
+    global beats_parsed
+    if _beats is None or kind != "robot_state" or not isinstance(data, str):
+        return decode(kind, data)
+    hit = _beats.get(data)
+    if hit is not None:
+        _beats.move_to_end(data)
+        return hit[0]
+    msg = decode(kind, data)  # (the checks once per text; a failure is remembered there)
+    beats_parsed += 1
+    _beats[data] = (msg, _content_key(msg))
+    while len(_beats) > _SIZE:
+        _beats.popitem(last=False)
+    return msg
+
+
+def beat_key(text: str | None) -> str | None:
+    """The content key of a heartbeat text :func:`shared` gave out (None: disabled, or not one of those)."""
+    if _beats is None or text is None:
+        return None
+    hit = _beats.get(text)
+    return hit[1] if hit is not None else None
+
+
+def _content_key(msg: dict[str, Any]) -> str:
+    """The heartbeat less :data:`VOLATILE` (its boot kept), as canonical JSON; the same object as the sender's last
+    key when it equals it (a node's test of "unchanged" is then one comparison of two identical objects)."""
+    auth = msg.get("auth")
+    body = {k: v for k, v in msg.items() if k not in VOLATILE}
+    body["auth"] = auth.get("boot") if isinstance(auth, dict) else None
+    key = json.dumps(body, sort_keys=True, separators=(",", ":"), ensure_ascii=False)
+    sender = str(msg.get("sender"))
+    last = _keys.get(sender)
+    if last == key:
+        _keys.move_to_end(sender)
+        return last
+    _keys[sender] = key
+    _keys.move_to_end(sender)
+    while len(_keys) > _SENDERS:
+        _keys.popitem(last=False)
+    return key
 
 
 def _store(key: tuple[str, str], value: str) -> None:

@@ -13,6 +13,17 @@ A robot restarted with its ``state_dir`` takes a peer's heartbeat of the boot it
 once that heartbeat echoes its own new boot (security/envelope.py, ``unconfirmed``): it lists such peers in its
 ``confirm`` field, and a peer named there answers with ``hello`` (robot -> that robot's boot) while it is asked.
 Both fields are empty, and left out, in the steady state.
+
+**An unchanged heartbeat** (issue 23: in a ``taskupdate team`` process every heartbeat of 100 robots reaches each
+of 25 nodes): the nodes of one process share its parse and a *content key*, the heartbeat less its stamp, seq,
+signature and execution progress (:func:`~taskupdate_ros.nodes.decode_cache.beat_key`).  Once a node has fully
+handled a heartbeat of a peer (a member of its team, not lost, asking for no tables), the next ones with the
+same key skip what depends on the content only and would do the same again (the sender and role checks, the
+team digest comparison, ``confirm``, the tables it wants, the restart and rejoin checks): they refresh the peer's
+liveness, latest heartbeat and clock sample (:meth:`Membership.heard_again`) and run what depends on this node's
+state (the prefix ledger, the missed allocation, a pending start).  Every heartbeat is still verified by each
+node (signature, boot, replay by (sender, boot, seq)) before it gets here; a different key, a peer counted lost,
+or a change of this node's team digest takes the full path.
 """
 
 from __future__ import annotations
@@ -23,17 +34,21 @@ from typing import TYPE_CHECKING, Any
 
 from taskupdate_ros.errors import MessageError
 from taskupdate_ros.kinds import KINDS
-from taskupdate_ros.nodes import cancellation, recovery
+from taskupdate_ros.nodes import cancellation, decode_cache, recovery
 from taskupdate_ros.nodes.admission import AdmissionLimits
 from taskupdate_ros.nodes.beat_pacer import BeatPacer
 from taskupdate_ros.nodes.clocks import describe as describe_skew
 from taskupdate_ros.nodes.events import jsonable
 from taskupdate_ros.nodes.inbox import MAX_REPORTED_SENDERS
+from taskupdate_ros.nodes.membership import Heard
 from taskupdate_ros.nodes.task_state import RobotStatus
 from taskupdate_ros.security.content import ContentError
 
 if TYPE_CHECKING:
     from taskupdate_ros.nodes.robot import RobotNode
+
+
+_AGAIN = Heard()  # a heartbeat on the short path: neither new, nor back, nor restarted
 
 
 class Heartbeats:
@@ -45,6 +60,10 @@ class Heartbeats:
         self.pacer = BeatPacer(node.t.monotonic)  # an unchanged heartbeat every quiet_beat, not every step
         self._digest: tuple[Any, str] | None = None
         self.asked: dict[str, str] = {}  # robot -> its boot: it asks me to echo it (its heartbeat's ``confirm``)
+        # robot -> (content key, my digest state) of its last heartbeat, handled in full, that the next ones with
+        # the same key may take the short path after (module docstring); popped by any other full pass
+        self._unchanged: dict[str, tuple[str, Any]] = {}
+        self.short = 0  # heartbeats taken on the short path (tests, benchmarks)
 
     @property
     def team_digest(self) -> str | None:
@@ -127,9 +146,24 @@ class Heartbeats:
             self.asked.pop(rid, None)
 
     def on_robot_state(self, msg: dict[str, Any], text: str | None) -> None:
-        """A heartbeat (the codec lets only robots send robot_state)."""
+        """A heartbeat (the codec lets only robots send robot_state; ``msg`` is read-only: nodes.decode_cache)."""
         node = self.node
         rid = msg["robot"]
+        key = decode_cache.beat_key(text)
+        last = self._unchanged.pop(rid, None)
+        if (key is not None and last is not None and last[0] is key and last[1] is self._digest
+                and rid not in node.members.lost):
+            self._unchanged[rid] = last  # (the key is one object per content: nodes.decode_cache)
+            self.short += 1
+            skew = node.members.heard_again(rid, msg)
+            self._node_part(rid, msg, _AGAIN if skew is None else Heard(skew=skew))
+            return
+        if self._full(rid, msg) and key is not None and not msg.get("wants_tables"):
+            self._unchanged[rid] = (key, self._digest)
+
+    def _full(self, rid: str, msg: dict[str, Any]) -> bool:
+        """Every step of a heartbeat; True if it was heard as a member's (the short path may follow it)."""
+        node = self.node
         if rid != msg["sender"]:
             raise MessageError(f"robot_state for {rid!r} sent by {msg['sender']!r}")
         team = node.codec.team
@@ -138,10 +172,10 @@ class Heartbeats:
         if rid == node.robot_id:
             if msg.get("boot") not in (None, node.boot):
                 node.inbox.compromised(rid, "a heartbeat of its own id from another process, signed with its key")
-            return
+            return False
         self._note_ask(rid, msg)
         if not self._same_team(rid, msg):
-            return  # not a member for me: never live (but in the quorum's count: neither side decides alone)
+            return False  # not a member for me: never live (but in the quorum's count: neither side decides alone)
         heard = node.members.heard(msg)
         # tables it lacks, sent again byte for byte: my own, and any robot's whose signed message I kept, since
         # their owner may have restarted since and lost it (the robots that kept it answer in turn: below)
@@ -149,6 +183,12 @@ class Heartbeats:
             resend = node.tokens.tables_to_resend(task_id, owner)
             if resend is not None:
                 node.t.publish(node.topics["tables"], resend)
+        self._node_part(rid, msg, heard)
+        return True
+
+    def _node_part(self, rid: str, msg: dict[str, Any], heard: Heard) -> None:
+        """What a heartbeat does that depends on this node's state as well (every heartbeat, short path or not)."""
+        node = self.node
         tid = msg.get("task_id")
         if tid and msg.get("prefix_complete") and msg["status"] in ("executing", "cycling"):
             known = node.book.get(tid)

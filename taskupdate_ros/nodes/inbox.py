@@ -59,8 +59,8 @@ class Inbox(Duty):
         def receive(data: Any) -> None:
             if kind == consensus_node.KIND and not consensus_node.addressed_to(data, self.robot_id):
                 return  # others' raft traffic: not verified (nodes/consensus_node.py)
-            try:
-                msg = self.codec.decode(kind, data)
+            try:  # (a heartbeat: read only, so it may be the process's one parse for all its nodes)
+                msg = self.codec.decode(kind, data, shared=kind == "robot_state")
             except AuthError as exc:
                 if exc.reason == "unconfirmed":  # kept until its sender's boot is heard live (messages.Codec);
                     if kind != "robot_state":  # a heartbeat is not: the next ones say the same, newer

@@ -18,7 +18,8 @@ from taskupdate_ros.nodes.reliability import ReliabilityConfig
 class Peer:
     last_seen: float
     status: str = "?"
-    info: dict[str, Any] = field(default_factory=dict)  # its latest robot_state message
+    info: dict[str, Any] = field(default_factory=dict)  # its latest robot_state message (read-only: in a team
+    # process the same object for all nodes, nodes/decode_cache.py)
 
 
 @dataclass(frozen=True)
@@ -163,6 +164,17 @@ class Membership:
             self.restarts[rid] = self.clocks.to_local(rid, float(msg.get("boot") or 0.0))
             self.previous_boots[rid] = old_boot
         return Heard(new=prev is None, rejoined=rejoined, restarted=restarted, skew=skew)
+
+    def heard_again(self, rid: str, msg: dict[str, Any]) -> float | None:
+        """:meth:`heard` for a heartbeat of a peer heard before, not lost, whose content is that of the last one
+        :meth:`heard` took from it but for its stamp, seq and execution progress (nodes/heartbeat.py: it is
+        neither new, nor back, nor restarted): its time, latest message and clock sample; returns the skew to
+        report, as :attr:`Heard.skew`."""
+        self.outsiders.pop(rid, None)
+        p = self.peers[rid]
+        p.last_seen, p.info = self.clock(), msg
+        stamp = msg.get("stamp")
+        return self.clocks.sample(rid, stamp) if isinstance(stamp, (int, float)) else None
 
     def previous_boot(self, robot: str) -> Any:
         """The boot ``robot`` had before its latest restart (None: none seen)."""

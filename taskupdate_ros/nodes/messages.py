@@ -138,13 +138,17 @@ class Codec:
     def __init__(self, security: Security | None, clock: Callable[[], float],
                  parse: Callable[[str, Any], dict[str, Any]] | None = None,
                  memo: SignatureMemo | None = None, boot: int | None = None,
-                 known: Mapping[str, tuple[int, int]] | None = None) -> None:
+                 known: Mapping[str, tuple[int, int]] | None = None,
+                 shared: Callable[[str, Any], dict[str, Any]] | None = None) -> None:
         """``clock``: monotonic.  ``parse``: size, JSON and schema checks (default :func:`decode`; ``taskupdate
         team`` shares one per sample among its nodes: nodes.decode_cache); ``memo``: signature checks shared
-        the same way.  ``boot``: this node's boot epoch (default: from the wall clock); ``known``: the
-        senders' newest boots and seqs of this node's previous run (nodes/state.py)."""
+        the same way; ``shared``: as ``parse`` but may give every node of the process the same object, read-only
+        (:meth:`decode` with ``shared=True``; nodes.decode_cache.shared: the heartbeats).  ``boot``: this node's
+        boot epoch (default: from the wall clock); ``known``: the senders' newest boots and seqs of this node's
+        previous run (nodes/state.py)."""
         self.security = security
         self._parse = parse
+        self._shared = shared
         self._memo = memo
         self.insecure = security is None or security.insecure
         self.signer: Signer | None = None
@@ -191,8 +195,14 @@ class Codec:
             raise MessageError(f"outgoing {kind} message: this node has the team file but no private key")
         return encode(kind, msg, max_bytes)
 
-    def decode(self, kind: str, data: str | bytes, max_bytes: int | None = None) -> dict[str, Any]:
-        obj = self._parse(kind, data) if self._parse is not None else decode(kind, data, max_bytes)
+    def decode(self, kind: str, data: str | bytes, max_bytes: int | None = None,
+               shared: bool = False) -> dict[str, Any]:
+        """The message, parsed, checked and verified (its seq recorded as accepted by this node).  ``shared``: the
+        caller only reads it (it may be the object every node of the process gets: see ``shared`` above)."""
+        if shared and self._shared is not None:
+            obj = self._shared(kind, data)
+        else:
+            obj = self._parse(kind, data) if self._parse is not None else decode(kind, data, max_bytes)
         if self.verifier is not None:
             try:
                 self.verifier.verify(kind, obj, data if isinstance(data, str) else None, self._memo)

@@ -122,7 +122,8 @@ class RobotNode:
         self.peer_boots = peer_boots if secure else None
         self.codec = messages.Codec(security, transport.monotonic, decode_cache.decode, decode_cache.signatures(),
                                     boot=state.next_boot(state_dir, int(transport.wall() * 1000)) if secure else None,
-                                    known=self.peer_boots.load() if self.peer_boots is not None else None)
+                                    known=self.peer_boots.load() if self.peer_boots is not None else None,
+                                    shared=decode_cache.shared)
         if security is not None and not self.codec.insecure and security.member != self.robot_id:
             raise TaskUpdateError(f"robot {self.robot_id}: its key belongs to {security.member!r}")
         self.insecure = self.codec.insecure

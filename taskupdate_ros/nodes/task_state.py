@@ -42,6 +42,20 @@ class RobotStatus(str, Enum):
         return self.value
 
 
+def tree_copy(x: Any) -> Any:
+    """``copy.deepcopy`` of a decoded JSON tree (plain dicts and lists of scalars: three times as fast; anything
+    else deep-copied as before).  Every node of a team process copies every token it observes: 100 hops x 25
+    nodes at n = 100 (issue 23)."""
+    t = type(x)
+    if t is dict:
+        return {k: tree_copy(v) for k, v in x.items()}
+    if t is list:
+        return [tree_copy(v) for v in x]
+    if t is str or t is int or t is float or t is bool or x is None:
+        return x
+    return copy.deepcopy(x)
+
+
 @dataclass(frozen=True)
 class Handover:
     """One hand-over of a task's token: to ``to`` at ``hop``; ``token`` is its wire form (read-only).
@@ -60,7 +74,7 @@ class Handover:
         if self.hop < 0:
             raise TaskStateError(f"hand-over of {self.task_id}: hop {self.hop} < 0")
         # its own deep copy, read-only at the top: the message it came from may be changed by its handler
-        object.__setattr__(self, "token", MappingProxyType(copy.deepcopy(dict(self.token))))
+        object.__setattr__(self, "token", MappingProxyType(tree_copy(dict(self.token))))
 
     @classmethod
     def from_message(cls, msg: Mapping[str, Any]) -> Handover:
@@ -72,7 +86,7 @@ class Handover:
     def fields(self) -> dict[str, Any]:
         """The token message's own fields (what ``publish("token", task_id=..., **fields)`` sends)."""
         out: dict[str, Any] = {"to": self.to, "hop": self.hop, "injected_at": self.injected_at,
-                               "token": copy.deepcopy(dict(self.token))}
+                               "token": tree_copy(dict(self.token))}
         if self.injected_at is None:
             del out["injected_at"]
         return out

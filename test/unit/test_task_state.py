@@ -209,6 +209,15 @@ def test_handover_is_a_value():
     out = h.fields()
     out["token"]["alpha"].append("robot7")  # what is published is a copy: the value stays as it was
     assert h.token["alpha"] == [None]
+    # the copy is deep, and keeps every type (a tuple, a subclass of dict, ...)
+    from collections import OrderedDict
+
+    inner = OrderedDict(a=[1, {"b": (2, [3])}])
+    t = Handover("t1", "robot2", 1, None, {"x": inner, "y": [[1.5, None, True]]})
+    assert t.token == {"x": inner, "y": [[1.5, None, True]]} and type(t.token["x"]) is OrderedDict
+    assert t.token["x"] is not inner and t.token["x"]["a"][1]["b"][1] is not inner["a"][1]["b"][1]
+    inner["a"][1]["b"][1].append(4)
+    assert t.token["x"]["a"][1]["b"] == (2, [3])
 
 
 def test_robot_status_is_the_schemas():

@@ -220,8 +220,8 @@ KINDS = KindRegistry((
         "robot_state", "robot_state", QosProfile("reliable", "volatile", 1024), _ROBOT,
         ("robot", "monitor", "injector"),
         "heartbeat at a step when what the team acts on changed, else every `quiet_beat` (a quarter of the "
-        "liveness timeout, at most 2 s): `robot`, `status` (`executing`, `cycling`, `waiting`, `replanning`, "
-        "`error`), `step`, "
+        "liveness timeout, at most 2 s, 2 s x n / 50 in a team of n > 50 robots): `robot`, `status` "
+        "(`executing`, `cycling`, `waiting`, `replanning`, `error`), `step`, "
         "`region`, `actions`, `buchi_state`, `plan` (prefix/cycle regions), `phase`, `progress`, "
         "`prefix_complete`, `task_id`, `assigned`, `satisfied`, `tables_ready`, `token`, `queued`, `boot` (process "
         "start: a new value is a restart), `allocated` (task_ids whose allocation it adopted), `insecure` (true "

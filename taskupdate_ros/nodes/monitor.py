@@ -18,6 +18,7 @@ from taskupdate_ros.nodes import messages
 from taskupdate_ros.nodes.clocks import ClockOffsets
 from taskupdate_ros.nodes.clocks import describe as describe_skew
 from taskupdate_ros.nodes.commits import Commits
+from taskupdate_ros.nodes.reliability import quiet_cap
 from taskupdate_ros.security import FORGED, AuthError, Security, clean
 from taskupdate_ros.transport.base import DEFAULT_NAMESPACE, Transport
 
@@ -183,7 +184,7 @@ class Monitor:
             st = self.robots[rid]
             prog = st.get("progress") or {}
             age = now - self.seen_at.get(rid, now)
-            stale = f" (silent {age:.0f}s)" if age > 3 else ""
+            stale = f" (silent {age:.0f}s)" if age > max(3.0, 1.5 * quiet_cap(len(self.robots))) else ""
             i, n, c = prog.get("index", 0), prog.get("prefix_len", 0), max(1, prog.get("cycle_len", 1))
             p = f"{i}/{n}" if i < n else f"c {(i - n) % c + 1}/{c}"
             lines.append(f"{rid:<10} {st['status']:<11} {str(st.get('region')):<10} {st['step']:>5}  "

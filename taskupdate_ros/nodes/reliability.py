@@ -6,12 +6,21 @@ was once replaced by the raw ``None`` argument, and a lost hand-over was never r
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from dataclasses import dataclass
 
 from taskupdate_ros.errors import TaskUpdateError
 
-QUIET_BEAT_MAX = 2.0  # seconds: an unchanged heartbeat at least this often (`watch` shows "silent" after 3 s)
+QUIET_BEAT_MAX = 2.0  # seconds: an unchanged heartbeat at least this often in a team of up to QUIET_TEAM robots
+QUIET_TEAM = 50  # robots: in a larger team the quiet beat may grow with it (ReliabilityConfig.quiet_beat)
+
+
+def quiet_cap(team_size: int) -> float:
+    """The longest quiet beat for a team of ``team_size`` robots: QUIET_BEAT_MAX, times team_size / QUIET_TEAM
+    above QUIET_TEAM robots, so that a robot hears at most QUIET_TEAM / QUIET_BEAT_MAX (25) unchanged heartbeats
+    a second whatever the team's size (issue 23), where the liveness timeout allows it (quiet_beat)."""
+    return QUIET_BEAT_MAX * max(1.0, team_size / QUIET_TEAM)
 
 
 @dataclass(frozen=True)
@@ -25,12 +34,19 @@ class ReliabilityConfig:
     startup_grace: float  # a (re)started or reconnected robot listens this long before it allocates
     forget_after: float  # a robot lost for longer leaves the team the quorum is counted in
     event_rate: float = 20.0  # invalid_message / error events per second (a token bucket)
+    large_team: int = 0  # the team's size when it has more than QUIET_TEAM robots (for_team), else 0
 
     @property
     def quiet_beat(self) -> float:
         """How often a robot whose heartbeat has not changed sends it again (nodes/heartbeat.py): a quarter of
-        liveness_timeout, at most QUIET_BEAT_MAX, at least one step."""
-        return max(self.step_period, min(self.liveness_timeout / 4, QUIET_BEAT_MAX))
+        liveness_timeout, at most :func:`quiet_cap` of the team (QUIET_BEAT_MAX up to QUIET_TEAM robots), at
+        least one step."""
+        return max(self.step_period, min(self.liveness_timeout / 4, quiet_cap(self.large_team)))
+
+    def for_team(self, size: int) -> ReliabilityConfig:
+        """This configuration in a team of ``size`` robots (the voters): the same periods; above QUIET_TEAM
+        robots a quiet beat that may grow with the team (docs/RELIABILITY.md, "Failure detection")."""
+        return dataclasses.replace(self, large_team=size if size > QUIET_TEAM else 0)
 
     @classmethod
     def from_options(cls, step_period: float = 0.2, *, liveness_timeout: float | None = None,

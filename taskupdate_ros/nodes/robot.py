@@ -205,6 +205,8 @@ class RobotNode:
         self.timer = self.t.create_timer(self.config.step_period, self._tick)
         if self.insecure:
             transport.logger.warning("%s runs INSECURE: it signs nothing and believes every message", self.robot_id)
+        if self.config.for_team(len(team)) != self.config:  # (more than QUIET_TEAM robots: nodes/reliability.py)
+            self.retune(self.config)
         self.t.call_soon(self.heartbeats.publish)
         self.t.call_soon(self.order.sync)
 
@@ -271,6 +273,7 @@ class RobotNode:
                 raise TaskUpdateError(f"unknown allocation mode {mode!r} (choose from {', '.join(MODES)})")
             self.mode = self.runner.mode = mode
         if config is not None:
+            config = config.for_team(len(self.voters))  # (the team's quiet beat whatever the periods)
             old, self.config = self.config, config
             self.members.config = self.tokens.config = self.order.config = config
             self.events.rate = config.event_rate

@@ -177,3 +177,54 @@ def test_stalled_token_is_recovered_after_the_default_stall_timeout(local_team):
     assert rec["sender"] == "robot3" and stall == 5.0
     assert stall <= rec["stamp"] - seen[0] <= stall + 0.5
     assert set(mon.allocations["t1"]["order"]) <= {"robot1", "robot3", "robot4", "robot5"}
+
+
+@pytest.mark.parametrize("step", [0.05, 0.2, 0.5, 1.0])
+@pytest.mark.parametrize("size", [1, 3, 10, 30, 50])
+def test_the_quiet_beat_of_a_team_of_up_to_50_robots_is_the_default(step, size):
+    """A quarter of the liveness timeout, at most 2 s, at least a step: the same configuration whatever the size
+    of a team of up to QUIET_TEAM robots (the default liveness timeout too)."""
+    for liveness in (None, 1.0, 10.0, 40.0):
+        c = ReliabilityConfig.from_options(step, liveness_timeout=liveness)
+        assert c.for_team(size) == c and c.large_team == 0
+        assert c.quiet_beat == max(step, min(c.liveness_timeout / 4, 2.0))
+    assert ReliabilityConfig.from_options(step).quiet_beat == max(step, min(max(3.0, 10 * step) / 4, 2.0))
+
+
+def test_the_quiet_beat_of_a_larger_team_grows_with_it_within_the_liveness_timeout():
+    """Above 50 robots the quiet beat may grow to 2 s x n / 50 (a robot hears at most 25 unchanged heartbeats a
+    second), never to more than a quarter of the liveness timeout: every period, the liveness timeout and so the
+    failure detection time, stays as given."""
+    c = ReliabilityConfig.from_options(1.0, liveness_timeout=10.0)
+    big = c.for_team(100)
+    assert big.large_team == 100 and big.quiet_beat == 2.5  # (the n100m10 benchmark: 2 s before)
+    assert (big.liveness_timeout, big.token_retry, big.stall_timeout) == (10.0, c.token_retry, c.stall_timeout)
+    assert ReliabilityConfig.from_options(1.0, liveness_timeout=16.0).for_team(100).quiet_beat == 4.0
+    assert ReliabilityConfig.from_options(1.0, liveness_timeout=40.0).for_team(100).quiet_beat == 4.0
+    assert ReliabilityConfig.from_options(1.0, liveness_timeout=40.0).for_team(200).quiet_beat == 8.0
+    assert ReliabilityConfig.from_options(0.2).for_team(1000).quiet_beat == 0.75  # the default 3 s: 4 beats in it
+    for size in (51, 75, 100, 300):
+        for liveness in (3.0, 10.0, 30.0):
+            q = ReliabilityConfig.from_options(0.2, liveness_timeout=liveness).for_team(size).quiet_beat
+            assert liveness / q >= 4 - 1e-9  # at least four beats per liveness timeout
+            assert size / q <= 25.0 + 1e-9 or q == liveness / 4  # at most 25 a second, where the timeout allows
+
+
+def test_a_node_of_a_large_team_beats_at_its_teams_quiet_beat_and_keeps_it_when_retuned():
+    bus = LocalBus()
+    team = [f"robot{i}" for i in range(1, 61)]
+    node = RobotNode(LocalTransport("robot1", bus), TablePlanner("robot1", {"": 1}, team=team), NS, 1.0,
+                     liveness_timeout=20.0, voters=team)
+    assert node.config.large_team == 60 and node.config.quiet_beat == 2.4
+    assert node.members.config is node.config and node.tokens.config is node.config
+    sent = []
+    bus.fault = lambda topic, data, sender, receiver: sent.append(bus.time) if topic.endswith("/robot_state") \
+        and receiver == "robot1" else None
+    bus.run(duration=12.5)
+    gaps = [b - a for a, b in zip(sent[1:], sent[2:], strict=False)]  # (after the start and the first step)
+    assert gaps and all(2.4 - 1e-6 <= g <= 3.0 + 1e-6 for g in gaps), gaps
+    node.retune(ReliabilityConfig.from_options(1.0, liveness_timeout=30.0))  # a parameter set: the team stays
+    assert node.config.large_team == 60 and node.config.quiet_beat == 2.4 and node.config.liveness_timeout == 30.0
+    small = RobotNode(LocalTransport("robot2", LocalBus()), TablePlanner("robot2", {"": 1}, team=team[:50]), NS,
+                      1.0, liveness_timeout=20.0, voters=team[:50])
+    assert small.config == ReliabilityConfig.from_options(1.0, liveness_timeout=20.0) and small.config.quiet_beat == 2.0

@@ -90,7 +90,7 @@ def scenario_for(case: str, tmp: Path) -> tuple[Path, str, int]:
     return path, kind, n
 
 
-def one_case(case: str, per: int, step: float, tmp: Path, timeout: float) -> dict:
+def one_case(case: str, per: int, step: float, tmp: Path, timeout: float, liveness: float | None = None) -> dict:
     from taskupdate_ros.nodes.injector import Injector
     from taskupdate_ros.nodes.monitor import Monitor
     from taskupdate_ros.transport.dds import DdsTransport
@@ -102,7 +102,7 @@ def one_case(case: str, per: int, step: float, tmp: Path, timeout: float) -> dic
     env = robot_env(domain)
     env["CYCLONEDDS_URI"] = (ROOT / "config" / "cyclonedds_localhost.xml").as_uri()
     os.environ["CYCLONEDDS_URI"] = env["CYCLONEDDS_URI"]
-    liveness = max(3.0, 10 * step)
+    liveness = max(3.0, 10 * step) if liveness is None else liveness
     log_dir = tmp / case
     log_dir.mkdir(exist_ok=True)
     # signed, as the product runs: a throw-away keystore for the robots and the benchmark's operator key
@@ -232,6 +232,9 @@ def main() -> int:
     ap.add_argument("--cases", default="n10m10,n30m10,n100m10,n10m16,p30m6")
     ap.add_argument("--per-process", type=int, default=25)
     ap.add_argument("--step", type=float, default=1.0, help="step period of every robot (heartbeat period)")
+    ap.add_argument("--liveness", type=float, default=None,
+                    help="every robot's liveness timeout (default max(3 s, 10 steps), 10 s at the 1 s step); above 8 s "
+                         "a team of more than 50 robots beats less often (its quiet beat: docs/RELIABILITY.md)")
     ap.add_argument("--timeout", type=float, default=600.0)
     ap.add_argument("--out", default=None)
     ap.add_argument("--logs", default=None, help="keep the processes' logs (and scenarios) in this directory")
@@ -242,7 +245,7 @@ def main() -> int:
         work.mkdir(parents=True, exist_ok=True)
         for case in args.cases.split(","):
             t0 = time.monotonic()
-            r = one_case(case, args.per_process, args.step, work, args.timeout)
+            r = one_case(case, args.per_process, args.step, work, args.timeout, args.liveness)
             r["wall_s"] = round(time.monotonic() - t0, 1)
             print(json.dumps(r), flush=True)
             rows.append(r)
@@ -258,7 +261,7 @@ def write_md(path: Path, rows: list[dict], args: argparse.Namespace) -> None:
             "peak_host_mb", "peak_worker_mb", "host_cpu_s", "worker_cpu_s", "load_at_injection"]
     lines = ["# Scale: injection to allocation over DDS (bench/scale.py)", "",
              f"Command: `.venv/bin/python bench/scale.py --cases {args.cases} --per-process {args.per_process} "
-             f"--step {args.step} --out {path}`", "",
+             f"--step {args.step}{'' if args.liveness is None else f' --liveness {args.liveness}'} --out {path}`", "",
              f"Machine: {platform.platform()}, {os.cpu_count()} cores, Python {platform.python_version()}; "
              f"load average at the end {os.getloadavg()[0]:.1f} (shared with other jobs).", "",
              "| " + " | ".join(cols) + " |", "|" + "---|" * len(cols)]

@@ -44,6 +44,9 @@ def main() -> int:
     ap.add_argument("--step", type=float, default=1.0, help="step (heartbeat) period of every robot")
     ap.add_argument("--per-process", type=int, default=25)
     ap.add_argument("--measure", type=float, default=30.0, help="seconds measured after 25 s of start-up")
+    ap.add_argument("--liveness", type=float, default=None,
+                    help="every robot's liveness timeout (default max(3 s, 10 steps)); above 8 s a team of more than "
+                         "50 robots beats less often (its quiet beat: docs/RELIABILITY.md)")
     ap.add_argument("--robots", type=int, default=100, help="host the first N robots of config/scale_100.yaml")
     ap.add_argument("--synthesis-workers", type=int, default=2,
                     help="worker processes per team process (idle: they never compute; 1 saves memory at n = 100)")
@@ -54,6 +57,7 @@ def main() -> int:
                     help="seconds between two process starts (100 interpreters at once took a shared 2-core "
                          "machine's load to 151)")
     args = ap.parse_args()
+    liveness = max(3.0, 10 * args.step) if args.liveness is None else args.liveness
     full = ROOT / "config" / "scale_100.yaml"
     ids = load_scenario(full).robot_ids[:args.robots]
     with tempfile.TemporaryDirectory() as tmp:
@@ -77,7 +81,7 @@ def main() -> int:
                     procs.append(subprocess.Popen(
                         [sys.executable, "-m", "taskupdate_ros.cli.main", "team", str(path), "--robots",
                          ",".join(ids[k:k + args.per_process]), "--step-period", str(args.step),
-                         "--liveness-timeout", str(max(3.0, 10 * args.step)), "--transport", "dds",
+                         "--liveness-timeout", str(liveness), "--transport", "dds",
                          "--synthesis-workers", str(args.synthesis_workers)],
                         env=env, stdout=out, stderr=subprocess.STDOUT, cwd=ROOT, start_new_session=True))
                 time.sleep(args.stagger)
@@ -114,9 +118,9 @@ def main() -> int:
                      f"{len(srt)}")
         else:
             shown = str(shares)
-        print(f"n={len(ids)} step={args.step} s, {len(procs)} processes of {args.per_process}: CPU share of one core "
-              f"per process {shown} (load average {os.getloadavg()[0]:.1f}; {n_up} of {len(logs)} processes up after "
-              f"{up:.0f} s)")
+        print(f"n={len(ids)} step={args.step} s liveness={liveness} s, {len(procs)} processes of "
+              f"{args.per_process}: CPU share of one core per process {shown} (load average "
+              f"{os.getloadavg()[0]:.1f}; {n_up} of {len(logs)} processes up after {up:.0f} s)")
         for log in logs:
             text = log.read_text()
             print(f"  {log.name}: {text.count('robot_lost')} robot_lost, {text.count('stalled')} stalls, "

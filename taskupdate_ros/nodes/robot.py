@@ -122,7 +122,8 @@ class RobotNode:
         self.peer_boots = peer_boots if secure else None
         self.codec = messages.Codec(security, transport.monotonic, decode_cache.decode, decode_cache.signatures(),
                                     boot=state.next_boot(state_dir, int(transport.wall() * 1000)) if secure else None,
-                                    known=self.peer_boots.load() if self.peer_boots is not None else None)
+                                    known=self.peer_boots.load() if self.peer_boots is not None else None,
+                                    shared=decode_cache.shared)
         if security is not None and not self.codec.insecure and security.member != self.robot_id:
             raise TaskUpdateError(f"robot {self.robot_id}: its key belongs to {security.member!r}")
         self.insecure = self.codec.insecure
@@ -204,6 +205,8 @@ class RobotNode:
         self.timer = self.t.create_timer(self.config.step_period, self._tick)
         if self.insecure:
             transport.logger.warning("%s runs INSECURE: it signs nothing and believes every message", self.robot_id)
+        if self.config.for_team(len(team)) != self.config:  # (more than QUIET_TEAM robots: nodes/reliability.py)
+            self.retune(self.config)
         self.t.call_soon(self.heartbeats.publish)
         self.t.call_soon(self.order.sync)
 
@@ -270,6 +273,7 @@ class RobotNode:
                 raise TaskUpdateError(f"unknown allocation mode {mode!r} (choose from {', '.join(MODES)})")
             self.mode = self.runner.mode = mode
         if config is not None:
+            config = config.for_team(len(self.voters))  # (the team's quiet beat whatever the periods)
             old, self.config = self.config, config
             self.members.config = self.tokens.config = self.order.config = config
             self.events.rate = config.event_rate

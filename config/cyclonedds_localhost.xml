@@ -4,7 +4,8 @@
   localhost, automatic participant index.  This is what ROS 2 nodes run with
   ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST do, and what the tests use:
     CYCLONEDDS_URI=file://$PWD/config/cyclonedds_localhost.xml
-  MaxAutoParticipantIndex bounds the number of DDS participants (processes) on the host per domain.
+  MaxAutoParticipantIndex bounds the number of DDS participants (processes) on the host per domain: 120, for
+  100 robot processes (bench/team_idle.py) and the tools beside them (60 stopped the 61st robot process).
 -->
 <CycloneDDS xmlns="https://cdds.io/config">
   <Domain Id="any">
@@ -16,7 +17,7 @@
     </General>
     <Discovery>
       <ParticipantIndex>auto</ParticipantIndex>
-      <MaxAutoParticipantIndex>60</MaxAutoParticipantIndex>
+      <MaxAutoParticipantIndex>120</MaxAutoParticipantIndex>
       <Peers>
         <Peer Address="localhost"/>
       </Peers>

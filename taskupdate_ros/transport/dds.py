@@ -26,10 +26,13 @@ import heapq
 import itertools
 import json
 import os
+import re
 import threading
 import time
 from collections.abc import Callable
+from pathlib import Path
 from typing import Any
+from urllib.parse import unquote
 
 from cyclonedds.core import (
     DDSException,
@@ -192,6 +195,30 @@ class _DdsTimer(Timer):
         self.cancelled = True
 
 
+def participant_index_hint(uri: str, domain_id: int) -> str:
+    """What a failed participant start most likely means under a configuration with ``ParticipantIndex`` auto
+    (config/cyclonedds_localhost.xml): that host's index space for the domain is full (Cyclone logs "Failed to
+    find a free participant index" and raises a non-specific error).  ``uri`` is CYCLONEDDS_URI's form: file
+    URIs and inline XML, comma-separated; '' where no part sets the index to auto."""
+    texts = []
+    for part in (p.strip() for p in re.split(r",(?=\s*(?:file:|<))", uri or "")):
+        if part.startswith("file://"):
+            try:
+                texts.append(Path(unquote(part[len("file://"):])).read_text(errors="replace"))
+            except OSError:
+                continue
+        elif part.startswith("<"):
+            texts.append(part)
+    text = "\n".join(texts)
+    if not re.search(r"<ParticipantIndex>\s*auto\s*</ParticipantIndex>", text):
+        return ""
+    found = re.findall(r"<MaxAutoParticipantIndex>\s*(\d+)\s*</MaxAutoParticipantIndex>", text)
+    top = int(found[-1]) if found else 9  # Cyclone's default; N admits N participants (indices 0 .. N-1, measured)
+    return (f" (with ParticipantIndex auto at most {top} DDS processes can join domain {domain_id} on this "
+            f"host: if that many run already, raise MaxAutoParticipantIndex in the configuration or use another "
+            f"ROS_DOMAIN_ID)")
+
+
 class DdsTransport(ThreadPoolWorkers, Transport):
     name = "dds"
 
@@ -209,7 +236,8 @@ class DdsTransport(ThreadPoolWorkers, Transport):
 
             uri = config or os.environ.get("CYCLONEDDS_URI", "")
             raise TaskUpdateError(f"cannot start Cyclone DDS on domain {self.domain_id}"
-                                  + (f" with configuration {uri!r}" if uri else "") + f": {exc}") from None
+                                  + (f" with configuration {uri!r}" if uri else "") + f": {exc}"
+                                  + participant_index_hint(uri, self.domain_id)) from None
         self._lock = threading.RLock()
         self._topics: dict[str, Topic] = {}
         self._writers: dict[str, DataWriter] = {}

@@ -228,3 +228,32 @@ def test_only_mentioning_skips_the_samples_that_do_not_name_the_callback(domain)
     finally:
         a.shutdown()
         b.shutdown()
+
+
+def test_a_full_participant_index_space_is_named_in_the_error(tmp_path):
+    """Under ParticipantIndex auto, Cyclone refuses a participant past MaxAutoParticipantIndex with a non-specific
+    error ("60 of 100 processes up" in bench/team_idle.py was that, not the load): the command's one line says what
+    bounds it.  A raw cyclonedds participant (no project code) holds the one index of a configuration with
+    MaxAutoParticipantIndex 1."""
+    import subprocess
+    import sys
+
+    one = tmp_path / "one_index.xml"
+    one.write_text(CONFIG.read_text().replace("<MaxAutoParticipantIndex>120<", "<MaxAutoParticipantIndex>1<"))
+    assert "<MaxAutoParticipantIndex>1<" in one.read_text()  # (N admits N participants: indices 0 .. N-1)
+    d = other_domain(pick_domain())  # (the worker's own domain may hold this process's participants: index 0)
+    env = {**os.environ, "CYCLONEDDS_URI": one.as_uri(), "ROS_DOMAIN_ID": str(d)}
+    holder = subprocess.Popen([sys.executable, "-c", "import sys, time\nfrom cyclonedds.domain import "
+                               f"DomainParticipant\np = DomainParticipant({d})\nprint('up', flush=True)\n"
+                               "time.sleep(60)"], env=env, stdout=subprocess.PIPE, text=True)
+    try:
+        assert holder.stdout.readline().strip() == "up"
+        out = subprocess.run([sys.executable, "-m", "taskupdate_ros.cli.main", "status", "--transport", "dds"],
+                             env=env, capture_output=True, text=True, timeout=60, cwd=CONFIG.parents[1])
+        lines = [x for x in out.stderr.splitlines() if x.startswith("taskupdate: error:")]
+        assert out.returncode == 2 and len(lines) == 1, (out.returncode, out.stderr)
+        assert f"at most 1 DDS processes can join domain {d} on this host" in lines[0], lines[0]
+        assert "MaxAutoParticipantIndex" in lines[0] and "Traceback" not in out.stderr
+    finally:
+        holder.kill()
+        holder.wait()

@@ -31,6 +31,7 @@ sys.path.insert(0, str(ROOT))
 
 from taskupdate_ros.cli.demo_cmd import robot_env  # noqa: E402
 from taskupdate_ros.model import load_scenario  # noqa: E402
+from taskupdate_ros.nodes.reliability import ReliabilityConfig  # noqa: E402
 from taskupdate_ros.security.keys import write_keystore  # noqa: E402
 
 
@@ -45,8 +46,8 @@ def main() -> int:
     ap.add_argument("--per-process", type=int, default=25)
     ap.add_argument("--measure", type=float, default=30.0, help="seconds measured after 25 s of start-up")
     ap.add_argument("--liveness", type=float, default=None,
-                    help="every robot's liveness timeout (default max(3 s, 10 steps)); above 8 s a team of more than "
-                         "50 robots beats less often (its quiet beat: docs/RELIABILITY.md)")
+                    help="every robot's liveness timeout (default: the robots' own, max(3 s, 10 steps), and in a "
+                         "team of more than 50 robots 0.16 s x n: 16 s at n = 100, docs/RELIABILITY.md)")
     ap.add_argument("--robots", type=int, default=100, help="host the first N robots of config/scale_100.yaml")
     ap.add_argument("--synthesis-workers", type=int, default=2,
                     help="worker processes per team process (idle: they never compute; 1 saves memory at n = 100)")
@@ -57,7 +58,9 @@ def main() -> int:
                     help="seconds between two process starts (100 interpreters at once took a shared 2-core "
                          "machine's load to 151)")
     args = ap.parse_args()
-    liveness = max(3.0, 10 * args.step) if args.liveness is None else args.liveness
+    team_cfg = ReliabilityConfig.from_options(args.step, liveness_timeout=args.liveness).for_team(args.robots)
+    liveness = team_cfg.liveness_timeout
+    given = [] if args.liveness is None else ["--liveness-timeout", str(args.liveness)]
     full = ROOT / "config" / "scale_100.yaml"
     ids = load_scenario(full).robot_ids[:args.robots]
     with tempfile.TemporaryDirectory() as tmp:
@@ -80,8 +83,8 @@ def main() -> int:
                 with open(log, "w") as out:
                     procs.append(subprocess.Popen(
                         [sys.executable, "-m", "taskupdate_ros.cli.main", "team", str(path), "--robots",
-                         ",".join(ids[k:k + args.per_process]), "--step-period", str(args.step),
-                         "--liveness-timeout", str(liveness), "--transport", "dds",
+                         ",".join(ids[k:k + args.per_process]), "--step-period", str(args.step), *given,
+                         "--transport", "dds",
                          "--synthesis-workers", str(args.synthesis_workers)],
                         env=env, stdout=out, stderr=subprocess.STDOUT, cwd=ROOT, start_new_session=True))
                 time.sleep(args.stagger)
@@ -118,7 +121,8 @@ def main() -> int:
                      f"{len(srt)}")
         else:
             shown = str(shares)
-        print(f"n={len(ids)} step={args.step} s liveness={liveness} s, {len(procs)} processes of "
+        print(f"n={len(ids)} step={args.step} s liveness={liveness:g} s"
+              f"{'' if given else ' (the default)'} quiet beat={team_cfg.quiet_beat:g} s, {len(procs)} processes of "
               f"{args.per_process}: CPU share of one core per process {shown} (load average "
               f"{os.getloadavg()[0]:.1f}; {n_up} of {len(logs)} processes up after {up:.0f} s)")
         for log in logs:

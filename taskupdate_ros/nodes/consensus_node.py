@@ -51,19 +51,30 @@ PER_PUBLICATION = 64  # raft messages in one wire message (msg_schemas/raft.sche
 NODE_RAFT = RaftConfig(heartbeat_ticks=3)
 
 
-def node_raft(voters: int, tick_period: float, liveness_timeout: float | None = None) -> RaftConfig:
+def node_raft(voters: int, tick_period: float, liveness_timeout: float | None = None,
+              quiet_beat: float | None = None) -> RaftConfig:
     """A robot node's Raft timing: NODE_RAFT, its election range widened for ``voters`` (team_spread), and an
     election timeout of at least a quarter of the robots' ``liveness_timeout``: a leader is not deposed much faster
     than a robot is counted lost (10 ticks, 1 s, at the default 0.2 s step: unchanged; 2.5 s at a 1 s step, where
     100 robots in 4 processes on a loaded machine lost their leader every few seconds to one-second lags, each
     time "no quorum" and an election while the token waited; issue 23).  The leader's heartbeat stays a third of
-    the election timeout (3 ticks at 10; 8 at 25): its answers, n - 1 per round, are the leader's cost."""
+    the election timeout (3 ticks at 10; 8 at 25): its answers, n - 1 per round, are the leader's cost.
+
+    ``quiet_beat``: in a team of more than QUIET_TEAM robots (nodes/reliability.py), the robots' quiet beat: the
+    leader's heartbeat is then no more frequent than it, and the election timeout at least three of them, so that
+    the leader hears at most about 25 answers a second whatever n, as every robot hears at most 25 heartbeats
+    (issue 23, item 3; at n = 100 with the default 16 s liveness timeout: a 4 s beat, an election after 12 s)."""
     cfg = NODE_RAFT
     if liveness_timeout is not None:
         ticks = max(cfg.election_ticks, math.ceil(liveness_timeout / 4 / tick_period - 1e-9))
         if ticks != cfg.election_ticks:
             cfg = replace(cfg, election_ticks=ticks, heartbeat_ticks=max(cfg.heartbeat_ticks, ticks // 3))
+    if quiet_beat is not None:
+        beat = max(cfg.heartbeat_ticks, math.ceil(quiet_beat / tick_period - 1e-9))
+        cfg = replace(cfg, heartbeat_ticks=beat, election_ticks=max(cfg.election_ticks, 3 * beat))
     return team_spread(cfg, voters)
+
+
 OnCommit = Callable[[Outcome, Entry], None]
 # characters of raft messages in one publication: a leader's appends of one large entry to 99 followers are 99
 # copies of it (an allocation of 100 robots: 30 KB each); 64 of them made a 2.2 MB publication, over the 1 MB

@@ -23,6 +23,15 @@ def quiet_cap(team_size: int) -> float:
     return QUIET_BEAT_MAX * max(1.0, team_size / QUIET_TEAM)
 
 
+def default_liveness(step_period: float, team_size: int = 0) -> float:
+    """The default liveness timeout: max(3 s, 10 steps), and in a team of more than QUIET_TEAM robots at least four
+    of its quiet beats (4 x :func:`quiet_cap`: 16 s at n = 100, 0.16 s per robot), so that the quiet beat can grow
+    with the team and a robot's heartbeat work stays bounded whatever n (issue 23, item 3); the failure detection
+    time grows with the team instead (docs/RELIABILITY.md, "Failure detection")."""
+    base = max(3.0, 10 * step_period)
+    return base if team_size <= QUIET_TEAM else max(base, 4 * quiet_cap(team_size))
+
+
 @dataclass(frozen=True)
 class ReliabilityConfig:
     """Periods in seconds (docs/RELIABILITY.md explains each)."""
@@ -35,6 +44,9 @@ class ReliabilityConfig:
     forget_after: float  # a robot lost for longer leaves the team the quorum is counted in
     event_rate: float = 20.0  # invalid_message / error events per second (a token bucket)
     large_team: int = 0  # the team's size when it has more than QUIET_TEAM robots (for_team), else 0
+    # the periods as the user gave them (None: the default), so that for_team computes the defaults for the team's
+    # size; None: built directly, every period as given
+    given: tuple[float | None, ...] | None = None
 
     @property
     def quiet_beat(self) -> float:
@@ -44,21 +56,31 @@ class ReliabilityConfig:
         return max(self.step_period, min(self.liveness_timeout / 4, quiet_cap(self.large_team)))
 
     def for_team(self, size: int) -> ReliabilityConfig:
-        """This configuration in a team of ``size`` robots (the voters): the same periods; above QUIET_TEAM
-        robots a quiet beat that may grow with the team (docs/RELIABILITY.md, "Failure detection")."""
-        return dataclasses.replace(self, large_team=size if size > QUIET_TEAM else 0)
+        """This configuration in a team of ``size`` robots (the voters): up to QUIET_TEAM robots the same; above,
+        a quiet beat that may grow with the team, and the periods left to their defaults computed for its size
+        (:func:`default_liveness`, and what derives from it; docs/RELIABILITY.md, "Failure detection").  A period
+        the user gave stays as given."""
+        large = size if size > QUIET_TEAM else 0
+        if self.given is None or large == self.large_team:
+            return dataclasses.replace(self, large_team=large)
+        liveness, retry, stall, grace, forget = self.given
+        return ReliabilityConfig.from_options(self.step_period, liveness_timeout=liveness, token_retry=retry,
+                                              stall_timeout=stall, startup_grace=grace, forget_after=forget,
+                                              event_rate=self.event_rate, team_size=size)
 
     @classmethod
     def from_options(cls, step_period: float = 0.2, *, liveness_timeout: float | None = None,
                      token_retry: float | None = None, stall_timeout: float | None = None,
                      startup_grace: float | None = None, forget_after: float | None = None,
-                     event_rate: float = 20.0) -> ReliabilityConfig:
+                     event_rate: float = 20.0, team_size: int = 0) -> ReliabilityConfig:
         """Fill every period that is ``None`` with its default:
 
-        liveness_timeout max(3 s, 10 steps); token_retry max(1 s, 5 steps); stall_timeout liveness_timeout +
+        liveness_timeout max(3 s, 10 steps), in a team of ``team_size`` > QUIET_TEAM robots at least 4 quiet
+        beats (:func:`default_liveness`); token_retry max(1 s, 5 steps); stall_timeout liveness_timeout +
         2 token_retry; startup_grace min(2 s, liveness_timeout); forget_after max(30 s, 10 liveness_timeout)."""
         _check("step period", step_period, positive=True)
-        liveness = _given("liveness_timeout", liveness_timeout, max(3.0, 10 * step_period), positive=True)
+        liveness = _given("liveness_timeout", liveness_timeout, default_liveness(step_period, team_size),
+                          positive=True)
         retry = _given("token_retry", token_retry, max(1.0, 5 * step_period), positive=True)
         return cls(
             step_period=float(step_period),
@@ -68,6 +90,8 @@ class ReliabilityConfig:
             startup_grace=_given("startup_grace", startup_grace, min(2.0, liveness), positive=False),
             forget_after=_given("forget_after", forget_after, max(30.0, 10 * liveness), positive=True),
             event_rate=_given("event_rate", event_rate, 20.0, positive=True),
+            large_team=team_size if team_size > QUIET_TEAM else 0,
+            given=(liveness_timeout, token_retry, stall_timeout, startup_grace, forget_after),
         )
 
 

@@ -127,6 +127,24 @@ class RobotNode:
         if security is not None and not self.codec.insecure and security.member != self.robot_id:
             raise TaskUpdateError(f"robot {self.robot_id}: its key belongs to {security.member!r}")
         self.insecure = self.codec.insecure
+        # the team's decisions: the quorum-committed log (nodes/team_log.py), a majority of the voters: the
+        # team file's robots (or the scenario's among them: ``voters``); without a team file (insecure) the
+        # scenario's robots, which the caller must name
+        team = self.team_robots()
+        if team is None:
+            voters = voters if voters is not None else getattr(planner, "team", None)
+            if not voters or self.robot_id not in voters:
+                raise TaskUpdateError(f"robot {self.robot_id}: without a team file the robots that vote (its "
+                                      f"scenario's, with it) must be known; got {voters!r}")
+            team = sorted(set(voters))
+        elif voters is not None:
+            strangers = sorted(set(voters) - set(team))
+            if strangers:
+                raise TaskUpdateError(f"robot {self.robot_id}: voters {strangers[:3]} are not robots of the team file")
+            team = sorted(set(voters))
+        # the periods for the team's size (above QUIET_TEAM robots the defaults grow with it: nodes/reliability.py),
+        # before any part reads them (the log's Raft timing is fixed when it is built)
+        self.config = self.config.for_team(len(team))
         self.members = Membership(self.robot_id, transport.monotonic, self.config, wall=transport.wall,
                                   max_clock_offset=max_clock_offset)
         self.boot = self.members.boot
@@ -156,21 +174,6 @@ class RobotNode:
                                  on_error=self._internal_error, publish_state=self.heartbeats.publish,
                                  wait_at_step=wait_at_step)
         self.runner.adjust_tables = lambda rec, tables: cancellation.mask_tables(self, rec, tables)
-        # the team's decisions: the quorum-committed log (nodes/team_log.py), a majority of the voters: the
-        # team file's robots (or the scenario's among them: ``voters``); without a team file (insecure) the
-        # scenario's robots, which the caller must name
-        team = self.team_robots()
-        if team is None:
-            voters = voters if voters is not None else getattr(planner, "team", None)
-            if not voters or self.robot_id not in voters:
-                raise TaskUpdateError(f"robot {self.robot_id}: without a team file the robots that vote (its "
-                                      f"scenario's, with it) must be known; got {voters!r}")
-            team = sorted(set(voters))
-        elif voters is not None:
-            strangers = sorted(set(voters) - set(team))
-            if strangers:
-                raise TaskUpdateError(f"robot {self.robot_id}: voters {strangers[:3]} are not robots of the team file")
-            team = sorted(set(voters))
         self.voters = team
         self.members.set_voters(team)
         store = consensus_storage if consensus_storage is not None else self._consensus_store(state_dir, team)
@@ -205,8 +208,6 @@ class RobotNode:
         self.timer = self.t.create_timer(self.config.step_period, self._tick)
         if self.insecure:
             transport.logger.warning("%s runs INSECURE: it signs nothing and believes every message", self.robot_id)
-        if self.config.for_team(len(team)) != self.config:  # (more than QUIET_TEAM robots: nodes/reliability.py)
-            self.retune(self.config)
         self.t.call_soon(self.heartbeats.publish)
         self.t.call_soon(self.order.sync)
 

@@ -167,7 +167,8 @@ ROBOT_PARAMS: tuple[ParamSpec, ...] = (
               "allocation, within 1% of the optimum) or token (Alg. 3 alone) "
               "(live; applies to tasks received afterwards)", choices=MODES),
     ParamSpec("liveness_timeout", float, DEFAULT, "seconds without a heartbeat before a robot counts as lost; "
-              "-1: max(3 s, 10 steps) (live)", low=-1.0, high=3600.0, default_sentinel=True),
+              "-1: max(3 s, 10 steps), in a team of more than 50 robots at least 0.16 s x n (live)", low=-1.0,
+              high=3600.0, default_sentinel=True),
     ParamSpec("token_retry", float, DEFAULT, "seconds before a token hand-over nobody passed on is sent again; "
               "-1: max(1 s, 5 steps) (live)", low=-1.0, high=600.0, default_sentinel=True),
     ParamSpec("stall_timeout", float, DEFAULT, "seconds without token progress before the coordinator recovers "
@@ -239,7 +240,10 @@ def reliability_config(values: Mapping[str, Any]) -> ReliabilityConfig:
     """The periods that ``values`` (parameter name -> value, missing: default) mean; -1 = derived default."""
     v = {**defaults(), **values}
     opts = {k: (None if v[k] == DEFAULT and SPECS[k].default_sentinel else float(v[k])) for k in PERIODS}
-    return ReliabilityConfig.from_options(float(v["step_period"]), event_rate=float(v["event_rate"]), **opts)
+    return ReliabilityConfig.from_options(
+        float(v["step_period"]), event_rate=float(v["event_rate"]), liveness_timeout=opts["liveness_timeout"],
+        token_retry=opts["token_retry"], stall_timeout=opts["stall_timeout"], startup_grace=opts["startup_grace"],
+        forget_after=opts["forget_after"])
 
 
 def refusal(changes: Mapping[str, Any], current: Mapping[str, Any], *, starting: bool = False) -> str | None:

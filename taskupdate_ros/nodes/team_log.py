@@ -118,7 +118,8 @@ class TeamLog(Duty):
         self._settled = False
         self.node = ConsensusNode(transport, codec, self.robot_id, self.team, storage, namespace=namespace,
                                   tick_period=tick_period,
-                                  config=node_raft(len(self.team), tick_period, self.config.liveness_timeout),
+                                  config=node_raft(len(self.team), tick_period, self.config.liveness_timeout,
+                                                   self.config.quiet_beat if self.config.large_team else None),
                                   limits=LedgerLimits(per_operator=self.limits.per_operator, total=self.limits.total,
                                                       cancel_any=frozenset(cancel_any)),
                                   on_commit=self._on_commit, on_restore=self._restore, subscribe=False,

@@ -12,6 +12,7 @@ import math
 import pytest
 
 from taskupdate_ros.errors import TaskUpdateError
+from taskupdate_ros.nodes.consensus_node import node_raft
 from taskupdate_ros.nodes.injector import Injector
 from taskupdate_ros.nodes.monitor import Monitor
 from taskupdate_ros.nodes.planner import TablePlanner
@@ -202,12 +203,33 @@ def test_the_quiet_beat_of_a_larger_team_grows_with_it_within_the_liveness_timeo
     assert ReliabilityConfig.from_options(1.0, liveness_timeout=16.0).for_team(100).quiet_beat == 4.0
     assert ReliabilityConfig.from_options(1.0, liveness_timeout=40.0).for_team(100).quiet_beat == 4.0
     assert ReliabilityConfig.from_options(1.0, liveness_timeout=40.0).for_team(200).quiet_beat == 8.0
-    assert ReliabilityConfig.from_options(0.2).for_team(1000).quiet_beat == 0.75  # the default 3 s: 4 beats in it
+    given = ReliabilityConfig.from_options(0.2, liveness_timeout=3.0).for_team(1000)
+    assert given.quiet_beat == 0.75 and given.liveness_timeout == 3.0  # a liveness timeout given: 4 beats in it
     for size in (51, 75, 100, 300):
         for liveness in (3.0, 10.0, 30.0):
             q = ReliabilityConfig.from_options(0.2, liveness_timeout=liveness).for_team(size).quiet_beat
             assert liveness / q >= 4 - 1e-9  # at least four beats per liveness timeout
             assert size / q <= 25.0 + 1e-9 or q == liveness / 4  # at most 25 a second, where the timeout allows
+
+
+@pytest.mark.parametrize("step", [0.05, 0.2, 1.0])
+@pytest.mark.parametrize("size", [51, 60, 100, 300, 1000])
+def test_a_larger_team_defaults_its_liveness_timeout_to_four_of_its_quiet_beats(step, size):
+    """Above 50 robots the default liveness timeout is four quiet beats of the team (0.16 s per robot: 16 s at
+    n = 100), so the quiet beat reaches 2 s x n / 50 and a robot hears at most 25 heartbeats a second whatever n
+    (issue 23, item 3); what derives from it by default derives from that; a period given stays as given."""
+    c = ReliabilityConfig.from_options(step)
+    big = c.for_team(size)
+    liveness = max(3.0, 10 * step, 0.16 * size)
+    assert big.large_team == size and big.liveness_timeout == pytest.approx(liveness)
+    assert big.quiet_beat == pytest.approx(max(step, 0.04 * size)) and size / big.quiet_beat <= 25.0 + 1e-9
+    assert big.liveness_timeout / big.quiet_beat >= 4 - 1e-9
+    assert big.stall_timeout == pytest.approx(liveness + 2 * c.token_retry)
+    assert big.startup_grace == 2.0 and big.forget_after == pytest.approx(max(30.0, 10 * liveness))
+    assert big.for_team(size) == big and big.for_team(10) == c  # back to a small team: the small defaults
+    kept = ReliabilityConfig.from_options(step, liveness_timeout=10.0, stall_timeout=7.0).for_team(size)
+    assert (kept.liveness_timeout, kept.stall_timeout) == (10.0, 7.0)
+    assert kept.forget_after == max(30.0, 100.0) and kept.quiet_beat == max(step, min(2.5, 0.04 * size))
 
 
 def test_a_node_of_a_large_team_beats_at_its_teams_quiet_beat_and_keeps_it_when_retuned():
@@ -228,3 +250,25 @@ def test_a_node_of_a_large_team_beats_at_its_teams_quiet_beat_and_keeps_it_when_
     small = RobotNode(LocalTransport("robot2", LocalBus()), TablePlanner("robot2", {"": 1}, team=team[:50]), NS,
                       1.0, liveness_timeout=20.0, voters=team[:50])
     assert small.config == ReliabilityConfig.from_options(1.0, liveness_timeout=20.0) and small.config.quiet_beat == 2.0
+
+
+def test_the_leaders_raft_beat_of_a_larger_team_is_no_faster_than_its_quiet_beat():
+    """Up to 50 robots the robot node's Raft timing is as before; above, the leader's heartbeat comes no more often
+    than the team's quiet beat and an election waits at least three of them, so the leader's n - 1 answers a round
+    stay about 25 a second (issue 23, item 3), as each robot's heartbeats do."""
+    for voters in (3, 30, 50):
+        small = node_raft(voters, 0.1, 10.0)
+        assert (small.heartbeat_ticks, small.election_ticks) == (8, 25)
+        assert node_raft(voters, 0.1, 3.0) == node_raft(voters, 0.1, 3.0, None)
+    for voters, quiet, liveness in ((60, 2.4, 9.6), (100, 4.0, 16.0), (100, 2.5, 10.0), (300, 12.0, 48.0)):
+        cfg = node_raft(voters, 0.1, liveness, quiet)
+        beat = cfg.heartbeat_ticks * 0.1
+        assert beat == pytest.approx(quiet) and cfg.election_ticks >= 3 * cfg.heartbeat_ticks
+        assert (voters - 1) / beat <= 25.0 or quiet == liveness / 4  # the answers a second at the leader
+        assert cfg.election_spread == max(cfg.election_ticks, 3 * voters)  # (team_spread, as before)
+    node = RobotNode(LocalTransport("robot1", LocalBus()), TablePlanner(
+        "robot1", {"": 1}, team=[f"robot{i}" for i in range(1, 101)]), NS, 1.0, voters=[f"robot{i}" for i in
+                                                                                          range(1, 101)])
+    raft = node.order.node.replica.node.cfg
+    assert node.config.liveness_timeout == 16.0 and node.config.quiet_beat == 4.0
+    assert (raft.heartbeat_ticks, raft.election_ticks) == (40, 120)

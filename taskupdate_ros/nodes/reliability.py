@@ -55,6 +55,15 @@ class ReliabilityConfig:
         least one step."""
         return max(self.step_period, min(self.liveness_timeout / 4, quiet_cap(self.large_team)))
 
+    @property
+    def log_tick(self) -> float:
+        """The period of the team log's Raft tick (nodes/team_log.py): half a step, at most 0.1 s, at least 0.02 s;
+        in a team of more than QUIET_TEAM robots at least a tenth of the quiet beat (0.4 s at n = 100 by default),
+        since every tick wakes the robot's loop (an idle robot's own cost, 10 wakes a second at 0.1 s) and the
+        leader's beat there is the quiet beat (nodes/consensus_node.node_raft): ten ticks a beat."""
+        tick = max(0.02, min(0.1, self.step_period / 2))
+        return max(tick, self.quiet_beat / 10) if self.large_team else tick
+
     def for_team(self, size: int) -> ReliabilityConfig:
         """This configuration in a team of ``size`` robots (the voters): up to QUIET_TEAM robots the same; above,
         a quiet beat that may grow with the team, and the periods left to their defaults computed for its size

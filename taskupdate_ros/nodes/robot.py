@@ -179,7 +179,7 @@ class RobotNode:
         store = consensus_storage if consensus_storage is not None else self._consensus_store(state_dir, team)
         self.order = TeamLog(ctx, transport, self.codec, team, store,
                              namespace=namespace, deliver=self._on_new_task, adopt=self.turns.adopt_committed,
-                             limits=admission, tick_period=max(0.02, min(0.1, self.step_period / 2)),
+                             limits=admission, tick_period=self.config.log_tick,
                              on_cancel=self.cancel_inbox.committed, on_return=lambda *a: self.handback.committed(*a),
                              cancel_any=self.codec.team.cancellers() if self.codec.team is not None else ())
         self.runner.may_start = self.order.settled

@@ -271,4 +271,7 @@ def test_the_leaders_raft_beat_of_a_larger_team_is_no_faster_than_its_quiet_beat
                                                                                           range(1, 101)])
     raft = node.order.node.replica.node.cfg
     assert node.config.liveness_timeout == 16.0 and node.config.quiet_beat == 4.0
-    assert (raft.heartbeat_ticks, raft.election_ticks) == (40, 120)
+    assert node.config.log_tick == 0.4  # ten ticks a beat: 2.5 wakes a second, not 10 (an idle robot's own cost)
+    assert (raft.heartbeat_ticks, raft.election_ticks) == (10, 30)  # a 4 s beat, an election after 12 s
+    for step in (0.01, 0.05, 0.2, 1.0):
+        assert ReliabilityConfig.from_options(step).for_team(50).log_tick == max(0.02, min(0.1, step / 2))

@@ -117,8 +117,9 @@ def main() -> int:
         shares = [round((b - a) / dt, 3) for a, b in zip(before, after, strict=True)]
         if len(shares) > 8:
             srt = sorted(shares)
+            top = sorted(range(len(shares)), key=lambda i: -shares[i])[:3]
             shown = (f"median {srt[len(srt) // 2]}, max {srt[-1]}, min {srt[0]}, sum {round(sum(srt), 2)} of "
-                     f"{len(srt)}")
+                     f"{len(srt)}; largest: " + ", ".join(f"{shares[i]} ({ids[i * args.per_process]})" for i in top))
         else:
             shown = str(shares)
         print(f"n={len(ids)} step={args.step} s liveness={liveness:g} s"

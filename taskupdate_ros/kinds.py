@@ -76,6 +76,10 @@ class MessageKind:
     # named by its digest in what decides (a token, an allocation), deciding nothing itself: any boot's copy is valid
     # history, that of a boot the receiver's previous run knew included (security.envelope.Verifier)
     addressed: bool = False
+    # a message for one robot alone may go on <namespace>/<robot_id>/<topic>, its inbox, which only that robot reads
+    # (transport.base.Transport.publish_to): the n - 1 followers' answers to the log's leader reach the leader only,
+    # not every robot (issue 23, item 3)
+    inbox: bool = False
 
     def __post_init__(self) -> None:
         if not self.schema:
@@ -102,6 +106,12 @@ class MessageKind:
             raise ValueError(f"message kind {self.name}: " +
                              ("a per-robot topic needs the robot" if self.per_robot else "a team topic has no robot"))
         return topic_name(namespace, f"{robot}/{self.topic}" if robot is not None else self.topic)
+
+    def inbox_in(self, namespace: str, robot: str) -> str:
+        """The inbox topic of ``robot`` for a team-wide kind with ``inbox``: <namespace>/<robot>/<topic>."""
+        if not self.inbox or self.per_robot:
+            raise ValueError(f"message kind {self.name} has no inbox topics")
+        return topic_name(namespace, f"{robot}/{self.topic}")
 
 
 class KindRegistry(Mapping[str, MessageKind]):
@@ -249,7 +259,8 @@ KINDS = KindRegistry((
         "`msgs`: one Ready's messages of the quorum-committed log (docs/PROTOCOL.md; `nodes/team_log.py` in every "
         "robot), at most 64 and about 400,000 characters, each `{kind, term, src, dst, ...}` (vote, vote_resp, append, "
         "append_resp, snapshot, snapshot_resp) checked in full by `consensus.message_from_dict`; `src` must be the "
-        "signed sender"),
+        "signed sender; one robot's answers to one other go to that robot's inbox, <namespace>/<robot_id>/raft, "
+        "once DDS has matched it", inbox=True),
     MessageKind(
         # a robot and its body (docs/EXECUTION.md): never replayed (a stale step must not move a robot)
         "step_command", "step_command", QosProfile("reliable", "volatile", 10), _ROBOT, ("body",),

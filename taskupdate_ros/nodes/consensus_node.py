@@ -160,6 +160,8 @@ class ConsensusNode:
                                self._boot())
         ((kind, receive),) = messages.bind("consensus", {KIND: self._receive})
         self.topic = kind.topic_in(namespace)
+        self._kind, self._ns = kind, namespace
+        self.inbox = kind.inbox_in(namespace, robot_id)  # (my inbox: what one robot sends to me alone)
         self.invalid = 0  # wire messages or raft messages dropped (bad form, signature, a src not the sender)
         self._ledger = self.replica.ledger
         # entries committed up to here were decided before this process could take part: on disk at start, or
@@ -174,6 +176,7 @@ class ConsensusNode:
             transport.advertise(self.topic)
             transport.subscribe(self.topic, receive)
             transport.only_mentioning(self.topic, receive, robot_id)  # (addressed_to: the others' answers)
+            transport.subscribe(self.inbox, receive)
         self.timer = transport.create_timer(tick_period, self.tick)
 
     # ------------------------------------------------------------------------------------------ driving
@@ -267,4 +270,10 @@ class ConsensusNode:
         except MessageError as exc:  # too big or a bug: Raft resends what matters (heartbeats, appends)
             self.log.error("%s: raft message not sent: %s", self.id, exc)
             return
-        self.t.publish(self.topic, text)
+        dst = {m.get("dst") for m in msgs}
+        if len(dst) == 1 and isinstance(to := next(iter(dst)), str) and to in self.team:
+            # for one robot (a follower's answer to its leader, a vote to a candidate): to its inbox, so the
+            # middleware hands it to that robot only, not to all n (issue 23, item 3)
+            self.t.publish_to(self.topic, self._kind.inbox_in(self._ns, to), text)
+        else:
+            self.t.publish(self.topic, text)

@@ -203,6 +203,8 @@ class RobotNode:
             self.t.subscribe(self.topics[kind.name], receive)
             if kind.name == consensus_node.KIND:  # the followers' answers to the leader: not decoded here
                 self.t.only_mentioning(self.topics[kind.name], receive, self.robot_id)
+            if kind.inbox:  # what one robot sends to me alone (kinds.MessageKind.inbox)
+                self.t.subscribe(kind.inbox_in(namespace, self.robot_id), receive)
         self.t.on_invalid_sample(lambda topic, reason: self.event(
             "invalid_message", f"dropped a sample on {topic}: {reason}", "warning", topic=topic))
         self.timer = self.t.create_timer(self.config.step_period, self._tick)

@@ -287,6 +287,18 @@ class DdsTransport(ThreadPoolWorkers, Transport):
         if writer is not None:  # (None: shut down meanwhile, by another thread)
             writer.write(String_(data=data))
 
+    def publish_to(self, topic: str, inbox: str, data: str) -> None:
+        """On ``inbox`` once a reader is matched there (discovery takes a moment after the first use), else on
+        ``topic`` (transport.base.Transport.publish_to)."""
+        if self._shutdown.is_set():
+            return
+        self.advertise(inbox)
+        writer = self._writers.get(inbox)
+        if writer is not None and writer.get_matched_subscriptions():
+            writer.write(String_(data=data))
+        else:
+            self.publish(topic, data)
+
     def matched_subscriptions(self, topic: str) -> int:
         self.advertise(topic)
         w = self._writers.get(topic)

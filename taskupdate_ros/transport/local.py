@@ -103,6 +103,10 @@ class LocalBus:
                 for data in list(history):
                     self._deliver(topic, data, writer.node_name, receiver, cb)
 
+    def subscribed(self, topic: str) -> bool:
+        """Somebody reads ``topic`` (a matched reader, as DDS would say)."""
+        return bool(self._subs.get(topic))
+
     def detach(self, transport: LocalTransport) -> None:
         for topic in list(self._subs):
             self._subs[topic] = [s for s in self._subs[topic] if s[0] is not transport]
@@ -152,6 +156,11 @@ class LocalTransport(Transport):
     def publish(self, topic: str, data: str) -> None:
         if not self._shutdown:
             self.bus.publish(self, topic, data)
+
+    def publish_to(self, topic: str, inbox: str, data: str) -> None:
+        """On ``inbox`` if somebody subscribed to it, else on ``topic`` (as dds and rclpy do once matched)."""
+        if not self._shutdown:
+            self.bus.publish(self, inbox if self.bus.subscribed(inbox) else topic, data)
 
     def publish_raw(self, topic: str, payload: bytes) -> None:
         """Publish raw bytes, as a foreign writer could (tests of the receivers' take path)."""

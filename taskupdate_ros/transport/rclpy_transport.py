@@ -270,6 +270,18 @@ class RclpyTransport(ThreadPoolWorkers, Transport):
                 self._pubs[topic] = self.node.create_publisher(String, self.ros_topic(topic),
                                                                ros_qos(qos or qos_for(topic)))
 
+    def publish_to(self, topic: str, inbox: str, data: str) -> None:
+        """On ``inbox`` once a subscription is matched there, else on ``topic`` (base.Transport.publish_to)."""
+        if self._shutdown.is_set():
+            return
+        self.advertise(inbox)
+        pub = self._pubs.get(inbox)
+        try:
+            matched = pub is not None and pub.get_subscription_count() > 0
+        except Exception:  # the context went meanwhile: publish() below decides
+            matched = False
+        self.publish(inbox if matched else topic, data)
+
     def publish(self, topic: str, data: str) -> None:
         if self._shutdown.is_set():
             return

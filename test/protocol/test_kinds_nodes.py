@@ -43,6 +43,11 @@ def topics(handler: str, robot: str | None = None) -> set[str]:
     return {k.topic_in(NS, robot if k.per_robot else None) for k in KINDS.handled_by(handler)}
 
 
+def inboxes(handler: str, robot: str) -> set[str]:
+    """``robot``'s inbox topics of the kinds ``handler`` reads (kinds.MessageKind.inbox: raft)."""
+    return {k.inbox_in(NS, robot) for k in KINDS.handled_by(handler) if k.inbox}
+
+
 def test_each_node_subscribes_to_exactly_its_kinds():
     bus = LocalBus()
     t = {n: Recording(n, bus) for n in ("robot1", "watch", "inject", "dash", "raft1", "sim")}
@@ -57,7 +62,8 @@ def test_each_node_subscribes_to_exactly_its_kinds():
         assert len(tr.subscribed) == len(set(tr.subscribed)), tr.node_name  # each topic once
     # the robot node with the executor topic: its own kinds and its body's feedback; with or without a team file
     # (this one has none) the committed log (raft)
-    assert set(t["robot1"].subscribed) == topics("robot") | topics("executor", "robot1")
+    assert set(t["robot1"].subscribed) == topics("robot") | topics("executor", "robot1") | inboxes("robot", "robot1")
+    assert inboxes("robot", "robot1") == {NS + "/robot1/raft"}
     team = [x for x in t["robot1"].subscribed if x in topics("robot")]
     assert team == [k.topic_in(NS) for k in KINDS.handled_by("robot")]  # in order:
     assert team[0] == KINDS["allocation"].topic_in(NS)  # allocations first (kinds.py)
@@ -65,14 +71,14 @@ def test_each_node_subscribes_to_exactly_its_kinds():
     assert set(t["watch"].subscribed) == topics("monitor")
     assert set(t["inject"].subscribed) == topics("injector")
     assert set(t["dash"].subscribed) == topics("injector") - {KINDS["robot_state"].topic_in(NS)}
-    assert set(t["raft1"].subscribed) == topics("consensus")
+    assert set(t["raft1"].subscribed) == topics("consensus") | inboxes("consensus", "raft1")
     assert set(t["sim"].subscribed) == topics("body", "robot1")
     from taskupdate_ros.security import Security, generate_team
 
     team_file, keys = generate_team(["robot2"], [])
     signed = Recording("robot2", bus)
     RobotNode(signed, ScenarioPlanner(sc, "robot2"), NS, 0.2, security=Security.in_memory(team_file, keys, "robot2"))
-    assert set(signed.subscribed) == topics("robot")
+    assert set(signed.subscribed) == topics("robot") | inboxes("robot", "robot2")
 
 
 @pytest.fixture

@@ -230,6 +230,36 @@ def test_only_mentioning_skips_the_samples_that_do_not_name_the_callback(domain)
         b.shutdown()
 
 
+def test_publish_to_reaches_only_the_inbox_reader_once_it_is_matched(domain):
+    """A message for one robot (a follower's answer to the log's leader) goes to that robot's inbox topic, so DDS
+    hands it to that robot's participant alone, not to every robot's (issue 23, item 3); while no reader is matched
+    on the inbox (discovery, or a robot that has none), it goes on the team topic, which every robot reads."""
+    leader, follower, other = DdsTransport("leader"), DdsTransport("follower"), DdsTransport("other")
+    try:
+        at_leader, at_other = [], []
+        for cb, t in ((at_leader.append, leader), (at_other.append, other)):
+            t.subscribe("/tu/raft", cb)
+        leader.subscribe("/tu/leader/raft", at_leader.append)
+        follower.advertise("/tu/raft")
+        deadline = time.monotonic() + 5.0
+        while follower.matched_subscriptions("/tu/raft") < 2 and time.monotonic() < deadline:
+            follower.spin(timeout=0.05)
+        follower.publish_to("/tu/raft", "/tu/nobody/raft", "unmatched")  # no reader there: the team topic
+        assert spin_until(other, lambda: "unmatched" in at_other) and spin_until(leader, lambda: "unmatched" in
+                                                                                  at_leader)
+        while not follower.matched_subscriptions("/tu/leader/raft") and time.monotonic() < deadline:
+            follower.spin(timeout=0.05)
+        for i in range(5):
+            follower.publish_to("/tu/raft", "/tu/leader/raft", f"answer{i}")
+        assert spin_until(leader, lambda: sum(d.startswith("answer") for d in at_leader) == 5)
+        other.spin(timeout=0.5)
+        assert at_other == ["unmatched"]  # the answers never reached the other robot's participant
+        assert at_leader == ["unmatched"] + [f"answer{i}" for i in range(5)]  # each once
+    finally:
+        for t in (leader, follower, other):
+            t.shutdown()
+
+
 def test_a_full_participant_index_space_is_named_in_the_error(tmp_path):
     """Under ParticipantIndex auto, Cyclone refuses a participant past MaxAutoParticipantIndex with a non-specific
     error ("60 of 100 processes up" in bench/team_idle.py was that, not the load): the command's one line says what

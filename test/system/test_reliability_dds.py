@@ -214,3 +214,32 @@ def test_paper_robots_real_synthesis_assigned_robot_killed_its_subtasks_replanne
         assert f.spin(lambda: f.mon.all_switched_and_complete(rid, takers), 90), {r: f.state(r) for r in takers}
     finally:
         f.stop_all()
+
+
+def test_the_followers_answers_reach_the_leader_alone_and_the_team_still_allocates(tmp_path):
+    """Four robot processes: once the log has a leader, its followers' answers go to the leader's inbox topic
+    (<namespace>/<leader>/raft), not to the team topic every robot reads (issue 23, item 3: at n = 100 each robot
+    took and dropped 99 answers a round); the leader's appends stay on the team topic; a task still allocates."""
+    f = fleet(tmp_path)
+    try:
+        team, inbox = [], []
+        f.t.subscribe("/taskupdate/raft", team.append)
+        for r in COSTS:
+            f.t.subscribe(f"/taskupdate/{r}/raft", lambda d, r=r: inbox.append((r, d)))
+        assert f.spin(lambda: any(f.state(r).get("consensus", {}).get("role") == "leader" for r in COSTS), 20)
+        f.spin(timeout=2.0)  # every inbox matched (discovery)
+        team.clear()
+        inbox.clear()
+        f.spin(timeout=3.0)  # about ten raft rounds at the 0.2 s step
+        lead = next(r for r in COSTS if f.state(r).get("consensus", {}).get("role") == "leader")
+        single = [m for m in map(json.loads, team) if len({d["dst"] for d in m["msgs"]}) == 1]
+        assert not [m for m in single if m["sender"] != lead], "a follower's answer went to every robot"
+        answers = [json.loads(d) for r, d in inbox]
+        assert answers and {r for r, _ in inbox} == {lead}
+        assert {m["sender"] for m in answers} == set(COSTS) - {lead}
+        assert all(d["dst"] == lead and d["kind"] == "append_resp" for m in answers for d in m["msgs"])
+        publish(f, "i1")
+        assert f.spin(lambda: "i1" in f.mon.allocations, 20)
+        f.check_invariants(["i1"])
+    finally:
+        f.stop_all()

@@ -40,6 +40,22 @@ def cpu_seconds(pid: int) -> float:
     return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
 
 
+def machine_busy() -> tuple[float, float]:
+    """(busy, total) jiffies of all CPUs since boot (/proc/stat: everything but idle and iowait is busy)."""
+    fields = [int(x) for x in Path("/proc/stat").read_text().splitlines()[0].split()[1:]]
+    idle = fields[3] + fields[4]
+    return float(sum(fields) - idle), float(sum(fields))
+
+
+def counts(logs: list[Path]) -> list[tuple[int, int, int]]:
+    """(robot_lost, stalls, quorum_lost) lines so far in each log."""
+    out = []
+    for log in logs:
+        text = log.read_text()
+        out.append((text.count("robot_lost"), text.count("stalled"), text.count("quorum_lost")))
+    return out
+
+
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--step", type=float, default=1.0, help="step (heartbeat) period of every robot")
@@ -97,9 +113,11 @@ def main() -> int:
             up = time.monotonic() - t_start
             n_up = sum("robots up" in log.read_text() for log in logs)
             time.sleep(args.settle)
+            events0, busy0 = counts(logs), machine_busy()
             before, t0 = [cpu_seconds(p.pid) for p in procs], time.monotonic()
             time.sleep(args.measure)
             after, dt = [cpu_seconds(p.pid) for p in procs], time.monotonic() - t0
+            events1, busy1 = counts(logs), machine_busy()
         finally:
             for p in procs:
                 p.terminate()
@@ -126,6 +144,11 @@ def main() -> int:
               f"{'' if given else ' (the default)'} quiet beat={team_cfg.quiet_beat:g} s, {len(procs)} processes of "
               f"{args.per_process}: CPU share of one core per process {shown} (load average "
               f"{os.getloadavg()[0]:.1f}; {n_up} of {len(logs)} processes up after {up:.0f} s)")
+        window = [tuple(b - a for a, b in zip(e0, e1, strict=True)) for e0, e1 in zip(events0, events1, strict=True)]
+        busy = (busy1[0] - busy0[0]) / max(1.0, busy1[1] - busy0[1])
+        print(f"during the {dt:.0f} s measured: the machine {100 * busy:.0f} % busy (all its cores, every process); "
+              f"robot_lost {sum(w[0] for w in window)}, stalls {sum(w[1] for w in window)}, quorum_lost "
+              f"{sum(w[2] for w in window)} (all logs); since the start:")
         for log in logs:
             text = log.read_text()
             print(f"  {log.name}: {text.count('robot_lost')} robot_lost, {text.count('stalled')} stalls, "

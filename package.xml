@@ -28,6 +28,7 @@
   <!-- optional: RViz for `rviz:=true` -->
   <exec_depend>rviz2</exec_depend>
   <exec_depend>python3-cryptography</exec_depend>
+  <exec_depend>python3-nacl</exec_depend>  <!-- libsodium: the fast Ed25519 path (security/ed25519.py) -->
   <exec_depend>python3-aiohttp</exec_depend>  <!-- taskupdate dashboard -->
 
   <test_depend>python3-pytest</test_depend>

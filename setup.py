@@ -34,6 +34,9 @@ setup(
         "cyclonedds==11.0.1",
         "tqdm>=4",
         "cryptography>=41",  # Ed25519 signatures of every message (taskupdate_ros.security)
+        # libsodium: the fast path of every Ed25519 check and signature (taskupdate_ros.security.ed25519; manylinux
+        # wheels, no compiler; rosdep key python3-nacl); without it cryptography does both, same verdicts, slower
+        "PyNaCl>=1.5",
         "aiohttp>=3.9",  # `taskupdate dashboard` only (imported by that command alone)
     ],
     extras_require={"test": ["pytest>=7", "pytest-timeout>=2", "pytest-xdist>=3", "hypothesis>=6", "ruff",

@@ -4,7 +4,8 @@ A signed message carries ``auth = {"boot": <16 hex digits>, "seq": <int, strictl
 boot>, "sig": <base64 Ed25519 signature>}``.  The signature covers the **canonical encoding** of the whole
 message with ``auth.sig`` removed (sender, boot, seq, stamp, type and body): ``json.dumps(msg, sort_keys=True,
 separators=(",", ":"), ensure_ascii=False, allow_nan=False)`` in UTF-8.  The message stays readable JSON
-(``ros2 topic echo`` shows everything).
+(``ros2 topic echo`` shows everything).  Every signature is made and checked by :mod:`.ed25519` (libsodium where
+PyNaCl imports, else OpenSSL under the same rules: one verdict per message whatever library a robot has).
 
 **Boot epochs.**  ``boot`` is the sender process's *epoch*, a 64-bit integer in hex that increases across the
 sender's restarts: ``max(the epoch persisted in its state directory + 1, its wall clock in ms at start)``
@@ -59,11 +60,11 @@ from collections import OrderedDict
 from collections.abc import Callable, Mapping
 from typing import Any
 
-from cryptography.exceptions import InvalidSignature
 from cryptography.hazmat.primitives.asymmetric.ed25519 import Ed25519PrivateKey
 
 from taskupdate_ros.errors import MessageError
 from taskupdate_ros.kinds import KINDS
+from taskupdate_ros.security import ed25519
 from taskupdate_ros.security.keys import Team
 
 AUTH_FIELD = "auth"
@@ -136,6 +137,7 @@ class Signer:
         self.boot = boot_text(self.epoch)
         self._seq = 0
         self._lock = threading.Lock()  # publish may be called from any thread
+        self._signs: tuple[Ed25519PrivateKey, Callable[[bytes], bytes]] | None = None  # (key, its signer)
 
     def sign(self, msg: dict[str, Any]) -> dict[str, Any]:
         """``msg`` with its ``auth`` set (in place; returned for convenience)."""
@@ -145,8 +147,10 @@ class Signer:
         with self._lock:
             self._seq += 1
             msg[AUTH_FIELD] = {"boot": self.boot, "seq": self._seq}
+            if self._signs is None or self._signs[0] is not self.key:  # (made once; again if the key is swapped)
+                self._signs = (self.key, ed25519.signer(self.key))
             try:
-                sig = self.key.sign(canonical(msg))
+                sig = self._signs[1](canonical(msg))
             except (TypeError, ValueError):  # not JSON (NaN, a set ...): the caller reports it
                 del msg[AUTH_FIELD]
                 raise
@@ -262,10 +266,10 @@ class Verifier:
         if not KINDS.may_send(member.role, kind):
             return False
         try:
-            member.public_key.verify(base64.b64decode(auth["sig"], validate=True), canonical(msg))
-        except (binascii.Error, ValueError, InvalidSignature, UnicodeEncodeError, TypeError):
+            return ed25519.verify(member.public_raw(), base64.b64decode(auth["sig"], validate=True), canonical(msg),
+                                  member.public_key)
+        except (binascii.Error, ValueError, UnicodeEncodeError, TypeError):
             return False
-        return True
 
     def verify(self, kind: str, msg: dict[str, Any], text: str | None = None,
                memo: SignatureMemo | None = None) -> None:
@@ -285,11 +289,12 @@ class Verifier:
         memo_key = (member.public_raw(), text) if text is not None else None
         if memo is None or memo_key is None or not memo.checked(memo_key):
             try:
-                sig = base64.b64decode(auth["sig"], validate=True)
-                member.public_key.verify(sig, canonical(msg))
-            except (binascii.Error, ValueError, InvalidSignature, UnicodeEncodeError):
-                raise AuthError("bad_signature", sender,
-                                f"{kind} message claimed by {sender} has a bad signature") from None
+                good = ed25519.verify(member.public_raw(), base64.b64decode(auth["sig"], validate=True),
+                                      canonical(msg), member.public_key)
+            except (binascii.Error, ValueError, UnicodeEncodeError):
+                good = False
+            if not good:
+                raise AuthError("bad_signature", sender, f"{kind} message claimed by {sender} has a bad signature")
             if memo is not None and memo_key is not None:
                 memo.add(memo_key)
         if not KINDS.may_send(member.role, kind):

@@ -35,6 +35,7 @@ from cryptography.hazmat.primitives.asymmetric.ed25519 import Ed25519PrivateKey,
 
 from taskupdate_ros.errors import TaskUpdateError
 from taskupdate_ros.kinds import CANCEL_ANY, ROLES  # the roles a message kind may be signed by (kinds.py)
+from taskupdate_ros.security import ed25519
 
 TEAM_FILE = "team.yaml"
 KEY_SUFFIX = ".key"
@@ -135,6 +136,9 @@ class Team:
                 key = Ed25519PublicKey.from_public_bytes(raw)
             except (binascii.Error, ValueError):
                 raise KeyError_(f"{at} ({mid}): public_key is not the base64 of a 32-byte Ed25519 key") from None
+            if ed25519.weak_public_key(raw):
+                raise KeyError_(f"{at} ({mid}): public_key is a point of small order or not canonically encoded, "
+                                "which no key pair gives (every signature by it would be refused)")
             team.members[mid] = Member(mid, role, key)
         return team
 

@@ -12,7 +12,7 @@ ROOT = Path(__file__).resolve().parents[2]
 # PyPI name -> rosdep key
 KEYS = {"networkx": "python3-networkx", "PyYAML": "python3-yaml", "jsonschema": "python3-jsonschema",
         "matplotlib": "python3-matplotlib", "cyclonedds": "python3-cyclonedds-pip", "tqdm": "python3-tqdm",
-        "cryptography": "python3-cryptography", "aiohttp": "python3-aiohttp",
+        "cryptography": "python3-cryptography", "PyNaCl": "python3-nacl", "aiohttp": "python3-aiohttp",
         "pytest": "python3-pytest", "pytest-timeout": "python3-pytest-timeout", "pytest-xdist": "python3-pytest-xdist",
         "hypothesis": "python3-hypothesis"}
 # optional at run time, with no rosdep key (setup.py): jsonschema-rs is the schema check's fast path only

@@ -350,6 +350,7 @@ def test_fallback_when_pynacl_is_missing(monkeypatch, caplog, fresh_choice):
                                   base64.b64decode(msg["auth"]["sig"]), canonical(msg))
     if HAVE_SODIUM:  # the libsodium path (another robot's) accepts what the fallback signed, and the reverse
         monkeypatch.undo()
+        monkeypatch.delenv(ed25519.ENV, raising=False)  # (undo put back the caller's, which may ask for OpenSSL)
         ed25519.reset()
         assert ed25519.backend() == "libsodium"
         assert Verifier(team, lambda: 0.0).signed_by("event", msg)

@@ -2,7 +2,7 @@
 
 Two paths, one verdict.  Where PyNaCl imports (a dependency: manylinux wheels, no compiler), libsodium signs
 and verifies (a verify of a 700-byte heartbeat 60-80 us of CPU on this 2-core machine against 115-175 us with
-OpenSSL, a signature 23 against 35 us: docs/results/security_cost.md).  Where it does not (or
+OpenSSL, a signature 23-30 against 35-42 us: docs/results/security_cost.md).  Where it does not (or
 ``TASKUPDATE_NO_SODIUM=1`` asks for the reference path), ``cryptography`` (OpenSSL) does, and one log line
 says why at the first use.
 

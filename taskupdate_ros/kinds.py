@@ -10,6 +10,8 @@ may sign it, its size bound and the nodes that receive it.  Everything else is b
   :attr:`MessageKind.durable`),
 - the QoS of every topic (``transport.base.qos_for``, which the dds, rclpy and local transports use) and the
   middleware's sample-size limit (``transport.dds.MAX_SAMPLE_BYTES``),
+- how long a receiver may leave a topic's samples waiting (``receive_delay``: ``transport.base.receive_delay_for``;
+  the dds transport takes such a topic in batches instead of waking for each sample),
 - the subscriptions of the robot node, the monitor (``watch``, the dashboard), the injector, the consensus adapter,
   the executor topic and the body simulator (``nodes.messages.bind``: a node gives one callback per kind the
   registry names it a handler of, no more, no fewer),
@@ -35,6 +37,7 @@ HANDLERS = ("robot", "monitor", "injector", "consensus", "executor", "body")
 RELIABILITY = ("reliable", "best_effort")
 DURABILITY = ("volatile", "transient_local")
 SCHEMA_SUFFIX = ".schema.json"
+MAX_RECEIVE_DELAY_S = 1.0  # a kind's receive_delay (below): well under the default liveness timeout (at least 3 s)
 
 
 @dataclass(frozen=True)
@@ -76,6 +79,10 @@ class MessageKind:
     # named by its digest in what decides (a token, an allocation), deciding nothing itself: any boot's copy is valid
     # history, that of a boot the receiver's previous run knew included (security.envelope.Verifier)
     addressed: bool = False
+    # a receiver may leave this kind's samples waiting up to this many seconds (monotonic) and take them together
+    # (transport.dds: its reader does not wake the loop; issue 23 item 3); 0: at once.  Only for what nothing
+    # latency-critical depends on, and the reader's history must hold what arrives in that time
+    receive_delay: float = 0.0
 
     def __post_init__(self) -> None:
         if not self.schema:
@@ -90,6 +97,9 @@ class MessageKind:
                              f"got {list(self.handlers)}")
         if not 0 < self.max_bytes <= MAX_MESSAGE_BYTES:
             raise ValueError(f"message kind {self.name}: max_bytes must be in [1, {MAX_MESSAGE_BYTES}]")
+        if not 0.0 <= self.receive_delay <= MAX_RECEIVE_DELAY_S:
+            raise ValueError(f"message kind {self.name}: receive_delay must be in [0, {MAX_RECEIVE_DELAY_S:g}] s, "
+                             f"got {self.receive_delay!r}")
 
     @property
     def durable(self) -> bool:
@@ -153,6 +163,12 @@ class KindRegistry(Mapping[str, MessageKind]):
         kind = self.by_topic(topic)
         return kind.qos if kind is not None else QosProfile()
 
+    def receive_delay_for(self, topic: str) -> float:
+        """How long a receiver may leave a full topic name's samples waiting: its kind's ``receive_delay``, 0 for a
+        topic that is no kind's."""
+        kind = self.by_topic(topic)
+        return kind.receive_delay if kind is not None else 0.0
+
     def team(self) -> tuple[MessageKind, ...]:
         """The team-wide kinds (every robot node advertises them), in declaration order."""
         return tuple(k for k in self._kinds.values() if not k.per_robot)
@@ -177,7 +193,8 @@ class KindRegistry(Mapping[str, MessageKind]):
             topic = f"`<robot_id>/{k.topic}`" if k.per_robot else f"`{k.topic}`"
             signers = ", ".join(r for r in ROLES if r in k.senders)
             rows.append(f"| {topic} | {k.content} | {signers} | {', '.join(k.handlers)} | {k.qos.reliability} "
-                        f"| {k.qos.durability} | keep last {k.qos.depth} |")
+                        f"| {k.qos.durability} | keep last {k.qos.depth}"
+                        + (f", may wait {k.receive_delay:g} s" if k.receive_delay else "") + " |")
         return "\n".join(rows) + "\n"
 
 
@@ -216,7 +233,11 @@ KINDS = KindRegistry((
         "visited robots' tables)"),
     MessageKind(
         # heartbeats (nodes/heartbeat.py); a reader keeps the last 1,024 of the whole team (with 50, a process that
-        # fell half a second behind at n = 100 lost some robots' heartbeats: they were counted lost)
+        # fell half a second behind at n = 100 lost some robots' heartbeats: they were counted lost).  Taken in
+        # batches, 0.25 s apart at most (receive_delay): at n = 100 a robot hears about 40 a second, each alone,
+        # and a wake of the receive loop per heartbeat cost more than the heartbeat's own handling (issue 23
+        # item 3); liveness is judged over seconds (the default liveness timeout is at least 3 s), and 0.25 s of
+        # the team's heartbeats (n = 100 at a 0.2 s step: 125) is an eighth of the history
         "robot_state", "robot_state", QosProfile("reliable", "volatile", 1024), _ROBOT,
         ("robot", "monitor", "injector"),
         "heartbeat at a step when what the team acts on changed, else every `quiet_beat` (a quarter of the "
@@ -230,7 +251,8 @@ KINDS = KindRegistry((
         "robots resend them), `consensus` (its view of the committed log: role, term, leader, commit, quorum), "
         "`resume` (restarted with its disk: the earlier boot whose share it claims, decided, resumed, tasks), "
         "`confirm` (restarted with its disk: the robots whose known boot it awaits an echo from) and `hello` "
-        "(robot -> the boot of each robot that asks it: the echo; both absent in the steady state)"),
+        "(robot -> the boot of each robot that asks it: the echo; both absent in the steady state)",
+        receive_delay=0.25),
     MessageKind(
         "event", "events", QosProfile("reliable", "volatile", 100), _ROBOT, ("monitor", "injector"),
         "`level`, `kind`, `message`, `details` (task_received, task_rejected, tables_ready, token_started, "

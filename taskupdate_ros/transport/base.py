@@ -23,8 +23,8 @@ from typing import Any
 from taskupdate_ros.kinds import KINDS, QosProfile, topic_name
 
 __all__ = ["DEFAULT_NAMESPACE", "KINDS", "TRANSPORTS", "CallbackQueue", "QosProfile", "ThreadPoolWorkers", "Timer",
-           "Transport", "choose_namespace", "make_transport", "qos_for", "relative_topic", "remapped_namespace",
-           "resolve_transport_name", "topic_name"]
+           "Transport", "choose_namespace", "make_transport", "qos_for", "receive_delay_for", "relative_topic",
+           "remapped_namespace", "resolve_transport_name", "topic_name"]
 
 DEFAULT_NAMESPACE = "/taskupdate"
 TRANSPORTS = ("auto", "rclpy", "dds", "local")
@@ -51,6 +51,12 @@ def remapped_namespace(argv: list[str] | None) -> str | None:
 def qos_for(name: str) -> QosProfile:
     """QoS profile of a full topic name: its message kind's (chosen by the last segment), ROS default otherwise."""
     return KINDS.qos_for(name)
+
+
+def receive_delay_for(name: str) -> float:
+    """Seconds a receiver may leave a full topic name's samples waiting (its message kind's ``receive_delay``, 0
+    otherwise): the dds transport takes such a topic in batches, at most that late (transport/dds.py)."""
+    return KINDS.receive_delay_for(name)
 
 
 class Timer(ABC):

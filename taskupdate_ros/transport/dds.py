@@ -18,6 +18,13 @@ Threading: :meth:`DdsTransport.spin` runs one loop on the thread that calls it (
 reader's ReadCondition and a GuardCondition) that takes samples, fires timers, runs ``call_soon``
 callbacks (worker results among them) and evaluates ``until()``, one at a time.  Listeners are not used:
 Cyclone may call them from its receive thread before the reader object exists.
+
+Batched topics: a topic whose message kind declares a ``receive_delay`` (kinds.py: ``robot_state``, 0.25 s) has
+its ReadCondition outside the WaitSet, so its samples do not wake the loop; the loop takes them when they are
+due (at most ``receive_delay`` after the reader was last found empty or drained: the loop's wait is bounded by
+that instant while the reader holds samples) or at any earlier round that a sample of another topic woke, all
+that are there at once.  Each wake of the loop cost an idle robot more than the heartbeat it took (issue 23 item
+3); every other topic is taken as soon as it arrives, as before.
 """
 
 from __future__ import annotations
@@ -52,7 +59,15 @@ from cyclonedds.sub import DataReader
 from cyclonedds.topic import Topic
 from cyclonedds.util import duration
 
-from taskupdate_ros.transport.base import KINDS, QosProfile, ThreadPoolWorkers, Timer, Transport, qos_for
+from taskupdate_ros.transport.base import (
+    KINDS,
+    QosProfile,
+    ThreadPoolWorkers,
+    Timer,
+    Transport,
+    qos_for,
+    receive_delay_for,
+)
 from taskupdate_ros.transport.std_msgs_string import STRING_TYPEHASH, STRING_TYPENAME, String_
 
 __all__ = ["DdsTransport", "String_", "STRING_TYPENAME", "STRING_TYPEHASH", "USER_DATA", "dds_qos", "dds_topic_name"]
@@ -170,6 +185,16 @@ class _Source:
         self.window_start, self.bad, self.until, self.offences, self.dropped = now, 0, 0.0, 0, 0
 
 
+class _Batch:
+    """A batched reader's delay (its kind's ``receive_delay``), its ReadCondition and when it is due (monotonic):
+    a delay after it was last found empty or drained, 0 while cut short."""
+
+    __slots__ = ("delay", "cond", "due")
+
+    def __init__(self, delay: float, cond: ReadCondition) -> None:
+        self.delay, self.cond, self.due = delay, cond, time.monotonic() + delay
+
+
 def dds_qos(profile: QosProfile, writer: bool) -> Qos:
     """The Cyclone QoS rmw_cyclonedds would create for a ROS 2 profile."""
     policies: list[Any] = [
@@ -246,6 +271,8 @@ class DdsTransport(ThreadPoolWorkers, Transport):
         # callback -> the bytes a sample must contain for it (only_mentioning); a callback without: all
         self._mentions: dict[Callable[[str], None], bytes] = {}
         self._reader_by_topic: dict[str, int] = {}
+        # id(reader) -> the batched readers (kinds.py receive_delay), not on the WaitSet
+        self._batched: dict[int, _Batch] = {}
         self._waitset = WaitSet(self.participant)
         self._guard = GuardCondition(self.participant)
         self._waitset.attach(self._guard)
@@ -307,7 +334,11 @@ class DdsTransport(ThreadPoolWorkers, Transport):
                 return
             reader = DataReader(self.participant, self._topic(topic), qos=dds_qos(qos or qos_for(topic), writer=False))
             cond = ReadCondition(reader, SampleState.Any | ViewState.Any | InstanceState.Any)
-            self._waitset.attach(cond)
+            delay = receive_delay_for(topic)
+            if delay > 0:
+                self._batched[id(reader)] = _Batch(delay, cond)
+            else:
+                self._waitset.attach(cond)
             self._reader_by_topic[topic] = len(self._readers)
             self._reader_topic[id(reader)] = topic
             self._readers.append((reader, cond, [callback]))
@@ -351,29 +382,63 @@ class DdsTransport(ThreadPoolWorkers, Transport):
         round ends after :data:`ROUND_BUDGET_S` (the loop then fires timers and call_soon, and the next round
         starts with the reader after the one that was cut short), so a flood on one topic can neither starve
         the others nor delay the heartbeat timer.  A sample from a quarantined writer (:meth:`reject_sample`)
-        is dropped before any callback sees it."""
+        is dropped before any callback sees it.
+
+        A batched reader (a kind's ``receive_delay``: the module's docstring) takes part only when it is due or
+        when another reader had samples this round; the same turns, budget and quarantine apply to it, and one
+        cut short (the budget, :data:`TAKE_MAX`) stays due, so the next round takes it again."""
         readers = list(self._readers)
         self._last_round_took = False
         if not readers:
             return
-        deadline = time.monotonic() + ROUND_BUDGET_S
+        now = time.monotonic()
+        deadline = now + ROUND_BUDGET_S
         start = self._next_reader % len(readers)
         order = readers[start:] + readers[:start]
         taken = {id(r[0]): 0 for r in readers}
+        batched = self._batched
         # only the readers with samples (their ReadCondition triggered): a take of an empty reader cost an idle
         # robot more than its samples did (8 readers, a round at every timer; issue 23, item 3)
-        active = [r for r in order if _has_samples(r[1])]
+        active = [r for r in order if id(r[0]) not in batched and _has_samples(r[1])]
+        if batched:
+            woken = bool(active)  # (a round another topic's sample woke: the batched ones come along)
+            for r in order:
+                slot = batched.get(id(r[0]))
+                if slot is None or not (woken or slot.due <= now):
+                    continue
+                if _has_samples(r[1]):
+                    active.append(r)
+                else:
+                    slot.due = now + slot.delay  # empty when due: due again a delay later
+            if woken and len(active) > 1:
+                rank = {id(r[0]): k for k, r in enumerate(order)}
+                active.sort(key=lambda r: rank[id(r[0])])  # (the round's turns stay in subscription order)
         while active:
             still = []
             for i, (reader, _cond, callbacks) in enumerate(active):
                 more = self._take_batch(reader, callbacks, taken)
+                slot = batched.get(id(reader))
+                if slot is not None:  # drained: due a delay from now; cut short: due now (the next round)
+                    drained = not more and taken[id(reader)] < TAKE_MAX
+                    slot.due = time.monotonic() + slot.delay if drained else 0.0
                 if time.monotonic() >= deadline:
-                    self._next_reader = (readers.index(active[i]) + (0 if more else 1)) % len(readers)
+                    # the next round starts with the reader after this one, cut short or not (starting again with
+                    # a flooded reader whose one batch outlasts the budget left every reader after it unread for
+                    # as long as the flood lasted: a token, raft, behind robot_state)
+                    self._next_reader = (readers.index(active[i]) + 1) % len(readers)
                     return
                 if more:
                     still.append((reader, _cond, callbacks))
             active = still
         self._next_reader = 0
+
+    def _batched_wait(self, now: float) -> float:
+        """Seconds until the first batched reader that holds samples is due (inf: none holds any)."""
+        wait = float("inf")
+        for slot in self._batched.values():
+            if slot.due - now < wait and _has_samples(slot.cond):
+                wait = slot.due - now
+        return max(0.0, wait)
 
     def _take_batch(self, reader: DataReader, callbacks: list[Callable[[str], None]],
                     taken: dict[int, int]) -> bool:
@@ -391,7 +456,7 @@ class DdsTransport(ThreadPoolWorkers, Transport):
             self._invalid_sample(topic, f"middleware error while taking: {exc}")
             return False
         taken[id(reader)] += len(raw)
-        if raw:
+        if raw and id(reader) not in self._batched:  # (a batched reader's samples were let wait already)
             self._last_round_took = True
         mentions = self._mentions
         needles = [mentions.get(cb) for cb in callbacks]
@@ -510,6 +575,8 @@ class DdsTransport(ThreadPoolWorkers, Transport):
                 wait = min(wait, max(0.0, self._timers[0][0] - now))
             if end is not None:
                 wait = min(wait, max(0.0, end - now))
+            if self._batched:
+                wait = min(wait, self._batched_wait(now))
             if wait > 0:
                 if self._last_round_took:  # samples come in bursts: take the next ones in one round, not one each
                     # (an Event wait, not time.sleep: under libfaketime clock_nanosleep fails with EINVAL)
@@ -532,6 +599,7 @@ class DdsTransport(ThreadPoolWorkers, Transport):
         with self._lock:
             participant, self._writers, self._readers = self.participant, {}, []
             self._reader_by_topic.clear()
+            self._batched.clear()
             self._reader_topic.clear()
             if getattr(self, "_released", False):
                 return

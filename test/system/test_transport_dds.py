@@ -257,3 +257,137 @@ def test_a_full_participant_index_space_is_named_in_the_error(tmp_path):
     finally:
         holder.kill()
         holder.wait()
+
+
+def _paced(t, topic, n, gap, log):
+    """Publish ``n`` samples on ``topic`` from a thread of its own, ``gap`` s apart, each carrying its send time."""
+    import threading
+
+    def run():
+        for i in range(n):
+            t.publish(topic, f"{time.monotonic():.6f} {i}")
+            log.append(i)
+            time.sleep(gap)
+
+    th = threading.Thread(target=run, daemon=True)
+    th.start()
+    return th
+
+
+def _batches(got, gap=0.003):
+    """Sizes of the runs of callbacks less than ``gap`` s apart: the samples one round of the loop handed out."""
+    sizes = []
+    last = None
+    for at, _sent in got:
+        if last is not None and at - last < gap:
+            sizes[-1] += 1
+        else:
+            sizes.append(1)
+        last = at
+    return sizes
+
+
+def test_heartbeats_are_taken_in_batches_within_their_delay_and_tokens_at_once(domain):
+    """robot_state declares a receive_delay (kinds.py): its samples do not wake the loop, they are taken together,
+    at most that late; events and token, which declare none, are taken as they arrive, also while heartbeats wait
+    (issue 23 item 3).  Samples 20 ms apart from another process's writer: heartbeats come in runs of several per
+    round of the loop, events one by one."""
+    from taskupdate_ros.kinds import KINDS
+
+    delay = KINDS["robot_state"].receive_delay
+    assert delay > 0 and KINDS["token"].receive_delay == 0 == KINDS["raft"].receive_delay
+    a, b = DdsTransport("a"), DdsTransport("b")
+    beats, events, tokens = [], [], []
+
+    def on(into):
+        return lambda data: into.append((time.monotonic(), float(data.split()[0])))
+
+    try:
+        for topic, into in (("/tu/robot_state", beats), ("/tu/events", events), ("/tu/token", tokens)):
+            b.subscribe(topic, on(into))
+            a.advertise(topic)
+        assert spin_until(b, lambda: all(a.matched_subscriptions(f"/tu/{k}") for k in ("robot_state", "events",
+                                                                                           "token")))
+        sent = []
+        th = _paced(a, "/tu/robot_state", 60, 0.02, sent)  # 1.2 s of heartbeats alone
+        assert spin_until(b, lambda: len(beats) >= 60, timeout=10)
+        th.join()
+        sizes = _batches(beats)
+        late = max(at - t for at, t in beats)
+        # several per round (at 20 ms apart, one round per ~delay: about 12), none later than the delay and a round
+        # (0.15 s of slack on a shared machine)
+        assert sum(sizes) / len(sizes) >= 4, sizes
+        assert late <= delay + 0.15, late
+        th = _paced(a, "/tu/events", 30, 0.02, sent)  # the same pace on a topic without a delay: one by one
+        assert spin_until(b, lambda: len(events) >= 30, timeout=10)
+        th.join()
+        assert sum(_batches(events)) / len(_batches(events)) < 1.5, _batches(events)
+        beats.clear()
+        th = _paced(a, "/tu/robot_state", 100, 0.02, sent)  # heartbeats waiting, tokens now and then
+        time.sleep(0.05)
+        for k in range(8):
+            a.publish("/tu/token", f"{time.monotonic():.6f} {k}")
+            assert spin_until(b, lambda k=k: len(tokens) > k, timeout=5)
+            b.spin(timeout=0.2)
+        assert spin_until(b, lambda: not th.is_alive() and len(beats) >= 100, timeout=10)
+        lag = sorted(at - t for at, t in tokens)
+        assert lag[len(lag) // 2] < 0.05 and lag[-1] < delay, lag  # at once, not at the heartbeats' pace
+        assert max(at - t for at, t in beats) <= delay + 0.15
+    finally:
+        a.shutdown()
+        b.shutdown()
+
+
+def test_a_heartbeat_flood_neither_starves_the_other_topics_nor_delays_the_timers(domain):
+    """The batched reader keeps the loop's fairness rules (ROUND_BUDGET_S, TAKE_BATCH): while a writer sends 4,000
+    heartbeats a second to a callback that costs 0.5 ms each (twice what the loop can do), a 50 ms timer keeps its
+    pace and another writer's tokens are delivered at once; the flood is taken meanwhile, not left for the end.
+    (Paced: a flood as fast as the writer can send fills the middleware's receive path, and tokens then wait there,
+    before any reader, with or without batching.)"""
+    import threading
+
+    from taskupdate_ros.transport import dds as dds_mod
+
+    a, b, c = DdsTransport("a"), DdsTransport("b"), DdsTransport("c")
+    beats, tokens, ticks = [], [], []
+
+    def on_beat(data):
+        end = time.perf_counter() + 0.0005
+        while time.perf_counter() < end:
+            pass
+        beats.append(time.monotonic())
+
+    stop = threading.Event()
+
+    def flood():
+        while not stop.is_set():
+            for _ in range(40):
+                a.publish("/tu/robot_state", "x" * 200)
+            time.sleep(0.01)
+
+    try:
+        b.subscribe("/tu/robot_state", on_beat)
+        b.subscribe("/tu/token", lambda data: tokens.append(time.monotonic() - float(data)))
+        a.advertise("/tu/robot_state")
+        c.advertise("/tu/token")
+        assert spin_until(b, lambda: a.matched_subscriptions("/tu/robot_state") and
+                          c.matched_subscriptions("/tu/token"))
+        b.create_timer(0.05, lambda: ticks.append(time.monotonic()))
+        th = threading.Thread(target=flood, daemon=True)
+        th.start()
+        b.spin(timeout=0.5)
+        n0 = len(beats)
+        for _ in range(8):
+            c.publish("/tu/token", f"{time.monotonic():.6f}")
+            b.spin(timeout=0.3)
+        stop.set()
+        th.join()
+        during = [t for t in ticks if t > ticks[0] + 0.5]
+        gaps = [y - x for x, y in zip(during, during[1:], strict=False)]
+        assert len(beats) - n0 > 2000, len(beats) - n0  # the flood kept the loop busy meanwhile
+        assert max(gaps) < 0.05 + 2 * dds_mod.ROUND_BUDGET_S + 0.1, max(gaps)  # (0.1 s: a shared machine)
+        assert len(tokens) == 8 and sorted(tokens)[4] < 0.1, tokens
+    finally:
+        a.shutdown()
+        b.shutdown()
+        c.shutdown()

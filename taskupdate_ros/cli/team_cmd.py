@@ -93,7 +93,11 @@ def run(args: argparse.Namespace) -> int:
     transport: Transport | None = None
     try:
         pool = SynthesisPool(args.synthesis_workers)
-        decode_cache.enable()  # one schema validation per sample for all the nodes of this process
+        if len(ids) > 1:  # one schema validation per sample for all the nodes of this process; a process of one
+            # robot leaves it off, as `taskupdate robot` does: with nothing to share, its bookkeeping (a heartbeat's
+            # content key above all) cost 20-35 us a heartbeat more than the short path it opens saved
+            # (docs/results/team_idle.md, eighth round)
+            decode_cache.enable()
         securities = [security_from_args(args, rid, f"team robot {rid}") for rid in ids]
         planners = [ScenarioPlanner(scenario, rid, budget=budget, pool=pool) for rid in ids]  # current plans first
         transport, namespace = open_node(args.transport, f"taskupdate_team_{ids[0]}", args.namespace)

@@ -6,7 +6,10 @@ times on the one callback thread and stall their heartbeats; the same goes for t
 sample (:func:`signatures`: one check per text and public key).  :func:`decode` keeps the last decoded
 samples by (kind, text) and gives every caller its own copy (handlers may keep or change what they get); a sample
 that failed its checks fails again with the same message.  Off by default (one node per process decodes each
-sample once anyway): :func:`enable` turns it on.
+sample once anyway): :func:`enable` turns it on (``taskupdate team`` of two robots or more, the simulator).  In a
+process of one node the short path below does not pay: the content key (a sorted ``json.dumps`` of the heartbeat)
+and the caches' bookkeeping cost it 20-35 us a heartbeat more than the short path saved (3-4 us; issue 23 item 3,
+docs/results/team_idle.md, eighth round).
 
 Heartbeats (``robot_state``: 100 robots' heartbeats handed to each of a process's 25 nodes, 82 % of such a
 process's idle CPU; issue 23) go further: :func:`shared` gives every node the process's one parsed object

@@ -190,3 +190,22 @@ def test_a_lost_robot_heard_again_with_the_same_heartbeat_takes_the_full_path(te
         assert node.heartbeats.short > short[rid], rid
     for node in receivers(team).values():
         assert node.members.is_live(SOURCE) and SOURCE not in node.members.lost
+
+
+@pytest.mark.parametrize(("robots", "shared"), [("robot1", False), ("robot1,robot2", True)])
+def test_a_team_process_shares_decodes_only_between_two_nodes_or_more(robots, shared):
+    """`taskupdate team` turns the process's shared decode on for two robots or more; a process of one robot leaves
+    it off, as `taskupdate robot` does (with nothing to share, the content key cost more per heartbeat than the
+    short path saved: docs/results/team_idle.md, eighth round)."""
+    from pathlib import Path
+
+    from taskupdate_ros.cli.main import main
+
+    paper = Path(__file__).resolve().parents[2] / "config" / "paper_example.yaml"
+    decode_cache.disable()
+    try:
+        assert main(["team", str(paper), "--robots", robots, "--transport", "local", "--insecure",
+                     "--duration", "0.3"]) == 0
+        assert decode_cache.enabled() is shared
+    finally:
+        decode_cache.disable()

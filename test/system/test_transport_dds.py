@@ -341,7 +341,8 @@ def test_heartbeats_are_taken_in_batches_within_their_delay_and_tokens_at_once(d
 def test_a_heartbeat_flood_neither_starves_the_other_topics_nor_delays_the_timers(domain):
     """The batched reader keeps the loop's fairness rules (ROUND_BUDGET_S, TAKE_BATCH): while a writer sends 4,000
     heartbeats a second to a callback that costs 0.5 ms each (twice what the loop can do), a 50 ms timer keeps its
-    pace and another writer's tokens are delivered at once; the flood is taken meanwhile, not left for the end.
+    pace (late by at most the round's budget and one batch's callbacks) and another writer's tokens are delivered at
+    once; the flood is taken meanwhile, not left for the end.
     (Paced: a flood as fast as the writer can send fills the middleware's receive path, and tokens then wait there,
     before any reader, with or without batching.)"""
     import threading
@@ -385,7 +386,11 @@ def test_a_heartbeat_flood_neither_starves_the_other_topics_nor_delays_the_timer
         during = [t for t in ticks if t > ticks[0] + 0.5]
         gaps = [y - x for x, y in zip(during, during[1:], strict=False)]
         assert len(beats) - n0 > 2000, len(beats) - n0  # the flood kept the loop busy meanwhile
-        assert max(gaps) < 0.05 + 2 * dds_mod.ROUND_BUDGET_S + 0.1, max(gaps)  # (0.1 s: a shared machine)
+        # the budget is checked after each batch: a timer waits at most a round's budget and one batch's callbacks
+        # (TAKE_BATCH x 0.5 ms = 128 ms) past its period (0.1 s more: a shared machine); taking the flood whole
+        # (TAKE_MAX a round) would hold it for seconds
+        one_batch = dds_mod.TAKE_BATCH * 0.0005
+        assert max(gaps) < 0.05 + dds_mod.ROUND_BUDGET_S + one_batch + 0.1, max(gaps)
         assert len(tokens) == 8 and sorted(tokens)[4] < 0.1, tokens
     finally:
         a.shutdown()

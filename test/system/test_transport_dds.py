@@ -368,6 +368,7 @@ def test_heartbeats_are_taken_in_batches_within_their_delay_and_tokens_at_once(d
         b.shutdown()
 
 
+@pytest.mark.exclusive  # (timer gaps measured: alone under pytest-xdist)
 def test_a_heartbeat_flood_neither_starves_the_other_topics_nor_delays_the_timers(domain):
     """The batched reader keeps the loop's fairness rules (ROUND_BUDGET_S, TAKE_BATCH): while a writer sends 4,000
     heartbeats a second to a callback that costs 0.5 ms each (twice what the loop can do), a 50 ms timer keeps its
@@ -417,10 +418,12 @@ def test_a_heartbeat_flood_neither_starves_the_other_topics_nor_delays_the_timer
         gaps = [y - x for x, y in zip(during, during[1:], strict=False)]
         assert len(beats) - n0 > 2000, len(beats) - n0  # the flood kept the loop busy meanwhile
         # the budget is checked after each batch: a timer waits at most a round's budget and one batch's callbacks
-        # (TAKE_BATCH x 0.5 ms = 128 ms) past its period (0.1 s more: a shared machine); taking the flood whole
-        # (TAKE_MAX a round) would hold it for seconds
+        # (TAKE_BATCH x 0.5 ms = 128 ms) past its period (0.1 s more: a shared machine); the flood's writer is a
+        # thread of this process, which takes the GIL from the busy callbacks every switch interval, so one batch
+        # may take up to about twice its callbacks' time (0.325 s seen in a fresh-clone CI run at -n 2, against
+        # 0.303 for one batch); taking the flood whole (TAKE_MAX a round) would hold the timer for seconds
         one_batch = dds_mod.TAKE_BATCH * 0.0005
-        assert max(gaps) < 0.05 + dds_mod.ROUND_BUDGET_S + one_batch + 0.1, max(gaps)
+        assert max(gaps) < 0.05 + dds_mod.ROUND_BUDGET_S + 2 * one_batch + 0.1, max(gaps)
         assert len(tokens) == 8 and sorted(tokens)[4] < 0.1, tokens
     finally:
         a.shutdown()

@@ -113,8 +113,8 @@ class Transport(ABC):
     def publish_to(self, topic: str, inbox: str, data: str) -> None:
         """Publish ``data``, meant for one reader only, on its ``inbox`` topic, a topic only that reader subscribes
         to (kinds.MessageKind.inbox), so the middleware delivers it there alone; on ``topic``, where everyone reads,
-        while nobody is matched on ``inbox`` yet (discovery) or where the transport cannot tell (this default: the
-        local bus hands every sample to every node anyway).  Receivers subscribe to both."""
+        while nobody is matched on ``inbox`` yet (discovery) or where the transport cannot tell (this default; dds,
+        rclpy and the local bus override it).  Receivers subscribe to both."""
         self.publish(topic, data)
 
     def advertise(self, topic: str, qos: QosProfile | None = None) -> None:  # noqa: B027 (optional hook)

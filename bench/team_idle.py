@@ -73,6 +73,8 @@ def main() -> int:
     ap.add_argument("--stagger", type=float, default=0.0,
                     help="seconds between two process starts (100 interpreters at once took a shared 2-core "
                          "machine's load to 151)")
+    ap.add_argument("--cyclone-config", type=Path, default=ROOT / "config" / "cyclonedds_localhost.xml",
+                    help="the CYCLONEDDS_URI file of every process (default: loopback unicast, the tests' own)")
     args = ap.parse_args()
     team_cfg = ReliabilityConfig.from_options(args.step, liveness_timeout=args.liveness).for_team(args.robots)
     liveness = team_cfg.liveness_timeout
@@ -89,7 +91,7 @@ def main() -> int:
         write_keystore(f"{tmp}/keys", ids, ["bench"])
         env = robot_env(int(os.environ["ROS_DOMAIN_ID"]) if os.environ.get("ROS_DOMAIN_ID")
                         else random.randint(1, 200))
-        env["CYCLONEDDS_URI"] = (ROOT / "config" / "cyclonedds_localhost.xml").as_uri()
+        env["CYCLONEDDS_URI"] = args.cyclone_config.resolve().as_uri()
         env["TASKUPDATE_KEYS"] = f"{tmp}/keys"
         procs, logs = [], []
         try:
@@ -132,17 +134,18 @@ def main() -> int:
                     os.killpg(p.pid, signal.SIGKILL)
                 except OSError:
                     pass
-        shares = [round((b - a) / dt, 3) for a, b in zip(before, after, strict=True)]
+        shares = [round(100 * (b - a) / dt, 2) for a, b in zip(before, after, strict=True)]  # % of one core
         if len(shares) > 8:
             srt = sorted(shares)
             top = sorted(range(len(shares)), key=lambda i: -shares[i])[:3]
-            shown = (f"median {srt[len(srt) // 2]}, max {srt[-1]}, min {srt[0]}, sum {round(sum(srt), 2)} of "
-                     f"{len(srt)}; largest: " + ", ".join(f"{shares[i]} ({ids[i * args.per_process]})" for i in top))
+            shown = (f"median {srt[len(srt) // 2]} %, max {srt[-1]} %, min {srt[0]} %, "
+                     f"sum {round(sum(srt) / 100, 2)} cores of {len(srt)}; largest: "
+                     + ", ".join(f"{shares[i]} ({ids[i * args.per_process]})" for i in top))
         else:
             shown = str(shares)
         print(f"n={len(ids)} step={args.step} s liveness={liveness:g} s"
               f"{'' if given else ' (the default)'} quiet beat={team_cfg.quiet_beat:g} s, {len(procs)} processes of "
-              f"{args.per_process}: CPU share of one core per process {shown} (load average "
+              f"{args.per_process}: CPU per process (% of one core) {shown} (load average "
               f"{os.getloadavg()[0]:.1f}; {n_up} of {len(logs)} processes up after {up:.0f} s)")
         window = [tuple(b - a for a, b in zip(e0, e1, strict=True)) for e0, e1 in zip(events0, events1, strict=True)]
         busy = (busy1[0] - busy0[0]) / max(1.0, busy1[1] - busy0[1])

@@ -24,12 +24,30 @@ liveness, latest heartbeat and clock sample (:meth:`Membership.heard_again`) and
 state (the prefix ledger, the missed allocation, a pending start).  Every heartbeat is still verified by each
 node (signature, boot, replay by (sender, boot, seq)) before it gets here; a different key, a peer counted lost,
 or a change of this node's team digest takes the full path.
+
+**A heartbeat that needs no check yet** (issue 23, item 3: a robot process alone verifies every peer's heartbeat,
+about 100 us of Ed25519 each, 25 a second at n = 100): a peer's heartbeat that says what the last one this node
+verified and handled from it said (the same content key: all but stamp, seq, signature and execution progress;
+the same boot, a higher seq) and arrives less than ``resample_after`` (0.45 of the liveness timeout) after that
+one is put aside unchecked (:meth:`Heartbeats.unneeded`), the newest one per peer: nothing of it is taken, not
+its seq, not its time, not its content.  The next heartbeat that is due (or changed) is checked at once and
+supersedes it; so a quiet peer, a beat every quarter of the liveness timeout, is verified every other beat.  Only
+if no checked heartbeat follows, because the peer stopped, is the one put aside checked, at the step at which
+the peer's silence nears the timeout (:meth:`Heartbeats.check_late`), and, if genuine, it counts as heard when
+it arrived: a dead peer is found lost ``liveness_timeout`` after its last genuine heartbeat, as before.  A forged
+copy of an unchanged heartbeat costs a parse, or one check if it displaced the genuine one put aside (then the
+peer is found lost up to one beat early).  A peer counted lost, one whose heartbeat changed, or that asks for
+tables or a confirmation, or that is replanning, is verified at once.  In a `taskupdate team` process (the parse
+and the signature checks shared: nodes/decode_cache.py) nothing is put aside: the shared parse already makes a
+repeated heartbeat cheap there.
 """
 
 from __future__ import annotations
 
 import hashlib
+import json
 from collections import OrderedDict
+from collections.abc import Callable
 from typing import TYPE_CHECKING, Any
 
 from taskupdate_ros.errors import MessageError
@@ -51,6 +69,12 @@ if TYPE_CHECKING:
 _AGAIN = Heard()  # a heartbeat on the short path: neither new, nor back, nor restarted
 
 
+def _content(msg: dict[str, Any]) -> dict[str, Any]:
+    """A heartbeat less what changes at every beat of a peer whose heartbeat the team acts on did not change (its
+    boot is compared on its own)."""
+    return {k: v for k, v in msg.items() if k not in decode_cache.VOLATILE}
+
+
 class Heartbeats:
     """Publishing and reading ``robot_state`` for one robot node (its planner, runner, book, members, log...)."""
 
@@ -64,6 +88,14 @@ class Heartbeats:
         # the same key may take the short path after (module docstring); popped by any other full pass
         self._unchanged: dict[str, tuple[str, Any]] = {}
         self.short = 0  # heartbeats taken on the short path (tests, benchmarks)
+        # robot -> (boot, seq, content, arrival on my monotonic clock) of its last heartbeat I verified and handled
+        # as a member's, quiet; robot -> (text, arrival) of the newest one put aside since (module docstring)
+        self._checked: dict[str, tuple[str, int, dict[str, Any], float]] = {}
+        self._aside: dict[str, tuple[str, float]] = {}
+        self._late: float | None = None  # the arrival of the heartbeat check_late is checking now
+        self.check: Callable[[Any], None] | None = None  # the checked receiver (nodes/inbox.py), set by the node
+        self.unchecked = 0  # heartbeats put aside by unneeded (tests, benchmarks)
+        self.checked_late = 0  # of those, checked by check_late
 
     @property
     def team_digest(self) -> str | None:
@@ -145,6 +177,64 @@ class Heartbeats:
         else:
             self.asked.pop(rid, None)
 
+    def unneeded(self, data: Any) -> bool:
+        """``data`` is a heartbeat that needs no check (module docstring): it repeats, less than
+        ``resample_after`` later, the last one this node verified and handled from its sender.  Reads nothing into
+        this node: any doubt (not JSON, another boot, a seq not higher, another content, a lost peer, a shared
+        parse) is False, and the sample takes the checked path."""
+        if decode_cache.enabled() or not isinstance(data, str) or len(data) > KINDS["robot_state"].max_bytes:
+            return False
+        try:
+            msg = json.loads(data)
+        except (ValueError, RecursionError):
+            return False
+        rid = msg.get("sender") if isinstance(msg, dict) else None
+        last = self._checked.get(rid) if isinstance(rid, str) else None
+        if last is None:
+            return False
+        boot, seq, content, heard = last
+        node = self.node
+        auth = msg.get("auth")
+        now = node.t.monotonic()
+        if (not isinstance(auth, dict) or auth.get("boot") != boot or type(auth.get("seq")) is not int
+                or auth["seq"] <= seq or now - heard >= node.config.resample_after
+                or rid in node.members.lost or _content(msg) != content):
+            return False
+        self.unchecked += 1
+        self._aside[rid] = (data, now)
+        return True
+
+    def check_late(self) -> None:
+        """Check the heartbeat put aside of every peer whose last checked one is nearly ``liveness_timeout`` old (two
+        steps short of it; called every step before the silent are counted lost): genuine, it counts as heard
+        when it arrived (module docstring)."""
+        node = self.node
+        now = node.t.monotonic()
+        due = node.config.liveness_timeout - 2 * node.config.step_period
+        for rid in [r for r, (_t, at) in self._aside.items() if now - self._checked.get(r, ("", 0, {}, at))[3] >= due]:
+            text, at = self._aside.pop(rid)
+            if self.check is None:
+                continue
+            self.checked_late += 1
+            self._late = at
+            try:
+                self.check(text)
+            finally:
+                self._late = None
+
+    def _note_checked(self, rid: str, msg: dict[str, Any]) -> None:
+        """``rid``'s heartbeat ``msg`` was verified and handled as a member's: the next ones that repeat it may need
+        no check yet (:meth:`unneeded`), unless it asks for something or it is replanning."""
+        self._aside.pop(rid, None)
+        auth = msg.get("auth")
+        if (isinstance(auth, dict) and isinstance(auth.get("boot"), str) and type(auth.get("seq")) is int
+                and not msg.get("wants_tables") and not msg.get("confirm") and not msg.get("hello")
+                and msg.get("status") != RobotStatus.REPLANNING.value):
+            at = self._late if self._late is not None else self.node.t.monotonic()
+            self._checked[rid] = (auth["boot"], auth["seq"], _content(msg), at)
+        else:
+            self._checked.pop(rid, None)
+
     def on_robot_state(self, msg: dict[str, Any], text: str | None) -> None:
         """A heartbeat (the codec lets only robots send robot_state; ``msg`` is read-only: nodes.decode_cache)."""
         node = self.node
@@ -158,8 +248,14 @@ class Heartbeats:
             skew = node.members.heard_again(rid, msg)
             self._node_part(rid, msg, _AGAIN if skew is None else Heard(skew=skew))
             return
-        if self._full(rid, msg) and key is not None and not msg.get("wants_tables"):
-            self._unchanged[rid] = (key, self._digest)
+        if self._full(rid, msg):
+            if key is not None and not msg.get("wants_tables"):
+                self._unchanged[rid] = (key, self._digest)
+            if key is None:
+                self._note_checked(rid, msg)
+        else:
+            self._checked.pop(rid, None)
+            self._aside.pop(rid, None)
 
     def _full(self, rid: str, msg: dict[str, Any]) -> bool:
         """Every step of a heartbeat; True if it was heard as a member's (the short path may follow it)."""
@@ -176,7 +272,7 @@ class Heartbeats:
         self._note_ask(rid, msg)
         if not self._same_team(rid, msg):
             return False  # not a member for me: never live (but in the quorum's count: neither side decides alone)
-        heard = node.members.heard(msg)
+        heard = node.members.heard(msg, at=self._late)
         # tables it lacks, sent again byte for byte: my own, and any robot's whose signed message I kept, since
         # their owner may have restarted since and lost it (the robots that kept it answer in turn: below)
         for task_id, owner in node.tokens.wants_to_answer(rid, msg.get("wants_tables") or []):

@@ -54,11 +54,17 @@ class Inbox(Duty):
     def let_in(self, robot: str) -> None:
         self.outsiders.discard(robot)
 
-    def receiver(self, kind: str, handler: Handler) -> Callable[[Any], None]:
-        """The transport callback of ``kind``'s topic."""
+    def receiver(self, kind: str, handler: Handler,
+                 unneeded: Callable[[Any], bool] | None = None) -> Callable[[Any], None]:
+        """The transport callback of ``kind``'s topic; ``unneeded(data)`` true: the sample goes no further (it was
+        put aside unchecked: a heartbeat that repeats one verified a moment ago, nodes/heartbeat.py)."""
         def receive(data: Any) -> None:
             if kind == consensus_node.KIND and not consensus_node.addressed_to(data, self.robot_id):
                 return  # others' raft traffic: not verified (nodes/consensus_node.py)
+            if unneeded is None or not unneeded(data):
+                checked(data)
+
+        def checked(data: Any) -> None:
             try:  # (a heartbeat: read only, so it may be the process's one parse for all its nodes)
                 msg = self.codec.decode(kind, data, shared=kind == "robot_state")
             except AuthError as exc:
@@ -80,8 +86,12 @@ class Inbox(Duty):
             self.handle(kind, handler, msg, data if isinstance(data, str) else None)
             for again, text in self.codec.released(msg["sender"]):
                 self._receivers[again](text)
-        self._receivers[kind] = receive
+        self._receivers[kind] = checked
         return receive
+
+    def checked(self, kind: str) -> Callable[[Any], None]:
+        """``kind``'s receiver without its ``unneeded`` filter: every check, then the handler."""
+        return self._receivers[kind]
 
     def compromised(self, robot: str, how: str) -> None:
         """Two live processes sign as ``robot``: its key was copied.  Reported once per robot (an error event,

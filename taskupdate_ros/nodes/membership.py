@@ -146,18 +146,19 @@ class Membership:
         return p.info if p is not None else {}
 
     # ------------------------------------------------------------------------------------------ updates
-    def heard(self, msg: dict[str, Any]) -> Heard:
-        """Record a peer's heartbeat (its robot_state message)."""
+    def heard(self, msg: dict[str, Any], at: float | None = None) -> Heard:
+        """Record a peer's heartbeat (its robot_state message); ``at``: when it arrived, if it is checked only now
+        (nodes/heartbeat.py, ``check_late``: its stamp is then no clock sample)."""
         rid = msg["robot"]
         self.outsiders.pop(rid, None)
         prev = self.peers.get(rid)
-        now = self.clock()
+        now = self.clock() if at is None else at
         self.peers[rid] = Peer(now, msg["status"], msg)
         rejoined = rid in self.lost
         old_boot = prev.info.get("boot") if prev is not None else None
         restarted = not rejoined and old_boot is not None and msg.get("boot") != old_boot
         stamp = msg.get("stamp")
-        skew = self.clocks.sample(rid, stamp) if isinstance(stamp, (int, float)) else None
+        skew = self.clocks.sample(rid, stamp) if isinstance(stamp, (int, float)) and at is None else None
         if rejoined:
             self.lost.discard(rid)
         elif restarted:

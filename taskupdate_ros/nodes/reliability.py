@@ -14,6 +14,7 @@ from taskupdate_ros.errors import TaskUpdateError
 
 QUIET_BEAT_MAX = 2.0  # seconds: an unchanged heartbeat at least this often in a team of up to QUIET_TEAM robots
 QUIET_TEAM = 50  # robots: in a larger team the quiet beat may grow with it (ReliabilityConfig.quiet_beat)
+RESAMPLE = 0.45  # of the liveness timeout: how long an unchanged heartbeat needs no check (resample_after)
 
 
 def quiet_cap(team_size: int) -> float:
@@ -54,6 +55,14 @@ class ReliabilityConfig:
         liveness_timeout, at most :func:`quiet_cap` of the team (QUIET_BEAT_MAX up to QUIET_TEAM robots), at
         least one step."""
         return max(self.step_period, min(self.liveness_timeout / 4, quiet_cap(self.large_team)))
+
+    @property
+    def resample_after(self) -> float:
+        """A peer's heartbeat that says what the last one this robot verified from it said (but for its stamp,
+        seq and execution progress) and arrives sooner than this after it is dropped unverified
+        (nodes/heartbeat.py, ``Heartbeats.unneeded``): RESAMPLE of the liveness timeout, so that a quiet peer
+        (a beat every quarter of it) is verified every other beat, at least once in every RESAMPLE of it."""
+        return RESAMPLE * self.liveness_timeout
 
     @property
     def log_tick(self) -> float:

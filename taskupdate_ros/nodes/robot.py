@@ -199,7 +199,10 @@ class RobotNode:
                 "tables": self.turns.on_tables, "token": self.turns.on_token,
                 "robot_state": self.heartbeats.on_robot_state, "raft": self.order.receive,
                 "cancel": self.cancel_inbox.on_cancel, "subtask_return": self.handback.on_request}):
-            receive = self.inbox.receiver(kind.name, handler)
+            receive = self.inbox.receiver(kind.name, handler,
+                                          self.heartbeats.unneeded if kind.name == "robot_state" else None)
+            if kind.name == "robot_state":
+                self.heartbeats.check = self.inbox.checked(kind.name)
             self.t.subscribe(self.topics[kind.name], receive)
             if kind.name == consensus_node.KIND:  # the followers' answers to the leader: not decoded here
                 self.t.only_mentioning(self.topics[kind.name], receive, self.robot_id)
@@ -368,6 +371,7 @@ class RobotNode:
     def _watchdog(self) -> None:
         """Declare silent robots lost, keep the token moving, re-allocate orphaned sub-tasks."""
         self.held.expire()
+        self.heartbeats.check_late()  # (a heartbeat put aside unchecked: nodes/heartbeat.py)
         for rid, silent in self.members.detect_lost():
             self.event("robot_lost", f"{rid} silent for {silent:.1f} s: counted as lost", "warning", robot=rid)
         change = self.members.update_quorum()

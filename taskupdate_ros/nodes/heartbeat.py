@@ -178,7 +178,7 @@ class Heartbeats:
             self.asked.pop(rid, None)
 
     def unneeded(self, data: Any) -> bool:
-        """``data`` is a heartbeat that needs no check (module docstring): it repeats, less than
+        """``data`` is a heartbeat that needs no check yet (module docstring): it repeats, less than
         ``resample_after`` later, the last one this node verified and handled from its sender.  Reads nothing into
         this node: any doubt (not JSON, another boot, a seq not higher, another content, a lost peer, a shared
         parse) is False, and the sample takes the checked path."""
@@ -188,8 +188,10 @@ class Heartbeats:
             msg = json.loads(data)
         except (ValueError, RecursionError):
             return False
-        rid = msg.get("sender") if isinstance(msg, dict) else None
-        last = self._checked.get(rid) if isinstance(rid, str) else None
+        if not isinstance(msg, dict) or not isinstance(msg.get("sender"), str):
+            return False
+        rid: str = msg["sender"]
+        last = self._checked.get(rid)
         if last is None:
             return False
         boot, seq, content, heard = last

@@ -29,6 +29,7 @@ import yaml
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
+from taskupdate_ros.cli._common import localhost_uri  # noqa: E402
 from taskupdate_ros.cli.demo_cmd import robot_env  # noqa: E402
 from taskupdate_ros.model import load_scenario  # noqa: E402
 from taskupdate_ros.nodes.reliability import ReliabilityConfig  # noqa: E402
@@ -73,8 +74,10 @@ def main() -> int:
     ap.add_argument("--stagger", type=float, default=0.0,
                     help="seconds between two process starts (100 interpreters at once took a shared 2-core "
                          "machine's load to 151)")
-    ap.add_argument("--cyclone-config", type=Path, default=ROOT / "config" / "cyclonedds_localhost.xml",
-                    help="the CYCLONEDDS_URI file of every process (default: loopback unicast, the tests' own)")
+    ap.add_argument("--cyclone-config", type=Path, action="append", default=None,
+                    help="a CYCLONEDDS_URI file of every process, in order (repeatable; default: what `taskupdate "
+                         "demo` gives, config/cyclonedds_localhost.xml and for more than 50 processes "
+                         "config/cyclonedds_large_team.xml after it)")
     args = ap.parse_args()
     team_cfg = ReliabilityConfig.from_options(args.step, liveness_timeout=args.liveness).for_team(args.robots)
     liveness = team_cfg.liveness_timeout
@@ -91,7 +94,9 @@ def main() -> int:
         write_keystore(f"{tmp}/keys", ids, ["bench"])
         env = robot_env(int(os.environ["ROS_DOMAIN_ID"]) if os.environ.get("ROS_DOMAIN_ID")
                         else random.randint(1, 200))
-        env["CYCLONEDDS_URI"] = args.cyclone_config.resolve().as_uri()
+        processes = -(-len(ids) // args.per_process)
+        env["CYCLONEDDS_URI"] = (",".join(c.resolve().as_uri() for c in args.cyclone_config) if args.cyclone_config
+                                 else str(localhost_uri(processes)))
         env["TASKUPDATE_KEYS"] = f"{tmp}/keys"
         procs, logs = [], []
         try:

@@ -147,9 +147,24 @@ def install_sigterm(transport: Transport) -> None:
         pass
 
 
+LARGE_HOST = 50  # DDS participants on one host above which config/cyclonedds_large_team.xml is added (robot_env)
+
+
 def localhost_config() -> Path | None:
     """config/cyclonedds_localhost.xml from the source tree or the install share/ (None if absent)."""
     return resources.config_path("cyclonedds_localhost.xml")
+
+
+def localhost_uri(participants: int = 0) -> str | None:
+    """The CYCLONEDDS_URI for ``participants`` DDS participants on this host: the loopback configuration, and above
+    LARGE_HOST of them config/cyclonedds_large_team.xml after it (a 1 s RTPS heartbeat interval: 75-100 idle
+    participants left Cyclone's 100 ms one saturated for good after a busy start, bench/dds_idle.py).  None if the
+    loopback configuration is not installed."""
+    base = localhost_config()
+    if base is None:
+        return None
+    large = resources.config_path("cyclonedds_large_team.xml") if participants > LARGE_HOST else None
+    return base.as_uri() + ("," + large.as_uri() if large is not None else "")
 
 
 def node_suffix() -> str:

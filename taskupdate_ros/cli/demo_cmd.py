@@ -28,7 +28,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 from taskupdate_ros import validation
-from taskupdate_ros.cli._common import localhost_config
+from taskupdate_ros.cli._common import localhost_uri
 from taskupdate_ros.errors import TaskUpdateError
 from taskupdate_ros.modes import DEFAULT_MODE
 from taskupdate_ros.transport.base import DEFAULT_NAMESPACE
@@ -67,16 +67,17 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="the dashboard's port (default 8080)")
 
 
-def robot_env(domain_id: int | None = None) -> dict[str, str]:
-    """Environment for the robot processes: dds transport, an isolated domain, the loopback config."""
+def robot_env(domain_id: int | None = None, participants: int = 0) -> dict[str, str]:
+    """Environment for the robot processes: dds transport, an isolated domain, the loopback config (unless
+    CYCLONEDDS_URI is set), with the large-team settings for more than LARGE_HOST ``participants`` (processes)."""
     env = dict(os.environ)
     env["TASKUPDATE_TRANSPORT"] = "dds"
     if domain_id is not None:
         env["ROS_DOMAIN_ID"] = str(domain_id)
     if not env.get("CYCLONEDDS_URI"):
-        cfg = localhost_config()
-        if cfg is not None:
-            env["CYCLONEDDS_URI"] = cfg.as_uri()
+        uri = localhost_uri(participants)
+        if uri is not None:
+            env["CYCLONEDDS_URI"] = uri
     env.setdefault("PYTHONUNBUFFERED", "1")
     return env
 
@@ -127,7 +128,7 @@ def run(args: argparse.Namespace) -> int:
     ids = scenario.robot_ids
     given = validation.domain_id_from_env()
     domain = given if given is not None else random.randint(1, 200)
-    env = robot_env(domain)
+    env = robot_env(domain, participants=len(ids) + 2)  # (+ the monitor and the dashboard)
     if args.log_dir:
         log_dir = Path(args.log_dir)
         try:

@@ -148,11 +148,14 @@ class Membership:
     # ------------------------------------------------------------------------------------------ updates
     def heard(self, msg: dict[str, Any], at: float | None = None) -> Heard:
         """Record a peer's heartbeat (its robot_state message); ``at``: when it arrived, if it is checked only now
-        (nodes/heartbeat.py, ``check_late``: its stamp is then no clock sample)."""
+        (nodes/heartbeat.py, ``check_late``: its stamp is then no clock sample, and the peer's last heartbeat
+        never moves back)."""
         rid = msg["robot"]
         self.outsiders.pop(rid, None)
         prev = self.peers.get(rid)
-        now = self.clock() if at is None else at
+        now = self.clock()
+        if at is not None:  # (never earlier than what is known: a stall of my own loop moved it forward, note_tick)
+            now = max(at, prev.last_seen) if prev is not None else at
         self.peers[rid] = Peer(now, msg["status"], msg)
         rejoined = rid in self.lost
         old_boot = prev.info.get("boot") if prev is not None else None

@@ -64,3 +64,26 @@ def test_no_quorum_lost_before_the_first_quorum():
     assert m.update_quorum() == "regained"
     alone = Membership("robot1", clock, cfg)  # without voters: its own quorum from the start, as before
     assert alone.update_quorum() is None and alone.has_quorum()
+
+
+def test_a_heartbeat_checked_late_counts_when_it_came_but_never_moves_liveness_back():
+    """nodes/heartbeat.py's check_late: a heartbeat put aside and checked later counts as heard when it arrived
+    (no clock sample); after a stall of my own loop moved the peers' last heartbeat forward, a late one from
+    before the stall does not move it back (the peer would be counted lost for my stall)."""
+    clock = Clock()
+    cfg = ReliabilityConfig.from_options(1.0, liveness_timeout=10.0)
+    m = Membership("robot1", clock, cfg)
+    m.heard(beat("robot2"))
+    arrived = clock.t + 2.0
+    clock.t += 9.0
+    m.heard(beat("robot2"), at=arrived)
+    assert m.peers["robot2"].last_seen == arrived
+    clock.t = arrived + cfg.liveness_timeout - 0.1
+    assert m.is_live("robot2") and not m.detect_lost()
+    m.note_tick()
+    clock.t += 30.0  # my own loop stalls for 30 s
+    assert m.note_tick() > cfg.liveness_timeout
+    moved = m.peers["robot2"].last_seen
+    assert moved > arrived
+    m.heard(beat("robot2"), at=arrived)  # the one put aside before the stall, checked now
+    assert m.peers["robot2"].last_seen == moved and not m.detect_lost()

@@ -7,9 +7,10 @@ issue's "100 idle robots as 100 separate processes", item 3 of issue 23).
 
 Hosts config/scale_100.yaml's 100 robots, ``--per-process`` to a `taskupdate team` process over Cyclone DDS on
 loopback (config/cyclonedds_localhost.xml, and above 50 processes config/cyclonedds_large_team.xml after it, as
-`taskupdate demo` gives them; ``--cyclone-config`` to choose), signed (a throw-away keystore); once every process is up and 25 s later it reads each process's CPU
-time (utime + stime from /proc) over ``--measure`` seconds and prints the share of one core per process, with the
-robot_lost events and own-loop stalls its log shows.  Every heartbeat of 100 robots reaches every node of
+`taskupdate demo` gives them; ``--cyclone-config`` to choose), signed (a throw-away keystore); once every
+process is up and ``--settle`` seconds later it reads each process's CPU time (utime + stime from /proc) over
+``--measure`` seconds and prints the share of one core per process, with the robot_lost events and own-loop
+stalls its log shows.  Every heartbeat of 100 robots reaches every node of
 every process: this is the price of membership at n = 100, paid before any synthesis.  Not a test.
 """
 

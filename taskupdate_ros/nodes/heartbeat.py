@@ -213,7 +213,9 @@ class Heartbeats:
         node = self.node
         now = node.t.monotonic()
         due = node.config.liveness_timeout - 2 * node.config.step_period
-        for rid in [r for r, (_t, at) in self._aside.items() if now - self._checked.get(r, ("", 0, {}, at))[3] >= due]:
+        # (a peer's entry here has one in _checked: both are dropped together)
+        late = [rid for rid in self._aside if now - self._checked[rid][3] >= due]
+        for rid in late:
             text, at = self._aside.pop(rid)
             if self.check is None:
                 continue

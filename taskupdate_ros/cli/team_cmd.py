@@ -122,29 +122,41 @@ def run(args: argparse.Namespace) -> int:
 
 
 class _EarlyStop:
-    """Until :meth:`disarm`: SIGTERM raises KeyboardInterrupt in the main thread, so that a team stopped while it
-    starts (the pool's workers up, the planners or the transport not yet) runs its ``finally`` and stops the
-    workers; without it the default action ends the process at once and leaves the workers running.  Once the
-    transport is up, SIGTERM is the transport's (``install_sigterm``; rclpy's own handler for rclpy): this
-    handler, if still installed (rclpy chains to it), does nothing."""
+    """Until :meth:`disarm`: SIGTERM or SIGINT raises KeyboardInterrupt in the main thread, once, so that a team
+    stopped while it starts (the pool's workers up, the planners or the transport not yet) runs its ``finally``
+    and stops the workers; without it SIGTERM's default action ends the process at once and leaves the workers
+    running.  Once the transport is up, SIGTERM is the transport's (``install_sigterm``; rclpy's own handler for
+    rclpy): this handler, if still installed (rclpy chains to it), does nothing for SIGTERM and raises
+    KeyboardInterrupt for SIGINT, as Python's default SIGINT handler does.
+
+    Both signals share the one handler because Python runs the handlers of the signals pending at a check in
+    the order of their numbers: a SIGTERM and a SIGINT that came while the main thread was in a long C call
+    (a busy machine) ran SIGINT's handler first; with Python's default one there, its KeyboardInterrupt
+    unwound the start and SIGTERM's handler, still armed, raised a second KeyboardInterrupt inside the
+    ``finally``: the cleanup stopped half way and the process exited -2 (a CI run, ``test_team_cli``)."""
 
     def __init__(self) -> None:
         self.armed = False
+        self.fired = False
         try:
-            signal.signal(signal.SIGTERM, self._on_term)
+            for sig in (signal.SIGTERM, signal.SIGINT):
+                signal.signal(sig, self._on_stop)
             self.armed = True
         except ValueError:  # not the main thread (run from a test): no handler of ours
             pass
 
-    def _on_term(self, *_: object) -> None:
+    def _on_stop(self, signum: int, _frame: object) -> None:
         if self.armed:
-            self.armed = False  # once: a second SIGTERM while the first unwinds does not interrupt the cleanup
+            self.armed = False  # once: a second stop while the first unwinds does not interrupt the cleanup
+            self.fired = True
             for sig in (signal.SIGINT, signal.SIGTERM):
                 # and from now on both are ignored until the process ends: Python's finalization puts SIG_DFL
                 # back for the handlers it installed, so a repeated stop (a supervisor's SIGINT and SIGTERM after
                 # the first, a second Ctrl-C) ended the cleanup or the exit half way (exit -2 or 130) and could
                 # leave the workers running; SIG_IGN is kept through finalization (SIGKILL still ends it)
                 signal.signal(sig, signal.SIG_IGN)
+            raise KeyboardInterrupt
+        if signum == signal.SIGINT and not self.fired:  # disarmed: Ctrl-C as Python's default handler has it
             raise KeyboardInterrupt
 
     def disarm(self) -> None:

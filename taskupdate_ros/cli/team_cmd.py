@@ -110,7 +110,7 @@ def run(args: argparse.Namespace) -> int:
         transport.logger.warning("team of %d robots up (%s .. %s, %s transport)", len(nodes), ids[0], ids[-1],
                                  transport.name)
         transport.spin(timeout=args.duration)
-    except KeyboardInterrupt:
+    except (KeyboardInterrupt, EarlyStop):
         pass
     finally:
         early.disarm()
@@ -118,11 +118,19 @@ def run(args: argparse.Namespace) -> int:
             pool.close()
         if transport is not None:
             transport.shutdown()
+        early.close()
     return 0
 
 
+class EarlyStop(BaseException):
+    """A team stopped (SIGTERM or SIGINT) while it starts.  Not a KeyboardInterrupt: one raised while a string
+    ``exec`` or ``eval`` runs (a dataclass being made as a module is imported, say) marks the interpreter as
+    ended by Ctrl-C even when it is caught, and under ``python -m`` CPython then ends the process with SIGINT
+    after a clean exit (``Py_RunMain``'s ``exit_sigint``: exit -2 with nothing printed; a CI run failed so)."""
+
+
 class _EarlyStop:
-    """Until :meth:`disarm`: SIGTERM or SIGINT raises KeyboardInterrupt in the main thread, once, so that a team
+    """Until :meth:`disarm`: SIGTERM or SIGINT raises :class:`EarlyStop` in the main thread, once, so that a team
     stopped while it starts (the pool's workers up, the planners or the transport not yet) runs its ``finally``
     and stops the workers; without it SIGTERM's default action ends the process at once and leaves the workers
     running.  Once the transport is up, SIGTERM is the transport's (``install_sigterm``; rclpy's own handler for
@@ -130,10 +138,9 @@ class _EarlyStop:
     KeyboardInterrupt for SIGINT, as Python's default SIGINT handler does.
 
     Both signals share the one handler because Python runs the handlers of the signals pending at a check in
-    the order of their numbers: a SIGTERM and a SIGINT that came while the main thread was in a long C call
-    (a busy machine) ran SIGINT's handler first; with Python's default one there, its KeyboardInterrupt
-    unwound the start and SIGTERM's handler, still armed, raised a second KeyboardInterrupt inside the
-    ``finally``: the cleanup stopped half way and the process exited -2 (a CI run, ``test_team_cli``)."""
+    the order of their numbers: with Python's default handler for SIGINT, a SIGTERM and a SIGINT that came
+    while the main thread was in a long C call ran SIGINT's first, its KeyboardInterrupt unwound the start, and
+    SIGTERM's, still armed, raised again inside the ``finally``: the cleanup stopped half way."""
 
     def __init__(self) -> None:
         self.armed = False
@@ -149,15 +156,20 @@ class _EarlyStop:
         if self.armed:
             self.armed = False  # once: a second stop while the first unwinds does not interrupt the cleanup
             self.fired = True
-            for sig in (signal.SIGINT, signal.SIGTERM):
-                # and from now on both are ignored until the process ends: Python's finalization puts SIG_DFL
-                # back for the handlers it installed, so a repeated stop (a supervisor's SIGINT and SIGTERM after
-                # the first, a second Ctrl-C) ended the cleanup or the exit half way (exit -2 or 130) and could
-                # leave the workers running; SIG_IGN is kept through finalization (SIGKILL still ends it)
-                signal.signal(sig, signal.SIG_IGN)
-            raise KeyboardInterrupt
+            raise EarlyStop
         if signum == signal.SIGINT and not self.fired:  # disarmed: Ctrl-C as Python's default handler has it
             raise KeyboardInterrupt
 
     def disarm(self) -> None:
         self.armed = False
+
+    def close(self) -> None:
+        """After the cleanup of a team stopped early: SIGINT and SIGTERM ignored until the process ends.  Python's
+        finalization puts SIG_DFL back for the handlers it installed, so a repeated stop (a supervisor's SIGINT
+        and SIGTERM after the first, a second Ctrl-C) ended the exit half way (exit -2 or 130); SIG_IGN is kept
+        through it (SIGKILL still ends the process).  Not at the stop itself: a signal pending then, its handler
+        not yet run, would find SIG_IGN and CPython would print "Signal 15 ignored due to race condition"."""
+        self.armed = False
+        if self.fired:
+            for sig in (signal.SIGINT, signal.SIGTERM):
+                signal.signal(sig, signal.SIG_IGN)

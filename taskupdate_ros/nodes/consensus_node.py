@@ -35,6 +35,7 @@ from taskupdate_ros.consensus.messages import Append, InstallSnapshot
 from taskupdate_ros.consensus.replica import DEFAULT_COMPACT_AFTER
 from taskupdate_ros.errors import MessageError
 from taskupdate_ros.nodes import messages
+from taskupdate_ros.nodes.reliability import HEARD_PER_SECOND
 from taskupdate_ros.transport.base import DEFAULT_NAMESPACE, Transport
 
 KIND = "raft"
@@ -58,7 +59,13 @@ def node_raft(voters: int, tick_period: float, liveness_timeout: float | None = 
     than a robot is counted lost (10 ticks, 1 s, at the default 0.2 s step: unchanged; 2.5 s at a 1 s step, where
     100 robots in 4 processes on a loaded machine lost their leader every few seconds to one-second lags, each
     time "no quorum" and an election while the token waited; issue 23).  The leader's heartbeat stays a third of
-    the election timeout (3 ticks at 10; 8 at 25): its answers, n - 1 per round, are the leader's cost.
+    the election timeout (3 ticks at 10; 8 at 25): its answers, n - 1 per round, are the leader's cost, so the
+    beat is also at least (n - 1) / HEARD_PER_SECOND (25 answers a second at the leader whatever n), but for a
+    quarter of ``liveness_timeout`` at most (as the quiet beat), and the election timeout is at least three beats
+    (n = 30: at the default 0.2 s step a 0.8 s beat and an election after 2.4 s instead of 0.3 s and 1 s, where
+    the leader heard 97 answers a second, 4.7 % of a core against its followers' 2.2 %, docs/results/team_idle.md,
+    eleventh round; at a 1 s step 1.2 s and 3.6 s instead of 0.8 s and 2.5 s.  Teams of up to 8 robots at the
+    0.2 s step and up to 21 at the 1 s step keep their timing).
 
     ``quiet_beat``: in a team of more than QUIET_TEAM robots (nodes/reliability.py), the robots' quiet beat: the
     leader's heartbeat is then no more frequent than it, and the election timeout at least three of them, so that
@@ -69,6 +76,12 @@ def node_raft(voters: int, tick_period: float, liveness_timeout: float | None = 
         ticks = max(cfg.election_ticks, math.ceil(liveness_timeout / 4 / tick_period - 1e-9))
         if ticks != cfg.election_ticks:
             cfg = replace(cfg, election_ticks=ticks, heartbeat_ticks=max(cfg.heartbeat_ticks, ticks // 3))
+    answers = (voters - 1) / HEARD_PER_SECOND  # (seconds a beat)
+    if liveness_timeout is not None:
+        answers = min(answers, liveness_timeout / 4)
+    answers = math.ceil(answers / tick_period - 1e-9)  # (ticks)
+    if answers > cfg.heartbeat_ticks:
+        cfg = replace(cfg, heartbeat_ticks=answers, election_ticks=max(cfg.election_ticks, 3 * answers))
     if quiet_beat is not None:
         beat = max(cfg.heartbeat_ticks, math.ceil(quiet_beat / tick_period - 1e-9))
         cfg = replace(cfg, heartbeat_ticks=beat, election_ticks=max(cfg.election_ticks, 3 * beat))

@@ -14,6 +14,9 @@ from taskupdate_ros.errors import TaskUpdateError
 
 QUIET_BEAT_MAX = 2.0  # seconds: an unchanged heartbeat at least this often in a team of up to QUIET_TEAM robots
 QUIET_TEAM = 50  # robots: in a larger team the quiet beat may grow with it (ReliabilityConfig.quiet_beat)
+HEARD_PER_SECOND = QUIET_TEAM / QUIET_BEAT_MAX  # 25: the quiet peers' heartbeats a robot hears in a team of
+# QUIET_TEAM, and at most, at its default liveness timeout, in any larger one; the log's leader hears at most as
+# many Raft answers a second whatever the team's size (consensus_node.node_raft)
 RESAMPLE = 0.45  # of the liveness timeout: how long an unchanged heartbeat needs no check (resample_after)
 
 

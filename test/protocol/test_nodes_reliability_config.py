@@ -253,13 +253,26 @@ def test_a_node_of_a_large_team_beats_at_its_teams_quiet_beat_and_keeps_it_when_
 
 
 def test_the_leaders_raft_beat_of_a_larger_team_is_no_faster_than_its_quiet_beat():
-    """Up to 50 robots the robot node's Raft timing is as before; above, the leader's heartbeat comes no more often
-    than the team's quiet beat and an election waits at least three of them, so the leader's n - 1 answers a round
-    stay about 25 a second (issue 23, item 3), as each robot's heartbeats do."""
-    for voters in (3, 30, 50):
-        small = node_raft(voters, 0.1, 10.0)
-        assert (small.heartbeat_ticks, small.election_ticks) == (8, 25)
-        assert node_raft(voters, 0.1, 3.0) == node_raft(voters, 0.1, 3.0, None)
+    """The leader's heartbeat comes no more often than (n - 1) / 25 s (but at least every quarter of the liveness
+    timeout), and an election waits at least three of them, so that the leader's n - 1 answers a round stay at
+    most 25 a second where the liveness timeout allows it; a small team keeps the timing it had (3 and 10 ticks
+    at the default 0.2 s step up to 8 robots, 8 and 25 at a 1 s step up to 21).  Above 50 robots the beat is
+    also no more frequent than the team's quiet beat (issue 23, item 3), as each robot's heartbeats are."""
+    for voters in (3, 8, 21):
+        assert (node_raft(voters, 0.1, 10.0).heartbeat_ticks, node_raft(voters, 0.1, 10.0).election_ticks) == (8, 25)
+    for voters in (3, 8):
+        assert (node_raft(voters, 0.1, 3.0).heartbeat_ticks, node_raft(voters, 0.1, 3.0).election_ticks) == (3, 10)
+    for voters in (2, 3, 9, 10, 21, 22, 30, 50):
+        for liveness in (3.0, 10.0):
+            cfg = node_raft(voters, 0.1, liveness)
+            assert cfg == node_raft(voters, 0.1, liveness, None)
+            beat = cfg.heartbeat_ticks * 0.1
+            assert cfg.election_ticks >= 3 * cfg.heartbeat_ticks
+            assert (voters - 1) / beat <= 25.0 + 1e-9 or cfg.heartbeat_ticks == math.ceil(liveness / 0.4 - 1e-9)
+            # and no slower than needed: one tick less would hear more than 25 answers, or it is the old timing
+            assert (voters - 1) / (beat - 0.1) > 25.0 or cfg.heartbeat_ticks == max(3, round(liveness / 0.4) // 3)
+    assert (node_raft(30, 0.1, 3.0).heartbeat_ticks, node_raft(30, 0.1, 3.0).election_ticks) == (8, 24)
+    assert (node_raft(30, 0.1, 10.0).heartbeat_ticks, node_raft(30, 0.1, 10.0).election_ticks) == (12, 36)
     for voters, quiet, liveness in ((60, 2.4, 9.6), (100, 4.0, 16.0), (100, 2.5, 10.0), (300, 12.0, 48.0)):
         cfg = node_raft(voters, 0.1, liveness, quiet)
         beat = cfg.heartbeat_ticks * 0.1

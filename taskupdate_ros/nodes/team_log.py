@@ -16,7 +16,9 @@ has stored it, in the log's order:
 * **Losses.**  The leader proposes ``DeclareLost`` for a robot (that boot of it) silent for the liveness
   timeout or restarted, then ``Reallocate`` for its unfinished sub-tasks; nobody else re-allocates.
 * **No quorum.**  A robot that cannot reach a majority has no leader: it decides nothing and says so once
-  (``no_quorum``: "no quorum: 1 of 3 robots reachable"); it catches up from the log when it rejoins.
+  (``no_quorum``: "no quorum: 1 of 3 robots reachable"); it catches up from the log when it rejoins.  With a
+  majority live by heartbeats but no leader heard, it is an election: "no leader", after twice the liveness
+  timeout only.
 
 The log is kept in ``state_dir/consensus.sqlite`` when the robot has a state directory (a power cut of the
 whole team loses no committed decision and re-runs none), in memory otherwise.
@@ -113,6 +115,7 @@ class TeamLog(Duty):
         self.proposed_realloc: OrderedDict[str, float] = OrderedDict()
         self.quorum_seen = False
         self.no_quorum_reported = False
+        self.leaderless_since: float | None = None  # no quorum with a live majority: an election since
         self.started = self.clock()
         self.restored = False  # a snapshot replaced the ledger since the start (sync: allocations judged by stamp)
         self._settled = False
@@ -497,6 +500,32 @@ class TeamLog(Duty):
         self.adopt(msg, c.text, inherited)
 
     # ------------------------------------------------------------------------------------------ every step
+    def _report_no_quorum(self, s: dict[str, Any]) -> None:
+        """No quorum in the log's view: reported once (``no_quorum``).  A follower hears only its leader on the
+        raft topic, so when the leader dies every follower's view is "1 of n reachable" until the next leader is
+        heard, with the whole team live: each reported a quorum lost, falsely, at every change of leader (a soak,
+        2026-12-21).  With a majority of the team live by its heartbeats, it is an election, reported only if
+        no leader is heard within twice the liveness timeout; without one, at once, as before."""
+        now = self.clock()
+        team = set(self.team)
+        live = sum(1 for r in self.members.live() if r in team)
+        if live >= len(team) // 2 + 1:
+            if self.leaderless_since is None:
+                self.leaderless_since = now
+            waited = now - self.leaderless_since
+            if waited < 2 * self.config.liveness_timeout:
+                return
+            self.no_quorum_reported = True
+            self.event("no_quorum", f"{self.robot_id}: no leader: {live} of {s['team']} robots live but no leader "
+                       f"heard for {waited:.1f} s; it decides nothing (no task admitted, allocated or re-allocated) "
+                       "until one is elected", "warning", reachable=int(s["reachable"]), live=live, team=s["team"])
+            return
+        self.no_quorum_reported = True
+        reachable = int(s["reachable"])  # itself and the robots heard within an election timeout
+        self.event("no_quorum", f"{self.robot_id}: no quorum: {reachable} of {s['team']} robots reachable; "
+                   "it decides nothing (no task admitted, allocated or re-allocated) until it reaches a "
+                   "majority again", "warning", reachable=reachable, live=live, team=s["team"])
+
     def receive(self, msg: dict[str, Any], text: str | None = None) -> None:
         self.node.receive(msg)
 
@@ -504,13 +533,10 @@ class TeamLog(Duty):
         s = self.node.status()
         if s["quorum"]:
             self.quorum_seen, self.no_quorum_reported = True, False
+            self.leaderless_since = None
         elif not self.no_quorum_reported and (self.quorum_seen or
                                               self.clock() - self.started > 2 * self.config.liveness_timeout):
-            self.no_quorum_reported = True
-            reachable = int(s["reachable"])  # itself and the robots heard within an election timeout
-            self.event("no_quorum", f"{self.robot_id}: no quorum: {reachable} of {s['team']} robots reachable; "
-                       "it decides nothing (no task admitted, allocated or re-allocated) until it reaches a "
-                       "majority again", "warning", reachable=reachable, team=s["team"])
+            self._report_no_quorum(s)
         if self.leader:
             self._propose_pending()
             self._propose_offers()

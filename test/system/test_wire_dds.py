@@ -205,7 +205,9 @@ def test_sigterm_during_synthesis_exits_within_two_seconds(dds_env, tmp_path):
         spin_until(t, lambda: mon.robots.get("robot3", {}).get("step", -1) >= 1, 120, "robot3 up", tmp_path)
         inj.publish(list(sc.new_task.subtasks) + EXTRA + MORE, task_id="wire-term-1")  # robot3: seconds
         spin_until(t, lambda: mon.robots.get("robot3", {}).get("status") == "replanning", 30, "synthesis", tmp_path)
-        t.spin(timeout=1.0)  # well inside its computation
+        # inside its computation: the pure-Python search takes robot3 about 1.3 s here; this waited 1 s, and a run
+        # of the whole suite in pure Python (TASKUPDATE_PURE_PYTHON=1 TASKUPDATE_NO_SODIUM=1) had its tables first
+        t.spin(timeout=0.1)
         assert procs[0].poll() is None
         t0 = time.monotonic()
         procs[0].send_signal(signal.SIGTERM)

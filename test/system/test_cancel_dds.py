@@ -12,6 +12,7 @@ import sys
 import time
 
 import pytest
+from helpers.cli_errors import error_lines
 from helpers.dds_domain import use_dds_domain
 from helpers.paper_tasks import PAPER
 
@@ -28,12 +29,6 @@ IDS = SC.robot_ids
 def cli(*args, env, timeout=90):
     return subprocess.run([sys.executable, "-m", "taskupdate_ros.cli.main", *args, "--transport", "dds"], env=env,
                           capture_output=True, text=True, timeout=timeout)
-
-
-def errors(stderr: str) -> list[str]:
-    """The error lines of a CLI's stderr, less the one notice of a run without libsodium (TASKUPDATE_NO_SODIUM or
-    PyNaCl missing: security/ed25519.py), which is not an error of the command."""
-    return [ln for ln in stderr.strip().splitlines() if not ln.startswith("security: libsodium unavailable")]
 
 
 def status(env, task_id=None):
@@ -116,16 +111,16 @@ def test_cancel_sub_task_1_after_the_allocation_then_restart(env, tmp_path):
         assert mon.robots["robot1"]["plan"] != before["robot1"]
         # another operator (no supervisor) may not: the team's log refuses it, one line, exit 2, nothing changes
         out = cli("cancel", "paper", "--subtask", "2", "--robots", "3", "--as", "operator2", env=env)
-        assert out.returncode == 2 and len(errors(out.stderr)) == 1, out.stdout + out.stderr
+        assert out.returncode == 2 and len(error_lines(out.stderr)) == 1, out.stdout + out.stderr
         assert "operator2 may not cancel paper: it was injected by operator" in out.stderr, out.stderr
         row = status(env, "paper")["paper"]
         assert [s["state"] for s in row["subtasks"]][1] == "cancelled"
         assert row["holders"] == {"robot1": [0], "robot2": [2]}
         # again: that sub-task is cancelled already -> one line, exit 2; an unknown task too
         out = cli("cancel", "paper", "--subtask", "1", "--robots", "3", env=env)
-        assert out.returncode == 2 and len(errors(out.stderr)) == 1 and "cancelled" in out.stderr
+        assert out.returncode == 2 and len(error_lines(out.stderr)) == 1 and "cancelled" in out.stderr
         out = cli("cancel", "no-such-task", "--robots", "3", env=env)
-        assert out.returncode == 2 and len(errors(out.stderr)) == 1 and "unknown" in out.stderr
+        assert out.returncode == 2 and len(error_lines(out.stderr)) == 1 and "unknown" in out.stderr
         # robot1 restarts with its state_dir: it learns the cancel from its log (its own report says so), and its
         # unfinished sub-tasks go to the survivors, never the cancelled one
         procs[0].terminate()
@@ -212,7 +207,7 @@ def test_cancel_of_a_queued_task_is_never_allocated(env, tmp_path):
         assert [x["state"] for x in rows["part"]["subtasks"]][0] == "cancelled", rows["part"]
         assert 0 not in [j for js in rows["part"]["holders"].values() for j in js], rows["part"]
         out = cli("cancel", "later", "--robots", "3", env=env)
-        assert out.returncode == 2 and len(errors(out.stderr)) == 1 and "cancelled" in out.stderr
+        assert out.returncode == 2 and len(error_lines(out.stderr)) == 1 and "cancelled" in out.stderr
     finally:
         t.shutdown()
         stop_processes(procs)

@@ -22,6 +22,7 @@ from pathlib import Path
 
 import pytest
 import yaml
+from helpers.cli_errors import error_lines
 from helpers.dds_domain import pick_domain
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -270,7 +271,7 @@ def test_bad_input_is_one_line_and_exit_2(row: Row, results) -> None:
     assert proc is not None, f"{row.id}: still running after {row.seconds} s"
     err = proc.stderr
     assert "Traceback" not in err, err
-    lines = err.strip().splitlines()
+    lines = error_lines(err)  # (a run without libsodium adds its one notice)
     assert proc.returncode == 2, (proc.returncode, err, proc.stdout[-2000:])
     assert len(lines) == 1, err
     assert row.where in lines[0] and row.what in lines[0], lines[0]

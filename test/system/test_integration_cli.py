@@ -6,6 +6,7 @@ import sys
 from pathlib import Path
 
 import pytest
+from helpers.cli_errors import error_lines
 from helpers.dds_domain import pick_domain
 
 from taskupdate_ros.cli.demo_cmd import robot_env, start_robots, stop_processes
@@ -84,7 +85,7 @@ def test_demo_with_a_keys_init_keystore_exits_0(env, tmp_path):
     assert "alpha=['robot1', 'robot1', 'robot2']" in out.stdout
     # with the dashboard (which signs as operator) the demo needs its own key: one line saying how
     out = cli("demo", str(PAPER), "--keys", str(keys), "--dashboard", "--quiet", env=env, timeout=60)
-    assert out.returncode == 2 and len(out.stderr.strip().splitlines()) == 1, out.stderr
+    assert out.returncode == 2 and len(error_lines(out.stderr)) == 1, out.stderr
     assert "--operator demo --operator operator" in out.stderr
 
 

@@ -509,7 +509,7 @@ class TeamLog(Duty):
         now = self.clock()
         team = set(self.team)
         live = sum(1 for r in self.members.live() if r in team)
-        if live >= len(team) // 2 + 1:
+        if live >= self.node.replica.node.majority:  # (the log's own majority of its voters)
             if self.leaderless_since is None:
                 self.leaderless_since = now
             waited = now - self.leaderless_since
